@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from workbench.errors import ParameterError, PlanError
-from workbench.export.report import plan_report, program_csv
+from workbench.export.csv import program_csv
+from workbench.export.report import plan_report
 from workbench.frames import angle_between_deg, matrix_from_quat_wxyz
 from workbench.params import ScanParams
 from workbench.part import part_from_arrays, refine

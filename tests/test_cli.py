@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from workbench.cli import main
-from workbench.export.report import CSV_COLUMNS
+from workbench.export.csv import CSV_COLUMNS
 
 REPO = Path(__file__).resolve().parents[1]
 EXPECTED = {"airfoil": (1, 1, 2, 2), "rotary": (1, 6, 1, None), "freeform": (1, 3, 1, None)}

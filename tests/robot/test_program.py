@@ -9,19 +9,12 @@ import numpy as np
 import pytest
 
 from workbench.errors import WorkbenchError
+from workbench.export.csv import ROBOT_CSV_COLUMNS, robot_csv
+from workbench.export.report import rapid_supported, robot_report
 from workbench.frames import make_pose, matrix_from_quat_wxyz, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.robot.cell import cell_for_urdf, placement_from_string
-from workbench.robot.program import (
-    MOVE_SCAN,
-    ROBOT_CSV_COLUMNS,
-    bench_robot,
-    move_time_s,
-    rapid_supported,
-    robot_csv,
-    robot_report,
-    run_robot_stages,
-)
+from workbench.robot.program import MOVE_SCAN, bench_robot, move_time_s, run_robot_stages
 
 SCAN = KINDS.index("scan")
 
@@ -56,8 +49,8 @@ def test_benchmark_part_every_scan_pose_reached_without_collision(name, bench_pr
 def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_plans, robot, cell):
     """FK(URDF) @ T_flange_scanner == T_base_part @ (CSV pose) for every row with joints; limits;
     confdata of the joints; continuity along the lines."""
+    from workbench.export.csv import CSV_COLUMNS, program_csv
     from workbench.export.rapid_check import confdata_from_joints
-    from workbench.export.report import CSV_COLUMNS, program_csv
 
     prog, plan = bench_programs[name], bench_robot_plans[name]
     text = robot_csv(plan, prog)

@@ -20,11 +20,12 @@ import numpy as np
 import pytest
 from ui_support import PARTS
 
+from workbench.export.csv import ROBOT_CSV_COLUMNS
 from workbench.export.outputs import program_files
 from workbench.params import ScanParams
 from workbench.robot.cell import load_cell
 from workbench.robot.kinematics import RobotModel
-from workbench.robot.program import ROBOT_CSV_COLUMNS, run_robot_stages
+from workbench.robot.program import run_robot_stages
 from workbench.ui import draw
 from workbench.ui.app import SLIDERS
 from workbench.ui.cellscene import Placement, joint_order, urdf_in_mm

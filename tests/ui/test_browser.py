@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from ui_support import PARTS, REPO, free_port
 
-from workbench.robot.program import ROBOT_CSV_COLUMNS
+from workbench.export.csv import ROBOT_CSV_COLUMNS
 
 CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.exists():

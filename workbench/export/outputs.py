@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from workbench.export.report import plan_report, program_csv
+from workbench.export.csv import program_csv, robot_csv
+from workbench.export.report import plan_report, rapid_supported, robot_report
 from workbench.plan.pipeline import Plan
 
 
@@ -27,7 +28,6 @@ def program_files(
     if program is None:
         return {"plan.json": _json(report), "program.csv": program_csv(plan)}, notes
     from workbench.export.rapid import rapid_modules
-    from workbench.robot.program import rapid_supported, robot_csv, robot_report
 
     report.update(robot_report(program))
     files = {"plan.json": _json(report), "program.csv": robot_csv(plan, program)}

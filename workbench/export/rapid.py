@@ -41,11 +41,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.export.report import rapid_supported
 from workbench.frames import quat_wxyz_from_matrix, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import Plan
 from workbench.robot.errors import RobotError
-from workbench.robot.program import MOVE_LINEAR, MOVE_SCAN, RobotProgram, rapid_supported
+from workbench.robot.program import MOVE_LINEAR, MOVE_SCAN, RobotProgram
 
 __all__ = [
     "DEFAULT_MAX_TARGETS",

@@ -1,18 +1,17 @@
-"""plan.json and program.csv from a Plan (the core's outputs; later stages add to them)."""
+"""plan.json: the core's report of a Plan (:func:`plan_report`) and the robot's part (:func:`robot_report`)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from workbench.frames import angle_between_deg
 from workbench.part import facet_areas, facet_normals, fixture_facets
-from workbench.plan.path import KINDS
 from workbench.plan.pipeline import Plan
 
-CSV_COLUMNS = ("seq", "region", "layer", "line", "kind", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz")
-
+if TYPE_CHECKING:  # the robot libraries load only when a program is written
+    from workbench.robot.program import RobotProgram
 
 def _r(x: Any, digits: int = 4) -> Any:
     """Round floats (and arrays, as nested lists) for JSON."""
@@ -184,23 +183,54 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     }
 
 
-def pose_csv_lines(
-    region: np.ndarray, layer: np.ndarray, line: np.ndarray, kind: np.ndarray, positions: np.ndarray, quats: np.ndarray
-) -> list[str]:
-    """The core's CSV columns (after ``seq``) as text, one string per pose; kind indexes KINDS."""
-    fmt = "%d,%d,%d,%s,%.4f,%.4f,%.4f,%.8f,%.8f,%.8f,%.8f"
-    columns = (
-        np.asarray(region).tolist(), np.asarray(layer).tolist(), np.asarray(line).tolist(),
-        np.array(KINDS)[kind].tolist(), *np.asarray(positions).T.tolist(), *np.asarray(quats).T.tolist(),
-    )
-    return list(map(fmt.__mod__, zip(*columns, strict=True)))
+def rapid_supported(program: RobotProgram) -> tuple[bool, str]:
+    """Whether :mod:`workbench.export.rapid` can write this program, and why not (a sentence)."""
+    if "abb" not in program.robot_name.lower():
+        return False, (
+            f"RAPID export is for ABB robots only; {program.robot_name!r} gets program.csv only"
+        )
+    if not program.has_confdata:
+        return False, (
+            f"RAPID export needs ABB confdata, computed from the arm's closed-form (OPW) parameters, "
+            f"which the cell of {program.robot_name!r} does not give; program.csv only"
+        )
+    return True, ""
 
 
-def program_csv(plan: Plan) -> str:
-    """program.csv as text: one row per pose in path order (see CSV_COLUMNS); line is -1 off the lines."""
-    path = plan.path
-    region = np.array([layer.region for layer in plan.layers.layers])[path.layer]
-    layer_no = np.array([layer.index for layer in plan.layers.layers])[path.layer]
-    rows = pose_csv_lines(region, layer_no, path.line, path.kind, path.positions, path.quat_wxyz)
-    body = "\n".join(f"{i},{row}" for i, row in enumerate(rows))
-    return ",".join(CSV_COLUMNS) + "\n" + body + "\n"
+def robot_report(program: RobotProgram) -> dict[str, Any]:
+    """The robot's part of plan.json: ``frames`` (4x4, mm), ``robot`` and ``timing`` (s)."""
+
+    def m(T: np.ndarray) -> list:
+        return np.round(np.asarray(T, dtype=float), 6).tolist()
+
+    c = program.counts
+    return {
+        "frames": {"T_base_part": m(program.T_base_part), "T_flange_scanner": m(program.T_flange_scanner),
+                   "units": "mm"},  # fmt: skip
+        "robot": {
+            "name": program.robot_name,
+            "urdf": program.urdf_path,
+            "cell": program.cell_file,
+            "tool_frame": program.tool_frame,
+            "joints": list(program.joint_names),
+            "reachable_fraction": round(program.reachable_fraction, 6),
+            "unreachable": c["unreachable"],
+            "colliding": c["colliding"],
+            "colliding_poses": c["colliding_poses"],
+            "colliding_moves": c["colliding_moves"],
+            "near_singular": c["near_singular"],
+            "near_limit": c["near_limit"],
+            "counts": dict(c),
+            "updates": list(program.updates),
+            "unreachable_lines": [dict(r) for r in program.unreachable_lines],
+            "problems": list(program.unreachable),
+            "warnings": list(program.warnings),
+            "rapid": rapid_supported(program)[0],
+        },
+        "timing": {
+            "scan_s": program.timing["scan_s"],
+            "transit_s": program.timing["transit_s"],
+            "cycle_s": program.timing["cycle_s"],
+            "acceleration_assumption": program.timing["acceleration_assumption"],
+        },
+    }

@@ -1,9 +1,10 @@
-"""The robot boundary: cell file, kinematics (pinocchio, OPW), collision checking (python-fcl).
+"""The robot boundary: cell file, kinematics (pinocchio, OPW), collision checking (python-fcl) and the
+robot stages that turn a plan into a :class:`RobotProgram` (``program`` and its parts).
 
-``load_cell`` / ``Cell`` / ``placement_from_string`` / ``cell_for_urdf`` need only numpy and PyYAML;
-``RobotModel`` and friends need pinocchio, the collision world and the robot stages
-(``run_robot_stages``, ``robot_csv``, ``robot_report``, ``bench_robot``) python-fcl too. They are imported on first use, so the cell file
-can be read without loading the robot libraries.
+May import the planning core (``workbench.plan``, ``frames``, ``part``, ``errors``); never ``export``,
+``sim``, ``ui``, ``bench`` or the CLI (they read its results). ``load_cell`` / ``Cell`` /
+``placement_from_string`` / ``cell_for_urdf`` need only numpy and PyYAML; the rest is imported on
+first use, so the cell file can be read without loading the robot libraries.
 """
 
 from __future__ import annotations
@@ -21,9 +22,6 @@ if TYPE_CHECKING:
         RobotOptions,
         RobotProgram,
         bench_robot,
-        rapid_supported,
-        robot_csv,
-        robot_report,
         run_robot_stages,
     )
 
@@ -43,9 +41,6 @@ _LAZY = {
     "RobotOptions": "workbench.robot.program",
     "RobotProgram": "workbench.robot.program",
     "bench_robot": "workbench.robot.program",
-    "rapid_supported": "workbench.robot.program",
-    "robot_csv": "workbench.robot.program",
-    "robot_report": "workbench.robot.program",
     "run_robot_stages": "workbench.robot.program",
 }
 
@@ -69,9 +64,6 @@ __all__ = [
     "flange_targets",
     "load_cell",
     "placement_from_string",
-    "rapid_supported",
-    "robot_csv",
-    "robot_report",
     "run_robot_stages",
     "opw_forward",
     "opw_inverse",

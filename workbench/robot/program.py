@@ -50,13 +50,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from workbench.export.report import CSV_COLUMNS, pose_csv_lines
-from workbench.frames import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix, rotation_angle_deg
+from workbench.frames import make_pose, matrix_from_quat_wxyz, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, cell_for_urdf, placement_from_string
@@ -65,38 +63,16 @@ from workbench.robot.errors import RobotCancelled, RobotError
 from workbench.robot.kinematics import OpwParameters, RobotModel, confdata, flange_targets, opw_inverse
 
 __all__ = [
-    "ROBOT_CSV_COLUMNS",
     "RobotOptions",
     "RobotProgram",
     "bench_robot",
     "cell_for_urdf",
     "move_time_s",
     "placement_from_string",
-    "rapid_supported",
-    "robot_csv",
-    "robot_report",
     "run_robot_stages",
 ]
 
 APPROACH, SCAN, RETRACT, TRANSIT = (KINDS.index(k) for k in ("approach", "scan", "retract", "transit"))
-
-#: program.csv: the core's columns, then the robot's.
-ROBOT_CSV_COLUMNS = CSV_COLUMNS + (
-    "j1_deg",
-    "j2_deg",
-    "j3_deg",
-    "j4_deg",
-    "j5_deg",
-    "j6_deg",
-    "cf1",
-    "cf4",
-    "cf6",
-    "cfx",
-    "speed_mm_s",
-    "trigger",
-    "reachable",
-    "collision",
-)
 
 #: How the robot gets to a pose: along the scan line, a linear move (MoveL), a joint move (MoveJ).
 MOVE_SCAN, MOVE_LINEAR, MOVE_JOINT = "S", "L", "J"
@@ -235,20 +211,6 @@ def move_time_s(dq: np.ndarray, velocity: np.ndarray, ramp_s: float = 0.5) -> fl
     a = v / ramp_s
     t = np.where(d >= v * ramp_s, d / v + ramp_s, 2.0 * np.sqrt(d / a))
     return float(np.max(t))
-
-
-def rapid_supported(program: RobotProgram) -> tuple[bool, str]:
-    """Whether :mod:`workbench.export.rapid` can write this program, and why not."""
-    if "abb" not in program.robot_name.lower():
-        return False, (
-            f"RAPID export is for ABB robots only; {program.robot_name!r} gets program.csv only"
-        )
-    if not program.has_confdata:
-        return False, (
-            f"RAPID export needs ABB confdata, computed from the arm's closed-form (OPW) parameters, "
-            f"which the cell of {program.robot_name!r} does not give; program.csv only"
-        )
-    return True, ""
 
 
 @dataclass
@@ -1082,75 +1044,6 @@ def run_robot_stages(
     program = stage.assemble(blocks)
     program.stats["total_s"] = time.perf_counter() - t0
     return program
-
-
-def robot_csv(plan: Plan, program: RobotProgram) -> str:
-    """program.csv with the robot: the core's columns (pose = scanner TCP in the part frame, mm,
-    quaternion w, x, y, z, consecutive quaternions in one hemisphere) in path order, with any
-    inserted detour poses, then joints (deg; empty where unreachable), confdata, the programmed
-    speed (mm/s), the scanner trigger and the reachable / collision flags (0/1)."""
-    layers = plan.layers.layers
-    region = np.array([L.region for L in layers])[program.layer]
-    layer_no = np.array([L.index for L in layers])[program.layer]
-    quat = quat_wxyz_from_matrix(program.T_part_scanner[:, :3, :3])
-    for i in range(1, len(quat)):  # one hemisphere along the program
-        if float(quat[i] @ quat[i - 1]) < 0.0:
-            quat[i] = -quat[i]
-    pos = program.T_part_scanner[:, :3, 3]
-    core = pose_csv_lines(region, layer_no, program.line, program.kind, pos, quat)
-    qdeg = np.round(np.degrees(program.q), 6) + 0.0  # no '-0.000000'
-    out = [",".join(ROBOT_CSV_COLUMNS)]
-    for i in range(len(program)):
-        if program.reachable[i]:
-            joints = ",".join(f"{v:.6f}" for v in qdeg[i])
-            cf = ",".join(str(int(v)) for v in program.confdata[i]) if program.has_confdata else ",,,"
-        else:
-            joints, cf = ",,,,,", ",,,"
-        collision = int(program.in_collision[i] or program.motion_collision[i])
-        out.append(
-            f"{i},{core[i]},{joints},{cf},{program.speed_mm_s[i]:.3f},{int(program.trigger[i])},"
-            f"{int(program.reachable[i])},{collision}"
-        )
-    return "\n".join(out) + "\n"
-
-
-def robot_report(program: RobotProgram) -> dict[str, Any]:
-    """The robot's part of plan.json: ``frames``, ``robot`` and ``timing``."""
-
-    def m(T: np.ndarray) -> list:
-        return np.round(np.asarray(T, dtype=float), 6).tolist()
-
-    c = program.counts
-    return {
-        "frames": {"T_base_part": m(program.T_base_part), "T_flange_scanner": m(program.T_flange_scanner),
-                   "units": "mm"},  # fmt: skip
-        "robot": {
-            "name": program.robot_name,
-            "urdf": program.urdf_path,
-            "cell": program.cell_file,
-            "tool_frame": program.tool_frame,
-            "joints": list(program.joint_names),
-            "reachable_fraction": round(program.reachable_fraction, 6),
-            "unreachable": c["unreachable"],
-            "colliding": c["colliding"],
-            "colliding_poses": c["colliding_poses"],
-            "colliding_moves": c["colliding_moves"],
-            "near_singular": c["near_singular"],
-            "near_limit": c["near_limit"],
-            "counts": dict(c),
-            "updates": list(program.updates),
-            "unreachable_lines": [dict(r) for r in program.unreachable_lines],
-            "problems": list(program.unreachable),
-            "warnings": list(program.warnings),
-            "rapid": rapid_supported(program)[0],
-        },
-        "timing": {
-            "scan_s": program.timing["scan_s"],
-            "transit_s": program.timing["transit_s"],
-            "cycle_s": program.timing["cycle_s"],
-            "acceleration_assumption": program.timing["acceleration_assumption"],
-        },
-    }
 
 
 def bench_robot(plan: Plan, cell: Cell, robot: RobotModel | None = None) -> dict[str, float]:
