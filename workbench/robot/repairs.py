@@ -1,0 +1,149 @@
+"""Layer by layer: the orientation and arm configuration of each layer, then the repairs of each
+line that still has problems (other configurations, reversed, a larger standoff, both).
+
+Updates are human-readable path changes; ``tried`` says, per unrepaired line (its first plan pose),
+what was tried.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from workbench.robot.blocks import Block, where
+from workbench.robot.errors import RobotCancelled
+from workbench.robot.solver import Candidate, IkSolution, PoseSolver, PoseTable
+
+
+class LayerRepairs:
+    """Solves the blocks of a plan into ``table`` with ``solver``; collects ``updates`` and ``tried``.
+
+    ``cancelled`` is polled before each layer and line (:class:`RobotCancelled` when it says so).
+    """
+
+    def __init__(self, solver: PoseSolver, table: PoseTable, cancelled: Callable[[], bool] | None = None):
+        self.solver, self.table, self.opt = solver, table, solver.opt
+        self.cancelled: Callable[[], bool] = cancelled or (lambda: False)
+        self.updates: list[str] = []
+        self.tried: dict[int, str] = {}
+
+    def _check_cancelled(self) -> None:
+        if self.cancelled():
+            raise RobotCancelled("robot stages cancelled")
+
+    def _standoff_options(self, layer: int) -> tuple[list[float], float]:
+        """Extra standoffs (mm) to try on a layer and the largest the depth of field allows."""
+        L = self.table.layers[layer]
+        lo, _ = L.occupied_mm
+        h = self.table.plan.params.depth_of_field_mm
+        d_max = lo - (L.mid_height_mm - h / 2.0)
+        if d_max < 1.0:
+            return [], max(d_max, 0.0)
+        return [math.floor(d_max * f * 10.0) / 10.0 for f in self.opt.standoff_fractions], d_max
+
+    def solve_blocks(self, blocks: list[Block]) -> None:
+        """Each block from the previous one's last joints: the best seed and orientation of the whole
+        layer, then :meth:`repair_unit` per line."""
+        sv, tb = self.solver, self.table
+        q_prev = sv.q_home.copy()
+        for b in blocks:
+            self._check_cancelled()
+            body = b.body()
+            if not len(body):
+                continue
+            cands: list[Candidate] = []
+            for flip in (False, True):
+                T = tb.variant(body, flip, 0.0)
+                for s in sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev):
+                    cands.append(sv.evaluate(body, T, s, flip, 0.0, q_prev))
+                    if cands[-1].n_bad == 0:
+                        break  # seeds come nearest first: the first clean one is the best
+                if cands and min(c.n_bad for c in cands) == 0:
+                    break
+            if not cands:  # nothing of the layer passes the reach prefilter
+                T = tb.variant(body, False, 0.0)
+                F = sv.flange(T)
+                tb.commit(
+                    Candidate(body, T, IkSolution(np.full((len(body), 6), np.nan), np.zeros(len(body), bool),
+                                                  sv.prefilter(F), np.full(len(body), np.inf)),
+                              np.zeros(len(body), bool), [() for _ in body], np.zeros(len(body), bool), False, 0.0)
+                )  # fmt: skip
+                continue
+
+            sizes = np.cumsum([len(b.unit(t)) for t in range(len(b.lines))])[:-1]
+
+            def unit_bad(c: Candidate, sizes=sizes) -> int:
+                return sum(bool(part.any()) for part in np.split(c.bad, sizes))
+
+            best = min(cands, key=lambda c: (unit_bad(c), c.n_bad, c.flip, c.seed_time))
+            if best.flip:
+                planned = [c for c in cands if not c.flip]
+                before = (
+                    min(planned, key=lambda c: c.n_bad).problem_text(self.opt.max_jump_deg)
+                    if planned
+                    else "every pose out of reach"
+                )
+                self.updates.append(
+                    f"{where(tb.layers, b.layer)}: whole layer reversed (scanner turned 180 deg about its laser "
+                    f"axis); planned orientation: {before}; reversed: {best.problem_text(self.opt.max_jump_deg)}"
+                )
+            tb.commit(best)
+            for t in range(len(b.lines)):
+                self.repair_unit(b, t, q_prev, best.flip)
+            last = np.flatnonzero(tb.ok[body])
+            if len(last):
+                q_prev = tb.q[body[last[-1]]].copy()
+
+    def _quick_ok(self, T: np.ndarray, seed: np.ndarray, stride: int = 16) -> bool:
+        """Cheap rejection: every ``stride``-th pose (and the last) reachable and free."""
+        sub = np.unique(np.r_[np.arange(0, len(T), stride), len(T) - 1])
+        ik = self.solver.ik(T[sub], seed)
+        if not ik.ok.all():
+            return False
+        return not self.solver.check(ik.q).in_collision.any()
+
+    def repair_unit(self, b: Block, t: int, q_block: np.ndarray, flip0: bool) -> None:
+        """Repair line t of block b (with its approach / retract) when it has problems: the first
+        candidate without any, in order of the smallest change, replaces it; else it stays."""
+        self._check_cancelled()
+        sv, tb = self.solver, self.table
+        idx = b.unit(t)
+        if not tb.has_problem(idx):
+            return
+        current = tb.candidate(idx, flip0)
+        q_ref = tb.last_q_before(int(idx[0]), q_block)
+        ds, d_max = self._standoff_options(b.layer)
+        variants = [(flip0, 0.0), (not flip0, 0.0)]
+        variants += [(flip0, d) for d in ds] + [(not flip0, d) for d in ds]
+        for flip, d in variants:
+            T = tb.variant(idx, flip, d)
+            for s in sv.seeds(T, q_ref, include_ref=(flip, d) != (flip0, 0.0), order_from=q_ref):
+                if not self._quick_ok(T, s):
+                    continue
+                c = sv.evaluate(idx, T, s, flip, d, q_ref)
+                if c.n_bad:
+                    continue
+                tb.commit(c)
+                changes = []
+                if flip != flip0:
+                    changes.append("reversed (scanner turned 180 deg about its laser axis)")
+                if d:
+                    changes.append(
+                        f"standoff +{d:.1f} mm (allowed up to +{d_max:.1f} mm: the depth window still "
+                        f"holds the layer's occupied heights)"
+                    )
+                if not changes:
+                    changes.append("joints re-seeded from another arm configuration")
+                self.updates.append(
+                    f"{where(tb.layers, b.layer, t)}: {' and '.join(changes)} to avoid "
+                    f"{current.problem_text(self.opt.max_jump_deg)}"
+                )
+                return
+        tried = ["the other arm configurations", "reversed (180 deg about the laser axis)"]
+        if ds:
+            tried.append(f"standoff up to +{ds[-1]:.1f} mm, both directions")
+        else:
+            tried.append(f"no larger standoff fits the depth of field (+{d_max:.1f} mm allowed)")
+        self.tried[int(idx[0])] = "tried " + ", ".join(tried) + ": none clears it"

@@ -1,0 +1,317 @@
+"""The pose solver of the robot stages: reach prefilter, IK along runs of poses, seeds from the arm
+configurations, collision accounting; and the working table of every plan pose's current solution.
+
+Lengths mm, poses 4x4 (scanner in the part frame), joints rad.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.frames import make_pose, matrix_from_quat_wxyz
+from workbench.plan.pipeline import Plan
+from workbench.robot.blocks import SCAN
+from workbench.robot.cell import Cell
+from workbench.robot.collision import CollisionWorld
+from workbench.robot.errors import RobotError
+from workbench.robot.kinematics import RobotModel, confdata, flange_targets, opw_inverse
+from workbench.robot.options import RobotOptions
+from workbench.robot.problems import LIMITS, NOCONV, REACH, problem_text
+from workbench.robot.timing import move_time_s
+
+#: Right-multiplied on a scanner pose: 180 deg about the scanner's own Z (its laser axis).
+RZ180 = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+@dataclass
+class IkSolution:
+    """IK of n poses: joints ``q`` (n, 6) rad (NaN where not ok), ``ok`` (n,), reason codes (n,)
+    and the smallest Jacobian singular value ``sigma`` (n,)."""
+
+    q: np.ndarray
+    ok: np.ndarray
+    reason: np.ndarray
+    sigma: np.ndarray
+
+
+@dataclass
+class Candidate:
+    """One way to run plan poses ``idx`` (n,): scanner poses ``T`` (n, 4, 4), their IK, collision
+    flags and pairs, joint jumps, whether turned 180 deg (``flip``) and the extra standoff (mm);
+    ``seed_time`` (s) is the joint move from where the robot is to its first solved pose."""
+
+    idx: np.ndarray
+    T: np.ndarray
+    ik: IkSolution
+    coll: np.ndarray
+    pairs: list
+    jump: np.ndarray
+    flip: bool
+    delta: float
+    seed_time: float = 0.0
+
+    @property
+    def bad(self) -> np.ndarray:
+        """(n,) the pose is unreachable, in collision or jumps."""
+        return ~self.ik.ok | self.coll | self.jump
+
+    @property
+    def n_bad(self) -> int:
+        """Number of problem poses."""
+        return int(self.bad.sum())
+
+    def problem_text(self, max_jump_deg: float) -> str:
+        """:func:`~workbench.robot.problems.problem_text` of this candidate."""
+        return problem_text(self.ik.ok, self.ik.reason, self.coll, self.pairs, self.jump, max_jump_deg)
+
+
+class PoseSolver:
+    """IK, seeds and collision checks of scanner poses for one robot at one part placement.
+
+    ``stats`` counts the work: IK poses and seconds, collision checks and seconds.
+    """
+
+    def __init__(self, plan: Plan, cell: Cell, robot: RobotModel, T_base_part: np.ndarray, opt: RobotOptions):
+        if robot.nq != 6:
+            raise RobotError(f"the robot stages need a 6-axis arm; {cell.name!r} has {robot.nq} joints")
+        self.plan, self.cell, self.robot, self.opt = plan, cell, robot, opt
+        self.T_base_part = np.asarray(T_base_part, dtype=float)
+        self.T_flange_scanner = np.asarray(cell.T_flange_scanner, dtype=float)
+        self.world = CollisionWorld(
+            robot,
+            cell,
+            part_vertices_mm=plan.mesh.vertices,
+            part_faces=plan.mesh.faces,
+            T_base_part=self.T_base_part,
+        )
+        self.vmax = np.asarray(robot.velocity_limits, dtype=float)
+        if not np.all(self.vmax > 0):
+            raise RobotError(f"the URDF of {cell.name!r} needs a velocity limit > 0 on every joint")
+        home = np.zeros(6) if opt.q_home is None else np.asarray(opt.q_home, dtype=float)
+        self.q_home = np.clip(home, robot.lower, robot.upper)
+        self.stats = {"ik_poses": 0, "ik_s": 0.0, "collision_checks": 0, "collision_s": 0.0}
+        self.reach_mm = self._reach_bound()
+
+    # ---------------------------------------------------------------- kinematics
+    def _reach_bound(self) -> float:
+        """Upper bound (mm) of the tool frame's distance from joint 1's origin."""
+        m = self.robot.model
+        total = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
+        total += float(np.linalg.norm(m.frames[self.robot.tool_id].placement.translation))
+        return total * 1000.0 + 1.0
+
+    def flange(self, T_scanner: np.ndarray) -> np.ndarray:
+        """Flange targets (n, 4, 4) in the base frame of scanner poses (n, 4, 4) in the part frame."""
+        return flange_targets(self.T_base_part, T_scanner, self.T_flange_scanner)
+
+    def prefilter(self, F: np.ndarray) -> np.ndarray:
+        """Reason codes (n,) of flange targets F (n, 4, 4) that no IK can reach (0 = try)."""
+        n = len(F)
+        reason = np.zeros(n, dtype=np.int64)
+        origin = self.robot.model.jointPlacements[1].translation * 1000.0
+        far = np.linalg.norm(F[:, :3, 3] - origin, axis=1) > self.reach_mm
+        reason[far] = REACH
+        if self.robot.opw is not None and n:
+            sol = opw_inverse(F, self.robot.opw)  # (n, 8, 6)
+            real = np.all(np.isfinite(sol), axis=-1)
+            lo, hi = self.robot.lower, self.robot.upper
+            inside = np.zeros(sol.shape[:-1] + (6,), dtype=bool)
+            for s in (-2.0 * np.pi, 0.0, 2.0 * np.pi):
+                v = sol + s
+                inside |= (v >= lo - 1e-9) & (v <= hi + 1e-9)
+            in_limits = real & np.all(inside, axis=-1)
+            reason[(reason == 0) & ~real.any(axis=1)] = REACH
+            reason[(reason == 0) & ~in_limits.any(axis=1)] = LIMITS
+        return reason
+
+    def ik(self, T_scanner: np.ndarray, seed: np.ndarray) -> IkSolution:
+        """IK of scanner poses (n, 4, 4) by DLS, warm-started pose to pose from ``seed`` (6,) rad."""
+        F = self.flange(T_scanner)
+        n = len(F)
+        reason = self.prefilter(F)
+        Q = np.full((n, 6), np.nan)
+        ok = np.zeros(n, dtype=bool)
+        sigma = np.full(n, np.inf)
+        idx = np.flatnonzero(reason == 0)
+        if len(idx):
+            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+            q0 = np.asarray(seed, dtype=float)
+            t0 = time.perf_counter()
+            for run in np.split(idx, breaks):
+                res = self.robot.solve_ik(
+                    F[run], q0, limit_margin_deg=self.opt.limit_margin_deg, singular_sigma=self.opt.singular_sigma
+                )
+                good = res.success & self.robot.within_limits(res.q)
+                Q[run[good]] = res.q[good]
+                ok[run] = good
+                reason[run[~good]] = NOCONV
+                sigma[run] = res.sigma_min
+                if good.any():
+                    q0 = res.q[good][-1]
+            self.stats["ik_s"] += time.perf_counter() - t0
+            self.stats["ik_poses"] += len(idx)
+        return IkSolution(Q, ok, reason, sigma)
+
+    def seeds(
+        self,
+        T_scanner: np.ndarray,
+        q_ref: np.ndarray | None,
+        include_ref: bool = True,
+        order_from: np.ndarray | None = None,
+    ) -> list[np.ndarray]:
+        """Seeds (6,) rad for the first pose the prefilter lets through: every OPW configuration (wrist
+        joints unwrapped nearest ``q_ref``) and ``q_ref`` itself; generic arms: q_ref, home, mid.
+        With ``order_from``, sorted by joint move time from there (nearest first)."""
+        F = self.flange(T_scanner)
+        reason = self.prefilter(F)
+        first = np.flatnonzero(reason == 0)
+        if not len(first):
+            return []
+        ref = self.q_home if q_ref is None or not np.all(np.isfinite(q_ref)) else q_ref
+        seeds: list[np.ndarray] = []
+        if self.robot.opw is not None:
+            seeds += list(self.robot.seed_configurations(F[first[0]], q_ref=ref))
+        if include_ref:
+            seeds.append(ref)
+        if self.robot.opw is None:
+            seeds += [self.q_home, 0.5 * (self.robot.lower + self.robot.upper)]
+        out: list[np.ndarray] = []
+        for s in seeds:
+            s = np.clip(np.asarray(s, dtype=float), self.robot.lower, self.robot.upper)
+            if all(np.max(np.abs(s - o)) > 1e-3 for o in out):
+                out.append(s)
+        if order_from is not None and np.all(np.isfinite(order_from)):
+            out.sort(key=lambda s: move_time_s(s - order_from, self.vmax, self.opt.ramp_s))
+        return out
+
+    def cfx(self, Q: np.ndarray) -> np.ndarray | None:
+        """ABB cfx (n,) of joints Q (n, 6) rad; None for arms without OPW parameters."""
+        if self.robot.opw is None:
+            return None
+        return confdata(np.nan_to_num(Q), self.robot.opw)[3]
+
+    # ---------------------------------------------------------------- collision
+    def check(self, Q: np.ndarray):
+        """CollisionResult of joint poses Q (n, 6) rad, counted in ``stats``."""
+        t0 = time.perf_counter()
+        res = self.world.check_poses(Q)
+        self.stats["collision_s"] += time.perf_counter() - t0
+        self.stats["collision_checks"] += len(Q)
+        return res
+
+    def check_path(self, Q: np.ndarray):
+        """MotionCheck of the joint path through Q (m, 6) rad, every ``motion_step_deg``."""
+        t0 = time.perf_counter()
+        res = self.world.check_path(Q, self.opt.motion_step_deg)
+        self.stats["collision_s"] += time.perf_counter() - t0
+        self.stats["collision_checks"] += len(res.q)
+        return res
+
+    # ---------------------------------------------------------------- candidates
+    def jumps(self, idx: np.ndarray, Q: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """(n,) a scan pose of plan poses ``idx`` jumps (> max_jump_deg or a cfx change) from the
+        previous pose of its line."""
+        kind, line = self.plan.path.kind[idx], self.plan.path.line[idx]
+        jump = np.zeros(len(idx), dtype=bool)
+        if len(idx) < 2:
+            return jump
+        same = (kind[1:] == SCAN) & (kind[:-1] == SCAN) & (line[1:] == line[:-1]) & ok[1:] & ok[:-1]
+        step = np.degrees(np.max(np.abs(np.diff(np.nan_to_num(Q), axis=0)), axis=1))
+        bad = step > self.opt.max_jump_deg
+        cfx = self.cfx(Q)
+        if cfx is not None:
+            bad |= cfx[1:] != cfx[:-1]
+        jump[1:] = same & bad
+        return jump
+
+    def evaluate(self, idx: np.ndarray, T: np.ndarray, seed: np.ndarray, flip: bool, delta: float,
+                 q_from: np.ndarray | None) -> Candidate:  # fmt: skip
+        """Plan poses ``idx`` at scanner poses ``T`` solved from ``seed``, checked and scored; the
+        seed time is measured from ``q_from`` (rad) when given."""
+        ik = self.ik(T, seed)
+        coll = np.zeros(len(idx), dtype=bool)
+        pairs: list = [() for _ in idx]
+        good = np.flatnonzero(ik.ok)
+        if len(good):
+            res = self.check(ik.q[good])
+            coll[good] = res.in_collision
+            for k, g in enumerate(good):
+                pairs[g] = res.pairs[k]
+        cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
+        if len(good) and q_from is not None and np.all(np.isfinite(q_from)):
+            cand.seed_time = move_time_s(ik.q[good[0]] - q_from, self.vmax, self.opt.ramp_s)
+        return cand
+
+
+class PoseTable:
+    """The current solution of every plan pose (P poses): scanner pose ``T`` (P, 4, 4) mm (planned:
+    ``T_nom``), joints ``q`` (P, 6) rad, IK ``ok`` / ``reason`` / ``sigma``, collision ``coll`` and
+    ``pairs``, ``jump``, ``flip`` (turned 180 deg) and ``delta`` (extra standoff, mm)."""
+
+    def __init__(self, plan: Plan):
+        path = plan.path
+        self.plan = plan
+        self.layers = plan.layers.layers
+        self.P = len(path.kind)
+        R = matrix_from_quat_wxyz(path.quat_wxyz)
+        self.T_nom = make_pose(R, path.positions)
+        self.T = self.T_nom.copy()
+        self.q = np.full((self.P, 6), np.nan)
+        self.ok = np.zeros(self.P, dtype=bool)
+        self.reason = np.zeros(self.P, dtype=np.int64)
+        self.sigma = np.full(self.P, np.inf)
+        self.coll = np.zeros(self.P, dtype=bool)
+        self.pairs: list[tuple] = [() for _ in range(self.P)]
+        self.jump = np.zeros(self.P, dtype=bool)
+        self.flip = np.zeros(self.P, dtype=bool)
+        self.delta = np.zeros(self.P)
+
+    def variant(self, idx: np.ndarray, flip: bool, delta: float) -> np.ndarray:
+        """Planned scanner poses of ``idx`` moved ``delta`` mm along the layer axis, turned if ``flip``."""
+        T = self.T_nom[idx].copy()
+        if delta:
+            axis = self.layers[int(self.plan.path.layer[idx[0]])].axis
+            T[:, :3, 3] += delta * axis
+        if flip:
+            T = T @ RZ180
+        return T
+
+    def commit(self, c: Candidate) -> None:
+        """Make candidate ``c`` the solution of its poses."""
+        i = c.idx
+        self.T[i] = c.T
+        self.q[i] = c.ik.q
+        self.ok[i] = c.ik.ok
+        self.reason[i] = c.ik.reason
+        self.sigma[i] = c.ik.sigma
+        self.coll[i] = c.coll
+        for k, j in enumerate(i):
+            self.pairs[j] = c.pairs[k]
+        self.jump[i] = c.jump
+        self.flip[i] = c.flip
+        self.delta[i] = c.delta
+
+    def candidate(self, idx: np.ndarray, flip: bool) -> Candidate:
+        """The current solution of plan poses ``idx`` as a candidate (copies)."""
+        return Candidate(
+            idx, self.T[idx].copy(), IkSolution(self.q[idx].copy(), self.ok[idx].copy(), self.reason[idx].copy(),
+                                                self.sigma[idx].copy()),
+            self.coll[idx].copy(), [self.pairs[j] for j in idx], self.jump[idx].copy(), flip, 0.0,
+        )  # fmt: skip
+
+    def has_problem(self, idx: np.ndarray) -> bool:
+        """Some pose of ``idx`` is unreachable, in collision or jumps."""
+        return bool((~self.ok[idx] | self.coll[idx] | self.jump[idx]).any())
+
+    def problem_text(self, idx: np.ndarray, max_jump_deg: float, jump_sep: str = "or") -> str:
+        """:func:`~workbench.robot.problems.problem_text` of plan poses ``idx``."""
+        return problem_text(self.ok[idx], self.reason[idx], self.coll[idx], [self.pairs[j] for j in idx],
+                            self.jump[idx], max_jump_deg, jump_sep)  # fmt: skip
+
+    def last_q_before(self, i: int, fallback: np.ndarray | None) -> np.ndarray | None:
+        """Joints (6,) rad of the last solved pose before plan pose ``i``, else ``fallback``."""
+        ok = np.flatnonzero(self.ok[:i])
+        return self.q[ok[-1]].copy() if len(ok) else fallback
