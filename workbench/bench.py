@@ -202,11 +202,11 @@ def real_parts(repeats: int) -> list[tuple[str, dict | str]]:
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
     """IK and collision throughput and the robot stage time per benchmark part (medians)."""
+    from workbench.bench.robot import bench_robot
     from workbench.cli import resolve_part
     from workbench.plan.pipeline import plan_part
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
-    from workbench.robot.program import bench_robot
 
     cell = load_cell()
     robot = RobotModel.from_cell(cell)

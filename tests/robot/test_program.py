@@ -8,13 +8,14 @@ import io
 import numpy as np
 import pytest
 
+from workbench.bench.robot import bench_robot
 from workbench.errors import WorkbenchError
 from workbench.export.csv import ROBOT_CSV_COLUMNS, robot_csv
 from workbench.export.report import rapid_supported, robot_report
 from workbench.frames import make_pose, matrix_from_quat_wxyz, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.robot.cell import cell_for_urdf, placement_from_string
-from workbench.robot.program import MOVE_SCAN, bench_robot, move_time_s, run_robot_stages
+from workbench.robot.program import MOVE_SCAN, move_time_s, run_robot_stages
 
 SCAN = KINDS.index("scan")
 

@@ -21,7 +21,6 @@ if TYPE_CHECKING:
     from workbench.robot.program import (
         RobotOptions,
         RobotProgram,
-        bench_robot,
         run_robot_stages,
     )
 
@@ -40,7 +39,6 @@ _LAZY = {
     "MotionCheck": "workbench.robot.collision",
     "RobotOptions": "workbench.robot.program",
     "RobotProgram": "workbench.robot.program",
-    "bench_robot": "workbench.robot.program",
     "run_robot_stages": "workbench.robot.program",
 }
 
@@ -58,7 +56,6 @@ __all__ = [
     "RobotModel",
     "RobotOptions",
     "RobotProgram",
-    "bench_robot",
     "cell_for_urdf",
     "confdata",
     "flange_targets",
