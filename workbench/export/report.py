@@ -201,6 +201,7 @@ def robot_report(program: RobotProgram) -> dict[str, Any]:
     """The robot's part of plan.json: ``frames`` (4x4, mm), ``robot`` and ``timing`` (s)."""
 
     def m(T: np.ndarray) -> list:
+        """A 4x4 pose as nested lists, rounded to 1e-6 mm."""
         return np.round(np.asarray(T, dtype=float), 6).tolist()
 
     c = program.counts

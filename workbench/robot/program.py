@@ -183,10 +183,12 @@ class RobotProgram:
             getattr(self, name).setflags(write=False)
 
     def __len__(self) -> int:
+        """Number of program poses (plan poses and inserted detours)."""
         return len(self.kind)
 
     @property
     def reachable_fraction(self) -> float:
+        """Share of the program's poses with an IK solution (1.0 for an empty program)."""
         return float(self.reachable.mean()) if len(self.reachable) else 1.0
 
 

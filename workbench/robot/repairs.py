@@ -75,6 +75,7 @@ class LayerRepairs:
             sizes = np.cumsum([len(b.unit(t)) for t in range(len(b.lines))])[:-1]
 
             def unit_bad(c: Candidate, sizes=sizes) -> int:
+                """Number of lines (with approach / retract) of the candidate that have a problem."""
                 return sum(bool(part.any()) for part in np.split(c.bad, sizes))
 
             best = min(cands, key=lambda c: (unit_bad(c), c.n_bad, c.flip, c.seed_time))
