@@ -22,12 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.params import ScanParams
 
 #: Real meshes are scaled so their largest extent is this many mm (a part a 100 mm line suits).
 REAL_PART_SIZE_MM = 400.0
-REAL_PARTS_DIR = Path(__file__).resolve().parents[2] / "shared" / "parts-real"
-BENCH_PARTS = ("airfoil", "rotary", "freeform")
 
 
 def _median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
@@ -166,16 +165,16 @@ def fitted_exponent(xs: list[float], ys: list[float]) -> float:
     return float(np.polyfit(np.log(xs), np.log(ys), 1)[0])
 
 
-def load_real_parts() -> tuple[dict, list[str]]:
-    """The meshes in shared/parts-real, each scaled so its largest extent is ``REAL_PART_SIZE_MM``
+def load_real_parts(folder: Path | None) -> tuple[dict, list[str]]:
+    """The meshes in ``folder`` (none when None or missing), each scaled so its largest extent is ``REAL_PART_SIZE_MM``
     ({file name: Part}), and a note per file that cannot be loaded (the loader's message)."""
     from workbench.errors import WorkbenchError
     from workbench.part import load_part
 
     parts, notes = {}, []
-    if not REAL_PARTS_DIR.is_dir():
+    if folder is None or not folder.is_dir():
         return parts, notes
-    for path in sorted(REAL_PARTS_DIR.iterdir()):
+    for path in sorted(folder.iterdir()):
         if path.suffix.lower() not in (".stl", ".obj", ".ply"):
             continue
         try:
@@ -186,11 +185,10 @@ def load_real_parts() -> tuple[dict, list[str]]:
     return parts, notes
 
 
-def real_parts(repeats: int) -> list[tuple[str, dict | str]]:
+def real_parts(parts: dict, notes: list[str], repeats: int) -> list[tuple[str, dict | str]]:
     """Plan each real mesh scaled to REAL_PART_SIZE_MM; the error message where it cannot be loaded or planned."""
     from workbench.errors import WorkbenchError
 
-    parts, notes = load_real_parts()
     rows: list[tuple[str, dict | str]] = [(n.split(":", 1)[0], n.split(": ", 1)[1]) for n in notes]
     for name, part in parts.items():
         try:
@@ -202,7 +200,7 @@ def real_parts(repeats: int) -> list[tuple[str, dict | str]]:
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
     """IK and collision throughput and the robot stage time per benchmark part (medians)."""
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.plan.pipeline import plan_part
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
@@ -273,7 +271,7 @@ def methods_section(quick: bool, out_dir: Path, real: dict) -> list[str]:
     measure that rather than the planners.
     """
     from workbench.bench_methods import differences, markdown, method_table, plot_methods
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
 
     parts = {name: resolve_part(name) for name in BENCH_PARTS}
     repeats = 1 if quick else 5
@@ -288,9 +286,12 @@ def _fmt(x: float, digits: int = 1) -> str:
     return f"{x:,.{digits}f}"
 
 
-def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md")) -> str:
-    """Run the benchmark, write the markdown report to ``out`` and return it."""
-    from workbench.cli import resolve_part
+def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None) -> str:
+    """Run the benchmark, write the markdown report to ``out`` and return it.
+
+    ``real_meshes``: a folder of real meshes to plan too (``--real-meshes``; skipped in quick mode).
+    """
+    from workbench.catalog import resolve_part
 
     repeats = 3 if quick else 9
     info = machine_info()
@@ -349,14 +350,15 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md")) -> st
     lines += bench_sim_lines(bench_sim(quick=quick))
     lines += bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
 
-    real_meshes, _ = load_real_parts()
-    lines += methods_section(quick, out.parent, real_meshes)
+    real_parts_loaded, real_notes = load_real_parts(real_meshes)
+    lines += methods_section(quick, out.parent, real_parts_loaded)
 
-    real = [] if quick else real_parts(5)
+    real = [] if quick else real_parts(real_parts_loaded, real_notes, 5)
+    real_folder = f"{real_meshes.parent.name}/{real_meshes.name}" if real_meshes else ""
     if real:
         lines += [
             "",
-            f"## Real meshes (shared/parts-real, each scaled so its largest extent is {REAL_PART_SIZE_MM:.0f} mm)",
+            f"## Real meshes ({real_folder}, each scaled so its largest extent is {REAL_PART_SIZE_MM:.0f} mm)",
             "",
             "| file | facets | refined | regions | layers | lines | viewpoints | path mm | plan ms |",
             "|---|---|---|---|---|---|---|---|---|",

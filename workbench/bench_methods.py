@@ -29,7 +29,6 @@ from workbench.plan.alternatives import (
 
 #: The article's reported path-length savings against its comparison method (Wu et al.), mm.
 ARTICLE_SAVINGS_MM = {"rotary": 804.0, "freeform": 1182.4}
-BENCH_PARTS = ("airfoil", "rotary", "freeform")
 
 
 def sim_coverage(plan, program) -> float:

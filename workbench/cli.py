@@ -10,31 +10,12 @@ import json
 import sys
 from pathlib import Path
 
-from workbench.errors import ParameterError, PartError, WorkbenchError
+from workbench.catalog import DEFAULT_PART, resolve_part
+from workbench.errors import ParameterError, WorkbenchError
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
-from workbench.part import Part, load_part, part_from_arrays
 from workbench.plan.alternatives import METHODS
 from workbench.sim.commands import add_commands as add_sim_commands
-
-DEFAULT_PART = "airfoil"
-
-
-def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Part:
-    """A mesh file path, or the name of an embedded benchmark part (default: the airfoil)."""
-    from workbench.benchparts import BENCHMARK_PARTS
-
-    spec = spec or DEFAULT_PART
-    path = Path(spec)
-    if path.exists() or spec not in BENCHMARK_PARTS:
-        if not path.exists() and not path.suffix:
-            raise PartError(
-                f"part {spec!r} not found: give a mesh file (.stl, .obj, .ply) or one of the embedded "
-                f"parts: {', '.join(BENCHMARK_PARTS)}"
-            )
-        return load_part(path, units=units, scale=scale)
-    vertices, faces = BENCHMARK_PARTS[spec]()
-    return part_from_arrays(vertices, faces, name=spec, source=f"embedded:{spec}", units=units, scale=scale)
 
 
 def _add_part_args(p: argparse.ArgumentParser) -> None:
@@ -164,8 +145,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from workbench.bench import run_bench
+    from workbench.catalog import real_meshes_dir
 
-    run_bench(quick=args.quick, out=Path(args.out))
+    run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes))
     return 0
 
 
@@ -204,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="run the benchmark and write docs/benchmarks.md")
     b.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
     b.add_argument("--out", default="docs/benchmarks.md", help="report file (default docs/benchmarks.md)")
+    b.add_argument("--real-meshes", default=None, metavar="DIR",
+                   help="folder of real meshes to plan too (default $WORKBENCH_REAL_MESHES, else shared/parts-real "
+                   "beside the checkout if it exists)")  # fmt: skip
     b.set_defaults(func=cmd_bench)
 
     add_sim_commands(sub)

@@ -38,7 +38,7 @@ BENCH = ("airfoil", "rotary", "freeform")
 @pytest.fixture(scope="session")
 def bench_robot_plans():
     """Default-parameter plans of the three benchmark parts, as the CLI makes them."""
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.plan.pipeline import plan_part
 
     return {name: plan_part(resolve_part(name)) for name in BENCH}

@@ -211,7 +211,7 @@ def test_post_in_the_line_to_line_link_gets_a_detour(plate, box_cell, robot):
 
 
 def test_tiny_standoff_collisions_are_flagged_never_exported(robot, cell):
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.params import ScanParams
     from workbench.plan.pipeline import plan_part
 

@@ -18,7 +18,7 @@ BENCH = ("airfoil", "rotary", "freeform")
 @pytest.fixture(scope="session")
 def programs(cell, robot):
     """{name: (plan, program)} of the benchmark parts with default parameters in the default cell."""
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.plan.pipeline import plan_part
     from workbench.robot.program import run_robot_stages
 

@@ -22,7 +22,8 @@ import time
 
 import numpy as np
 
-BENCH_PARTS = ("airfoil", "rotary", "freeform")
+from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
+
 GOAL_RAYS_PER_S = 2_000_000
 GOAL_SIMULATE_S = 5.0
 
@@ -47,7 +48,7 @@ def bench_sim(
     ``quick``: the parts of QUICK_PARTS (unless ``parts`` is given), their planned scan poses (no
     robot stages), one run each, no coverage or deviation.
     """
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.plan.pipeline import plan_part
     from workbench.sim.scanner import LineScanner, RayCaster, has_embree, simulate_program, simulate_scans
 

@@ -100,7 +100,7 @@ def recreate(plan_dir, cell_path: str | None = None):
 
     import numpy as np
 
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.params import ScanParams
     from workbench.plan.alternatives import METHODS, plan_with_method
     from workbench.robot.cell import cell_for_urdf, load_cell
@@ -332,7 +332,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.robot.cell import load_cell, placement_from_string
     from workbench.sim.assemble import read_cloud
     from workbench.sim.deviation import compare_cloud
