@@ -368,7 +368,7 @@ def test_robot_stage_reaches_the_scan_poses(plans, cell, key):
 
 
 def test_method_table_differences_and_markdown(bench_parts, tmp_path):
-    from workbench.bench_methods import differences, markdown, method_table
+    from workbench.bench.methods import differences, markdown, method_table
 
     table = method_table({"airfoil": bench_parts["airfoil"]}, repeats=1, robot=False)
     assert [r["method"] for r in table] == list(METHODS)
@@ -384,7 +384,7 @@ def test_method_table_differences_and_markdown(bench_parts, tmp_path):
     header = next(line for line in text.splitlines() if line.startswith("| part | method |"))
     assert all(row.count("|") == header.count("|") for row in rows[: len(table) + 1])
     pytest.importorskip("matplotlib")
-    from workbench.bench_methods import plot_methods, plot_scaling
+    from workbench.bench.methods import plot_methods, plot_scaling
 
     paths = plot_methods(table, tmp_path)
     paths.append(plot_scaling([{"facets": n, "plan_ms": n / 100.0} for n in (1_000, 10_000)], tmp_path))
@@ -393,7 +393,7 @@ def test_method_table_differences_and_markdown(bench_parts, tmp_path):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_simulated_coverage_of_each_method(plans, cell, method):
-    from workbench.bench_methods import sim_coverage
+    from workbench.bench.methods import sim_coverage
     from workbench.robot.program import run_robot_stages
 
     plan = plans["rotary", method]

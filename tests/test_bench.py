@@ -5,7 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from workbench.bench import fitted_exponent, run_bench
+from workbench.bench.common import fitted_exponent
+from workbench.bench.report import run_bench
 
 
 def _tables(text: str) -> list[list[list[str]]]:

@@ -144,7 +144,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from workbench.bench import run_bench
+    from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
     run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes))

@@ -1,4 +1,5 @@
-"""``workbench bench``: speed and memory figures, written to docs/benchmarks.md.
+"""``workbench bench``: the report. Runs every section (planning, robot, browser, simulator, methods,
+real meshes, scaling) and writes docs/benchmarks.md.
 
 The machine is shared and noisy, so every figure is a median over repeated runs, and the scaling
 runs each size in a fresh process so its peak memory is its own.
@@ -6,196 +7,16 @@ runs each size in a fresh process so its peak memory is its own.
 
 from __future__ import annotations
 
-import datetime as dt
-import json
-import math
-import os
-import platform
-import resource
 import statistics
-import subprocess
-import sys
-import time
-from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 
-import numpy as np
-
+from workbench.bench.common import REAL_PART_SIZE_MM, fitted_exponent, load_real_parts, machine_info
+from workbench.bench.common import fmt as _fmt
+from workbench.bench.methods import method_scaling, methods_section, plot_scaling
+from workbench.bench.planning import plan_figures, real_parts, scaling
+from workbench.bench.simulator import bench_handeye, bench_handeye_lines, bench_sim, bench_sim_lines
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.params import ScanParams
-
-#: Real meshes are scaled so their largest extent is this many mm (a part a 100 mm line suits).
-REAL_PART_SIZE_MM = 400.0
-
-
-def _median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append((time.perf_counter() - start) * 1000.0)
-    return statistics.median(times), result
-
-
-def machine_info() -> dict[str, str]:
-    versions = {}
-    for pkg in ("numpy", "scipy", "trimesh", "shapely", "pin", "python-fcl", "viser", "embreex", "scikit-learn",
-                "matplotlib"):
-        try:
-            versions[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            continue
-    return {
-        "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "cores": str(os.cpu_count()),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "packages": ", ".join(f"{k} {v}" for k, v in versions.items()),
-    }
-
-
-def plan_figures(part, params: ScanParams, repeats: int) -> dict:
-    """Median full-plan time (fresh cache each run), per-stage medians, and the plan's figures."""
-    from workbench.export.report import efficiency, plan_totals
-    from workbench.plan.pipeline import STAGES, Pipeline
-
-    stage_times: dict[str, list[float]] = {s: [] for s in STAGES}
-    totals, plan = [], None
-    for _ in range(repeats):
-        plan = Pipeline(entries_per_stage=1).run(part, params)
-        totals.append(plan.timings_ms["total"])
-        for s in STAGES:
-            stage_times[s].append(plan.timings_ms[s])
-    pipeline = Pipeline()
-    pipeline.run(part, params)
-    step_ms, _ = _median_ms(lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "step_mm": params.step_mm * 1.5})), 1)
-    theta_ms, _ = _median_ms(
-        lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "theta_t_deg": params.theta_t_deg + 1})), 1
-    )
-    return {
-        "facets": part.facet_count,
-        "refined": plan.mesh.facet_count,
-        "plan_ms": statistics.median(totals),
-        "stages_ms": {s: statistics.median(v) for s, v in stage_times.items()},
-        "replan_step_ms": step_ms,
-        "replan_theta_ms": theta_ms,
-        "totals": plan_totals(plan),
-        "efficiency": efficiency(plan),
-    }
-
-
-def scaled_freeform(target_facets: int):
-    """The freeform patch refined to about ``target_facets`` facets (same surface, smaller facets)."""
-    from workbench.benchparts import freeform
-    from workbench.part import facet_areas, part_from_arrays, subdivide_to_edge
-
-    vertices, faces = freeform()
-    mean_area = facet_areas(vertices[faces]).mean()
-    # Facet count goes as 1 / edge^2; correct the first guess by what it gave, twice.
-    edge = math.sqrt(4 * mean_area * len(faces) / target_facets / math.sqrt(3))
-    for _ in range(3):
-        v, f, *_ = subdivide_to_edge(vertices, faces, edge)
-        if abs(len(f) / target_facets - 1) < 0.1:
-            break
-        edge *= math.sqrt(len(f) / target_facets)
-    return part_from_arrays(v, f, name=f"freeform-{len(f)}")
-
-
-def _peak_rss_kb() -> float:
-    """This process's peak resident memory (kB): VmHWM, which starts afresh at exec (ru_maxrss on
-    Linux keeps the forking parent's, which would charge the bench's own memory to the child)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return float(line.split()[1])
-    except OSError:
-        pass
-    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-
-
-def _scaling_child(target: int, repeats: int) -> None:
-    """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory."""
-    start = time.perf_counter()
-    part = scaled_freeform(target)
-    load_ms = (time.perf_counter() - start) * 1000.0
-    base_kb = _peak_rss_kb()
-    figures = plan_figures(part, ScanParams(), repeats)
-    peak_kb = _peak_rss_kb()
-    # The planner's own peak: numpy reports its buffers to tracemalloc (one more, untimed run).
-    import tracemalloc
-
-    from workbench.plan.pipeline import plan_part
-
-    tracemalloc.start()
-    plan_part(part)
-    plan_peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
-    tracemalloc.stop()
-    print(
-        json.dumps(
-            {
-                "facets": part.facet_count,
-                "make_ms": load_ms,
-                "plan_ms": figures["plan_ms"],
-                "stages_ms": figures["stages_ms"],
-                "peak_mb": peak_kb / 1024.0,
-                "before_plan_mb": base_kb / 1024.0,
-                "plan_peak_mb": plan_peak_mb,
-                "regions": figures["totals"]["regions"],
-            }
-        )
-    )
-
-
-def scaling(targets: list[int], repeats: int) -> list[dict]:
-    rows = []
-    for target in targets:
-        out = subprocess.run(
-            [sys.executable, "-m", "workbench.bench", "--scaling-child", str(target), str(repeats)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    return rows
-
-
-def fitted_exponent(xs: list[float], ys: list[float]) -> float:
-    """Slope of log(y) against log(x) by least squares."""
-    return float(np.polyfit(np.log(xs), np.log(ys), 1)[0])
-
-
-def load_real_parts(folder: Path | None) -> tuple[dict, list[str]]:
-    """The meshes in ``folder`` (none when None or missing), each scaled so its largest extent is ``REAL_PART_SIZE_MM``
-    ({file name: Part}), and a note per file that cannot be loaded (the loader's message)."""
-    from workbench.errors import WorkbenchError
-    from workbench.part import load_part
-
-    parts, notes = {}, []
-    if folder is None or not folder.is_dir():
-        return parts, notes
-    for path in sorted(folder.iterdir()):
-        if path.suffix.lower() not in (".stl", ".obj", ".ply"):
-            continue
-        try:
-            raw = load_part(path)
-            parts[path.name] = load_part(path, scale=REAL_PART_SIZE_MM / float(raw.extents_mm.max()))
-        except WorkbenchError as exc:
-            notes.append(f"{path.name}: {exc}")
-    return parts, notes
-
-
-def real_parts(parts: dict, notes: list[str], repeats: int) -> list[tuple[str, dict | str]]:
-    """Plan each real mesh scaled to REAL_PART_SIZE_MM; the error message where it cannot be loaded or planned."""
-    from workbench.errors import WorkbenchError
-
-    rows: list[tuple[str, dict | str]] = [(n.split(":", 1)[0], n.split(": ", 1)[1]) for n in notes]
-    for name, part in parts.items():
-        try:
-            rows.append((name, plan_figures(part, ScanParams(), repeats)))
-        except WorkbenchError as exc:
-            rows.append((name, str(exc)))
-    return sorted(rows)
 
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
@@ -263,29 +84,6 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
     return lines
 
 
-def methods_section(quick: bool, out_dir: Path, real: dict) -> list[str]:
-    """The article against the alternative planners: table, differences, plots (PNG next to the report).
-
-    The benchmark parts run the robot stages and the simulator (not in quick mode); the real meshes
-    only plan: they have no placement made for them in the cell, and their robot figures would
-    measure that rather than the planners.
-    """
-    from workbench.bench_methods import differences, markdown, method_table, plot_methods
-    from workbench.catalog import resolve_part
-
-    parts = {name: resolve_part(name) for name in BENCH_PARTS}
-    repeats = 1 if quick else 5
-    table = method_table(parts, repeats=repeats, robot=not quick)
-    if not quick and real:
-        table += method_table(real, repeats=3, robot=False)
-    figures = plot_methods([r for r in table if r["part"] in BENCH_PARTS], out_dir)
-    return ["", *markdown(table, differences(table), repeats=repeats, figures=figures).splitlines()]
-
-
-def _fmt(x: float, digits: int = 1) -> str:
-    return f"{x:,.{digits}f}"
-
-
 def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None) -> str:
     """Run the benchmark, write the markdown report to ``out`` and return it.
 
@@ -345,8 +143,6 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     else:
         lines += ui_section(BENCH_PARTS, 20)
 
-    from workbench.sim.bench import bench_handeye, bench_handeye_lines, bench_sim, bench_sim_lines
-
     lines += bench_sim_lines(bench_sim(quick=quick))
     lines += bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
 
@@ -399,8 +195,6 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
         f"planner's peak allocation: {mem_exponent:.2f}.",
         "",
     ]
-    from workbench.bench_methods import method_scaling, plot_scaling
-
     scaling_rows = [{**r, "method": "article"} for r in rows]
     if not quick:
         others = method_scaling([10_000, 30_000, 100_000], methods=("kmeans", "box"))
@@ -419,8 +213,3 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     out.write_text(text)
     print(text)
     return text
-
-
-if __name__ == "__main__":
-    if len(sys.argv) >= 2 and sys.argv[1] == "--scaling-child":
-        _scaling_child(int(sys.argv[2]), int(sys.argv[3]))

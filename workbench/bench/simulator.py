@@ -1,4 +1,4 @@
-"""Figures of the simulation layer for ``workbench bench``: rays per second, time per program and
+"""Simulator figures for ``workbench bench``: rays per second, time per program and
 the hand-eye calibration's error distribution.
 
 ``bench_sim()`` plans each benchmark part with the default parameters, runs the robot stages in the

@@ -4,7 +4,7 @@
 the robot stages on each plan (cycle time) and, when the simulator (``workbench.sim``) exists, its
 coverage; :func:`differences` compares ``article`` with each alternative; :func:`markdown` is the
 section for docs/benchmarks.md; :func:`plot_methods` and :func:`plot_scaling` write PNGs
-(matplotlib, Agg backend). ``workbench bench`` (:mod:`workbench.bench`) puts them in docs/benchmarks.md.
+(matplotlib, Agg backend). ``workbench bench`` (:mod:`workbench.bench.report`) puts them in docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
 from workbench.part import Part
@@ -255,7 +256,7 @@ def markdown(
         ours = "; ".join(f"{d['path_mm']:+,.0f} mm against `{d['against']}` ({d['regions']:+d} regions)" for d in mine)
         lines.append(f"- {part}: the article reports a path {saving:,.1f} mm shorter and fewer regions; here {ours}.")
     if scaling_rows:
-        from workbench.bench import fitted_exponent
+        from workbench.bench.common import fitted_exponent
 
         lines += ["", "Planning time against facet count (the freeform patch refined), per method:", "",
                   "| method | facets | plan ms |", "|---|---|---|"]
@@ -341,9 +342,9 @@ def plot_methods(table: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
 def method_scaling(targets: Sequence[int], methods: Sequence[str] = METHODS, repeats: int = 1) -> list[dict[str, Any]]:
     """Planning time (median ms) of each method on the freeform patch refined to about each target.
 
-    In this process (no peak memory: ``workbench.bench.scaling`` measures that for the article).
+    In this process (no peak memory: ``workbench.bench.planning.scaling`` measures that for the article).
     """
-    from workbench.bench import scaled_freeform
+    from workbench.bench.common import scaled_freeform
 
     rows = []
     for target in targets:
@@ -361,7 +362,7 @@ def plot_scaling(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
     peak allocation (``plan_peak_mb``) for the rows that have it."""
     import numpy as np
 
-    from workbench.bench import fitted_exponent
+    from workbench.bench.common import fitted_exponent
 
     plt = _pyplot()
     out_dir = Path(out_dir)
@@ -399,3 +400,21 @@ def plot_scaling(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def methods_section(quick: bool, out_dir: Path, real: dict) -> list[str]:
+    """The article against the alternative planners: table, differences, plots (PNG next to the report).
+
+    The benchmark parts run the robot stages and the simulator (not in quick mode); the real meshes
+    only plan: they have no placement made for them in the cell, and their robot figures would
+    measure that rather than the planners.
+    """
+    from workbench.catalog import resolve_part
+
+    parts = {name: resolve_part(name) for name in BENCH_PARTS}
+    repeats = 1 if quick else 5
+    table = method_table(parts, repeats=repeats, robot=not quick)
+    if not quick and real:
+        table += method_table(real, repeats=3, robot=False)
+    figures = plot_methods([r for r in table if r["part"] in BENCH_PARTS], out_dir)
+    return ["", *markdown(table, differences(table), repeats=repeats, figures=figures).splitlines()]

@@ -1,0 +1,12 @@
+"""``workbench bench``: every benchmark in one place, one module per subject.
+
+- :mod:`workbench.bench.common`: medians, machine facts, formats, exponents, memory, real meshes.
+- :mod:`workbench.bench.planning`: planning time per part and stage, re-plans, scaling with facets.
+- :mod:`workbench.bench.methods`: the article against the alternative planners (table, plots).
+- :mod:`workbench.bench.simulator`: ray casting, programs simulated, hand-eye error.
+- :mod:`workbench.bench.robot`, :mod:`workbench.bench.browser`: the robot stages, the browser latency.
+- :mod:`workbench.bench.report`: runs the sections and writes docs/benchmarks.md.
+
+May import every package below it (catalog, plan, robot, export, sim, and ui for the browser
+latency); only the CLI imports it. Nothing heavy is imported here.
+"""

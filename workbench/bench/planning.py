@@ -1,0 +1,108 @@
+"""Planning figures: time per benchmark part and stage, re-plan times, real meshes, and scaling with
+the facet count (each size in a fresh process: ``python -m workbench.bench.planning --scaling-child``)."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+from workbench.bench.common import median_ms, peak_rss_kb, scaled_freeform
+from workbench.params import ScanParams
+
+
+def plan_figures(part, params: ScanParams, repeats: int) -> dict:
+    """Median full-plan time (fresh cache each run), per-stage medians, and the plan's figures."""
+    from workbench.export.report import efficiency, plan_totals
+    from workbench.plan.pipeline import STAGES, Pipeline
+
+    stage_times: dict[str, list[float]] = {s: [] for s in STAGES}
+    totals, plan = [], None
+    for _ in range(repeats):
+        plan = Pipeline(entries_per_stage=1).run(part, params)
+        totals.append(plan.timings_ms["total"])
+        for s in STAGES:
+            stage_times[s].append(plan.timings_ms[s])
+    pipeline = Pipeline()
+    pipeline.run(part, params)
+    step_ms, _ = median_ms(lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "step_mm": params.step_mm * 1.5})), 1)
+    theta_ms, _ = median_ms(
+        lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "theta_t_deg": params.theta_t_deg + 1})), 1
+    )
+    return {
+        "facets": part.facet_count,
+        "refined": plan.mesh.facet_count,
+        "plan_ms": statistics.median(totals),
+        "stages_ms": {s: statistics.median(v) for s, v in stage_times.items()},
+        "replan_step_ms": step_ms,
+        "replan_theta_ms": theta_ms,
+        "totals": plan_totals(plan),
+        "efficiency": efficiency(plan),
+    }
+
+
+def _scaling_child(target: int, repeats: int) -> None:
+    """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory."""
+    start = time.perf_counter()
+    part = scaled_freeform(target)
+    load_ms = (time.perf_counter() - start) * 1000.0
+    base_kb = peak_rss_kb()
+    figures = plan_figures(part, ScanParams(), repeats)
+    peak_kb = peak_rss_kb()
+    # The planner's own peak: numpy reports its buffers to tracemalloc (one more, untimed run).
+    import tracemalloc
+
+    from workbench.plan.pipeline import plan_part
+
+    tracemalloc.start()
+    plan_part(part)
+    plan_peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    print(
+        json.dumps(
+            {
+                "facets": part.facet_count,
+                "make_ms": load_ms,
+                "plan_ms": figures["plan_ms"],
+                "stages_ms": figures["stages_ms"],
+                "peak_mb": peak_kb / 1024.0,
+                "before_plan_mb": base_kb / 1024.0,
+                "plan_peak_mb": plan_peak_mb,
+                "regions": figures["totals"]["regions"],
+            }
+        )
+    )
+
+
+def scaling(targets: list[int], repeats: int) -> list[dict]:
+    """One row per target facet count (:func:`_scaling_child` in a fresh process each)."""
+    rows = []
+    for target in targets:
+        out = subprocess.run(
+            [sys.executable, "-m", "workbench.bench.planning", "--scaling-child", str(target), str(repeats)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return rows
+
+
+def real_parts(parts: dict, notes: list[str], repeats: int) -> list[tuple[str, dict | str]]:
+    """Plan each real mesh scaled to REAL_PART_SIZE_MM; the error message where it cannot be loaded or planned."""
+    from workbench.errors import WorkbenchError
+
+    rows: list[tuple[str, dict | str]] = [(n.split(":", 1)[0], n.split(": ", 1)[1]) for n in notes]
+    for name, part in parts.items():
+        try:
+            rows.append((name, plan_figures(part, ScanParams(), repeats)))
+        except WorkbenchError as exc:
+            rows.append((name, str(exc)))
+    return sorted(rows)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 2 and sys.argv[1] == "--scaling-child":
+        _scaling_child(int(sys.argv[2]), int(sys.argv[3]))
