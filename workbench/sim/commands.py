@@ -85,120 +85,6 @@ def _vector3(text: str, what: str) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
-def recreate(plan_dir, cell_path: str | None = None):
-    """Re-create (plan, program, cell, plan.json dict) from a folder written by ``workbench plan``.
-
-    The part comes from plan.json's ``part.file`` (a path, or ``embedded:NAME``), ``units`` and
-    ``scale``; the parameters from ``params``; the frames from ``frames``; the robot from the cell
-    (``cell_path`` or the default) with the plan's URDF if another was used. A plan made with
-    ``--fill-gaps`` (``fill_gaps`` in plan.json) is extended the same way again. The program must
-    have as many rows as program.csv and the same positions, else SimulationError.
-    """
-    import json
-    from dataclasses import fields
-    from pathlib import Path
-
-    import numpy as np
-
-    from workbench.catalog import resolve_part
-    from workbench.params import ScanParams
-    from workbench.plan.alternatives import METHODS, plan_with_method
-    from workbench.robot.cell import cell_for_urdf, load_cell
-    from workbench.robot.program import run_robot_stages
-
-    d = Path(plan_dir)
-    plan_json, program_csv = d / "plan.json", d / "program.csv"
-    if not d.is_dir():
-        raise SimulationError(f"{d} is not a folder: give the output folder of `workbench plan`")
-    for f in (plan_json, program_csv):
-        if not f.is_file():
-            raise SimulationError(f"{f} not found: run `workbench plan PART --out {d}` first")
-    try:
-        doc = json.loads(plan_json.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SimulationError(f"{plan_json} is not valid JSON: {exc}") from None
-    part_doc = doc.get("part") or {}
-    source = part_doc.get("file")
-    if not source:
-        raise SimulationError(f"{plan_json} does not name the part file (part.file): re-plan the part")
-    if "frames" not in doc or "robot" not in doc:
-        raise SimulationError(
-            f"{plan_json} has no robot program (planned with --robot none?): re-plan with a robot to simulate it"
-        )
-    if source.startswith("embedded:"):
-        spec = source.split(":", 1)[1]
-    else:
-        spec = source if Path(source).exists() else str(d / Path(source).name)
-        if not Path(spec).exists():
-            raise SimulationError(f"the part file {source} named in {plan_json} is gone: put it back or re-plan")
-    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)))
-    known = {f.name for f in fields(ScanParams)}
-    params = ScanParams(**{k: v for k, v in (doc.get("params") or {}).items() if k in known})
-    frames = doc["frames"]
-    try:
-        T_base_part = np.array(frames["T_base_part"], dtype=float).reshape(4, 4)
-        T_flange_scanner = np.array(frames["T_flange_scanner"], dtype=float).reshape(4, 4)
-    except (KeyError, TypeError, ValueError):
-        raise SimulationError(f"{plan_json}: frames.T_base_part / T_flange_scanner must be 4x4 matrices") from None
-    robot_doc = doc.get("robot") or {}
-    if cell_path is None and robot_doc.get("cell") and Path(robot_doc["cell"]).is_file():
-        cell_path = robot_doc["cell"]  # the cell file the plan was made with
-    cell = load_cell(cell_path) if cell_path else load_cell()
-    urdf = robot_doc.get("urdf")
-    if urdf and Path(urdf).resolve() != Path(cell.urdf_path).resolve():
-        if not Path(urdf).is_file():
-            raise SimulationError(f"the robot URDF {urdf} named in {plan_json} is gone")
-        cell = cell_for_urdf(urdf, robot_doc.get("tool_frame") or "tool0", base=cell)
-    cell = cell.replace(T_flange_scanner=T_flange_scanner, T_base_part=T_base_part)
-    planner = (doc.get("method") or {}).get("planner", "article")
-    if planner not in METHODS:
-        raise SimulationError(f"{plan_json}: unknown planner {planner!r} (method.planner); re-plan the part")
-    plan = plan_with_method(part, params, planner)
-    program = run_robot_stages(plan, cell, T_base_part=T_base_part)
-    gaps = doc.get("fill_gaps")
-    if isinstance(gaps, dict) and gaps.get("target") is not None:
-        from workbench.sim.gaps import fill_gaps_for_cli as run
-
-        plan, program, _ = run(plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)))
-    rows = _program_csv_positions(program_csv)
-    if len(rows) != len(program):
-        raise SimulationError(
-            f"the plan in {d} does not re-create: program.csv has {len(rows)} poses, the re-planned program "
-            f"{len(program)} (edited files, another cell, or another workbench version?); re-plan the part"
-        )
-    if len(rows) and np.isfinite(rows).all():
-        gap = float(np.abs(rows - program.T_part_scanner[:, :3, 3]).max())
-        if gap > 0.01:
-            raise SimulationError(
-                f"the plan in {d} does not re-create: the re-planned poses differ from program.csv by up to "
-                f"{gap:.3g} mm; re-plan the part"
-            )
-    return plan, program, cell, doc
-
-
-def _program_csv_positions(path):
-    import csv
-
-    import numpy as np
-
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration:
-            return np.zeros((0, 3))
-        cols = [header.index(c) if c in header else -1 for c in ("x_mm", "y_mm", "z_mm")]
-        out = []
-        for row in reader:
-            if not row:
-                continue
-            try:
-                out.append([float(row[c]) if c >= 0 else np.nan for c in cols])
-            except (ValueError, IndexError):
-                out.append([np.nan] * 3)
-    return np.asarray(out, dtype=float).reshape(-1, 3)
-
-
 def simulate_dir(args: argparse.Namespace) -> dict:
     """Everything ``workbench simulate`` does; returns the simulation.json document."""
     import json
@@ -207,15 +93,18 @@ def simulate_dir(args: argparse.Namespace) -> dict:
 
     import numpy as np
 
+    from workbench.export.plan_folder import read_plan_folder
     from workbench.robot.kinematics import RobotModel
     from workbench.sim.assemble import assemble_planned, assemble_program, write_ply
     from workbench.sim.coverage import measure_coverage
     from workbench.sim.deviation import compare_cloud
+    from workbench.sim.gaps import fill_gaps_for_cli
     from workbench.sim.scanner import LineScanner, RayCaster, simulate_program
 
     times: dict[str, float] = {}
     t = time.perf_counter()
-    plan, program, cell, doc = recreate(args.dir, getattr(args, "cell", None))
+    folder = read_plan_folder(args.dir, getattr(args, "cell", None), extend=fill_gaps_for_cli)
+    plan, program, cell, doc = folder.plan, folder.program, folder.cell, folder.doc
     times["replan_s"] = time.perf_counter() - t
     camera = _vector3(args.camera, "--camera") if getattr(args, "camera", None) else None
     scanner = LineScanner.from_params(

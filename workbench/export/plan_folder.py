@@ -1,0 +1,157 @@
+"""Reading a plan folder back: the inverse of :func:`workbench.export.outputs.write_program_files`.
+
+``read_plan_folder(DIR)`` takes plan.json and program.csv as ``workbench plan`` wrote them and
+re-creates the Plan, the RobotProgram and the Cell: the part from ``part.file`` (a path, or
+``embedded:NAME``) with its ``units`` and ``scale``, the ScanParams from ``params``, the planner
+from ``method.planner``, the cell (the file plan.json names, or ``cell_path``) with the plan's URDF
+and ``frames`` (T_flange_scanner, T_base_part), and the ``--fill-gaps`` extension when plan.json has
+a ``fill_gaps`` entry. The result must match program.csv (pose count and positions), else
+PlanFolderError.
+
+Import direction: ``sim`` reads plan folders through this module (sim may import export); export
+never imports sim. The gap-filling extension is the simulator's, so the caller passes it in as
+``extend`` (``workbench.sim.gaps.fill_gaps_for_cli``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.catalog import resolve_part
+from workbench.errors import WorkbenchError
+from workbench.params import ScanParams
+from workbench.plan.alternatives import METHODS, plan_with_method
+from workbench.plan.pipeline import Plan
+from workbench.robot.cell import Cell, cell_for_urdf, load_cell
+from workbench.robot.program import RobotProgram, run_robot_stages
+
+#: (plan, program, cell, target coverage 0..1, max rounds) -> (plan, program, report): the gap filling.
+Extend = Callable[[Plan, RobotProgram, Cell, float, int], tuple[Plan, RobotProgram, Any]]
+
+
+class PlanFolderError(WorkbenchError):
+    """A plan folder cannot be read back (missing files, a plan that does not re-create)."""
+
+
+@dataclass(frozen=True)
+class PlanFolder:
+    """A plan folder read back: the re-created Plan, its RobotProgram, the Cell, and plan.json as a dict."""
+
+    plan: Plan
+    program: RobotProgram
+    cell: Cell
+    doc: dict
+
+
+def _part_spec(source: str, plan_dir: Path, plan_json: Path) -> str:
+    """plan.json's ``part.file`` -> a spec for :func:`resolve_part` (an embedded name or an existing file;
+    a file that moved is looked for in the plan folder)."""
+    if source.startswith("embedded:"):
+        return source.split(":", 1)[1]
+    spec = source if Path(source).exists() else str(plan_dir / Path(source).name)
+    if not Path(spec).exists():
+        raise PlanFolderError(f"the part file {source} named in {plan_json} is gone: put it back or re-plan")
+    return spec
+
+
+def _cell(doc: dict, plan_json: Path, cell_path: str | None) -> Cell:
+    """The cell of plan.json (``robot.cell``, ``robot.urdf``, ``frames``), or ``cell_path`` instead of its file."""
+    frames = doc["frames"]
+    try:
+        T_base_part = np.array(frames["T_base_part"], dtype=float).reshape(4, 4)
+        T_flange_scanner = np.array(frames["T_flange_scanner"], dtype=float).reshape(4, 4)
+    except (KeyError, TypeError, ValueError):
+        raise PlanFolderError(f"{plan_json}: frames.T_base_part / T_flange_scanner must be 4x4 matrices") from None
+    robot_doc = doc.get("robot") or {}
+    if cell_path is None and robot_doc.get("cell") and Path(robot_doc["cell"]).is_file():
+        cell_path = robot_doc["cell"]  # the cell file the plan was made with
+    cell = load_cell(cell_path) if cell_path else load_cell()
+    urdf = robot_doc.get("urdf")
+    if urdf and Path(urdf).resolve() != Path(cell.urdf_path).resolve():
+        if not Path(urdf).is_file():
+            raise PlanFolderError(f"the robot URDF {urdf} named in {plan_json} is gone")
+        cell = cell_for_urdf(urdf, robot_doc.get("tool_frame") or "tool0", base=cell)
+    return cell.replace(T_flange_scanner=T_flange_scanner, T_base_part=T_base_part)
+
+
+def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend: Extend | None = None) -> PlanFolder:
+    """Re-create the plan and robot program of a folder written by ``workbench plan``.
+
+    ``cell_path`` replaces the cell file plan.json names; ``extend`` is the gap filling, needed when
+    the plan was made with ``--fill-gaps``. Raises PlanFolderError for missing or inconsistent files.
+    """
+    d = Path(plan_dir)
+    plan_json, program_csv = d / "plan.json", d / "program.csv"
+    if not d.is_dir():
+        raise PlanFolderError(f"{d} is not a folder: give the output folder of `workbench plan`")
+    for f in (plan_json, program_csv):
+        if not f.is_file():
+            raise PlanFolderError(f"{f} not found: run `workbench plan PART --out {d}` first")
+    try:
+        doc = json.loads(plan_json.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise PlanFolderError(f"{plan_json} is not valid JSON: {exc}") from None
+    part_doc = doc.get("part") or {}
+    source = part_doc.get("file")
+    if not source:
+        raise PlanFolderError(f"{plan_json} does not name the part file (part.file): re-plan the part")
+    if "frames" not in doc or "robot" not in doc:
+        raise PlanFolderError(
+            f"{plan_json} has no robot program (planned with --robot none?): re-plan with a robot to simulate it"
+        )
+    spec = _part_spec(source, d, plan_json)
+    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)))
+    known = {f.name for f in fields(ScanParams)}
+    params = ScanParams(**{k: v for k, v in (doc.get("params") or {}).items() if k in known})
+    cell = _cell(doc, plan_json, cell_path)
+    planner = (doc.get("method") or {}).get("planner", "article")
+    if planner not in METHODS:
+        raise PlanFolderError(f"{plan_json}: unknown planner {planner!r} (method.planner); re-plan the part")
+    the_plan = plan_with_method(part, params, planner)
+    program = run_robot_stages(the_plan, cell, T_base_part=cell.T_base_part)
+    gaps = doc.get("fill_gaps")
+    if isinstance(gaps, dict) and gaps.get("target") is not None:
+        if extend is None:
+            raise PlanFolderError(f"{plan_json} was planned with --fill-gaps: re-creating it needs the gap filling")
+        the_plan, program, _ = extend(the_plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)))
+    rows = program_csv_positions(program_csv)
+    if len(rows) != len(program):
+        raise PlanFolderError(
+            f"the plan in {d} does not re-create: program.csv has {len(rows)} poses, the re-planned program "
+            f"{len(program)} (edited files, another cell, or another workbench version?); re-plan the part"
+        )
+    if len(rows) and np.isfinite(rows).all():
+        gap = float(np.abs(rows - program.T_part_scanner[:, :3, 3]).max())
+        if gap > 0.01:
+            raise PlanFolderError(
+                f"the plan in {d} does not re-create: the re-planned poses differ from program.csv by up to "
+                f"{gap:.3g} mm; re-plan the part"
+            )
+    return PlanFolder(plan=the_plan, program=program, cell=cell, doc=doc)
+
+
+def program_csv_positions(path: str | Path) -> np.ndarray:
+    """Scanner positions (n, 3) mm of program.csv's rows (columns x_mm, y_mm, z_mm; NaN where missing)."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            return np.zeros((0, 3))
+        cols = [header.index(c) if c in header else -1 for c in ("x_mm", "y_mm", "z_mm")]
+        out = []
+        for row in reader:
+            if not row:
+                continue
+            try:
+                out.append([float(row[c]) if c >= 0 else np.nan for c in cols])
+            except (ValueError, IndexError):
+                out.append([np.nan] * 3)
+    return np.asarray(out, dtype=float).reshape(-1, 3)
