@@ -24,8 +24,8 @@ from workbench.plan.alternatives import (
     METHODS,
     _weighted_kmeans,
     kmeans_segment,
-    plan_with_method,
 )
+from workbench.plan.alternatives import plan as make_plan
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
 from workbench.plan.path import EXACT_LIMIT, KINDS, variant_corners
@@ -40,12 +40,12 @@ ids = "-".join
 
 @pytest.fixture(scope="module")
 def plans(bench_parts, bench_plans):
-    out = {key: plan_with_method(bench_parts[key[0]], ScanParams(), key[1]) for key in CASES}
+    out = {key: make_plan(bench_parts[key[0]], ScanParams(), key[1]) for key in CASES}
     # Extra: thin layers, a narrow line and the scanner close to the part (more than EXACT_LIMIT
     # layers, so the heuristic ordering; many lines; transits that rise to the safe height).
     thin = ScanParams(depth_of_field_mm=12.0, scan_width_mm=50.0, step_mm=4.0, standoff_mm=60.0, clearance_mm=20.0)
     for method in METHODS:
-        out["freeform-thin", method] = plan_with_method(bench_parts["freeform"], thin, method)
+        out["freeform-thin", method] = make_plan(bench_parts["freeform"], thin, method)
     return out
 
 
@@ -114,7 +114,26 @@ def test_kmeans_cap_gives_a_clear_error(bench_parts):
 
 def test_unknown_method_lists_the_methods(bench_parts):
     with pytest.raises(ParameterError, match="article, article-rect, article-unordered, kmeans, box"):
-        plan_with_method(bench_parts["airfoil"], ScanParams(), "wu")
+        make_plan(bench_parts["airfoil"], ScanParams(), "wu")
+
+
+def test_one_pipeline_serves_every_method(bench_parts):
+    """plan(..., pipeline=) caches per stage and method: the same plan as a fresh run, a step change
+    re-runs only viewpoints and path, and methods never share their segment-onwards entries."""
+    from workbench.plan.pipeline import Pipeline
+
+    part, pipe = bench_parts["rotary"], Pipeline()
+    for method in ("article", "kmeans"):
+        fresh = make_plan(part, ScanParams(), method)
+        first = make_plan(part, ScanParams(), method, pipeline=pipe)
+        again = make_plan(part, ScanParams(), method, pipeline=pipe)
+        assert first.method == again.method == method
+        assert again.cached == STAGES
+        np.testing.assert_array_equal(first.path.positions, fresh.path.positions)
+        np.testing.assert_array_equal(again.segmentation.label, fresh.segmentation.label)
+        stepped = make_plan(part, ScanParams(step_mm=2.0), method, pipeline=pipe)
+        assert stepped.cached == ("refine", "segment", "layers", "rectangles", "lines")
+    assert make_plan(part, ScanParams(), "box", pipeline=pipe).cached == ("refine",)
 
 
 @pytest.mark.parametrize("name", ["airfoil", "freeform", "rotary"])
@@ -340,7 +359,7 @@ def test_timings_and_exports(plans, method):
 def test_baselines_on_random_heightfields(mk, method, seed):
     v, f = mk.heightfield(seed, n=10, amplitude=150.0)
     part = part_from_arrays(v, f, name="hf")
-    plan = plan_with_method(part, ScanParams(step_mm=5.0), method)
+    plan = make_plan(part, ScanParams(step_mm=5.0), method)
     seg, mesh = plan.segmentation, plan.mesh
     ok = seg.label >= 0
     assert angle_between_deg(mesh.normals[ok], seg.axes[seg.label[ok]]).max() <= 30.0 + 1e-9

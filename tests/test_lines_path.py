@@ -529,10 +529,10 @@ def test_layout_estimate_matches_the_lines_laid(bench_plans, name):
 
 @pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
 def test_turned_lines_are_never_longer_than_the_articles(bench_parts, bench_plans, name):
-    from workbench.plan.alternatives import plan_with_method
+    from workbench.plan.alternatives import plan as make_plan
 
     article = bench_plans[name]
-    literal = plan_with_method(bench_parts[name], ScanParams(), "article-rect")
+    literal = make_plan(bench_parts[name], ScanParams(), "article-rect")
     for ours, theirs in zip(article.lines, literal.lines, strict=True):
         assert theirs.frame.rect is theirs.frame.min_rect
         assert _serpentine_length(ours) <= _serpentine_length(theirs) * 1.005

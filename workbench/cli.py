@@ -100,7 +100,7 @@ def robot_summary_lines(report: dict) -> list[str]:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from workbench.export.outputs import program_files, write_program_files
-    from workbench.plan.alternatives import plan_with_method
+    from workbench.plan.alternatives import plan as make_plan
 
     params = params_from_args(args)
     if args.fill_gaps and args.robot == "none":
@@ -108,7 +108,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if not 0.0 < args.coverage_target <= 100.0:
         raise ParameterError(f"--coverage-target {args.coverage_target} must be a percentage in (0, 100]")
     part = resolve_part(args.part, units=args.units, scale=args.scale)
-    plan = plan_with_method(part, params, args.method)
+    plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program = robot_program(plan, args)
     gap_report = None

@@ -25,8 +25,8 @@ from workbench.plan.alternatives import (
     KMEANS_MAX_K,
     KMEANS_SEED,
     METHODS,
-    plan_with_method,
 )
+from workbench.plan.alternatives import plan as make_plan
 
 #: The article's reported path-length savings against its comparison method (Wu et al.), mm.
 ARTICLE_SAVINGS_MM = {"rotary": 804.0, "freeform": 1182.4}
@@ -47,11 +47,11 @@ def sim_coverage(plan, program) -> float:
 
 def _median_plan(part: Part, params: ScanParams, method: str, repeats: int):
     """Plan once untimed (imports, caches), then ``repeats`` times: (median total ms, stage medians, plan)."""
-    plan = plan_with_method(part, params, method)
+    plan = make_plan(part, params, method)
     totals, stages = [], {}
     for _ in range(max(1, repeats)):
         start = time.perf_counter()
-        plan = plan_with_method(part, params, method)
+        plan = make_plan(part, params, method)
         totals.append((time.perf_counter() - start) * 1000.0)
         for stage, ms in plan.timings_ms.items():
             stages.setdefault(stage, []).append(ms)
@@ -68,7 +68,7 @@ def method_table(
 ) -> list[dict[str, Any]]:
     """One row per part and method: counts, lengths (mm), robot times (s), coverage, planning time (ms).
 
-    ``plan_ms`` is the median wall time of ``plan_with_method`` over ``repeats`` runs after one
+    ``plan_ms`` is the median wall time of ``plan`` over ``repeats`` runs after one
     untimed run; ``scan_s`` and ``cycle_s`` come from :func:`run_robot_stages` in ``cell`` (default:
     :func:`load_cell`), None with ``robot=False``; ``coverage`` is None with ``robot=False``.
     A method that cannot plan a part (a WorkbenchError) gives a row with only part, method, facets

@@ -16,21 +16,22 @@ from workbench.params import ScanParams
 def plan_figures(part, params: ScanParams, repeats: int) -> dict:
     """Median full-plan time (fresh cache each run), per-stage medians, and the plan's figures."""
     from workbench.export.report import efficiency, plan_totals
+    from workbench.plan.alternatives import plan as make_plan
     from workbench.plan.pipeline import STAGES, Pipeline
 
     stage_times: dict[str, list[float]] = {s: [] for s in STAGES}
     totals, plan = [], None
     for _ in range(repeats):
-        plan = Pipeline(entries_per_stage=1).run(part, params)
+        plan = make_plan(part, params)
         totals.append(plan.timings_ms["total"])
         for s in STAGES:
             stage_times[s].append(plan.timings_ms[s])
     pipeline = Pipeline()
-    pipeline.run(part, params)
-    step_ms, _ = median_ms(lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "step_mm": params.step_mm * 1.5})), 1)
-    theta_ms, _ = median_ms(
-        lambda: pipeline.run(part, ScanParams(**{**params.as_dict(), "theta_t_deg": params.theta_t_deg + 1})), 1
-    )
+    make_plan(part, params, pipeline=pipeline)
+    stepped = ScanParams(**{**params.as_dict(), "step_mm": params.step_mm * 1.5})
+    step_ms, _ = median_ms(lambda: make_plan(part, stepped, pipeline=pipeline), 1)
+    turned = ScanParams(**{**params.as_dict(), "theta_t_deg": params.theta_t_deg + 1})
+    theta_ms, _ = median_ms(lambda: make_plan(part, turned, pipeline=pipeline), 1)
     return {
         "facets": part.facet_count,
         "refined": plan.mesh.facet_count,

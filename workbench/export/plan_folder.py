@@ -27,7 +27,7 @@ import numpy as np
 from workbench.catalog import resolve_part
 from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
-from workbench.plan.alternatives import METHODS, plan_with_method
+from workbench.plan.alternatives import METHODS, plan
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, cell_for_urdf, load_cell
 from workbench.robot.program import RobotProgram, run_robot_stages
@@ -114,7 +114,7 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
     planner = (doc.get("method") or {}).get("planner", "article")
     if planner not in METHODS:
         raise PlanFolderError(f"{plan_json}: unknown planner {planner!r} (method.planner); re-plan the part")
-    the_plan = plan_with_method(part, params, planner)
+    the_plan = plan(part, params, planner)
     program = run_robot_stages(the_plan, cell, T_base_part=cell.T_base_part)
     gaps = doc.get("fill_gaps")
     if isinstance(gaps, dict) and gaps.get("target") is not None:

@@ -1,7 +1,8 @@
-"""Alternative planners to measure the article's method against (issue 6), producing full Plans.
+"""Every planner behind one table, and the one entry point ``plan(part, params, method, pipeline=...)``.
 
-Every method returns the same :class:`~workbench.plan.pipeline.Plan` as the default pipeline, so
-the robot stage, the exports and the simulator take any of them unchanged.
+Each method is a :class:`~workbench.plan.pipeline.Strategy` in :data:`STRATEGIES` (the article's
+included) run by the same :class:`~workbench.plan.pipeline.Pipeline`, so every method returns the
+same Plan and the robot stage, the exports and the simulator take any of them unchanged.
 
 ``article``
     The default pipeline (region division, depth layers, minimum rectangles, lines clipped to the
@@ -38,27 +39,22 @@ comparison against them is of region division and rectangles, not of ordering;
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
 from workbench.errors import ParameterError, PlanError
 from workbench.frames import angle_between_deg, scanner_rotation, unit
 from workbench.params import ScanParams
-from workbench.part import Part, RefinedMesh, fixture_facets, refine
-from workbench.plan.layers import Layer, build_layers
+from workbench.part import Part, RefinedMesh
+from workbench.plan.layers import Layer
 from workbench.plan.lines import (
     LayerLines,
     Viewpoints,
     effective_width,
     place_lines,
-    sample_viewpoints,
-    scan_lines,
 )
 from workbench.plan.path import KINDS, ScanPath, build_path, transit_polyline
-from workbench.plan.pipeline import STAGES, Pipeline, Plan
+from workbench.plan.pipeline import ARTICLE, Pipeline, Plan, Strategy
 from workbench.plan.rectangles import (
     LayerFrame,
     Rectangle2D,
@@ -67,9 +63,7 @@ from workbench.plan.rectangles import (
     min_area_rectangle,
     plane_basis,
 )
-from workbench.plan.segment import Segmentation, farthest_normal_pair, segment
-
-METHODS = ("article", "article-rect", "article-unordered", "kmeans", "box")
+from workbench.plan.segment import Segmentation, excluded_facets, farthest_normal_pair
 
 #: k-means: largest k tried before giving up, the seed and the restarts of every fit.
 KMEANS_MAX_K = 32
@@ -112,12 +106,7 @@ def kmeans_segment(
     ``rounds`` holds the number of k values tried. Raises PlanError when no k <= ``max_k`` works.
     """
     m = mesh.facet_count
-    excluded = np.zeros(m, dtype=bool) if scan_all else fixture_facets(mesh.normals)
-    if excluded.all():
-        raise PlanError(
-            f"nothing to scan: all {m} facets face more than 10 deg downwards (they rest on the fixture); "
-            "check the part's orientation (+Z up) or use --scan-all"
-        )
+    excluded = excluded_facets(mesh, scan_all)
     pool = np.flatnonzero(~excluded)
     normals, areas = mesh.normals[pool], mesh.areas[pool]
     unique, inverse = np.unique(normals, axis=0, return_inverse=True)
@@ -249,6 +238,7 @@ def raster_offsets(width_mm: float, scan_width_mm: float, spacing_mm: float) -> 
 
 
 def kmeans_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> LayerLines:
+    """kmeans: eq. (21) strips (fan-aware width) over the box, each line the full box length."""
     w_eff = effective_width(frame, scan_width_mm, standoff_mm)
     return full_length_lines(frame, strip_offsets(frame.rect.width_mm, w_eff), scan_width_mm, standoff_mm)
 
@@ -256,6 +246,7 @@ def kmeans_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) ->
 def box_lines(
     frame: LayerFrame, scan_width_mm: float, standoff_mm: float, overlap_fraction: float = BOX_OVERLAP_FRACTION
 ) -> LayerLines:
+    """box: a serpentine ``w (1 - overlap)`` apart over the grown box (ignores the fan), full length."""
     spacing = scan_width_mm * (1.0 - overlap_fraction)
     return full_length_lines(frame, raster_offsets(frame.rect.width_mm, scan_width_mm, spacing), scan_width_mm, standoff_mm)
 
@@ -323,64 +314,42 @@ def path_in_index_order(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: 
 
 # ------------------------------------------------------------------------------------ planners
 
+#: Every planner by its ``--method`` name; :data:`METHODS` lists the keys in this order.
+STRATEGIES: dict[str, Strategy] = {
+    "article": ARTICLE,
+    "article-rect": Strategy(
+        name="article-rect", divide=ARTICLE.divide, frame=fit_layer,
+        lines=lambda f, p: place_lines(f, p.scan_width_mm, p.standoff_mm), path=ARTICLE.path,
+    ),
+    "article-unordered": Strategy(
+        name="article-unordered", divide=ARTICLE.divide, frame=fit_layer, lines=ARTICLE.lines,
+        path=lambda vp, p, z: path_in_index_order(vp, p.clearance_mm, z),
+    ),
+    "kmeans": Strategy(
+        name="kmeans", divide=lambda mesh, p: kmeans_segment(mesh, p.theta_t_deg, p.scan_all),
+        frame=axis_aligned_frame, lines=lambda f, p: kmeans_lines(f, p.scan_width_mm, p.standoff_mm),
+        path=ARTICLE.path,
+    ),
+    "box": Strategy(
+        name="box", divide=ARTICLE.divide, frame=oriented_box_frame,
+        lines=lambda f, p: box_lines(f, p.scan_width_mm, p.standoff_mm), path=ARTICLE.path,
+    ),
+}  # fmt: skip
+METHODS = tuple(STRATEGIES)
 
-def _run_stages(
-    part: Part,
-    params: ScanParams,
-    divide: Callable[[RefinedMesh], Segmentation],
-    frame_of: Callable[[Layer], LayerFrame],
-    lines_of: Callable[[LayerFrame], LayerLines],
-    path_of: Callable[[Viewpoints, float], ScanPath],
-    method: str,
-) -> Plan:
-    timings: dict[str, float] = {}
 
-    def timed(stage: str, compute: Callable[[], Any]) -> Any:
-        start = time.perf_counter()
-        value = compute()
-        timings[stage] = (time.perf_counter() - start) * 1000.0
-        return value
+def plan(part: Part, params: ScanParams | None = None, method: str = "article", pipeline: Pipeline | None = None) -> Plan:
+    """Plan ``part`` with one of :data:`METHODS`: the one call of the CLI, the browser and the bench.
 
-    mesh = timed("refine", lambda: refine(part, params.scan_width_mm))
-    seg = timed("segment", lambda: divide(mesh))
-    layers = timed("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
-    frames = timed("rectangles", lambda: tuple(frame_of(layer) for layer in layers.layers))
-    lines = timed("lines", lambda: tuple(lines_of(f) for f in frames))
-    viewpoints = timed("viewpoints", lambda: sample_viewpoints(lines, params.step_mm, params.standoff_mm))
-    safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
-    path = timed("path", lambda: path_of(viewpoints, safe_z))
-    timings["total"] = sum(timings[s] for s in STAGES)
-    return Plan(
-        part=part, params=params, mesh=mesh, segmentation=seg, layers=layers, frames=tuple(ll.frame for ll in lines),
-        lines=lines,
-        viewpoints=viewpoints, path=path, timings_ms=timings, method=method,
-    )  # fmt: skip
+    ``pipeline`` keeps stage results between calls (the browser's: a slider move re-runs only the
+    stages it changes); without it every stage runs afresh. ``timings_ms`` per stage and ``total``.
+    """
+    strategy = STRATEGIES.get(method)
+    if strategy is None:
+        raise ParameterError(f"unknown planning method {method!r}: choose one of {', '.join(METHODS)}")
+    return (pipeline or Pipeline(entries_per_stage=1)).run(part, params or ScanParams(), strategy)
 
 
 def plan_with_method(part: Part, params: ScanParams | None = None, method: str = "article") -> Plan:
-    """Plan ``part`` with one of ``METHODS`` (no cache); ``timings_ms`` per stage and ``total``."""
-    p = params or ScanParams()
-    w, H, c = p.scan_width_mm, p.standoff_mm, p.clearance_mm
-    if method == "article":
-        return Pipeline(entries_per_stage=1).run(part, p)
-    if method == "article-rect":
-        return _run_stages(
-            part, p, lambda mesh: segment(mesh, p.theta_t_deg, p.scan_all), fit_layer,
-            lambda f: place_lines(f, w, H), lambda vp, z: build_path(vp, c, z), "article-rect",
-        )  # fmt: skip
-    if method == "article-unordered":
-        return _run_stages(
-            part, p, lambda mesh: segment(mesh, p.theta_t_deg, p.scan_all), fit_layer,
-            lambda f: scan_lines(f, w, H), lambda vp, z: path_in_index_order(vp, c, z), "article-unordered",
-        )  # fmt: skip
-    if method == "kmeans":
-        return _run_stages(
-            part, p, lambda mesh: kmeans_segment(mesh, p.theta_t_deg, p.scan_all), axis_aligned_frame,
-            lambda f: kmeans_lines(f, w, H), lambda vp, z: build_path(vp, c, z), "kmeans",
-        )  # fmt: skip
-    if method == "box":
-        return _run_stages(
-            part, p, lambda mesh: segment(mesh, p.theta_t_deg, p.scan_all), oriented_box_frame,
-            lambda f: box_lines(f, w, H), lambda vp, z: build_path(vp, c, z), "box",
-        )  # fmt: skip
-    raise ParameterError(f"unknown planning method {method!r}: choose one of {', '.join(METHODS)}")
+    """:func:`plan` without a pipeline; kept for the browser until it calls :func:`plan` (then remove)."""
+    return plan(part, params, method)

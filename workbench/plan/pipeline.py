@@ -2,6 +2,10 @@
 
 Moving the step re-runs only the viewpoint sampling and the path; moving theta_T re-runs the
 segmentation and everything after it; changing the width also re-refines the mesh.
+
+A planner is a :class:`Strategy` (the functions of the stages where planners differ); this module
+holds the article's, :data:`ARTICLE`; the others and the one entry point ``plan(part, params,
+method, pipeline=...)`` are in :mod:`workbench.plan.alternatives`.
 """
 
 from __future__ import annotations
@@ -15,10 +19,10 @@ from typing import Any
 
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan.layers import Layers, build_layers
+from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import ScanPath, build_path
-from workbench.plan.rectangles import LayerFrame, fit_rectangles
+from workbench.plan.rectangles import LayerFrame, fit_layer
 from workbench.plan.segment import Segmentation, segment
 
 STAGES = ("refine", "segment", "layers", "rectangles", "lines", "viewpoints", "path")
@@ -48,7 +52,36 @@ class Plan:
 
     @property
     def scan_time_s(self) -> float:
+        """Time on the scan lines at the scan speed, s."""
         return self.path.scan_length_mm / self.params.scan_speed_mm_s
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """A planner: its functions for the stages where planners differ (refine, layers and viewpoints
+    are every planner's).
+
+    ``divide(mesh, params) -> Segmentation``; ``frame(layer) -> LayerFrame`` (the rectangle scanned);
+    ``lines(frame, params) -> LayerLines``; ``path(viewpoints, params, safe_z_mm) -> ScanPath``.
+    ``name`` is one of ``workbench.plan.alternatives.METHODS`` and part of the cache key.
+    """
+
+    name: str
+    divide: Callable[[RefinedMesh, ScanParams], Segmentation]
+    frame: Callable[[Layer], LayerFrame]
+    lines: Callable[[LayerFrame, ScanParams], LayerLines]
+    path: Callable[[Viewpoints, ScanParams, float], ScanPath]
+
+
+#: The article's method: region division (steps 1-3 and the merge), minimum rectangles, lines clipped
+#: to the strips and turned to the shortest layer path, ordered transits.
+ARTICLE = Strategy(
+    name="article",
+    divide=lambda mesh, p: segment(mesh, p.theta_t_deg, p.scan_all),
+    frame=fit_layer,
+    lines=lambda frame, p: scan_lines(frame, p.scan_width_mm, p.standoff_mm),
+    path=lambda viewpoints, p, safe_z: build_path(viewpoints, p.clearance_mm, safe_z),
+)
 
 
 def _stage_params(params: ScanParams) -> dict[str, tuple]:
@@ -67,7 +100,8 @@ def _stage_params(params: ScanParams) -> dict[str, tuple]:
 class Pipeline:
     """Runs the stages with a small LRU cache per stage; thread-safe.
 
-    ``run(part, params)`` returns a Plan whose ``cached`` names the stages reused from the cache.
+    ``run(part, params, strategy)`` returns a Plan whose ``cached`` names the stages reused from the
+    cache. Keys from ``segment`` on hold the strategy's name, so planners never share those entries.
     """
 
     def __init__(self, entries_per_stage: int = 4) -> None:
@@ -92,7 +126,8 @@ class Pipeline:
                 store.popitem(last=False)
         return value
 
-    def run(self, part: Part, params: ScanParams) -> Plan:
+    def run(self, part: Part, params: ScanParams, strategy: Strategy = ARTICLE) -> Plan:
+        """Plan ``part`` with ``strategy`` (default the article's), reusing cached stages."""
         sp = _stage_params(params)
         timings: dict[str, float] = {}
         hits: list[str] = []
@@ -100,19 +135,17 @@ class Pipeline:
 
         def step(stage: str, compute: Callable[[], Any]) -> Any:
             nonlocal key
-            key = (stage, sp[stage], key)
+            key = (stage, sp[stage], key) if stage == "refine" else (stage, strategy.name, sp[stage], key)
             return self._cached(stage, key, compute, timings, hits)
 
         mesh = step("refine", lambda: refine(part, params.scan_width_mm))
-        seg = step("segment", lambda: segment(mesh, params.theta_t_deg, params.scan_all))
+        seg = step("segment", lambda: strategy.divide(mesh, params))
         layers = step("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
-        frames = step("rectangles", lambda: fit_rectangles(layers))
-        lines = step(
-            "lines", lambda: tuple(scan_lines(f, params.scan_width_mm, params.standoff_mm) for f in frames)
-        )
+        frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
+        lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
         viewpoints = step("viewpoints", lambda: sample_viewpoints(lines, params.step_mm, params.standoff_mm))
         safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
-        path = step("path", lambda: build_path(viewpoints, params.clearance_mm, safe_z))
+        path = step("path", lambda: strategy.path(viewpoints, params, safe_z))
         timings["total"] = sum(timings[s] for s in STAGES)
         return Plan(
             part=part,
@@ -126,9 +159,10 @@ class Pipeline:
             path=path,
             timings_ms=timings,
             cached=tuple(hits),
+            method=strategy.name,
         )
 
 
 def plan_part(part: Part, params: ScanParams | None = None) -> Plan:
-    """Plan ``part`` once, without keeping a cache."""
+    """Plan ``part`` once with the article's method, without keeping a cache."""
     return Pipeline(entries_per_stage=1).run(part, params or ScanParams())

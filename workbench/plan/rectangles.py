@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from workbench.frames import scanner_rotation, unit
-from workbench.plan.layers import Layer, Layers
+from workbench.plan.layers import Layer
 
 
 @dataclass(frozen=True)
@@ -165,8 +165,3 @@ def fit_layer(layer: Layer) -> LayerFrame:
     motion = rect.long_dir @ basis
     R = scanner_rotation(-axis, motion)
     return LayerFrame(layer=layer, origin=origin, basis=basis, hull=hull, rect=rect, R_part_scanner=R, min_rect=rect)
-
-
-def fit_rectangles(layers: Layers) -> tuple[LayerFrame, ...]:
-    """Stage: a LayerFrame for every layer."""
-    return tuple(fit_layer(layer) for layer in layers.layers)

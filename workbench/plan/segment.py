@@ -233,6 +233,20 @@ def merge_neighbours(
     return new_label, axes, seed_of[ids], absorbed
 
 
+def excluded_facets(mesh: RefinedMesh, scan_all: bool = False) -> np.ndarray:
+    """Mask (m,) of the facets no planner scans: those facing the fixture, none with ``scan_all``.
+
+    Raises PlanError ("nothing to scan") when every facet is excluded.
+    """
+    excluded = np.zeros(mesh.facet_count, dtype=bool) if scan_all else fixture_facets(mesh.normals)
+    if excluded.all():
+        raise PlanError(
+            f"nothing to scan: all {mesh.facet_count} facets face more than 10 deg downwards (they rest on the "
+            "fixture); check the part's orientation (+Z up) or use --scan-all"
+        )
+    return excluded
+
+
 def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Segmentation:
     """Divide the scannable facets into regions, each within theta_T of its mean normal.
 
@@ -243,12 +257,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     regions whose union stays within theta_T merge (:func:`merge_neighbours`, beyond the article).
     """
     m = mesh.facet_count
-    excluded = np.zeros(m, dtype=bool) if scan_all else fixture_facets(mesh.normals)
-    if excluded.all():
-        raise PlanError(
-            f"nothing to scan: all {m} facets face more than 10 deg downwards (they rest on the fixture); "
-            "check the part's orientation (+Z up) or use --scan-all"
-        )
+    excluded = excluded_facets(mesh, scan_all)
     label = np.full(m, -1, dtype=np.int64)
     unmarked = ~excluded
     axes: list[np.ndarray] = []
