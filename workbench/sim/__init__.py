@@ -1,6 +1,9 @@
 """Closing the loop in software: simulated line scanning, point-cloud assembly (eq. 25), coverage,
 gap filling, deviation from CAD, hand-eye calibration (eqs. 8-13) and part location (eq. 24).
 
+May import export (it reads plan folders through :mod:`workbench.export.plan_folder`), robot,
+catalog, plan and below; never ui, bench or cli.
+
 Modules (import the one you need; nothing heavy is imported here):
 
 - :mod:`workbench.sim.scanner`: the simulated 2-D laser line scanner (embree ray casting).
@@ -13,4 +16,6 @@ Modules (import the one you need; nothing heavy is imported here):
 - :mod:`workbench.sim.locate`: the part's placement from measured corners.
 - :mod:`workbench.sim.table`: the CSV tables of measured points both read.
 - :mod:`workbench.sim.commands`: ``workbench simulate | compare | calibrate | locate``.
+
+The simulator's benchmark is :mod:`workbench.bench.simulator`.
 """
