@@ -12,6 +12,7 @@ from pathlib import Path
 
 from workbench.catalog import DEFAULT_PART, resolve_part
 from workbench.errors import ParameterError, WorkbenchError
+from workbench.export.summary import robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
@@ -37,6 +38,7 @@ def _add_scan_args(p: argparse.ArgumentParser) -> None:
 
 
 def params_from_args(args: argparse.Namespace) -> ScanParams:
+    """The ScanParams of the parsed scan options (mm, deg, Hz)."""
     return ScanParams(
         theta_t_deg=args.theta_t,
         scan_width_mm=args.width,
@@ -47,22 +49,6 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
         scan_all=args.scan_all,
         clearance_mm=args.clearance,
     )
-
-
-def summary_lines(report: dict) -> list[str]:
-    """The short human summary printed after planning."""
-    part, totals, method = report["part"], report["totals"], report["method"]
-    lines = [
-        f"{part['name']}: {part['facets']} facets ({part['refined_facets']} after refinement), "
-        f"{part['excluded_facets']} excluded as fixture-facing, extents {' x '.join(f'{e:.0f}' for e in part['extents_mm'])} mm",
-        f"theta_max {method['theta_max_deg']:.1f} deg -> {totals['regions']} regions, {totals['layers']} layers, "
-        f"{totals['lines']} lines, {totals['viewpoints']} viewpoints",
-        f"scan {totals['scan_length_mm']:.0f} mm + transit {totals['transit_length_mm']:.0f} mm = path "
-        f"{totals['path_length_mm']:.0f} mm; scan time {totals['scan_time_s']:.1f} s at {totals['scan_speed_mm_s']:g} mm/s",
-        f"planned in {report['timings_ms']['total']:.0f} ms",
-    ]
-    lines += [f"warning: {w}" for w in part["warnings"]]
-    return lines
 
 
 def robot_program(plan, args: argparse.Namespace):
@@ -80,25 +66,8 @@ def robot_program(plan, args: argparse.Namespace):
     return cell, run_robot_stages(plan, cell, T_base_part=T_base_part)
 
 
-def robot_summary_lines(report: dict) -> list[str]:
-    robot, timing = report["robot"], report["timing"]
-    lines = [
-        f"robot {robot['name']}: {100 * robot['reachable_fraction']:.1f}% of poses reached, "
-        f"{robot['unreachable']} unreachable, {robot['colliding']} colliding",
-        f"cycle time {timing['cycle_s']:.1f} s (scan {timing['scan_s']:.1f} s + moves {timing['transit_s']:.1f} s)",
-    ]
-    if robot["reachable_fraction"] == 0:
-        lines.append("the part is out of the robot's reach at this placement: move it (--placement) or the robot")
-    lines += [f"path update: {u}" for u in robot["updates"][:10]]
-    if len(robot["updates"]) > 10:
-        lines.append(f"... and {len(robot['updates']) - 10} more path updates (plan.json)")
-    lines += [f"problem: {p}" for p in robot["problems"][:10]]
-    if len(robot["problems"]) > 10:
-        lines.append(f"... and {len(robot['problems']) - 10} more problems (plan.json)")
-    return lines
-
-
 def cmd_plan(args: argparse.Namespace) -> int:
+    """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary."""
     from workbench.export.outputs import program_files, write_program_files
     from workbench.plan.alternatives import plan as make_plan
 
@@ -137,6 +106,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    """``workbench serve``: start the browser workbench."""
     from workbench.ui.app import serve
 
     serve(args.part, host=args.host, port=args.port, units=args.units)
@@ -144,6 +114,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    """``workbench bench``: run the benchmark and write its report."""
     from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
@@ -152,6 +123,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``workbench`` argument parser with every command."""
     parser = argparse.ArgumentParser(prog="workbench", description="Scan paths for a robot-carried 2-D laser scanner.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -196,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; the exit code (0 success, 2 bad input, 1 internal error, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

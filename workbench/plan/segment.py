@@ -41,9 +41,11 @@ class Segmentation:
 
     @property
     def region_count(self) -> int:
+        """Number of regions."""
         return int(len(self.axes))
 
     def facets_of(self, region: int) -> np.ndarray:
+        """Indices of the refined facets labelled ``region``."""
         return np.flatnonzero(self.label == region)
 
 

@@ -177,6 +177,7 @@ def simulate_dir(args: argparse.Namespace) -> dict:
 
 
 def simulation_summary(result: dict) -> list[str]:
+    """The lines ``workbench simulate`` prints from its simulation.json document."""
     p, pts, cov = result["profiles"], result["points"], result["coverage"]
     lines = [
         f"{result['part']}: {p['count']} profiles x {p['points_per_profile']} rays = {p['rays']:,} rays "
@@ -203,6 +204,7 @@ def simulation_summary(result: dict) -> list[str]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``workbench simulate DIR``: simulate the folder's program and write the cloud and reports."""
     from pathlib import Path
 
     result = simulate_dir(args)
@@ -218,6 +220,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    """``workbench compare PART CLOUD``: ICP-align the cloud to the part and report the deviation."""
     import json
     from pathlib import Path
 
@@ -255,6 +258,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    """``workbench calibrate TABLE``: hand-eye calibration from scans of fixed points."""
     import numpy as np
 
     from workbench.sim.handeye import calibrate_file
@@ -277,6 +281,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
+    """``workbench locate MEASURED``: the part placement from measured corners."""
     import numpy as np
 
     from workbench.sim.locate import locate_files
