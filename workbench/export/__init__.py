@@ -1,6 +1,6 @@
-"""Every file format the workbench writes: program.csv (:mod:`.csv`), plan.json (:mod:`.report`),
-ABB RAPID (:mod:`.rapid`, checked by :mod:`.rapid_check`) and the set of files of a plan (:mod:`.outputs`).
+"""Every file format of the workbench: plan.json (:mod:`.report`), program.csv (:mod:`.csv`), RAPID
+modules, the zip of downloads, and reading a plan folder back (:mod:`workbench.export.plan_folder`).
 
-May import the planning core (``workbench.plan``, ``part``, ``frames``, ``params``, ``errors``) and read a
-:class:`workbench.robot.program.RobotProgram`; nothing in ``plan`` or ``robot`` imports this package.
+May import plan, robot, catalog and below; never sim, ui, bench or cli (sim reads plan folders
+through here, so the direction is sim -> export).
 """
