@@ -235,7 +235,7 @@ def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[st
 
 def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list[str]:
     """Slider change -> scene update sent, per benchmark part (the browser workbench, in-process)."""
-    from workbench.ui.app import measure_replan_latency
+    from workbench.bench.browser import measure_replan_latency
 
     lines = [
         "",

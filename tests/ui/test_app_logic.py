@@ -26,8 +26,8 @@ from workbench.robot.cell import load_cell
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.program import ROBOT_CSV_COLUMNS, run_robot_stages
 from workbench.ui import draw
-from workbench.ui.app import SLIDERS
 from workbench.ui.cellscene import Placement, joint_order, urdf_in_mm
+from workbench.ui.controls import SLIDERS
 from workbench.ui.session import SessionError, session_from_json
 from workbench.ui.worker import LatestWorker
 
@@ -53,7 +53,7 @@ def test_default_plan_and_summary(app):
     assert "planned in" in app.status_text and "cached" in app.status_text
     assert "region 0" in app.controls.legend.content
     # Every panel parameter is a slider with the stated range.
-    ranges = {name: (lo, hi) for name, _, _, lo, hi, _ in SLIDERS}
+    ranges = {s.control: (s.lo, s.hi) for s in SLIDERS.values()}
     assert ranges == {"theta_t": (5, 85), "width": (10, 300), "depth": (10, 400), "standoff": (50, 1000),
                       "step": (0.1, 20)}
     for name, (lo, hi) in ranges.items():
@@ -89,7 +89,7 @@ def test_fifty_rapid_changes_end_with_the_last_values(app):
         getattr(c, name).value = float(np.round(rng.uniform(lo, hi), 1))
     assert app.wait_idle(60)
     assert params_of(app) == app.current_values()
-    assert app.plan_generation == app._plan_worker.generation
+    assert app.plan_generation == app.waves.plan_worker.generation
     published = len(app.latencies_ms) - published_before
     assert 1 <= published < 50, "rapid changes should coalesce"
     assert "planned in" in app.status_text
@@ -290,7 +290,7 @@ def test_accept_waits_for_the_robot_wave(make_app):
         return run_robot_stages(plan, cell, T_base_part=T_base_part)
 
     app = make_app(robot_stage=slow_robot, wait=False)
-    assert app._plan_worker.wait_idle(30) and app.plan is not None
+    assert app.waves.plan_worker.wait_idle(30) and app.plan is not None
     deadline = time.monotonic() + 10
     while app.controls.accept.disabled is False and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -424,20 +424,20 @@ def test_colour_toggle_and_visibility(app):
     assert "Colours by layer" in app.controls.legend.content
     assert "region 1" in app.controls.legend.content  # rotary: 2 regions, one layer each
     app.controls.show_viewpoints.value = False
-    assert app._handles["/part/viewpoints"].visible is False
+    assert app.scene.handles["/part/viewpoints"].visible is False
     app.controls.theta_t.value = 50.0  # new nodes keep the flags
     assert app.wait_idle(30)
-    assert app._handles["/part/viewpoints"].visible is False
+    assert app.scene.handles["/part/viewpoints"].visible is False
     app.controls.show_robot.value = False
-    assert app._robot_root.visible is False
+    assert app.scene.robot_root.visible is False
     app.controls.show_cell.value = False
-    assert app._handles["/cell/table"].visible is False
+    assert app.scene.handles["/cell/table"].visible is False
     app.controls.colour_by_layer.value = False
     assert "Colours by region" in app.controls.legend.content
 
 
 def test_scene_is_batched(app):
-    names = set(app._handles)
+    names = set(app.scene.handles)
     assert {"/part/mesh", "/part/axes", "/part/axis_tips", "/part/rectangles", "/part/lines",
             "/part/direction_marks", "/part/viewpoints", "/part/moves", "/scanner/fan", "/cell/table",
             "/part/current_region"} <= names
@@ -448,9 +448,9 @@ def test_scene_is_batched(app):
 
 
 def test_animation_follows_the_ik_solution(app):
-    tl = app._robot_timeline
+    tl = app.animator.robot_timeline
     prog = app.program
-    assert tl is not None and app._active_timeline() is tl
+    assert tl is not None and app.animator.active_timeline() is tl
     # The robot's timeline is the program's cycle time (every pose exported here).
     assert tl.duration_s == pytest.approx(prog.timing["cycle_s"], abs=2e-3)
     assert tl.duration_s > app.plan.scan_time_s
@@ -460,18 +460,18 @@ def test_animation_follows_the_ik_solution(app):
         app.controls.time.value = t
         pose = tl.pose_at(t)
         assert not pose.held
-        np.testing.assert_allclose(app._shown_q, pose.q)
+        np.testing.assert_allclose(app.scene.shown_q, pose.q)
         # The scanner hangs at the flange: FK of the shown joints, then the hand-eye transform.
         T = robot.fk(pose.q) @ app.cell.T_flange_scanner
-        np.testing.assert_allclose(app._scanner.position, T[:3, 3], atol=1e-6)
-        assert app._highlight_run == pose.run
+        np.testing.assert_allclose(app.scene.scanner.position, T[:3, 3], atol=1e-6)
+        assert app.animator.highlight_run == pose.run
     # At a pose's time the joints are that pose's IK solution, and the scanner is on the plan's pose.
     i = len(prog) // 3
     app.controls.time.value = float(tl.times[i])
     pose = tl.pose_at(float(tl.times[i]))
     np.testing.assert_allclose(pose.q, prog.q[i], atol=1e-6)
     T_world = app.placement.T_base_part @ prog.T_part_scanner[i]
-    np.testing.assert_allclose(app._scanner.position, T_world[:3, 3], atol=0.05)  # IK tolerance
+    np.testing.assert_allclose(app.scene.scanner.position, T_world[:3, 3], atol=0.05)  # IK tolerance
     assert "layer" in app.controls.pose_info.content and "unreachable" not in app.controls.pose_info.content
     app.controls.speed.value = 10.0
     app.controls.play.value = True
@@ -543,7 +543,7 @@ def test_robot_wave_completes_with_reachability_and_cycle_time(app):
     assert "| collisions | 0 poses, 0 moves |" in summary and "| path updates | 0 |" in summary
     assert "robot stages" in app.status_text and "running" not in app.status_text
     assert "ABB IRB 6640" in app.controls.robot_info.content
-    assert "/part/problems" not in app._handles  # nothing to draw in red
+    assert "/part/problems" not in app.scene.handles  # nothing to draw in red
     assert not app.controls.progress.visible
 
 
@@ -558,8 +558,8 @@ def test_placement_change_reruns_only_the_robot_stages(app):
     T = app.placement.T_base_part
     np.testing.assert_allclose(app.program.T_base_part, T)
     np.testing.assert_allclose(T[:3, 3], [1500.0, 0.0, 600.0])
-    np.testing.assert_allclose(app._part_node.position, T[:3, 3])  # the part node moved
-    np.testing.assert_allclose(app._part_node.wxyz, [np.cos(np.radians(15)), 0, 0, np.sin(np.radians(15))], atol=1e-9)
+    np.testing.assert_allclose(app.scene.part_node.position, T[:3, 3])  # the part node moved
+    np.testing.assert_allclose(app.scene.part_node.wxyz, [np.cos(np.radians(15)), 0, 0, np.sin(np.radians(15))], atol=1e-9)
     assert "x 1500, y 0, z 600 mm, rotated 30 deg" in app.controls.placement_info.content
     app.controls.place_reset.value = True  # back to the cell's placement
     assert app.wait_idle(30)
@@ -574,11 +574,11 @@ def test_out_of_reach_placement_shows_the_problem_and_exports_without_rapid(app)
     summary = app.controls.summary.content
     assert "| reached | 0.0% of" in summary and "out of the robot's reach at this placement" in summary
     assert "**Problems**" in summary and "unreachable (out of reach)" in summary
-    assert "/part/problems" in app._handles  # the poses in red (one node)
+    assert "/part/problems" in app.scene.handles  # the poses in red (one node)
     # The animation says so; the robot holds (no reachable pose at all: it stays where it was).
     app.controls.time.value = 5.0
     assert "unreachable" in app.controls.pose_info.content
-    assert app._housing_red
+    assert app.animator.housing_red
     # Export still works, without a RAPID module, and says why.
     assert app.accept()
     files, notes = app.export_files
@@ -595,7 +595,7 @@ def test_partly_reachable_placement_holds_the_last_reachable_configuration(app):
     app.controls.step.value = 5.0  # fewer poses: the robot stages' repairs of a partly reachable path are slow
     app.controls.place_x.value = 2300.0  # the far lines leave the reach
     assert app.wait_idle(120)
-    prog, tl = app.program, app._robot_timeline
+    prog, tl = app.program, app.animator.robot_timeline
     assert 0.0 < prog.reachable_fraction < 1.0
     bad = np.flatnonzero(~prog.reachable)
     i = int(bad[len(bad) // 2])
@@ -604,7 +604,7 @@ def test_partly_reachable_placement_holds_the_last_reachable_configuration(app):
     assert pose.held
     last = int(np.flatnonzero(prog.reachable[: i + 1])[-1]) if prog.reachable[: i + 1].any() else None
     if last is not None:
-        np.testing.assert_allclose(app._shown_q, prog.q[last])
+        np.testing.assert_allclose(app.scene.shown_q, prog.q[last])
     assert "robot holds its last reachable configuration" in app.controls.pose_info.content
     marks = draw.problem_marks(prog)
     assert len(marks) >= 3 * len(bad)  # a cross per problem pose (and links along lines)
@@ -649,7 +649,7 @@ def test_robot_stage_failure_is_reported_and_export_keeps_the_core_files(make_ap
 def test_geometry_only_app(make_app):
     app = make_app("rotary", robot=False)
     assert app.program is None and "robot stages off" in app.controls.summary.content
-    assert app._urdf_vis is None
+    assert app.scene.urdf_vis is None
     assert app.accept()
     assert app.export_files == program_files(app.plan, None)
 
@@ -660,14 +660,15 @@ def test_geometry_only_app(make_app):
 def test_planning_core_does_not_import_viser():
     code = (
         "import sys, workbench.plan.pipeline, workbench.export.report, workbench.ui, workbench.ui.draw, "
-        "workbench.ui.worker, workbench.ui.session, workbench.ui.cellscene; "
+        "workbench.ui.worker, workbench.ui.session, workbench.ui.cellscene, workbench.ui.state, workbench.ui.waves, "
+        "workbench.ui.library, workbench.ui.panels; "
         "assert 'viser' not in sys.modules, 'viser imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_measure_replan_latency_reports_medians():
-    from workbench.ui.app import measure_replan_latency
+    from workbench.bench.browser import measure_replan_latency
 
     r = measure_replan_latency("rotary", n=3)
     assert r["n"] == 3 and r["errors"] == []
@@ -705,7 +706,7 @@ def test_simulated_coverage_view_and_cloud(make_app):
     c = app.controls
     c.step.value = 4.0  # fewer profiles: a quicker simulation
     assert app.wait_idle(60)
-    assert app.coverage is None and "/cloud" not in app._handles
+    assert app.coverage is None and "/cloud" not in app.scene.handles
     assert "| coverage | not simulated" in c.summary.content
     c.simulate.value = True  # a click: runs off the callback thread
     assert app.wait_idle(120)
@@ -722,10 +723,10 @@ def test_simulated_coverage_view_and_cloud(make_app):
     assert "Colours by coverage" in c.legend.content
     code = draw.coverage_facet_codes(cov)
     table = np.array([draw.COVERAGE_COLOURS[r] for r in REASONS] + [draw.EXCLUDED_GREY], dtype=np.uint8)
-    np.testing.assert_array_equal(app._sent_mesh.colours, table[np.where(code >= 0, code, len(REASONS))])
+    np.testing.assert_array_equal(app.scene.sent_mesh.colours, table[np.where(code >= 0, code, len(REASONS))])
     assert (code == 0).sum() > 0.5 * (code >= 0).sum()
     # The cloud: base-frame points (on the part at its placement), at most 200k.
-    cloud = app._handles["/cloud"]
+    cloud = app.scene.handles["/cloud"]
     assert 0 < len(cloud.points) <= draw.DISPLAY_CLOUD_LIMIT and result.cloud_points >= len(cloud.points)
     part_pts = scan.points_part()
     T = app.placement.T_base_part
@@ -741,13 +742,13 @@ def test_simulated_coverage_view_and_cloud(make_app):
     # A new plan clears the stale view.
     c.theta_t.value = 35.0
     assert app.wait_idle(60)
-    assert app.coverage is None and "/cloud" not in app._handles
+    assert app.coverage is None and "/cloud" not in app.scene.handles
     assert "Colours by region" in c.legend.content and "| coverage | not simulated" in c.summary.content
     assert "not simulated" in c.sim_info.content
     # So does a new placement.
     assert app.simulate() and app.wait_idle(120) and app.coverage is not None
     app.set_placement(y_mm=40.0)
-    assert app.coverage is None and "/cloud" not in app._handles and "Colours by region" in c.legend.content
+    assert app.coverage is None and "/cloud" not in app.scene.handles and "Colours by region" in c.legend.content
     assert app.wait_idle(60)
 
 

@@ -1,0 +1,1 @@
+"""Benchmarks of the workbench: speed, memory and latency figures for ``workbench bench``."""

@@ -1,0 +1,269 @@
+"""The text of the workbench's panels (no viser): functions of data returning markdown strings."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from workbench.export.report import plan_totals
+from workbench.part import Part
+from workbench.plan.pipeline import Plan
+from workbench.robot.cell import Cell
+from workbench.ui import draw
+from workbench.ui.cellscene import Placement
+from workbench.ui.session import PartRef
+from workbench.ui.state import RobotResult, SimResult
+
+ROBOT_NOT_RUN = "reachability, collisions and cycle time: robot stages off"
+ROBOT_RUNNING = "robot stages running..."
+#: How many problems and path updates the summary lists (all are in the Robot folder and plan.json).
+SUMMARY_PROBLEMS = 4
+ROBOT_INFO_ITEMS = 12
+LEGEND_ENTRIES = 24
+
+
+def fmt_mm(v: float) -> str:
+    """A length in mm: no decimals from 10 mm up, two below."""
+    return f"{v:,.0f} mm" if abs(v) >= 10 else f"{v:.2f} mm"
+
+
+def _swatch(colour: Any) -> str:
+    return f'<span style="color:{draw.hex_colour(colour)}">&#9632;</span>'
+
+
+def status_text(
+    plan: Plan | None, *, pending: bool, error: str | None, error_newer: bool, robot_busy: bool,
+    robot_result: RobotResult | None, sim_busy: bool, publish_ms: float,
+) -> str:
+    """The status line: planning, refused (with the reason), or the plan's timings and the waves."""
+    if pending:
+        return "**Status:** planning..."
+    if error_newer:
+        shown = "showing the last good plan" if plan is not None else "no plan yet"
+        return f"**Status: cannot plan.** {error} *({shown})*"
+    if plan is None:
+        return "**Status:** starting..."
+    cached = ", ".join(plan.cached) if plan.cached else "none"
+    text = (
+        f"**Status:** planned in {plan.timings_ms['total']:.0f} ms (cached: {cached}); "
+        f"scene sent in {publish_ms:.0f} ms"
+    )
+    if robot_busy:
+        text += f"; {ROBOT_RUNNING}"
+    elif robot_result is not None:
+        text += f"; robot stages {robot_result.elapsed_s:.2f} s"
+    if sim_busy:
+        text += "; simulating the scan..."
+    return text
+
+
+def part_info_text(part: Part, ref: PartRef) -> str:
+    """The part's name, origin, facet count, extents (mm) and reading warnings."""
+    ext = " x ".join(f"{e:.0f}" for e in part.extents_mm)
+    lines = [
+        f"**{part.name}** ({ref.kind}{', ' + ref.units if ref.kind != 'benchmark' else ''}): "
+        f"{part.facet_count:,} facets, {ext} mm",
+    ]
+    lines += [f"- {w}" for w in part.report.warnings]
+    return "\n".join(lines)
+
+
+def placement_info_text(placement: Placement, default: Placement, cell: Cell) -> str:
+    """Where the part frame is in the robot base frame, against the cell's default."""
+    where = "the cell's default" if placement.values() == default.values() else f"cell default: {default.label()}"
+    return (
+        f"Part frame in the robot base frame: {placement.label()} ({where}). "
+        f"{cell.name}; table {' x '.join(f'{v:.0f}' for v in cell.table_size_mm)} mm. "
+        "A change re-runs the robot stages only."
+    )
+
+
+def summary_text(
+    plan: Plan, note: str, *, robot_enabled: bool, robot_result: RobotResult | None, sim: SimResult | None,
+) -> str:
+    """The plan summary: parameters, a table of totals (with the robot's and the simulation's when
+    known), problems and warnings. ``robot_result``/``sim`` are those of ``plan`` (None: not yet)."""
+    t = plan_totals(plan)
+    p = plan.params
+    seg = plan.segmentation
+    rows = [
+        ("part", f"{plan.part.name} ({plan.mesh.facet_count:,} facets refined, {seg.excluded:,} excluded)"),
+        ("method", plan.method),
+        ("theta_max", f"{seg.theta_max_deg:.1f} deg"),
+        ("regions", f"{t['regions']}"),
+        ("layers", f"{t['layers']}"),
+        ("lines", f"{t['lines']}"),
+        ("viewpoints", f"{t['viewpoints']:,}"),
+        ("scan length", fmt_mm(t["scan_length_mm"])),
+        ("path length", f"{fmt_mm(t['path_length_mm'])} (transit {fmt_mm(t['transit_length_mm'])})"),
+        ("scan time", f"{t['scan_time_s']:.1f} s at {t['scan_speed_mm_s']:g} mm/s"),
+    ]
+    warnings = list(plan.part.report.warnings)
+    if note:
+        warnings.append(note)
+    problems: list[str] = []
+    if not robot_enabled:
+        warnings.append(ROBOT_NOT_RUN)
+    elif robot_result is None:
+        rows += [("reached", ROBOT_RUNNING), ("cycle time", ROBOT_RUNNING)]
+    elif robot_result.program is None:
+        rows += [("reached", "robot stages failed"), ("cycle time", "-")]
+        warnings.append(f"robot stages failed: {robot_result.error}")
+    else:
+        prog = robot_result.program
+        c, tm = prog.counts, prog.timing
+        rows += [
+            ("reached", f"{100.0 * prog.reachable_fraction:.1f}% of {c['poses']:,} poses ({c['unreachable']:,} unreachable)"),
+            ("collisions", f"{c['colliding_poses']:,} poses, {c['colliding_moves']:,} moves"),
+            ("cycle time", f"{tm['cycle_s']:.1f} s (scan {tm['scan_s']:.1f} s + moves {tm['transit_s']:.1f} s)"),
+            ("path updates", f"{len(prog.updates)}"),
+            ("lines exported", f"{c['lines_exported']} of {c['lines']}"),
+        ]
+        if prog.reachable_fraction == 0.0:
+            problems.append("the part is out of the robot's reach at this placement: move it (Placement)")
+        problems += list(prog.unreachable[:SUMMARY_PROBLEMS])
+        if len(prog.unreachable) > SUMMARY_PROBLEMS:
+            problems.append(f"... and {len(prog.unreachable) - SUMMARY_PROBLEMS} more (Robot folder, plan.json)")
+        warnings += list(prog.warnings)
+    if sim is not None and sim.coverage is not None:
+        rows.append(("coverage", f"{100.0 * sim.coverage.overall:.1f}% of the scannable area (simulated scan)"))
+    elif sim is not None:
+        rows.append(("coverage", f"simulation failed: {sim.error}"))
+    elif robot_enabled:
+        rows.append(("coverage", "not simulated (Simulation: Simulate scan)"))
+    md = [
+        f"theta_T {p.theta_t_deg:g} deg, w {p.scan_width_mm:g} mm, h {p.depth_of_field_mm:g} mm, "
+        f"H {p.standoff_mm:g} mm, step {p.step_mm:g} mm, {p.rate_hz:g} Hz",
+        "",
+        "| | |",
+        "|---|---|",
+    ]
+    md += [f"| {k} | {v} |" for k, v in rows]
+    if problems:
+        md += ["", "**Problems**", ""] + [f"- {w}" for w in problems]
+    md += ["", "**Warnings**", ""] + ([f"- {w}" for w in warnings] if warnings else ["- none"])
+    return "\n".join(md)
+
+
+def robot_info_text(
+    cell: Cell, joint_names: tuple[str, ...] | list[str], *, robot_note: str, robot_enabled: bool,
+    result: RobotResult | None,
+) -> str:
+    """The Robot folder: the cell, then the robot wave's statistics, path updates and problems."""
+    head = [
+        f"**{cell.name}** with {cell.scanner_name or 'the scanner'}; tool frame {cell.tool_frame}; "
+        f"joints {', '.join(joint_names)}",
+    ]
+    if robot_note:
+        head.append(f"*{robot_note}*")
+    if not robot_enabled:
+        return "\n\n".join([*head, f"*{ROBOT_NOT_RUN}*"])
+    if result is None:
+        return "\n\n".join([*head, f"*{ROBOT_RUNNING}*"])
+    if result.program is None:
+        return "\n\n".join([*head, f"robot stages failed: {result.error}"])
+    prog = result.program
+    st = prog.stats
+    md = [
+        *head,
+        f"Placement: {result.placement.label()}. Robot stages {result.elapsed_s:.2f} s "
+        f"(IK {st.get('ik_poses', 0):,} poses in {st.get('ik_s', 0.0):.2f} s, "
+        f"{st.get('collision_checks', 0):,} collision checks in {st.get('collision_s', 0.0):.2f} s).",
+        f"Near a singularity: {prog.counts['near_singular']:,} poses; near a joint limit: "
+        f"{prog.counts['near_limit']:,}; lines reversed {prog.counts['lines_reversed']}, standoff changed "
+        f"{prog.counts['lines_standoff_changed']}, detours {prog.counts['detours']}.",
+        f"Timing: {prog.timing['acceleration_assumption']}.",
+    ]
+    for title, items in (("Path updates", prog.updates), ("Problems", prog.unreachable)):
+        if items:
+            lines = [f"- {u}" for u in items[:ROBOT_INFO_ITEMS]]
+            if len(items) > ROBOT_INFO_ITEMS:
+                lines.append(f"- ... and {len(items) - ROBOT_INFO_ITEMS} more (plan.json)")
+            md.append(f"**{title}**\n\n" + "\n".join(lines))
+    return "\n\n".join(md)
+
+
+def legend_text(mesh: draw.ColouredMesh, mode: str) -> str:
+    """The colour legend of the part mesh (by ``mode``: region, layer or coverage) and the fixed colours."""
+    rows = [f"**Colours by {mode}**", ""]
+    entries = [f"{_swatch(c)} {label}" for label, c in mesh.legend[:LEGEND_ENTRIES]]
+    if len(mesh.legend) > LEGEND_ENTRIES:
+        entries.append(f"... and {len(mesh.legend) - LEGEND_ENTRIES} more (the palette repeats)")
+    fixed = [
+        (draw.EXCLUDED_GREY, "excluded (fixture-facing)"),
+        (draw.MOVE_COLOUR, "approach/retract/transit (dashed)"),
+        (draw.VIEWPOINT_COLOUR, "viewpoints"),
+        (draw.LASER_COLOUR, "laser fan; pale: depth-of-field window"),
+        (draw.HIGHLIGHT_COLOUR, "current line and region"),
+        (draw.PROBLEM_COLOUR, "unreachable or colliding poses"),
+    ]
+    entries += [f"{_swatch(c)} {label}" for c, label in fixed]
+    rows.append("<br>".join(entries))
+    if mesh.note:
+        rows += ["", f"*{mesh.note}*"]
+    return "\n".join(rows)
+
+
+def sim_info_text(result: SimResult | None, running: bool) -> str:
+    """The Simulation folder: running, not simulated, failed, or the coverage by reason (mm²) and the cloud."""
+    if running:
+        return "*simulating the scan...*"
+    if result is None:
+        return ("*not simulated*: **Simulate scan** casts the laser of every exported scan pose of the robot "
+                "program against the part (a new plan or placement clears the view)")
+    if result.coverage is None:
+        return f"**simulation failed:** {result.error}"
+    from workbench.sim.coverage import REASONS
+
+    cov = result.coverage
+    rows = [
+        f"**Coverage {100.0 * cov.overall:.1f}%** of the scannable area "
+        f"({cov.measured_area_mm2:,.0f} of {cov.scannable_area_mm2:,.0f} mm²); {result.profiles:,} profiles "
+        f"simulated in {result.elapsed_s:.1f} s.",
+        "",
+        "<br>".join(
+            [f"{_swatch(draw.COVERAGE_COLOURS['measured'])} measured: {cov.measured_area_mm2:,.0f} mm²"]
+            + [f"{_swatch(draw.COVERAGE_COLOURS[k])} not measured, {k.replace('_', ' ')}: "
+               f"{cov.by_reason_mm2.get(k, 0.0):,.0f} mm²" for k in REASONS[1:]]
+            + [f"{_swatch(draw.EXCLUDED_GREY)} not scannable (excluded)"]
+        ),
+        "",
+        "A facet shows as measured when at least half of its area was; otherwise by the main reason "
+        "of its unmeasured area.",
+    ]
+    if result.cloud is not None:
+        shown = f"every {result.cloud_stride}th shown" if result.cloud_stride > 1 else "all shown"
+        rows += ["", f"Simulated cloud: {result.cloud_points:,} points in the robot base frame ({shown})."]
+    else:
+        rows += ["", f"No simulated cloud: {result.cloud_note or 'no measured points'}."]
+    return "\n".join(rows)
+
+
+def accept_text(
+    files: dict[str, str] | None, notes: list[str], *, planning: bool, refused: bool, robot_running: bool,
+) -> str:
+    """The acceptance line: the accepted files (``files``, with notes), or why there is nothing to accept."""
+    if files is not None:
+        text = "**accepted**: " + ", ".join(files)
+        if notes:
+            text += "<br>" + "<br>".join(f"note: {n}" for n in notes)
+        return text
+    if planning:
+        return "*planning...*"
+    if refused:
+        return "*cannot accept: the current settings cannot be planned (the last good plan is shown)*"
+    if robot_running:
+        return f"*{ROBOT_RUNNING} accept when they finish*"
+    return "*not accepted*: check the plan, then accept it"
+
+
+def pose_text(pose: Any, region: int, t: float, duration_s: float, *, held: bool, robot_running: bool) -> str:
+    """The animation line: where on the path time ``t`` (s) is, and whether the robot reaches it."""
+    where = f"line {pose.line}" if pose.kind == "scan" else pose.kind
+    text = f"{where} · layer {pose.layer} (region {region}) · {float(t):.1f} of {duration_s:.1f} s"
+    if held and isinstance(pose, draw.RobotPose) and pose.q is None:
+        text += " · **unreachable: no pose of the program is reachable; the robot stays where it is**"
+    elif held:
+        text += " · **unreachable: the robot holds its last reachable configuration**"
+    elif robot_running:
+        text += f" · {ROBOT_RUNNING} (scanner only)"
+    return text

@@ -1,0 +1,161 @@
+"""The workbench's state without viser: what to plan, what was planned, which results are current.
+
+A plan, a placement, a robot result and a simulated scan each carry a generation number; a result is
+shown only while the generations it was made for are still the current ones. :class:`AppState`
+holds all of it behind one lock; the waves write it, the app and the panels read it.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from workbench.part import Part
+from workbench.plan.pipeline import Plan
+from workbench.ui.cellscene import Placement
+from workbench.ui.session import PartRef
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """A snapshot of what to plan: the part and the raw control values (validated by the worker)."""
+
+    part: Part
+    part_ref: PartRef
+    values: dict[str, Any]
+    submitted: float  # perf_counter() at submission
+    reason: str
+    method: str = "article"
+
+
+#: A robot-wave stage: (plan, T_base_part 4x4 mm, cancelled) -> RobotProgram. ``cancelled()`` turns
+#: True when a newer plan or placement makes the result useless. The default runs
+#: :func:`workbench.robot.program.run_robot_stages` in the app's cell.
+RobotStage = Callable[[Plan, np.ndarray, Callable[[], bool]], Any]
+
+
+@dataclass(frozen=True)
+class RobotRequest:
+    """A robot-wave job: a published plan at a placement (with both generations)."""
+
+    plan_generation: int
+    plan: Plan
+    placement_generation: int
+    placement: Placement
+    submitted: float  # perf_counter()
+
+
+@dataclass(frozen=True)
+class RobotResult:
+    """What the robot wave found for (plan generation, placement generation)."""
+
+    plan_generation: int
+    placement_generation: int
+    placement: Placement
+    program: Any | None  # RobotProgram; None if the robot stages failed
+    error: str | None
+    elapsed_s: float
+
+
+@dataclass(frozen=True)
+class SimRequest:
+    """A simulation job: the plan shown and its robot program at a placement (both generations)."""
+
+    plan_generation: int
+    plan: Plan
+    placement_generation: int
+    program: Any
+    submitted: float  # perf_counter()
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """The simulated scan of (plan generation, placement generation): its coverage and cloud.
+
+    ``cloud`` is the display subsample (base frame, mm, float32, (n, 3)) of the ``cloud_points``
+    points assembled through the robot's joints (eq. 25); ``cloud_note`` says why there is none."""
+
+    plan_generation: int
+    placement_generation: int
+    coverage: Any | None  # workbench.sim.coverage.Coverage
+    cloud: np.ndarray | None
+    cloud_points: int
+    cloud_stride: int
+    cloud_note: str
+    profiles: int
+    error: str | None
+    elapsed_s: float
+
+
+@dataclass(frozen=True)
+class Notice:
+    """A notification sent (or meant) for a client; ``client_id`` None: no client asked."""
+
+    title: str
+    body: str
+    error: bool
+    client_id: int | None
+
+
+class AppState:
+    """Part, placement, plan, acceptance and the waves' results, with their generations.
+
+    Read and write under ``lock`` (an RLock, never held while calling into viser). A result is
+    current when its plan and placement generations are the state's (``current_robot_result``,
+    ``current_sim_result``)."""
+
+    def __init__(self, part: Part, part_ref: PartRef, placement: Placement) -> None:
+        self.lock = threading.RLock()
+        self.part, self.part_ref = part, part_ref
+        self.placement = placement
+        self.placement_generation = 0
+        self.plan: Plan | None = None
+        self.plan_generation = 0
+        self.accepted_plan: Plan | None = None
+        self.accepted_program: Any | None = None
+        self.export_files: tuple[dict[str, str], list[str]] | None = None
+        self.last_error: str | None = None
+        self.error_generation = 0
+        self.robot_result: RobotResult | None = None
+        self.sim_result: SimResult | None = None
+        self.sim_running = False
+
+    def current_robot_result(self) -> RobotResult | None:
+        """The robot result of the plan and placement shown, or None (call under ``lock``)."""
+        r = self.robot_result
+        if r is None or r.plan_generation != self.plan_generation or r.placement_generation != self.placement_generation:
+            return None
+        return r
+
+    def current_sim_result(self) -> SimResult | None:
+        """The simulated scan of the plan and placement shown, or None (call under ``lock``)."""
+        r = self.sim_result
+        if r is None or r.plan_generation != self.plan_generation or r.placement_generation != self.placement_generation:
+            return None
+        return r
+
+    def is_outdated(self, plan_generation: int, placement_generation: int) -> bool:
+        """True when a newer plan or placement replaced the pair of generations."""
+        with self.lock:
+            return plan_generation != self.plan_generation or placement_generation != self.placement_generation
+
+    def clear_acceptance(self) -> None:
+        """Forget the accepted plan and its export files (call under ``lock``)."""
+        self.accepted_plan, self.accepted_program, self.export_files = None, None, None
+
+    def record_refusal(self, generation: int, message: str, *, internal: bool = False) -> None:
+        """A plan request that could not be planned: its message is shown while it is the newest."""
+        with self.lock:
+            if internal or generation > self.error_generation:
+                self.error_generation, self.last_error = generation, message
+
+    def set_part(self, part: Part, ref: PartRef) -> bool:
+        """Make ``part`` current; True when its geometry differs from the previous part."""
+        with self.lock:
+            changed = part.key != self.part.key
+            self.part, self.part_ref = part, ref
+        return changed

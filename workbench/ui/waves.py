@@ -1,0 +1,237 @@
+"""The workbench's background waves (no viser), each on its own :class:`LatestWorker`:
+
+* geometry: plan a request (the pipeline with its stage cache, or a comparison planner);
+* robot: the robot stages (IK, collisions with path repairs, timing) of a published plan at the
+  current placement, cancelled when a newer plan or placement makes it useless;
+* simulation: the scanner's profiles of the robot program against the part, the coverage and the
+  cloud assembled through the joints.
+
+A wave computes; what to do with its result (draw it, or drop it as stale) is the app's callbacks'
+job, called on the wave's thread: ``on_plan(gen, plan, request)``, ``on_refused()``,
+``on_robot(request, program, error, elapsed_s, drawing_started)``, ``on_sim(sim_generation, result)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import WorkbenchError
+from workbench.params import ScanParams
+from workbench.plan.alternatives import plan_with_method
+from workbench.plan.pipeline import Pipeline, Plan
+from workbench.robot.cell import Cell
+from workbench.robot.errors import RobotCancelled
+from workbench.ui import draw
+from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotStage, SimRequest, SimResult
+from workbench.ui.worker import LatestWorker
+
+log = logging.getLogger("workbench.ui")
+
+
+class Waves:
+    """The three workers and their jobs over one :class:`AppState`.
+
+    ``robot_stage`` defaults to :func:`workbench.robot.program.run_robot_stages` in ``cell`` with
+    the robot wave's own RobotModel. Unexpected exceptions are appended to ``errors``."""
+
+    def __init__(
+        self, state: AppState, cell: Cell, *, robot_enabled: bool, robot_stage: RobotStage | None,
+        errors: list[str],
+        on_plan: Callable[[int, Plan, PlanRequest], None],
+        on_refused: Callable[[], None],
+        on_robot: Callable[[RobotRequest, Any, str | None, float, float], None],
+        on_sim: Callable[[int, SimResult], None],
+    ) -> None:
+        from workbench.robot.kinematics import RobotModel
+
+        self.state = state
+        self.cell = cell
+        self.robot_enabled = robot_enabled
+        self.errors = errors
+        self._on_plan, self._on_refused, self._on_robot, self._on_sim = on_plan, on_refused, on_robot, on_sim
+        self._pipeline = Pipeline()
+        # One RobotModel per thread that uses one (pinocchio data is not thread-safe).
+        self._robot_model = RobotModel.from_cell(cell) if robot_enabled else None
+        self._robot_stage: RobotStage = robot_stage or self._default_robot_stage
+        self._sim_robot: Any | None = None
+        self._casters: OrderedDict[int, tuple[Any, Any]] = OrderedDict()  # id(mesh) -> (mesh, RayCaster)
+        self._lock = threading.Lock()
+        self.plan_worker = LatestWorker("plan", self._plan_job)
+        self.robot_worker = LatestWorker("robot", self._robot_job)
+        self.sim_worker = LatestWorker("sim", self._sim_job)
+
+    # -- control
+
+    def submit_plan(self, request: PlanRequest) -> int:
+        """Queue a re-plan (the latest request wins); returns its generation."""
+        return self.plan_worker.submit(request)
+
+    def submit_robot(self) -> None:
+        """Queue the robot stages of the state's plan at its placement (nothing without robot or plan)."""
+        if not self.robot_enabled:
+            return
+        state = self.state
+        with state.lock:
+            plan = state.plan
+            if plan is None:
+                return
+            request = RobotRequest(
+                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter()
+            )
+        self.robot_worker.submit(request)
+
+    def submit_sim(self, request: SimRequest) -> None:
+        """Queue the simulation of a robot program."""
+        self.sim_worker.submit(request)
+
+    def shown_is_current(self) -> bool:
+        """True when the plan shown is that of the latest request (nothing being planned).
+        Call under the state's lock."""
+        return (
+            self.state.plan is not None
+            and not self.plan_worker.busy()
+            and self.state.plan_generation == self.plan_worker.generation
+        )
+
+    def sim_stale(self, sim_generation: int, plan_generation: int, placement_generation: int) -> bool:
+        """True when a newer plan, placement or simulation request makes a simulation useless."""
+        outdated = self.state.is_outdated(plan_generation, placement_generation)
+        return outdated or self.sim_worker.is_stale(sim_generation)
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Wait until every wave is idle (nothing running or waiting); False on timeout (s)."""
+        deadline = time.monotonic() + timeout
+        workers = (self.plan_worker, self.robot_worker, self.sim_worker)
+        while True:
+            if deadline - time.monotonic() <= 0:
+                return False
+            for w in workers:
+                if not w.wait_idle(max(0.0, deadline - time.monotonic())):
+                    return False
+            if not any(w.busy() for w in workers):
+                return True
+
+    def stop(self) -> None:
+        """Stop the three workers."""
+        self.plan_worker.stop()
+        self.robot_worker.stop()
+        self.sim_worker.stop()
+
+    # -- the geometry wave
+
+    def _plan_job(self, gen: int, req: PlanRequest) -> None:
+        try:
+            params = ScanParams(**req.values)
+            if req.method == "article":
+                plan = self._pipeline.run(req.part, params)
+            else:  # the comparison planners have no stage cache
+                plan = plan_with_method(req.part, params, req.method)
+            self._on_plan(gen, plan, req)
+        except WorkbenchError as exc:
+            self.state.record_refusal(gen, str(exc))
+            log.info("plan %d refused: %s", gen, exc)
+            self._on_refused()
+        except Exception as exc:
+            log.exception("planning failed")
+            self.errors.append(f"{type(exc).__name__}: {exc}")
+            self.state.record_refusal(gen, f"internal error: {type(exc).__name__}: {exc}", internal=True)
+            self._on_refused()
+
+    # -- the robot wave
+
+    def _default_robot_stage(self, plan: Plan, T_base_part: np.ndarray, cancelled: Callable[[], bool]) -> Any:
+        from workbench.robot.program import run_robot_stages
+
+        return run_robot_stages(plan, self.cell, self._robot_model, T_base_part=T_base_part, cancelled=cancelled)
+
+    def _robot_job(self, rgen: int, req: RobotRequest) -> None:
+        gen, pgen = req.plan_generation, req.placement_generation
+
+        def cancelled() -> bool:
+            outdated = self.state.is_outdated(gen, pgen)
+            return outdated or self.plan_worker.is_stale(gen) or self.robot_worker.is_stale(rgen)
+
+        if cancelled():
+            return  # a newer plan or placement is on its way and brings its own robot wave
+        start = time.perf_counter()
+        program, error = None, None
+        try:
+            program = self._robot_stage(req.plan, req.placement.T_base_part, cancelled)
+        except RobotCancelled:
+            return  # superseded: the newer request's wave draws its own results
+        except WorkbenchError as exc:
+            error = str(exc)
+        except Exception as exc:
+            log.exception("robot stages failed")
+            self.errors.append(f"robot stages: {type(exc).__name__}: {exc}")
+            error = f"internal error {type(exc).__name__}: {exc}"
+        elapsed = time.perf_counter() - start
+        self._on_robot(req, program, error, elapsed, time.perf_counter())
+
+    # -- the simulation wave
+
+    def _caster(self, mesh: Any) -> Any:
+        """A RayCaster of the refined mesh (kept for the last two meshes: re-simulating is cheap)."""
+        from workbench.sim.scanner import RayCaster
+
+        with self._lock:
+            hit = self._casters.get(id(mesh))
+        if hit is not None and hit[0] is mesh:
+            return hit[1]
+        caster = RayCaster.of(mesh)
+        with self._lock:
+            self._casters[id(mesh)] = (mesh, caster)
+            while len(self._casters) > 2:
+                self._casters.popitem(last=False)
+        return caster
+
+    def _assemble_cloud(self, scan: Any, program: Any) -> tuple[np.ndarray | None, int, int, str]:
+        """The simulated cloud in the base frame through the robot's joints, subsampled for display:
+        (points (n, 3) mm or None, points assembled, display stride, why there is none)."""
+        from workbench.robot.kinematics import RobotModel
+        from workbench.sim.assemble import CloudError, assemble_program
+
+        if self._sim_robot is None:  # the simulation thread's own model (pinocchio data is per thread)
+            self._sim_robot = RobotModel.from_cell(self.cell)
+        try:
+            cloud = assemble_program(scan, program, self._sim_robot)
+        except CloudError as exc:
+            return None, 0, 1, str(exc)
+        points, stride = draw.subsample_cloud(cloud.points)
+        return points, len(cloud), stride, ""
+
+    def _sim_job(self, sgen: int, req: SimRequest) -> None:
+        def stale() -> bool:
+            return self.sim_stale(sgen, req.plan_generation, req.placement_generation)
+
+        start = time.perf_counter()
+        coverage, cloud, n_points, stride, note, error, profiles = None, None, 0, 1, "", None, 0
+        try:
+            if not stale():
+                from workbench.sim.coverage import measure_coverage
+                from workbench.sim.scanner import simulate_program
+
+                caster = self._caster(req.plan.mesh)
+                scan = simulate_program(req.program, caster, params=req.plan.params)
+                profiles = scan.profiles
+                if not stale():
+                    coverage = measure_coverage(req.plan, scan, req.program, caster=caster)
+                if not stale():
+                    cloud, n_points, stride, note = self._assemble_cloud(scan, req.program)
+        except WorkbenchError as exc:
+            error = str(exc)
+        except Exception as exc:
+            log.exception("simulation failed")
+            self.errors.append(f"simulation: {type(exc).__name__}: {exc}")
+            error = f"internal error {type(exc).__name__}: {exc}"
+        elapsed = time.perf_counter() - start
+        result = SimResult(req.plan_generation, req.placement_generation, coverage, cloud, n_points, stride, note,
+                           profiles, error, elapsed)
+        self._on_sim(sgen, result)
