@@ -40,18 +40,18 @@ from workbench.params import ScanParams
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, load_cell
-from workbench.ui import panels
 from workbench.ui.animator import Animator
 from workbench.ui.cellscene import PLACEMENT_FIELDS, Placement
 from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_controls
+from workbench.ui.display import Display
 from workbench.ui.library import BENCH_NAMES, MAX_UPLOAD_MB, PartLibrary, UploadRefused
+from workbench.ui.presenter import Presenter
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.session import UI_PARAMS, PartRef, Session, SessionError, session_from_json, session_to_json
 from workbench.ui.state import (
     AppState,
     Notice,
     PlanRequest,
-    RobotRequest,
     RobotResult,
     RobotStage,
     SimRequest,
@@ -103,24 +103,17 @@ class WorkbenchApp:
         self.library = PartLibrary(max_upload_mb)
         part, ref = self.library.initial(part_spec, units)
         self.state = AppState(part, ref, self.default_placement)
-        self._status_lock = threading.Lock()
         self._quiet = Quiet()
-        self.status_text = ""
         self.notifications: deque[Notice] = deque(maxlen=200)
         self.downloads: deque[tuple[str, bytes]] = deque(maxlen=20)
         self.errors: list[str] = []
-        self.latencies_ms: deque[float] = deque(maxlen=1000)
-        self.publish_times: dict[int, float] = {}
-        #: plan generation -> (robot wave submitted, result drawing started, done), perf_counter().
-        self.robot_times: dict[int, tuple[float, float, float]] = {}
-        self.last_publish_ms = 0.0
-        self._frame_pending = True
 
         self._ready = threading.Event()  # callbacks do nothing until the app is built
         # Workers first: a browser may connect (and move a slider) as soon as the server runs.
         self.waves = Waves(
             self.state, self.cell, robot_enabled=self.robot_enabled, robot_stage=robot_stage, errors=self.errors,
-            on_plan=self._on_plan, on_refused=self._on_refused, on_robot=self._on_robot, on_sim=self._on_sim,
+            on_plan=lambda *a: self.display.show_plan(*a), on_refused=lambda: self.display.after_refusal(),
+            on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a),
         )
         self.server = viser.ViserServer(host=host, port=port, label="Scan-path workbench", verbose=verbose)
         self.host = host
@@ -139,9 +132,16 @@ class WorkbenchApp:
         self.scene = SceneDrawer(self.server, self.cell, RobotModel.from_cell(self.cell), self.state,
                                  self.controls, self.robot_enabled)
         self.animator = Animator(self.scene, self.controls, self._quiet, self.errors)
+        self.presenter = Presenter(self.state, self.controls, self.waves.plan_worker, self.cell, self.default_placement,
+                                   self.scene.display_robot.joint_names, self.scene.robot_note, self.robot_enabled)
+        self.display = Display(self.server, self.state, self.waves, self.scene, self.animator, self.presenter,
+                               self.controls, self.robot_enabled)
+        #: Latency records (see :class:`~workbench.ui.display.Display`), read by the browser benchmark.
+        self.latencies_ms, self.publish_times, self.robot_times = (
+            self.display.latencies_ms, self.display.publish_times, self.display.robot_times)
         self.scene.frame_camera(self.scene.cell_points(part.vertices))
-        self._render_part_info()
-        self._render_placement_info()
+        self.presenter.render_part_info()
+        self.presenter.render_placement_info()
         self.animator.start()
         self._ready.set()
         self.request_replan("start")
@@ -196,6 +196,11 @@ class WorkbenchApp:
     def last_error(self) -> str | None:
         """The newest planning refusal's message."""
         return self.state.last_error
+
+    @property
+    def status_text(self) -> str:
+        """The status line last shown (markdown)."""
+        return self.presenter.status_text
 
     @property
     def robot_result(self) -> RobotResult | None:
@@ -260,8 +265,8 @@ class WorkbenchApp:
         with state.lock:
             state.sim_running = True
             self.waves.submit_sim(SimRequest(gen, plan, pgen, result.program, time.perf_counter()))
-        self._render_sim_info()
-        self._render_status()
+        self.presenter.render_sim_info()
+        self.presenter.render_status()
         return True
 
     def set_placement(self, client: viser.ClientHandle | None = None, **values: float) -> None:
@@ -300,8 +305,8 @@ class WorkbenchApp:
                 method=str(self.controls.method.value),
             )
             gen = self.waves.submit_plan(request)
-        self._render_status()
-        self._render_accept()
+        self.presenter.render_status()
+        self.presenter.render_accept()
         return gen
 
     def stop(self) -> None:
@@ -361,7 +366,7 @@ class WorkbenchApp:
         if stale:
             self._notify(client, "Not accepted", "The plan or the placement changed meanwhile; accept again.")
             return False
-        self._render_accept()
+        self.presenter.render_accept()
         extra = (" " + " ".join(notes)) if notes else ""
         self._notify(client, "Plan accepted", f"Export below: {', '.join(files)}.{extra}", error=False)
         return True
@@ -447,9 +452,9 @@ class WorkbenchApp:
                 for field, v in s.placement.items():
                     c.placement(field).value = v
         if s.placement is not None:
-            self._apply_placement(self.placement.with_values(s.placement), submit=False)
+            self.display.move_part(self.placement.with_values(s.placement), submit=False)
         self._set_part(part, s.part, client, replan=False)
-        self._redraw_colours()
+        self.display.redraw_colours()
         self.request_replan("session")
         self._notify(client, "Session loaded", f"{s.part.label}; planning.", error=False)
         return True
@@ -466,7 +471,7 @@ class WorkbenchApp:
         c.part.on_update(g(self._on_part_choice))
         c.units.on_update(g(lambda e: self._reload_in_units(str(c.units.value), e.client)))
         c.upload.on_upload(g(lambda e: self.load_upload(e.target.value.name, e.target.value.content, e.client)))
-        c.colour_by_layer.on_update(g(lambda e: self._redraw_colours()))
+        c.colour_by_layer.on_update(g(lambda e: self.display.redraw_colours()))
         for flag in (c.show_axes, c.show_rectangles, c.show_lines, c.show_viewpoints, c.show_moves,
                      c.show_robot, c.show_cell, c.show_cloud):
             flag.on_update(g(lambda e: self.scene.apply_visibility()))
@@ -478,7 +483,7 @@ class WorkbenchApp:
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))
         c.accept.on_click(g(lambda e: self.accept(e.client)))
         c.simulate.on_click(g(lambda e: self.simulate(e.client)))
-        c.show_coverage.on_update(g(lambda e: self._redraw_colours()))
+        c.show_coverage.on_update(g(lambda e: self.display.redraw_colours()))
         c.rich_render.on_update(g(lambda e: self.scene.apply_rendering(bool(c.rich_render.value))))
         for what in EXPORTS:
             c.export_button(what).on_click(g(lambda e, w=what: self.export(w, e.client)))
@@ -508,7 +513,7 @@ class WorkbenchApp:
             if not lo <= values[field] <= hi:
                 self._notify(client, "Placement not applied", f"{label} must be within {lo:g}..{hi:g}")
                 return
-        self._apply_placement(self.placement.with_values(values), submit=True)
+        self.display.move_part(self.placement.with_values(values), submit=True)
 
     def _on_part_choice(self, event: Any) -> None:
         label = str(self.controls.part.value)
@@ -530,9 +535,9 @@ class WorkbenchApp:
             if tuple(dropdown.options) != options:
                 dropdown.options = options
             dropdown.value = ref.label
-        self._render_part_info()
+        self.presenter.render_part_info()
         if changed:
-            self._frame_pending = True
+            self.display.frame_pending = True
             self.scene.frame_camera(self.scene.cell_points(part.vertices))
         if replan:
             self.request_replan("part")
@@ -561,220 +566,6 @@ class WorkbenchApp:
         self.downloads.append((name, data))
         if client is not None:
             client.send_file_download(name, data, save_immediately=True)
-
-    # ------------------------------------------------------------------------------ the waves' results
-
-    def _on_plan(self, gen: int, plan: Plan, req: PlanRequest) -> None:
-        """A plan from the geometry wave: show it if it is the newest, then start its robot wave."""
-        state, scene = self.state, self.scene
-        with scene.lock:
-            with state.lock:
-                if gen <= state.plan_generation:
-                    return  # a newer plan is already shown
-            start = time.perf_counter()
-            with state.lock:
-                state.plan, state.plan_generation = plan, gen
-                state.clear_acceptance()
-            self._clear_robot_display()
-            scene.clear_sim()
-            with self.server.atomic():
-                note = scene.draw_nodes(plan, self.controls.colour_by(), self.animator.set_path)
-                scene.scanner.visible = True
-                self.animator.show_pose()
-            self.controls.summary.content = self._summary(plan, note)
-            self._render_accept()
-            self._render_sim_info()
-            if self._frame_pending and plan.part is self.part:
-                self._frame_pending = False
-                scene.frame_camera(scene.cell_points(plan.part.vertices))
-            self.server.flush()
-            done = time.perf_counter()
-            self.last_publish_ms = (done - start) * 1000.0
-            self.latencies_ms.append((done - req.submitted) * 1000.0)
-            self.publish_times[gen] = done
-            if len(self.publish_times) > 1000:
-                self.publish_times.pop(next(iter(self.publish_times)))
-        self.waves.submit_robot()
-        self._render_status()
-
-    def _on_refused(self) -> None:
-        """The last good plan stays; if its robot wave was skipped (a newer request was waiting), run it."""
-        with self.state.lock:
-            missing = self.robot_enabled and self.state.plan is not None and self.state.current_robot_result() is None
-        if missing and not self.waves.robot_worker.busy():
-            self.waves.submit_robot()
-        self._render_status()
-        self._render_accept()
-
-    def _on_robot(self, req: RobotRequest, program: Any, error: str | None, elapsed_s: float, drawing: float) -> None:
-        """The robot wave's program: store and draw it if its plan and placement are still shown."""
-        state, scene = self.state, self.scene
-        gen, pgen = req.plan_generation, req.placement_generation
-        with scene.lock:
-            with state.lock:
-                if gen != state.plan_generation or pgen != state.placement_generation:
-                    return
-                result = RobotResult(gen, pgen, req.placement, program, error, elapsed_s)
-                state.robot_result = result
-            with self.server.atomic():
-                if program is not None:
-                    scene.draw_problems(req.plan, program)
-                    self.animator.set_robot_program(req.plan, program)
-                self.controls.summary.content = self._summary(req.plan, scene.stride_note)
-                self.controls.robot_info.content = self._robot_info(result)
-            self._render_accept()
-            self._render_status()
-            self.server.flush()
-        self.robot_times[gen] = (req.submitted, drawing, time.perf_counter())
-        if len(self.robot_times) > 1000:
-            self.robot_times.pop(next(iter(self.robot_times)))
-
-    def _on_sim(self, sgen: int, result: SimResult) -> None:
-        """The simulation wave's result: store and draw it unless a newer plan or placement came."""
-        state, scene = self.state, self.scene
-        with scene.lock:
-            with state.lock:
-                stale = self.waves.sim_stale(sgen, result.plan_generation, result.placement_generation)
-                publish = not stale and (result.coverage is not None or result.error is not None)
-                if publish:
-                    state.sim_result = result
-                state.sim_running = self.waves.sim_worker.waiting()
-                plan = state.plan
-            if publish and plan is not None:
-                with self.server.atomic():
-                    scene.draw_sim_result(plan)
-                    self.controls.summary.content = self._summary(plan, scene.stride_note)
-            self._render_sim_info()
-            self._render_status()
-            self.server.flush()
-
-    def _apply_placement(self, placement: Placement, submit: bool = True) -> None:
-        """A new placement: move the part node, drop the robot results, re-run the robot stages."""
-        state, scene = self.state, self.scene
-        with scene.lock:
-            with state.lock:
-                if placement == state.placement:
-                    return
-                state.placement = placement
-                state.placement_generation += 1
-                state.clear_acceptance()
-                plan = state.plan
-            with self.server.atomic():
-                scene.move_part_node()
-                self._clear_robot_display()
-                scene.clear_sim()
-                if plan is not None:
-                    scene.draw_mesh(plan, self.controls.colour_by(), None)
-                    self.controls.summary.content = self._summary(plan, scene.stride_note)
-                self.controls.robot_info.content = self._robot_info(None)
-                self.animator.show_pose()
-            self._render_placement_info()
-            self._render_accept()
-            self._render_sim_info()
-            self.server.flush()
-        if submit:
-            self.waves.submit_robot()
-        self._render_status()
-
-    def _clear_robot_display(self) -> None:
-        """The robot results no longer fit (new plan or placement): no red marks, no joint timeline."""
-        self.scene.remove("/part/problems")
-        self.animator.clear_robot()
-
-    def _redraw_colours(self) -> None:
-        with self.scene.lock:
-            plan = self.state.plan
-            if plan is None:
-                return
-            with self.server.atomic():
-                self.scene.draw_nodes(plan, self.controls.colour_by(), self.animator.set_path)
-            self.server.flush()
-
-    # ------------------------------------------------------------------------------ panels
-
-    def _summary(self, plan: Plan, note: str = "") -> str:
-        with self.state.lock:
-            shown = self.state.plan is plan
-            result = self.state.current_robot_result() if shown else None
-            sim = self.state.current_sim_result() if shown else None
-        return panels.summary_text(plan, note, robot_enabled=self.robot_enabled, robot_result=result, sim=sim)
-
-    def _robot_info(self, result: RobotResult | None) -> str:
-        return panels.robot_info_text(self.cell, self.scene.display_robot.joint_names, robot_note=self.scene.robot_note,
-                                      robot_enabled=self.robot_enabled, result=result)
-
-    def _render_part_info(self) -> None:
-        self.controls.part_info.content = panels.part_info_text(self.part, self.part_ref)
-
-    def _render_placement_info(self) -> None:
-        self.controls.placement_info.content = panels.placement_info_text(self.placement, self.default_placement,
-                                                                          self.cell)
-
-    def _render_sim_info(self) -> None:
-        with self.state.lock:
-            text = panels.sim_info_text(self.state.current_sim_result(), self.state.sim_running)
-        if self.controls.sim_info.content != text:
-            self.controls.sim_info.content = text
-
-    def _render_status(self) -> None:
-        """Status line and progress bar from the current state (atomic: the last call is right)."""
-        state, c = self.state, self.controls
-        with self._status_lock:
-            with state.lock:
-                worker = self.waves.plan_worker
-                running = worker.running()
-                pending = worker.waiting() or (
-                    running is not None and running > max(state.plan_generation, state.error_generation)
-                )
-                plan = state.plan
-                result = state.current_robot_result()
-                robot_busy = self.robot_enabled and result is None and plan is not None
-                text = panels.status_text(
-                    plan, pending=pending, error=state.last_error,
-                    error_newer=state.error_generation > state.plan_generation, robot_busy=robot_busy,
-                    robot_result=result, sim_busy=state.sim_running, publish_ms=self.last_publish_ms,
-                )
-                busy = bool(pending or robot_busy or state.sim_running)
-            self.status_text = text
-            if c.status.content != text:
-                c.status.content = text
-            if c.progress.visible != busy:
-                c.progress.visible = busy
-
-    def _render_accept(self) -> None:
-        """Accept button, export buttons and the acceptance line from the current state."""
-        state = self.state
-        with state.lock:
-            plan = state.plan
-            result = state.current_robot_result()
-            accepted = (
-                state.accepted_plan is not None
-                and state.accepted_plan is plan
-                and (not self.robot_enabled or (result is not None and state.accepted_program is result.program))
-            )
-            export = state.export_files if accepted else None
-            pending = max(state.plan_generation, state.error_generation) < self.waves.plan_worker.generation
-            refused = not pending and state.error_generation > state.plan_generation
-            robot_running = self.robot_enabled and result is None
-        c = self.controls
-        ready = plan is not None and not pending and not refused and not robot_running
-        files, notes = export if export is not None else (None, [])
-        modules = [k for k in files if k.endswith(".mod")] if files is not None else []
-        text = panels.accept_text(files, notes, planning=plan is None or pending, refused=refused,
-                                  robot_running=robot_running)
-        mod_label = f"Download RAPID: {len(modules)} modules (.zip)" if len(modules) > 1 else "Download program.mod"
-        updates: list[tuple[Any, str, Any]] = [
-            (c.accept, "disabled", not ready),
-            (c.export_mod, "disabled", not (files is not None and modules)),
-            (c.export_mod, "label", mod_label),
-            (c.export_csv, "disabled", not accepted),
-            (c.export_json, "disabled", not accepted),
-            (c.export_zip, "disabled", not accepted),
-            (c.accept_info, "content", text),
-        ]
-        for handle, attr, value in updates:
-            if getattr(handle, attr) != value:
-                setattr(handle, attr, value)
 
 
 def serve(

@@ -1,0 +1,179 @@
+"""The display of the waves' results: a plan, a robot program, a simulated scan or a new placement
+is stored in the state if it is still current and drawn (scene, animator, panels) in one atomic
+scene update. Called on the waves' threads; ``lock`` order: the scene's, then the state's."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Any
+
+import viser
+
+from workbench.part import Part
+from workbench.plan.pipeline import Plan
+from workbench.ui.animator import Animator
+from workbench.ui.cellscene import Placement
+from workbench.ui.controls import Controls
+from workbench.ui.presenter import Presenter
+from workbench.ui.scene import SceneDrawer
+from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotResult, SimResult
+from workbench.ui.waves import Waves
+
+#: How many generations the latency records keep.
+RECORDS_KEPT = 1000
+
+
+class Display:
+    """Shows what the waves deliver, dropping what a newer plan or placement made stale.
+
+    Latency records (perf_counter() s): ``publish_times`` (plan generation -> scene update sent),
+    ``latencies_ms`` (request -> scene update sent, ms), ``robot_times`` (plan generation ->
+    (robot wave submitted, result drawing started, done)). ``frame_pending``: frame the camera on
+    the next plan of the current part."""
+
+    def __init__(self, server: viser.ViserServer, state: AppState, waves: Waves, scene: SceneDrawer,
+                 animator: Animator, presenter: Presenter, controls: Controls, robot_enabled: bool) -> None:
+        self.server = server
+        self.state = state
+        self.waves = waves
+        self.scene = scene
+        self.animator = animator
+        self.presenter = presenter
+        self.controls = controls
+        self.robot_enabled = robot_enabled
+        self.frame_pending = True
+        self.latencies_ms: deque[float] = deque(maxlen=RECORDS_KEPT)
+        self.publish_times: dict[int, float] = {}
+        self.robot_times: dict[int, tuple[float, float, float]] = {}
+
+    def _current_part(self) -> Part:
+        with self.state.lock:
+            return self.state.part
+
+    def show_plan(self, gen: int, plan: Plan, req: PlanRequest) -> None:
+        """A plan from the geometry wave: show it if it is the newest, then start its robot wave."""
+        state, scene = self.state, self.scene
+        with scene.lock:
+            with state.lock:
+                if gen <= state.plan_generation:
+                    return  # a newer plan is already shown
+            start = time.perf_counter()
+            with state.lock:
+                state.plan, state.plan_generation = plan, gen
+                state.clear_acceptance()
+            self._clear_robot()
+            scene.clear_sim()
+            with self.server.atomic():
+                note = scene.draw_nodes(plan, self.controls.colour_by(), self.animator.set_path)
+                scene.scanner.visible = True
+                self.animator.show_pose()
+            self.controls.summary.content = self.presenter.summary(plan, note)
+            self.presenter.render_accept()
+            self.presenter.render_sim_info()
+            if self.frame_pending and plan.part is self._current_part():
+                self.frame_pending = False
+                scene.frame_camera(scene.cell_points(plan.part.vertices))
+            self.server.flush()
+            done = time.perf_counter()
+            self.presenter.publish_ms = (done - start) * 1000.0
+            self.latencies_ms.append((done - req.submitted) * 1000.0)
+            self.publish_times[gen] = done
+            if len(self.publish_times) > RECORDS_KEPT:
+                self.publish_times.pop(next(iter(self.publish_times)))
+        self.waves.submit_robot()
+        self.presenter.render_status()
+
+    def after_refusal(self) -> None:
+        """The last good plan stays; if its robot wave was skipped (a newer request was waiting), run it."""
+        with self.state.lock:
+            missing = self.robot_enabled and self.state.plan is not None and self.state.current_robot_result() is None
+        if missing and not self.waves.robot_worker.busy():
+            self.waves.submit_robot()
+        self.presenter.render_status()
+        self.presenter.render_accept()
+
+    def show_robot(self, req: RobotRequest, program: Any, error: str | None, elapsed_s: float, drawing: float) -> None:
+        """The robot wave's program: store and draw it if its plan and placement are still shown."""
+        state, scene = self.state, self.scene
+        gen, pgen = req.plan_generation, req.placement_generation
+        with scene.lock:
+            with state.lock:
+                if gen != state.plan_generation or pgen != state.placement_generation:
+                    return
+                result = RobotResult(gen, pgen, req.placement, program, error, elapsed_s)
+                state.robot_result = result
+            with self.server.atomic():
+                if program is not None:
+                    scene.draw_problems(req.plan, program)
+                    self.animator.set_robot_program(req.plan, program)
+                self.controls.summary.content = self.presenter.summary(req.plan, scene.stride_note)
+                self.controls.robot_info.content = self.presenter.robot_info(result)
+            self.presenter.render_accept()
+            self.presenter.render_status()
+            self.server.flush()
+        self.robot_times[gen] = (req.submitted, drawing, time.perf_counter())
+        if len(self.robot_times) > RECORDS_KEPT:
+            self.robot_times.pop(next(iter(self.robot_times)))
+
+    def show_sim(self, sgen: int, result: SimResult) -> None:
+        """The simulation wave's result: store and draw it unless a newer plan or placement came."""
+        state, scene = self.state, self.scene
+        with scene.lock:
+            with state.lock:
+                stale = self.waves.sim_stale(sgen, result.plan_generation, result.placement_generation)
+                publish = not stale and (result.coverage is not None or result.error is not None)
+                if publish:
+                    state.sim_result = result
+                state.sim_running = self.waves.sim_worker.waiting()
+                plan = state.plan
+            if publish and plan is not None:
+                with self.server.atomic():
+                    scene.draw_sim_result(plan)
+                    self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
+            self.presenter.render_sim_info()
+            self.presenter.render_status()
+            self.server.flush()
+
+    def move_part(self, placement: Placement, submit: bool = True) -> None:
+        """A new placement: move the part node, drop the robot results, re-run the robot stages."""
+        state, scene = self.state, self.scene
+        with scene.lock:
+            with state.lock:
+                if placement == state.placement:
+                    return
+                state.placement = placement
+                state.placement_generation += 1
+                state.clear_acceptance()
+                plan = state.plan
+            with self.server.atomic():
+                scene.move_part_node()
+                self._clear_robot()
+                scene.clear_sim()
+                if plan is not None:
+                    scene.draw_mesh(plan, self.controls.colour_by(), None)
+                    self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
+                self.controls.robot_info.content = self.presenter.robot_info(None)
+                self.animator.show_pose()
+            self.presenter.render_placement_info()
+            self.presenter.render_accept()
+            self.presenter.render_sim_info()
+            self.server.flush()
+        if submit:
+            self.waves.submit_robot()
+        self.presenter.render_status()
+
+    def _clear_robot(self) -> None:
+        """The robot results no longer fit (new plan or placement): no red marks, no joint timeline."""
+        self.scene.remove("/part/problems")
+        self.animator.clear_robot()
+
+    def redraw_colours(self) -> None:
+        """Redraw the plan's nodes in the colouring the panel asks for."""
+        with self.scene.lock:
+            plan = self.state.plan
+            if plan is None:
+                return
+            with self.server.atomic():
+                self.scene.draw_nodes(plan, self.controls.colour_by(), self.animator.set_path)
+            self.server.flush()

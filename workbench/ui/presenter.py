@@ -1,0 +1,128 @@
+"""The presenter: writes the panels' text (from :mod:`workbench.ui.panels`) and the accept and
+export buttons' state into the GUI handles, from the current :class:`~workbench.ui.state.AppState`."""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from workbench.plan.pipeline import Plan
+from workbench.robot.cell import Cell
+from workbench.ui import panels
+from workbench.ui.cellscene import Placement
+from workbench.ui.controls import Controls
+from workbench.ui.state import AppState, RobotResult
+from workbench.ui.worker import LatestWorker
+
+
+class Presenter:
+    """Renders every panel of ``controls`` from ``state``; each call shows the state of that moment.
+
+    ``plan_worker`` tells whether a newer plan is on its way; ``publish_ms`` is the last scene
+    update's time (ms, set by the app); ``status_text`` is the status line last shown."""
+
+    def __init__(self, state: AppState, controls: Controls, plan_worker: LatestWorker, cell: Cell,
+                 default_placement: Placement, joint_names: tuple[str, ...] | list[str], robot_note: str,
+                 robot_enabled: bool) -> None:
+        self.state = state
+        self.controls = controls
+        self.plan_worker = plan_worker
+        self.cell = cell
+        self.default_placement = default_placement
+        self.joint_names = joint_names
+        self.robot_note = robot_note
+        self.robot_enabled = robot_enabled
+        self.publish_ms = 0.0
+        self.status_text = ""
+        self._status_lock = threading.Lock()
+
+    def summary(self, plan: Plan, note: str = "") -> str:
+        """The summary of ``plan`` with its robot and simulation results when it is the plan shown."""
+        with self.state.lock:
+            shown = self.state.plan is plan
+            result = self.state.current_robot_result() if shown else None
+            sim = self.state.current_sim_result() if shown else None
+        return panels.summary_text(plan, note, robot_enabled=self.robot_enabled, robot_result=result, sim=sim)
+
+    def robot_info(self, result: RobotResult | None) -> str:
+        """The Robot folder's text for ``result`` (None: the robot wave is running)."""
+        return panels.robot_info_text(self.cell, self.joint_names, robot_note=self.robot_note,
+                                      robot_enabled=self.robot_enabled, result=result)
+
+    def render_part_info(self) -> None:
+        """The Part folder's line."""
+        with self.state.lock:
+            part, ref = self.state.part, self.state.part_ref
+        self.controls.part_info.content = panels.part_info_text(part, ref)
+
+    def render_placement_info(self) -> None:
+        """The Placement folder's line."""
+        with self.state.lock:
+            placement = self.state.placement
+        self.controls.placement_info.content = panels.placement_info_text(placement, self.default_placement, self.cell)
+
+    def render_sim_info(self) -> None:
+        """The Simulation folder's text."""
+        with self.state.lock:
+            text = panels.sim_info_text(self.state.current_sim_result(), self.state.sim_running)
+        if self.controls.sim_info.content != text:
+            self.controls.sim_info.content = text
+
+    def render_status(self) -> None:
+        """Status line and progress bar (atomic: the last call is right)."""
+        state, c = self.state, self.controls
+        with self._status_lock:
+            with state.lock:
+                running = self.plan_worker.running()
+                pending = self.plan_worker.waiting() or (
+                    running is not None and running > max(state.plan_generation, state.error_generation)
+                )
+                plan = state.plan
+                result = state.current_robot_result()
+                robot_busy = self.robot_enabled and result is None and plan is not None
+                text = panels.status_text(
+                    plan, pending=pending, error=state.last_error,
+                    error_newer=state.error_generation > state.plan_generation, robot_busy=robot_busy,
+                    robot_result=result, sim_busy=state.sim_running, publish_ms=self.publish_ms,
+                )
+                busy = bool(pending or robot_busy or state.sim_running)
+            self.status_text = text
+            if c.status.content != text:
+                c.status.content = text
+            if c.progress.visible != busy:
+                c.progress.visible = busy
+
+    def render_accept(self) -> None:
+        """Accept button, export buttons and the acceptance line."""
+        state = self.state
+        with state.lock:
+            plan = state.plan
+            result = state.current_robot_result()
+            accepted = (
+                state.accepted_plan is not None
+                and state.accepted_plan is plan
+                and (not self.robot_enabled or (result is not None and state.accepted_program is result.program))
+            )
+            export = state.export_files if accepted else None
+            pending = max(state.plan_generation, state.error_generation) < self.plan_worker.generation
+            refused = not pending and state.error_generation > state.plan_generation
+            robot_running = self.robot_enabled and result is None
+        c = self.controls
+        ready = plan is not None and not pending and not refused and not robot_running
+        files, notes = export if export is not None else (None, [])
+        modules = [k for k in files if k.endswith(".mod")] if files is not None else []
+        text = panels.accept_text(files, notes, planning=plan is None or pending, refused=refused,
+                                  robot_running=robot_running)
+        mod_label = f"Download RAPID: {len(modules)} modules (.zip)" if len(modules) > 1 else "Download program.mod"
+        updates: list[tuple[Any, str, Any]] = [
+            (c.accept, "disabled", not ready),
+            (c.export_mod, "disabled", not (files is not None and modules)),
+            (c.export_mod, "label", mod_label),
+            (c.export_csv, "disabled", not accepted),
+            (c.export_json, "disabled", not accepted),
+            (c.export_zip, "disabled", not accepted),
+            (c.accept_info, "content", text),
+        ]
+        for handle, attr, value in updates:
+            if getattr(handle, attr) != value:
+                setattr(handle, attr, value)
