@@ -29,6 +29,7 @@ from workbench.ui import draw
 from workbench.ui.cellscene import Placement, joint_order, urdf_in_mm
 from workbench.ui.controls import SLIDERS
 from workbench.ui.session import SessionError, session_from_json
+from workbench.ui.timeline import Timeline
 from workbench.ui.worker import LatestWorker
 
 ROTARY_STL = PARTS / "rotary.stl"
@@ -505,7 +506,7 @@ def test_placement_round_trip():
 
 def test_timeline_follows_the_path(app):
     plan = app.plan
-    tl = draw.Timeline(plan)
+    tl = Timeline(plan)
     path = plan.path
     # At each pose's time the scanner is at that pose.
     for i in (0, 1, len(path.positions) // 2, len(path.positions) - 1):
@@ -661,7 +662,7 @@ def test_planning_core_does_not_import_viser():
     code = (
         "import sys, workbench.plan.pipeline, workbench.export.report, workbench.ui, workbench.ui.draw, "
         "workbench.ui.worker, workbench.ui.session, workbench.ui.cellscene, workbench.ui.state, workbench.ui.waves, "
-        "workbench.ui.library, workbench.ui.panels; "
+        "workbench.ui.library, workbench.ui.panels, workbench.ui.timeline; "
         "assert 'viser' not in sys.modules, 'viser imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -15,6 +15,7 @@ from workbench.ui import draw
 from workbench.ui.controls import Controls, Quiet
 from workbench.ui.panels import pose_text
 from workbench.ui.scene import HOUSING_COLOUR, HOUSING_PROBLEM_COLOUR, SceneDrawer
+from workbench.ui.timeline import RobotPose, RobotTimeline, Timeline
 
 log = logging.getLogger("workbench.ui")
 
@@ -24,8 +25,8 @@ ANIMATION_FPS = 20.0
 class Animator:
     """Moves the scanner (and the robot) along the path shown; ``start()`` runs the play loop.
 
-    The plan's :class:`~workbench.ui.draw.Timeline` drives the scanner until the robot wave
-    delivers a :class:`~workbench.ui.draw.RobotTimeline`; then the robot's joints do. Errors of the
+    The plan's :class:`~workbench.ui.timeline.Timeline` drives the scanner until the robot wave
+    delivers a :class:`~workbench.ui.timeline.RobotTimeline`; then the robot's joints do. Errors of the
     play loop are appended to ``errors``."""
 
     def __init__(self, scene: SceneDrawer, controls: Controls, quiet: Quiet, errors: list[str]) -> None:
@@ -33,9 +34,9 @@ class Animator:
         self.controls = controls
         self.quiet = quiet
         self.errors = errors
-        self.timeline: draw.Timeline | None = None
+        self.timeline: Timeline | None = None
         self.timeline_plan: Plan | None = None
-        self.robot_timeline: draw.RobotTimeline | None = None
+        self.robot_timeline: RobotTimeline | None = None
         self.highlight_run = -2
         self.highlight_region: tuple[object, int] | None = None
         self.housing_red = False
@@ -44,9 +45,9 @@ class Animator:
 
     # -- timelines
 
-    def set_path(self, plan: Plan) -> draw.Timeline:
+    def set_path(self, plan: Plan) -> Timeline:
         """A new path: its timeline, fresh highlights, the time slider's range; returns the timeline."""
-        self.timeline = draw.Timeline(plan)
+        self.timeline = Timeline(plan)
         self.timeline_plan = plan
         self.highlight_run = -2
         self.highlight_region = None
@@ -57,7 +58,7 @@ class Animator:
         """The robot wave's program for ``plan``: the joints' timeline takes over (under the scene lock)."""
         lines = self.timeline.lines if self.timeline_plan is plan and self.timeline is not None else None
         robot = self.scene.display_robot
-        self.robot_timeline = draw.RobotTimeline(plan, program, robot.velocity_limits, lines)
+        self.robot_timeline = RobotTimeline(plan, program, robot.velocity_limits, lines)
         self._set_time_range(self.robot_timeline.duration_s)
         self.show_pose()
 
@@ -68,7 +69,7 @@ class Animator:
             if self.timeline is not None:
                 self._set_time_range(self.timeline.duration_s)
 
-    def active_timeline(self) -> draw.Timeline | draw.RobotTimeline | None:
+    def active_timeline(self) -> Timeline | RobotTimeline | None:
         """The robot's timeline when there is one, else the plan's (None before the first plan)."""
         return self.robot_timeline if self.robot_timeline is not None else self.timeline
 
@@ -99,7 +100,7 @@ class Animator:
                 T_part = scene.state.placement.T_base_part
             T_scanner_part = make_pose(matrix_from_quat_wxyz(pose.wxyz), pose.position)
             held = False
-            if robot_tl is not None and isinstance(pose, draw.RobotPose):
+            if robot_tl is not None and isinstance(pose, RobotPose):
                 held = pose.held or pose.q is None
                 if pose.q is not None:
                     scene.set_robot_q(pose.q)

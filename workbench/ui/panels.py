@@ -12,6 +12,7 @@ from workbench.ui import draw
 from workbench.ui.cellscene import Placement
 from workbench.ui.session import PartRef
 from workbench.ui.state import RobotResult, SimResult
+from workbench.ui.timeline import RobotPose
 
 ROBOT_NOT_RUN = "reachability, collisions and cycle time: robot stages off"
 ROBOT_RUNNING = "robot stages running..."
@@ -260,7 +261,7 @@ def pose_text(pose: Any, region: int, t: float, duration_s: float, *, held: bool
     """The animation line: where on the path time ``t`` (s) is, and whether the robot reaches it."""
     where = f"line {pose.line}" if pose.kind == "scan" else pose.kind
     text = f"{where} · layer {pose.layer} (region {region}) · {float(t):.1f} of {duration_s:.1f} s"
-    if held and isinstance(pose, draw.RobotPose) and pose.q is None:
+    if held and isinstance(pose, RobotPose) and pose.q is None:
         text += " · **unreachable: no pose of the program is reachable; the robot stays where it is**"
     elif held:
         text += " · **unreachable: the robot holds its last reachable configuration**"

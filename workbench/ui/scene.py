@@ -24,6 +24,7 @@ from workbench.ui.cellscene import joint_order, matte, urdf_in_mm
 from workbench.ui.controls import Controls
 from workbench.ui.panels import legend_text
 from workbench.ui.state import AppState
+from workbench.ui.timeline import Timeline
 
 log = logging.getLogger("workbench.ui")
 
@@ -73,7 +74,7 @@ class SceneDrawer:
         self.shown_q: np.ndarray | None = None
         self._urdf_order: np.ndarray | None = None
         self._drawn: dict[str, tuple] = {}
-        self._lines: Any | None = None  # the scan lines of the path drawn (draw.Timeline.lines)
+        self._lines: Any | None = None  # the scan lines of the path drawn (Timeline.lines)
         self._cell_part_rows: int | None = None
         self._build_static()
 
@@ -263,7 +264,7 @@ class SceneDrawer:
             return None
         return r.coverage
 
-    def draw_nodes(self, plan: Plan, mode: str, on_new_path: Callable[[Plan], draw.Timeline]) -> str:
+    def draw_nodes(self, plan: Plan, mode: str, on_new_path: Callable[[Plan], Timeline]) -> str:
         """Every plan node, each only if what it shows changed (the cache hands back the same objects).
 
         ``on_new_path(plan)`` is called when the path changed and returns its timeline. Returns a
