@@ -47,6 +47,7 @@ class Placement:
 
     @classmethod
     def from_pose(cls, T: np.ndarray) -> Placement:
+        """The placement of pose T_base_part (4x4, mm): its translation and its rotation about Z."""
         T = np.asarray(T, dtype=float)
         R = T[:3, :3]
         rz = math.degrees(math.atan2(R[1, 0], R[0, 0]))
@@ -57,11 +58,13 @@ class Placement:
         )
 
     def with_values(self, values: dict[str, float]) -> Placement:
+        """This placement with x_mm, y_mm, z_mm and rz_deg from ``values`` (the tilt stays)."""
         return Placement(
             float(values["x_mm"]), float(values["y_mm"]), float(values["z_mm"]), float(values["rz_deg"]), self.tilt
         )
 
     def values(self) -> dict[str, float]:
+        """x_mm, y_mm, z_mm (mm) and rz_deg (deg), as the controls show them."""
         return {"x_mm": self.x_mm, "y_mm": self.y_mm, "z_mm": self.z_mm, "rz_deg": self.rz_deg}
 
     @property
@@ -70,6 +73,7 @@ class Placement:
         return make_pose(_rz(self.rz_deg) @ np.asarray(self.tilt), [self.x_mm, self.y_mm, self.z_mm])
 
     def label(self) -> str:
+        """The placement in words, for the panels."""
         return f"x {self.x_mm:g}, y {self.y_mm:g}, z {self.z_mm:g} mm, rotated {self.rz_deg:g} deg about Z"
 
 

@@ -53,6 +53,7 @@ KIND_SCAN = KINDS.index("scan")
 
 
 def palette_colour(index: int) -> tuple[int, int, int]:
+    """The palette's RGB colour of ``index`` (the palette repeats)."""
     return PALETTE[index % len(PALETTE)]
 
 
@@ -66,6 +67,7 @@ def palette_array(indices: np.ndarray) -> np.ndarray:
 
 
 def hex_colour(rgb: tuple[int, int, int] | np.ndarray) -> str:
+    """``#rrggbb`` of an RGB triple (0..255)."""
     r, g, b = (int(c) for c in rgb)
     return f"#{r:02x}{g:02x}{b:02x}"
 
@@ -79,6 +81,7 @@ def srgb_to_linear_u8(colours: np.ndarray) -> np.ndarray:
 
 
 def darker(colours: np.ndarray, factor: float = 0.7) -> np.ndarray:
+    """RGB colours (n, 3) uint8 scaled by ``factor``."""
     return (np.asarray(colours, dtype=float) * factor).astype(np.uint8)
 
 
@@ -256,6 +259,7 @@ def scan_lines(plan: Plan, turn_tol_deg: float = 0.5) -> ScanLines:
 
 
 def scan_line_colours(plan: Plan, lines: ScanLines, colour_by: str = "region") -> np.ndarray:
+    """The colour (n, 3) uint8 of each scan piece: its layer's or region's, darkened."""
     ids = _layer_ids(plan, colour_by)[np.asarray(plan.path.layer)[lines.start_index]]
     return darker(palette_array(ids), 0.75)
 

@@ -45,6 +45,7 @@ class PartRef:
     path: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
+        """The reference as the session file stores it."""
         d: dict[str, Any] = {"kind": self.kind, "name": self.name, "units": self.units}
         if self.sha1 is not None:
             d["sha1"] = self.sha1
@@ -54,11 +55,14 @@ class PartRef:
 
     @property
     def label(self) -> str:
+        """The part dropdown's label of this part."""
         return self.name if self.kind == "benchmark" else f"{self.kind}: {self.name}"
 
 
 @dataclass(frozen=True)
 class Session:
+    """What a session file holds: the part, the ScanParams values, units, colouring, placement, method."""
+
     part: PartRef
     params: dict[str, float]
     units: str
@@ -70,6 +74,7 @@ class Session:
 
 
 def session_to_json(session: Session) -> str:
+    """The session file's JSON text."""
     doc = {
         "format": SESSION_FORMAT,
         "version": SESSION_VERSION,

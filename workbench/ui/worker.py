@@ -81,6 +81,7 @@ class LatestWorker:
             return self._cond.wait_for(lambda: self._running is None and self._pending is None, timeout)
 
     def stop(self, timeout: float = 5.0) -> None:
+        """Drop the waiting job and end the thread (waits up to ``timeout`` s)."""
         with self._cond:
             self._stopping = True
             self._pending = None
