@@ -61,7 +61,7 @@ from workbench.ui.waves import Waves
 
 log = logging.getLogger("workbench.ui")
 
-__all__ = ["SLIDERS", "WorkbenchApp", "serve"]
+__all__ = ["WorkbenchApp", "serve"]
 
 
 class WorkbenchApp:
