@@ -3,7 +3,7 @@ included, parsed with ``ast``), plus the module size limit and a headless planni
 
 Layers, lowest first; a module may import its own package and any lower layer, nothing above or beside:
 
-    base (errors, frames, params) <- part <- plan <- parts by name (benchparts, machined, catalog)
+    base (errors, frames, params, resources) <- part <- plan <- parts by name (benchparts, machined, catalog)
     <- robot <- export <- sim <- ui | bench <- cli
 
 Only cli imports ui (and bench.browser, which serves the browser to time it); nothing imports cli.
@@ -21,7 +21,7 @@ MAX_LINES = 600
 
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"errors", "frames", "params"}),
+    frozenset({"errors", "frames", "params", "resources"}),
     frozenset({"part"}),
     frozenset({"plan"}),
     frozenset({"benchparts", "machined", "catalog"}),
@@ -32,7 +32,7 @@ LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"cli"}),
 )
 #: Names sharing a layer that may import each other (the base, and the parts by name).
-SAME_LAYER_OK = (frozenset({"errors", "frames", "params"}), frozenset({"benchparts", "machined", "catalog"}))
+SAME_LAYER_OK = (frozenset({"errors", "frames", "params", "resources"}), frozenset({"benchparts", "machined", "catalog"}))
 #: (importing module, imported package) allowed beyond the layers: the browser-latency bench serves the UI.
 EXCEPTIONS = frozenset({("workbench.bench.browser", "ui")})
 

@@ -1,6 +1,9 @@
 """Command line: ``workbench plan | serve | bench | simulate | compare | calibrate | locate``.
 
-Exit codes: 0 success, 2 bad input (the message on stderr, no traceback), 1 an internal error.
+Exit codes (:data:`workbench.errors.EXIT_CODES`): 0 complete, 2 bad input (the message on stderr,
+no traceback), 1 an internal error, 3 a program that leaves out scan lines or poses or misses the
+coverage target (the files are written; the summary says what and what to try).
+Every command's ``--help`` shows each option's default and unit (:class:`HelpFormatter`).
 """
 
 from __future__ import annotations
@@ -11,29 +14,75 @@ import sys
 from pathlib import Path
 
 from workbench.catalog import DEFAULT_PART, resolve_part
-from workbench.errors import ParameterError, WorkbenchError
-from workbench.export.summary import robot_summary_lines, summary_lines
+from workbench.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES,
+    EXIT_INCOMPLETE,
+    EXIT_INTERNAL_ERROR,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    ParameterError,
+    WorkbenchError,
+)
+from workbench.export.summary import incomplete_summary, robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
 from workbench.sim.commands import add_commands as add_sim_commands
 
+#: The bench's output folder when neither --out nor --write-docs is given (git-ignored).
+BENCH_OUT = "bench-out"
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends "(default: X)" to every option's help unless the help already says its default;
+    flags (store_true) and defaults of None are left to the help text (tests/test_readme.py checks
+    that every option with a value says its default)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.nargs == 0 or action.default in (None, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
+class WorkbenchParser(argparse.ArgumentParser):
+    """An ArgumentParser whose help (and every sub-command's: they are made with this class too)
+    uses :class:`HelpFormatter`."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
 
 def _add_part_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
-    p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
+    p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file")
     p.add_argument("--scale", type=float, default=1.0, help="extra scale factor applied after the units")
+
+
+def _add_robot_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--robot",
+        default="irb6640",
+        metavar="irb6640|URDF|none",
+        help="irb6640 (the cell file's robot), a URDF path (CSV export only, the cell's scanner, table and "
+        "placement), or none (no robot stages)",
+    )
+    p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF")
+    p.add_argument("--cell", default=None, metavar="CELL.yaml",
+                   help="cell file (YAML; keys in docs/cell.md) (default: the shipped robots/abb_irb6640_180_255/cell.yaml)")  # fmt: skip
 
 
 def _add_scan_args(p: argparse.ArgumentParser) -> None:
     d = ScanParams()
-    p.add_argument("--theta-t", type=float, default=d.theta_t_deg, help="direction-angle threshold, deg")
-    p.add_argument("--width", type=float, default=d.scan_width_mm, help="scan line width w, mm")
-    p.add_argument("--standoff", type=float, default=d.standoff_mm, help="best distance H, mm")
-    p.add_argument("--depth", type=float, default=d.depth_of_field_mm, help="depth of field h, mm")
-    p.add_argument("--step", type=float, default=d.step_mm, help="scan step between profiles, mm")
-    p.add_argument("--rate", type=float, default=d.rate_hz, help="profile rate, Hz")
-    p.add_argument("--clearance", type=float, default=d.clearance_mm, help="approach/retract clearance, mm")
+    p.add_argument("--theta-t", type=float, metavar="DEG", default=d.theta_t_deg, help="direction-angle threshold, deg")
+    p.add_argument("--width", type=float, metavar="MM", default=d.scan_width_mm, help="scan line width w, mm")
+    p.add_argument("--standoff", type=float, metavar="MM", default=d.standoff_mm, help="best distance H, mm")
+    p.add_argument("--depth", type=float, metavar="MM", default=d.depth_of_field_mm, help="depth of field h, mm")
+    p.add_argument("--step", type=float, metavar="MM", default=d.step_mm, help="scan step between profiles, mm")
+    p.add_argument("--rate", type=float, metavar="HZ", default=d.rate_hz, help="profile rate, Hz")
+    p.add_argument("--clearance", type=float, metavar="MM", default=d.clearance_mm, help="approach/retract clearance, mm")
     p.add_argument("--scan-all", action="store_true", help="also scan facets facing the fixture (down)")
 
 
@@ -51,23 +100,33 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
     )
 
 
+def cell_from_args(args: argparse.Namespace):
+    """The Cell of ``--cell`` (default: the shipped IRB 6640 cell) with ``--robot URDF --tool-frame``
+    applied; the same for ``plan`` and ``serve``."""
+    from workbench.robot.cell import cell_for_urdf, load_cell
+
+    cell = load_cell(args.cell) if args.cell else load_cell()
+    if args.robot not in ("irb6640", "default", "none"):
+        cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
+    return cell
+
+
 def robot_program(plan, args: argparse.Namespace):
     """(cell, program) of the robot stages for ``--robot`` (default: the IRB 6640 cell);
     (None, None) for ``--robot none``."""
     if args.robot == "none":
         return None, None
-    from workbench.robot.cell import cell_for_urdf, load_cell, placement_from_string
+    from workbench.robot.cell import placement_from_string
     from workbench.robot.program import run_robot_stages
 
-    cell = load_cell(args.cell) if args.cell else load_cell()
-    if args.robot not in ("irb6640", "default"):
-        cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
+    cell = cell_from_args(args)
     T_base_part = placement_from_string(args.placement) if args.placement else None
     return cell, run_robot_stages(plan, cell, T_base_part=T_base_part)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary."""
+    """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary;
+    EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`)."""
     from workbench.export.outputs import program_files, write_program_files
     from workbench.plan.alternatives import plan as make_plan
 
@@ -102,62 +161,76 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}")
     print("wrote " + ", ".join(str(p) for p in written))
-    return 0
+    incomplete = incomplete_summary(report)
+    for line in incomplete:
+        print(line)
+    if incomplete:
+        print(f"workbench: the program is incomplete (exit code {EXIT_INCOMPLETE})", file=sys.stderr)
+        return EXIT_INCOMPLETE
+    return EXIT_OK
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """``workbench serve``: start the browser workbench."""
     from workbench.ui.app import serve
 
-    serve(args.part, host=args.host, port=args.port, units=args.units)
-    return 0
+    serve(args.part, host=args.host, port=args.port, units=args.units, cell=cell_from_args(args),
+          robot=args.robot != "none")  # fmt: skip
+    return EXIT_OK
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """``workbench bench``: run the benchmark and write its report."""
+    """``workbench bench``: run the benchmark and write its report (benchmarks.md and the plots) into
+    ``--out`` (default bench-out/), or into docs/ with ``--write-docs``."""
     from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
-    run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes))
-    return 0
+    if args.write_docs and args.out is not None:
+        raise ParameterError("--write-docs writes into docs/: drop --out, or drop --write-docs to write into --out")
+    out_dir = Path("docs") if args.write_docs else Path(args.out or BENCH_OUT)
+    run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes))
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``workbench`` argument parser with every command."""
-    parser = argparse.ArgumentParser(prog="workbench", description="Scan paths for a robot-carried 2-D laser scanner.")
+    parser = WorkbenchParser(
+        prog="workbench",
+        description="Scan paths for a robot-carried 2-D laser scanner. Lengths in mm, angles in degrees.",
+        epilog="exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items()),
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plan", help="plan a part headless and write plan.json and program.csv")
     _add_part_args(p)
     _add_scan_args(p)
-    p.add_argument("--out", default=None, help="output folder (default out/PARTNAME)")
-    p.add_argument(
-        "--robot",
-        default="irb6640",
-        help="irb6640 (the default cell), a URDF path (CSV export only), or none (the core's outputs only)",
-    )
-    p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
-    p.add_argument("--cell", default=None, help="cell file (YAML) instead of robots/abb_irb6640_180_255/cell.yaml")
-    p.add_argument("--placement", default=None, help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/PARTNAME)")
+    _add_robot_args(p)
+    p.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame "
+                   "(default: the cell file's)")  # fmt: skip
     p.add_argument("--method", choices=METHODS, default="article",
                    help="planner: article (default), article-rect (lines along the minimum rectangle, as the "
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip
     p.add_argument("--fill-gaps", action="store_true",
                    help="simulate the program and add short lines over unmeasured areas until --coverage-target")  # fmt: skip
-    p.add_argument("--coverage-target", type=float, default=99.5, help="coverage goal of --fill-gaps, %% (default 99.5)")
+    p.add_argument("--coverage-target", type=float, default=99.5, metavar="PCT", help="coverage goal of --fill-gaps, %% (default 99.5)")
     p.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("serve", help="start the browser workbench (default: the embedded airfoil)")
     s.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
-    s.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
-    s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
+    s.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file")
+    _add_robot_args(s)
+    s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine "
+                   "only; 0.0.0.0 every interface)")  # fmt: skip
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
     s.set_defaults(func=cmd_serve)
 
-    b = sub.add_parser("bench", help="run the benchmark and write docs/benchmarks.md")
+    b = sub.add_parser("bench", help=f"run the benchmark and write benchmarks.md and its plots into {BENCH_OUT}/")
     b.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
-    b.add_argument("--out", default="docs/benchmarks.md", help="report file (default docs/benchmarks.md)")
+    b.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default {BENCH_OUT}/)")
+    b.add_argument("--write-docs", action="store_true",
+                   help="write docs/benchmarks.md and its plots (the committed report) instead of --out")  # fmt: skip
     b.add_argument("--real-meshes", default=None, metavar="DIR",
                    help="folder of real meshes to plan too (default $WORKBENCH_REAL_MESHES, else shared/parts-real "
                    "beside the checkout if it exists)")  # fmt: skip
@@ -168,17 +241,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; the exit code (0 success, 2 bad input, 1 internal error, 130 interrupted)."""
+    """Run one command; the exit code (:data:`workbench.errors.EXIT_CODES`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
     except WorkbenchError as exc:
         print(f"workbench: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("workbench: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
             raise
@@ -187,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
             "and report it)",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_INTERNAL_ERROR
 
 
 if __name__ == "__main__":

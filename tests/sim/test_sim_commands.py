@@ -27,7 +27,7 @@ def simulated(tmp_path_factory):
     stl = write_stl(d / "plate.stl", *plate(size=200.0, n=4))
     out = d / "plan"
     assert _main(["plan", stl, "--out", out, "--step", "2"]) == 0
-    assert _main(["simulate", out]) == 0
+    assert _main(["simulate", out, "--profiles", "--deviation-map"]) == 0
     return stl, out
 
 
@@ -53,7 +53,9 @@ def test_simulate_writes_cloud_and_report(simulated, capsys):
     assert np.abs(cloud[:, 2] - 600.0).max() < 1e-3  # T_base_part z = 600, the plate at part z = 0
     lo, hi = np.array(pts["bounds_mm"])
     assert np.allclose(cloud.min(axis=0), lo, atol=1e-3) and np.allclose(cloud.max(axis=0), hi, atol=1e-3)
-    assert (out / "profiles.npz").is_file()
+    with np.load(out / "profiles.npz") as profiles:  # --profiles: every profile, compressed
+        assert profiles["x_mm"].shape == (prof["count"], 640) and len(profiles["program_row"]) == prof["count"]
+        assert int(np.isfinite(profiles["x_mm"]).sum()) == pts["count"]
     # The deviation colour map: the points coloured by their signed deviation.
     assert dev["map_file"] == "deviation.ply"
     import trimesh
@@ -70,6 +72,9 @@ def test_simulate_with_noise(simulated, tmp_path, capsys):
     shutil.copytree(simulated[1], out)
     assert _main(["simulate", out, "--noise-um", "12", "--seed", "3"]) == 0
     printed = capsys.readouterr().out
+    # By default only the cloud and the report: the copied profiles and map of the first run are gone.
+    assert not (out / "profiles.npz").exists() and not (out / "deviation.ply").exists()
+    assert f"wrote {out / 'scan.ply'}, {out / 'simulation.json'}\n" in printed
     assert "coverage" in printed and "deviation after ICP" in printed and "M rays/s" in printed
     doc = json.loads((out / "simulation.json").read_text())
     assert doc["scanner"]["noise_z_um"] == 12.0

@@ -37,3 +37,47 @@ def robot_summary_lines(report: dict) -> list[str]:
     if len(robot["problems"]) > 10:
         lines.append(f"... and {len(robot['problems']) - 10} more problems (plan.json)")
     return lines
+
+
+#: What to try when a program leaves something out (printed after :func:`left_out_lines`). Helpers
+#: that add a remedy (another CLI option) add its line here.
+WHAT_TO_TRY: tuple[str, ...] = (
+    "move the part: --placement x,y,z,rx,ry,rz (mm, deg; `workbench locate` measures it) or in the browser's "
+    "placement controls",
+    "another --theta-t (a larger one gives fewer, broader scan orientations; a smaller one steeper views)",
+    "another robot or cell (--robot, --cell), or --fill-gaps for what the lines miss",
+)
+
+
+def left_out_lines(report: dict) -> list[str]:
+    """What the program of a plan.json document leaves out, one line each; [] when it is complete.
+
+    Left out: scan lines not exported (unreachable or colliding), poses not exported, and with
+    ``--fill-gaps`` a final coverage below its target. A plan without a robot program leaves out nothing.
+    ``workbench plan`` prints these with :data:`WHAT_TO_TRY` and exits with
+    :data:`workbench.errors.EXIT_INCOMPLETE`.
+    """
+    lines: list[str] = []
+    robot = report.get("robot")
+    if robot is not None:
+        c = robot["counts"]
+        if c["lines_exported"] < c["lines"]:
+            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
+        if c["exported"] < c["poses"]:
+            lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
+        if lines:
+            lines.append("which and why: the problem lines above, all of them in plan.json (robot.problems, "
+                         "robot.unreachable_lines)")
+    gaps = report.get("fill_gaps")
+    if gaps is not None and not gaps["reached"]:
+        lines.append(
+            f"coverage {100 * gaps['final_coverage']:.2f}% is below the target {100 * gaps['target']:g}% "
+            f"({gaps['stopped']})"
+        )
+    return lines
+
+
+def incomplete_summary(report: dict) -> list[str]:
+    """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
+    left = left_out_lines(report)
+    return [*left, *(f"try: {t}" for t in WHAT_TO_TRY)] if left else []

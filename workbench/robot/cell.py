@@ -22,11 +22,12 @@ import numpy as np
 import yaml
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+from workbench.resources import default_cell_path
 from workbench.robot.errors import CellError
 from workbench.robot.opw import OpwParameters
 
-#: The cell file of our ABB IRB 6640-180/2.55 (the default of :func:`load_cell`).
-DEFAULT_CELL_PATH = Path(__file__).resolve().parents[2] / "robots" / "abb_irb6640_180_255" / "cell.yaml"
+#: The cell file of our ABB IRB 6640-180/2.55 (the default of :func:`load_cell`), shipped with the package.
+DEFAULT_CELL_PATH = default_cell_path()
 
 _POSE_KEYS = ("x", "y", "z", "rx", "ry", "rz")
 

@@ -5,9 +5,11 @@ function takes the argparse Namespace and returns an exit code, and raises Workb
 subclasses for bad input (the CLI prints the message and exits with 2). Everything heavy is
 imported inside the functions, so importing this module costs nothing.
 
-``simulate DIR`` writes DIR/scan.ply (the cloud, robot base frame, mm), DIR/simulation.json
-(scanner, profiles, points, coverage, deviation, program, timings), DIR/profiles.npz (every
-profile as the sensor gives it) and DIR/deviation.ply (the deviation colour map).
+``simulate DIR`` writes DIR/scan.ply (the cloud, robot base frame, mm, binary PLY) and
+DIR/simulation.json (scanner, profiles, points, coverage, deviation, program, timings); on request
+DIR/profiles.npz (``--profiles``: every profile as the sensor gives it, compressed) and
+DIR/deviation.ply (``--deviation-map``: the deviation colour map, binary PLY). A file not asked for
+is removed, so the folder never holds one of an earlier run.
 ``compare PART CLOUD`` takes a PLY, or a CSV / XYZ file; ``--map`` writes its colour map.
 
 """
@@ -41,6 +43,11 @@ def add_commands(subparsers: Any) -> None:
     s.add_argument("--cell", default=None, help="cell file (YAML) the plan was made with (default: the one plan.json names)")
     s.add_argument("--seed", type=int, default=0, help="random seed of the noise and the samples")
     s.add_argument("--no-deviation", action="store_true", help="skip the ICP alignment and deviation")
+    s.add_argument("--profiles", action="store_true",
+                   help="also write DIR/profiles.npz: every profile (x_mm, z_mm in the scanner frame, status, "
+                   "facet, program_row), compressed")  # fmt: skip
+    s.add_argument("--deviation-map", action="store_true",
+                   help="also write DIR/deviation.ply: the cloud's points coloured by their deviation from CAD")  # fmt: skip
     s.set_defaults(func=cmd_simulate)
 
     c = subparsers.add_parser("compare", help="align a point cloud to the part (ICP) and report the deviation")
@@ -123,10 +130,14 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     chain_gap = float(np.abs(cloud.points - planned.points).max()) if len(cloud) else 0.0
     out_dir = Path(args.dir)
     ply = write_ply(out_dir / "scan.ply", cloud.points)
-    np.savez(
-        out_dir / "profiles.npz", program_row=scan.pose_index, x_mm=scan.x_mm.astype(np.float32),
-        z_mm=scan.z_mm.astype(np.float32), status=scan.status, facet=scan.facet,
-    )  # fmt: skip
+    profiles_file = out_dir / "profiles.npz"
+    if getattr(args, "profiles", False):
+        np.savez_compressed(
+            profiles_file, program_row=scan.pose_index, x_mm=scan.x_mm.astype(np.float32),
+            z_mm=scan.z_mm.astype(np.float32), status=scan.status, facet=scan.facet,
+        )  # fmt: skip
+    else:
+        profiles_file.unlink(missing_ok=True)  # no stale profiles of an earlier run
     times["assemble_s"] = time.perf_counter() - t
     t = time.perf_counter()
     cov = measure_coverage(plan, scan, program, caster=caster, seed=getattr(args, "seed", 0))
@@ -136,9 +147,11 @@ def simulate_dir(args: argparse.Namespace) -> dict:
         t = time.perf_counter()
         dev = compare_cloud(cloud.points, plan.mesh.vertices, plan.mesh.faces, program.T_base_part,
                             seed=getattr(args, "seed", 0))  # fmt: skip
-        dev.write_map(out_dir / "deviation.ply", cloud.points)
+        if getattr(args, "deviation_map", False):
+            dev.write_map(out_dir / "deviation.ply", cloud.points)
         times["deviation_s"] = time.perf_counter() - t
-    if dev is None:
+    map_written = dev is not None and getattr(args, "deviation_map", False)
+    if not map_written:
         (out_dir / "deviation.ply").unlink(missing_ok=True)  # no stale map of an earlier run
     counts = scan.counts()
     result = {
@@ -152,7 +165,8 @@ def simulate_dir(args: argparse.Namespace) -> dict:
             "program_rows": [int(r) for r in scan.pose_index],
             "points": [int(v) for v in scan.points_per_profile()],
             "rays_by_status": counts,
-            "file": "profiles.npz (x_mm, z_mm in the scanner frame, NaN: no point; status, facet, program_row)",
+            "file": "profiles.npz (x_mm, z_mm in the scanner frame, NaN: no point; status, facet, program_row)"
+            if profiles_file.is_file() else None,
             "rays_per_s": round(float(scan.stats["rays_per_s"]), 1),
         },
         "points": {
@@ -166,7 +180,7 @@ def simulate_dir(args: argparse.Namespace) -> dict:
             "bounds_mm": np.round([cloud.points.min(axis=0), cloud.points.max(axis=0)], 3).tolist() if len(cloud) else None,
         },
         "coverage": cov.as_dict(),
-        "deviation": {**dev.as_dict(), "map_file": "deviation.ply"} if dev is not None else None,
+        "deviation": {**dev.as_dict(), "map_file": "deviation.ply" if map_written else None} if dev is not None else None,
         "program": {"poses": len(program), "exported": int(program.exported.sum()),
                     "lines": int(program.counts["lines"]), "lines_exported": int(program.counts["lines_exported"]),
                     "unreachable_lines": [dict(r) for r in program.unreachable_lines]},  # fmt: skip
@@ -211,8 +225,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for line in simulation_summary(result):
         print(line)
     d = Path(args.dir)
-    extra = f", {d / 'deviation.ply'} (deviation colour map)" if result.get("deviation") else ""
-    print(f"wrote {d / 'scan.ply'}, {d / 'simulation.json'}, {d / 'profiles.npz'}{extra}")
+    written = [d / "scan.ply", d / "simulation.json"]
+    if result["profiles"]["file"]:
+        written.append(d / "profiles.npz")
+    if (result.get("deviation") or {}).get("map_file"):
+        written.append(d / "deviation.ply")
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

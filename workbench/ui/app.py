@@ -574,11 +574,15 @@ def serve(
     port: int = 8080,
     units: str = "mm",
     block: bool = True,
+    *,
+    cell: Cell | None = None,
+    robot: bool = True,
 ) -> WorkbenchApp:
     """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil)
-    and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
-    Raises PartError/WorkbenchError for a bad part (the CLI turns it into exit code 2)."""
-    app = WorkbenchApp(part_spec, host=host, port=port, units=units)
+    in ``cell`` (default: the IRB 6640 cell file) and print its URL (the real port: a busy one is
+    bumped). ``robot=False`` draws the cell but runs no robot stages. With ``block`` it runs until
+    Ctrl+C. Raises PartError/WorkbenchError for a bad part (the CLI turns it into exit code 2)."""
+    app = WorkbenchApp(part_spec, host=host, port=port, units=units, cell=cell, robot=robot)
     print(f"workbench: serving {app.part.name} at {app.url}  (Ctrl+C to stop)", flush=True)
     if not block:
         return app
