@@ -13,7 +13,9 @@ import pytest
 import trimesh
 
 from workbench.cli import main
+from workbench.errors import EXIT_INCOMPLETE, EXIT_OK
 from workbench.export.csv import CSV_COLUMNS
+from workbench.export.summary import incomplete_summary, left_out_lines
 
 REPO = Path(__file__).resolve().parents[1]
 EXPECTED = {"airfoil": (1, 1, 2, 2), "rotary": (1, 6, 1, None), "freeform": (1, 3, 1, None)}
@@ -191,7 +193,7 @@ def test_part_facing_down_only(tmp_path: Path, capsys: pytest.CaptureFixture) ->
 
 def test_robot_outputs_and_options(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "r"
-    assert main(["plan", "rotary", "--out", str(out)]) == 0
+    assert main(["plan", "rotary", "--out", str(out)]) == EXIT_OK and "left out" not in capsys.readouterr().out
     report = json.loads((out / "plan.json").read_text())
     assert {"frames", "robot", "timing"} <= set(report)
     assert report["robot"]["reachable_fraction"] == 1.0 and report["robot"]["colliding"] == 0
@@ -199,11 +201,19 @@ def test_robot_outputs_and_options(tmp_path: Path, capsys: pytest.CaptureFixture
     assert (out / "program.mod").exists()
     header = (out / "program.csv").read_text().splitlines()[0].split(",")
     assert tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS and header[-2:] == ["reachable", "collision"]
-    # Out of reach: planned, reported, exit 0, no RAPID module.
+    # Out of reach: planned, reported, the files written but no RAPID module, exit EXIT_INCOMPLETE with
+    # the summary of what was left out and what to try.
     far = tmp_path / "far"
-    assert main(["plan", "rotary", "--placement", "5000,0,0,0,0,0", "--out", str(far)]) == 0
-    text = capsys.readouterr().out
+    assert main(["plan", "rotary", "--placement", "5000,0,0,0,0,0", "--out", str(far)]) == EXIT_INCOMPLETE
+    captured = capsys.readouterr()
+    text = captured.out
     assert "out of the robot's reach" in text and not (far / "program.mod").exists()
+    assert (far / "plan.json").is_file() and (far / "program.csv").is_file()
+    far_report = json.loads((far / "plan.json").read_text())
+    assert left_out_lines(far_report) and all(line in text for line in incomplete_summary(far_report))
+    lines = far_report["robot"]["counts"]["lines"]
+    assert f"left out: {lines} of {lines} scan lines" in text and "try: move the part: --placement" in text
+    assert f"exit code {EXIT_INCOMPLETE}" in captured.err
     # Bad placement is bad input; --robot none gives the core's outputs only.
     assert main(["plan", "rotary", "--placement", "1,2,3", "--out", str(far)]) == 2
     core = tmp_path / "core"
@@ -229,3 +239,27 @@ def test_unknown_method_is_refused(capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["plan", "rotary", "--method", "magic"])
     assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_serve_takes_robot_and_cell_like_plan(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`serve --cell` reads the cell before any server starts: a missing one is bad input (exit 2)."""
+    from workbench.cli import build_parser, cell_from_args
+    from workbench.resources import default_cell_path
+
+    args = build_parser().parse_args(["serve", "--cell", str(default_cell_path()), "--robot", "none"])
+    assert cell_from_args(args).source == default_cell_path() and args.robot == "none"
+    assert main(["serve", "--cell", str(tmp_path / "missing.yaml")]) == 2
+    assert "missing.yaml does not exist" in capsys.readouterr().err
+    assert main(["serve", "--robot", str(tmp_path / "missing.urdf")]) == 2
+
+
+def test_bench_output_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """bench writes into bench-out/ by default, docs/ only with --write-docs, never both."""
+    from workbench.cli import BENCH_OUT, bench_out_dir, build_parser
+
+    parse = build_parser().parse_args
+    assert bench_out_dir(parse(["bench", "--quick"])) == Path(BENCH_OUT)
+    assert bench_out_dir(parse(["bench", "--out", str(tmp_path)])) == tmp_path
+    assert bench_out_dir(parse(["bench", "--write-docs"])) == Path("docs")
+    assert main(["bench", "--write-docs", "--out", str(tmp_path)]) == 2
+    assert "--write-docs" in capsys.readouterr().err and not list(tmp_path.iterdir())

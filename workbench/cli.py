@@ -179,15 +179,20 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def bench_out_dir(args: argparse.Namespace) -> Path:
+    """The bench's output folder: ``--out DIR``, docs/ with ``--write-docs``, else :data:`BENCH_OUT`."""
+    if args.write_docs and args.out is not None:
+        raise ParameterError("--write-docs writes into docs/: drop --out, or drop --write-docs to write into --out")
+    return Path("docs") if args.write_docs else Path(args.out or BENCH_OUT)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """``workbench bench``: run the benchmark and write its report (benchmarks.md and the plots) into
     ``--out`` (default bench-out/), or into docs/ with ``--write-docs``."""
     from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
-    if args.write_docs and args.out is not None:
-        raise ParameterError("--write-docs writes into docs/: drop --out, or drop --write-docs to write into --out")
-    out_dir = Path("docs") if args.write_docs else Path(args.out or BENCH_OUT)
+    out_dir = bench_out_dir(args)
     run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes))
     return EXIT_OK
 
