@@ -220,3 +220,72 @@ def test_calibrate_cli_errors(tmp_path, capsys):
     assert out.is_file()
     assert _main(["calibrate", Path(tmp_path / "none.csv"), "--out", out]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def _median_errors(key: str, seeds: int, refine: bool = True, **kw) -> tuple[float, float, float, float]:
+    """(median, p95) of the linear and of the final solution's ``key`` error over ``seeds`` tables."""
+    noise = {k: kw.pop(k) for k in ("robot_noise_mm", "scanner_noise_mm")}
+    lin, fin = [], []
+    for seed in range(seeds):
+        result = calibrate(_scans(seed, **noise, **kw), refine=refine, **noise)
+        lin.append(hand_eye_error(result.T_linear, T_TRUE)[key])
+        fin.append(hand_eye_error(result.T_flange_scanner, T_TRUE)[key])
+    return float(np.median(lin)), float(np.percentile(lin, 95)), float(np.median(fin)), float(np.percentile(fin, 95))
+
+
+def test_refinement_beats_the_linear_solution_when_the_scanner_noise_dominates():
+    """The weighted fit knows a scanned point lies in the laser plane; the linear solution does not.
+
+    0.05 mm scanner noise, 2 um robot noise, 40 seeds: seen median error at the standoff 0.038 mm
+    (linear) against 0.020 mm (refined), translation 0.125 against 0.090 mm.
+    """
+    lin_med, _, ref_med, _ = _median_errors("at_standoff_mm", 40, robot_noise_mm=0.002, scanner_noise_mm=0.05)
+    assert ref_med < 0.75 * lin_med, (lin_med, ref_med)
+    lin_med, _, ref_med, _ = _median_errors("translation_mm", 40, robot_noise_mm=0.002, scanner_noise_mm=0.05)
+    assert ref_med < 0.8 * lin_med, (lin_med, ref_med)
+
+
+def test_refinement_beats_the_linear_solution_with_few_little_tilted_scans():
+    """2 scans a point, tilts within 10 deg, the bench's noise (0.05 mm robot, 12 um scanner), 40 seeds:
+    the orthonormality the linear solution lacks matters most here (seen p95 translation 1.58 mm
+    linear against 0.89 mm refined)."""
+    _, lin_p95, _, ref_p95 = _median_errors(
+        "translation_mm", 40, robot_noise_mm=0.05, scanner_noise_mm=0.012, per_point=2, tilt_deg=10.0
+    )
+    assert ref_p95 < 0.8 * lin_p95, (lin_p95, ref_p95)
+
+
+def test_without_refinement_the_result_is_the_linear_solution():
+    result = calibrate(_scans(3, robot_noise_mm=0.05, scanner_noise_mm=0.012), refine=False)
+    assert np.array_equal(result.T_flange_scanner, result.T_linear)
+    assert result.optimizer == {"method": "linear only"}
+
+
+def test_linear_translation_is_the_least_squares_optimum_for_its_rotation():
+    """Eq. 13 closes n and a, then t is solved again with the rotation fixed: no nearby t fits better."""
+    scans = _scans(5, robot_noise_mm=0.05, scanner_noise_mm=0.012)
+    groups = scans.groups()
+    index = np.empty(len(scans), dtype=np.int64)
+    for k, rows in enumerate(groups.values()):
+        index[rows] = k
+    T_lin, _, _ = linear_hand_eye(scans, index, len(groups))
+
+    def cost(t: np.ndarray) -> float:
+        s = np.stack([scans.xs_mm, np.zeros(len(scans)), scans.zs_mm], axis=1)
+        p = np.einsum("nij,nj->ni", scans.R_base_flange, s @ T_lin[:3, :3].T + t) + scans.t_base_flange
+        means = np.array([p[index == k].mean(axis=0) for k in range(len(groups))])
+        return float(np.sum((p - means[index]) ** 2))
+
+    best = cost(T_lin[:3, 3])
+    for d in np.vstack([np.eye(3), -np.eye(3)]) * 0.05:
+        assert cost(T_lin[:3, 3] + d) > best
+
+
+def test_noise_model_is_validated_and_recorded():
+    scans = _scans(1, robot_noise_mm=0.05, scanner_noise_mm=0.012)
+    with pytest.raises(CalibrationError, match="noise model"):
+        calibrate(scans, robot_noise_mm=0.0, scanner_noise_mm=0.0)
+    with pytest.raises(CalibrationError, match="noise model"):
+        calibrate(scans, robot_noise_mm=-1.0)
+    d = calibrate(scans, robot_noise_mm=0.1, scanner_noise_mm=0.02).as_dict()
+    assert d["optimizer"]["noise_model_mm"] == {"robot": 0.1, "scanner": 0.02}

@@ -183,7 +183,7 @@ def bench_handeye(seeds: int = 20, points: int = 5, scans_per_point: int = 3, ro
         scans = synthetic_scans(T_true, P, scans_per_point, rng=np.random.default_rng(seed),
                                 robot_noise_mm=robot_noise_mm, scanner_noise_mm=scanner_noise_mm)  # fmt: skip
         t0 = time.perf_counter()
-        result = calibrate(scans)
+        result = calibrate(scans, robot_noise_mm=robot_noise_mm, scanner_noise_mm=scanner_noise_mm)
         times.append(time.perf_counter() - t0)
         rms.append(float(np.sqrt(np.mean(result.residuals_mm**2))))
         for kind, T in (("refined", result.T_flange_scanner), ("linear", result.T_linear)):
@@ -225,7 +225,7 @@ def bench_handeye_lines(result: dict) -> list[str]:
         "|---|---|---|---|---|",
     ]
     names = {"translation_mm": "translation mm", "rotation_deg": "rotation deg", "at_standoff_mm": "at standoff mm"}
-    for kind, label in (("linear", "linear (eqs. 12-13)"), ("refined", "refined (least squares)")):
+    for kind, label in (("linear", "linear (eqs. 12-13)"), ("refined", "refined (weighted least squares)")):
         for k, title in names.items():
             d = result[kind][k]
             lines.append(f"| {label} | {title} | {d['median']:.4f} | {d['p95']:.4f} | {d['max']:.4f} |")

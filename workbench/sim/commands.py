@@ -63,6 +63,10 @@ def add_commands(subparsers: Any) -> None:
     k.add_argument("table", help="TABLE.csv: point,q1,q2,q3,q4,x_mm,y_mm,z_mm,xs_mm,zs_mm")
     k.add_argument("--out", required=True, help="RESULT.json to write")
     k.add_argument("--allow-coplanar", action="store_true", help="accept points that all lie in one plane")
+    k.add_argument("--robot-noise-mm", type=float, default=0.05,
+                   help="noise model of the refinement: the robot's flange position, 1 sigma in mm (default 0.05)")
+    k.add_argument("--scanner-noise-mm", type=float, default=0.012,
+                   help="noise model of the refinement: the scanner's x_s and z_s, 1 sigma in mm (default 0.012)")
     k.set_defaults(func=cmd_calibrate)
 
     lo = subparsers.add_parser("locate", help="the part's placement T_base_part from measured corners (rigid fit)")
@@ -370,7 +374,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     from workbench.sim.handeye import calibrate_file
 
-    result = calibrate_file(args.table, args.out, allow_coplanar=args.allow_coplanar)
+    result = calibrate_file(args.table, args.out, allow_coplanar=args.allow_coplanar,
+                            robot_noise_mm=args.robot_noise_mm, scanner_noise_mm=args.scanner_noise_mm)
     d = result.as_dict()
     r = d["residuals"]
     print(f"hand-eye from {d['scans']} scans of {d['points']} points: residual RMS {r['rms_mm']:.4f} mm, "

@@ -17,9 +17,18 @@ the Y axis o from the equation).
 2. Unit-orthogonality (eq. 13): n and a from least squares are neither unit nor orthogonal with
    noisy data; the nearest orthonormal pair (polar decomposition of [n a]) closes them, o = a x n,
    and t is solved again with the rotation fixed.
-3. Iterative refinement: scipy.optimize.least_squares over the 6-dof hand-eye (a rotation vector
-   about the linear solution, and t) plus the unknown points p_j, minimising the 3-D residuals
-   ``R_i (R_X s_i + t_X) + t_i - p_j`` of every scan.
+3. Refinement (maximum likelihood under a noise model): scipy.optimize.least_squares over the
+   6-dof hand-eye (a rotation vector about the linear solution, and t) plus the unknown points p_j,
+   minimising the 3-D residuals ``r_i = R_i (R_X s_i + t_X) + t_i - p_j`` whitened by their
+   covariance ``S_i = sigma_robot^2 I + sigma_scanner^2 M_i diag(1, 0, 1) M_i^T`` (M_i = R_i R_X, the
+   scanner's axes in the base frame): the robot's position error is isotropic in the base frame,
+   the scanner's lies in its laser plane only. The linear solution ignores both the constraint
+   that n and a are orthonormal and this structure: with scanner noise the point is known far better
+   across the laser plane than in it, which only the weighted fit uses. Over 40-60 seeds the
+   refinement lowers the median error at the standoff by about 45 % when the scanner's noise
+   dominates, by 2-10 % when the robot's does (the bench's setting), and the 95th percentile of the
+   translation by about 40 % with few, little-tilted scans (tests/sim/test_sim_handeye.py holds it
+   to that).
 
 Input checks (WorkbenchError, exit 2): at least 3 points, each scanned at least twice; points not
 all on one line (3 points) or in one plane (4 or more: the article uses 5 points not in one plane;
@@ -49,6 +58,11 @@ COLUMNS = ("point", "q1", "q2", "q3", "q4", "x_mm", "y_mm", "z_mm", "xs_mm", "zs
 
 #: Relative condition (after column scaling) above which the linear system counts as rank-deficient.
 MAX_CONDITION = 1e8
+
+#: Default noise model of the refinement (1 sigma, mm): the robot's flange position and the scanner's
+#: x_s, z_s (the scanCONTROL 2600's 12 um depth resolution).
+ROBOT_NOISE_MM = 0.05
+SCANNER_NOISE_MM = 0.012
 
 
 class CalibrationError(WorkbenchError):
@@ -240,6 +254,19 @@ def linear_hand_eye(scans: HandEyeScans, index: np.ndarray, n_groups: int) -> tu
     return make_pose(Rx, t), diag, condition
 
 
+def _whitening(R_base_scanner: np.ndarray, robot_noise_mm: float, scanner_noise_mm: float) -> np.ndarray:
+    """S_i^(-1/2) (n, 3, 3) of every scan's 3-D residual covariance (see the module docstring).
+
+    With no robot noise S_i is singular (nothing is uncertain across the laser plane): its
+    eigenvalues are floored at 1e-6 of the largest, a very stiff but finite weight.
+    """
+    in_plane = np.einsum("nij,j,nkj->nik", R_base_scanner, np.array([1.0, 0.0, 1.0]), R_base_scanner)
+    S = robot_noise_mm**2 * np.eye(3) + scanner_noise_mm**2 * in_plane
+    w, V = np.linalg.eigh(S)
+    w = np.maximum(w, 1e-6 * w.max(axis=1, keepdims=True))
+    return np.einsum("nij,nj,nkj->nik", V, 1.0 / np.sqrt(w), V)
+
+
 def _check_points(points: np.ndarray, names: list[str]) -> None:
     centred = points - points.mean(axis=0)
     sv = np.linalg.svd(centred, compute_uv=False)
@@ -261,8 +288,19 @@ def _check_points(points: np.ndarray, names: list[str]) -> None:
             )
 
 
-def calibrate(scans: HandEyeScans, refine: bool = True, allow_coplanar: bool = False) -> HandEyeResult:
-    """Hand-eye calibration from scans of fixed points (see the module docstring)."""
+def calibrate(
+    scans: HandEyeScans, refine: bool = True, allow_coplanar: bool = False,
+    robot_noise_mm: float = ROBOT_NOISE_MM, scanner_noise_mm: float = SCANNER_NOISE_MM,
+) -> HandEyeResult:  # fmt: skip
+    """Hand-eye calibration from scans of fixed points (see the module docstring).
+
+    ``robot_noise_mm`` and ``scanner_noise_mm`` (1 sigma) are the noise model the refinement weighs
+    the residuals by; only their ratio matters, and at least one must be positive.
+    """
+    if not (robot_noise_mm >= 0 and scanner_noise_mm >= 0 and robot_noise_mm + scanner_noise_mm > 0):
+        raise CalibrationError(
+            f"noise model robot {robot_noise_mm} mm, scanner {scanner_noise_mm} mm: both must be >= 0 and one > 0"
+        )
     from scipy.optimize import least_squares
     from scipy.spatial.transform import Rotation
 
@@ -284,20 +322,22 @@ def calibrate(scans: HandEyeScans, refine: bool = True, allow_coplanar: bool = F
     if refine:
         R0 = T_lin[:3, :3]
         s = np.stack([scans.xs_mm, np.zeros(len(scans)), scans.zs_mm], axis=1)
+        W = _whitening(scans.R_base_flange @ R0, robot_noise_mm, scanner_noise_mm)
 
         def residual(v: np.ndarray) -> np.ndarray:
             R = Rotation.from_rotvec(v[:3]).as_matrix() @ R0
             p_f = s @ R.T + v[3:6]
             p = np.einsum("nij,nj->ni", scans.R_base_flange, p_f) + scans.t_base_flange
-            return (p - v[6:].reshape(J, 3)[index]).ravel()
+            return np.einsum("nij,nj->ni", W, p - v[6:].reshape(J, 3)[index]).ravel()
 
         v0 = np.concatenate([np.zeros(3), T_lin[:3, 3], p0.ravel()])
         sol = least_squares(residual, v0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
         R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
         T = make_pose(R, sol.x[3:6])
         points = sol.x[6:].reshape(J, 3)
-        info = {"method": "scipy.optimize.least_squares (Levenberg-Marquardt)", "evaluations": int(sol.nfev),
-                "status": int(sol.status), "message": str(sol.message)}  # fmt: skip
+        info = {"method": "scipy.optimize.least_squares (Levenberg-Marquardt), residuals whitened by the noise model",
+                "noise_model_mm": {"robot": robot_noise_mm, "scanner": scanner_noise_mm},
+                "evaluations": int(sol.nfev), "status": int(sol.status), "message": str(sol.message)}  # fmt: skip
     res = np.linalg.norm(_predict(T[:3, :3], T[:3, 3], scans) - points[index], axis=1)
     return HandEyeResult(
         T_flange_scanner=T,
@@ -313,9 +353,13 @@ def calibrate(scans: HandEyeScans, refine: bool = True, allow_coplanar: bool = F
     )
 
 
-def calibrate_file(table: str | Path, out: str | Path | None = None, allow_coplanar: bool = False) -> HandEyeResult:
+def calibrate_file(
+    table: str | Path, out: str | Path | None = None, allow_coplanar: bool = False,
+    robot_noise_mm: float = ROBOT_NOISE_MM, scanner_noise_mm: float = SCANNER_NOISE_MM,
+) -> HandEyeResult:  # fmt: skip
     """Read TABLE.csv, calibrate, and write RESULT.json when ``out`` is given."""
-    result = calibrate(read_table(table), allow_coplanar=allow_coplanar)
+    result = calibrate(read_table(table), allow_coplanar=allow_coplanar, robot_noise_mm=robot_noise_mm,
+                       scanner_noise_mm=scanner_noise_mm)  # fmt: skip
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(result.as_dict(), indent=1) + "\n")
