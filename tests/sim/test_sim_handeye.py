@@ -289,3 +289,10 @@ def test_noise_model_is_validated_and_recorded():
         calibrate(scans, robot_noise_mm=-1.0)
     d = calibrate(scans, robot_noise_mm=0.1, scanner_noise_mm=0.02).as_dict()
     assert d["optimizer"]["noise_model_mm"] == {"robot": 0.1, "scanner": 0.02}
+
+
+def test_refinement_converges():
+    """The optimiser stops on its tolerances (status > 0), not on its evaluation budget (status 0)."""
+    for seed in range(5):
+        info = calibrate(_scans(seed, robot_noise_mm=0.05, scanner_noise_mm=0.012)).optimizer
+        assert info["status"] > 0 and info["evaluations"] > 1, info
