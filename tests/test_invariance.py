@@ -56,31 +56,21 @@ def assert_same_plan(base, plan, R, t):
         assert np.min(np.linalg.norm(axes - a, axis=1)) < 1e-9
     sizes = sorted((round(f.rect.length_mm, 6), round(f.rect.width_mm, 6)) for f in base.frames)
     assert sorted((round(f.rect.length_mm, 6), round(f.rect.width_mm, 6)) for f in plan.frames) == sizes
+    # The whole path (scan, approach, retract and transit poses) moves with the part.
+    expected = np.asarray(base.path.positions) @ R.T + t
+    got = np.asarray(plan.path.positions)
+    assert got.shape == expected.shape
+    assert cKDTree(got).query(expected)[0].max() < 1e-6 and cKDTree(expected).query(got)[0].max() < 1e-6
+    assert plan.path.transit_length_mm == pytest.approx(base.path.transit_length_mm, rel=1e-3)
 
 
-@pytest.mark.parametrize("name", ["airfoil", "freeform"])
+@pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
 @given(motion=motions)
 @HYP
 def test_plan_invariant_under_z_rotation_and_translation(mk, bench_parts, bench_plans, name, motion):
     angle, shift = motion
     plan, R, t = _moved_plan(mk, bench_parts[name], angle, shift)
     assert_same_plan(bench_plans[name], plan, R, t)
-
-
-@given(motion=motions)
-@HYP
-def test_rotary_counts_invariant(mk, bench_parts, bench_plans, motion):
-    # The rotary's region, layer and line counts survive any motion (see the xfail below for the
-    # viewpoints, which do not).
-    angle, shift = motion
-    plan, _, _ = _moved_plan(mk, bench_parts["rotary"], angle, shift)
-    assert _counts(plan)[:3] == _counts(bench_plans["rotary"])[:3]
-
-
-@pytest.mark.parametrize("angle_deg, shift", [(0.0, (0.0, 500.0, 0.0)), (10.0, (0.0, 0.0, 0.0)), (60.0, (0.0, 0.0, 0.0))])
-def test_rotary_plan_invariant_under_rigid_motion(mk, bench_parts, bench_plans, angle_deg, shift):
-    plan, R, t = _moved_plan(mk, bench_parts["rotary"], np.radians(angle_deg), shift)
-    assert_same_plan(bench_plans["rotary"], plan, R, t)
 
 
 def test_identity_motion_reproduces_the_plan(mk, bench_parts, bench_plans):
