@@ -292,8 +292,9 @@ def test_benchmark_counts_with_defaults(bench_plans):
     assert airfoil.segmentation.region_count == 1
     assert len(airfoil.layers.layers) == 2
     assert airfoil.layers.depth_spread_mm[0] == pytest.approx(124.0, abs=3.0)
-    assert 1 <= bench_plans["rotary"].segmentation.region_count <= 6
-    assert 1 <= bench_plans["freeform"].segmentation.region_count <= 3
+    # The counts the README states (the article: 6 and 3; our merge of neighbours makes the rotary 2).
+    assert bench_plans["rotary"].segmentation.region_count == 2
+    assert bench_plans["freeform"].segmentation.region_count == 3
     for plan in bench_plans.values():
         assert plan.segmentation.excluded == 0  # patches seen from above
         assert not fixture_facets(plan.mesh.normals).any()
