@@ -767,7 +767,7 @@ def test_simulation_needs_a_robot_program_and_is_superseded(make_app):
 
 
 def test_method_dropdown_replans_with_the_chosen_planner(make_app):
-    from workbench.plan.alternatives import METHODS, plan_with_method
+    from workbench.plan.alternatives import METHODS, plan
 
     app = make_app("rotary", robot=False)
     assert tuple(app.controls.method.options) == METHODS and app.plan.method == "article"
@@ -775,7 +775,7 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     app.controls.method.value = "box"
     assert app.wait_idle(60)
     assert app.plan.method == "box" and "| method | box |" in app.controls.summary.content
-    expected = plan_with_method(app.part, app.plan.params, "box")
+    expected = plan(app.part, app.plan.params, "box")
     assert app.plan.path.path_length_mm == pytest.approx(expected.path.path_length_mm)
     doc = json.loads(app.save_session())
     assert doc["method"] == "box"

@@ -348,8 +348,3 @@ def plan(part: Part, params: ScanParams | None = None, method: str = "article", 
     if strategy is None:
         raise ParameterError(f"unknown planning method {method!r}: choose one of {', '.join(METHODS)}")
     return (pipeline or Pipeline(entries_per_stage=1)).run(part, params or ScanParams(), strategy)
-
-
-def plan_with_method(part: Part, params: ScanParams | None = None, method: str = "article") -> Plan:
-    """:func:`plan` without a pipeline; kept for the browser until it calls :func:`plan` (then remove)."""
-    return plan(part, params, method)

@@ -8,13 +8,20 @@ import threading
 from collections import OrderedDict
 from pathlib import Path
 
-from workbench.benchparts import BENCHMARK_PARTS
+from workbench.catalog import (
+    DEFAULT_PART,
+    embedded_part,
+    embedded_parts,
+    is_embedded,
+    read_part_bytes,
+    resolve_part,
+)
 from workbench.errors import PartError, WorkbenchError
-from workbench.part import SUPPORTED_SUFFIXES, Part, part_from_arrays, part_from_bytes
+from workbench.part import SUPPORTED_SUFFIXES, Part
 from workbench.ui.session import PartRef, SessionError
 
-DEFAULT_PART = "airfoil"
-BENCH_NAMES: tuple[str, ...] = tuple(BENCHMARK_PARTS)
+#: The dropdown's embedded parts (benchmark patches first, then the other groups of the catalogue).
+BENCH_NAMES: tuple[str, ...] = tuple(embedded_parts())
 #: Uploads larger than this are refused (the panel states it).
 MAX_UPLOAD_MB = 50.0
 #: How many uploaded files the server keeps in memory (for switching back and for sessions).
@@ -50,10 +57,8 @@ class PartLibrary:
     def initial(self, spec: str | None, units: str) -> tuple[Part, PartRef]:
         """The part to start on: a benchmark name or a mesh file (default the airfoil)."""
         spec = spec or DEFAULT_PART
-        if spec in BENCHMARK_PARTS and not Path(spec).exists():
+        if is_embedded(spec) and not Path(spec).exists():
             return self.benchmark(spec), PartRef("benchmark", spec)
-        from workbench.cli import resolve_part
-
         part = resolve_part(spec, units=units)
         path = Path(spec)
         ref = PartRef("file", path.name, sha1_of(path.read_bytes()), units, str(path.resolve()))
@@ -66,8 +71,7 @@ class PartLibrary:
         with self._lock:
             part = self._bench_parts.get(name)
         if part is None:
-            vertices, faces = BENCHMARK_PARTS[name]()
-            part = part_from_arrays(vertices, faces, name=name, source=f"embedded:{name}")
+            part = embedded_part(name)
             with self._lock:
                 self._bench_parts[name] = part
         return part
@@ -107,15 +111,7 @@ class PartLibrary:
             part = self._parsed.get(key)
         if part is not None:
             return part
-        try:
-            part = part_from_bytes(
-                content, Path(name).suffix.lower().lstrip(".") or "stl", name=Path(name).stem,
-                source=f"upload:{name}", units=units,
-            )
-        except WorkbenchError:
-            raise
-        except Exception as exc:  # a reader failing in an unexpected way is still a bad file
-            raise PartError(f"{name} could not be read: {type(exc).__name__}: {exc}") from None
+        part = read_part_bytes(content, name, source=f"upload:{name}", units=units)
         with self._lock:
             self._parsed[key] = part
             while len(self._parsed) > 2 * UPLOADS_KEPT:
@@ -125,7 +121,7 @@ class PartLibrary:
     def resolve(self, ref: PartRef) -> Part:
         """The part a session (or the dropdown) names; SessionError when this server cannot have it."""
         if ref.kind == "benchmark":
-            if ref.name not in BENCHMARK_PARTS:
+            if not is_embedded(ref.name):
                 raise SessionError(f"the session's benchmark part {ref.name!r} does not exist here")
             return self.benchmark(ref.name)
         if ref.kind == "upload":
@@ -143,12 +139,7 @@ class PartLibrary:
         data = path.read_bytes()
         if sha1_of(data) != ref.sha1:
             raise SessionError(f"the part file {path} changed since the session was saved (sha1 differs)")
-        try:
-            return part_from_bytes(data, path.suffix.lower().lstrip("."), name=path.stem, source=str(path), units=ref.units)
-        except WorkbenchError:
-            raise
-        except Exception as exc:
-            raise PartError(f"{path} could not be read: {exc}") from None
+        return read_part_bytes(data, path.name, source=str(path), units=ref.units)
 
     def in_units(self, ref: PartRef, units: str) -> Part:
         """The uploaded or file part of ``ref`` read again in ``units``."""

@@ -24,7 +24,7 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
-from workbench.plan.alternatives import plan_with_method
+from workbench.plan.alternatives import plan
 from workbench.plan.pipeline import Pipeline, Plan
 from workbench.robot.cell import Cell
 from workbench.robot.errors import RobotCancelled
@@ -129,11 +129,8 @@ class Waves:
     def _plan_job(self, gen: int, req: PlanRequest) -> None:
         try:
             params = ScanParams(**req.values)
-            if req.method == "article":
-                plan = self._pipeline.run(req.part, params)
-            else:  # the comparison planners have no stage cache
-                plan = plan_with_method(req.part, params, req.method)
-            self._on_plan(gen, plan, req)
+            result = plan(req.part, params, req.method, pipeline=self._pipeline)
+            self._on_plan(gen, result, req)
         except WorkbenchError as exc:
             self.state.record_refusal(gen, str(exc))
             log.info("plan %d refused: %s", gen, exc)
