@@ -8,20 +8,14 @@ import io
 import numpy as np
 import pytest
 
+from workbench.bench.robot import bench_robot
 from workbench.errors import WorkbenchError
+from workbench.export.csv import ROBOT_CSV_COLUMNS, robot_csv
+from workbench.export.report import rapid_supported, robot_report
 from workbench.frames import make_pose, matrix_from_quat_wxyz, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.robot.cell import cell_for_urdf, placement_from_string
-from workbench.robot.program import (
-    MOVE_SCAN,
-    ROBOT_CSV_COLUMNS,
-    bench_robot,
-    move_time_s,
-    rapid_supported,
-    robot_csv,
-    robot_report,
-    run_robot_stages,
-)
+from workbench.robot.program import MOVE_SCAN, move_time_s, run_robot_stages
 
 SCAN = KINDS.index("scan")
 
@@ -56,8 +50,8 @@ def test_benchmark_part_every_scan_pose_reached_without_collision(name, bench_pr
 def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_plans, robot, cell):
     """FK(URDF) @ T_flange_scanner == T_base_part @ (CSV pose) for every row with joints; limits;
     confdata of the joints; continuity along the lines."""
+    from workbench.export.csv import CSV_COLUMNS, program_csv
     from workbench.export.rapid_check import confdata_from_joints
-    from workbench.export.report import CSV_COLUMNS, program_csv
 
     prog, plan = bench_programs[name], bench_robot_plans[name]
     text = robot_csv(plan, prog)
@@ -211,7 +205,7 @@ def test_post_in_the_line_to_line_link_gets_a_detour(plate, box_cell, robot):
 
 
 def test_tiny_standoff_collisions_are_flagged_never_exported(robot, cell):
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
     from workbench.params import ScanParams
     from workbench.plan.pipeline import plan_part
 
