@@ -6,6 +6,7 @@ hypothesis tests can call them without function-scoped fixtures. Everything is i
 
 from __future__ import annotations
 
+import os
 import struct
 from pathlib import Path
 from types import SimpleNamespace
@@ -14,13 +15,15 @@ import numpy as np
 import pytest
 
 from workbench.benchparts import BENCHMARK_PARTS
+from workbench.catalog import REAL_MESHES_ENV
 from workbench.part import Part, part_from_arrays
 from workbench.plan.pipeline import Plan, plan_part
 
 REPO = Path(__file__).resolve().parents[1]
 PARTS_DIR = REPO / "parts"
-#: Real-world meshes, read-only, outside the repository (absent in a fresh clone).
-REAL_PARTS_DIR = REPO.parent / "shared" / "parts-real"
+#: Real-world meshes, read-only, outside the repository (absent in a fresh clone): $WORKBENCH_REAL_MESHES,
+#: else ../shared/parts-real beside the checkout; the tests that need them skip without them.
+REAL_PARTS_DIR = Path(os.environ.get(REAL_MESHES_ENV) or REPO.parent / "shared" / "parts-real")
 BENCH_NAMES = ("airfoil", "rotary", "freeform")
 
 

@@ -4,14 +4,20 @@ printed by ``workbench plan``."""
 from __future__ import annotations
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 region``, ``2 regions``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def summary_lines(report: dict) -> list[str]:
     """The short human summary of a plan.json document (its ``part``, ``totals``, ``method``, ``timings_ms``)."""
     part, totals, method = report["part"], report["totals"], report["method"]
     lines = [
         f"{part['name']}: {part['facets']} facets ({part['refined_facets']} after refinement), "
         f"{part['excluded_facets']} excluded as fixture-facing, extents {' x '.join(f'{e:.0f}' for e in part['extents_mm'])} mm",
-        f"theta_max {method['theta_max_deg']:.1f} deg -> {totals['regions']} regions, {totals['layers']} layers, "
-        f"{totals['lines']} lines, {totals['viewpoints']} viewpoints",
+        f"theta_max {method['theta_max_deg']:.1f} deg -> {_count(totals['regions'], 'region')}, "
+        f"{_count(totals['layers'], 'layer')}, {_count(totals['lines'], 'line')}, "
+        f"{_count(totals['viewpoints'], 'viewpoint')}",
         f"scan {totals['scan_length_mm']:.0f} mm + transit {totals['transit_length_mm']:.0f} mm = path "
         f"{totals['path_length_mm']:.0f} mm; scan time {totals['scan_time_s']:.1f} s at {totals['scan_speed_mm_s']:g} mm/s",
         f"planned in {report['timings_ms']['total']:.0f} ms",

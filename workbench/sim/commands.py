@@ -20,6 +20,7 @@ import argparse
 from typing import Any
 
 from workbench.errors import WorkbenchError
+from workbench.frames import UNIT_TO_MM
 
 
 class SimulationError(WorkbenchError):
@@ -38,7 +39,7 @@ def add_commands(subparsers: Any) -> None:
     s.add_argument("--max-angle", type=float, default=None, help="direction-angle limit, deg (default the plan's theta_T)")
     s.add_argument("--angle-reference", choices=("axis", "ray"), default="axis",
                    help="direction angle between the facet normal and the scanner axis (the article's) or each ray")  # fmt: skip
-    s.add_argument("--camera", default=None, help="camera position x,y,z in the scanner frame (mm) to model the "
+    s.add_argument("--camera", default=None, metavar="X,Y,Z", help="camera position x,y,z in the scanner frame (mm) to model the "
                    "triangulation camera's occlusion (default off)")  # fmt: skip
     s.add_argument("--cell", default=None, help="cell file (YAML) the plan was made with (default: the one plan.json names)")
     s.add_argument("--seed", type=int, default=0, help="random seed of the noise and the samples")
@@ -53,17 +54,17 @@ def add_commands(subparsers: Any) -> None:
     c = subparsers.add_parser("compare", help="align a point cloud to the part (ICP) and report the deviation")
     c.add_argument("part", help="mesh file, or an embedded part name")
     c.add_argument("cloud", help="point cloud: .ply, or .csv with columns x_mm,y_mm,z_mm (or x,y,z)")
-    c.add_argument("--units", default="mm", help="length unit of the part file (mm, m, in; default mm)")
+    c.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the part file")
     c.add_argument("--scale", type=float, default=1.0, help="extra scale factor of the part after the units")
-    c.add_argument("--cloud-units", default="mm", help="length unit of the cloud (default mm)")
-    c.add_argument("--placement", default=None, help="starting T_base_part x,y,z,rx,ry,rz (mm, deg): the cloud is in "
+    c.add_argument("--cloud-units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the cloud")
+    c.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="starting T_base_part x,y,z,rx,ry,rz (mm, deg): the cloud is in "
                    "the robot base frame (default: the cell's placement; 0,0,0,0,0,0 for a cloud in the part frame)")  # fmt: skip
-    c.add_argument("--cell", default=None, help="cell file whose part placement is the default start")
+    c.add_argument("--cell", default=None, help="cell file whose part placement is the default start (default: the shipped IRB 6640 cell)")
     c.add_argument("--no-icp", action="store_true", help="deviation at the placement as given, without ICP")
     c.add_argument("--no-robust", action="store_true", help="plain least-squares ICP (no down-weighting of outliers)")
-    c.add_argument("--out", default=None, help="write the result as JSON here")
+    c.add_argument("--out", default=None, help="write the result as JSON here (default: printed only)")
     c.add_argument("--map", default=None, help="write the deviation colour map here: a PLY of the cloud's points "
-                   "coloured blue (-limit) .. green (0) .. red (+limit), limit the 95th percentile of |d|")  # fmt: skip
+                   "coloured blue (-limit) .. green (0) .. red (+limit), limit the 95th percentile of |d| (default: not written)")  # fmt: skip
     c.set_defaults(func=cmd_compare)
 
     k = subparsers.add_parser("calibrate", help="hand-eye calibration (T_flange_scanner) from scans of fixed points")
@@ -79,7 +80,7 @@ def add_commands(subparsers: Any) -> None:
     lo = subparsers.add_parser("locate", help="the part's placement T_base_part from measured corners (rigid fit)")
     lo.add_argument("measured", help="MEASURED.csv: name,x_mm,y_mm,z_mm in the robot base frame")
     lo.add_argument("--reference", required=True, help="REFERENCE.csv: name,x_mm,y_mm,z_mm in the part frame")
-    lo.add_argument("--out", default=None, help="write T_base_part and the residuals as JSON here")
+    lo.add_argument("--out", default=None, help="write T_base_part and the residuals as JSON here (default: printed only)")
     lo.set_defaults(func=cmd_locate)
 
 
