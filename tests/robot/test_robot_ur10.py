@@ -70,10 +70,13 @@ def test_ur10_from_the_command_line(tmp_path):
     import json
 
     from workbench.cli import main
+    from workbench.errors import EXIT_INCOMPLETE
 
     out = tmp_path / "ur10"
+    # At this placement the UR10's wrist meets the table over most lines: the files are written, the
+    # lines left out, and the exit code says the program is incomplete.
     assert main(["plan", "rotary", "--robot", str(URDF), "--tool-frame", "tool0",
-                 "--placement", "700,0,0,0,0,0", "--out", str(out)]) == 0  # fmt: skip
+                 "--placement", "700,0,0,0,0,0", "--out", str(out)]) == EXIT_INCOMPLETE  # fmt: skip
     report = json.loads((out / "plan.json").read_text())
     assert report["robot"]["tool_frame"] == "tool0" and report["robot"]["urdf"].endswith("ur10_robot.urdf")
     assert not list(out.glob("*.mod"))
