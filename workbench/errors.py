@@ -34,7 +34,7 @@ EXIT_CODES: dict[int, str] = {
     EXIT_OK: "complete: every file written, nothing left out",
     EXIT_INTERNAL_ERROR: "internal error (a bug: the message says how to get the traceback with --debug)",
     EXIT_BAD_INPUT: "bad input: the reason and what to do on stderr, nothing written",
-    EXIT_INCOMPLETE: "incomplete: the files are written, but the program leaves out scan lines or poses, or "
-    "the coverage is below --coverage-target; the summary says what and what to try",
+    EXIT_INCOMPLETE: "incomplete (workbench plan): the files are written, but the program leaves out scan "
+    "lines or poses, or the coverage is below --coverage-target; the summary says what and what to try",
     EXIT_INTERRUPTED: "interrupted (Ctrl+C)",
 }
