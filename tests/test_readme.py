@@ -5,7 +5,8 @@ default.
 
 The README marks the checked parts with HTML comments: ``<!-- readme-synopsis -->``,
 ``<!-- readme-examples -->``, ``<!-- readme-csv-columns -->``, ``<!-- readme-exit-codes -->``, each
-closed by ``<!-- /readme-... -->``; the Python example is the ```` ```python ```` block.
+closed by ``<!-- /readme-... -->``; the Python example is the ```` ```python ```` block. docs/cell.md
+explains every key of every shipped cell file.
 """
 
 from __future__ import annotations
@@ -186,3 +187,36 @@ def test_help_shows_every_default() -> None:
             if "default" not in formatter._get_help_string(a).lower():
                 missing.append(f"{name} {a.option_strings[0]}")
     assert not missing, "options whose --help says no default: " + ", ".join(missing)
+
+
+# ------------------------------------------------------------------------------------ cell keys
+
+
+def cell_keys(node: object, prefix: str = "") -> set[str]:
+    """The dotted keys of a cell file's mappings (``robot.opw.a1``); pose entries count as one key."""
+    if not isinstance(node, dict) or {"x", "y", "z", "rx", "ry", "rz"} >= set(node) and prefix:
+        return set()
+    keys = set()
+    for key, value in node.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        keys |= {dotted} | cell_keys(value, dotted)
+    return keys
+
+
+def test_every_cell_key_is_explained_in_docs_cell_md() -> None:
+    """docs/cell.md explains every key of every shipped cell file (`key` in its table)."""
+    import yaml
+
+    from workbench.resources import CELL_FILE, robots_dir
+
+    doc = (README.parent / "docs" / "cell.md").read_text(encoding="utf-8")
+    cells = sorted(robots_dir().glob(f"*/{CELL_FILE}"))
+    assert cells
+    missing = {
+        f"{cell.parent.name}: {key}"
+        for cell in cells
+        for key in cell_keys(yaml.safe_load(cell.read_text(encoding="utf-8")))
+        if f"`{key}`" not in doc
+    }
+    assert not missing, "keys not explained in docs/cell.md: " + ", ".join(sorted(missing))
+    assert "docs/cell.md" in TEXT
