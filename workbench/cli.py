@@ -12,6 +12,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workbench.catalog import DEFAULT_PART, resolve_part
 from workbench.errors import (
@@ -29,6 +30,9 @@ from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
 from workbench.sim.commands import add_commands as add_sim_commands
+
+if TYPE_CHECKING:  # the robot libraries load only when a command needs them
+    from workbench.robot.cell import Cell
 
 #: The bench's output folder when neither --out nor --write-docs is given (git-ignored).
 BENCH_OUT = "bench-out"
@@ -100,7 +104,7 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
     )
 
 
-def cell_from_args(args: argparse.Namespace):
+def cell_from_args(args: argparse.Namespace) -> Cell:
     """The Cell of ``--cell`` (default: the shipped IRB 6640 cell) with ``--robot URDF --tool-frame``
     applied; the same for ``plan`` and ``serve``."""
     from workbench.robot.cell import cell_for_urdf, load_cell
