@@ -1,4 +1,4 @@
-"""Command line: ``workbench plan | serve | bench | simulate | compare | calibrate | locate``.
+"""Command line: ``workbench plan | serve | record | bench | simulate | compare | calibrate | locate``.
 
 Exit codes: 0 success, 2 bad input (the message on stderr, no traceback), 1 an internal error.
 """
@@ -113,6 +113,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_record(args: argparse.Namespace) -> int:
+    """``workbench record``: plan, robot stages, simulate, and write the offline demo (one HTML file)."""
+    from workbench.plan.alternatives import plan as make_plan
+    from workbench.ui.record import check_demo_path, record_cli
+
+    check_demo_path(args.out)
+    part = resolve_part(args.part, units=args.units, scale=args.scale)
+    plan = make_plan(part, params_from_args(args), args.method)
+    cell, program = robot_program(plan, args)
+    print(record_cli(plan, program, cell, args.out, simulate=not args.no_simulate))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """``workbench bench``: run the benchmark and write its report."""
     from workbench.bench.report import run_bench
@@ -154,6 +167,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
     s.set_defaults(func=cmd_serve)
+
+    r = sub.add_parser("record", help="write an offline demo: one HTML file that plays the plan in the cell")
+    _add_part_args(r)
+    _add_scan_args(r)
+    r.add_argument("--out", default="demo.html", help="the HTML file to write (default demo.html)")
+    r.add_argument("--method", choices=METHODS, default="article", help="planner (default article)")
+    r.add_argument("--robot", default="irb6640", help="irb6640 (the default cell), a URDF path, or none (scanner only)")
+    r.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
+    r.add_argument("--cell", default=None, help="cell file (YAML) instead of the default cell")
+    r.add_argument("--placement", default=None, help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame")
+    r.add_argument("--no-simulate", action="store_true", help="leave out the simulated cloud and the coverage")
+    r.set_defaults(func=cmd_record)
 
     b = sub.add_parser("bench", help="run the benchmark and write docs/benchmarks.md")
     b.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
