@@ -102,3 +102,14 @@ def test_demo_renders_and_plays_offline(demo_file, tmp_path):
     assert blocked == [], f"the demo asked the network for {blocked[:3]}"
     assert a.std() > 10.0, "the first screenshot is blank"
     assert np.mean(np.abs(a - b) > 8) > 0.002, "the demo does not play: two screenshots 8 s apart are the same"
+
+
+def test_save_demo_button_downloads_the_plan_shown(make_app):
+    app = make_app("rotary")
+    app.controls.save_demo.value = True  # a click (in-process: the callback runs now)
+    name, data = app.downloads[-1]
+    assert name == "rotary-demo.html"
+    rec = embedded_recording(data.decode())
+    names = {m.get("name") for _, m in rec["messages"]}
+    assert {"/demo/title", "/scanner", "/cloud/0"} <= names
+    assert app.errors == []

@@ -2,7 +2,8 @@
 
 Layers, each importing only those above it: ``session``, ``worker``, ``cellscene``, ``draw``,
 ``timeline``, ``state``, ``library``, ``panels``, ``waves`` (no viser), then ``controls``, ``scene``,
-``animator``, ``presenter``, ``display`` (viser handles), then ``app``, which wires them and which
-nothing imports but the CLI (``serve``) and the bench. ``ui`` may import the core (params, part,
-plan, export), robot and sim; none of them may import ``ui``.
+``animator``, ``presenter``, ``display`` (viser handles), ``record`` (the offline demo), then
+``app``, which wires them and which nothing imports but the CLI (``serve``, ``record``) and the
+bench. ``ui`` may import the core (params, part, plan, export), robot and sim; none of them may
+import ``ui``.
 """

@@ -46,6 +46,7 @@ from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_contr
 from workbench.ui.display import Display
 from workbench.ui.library import BENCH_NAMES, MAX_UPLOAD_MB, PartLibrary, UploadRefused
 from workbench.ui.presenter import Presenter
+from workbench.ui.record import save_demo
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.session import UI_PARAMS, PartRef, Session, SessionError, session_from_json, session_to_json
 from workbench.ui.state import (
@@ -488,6 +489,7 @@ class WorkbenchApp:
         for what in EXPORTS:
             c.export_button(what).on_click(g(lambda e, w=what: self.export(w, e.client)))
         c.save_session.on_click(g(lambda e: self.save_session(e.client)))
+        c.save_demo.on_click(g(lambda e: self._download(e.client, *save_demo(self.state, self.cell, self.robot_enabled))))
         c.load_session.on_upload(g(lambda e: self.load_session(e.target.value.content, e.client)))
 
     def _guard(self, fn: Callable[[Any], Any]) -> Callable[[Any], None]:

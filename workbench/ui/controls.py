@@ -107,6 +107,7 @@ class Controls:
     export_csv: viser.GuiButtonHandle
     export_json: viser.GuiButtonHandle
     export_zip: viser.GuiButtonHandle
+    save_demo: viser.GuiButtonHandle
     # Session
     save_session: viser.GuiButtonHandle
     load_session: viser.GuiUploadButtonHandle
@@ -200,6 +201,8 @@ def build_controls(
         h["export_csv"] = gui.add_button("Download program.csv", disabled=True, icon=viser.Icon.DOWNLOAD)
         h["export_json"] = gui.add_button("Download plan.json", disabled=True, icon=viser.Icon.DOWNLOAD)
         h["export_zip"] = gui.add_button("Download all (.zip)", disabled=True, icon=viser.Icon.FILE_ZIP)
+        h["save_demo"] = gui.add_button("Save demo (offline HTML)", icon=viser.Icon.MOVIE,
+                                        hint="one HTML file that plays this plan in the cell without a server")
     with gui.add_folder("Session", expand_by_default=False):
         h["save_session"] = gui.add_button("Save session", icon=viser.Icon.DEVICE_FLOPPY)
         h["load_session"] = gui.add_upload_button("Load session", mime_type=".json", icon=viser.Icon.FOLDER_OPEN)

@@ -379,3 +379,18 @@ def record_cli(plan: Plan, program: Any | None, cell: Cell | None, out: str | Pa
     return (f"wrote {path}: {demo.size_bytes / 1e6:.1f} MB, plays {demo.duration_s:.0f} s "
             f"({demo.robot_frames} robot frames at {demo.fps:g} frames/s, {demo.cloud_points:,} cloud points; "
             f"recorded in {time.perf_counter() - start:.0f} s). Open it in a browser: no server or network needed.")
+
+
+def save_demo(state: AppState, cell: Cell, robot_enabled: bool = True) -> tuple[str, bytes]:
+    """The page's "Save demo": (file name, HTML bytes) of the plan shown with its robot program
+    (simulated afresh: the page's cloud is a display subsample without program rows). Raises
+    DemoError while the plan or its robot stages are not ready."""
+    with state.lock:
+        plan, result = state.plan, state.current_robot_result()
+    if plan is None:
+        raise DemoError("there is no plan yet: save the demo when the plan is shown")
+    if robot_enabled and result is None:
+        raise DemoError("the robot stages are still running: save the demo when they finish")
+    program = None if result is None else result.program
+    demo = record_demo(plan, program, cell)
+    return f"{plan.part.name}-demo.html", demo.html.encode()
