@@ -19,7 +19,8 @@ from workbench.ui.timeline import RobotPose, RobotTimeline, Timeline
 
 log = logging.getLogger("workbench.ui")
 
-ANIMATION_FPS = 20.0
+#: Poses sent a second while playing (robot joints, scanner with its fan, highlights: one atomic update each).
+ANIMATION_FPS = 30.0
 
 
 class Animator:
@@ -40,6 +41,7 @@ class Animator:
         self.highlight_run = -2
         self.highlight_region: tuple[object, int] | None = None
         self.housing_red = False
+        self.poses_sent = 0  # show_pose updates sent (read by the tests to measure the frame rate)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name="workbench-animation", daemon=True)
 
@@ -99,18 +101,16 @@ class Animator:
             with scene.state.lock:
                 T_part = scene.state.placement.T_base_part
             T_scanner_part = make_pose(matrix_from_quat_wxyz(pose.wxyz), pose.position)
-            held = False
+            held, q = False, None
             if robot_tl is not None and isinstance(pose, RobotPose):
-                held = pose.held or pose.q is None
-                if pose.q is not None:
-                    scene.set_robot_q(pose.q)
-                if held:  # the scanner where the plan wants it; the robot stays behind
-                    T_scanner = T_part @ T_scanner_part
-                else:
-                    T_scanner = scene.display_robot.fk(pose.q) @ np.asarray(scene.cell.T_flange_scanner, dtype=float)
-            else:
+                held, q = pose.held or pose.q is None, pose.q
+            if q is not None and not held:
+                T_scanner = scene.display_robot.fk(q) @ np.asarray(scene.cell.T_flange_scanner, dtype=float)
+            else:  # the scanner where the plan wants it (the robot, if any, holds its last reachable joints)
                 T_scanner = T_part @ T_scanner_part
-            with scene.server.atomic():
+            with scene.server.atomic():  # the joints, the scanner (its fan) and the highlights in one update
+                if q is not None:
+                    scene.set_robot_q(q)
                 scene.scanner.position = tuple(T_scanner[:3, 3])
                 scene.scanner.wxyz = tuple(quat_wxyz_from_matrix(T_scanner[:3, :3]))
                 if held != self.housing_red:
@@ -126,6 +126,9 @@ class Animator:
                 if last is None or last[0] is not key[0] or last[1] != region:
                     self.highlight_region = key
                     scene.segments("/part/current_region", draw.region_boundary(plan, region), draw.HIGHLIGHT_COLOUR, 4.0)
+                if self.controls.follow_scanner.value:
+                    scene.follow_scanner(T_scanner, plan)
+            self.poses_sent += 1
             text = pose_text(pose, region, t, tl.duration_s, held=held,
                              robot_running=scene.robot_enabled and robot_tl is None)
             if self.controls.pose_info.content != text:
@@ -144,8 +147,12 @@ class Animator:
             self._thread.join(2.0)
 
     def _play(self) -> None:
-        last = time.perf_counter()
-        while not self._stop.wait(1.0 / ANIMATION_FPS):
+        period = 1.0 / ANIMATION_FPS
+        last = next_due = time.perf_counter()
+        while True:  # a fixed schedule: a late step is made up (up to 3 behind), so the rate holds
+            next_due = max(next_due + period, time.perf_counter() - 3 * period)
+            if self._stop.wait(max(0.0, next_due - time.perf_counter())):
+                break
             now = time.perf_counter()
             dt, last = now - last, now
             try:

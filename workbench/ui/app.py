@@ -482,6 +482,7 @@ class WorkbenchApp:
         c.view_cell.on_click(g(lambda e: self.scene.frame_camera(self.scene.cell_points(self.part.vertices), e.client)))
         c.view_part.on_click(g(lambda e: self.scene.frame_camera(self.scene.part_points(), e.client, part=True)))
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))
+        c.follow_scanner.on_update(g(lambda e: self.animator.show_pose()))
         c.accept.on_click(g(lambda e: self.accept(e.client)))
         c.simulate.on_click(g(lambda e: self.simulate(e.client)))
         c.show_coverage.on_update(g(lambda e: self.display.redraw_colours()))

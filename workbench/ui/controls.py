@@ -90,6 +90,7 @@ class Controls:
     rich_render: viser.GuiCheckboxHandle
     view_cell: viser.GuiButtonHandle
     view_part: viser.GuiButtonHandle
+    follow_scanner: viser.GuiCheckboxHandle
     # Animation
     play: viser.GuiCheckboxHandle
     speed: viser.GuiSliderHandle
@@ -182,7 +183,9 @@ def build_controls(
         h["rich_render"] = gui.add_checkbox("Shadows and reflections", False,
                                             hint="off: much faster without a GPU (software WebGL)")
         h["view_cell"] = gui.add_button("View the cell", icon=viser.Icon.CAMERA)
-        h["view_part"] = gui.add_button("View the part", icon=viser.Icon.ZOOM_IN)
+        h["view_part"] = gui.add_button("View the part", icon=viser.Icon.ZOOM_IN,
+                                        hint="from the side away from the robot: the arm does not hide the part")
+        h["follow_scanner"] = gui.add_checkbox("Camera follows the scanner", False)
     with gui.add_folder("Animation"):
         h["play"] = gui.add_checkbox("Play", False)
         h["speed"] = gui.add_slider("Speed (x)", min=0.1, max=20.0, step=0.1, initial_value=1.0)

@@ -19,7 +19,7 @@ import viser
 from workbench.frames import quat_wxyz_from_matrix, transform_points
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
-from workbench.ui import draw
+from workbench.ui import camera, draw
 from workbench.ui.cellscene import joint_order, matte, urdf_in_mm
 from workbench.ui.controls import Controls
 from workbench.ui.panels import legend_text
@@ -32,9 +32,8 @@ TABLE_COLOUR = (196, 178, 150)
 HOUSING_COLOUR = (70, 72, 82)
 HOUSING_PROBLEM_COLOUR = (220, 30, 30)
 BRACKET_COLOUR = (120, 122, 130)
-#: Camera directions (world, from the target towards the camera) of the cell and the part view.
+#: Camera direction (world, from the target towards the camera) of the cell view.
 CELL_VIEW = np.array([1350.0, -1650.0, 800.0]) / np.linalg.norm([1350.0, -1650.0, 800.0])
-PART_VIEW = np.array([-0.45, -1.0, 0.85]) / np.linalg.norm([-0.45, -1.0, 0.85])
 
 
 def _right_of(d: np.ndarray) -> np.ndarray:
@@ -202,12 +201,10 @@ class SceneDrawer:
         (except for the part view, which one client asks for).
 
         The cell view looks from the front right and above at the part, with the robot beside it;
-        the part view (``part``) frames the part and its path from the front left."""
+        the part view (``part``) frames the part and its path from its far side from the robot,
+        so the arm does not hide it (:func:`~workbench.ui.camera.part_view`)."""
         if part:
-            lo, hi = points.min(axis=0), points.max(axis=0)
-            radius = max(float(np.linalg.norm(hi - lo)), 100.0)
-            centre = 0.5 * (lo + hi) + 0.12 * radius * _right_of(PART_VIEW)
-            position = centre + 0.9 * radius * PART_VIEW
+            position, centre = camera.part_view(points)
         else:
             n_part = self._cell_part_rows if self._cell_part_rows is not None else len(points)
             part_pts, rest = points[:n_part], points[n_part:]
@@ -225,6 +222,16 @@ class SceneDrawer:
         for cl in clients:
             cl.camera.position = tuple(position)
             cl.camera.look_at = tuple(centre)
+
+    def follow_scanner(self, T_scanner: np.ndarray, plan: Plan) -> None:
+        """Every client's camera on the laser line of the scanner at ``T_scanner`` (world, 4x4)."""
+        with self.state.lock:
+            centre = self.state.placement.T_base_part[:3, 3]
+        position, target = camera.follow_view(T_scanner, plan.params.standoff_mm, plan.params.scan_width_mm, centre)
+        for cl in self.server.get_clients().values():
+            with cl.atomic():
+                cl.camera.position = tuple(position)
+                cl.camera.look_at = tuple(target)
 
     # -- nodes
 
