@@ -109,7 +109,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     """``workbench serve``: start the browser workbench."""
     from workbench.ui.app import serve
 
-    serve(args.part, host=args.host, port=args.port, units=args.units)
+    serve(args.part, host=args.host, port=args.port, units=args.units, present=args.present)
     return 0
 
 
@@ -166,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
     s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
+    s.add_argument("--present", action="store_true",
+                   help="presenter mode: the first tab (or the one with the printed key) controls the plan, "
+                   "every other tab follows read-only (default: every tab shares and changes one state)")  # fmt: skip
     s.set_defaults(func=cmd_serve)
 
     r = sub.add_parser("record", help="write an offline demo: one HTML file that plays the plan in the cell")

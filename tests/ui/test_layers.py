@@ -8,9 +8,9 @@ from pathlib import Path
 
 UI = Path(__file__).resolve().parents[2] / "workbench" / "ui"
 #: Top to bottom: a module may import only modules listed before it.
-LAYERS = ("session", "worker", "cellscene", "draw", "timeline", "state", "library", "panels", "waves",
-          "controls", "scene", "animator", "presenter", "display", "record", "app")
-NO_VISER = ("session", "worker", "cellscene", "draw", "timeline", "state", "library", "panels", "waves")
+LAYERS = ("session", "worker", "cellscene", "draw", "timeline", "camera", "state", "library", "panels", "waves",
+          "controls", "roles", "scene", "animator", "presenter", "display", "record", "app")
+NO_VISER = ("session", "worker", "cellscene", "draw", "timeline", "camera", "state", "library", "panels", "waves")
 
 
 def _imports(path: Path) -> set[str]:

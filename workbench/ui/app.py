@@ -4,20 +4,16 @@
 IRB 6640 cell file) and prints its URL. :class:`WorkbenchApp` wires the pieces of ``workbench.ui``
 together and gives them callbacks:
 
-* :mod:`~workbench.ui.state` holds what is shown (plan, placement, results, acceptance) with
-  generation counters; a result is shown only while its generations are current;
-* :mod:`~workbench.ui.waves` runs the geometry wave (re-plans off the callback threads; rapid
-  changes coalesce, the latest values win), the robot wave (IK, collisions with path repairs,
-  timing, on each published plan and each placement change) and, on request, the simulation wave
-  (profiles, coverage, the cloud through the joints);
-* :mod:`~workbench.ui.library` reads parts (benchmarks, uploads, session files);
-* :mod:`~workbench.ui.controls` builds the GUI handles, :mod:`~workbench.ui.panels` writes the
-  panels' text, :mod:`~workbench.ui.scene` draws the nodes, :mod:`~workbench.ui.animator` moves the
-  scanner and the robot along the path.
+* :mod:`~workbench.ui.state` holds what is shown with generation counters (a result is shown only
+  while its generations are current); :mod:`~workbench.ui.waves` runs the geometry wave (latest
+  values win), the robot wave and, on request, the simulation wave;
+* :mod:`~workbench.ui.library` reads parts; :mod:`~workbench.ui.controls` builds the GUI handles,
+  :mod:`~workbench.ui.scene` draws, :mod:`~workbench.ui.animator` moves the scanner and the robot.
 
-The UI never computes plan geometry. Export is :func:`workbench.export.outputs.program_files`, the
-same files as the CLI. Scene and GUI state are global on the server, so two tabs show the same thing
-and a reload reconnects to the current state; notifications and downloads go to the client that asked.
+The UI never computes plan geometry; export is :func:`workbench.export.outputs.program_files` (the
+CLI's files). Scene and GUI are global on the server: every tab shows and changes one state (a
+reload reconnects to it) unless :mod:`~workbench.ui.roles` runs the presenter mode; notifications
+and downloads go to the client that asked.
 """
 
 from __future__ import annotations
@@ -47,6 +43,7 @@ from workbench.ui.display import Display
 from workbench.ui.library import BENCH_NAMES, MAX_UPLOAD_MB, PartLibrary, UploadRefused
 from workbench.ui.presenter import Presenter
 from workbench.ui.record import save_demo
+from workbench.ui.roles import install_roles
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.session import UI_PARAMS, PartRef, Session, SessionError, session_from_json, session_to_json
 from workbench.ui.state import (
@@ -92,6 +89,8 @@ class WorkbenchApp:
         cell: Cell | None = None,
         robot_stage: RobotStage | None = None,
         verbose: bool = False,
+        present: bool = False,
+        presenter_key: str | None = None,
     ) -> None:
         if units not in UNIT_TO_MM:
             raise PartError(f"unknown length unit {units!r}: use one of {', '.join(UNIT_TO_MM)}")
@@ -130,6 +129,7 @@ class WorkbenchApp:
             robot_enabled=self.robot_enabled,
         )
         self._wire(self.controls)
+        self.roles = install_roles(self.server, self.controls, present, presenter_key)
         self.scene = SceneDrawer(self.server, self.cell, RobotModel.from_cell(self.cell), self.state,
                                  self.controls, self.robot_enabled)
         self.animator = Animator(self.scene, self.controls, self._quiet, self.errors)
@@ -313,6 +313,7 @@ class WorkbenchApp:
     def stop(self) -> None:
         """Stop the animation, the workers and the server (frees the port)."""
         self.animator.stop()
+        self.roles.stop()
         self.waves.stop()
         self.server.stop()
 
@@ -577,12 +578,15 @@ def serve(
     port: int = 8080,
     units: str = "mm",
     block: bool = True,
+    present: bool = False,
 ) -> WorkbenchApp:
-    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil)
-    and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
+    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil;
+    ``present``: presenter mode, its key printed) and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
     Raises PartError/WorkbenchError for a bad part (the CLI turns it into exit code 2)."""
-    app = WorkbenchApp(part_spec, host=host, port=port, units=units)
+    app = WorkbenchApp(part_spec, host=host, port=port, units=units, present=present)
     print(f"workbench: serving {app.part.name} at {app.url}  (Ctrl+C to stop)", flush=True)
+    if present:
+        print(f"workbench: presenter mode: the first tab presents; presenter key {app.roles.key}", flush=True)
     if not block:
         return app
     try:
