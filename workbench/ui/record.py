@@ -34,7 +34,7 @@ from workbench.export.report import plan_totals
 from workbench.frames import transform_points
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
-from workbench.ui import draw
+from workbench.ui import camera, draw
 from workbench.ui.animator import Animator
 from workbench.ui.cellscene import Placement, matte
 from workbench.ui.controls import Quiet, build_controls
@@ -56,6 +56,8 @@ CLOUD_PIECES = 60
 REGIONS_PHASE_S = 5.0
 LAYERS_PHASE_S = 6.0
 CLOUD_COLOUR = (70, 70, 80)
+#: Camera distance of the demo in part-and-path diagonals.
+DEMO_CAMERA_DISTANCE = 1.5
 
 
 class DemoError(WorkbenchError):
@@ -168,10 +170,20 @@ class _Recorder:
         self.clock = 0.0
         self.serializer: Any = None
 
-    def start(self) -> None:
-        """Frame the camera and start recording (the static cell is the recording's first state)."""
-        self.scene.frame_camera(self.scene.cell_points(self.plan.part.vertices))
+    def start(self) -> tuple[np.ndarray, np.ndarray]:
+        """Set the camera and start recording (the static cell is the recording's first state).
+
+        The camera looks at the part and its path from the side away from the robot (the arm
+        behind the part, in view), far enough for the scanner's moves; returns (position, look_at)."""
+        pts = transform_points(self.T_part, np.vstack([self.plan.part.vertices, self.plan.path.positions]))
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        look_at = 0.5 * (lo + hi)
+        radius = max(float(np.linalg.norm(hi - lo)), 100.0)
+        position = look_at + DEMO_CAMERA_DISTANCE * radius * camera.away_from_robot(look_at)
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = tuple(position), tuple(look_at), (0.0, 0.0, 1.0)
         self.serializer = self.server.get_scene_serializer()
+        return position, look_at
 
     def sleep(self, seconds: float) -> None:
         self.server.flush()
@@ -204,12 +216,16 @@ class _Recorder:
             self.server.stop()
 
 
-def _label_anchor(plan: Plan, T_part: np.ndarray) -> tuple[np.ndarray, float]:
-    """World point above the part's far corner for the labels, and the part's size (mm)."""
-    pts = transform_points(T_part, np.asarray(plan.part.vertices, dtype=float))
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    size = max(float(np.linalg.norm(hi - lo)), 100.0)
-    return np.array([lo[0], hi[1], hi[2] + 0.6 * size]), size
+def _label_anchor(position: np.ndarray, look_at: np.ndarray) -> tuple[np.ndarray, float]:
+    """World point for the labels' top-left corner: up and to the left of the view's centre, in
+    the plane through the camera's target; and the scale (mm) to step the label lines down."""
+    view = look_at - position
+    distance = float(np.linalg.norm(view))
+    forward = view / max(distance, 1e-9)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= max(float(np.linalg.norm(right)), 1e-9)
+    up = np.cross(right, forward)
+    return look_at - 0.62 * distance * right + 0.36 * distance * up, distance
 
 
 def record_demo(plan: Plan, program: Any | None, cell: Cell, *, scan: DemoScan | None = None,
@@ -232,12 +248,11 @@ def record_demo(plan: Plan, program: Any | None, cell: Cell, *, scan: DemoScan |
 def _play(rec: _Recorder, plan: Plan, program: Any | None, scan: DemoScan | None, title: str | None) -> Demo:
     scene, server = rec.scene, rec.server
     figures = demo_figures(plan, program, scan)
-    anchor, size = _label_anchor(plan, rec.T_part)
-    rec.start()
+    anchor, distance = _label_anchor(*rec.start())
     title = title or f"{plan.part.name}: scan path ({plan.method} method)"
     rec.label("/demo/title", title, anchor, 1.4)
-    rec.label("/demo/figures", "\n".join(figures), anchor - [0.0, 0.0, 0.12 * size], 0.9)
-    phase_at = anchor - [0.0, 0.0, 0.42 * size]
+    rec.label("/demo/figures", "\n".join(figures), anchor - [0.0, 0.0, 0.06 * distance], 0.9)
+    phase_at = anchor - [0.0, 0.0, 0.22 * distance]
     seg, mesh = plan.segmentation, plan.mesh
 
     # 1. The regions, one by one, each with its axis.
@@ -334,14 +349,14 @@ def _play(rec: _Recorder, plan: Plan, program: Any | None, scan: DemoScan | None
             scene.draw_mesh(plan, "region", scan.coverage)
             rec.label("/demo/phase", f"simulated coverage {100.0 * scan.coverage.overall:.1f}%: green measured; "
                       "other colours: why not", phase_at)
-        rec.sleep(2.0)
+        rec.sleep(1.0)
         with server.atomic():
             for handle in clouds:
                 handle.visible = False
             for k in range(n_layers):
                 scene.remove(f"/part/lines/{k}")
             scene.remove("/part/moves")
-        rec.sleep(3.0)
+        rec.sleep(5.0)
     else:
         rec.sleep(2.0)
     if rec.errors:
