@@ -1,6 +1,6 @@
-"""The offline demo (``workbench record``): one HTML file, within the size budget, whose embedded
-recording holds the robot phase at >= 30 frames/s, and which renders and plays in Chromium with
-the network blocked (only the file itself and data:/blob: URLs load)."""
+"""The offline demo (``workbench record``) of each benchmark part: one HTML file, within the size
+budget, whose embedded recording holds the robot phase at >= 30 frames/s, and which renders and
+plays in Chromium with the network blocked (only the file itself and data:/blob: URLs load)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workbench.catalog import BENCHMARK_NAMES
 from workbench.cli import main
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -30,10 +31,10 @@ def embedded_recording(html: str) -> dict:
     return msgspec.msgpack.decode(inner[8 : 8 + n])
 
 
-@pytest.fixture(scope="module")
-def demo_file(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo") / "rotary-demo.html"
-    assert main(["record", "rotary", "--out", str(out)]) == 0
+@pytest.fixture(scope="module", params=BENCHMARK_NAMES)
+def demo_file(request, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo") / f"{request.param}-demo.html"
+    assert main(["record", request.param, "--out", str(out)]) == 0
     return out
 
 

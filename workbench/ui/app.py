@@ -491,7 +491,8 @@ class WorkbenchApp:
         for what in EXPORTS:
             c.export_button(what).on_click(g(lambda e, w=what: self.export(w, e.client)))
         c.save_session.on_click(g(lambda e: self.save_session(e.client)))
-        c.save_demo.on_click(g(lambda e: self._download(e.client, *save_demo(self.state, self.cell, self.robot_enabled))))
+        c.save_demo.on_click(g(lambda e: self._download(e.client, *save_demo(self.state, self.cell,
+                                                                              self.robot_enabled, e.client))))
         c.load_session.on_upload(g(lambda e: self.load_session(e.target.value.content, e.client)))
 
     def _guard(self, fn: Callable[[Any], Any]) -> Callable[[Any], None]:

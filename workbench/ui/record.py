@@ -396,10 +396,12 @@ def record_cli(plan: Plan, program: Any | None, cell: Cell | None, out: str | Pa
             f"recorded in {time.perf_counter() - start:.0f} s). Open it in a browser: no server or network needed.")
 
 
-def save_demo(state: AppState, cell: Cell, robot_enabled: bool = True) -> tuple[str, bytes]:
+def save_demo(state: AppState, cell: Cell, robot_enabled: bool = True,
+              client: viser.ClientHandle | None = None) -> tuple[str, bytes]:
     """The page's "Save demo": (file name, HTML bytes) of the plan shown with its robot program
-    (simulated afresh: the page's cloud is a display subsample without program rows). Raises
-    DemoError while the plan or its robot stages are not ready."""
+    (simulated afresh: the page's cloud is a display subsample without program rows); ``client``
+    sees a notification while it records. Raises DemoError while the plan or its robot stages are
+    not ready."""
     with state.lock:
         plan, result = state.plan, state.current_robot_result()
     if plan is None:
@@ -407,5 +409,12 @@ def save_demo(state: AppState, cell: Cell, robot_enabled: bool = True) -> tuple[
     if robot_enabled and result is None:
         raise DemoError("the robot stages are still running: save the demo when they finish")
     program = None if result is None else result.program
-    demo = record_demo(plan, program, cell)
+    note = None if client is None else client.add_notification(
+        "Recording the demo", "Simulating the scan and recording every frame (some seconds)...", loading=True,
+        with_close_button=False, auto_close_seconds=None)
+    try:
+        demo = record_demo(plan, program, cell)
+    finally:
+        if note is not None:
+            note.remove()
     return f"{plan.part.name}-demo.html", demo.html.encode()
