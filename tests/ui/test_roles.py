@@ -25,3 +25,13 @@ def test_shared_mode_has_no_presenter(make_app):
     app = make_app("rotary", robot=False)
     assert app.roles.key is None and app.roles.is_presenter(123)
     assert "Every tab" in app.roles.notice.content
+
+
+def test_cli_serve_present_and_record_options():
+    from workbench.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["serve", "--present"]).present is True
+    assert parser.parse_args(["serve"]).present is False
+    args = parser.parse_args(["record", "rotary", "--width", "80", "--robot", "none", "--out", "d.html"])
+    assert (args.part, args.width, args.robot, args.out, args.no_simulate) == ("rotary", 80.0, "none", "d.html", False)

@@ -77,8 +77,8 @@ class DemoScan:
 
 @dataclass(frozen=True)
 class Demo:
-    """A recorded demo: the HTML text and what it holds (playback seconds, recorded frames of the
-    robot phase, its frame rate, bytes of the file, cloud points)."""
+    """A recorded demo: the HTML text and what it holds (playback seconds, recorded frames along
+    the program (the robot's, or the scanner's without a robot), their rate, cloud points)."""
 
     html: str
     duration_s: float
@@ -392,7 +392,7 @@ def record_cli(plan: Plan, program: Any | None, cell: Cell | None, out: str | Pa
     start = time.perf_counter()
     demo, path = record_demo_file(plan, program, cell, out, simulate=simulate)
     return (f"wrote {path}: {demo.size_bytes / 1e6:.1f} MB, plays {demo.duration_s:.0f} s "
-            f"({demo.robot_frames} robot frames at {demo.fps:g} frames/s, {demo.cloud_points:,} cloud points; "
+            f"({demo.robot_frames} frames along the program at {demo.fps:g} frames/s, {demo.cloud_points:,} cloud points; "
             f"recorded in {time.perf_counter() - start:.0f} s). Open it in a browser: no server or network needed.")
 
 
