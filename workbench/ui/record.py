@@ -56,6 +56,9 @@ CLOUD_PIECES = 60
 REGIONS_PHASE_S = 5.0
 LAYERS_PHASE_S = 6.0
 CLOUD_COLOUR = (70, 70, 80)
+#: Above this many refined facets the part is not recoloured by layer (each colouring is a copy of
+#: the mesh in the file).
+LAYER_RECOLOUR_FACETS = 100_000
 #: Camera distance of the demo in part-and-path diagonals.
 DEMO_CAMERA_DISTANCE = 1.5
 
@@ -284,11 +287,12 @@ def _play(rec: _Recorder, plan: Plan, program: Any | None, scan: DemoScan | None
     rects, rect_cols = draw.rectangle_outlines(plan, "layer")
     line_cols = draw.scan_line_colours(plan, lines, "layer")
     n_layers = len(plan.layers.layers)
-    with server.atomic():
-        for r in range(seg.region_count):
-            scene.remove(f"/part/regions/{r}")
-        scene.remove("/part/regions/excluded")
-        scene.draw_mesh(plan, "layer")
+    if mesh.facet_count <= LAYER_RECOLOUR_FACETS:  # above: the region colours stay (one mesh copy less)
+        with server.atomic():
+            for r in range(seg.region_count):
+                scene.remove(f"/part/regions/{r}")
+            scene.remove("/part/regions/excluded")
+            scene.draw_mesh(plan, "layer")
     per_layer = min(1.0, LAYERS_PHASE_S / max(n_layers, 1))
     for k, layer in enumerate(plan.layers.layers):
         with server.atomic():
@@ -346,6 +350,9 @@ def _play(rec: _Recorder, plan: Plan, program: Any | None, scan: DemoScan | None
     # 4. The coverage colours.
     if scan is not None and scan.coverage is not None:
         with server.atomic():
+            for r in range(seg.region_count):  # still there when the part was not recoloured by layer
+                scene.remove(f"/part/regions/{r}")
+            scene.remove("/part/regions/excluded")
             scene.draw_mesh(plan, "region", scan.coverage)
             rec.label("/demo/phase", f"simulated coverage {100.0 * scan.coverage.overall:.1f}%: green measured; "
                       "other colours: why not", phase_at)
