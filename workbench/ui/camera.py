@@ -27,12 +27,16 @@ def away_from_robot(part_centre: np.ndarray, robot_base: np.ndarray | None = Non
 
 def part_view(points: np.ndarray, robot_base: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The part unobstructed: ``points`` (n, 3) (the part and its path, world) framed from the
-    side away from the robot."""
+    side away from the robot, a little left of the middle (the control panel is on the right)."""
     pts = np.asarray(points, dtype=float)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre = 0.5 * (lo + hi)
     radius = max(float(np.linalg.norm(hi - lo)), 100.0)
-    return centre + 1.1 * radius * away_from_robot(centre, robot_base), centre
+    d = away_from_robot(centre, robot_base)
+    right = np.cross(-d, [0.0, 0.0, 1.0])
+    right /= max(float(np.linalg.norm(right)), 1e-9)
+    target = centre + 0.15 * radius * right
+    return target + 1.1 * radius * d, target
 
 
 def follow_view(T_world_scanner: np.ndarray, standoff_mm: float, scan_width_mm: float,
