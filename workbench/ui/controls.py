@@ -90,6 +90,7 @@ class Controls:
     rich_render: viser.GuiCheckboxHandle
     view_cell: viser.GuiButtonHandle
     view_part: viser.GuiButtonHandle
+    follow_scanner: viser.GuiCheckboxHandle
     # Animation
     play: viser.GuiCheckboxHandle
     speed: viser.GuiSliderHandle
@@ -107,6 +108,7 @@ class Controls:
     export_csv: viser.GuiButtonHandle
     export_json: viser.GuiButtonHandle
     export_zip: viser.GuiButtonHandle
+    save_demo: viser.GuiButtonHandle
     # Session
     save_session: viser.GuiButtonHandle
     load_session: viser.GuiUploadButtonHandle
@@ -181,7 +183,9 @@ def build_controls(
         h["rich_render"] = gui.add_checkbox("Shadows and reflections", False,
                                             hint="off: much faster without a GPU (software WebGL)")
         h["view_cell"] = gui.add_button("View the cell", icon=viser.Icon.CAMERA)
-        h["view_part"] = gui.add_button("View the part", icon=viser.Icon.ZOOM_IN)
+        h["view_part"] = gui.add_button("View the part", icon=viser.Icon.ZOOM_IN,
+                                        hint="from the side away from the robot: the arm does not hide the part")
+        h["follow_scanner"] = gui.add_checkbox("Camera follows the scanner", False)
     with gui.add_folder("Animation"):
         h["play"] = gui.add_checkbox("Play", False)
         h["speed"] = gui.add_slider("Speed (x)", min=0.1, max=20.0, step=0.1, initial_value=1.0)
@@ -200,6 +204,8 @@ def build_controls(
         h["export_csv"] = gui.add_button("Download program.csv", disabled=True, icon=viser.Icon.DOWNLOAD)
         h["export_json"] = gui.add_button("Download plan.json", disabled=True, icon=viser.Icon.DOWNLOAD)
         h["export_zip"] = gui.add_button("Download all (.zip)", disabled=True, icon=viser.Icon.FILE_ZIP)
+        h["save_demo"] = gui.add_button("Save demo (offline HTML)", icon=viser.Icon.MOVIE,
+                                        hint="one HTML file that plays this plan in the cell without a server")
     with gui.add_folder("Session", expand_by_default=False):
         h["save_session"] = gui.add_button("Save session", icon=viser.Icon.DEVICE_FLOPPY)
         h["load_session"] = gui.add_upload_button("Load session", mime_type=".json", icon=viser.Icon.FOLDER_OPEN)
