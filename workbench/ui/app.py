@@ -573,17 +573,8 @@ class WorkbenchApp:
             client.send_file_download(name, data, save_immediately=True)
 
 
-def serve(
-    part_spec: str | None = None,
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    units: str = "mm",
-    block: bool = True,
-    present: bool = False,
-    *,
-    cell: Cell | None = None,
-    robot: bool = True,
-) -> WorkbenchApp:
+def serve(part_spec: str | None = None, host: str = "127.0.0.1", port: int = 8080, units: str = "mm",
+          block: bool = True, present: bool = False, *, cell: Cell | None = None, robot: bool = True) -> WorkbenchApp:  # fmt: skip
     """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil)
     in ``cell`` (default: the IRB 6640 cell file) and print its URL (the real port: a busy one is
     bumped). ``present``: presenter mode, its key printed. ``robot=False`` draws the cell but runs no
