@@ -5,9 +5,12 @@ pinocchio model inside is in metres (URDF) and converts at this boundary.
 
 Contents
 - :class:`RobotModel`: a serial revolute arm from a URDF (``from_urdf``), ``fk``, batched
-  ``fk_many`` / ``frame_poses_many`` (vectorised numpy over the joint chain), joint and velocity
-  limits, ``solve_ik`` (damped least squares on SE(3), warm-started along a sequence) and
-  ``solve_ik_configurations`` (the same from several arm configurations of the first pose).
+  ``fk_many`` / ``frame_poses_many`` / ``sigma_min_many`` (vectorised numpy over the joint chain),
+  joint and velocity limits, ``solve_ik`` and ``solve_ik_configurations`` (the same from several
+  arm configurations of the first pose). ``solve_ik`` is closed-form (OPW, vectorised, checked by
+  the URDF's forward kinematics, refined by damped least squares where the check fails) when the
+  arm is ortho-parallel with a spherical wrist, else damped least squares on SE(3), warm-started
+  along the sequence. ``solve_all`` gives every configuration of many poses at once.
 - :func:`flange_targets`: equation (3) of the seed article, scanner poses -> flange poses.
 - The closed-form OPW solver (re-exported from :mod:`workbench.robot.opw`).
 - :func:`confdata`: ABB's robot configuration data (cf1, cf4, cf6, cfx).
@@ -29,8 +32,11 @@ from workbench.robot.opw import (
     OPW_BRANCHES,
     OpwParameters,
     opw_forward,
+    opw_from_chain,
     opw_inverse,
     opw_solutions,
+    opw_solve_all,
+    opw_track,
 )
 
 __all__ = [
@@ -44,6 +50,7 @@ __all__ = [
     "opw_forward",
     "opw_inverse",
     "opw_solutions",
+    "opw_solve_all",
 ]
 
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
@@ -136,6 +143,7 @@ class RobotModel:
         if not np.all(np.isfinite(self.lower) & np.isfinite(self.upper)) or np.any(self.lower > self.upper):
             raise RobotError("every joint needs finite lower <= upper position limits in the URDF")
         self._chain = self._build_chain()
+        self.closed_form = self._closed_form_parameters(opw)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -172,6 +180,26 @@ class RobotModel:
                 return None
             chain.append((int(self.model.parents[i]), self.model.jointPlacements[i].homogeneous.copy(), axis))
         return chain
+
+    def _closed_form_parameters(self, opw: OpwParameters | None) -> OpwParameters | None:
+        """OPW parameters that reproduce this URDF's tool pose (the cell's, else read from the
+        chain), checked on 64 random joint vectors to 1e-6 mm / 1e-9; None: no closed form."""
+        if self.nq != 6 or self._chain is None:
+            return None
+        tool = self.model.frames[self.tool_id]
+        candidates = [opw] if opw is not None else []
+        if int(tool.parentJoint) == 6 and all(p == i for i, (p, _, _) in enumerate(self._chain)):
+            read = opw_from_chain([c[1] for c in self._chain], [c[2] for c in self._chain],
+                                  tool.placement.homogeneous)  # fmt: skip
+            if read is not None:
+                candidates.append(read)
+        Q = np.random.default_rng(6).uniform(self.lower, self.upper, (64, 6))
+        F = self.fk_many(Q)
+        for params in candidates:
+            G = opw_forward(Q, params)
+            if np.abs(G[:, :3, 3] - F[:, :3, 3]).max() < 1e-6 and np.abs(G[:, :3, :3] - F[:, :3, :3]).max() < 1e-9:
+                return params
+        return None
 
     # ------------------------------------------------------------------ forward kinematics
     def _frame_id(self, frame: str) -> int:
@@ -245,8 +273,120 @@ class RobotModel:
         m = np.radians(margin_deg)
         return np.any((Q < self.lower + m) | (Q > self.upper - m), axis=1)
 
+    def sigma_min_many(self, Q: np.ndarray) -> np.ndarray:
+        """Smallest singular value (n,) of the 6 x nq tool Jacobian at each joint vector (n, nq)."""
+        return self._tool_and_sigma(np.atleast_2d(np.asarray(Q, dtype=float)))[1]
+
+    def _tool_and_sigma(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool poses (n, 4, 4) mm and the Jacobian's smallest singular values (n,) in one pass.
+
+        Vectorised from the joint frames: column i is ``(z_i x (p - o_i), z_i)`` in the base frame
+        (m/rad, rad/rad); rotating both halves into the tool frame (pinocchio's LOCAL Jacobian) is
+        orthogonal, so the singular values are the same; sigma_min = sqrt(smallest eigenvalue of
+        J^T J) (eigvalsh of the 6 x 6 Gram matrices is faster than a batched SVD).
+        """
+        if self._chain is None or not len(Q):
+            sig = np.array([np.linalg.svd(self.jacobian(q), compute_uv=False)[-1] for q in Q])
+            return self.fk_many(Q) if len(Q) else np.zeros((0, 4, 4)), sig
+        oMi = self._joint_poses_many(Q)
+        f = self.model.frames[self.tool_id]
+        F = oMi[:, f.parentJoint] @ f.placement.homogeneous
+        p = F[:, :3, 3]
+        J = np.empty((len(Q), 6, self.nq))
+        for i, (_, _, axis) in enumerate(self._chain, start=1):
+            z = oMi[:, i, :3, :3] @ axis
+            J[:, :3, i - 1] = np.cross(z, p - oMi[:, i, :3, 3])
+            J[:, 3:, i - 1] = z
+        gram = np.swapaxes(J, 1, 2) @ J
+        sigma = np.sqrt(np.clip(np.linalg.eigvalsh(gram)[:, 0], 0.0, None))
+        F[:, :3, 3] *= MM_PER_M
+        return F, sigma
+
     # ------------------------------------------------------------------ inverse kinematics
+    def solve_all(
+        self, T_base_tool: np.ndarray, q_ref: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Every arm configuration of many tool poses at once (closed form, vectorised).
+
+        ``T_base_tool`` (n, 4, 4) mm -> ``q (n, 8, 6)`` rad, ``valid (n, 8)`` (real and inside the
+        joint limits; NaN where not); joints of range > 2 pi nearest ``q_ref`` (6,) or (n, 6).
+        Needs the closed form (:attr:`closed_form`; RobotError otherwise).
+        """
+        if self.closed_form is None:
+            raise RobotError(
+                "this robot has no closed-form IK (not an ortho-parallel arm with a spherical wrist in the "
+                "ROS-Industrial layout, and no matching OPW parameters in the cell): use solve_ik"
+            )
+        return opw_solve_all(T_base_tool, self.closed_form, self.lower, self.upper, q_ref)
+
+    def pose_errors(
+        self, Q: np.ndarray, T_target: np.ndarray, F: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(position error mm, rotation error deg), each (n,), of the tool at ``Q`` (or at the tool
+        poses ``F`` (n, 4, 4) mm already computed from it) against the targets."""
+        F = self.fk_many(Q) if F is None else F
+        T_target = np.asarray(T_target, dtype=float).reshape(-1, 4, 4)
+        pos = np.linalg.norm(F[:, :3, 3] - T_target[:, :3, 3], axis=1)
+        Rd = np.swapaxes(F[:, :3, :3], 1, 2) @ T_target[:, :3, :3]
+        skew = np.stack([Rd[:, 2, 1] - Rd[:, 1, 2], Rd[:, 0, 2] - Rd[:, 2, 0], Rd[:, 1, 0] - Rd[:, 0, 1]], axis=1)
+        cos = (np.trace(Rd, axis1=1, axis2=2) - 1.0) / 2.0
+        rot = np.degrees(np.arctan2(0.5 * np.linalg.norm(skew, axis=1), cos))
+        return pos, rot
+
     def solve_ik(
+        self,
+        T_base_tool_targets: np.ndarray,
+        q_seed: np.ndarray,
+        *,
+        method: str = "auto",
+        pos_tol_mm: float = 0.01,
+        rot_tol_deg: float = 0.01,
+        singular_sigma: float = 0.02,
+        limit_margin_deg: float = 5.0,
+        **dls_options,
+    ) -> IkResult:
+        """Joint solutions of a sequence of tool poses (n, 4, 4) mm, followed from ``q_seed``.
+
+        ``method``: "closed" (OPW closed form followed along the sequence, :func:`opw_track`, each
+        solution checked by the URDF's forward kinematics and refined by damped least squares
+        where the check fails), "dls" (:meth:`solve_ik_dls`, whose options ``dls_options`` are) or
+        "auto" (closed form when the arm has one). A failed pose returns the last solved joints
+        (or the seed) with their errors and ``success = False``; it never raises.
+        """
+        if method == "auto":
+            method = "closed" if self.closed_form is not None else "dls"
+        if method == "dls" or self.closed_form is None:
+            if method == "closed":
+                raise RobotError("this robot has no closed-form IK: use method='dls' or 'auto'")
+            return self.solve_ik_dls(
+                T_base_tool_targets, q_seed, pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg,
+                singular_sigma=singular_sigma, limit_margin_deg=limit_margin_deg, **dls_options,
+            )  # fmt: skip
+        if method != "closed":
+            raise RobotError(f"unknown IK method {method!r}: use 'auto', 'closed' or 'dls'")
+        T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
+        n = len(T)
+        seed = np.clip(np.asarray(q_seed, dtype=float).reshape(self.nq), self.lower, self.upper)
+        Q, solved = opw_track(T, self.closed_form, self.lower, self.upper, seed)
+        iters = np.zeros(n, dtype=int)
+        if not solved.all():  # failed poses keep the last solved joints (the seed before any)
+            last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))
+            Q[~solved] = np.where((last >= 0)[:, None], Q[np.maximum(last, 0)], seed)[~solved]
+        F, sigma = self._tool_and_sigma(Q)
+        pos, rot = self.pose_errors(Q, T, F) if n else (np.zeros(0), np.zeros(0))
+        ok = solved & (pos <= pos_tol_mm) & (rot <= rot_tol_deg)
+        off = np.flatnonzero(solved & ~ok)
+        if len(off):  # the closed form missed the URDF's pose: damped least squares from there
+            for i in off:
+                r = self.solve_ik_dls(T[i : i + 1], Q[i], pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
+                Q[i], pos[i], rot[i], ok[i], iters[i] = r.q[0], r.pos_err_mm[0], r.rot_err_deg[0], r.success[0], r.iterations[0]
+                sigma[i] = r.sigma_min[0]
+        return IkResult(
+            q=Q, success=ok, pos_err_mm=pos, rot_err_deg=rot, near_singular=sigma < singular_sigma,
+            near_limit=self.near_limit(Q, limit_margin_deg), sigma_min=sigma, iterations=iters,
+        )  # fmt: skip
+
+    def solve_ik_dls(
         self,
         T_base_tool_targets: np.ndarray,
         q_seed: np.ndarray,
@@ -362,11 +502,12 @@ class RobotModel:
         Needs ``opw`` parameters (RobotError otherwise); wrist joints of range > 2 pi take the
         value nearest ``q_ref`` (default zeros).
         """
-        if self.opw is None:
+        params = self.closed_form if self.closed_form is not None else self.opw
+        if params is None:
             raise RobotError(
                 "this robot model has no OPW parameters: pass opw=... to from_urdf for closed-form seeds"
             )
-        q, _ = opw_solutions(T_base_tool, self.lower, self.upper, self.opw, q_ref=q_ref)
+        q, _ = opw_solutions(T_base_tool, self.lower, self.upper, params, q_ref=q_ref)
         return q
 
     def solve_ik_configurations(

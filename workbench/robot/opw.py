@@ -187,6 +187,106 @@ def opw_forward(q: np.ndarray, params: OpwParameters = IRB6640_OPW) -> np.ndarra
     return T.reshape(lead + (4, 4))
 
 
+def nearest_representatives(
+    raw: np.ndarray, lower: np.ndarray, upper: np.ndarray, q_ref: np.ndarray, tol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint of ``raw`` (..., 6) rad moved by a multiple of 2 pi into the limits, nearest ``q_ref``.
+
+    ``q_ref`` broadcasts against ``raw``. The cost ``|raw + 2 pi k - ref|`` is convex in k, so the
+    unconstrained optimum rounded and clipped into the feasible integers is the constrained one.
+    Returns ``(q (..., 6), valid (...,))``: valid when every joint has a value inside its limits
+    (``tol`` rad of slack) and the branch is real (finite).
+    """
+    two_pi = 2.0 * np.pi
+    with np.errstate(invalid="ignore"):
+        k_min = np.ceil((lower - tol - raw) / two_pi)
+        k_max = np.floor((upper + tol - raw) / two_pi)
+        k = np.clip(np.round((q_ref - raw) / two_pi), k_min, k_max)
+        q = np.clip(raw + two_pi * k, lower, upper)
+        valid = np.all(k_min <= k_max, axis=-1) & np.all(np.isfinite(raw), axis=-1)
+    return q, valid
+
+
+def opw_solve_all(
+    T_base_tool: np.ndarray,
+    params: OpwParameters,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_ref: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every arm configuration of every tool pose at once, inside the joint limits.
+
+    ``T_base_tool`` (n, 4, 4) mm -> ``q (n, 8, 6)`` rad (branch order :data:`OPW_BRANCHES`; joints
+    whose range exceeds 2 pi take the 2 pi-equivalent nearest ``q_ref``, (6,) or (n, 6), default
+    zeros) and ``valid (n, 8)``: the branch is real and inside the limits. Invalid entries are NaN.
+    """
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    T = np.asarray(T_base_tool, dtype=float).reshape(-1, 4, 4)
+    raw = opw_inverse(T, params)
+    ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=float)
+    if ref.ndim == 2:
+        ref = ref[:, None, :]
+    q, valid = nearest_representatives(raw, lower, upper, ref)
+    q[~valid] = np.nan
+    return q, valid
+
+
+def opw_track(
+    T_base_tool: np.ndarray,
+    params: OpwParameters,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_seed: np.ndarray,
+    break_rad: float = 0.35,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint path of a pose sequence (n, 4, 4) mm from the closed form, followed from ``q_seed``.
+
+    Pose 0 takes the configuration nearest ``q_seed`` (joint-space distance); the path then stays
+    on that branch, unwrapped continuously, as long as it is real, inside the limits and no joint
+    steps more than ``break_rad`` between poses. At such a break the pose takes the configuration
+    nearest the last solved pose again (a wrist passing through q5 = 0 continues on the flipped
+    branch; otherwise the path jumps, as a warm-started numerical IK would lose the branch too).
+    Vectorised per smooth run: the Python loop runs once per break, not once per pose.
+    Returns ``(q (n, 6) rad, ok (n,))``; rows of poses without any solution are NaN.
+    """
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    T = np.asarray(T_base_tool, dtype=float).reshape(-1, 4, 4)
+    n = len(T)
+    raw = opw_inverse(T, params)  # (n, 8, 6) wrapped
+    Q = np.full((n, 6), np.nan)
+    ok = np.zeros(n, dtype=bool)
+    if n == 0:
+        return Q, ok
+    with np.errstate(invalid="ignore"):
+        dstep = _wrap(np.diff(raw, axis=0))  # (n-1, 8, 6): the continuous step on each branch
+        smooth = np.all(np.abs(dstep) <= break_rad, axis=-1)  # NaN -> False
+    breaks = [np.flatnonzero(~smooth[:, b]) + 1 for b in range(8)]  # pose indices starting a break
+    ref = np.clip(np.asarray(q_seed, dtype=float).reshape(6), lower, upper)
+    i = 0
+    while i < n:
+        cand, valid = nearest_representatives(raw[i], lower, upper, ref)
+        if not valid.any():
+            i += 1
+            continue
+        dist = np.where(valid, np.sum((cand - ref) ** 2, axis=1), np.inf)
+        b = int(np.argmin(dist))
+        br = breaks[b]
+        k = np.searchsorted(br, i, side="right")
+        end = int(br[k]) if k < len(br) else n
+        seg = cand[b] + np.concatenate([np.zeros((1, 6)), np.cumsum(dstep[i : end - 1, b], axis=0)])
+        outside = np.flatnonzero(np.any((seg < lower - 1e-9) | (seg > upper + 1e-9), axis=1))
+        if len(outside):
+            end = i + max(int(outside[0]), 1)
+            seg = seg[: end - i]
+        Q[i:end] = np.clip(seg, lower, upper)
+        ok[i:end] = True
+        ref = Q[end - 1]
+        i = end
+    return Q, ok
+
+
 def opw_solutions(
     T_base_tool: np.ndarray,
     lower: np.ndarray,
@@ -201,27 +301,57 @@ def opw_solutions(
     zeros). Returns ``(q (k, 6) rad, branch (k,) int)`` with branch indexing :data:`OPW_BRANCHES`;
     ``k`` is 0 for an unreachable pose.
     """
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=float)
-    raw = opw_inverse(np.asarray(T_base_tool, dtype=float).reshape(4, 4), params)
-    shifts = 2.0 * np.pi * np.arange(-3, 4)
+    q, valid = opw_solve_all(np.asarray(T_base_tool, dtype=float).reshape(1, 4, 4), params, lower, upper, q_ref)
     out: list[np.ndarray] = []
     branches: list[int] = []
-    for i, q in enumerate(raw):
-        if not np.all(np.isfinite(q)):
+    for i in np.flatnonzero(valid[0]):
+        if any(np.max(np.abs(q[0, i] - o)) < dedupe_tol for o in out):
             continue
-        cand = q[:, None] + shifts[None, :]  # (6, 7)
-        ok = (cand >= lower[:, None] - 1e-9) & (cand <= upper[:, None] + 1e-9)
-        if not np.all(ok.any(axis=1)):
-            continue
-        dist = np.where(ok, np.abs(cand - ref[:, None]), np.inf)
-        qq = cand[np.arange(6), np.argmin(dist, axis=1)]
-        qq = np.clip(qq, lower, upper)
-        if any(np.max(np.abs(qq - o)) < dedupe_tol for o in out):
-            continue
-        out.append(qq)
-        branches.append(i)
+        out.append(q[0, i])
+        branches.append(int(i))
     if not out:
         return np.zeros((0, 6)), np.zeros(0, dtype=int)
     return np.array(out), np.array(branches, dtype=int)
+
+
+# ------------------------------------------------------------------ parameters from a URDF chain
+
+
+def opw_from_chain(
+    placements: list[np.ndarray], axes: list[np.ndarray], T_last_tool: np.ndarray
+) -> OpwParameters | None:
+    """OPW parameters of a 6R chain in the ROS-Industrial layout, or None when it is not one.
+
+    ``placements``: the six joint placements (4, 4, metres) in their parent joint frame (URDF
+    ``<origin>``); ``axes``: their unit axes; ``T_last_tool``: the tool frame in joint 6's frame.
+    The layout read is the one of ROS-Industrial's ABB / KUKA / Fanuc URDFs: axes z, y, y, x, y, x
+    (each possibly negated: the sign), no rotation in the placements, the lower arm vertical and
+    the forearm horizontal at zero (so joint 3's offset is -90 deg), the tool's z along joint 6's x.
+    The caller checks the result against its own forward kinematics (see
+    :meth:`workbench.robot.kinematics.RobotModel`); a wrong reading is then simply not used.
+    """
+    if len(placements) != 6 or len(axes) != 6:
+        return None
+    want = (2, 1, 1, 0, 1, 0)
+    signs = []
+    for ax, k in zip(axes, want, strict=True):
+        ax = np.asarray(ax, dtype=float)
+        if abs(abs(ax[k]) - 1.0) > 1e-9 or np.linalg.norm(np.delete(ax, k)) > 1e-9:
+            return None
+        signs.append(int(np.sign(ax[k])))
+    if any(not np.allclose(M[:3, :3], np.eye(3), atol=1e-9) for M in placements):
+        return None
+    t = [np.asarray(M, dtype=float)[:3, 3] for M in placements]
+    tool = np.asarray(T_last_tool, dtype=float)
+    # the lateral offset b is left to the check; the in-plane lengths are read here
+    return OpwParameters(
+        a1=float(t[1][0] + t[0][0]),
+        a2=float(-(t[3][2] + t[4][2])),
+        b=float(sum(v[1] for v in t[1:]) + tool[1, 3]),
+        c1=float(t[0][2] + t[1][2]),
+        c2=float(t[2][2]),
+        c3=float(t[3][0] + t[4][0]),
+        c4=float(t[5][0] + tool[0, 3]),
+        offsets=(0.0, 0.0, -np.pi / 2, 0.0, 0.0, 0.0),
+        signs=tuple(signs),  # type: ignore[arg-type]
+    )
