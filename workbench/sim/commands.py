@@ -41,6 +41,10 @@ def add_commands(subparsers: Any) -> None:
     s.add_argument("--cell", default=None, help="cell file (YAML) the plan was made with (default: the one plan.json names)")
     s.add_argument("--seed", type=int, default=0, help="random seed of the noise and the samples")
     s.add_argument("--no-deviation", action="store_true", help="skip the ICP alignment and deviation")
+    s.add_argument("--speed-override", type=float, default=None, help="also run the program in time at this factor "
+                   "of the programmed speed (e.g. 0.9), with a 4 ms pose log and the profiles on the scanner's clock")  # fmt: skip
+    s.add_argument("--trigger-lag-ms", type=float, default=None, help="also run the program in time with this lag "
+                   "between the trigger output and the scanner (ms), and calibrate it")  # fmt: skip
     s.set_defaults(func=cmd_simulate)
 
     c = subparsers.add_parser("compare", help="align a point cloud to the part (ICP) and report the deviation")
@@ -251,6 +255,13 @@ def simulate_dir(args: argparse.Namespace) -> dict:
         times["deviation_s"] = time.perf_counter() - t
     if dev is None:
         (out_dir / "deviation.ply").unlink(missing_ok=True)  # no stale map of an earlier run
+    timed = None
+    if getattr(args, "speed_override", None) is not None or getattr(args, "trigger_lag_ms", None) is not None:
+        from workbench.sim.timed import run_timed_for_cli
+
+        t = time.perf_counter()
+        timed = run_timed_for_cli(plan, program, robot, caster, scanner, args, out_dir)
+        times["timed_s"] = time.perf_counter() - t
     counts = scan.counts()
     result = {
         "plan_dir": str(out_dir),
@@ -283,6 +294,8 @@ def simulate_dir(args: argparse.Namespace) -> dict:
                     "unreachable_lines": [dict(r) for r in program.unreachable_lines]},  # fmt: skip
         "timings_s": {k: round(v, 3) for k, v in times.items()},
     }
+    if timed is not None:
+        result["timed"] = timed
     (out_dir / "simulation.json").write_text(json.dumps(result) + "\n")
     return result
 
@@ -308,6 +321,10 @@ def simulation_summary(result: dict) -> list[str]:
             f"deviation after ICP ({s['count']:,} points): mean {s['mean_mm']:+.4f} mm, std {s['std_mm']:.4f}, "
             f"mean |d| {s['mean_abs_mm']:.4f}, max |d| {s['max_abs_mm']:.4f}, 95% |d| {s['p95_abs_mm']:.4f} mm"
         )
+    if result.get("timed"):
+        from workbench.sim.timed import timed_summary
+
+        lines += timed_summary(result["timed"])
     t = result["timings_s"]
     lines.append("time: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items()))
     return lines
