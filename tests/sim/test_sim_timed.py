@@ -111,7 +111,7 @@ def test_gate_mode_stream_and_pose_log(wavy, robot):
 
     log = record_pose_log(motion, program, robot)
     assert np.diff(log.t_s) == pytest.approx(np.full(len(log) - 1, 0.004))
-    assert log.t_s[-1] >= motion.duration_s - 0.004
+    assert log.t_s[-1] >= motion.duration_s - 0.004 and log.unreached == 0
     assert set(np.unique(log.line_id)) == {-1, *range(len(motion.lines))}
     # the logged flange pose is the FK of the logged joints, and on a line the true pose
     np.testing.assert_allclose(robot.fk_many(log.q[::50])[:, :3, 3], log.position_mm[::50], atol=1e-9)

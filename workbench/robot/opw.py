@@ -58,8 +58,8 @@ OPW_BRANCHES = tuple((s, e, w) for w in (0, 1) for s in (0, 1) for e in (0, 1))
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped into (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    """Angles wrapped into [-pi, pi] (the nearest 2 pi-equivalent of 0)."""
+    return a - (2.0 * np.pi) * np.rint(a / (2.0 * np.pi))
 
 
 def _safe_acos(x: np.ndarray, tol: float = 1e-10) -> np.ndarray:
@@ -117,28 +117,40 @@ def opw_inverse(T_base_tool: np.ndarray, params: OpwParameters = IRB6640_OPW) ->
         t3_iii = acos_d - psi3
         t3_iv = -acos_d - psi3
 
-    t1 = np.stack([t1_i, t1_i, t1_ii, t1_ii], axis=1)  # (n, 4)
-    t2 = np.stack([t2_i, t2_ii, t2_iii, t2_iv], axis=1)
+    n = len(T)
+    s1v = np.empty((n, 4))
+    c1v = np.empty((n, 4))
+    s1v[:, 0], c1v[:, 0] = np.sin(t1_i), np.cos(t1_i)
+    s1v[:, 2], c1v[:, 2] = np.sin(t1_ii), np.cos(t1_ii)
+    s1v[:, 1], c1v[:, 1] = s1v[:, 0], c1v[:, 0]
+    s1v[:, 3], c1v[:, 3] = s1v[:, 2], c1v[:, 2]
+    t2 = np.stack([t2_i, t2_ii, t2_iii, t2_iv], axis=1)  # (n, 4)
     t3 = np.stack([t3_i, t3_ii, t3_iii, t3_iv], axis=1)
-    s1v, c1v = np.sin(t1), np.cos(t1)
     s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
     r = R[:, None, :, :]  # (n, 1, 3, 3)
 
     def e(i: int, j: int) -> np.ndarray:
         return r[..., i, j]
 
-    m = e(0, 2) * s23 * c1v + e(1, 2) * s23 * s1v + e(2, 2) * c23
-    t4 = np.arctan2(e(1, 2) * c1v - e(0, 2) * s1v, e(0, 2) * c23 * c1v + e(1, 2) * c23 * s1v - e(2, 2) * s23)
+    x02c, x12s = e(0, 2) * c1v, e(1, 2) * s1v  # shared by theta 4 and 5
+    m = (x02c + x12s) * s23 + e(2, 2) * c23
+    t4 = np.arctan2(e(1, 2) * c1v - e(0, 2) * s1v, (x02c + x12s) * c23 - e(2, 2) * s23)
     t5 = np.arctan2(np.sqrt(np.clip(1.0 - m**2, 0.0, None)), m)
     t6 = np.arctan2(
-        e(0, 1) * s23 * c1v + e(1, 1) * s23 * s1v + e(2, 1) * c23,
-        -e(0, 0) * s23 * c1v - e(1, 0) * s23 * s1v - e(2, 0) * c23,
+        (e(0, 1) * c1v + e(1, 1) * s1v) * s23 + e(2, 1) * c23,
+        -(e(0, 0) * c1v + e(1, 0) * s1v) * s23 - e(2, 0) * c23,
     )
 
-    first = np.stack([t1, t2, t3, t4, t5, t6], axis=-1)  # (n, 4, 6)
-    flipped = np.stack([t1, t2, t3, t4 + np.pi, -t5, t6 - np.pi], axis=-1)
-    sol = np.concatenate([first, flipped], axis=1)  # (n, 8, 6)
-    sol = (sol + np.asarray(params.offsets)) * np.asarray(params.signs)
+    sol = np.empty((n, 8, 6))
+    t1 = np.stack([t1_i, t1_i, t1_ii, t1_ii], axis=1)
+    for half, (d4, sign5, d6) in enumerate(((0.0, 1.0, 0.0), (np.pi, -1.0, -np.pi))):
+        blk = sol[:, 4 * half : 4 * half + 4]
+        blk[..., 0], blk[..., 1], blk[..., 2] = t1, t2, t3
+        blk[..., 3], blk[..., 4], blk[..., 5] = t4 + d4, sign5 * t5, t6 + d6
+    if any(params.offsets):
+        sol += np.asarray(params.offsets)
+    if any(s != 1 for s in params.signs):
+        sol *= np.asarray(params.signs)
     sol = _wrap(sol)
     sol[~np.all(np.isfinite(sol), axis=-1)] = np.nan  # a branch is reachable or not as a whole
     return sol.reshape(lead + (8, 6))
@@ -199,11 +211,14 @@ def nearest_representatives(
     """
     two_pi = 2.0 * np.pi
     with np.errstate(invalid="ignore"):
-        k_min = np.ceil((lower - tol - raw) / two_pi)
-        k_max = np.floor((upper + tol - raw) / two_pi)
-        k = np.clip(np.round((q_ref - raw) / two_pi), k_min, k_max)
-        q = np.clip(raw + two_pi * k, lower, upper)
-        valid = np.all(k_min <= k_max, axis=-1) & np.all(np.isfinite(raw), axis=-1)
+        turns = raw / two_pi
+        k_min = np.ceil((np.asarray(lower) - tol) / two_pi - turns)
+        k_max = np.floor((np.asarray(upper) + tol) / two_pi - turns)
+        k = np.rint(np.asarray(q_ref) / two_pi - turns)
+        np.clip(k, k_min, k_max, out=k)
+        q = raw + two_pi * k
+        np.clip(q, lower, upper, out=q)
+        valid = np.all(k_min <= k_max, axis=-1)  # NaN (an unreal branch) compares False
     return q, valid
 
 

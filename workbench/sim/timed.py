@@ -98,7 +98,9 @@ def true_scanner_poses(motion: TimedMotion, stream: ProfileStream) -> np.ndarray
 @dataclass(frozen=True, eq=False)
 class PoseLog:
     """The robot's pose log: t_s (m,), line_id (m,), q (m, 6) rad, and the flange pose in the base
-    frame as position_mm (m, 3) and quat_wxyz (m, 4) (scalar first, one hemisphere along the log)."""
+    frame as position_mm (m, 3) and quat_wxyz (m, 4) (scalar first, one hemisphere along the log);
+    unreached: samples on a line (run-in / run-out) the IK could not solve (logged at the last
+    solved joints, as a controller would stop there)."""
 
     t_s: np.ndarray
     line_id: np.ndarray
@@ -106,6 +108,7 @@ class PoseLog:
     position_mm: np.ndarray
     quat_wxyz: np.ndarray
     period_s: float
+    unreached: int = 0
 
     def __post_init__(self) -> None:
         for a in (self.t_s, self.line_id, self.q, self.position_mm, self.quat_wxyz):
@@ -140,13 +143,16 @@ def record_pose_log(motion: TimedMotion, program, robot, period_s: float = 0.004
     t = np.arange(0.0, motion.duration_s + 0.5 * period_s, period_s)
     line = motion.line_at(t)
     Q = np.full((len(t), 6), np.nan)
+    unreached = 0
     for L, (q_in, _) in zip(motion.lines, motion.line_joints, strict=True):
         m = np.flatnonzero(line == L.line_id)
         if not len(m):
             continue
         T = L.poses_at(L.path_coordinate(t[m]))
         F = flange_targets(program.T_base_part, T, program.T_flange_scanner)
-        Q[m] = robot.solve_ik(F, q_in).q
+        res = robot.solve_ik(F, q_in)
+        Q[m] = res.q
+        unreached += int((~res.success).sum())
     for t0, t1, q0, q1 in motion.transits:
         m = np.flatnonzero((t > t0) & (t < t1) & (line < 0))
         if not len(m):
@@ -161,7 +167,7 @@ def record_pose_log(motion: TimedMotion, program, robot, period_s: float = 0.004
     quat = quat_wxyz_from_matrix(F[:, :3, :3])
     flip = np.concatenate([[False], np.sum(quat[1:] * quat[:-1], axis=1) < 0])
     sign = np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)
-    return PoseLog(t, line, Q, F[:, :3, 3].copy(), quat * sign[:, None], float(period_s))
+    return PoseLog(t, line, Q, F[:, :3, 3].copy(), quat * sign[:, None], float(period_s), unreached)
 
 
 # ---------------------------------------------------------------------------------- assembly
@@ -349,7 +355,8 @@ def timed_report(plan, program, robot, caster, scanner, clock: ProfileClock, set
         "lines": len(m.lines),
         "profiles": int(run.scan.profiles),
         "points": int(len(fixed)),
-        "pose_log": {"samples": len(run.log), "period_ms": run.log.period_s * 1000.0},
+        "pose_log": {"samples": len(run.log), "period_ms": run.log.period_s * 1000.0,
+                     "unreached_samples": run.log.unreached},  # fmt: skip
         "spacing_mm": {"mean": float(spacings.mean()), "min": float(spacings.min()), "max": float(spacings.max()),
                        "expected": m.programmed_speed_mm_s * st.speed_override / clock.rate_hz},  # fmt: skip
         "per_line": lines,
