@@ -4,7 +4,7 @@
 the robot stages on each plan (cycle time) and, when the simulator (``workbench.sim``) exists, its
 coverage; :func:`differences` compares ``article`` with each alternative; :func:`markdown` is the
 section for docs/benchmarks.md; :func:`plot_methods` and :func:`plot_scaling` write PNGs
-(matplotlib, Agg backend). ``workbench bench`` (:mod:`workbench.bench`) puts them in docs/benchmarks.md.
+(matplotlib, Agg backend). ``workbench bench`` (:mod:`workbench.bench.report`) puts them in docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
 from workbench.part import Part
@@ -24,12 +25,11 @@ from workbench.plan.alternatives import (
     KMEANS_MAX_K,
     KMEANS_SEED,
     METHODS,
-    plan_with_method,
 )
+from workbench.plan.alternatives import plan as make_plan
 
 #: The article's reported path-length savings against its comparison method (Wu et al.), mm.
 ARTICLE_SAVINGS_MM = {"rotary": 804.0, "freeform": 1182.4}
-BENCH_PARTS = ("airfoil", "rotary", "freeform")
 
 
 def sim_coverage(plan, program) -> float:
@@ -47,11 +47,11 @@ def sim_coverage(plan, program) -> float:
 
 def _median_plan(part: Part, params: ScanParams, method: str, repeats: int):
     """Plan once untimed (imports, caches), then ``repeats`` times: (median total ms, stage medians, plan)."""
-    plan = plan_with_method(part, params, method)
+    plan = make_plan(part, params, method)
     totals, stages = [], {}
     for _ in range(max(1, repeats)):
         start = time.perf_counter()
-        plan = plan_with_method(part, params, method)
+        plan = make_plan(part, params, method)
         totals.append((time.perf_counter() - start) * 1000.0)
         for stage, ms in plan.timings_ms.items():
             stages.setdefault(stage, []).append(ms)
@@ -68,7 +68,7 @@ def method_table(
 ) -> list[dict[str, Any]]:
     """One row per part and method: counts, lengths (mm), robot times (s), coverage, planning time (ms).
 
-    ``plan_ms`` is the median wall time of ``plan_with_method`` over ``repeats`` runs after one
+    ``plan_ms`` is the median wall time of ``plan`` over ``repeats`` runs after one
     untimed run; ``scan_s`` and ``cycle_s`` come from :func:`run_robot_stages` in ``cell`` (default:
     :func:`load_cell`), None with ``robot=False``; ``coverage`` is None with ``robot=False``.
     A method that cannot plan a part (a WorkbenchError) gives a row with only part, method, facets
@@ -256,7 +256,7 @@ def markdown(
         ours = "; ".join(f"{d['path_mm']:+,.0f} mm against `{d['against']}` ({d['regions']:+d} regions)" for d in mine)
         lines.append(f"- {part}: the article reports a path {saving:,.1f} mm shorter and fewer regions; here {ours}.")
     if scaling_rows:
-        from workbench.bench import fitted_exponent
+        from workbench.bench.common import fitted_exponent
 
         lines += ["", "Planning time against facet count (the freeform patch refined), per method:", "",
                   "| method | facets | plan ms |", "|---|---|---|"]
@@ -342,9 +342,9 @@ def plot_methods(table: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
 def method_scaling(targets: Sequence[int], methods: Sequence[str] = METHODS, repeats: int = 1) -> list[dict[str, Any]]:
     """Planning time (median ms) of each method on the freeform patch refined to about each target.
 
-    In this process (no peak memory: ``workbench.bench.scaling`` measures that for the article).
+    In this process (no peak memory: ``workbench.bench.planning.scaling`` measures that for the article).
     """
-    from workbench.bench import scaled_freeform
+    from workbench.bench.common import scaled_freeform
 
     rows = []
     for target in targets:
@@ -362,7 +362,7 @@ def plot_scaling(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
     peak allocation (``plan_peak_mb``) for the rows that have it."""
     import numpy as np
 
-    from workbench.bench import fitted_exponent
+    from workbench.bench.common import fitted_exponent
 
     plt = _pyplot()
     out_dir = Path(out_dir)
@@ -400,3 +400,21 @@ def plot_scaling(rows: Sequence[dict[str, Any]], out_dir: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def methods_section(quick: bool, out_dir: Path, real: dict) -> list[str]:
+    """The article against the alternative planners: table, differences, plots (PNG next to the report).
+
+    The benchmark parts run the robot stages and the simulator (not in quick mode); the real meshes
+    only plan: they have no placement made for them in the cell, and their robot figures would
+    measure that rather than the planners.
+    """
+    from workbench.catalog import resolve_part
+
+    parts = {name: resolve_part(name) for name in BENCH_PARTS}
+    repeats = 1 if quick else 5
+    table = method_table(parts, repeats=repeats, robot=not quick)
+    if not quick and real:
+        table += method_table(real, repeats=3, robot=False)
+    figures = plot_methods([r for r in table if r["part"] in BENCH_PARTS], out_dir)
+    return ["", *markdown(table, differences(table), repeats=repeats, figures=figures).splitlines()]
