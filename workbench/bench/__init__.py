@@ -5,6 +5,8 @@
 - :mod:`workbench.bench.methods`: the article against the alternative planners (table, plots).
 - :mod:`workbench.bench.simulator`: ray casting, programs simulated, hand-eye error.
 - :mod:`workbench.bench.robot`, :mod:`workbench.bench.browser`: the robot stages, the browser latency.
+- :mod:`workbench.bench.ik`: IK poses/s (closed form against DLS), collision checks/s, the robot
+  stages at the default and a partly reachable placement.
 - :mod:`workbench.bench.report`: runs the sections and writes docs/benchmarks.md.
 
 May import every package below it (catalog, plan, robot, export, sim, and ui for the browser

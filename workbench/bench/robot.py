@@ -17,8 +17,9 @@ from workbench.robot.program import run_robot_stages
 def bench_robot(plan: Plan, cell: Cell, robot: RobotModel | None = None) -> dict[str, float]:
     """Throughput of the robot stage on one plan (for ``workbench bench``).
 
-    ``ik_poses_per_s``: every reachable pose's flange target solved once more by DLS, warm-started
-    pose to pose along each layer path (approach, lines, retract, with the transits before it), the
+    ``ik_poses_per_s``: every reachable pose's flange target solved once more by
+    :meth:`RobotModel.solve_ik` (the closed form on OPW arms, DLS otherwise), followed pose to pose
+    along each layer path (approach, lines, retract, with the transits before it), the
     first pose of each from the joints the stage chose for it (as the stage seeds each layer from
     the arm configurations); ``collision_checks_per_s``: every reachable program pose checked once;
     ``robot_stage_s``: :func:`run_robot_stages` end to end (with its repairs); and the counts of

@@ -343,6 +343,7 @@ class RobotModel:
         rot_tol_deg: float = 0.01,
         singular_sigma: float = 0.02,
         limit_margin_deg: float = 5.0,
+        solutions: np.ndarray | None = None,
         **dls_options,
     ) -> IkResult:
         """Joint solutions of a sequence of tool poses (n, 4, 4) mm, followed from ``q_seed``.
@@ -350,7 +351,8 @@ class RobotModel:
         ``method``: "closed" (OPW closed form followed along the sequence, :func:`opw_track`, each
         solution checked by the URDF's forward kinematics and refined by damped least squares
         where the check fails), "dls" (:meth:`solve_ik_dls`, whose options ``dls_options`` are) or
-        "auto" (closed form when the arm has one). A failed pose returns the last solved joints
+        "auto" (closed form when the arm has one); ``solutions``: the closed form's raw branches
+        (n, 8, 6) (:func:`opw_inverse` with :attr:`closed_form`) when the caller has them. A failed pose returns the last solved joints
         (or the seed) with their errors and ``success = False``; it never raises.
         """
         if method == "auto":
@@ -367,7 +369,7 @@ class RobotModel:
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         n = len(T)
         seed = np.clip(np.asarray(q_seed, dtype=float).reshape(self.nq), self.lower, self.upper)
-        Q, solved = opw_track(T, self.closed_form, self.lower, self.upper, seed)
+        Q, solved = opw_track(T, self.closed_form, self.lower, self.upper, seed, raw=solutions)
         iters = np.zeros(n, dtype=int)
         if not solved.all():  # failed poses keep the last solved joints (the seed before any)
             last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))

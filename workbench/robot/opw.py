@@ -254,6 +254,7 @@ def opw_track(
     upper: np.ndarray,
     q_seed: np.ndarray,
     break_rad: float = 0.35,
+    raw: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint path of a pose sequence (n, 4, 4) mm from the closed form, followed from ``q_seed``.
 
@@ -262,14 +263,15 @@ def opw_track(
     steps more than ``break_rad`` between poses. At such a break the pose takes the configuration
     nearest the last solved pose again (a wrist passing through q5 = 0 continues on the flipped
     branch; otherwise the path jumps, as a warm-started numerical IK would lose the branch too).
-    Vectorised per smooth run: the Python loop runs once per break, not once per pose.
+    Vectorised per smooth run: the Python loop runs once per break, not once per pose. ``raw``:
+    the :func:`opw_inverse` of the poses when the caller has it already (n, 8, 6).
     Returns ``(q (n, 6) rad, ok (n,))``; rows of poses without any solution are NaN.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     T = np.asarray(T_base_tool, dtype=float).reshape(-1, 4, 4)
     n = len(T)
-    raw = opw_inverse(T, params)  # (n, 8, 6) wrapped
+    raw = opw_inverse(T, params) if raw is None else np.asarray(raw, dtype=float).reshape(n, 8, 6)  # wrapped
     Q = np.full((n, 6), np.nan)
     ok = np.zeros(n, dtype=bool)
     if n == 0:

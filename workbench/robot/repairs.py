@@ -53,12 +53,29 @@ class LayerRepairs:
             body = b.body()
             if not len(body):
                 continue
+            sizes = np.cumsum([len(b.unit(t)) for t in range(len(b.lines))])[:-1]
+
+            def unit_bad(c: Candidate, sizes=sizes) -> int:
+                """Number of lines (with approach / retract) of the candidate that have a problem."""
+                return sum(bool(part.any()) for part in np.split(c.bad, sizes))
+
             cands: list[Candidate] = []
+            best_key: list[tuple[int, int]] = []  # the best (lines, poses) with problems so far
+
+            def worth(c: Candidate, best_key=best_key, unit_bad=unit_bad) -> bool:
+                """Before its collision checks: can the candidate still be the best (or tie)?"""
+                return not best_key or (unit_bad(c), c.n_bad) <= best_key[0]
+
             for flip in (False, True):
                 T = tb.variant(body, flip, 0.0)
                 for s in sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev):
-                    cands.append(sv.evaluate(body, T, s, flip, 0.0, q_prev))
-                    if cands[-1].n_bad == 0:
+                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth)
+                    if c is None:
+                        continue
+                    cands.append(c)
+                    key = (unit_bad(c), c.n_bad)
+                    best_key[:] = [min(best_key[0], key) if best_key else key]
+                    if c.n_bad == 0:
                         break  # seeds come nearest first: the first clean one is the best
                 if cands and min(c.n_bad for c in cands) == 0:
                     break
@@ -71,12 +88,6 @@ class LayerRepairs:
                               np.zeros(len(body), bool), [() for _ in body], np.zeros(len(body), bool), False, 0.0)
                 )  # fmt: skip
                 continue
-
-            sizes = np.cumsum([len(b.unit(t)) for t in range(len(b.lines))])[:-1]
-
-            def unit_bad(c: Candidate, sizes=sizes) -> int:
-                """Number of lines (with approach / retract) of the candidate that have a problem."""
-                return sum(bool(part.any()) for part in np.split(c.bad, sizes))
 
             best = min(cands, key=lambda c: (unit_bad(c), c.n_bad, c.flip, c.seed_time))
             if best.flip:
@@ -123,8 +134,8 @@ class LayerRepairs:
             for s in sv.seeds(T, q_ref, include_ref=(flip, d) != (flip0, 0.0), order_from=q_ref):
                 if not self._quick_ok(T, s):
                     continue
-                c = sv.evaluate(idx, T, s, flip, d, q_ref)
-                if c.n_bad:
+                c = sv.evaluate(idx, T, s, flip, d, q_ref, worth=lambda c: c.n_bad == 0)
+                if c is None or c.n_bad:
                     continue
                 tb.commit(c)
                 changes = []

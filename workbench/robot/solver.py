@@ -19,6 +19,7 @@ from workbench.robot.collision import CollisionWorld
 from workbench.robot.errors import RobotError
 from workbench.robot.kinematics import RobotModel, confdata, flange_targets, opw_inverse
 from workbench.robot.options import RobotOptions
+from workbench.robot.opw import nearest_representatives
 from workbench.robot.problems import LIMITS, NOCONV, REACH, problem_text
 from workbench.robot.timing import move_time_s
 
@@ -109,41 +110,46 @@ class PoseSolver:
 
     def prefilter(self, F: np.ndarray) -> np.ndarray:
         """Reason codes (n,) of flange targets F (n, 4, 4) that no IK can reach (0 = try)."""
+        return self._prefilter(F)[0]
+
+    def _prefilter(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(reason codes (n,), the closed form's raw branches (n, 8, 6) or None): beyond the reach
+        bound, no real configuration, or none inside the joint limits (arms with OPW parameters)."""
         n = len(F)
         reason = np.zeros(n, dtype=np.int64)
         origin = self.robot.model.jointPlacements[1].translation * 1000.0
         far = np.linalg.norm(F[:, :3, 3] - origin, axis=1) > self.reach_mm
         reason[far] = REACH
-        if self.robot.opw is not None and n:
-            sol = opw_inverse(F, self.robot.opw)  # (n, 8, 6)
-            real = np.all(np.isfinite(sol), axis=-1)
-            lo, hi = self.robot.lower, self.robot.upper
-            inside = np.zeros(sol.shape[:-1] + (6,), dtype=bool)
-            for s in (-2.0 * np.pi, 0.0, 2.0 * np.pi):
-                v = sol + s
-                inside |= (v >= lo - 1e-9) & (v <= hi + 1e-9)
-            in_limits = real & np.all(inside, axis=-1)
+        params = self.robot.closed_form if self.robot.closed_form is not None else self.robot.opw
+        raw = None
+        if params is not None and n:
+            raw = opw_inverse(F, params)  # (n, 8, 6), wrapped; NaN: not a real configuration
+            real = np.all(np.isfinite(raw), axis=-1)
+            _, in_limits = nearest_representatives(raw, self.robot.lower, self.robot.upper, np.zeros(6))
             reason[(reason == 0) & ~real.any(axis=1)] = REACH
             reason[(reason == 0) & ~in_limits.any(axis=1)] = LIMITS
-        return reason
+        return reason, raw
 
     def ik(self, T_scanner: np.ndarray, seed: np.ndarray) -> IkSolution:
-        """IK of scanner poses (n, 4, 4) by DLS, warm-started pose to pose from ``seed`` (6,) rad."""
+        """IK of scanner poses (n, 4, 4) from ``seed`` (6,) rad: the closed form followed along the
+        poses the prefilter lets through (one call), or DLS warm-started pose to pose per run."""
         F = self.flange(T_scanner)
         n = len(F)
-        reason = self.prefilter(F)
+        reason, raw = self._prefilter(F)
         Q = np.full((n, 6), np.nan)
         ok = np.zeros(n, dtype=bool)
         sigma = np.full(n, np.inf)
         idx = np.flatnonzero(reason == 0)
         if len(idx):
-            breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+            closed = self.robot.closed_form is not None
+            runs = [idx] if closed else np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
             q0 = np.asarray(seed, dtype=float)
             t0 = time.perf_counter()
-            for run in np.split(idx, breaks):
+            for run in runs:
                 res = self.robot.solve_ik(
-                    F[run], q0, limit_margin_deg=self.opt.limit_margin_deg, singular_sigma=self.opt.singular_sigma
-                )
+                    F[run], q0, limit_margin_deg=self.opt.limit_margin_deg, singular_sigma=self.opt.singular_sigma,
+                    solutions=raw[run] if closed else None,
+                )  # fmt: skip
                 good = res.success & self.robot.within_limits(res.q)
                 Q[run[good]] = res.q[good]
                 ok[run] = good
@@ -228,19 +234,26 @@ class PoseSolver:
         return jump
 
     def evaluate(self, idx: np.ndarray, T: np.ndarray, seed: np.ndarray, flip: bool, delta: float,
-                 q_from: np.ndarray | None) -> Candidate:  # fmt: skip
+                 q_from: np.ndarray | None, worth=None) -> Candidate | None:  # fmt: skip
         """Plan poses ``idx`` at scanner poses ``T`` solved from ``seed``, checked and scored; the
-        seed time is measured from ``q_from`` (rad) when given."""
+        seed time is measured from ``q_from`` (rad) when given.
+
+        ``worth(candidate) -> bool``, when given, sees the candidate before its collision checks
+        (its problems so far: a lower bound, collisions only add some); when it says no, the
+        checks are skipped and None is returned (the candidate cannot win).
+        """
         ik = self.ik(T, seed)
         coll = np.zeros(len(idx), dtype=bool)
         pairs: list = [() for _ in idx]
+        cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
+        if worth is not None and not worth(cand):
+            return None
         good = np.flatnonzero(ik.ok)
         if len(good):
             res = self.check(ik.q[good])
             coll[good] = res.in_collision
             for k, g in enumerate(good):
                 pairs[g] = res.pairs[k]
-        cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
         if len(good) and q_from is not None and np.all(np.isfinite(q_from)):
             cand.seed_time = move_time_s(ik.q[good[0]] - q_from, self.vmax, self.opt.ramp_s)
         return cand
