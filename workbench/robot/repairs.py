@@ -131,6 +131,8 @@ class LayerRepairs:
         variants += [(flip0, d) for d in ds] + [(not flip0, d) for d in ds]
         for flip, d in variants:
             T = tb.variant(idx, flip, d)
+            if sv.prefilter(sv.flange(T)).any():
+                continue  # a pose no configuration reaches: no seed can clear this variant
             for s in sv.seeds(T, q_ref, include_ref=(flip, d) != (flip0, 0.0), order_from=q_ref):
                 if not self._quick_ok(T, s):
                     continue

@@ -172,8 +172,11 @@ class PoseSolver:
         joints unwrapped nearest ``q_ref``) and ``q_ref`` itself; generic arms: q_ref, home, mid.
         With ``order_from``, sorted by joint move time from there (nearest first)."""
         F = self.flange(T_scanner)
-        reason = self.prefilter(F)
-        first = np.flatnonzero(reason == 0)
+        first = np.zeros(0, dtype=int)
+        for start in range(0, len(F), 64):  # the first pose the prefilter passes, 64 poses at a time
+            first = start + np.flatnonzero(self.prefilter(F[start : start + 64]) == 0)
+            if len(first):
+                break
         if not len(first):
             return []
         ref = self.q_home if q_ref is None or not np.all(np.isfinite(q_ref)) else q_ref
