@@ -252,10 +252,10 @@ def time_program(program, robot, settings: MotionSettings | None = None) -> Time
 
     The joints at the run-in and run-out points come from the robot's IK, followed from the
     program's joints at the first / last scan pose; the joint moves between lines take the
-    trapezoidal time of the robot stages' timing (:func:`workbench.robot.program.move_time_s`).
+    X.
     """
     from workbench.robot.kinematics import flange_targets
-    from workbench.robot.program import move_time_s
+    from workbench.robot.timing import move_time_s
 
     settings = settings or MotionSettings()
     groups = program_lines(program)
