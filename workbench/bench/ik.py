@@ -37,6 +37,8 @@ def bench_ik(cell=None, poses: int = 100_000, dls_poses: int = 2_000, per_line: 
     - ``dls_poses_per_s``: the same lines by damped least squares (pinocchio), ``dls_poses`` of them.
     - errors: the largest position error (mm) of the closed form, its success fraction, the
       largest joint difference (rad) between closed form and DLS on the common poses.
+    - ``*_cpu``: the same rates per CPU second of this process (on a shared machine the wall-clock
+      rates fall with the load; the CPU-time rates much less).
     """
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
@@ -48,17 +50,17 @@ def bench_ik(cell=None, poses: int = 100_000, dls_poses: int = 2_000, per_line: 
     rng = np.random.default_rng(seed)
     Q = _sequences(robot, poses, per_line, rng)
     T = robot.fk_many(Q)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     _, valid = robot.solve_all(T)
-    all_s = time.perf_counter() - t0
+    all_s, all_c = time.perf_counter() - t0, time.process_time() - c0
     cuts = np.arange(0, poses, per_line)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     closed = [robot.solve_ik(T[c : c + per_line], Q[c], method="closed") for c in cuts]
-    closed_s = time.perf_counter() - t0
+    closed_s, closed_c = time.perf_counter() - t0, time.process_time() - c0
     nd = min(dls_poses, poses)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     dls = [robot.solve_ik(T[c : min(c + per_line, nd)], Q[c], method="dls") for c in cuts[cuts < nd]]
-    dls_s = time.perf_counter() - t0
+    dls_s, dls_c = time.perf_counter() - t0, time.process_time() - c0
     q_closed = np.concatenate([r.q for r in closed])
     q_dls = np.concatenate([r.q for r in dls])
     return {
@@ -72,6 +74,9 @@ def bench_ik(cell=None, poses: int = 100_000, dls_poses: int = 2_000, per_line: 
         "dls_poses_per_s": nd / dls_s,
         "closed_vs_dls_max_rad": float(np.abs(q_closed[:nd] - q_dls).max()),
         "speedup": (poses / closed_s) / (nd / dls_s),
+        "solve_all_poses_per_s_cpu": poses / max(all_c, 1e-9),
+        "closed_poses_per_s_cpu": poses / max(closed_c, 1e-9),
+        "dls_poses_per_s_cpu": nd / max(dls_c, 1e-9),
     }
 
 

@@ -230,6 +230,16 @@ class RobotModel:
         for i, (parent, M, axis) in enumerate(self._chain, start=1):
             th = Q[:, i - 1]
             c, s = np.cos(th), np.sin(th)
+            k = int(np.argmax(np.abs(axis)))
+            if abs(abs(axis[k]) - 1.0) < 1e-12:  # a principal axis: turn two columns of parent @ M
+                A = out[:, i]
+                np.matmul(out[:, parent], M, out=A)
+                j1, j2 = (k + 1) % 3, (k + 2) % 3
+                s = s * np.sign(axis[k])
+                a, b = A[:, :3, j1].copy(), A[:, :3, j2]
+                A[:, :3, j1] = c[:, None] * a + s[:, None] * b
+                A[:, :3, j2] = c[:, None] * b - s[:, None] * a
+                continue
             K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
             R = np.eye(3)[None] + s[:, None, None] * K[None] + (1.0 - c)[:, None, None] * (K @ K)[None]
             local = np.empty((n, 4, 4))
