@@ -143,6 +143,7 @@ def test_lag_calibration_puts_the_cloud_back_on_the_cad(wavy, robot):
     assert spacing["max"] == pytest.approx(spacing["expected"], rel=1e-6)
     assert report["shift_uncalibrated_mm"] == pytest.approx(0.9 * 400.0 * 0.005)
     assert abs(report["lag_calibration"]["error_ms"]) < 0.1
+    assert abs(report["lag_both_ways"]["error_ms"]) < 0.1  # the same lag without the CAD
     un = report["deviation_uncalibrated"]["after_icp"]["mean_abs_mm"]
     ca = report["deviation_calibrated"]["after_icp"]["mean_abs_mm"]
     assert un > 0.1 and ca <= 0.05  # 1.8 mm along 13 deg slopes vs the lag put back

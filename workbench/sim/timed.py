@@ -237,21 +237,108 @@ def calibrate_lag(
     grid = np.arange(search_ms[0], search_ms[1] + 0.5, 1.0)
     values = np.array([objective(g, grid_points) for g in grid])
     k = int(np.argmin(values))
-    a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    best = _golden_min(objective, grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)])
+    return LagCalibration(best, objective(best), objective(0.0), grid, values, int(len(prof)))
+
+
+def _golden_min(f, a: float, b: float, tol: float = 0.01) -> float:
+    """The minimiser of a unimodal f on [a, b] to ``tol`` (golden-section search)."""
     g = (math.sqrt(5.0) - 1.0) / 2.0
     c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = objective(c), objective(d)
-    while b - a > 0.01:
+    fc, fd = f(c), f(d)
+    while b - a > tol:
         if fc < fd:
             b, d, fd = d, c, fc
             c = b - g * (b - a)
-            fc = objective(c)
+            fc = f(c)
         else:
             a, c, fc = c, d, fd
             d = a + g * (b - a)
-            fd = objective(d)
-    best = 0.5 * (a + b)
-    return LagCalibration(best, objective(best), objective(0.0), grid, values, int(len(prof)))
+            fd = f(d)
+    return 0.5 * (a + b)
+
+
+def calibrate_lag_both_ways(
+    scan: ScanResult, stream: ProfileStream, log: PoseLog, T_flange_scanner: np.ndarray,
+    search_ms: tuple[float, float] = (-30.0, 30.0), max_points: int = 3_000, radius_mm: float = 1.5,
+    max_reference: int = 60_000, seed: int = 0,
+) -> tuple[float, float]:  # fmt: skip
+    """The trigger lag from the program's own lines, without the CAD: ``(lag_ms, gap_mm)``.
+
+    Neighbouring lines run in opposite directions (the boustrophedon) over a shared strip; a lag
+    moves each line's cloud forward along its own motion, so the two clouds of the strip slide
+    apart over the surface's slopes and edges. For each such pair, points of one line are measured
+    against the local plane of the other's nearest points (12 within ``radius_mm`` or 1.5 profile
+    spacings, from two profiles at least; no plane near counts as the radius); the lag
+    minimising the mean gap is the estimate (2 ms grid, then golden section to 0.01 ms). At most
+    ``max_points`` points of one line and ``max_reference`` of the other per pair (seeded subsets).
+    Needs lines run both ways with overlap over a surface that is not flat along the motion.
+    """
+    from scipy.spatial import cKDTree
+
+    prof, ray = np.nonzero(scan.valid)
+    line = stream.line_id[prof]
+    H = np.asarray(T_flange_scanner, dtype=float)
+    T0 = log.T_base_flange_at(stream.t_stamp_s) @ H
+    same = stream.line_id[1:] == stream.line_id[:-1]
+    spacing = np.linalg.norm(np.diff(T0[:, :3, 3], axis=0), axis=1)[same]
+    radius = max(radius_mm, 1.5 * float(np.median(spacing))) if len(spacing) else radius_mm
+    ids = np.unique(line)
+    direction = {}
+    for i in ids:  # the motion direction of each line, base frame
+        m = np.flatnonzero(stream.line_id == i)
+        d = T0[m[-1], :3, 3] - T0[m[0], :3, 3]
+        direction[i] = d / max(np.linalg.norm(d), 1e-12)
+    pairs = [(a, b) for a, b in zip(ids[:-1], ids[1:], strict=True) if direction[a] @ direction[b] < -0.5]
+    if not pairs:
+        raise ParameterError("no neighbouring lines run in opposite directions: the both-ways lag calibration "
+                             "needs a line scanned back and forth (use the CAD-based calibrate_lag)")  # fmt: skip
+    rng = np.random.default_rng(seed)
+    x, z = scan.x_mm[prof, ray], scan.z_mm[prof, ray]
+
+    def points(lag_ms: float, sel: np.ndarray) -> np.ndarray:
+        T = log.T_base_flange_at(stream.t_stamp_s[prof[sel]] + lag_ms / 1000.0) @ H
+        return T[:, :3, 3] + T[:, :3, 0] * x[sel, None] + T[:, :3, 2] * z[sel, None]
+
+    chosen = []
+    for a, b in pairs:  # the strip both lines cover: A's points within reach of B's (at lag 0)
+        ia, ib = np.flatnonzero(line == a), np.flatnonzero(line == b)
+        side = np.cross(T0[0, :3, 2], direction[a])  # across the motion, in the surface
+        sa, sb = points(0.0, ia) @ side, points(0.0, ib) @ side  # invariant to the lag: it moves along
+        inner = (sa > sb.min() + radius) & (sa < sb.max() - radius)
+        ia, sa = ia[inner], sa[inner]
+        if len(ia) < 20:
+            continue
+        ib = ib[(sb > sa.min() - 2 * radius) & (sb < sa.max() + 2 * radius)]
+        ib = np.sort(rng.choice(ib, min(max_reference, len(ib)), replace=False))
+        chosen.append((np.sort(rng.choice(ia, min(max_points, len(ia)), replace=False)), ib))
+    if not chosen:
+        raise ParameterError("the lines run both ways do not overlap: no strip to calibrate the lag on")
+
+    def gap(lag_ms: float) -> float:
+        total, count = 0.0, 0
+        for ia, ib in chosen:
+            pa, pb = points(lag_ms, ia), points(lag_ms, ib)
+            dist, nb = cKDTree(pb).query(pa, k=12, distance_upper_bound=radius)
+            d = np.full(len(pa), radius)  # no surface of the other line near: the largest gap counted
+            ok = np.all(np.isfinite(dist), axis=1)
+            nbc = np.where(ok[:, None], nb, 0)
+            ok &= np.ptp(prof[ib][nbc], axis=1) > 0  # neighbours on two profiles at least: a plane
+            if ok.any():
+                nbr = pb[nb[ok]]  # (m, 12, 3)
+                c = nbr.mean(axis=1)
+                cov = np.einsum("mki,mkj->mij", nbr - c[:, None], nbr - c[:, None])
+                normal = np.linalg.eigh(cov)[1][:, :, 0]
+                d[ok] = np.minimum(np.abs(np.einsum("mi,mi->m", pa[ok] - c, normal)), radius)
+            total += float(d.sum())
+            count += len(d)
+        return total / count
+
+    grid = np.arange(search_ms[0], search_ms[1] + 1.0, 2.0)
+    values = np.array([gap(g) for g in grid])
+    k = int(np.argmin(values))
+    best = _golden_min(gap, grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)])
+    return best, gap(best)
 
 
 # ------------------------------------------------------------------------------------ the run
@@ -324,6 +411,13 @@ def timed_report(plan, program, robot, caster, scanner, clock: ProfileClock, set
     cal = calibrate_lag(run.scan, run.stream.t_stamp_s, run.log, H, index, program.T_base_part, max_points=10_000,
                         seed=seed)  # fmt: skip
     fixed = assemble_from_log(run.scan, run.stream.t_stamp_s, run.log, H, cal.lag_ms / 1000.0)
+    try:
+        lag2, gap2 = calibrate_lag_both_ways(run.scan, run.stream, run.log, H, seed=seed)
+        both_ways = {"lag_ms": round(lag2, 4), "error_ms": round(lag2 - clock.trigger_lag_ms, 4), "gap_mm": gap2,
+                     "method": "no CAD: neighbouring lines run both ways over a shared strip, the lag that closes "
+                               "the gap between their clouds (point to local plane)"}  # fmt: skip
+    except ParameterError as exc:
+        both_ways = {"lag_ms": None, "reason": str(exc)}
 
     def deviation(cloud: Cloud) -> dict:
         icp = compare_cloud(cloud.points, plan.mesh.vertices, plan.mesh.faces, program.T_base_part, seed=seed,
@@ -361,6 +455,7 @@ def timed_report(plan, program, robot, caster, scanner, clock: ProfileClock, set
                        "expected": m.programmed_speed_mm_s * st.speed_override / clock.rate_hz},  # fmt: skip
         "per_line": lines,
         "lag_calibration": {**cal.as_dict(), "error_ms": round(cal.lag_ms - clock.trigger_lag_ms, 4)},
+        "lag_both_ways": both_ways,
         "deviation_uncalibrated": deviation(raw),
         "deviation_calibrated": deviation(fixed),
     }
@@ -381,6 +476,9 @@ def timed_summary(t: dict) -> list[str]:
         f"uncalibrated mean |d| {un['mean_abs_mm']:.4f} mm (95% {un['p95_abs_mm']:.4f}); calibrated lag "
         f"{cal['lag_ms']:.2f} ms (error {cal['error_ms']:+.2f}): mean |d| {ca['mean_abs_mm']:.4f} mm "
         f"(95% {ca['p95_abs_mm']:.4f})",
+        "lag from lines run both ways (no CAD): "
+        + (f"{t['lag_both_ways']['lag_ms']:.2f} ms (error {t['lag_both_ways']['error_ms']:+.2f})"
+           if t["lag_both_ways"].get("lag_ms") is not None else t["lag_both_ways"]["reason"]),
     ] + ([f"timed run files: {', '.join(t['files'])}"] if t.get("files") else [])
 
 
