@@ -96,7 +96,8 @@ def bench_collisions(plan, cell, program, robot=None) -> dict:
 
 
 def bench_robot_stages(plans: dict, cell=None, placements: dict | None = None) -> dict:
-    """The robot stages of each plan at each placement: seconds, reachable fraction, lines exported.
+    """The robot stages of each plan at each placement: seconds (wall and CPU), reachable fraction,
+    lines exported.
 
     ``plans``: name -> Plan; ``placements``: label -> ``x,y,z,rx,ry,rz`` text or None (the cell's);
     default the cell's and :data:`PARTLY_REACHABLE_PLACEMENT`.
@@ -112,12 +113,13 @@ def bench_robot_stages(plans: dict, cell=None, placements: dict | None = None) -
     for name, plan in plans.items():
         for label, text in placements.items():
             T = None if text is None else placement_from_string(text)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             program = run_robot_stages(plan, cell, robot, T_base_part=T)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
             st = program.stats
             out[f"{name} / {label}"] = {
                 "robot_stage_s": dt,
+                "robot_stage_cpu_s": dc,
                 "reachable_fraction": program.reachable_fraction,
                 "lines_exported": int(program.counts["lines_exported"]),
                 "lines": int(program.counts["lines"]),

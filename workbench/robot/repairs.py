@@ -114,7 +114,10 @@ class LayerRepairs:
         ik = self.solver.ik(T[sub], seed)
         if not ik.ok.all():
             return False
-        return not self.solver.check(ik.q).in_collision.any()
+        for start in range(0, len(sub), 8):  # a colliding line usually shows it in its first poses
+            if self.solver.check(ik.q[start : start + 8]).in_collision.any():
+                return False
+        return True
 
     def repair_unit(self, b: Block, t: int, q_block: np.ndarray, flip0: bool) -> None:
         """Repair line t of block b (with its approach / retract) when it has problems: the first
