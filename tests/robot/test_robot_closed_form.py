@@ -99,3 +99,20 @@ def test_a_generic_arm_has_no_closed_form(ur10_urdf):
     assert ur.closed_form is None
     with pytest.raises(Exception, match="no closed-form IK"):
         ur.solve_all(np.eye(4)[None])
+
+
+CELLS = sorted((Path(__file__).resolve().parents[2] / "robots").glob("*/cell.yaml"))
+
+
+@pytest.mark.parametrize("cell_file", CELLS, ids=[p.parent.name for p in CELLS])
+def test_every_cell_of_the_repository_has_a_checked_closed_form(cell_file, rng):
+    from workbench.robot.cell import load_cell
+
+    r = RobotModel.from_cell(load_cell(cell_file))
+    assert r.closed_form is not None
+    Q = rng.uniform(r.lower, r.upper, (200, 6))
+    T = r.fk_many(Q)
+    q, valid = r.solve_all(T)
+    assert valid.any(axis=1).all()
+    F = r.fk_many(q[valid])
+    assert np.abs(F[:, :3, 3] - np.repeat(T, valid.sum(axis=1), axis=0)[:, :3, 3]).max() < 1e-6
