@@ -11,11 +11,31 @@ import pytest
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.opw import _wrap, opw_track
 
+ROBOTS = Path(__file__).resolve().parents[2] / "robots"
+
 
 @pytest.fixture(scope="module")
-def robot_280(cell, tmp_path_factory) -> RobotModel:
-    """The IRB 6640 with the 2.80 m forearm (joint_5 origin 1.392 m), read from its URDF alone."""
-    text = Path(cell.urdf_path).read_text()
+def cell_255():
+    from workbench.robot.cell import load_cell
+
+    return load_cell(ROBOTS / "abb_irb6640_180_255" / "cell.yaml")
+
+
+@pytest.fixture(scope="module")
+def robot_255(cell_255) -> RobotModel:
+    return RobotModel.from_cell(cell_255)
+
+
+@pytest.fixture(scope="module")
+def robot_280(cell_255, tmp_path_factory) -> RobotModel:
+    """The IRB 6640 with the 2.80 m forearm (joint_5 origin 1.392 m): the repository's 2.80 cell when
+    it has one, else the 2.55 URDF with that origin, read from the URDF alone (no OPW given)."""
+    cell_file = ROBOTS / "abb_irb6640_185_280" / "cell.yaml"
+    if cell_file.is_file():
+        from workbench.robot.cell import load_cell
+
+        return RobotModel.from_urdf(load_cell(cell_file).urdf_path, "tool0")
+    text = Path(cell_255.urdf_path).read_text()
     assert '<origin xyz="1.142 0 0"' in text
     urdf = tmp_path_factory.mktemp("irb280") / "irb6640_280.urdf"
     urdf.write_text(text.replace('<origin xyz="1.142 0 0"', '<origin xyz="1.392 0 0"'))
@@ -31,8 +51,8 @@ def _pin_fk(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("which", ["255", "280"])
-def test_solve_all_reproduces_random_poses_through_pinocchio(robot, robot_280, rng, which):
-    r = robot if which == "255" else robot_280
+def test_solve_all_reproduces_random_poses_through_pinocchio(robot_255, robot_280, rng, which):
+    r = robot_255 if which == "255" else robot_280
     assert r.closed_form is not None
     assert r.closed_form.c3 == pytest.approx(1.142 if which == "255" else 1.392)
     Q = rng.uniform(r.lower, r.upper, (400, 6))
@@ -53,15 +73,15 @@ def test_solve_all_reproduces_random_poses_through_pinocchio(robot, robot_280, r
             assert np.abs(F[:3, :3] - T[i, :3, :3]).max() < 1e-9
 
 
-def test_the_280_arm_reaches_where_the_255_cannot(robot, robot_280):
+def test_the_280_arm_reaches_where_the_255_cannot(robot_255, robot_280):
     T = robot_280.fk_many(np.array([[0.0, 1.2, -0.3, 0.0, 0.5, 0.0]]))
     assert robot_280.solve_all(T)[1].any()
-    assert not robot.solve_all(T)[1].any()  # 25 cm further than the 2.55 arm's forearm
+    assert not robot_255.solve_all(T)[1].any()  # 25 cm further than the 2.55 arm's forearm
 
 
-def test_cell_parameters_that_do_not_match_the_urdf_are_not_used(cell):
-    wrong = cell.opw.__class__(**{**cell.opw.__dict__, "c3": 1.392})
-    r = RobotModel.from_urdf(cell.urdf_path, "tool0", opw=wrong)
+def test_cell_parameters_that_do_not_match_the_urdf_are_not_used(cell_255):
+    wrong = cell_255.opw.__class__(**{**cell_255.opw.__dict__, "c3": 1.392})
+    r = RobotModel.from_urdf(cell_255.urdf_path, "tool0", opw=wrong)
     assert r.closed_form is not None and r.closed_form.c3 == pytest.approx(1.142)  # read from the URDF
     assert r.opw is wrong  # confdata keeps what the cell says
 
