@@ -180,5 +180,7 @@ def test_simulate_command_with_override_and_lag(tmp_path, capsys):
     log = np.loadtxt(out / "pose_log.csv", delimiter=",", skiprows=1)
     assert log.shape[1] == 15 and np.allclose(np.diff(log[:, 0]), 0.004, atol=1e-4)
     assert (out / "scan_timed.ply").is_file() and (out / "profiles_timed.npz").is_file()
+    before = (out / "simulation.json").stat().st_mtime_ns
     assert main(["simulate", str(out), "--speed-override", "0"]) == 2  # a clear error, not a traceback
     assert "speed override must be in (0, 2]" in capsys.readouterr().err
+    assert (out / "simulation.json").stat().st_mtime_ns == before  # refused before any work

@@ -109,6 +109,11 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     from workbench.sim.gaps import fill_gaps_for_cli
     from workbench.sim.scanner import LineScanner, RayCaster, simulate_program
 
+    timed_options = None
+    if getattr(args, "speed_override", None) is not None or getattr(args, "trigger_lag_ms", None) is not None:
+        from workbench.sim.timed import timed_options_from_args
+
+        timed_options = timed_options_from_args(args)  # bad values fail here, before any work
     times: dict[str, float] = {}
     t = time.perf_counter()
     folder = read_plan_folder(args.dir, getattr(args, "cell", None), extend=fill_gaps_for_cli)
@@ -149,11 +154,12 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     if dev is None:
         (out_dir / "deviation.ply").unlink(missing_ok=True)  # no stale map of an earlier run
     timed = None
-    if getattr(args, "speed_override", None) is not None or getattr(args, "trigger_lag_ms", None) is not None:
+    if timed_options is not None:
         from workbench.sim.timed import run_timed_for_cli
 
         t = time.perf_counter()
-        timed = run_timed_for_cli(plan, program, robot, caster, scanner, args, out_dir)
+        timed = run_timed_for_cli(plan, program, robot, caster, scanner, timed_options, out_dir,
+                                  seed=getattr(args, "seed", 0))  # fmt: skip
         times["timed_s"] = time.perf_counter() - t
     counts = scan.counts()
     result = {

@@ -28,7 +28,7 @@ import numpy as np
 from workbench.errors import ParameterError
 from workbench.frames import invert_pose, make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.sim.assemble import Cloud
-from workbench.sim.motion import TimedMotion, _unit_trapezoid, slerp_quat
+from workbench.sim.motion import MotionSettings, TimedMotion, _unit_trapezoid, slerp_quat
 from workbench.sim.scanner import ScanResult, simulate_scans
 
 # ------------------------------------------------------------------------------ profile stream
@@ -482,21 +482,27 @@ def timed_summary(t: dict) -> list[str]:
     ] + ([f"timed run files: {', '.join(t['files'])}"] if t.get("files") else [])
 
 
-def run_timed_for_cli(plan, program, robot, caster, scanner, args, out_dir) -> dict:
+def timed_options_from_args(args) -> tuple[MotionSettings, float]:
+    """(MotionSettings, trigger lag ms) of ``--speed-override`` / ``--trigger-lag-ms`` (defaults 1
+    and 0), checked: a bad value raises ParameterError before anything is simulated."""
+    override = 1.0 if args.speed_override is None else float(args.speed_override)
+    lag = 0.0 if args.trigger_lag_ms is None else float(args.trigger_lag_ms)
+    ProfileClock(1.0, lag)  # checks the lag
+    return MotionSettings(speed_override=override), lag
+
+
+def run_timed_for_cli(plan, program, robot, caster, scanner, options: tuple, out_dir, seed: int = 0) -> dict:
     """``workbench simulate --speed-override F --trigger-lag-ms MS``: the timed run with the lag
-    calibrated; writes OUT/scan_timed.ply (calibrated cloud), OUT/pose_log.csv (the 4 ms log) and
-    OUT/profiles_timed.npz (profiles with their stamps); returns the ``timed`` report."""
+    calibrated (``options`` from :func:`timed_options_from_args`); writes OUT/scan_timed.ply (the
+    calibrated cloud), OUT/pose_log.csv (the 4 ms log) and OUT/profiles_timed.npz (profiles with
+    their stamps); returns the ``timed`` report."""
     from pathlib import Path
 
     from workbench.sim.assemble import write_ply
-    from workbench.sim.motion import MotionSettings
 
-    override = 1.0 if args.speed_override is None else float(args.speed_override)
-    lag = 0.0 if args.trigger_lag_ms is None else float(args.trigger_lag_ms)
-    settings = MotionSettings(speed_override=override)
+    settings, lag = options
     clock = ProfileClock(plan.params.rate_hz, lag)
-    report, cloud, run = timed_report(plan, program, robot, caster, scanner, clock, settings,
-                                      seed=getattr(args, "seed", 0))  # fmt: skip
+    report, cloud, run = timed_report(plan, program, robot, caster, scanner, clock, settings, seed=seed)
     d = Path(out_dir)
     write_ply(d / "scan_timed.ply", cloud.points)
     write_pose_log_csv(d / "pose_log.csv", run.log)
