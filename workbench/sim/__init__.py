@@ -15,6 +15,10 @@ Modules (import the one you need; nothing heavy is imported here):
 - :mod:`workbench.sim.handeye`: hand-eye calibration from scans of fixed points.
 - :mod:`workbench.sim.locate`: the part's placement from measured corners.
 - :mod:`workbench.sim.table`: the CSV tables of measured points both read.
+- :mod:`workbench.sim.motion`: the exported program run in time (lines with run-in and run-out at
+  constant speed, jerk-limited or trapezoidal ramps, speed override, joint moves between lines).
+- :mod:`workbench.sim.timed`: the scanner's gate-mode profile stream with a trigger lag, the 4 ms
+  robot pose log, the cloud from profile stamps and the log, the lag calibration (CAD or both ways).
 - :mod:`workbench.sim.commands`: ``workbench simulate | compare | calibrate | locate``.
 
 The simulator's benchmark is :mod:`workbench.bench.simulator`.
