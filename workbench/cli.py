@@ -23,7 +23,9 @@ DEFAULT_PART = "airfoil"
 def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Part:
     """A mesh file path, or the name of an embedded benchmark part (default: the airfoil)."""
     from workbench.benchparts import BENCHMARK_PARTS
+    from workbench.machined import MACHINED_PARTS
 
+    BENCHMARK_PARTS = {**BENCHMARK_PARTS, **MACHINED_PARTS}
     spec = spec or DEFAULT_PART
     path = Path(spec)
     if path.exists() or spec not in BENCHMARK_PARTS:
