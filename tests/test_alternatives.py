@@ -28,7 +28,8 @@ from workbench.plan.alternatives import (
 )
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
-from workbench.plan.path import EXACT_LIMIT, KINDS, variant_corners
+from workbench.plan.ordering import EXACT_LIMIT, variant_corners
+from workbench.plan.path import KINDS
 from workbench.plan.pipeline import STAGES
 from workbench.plan.rectangles import fit_layer
 

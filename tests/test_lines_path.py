@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.params import ScanParams
 from workbench.plan.lines import sample_viewpoints, viewpoints_per_line
-from workbench.plan.path import EXACT_LIMIT, KINDS, order_layers, transit_costs, variant_corners
+from workbench.plan.ordering import EXACT_LIMIT, order_layers, transit_costs, variant_corners
+from workbench.plan.path import KINDS
 from workbench.plan.pipeline import STAGES, Pipeline, plan_part
 
 APPROACH, SCAN, RETRACT, TRANSIT = (KINDS.index(k) for k in ("approach", "scan", "retract", "transit"))

@@ -8,48 +8,30 @@ above it, cross, descend, approach along the next axis. Above the safe height no
 be in the way, which is what makes the straight crossing safe for the scanner origin; the whole
 robot is checked later by the collision stage.
 
-The order and the corners minimise the summed transit length: exactly (Held-Karp dynamic
-programming over subsets with the corner as state) for up to ``EXACT_LIMIT`` layers; beyond that, a
-nearest-neighbour tour improved by 2-opt (segment reversal swaps each reversed layer's entry and
-exit, so corners stay valid) alternated with an exact Viterbi pass over the corners of the order.
+The order and the corners minimise the summed transit length (``plan/ordering.py``: exact for a
+few layers, a near-linear heuristic beyond).
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from workbench.frames import quat_wxyz_from_matrix
 from workbench.plan.lines import Viewpoints
+from workbench.plan.ordering import order_layers
 
-EXACT_LIMIT = 8
 KINDS = ("approach", "scan", "retract", "transit")
-
-
-def variant_corners(n_lines: int) -> np.ndarray:
-    """(4, 2) (entry corner, exit corner) of the four serpentine variants of an n-line layer.
-
-    Corners: 0 = start of line 0, 1 = end of line 0, 2 = start of line n-1, 3 = end of line n-1.
-    Variant v: bit 1 = lines in reverse order, bit 0 = first line run backwards.
-    """
-    last_same = (n_lines - 1) % 2 == 0  # the last line runs the same way as the first
-    table = []
-    for v in range(4):
-        reverse, backwards = bool(v & 2), bool(v & 1)
-        first_start, first_end, last_start, last_end = (2, 3, 0, 1) if reverse else (0, 1, 2, 3)
-        entry = first_end if backwards else first_start
-        last_runs_forward = last_same != backwards
-        exit_ = last_end if last_runs_forward else last_start
-        table.append((entry, exit_))
-    return np.array(table, dtype=np.int64)
 
 
 def transit_polyline(
     p: np.ndarray, axis_p: np.ndarray, q: np.ndarray, axis_q: np.ndarray, clearance_mm: float, safe_z_mm: float
 ) -> list[np.ndarray]:
-    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded)."""
+    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded).
+
+    Its length is ``ordering.transit_costs``.
+    """
     r_p = p + clearance_mm * axis_p
     r_q = q + clearance_mm * axis_q
     points = [r_p]
@@ -58,139 +40,6 @@ def transit_polyline(
         points.append(np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
     points.append(r_q)
     return points
-
-
-def transit_costs(
-    a: np.ndarray, axis_a: np.ndarray, b: np.ndarray, axis_b: np.ndarray, clearance_mm: float, safe_z_mm: float
-) -> np.ndarray:
-    """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``transit_polyline`` runs."""
-    r_a = a + clearance_mm * axis_a
-    r_b = b + clearance_mm * axis_b
-    lift = (r_a[:, None, 2] < safe_z_mm) | (r_b[None, :, 2] < safe_z_mm)
-    direct = np.linalg.norm(r_a[:, None, :] - r_b[None, :, :], axis=2)
-    up_a = np.maximum(safe_z_mm - r_a[:, 2], 0.0)
-    up_b = np.maximum(safe_z_mm - r_b[:, 2], 0.0)
-    high_a = r_a.copy()
-    high_a[:, 2] = np.maximum(r_a[:, 2], safe_z_mm)
-    high_b = r_b.copy()
-    high_b[:, 2] = np.maximum(r_b[:, 2], safe_z_mm)
-    across = np.linalg.norm(high_a[:, None, :] - high_b[None, :, :], axis=2)
-    lifted = up_a[:, None] + across + up_b[None, :]
-    return 2.0 * clearance_mm + np.where(lift, lifted, direct)
-
-
-def _held_karp(cost: np.ndarray, entry: np.ndarray, exit_: np.ndarray) -> tuple[list[int], list[int]]:
-    """Exact open tour over n layers x 4 variants. cost: (4n, 4n) corner-to-corner transit."""
-    n = len(entry)
-    full = 1 << n
-    inf = np.inf
-    # trans[p, v, q, w]: exit of (p, v) to entry of (q, w)
-    trans = cost[exit_[:, :, None, None], entry[None, None, :, :]]
-    dp = np.full((full, n, 4), inf)
-    back = np.full((full, n, 4, 2), -1, dtype=np.int64)
-    for p in range(n):
-        dp[1 << p, p, :] = 0.0
-    for mask in range(1, full):
-        members = [p for p in range(n) if mask >> p & 1]
-        if len(members) < 2:
-            continue
-        for q in members:
-            prev = mask ^ (1 << q)
-            prev_members = [p for p in range(n) if prev >> p & 1]
-            cand = dp[prev, prev_members, :][:, :, None] + trans[prev_members, :, q, :]  # (k, 4, 4)
-            flat = cand.reshape(-1, 4)
-            best = np.argmin(flat, axis=0)
-            dp[mask, q, :] = flat[best, np.arange(4)]
-            back[mask, q, :, 0] = np.array(prev_members)[best // 4]
-            back[mask, q, :, 1] = best % 4
-    last = dp[full - 1].reshape(-1)
-    k = int(np.argmin(last))
-    p, v = divmod(k, 4)
-    order, variants, mask = [], [], full - 1
-    while p >= 0:
-        order.append(p)
-        variants.append(v)
-        pp, vv = back[mask, p, v]
-        mask ^= 1 << p
-        p, v = int(pp), int(vv)
-    return order[::-1], variants[::-1]
-
-
-def _viterbi(cost: np.ndarray, entry: np.ndarray, exit_: np.ndarray, order: list[int]) -> list[int]:
-    """Best variant of each layer for a fixed order (exact)."""
-    acc = np.zeros(4)
-    back = []
-    for a, b in itertools.pairwise(order):
-        step = acc[:, None] + cost[exit_[a][:, None], entry[b][None, :]]
-        back.append(np.argmin(step, axis=0))
-        acc = step.min(axis=0)
-    v = int(np.argmin(acc))
-    variants = [v]
-    for choice in reversed(back):
-        v = int(choice[v])
-        variants.append(v)
-    return variants[::-1]
-
-
-def _two_opt(cost: np.ndarray, e: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Improve an open tour given by entry/exit corner ids (e, x) by segment reversals."""
-    n = len(e)
-    improved_any = False
-    for _ in range(10 * n):
-        # Reverse positions i..j: the segment is entered at old x[j] and left at old e[i].
-        before = np.concatenate([[-1], x[:-1]])  # exit preceding position i
-        after = np.concatenate([e[1:], [-1]])  # entry following position j
-        def g(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            return np.where((a >= 0) & (b >= 0), cost[np.maximum(a, 0), np.maximum(b, 0)], 0.0)
-        bi, xj, aj, ei = before[:, None], x[None, :], after[None, :], e[:, None]
-        delta = g(bi, xj) + g(ei, aj) - g(bi, ei) - g(xj, aj)
-        delta = np.triu(delta, k=1)
-        i, j = np.unravel_index(int(np.argmin(delta)), delta.shape)
-        if delta[i, j] >= -1e-9:
-            break
-        e[i : j + 1], x[i : j + 1] = x[i : j + 1][::-1].copy(), e[i : j + 1][::-1].copy()
-        improved_any = True
-    return e, x, improved_any
-
-
-def order_layers(
-    corners: np.ndarray, axes: np.ndarray, n_lines: np.ndarray, clearance_mm: float, safe_z_mm: float
-) -> tuple[list[int], list[int]]:
-    """Order layers and pick variants. corners: (n, 4, 3); axes: (n, 3). Returns (order, variants)."""
-    n = len(corners)
-    if n == 1:
-        return [0], [0]
-    points = corners.reshape(-1, 3)
-    point_axes = np.repeat(axes, 4, axis=0)
-    cost = transit_costs(points, point_axes, points, point_axes, clearance_mm, safe_z_mm)
-    table = np.stack([variant_corners(int(k)) for k in n_lines])  # (n, 4, 2)
-    entry = table[:, :, 0] + 4 * np.arange(n)[:, None]
-    exit_ = table[:, :, 1] + 4 * np.arange(n)[:, None]
-    if n <= EXACT_LIMIT:
-        return _held_karp(cost, entry, exit_)
-    # Nearest neighbour from layer 0, variant 0.
-    order, variants = [0], [0]
-    left = set(range(1, n))
-    while left:
-        cand = np.array(sorted(left))
-        c = cost[exit_[order[-1], variants[-1]], entry[cand]]  # (k, 4)
-        k, v = np.unravel_index(int(np.argmin(c)), c.shape)
-        order.append(int(cand[k]))
-        variants.append(int(v))
-        left.remove(int(cand[k]))
-    for _ in range(5):
-        variants = _viterbi(cost, entry, exit_, order)
-        e = np.array([entry[p, v] for p, v in zip(order, variants, strict=True)])
-        x = np.array([exit_[p, v] for p, v in zip(order, variants, strict=True)])
-        e, x, improved = _two_opt(cost, e, x)
-        order = [int(k) // 4 for k in e]
-        # Recover each layer's variant from its (entry, exit) corners.
-        variants = [
-            int(np.flatnonzero((entry[p] == ei) & (exit_[p] == xi))[0]) for p, ei, xi in zip(order, e, x, strict=True)
-        ]
-        if not improved:
-            break
-    return order, _viterbi(cost, entry, exit_, order)
 
 
 @dataclass(frozen=True)

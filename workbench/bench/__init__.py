@@ -1,0 +1,1 @@
+"""Benchmarks of ``workbench bench``, one module per subject."""

@@ -1,0 +1,137 @@
+"""Bench: the layer ordering (generalised TSP) against OR-Tools' routing solver, and its scaling.
+
+The reference is OR-Tools' vehicle routing with one node per (layer, variant), a mandatory
+disjunction per layer (exactly one of its four variants is visited), arc costs the transit from the
+variant's exit to the next variant's entry (integer hundredths of a mm), a depot with free arcs
+(the open tour's free ends), cheapest-arc start and guided local search for a fixed time.
+``pip install ortools`` (the ``bench`` extra); without it the reference rows are left out.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from workbench.plan.ordering import OrderingProblem, held_karp, heuristic_order, ordering_problem
+
+#: Cost unit handed to OR-Tools: hundredths of a millimetre.
+_ORTOOLS_SCALE = 100.0
+
+
+def random_layers(seed: int, n: int, density_per_m2: float = 200.0) -> OrderingProblem:
+    """n layers like a machined part's: rectangles of 1-5 lines, 20-150 mm long, on a few levels.
+
+    Centres uniform over a square sized for ``density_per_m2`` layers per square metre, heights
+    on five levels 0-120 mm, axes within 40 deg of +Z; clearance 30 mm, safe height above the top.
+    """
+    rng = np.random.default_rng(seed)
+    side = 1000.0 * np.sqrt(n / density_per_m2)
+    centre = np.column_stack([rng.uniform(0, side, (n, 2)), rng.integers(0, 5, n) * 30.0])
+    n_lines = rng.integers(1, 6, n)
+    length = rng.uniform(20.0, 150.0, n)
+    across = (n_lines - 1) * 40.0
+    turn = rng.uniform(0, np.pi, n)
+    u = np.column_stack([np.cos(turn), np.sin(turn), np.zeros(n)])
+    v = np.column_stack([-np.sin(turn), np.cos(turn), np.zeros(n)])
+    half_l, half_a = (length / 2)[:, None], (across / 2)[:, None]
+    corners = np.stack(
+        [centre - half_l * u - half_a * v, centre + half_l * u - half_a * v,
+         centre - half_l * u + half_a * v, centre + half_l * u + half_a * v], axis=1
+    ) + np.array([0.0, 0.0, 200.0])  # viewpoints at the stand-off above the surface
+    tilt = np.radians(rng.uniform(0, 40, n))
+    az = rng.uniform(0, 2 * np.pi, n)
+    axes = np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
+    return ordering_problem(corners, axes, n_lines, 30.0, 120.0 + 200.0 + 30.0)
+
+
+def ortools_order(problem: OrderingProblem, time_limit_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """(order, variants) from OR-Tools' routing solver with disjunctions (the reference)."""
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    n = problem.n
+    x = problem.exit_.ravel()  # node 1 + 4 l + v: layer l in variant v
+    e = problem.entry.ravel()
+    arc = np.zeros((4 * n + 1, 4 * n + 1), dtype=np.int64)
+    arc[1:, 1:] = np.rint(problem.cost(x[:, None], e[None, :]) * _ORTOOLS_SCALE).astype(np.int64)
+    manager = pywrapcp.RoutingIndexManager(4 * n + 1, 1, 0)
+    routing = pywrapcp.RoutingModel(manager)
+    transit = routing.RegisterTransitMatrix(arc.tolist())
+    routing.SetArcCostEvaluatorOfAllVehicles(transit)
+    for layer in range(n):
+        routing.AddDisjunction([manager.NodeToIndex(1 + 4 * layer + v) for v in range(4)], -1, 1)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.time_limit.FromMilliseconds(int(1000 * time_limit_s))
+    solution = routing.SolveWithParameters(params)
+    if solution is None:
+        raise RuntimeError("OR-Tools found no tour")
+    nodes, index = [], routing.Start(0)
+    while not routing.IsEnd(index):
+        node = manager.IndexToNode(index)
+        if node:
+            nodes.append(node - 1)
+        index = solution.Value(routing.NextVar(index))
+    nodes = np.array(nodes)
+    return nodes // 4, nodes % 4
+
+
+def _timed(fn, *args):
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t0
+
+
+def exact_rows(seeds: range = range(20), sizes: tuple[int, ...] = (9, 10, 11, 12)) -> dict[str, float]:
+    """Heuristic against Held-Karp on small random cases: median and worst excess (fractions)."""
+    excess = []
+    for seed in seeds:
+        problem = random_layers(seed, sizes[seed % len(sizes)])
+        best = problem.tour_cost(*held_karp(problem))
+        excess.append(problem.tour_cost(*heuristic_order(problem)) / best - 1.0)
+    return {"cases": len(excess), "median_excess": float(np.median(excess)), "max_excess": float(np.max(excess))}
+
+
+def reference_rows(sizes: tuple[int, ...] = (50, 200, 500), seeds: tuple[int, ...] = (0, 1), time_limit_s: float = 10.0) -> list[dict]:
+    """Per (n, seed): our transit and time, OR-Tools' transit and time, their ratio."""
+    rows = []
+    for n in sizes:
+        for seed in seeds:
+            problem = random_layers(seed, n)
+            ours, t_ours = _timed(heuristic_order, problem)
+            ref, t_ref = _timed(ortools_order, problem, time_limit_s)
+            c_ours, c_ref = problem.tour_cost(*ours), problem.tour_cost(*ref)
+            rows.append({"layers": n, "seed": seed, "ours_mm": c_ours, "ours_s": t_ours,
+                         "ortools_mm": c_ref, "ortools_s": t_ref, "ratio": c_ours / c_ref})
+    return rows
+
+
+def scaling_rows(sizes: tuple[int, ...] = (100, 1000, 5000), seed: int = 0) -> list[dict]:
+    """Ordering time (s) and transit (mm) against the number of layers."""
+    rows = []
+    for n in sizes:
+        problem = random_layers(seed, n)
+        (order, variants), t = _timed(heuristic_order, problem)
+        rows.append({"layers": n, "seconds": t, "transit_mm": problem.tour_cost(order, variants)})
+    return rows
+
+
+def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = None) -> str:
+    """The bench report section for the ordering."""
+    out = ["## Layer ordering", ""]
+    if exact:
+        out.append(
+            f"Against Held-Karp (exact) on {exact['cases']} random cases of 9-12 layers: median "
+            f"{100 * exact['median_excess']:.2f} %, worst {100 * exact['max_excess']:.2f} % longer transit."
+        )
+        out.append("")
+    if reference:
+        out += ["| layers | seed | ours (mm) | ours (s) | OR-Tools (mm) | OR-Tools (s) | ours / OR-Tools |",
+                "|---:|---:|---:|---:|---:|---:|---:|"]
+        out += [f"| {r['layers']} | {r['seed']} | {r['ours_mm']:.0f} | {r['ours_s']:.3f} | {r['ortools_mm']:.0f} | "
+                f"{r['ortools_s']:.1f} | {r['ratio']:.3f} |" for r in reference]
+        out.append("")
+    out += ["| layers | ordering time (s) | transit (mm) |", "|---:|---:|---:|"]
+    out += [f"| {r['layers']} | {r['seconds']:.3f} | {r['transit_mm']:.0f} |" for r in scaling]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,252 @@
+"""Order the layers and pick each one's serpentine variant: a generalised TSP over layer corners.
+
+Each layer is entered at one of its four corners, which fixes its exit (``variant_corners``). The
+transit from an exit p to an entry q (``transit_costs``, the length of ``path.transit_polyline``) is
+
+    cost(p, q) = 2 c + up_p + up_q + |high_p - high_q|,
+
+with c the clearance, ``high`` the retract point (corner + c * axis) raised to the safe height and
+``up`` that rise (0 when already above). The open tour has free ends. Solvers:
+
+- up to ``EXACT_LIMIT`` layers: Held-Karp dynamic programming over subsets, corner as state (exact);
+- beyond: ``heuristic_order``, near-linear in the number of layers n:
+  1. construction: nearest neighbour over the corners with a k-d tree of the ``high`` points;
+  2. Viterbi: the exact best variants for that order (O(16 n));
+  3. local search with neighbour lists (the ``NEIGHBOURS`` nearest layers by corner distance) and
+     don't-look bits: 2-opt (a segment reversal swaps each reversed layer's entry and exit, so the
+     variants stay valid) and Or-opt (a run of 1-2 layers moved next to a neighbour, either way
+     round; a single layer also tries its other pairing of corners), until no move improves or
+     the work budget (moves evaluated, so the result stays deterministic) is spent;
+  4. Viterbi again; 3-4 repeat while they gain.
+  ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.plan.ordering_search import corner_candidates, local_search, nearest_neighbour, neighbour_lists
+
+EXACT_LIMIT = 8
+#: Rounds of local search + Viterbi while they gain.
+ROUNDS = 2
+_EPS = 1e-9
+
+
+def variant_corners(n_lines: int) -> np.ndarray:
+    """(4, 2) (entry corner, exit corner) of the four serpentine variants of an n-line layer.
+
+    Corners: 0 = start of line 0, 1 = end of line 0, 2 = start of line n-1, 3 = end of line n-1.
+    Variant v: bit 1 = lines in reverse order, bit 0 = first line run backwards.
+    """
+    last_same = (n_lines - 1) % 2 == 0  # the last line runs the same way as the first
+    table = []
+    for v in range(4):
+        reverse, backwards = bool(v & 2), bool(v & 1)
+        first_start, first_end, last_start, last_end = (2, 3, 0, 1) if reverse else (0, 1, 2, 3)
+        entry = first_end if backwards else first_start
+        last_runs_forward = last_same != backwards
+        exit_ = last_end if last_runs_forward else last_start
+        table.append((entry, exit_))
+    return np.array(table, dtype=np.int64)
+
+
+def transit_costs(
+    a: np.ndarray, axis_a: np.ndarray, b: np.ndarray, axis_b: np.ndarray, clearance_mm: float, safe_z_mm: float
+) -> np.ndarray:
+    """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``path.transit_polyline`` runs."""
+    r_a = a + clearance_mm * axis_a
+    r_b = b + clearance_mm * axis_b
+    lift = (r_a[:, None, 2] < safe_z_mm) | (r_b[None, :, 2] < safe_z_mm)
+    direct = np.linalg.norm(r_a[:, None, :] - r_b[None, :, :], axis=2)
+    up_a = np.maximum(safe_z_mm - r_a[:, 2], 0.0)
+    up_b = np.maximum(safe_z_mm - r_b[:, 2], 0.0)
+    high_a = r_a.copy()
+    high_a[:, 2] = np.maximum(r_a[:, 2], safe_z_mm)
+    high_b = r_b.copy()
+    high_b[:, 2] = np.maximum(r_b[:, 2], safe_z_mm)
+    across = np.linalg.norm(high_a[:, None, :] - high_b[None, :, :], axis=2)
+    lifted = up_a[:, None] + across + up_b[None, :]
+    return 2.0 * clearance_mm + np.where(lift, lifted, direct)
+
+
+@dataclass(frozen=True)
+class OrderingProblem:
+    """The ordering instance without an n x n matrix: 4 corner points per layer.
+
+    high: (4n, 3) mm retract points raised to the safe height; up: (4n,) mm rise to it;
+    entry, exit_: (n, 4) corner point ids (4 * layer + corner) of each variant; reverse: (n, 4) the
+    variant with entry and exit swapped; base_mm: 2 x clearance. Point ids index high and up.
+    """
+
+    high: np.ndarray
+    up: np.ndarray
+    entry: np.ndarray
+    exit_: np.ndarray
+    reverse: np.ndarray
+    base_mm: float
+
+    @property
+    def n(self) -> int:
+        return len(self.entry)
+
+    def cost(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Transit (mm) from exit points p to entry points q, elementwise (broadcast)."""
+        return self.base_mm + self.up[p] + self.up[q] + np.linalg.norm(self.high[p] - self.high[q], axis=-1)
+
+    def tour_cost(self, order: np.ndarray, variants: np.ndarray) -> float:
+        """Summed transit (mm) of the open tour visiting ``order`` with ``variants``."""
+        order, variants = np.asarray(order), np.asarray(variants)
+        if len(order) < 2:
+            return 0.0
+        x = self.exit_[order[:-1], variants[:-1]]
+        e = self.entry[order[1:], variants[1:]]
+        return float(self.cost(x, e).sum())
+
+
+def ordering_problem(
+    corners: np.ndarray, axes: np.ndarray, n_lines: np.ndarray, clearance_mm: float, safe_z_mm: float
+) -> OrderingProblem:
+    """The instance for layers with corners (n, 4, 3) mm, axes (n, 3) and line counts (n,)."""
+    n = len(corners)
+    retract = corners.reshape(-1, 3) + clearance_mm * np.repeat(np.asarray(axes, dtype=float).reshape(-1, 3), 4, axis=0)
+    up = np.maximum(safe_z_mm - retract[:, 2], 0.0)
+    high = retract.copy()
+    high[:, 2] = np.maximum(retract[:, 2], safe_z_mm)
+    tables = {int(k): variant_corners(int(k)) for k in np.unique(n_lines)}
+    table = np.stack([tables[int(k)] for k in n_lines]) if n else np.zeros((0, 4, 2), dtype=np.int64)
+    entry = table[:, :, 0] + 4 * np.arange(n)[:, None]
+    exit_ = table[:, :, 1] + 4 * np.arange(n)[:, None]
+    # reverse[l, v] = w with entry[l, w] == exit_[l, v] (and then exit_[l, w] == entry[l, v])
+    match = (table[:, None, :, 0] == table[:, :, None, 1]) & (table[:, None, :, 1] == table[:, :, None, 0])
+    reverse = np.argmax(match, axis=2)
+    for a in (high, up, entry, exit_, reverse):
+        a.setflags(write=False)
+    return OrderingProblem(high=high, up=up, entry=entry, exit_=exit_, reverse=reverse, base_mm=2.0 * clearance_mm)
+
+
+# -------------------------------------------------------------------------------------- exact
+
+
+def _held_karp(cost: np.ndarray, entry: np.ndarray, exit_: np.ndarray) -> tuple[list[int], list[int]]:
+    """Exact open tour over n layers x 4 variants. cost: (4n, 4n) corner-to-corner transit."""
+    n = len(entry)
+    full = 1 << n
+    inf = np.inf
+    # trans[p, v, q, w]: exit of (p, v) to entry of (q, w)
+    trans = cost[exit_[:, :, None, None], entry[None, None, :, :]]
+    dp = np.full((full, n, 4), inf)
+    back = np.full((full, n, 4, 2), -1, dtype=np.int64)
+    for p in range(n):
+        dp[1 << p, p, :] = 0.0
+    for mask in range(1, full):
+        members = [p for p in range(n) if mask >> p & 1]
+        if len(members) < 2:
+            continue
+        for q in members:
+            prev = mask ^ (1 << q)
+            prev_members = [p for p in range(n) if prev >> p & 1]
+            cand = dp[prev, prev_members, :][:, :, None] + trans[prev_members, :, q, :]  # (k, 4, 4)
+            flat = cand.reshape(-1, 4)
+            best = np.argmin(flat, axis=0)
+            dp[mask, q, :] = flat[best, np.arange(4)]
+            back[mask, q, :, 0] = np.array(prev_members)[best // 4]
+            back[mask, q, :, 1] = best % 4
+    last = dp[full - 1].reshape(-1)
+    k = int(np.argmin(last))
+    p, v = divmod(k, 4)
+    order, variants, mask = [], [], full - 1
+    while p >= 0:
+        order.append(p)
+        variants.append(v)
+        pp, vv = back[mask, p, v]
+        mask ^= 1 << p
+        p, v = int(pp), int(vv)
+    return order[::-1], variants[::-1]
+
+
+def held_karp(problem: OrderingProblem) -> tuple[list[int], list[int]]:
+    """Exact (order, variants) by Held-Karp; O(2^n n^2) time and memory: small n only."""
+    if problem.n > 16:
+        raise ValueError(f"Held-Karp over {problem.n} layers would not finish; use heuristic_order")
+    pts = np.arange(4 * problem.n)
+    cost = problem.cost(pts[:, None], pts[None, :])
+    return _held_karp(cost, problem.entry, problem.exit_)
+
+
+def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
+    """The best variant (n,) of each layer for a fixed ``order`` (exact dynamic programming)."""
+    order = np.asarray(order)
+    if len(order) < 2:
+        return np.zeros(len(order), dtype=np.int64)
+    x = problem.exit_[order[:-1]]  # (n-1, 4)
+    e = problem.entry[order[1:]]
+    step_cost = problem.cost(x[:, :, None], e[:, None, :])  # (n-1, 4, 4) all steps at once
+    acc = np.zeros(4)
+    back = np.empty((len(order) - 1, 4), dtype=np.int64)
+    for t in range(len(order) - 1):
+        step = acc[:, None] + step_cost[t]
+        back[t] = np.argmin(step, axis=0)
+        acc = step[back[t], np.arange(4)]
+    variants = np.empty(len(order), dtype=np.int64)
+    variants[-1] = int(np.argmin(acc))
+    for t in range(len(order) - 2, -1, -1):
+        variants[t] = back[t, variants[t + 1]]
+    return variants
+
+
+# ---------------------------------------------------------------------------------- heuristic
+
+
+def heuristic_steps(problem: OrderingProblem, max_evaluations: int | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(step name, order, variants) after each step of the heuristic, the last being its result."""
+    candidates = corner_candidates(problem)
+    order, variants = nearest_neighbour(problem, candidates=candidates)
+    steps = [("nearest neighbour", order, variants)]
+    variants = viterbi(problem, order)
+    steps.append(("viterbi", order, variants))
+    nbrs = neighbour_lists(problem, candidates=candidates)
+    best = problem.tour_cost(order, variants)
+    look = None  # the first local search looks at every layer, later ones where Viterbi changed a variant
+    for _ in range(ROUNDS):
+        order, variants = local_search(problem, order, variants, nbrs, max_evaluations, start=look)
+        steps.append(("2-opt + or-opt", order, variants))
+        new_variants = viterbi(problem, order)
+        steps.append(("viterbi", order, new_variants))
+        changed = np.flatnonzero(new_variants != variants)
+        variants = new_variants
+        cost = problem.tour_cost(order, variants)
+        if cost > best - _EPS or len(changed) == 0:
+            break
+        best = cost
+        look = np.zeros(problem.n, dtype=bool)
+        near = np.clip(np.concatenate([changed - 1, changed, changed + 1]), 0, problem.n - 1)
+        look[order[near]] = True
+    return steps
+
+
+def heuristic_order(problem: OrderingProblem, max_evaluations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(order, variants) by construction + local search + Viterbi (see the module docstring)."""
+    _, order, variants = heuristic_steps(problem, max_evaluations)[-1]
+    return order, variants
+
+
+def order_layers(
+    corners: np.ndarray, axes: np.ndarray, n_lines: np.ndarray, clearance_mm: float, safe_z_mm: float
+) -> tuple[list[int], list[int]]:
+    """Order layers and pick variants. corners: (n, 4, 3); axes: (n, 3). Returns (order, variants)."""
+    n = len(corners)
+    if n == 1:
+        return [0], [0]
+    if n <= EXACT_LIMIT:
+        points = corners.reshape(-1, 3)
+        point_axes = np.repeat(axes, 4, axis=0)
+        cost = transit_costs(points, point_axes, points, point_axes, clearance_mm, safe_z_mm)
+        table = np.stack([variant_corners(int(k)) for k in n_lines])  # (n, 4, 2)
+        entry = table[:, :, 0] + 4 * np.arange(n)[:, None]
+        exit_ = table[:, :, 1] + 4 * np.arange(n)[:, None]
+        return _held_karp(cost, entry, exit_)
+    order, variants = heuristic_order(ordering_problem(corners, axes, n_lines, clearance_mm, safe_z_mm))
+    return [int(k) for k in order], [int(v) for v in variants]

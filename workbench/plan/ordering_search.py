@@ -1,0 +1,376 @@
+"""The heuristic of the layer ordering: nearest-neighbour construction and local search.
+
+Both work on an ``OrderingProblem`` (``plan/ordering.py``) without forming an n x n matrix:
+
+- ``nearest_neighbour``: from layer 0 always to the cheapest entry corner left among the nearest
+  (each corner's ``CORNER_CANDIDATES`` nearest by one k-d tree query for all; a tree over the
+  corners left when those are used up, rebuilt as half of it is used): O(n log n). Exactly greedy
+  when no transit rises; with rises, greedy among the nearest in distance.
+- ``local_search``: 2-opt and Or-opt over neighbour lists with don't-look bits, in rounds. A round
+  evaluates the moves of every layer whose bit is clear at once (numpy) and keeps each layer's best;
+  those are applied best first, each re-checked on the current tour (exact gain > 1e-9 mm) just
+  before, so the tour only gets shorter. 2-opt reverses a run (each reversed layer swaps entry and
+  exit, so its variant stays valid); Or-opt carries a run of 1-2 layers next to a neighbour, either
+  way round, and a single layer tries all four variants (its other pairing of corners too).
+  The work (moves evaluated) is bounded by ``WORK_PER_LAYER`` per layer: deterministic and linear.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from workbench.plan.ordering import OrderingProblem
+
+#: Layers in each layer's neighbour list (nearest by corner distance).
+NEIGHBOURS = 8
+#: Nearest corners each corner keeps (candidates of the construction and of the neighbour lists).
+CORNER_CANDIDATES = 16
+#: Longest run of layers an Or-opt move carries (3 gains 0.2 % on 5,000 layers for 40 % more time).
+OR_OPT_MAX = 2
+#: Local-search work budget: moves evaluated per layer (keeps the worst case linear and deterministic).
+WORK_PER_LAYER = 3000
+_EPS = 1e-9
+#: Float32 ranking noise (mm) below which a batch-evaluated gain is not worth re-checking.
+_RANK_EPS = 1e-3
+#: Move codes: 2-opt joining exits, 2-opt joining entries, Or-opt.
+_JOIN_EXITS, _JOIN_ENTRIES, _CARRY = 0, 1, 2
+#: Gap partners that are not layers: the front of the tour and its end.
+_FRONT, _BACK = -1, -2
+
+
+def corner_candidates(problem: OrderingProblem, k: int = CORNER_CANDIDATES) -> np.ndarray:
+    """(4n, k) nearest other corner points of every corner point (by ``high`` distance, k-d tree)."""
+    k = min(k + 1, len(problem.high))
+    _, hit = cKDTree(problem.high).query(problem.high, k=k)
+    return np.asarray(hit).reshape(len(problem.high), -1)[:, 1:]
+
+
+def nearest_neighbour(
+    problem: OrderingProblem, start: int = 0, candidates: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy tour from layer ``start`` (variant 0): always the cheapest next entry corner."""
+    n = problem.n
+    cand = (corner_candidates(problem) if candidates is None else candidates).tolist()
+    high, up = problem.high, problem.up
+    high_l, up_l = [tuple(h) for h in high.tolist()], up.tolist()
+    variant_of_entry = np.empty(4 * n, dtype=np.int64)
+    variant_of_entry[problem.entry.ravel()] = np.tile(np.arange(4), n)
+    variant_of_entry = variant_of_entry.tolist()
+    exit_l = problem.exit_.tolist()
+    alive = [True] * (4 * n)
+    alive_np = np.ones(4 * n, dtype=bool)
+    ids = np.arange(4 * n)
+    tree, used_in_tree = None, 0
+    order, variants = [start], [0]
+    for c in range(4 * start, 4 * start + 4):
+        alive[c] = False
+    alive_np[4 * start : 4 * start + 4] = False
+    current = exit_l[start][0]
+    dist = math.dist
+    for _ in range(1, n):
+        here = high_l[current]
+        best, best_q = math.inf, -1
+        for q in cand[current]:
+            if alive[q]:
+                d = dist(here, high_l[q]) + up_l[q]
+                if d < best:
+                    best, best_q = d, q
+        if best_q < 0:  # every nearby corner is used: ask a tree over the corners left
+            if tree is None or used_in_tree * 2 > len(ids):
+                ids = np.flatnonzero(alive_np)
+                tree, used_in_tree = cKDTree(high[ids]), 0
+            k = 8
+            while True:
+                k = min(k, len(ids))
+                d, hit = tree.query(high[current], k=k)
+                hit = ids[np.atleast_1d(hit)]
+                ok = alive_np[hit]
+                if ok.any() or k == len(ids):
+                    break
+                k *= 4
+            score = np.atleast_1d(d)[ok] + up[hit[ok]]
+            best_q = int(hit[ok][np.argmin(score)])
+        layer = best_q // 4
+        v = variant_of_entry[best_q]
+        order.append(layer)
+        variants.append(v)
+        for c in range(4 * layer, 4 * layer + 4):
+            alive[c] = False
+        alive_np[4 * layer : 4 * layer + 4] = False
+        used_in_tree += 4
+        current = exit_l[layer][v]
+    return np.array(order, dtype=np.int64), np.array(variants, dtype=np.int64)
+
+
+def neighbour_lists(problem: OrderingProblem, k: int = NEIGHBOURS, candidates: np.ndarray | None = None) -> np.ndarray:
+    """(n, min(k, n-1)) nearest other layers of each layer by its closest corner pair.
+
+    From each corner's nearest corners; a layer with fewer distinct candidates is padded with
+    itself (a partner that gives no move).
+    """
+    n = problem.n
+    k = min(k, n - 1)
+    cand = corner_candidates(problem) if candidates is None else candidates
+    m = 4 * cand.shape[1]
+    layer = (cand // 4).reshape(n, m)  # per layer: its corners' candidates, each corner's by distance
+    rows = np.arange(n)[:, None]
+    dist = np.linalg.norm(problem.high[cand].reshape(n, m, 3) - np.repeat(problem.high.reshape(n, 4, 1, 3), cand.shape[1], axis=2).reshape(n, m, 3), axis=2)
+    by_dist = np.argsort(dist, axis=1, kind="stable")
+    layer = layer[rows, by_dist]
+    # group each row by layer keeping distance order: the first of a group is that layer's nearest corner
+    grouped = np.argsort(layer * m + np.arange(m)[None, :], axis=1, kind="stable")
+    glayer = layer[rows, grouped]
+    first = np.ones_like(glayer, dtype=bool)
+    first[:, 1:] = glayer[:, 1:] != glayer[:, :-1]
+    first &= glayer != rows
+    rank = np.sort(np.where(first, grouped, m), axis=1)[:, :k]
+    own = np.broadcast_to(rows, (n, k))
+    return np.where(rank < m, layer[rows, np.minimum(rank, m - 1)], own)
+
+
+class _Tour:
+    """An open tour under local search: order, variants, positions and padded entry/exit point ids.
+
+    ``ent[t + 1]``, ``ext[t + 1]`` are the entry/exit points of position t; index 0 and n + 1 hold
+    the dummy point (id 4n), whose every transit costs 0 (the free ends).
+    """
+
+    def __init__(self, problem: OrderingProblem, order: np.ndarray, variants: np.ndarray) -> None:
+        self.p = problem
+        n = problem.n
+        self.n = n
+        self.dummy = 4 * n
+        high = np.vstack([problem.high, np.zeros((1, 3))])
+        up = np.append(problem.up, 0.0)
+        self.high_l = [tuple(h) for h in high.tolist()]
+        self.up_l = up.tolist()
+        # the batch evaluation only ranks moves (each is re-checked exactly before it is applied): float32
+        self.high32 = high.astype(np.float32)
+        self.up32 = (up + (problem.base_mm / 2.0)).astype(np.float32)
+        self.order = np.array(order, dtype=np.int64)
+        self.var = np.array(variants, dtype=np.int64)
+        self.pos = np.empty(n, dtype=np.int64)
+        self.ent = np.full(n + 2, self.dummy, dtype=np.int64)
+        self.ext = np.full(n + 2, self.dummy, dtype=np.int64)
+        self._refresh(0, n)
+
+    def _refresh(self, lo: int, hi: int) -> None:
+        """Recompute pos, ent, ext for positions lo..hi-1."""
+        seg, v = self.order[lo:hi], self.var[lo:hi]
+        self.pos[seg] = np.arange(lo, hi)
+        self.ent[lo + 1 : hi + 1] = self.p.entry[seg, v]
+        self.ext[lo + 1 : hi + 1] = self.p.exit_[seg, v]
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
+        d = self.high32[a] - self.high32[b]
+        c = self.up32[a] + self.up32[b] + np.sqrt(np.einsum("...k,...k->...", d, d))
+        return np.where((a == self.dummy) | (b == self.dummy), np.float32(0.0), c)
+
+    def c(self, a: int, b: int) -> float:
+        """Transit a -> b for two point ids (scalar)."""
+        if a == self.dummy or b == self.dummy:
+            return 0.0
+        return self.p.base_mm + self.up_l[a] + self.up_l[b] + math.dist(self.high_l[a], self.high_l[b])
+
+    def reverse(self, lo: int, hi: int) -> None:
+        """Reverse positions lo..hi (inclusive): each layer swaps its entry and exit."""
+        seg = self.order[lo : hi + 1][::-1].copy()
+        self.var[lo : hi + 1] = self.p.reverse[seg, self.var[lo : hi + 1][::-1]]
+        self.order[lo : hi + 1] = seg
+        self._refresh(lo, hi + 1)
+
+    def move(self, s: int, length: int, gap: int, flip: bool, variant: int) -> None:
+        """Move positions s..s+length-1 after position ``gap`` (-1: to the front), reversed if ``flip``.
+
+        ``variant`` >= 0 sets the variant of a single moved layer instead. Only the positions
+        between the old and the new place change.
+        """
+        seg = self.order[s : s + length].copy()
+        sv = self.var[s : s + length].copy()
+        if flip:
+            seg, sv = seg[::-1].copy(), self.p.reverse[seg[::-1], sv[::-1]]
+        if variant >= 0:
+            sv = np.array([variant])
+        if gap < s:  # the segment goes to positions gap+1 .., the ones between shift right
+            lo, hi = gap + 1, s + length
+            self.order[lo:hi] = np.concatenate([seg, self.order[gap + 1 : s]])
+            self.var[lo:hi] = np.concatenate([sv, self.var[gap + 1 : s]])
+        else:  # the ones between shift left, the segment ends at position gap
+            lo, hi = s, gap + 1
+            self.order[lo:hi] = np.concatenate([self.order[s + length : gap + 1], seg])
+            self.var[lo:hi] = np.concatenate([self.var[s + length : gap + 1], sv])
+        self._refresh(lo, hi)
+
+    def partner_position(self, b: int, back: bool) -> int:
+        """Position of partner ``b``: a layer's, or -1 / n for the front / back of the tour."""
+        if b == _FRONT:
+            return -1
+        if b == _BACK:
+            return self.n
+        return int(self.pos[b]) - (1 if back else 0)
+
+    def _layers_at(self, *positions: int) -> list[int]:
+        return [int(self.order[t]) for t in positions if 0 <= t < self.n]
+
+    def try_move(self, a: int, code: int, b: int, length: int, side: int, orient: int) -> list[int] | None:
+        """Apply the move if its exact gain on the current tour exceeds 1e-9 mm.
+
+        Returns the layers at the ends of the changed edges, or None when the move does not gain.
+        """
+        n, ent, ext, c = self.n, self.ent, self.ext, self.c
+        i = int(self.pos[a])
+        if code in (_JOIN_EXITS, _JOIN_ENTRIES):
+            j = self.partner_position(b, False) if b >= 0 else (-1 if code == _JOIN_EXITS else n)
+            if j == i:
+                return None
+            lo, hi = min(i, j), max(i, j)
+            if code == _JOIN_EXITS:
+                xa, ea, xb, eb = int(ext[lo + 1]), int(ent[lo + 2]), int(ext[hi + 1]), int(ent[hi + 2])
+                span = (lo + 1, hi)
+            else:
+                xa, ea, xb, eb = int(ext[lo]), int(ent[lo + 1]), int(ext[hi]), int(ent[hi + 1])
+                span = (lo, hi - 1)
+            gain = c(xa, ea) + c(xb, eb) - c(xa, xb) - c(ea, eb)
+            if gain <= _EPS:
+                return None
+            self.reverse(*span)
+            return self._layers_at(span[0] - 1, span[0], span[1], span[1] + 1)
+        s = i
+        if s + length > n:
+            return None
+        gap = self.partner_position(b, side == 1) if b >= 0 else (-1 if b == _FRONT else n - 1)
+        here = length == 1 and gap == s - 1
+        if s - 1 <= gap <= s + length - 1 and not here:
+            return None
+        prev, nxt = int(ext[s]), int(ent[s + length + 1])
+        s_in, s_out = int(ent[s + 1]), int(ext[s + length])
+        removed = c(prev, s_in) + c(s_out, nxt) - c(prev, nxt)
+        gp, gq = (prev, nxt) if here else (int(ext[gap + 1]), int(ent[gap + 2]))
+        if length == 1:
+            ins, outs = int(self.p.entry[a, orient]), int(self.p.exit_[a, orient])
+        else:
+            ins, outs = (s_out, s_in) if orient == 1 else (s_in, s_out)
+        gain = removed - (c(gp, ins) + c(outs, gq) - c(gp, gq))
+        if gain <= _EPS:
+            return None
+        touched = self._layers_at(s - 1, s, s + length - 1, s + length, gap, gap + 1)
+        self.move(s, length, gap, orient == 1 and length > 1, orient if length == 1 else -1)
+        return touched
+
+
+def _best_moves(tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[str, ...]) -> tuple[np.ndarray, int]:
+    """Each layer's best move against its neighbours, evaluated for all ``layers`` at once.
+
+    Returns (m, 7) rows (gain, layer, code, partner, length, side, orient) and the moves evaluated.
+    """
+    n, m = tour.n, len(layers)
+    ent, ext, cost = tour.ent, tour.ext, tour.cost
+    i = tour.pos[layers][:, None]  # (m, 1)
+    partner = nbrs[layers]  # (m, K)
+    j = tour.pos[partner]
+    rows = np.arange(m)
+    found = []
+    spent = 0
+
+    def keep(gain: np.ndarray, code: int, b: np.ndarray, length: int, side: np.ndarray, orient: np.ndarray) -> None:
+        col = np.argmax(gain, axis=1)
+        pick = [np.broadcast_to(x, gain.shape)[rows, col] for x in (b, side, orient)]
+        found.append(np.column_stack([gain[rows, col], layers, np.full(m, code), pick[0], np.full(m, length), pick[1], pick[2]]))
+
+    zero = np.zeros((1, 1))
+    if "2opt" in moves:
+        ja = np.concatenate([j, np.full((m, 1), -1)], axis=1)
+        lo, hi = np.minimum(i, ja), np.maximum(i, ja)
+        xa, ea, xb, eb = ext[lo + 1], ent[lo + 2], ext[hi + 1], ent[hi + 2]
+        gain = cost(xa, ea) + cost(xb, eb) - cost(xa, xb) - cost(ea, eb)
+        bcol = np.concatenate([partner, np.full((m, 1), _FRONT)], axis=1)
+        keep(np.where(lo == hi, -np.inf, gain), _JOIN_EXITS, bcol, 0, zero, zero)
+        jb = np.concatenate([j, np.full((m, 1), n)], axis=1)
+        lo, hi = np.minimum(i, jb), np.maximum(i, jb)
+        xc, ec, xd, ed = ext[lo], ent[lo + 1], ext[hi], ent[hi + 1]
+        gain = cost(xc, ec) + cost(xd, ed) - cost(xc, xd) - cost(ec, ed)
+        bcol = np.concatenate([partner, np.full((m, 1), _BACK)], axis=1)
+        keep(np.where(lo == hi, -np.inf, gain), _JOIN_ENTRIES, bcol, 0, zero, zero)
+        spent += 2 * ja.size
+    if "oropt" in moves:
+        # gaps: after each neighbour, before it, before this layer itself (variant in place), front, back
+        ends = np.full((m, 1), 0)
+        gb = np.concatenate([partner, partner, layers[:, None], ends + _FRONT, ends + _BACK], axis=1)
+        gside = np.concatenate([0 * partner, 0 * partner + 1, ends + 1, ends, ends], axis=1)
+        gpos = np.where(gb >= 0, tour.pos[np.maximum(gb, 0)] - gside, np.where(gb == _FRONT, -1, n - 1))
+        for length in range(1, OR_OPT_MAX + 1):
+            s = i
+            fits = s + length <= n  # (m, 1)
+            prev = ext[s]
+            nxt = ent[np.minimum(s + length + 1, n + 1)]
+            s_in, s_out = ent[s + 1], ext[np.minimum(s + length, n)]
+            removed = cost(prev, s_in) + cost(s_out, nxt) - cost(prev, nxt)  # (m, 1)
+            inside = (gpos >= s - 1) & (gpos <= s + length - 1)
+            here = inside & (gpos == s - 1) & (length == 1)
+            gp = np.where(here, prev, ext[gpos + 1])
+            gq = np.where(here, nxt, ent[np.minimum(gpos + 2, n + 1)])
+            if length == 1:
+                ins, outs = tour.p.entry[layers], tour.p.exit_[layers]  # (m, 4): every variant
+            else:
+                ins = np.concatenate([s_in, s_out], axis=1)
+                outs = np.concatenate([s_out, s_in], axis=1)
+            insert = cost(gp[:, :, None], ins[:, None, :]) + cost(outs[:, None, :], gq[:, :, None]) - cost(gp, gq)[:, :, None]
+            gain = removed[:, :, None] - insert  # (m, G, O)
+            bad = (inside & ~here) | ~fits
+            gain = np.where(bad[:, :, None], -np.inf, gain)
+            n_or = ins.shape[1]
+            orient = np.broadcast_to(np.arange(n_or), gain.shape).reshape(m, -1)
+            keep(gain.reshape(m, -1), _CARRY, np.repeat(gb, n_or, axis=1), length, np.repeat(gside, n_or, axis=1), orient)
+            spent += gain.size
+    every = np.stack(found, axis=1)  # (m, kinds, 7)
+    best = np.argmax(every[:, :, 0], axis=1)
+    return every[rows, best], spent
+
+
+def local_search(
+    problem: OrderingProblem,
+    order: np.ndarray,
+    variants: np.ndarray,
+    neighbours: np.ndarray | None = None,
+    max_evaluations: int | None = None,
+    moves: tuple[str, ...] = ("2opt", "oropt"),
+    start: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shorten the tour (order, variants) by 2-opt and Or-opt moves; see the module docstring.
+
+    ``start``: (n,) bool, the layers to look at first (default all). Stops when no layer has an
+    improving move, or after ``max_evaluations`` moves evaluated (default ``WORK_PER_LAYER`` per layer).
+    """
+    n = problem.n
+    if n < 3:
+        return np.asarray(order), np.asarray(variants)
+    nbrs = neighbour_lists(problem) if neighbours is None else neighbours
+    budget = WORK_PER_LAYER * n if max_evaluations is None else max_evaluations
+    tour = _Tour(problem, order, variants)
+    active = np.ones(n, dtype=bool) if start is None else np.array(start, dtype=bool)
+    spent = 0
+    while active.any() and spent < budget:
+        layers = np.flatnonzero(active)
+        found, used = _best_moves(tour, layers, nbrs, moves)
+        spent += used
+        active[:] = False
+        found = found[found[:, 0] > _RANK_EPS]
+        if len(found) == 0:
+            break
+        found = found[np.argsort(-found[:, 0], kind="stable")]
+        for _, a, code, b, length, side, orient in found.tolist():
+            a, code, b, length, side, orient = (int(x) for x in (a, code, b, length, side, orient))
+            spent += 1
+            touched = tour.try_move(a, code, b, length, side, orient)
+            if touched is None:
+                active[a] = True  # the tour changed under this move: look again next round
+                continue
+            active[touched] = True  # the ends of the changed edges look again next round
+            active[a] = True
+    return tour.order, tour.var
