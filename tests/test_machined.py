@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from workbench.cli import resolve_part
+from workbench.catalog import resolve_part
 from workbench.machined import MACHINED_PARTS, housing
 
 NAMES = list(MACHINED_PARTS)

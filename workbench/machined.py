@@ -17,6 +17,9 @@ u_channel        U profile with inner fillets, a row of holes, side slots       
 
 Circles are cut into chords of at most :data:`CHORD_MM` (at least :data:`MIN_SEGMENTS` per circle),
 so the facet counts are a few thousand; :func:`housing` takes a finer chord for a dense variant.
+
+May import: numpy and manifold3d only (a part generator, like :mod:`workbench.benchparts`); the
+catalogue (:mod:`workbench.catalog`) registers :data:`MACHINED_PARTS`.
 """
 
 from __future__ import annotations
