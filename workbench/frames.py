@@ -91,12 +91,16 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
 
 
 def angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle (degrees) between unit vectors a and b (..., 3), robust near 0 and 180."""
+    """Angle (degrees) between unit vectors a and b (..., 3), robust near 0 and 180.
+
+    A zero vector is no direction: 180 deg from everything, so it is never within a threshold.
+    """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
-    return np.degrees(np.arctan2(cross, dot))
+    none = ~(np.any(a != 0, axis=-1) & np.any(b != 0, axis=-1))
+    return np.where(none, 180.0, np.degrees(np.arctan2(cross, dot)))
 
 
 def scanner_rotation(z_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:

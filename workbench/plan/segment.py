@@ -85,8 +85,20 @@ def farthest_normal_pair(normals: np.ndarray) -> tuple[int, int, float]:
     return i, j, float(angle_between_deg(normals[i], normals[j]))
 
 
+#: A summed normal shorter than this fraction of the summed area is no direction: the normals cancel
+#: (the whole wall of a round hole, a closed tube), so no axis sees the set and none is made up.
+DEGENERATE_MEAN = 1e-9
+
+
+def _axis_of_sum(weighted_sum: np.ndarray, area: float) -> np.ndarray:
+    """Unit axis (3,) of an area-weighted normal sum, or zeros when it is degenerate."""
+    length = float(np.linalg.norm(weighted_sum))
+    return weighted_sum / length if length > DEGENERATE_MEAN * area else np.zeros(3)
+
+
 def _mean_axis(normals: np.ndarray, areas: np.ndarray) -> np.ndarray:
-    return unit(np.sum(normals * areas[:, None], axis=0))
+    """Area-weighted mean unit normal (3,) of (k, 3) normals; zeros when they cancel."""
+    return _axis_of_sum(np.sum(normals * areas[:, None], axis=0), float(np.sum(areas)))
 
 
 def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
@@ -108,11 +120,14 @@ def trim_region(mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: f
 
     Repeats (mean, drop, keep the seed's patch) until nothing changes, so at the end every facet is
     within theta_T of the mean normal of exactly the facets kept. The set only shrinks, so this ends;
-    if it would end empty, the region is the seed alone (its own mean normal). Returns (facets, axis).
+    if it would end empty, the region is the seed alone (its own mean normal). When the normals cancel
+    (no mean direction) the seed's normal stands in for that round. Returns (facets, axis).
     """
     current = facets
     while len(current):
         axis = _mean_axis(mesh.normals[current], mesh.areas[current])
+        if not axis.any():
+            axis = mesh.normals[seed].copy()
         ok = angle_between_deg(mesh.normals[current], axis) <= theta_t_deg
         kept = _component_with(mesh.adjacency, current[ok], seed)
         if len(kept) == len(current):
@@ -188,7 +203,10 @@ def merge_neighbours(
     def union_angle(i: int, j: int) -> float:
         key = (min(i, j), max(i, j))
         if key not in cache:
-            axis = unit(sums[i] + sums[j])
+            axis = _axis_of_sum(sums[i] + sums[j], float(areas[i] + areas[j]))
+            if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
+                cache[key] = np.inf
+                return cache[key]
             cache[key] = float(max(angle_between_deg(mesh.normals[members[i]], axis).max(),
                                    angle_between_deg(mesh.normals[members[j]], axis).max()))  # fmt: skip
         return cache[key]
