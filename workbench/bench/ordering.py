@@ -20,10 +20,17 @@ _ORTOOLS_SCALE = 100.0
 
 
 def random_layers(seed: int, n: int, density_per_m2: float = 200.0) -> OrderingProblem:
+    """The ordering problem of :func:`random_layer_corners`."""
+    return ordering_problem(*random_layer_corners(seed, n, density_per_m2))
+
+
+def random_layer_corners(seed: int, n: int, density_per_m2: float = 200.0) -> tuple:
     """n layers like a machined part's: rectangles of 1-5 lines, 20-150 mm long, on a few levels.
 
     Centres uniform over a square sized for ``density_per_m2`` layers per square metre, heights
     on five levels 0-120 mm, axes within 40 deg of +Z; clearance 30 mm, safe height above the top.
+    Returns ``order_layers``' arguments: corners (n, 4, 3), axes (n, 3), line counts (n,),
+    clearance, safe height (mm).
     """
     rng = np.random.default_rng(seed)
     side = 1000.0 * np.sqrt(n / density_per_m2)
@@ -42,7 +49,7 @@ def random_layers(seed: int, n: int, density_per_m2: float = 200.0) -> OrderingP
     tilt = np.radians(rng.uniform(0, 40, n))
     az = rng.uniform(0, 2 * np.pi, n)
     axes = np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
-    return ordering_problem(corners, axes, n_lines, 30.0, 120.0 + 200.0 + 30.0)
+    return corners, axes, n_lines, 30.0, 120.0 + 200.0 + 30.0
 
 
 def ortools_order(problem: OrderingProblem, time_limit_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +100,9 @@ def exact_rows(seeds: range = range(20), sizes: tuple[int, ...] = (9, 10, 11, 12
     return {"cases": len(excess), "median_excess": float(np.median(excess)), "max_excess": float(np.max(excess))}
 
 
-def reference_rows(sizes: tuple[int, ...] = (50, 200, 500), seeds: tuple[int, ...] = (0, 1), time_limit_s: float = 10.0) -> list[dict]:
+def reference_rows(
+    sizes: tuple[int, ...] = (50, 200, 500), seeds: tuple[int, ...] = (0, 1), time_limit_s: float = 30.0
+) -> list[dict]:
     """Per (n, seed): our transit and time, OR-Tools' transit and time, their ratio."""
     rows = []
     for n in sizes:
@@ -117,7 +126,41 @@ def scaling_rows(sizes: tuple[int, ...] = (100, 1000, 5000), seed: int = 0) -> l
     return rows
 
 
-def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = None) -> str:
+def dense_part_figures(repeats: int = 3) -> dict:
+    """The dense machined part (``machined.dense_housing``, about 84k facets) planned with the core only
+    (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s)."""
+    import io
+
+    import trimesh
+
+    from workbench.catalog import read_part_bytes
+    from workbench.machined import dense_housing
+    from workbench.params import ScanParams
+    from workbench.plan.alternatives import plan
+
+    v, f = dense_housing()
+    stl = trimesh.Trimesh(v, f, process=False).export(file_type="stl")
+
+    def load() -> None:
+        mesh = trimesh.load(io.BytesIO(stl), file_type="stl")
+        _ = mesh.face_adjacency
+
+    load_s = float(np.median([_timed(load)[1] for _ in range(repeats)]))
+    part = read_part_bytes(stl, "dense_housing.stl")
+    plans = [_timed(plan, part, ScanParams()) for _ in range(repeats)]
+    best = plans[int(np.argmin([t for _, t in plans]))][0]
+    plan_s = float(np.median([t for _, t in plans]))
+    return {
+        "facets": int(len(f)),
+        "layers": len(best.lines),
+        "load_adjacency_s": load_s,
+        "plan_s": plan_s,
+        "path_stage_s": best.timings_ms.get("path", float("nan")) / 1000.0,
+        "ratio": plan_s / load_s,
+    }
+
+
+def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = None, dense: dict | None = None) -> str:
     """The bench report section for the ordering."""
     out = ["## Layer ordering", ""]
     if exact:
@@ -134,4 +177,8 @@ def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = No
         out.append("")
     out += ["| layers | ordering time (s) | transit (mm) |", "|---:|---:|---:|"]
     out += [f"| {r['layers']} | {r['seconds']:.3f} | {r['transit_mm']:.0f} |" for r in scaling]
+    if dense:
+        out += ["", f"Dense machined part ({dense['facets']:,} facets, {dense['layers']} layers): planned "
+                f"(--robot none) in {dense['plan_s']:.2f} s, of which the path stage {dense['path_stage_s']:.3f} s; "
+                f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x."]
     return "\n".join(out) + "\n"
