@@ -21,7 +21,14 @@ def meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 def test_suite_has_the_issue_parts() -> None:
-    assert set(NAMES) == {"plate_holes", "pocket_block", "flanged_bracket", "housing", "thin_tray", "u_channel"}
+    assert set(NAMES) == {
+        "plate_holes",
+        "pocket_block",
+        "flanged_bracket",
+        "housing",
+        "thin_tray",
+        "u_channel",
+    }
 
 
 @pytest.mark.parametrize("name", NAMES)

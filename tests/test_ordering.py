@@ -52,8 +52,10 @@ def _brute_force(problem) -> float:
 
 def _valid(problem, order, variants) -> bool:
     order, variants = np.asarray(order), np.asarray(variants)
-    return sorted(order.tolist()) == list(range(problem.n)) and len(variants) == problem.n and bool(
-        ((variants >= 0) & (variants < 4)).all()
+    return (
+        sorted(order.tolist()) == list(range(problem.n))
+        and len(variants) == problem.n
+        and bool(((variants >= 0) & (variants < 4)).all())
     )
 
 
@@ -123,7 +125,9 @@ def test_nearest_neighbour_is_greedy():
         left = order[t:]
         here = problem.exit_[order[t - 1], variants[t - 1]]
         cost = problem.cost(here, problem.entry[left])  # (k, 4)
-        assert problem.cost(here, problem.entry[order[t], variants[t]]) == pytest.approx(cost.min(), rel=1e-12)
+        assert problem.cost(here, problem.entry[order[t], variants[t]]) == pytest.approx(
+            cost.min(), rel=1e-12
+        )
 
 
 def test_local_search_moves_both_help():
@@ -136,7 +140,14 @@ def test_local_search_moves_both_help():
     for moves in (("2opt",), ("oropt",)):
         assert problem.tour_cost(*local_search(problem, order, variants, nbrs, moves=moves)) < 0.98 * start
     both = problem.tour_cost(*local_search(problem, order, variants, nbrs))
-    assert both <= min(problem.tour_cost(*local_search(problem, order, variants, nbrs, moves=(m,))) for m in ("2opt", "oropt")) * 1.01
+    assert (
+        both
+        <= min(
+            problem.tour_cost(*local_search(problem, order, variants, nbrs, moves=(m,)))
+            for m in ("2opt", "oropt")
+        )
+        * 1.01
+    )
 
 
 def test_neighbour_lists_are_the_nearest_layers():

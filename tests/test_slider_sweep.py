@@ -94,10 +94,14 @@ def _tube(half: float = 20.0, height: float = 30.0) -> tuple[np.ndarray, np.ndar
     """An open square tube (like a hole's whole wall): its normals cancel exactly."""
     ring = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
     segments = len(ring)
-    v = np.vstack([np.column_stack([ring, np.zeros(segments)]), np.column_stack([ring, np.full(segments, height)])])
+    v = np.vstack(
+        [np.column_stack([ring, np.zeros(segments)]), np.column_stack([ring, np.full(segments, height)])]
+    )
     i = np.arange(segments)
     j = (i + 1) % segments
-    faces = np.vstack([np.column_stack([i, j, j + segments]), np.column_stack([i, j + segments, i + segments])])
+    faces = np.vstack(
+        [np.column_stack([i, j, j + segments]), np.column_stack([i, j + segments, i + segments])]
+    )
     return v, faces
 
 

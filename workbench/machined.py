@@ -84,7 +84,9 @@ def _rounded_polygon(
     return np.concatenate(out)
 
 
-def _rounded_rect(length_x: float, length_y: float, radius: float, chord_mm: float = CHORD_MM) -> mf.CrossSection:
+def _rounded_rect(
+    length_x: float, length_y: float, radius: float, chord_mm: float = CHORD_MM
+) -> mf.CrossSection:
     """Rectangle centred on the origin with all four corners rounded by ``radius`` (mm)."""
     hx, hy = length_x / 2, length_y / 2
     corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
@@ -94,7 +96,9 @@ def _rounded_rect(length_x: float, length_y: float, radius: float, chord_mm: flo
 def _slot(length: float, width: float, angle_deg: float = 0.0) -> mf.CrossSection:
     """Stadium slot centred on the origin: ``length`` end to end, ``width`` across, along +x turned."""
     r = width / 2
-    contour = _rounded_polygon([(-length / 2, -r), (length / 2, -r), (length / 2, r), (-length / 2, r)], [r * 0.999] * 4)
+    contour = _rounded_polygon(
+        [(-length / 2, -r), (length / 2, -r), (length / 2, r), (-length / 2, r)], [r * 0.999] * 4
+    )
     return mf.CrossSection(contour).rotate(angle_deg)
 
 
@@ -116,7 +120,9 @@ def _prism(section: mf.CrossSection, z0: float, z1: float) -> mf.Manifold:
     return mf.Manifold.extrude(section, z1 - z0).translate((0.0, 0.0, z0))
 
 
-def _cylinder(x: float, y: float, radius: float, z0: float, z1: float, chord_mm: float = CHORD_MM) -> mf.Manifold:
+def _cylinder(
+    x: float, y: float, radius: float, z0: float, z1: float, chord_mm: float = CHORD_MM
+) -> mf.Manifold:
     """Vertical cylinder at (x, y) from ``z0`` to ``z1``."""
     return mf.Manifold.cylinder(z1 - z0, radius, quality=_segments(radius, chord_mm)).translate((x, y, z0))
 
@@ -169,9 +175,13 @@ def pocket_block() -> Mesh:
     ).translate((-lx / 2, -ly / 2, 0.0))
     cuts = [
         _prism(_rounded_rect(110.0, 80.0, 10.0).translate((-70.0, 30.0)), lz - 25.0, lz + 1),  # deep pocket
-        _prism(_rounded_rect(90.0, 90.0, 8.0).translate((70.0, 30.0)), lz - 15.0, lz + 1),  # pocket with island
+        _prism(
+            _rounded_rect(90.0, 90.0, 8.0).translate((70.0, 30.0)), lz - 15.0, lz + 1
+        ),  # pocket with island
         _prism(_rounded_rect(200.0, 40.0, 6.0).translate((0.0, -60.0)), lz - 8.0, lz + 1),  # shallow step
-        _prism(_rounded_rect(120.0, 20.0, 4.0).translate((0.0, -60.0)), lz - 20.0, lz + 1),  # groove in the step
+        _prism(
+            _rounded_rect(120.0, 20.0, 4.0).translate((0.0, -60.0)), lz - 20.0, lz + 1
+        ),  # groove in the step
     ]
     for sx in (-1, 1):
         for sy in (-1, 1):
@@ -216,16 +226,28 @@ def housing(chord_mm: float = CHORD_MM) -> Mesh:
             x, y = sx * (lx / 2 - 24.0), sy * (ly / 2 - 24.0)
             adds.append(_cylinder(x, y, 12.0, floor - 1, lz - 10.0, chord_mm))  # boss
     for y in (-40.0, 40.0):  # ribs along x, between the bosses
-        adds.append(mf.Manifold.cube((lx - 2 * wall - 2, 4.0, 30.0)).translate((-(lx - 2 * wall - 2) / 2, y - 2, floor - 1)))
-    adds.append(mf.Manifold.cube((4.0, ly - 2 * wall - 2, 30.0)).translate((-2.0, -(ly - 2 * wall - 2) / 2, floor - 1)))
+        adds.append(
+            mf.Manifold.cube((lx - 2 * wall - 2, 4.0, 30.0)).translate(
+                (-(lx - 2 * wall - 2) / 2, y - 2, floor - 1)
+            )
+        )
+    adds.append(
+        mf.Manifold.cube((4.0, ly - 2 * wall - 2, 30.0)).translate(
+            (-2.0, -(ly - 2 * wall - 2) / 2, floor - 1)
+        )
+    )
     for sx in (-1, 1):  # mounting lugs on the short sides
-        lug = _prism(_rounded_rect(40.0, 60.0, 10.0, chord_mm).translate((sx * (lx / 2 + 10.0), 0.0)), 0.0, 12.0)
+        lug = _prism(
+            _rounded_rect(40.0, 60.0, 10.0, chord_mm).translate((sx * (lx / 2 + 10.0), 0.0)), 0.0, 12.0
+        )
         adds.append(lug)
     body = _union([shell, *adds])
     cuts = []
     for sx in (-1, 1):
         for sy in (-1, 1):
-            cuts.append(_cylinder(sx * (lx / 2 - 24.0), sy * (ly / 2 - 24.0), 4.0, lz - 60.0, lz, chord_mm))  # bores
+            cuts.append(
+                _cylinder(sx * (lx / 2 - 24.0), sy * (ly / 2 - 24.0), 4.0, lz - 60.0, lz, chord_mm)
+            )  # bores
         cuts.append(_cylinder(sx * (lx / 2 + 14.0), 0.0, 7.0, -1, 13.0, chord_mm))  # lug holes
     return _to_mesh(body - _union(cuts))
 
@@ -238,7 +260,9 @@ def thin_tray() -> Mesh:
     lip = _prism(_rounded_rect(lx + 20.0, ly + 20.0, 25.0), lz - wall, lz) - _prism(
         _rounded_rect(lx - 2, ly - 2, 14.0), lz - wall - 1, lz + 1
     )
-    divider = mf.Manifold.cube((wall, ly - 2 * wall + 0.2, lz - 10.0 - wall)).translate((-wall / 2, -(ly - 2 * wall + 0.2) / 2, wall - 0.1))
+    divider = mf.Manifold.cube((wall, ly - 2 * wall + 0.2, lz - 10.0 - wall)).translate(
+        (-wall / 2, -(ly - 2 * wall + 0.2) / 2, wall - 0.1)
+    )
     return _to_mesh(_union([outer - cavity, lip, divider]))
 
 
@@ -246,8 +270,14 @@ def u_channel() -> Mesh:
     """A U-channel 500 mm long, 140 wide, 90 high: 8 mm walls, 10 mm base, inner fillets, holes, slots."""
     length, width, height, wall, base = 500.0, 140.0, 90.0, 8.0, 10.0
     corners = [
-        (0.0, 0.0), (width, 0.0), (width, height), (width - wall, height),
-        (width - wall, base), (wall, base), (wall, height), (0.0, height),
+        (0.0, 0.0),
+        (width, 0.0),
+        (width, height),
+        (width - wall, height),
+        (width - wall, base),
+        (wall, base),
+        (wall, height),
+        (0.0, height),
     ]
     dress = [5.0, 5.0, -1.5, -1.5, 8.0, 8.0, -1.5, -1.5]
     channel = _profile_solid(_rounded_polygon(corners, dress), length, "x")

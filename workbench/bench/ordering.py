@@ -43,8 +43,13 @@ def random_layer_corners(seed: int, n: int, density_per_m2: float = 200.0) -> tu
     v = np.column_stack([-np.sin(turn), np.cos(turn), np.zeros(n)])
     half_l, half_a = (length / 2)[:, None], (across / 2)[:, None]
     corners = np.stack(
-        [centre - half_l * u - half_a * v, centre + half_l * u - half_a * v,
-         centre - half_l * u + half_a * v, centre + half_l * u + half_a * v], axis=1
+        [
+            centre - half_l * u - half_a * v,
+            centre + half_l * u - half_a * v,
+            centre - half_l * u + half_a * v,
+            centre + half_l * u + half_a * v,
+        ],
+        axis=1,
     ) + np.array([0.0, 0.0, 200.0])  # viewpoints at the stand-off above the surface
     tilt = np.radians(rng.uniform(0, 40, n))
     az = rng.uniform(0, 2 * np.pi, n)
@@ -97,7 +102,11 @@ def exact_rows(seeds: range = range(20), sizes: tuple[int, ...] = (9, 10, 11, 12
         problem = random_layers(seed, sizes[seed % len(sizes)])
         best = problem.tour_cost(*held_karp(problem))
         excess.append(problem.tour_cost(*heuristic_order(problem)) / best - 1.0)
-    return {"cases": len(excess), "median_excess": float(np.median(excess)), "max_excess": float(np.max(excess))}
+    return {
+        "cases": len(excess),
+        "median_excess": float(np.median(excess)),
+        "max_excess": float(np.max(excess)),
+    }
 
 
 def reference_rows(
@@ -111,8 +120,17 @@ def reference_rows(
             ours, t_ours = _timed(heuristic_order, problem)
             ref, t_ref = _timed(ortools_order, problem, time_limit_s)
             c_ours, c_ref = problem.tour_cost(*ours), problem.tour_cost(*ref)
-            rows.append({"layers": n, "seed": seed, "ours_mm": c_ours, "ours_s": t_ours,
-                         "ortools_mm": c_ref, "ortools_s": t_ref, "ratio": c_ours / c_ref})
+            rows.append(
+                {
+                    "layers": n,
+                    "seed": seed,
+                    "ours_mm": c_ours,
+                    "ours_s": t_ours,
+                    "ortools_mm": c_ref,
+                    "ortools_s": t_ref,
+                    "ratio": c_ours / c_ref,
+                }
+            )
     return rows
 
 
@@ -160,7 +178,9 @@ def dense_part_figures(repeats: int = 3) -> dict:
     }
 
 
-def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = None, dense: dict | None = None) -> str:
+def markdown(
+    reference: list[dict], scaling: list[dict], exact: dict | None = None, dense: dict | None = None
+) -> str:
     """The bench report section for the ordering."""
     out = ["## Layer ordering", ""]
     if exact:
@@ -170,15 +190,23 @@ def markdown(reference: list[dict], scaling: list[dict], exact: dict | None = No
         )
         out.append("")
     if reference:
-        out += ["| layers | seed | ours (mm) | ours (s) | OR-Tools (mm) | OR-Tools (s) | ours / OR-Tools |",
-                "|---:|---:|---:|---:|---:|---:|---:|"]
-        out += [f"| {r['layers']} | {r['seed']} | {r['ours_mm']:.0f} | {r['ours_s']:.3f} | {r['ortools_mm']:.0f} | "
-                f"{r['ortools_s']:.1f} | {r['ratio']:.3f} |" for r in reference]
+        out += [
+            "| layers | seed | ours (mm) | ours (s) | OR-Tools (mm) | OR-Tools (s) | ours / OR-Tools |",
+            "|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        out += [
+            f"| {r['layers']} | {r['seed']} | {r['ours_mm']:.0f} | {r['ours_s']:.3f} | {r['ortools_mm']:.0f} | "
+            f"{r['ortools_s']:.1f} | {r['ratio']:.3f} |"
+            for r in reference
+        ]
         out.append("")
     out += ["| layers | ordering time (s) | transit (mm) |", "|---:|---:|---:|"]
     out += [f"| {r['layers']} | {r['seconds']:.3f} | {r['transit_mm']:.0f} |" for r in scaling]
     if dense:
-        out += ["", f"Dense machined part ({dense['facets']:,} facets, {dense['layers']} layers): planned "
-                f"(--robot none) in {dense['plan_s']:.2f} s, of which the path stage {dense['path_stage_s']:.3f} s; "
-                f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x."]
+        out += [
+            "",
+            f"Dense machined part ({dense['facets']:,} facets, {dense['layers']} layers): planned "
+            f"(--robot none) in {dense['plan_s']:.2f} s, of which the path stage {dense['path_stage_s']:.3f} s; "
+            f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x.",
+        ]
     return "\n".join(out) + "\n"

@@ -54,7 +54,12 @@ def variant_corners(n_lines: int) -> np.ndarray:
 
 
 def transit_costs(
-    a: np.ndarray, axis_a: np.ndarray, b: np.ndarray, axis_b: np.ndarray, clearance_mm: float, safe_z_mm: float
+    a: np.ndarray,
+    axis_a: np.ndarray,
+    b: np.ndarray,
+    axis_b: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
 ) -> np.ndarray:
     """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``path.transit_polyline`` runs."""
     r_a = a + clearance_mm * axis_a
@@ -111,7 +116,9 @@ def ordering_problem(
 ) -> OrderingProblem:
     """The instance for layers with corners (n, 4, 3) mm, axes (n, 3) and line counts (n,)."""
     n = len(corners)
-    retract = corners.reshape(-1, 3) + clearance_mm * np.repeat(np.asarray(axes, dtype=float).reshape(-1, 3), 4, axis=0)
+    retract = corners.reshape(-1, 3) + clearance_mm * np.repeat(
+        np.asarray(axes, dtype=float).reshape(-1, 3), 4, axis=0
+    )
     up = np.maximum(safe_z_mm - retract[:, 2], 0.0)
     high = retract.copy()
     high[:, 2] = np.maximum(retract[:, 2], safe_z_mm)
@@ -124,7 +131,9 @@ def ordering_problem(
     reverse = np.argmax(match, axis=2)
     for a in (high, up, entry, exit_, reverse):
         a.setflags(write=False)
-    return OrderingProblem(high=high, up=up, entry=entry, exit_=exit_, reverse=reverse, base_mm=2.0 * clearance_mm)
+    return OrderingProblem(
+        high=high, up=up, entry=entry, exit_=exit_, reverse=reverse, base_mm=2.0 * clearance_mm
+    )
 
 
 # -------------------------------------------------------------------------------------- exact
@@ -200,7 +209,9 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------- heuristic
 
 
-def heuristic_steps(problem: OrderingProblem, max_evaluations: int | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def heuristic_steps(
+    problem: OrderingProblem, max_evaluations: int | None = None
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(step name, order, variants) after each step of the heuristic, the last being its result."""
     candidates = corner_candidates(problem)
     order, variants = nearest_neighbour(problem, candidates=candidates)
@@ -227,7 +238,9 @@ def heuristic_steps(problem: OrderingProblem, max_evaluations: int | None = None
     return steps
 
 
-def heuristic_order(problem: OrderingProblem, max_evaluations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def heuristic_order(
+    problem: OrderingProblem, max_evaluations: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(order, variants) by construction + local search + Viterbi (see the module docstring)."""
     _, order, variants = heuristic_steps(problem, max_evaluations)[-1]
     return order, variants

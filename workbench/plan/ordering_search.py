@@ -107,7 +107,9 @@ def nearest_neighbour(
     return np.array(order, dtype=np.int64), np.array(variants, dtype=np.int64)
 
 
-def neighbour_lists(problem: OrderingProblem, k: int = NEIGHBOURS, candidates: np.ndarray | None = None) -> np.ndarray:
+def neighbour_lists(
+    problem: OrderingProblem, k: int = NEIGHBOURS, candidates: np.ndarray | None = None
+) -> np.ndarray:
     """(n, min(k, n-1)) nearest other layers of each layer by its closest corner pair.
 
     From each corner's nearest corners; a layer with fewer distinct candidates is padded with
@@ -119,7 +121,11 @@ def neighbour_lists(problem: OrderingProblem, k: int = NEIGHBOURS, candidates: n
     m = 4 * cand.shape[1]
     layer = (cand // 4).reshape(n, m)  # per layer: its corners' candidates, each corner's by distance
     rows = np.arange(n)[:, None]
-    dist = np.linalg.norm(problem.high[cand].reshape(n, m, 3) - np.repeat(problem.high.reshape(n, 4, 1, 3), cand.shape[1], axis=2).reshape(n, m, 3), axis=2)
+    dist = np.linalg.norm(
+        problem.high[cand].reshape(n, m, 3)
+        - np.repeat(problem.high.reshape(n, 4, 1, 3), cand.shape[1], axis=2).reshape(n, m, 3),
+        axis=2,
+    )
     by_dist = np.argsort(dist, axis=1, kind="stable")
     layer = layer[rows, by_dist]
     # group each row by layer keeping distance order: the first of a group is that layer's nearest corner
@@ -264,7 +270,9 @@ class _Tour:
         return touched
 
 
-def _best_moves(tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[str, ...]) -> tuple[np.ndarray, int]:
+def _best_moves(
+    tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[str, ...]
+) -> tuple[np.ndarray, int]:
     """Each layer's best move against its neighbours, evaluated for all ``layers`` at once.
 
     Returns (m, 7) rows (gain, layer, code, partner, length, side, orient) and the moves evaluated.
@@ -278,10 +286,16 @@ def _best_moves(tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[
     found = []
     spent = 0
 
-    def keep(gain: np.ndarray, code: int, b: np.ndarray, length: int, side: np.ndarray, orient: np.ndarray) -> None:
+    def keep(
+        gain: np.ndarray, code: int, b: np.ndarray, length: int, side: np.ndarray, orient: np.ndarray
+    ) -> None:
         col = np.argmax(gain, axis=1)
         pick = [np.broadcast_to(x, gain.shape)[rows, col] for x in (b, side, orient)]
-        found.append(np.column_stack([gain[rows, col], layers, np.full(m, code), pick[0], np.full(m, length), pick[1], pick[2]]))
+        found.append(
+            np.column_stack(
+                [gain[rows, col], layers, np.full(m, code), pick[0], np.full(m, length), pick[1], pick[2]]
+            )
+        )
 
     zero = np.zeros((1, 1))
     if "2opt" in moves:
@@ -320,13 +334,24 @@ def _best_moves(tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[
             else:
                 ins = np.concatenate([s_in, s_out], axis=1)
                 outs = np.concatenate([s_out, s_in], axis=1)
-            insert = cost(gp[:, :, None], ins[:, None, :]) + cost(outs[:, None, :], gq[:, :, None]) - cost(gp, gq)[:, :, None]
+            insert = (
+                cost(gp[:, :, None], ins[:, None, :])
+                + cost(outs[:, None, :], gq[:, :, None])
+                - cost(gp, gq)[:, :, None]
+            )
             gain = removed[:, :, None] - insert  # (m, G, O)
             bad = (inside & ~here) | ~fits
             gain = np.where(bad[:, :, None], -np.inf, gain)
             n_or = ins.shape[1]
             orient = np.broadcast_to(np.arange(n_or), gain.shape).reshape(m, -1)
-            keep(gain.reshape(m, -1), _CARRY, np.repeat(gb, n_or, axis=1), length, np.repeat(gside, n_or, axis=1), orient)
+            keep(
+                gain.reshape(m, -1),
+                _CARRY,
+                np.repeat(gb, n_or, axis=1),
+                length,
+                np.repeat(gside, n_or, axis=1),
+                orient,
+            )
             spent += gain.size
     every = np.stack(found, axis=1)  # (m, kinds, 7)
     best = np.argmax(every[:, :, 0], axis=1)
