@@ -144,6 +144,52 @@ def scaling_rows(sizes: tuple[int, ...] = (100, 1000, 5000), seed: int = 0) -> l
     return rows
 
 
+def plan_ordering_problem(plan) -> OrderingProblem:
+    """The ordering instance ``build_path`` solved for ``plan`` (its layers' corner viewpoints).
+
+    Mirrors ``path.build_path``'s corners and ``Pipeline.run``'s safe height."""
+    vp = plan.viewpoints
+    pos = vp.positions
+    corners = np.array(
+        [
+            [pos[f[0]], pos[f[0] + c[0] - 1], pos[f[-1]], pos[f[-1] + c[-1] - 1]]
+            for f, c in zip(vp.line_first, vp.line_count, strict=True)
+        ]
+    ).reshape(-1, 4, 3)
+    axes = np.array([ll.frame.layer.axis for ll in vp.lines]).reshape(-1, 3)
+    n_lines = np.array([ll.count for ll in vp.lines])
+    clearance = plan.params.clearance_mm
+    safe_z = float(plan.part.vertices[:, 2].max()) + clearance  # as Pipeline.run
+    return ordering_problem(corners, axes, n_lines, clearance, safe_z)
+
+
+def part_rows(parts: dict, time_limit_s: float = 30.0) -> list[dict]:
+    """Per part (name -> Part): layers, our transit and time, OR-Tools' transit, their ratio (default plan)."""
+    from workbench.params import ScanParams
+    from workbench.plan.alternatives import plan as make_plan
+
+    rows = []
+    for name, part in parts.items():
+        problem = plan_ordering_problem(make_plan(part, ScanParams()))
+        if problem.n < 3:
+            continue
+        ours, t_ours = _timed(heuristic_order, problem)
+        ref, t_ref = _timed(ortools_order, problem, time_limit_s)
+        c_ours, c_ref = problem.tour_cost(*ours), problem.tour_cost(*ref)
+        rows.append(
+            {
+                "layers": problem.n,
+                "seed": name,
+                "ours_mm": c_ours,
+                "ours_s": t_ours,
+                "ortools_mm": c_ref,
+                "ortools_s": t_ref,
+                "ratio": c_ours / c_ref if c_ref > 0 else 1.0,
+            }
+        )
+    return rows
+
+
 def dense_part_figures(repeats: int = 3) -> dict:
     """The dense machined part (``machined.dense_housing``, about 84k facets) planned with the core only
     (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s)."""
