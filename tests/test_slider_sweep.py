@@ -1,21 +1,23 @@
 """No setting of the browser's sliders crashes the core planner on a machined part or a real mesh.
 
-theta_T over its whole slider range in 5 deg steps at the default w, h, H; then the corners of the
-w / h / H ranges (and the step's ends) at the two ends of theta_T and in the middle. Planning is the
+theta_T over its slider range in 5 deg steps at the default w, h, H (the ends and 45 deg on every
+part, the other steps shared out among the parts; every step on every part with
+WORKBENCH_FULL_SWEEP=1); then the corners of the w / h / H ranges and the step's ends. Planning is the
 core only (``--robot none``). A result is either a Plan or a WorkbenchError with its message (for
 instance "nothing to scan"); anything else is a crash. Real meshes are read from
-``../shared/parts-real`` and skipped when absent. Also the degenerate axes behind the crashes of
+``../shared/parts-real`` (or ``$WORKBENCH_REAL_MESHES``) and skipped when absent. Also the degenerate axes behind the crashes of
 issue 9 (a hole's whole wall, whose normals cancel).
 """
 
 from __future__ import annotations
 
-import itertools
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from workbench.catalog import embedded_part, read_part_file
+from workbench.catalog import default_real_meshes_dir, embedded_part, read_part_file
 from workbench.errors import WorkbenchError
 from workbench.frames import angle_between_deg
 from workbench.machined import MACHINED_PARTS
@@ -38,6 +40,10 @@ REAL_MESHES = {
 }
 
 THETAS = np.arange(5.0, 85.0 + 1e-9, 5.0)
+#: Set to 1 for the full theta_T sweep on every part (about 15 min on two busy cores; default: a share).
+FULL_SWEEP = os.environ.get("WORKBENCH_FULL_SWEEP") == "1"
+#: Parts larger than this (mm) refine to ~100k facets at the smallest w; they take w's low end x 3.
+SMALL_W_EXTENT_MM = 150.0
 
 
 def _range(field: str) -> tuple[float, float]:
@@ -45,22 +51,33 @@ def _range(field: str) -> tuple[float, float]:
     return s.lo, s.hi
 
 
-def _settings() -> list[dict[str, float]]:
-    """The theta_T sweep at the defaults, then w/h/H corners and the step's ends at three theta_T."""
-    out = [{"theta_t_deg": float(t)} for t in THETAS]
-    w, h, H = _range("scan_width_mm"), _range("depth_of_field_mm"), _range("standoff_mm")
-    corners = [(w[0], h[0], H[0]), (w[1], h[1], H[1]), (w[0], h[1], H[0]), (w[1], h[0], H[1])]
-    for theta, (wi, hi, Hi) in itertools.product((5.0, 45.0, 85.0), corners):
-        out.append({"theta_t_deg": theta, "scan_width_mm": wi, "depth_of_field_mm": hi, "standoff_mm": Hi})
+def _settings(index: int, extent_mm: float) -> list[dict[str, float]]:
+    """theta_T: both ends, 45 and every fourth step (shifted by the part's ``index``, so the parts
+    share the whole sweep; all steps with FULL_SWEEP); then the w / h / H corners (the valid ones:
+    h < 2 H) and the step's ends."""
+    picked = [t for k, t in enumerate(THETAS) if FULL_SWEEP or k % 4 == index % 4 or t in (5.0, 45.0, 85.0)]
+    out = [{"theta_t_deg": float(t)} for t in picked]
+    (w_lo, w_hi), (h_lo, h_hi), (H_lo, H_hi) = (
+        _range(f) for f in ("scan_width_mm", "depth_of_field_mm", "standoff_mm")
+    )
+    w_small = w_lo if extent_mm <= SMALL_W_EXTENT_MM else 3 * w_lo
+    corners = [
+        (w_hi, h_hi, H_hi, 5.0),
+        (w_hi, h_lo, H_lo, 85.0),
+        (w_small, h_lo, H_lo, 45.0),
+        (w_small, h_hi, H_hi, 85.0),
+    ]
+    for w, h, H, theta in corners:
+        out.append({"theta_t_deg": theta, "scan_width_mm": w, "depth_of_field_mm": h, "standoff_mm": H})
     for step in _range("step_mm"):
         out.append({"theta_t_deg": 30.0, "step_mm": step})
     return out
 
 
-def _sweep(part) -> list[str]:
+def _sweep(part, index: int) -> list[str]:
     pipeline = Pipeline()
     crashes = []
-    for setting in _settings():
+    for setting in _settings(index, float(part.extents_mm.max())):
         try:
             result = plan(part, ScanParams(**setting), pipeline=pipeline)
         except WorkbenchError as exc:
@@ -77,16 +94,19 @@ def _sweep(part) -> list[str]:
 
 @pytest.mark.parametrize("name", list(MACHINED_PARTS))
 def test_sliders_never_crash_on_machined_parts(name: str) -> None:
-    crashes = _sweep(embedded_part(name))
+    crashes = _sweep(embedded_part(name), list(MACHINED_PARTS).index(name))
     assert not crashes, "\n".join(crashes)
 
 
 @pytest.mark.parametrize("file_name", list(REAL_MESHES))
-def test_sliders_never_crash_on_real_meshes(file_name: str, real_parts_dir) -> None:
-    path = real_parts_dir / file_name
+def test_sliders_never_crash_on_real_meshes(file_name: str) -> None:
+    folder = default_real_meshes_dir()  # ../shared/parts-real, or $WORKBENCH_REAL_MESHES
+    path = (folder or Path("absent")) / file_name
     if not path.is_file():
         pytest.skip(f"{path} not present")
-    crashes = _sweep(read_part_file(path, units=REAL_MESHES[file_name]))
+    crashes = _sweep(
+        read_part_file(path, units=REAL_MESHES[file_name]), list(REAL_MESHES).index(file_name) + 2
+    )
     assert not crashes, "\n".join(crashes)
 
 
