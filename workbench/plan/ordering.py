@@ -24,6 +24,7 @@ with c the clearance, ``high`` the retract point (corner + c * axis) raised to t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -96,6 +97,11 @@ class OrderingProblem:
     @property
     def n(self) -> int:
         return len(self.entry)
+
+    @cached_property
+    def point_lists(self) -> tuple[list[tuple[float, float, float]], list[float]]:
+        """``high`` as tuples and ``up`` as floats, with a last dummy point (for scalar arithmetic)."""
+        return [tuple(h) for h in self.high.tolist()] + [(0.0, 0.0, 0.0)], self.up.tolist() + [0.0]
 
     def cost(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Transit (mm) from exit points p to entry points q, elementwise (broadcast)."""

@@ -57,7 +57,7 @@ def nearest_neighbour(
     n = problem.n
     cand = (corner_candidates(problem) if candidates is None else candidates).tolist()
     high, up = problem.high, problem.up
-    high_l, up_l = [tuple(h) for h in high.tolist()], up.tolist()
+    high_l, up_l = problem.point_lists
     variant_of_entry = np.empty(4 * n, dtype=np.int64)
     variant_of_entry[problem.entry.ravel()] = np.tile(np.arange(4), n)
     variant_of_entry = variant_of_entry.tolist()
@@ -151,13 +151,12 @@ class _Tour:
         n = problem.n
         self.n = n
         self.dummy = 4 * n
-        high = np.vstack([problem.high, np.zeros((1, 3))])
-        up = np.append(problem.up, 0.0)
-        self.high_l = [tuple(h) for h in high.tolist()]
-        self.up_l = up.tolist()
-        # the batch evaluation only ranks moves (each is re-checked exactly before it is applied): float32
-        self.high32 = high.astype(np.float32)
-        self.up32 = (up + (problem.base_mm / 2.0)).astype(np.float32)
+        self.base = problem.base_mm
+        self.high_l, self.up_l = problem.point_lists
+        # the batch evaluation only ranks moves (each is re-checked exactly before it is applied):
+        # float32, and the dummy rises by -inf so that max(cost, 0) makes its every transit 0
+        self.high32 = np.vstack([problem.high, np.zeros((1, 3))]).astype(np.float32)
+        self.up32 = np.append(problem.up + problem.base_mm / 2.0, -np.inf).astype(np.float32)
         self.order = np.array(order, dtype=np.int64)
         self.var = np.array(variants, dtype=np.int64)
         self.pos = np.empty(n, dtype=np.int64)
@@ -175,14 +174,15 @@ class _Tour:
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
         d = self.high32[a] - self.high32[b]
-        c = self.up32[a] + self.up32[b] + np.sqrt(np.einsum("...k,...k->...", d, d))
-        return np.where((a == self.dummy) | (b == self.dummy), np.float32(0.0), c)
+        return np.maximum(
+            self.up32[a] + self.up32[b] + np.sqrt(np.einsum("...k,...k->...", d, d)), np.float32(0.0)
+        )
 
     def c(self, a: int, b: int) -> float:
         """Transit a -> b for two point ids (scalar)."""
         if a == self.dummy or b == self.dummy:
             return 0.0
-        return self.p.base_mm + self.up_l[a] + self.up_l[b] + math.dist(self.high_l[a], self.high_l[b])
+        return self.base + self.up_l[a] + self.up_l[b] + math.dist(self.high_l[a], self.high_l[b])
 
     def reverse(self, lo: int, hi: int) -> None:
         """Reverse positions lo..hi (inclusive): each layer swaps its entry and exit."""
