@@ -256,3 +256,42 @@ def markdown(
             f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x.",
         ]
     return "\n".join(out) + "\n"
+
+
+#: Goals of issue 9: ordering 5,000 layers within this many seconds; within this ratio of OR-Tools.
+GOAL_5000_S = 1.0
+GOAL_RATIO = 1.05
+
+
+def ordering_section(quick: bool = False, parts: dict | None = None) -> list[str]:
+    """The report's "Layer ordering" lines: Held-Karp check, OR-Tools on random and part layers,
+    scaling to 5,000 layers, the dense machined part (full runs only). ``parts``: name -> Part for
+    the per-part reference (default: the machined suite). Without OR-Tools the reference rows go."""
+    from workbench.catalog import embedded_part
+    from workbench.machined import MACHINED_PARTS
+
+    limit = 5.0 if quick else 30.0
+    exact = exact_rows(range(8 if quick else 24))
+    try:
+        import ortools  # noqa: F401
+
+        reference = reference_rows((50,) if quick else (50, 200, 500), (0,) if quick else (0, 1), limit)
+        parts = parts if parts is not None else {name: embedded_part(name) for name in MACHINED_PARTS}
+        reference += part_rows(parts, limit)
+    except ImportError:
+        reference = []
+    scaling = scaling_rows((100, 1000, 5000))
+    dense = None if quick else dense_part_figures()
+    lines = markdown(reference, scaling, exact, dense).splitlines()
+    at_5000 = next(r["seconds"] for r in scaling if r["layers"] == 5000)
+    lines += [
+        "",
+        f"- Goal: 5,000 layers in <= {GOAL_5000_S:g} s: {at_5000:.2f} s, {'met' if at_5000 <= GOAL_5000_S else 'NOT met'}.",
+    ]
+    if reference:
+        worst = max(r["ratio"] for r in reference)
+        lines.append(
+            f"- Goal: within {100 * (GOAL_RATIO - 1):.0f} % of OR-Tools ({limit:g} s each): worst ratio {worst:.3f}, "
+            f"{'met' if worst <= GOAL_RATIO else 'NOT met'}."
+        )
+    return lines + [""]
