@@ -10,14 +10,16 @@ with c the clearance, ``high`` the retract point (corner + c * axis) raised to t
 
 - up to ``EXACT_LIMIT`` layers: Held-Karp dynamic programming over subsets, corner as state (exact);
 - beyond: ``heuristic_order``, near-linear in the number of layers n:
-  1. construction: nearest neighbour over the corners with a k-d tree of the ``high`` points;
+  1. construction: nearest neighbour over the corners (candidates by a k-d tree of ``high``);
   2. Viterbi: the exact best variants for that order (O(16 n));
-  3. local search with neighbour lists (the ``NEIGHBOURS`` nearest layers by corner distance) and
+  3. local search with neighbour lists (``ordering_search.NEIGHBOURS`` nearest layers) and
      don't-look bits: 2-opt (a segment reversal swaps each reversed layer's entry and exit, so the
      variants stay valid) and Or-opt (a run of 1-2 layers moved next to a neighbour, either way
      round; a single layer also tries its other pairing of corners), until no move improves or
      the work budget (moves evaluated, so the result stays deterministic) is spent;
-  4. Viterbi again; 3-4 repeat while they gain.
+  4. Viterbi again; 3-4 repeat (``ROUNDS`` at most) while they gain, a later local search
+     starting from the layers whose variant Viterbi changed.
+  Measured (bench/ordering.py): 5,000 layers in about 1 s; a few % of OR-Tools' routing solver.
   ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
 """
 
