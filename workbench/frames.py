@@ -99,7 +99,7 @@ def angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b, dtype=float)
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
-    none = ~(np.any(a != 0, axis=-1) & np.any(b != 0, axis=-1))
+    none = (cross == 0) & (dot == 0)  # only when a or b is zero (any two unit vectors have one > 0)
     return np.where(none, 180.0, np.degrees(np.arctan2(cross, dot)))
 
 
