@@ -19,6 +19,7 @@ with c the clearance, ``high`` the retract point (corner + c * axis) raised to t
      the work budget (moves evaluated, so the result stays deterministic) is spent;
   4. Viterbi again; 3-4 repeat (``ROUNDS`` at most) while they gain, a later local search
      starting from the layers whose variant Viterbi changed.
+  Below ``START_WORK`` / 2 layers, 1-4 run from several start layers and the shortest is kept.
   Measured (bench/ordering.py): 5,000 layers in about 1 s; a few % of OR-Tools' routing solver.
   ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
 """
@@ -35,6 +36,9 @@ from workbench.plan.ordering_search import corner_candidates, local_search, near
 EXACT_LIMIT = 8
 #: Rounds of local search + Viterbi while they gain.
 ROUNDS = 2
+#: Small instances run the heuristic from several start layers: at most MAX_STARTS, START_WORK // n.
+MAX_STARTS = 8
+START_WORK = 400
 _EPS = 1e-9
 
 
@@ -217,16 +221,18 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------- heuristic
 
 
-def heuristic_steps(
-    problem: OrderingProblem, max_evaluations: int | None = None
+def _chain(
+    problem: OrderingProblem,
+    start: int,
+    candidates: np.ndarray,
+    nbrs: np.ndarray,
+    max_evaluations: int | None,
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(step name, order, variants) after each step of the heuristic, the last being its result."""
-    candidates = corner_candidates(problem)
-    order, variants = nearest_neighbour(problem, candidates=candidates)
+    """The steps from the nearest-neighbour tour that starts at layer ``start``."""
+    order, variants = nearest_neighbour(problem, start=start, candidates=candidates)
     steps = [("nearest neighbour", order, variants)]
     variants = viterbi(problem, order)
     steps.append(("viterbi", order, variants))
-    nbrs = neighbour_lists(problem, candidates=candidates)
     best = problem.tour_cost(order, variants)
     look = None  # the first local search looks at every layer, later ones where Viterbi changed a variant
     for _ in range(ROUNDS):
@@ -244,6 +250,23 @@ def heuristic_steps(
         near = np.clip(np.concatenate([changed - 1, changed, changed + 1]), 0, problem.n - 1)
         look[order[near]] = True
     return steps
+
+
+def heuristic_steps(
+    problem: OrderingProblem, max_evaluations: int | None = None
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(step name, order, variants) after each step of the heuristic, the last being its result.
+
+    Small instances run the chain from ``min(MAX_STARTS, START_WORK // n)`` start layers spread over
+    the layer ids (the first is layer 0) and keep the shortest; its steps are returned.
+    """
+    candidates = corner_candidates(problem)
+    nbrs = neighbour_lists(problem, candidates=candidates)
+    n_starts = max(1, min(MAX_STARTS, START_WORK // max(problem.n, 1)))
+    starts = np.unique(np.linspace(0, problem.n - 1, n_starts).astype(np.int64))
+    chains = [_chain(problem, int(s), candidates, nbrs, max_evaluations) for s in starts]
+    costs = [problem.tour_cost(*chain[-1][1:]) for chain in chains]
+    return chains[int(np.argmin(costs))]
 
 
 def heuristic_order(
