@@ -42,7 +42,8 @@ REAL_MESHES = {
 THETAS = np.arange(5.0, 85.0 + 1e-9, 5.0)
 #: Set to 1 for the full theta_T sweep on every part (about 15 min on two busy cores; default: a share).
 FULL_SWEEP = os.environ.get("WORKBENCH_FULL_SWEEP") == "1"
-#: Parts larger than this (mm) refine to ~100k facets at the smallest w; they take w's low end x 3.
+#: Parts larger than this (mm) would refine to ~100k facets at the smallest w (minutes a plan); they
+#: sweep h and H at the default w, and the small parts (the real meshes in inch) take w's low end.
 SMALL_W_EXTENT_MM = 150.0
 
 
@@ -60,7 +61,7 @@ def _settings(index: int, extent_mm: float) -> list[dict[str, float]]:
     (w_lo, w_hi), (h_lo, h_hi), (H_lo, H_hi) = (
         _range(f) for f in ("scan_width_mm", "depth_of_field_mm", "standoff_mm")
     )
-    w_small = w_lo if extent_mm <= SMALL_W_EXTENT_MM else 3 * w_lo
+    w_small = w_lo if extent_mm <= SMALL_W_EXTENT_MM else ScanParams().scan_width_mm
     corners = [
         (w_hi, h_hi, H_hi, 5.0),
         (w_hi, h_lo, H_lo, 85.0),
