@@ -20,7 +20,12 @@ import numpy as np
 
 from workbench.frames import quat_wxyz_from_matrix
 from workbench.plan.lines import Viewpoints
-from workbench.plan.ordering import order_layers
+from workbench.plan.ordering import (  # EXACT_LIMIT, transit_costs, variant_corners: also from their old home
+    EXACT_LIMIT,  # noqa: F401
+    order_layers,
+    transit_costs,  # noqa: F401
+    variant_corners,  # noqa: F401
+)
 
 KINDS = ("approach", "scan", "retract", "transit")
 
