@@ -11,6 +11,7 @@ import math
 import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -20,7 +21,13 @@ from scipy.sparse import csgraph
 from workbench.errors import PartError
 from workbench.frames import unit, unit_scale_mm
 
-SUPPORTED_SUFFIXES = (".stl", ".obj", ".ply", ".off")
+if TYPE_CHECKING:
+    from workbench.cad.faces import BrepFaces
+
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
+#: CAD files (B-rep), read through OpenCASCADE (extra ``workbench[cad]``): workbench.cad.reader.
+CAD_SUFFIXES = (".step", ".stp", ".iges", ".igs")
+SUPPORTED_SUFFIXES = MESH_SUFFIXES + CAD_SUFFIXES
 
 #: Refuse to refine into more facets than this: the plan would not fit a desk machine.
 MAX_REFINED_FACETS = 6_000_000
@@ -54,6 +61,8 @@ class Part:
     """A cleaned triangle mesh in mm with consistent, outward (or file-majority) winding.
 
     vertices: (n, 3) float mm; faces: (m, 3) int64. ``key`` identifies the content for caching.
+    ``brep``: for a part read from STEP/IGES, the B-rep face of every triangle with the faces'
+    types and parameters (``workbench.cad.faces.BrepFaces``); None for a mesh file.
     """
 
     name: str
@@ -64,6 +73,7 @@ class Part:
     faces: np.ndarray
     report: MeshReport
     key: str = field(repr=False)
+    brep: BrepFaces | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         _readonly(self.vertices, self.faces)
@@ -210,32 +220,52 @@ def fix_winding(faces: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, in
 # ----------------------------------------------------------------------------------------- loading
 
 
-def load_part(path: str | Path, units: str = "mm", scale: float = 1.0) -> Part:
-    """Read a mesh file (STL binary/ASCII, OBJ, PLY, OFF) into a cleaned Part in mm.
+def load_part(
+    path: str | Path, units: str = "mm", scale: float = 1.0, tolerance_mm: float | None = None,
+    solid: str | int | None = None,
+) -> Part:  # fmt: skip
+    """Read a mesh file (STL binary/ASCII, OBJ, PLY, OFF) or a CAD file (STEP, IGES) into a Part in mm.
 
-    Raises PartError with a message that says what is wrong and what to do.
+    CAD files take their units from the file (``units`` is ignored; ``scale`` still applies) and
+    are tessellated with the chordal ``tolerance_mm``; ``solid`` picks one solid of an assembly
+    (see ``workbench.cad.reader.read_cad_bytes``). Raises PartError with a message that says what
+    is wrong and what to do.
     """
     path = Path(path)
     if not path.exists():
         raise PartError(f"part file {path} not found: check the path")
     if path.is_dir():
-        raise PartError(f"{path} is a folder, not a mesh file: give an .stl, .obj or .ply file")
+        raise PartError(f"{path} is a folder, not a part file: give an .stl, .obj, .ply or .step file")
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise PartError(
             f"{path.name}: unsupported file type {suffix or '(none)'}; give one of {', '.join(SUPPORTED_SUFFIXES)}"
         )
     data = path.read_bytes()
-    return part_from_bytes(data, suffix[1:], name=path.stem, source=str(path), units=units, scale=scale)
+    return part_from_bytes(data, suffix[1:], name=path.stem, source=str(path), units=units, scale=scale,
+                           tolerance_mm=tolerance_mm, solid=solid)  # fmt: skip
 
 
 def part_from_bytes(
-    data: bytes, file_type: str, name: str, source: str | None = None, units: str = "mm", scale: float = 1.0
-) -> Part:
-    """Parse mesh file content (as from a file or a browser upload) into a cleaned Part."""
+    data: bytes, file_type: str, name: str, source: str | None = None, units: str = "mm", scale: float = 1.0,
+    tolerance_mm: float | None = None, solid: str | int | None = None,
+) -> Part:  # fmt: skip
+    """Parse part file content (as from a file or a browser upload) into a cleaned Part.
+
+    Mesh types go through trimesh; STEP/IGES (``file_type`` step, stp, iges, igs) through
+    ``workbench.cad.reader`` with ``tolerance_mm`` and ``solid`` (ignored for meshes).
+    """
     label = source or name
     if len(data) == 0:
         raise PartError(f"{label} is empty (0 bytes): export the part again from CAD")
+    if f".{file_type.lower().lstrip('.')}" in CAD_SUFFIXES:
+        from workbench.cad.reader import read_cad_bytes
+
+        part = read_cad_bytes(data, file_type, name=name, source=source, tolerance_mm=tolerance_mm, solid=solid)
+        return part if scale == 1.0 else part_from_arrays(
+            part.vertices, part.faces, name=name, source=source, scale=scale, brep=part.brep,
+            units_label=part.units, extra_warnings=part.report.warnings,
+        )  # fmt: skip
     try:
         loaded = trimesh.load(io.BytesIO(data), file_type=file_type, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for a bad file
@@ -254,8 +284,16 @@ def part_from_arrays(
     source: str | None = None,
     units: str = "mm",
     scale: float = 1.0,
+    brep: BrepFaces | None = None,
+    extra_warnings: tuple[str, ...] = (),
+    units_label: str | None = None,
 ) -> Part:
-    """Validate, scale to mm, clean and orient a triangle mesh given as arrays."""
+    """Validate, scale to mm, clean and orient a triangle mesh given as arrays.
+
+    ``brep``: B-rep faces of the input triangles (face_id per row of ``faces``); the Part keeps
+    those of the triangles that survive cleaning. ``units_label`` is recorded as ``Part.units``
+    instead of ``units`` (a CAD file's own unit, its geometry already in mm).
+    """
     label = source or name
     try:
         to_mm = unit_scale_mm(units)
@@ -276,6 +314,8 @@ def part_from_arrays(
         raise PartError(f"{label}: expected (n, 3) vertices and (m, 3) triangle faces")
     if len(faces) == 0:
         raise PartError(f"{label} holds no facets")
+    if brep is not None and len(brep.face_id) != len(faces):
+        raise PartError(f"{label}: {len(brep.face_id)} B-rep face ids for {len(faces)} triangles")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise PartError(f"{label}: facets refer to vertices that do not exist; the file is corrupt")
     bad = ~np.isfinite(vertices).all(axis=1)
@@ -298,6 +338,7 @@ def part_from_arrays(
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     degenerate = repeated | (area <= 1e-12 * size**2) | ~np.isfinite(area)
     faces = faces[~degenerate]
+    kept = np.flatnonzero(~degenerate)  # input triangle of each remaining face
     degenerate_dropped = int(degenerate.sum())
     if len(faces):
         _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
@@ -305,6 +346,7 @@ def part_from_arrays(
         keep[first] = True
         duplicate_dropped = int((~keep).sum())
         faces = faces[np.sort(first)]
+        kept = kept[np.sort(first)]
     else:
         duplicate_dropped = 0
     if len(faces) == 0:
@@ -323,7 +365,7 @@ def part_from_arrays(
     adjacency = face_adjacency(faces, topo)
     n_components, _ = csgraph.connected_components(adjacency, directed=False)
 
-    warnings = []
+    warnings = list(extra_warnings)
     if degenerate_dropped:
         warnings.append(f"dropped {degenerate_dropped} degenerate facets")
     if duplicate_dropped:
@@ -347,6 +389,9 @@ def part_from_arrays(
     digest = hashlib.sha1()
     digest.update(np.ascontiguousarray(vertices).tobytes())
     digest.update(np.ascontiguousarray(faces).tobytes())
+    if brep is not None:
+        brep = brep.select(kept)
+        digest.update(brep.digest_bytes())
     report = MeshReport(
         input_facets=input_facets,
         degenerate_dropped=degenerate_dropped,
@@ -361,12 +406,13 @@ def part_from_arrays(
     return Part(
         name=name,
         source=source,
-        units=units,
+        units=units if units_label is None else units_label,
         scale=float(scale),
         vertices=vertices,
         faces=faces,
         report=report,
         key=digest.hexdigest(),
+        brep=brep,
     )
 
 
@@ -464,6 +510,7 @@ class RefinedMesh:
 
     vertices (n, 3) mm, faces (m, 3), normals (m, 3) unit outward, areas (m,) mm^2,
     parent (m,) index of the Part facet each came from, adjacency (m, m) CSR across shared edges.
+    face_id (m,): the B-rep face of each facet (its parent's, ``Part.brep``), None for a mesh part.
     """
 
     vertices: np.ndarray
@@ -474,9 +521,12 @@ class RefinedMesh:
     adjacency: sparse.csr_matrix
     max_edge_mm: float
     rounds: int
+    face_id: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _readonly(self.vertices, self.faces, self.normals, self.areas, self.parent)
+        if self.face_id is not None:
+            _readonly(self.face_id)
         _readonly(self.adjacency.data, self.adjacency.indices, self.adjacency.indptr)
 
     @property
@@ -508,6 +558,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         adjacency=face_adjacency(faces, topo),
         max_edge_mm=float(scan_width_mm),
         rounds=rounds,
+        face_id=None if part.brep is None else np.asarray(part.brep.face_id)[parent],
     )
 
 
