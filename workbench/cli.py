@@ -20,8 +20,10 @@ from workbench.sim.commands import add_commands as add_sim_commands
 DEFAULT_PART = "airfoil"
 
 
-def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Part:
-    """A mesh file path, or the name of an embedded benchmark part (default: the airfoil)."""
+def resolve_part(
+    spec: str | None, units: str = "mm", scale: float = 1.0, tolerance_mm: float | None = None, solid: str | None = None
+) -> Part:
+    """A mesh or STEP/IGES file path, or the name of an embedded benchmark part (default: the airfoil)."""
     from workbench.benchparts import BENCHMARK_PARTS
 
     spec = spec or DEFAULT_PART
@@ -32,7 +34,7 @@ def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Par
                 f"part {spec!r} not found: give a mesh file (.stl, .obj, .ply) or one of the embedded "
                 f"parts: {', '.join(BENCHMARK_PARTS)}"
             )
-        return load_part(path, units=units, scale=scale)
+        return load_part(path, units=units, scale=scale, tolerance_mm=tolerance_mm, solid=solid)
     vertices, faces = BENCHMARK_PARTS[spec]()
     return part_from_arrays(vertices, faces, name=spec, source=f"embedded:{spec}", units=units, scale=scale)
 
@@ -41,6 +43,10 @@ def _add_part_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
     p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
     p.add_argument("--scale", type=float, default=1.0, help="extra scale factor applied after the units")
+    p.add_argument("--tolerance", type=float, default=None, metavar="MM",
+                   help="STEP/IGES: chordal tolerance of the tessellation (default min(step, width/200))")  # fmt: skip
+    p.add_argument("--solid", default=None, metavar="NAME|INDEX",
+                   help="STEP/IGES: plan only this solid (default: every solid of the file, together)")  # fmt: skip
 
 
 def _add_scan_args(p: argparse.ArgumentParser) -> None:
@@ -126,7 +132,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise ParameterError("--fill-gaps simulates the robot program: it needs a robot (drop --robot none)")
     if not 0.0 < args.coverage_target <= 100.0:
         raise ParameterError(f"--coverage-target {args.coverage_target} must be a percentage in (0, 100]")
-    part = resolve_part(args.part, units=args.units, scale=args.scale)
+    from workbench.cad.reader import default_tolerance_mm
+
+    tolerance = default_tolerance_mm(params.scan_width_mm, params.step_mm) if args.tolerance is None else args.tolerance
+    part = resolve_part(args.part, units=args.units, scale=args.scale, tolerance_mm=tolerance, solid=args.solid)
+    if part.brep is not None and args.units != "mm":
+        print(f"note: --units {args.units} ignored: {part.name} states its unit ({part.brep.file_unit})")
     plan = plan_with_method(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program = robot_program(plan, args)

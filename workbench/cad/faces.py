@@ -31,6 +31,10 @@ FACE_TYPE_RGB = np.array(
 )
 
 #: Roles of ``classify_faces``.
+#: A cylinder or cone turning further than this round its axis is a hole (or boss) wall, a slot's
+#: half-round end included, not a blend: fillets turn 90 deg or less between their two faces.
+BLEND_MAX_SPAN_DEG = 150.0
+
 ROLES = ("view_seed", "hole_wall", "blend", "small_feature")
 VIEW_SEED, HOLE_WALL, BLEND, SMALL_FEATURE = range(len(ROLES))
 
@@ -197,9 +201,11 @@ class FaceRules:
     across) it descends at most 2 r tan(theta_T) before it meets the far wall. It must also stay in
     the depth window, so it descends at most (H + h/2) sin(theta_T). A concave cylinder deeper than
     min(2 r tan theta_T, (H + h/2) sin theta_T) cannot be seen to its bottom: a hole wall.
+    A hole wall is a concave cylinder turning more than BLEND_MAX_SPAN_DEG round its axis (a slot's
+    half-round end counts) that is deeper than that.
     blend_arc_mm = w: a curved face (cylinder, cone, torus, sphere, B-spline) whose arc across its
     curvature (r x span) is shorter than one scan line's width, that lies between two or more faces
-    and does not turn all round, is a blend (fillet, round, chamfer-like cone).
+    and turns at most BLEND_MAX_SPAN_DEG round its axis, is a blend (fillet, round, conical chamfer).
     small_feature_mm = w / 2: any other face smaller than that (its bounding diagonal) is a small
     feature; everything else seeds views (planes and cylinders above the blend size).
     """
@@ -247,11 +253,10 @@ def classify_faces(geometry: FaceGeometry, brep: BrepFaces, rules: FaceRules) ->
     arc = np.where(np.isfinite(curvature_r), curvature_r * np.radians(span), geometry.size_mm)
     arc = np.where(t == BSPLINE, np.minimum(arc, geometry.area_mm2 / np.maximum(geometry.size_mm, 1e-9)), arc)
     curved = t != PLANE
-    partial = ~(np.isfinite(geometry.span_deg) & (geometry.span_deg > 300.0))
+    partial = ~(np.isfinite(geometry.span_deg) & (geometry.span_deg > BLEND_MAX_SPAN_DEG))
     blend = curved & partial & (arc < rules.blend_arc_mm) & (n_neighbours >= 2)
-    hole = (t == CYLINDER) & geometry.concave & np.isfinite(geometry.depth_mm)
+    hole = (t == CYLINDER) & geometry.concave & np.isfinite(geometry.depth_mm) & ~partial
     hole &= geometry.depth_mm > rules.visible_depth_mm(np.nan_to_num(r))
-    hole &= ~blend | (geometry.span_deg > 180.0)
     small = geometry.size_mm < rules.small_feature_mm
     role[small] = SMALL_FEATURE
     role[blend] = BLEND

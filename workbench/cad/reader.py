@@ -183,10 +183,11 @@ def _analytic(kind: int, surface) -> tuple[int, tuple, tuple, float, float, floa
     return TORUS, _xyz(ax.Location()), _xyz(ax.Direction()), surface.MajorRadius(), surface.MinorRadius(), nan
 
 
-def _face_parameters(face, tolerance_mm: float) -> tuple[int, tuple, tuple, float, float, float]:
-    """(type, origin, axis, radius, minor radius, half angle deg) of a B-rep face.
+def _face_parameters(face, tolerance_mm: float) -> tuple[int, tuple, tuple, float, float, float, bool]:
+    """(type, origin, axis, radius, minor radius, half angle deg, recognised) of a B-rep face.
 
-    A face whose surface is not analytic in the file (IGES writes cylinders as surfaces of
+    The adaptor's surface is already placed by the face's location (part frame). A face whose
+    surface is not analytic in the file (IGES writes cylinders as surfaces of
     revolution, some CAD systems write B-splines) is tested with OpenCASCADE's canonical
     recognition at a tenth of the tessellation tolerance and typed by what it is.
     """
@@ -199,7 +200,7 @@ def _face_parameters(face, tolerance_mm: float) -> tuple[int, tuple, tuple, floa
                 T.GeomAbs_Cone: (CONE, s.Cone), T.GeomAbs_Sphere: (SPHERE, s.Sphere), T.GeomAbs_Torus: (TORUS, s.Torus)}  # fmt: skip
     if kind in analytic:
         code, get = analytic[kind]
-        return _analytic(code, get())
+        return _analytic(code, get()) + (False,)
     from OCP.gp import gp_Cone, gp_Cylinder, gp_Pln, gp_Sphere
     from OCP.ShapeAnalysis import ShapeAnalysis_CanonicalRecognition
 
@@ -209,13 +210,43 @@ def _face_parameters(face, tolerance_mm: float) -> tuple[int, tuple, tuple, floa
                            (CONE, recognise.IsCone, gp_Cone), (SPHERE, recognise.IsSphere, gp_Sphere)):  # fmt: skip
         surface = gp()
         try:
-            if test(tol, surface):
-                return _analytic(code, surface)
+            if test(tol, surface):  # its placement is refitted to the face's nodes (``_place``)
+                return _analytic(code, surface) + (True,)
         except Exception:  # recognition is best effort: the face keeps its file type
             break
     nan = math.nan
     spline = kind in (T.GeomAbs_BSplineSurface, T.GeomAbs_BezierSurface)
-    return (BSPLINE if spline else OTHER), (nan,) * 3, (nan,) * 3, nan, nan, nan
+    return (BSPLINE if spline else OTHER), (nan,) * 3, (nan,) * 3, nan, nan, nan, False
+
+
+def _place(kind: int, nodes: np.ndarray, origin: tuple, axis: tuple) -> tuple[tuple, tuple]:
+    """Origin (and plane normal) of a recognised surface fitted to its face's nodes (k, 3) mm.
+
+    Canonical recognition returns the surface in the face's local frame; the nodes are in the part
+    frame, so the placement is taken from them: a plane through their centroid with their best-fit
+    normal, an axis through the least-squares centre of their projection (cylinder, cone), a
+    least-squares sphere centre.
+    """
+    centre = nodes.mean(axis=0)
+    rel = nodes - centre
+    if kind == PLANE:
+        normal = np.linalg.svd(rel, full_matrices=False)[2][-1]
+        return tuple(centre), tuple(normal if normal @ np.asarray(axis) >= 0 else -normal)
+    if kind == SPHERE:
+        A = np.hstack([2 * rel, np.ones((len(rel), 1))])
+        sol = np.linalg.lstsq(A, (rel**2).sum(axis=1), rcond=None)[0]
+        return tuple(centre + sol[:3]), axis
+    a = np.asarray(axis, dtype=float)
+    u = np.cross(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    xy = np.stack([rel @ u, rel @ v], axis=1)
+    A = np.hstack([2 * xy, np.ones((len(xy), 1))])
+    c = np.linalg.lstsq(A, (xy**2).sum(axis=1), rcond=None)[0]
+    if kind == CONE:  # the reference radius is at the origin's height: keep the file's height
+        h = (np.asarray(origin) - centre) @ a if np.all(np.isfinite(origin)) else 0.0
+        return tuple(centre + c[0] * u + c[1] * v + h * a), axis
+    return tuple(centre + c[0] * u + c[1] * v), axis
 
 
 def _sew(shape, tolerance_mm: float):
@@ -264,10 +295,9 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
             tri = np.array([poly.Triangle(i).Get() for i in range(1, poly.NbTriangles() + 1)], dtype=np.int64) - 1
             if face.Orientation() == TopAbs_REVERSED:
                 tri = tri[:, ::-1]
-            kind, origin, axis, radius, minor, half = _face_parameters(face, tolerance_mm)
-            if not loc.IsIdentity() and kind != BSPLINE and kind != OTHER:
-                origin = _transform_point(trsf, origin)
-                axis = _transform_dir(trsf, axis)
+            kind, origin, axis, radius, minor, half, recognised = _face_parameters(face, tolerance_mm)
+            if recognised and len(nodes) >= 4 and kind in (PLANE, CYLINDER, CONE, SPHERE):
+                origin, axis = _place(kind, nodes, origin, axis)
             fid = len(info["types"])
             for key, value in zip(info, (kind, origin, axis, radius, minor, half, owner), strict=True):
                 info[key].append(value)
@@ -279,22 +309,6 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), info
     info["face_id"] = np.concatenate(fids)
     return np.vstack(verts), np.vstack(tris), info
-
-
-def _transform_point(trsf, p: tuple) -> tuple:
-    from OCP.gp import gp_Pnt
-
-    if not all(map(math.isfinite, p)):
-        return p
-    return gp_Pnt(*p).Transformed(trsf).Coord()
-
-
-def _transform_dir(trsf, d: tuple) -> tuple:
-    from OCP.gp import gp_Dir
-
-    if not all(map(math.isfinite, d)):
-        return d
-    return gp_Dir(*d).Transformed(trsf).Coord()
 
 
 def read_cad_bytes(

@@ -21,6 +21,10 @@ def program_files(
     plan extended by it, kept in plan.json so that ``workbench simulate`` re-creates the extension.
     """
     report = plan_report(plan)
+    if plan.part.brep is not None:  # a STEP/IGES part: its B-rep faces (workbench.export.faces)
+        from workbench.export.faces import faces_report
+
+        report["faces"] = faces_report(plan.part, plan)
     if fill_gaps is not None:
         report["fill_gaps"] = fill_gaps
     notes: list[str] = []

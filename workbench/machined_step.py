@@ -1,0 +1,207 @@
+"""The machined-parts suite as CAD models (build123d, extra ``workbench[cad-models]``): real holes,
+slots, pockets, bosses, fillets and chamfers, 250-520 mm, written as STEP (mm or inch), IGES and
+STL from the same B-rep, generated in code (nothing committed).
+
+``MACHINED_STEP_PARTS`` names the models; ``machined_model(name)`` builds one (a build123d Part);
+``write_machined(name, folder)`` writes its files; ``cad_bytes(shape, ...)`` writes any B-rep.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from workbench.errors import PartError
+
+#: STL export of the suite: the same chordal tolerance as the STEP reader's default (mm), and
+#: the reader's angular deflection, so the two tessellations are comparable.
+STL_TOLERANCE_MM = 0.5
+
+
+def _bd():
+    try:
+        import build123d
+    except ImportError:
+        raise PartError("the CAD machined suite needs build123d: pip install 'workbench[cad-models]'") from None
+    return build123d
+
+
+def plate_with_holes() -> object:
+    """400 x 250 x 20 mm plate: six through holes (two counterbored), two slots, chamfered top edges."""
+    bd = _bd()
+    with bd.BuildPart() as p:
+        bd.Box(400, 250, 20)
+        bd.chamfer(p.edges().group_by(bd.Axis.Z)[-1], 2)
+        top = p.faces().sort_by(bd.Axis.Z)[-1]
+        with bd.BuildSketch(top):
+            with bd.Locations((-120, 60), (120, 60), (-120, -60), (120, -60)):
+                bd.Circle(9)
+            with bd.Locations((0, 70), (0, -70)):
+                bd.SlotCenterToCenter(90, 18)
+        bd.extrude(amount=-20, mode=bd.Mode.SUBTRACT)
+        with bd.Locations(bd.Plane(top)):
+            with bd.Locations((-40, 0), (40, 0)):
+                bd.CounterBoreHole(radius=7, counter_bore_radius=13, counter_bore_depth=8)
+    return p.part
+
+
+def pocketed_block() -> object:
+    """300 x 220 x 80 mm block: a 180 x 120 x 40 mm pocket with 10 mm corners and a 5 mm floor
+    fillet, a round 60 mm pocket, rounded vertical edges."""
+    bd = _bd()
+    with bd.BuildPart() as p:
+        bd.Box(300, 220, 80)
+        bd.fillet(p.edges().filter_by(bd.Axis.Z), 12)
+        top = p.faces().sort_by(bd.Axis.Z)[-1]
+        with bd.BuildSketch(top):
+            with bd.Locations((-30, 0)):
+                bd.RectangleRounded(180, 120, 10)
+        bd.extrude(amount=-40, mode=bd.Mode.SUBTRACT)
+        floor = p.faces().filter_by(bd.Axis.Z).sort_by(bd.Axis.Z)[1]
+        bd.fillet(floor.edges(), 5)
+        with bd.BuildSketch(top):
+            with bd.Locations((105, 0)):
+                bd.Circle(30)
+        bd.extrude(amount=-25, mode=bd.Mode.SUBTRACT)
+    return p.part
+
+
+def flanged_bracket() -> object:
+    """320 x 160 mm L-bracket, 200 mm upright, 20 mm walls: a 15 mm fillet in the bend, chamfered
+    flange ends, four holes in the flange and two in the upright."""
+    bd = _bd()
+    with bd.BuildPart() as p:
+        with bd.Locations((0, 0, 10)):
+            bd.Box(320, 160, 20)
+        with bd.Locations((0, -70, 110)):
+            bd.Box(320, 20, 200)
+        bend = p.edges().filter_by(bd.Axis.X).group_by(bd.Axis.Z)[1].sort_by(bd.Axis.Y)[0:1]
+        inner = [e for e in p.edges().filter_by(bd.Axis.X) if abs(e.center().Z - 20) < 1e-6 and abs(e.center().Y + 60) < 1e-6]
+        bd.fillet(inner or bend, 15)
+        ends = [e for e in p.edges().filter_by(bd.Axis.Z) if abs(e.center().Y - 80) < 1e-6]
+        bd.chamfer(ends, 8)
+        with bd.Locations((-110, 30, 20), (110, 30, 20), (-40, 30, 20), (40, 30, 20)):
+            bd.Hole(8, 20)
+        side = bd.Plane.XZ.offset(60)
+        with bd.Locations(side):
+            with bd.Locations((-90, 130), (90, 130)):
+                bd.Hole(10, 20)
+    return p.part
+
+
+def housing_with_bosses() -> object:
+    """360 x 260 x 120 mm housing, hollow from below (10 mm walls), rounded corners, four bosses on
+    top (20 mm radius, 25 mm high) with 6 mm holes, a central 50 mm bore."""
+    bd = _bd()
+    with bd.BuildPart() as p:
+        with bd.Locations((0, 0, 60)):
+            bd.Box(360, 260, 120)
+        bd.fillet(p.edges().filter_by(bd.Axis.Z), 20)
+        bottom = p.faces().sort_by(bd.Axis.Z)[0]
+        bd.offset(amount=-10, openings=bottom)
+        with bd.Locations((-130, -85, 120), (130, -85, 120), (-130, 85, 120), (130, 85, 120)):
+            bd.Cylinder(20, 25, align=(bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN))
+        tops = p.faces().filter_by(bd.GeomType.PLANE).sort_by(bd.Axis.Z)[-4:]
+        for face in tops:
+            with bd.Locations(bd.Plane(face)):
+                bd.Hole(6, 25)
+        with bd.Locations((0, 0, 120)):
+            bd.Hole(25, 10)
+    return p.part
+
+
+def tray() -> object:
+    """520 x 340 x 60 mm tray: 8 mm walls, 12 mm inside corners and floor blend, 6 mm outer rounds."""
+    bd = _bd()
+    with bd.BuildPart() as p:
+        with bd.Locations((0, 0, 30)):
+            bd.Box(520, 340, 60)
+        bd.fillet(p.edges().filter_by(bd.Axis.Z), 20)
+        top = p.faces().sort_by(bd.Axis.Z)[-1]
+        with bd.BuildSketch(top):
+            bd.RectangleRounded(504, 324, 12)
+        bd.extrude(amount=-52, mode=bd.Mode.SUBTRACT)
+        floor = p.faces().filter_by(bd.Axis.Z).sort_by(bd.Axis.Z)[1]
+        bd.fillet(floor.edges(), 12)
+        bd.fillet(p.faces().sort_by(bd.Axis.Z)[-1].outer_wire().edges(), 3)
+    return p.part
+
+
+MACHINED_STEP_PARTS: dict[str, Callable[[], object]] = {
+    "plate_holes": plate_with_holes,
+    "pocketed_block": pocketed_block,
+    "flanged_bracket": flanged_bracket,
+    "housing_bosses": housing_with_bosses,
+    "tray": tray,
+}
+
+
+def machined_model(name: str):
+    """The build123d Part of the suite's model ``name``."""
+    if name not in MACHINED_STEP_PARTS:
+        raise PartError(f"no machined CAD model {name!r}: use one of {', '.join(MACHINED_STEP_PARTS)}")
+    return MACHINED_STEP_PARTS[name]()
+
+
+def cad_bytes(shape, kind: str = "step", unit: str = "MM") -> bytes:
+    """A B-rep (build123d shape or TopoDS_Shape, mm) as STEP (``unit`` MM, INCH, M) or IGES file
+    content; the unit is the one the file states, the geometry converted to it."""
+    from OCP.IGESControl import IGESControl_Writer
+    from OCP.Interface import Interface_Static
+    from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
+
+    from workbench.cad.reader import _ocp
+
+    _ocp()
+    topo = getattr(shape, "wrapped", shape)
+    with tempfile.TemporaryDirectory(prefix="workbench-cad-") as tmp:
+        path = Path(tmp) / f"part.{kind}"
+        if kind == "step":
+            writer = STEPControl_Writer()
+            Interface_Static.SetCVal_s("write.step.unit", unit)
+            try:
+                writer.Transfer(topo, STEPControl_AsIs)
+                writer.Write(str(path))
+            finally:
+                Interface_Static.SetCVal_s("write.step.unit", "MM")
+        else:
+            Interface_Static.SetIVal_s("write.iges.brep.mode", 1)  # solids (MSBO), not loose faces
+            writer = IGESControl_Writer({"MM": "MM", "INCH": "IN", "M": "M"}[unit], 1)
+            writer.AddShape(topo)
+            writer.ComputeModel()
+            writer.Write(str(path))
+        return path.read_bytes()
+
+
+def stl_bytes(shape, tolerance_mm: float = STL_TOLERANCE_MM) -> bytes:
+    """The same B-rep as binary STL, tessellated by build123d at ``tolerance_mm``."""
+    bd = _bd()
+    from workbench.cad.reader import ANGULAR_DEFLECTION_DEG
+
+    with tempfile.TemporaryDirectory(prefix="workbench-cad-") as tmp:
+        path = Path(tmp) / "part.stl"
+        import math
+
+        bd.export_stl(shape, str(path), tolerance=tolerance_mm, angular_tolerance=math.radians(ANGULAR_DEFLECTION_DEG))
+        return path.read_bytes()
+
+
+def write_machined(name: str, folder: str | Path, formats: tuple[str, ...] = ("step", "stl")) -> dict[str, Path]:
+    """Write model ``name`` as ``folder/name.step`` (mm), ``name_inch.step``, ``name.igs``,
+    ``name.stl`` for the formats asked (step, step-inch, iges, stl); returns {format: path}."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    model = machined_model(name)
+    makers = {
+        "step": (f"{name}.step", lambda: cad_bytes(model, "step", "MM")),
+        "step-inch": (f"{name}_inch.step", lambda: cad_bytes(model, "step", "INCH")),
+        "iges": (f"{name}.igs", lambda: cad_bytes(model, "iges", "MM")),
+        "stl": (f"{name}.stl", lambda: stl_bytes(model)),
+    }
+    out = {}
+    for fmt in formats:
+        file_name, make = makers[fmt]
+        out[fmt] = folder / file_name
+        out[fmt].write_bytes(make())
+    return out
