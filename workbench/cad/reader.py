@@ -29,6 +29,9 @@ ANGULAR_DEFLECTION_DEG = 10.0
 FILE_UNIT_NAMES = {"millimetre": "mm", "millimeter": "mm", "mm": "mm", "inch": "in", "in": "in", "metre": "m",
                    "meter": "m", "m": "m"}  # fmt: skip
 
+#: Vertices of the tessellation are rounded to this grid (mm): far below any tolerance.
+VERTEX_GRID_MM = 1e-6
+
 INSTALL_HINT = "install workbench[cad] (pip install 'workbench[cad]', which brings cadquery-ocp)"
 
 
@@ -376,6 +379,9 @@ def read_cad_bytes(
             listing = ", ".join(f"{k}:{n or '(unnamed)'}" for k, n in enumerate(names))
             warnings.append(f"{len(solids)} solids ({listing}) planned together: give --solid NAME|INDEX for one")
     vertices, triangles, info = tessellate(shapes, owners, float(tolerance_mm))
+    # Round to VERTEX_GRID_MM: the unit conversion leaves ~1e-12 mm noise (an inch file states 12
+    # digits), which would otherwise break ties in the planner differently for mm and inch files.
+    vertices = np.round(vertices / VERTEX_GRID_MM) * VERTEX_GRID_MM
     if len(triangles) == 0:
         raise PartError(f"{label}: its faces could not be tessellated (no triangles): the B-rep is broken")
     brep = BrepFaces(

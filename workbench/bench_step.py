@@ -1,0 +1,132 @@
+"""Bench: the machined suite planned from STEP and from its STL (same model, same tessellation
+tolerance), and STEP load + tessellation time against the face count.
+
+For each model of ``workbench.machined_step`` the bench writes the STEP and the STL, times loading
+each (the STEP time is OpenCASCADE's read, transfer and tessellation plus the mesh cleaning), plans
+both with the same ScanParams (the core's plan, no robot: ``plan --robot none``) and compares
+regions, lines, scan/transit/path length and coverage. Coverage is independent of either plan's
+mesh: the planned scan poses of each plan are simulated (workbench.sim's line scanner, embree)
+against one reference surface, the STEP tessellated 5x finer, and the reference's scannable area
+(not fixture-facing) is sampled every 2 mm; a sample is measured within the footprint radius of a
+measured point (``workbench.sim.coverage``'s definition).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.params import ScanParams
+
+
+def _median_s(fn, repeats: int):
+    times, value = [], None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        value = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), value
+
+
+def planned_coverage(plan, reference, spacing_mm: float = 2.0, seed: int = 0) -> float:
+    """Area fraction of ``reference``'s scannable surface (a Part; facets not fixture-facing, all
+    with ``scan_all``) measured by ``plan``'s planned scan poses, simulated against ``reference``."""
+    from scipy.spatial import cKDTree
+
+    from workbench.frames import make_pose, matrix_from_quat_wxyz
+    from workbench.part import facet_normals, fixture_facets
+    from workbench.sim.coverage import footprint_radius_mm, sample_surface
+    from workbench.sim.scanner import LineScanner, RayCaster, simulate_scans
+
+    path = plan.path
+    rows = np.flatnonzero(np.asarray(path.kind) == 1)
+    T = make_pose(matrix_from_quat_wxyz(path.quat_wxyz[rows]), path.positions[rows])
+    scanner = LineScanner.from_params(plan.params)
+    caster = RayCaster(reference.vertices, reference.faces)
+    scan = simulate_scans(caster, T, scanner, pose_index=rows, seed=seed)
+    normals = facet_normals(reference.vertices[reference.faces])
+    scannable = np.arange(reference.facet_count) if plan.params.scan_all else np.flatnonzero(~fixture_facets(normals))
+    samples = sample_surface(reference.vertices, reference.faces, scannable, spacing_mm=spacing_mm, seed=seed)
+    pts = scan.points_part()
+    if len(pts) == 0:
+        return 0.0
+    dist, _ = cKDTree(pts).query(samples.points, k=1, distance_upper_bound=footprint_radius_mm(scanner, plan.params.step_mm))
+    return float(samples.weight[np.isfinite(dist)].sum() / samples.weight.sum())
+
+
+def _figures(plan) -> dict:
+    from workbench.export.report import plan_totals
+
+    t = plan_totals(plan)
+    return {k: t[k] for k in ("regions", "layers", "lines", "viewpoints", "scan_length_mm", "transit_length_mm",
+                              "path_length_mm")}  # fmt: skip
+
+
+def bench_step(
+    names: tuple[str, ...] | None = None, params: ScanParams | None = None, repeats: int = 1, coverage: bool = True
+) -> list[dict]:
+    """One row per model: faces, facets, load times (s), plan figures from STEP and STL, coverage."""
+    from workbench.cad.faces import FACE_TYPES, ROLES, FaceRules, classify_faces, face_geometry
+    from workbench.cad.reader import default_tolerance_mm
+    from workbench.machined_step import MACHINED_STEP_PARTS, write_machined
+    from workbench.part import load_part
+    from workbench.plan.pipeline import plan_part
+
+    params = params or ScanParams()
+    tol = default_tolerance_mm(params.scan_width_mm, params.step_mm)
+    rows = []
+    for name in names or tuple(MACHINED_STEP_PARTS):
+        with tempfile.TemporaryDirectory(prefix="workbench-step-bench-") as tmp:
+            t0 = time.perf_counter()
+            files = write_machined(name, Path(tmp), ("step", "stl"))
+            model_s = time.perf_counter() - t0
+            step_s, step_part = _median_s(lambda f=files: load_part(f["step"], tolerance_mm=tol), repeats)
+            stl_s, stl_part = _median_s(lambda f=files: load_part(f["stl"]), repeats)
+            reference = load_part(files["step"], tolerance_mm=tol / 5.0) if coverage else None
+        brep = step_part.brep
+        roles = classify_faces(face_geometry(step_part.vertices, step_part.faces, brep), brep, FaceRules.from_params(params))
+        row = {
+            "part": name,
+            "extents_mm": [round(float(e)) for e in step_part.extents_mm],
+            "faces": brep.face_count,
+            "face_types": {FACE_TYPES[k]: int(np.count_nonzero(brep.types == k)) for k in np.unique(brep.types)},
+            "face_roles": {ROLES[k]: int(np.count_nonzero(roles == k)) for k in range(len(ROLES))},
+            "step_facets": step_part.facet_count,
+            "stl_facets": stl_part.facet_count,
+            "model_s": model_s,
+            "step_load_s": step_s,
+            "stl_load_s": stl_s,
+        }
+        for label, part in (("step", step_part), ("stl", stl_part)):
+            t0 = time.perf_counter()
+            plan = plan_part(part, params)
+            row[f"{label}_plan_s"] = time.perf_counter() - t0
+            row[label] = _figures(plan)
+            if coverage:
+                row[label]["coverage"] = planned_coverage(plan, reference)
+        rows.append(row)
+    return rows
+
+
+def bench_step_lines(rows: list[dict]) -> list[str]:
+    """Markdown tables of ``bench_step`` rows for docs/benchmarks.md."""
+    out = [
+        "| part | faces | STEP facets | STEP load + tessellate, s | STL load, s | hole walls | blends |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        out.append(f"| {r['part']} | {r['faces']} | {r['step_facets']:,} | {r['step_load_s']:.3f} | {r['stl_load_s']:.3f} | "
+                   f"{r['face_roles']['hole_wall']} | {r['face_roles']['blend']} |")  # fmt: skip
+    out += ["", "| part | from | regions | lines | scan mm | transit mm | path mm | coverage |",
+            "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for r in rows:
+        for label in ("step", "stl"):
+            f = r[label]
+            cov = f"{100 * f['coverage']:.2f}%" if "coverage" in f else ""
+            out.append(f"| {r['part']} | {label.upper()} | {f['regions']} | {f['lines']} | {f['scan_length_mm']:.0f} | "
+                       f"{f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
+    return out
