@@ -31,7 +31,7 @@ def test_models_are_solid_machined_parts(name, tmp_path):
 
 def test_bench_step_rows(tmp_path):
     (row,) = bench_step(("flanged_bracket",), coverage=False)
-    assert row["faces"] == 17 and row["step_facets"] == row["stl_facets"]
+    assert row["faces"] == 17 and 0.5 < row["step_facets"] / row["stl_facets"] < 2
     assert row["face_roles"]["hole_wall"] == 6 and row["step_load_s"] > 0
     for label in ("step", "stl"):
         assert row[label]["regions"] > 0 and row[label]["path_length_mm"] > row[label]["scan_length_mm"] > 0

@@ -169,7 +169,7 @@ def _nan_stl(mk, value):
         ("inf_stl", "NaN or infinite"),
         ("nan_obj", "NaN or infinite"),
         ("degenerate", "degenerate"),
-        ("suffix_step", "unsupported file type"),
+        ("suffix_step", "names no FILE_SCHEMA"),
         ("suffix_none", "unsupported file type"),
         ("ply_garbage", "could not be read"),
         ("obj_bad_index", "could not be read|do not exist"),
@@ -190,7 +190,7 @@ def test_load_errors_are_part_errors_with_a_message(tmp_path, mk, case, match):
             "p.stl",
             mk.binary_stl(np.array([[[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 0, 0], [0, 0, 0], [1, 1, 0]]], float)),
         ),
-        "suffix_step": ("p.step", b"ISO-10303-21;"),
+        "suffix_step": ("p.step", b"ISO-10303-21;"),  # a STEP header and nothing else
         "suffix_none": ("part", mk.binary_stl(SQUARE_V[SQUARE_F])),
         "ply_garbage": ("p.ply", rng.bytes(300)),
         "obj_bad_index": ("p.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"),

@@ -112,8 +112,25 @@ def bench_step(
     return rows
 
 
-def bench_step_lines(rows: list[dict]) -> list[str]:
-    """Markdown tables of ``bench_step`` rows for docs/benchmarks.md."""
+def step_scaling(grids: tuple[int, ...] = (2, 6, 12, 20), repeats: int = 3) -> list[dict]:
+    """STEP load + tessellation time (s, median) against the face count: perforated plates."""
+    from workbench.cad.reader import default_tolerance_mm
+    from workbench.machined_step import cad_bytes, perforated_plate
+    from workbench.part import part_from_bytes
+
+    d = ScanParams()
+    tol = default_tolerance_mm(d.scan_width_mm, d.step_mm)
+    rows = []
+    for n in grids:
+        data = cad_bytes(perforated_plate(n), "step", "MM")
+        load_s, part = _median_s(lambda data=data: part_from_bytes(data, "step", name=f"grid{n}", tolerance_mm=tol), repeats)
+        rows.append({"holes": n * n, "faces": part.brep.face_count, "facets": part.facet_count,
+                     "step_bytes": len(data), "load_s": load_s})  # fmt: skip
+    return rows
+
+
+def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> list[str]:
+    """Markdown tables of ``bench_step`` (and ``step_scaling``) rows for docs/benchmarks.md."""
     out = [
         "| part | faces | STEP facets | STEP load + tessellate, s | STL load, s | hole walls | blends |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -129,4 +146,9 @@ def bench_step_lines(rows: list[dict]) -> list[str]:
             cov = f"{100 * f['coverage']:.2f}%" if "coverage" in f else ""
             out.append(f"| {r['part']} | {label.upper()} | {f['regions']} | {f['lines']} | {f['scan_length_mm']:.0f} | "
                        f"{f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
+    if scaling:
+        out += ["", "| perforated plate: holes | faces | facets | STEP kB | load + tessellate, s | ms per face |",
+                "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+        out += [f"| {r['holes']} | {r['faces']} | {r['facets']:,} | {r['step_bytes'] / 1024:.0f} | {r['load_s']:.3f} | "
+                f"{1000 * r['load_s'] / r['faces']:.2f} |" for r in scaling]  # fmt: skip
     return out

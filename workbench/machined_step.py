@@ -128,6 +128,22 @@ def tray() -> object:
     return p.part
 
 
+def perforated_plate(holes_per_side: int) -> object:
+    """400 x 400 x 20 mm plate with a square grid of 8 mm through holes, rounded corners: a face
+    count that grows with the grid (4 + 2 + 1 per hole, about), for load-time scaling."""
+    bd = _bd()
+    n = int(holes_per_side)
+    pitch = 360.0 / max(n, 1)
+    with bd.BuildPart() as p:
+        bd.Box(400, 400, 20)
+        bd.fillet(p.edges().filter_by(bd.Axis.Z), 10)
+        with bd.BuildSketch(p.faces().sort_by(bd.Axis.Z)[-1]):
+            with bd.GridLocations(pitch, pitch, n, n):
+                bd.Circle(4)
+        bd.extrude(amount=-20, mode=bd.Mode.SUBTRACT)
+    return p.part
+
+
 MACHINED_STEP_PARTS: dict[str, Callable[[], object]] = {
     "plate_holes": plate_with_holes,
     "pocketed_block": pocketed_block,

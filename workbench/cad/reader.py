@@ -270,11 +270,25 @@ def _sew(shape, tolerance_mm: float):
     return sewn
 
 
+def _mesh_parameters(tolerance_mm: float):
+    """BRepMesh parameters: chordal ``tolerance_mm``, ANGULAR_DEFLECTION_DEG, in parallel, with the
+    Delabella triangulator (the default Watson one is ~10x slower on a plane with hundreds of holes:
+    41 s against 3.5 s for a 400-hole plate)."""
+    from OCP.IMeshTools import IMeshTools_MeshAlgoType, IMeshTools_Parameters
+
+    p = IMeshTools_Parameters()
+    p.Deflection = float(tolerance_mm)
+    p.Angle = math.radians(ANGULAR_DEFLECTION_DEG)
+    p.Relative = False
+    p.InParallel = True
+    p.MeshAlgo = IMeshTools_MeshAlgoType.IMeshTools_MeshAlgoType_Delabella
+    return p
+
+
 def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, dict]:
     """(vertices (n, 3) mm, triangles (m, 3), face arrays) of the faces of ``shapes``.
 
-    Faces are meshed with OpenCASCADE's BRepMesh (chordal ``tolerance_mm``, angular
-    ANGULAR_DEFLECTION_DEG); a reversed face's triangles are flipped so they wind outward.
+    Faces are meshed with OpenCASCADE's BRepMesh (``_mesh_parameters``); a reversed face's triangles are flipped so they wind outward.
     """
     from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
@@ -286,7 +300,7 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
     info: dict[str, list] = {k: [] for k in ("types", "origin", "axis", "radius", "minor", "half", "solid")}
     offset = 0
     for shape, owner in zip(shapes, solid_index, strict=True):
-        BRepMesh_IncrementalMesh(shape, float(tolerance_mm), False, math.radians(ANGULAR_DEFLECTION_DEG), True)
+        BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm))
         for face_shape in _subshapes(shape, TopAbs_FACE):
             face = TopoDS.Face(face_shape) if hasattr(TopoDS, "Face") else TopoDS.Face_s(face_shape)
             loc = TopLoc_Location()
