@@ -123,7 +123,7 @@ def step_scaling(grids: tuple[int, ...] = (2, 6, 12, 20), repeats: int = 3) -> l
     rows = []
     for n in grids:
         data = cad_bytes(perforated_plate(n), "step", "MM")
-        load_s, part = _median_s(lambda data=data: part_from_bytes(data, "step", name=f"grid{n}", tolerance_mm=tol), repeats)
+        load_s, part = _median_s(lambda data=data, n=n: part_from_bytes(data, "step", name=f"grid{n}", tolerance_mm=tol), repeats)
         rows.append({"holes": n * n, "faces": part.brep.face_count, "facets": part.facet_count,
                      "step_bytes": len(data), "load_s": load_s})  # fmt: skip
     return rows

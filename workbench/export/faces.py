@@ -91,7 +91,7 @@ def faces_report(part, plan) -> dict[str, Any] | None:
     seeds = np.flatnonzero(role == VIEW_SEED)
     return {
         "source": {
-            "format": brep.source_format, "file_unit": brep.file_unit, "tolerance_mm": _f(brep.tolerance_mm, 4),
+            "format": brep.source_format, "file_unit": brep.file_unit, "tolerance_mm": float(brep.tolerance_mm),
             "solids": brep.solid_count, "solids_planned": sorted({int(s) for s in brep.solid}),
             "solid_names": list(brep.solid_names),
         },

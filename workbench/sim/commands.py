@@ -131,7 +131,10 @@ def recreate(plan_dir, cell_path: str | None = None):
         spec = source if Path(source).exists() else str(d / Path(source).name)
         if not Path(spec).exists():
             raise SimulationError(f"the part file {source} named in {plan_json} is gone: put it back or re-plan")
-    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)))
+    cad = (doc.get("faces") or {}).get("source") or {}  # a STEP/IGES part: same tessellation and solid
+    one_solid = cad.get("solids_planned", []) if cad.get("solids", 1) > 1 and len(cad.get("solids_planned", [])) == 1 else [None]
+    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)),
+                        tolerance_mm=cad.get("tolerance_mm"), solid=one_solid[0])  # fmt: skip
     known = {f.name for f in fields(ScanParams)}
     params = ScanParams(**{k: v for k, v in (doc.get("params") or {}).items() if k in known})
     frames = doc["frames"]
