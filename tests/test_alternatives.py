@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from workbench.errors import ParameterError, PlanError
-from workbench.export.report import plan_report, program_csv
+from workbench.export.csv import program_csv
+from workbench.export.report import plan_report
 from workbench.frames import angle_between_deg, matrix_from_quat_wxyz
 from workbench.params import ScanParams
 from workbench.part import part_from_arrays, refine
@@ -24,8 +25,8 @@ from workbench.plan.alternatives import (
     METHODS,
     _weighted_kmeans,
     kmeans_segment,
-    plan_with_method,
 )
+from workbench.plan.alternatives import plan as make_plan
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
 from workbench.plan.path import EXACT_LIMIT, KINDS, variant_corners
@@ -40,12 +41,12 @@ ids = "-".join
 
 @pytest.fixture(scope="module")
 def plans(bench_parts, bench_plans):
-    out = {key: plan_with_method(bench_parts[key[0]], ScanParams(), key[1]) for key in CASES}
+    out = {key: make_plan(bench_parts[key[0]], ScanParams(), key[1]) for key in CASES}
     # Extra: thin layers, a narrow line and the scanner close to the part (more than EXACT_LIMIT
     # layers, so the heuristic ordering; many lines; transits that rise to the safe height).
     thin = ScanParams(depth_of_field_mm=12.0, scan_width_mm=50.0, step_mm=4.0, standoff_mm=60.0, clearance_mm=20.0)
     for method in METHODS:
-        out["freeform-thin", method] = plan_with_method(bench_parts["freeform"], thin, method)
+        out["freeform-thin", method] = make_plan(bench_parts["freeform"], thin, method)
     return out
 
 
@@ -114,7 +115,26 @@ def test_kmeans_cap_gives_a_clear_error(bench_parts):
 
 def test_unknown_method_lists_the_methods(bench_parts):
     with pytest.raises(ParameterError, match="article, article-rect, article-unordered, kmeans, box"):
-        plan_with_method(bench_parts["airfoil"], ScanParams(), "wu")
+        make_plan(bench_parts["airfoil"], ScanParams(), "wu")
+
+
+def test_one_pipeline_serves_every_method(bench_parts):
+    """plan(..., pipeline=) caches per stage and method: the same plan as a fresh run, a step change
+    re-runs only viewpoints and path, and methods never share their segment-onwards entries."""
+    from workbench.plan.pipeline import Pipeline
+
+    part, pipe = bench_parts["rotary"], Pipeline()
+    for method in ("article", "kmeans"):
+        fresh = make_plan(part, ScanParams(), method)
+        first = make_plan(part, ScanParams(), method, pipeline=pipe)
+        again = make_plan(part, ScanParams(), method, pipeline=pipe)
+        assert first.method == again.method == method
+        assert again.cached == STAGES
+        np.testing.assert_array_equal(first.path.positions, fresh.path.positions)
+        np.testing.assert_array_equal(again.segmentation.label, fresh.segmentation.label)
+        stepped = make_plan(part, ScanParams(step_mm=2.0), method, pipeline=pipe)
+        assert stepped.cached == ("refine", "segment", "layers", "rectangles", "lines")
+    assert make_plan(part, ScanParams(), "box", pipeline=pipe).cached == ("refine",)
 
 
 @pytest.mark.parametrize("name", ["airfoil", "freeform", "rotary"])
@@ -340,7 +360,7 @@ def test_timings_and_exports(plans, method):
 def test_baselines_on_random_heightfields(mk, method, seed):
     v, f = mk.heightfield(seed, n=10, amplitude=150.0)
     part = part_from_arrays(v, f, name="hf")
-    plan = plan_with_method(part, ScanParams(step_mm=5.0), method)
+    plan = make_plan(part, ScanParams(step_mm=5.0), method)
     seg, mesh = plan.segmentation, plan.mesh
     ok = seg.label >= 0
     assert angle_between_deg(mesh.normals[ok], seg.axes[seg.label[ok]]).max() <= 30.0 + 1e-9
@@ -368,7 +388,7 @@ def test_robot_stage_reaches_the_scan_poses(plans, cell, key):
 
 
 def test_method_table_differences_and_markdown(bench_parts, tmp_path):
-    from workbench.bench_methods import differences, markdown, method_table
+    from workbench.bench.methods import differences, markdown, method_table
 
     table = method_table({"airfoil": bench_parts["airfoil"]}, repeats=1, robot=False)
     assert [r["method"] for r in table] == list(METHODS)
@@ -384,7 +404,7 @@ def test_method_table_differences_and_markdown(bench_parts, tmp_path):
     header = next(line for line in text.splitlines() if line.startswith("| part | method |"))
     assert all(row.count("|") == header.count("|") for row in rows[: len(table) + 1])
     pytest.importorskip("matplotlib")
-    from workbench.bench_methods import plot_methods, plot_scaling
+    from workbench.bench.methods import plot_methods, plot_scaling
 
     paths = plot_methods(table, tmp_path)
     paths.append(plot_scaling([{"facets": n, "plan_ms": n / 100.0} for n in (1_000, 10_000)], tmp_path))
@@ -393,7 +413,7 @@ def test_method_table_differences_and_markdown(bench_parts, tmp_path):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_simulated_coverage_of_each_method(plans, cell, method):
-    from workbench.bench_methods import sim_coverage
+    from workbench.bench.methods import sim_coverage
     from workbench.robot.program import run_robot_stages
 
     plan = plans["rotary", method]

@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("OCP")
 pytest.importorskip("build123d")
 
-from workbench.bench_step import bench_step, bench_step_lines  # noqa: E402
+from workbench.bench.step import bench_step, bench_step_lines  # noqa: E402
 from workbench.cad.faces import BLEND, HOLE_WALL, FaceRules, classify_faces, face_geometry  # noqa: E402
 from workbench.machined_step import MACHINED_STEP_PARTS, write_machined  # noqa: E402
 from workbench.params import ScanParams  # noqa: E402

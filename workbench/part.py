@@ -22,7 +22,7 @@ from workbench.errors import PartError
 from workbench.frames import unit, unit_scale_mm
 
 if TYPE_CHECKING:
-    from workbench.cad.faces import BrepFaces
+    from workbench.cad.brep import BrepFaces
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
 #: CAD files (B-rep), read through OpenCASCADE (extra ``workbench[cad]``): workbench.cad.reader.
@@ -62,7 +62,7 @@ class Part:
 
     vertices: (n, 3) float mm; faces: (m, 3) int64. ``key`` identifies the content for caching.
     ``brep``: for a part read from STEP/IGES, the B-rep face of every triangle with the faces'
-    types and parameters (``workbench.cad.faces.BrepFaces``); None for a mesh file.
+    types and parameters (``workbench.cad.brep.BrepFaces``); None for a mesh file.
     """
 
     name: str
@@ -261,11 +261,9 @@ def part_from_bytes(
     if f".{file_type.lower().lstrip('.')}" in CAD_SUFFIXES:
         from workbench.cad.reader import read_cad_bytes
 
-        part = read_cad_bytes(data, file_type, name=name, source=source, tolerance_mm=tolerance_mm, solid=solid)
-        return part if scale == 1.0 else part_from_arrays(
-            part.vertices, part.faces, name=name, source=source, scale=scale, brep=part.brep,
-            units_label=part.units, extra_warnings=part.report.warnings,
-        )  # fmt: skip
+        cad = read_cad_bytes(data, file_type, name=name, source=source, tolerance_mm=tolerance_mm, solid=solid)
+        return part_from_arrays(cad.vertices, cad.triangles, name=name, source=source, units="mm", scale=scale,
+                                brep=cad.brep, extra_warnings=cad.warnings, units_label=cad.units)  # fmt: skip
     try:
         loaded = trimesh.load(io.BytesIO(data), file_type=file_type, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for a bad file

@@ -4,7 +4,7 @@ The file's length unit is read from the file (STEP: the representation's LENGTH_
 global section's unit flag); OpenCASCADE converts the geometry to millimetres on transfer. Each
 B-rep face is tessellated with a chordal (linear) deflection ``tolerance_mm`` and an angular
 deflection, and every triangle keeps the face it came from, with the face's surface type and
-parameters (``workbench.cad.faces.BrepFaces``).
+parameters (``workbench.cad.brep.BrepFaces``).
 """
 
 from __future__ import annotations
@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from workbench.cad.faces import BSPLINE, CONE, CYLINDER, OTHER, PLANE, SPHERE, TORUS, BrepFaces
+from workbench.cad.brep import BSPLINE, CONE, CYLINDER, OTHER, PLANE, SPHERE, TORUS, BrepFaces
 from workbench.errors import PartError
 
 #: STEP application protocols whose part geometry the reader takes (FILE_SCHEMA names, prefixes).
@@ -328,6 +329,18 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
     return np.vstack(verts), np.vstack(tris), info
 
 
+@dataclass(frozen=True, eq=False)
+class CadMesh:
+    """A tessellated STEP/IGES file: vertices (n, 3) mm, triangles (m, 3), their B-rep faces, the
+    reader's warnings and the file's unit as ``Part.units`` names it (mm, in, m or the file's name)."""
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    brep: BrepFaces
+    warnings: tuple[str, ...]
+    units: str
+
+
 def read_cad_bytes(
     data: bytes,
     file_type: str,
@@ -335,15 +348,15 @@ def read_cad_bytes(
     source: str | None = None,
     tolerance_mm: float | None = None,
     solid: str | int | None = None,
-):
-    """Read STEP/IGES content into a Part in mm with its B-rep faces (``Part.brep``).
+) -> CadMesh:
+    """Read STEP/IGES content (``file_type`` step, stp, iges, igs) into a tessellated CadMesh in mm.
 
     ``tolerance_mm``: chordal deflection (default ``default_tolerance_mm`` of the default scan
-    parameters). ``solid``: plan only that solid (name or 0-based index); by default every solid
-    of the file is planned together as one part. Raises PartError for every bad input.
+    parameters). ``solid``: only that solid (name or 0-based index); by default every solid of the
+    file, together as one part. Raises PartError for every bad input. ``workbench.part.load_part``
+    and ``part_from_bytes`` call this and clean the result into a Part (``Part.brep``).
     """
     from workbench.params import ScanParams
-    from workbench.part import part_from_arrays
 
     label = source or name
     kind = "step" if file_type.lower().lstrip(".") in ("step", "stp") else "iges"
@@ -414,5 +427,4 @@ def read_cad_bytes(
         solid_names=tuple(chosen_names),
     )
     units = FILE_UNIT_NAMES.get(unit.lower(), unit)
-    return part_from_arrays(vertices, triangles, name=name, source=source, units="mm", brep=brep,
-                            extra_warnings=tuple(warnings), units_label=units)  # fmt: skip
+    return CadMesh(vertices, triangles, brep, tuple(warnings), units)
