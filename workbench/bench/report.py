@@ -146,6 +146,10 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     lines += bench_sim_lines(bench_sim(quick=quick))
     lines += bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
 
+    from workbench.bench.step import step_section
+
+    lines += step_section(quick)
+
     real_parts_loaded, real_notes = load_real_parts(real_meshes)
     lines += methods_section(quick, out.parent, real_parts_loaded)
 

@@ -152,3 +152,25 @@ def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> lis
         out += [f"| {r['holes']} | {r['faces']} | {r['facets']:,} | {r['step_bytes'] / 1024:.0f} | {r['load_s']:.3f} | "
                 f"{1000 * r['load_s'] / r['faces']:.2f} |" for r in scaling]  # fmt: skip
     return out
+
+
+def step_section(quick: bool = False) -> list[str]:
+    """docs/benchmarks.md's section: the machined suite from STEP and from STL, and STEP load time
+    against the face count. ``quick``: the bracket only, no coverage, two plate sizes."""
+    head = ["", "## STEP input: the machined suite from STEP and from its STL; load time against faces", ""]
+    try:
+        import build123d  # noqa: F401
+        import OCP  # noqa: F401
+    except ImportError:
+        return head + ["Not run: needs `pip install 'workbench[cad,cad-models]'` (OpenCASCADE, build123d).", ""]
+    rows = bench_step(("flanged_bracket",) if quick else None, repeats=1 if quick else 3, coverage=not quick)
+    scaling = step_scaling((2, 6) if quick else (2, 6, 12, 20), repeats=1 if quick else 3)
+    text = [
+        "Each model (workbench/machined_step.py, build123d) is written as STEP and as STL (build123d's",
+        "tessellation at the same 0.5 mm chordal tolerance); both are planned with the default parameters",
+        "(no robot). STEP load = OpenCASCADE read + transfer + tessellation + the mesh cleaning. Coverage:",
+        "the planned scan poses simulated against one reference (the STEP at 0.1 mm), 2 mm samples of its",
+        "scannable area. Hole walls and blends: `workbench.cad.faces.classify_faces` (see FaceRules).",
+        "",
+    ]
+    return head + text + bench_step_lines(rows, scaling) + [""]
