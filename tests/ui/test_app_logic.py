@@ -193,13 +193,32 @@ def test_good_upload_replans(app):
     assert app.wait_idle(30) and app.plan.part.name == "rotary"
 
 
+def test_step_upload_plans_with_faces(app):
+    pytest.importorskip("OCP")
+    bd = pytest.importorskip("build123d")
+    from workbench.cad.faces import face_type_colours
+    from workbench.machined_step import cad_bytes
+
+    with bd.BuildPart() as p:
+        bd.Box(120, 80, 30)
+        with bd.Locations((30, 0, 15)):
+            bd.Hole(5, 30)
+    assert app.load_upload("block.step", cad_bytes(p.part, "step", "INCH"))
+    assert app.wait_idle(60)
+    part = app.plan.part
+    assert part.name == "block" and part.brep is not None and part.units == "in"
+    assert np.allclose(part.extents_mm, [120, 80, 30], atol=1e-6)
+    assert app.plan.mesh.face_id is not None and face_type_colours(part).shape == (part.facet_count, 3)
+
+
 @pytest.mark.parametrize(
     "name, content, why",
     [
         ("bad.stl", b"this is a text file, not a mesh\n", "holds no facets"),
         ("empty.stl", b"", "empty"),
         ("broken.stl", ROTARY_STL.read_bytes()[:1000], "holds no facets"),
-        ("part.step", b"ISO-10303-21;", "unsupported file type"),
+        ("part.step", b"ISO-10303-21;", "names no FILE_SCHEMA"),  # STEP goes to the CAD reader
+        ("part.dxf", b"0\nSECTION\n", "unsupported file type"),
     ],
 )
 def test_bad_upload_notifies_and_keeps_the_plan(app, name, content, why):
