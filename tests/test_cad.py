@@ -123,6 +123,7 @@ def test_refinement_inherits_face_ids_and_plan_json_lists_faces(block_step):
     (hole,) = faces["hole_walls"]
     assert hole["radius_mm"] == pytest.approx(5.0) and hole["depth_mm"] == pytest.approx(30.0)
     assert hole["visible_depth_mm"] == pytest.approx(10 * np.tan(np.radians(30)), abs=1e-3)
+    assert hole["centre_mm"] == pytest.approx([30.0, 0.0, 0.0], abs=1e-6)  # mid-depth on the hole's axis
     assert len(faces["blends"]) == 4 and {b["radius_mm"] for b in faces["blends"]} == {6.0}
     assert all(len(b["between_faces"]) >= 2 for b in faces["blends"])
     scanned = [f for f in faces["faces"] if f["regions"]]

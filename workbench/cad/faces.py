@@ -46,7 +46,8 @@ class FaceGeometry:
     """What the tessellation says about each face (all (F,) unless named).
 
     area_mm2; size_mm: the diagonal of the face's bounding box; depth_mm: extent along the axis
-    (cylinder, cone; NaN otherwise); span_deg: angle the face turns around its axis (cylinder, cone);
+    (cylinder, cone; NaN otherwise); centre_mm (F, 3): for those, the axis point at the middle of
+    that extent (else the bounding-box centre); span_deg: angle the face turns around its axis (cylinder, cone);
     concave: the outward normal points towards the axis (a hole wall, an inside fillet);
     neighbours: tuple of arrays, the faces sharing a mesh edge with each face.
     """
@@ -54,6 +55,7 @@ class FaceGeometry:
     area_mm2: np.ndarray
     size_mm: np.ndarray
     depth_mm: np.ndarray
+    centre_mm: np.ndarray
     span_deg: np.ndarray
     concave: np.ndarray
     neighbours: tuple[np.ndarray, ...]
@@ -80,6 +82,7 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray, brep: BrepFaces) -> F
 
     axial = np.isin(brep.types, (CYLINDER, CONE, TORUS))
     depth = np.full(F, np.nan)
+    centre = np.where(np.isfinite(lo), 0.5 * (lo + hi), np.nan)
     span = np.full(F, np.nan)
     concave = np.zeros(F, dtype=bool)
     ax = np.nan_to_num(brep.axis[fid])
@@ -96,6 +99,7 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray, brep: BrepFaces) -> F
             continue
         heights = ((tri[mine] - brep.origin[f]) @ brep.axis[f]).ravel()
         depth[f] = float(np.ptp(heights))
+        centre[f] = brep.origin[f] + 0.5 * (heights.min() + heights.max()) * brep.axis[f]
         span[f] = _angular_span_deg(radial[mine], brep.axis[f])
     # Face adjacency across mesh edges whose two triangles belong to different faces.
     topo = edge_topology(faces)
@@ -110,8 +114,8 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray, brep: BrepFaces) -> F
                       axis=0)  # fmt: skip
     starts = np.searchsorted(pairs[:, 0], np.arange(F + 1)) if len(pairs) else np.zeros(F + 1, dtype=np.int64)
     neighbours = tuple(pairs[starts[f] : starts[f + 1], 1].copy() for f in range(F))
-    result = FaceGeometry(face_area, size, depth, span, concave, neighbours)
-    _readonly(face_area, size, depth, span, concave)
+    result = FaceGeometry(face_area, size, depth, centre, span, concave, neighbours)
+    _readonly(face_area, size, depth, centre, span, concave)
     return result
 
 

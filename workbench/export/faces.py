@@ -57,7 +57,7 @@ def faces_report(part, plan) -> dict[str, Any] | None:
         if t == "plane":
             row.update(normal=_v(brep.axis[f]), origin_mm=_v(brep.origin[f], 3))
         elif t in ("cylinder", "cone", "torus"):
-            row.update(axis=_v(brep.axis[f]), axis_point_mm=_v(brep.origin[f], 3), radius_mm=_f(brep.radius[f]),
+            row.update(axis=_v(brep.axis[f]), centre_mm=_v(geo.centre_mm[f], 3), radius_mm=_f(brep.radius[f]),
                        concave=bool(geo.concave[f]))  # fmt: skip
             if t != "torus":
                 row.update(depth_mm=_f(geo.depth_mm[f]), span_deg=_f(geo.span_deg[f], 1))
@@ -77,7 +77,7 @@ def faces_report(part, plan) -> dict[str, Any] | None:
     holes = [
         {"face": f, "type": FACE_TYPES[brep.types[f]], "radius_mm": _f(brep.radius[f]), "depth_mm": _f(geo.depth_mm[f]),
          "visible_depth_mm": _f(visible[f]), "area_mm2": _f(geo.area_mm2[f], 2), "axis": _v(brep.axis[f]),
-         "axis_point_mm": _v(brep.origin[f], 3)}
+         "centre_mm": _v(geo.centre_mm[f], 3)}
         for f in np.flatnonzero(role == HOLE_WALL).tolist()
     ]  # fmt: skip
     blends = []
