@@ -111,6 +111,18 @@ def test_iges_reads_like_step(block_step):
                        np.sort(step.brep.radius[step.brep.types == CYLINDER]), atol=1e-5)  # fmt: skip
 
 
+def test_iges_of_loose_surfaces_is_sewn_into_a_solid(block, tmp_path):
+    path = tmp_path / "surfaces.igs"
+    path.write_bytes(cad_bytes(block, "iges", "INCH", iges_solids=False))
+    part = load_part(path)
+    assert part.report.watertight and part.brep.file_unit.upper() == "INCH" and part.units == "in"
+    assert any("sewn into a closed solid" in w for w in part.report.warnings)
+    assert np.allclose(part.extents_mm, [120, 80, 30], atol=1e-5)
+    geo = face_geometry(part.vertices, part.faces, part.brep)
+    roles = classify_faces(geo, part.brep, FaceRules.from_params(PARAMS))
+    assert np.count_nonzero(roles == HOLE_WALL) == 1 and np.count_nonzero(roles == BLEND) == 4
+
+
 def test_refinement_inherits_face_ids_and_plan_json_lists_faces(block_step):
     part = load_part(block_step["mm"])
     mesh = refine(part, 10.0)

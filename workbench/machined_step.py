@@ -160,9 +160,10 @@ def machined_model(name: str):
     return MACHINED_STEP_PARTS[name]()
 
 
-def cad_bytes(shape, kind: str = "step", unit: str = "MM") -> bytes:
+def cad_bytes(shape, kind: str = "step", unit: str = "MM", iges_solids: bool = True) -> bytes:
     """A B-rep (build123d shape or TopoDS_Shape, mm) as STEP (``unit`` MM, INCH, M) or IGES file
-    content; the unit is the one the file states, the geometry converted to it."""
+    content; the unit is the one the file states, the geometry converted to it. ``iges_solids``:
+    IGES as solids (MSBO, entity 186), else as loose trimmed surfaces (as many CAD systems write it)."""
     from OCP.IGESControl import IGESControl_Writer
     from OCP.Interface import Interface_Static
     from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
@@ -182,8 +183,9 @@ def cad_bytes(shape, kind: str = "step", unit: str = "MM") -> bytes:
             finally:
                 Interface_Static.SetCVal_s("write.step.unit", "MM")
         else:
-            Interface_Static.SetIVal_s("write.iges.brep.mode", 1)  # solids (MSBO), not loose faces
-            writer = IGESControl_Writer({"MM": "MM", "INCH": "IN", "M": "M"}[unit], 1)
+            mode = int(bool(iges_solids))
+            Interface_Static.SetIVal_s("write.iges.brep.mode", mode)
+            writer = IGESControl_Writer({"MM": "MM", "INCH": "IN", "M": "M"}[unit], mode)
             writer.AddShape(topo)
             writer.ComputeModel()
             writer.Write(str(path))
