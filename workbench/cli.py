@@ -20,7 +20,7 @@ from workbench.sim.commands import add_commands as add_sim_commands
 
 
 def _add_part_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
+    p.add_argument("part", nargs="?", default=None, help=f"mesh or STEP/IGES file, or an embedded part name (default {DEFAULT_PART})")
     p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
     p.add_argument("--scale", type=float, default=1.0, help="extra scale factor applied after the units")
     p.add_argument("--tolerance", type=float, default=None, metavar="MM",
