@@ -143,6 +143,9 @@ def test_refinement_inherits_face_ids_and_plan_json_lists_faces(block_step):
     colours = face_type_colours(part)
     assert colours.shape == (part.facet_count, 3) and colours.dtype == np.uint8
     assert np.array_equal(colours[part.brep.face_id == hole["face"]][0], FACE_TYPE_RGB[CYLINDER])
+    refined = face_type_colours(part, plan.mesh)
+    assert refined.shape == (plan.mesh.facet_count, 3)
+    assert np.array_equal(refined, colours[plan.mesh.parent])
 
 
 def test_stl_of_the_same_model_has_no_faces_and_the_same_key_rule(block_step):

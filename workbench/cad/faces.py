@@ -209,13 +209,16 @@ def classify_faces(geometry: FaceGeometry, brep: BrepFaces, rules: FaceRules) ->
     return role
 
 
-def face_type_colours(part) -> np.ndarray:
-    """(m, 3) uint8 RGB per triangle of ``part`` by its B-rep face type (FACE_TYPE_RGB); a part
-    without B-rep faces (a mesh file) is all the ``other`` colour."""
+def face_type_colours(part, mesh=None) -> np.ndarray:
+    """(m, 3) uint8 RGB per triangle of ``part`` (or per refined facet of ``mesh``, a RefinedMesh of
+    it) by its B-rep face type (FACE_TYPE_RGB); a part without B-rep faces (a mesh file) is all the
+    ``other`` colour."""
     brep = getattr(part, "brep", None)
+    count = part.facet_count if mesh is None else mesh.facet_count
     if brep is None:
-        return np.repeat(FACE_TYPE_RGB[OTHER][None], part.facet_count, axis=0)
-    return FACE_TYPE_RGB[brep.triangle_types()]
+        return np.repeat(FACE_TYPE_RGB[OTHER][None], count, axis=0)
+    face_id = np.asarray(brep.face_id) if mesh is None else refined_face_ids(part, mesh)
+    return FACE_TYPE_RGB[brep.types[face_id]]
 
 
 def refined_face_ids(part, mesh) -> np.ndarray | None:
