@@ -308,8 +308,11 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
             poly = BRep_Tool.Triangulation_s(face, loc)
             if poly is None or poly.NbTriangles() == 0:
                 continue
-            trsf = loc.Transformation()
-            nodes = np.array([poly.Node(i).Transformed(trsf).Coord() for i in range(1, poly.NbNodes() + 1)])
+            nodes = np.array([poly.Node(i).Coord() for i in range(1, poly.NbNodes() + 1)])
+            if not loc.IsIdentity():  # the face is placed by a location: apply it to its nodes
+                T = loc.Transformation()
+                R = np.array([[T.Value(r, c) for c in (1, 2, 3)] for r in (1, 2, 3)])
+                nodes = nodes @ R.T + np.array([T.Value(r, 4) for r in (1, 2, 3)])
             tri = np.array([poly.Triangle(i).Get() for i in range(1, poly.NbTriangles() + 1)], dtype=np.int64) - 1
             if face.Orientation() == TopAbs_REVERSED:
                 tri = tri[:, ::-1]
