@@ -192,6 +192,8 @@ def test_assembly_all_solids_or_the_one_named(tmp_path):
     assert any("2 solids" in w and "--solid" in w for w in both.report.warnings)
     pin = load_part(path, solid="pin")
     assert pin.brep.solid_names == ("pin",) and np.allclose(pin.extents_mm, [20, 20, 30], atol=1e-6)
+    assert np.allclose(pin.vertices.min(axis=0), [90, -10, -15], atol=1e-6)  # placed where the assembly puts it
+    assert np.allclose(pin.brep.origin[:, :2], [100, 0], atol=1e-6)
     base = load_part(path, solid="0")
     assert np.allclose(base.extents_mm, [50, 40, 30], atol=1e-6)
     with pytest.raises(PartError, match="no solid named 'bolt'.*0:base, 1:pin"):
