@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -196,6 +196,8 @@ class Viewpoints:
     positions: (V, 3) scanner origins in the part frame, mm (Pi_j offset back by H along -Sz).
     layer: (V,) index into the layer tuple; line: (V,) line index within the layer.
     line_slices: per layer, per line, (first, count) into the flat arrays.
+    trigger: (V,) bool, the laser is on at the viewpoint (None: on everywhere). Off where the
+        line crosses a gap (a hole, a step, air between patches of one view): :func:`gate_viewpoints`.
     """
 
     lines: tuple[LayerLines, ...]
@@ -205,10 +207,18 @@ class Viewpoints:
     line_first: tuple[np.ndarray, ...]
     line_count: tuple[np.ndarray, ...]
     step_mm: float
+    trigger: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for a in (self.positions, self.layer, self.line, *self.line_first, *self.line_count):
+        if self.trigger is None:
+            object.__setattr__(self, "trigger", np.ones(len(self.positions), dtype=bool))
+        for a in (self.positions, self.layer, self.line, self.trigger, *self.line_first, *self.line_count):
             a.setflags(write=False)
+
+    @property
+    def gated(self) -> int:
+        """Viewpoints with the trigger off."""
+        return int(np.count_nonzero(~self.trigger))
 
     @property
     def count(self) -> int:
@@ -258,3 +268,44 @@ def sample_viewpoints(lines: tuple[LayerLines, ...], step_mm: float, standoff_mm
         line_count=tuple(counts),
         step_mm=float(step_mm),
     )
+
+
+def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
+    """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
+    a piece of the layer under it: a piece whose extent across the lines overlaps the line's band
+    (+- half the effective width) and whose extent along them comes within ``margin_mm``."""
+    frame = ll.frame
+    rect = frame.rect
+    long_dir = rect.long_dir
+    across = np.array([-long_dir[1], long_dir[0]])
+    tri = frame.layer.triangles
+    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
+    s, t = uv @ long_dir, uv @ across
+    o, half = ll.offsets_mm[line], ll.effective_width_mm / 2.0
+    band = (t.max(axis=1) >= o - half - 1e-9) & (t.min(axis=1) <= o + half + 1e-9)
+    if not band.any():
+        return np.zeros(len(s_mm), dtype=bool)
+    start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ long_dir)
+    lo = np.sort(s.min(axis=1)[band]) - margin_mm
+    hi = s.max(axis=1)[band][np.argsort(s.min(axis=1)[band])] + margin_mm
+    # Union of the intervals (sorted by start): running maximum of the ends.
+    reach = np.maximum.accumulate(hi)
+    q = start_s + np.asarray(s_mm, dtype=float)
+    k = np.searchsorted(lo, q, side="right") - 1
+    return (k >= 0) & (reach[np.clip(k, 0, None)] >= q)
+
+
+def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
+    """The viewpoints with the trigger off where no piece of the layer is under the fan (beyond
+    one step from the nearest piece along the line): a line that crosses a hole, a step or the air
+    between patches of one view runs on with the laser off there."""
+    trigger = np.ones(viewpoints.count, dtype=bool)
+    step = viewpoints.step_mm
+    for k, ll in enumerate(viewpoints.lines):
+        first, count = viewpoints.line_first[k], viewpoints.line_count[k]
+        for i in range(ll.count):
+            n = int(count[i])
+            length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
+            along = (np.arange(n) - (n - 1) / 2) * step + length / 2  # from the line's start
+            trigger[first[i] : first[i] + n] = surface_under_line(ll, i, along, step)
+    return replace(viewpoints, trigger=trigger)

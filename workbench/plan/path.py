@@ -200,6 +200,8 @@ class ScanPath:
     kind: (P,) index into KINDS; layer: (P,) layer index (into the plan's layer tuple), the one the
     pose belongs to or leads to; line: (P,) line number in run order within the layer, -1 off-line;
     positions: (P, 3) mm; quat_wxyz: (P, 4); order: layer indices in run order; variants: their corners.
+    trigger: (P,) bool, the laser is on (scan poses whose viewpoint has the trigger on; None: every
+        scan pose). gated_length_mm: the part of the scan length run with the trigger off (gaps).
     """
 
     kind: np.ndarray
@@ -211,9 +213,13 @@ class ScanPath:
     variants: tuple[int, ...]
     scan_length_mm: float
     transit_length_mm: float
+    trigger: np.ndarray | None = None
+    gated_length_mm: float = 0.0
 
     def __post_init__(self) -> None:
-        for a in (self.kind, self.layer, self.line, self.positions, self.quat_wxyz):
+        if self.trigger is None:
+            object.__setattr__(self, "trigger", np.asarray(self.kind) == KINDS.index("scan"))
+        for a in (self.kind, self.layer, self.line, self.positions, self.quat_wxyz, self.trigger):
             a.setflags(write=False)
 
     @property
@@ -233,11 +239,17 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
     axes = np.array([ll.frame.layer.axis for ll in lines]).reshape(-1, 3)
     order, variants = order_layers(corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm)
 
-    kinds, layer_ids, line_ids, blocks, rotations = [], [], [], [], []
+    kinds, layer_ids, line_ids, blocks, rotations, triggers = [], [], [], [], [], []
 
-    def emit(kind: int, layer: int, line: np.ndarray | int, pts: np.ndarray, pose_of: int | None = None) -> None:
-        """Append poses; ``pose_of`` is the layer whose orientation they take (default ``layer``)."""
+    def emit(
+        kind: int, layer: int, line: np.ndarray | int, pts: np.ndarray, pose_of: int | None = None,
+        trigger: np.ndarray | None = None,
+    ) -> None:  # fmt: skip
+        """Append poses; ``pose_of`` is the layer whose orientation they take (default ``layer``);
+        ``trigger`` the laser per pose (default: on for scan poses only)."""
         pts = np.atleast_2d(pts)
+        on = np.full(len(pts), kind == KINDS.index("scan")) if trigger is None else np.asarray(trigger, bool)
+        triggers.append(on)
         kinds.append(np.full(len(pts), kind, dtype=np.int64))
         layer_ids.append(np.full(len(pts), layer, dtype=np.int64))
         line_ids.append(np.broadcast_to(np.asarray(line, dtype=np.int64), (len(pts),)).copy())
@@ -251,13 +263,15 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
         run_order = np.arange(ll.count)[::-1] if v & 2 else np.arange(ll.count)
         backwards = bool(v & 1)
-        scan_blocks, scan_lines = [], []
+        scan_blocks, scan_lines, scan_trigger = [], [], []
         for t, li in enumerate(run_order):
             pts = viewpoints.positions[first[li] : first[li] + count[li]]
+            on = viewpoints.trigger[first[li] : first[li] + count[li]]
             if (t % 2 == 1) != backwards:
-                pts = pts[::-1]
+                pts, on = pts[::-1], on[::-1]
             scan_blocks.append(pts)
             scan_lines.append(np.full(len(pts), t, dtype=np.int64))
+            scan_trigger.append(on)
         scan = np.concatenate(scan_blocks)
         entry, exit_ = scan[0], scan[-1]
         if previous is not None:
@@ -268,7 +282,7 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
                 emit(KINDS.index("transit"), k, -1, waypoints[1], pose_of=previous[2])
                 emit(KINDS.index("transit"), k, -1, waypoints[2])
         emit(KINDS.index("approach"), k, -1, entry + clearance_mm * axis)
-        emit(KINDS.index("scan"), k, np.concatenate(scan_lines), scan)
+        emit(KINDS.index("scan"), k, np.concatenate(scan_lines), scan, trigger=np.concatenate(scan_trigger))
         emit(KINDS.index("retract"), k, -1, exit_ + clearance_mm * axis)
         previous = (exit_, axis, k)
 
@@ -280,6 +294,8 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
     quats = layer_quats[np.concatenate(rotations)]
     seg = np.linalg.norm(np.diff(positions, axis=0), axis=1)
     scanning = (kind[1:] == 1) & (kind[:-1] == 1) & (line[1:] == line[:-1]) & (layer[1:] == layer[:-1])
+    trigger = np.concatenate(triggers)
+    gated = scanning & ~(trigger[1:] & trigger[:-1])
     return ScanPath(
         kind=kind,
         layer=layer,
@@ -290,4 +306,6 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         variants=tuple(variants),
         scan_length_mm=float(seg[scanning].sum()),
         transit_length_mm=float(seg[~scanning].sum()),
+        trigger=trigger,
+        gated_length_mm=float(seg[gated].sum()),
     )

@@ -37,52 +37,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.plan.visibility import (  # noqa: F401  (sim's API: samples live in the core)
+    MAX_SAMPLES,
+    SensorModel,
+    SurfaceSamples,
+    sample_surface,
+    sweep_line,
+)
 from workbench.sim.scanner import LineScanner, RayCaster, ScanResult
 
 REASONS = ("measured", "occluded", "sampling", "unreachable", "depth", "angle", "not_swept")
 MEASURED, OCCLUDED, SAMPLING, UNREACHABLE, DEPTH, ANGLE, NOT_SWEPT = range(len(REASONS))
 NOT_SCANNABLE = -1
 
-#: Cap on the surface samples; the spacing grows to stay below it.
-MAX_SAMPLES = 400_000
 
 SCAN_KIND = 1  # KINDS.index("scan")
-
-
-@dataclass(frozen=True, eq=False)
-class SurfaceSamples:
-    """Area-uniform points on a set of facets: points (S, 3), facet (S,), weight (S,) mm^2."""
-
-    points: np.ndarray
-    facet: np.ndarray
-    weight: np.ndarray
-    spacing_mm: float
-
-
-def sample_surface(
-    vertices: np.ndarray, faces: np.ndarray, facets: np.ndarray | None = None, spacing_mm: float = 2.0,
-    seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1,
-) -> SurfaceSamples:  # fmt: skip
-    """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet."""
-    from workbench.part import facet_areas
-
-    faces = np.asarray(faces)
-    facets = np.arange(len(faces)) if facets is None else np.asarray(facets, dtype=np.int64)
-    tri = np.asarray(vertices, dtype=float)[faces[facets]]
-    area = facet_areas(tri)
-    total = float(area.sum())
-    spacing = float(spacing_mm)
-    if total / spacing**2 > max_samples:
-        spacing = math.sqrt(total / max_samples)
-    count = np.maximum(min_per_facet, np.round(area / spacing**2)).astype(np.int64)
-    owner = np.repeat(np.arange(len(facets)), count)
-    rng = np.random.default_rng(seed)
-    u, v = rng.random(len(owner)), rng.random(len(owner))
-    flip = u + v > 1.0
-    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    t = tri[owner]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-    return SurfaceSamples(points=pts, facet=facets[owner], weight=(area / count)[owner], spacing_mm=spacing)
 
 
 def footprint_radius_mm(scanner: LineScanner, step_mm: float) -> float:
@@ -189,41 +158,25 @@ def classify_unmeasured(
     U = len(points)
     if U == 0:
         return np.zeros(0, dtype=np.int8)
-    lo, hi = scanner.window_mm
-    tan_half = math.tan(math.radians(scanner.fan_angle_deg) / 2.0)
-    cos_limit = math.cos(math.radians(scanner.max_angle_deg))
-    tol_y = step_mm / 2.0 + 1e-6
+    model = SensorModel(
+        window_mm=scanner.window_mm,
+        tan_half_fan=math.tan(math.radians(scanner.fan_angle_deg) / 2.0),
+        cos_limit=math.cos(math.radians(scanner.max_angle_deg)),
+        step_mm=step_mm,
+        angle_reference=scanner.angle_reference,
+    )
     T_all = np.asarray(program.T_part_scanner)
     flags = {k: np.zeros(U, dtype=bool) for k in ("ok", "ok_unexported", "depth", "angle", "depth_u", "angle_u")}
     best_dy = np.full(U, np.inf)
     best_pose = np.full(U, -1, dtype=np.int64)
     for rows, exported in scan_runs(program):
-        T = T_all[rows]
-        Y = T[0, :3, 1]
-        keys = T[:, :3, 3] @ Y
-        order = np.argsort(keys, kind="stable")
-        keys_sorted = keys[order]
-        cy = points @ Y
-        j = np.clip(np.searchsorted(keys_sorted, cy), 1, max(len(keys_sorted) - 1, 1))
-        j_lo = np.clip(j - 1, 0, len(keys_sorted) - 1)
-        j_hi = np.clip(j, 0, len(keys_sorted) - 1)
-        pick = np.where(np.abs(cy - keys_sorted[j_lo]) <= np.abs(cy - keys_sorted[j_hi]), j_lo, j_hi)
-        pose = rows[order[pick]]
-        Tp = T_all[pose]
-        rel = points - Tp[:, :3, 3]
-        cs = np.einsum("nji,nj->ni", Tp[:, :3, :3], rel)  # R^T (c - o)
-        swept = (np.abs(cs[:, 1]) <= tol_y) & (cs[:, 2] > 0) & (np.abs(cs[:, 0]) <= cs[:, 2] * tan_half + 1e-9)
-        depth_ok = (cs[:, 2] >= lo) & (cs[:, 2] <= hi)
-        if scanner.angle_reference == "axis":
-            cosang = -np.einsum("ij,ij->i", normals, Tp[:, :3, 2])
-        else:
-            ray = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)[:, None]
-            cosang = -np.einsum("ij,ij->i", normals, ray)
-        angle_ok = cosang >= cos_limit - 1e-12
-        ok = swept & depth_ok & angle_ok
+        sw = sweep_line(points, normals, T_all[rows], model)
+        pose = rows[sw.pose]
+        swept, depth_ok, angle_ok = sw.swept, sw.depth_ok, sw.angle_ok
+        ok = sw.ok
         if exported:
-            better = ok & (np.abs(cs[:, 1]) < best_dy)
-            best_dy[better] = np.abs(cs[better, 1])
+            better = ok & (sw.along_mm < best_dy)
+            best_dy[better] = sw.along_mm[better]
             best_pose[better] = pose[better]
             flags["ok"] |= ok
             flags["depth"] |= swept & angle_ok & ~depth_ok

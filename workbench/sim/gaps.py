@@ -75,19 +75,10 @@ def gap_groups(mesh, facets: np.ndarray, limit_deg: float) -> list[tuple[np.ndar
 
 def view_axes(axis: np.ndarray, limit_deg: float, tilts=(0.5, 0.85), azimuths: int = 8) -> np.ndarray:
     """Candidate view axes of a gap group (K, 3): its mean normal first, then the normal tilted by
-    ``tilts`` x the angle limit towards ``azimuths`` directions."""
-    from workbench.plan.rectangles import plane_basis
+    ``tilts`` x the angle limit towards ``azimuths`` directions (the core's :func:`tilted_axes`)."""
+    from workbench.plan.visibility import tilted_axes
 
-    axis = np.asarray(axis, dtype=float)
-    u, v = plane_basis(axis)
-    out = [axis]
-    for f in tilts:
-        t = np.radians(f * limit_deg)
-        for k in range(azimuths):
-            phi = 2.0 * np.pi * k / azimuths
-            out.append(np.cos(t) * axis + np.sin(t) * (np.cos(phi) * u + np.sin(phi) * v))
-    out = np.array(out)
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    return tilted_axes(axis, limit_deg, tilts, azimuths)
 
 
 def choose_views(

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from workbench.errors import ParameterError
+from workbench.plan.visibility import RayCaster, has_embree  # noqa: F401  (sim's API)
 
 #: Status of a ray: a measured point, or why not.
 MEASURED, MISS, DEPTH, ANGLE, CAMERA = 0, 1, 2, 3, 4
@@ -148,119 +149,6 @@ class LineScanner:
             "noise_z_um": self.noise_z_um,
             "camera_mm": list(self.camera_mm) if self.camera_mm is not None else None,
         }
-
-
-def has_embree() -> bool:
-    try:
-        import embreex  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-class RayCaster:
-    """First hits of rays on a triangle mesh (mm): embree picks the triangle, float64 the point.
-
-    ``first_hits(origins, directions)`` -> (facet (n,) int64, -1 on a miss; t (n,) float64 ray
-    parameter of the hit along the unit direction, NaN on a miss or a ray parallel to the facet).
-    """
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None) -> None:
-        from workbench.part import facet_normals
-
-        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
-        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
-            raise ParameterError("the mesh to scan holds no triangles")
-        tri = self.vertices[self.faces]
-        self.normals = facet_normals(tri)
-        self.plane_d = np.einsum("ij,ij->i", self.normals, tri[:, 0])
-        self.centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
-        self.size_mm = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
-        use_embree = has_embree() if use_embree is None else use_embree
-        self.backend = "embree" if use_embree else "numpy"
-        self.cast_s = 0.0
-        self.rays_cast = 0
-        if use_embree:
-            from embreex import rtcore_scene
-            from embreex.mesh_construction import TriangleMesh
-
-            self._scene = rtcore_scene.EmbreeScene()
-            TriangleMesh(
-                scene=self._scene,
-                vertices=(self.vertices - self.centre).astype(np.float32),
-                indices=self.faces.astype(np.int32),
-            )
-        else:
-            import trimesh
-            from trimesh.ray.ray_triangle import RayMeshIntersector
-
-            self._slow = RayMeshIntersector(trimesh.Trimesh(self.vertices, self.faces, process=False))
-
-    @classmethod
-    def of(cls, mesh) -> RayCaster:
-        """A caster of anything with ``vertices`` and ``faces`` (Part, RefinedMesh, Trimesh), a
-        (vertices, faces) tuple, or a RayCaster (returned as is)."""
-        if isinstance(mesh, RayCaster):
-            return mesh
-        if isinstance(mesh, tuple):
-            return cls(*mesh)
-        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces))
-
-    def _ids(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        if self.backend == "embree":
-            ids = self._scene.run(
-                np.ascontiguousarray(origins - self.centre, dtype=np.float32),
-                np.ascontiguousarray(directions, dtype=np.float32),
-            )
-        else:
-            ids = self._slow.intersects_first(origins, directions)
-        self.cast_s += time.perf_counter() - t0
-        self.rays_cast += len(origins)
-        return np.asarray(ids, dtype=np.int64)
-
-    def ids32(self, origins_centred: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """Facet ids (n,) of float32 rays whose origins are already relative to ``centre``."""
-        if self.backend != "embree":
-            return self._ids(np.asarray(origins_centred, np.float64) + self.centre, directions)
-        t0 = time.perf_counter()
-        ids = self._scene.run(
-            np.ascontiguousarray(origins_centred, dtype=np.float32), np.ascontiguousarray(directions, dtype=np.float32)
-        )
-        self.cast_s += time.perf_counter() - t0
-        self.rays_cast += len(origins_centred)
-        return np.asarray(ids, dtype=np.int64)
-
-    def first_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        origins = np.asarray(origins, dtype=np.float64)
-        directions = np.asarray(directions, dtype=np.float64)
-        tri = self._ids(origins, directions)
-        t = np.full(len(tri), np.nan)
-        hit = tri >= 0
-        if hit.any():
-            n = self.normals[tri[hit]]
-            denom = np.einsum("ij,ij->i", n, directions[hit])
-            num = self.plane_d[tri[hit]] - np.einsum("ij,ij->i", n, origins[hit])
-            ok = np.abs(denom) > 1e-12
-            th = np.full(len(n), np.nan)
-            th[ok] = num[ok] / denom[ok]
-            t[hit] = th
-        return tri, t
-
-    def blocked(self, origins: np.ndarray, targets: np.ndarray, own_facet: np.ndarray | None = None) -> np.ndarray:
-        """(n,) the segment from each origin to its target crosses the mesh (ends excluded by 0.01 mm
-        and, when given, hits of ``own_facet`` ignored)."""
-        origins = np.asarray(origins, dtype=np.float64)
-        vec = np.asarray(targets, dtype=np.float64) - origins
-        dist = np.linalg.norm(vec, axis=1)
-        d = vec / np.maximum(dist, 1e-12)[:, None]
-        eps = max(1e-2, 1e-6 * self.size_mm)
-        tri, t = self.first_hits(origins + eps * d, d)
-        out = (tri >= 0) & np.isfinite(t) & (t > 0) & (t < dist - 2 * eps)
-        if own_facet is not None:
-            out &= tri != np.asarray(own_facet)
-        return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,268 @@
+"""Visibility in the planning core: first hits of rays (embree), surface samples, and what a scan line sees.
+
+One model of the sensor for the planner and the simulator (``workbench.sim`` re-exports these):
+
+- the fan lies in the scanner's X-Z plane, half-angle ``atan(w / 2H)`` (the line is w wide at z = H);
+- a point is measured by a line when the laser plane of one of its poses passes within half a step
+  of it, it lies inside the fan, its depth z_s is in the window ``[H - h/2, H + h/2]``, its facet is
+  within the direction-angle limit of the scanner axis (theta_T), and the segment from the laser
+  source to it is free of the part (:meth:`RayCaster.blocked`).
+
+:func:`sweep_line` is the geometric part of that test (no ray), used per scan line by the simulator's
+coverage reasons and by the planner's coverage-driven completion (``workbench.plan.cover``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.errors import ParameterError
+
+#: Cap on the surface samples; the spacing grows to stay below it.
+MAX_SAMPLES = 400_000
+
+
+def has_embree() -> bool:
+    try:
+        import embreex  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class RayCaster:
+    """First hits of rays on a triangle mesh (mm): embree picks the triangle, float64 the point.
+
+    ``first_hits(origins, directions)`` -> (facet (n,) int64, -1 on a miss; t (n,) float64 ray
+    parameter of the hit along the unit direction, NaN on a miss or a ray parallel to the facet).
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None) -> None:
+        from workbench.part import facet_normals
+
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
+            raise ParameterError("the mesh to scan holds no triangles")
+        tri = self.vertices[self.faces]
+        self.normals = facet_normals(tri)
+        self.plane_d = np.einsum("ij,ij->i", self.normals, tri[:, 0])
+        self.centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
+        self.size_mm = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
+        use_embree = has_embree() if use_embree is None else use_embree
+        self.backend = "embree" if use_embree else "numpy"
+        self.cast_s = 0.0
+        self.rays_cast = 0
+        if use_embree:
+            from embreex import rtcore_scene
+            from embreex.mesh_construction import TriangleMesh
+
+            self._scene = rtcore_scene.EmbreeScene()
+            TriangleMesh(
+                scene=self._scene,
+                vertices=(self.vertices - self.centre).astype(np.float32),
+                indices=self.faces.astype(np.int32),
+            )
+        else:
+            import trimesh
+            from trimesh.ray.ray_triangle import RayMeshIntersector
+
+            self._slow = RayMeshIntersector(trimesh.Trimesh(self.vertices, self.faces, process=False))
+
+    @classmethod
+    def of(cls, mesh) -> RayCaster:
+        """A caster of anything with ``vertices`` and ``faces`` (Part, RefinedMesh, Trimesh), a
+        (vertices, faces) tuple, or a RayCaster (returned as is)."""
+        if isinstance(mesh, RayCaster):
+            return mesh
+        if isinstance(mesh, tuple):
+            return cls(*mesh)
+        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+
+    def _ids(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        if self.backend == "embree":
+            ids = self._scene.run(
+                np.ascontiguousarray(origins - self.centre, dtype=np.float32),
+                np.ascontiguousarray(directions, dtype=np.float32),
+            )
+        else:
+            ids = self._slow.intersects_first(origins, directions)
+        self.cast_s += time.perf_counter() - t0
+        self.rays_cast += len(origins)
+        return np.asarray(ids, dtype=np.int64)
+
+    def ids32(self, origins_centred: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Facet ids (n,) of float32 rays whose origins are already relative to ``centre``."""
+        if self.backend != "embree":
+            return self._ids(np.asarray(origins_centred, np.float64) + self.centre, directions)
+        t0 = time.perf_counter()
+        ids = self._scene.run(
+            np.ascontiguousarray(origins_centred, dtype=np.float32), np.ascontiguousarray(directions, dtype=np.float32)
+        )
+        self.cast_s += time.perf_counter() - t0
+        self.rays_cast += len(origins_centred)
+        return np.asarray(ids, dtype=np.int64)
+
+    def first_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        origins = np.asarray(origins, dtype=np.float64)
+        directions = np.asarray(directions, dtype=np.float64)
+        tri = self._ids(origins, directions)
+        t = np.full(len(tri), np.nan)
+        hit = tri >= 0
+        if hit.any():
+            n = self.normals[tri[hit]]
+            denom = np.einsum("ij,ij->i", n, directions[hit])
+            num = self.plane_d[tri[hit]] - np.einsum("ij,ij->i", n, origins[hit])
+            ok = np.abs(denom) > 1e-12
+            th = np.full(len(n), np.nan)
+            th[ok] = num[ok] / denom[ok]
+            t[hit] = th
+        return tri, t
+
+    def blocked(self, origins: np.ndarray, targets: np.ndarray, own_facet: np.ndarray | None = None) -> np.ndarray:
+        """(n,) the segment from each origin to its target crosses the mesh (ends excluded by 0.01 mm
+        and, when given, hits of ``own_facet`` ignored)."""
+        origins = np.asarray(origins, dtype=np.float64)
+        vec = np.asarray(targets, dtype=np.float64) - origins
+        dist = np.linalg.norm(vec, axis=1)
+        d = vec / np.maximum(dist, 1e-12)[:, None]
+        eps = max(1e-2, 1e-6 * self.size_mm)
+        tri, t = self.first_hits(origins + eps * d, d)
+        out = (tri >= 0) & np.isfinite(t) & (t > 0) & (t < dist - 2 * eps)
+        if own_facet is not None:
+            out &= tri != np.asarray(own_facet)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceSamples:
+    """Area-uniform points on a set of facets: points (S, 3), facet (S,), weight (S,) mm^2."""
+
+    points: np.ndarray
+    facet: np.ndarray
+    weight: np.ndarray
+    spacing_mm: float
+
+
+def sample_surface(
+    vertices: np.ndarray, faces: np.ndarray, facets: np.ndarray | None = None, spacing_mm: float = 2.0,
+    seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1,
+) -> SurfaceSamples:  # fmt: skip
+    """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet."""
+    from workbench.part import facet_areas
+
+    faces = np.asarray(faces)
+    facets = np.arange(len(faces)) if facets is None else np.asarray(facets, dtype=np.int64)
+    tri = np.asarray(vertices, dtype=float)[faces[facets]]
+    area = facet_areas(tri)
+    total = float(area.sum())
+    spacing = float(spacing_mm)
+    if total / spacing**2 > max_samples:
+        spacing = math.sqrt(total / max_samples)
+    count = np.maximum(min_per_facet, np.round(area / spacing**2)).astype(np.int64)
+    owner = np.repeat(np.arange(len(facets)), count)
+    rng = np.random.default_rng(seed)
+    u, v = rng.random(len(owner)), rng.random(len(owner))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    t = tri[owner]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return SurfaceSamples(points=pts, facet=facets[owner], weight=(area / count)[owner], spacing_mm=spacing)
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """The numbers of the sweep test: depth window (mm), tan of the fan's half-angle, cos of the
+    direction-angle limit, the scan step (mm) and the angle reference ("axis" or "ray")."""
+
+    window_mm: tuple[float, float]
+    tan_half_fan: float
+    cos_limit: float
+    step_mm: float
+    angle_reference: str = "axis"
+
+    @classmethod
+    def of_params(cls, params) -> SensorModel:
+        """The model of ScanParams (w, H, h, theta_T, step): the simulator's default LineScanner's."""
+        half = params.depth_of_field_mm / 2.0
+        return cls(
+            window_mm=(params.standoff_mm - half, params.standoff_mm + half),
+            tan_half_fan=params.scan_width_mm / (2.0 * params.standoff_mm),
+            cos_limit=math.cos(math.radians(params.theta_t_deg)),
+            step_mm=float(params.step_mm),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """Per point, the pose of one line nearest its laser plane and the three tests.
+
+    pose: (n,) index into the line's poses; along_mm: (n,) |distance| of the point from that
+    pose's laser plane; swept: inside the fan and between the line's profiles; depth_ok, angle_ok.
+    """
+
+    pose: np.ndarray
+    along_mm: np.ndarray
+    swept: np.ndarray
+    depth_ok: np.ndarray
+    angle_ok: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Measured unless occluded."""
+        return self.swept & self.depth_ok & self.angle_ok
+
+
+def sweep_line(points: np.ndarray, normals: np.ndarray, T_poses: np.ndarray, model: SensorModel) -> Sweep:
+    """The sweep test of points (n, 3) with unit normals (n, 3) against one scan line: its poses
+    T_poses (P, 4, 4) (one orientation, moving along the scanner's Y), part frame, mm.
+
+    The pose whose laser plane passes nearest each point is found by a sorted search along Y.
+    """
+    T = np.asarray(T_poses, dtype=float)
+    Y = T[0, :3, 1]
+    keys = T[:, :3, 3] @ Y
+    order = np.argsort(keys, kind="stable")
+    keys_sorted = keys[order]
+    cy = points @ Y
+    j = np.clip(np.searchsorted(keys_sorted, cy), 1, max(len(keys_sorted) - 1, 1))
+    j_lo = np.clip(j - 1, 0, len(keys_sorted) - 1)
+    j_hi = np.clip(j, 0, len(keys_sorted) - 1)
+    pick = np.where(np.abs(cy - keys_sorted[j_lo]) <= np.abs(cy - keys_sorted[j_hi]), j_lo, j_hi)
+    pose = order[pick]
+    Tp = T[pose]
+    rel = points - Tp[:, :3, 3]
+    cs = np.einsum("nji,nj->ni", Tp[:, :3, :3], rel)  # R^T (c - o)
+    tol_y = model.step_mm / 2.0 + 1e-6
+    swept = (np.abs(cs[:, 1]) <= tol_y) & (cs[:, 2] > 0) & (np.abs(cs[:, 0]) <= cs[:, 2] * model.tan_half_fan + 1e-9)
+    lo, hi = model.window_mm
+    depth_ok = (cs[:, 2] >= lo) & (cs[:, 2] <= hi)
+    if model.angle_reference == "axis":
+        cosang = -np.einsum("ij,ij->i", normals, Tp[:, :3, 2])
+    else:
+        ray = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)[:, None]
+        cosang = -np.einsum("ij,ij->i", normals, ray)
+    angle_ok = cosang >= model.cos_limit - 1e-12
+    return Sweep(pose=pose, along_mm=np.abs(cs[:, 1]), swept=swept, depth_ok=depth_ok, angle_ok=angle_ok)
+
+
+def tilted_axes(axis: np.ndarray, limit_deg: float, tilts=(0.5, 0.85), azimuths: int = 8) -> np.ndarray:
+    """Candidate view axes about ``axis`` (K, 3): itself first, then tilted by ``tilts`` x the angle
+    limit towards ``azimuths`` directions (unit rows)."""
+    from workbench.plan.rectangles import plane_basis
+
+    axis = np.asarray(axis, dtype=float)
+    u, v = plane_basis(axis)
+    out = [axis]
+    for f in tilts:
+        t = np.radians(f * limit_deg)
+        for k in range(azimuths):
+            phi = 2.0 * np.pi * k / azimuths
+            out.append(np.cos(t) * axis + np.sin(t) * (np.cos(phi) * u + np.sin(phi) * v))
+    out = np.array(out)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
