@@ -37,6 +37,7 @@ def plan_totals(plan: Plan) -> dict[str, Any]:
         "path_length_mm": _r(path.path_length_mm, 2),
         "scan_speed_mm_s": _r(plan.params.scan_speed_mm_s, 3),
         "scan_time_s": _r(plan.scan_time_s, 3),
+        **({"gated_length_mm": _r(path.gated_length_mm, 2)} if path.gated_length_mm > 0 else {}),
     }
 
 
@@ -178,6 +179,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             "order": [[plan.layers.layers[k].region, plan.layers.layers[k].index] for k in plan.path.order],
             "corner_variants": list(plan.path.variants),
         },
+        **({"views": plan.completion.as_dict()} if plan.completion is not None else {}),
         "totals": plan_totals(plan),
         "efficiency": efficiency(plan),
         "timings_ms": {k: _r(v, 2) for k, v in plan.timings_ms.items()},

@@ -22,6 +22,10 @@ the robot stage, the exports and the simulator take any of them unchanged.
     (part X or Y projected on the layer's plane, whichever projects longer, and its in-plane
     perpendicular), long side = motion. Lines by eq. 21 with the same fan-aware spacing as the
     article, but every line runs the full box length and no strip is dropped.
+``views``
+    Beyond the article (issue 9, :mod:`workbench.plan.views`): regions grouped into views across
+    disconnected patches, lines gated over gaps, small features covered by compatible views, and
+    the lines kept by a coverage-driven set cover (ray-cast visibility) to 99 % of the visible area.
 ``box``
     The approach of ROS-Industrial's earlier profilometer planner on the article's region division
     and depth layers: each layer's oriented bounding box (principal axes of its projected vertices),
@@ -69,7 +73,7 @@ from workbench.plan.rectangles import (
 )
 from workbench.plan.segment import Segmentation, farthest_normal_pair, segment
 
-METHODS = ("article", "article-rect", "article-unordered", "kmeans", "box")
+METHODS = ("article", "article-rect", "article-unordered", "kmeans", "box", "views")
 
 #: k-means: largest k tried before giving up, the seed and the restarts of every fit.
 KMEANS_MAX_K = 32
@@ -383,4 +387,8 @@ def plan_with_method(part: Part, params: ScanParams | None = None, method: str =
             part, p, lambda mesh: segment(mesh, p.theta_t_deg, p.scan_all), oriented_box_frame,
             lambda f: box_lines(f, w, H), lambda vp, z: build_path(vp, c, z), "box",
         )  # fmt: skip
+    if method == "views":
+        from workbench.plan.views import plan_views
+
+        return plan_views(part, p)
     raise ParameterError(f"unknown planning method {method!r}: choose one of {', '.join(METHODS)}")

@@ -45,6 +45,8 @@ class Plan:
     cached: tuple[str, ...] = ()
     #: the planner that made it (one of ``workbench.plan.alternatives.METHODS``)
     method: str = "article"
+    #: the ``views`` planner's coverage report (:class:`workbench.plan.views.Completion`), else None
+    completion: Any = None
 
     @property
     def scan_time_s(self) -> float:

@@ -1,0 +1,191 @@
+"""Coverage-driven completion (beyond the article): which candidate lines to keep so that the plan
+measures the target share of what any admissible view can see.
+
+- The scannable facets are sampled area-uniformly (:func:`~workbench.plan.visibility.sample_surface`,
+  ``SAMPLE_SPACING_MM``, at most ``MAX_PLAN_SAMPLES`` samples, at least one per facet).
+- **Visible at all**: a sample is visible when some candidate view axis within theta_T of its
+  facet's normal has a free segment from the sample to the laser source H along the axis
+  (:meth:`~workbench.plan.visibility.RayCaster.blocked`), or some candidate line measures it. The
+  candidate axes are the views' axes, the region axes and their tilts within theta_T
+  (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``.
+- **What a line sees** (:func:`line_sees`): the sensor model of the simulator
+  (:func:`~workbench.plan.visibility.sweep_line`: between two profiles, inside the fan, in the depth
+  window, within theta_T) at the line's trigger-on viewpoints, and a free ray from the laser source
+  of the nearest profile to the sample.
+- **Selection** (:func:`select_lines`): greedy weighted set cover. Each step takes the line with the
+  most still-unmeasured visible area per mm of cost (its length, one effective width for the move
+  to it, and ``2 clearance + w`` more if its layer has no line yet: the approach, retract and a
+  transit), until the measured share of the visible area reaches the target (default 99 %). Then
+  lines whose area the others measure are dropped again (last picked first) while the target
+  holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from workbench.frames import make_pose
+from workbench.plan.lines import LayerLines, sample_viewpoints
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sample_surface, sweep_line
+
+__all__ = ["SurfaceSamples"]
+
+SAMPLE_SPACING_MM = 2.0
+MAX_PLAN_SAMPLES = 30_000
+AXIS_MERGE_DEG = 2.0
+DEFAULT_TARGET = 0.99
+
+
+def plan_samples(mesh, facets: np.ndarray) -> SurfaceSamples:
+    """Area-uniform samples of ``facets`` (seed 0) for the planner's coverage estimate."""
+    return sample_surface(
+        mesh.vertices, mesh.faces, facets, spacing_mm=SAMPLE_SPACING_MM, seed=0, max_samples=MAX_PLAN_SAMPLES
+    )
+
+
+def merge_axes(axes: np.ndarray, limit_deg: float = AXIS_MERGE_DEG) -> np.ndarray:
+    """Unit axes (k, 3) with near-duplicates (within ``limit_deg``) dropped, first kept."""
+    cos = math.cos(math.radians(limit_deg))
+    kept: list[np.ndarray] = []
+    for a in np.asarray(axes, dtype=float):
+        if not kept or float(np.max(np.array(kept) @ a)) < cos:
+            kept.append(a / np.linalg.norm(a))
+    return np.array(kept).reshape(-1, 3)
+
+
+def visible_along(
+    caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, axes: np.ndarray, cos_limit: float,
+    standoff_mm: float, within: np.ndarray | None = None,
+) -> np.ndarray:  # fmt: skip
+    """(S, K) bool: sample s seen along axis k (facet within the limit, segment to H along k free).
+
+    Only samples in ``within`` (mask (S,), default all) are tested; the rest are False.
+    """
+    S, K = len(samples.points), len(axes)
+    out = np.zeros((S, K), dtype=bool)
+    test = np.ones(S, dtype=bool) if within is None else np.asarray(within, bool)
+    for k, a in enumerate(axes):
+        idx = np.flatnonzero(test & (normals @ a >= cos_limit - 1e-12))
+        if len(idx):
+            p = samples.points[idx]
+            out[idx, k] = ~caster.blocked(p + standoff_mm * a, p, own_facet=samples.facet[idx])
+    return out
+
+
+def visible_at_all(
+    caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, axes: np.ndarray, cos_limit: float,
+    standoff_mm: float,
+) -> np.ndarray:  # fmt: skip
+    """(S,) bool: some axis sees the sample; axes are tried in order, each only on samples not yet seen."""
+    seen = np.zeros(len(samples.points), dtype=bool)
+    for a in axes:
+        idx = np.flatnonzero(~seen & (normals @ a >= cos_limit - 1e-12))
+        if len(idx):
+            p = samples.points[idx]
+            seen[idx] = ~caster.blocked(p + standoff_mm * a, p, own_facet=samples.facet[idx])
+    return seen
+
+
+def line_poses(ll: LayerLines, step_mm: float, standoff_mm: float) -> list[np.ndarray]:
+    """Per line of a layer, the (n, 4, 4) scanner poses of its trigger-on viewpoints."""
+    from workbench.plan.lines import gate_viewpoints
+
+    vp = gate_viewpoints(sample_viewpoints((ll,), step_mm, standoff_mm))
+    R = ll.frame.R_part_scanner
+    out = []
+    for i in range(ll.count):
+        lo, n = int(vp.line_first[0][i]), int(vp.line_count[0][i])
+        on = vp.trigger[lo : lo + n]
+        pos = vp.positions[lo : lo + n][on]
+        out.append(make_pose(np.broadcast_to(R, (len(pos), 3, 3)), pos))
+    return out
+
+
+def line_sees(
+    caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, poses: np.ndarray, model: SensorModel,
+    candidates: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Indices of the samples (among ``candidates``) that the line with scanner poses (P, 4, 4)
+    measures: the sweep test, then a free ray from the nearest profile's laser source."""
+    if len(poses) == 0 or len(candidates) == 0:
+        return np.zeros(0, dtype=np.int64)
+    sw = sweep_line(samples.points[candidates], normals[candidates], poses, model)
+    ok = np.flatnonzero(sw.ok)
+    if not len(ok):
+        return np.zeros(0, dtype=np.int64)
+    idx = candidates[ok]
+    origins = poses[sw.pose[ok], :3, 3]
+    free = ~caster.blocked(origins, samples.points[idx], own_facet=samples.facet[idx])
+    return idx[free]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate line: its layer (index into the candidate layer list), line number in it,
+    length (mm) and the samples it measures."""
+
+    layer: int
+    line: int
+    length_mm: float
+    sees: np.ndarray
+
+
+def select_lines(
+    candidates: list[Candidate], weights: np.ndarray, visible: np.ndarray, target: float,
+    join_mm: np.ndarray, centres_mm: np.ndarray, open_mm: float,
+) -> list[int]:  # fmt: skip
+    """Greedy weighted set cover (see the module): indices into ``candidates``, in picking order.
+
+    ``join_mm`` (one per candidate layer) is the move to a line; the first line of a layer costs
+    ``open_mm`` (approach and retract) and the distance from the layer's scanner centre
+    ``centres_mm`` (L, 3) to the nearest layer already opened (the transit to it).
+    """
+    if not candidates:
+        return []
+    S = len(weights)
+    rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
+    cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
+    A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(candidates), S))
+    w = np.where(visible, weights, 0.0)
+    need = target * float(w.sum())
+    layer = np.array([c.layer for c in candidates])
+    base_cost = np.array([c.length_mm for c in candidates]) + join_mm[layer]
+    open_layers: set[int] = set()
+    centres = np.asarray(centres_mm, dtype=float)
+    to_open = np.full(len(centres), float(open_mm))  # per layer: cost of its first line
+    nearest = np.full(len(centres), np.inf)  # distance to the nearest opened layer
+    covered = np.zeros(S, dtype=bool)
+    chosen: list[int] = []
+    done = 0.0
+    taken = np.zeros(len(candidates), dtype=bool)
+    while done < need - 1e-9:
+        gain = A @ (w * ~covered)
+        cost = base_cost + to_open[layer]
+        score = np.where(taken | (gain <= 1e-12), -1.0, gain / np.maximum(cost, 1e-9))
+        best = int(np.argmax(score))
+        if score[best] <= 0:
+            break
+        chosen.append(best)
+        taken[best] = True
+        first = int(layer[best])
+        if first not in open_layers:
+            open_layers.add(first)
+            nearest = np.minimum(nearest, np.linalg.norm(centres - centres[first], axis=1))
+            to_open = open_mm + nearest
+            to_open[list(open_layers)] = 0.0
+        covered[candidates[best].sees] = True
+        done = float(w[covered].sum())
+    # Drop lines the others make redundant (last picked first), keeping the target.
+    count = np.asarray(A[chosen].sum(axis=0)).ravel() if chosen else np.zeros(S)
+    for c in reversed(list(chosen)):
+        s = candidates[c].sees
+        lost = float(w[s[count[s] == 1]].sum())
+        if len(chosen) > 1 and (lost <= 1e-12 or done - lost >= need - 1e-9):
+            chosen.remove(c)
+            count[s] -= 1
+            done -= lost
+    return chosen

@@ -1,0 +1,482 @@
+"""The ``views`` planner (beyond the article): views across disconnected patches, small features
+absorbed, coverage-driven completion.
+
+1. **Regions** as the article divides them (:func:`~workbench.plan.segment.segment`).
+2. **Views** (:func:`group_views`): a scanner orientation serves every patch it sees within theta_T,
+   connected or not. Regions join a view, largest first, while every facet of the union stays within
+   theta_T of the union's area-weighted mean normal (the view's axis; the scanner looks along it).
+   Small regions (:func:`small_region_area_mm2`) never open a view of their own: they join a
+   compatible one, else they stay candidates only the completion may pick.
+3. **Layers over the whole view**: the article's depth layers (eqs. 15-17) of the view's facets; a
+   layer is split where its pieces are farther apart on its plane than :func:`split_gap_mm` (then
+   the move between them costs less as a transit than as a line running across). Smaller gaps are
+   crossed by the lines with the trigger off (:func:`~workbench.plan.lines.gate_viewpoints`).
+4. **Lines** as the ``article`` method lays them (minimum rectangle, turned to the shortest layout,
+   fan-aware spacing), then **completion** (``workbench.plan.cover``): every line is a candidate,
+   together with lines of views tilted towards what is left; the fewest, shortest lines that
+   measure the target share of the visible area are kept.
+5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
+   measures is reported per feature (:class:`Unscanned`), with the reason.
+
+Thresholds, and why:
+
+- small region: area below ``w_near^2`` with ``w_near = w (H - h/2) / H``, the fan's width at the
+  near edge of the depth window (the narrowest line). Such a region gives less than one line of
+  ``w_near`` of scanning for its approach, retract and transit (``2 clearance`` and more), so it is
+  not worth a line of its own unless nothing else sees it. (At the defaults: 79.2 mm, 6,267 mm^2.)
+- split gap: ``2 clearance + w_near``. Running across a gap costs its length at the scan speed;
+  splitting the layer there costs a retract and an approach (``2 clearance``) and the step to the
+  next line, so only gaps longer than that split.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csgraph
+
+from workbench.frames import unit
+from workbench.params import ScanParams
+from workbench.part import Part, RefinedMesh, refine
+from workbench.plan import cover
+from workbench.plan.layers import Layer, Layers, build_layers
+from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
+from workbench.plan.path import build_path
+from workbench.plan.rectangles import fit_layer, plane_basis
+from workbench.plan.segment import Segmentation, segment
+from workbench.plan.visibility import RayCaster, SensorModel, tilted_axes
+
+#: Views tilted towards what is left, per completion round, and the rounds.
+COMPLETION_AXES = 6
+COMPLETION_ROUNDS = 4
+
+
+def near_width_mm(params: ScanParams) -> float:
+    """The fan's width at the near edge of the depth window (mm)."""
+    return params.scan_width_mm * (params.standoff_mm - params.depth_of_field_mm / 2.0) / params.standoff_mm
+
+
+def small_region_area_mm2(params: ScanParams) -> float:
+    """Below this area a region does not open a view of its own (see the module)."""
+    return near_width_mm(params) ** 2
+
+
+def split_gap_mm(params: ScanParams) -> float:
+    """Gaps on a layer's plane longer than this split it (see the module)."""
+    return 2.0 * params.clearance_mm + near_width_mm(params)
+
+
+# ------------------------------------------------------------------------------------ grouping
+
+
+def _unique_normals(normals: np.ndarray, areas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    u, inv = np.unique(np.round(normals, 9), axis=0, return_inverse=True)
+    return unit(u), np.bincount(inv.reshape(-1), weights=areas, minlength=len(u))
+
+
+def group_views(
+    mesh: RefinedMesh, seg: Segmentation, theta_t_deg: float, small_mm2: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views of regions: (view (R,) per region; axes (V, 3); minor (k,) the views opened by a small
+    region, which only small regions joined).
+
+    Large regions first, by area; each joins the view that stays most compatible (largest least
+    cosine to the union's axis) if the union stays within theta_T, else opens a view. Small regions
+    then join a view the same way; one that none takes opens a minor view (its lines are candidates
+    like all others: the completion keeps them only where nothing else measures its facets).
+    """
+    cos_limit = math.cos(math.radians(theta_t_deg)) - 1e-12
+    R = seg.region_count
+    labelled = seg.label >= 0
+    area = np.bincount(seg.label[labelled], weights=mesh.areas[labelled], minlength=R)
+    order = np.lexsort((np.arange(R), -area, area < small_mm2))
+    facets_of = np.split(np.argsort(seg.label, kind="stable")[np.count_nonzero(~labelled):],
+                         np.cumsum(np.bincount(seg.label[labelled], minlength=R))[:-1])  # fmt: skip
+    view = np.full(R, -1, dtype=np.int64)
+    members: list[tuple[np.ndarray, np.ndarray]] = []  # per view: unique normals, their areas
+    minor: set[int] = set()
+    for r in order:
+        f = facets_of[r]
+        n_r, w_r = _unique_normals(mesh.normals[f], mesh.areas[f])
+        best, best_cos = -1, cos_limit
+        for v, (n_v, w_v) in enumerate(members):
+            axis = unit(n_v.T @ w_v + n_r.T @ w_r)
+            least = min(float((n_v @ axis).min()), float((n_r @ axis).min()))
+            if least >= best_cos:
+                best, best_cos = v, least
+        if best >= 0:
+            n_v, w_v = members[best]
+            members[best] = _unique_normals(np.concatenate([n_v, n_r]), np.concatenate([w_v, w_r]))
+            view[r] = best
+        else:
+            members.append((n_r, w_r))
+            view[r] = len(members) - 1
+            if area[r] < small_mm2:
+                minor.add(len(members) - 1)
+    axes = np.array([unit(n.T @ w) for n, w in members]).reshape(-1, 3)
+    return view, axes, np.array(sorted(minor), dtype=np.int64)
+
+
+# --------------------------------------------------------------------------------------- layers
+
+
+def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
+    """The layer's pieces in groups whose gaps on the plane are shorter than ``gap_mm``.
+
+    Pieces are rasterised by their bounding boxes on a grid of ``gap_mm / 2`` cells; groups are the
+    8-connected components (two pieces with free space of more than ``gap_mm`` between them never
+    touch neighbouring cells). One layer per group, largest first.
+    """
+    basis = plane_basis(layer.axis)
+    uv = (layer.triangles.reshape(-1, 3) @ basis.T).reshape(len(layer.triangles), 3, 2)
+    cell = max(gap_mm / 2.0, 1e-6)
+    lo = uv.min(axis=(0, 1))
+    c_lo = np.floor((uv.min(axis=1) - lo) / cell).astype(np.int64)
+    c_hi = np.floor((uv.max(axis=1) - lo) / cell).astype(np.int64)
+    shape = tuple(int(x) for x in c_hi.max(axis=0) + 1)
+    if shape[0] * shape[1] > 4_000_000 or (shape[0] <= 2 and shape[1] <= 2):
+        return [layer]
+    grid = np.zeros(shape, dtype=bool)
+    span = c_hi - c_lo
+    for di in range(int(span[:, 0].max()) + 1):
+        for dj in range(int(span[:, 1].max()) + 1):
+            ok = (span[:, 0] >= di) & (span[:, 1] >= dj)
+            grid[c_lo[ok, 0] + di, c_lo[ok, 1] + dj] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    if count <= 1:
+        return [layer]
+    group = labels[c_lo[:, 0], c_lo[:, 1]] - 1
+    out = []
+    for g in np.argsort(-np.bincount(group, minlength=count), kind="stable"):
+        sel = group == g
+        if sel.any():
+            out.append(replace(layer, triangles=np.ascontiguousarray(layer.triangles[sel]),
+                               parent=np.ascontiguousarray(layer.parent[sel])))  # fmt: skip
+    return out
+
+
+def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.ndarray, params: ScanParams) -> list[Layer]:
+    """Depth layers of each view's facets (its axis), split at long gaps; ``region`` = the view."""
+    m = mesh.facet_count
+    out: list[Layer] = []
+    for v, facets in enumerate(facets_per_view):
+        if not len(facets):
+            continue
+        label = np.full(m, -1, dtype=np.int64)
+        label[facets] = 0
+        one = Segmentation(label=label, axes=axes[v : v + 1].copy(), seeds=np.array([int(facets[0])]),
+                           theta_max_deg=0.0, rounds=0, excluded=0)  # fmt: skip
+        for layer in build_layers(mesh, one, params.depth_of_field_mm).layers:
+            out += [replace(piece, region=v) for piece in split_at_gaps(layer, split_gap_mm(params))]
+    return out
+
+
+# ----------------------------------------------------------------------------------- the result
+
+
+@dataclass(frozen=True)
+class Unscanned:
+    """A feature (connected facets) the plan does not measure: refined facets, area (mm^2), centre
+    (3,) mm, mean outward normal (3,), and why (``occluded``: no view within theta_T of its normals
+    sees it past the part; ``left_out``: visible, but the lines kept reach the target without it)."""
+
+    facets: np.ndarray
+    area_mm2: float
+    centre_mm: np.ndarray
+    normal: np.ndarray
+    reason: str
+
+    def __post_init__(self) -> None:
+        for a in (self.facets, self.centre_mm, self.normal):
+            a.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class Completion:
+    """What the ``views`` planner knows of its coverage (planner's estimate, its sensor model).
+
+    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
+    planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
+    feature; candidates / kept: lines; thresholds: small region area, split gap.
+    """
+
+    scannable_area_mm2: float
+    visible_area_mm2: float
+    planned_area_mm2: float
+    target: float
+    unscanned: tuple[Unscanned, ...]
+    candidate_lines: int
+    kept_lines: int
+    views: int
+    small_region_mm2: float
+    split_gap_mm: float
+    samples: int
+    timings_ms: dict
+
+    def as_dict(self, feature_limit: int = 200) -> dict:
+        by_reason: dict[str, float] = {}
+        for u in self.unscanned:
+            by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2
+        return {
+            "views": self.views,
+            "scannable_area_mm2": round(self.scannable_area_mm2, 2),
+            "visible_area_mm2": round(self.visible_area_mm2, 2),
+            "planned_area_mm2": round(self.planned_area_mm2, 2),
+            "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
+            "target_of_visible": self.target,
+            "candidate_lines": self.candidate_lines,
+            "kept_lines": self.kept_lines,
+            "small_region_mm2": round(self.small_region_mm2, 2),
+            "split_gap_mm": round(self.split_gap_mm, 2),
+            "samples": self.samples,
+            "not_scanned_mm2": {k: round(v, 2) for k, v in by_reason.items()},
+            "not_scanned": [
+                {"facets": int(len(u.facets)), "area_mm2": round(u.area_mm2, 3),
+                 "centre_mm": np.round(u.centre_mm, 3).tolist(), "normal": np.round(u.normal, 4).tolist(),
+                 "reason": u.reason}
+                for u in self.unscanned[:feature_limit]
+            ],  # fmt: skip
+        }
+
+    def summary(self) -> str:
+        """One line for the CLI."""
+        n_occ = sum(1 for u in self.unscanned if u.reason == "occluded")
+        a_occ = sum(u.area_mm2 for u in self.unscanned if u.reason == "occluded")
+        return (
+            f"views: {self.views} views, {self.kept_lines} of {self.candidate_lines} candidate lines; planned coverage "
+            f"{self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9):.1%} of the visible area "
+            f"({self.visible_area_mm2 / max(self.scannable_area_mm2, 1e-9):.1%} of the scannable area is visible); "
+            f"not scannable: {n_occ} features, {a_occ:.0f} mm^2 (occluded within theta_T)"
+        )
+
+
+def _features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
+    if not len(facets):
+        return []
+    sub = mesh.adjacency[facets][:, facets]
+    n, comp = csgraph.connected_components(sub, directed=False)
+    out = []
+    for c in range(n):
+        f = facets[comp == c]
+        a = mesh.areas[f]
+        centre = (mesh.vertices[mesh.faces[f]].mean(axis=1) * a[:, None]).sum(axis=0) / max(a.sum(), 1e-300)
+        out.append(Unscanned(facets=f, area_mm2=float(a.sum()), centre_mm=centre,
+                             normal=unit(mesh.normals[f].T @ a), reason=reason))  # fmt: skip
+    out.sort(key=lambda u: -u.area_mm2)
+    return out
+
+
+# ---------------------------------------------------------------------------------- completion
+
+
+@dataclass(frozen=True, eq=False)
+class _Chosen:
+    """The completion's result: kept lines per candidate layer, facet labels, the report."""
+
+    lines: tuple[LayerLines, ...]
+    region_axes: np.ndarray
+    label: np.ndarray
+    completion: Completion
+
+
+def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples, normals: np.ndarray,
+                model: SensorModel) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
+    """Lines of each layer (the article's layout) and what each measures, as candidates."""
+    lls, cands = [], []
+    for j, layer in enumerate(layers):
+        ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
+        lls.append(ll)
+        admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
+        for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
+            sees = cover.line_sees(caster, samples, normals, poses, model, admissible)
+            length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
+            cands.append(cover.Candidate(layer=first + j, line=i, length_mm=length, sees=sees))
+    return lls, cands
+
+
+def complete(mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET) -> _Chosen:
+    """Views, candidate lines, the greedy cover and its completion rounds (see the module)."""
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    model = SensorModel.of_params(params)
+    small = small_region_area_mm2(params)
+    caster = RayCaster(mesh.vertices, mesh.faces)
+    scannable = np.flatnonzero(seg.label >= 0)
+    samples = cover.plan_samples(mesh, scannable)
+    normals = mesh.normals[samples.facet]
+    w = samples.weight
+    view, all_axes, minor = group_views(mesh, seg, params.theta_t_deg, small)
+    facets_per_view = [np.flatnonzero(np.isin(seg.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
+    view_count = len(all_axes) - len(minor)
+    timings["group"] = (time.perf_counter() - t0) * 1e3
+    t = time.perf_counter()
+    layers = view_layers(mesh, facets_per_view, all_axes, params)
+    lls, cands = _candidates(layers, 0, params, caster, samples, normals, model)
+    timings["candidates"] = (time.perf_counter() - t) * 1e3
+    # Visible at all: seen by a candidate line, else probed along the candidate axes.
+    t = time.perf_counter()
+    visible = np.zeros(len(w), dtype=bool)
+    for c in cands:
+        visible[c.sees] = True
+    tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes]
+    probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
+    rest = np.flatnonzero(~visible)
+    if len(rest):
+        sub = cover.SurfaceSamples(points=samples.points[rest], facet=samples.facet[rest], weight=w[rest],
+                                   spacing_mm=samples.spacing_mm)  # fmt: skip
+        visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes, model.cos_limit, params.standoff_mm)
+    timings["visible"] = (time.perf_counter() - t) * 1e3
+
+    def select() -> list[int]:
+        for c in cands:
+            visible[c.sees] = True
+        join = np.array([ll.effective_width_mm for ll in lls])
+        centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
+                            if ll.count else np.zeros(3) for ll in lls])  # fmt: skip
+        return cover.select_lines(cands, w, visible, target, join, centres, 2.0 * params.clearance_mm)
+
+    t = time.perf_counter()
+    chosen = select()
+    for _ in range(COMPLETION_ROUNDS):
+        covered = np.zeros(len(w), dtype=bool)
+        for c in chosen:
+            covered[cands[c].sees] = True
+        left = visible & ~covered
+        if float(w[covered & visible].sum()) >= target * float(w[visible].sum()) - 1e-9 or not left.any():
+            break
+        seen = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm, left)
+        gain = (w[:, None] * seen).sum(axis=0)
+        top = [int(k) for k in np.argsort(-gain, kind="stable")[:COMPLETION_AXES] if gain[k] > 0]
+        if not top:
+            break
+        new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+        base = len(facets_per_view)
+        facets_per_view += new_facets
+        all_axes = np.concatenate([all_axes, probe_axes[top]])
+        extra = [replace(layer, region=layer.region + base)
+                 for layer in view_layers(mesh, new_facets, probe_axes[top], params)]  # fmt: skip
+        more_lls, more = _candidates(extra, len(lls), params, caster, samples, normals, model)
+        lls += more_lls
+        cands += more
+        chosen = select()
+    timings["select"] = (time.perf_counter() - t) * 1e3
+
+    # Kept lines per layer, regions renumbered in view order.
+    keep: dict[int, list[int]] = {}
+    for c in chosen:
+        keep.setdefault(cands[c].layer, []).append(cands[c].line)
+    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    new_id = {v: k for k, v in enumerate(used_views)}
+    out_lines = []
+    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], j)):
+        ll = lls[j]
+        sel = np.array(sorted(keep[j]))
+        layer = replace(ll.frame.layer, region=new_id[ll.frame.layer.region])
+        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
+                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    # Facet labels: the region whose kept lines measure most of the facet.
+    R = len(used_views)
+    measured = np.zeros((mesh.facet_count, max(R, 1)))
+    covered = np.zeros(len(w), dtype=bool)
+    for c in chosen:
+        s = cands[c].sees
+        region = new_id[lls[cands[c].layer].frame.layer.region]
+        np.add.at(measured[:, region], samples.facet[s], w[s])
+        covered[s] = True
+    label = np.where(measured.max(axis=1) > 0, np.argmax(measured, axis=1), -1).astype(np.int64)
+    missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
+    vis_f = np.zeros(mesh.facet_count, dtype=bool)
+    vis_f[samples.facet[visible]] = True
+    unscanned = _features(mesh, missing[~vis_f[missing]], "occluded") + _features(mesh, missing[vis_f[missing]], "left_out")
+    completion = Completion(
+        scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
+        planned_area_mm2=float(w[covered & visible].sum()), target=float(target), unscanned=tuple(unscanned),
+        candidate_lines=len(cands), kept_lines=len(chosen), views=view_count, small_region_mm2=small,
+        split_gap_mm=split_gap_mm(params), samples=int(len(w)),
+        timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
+    )  # fmt: skip
+    return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
+
+
+# ------------------------------------------------------------------------------------- planner
+
+_CACHE: OrderedDict[tuple, tuple] = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+_CACHE_SIZE = 4
+
+
+def _cached(key: tuple, compute):
+    with _CACHE_LOCK:
+        if key in _CACHE:
+            _CACHE.move_to_end(key)
+            return _CACHE[key], True
+    value = compute()
+    with _CACHE_LOCK:
+        _CACHE[key] = value
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return value, False
+
+
+def plan_views(part: Part, params: ScanParams | None = None, target: float = cover.DEFAULT_TARGET):
+    """Plan ``part`` with the ``views`` method: a Plan whose ``completion`` holds the coverage report.
+
+    The geometry (refine, regions, views, candidates, selection) is cached on the part and every
+    parameter but the clearance (LRU of four), so a clearance change re-runs only the path.
+    """
+    from workbench.plan.pipeline import STAGES, Plan
+
+    p = params or ScanParams()
+    timings: dict[str, float] = {}
+
+    def geometry():
+        t = time.perf_counter()
+        mesh = refine(part, p.scan_width_mm)
+        t1 = time.perf_counter()
+        seg = segment(mesh, p.theta_t_deg, p.scan_all)
+        t2 = time.perf_counter()
+        chosen = complete(mesh, seg, p, target)
+        t3 = time.perf_counter()
+        lines = chosen.lines
+        viewpoints = gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm))
+        t4 = time.perf_counter()
+        R = len(chosen.region_axes)
+        seeds = np.zeros(R, dtype=np.int64)
+        for r in range(R):
+            f = np.flatnonzero(chosen.label == r)
+            if len(f):
+                seeds[r] = int(f[np.argmax(mesh.normals[f] @ chosen.region_axes[r])])
+        views_seg = Segmentation(
+            label=chosen.label, axes=chosen.region_axes, seeds=seeds, theta_max_deg=seg.theta_max_deg,
+            rounds=seg.rounds, excluded=seg.excluded, merged=max(seg.region_count - R, 0),
+        )  # fmt: skip
+        spread = np.zeros(R)
+        for r in range(R):
+            h = [ll.frame.layer.triangles @ ll.frame.layer.axis for ll in lines if ll.frame.layer.region == r]
+            if h:
+                spread[r] = float(np.ptp(np.concatenate([x.ravel() for x in h])))
+        layers = Layers(layers=tuple(ll.frame.layer for ll in lines), depth_spread_mm=spread, split_facets=0)
+        ms = {"refine": (t1 - t) * 1e3, "segment": (t2 - t1) * 1e3, "layers": 0.0, "rectangles": 0.0,
+              "lines": (t3 - t2) * 1e3, "viewpoints": (t4 - t3) * 1e3}  # fmt: skip
+        return mesh, views_seg, layers, lines, viewpoints, chosen.completion, ms
+
+    key = (part.key, p.scan_width_mm, p.theta_t_deg, p.scan_all, p.depth_of_field_mm, p.standoff_mm, p.step_mm,
+           p.clearance_mm, float(target))  # fmt: skip
+    (mesh, seg, layers, lines, viewpoints, completion, ms), hit = _cached(key, geometry)
+    timings.update({k: (0.0 if hit else v) for k, v in ms.items()})
+    t = time.perf_counter()
+    safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
+    path = build_path(viewpoints, p.clearance_mm, safe_z)
+    timings["path"] = (time.perf_counter() - t) * 1e3
+    timings["total"] = sum(timings[s] for s in STAGES)
+    return Plan(
+        part=part, params=p, mesh=mesh, segmentation=seg, layers=layers, frames=tuple(ll.frame for ll in lines),
+        lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
+        cached=tuple(STAGES[:-1]) if hit else (), completion=completion,
+    )  # fmt: skip
