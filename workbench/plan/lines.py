@@ -270,10 +270,33 @@ def sample_viewpoints(lines: tuple[LayerLines, ...], step_mm: float, standoff_mm
     )
 
 
+def band_extents(s: np.ndarray, t: np.ndarray, t_lo: float, t_hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact extent along s of each triangle's part inside the band t_lo <= t <= t_hi.
+
+    s, t: (p, 3) corner coordinates. Returns (s_lo, s_hi) (p,), NaN for triangles outside the band.
+    The part inside is convex: its extreme s lie at corners inside the band or where the edges
+    cross the band's two boundaries.
+    """
+    inside = (t >= t_lo - 1e-9) & (t <= t_hi + 1e-9)
+    cands = [np.where(inside, s, np.nan)]
+    s1, t1 = np.roll(s, -1, axis=1), np.roll(t, -1, axis=1)
+    dt = t1 - t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for b in (t_lo, t_hi):
+            u = (b - t) / dt
+            ok = (np.abs(dt) > 1e-12) & (u >= 0.0) & (u <= 1.0)
+            cands.append(np.where(ok, s + u * (s1 - s), np.nan))
+    allc = np.concatenate(cands, axis=1)
+    none = np.all(np.isnan(allc), axis=1)
+    lo = np.where(none, np.nan, np.nanmin(np.where(none[:, None], 0.0, allc), axis=1))
+    hi = np.where(none, np.nan, np.nanmax(np.where(none[:, None], 0.0, allc), axis=1))
+    return lo, hi
+
+
 def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
     """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
-    a piece of the layer under it: a piece whose extent across the lines overlaps the line's band
-    (+- half the effective width) and whose extent along them comes within ``margin_mm``."""
+    a piece of the layer under it: some piece reaches into the line's band (+- half the effective
+    width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
     frame = ll.frame
     rect = frame.rect
     long_dir = rect.long_dir
@@ -282,14 +305,14 @@ def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: f
     uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
     s, t = uv @ long_dir, uv @ across
     o, half = ll.offsets_mm[line], ll.effective_width_mm / 2.0
-    band = (t.max(axis=1) >= o - half - 1e-9) & (t.min(axis=1) <= o + half + 1e-9)
-    if not band.any():
+    lo, hi = band_extents(s, t, o - half, o + half)
+    keep = np.isfinite(lo)
+    if not keep.any():
         return np.zeros(len(s_mm), dtype=bool)
+    order = np.argsort(lo[keep], kind="stable")
+    lo, hi = lo[keep][order] - margin_mm, hi[keep][order] + margin_mm
+    reach = np.maximum.accumulate(hi)  # union of the intervals, sorted by start
     start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ long_dir)
-    lo = np.sort(s.min(axis=1)[band]) - margin_mm
-    hi = s.max(axis=1)[band][np.argsort(s.min(axis=1)[band])] + margin_mm
-    # Union of the intervals (sorted by start): running maximum of the ends.
-    reach = np.maximum.accumulate(hi)
     q = start_s + np.asarray(s_mm, dtype=float)
     k = np.searchsorted(lo, q, side="right") - 1
     return (k >= 0) & (reach[np.clip(k, 0, None)] >= q)

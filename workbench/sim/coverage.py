@@ -222,7 +222,12 @@ def measure_coverage(
     vertices, faces = np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces)
     m = len(faces)
     label = np.asarray(plan.segmentation.label) if len(plan.segmentation.label) == m else np.zeros(m, dtype=np.int64)
-    scannable = np.flatnonzero(label >= 0)
+    in_scope = label >= 0
+    completion = getattr(plan, "completion", None)  # the views planner: facets it reports unscanned count too
+    if completion is not None and len(label) == len(plan.mesh.faces):
+        for feature in completion.unscanned:
+            in_scope[feature.facets] = True
+    scannable = np.flatnonzero(in_scope)
     scanner = scan.scanner
     step = float(plan.params.step_mm)
     r = footprint_radius_mm(scanner, step) if footprint_mm is None else float(footprint_mm)
@@ -257,14 +262,15 @@ def measure_coverage(
     K = len(REASONS)
     per = np.bincount(f * K + reason, weights=w * (~measured), minlength=m * K).reshape(m, K)
     facet_reason = np.where(unmeasured_f > 0, np.argmax(per, axis=1), MEASURED).astype(np.int8)
-    facet_reason[label < 0] = NOT_SCANNABLE
+    facet_reason[~in_scope] = NOT_SCANNABLE
     by_reason = {REASONS[k]: float(per[:, k].sum()) for k in range(1, K)}
     total = float(w.sum())
     meas = float((w * measured).sum())
     regions = []
-    n_regions = int(label.max()) + 1 if len(scannable) else 0
-    area_r = np.bincount(label[scannable], weights=area_f[scannable], minlength=n_regions)
-    meas_r = np.bincount(label[scannable], weights=meas_f[scannable], minlength=n_regions)
+    labelled = np.flatnonzero(label >= 0)
+    n_regions = int(label.max()) + 1 if len(labelled) else 0
+    area_r = np.bincount(label[labelled], weights=area_f[labelled], minlength=n_regions)
+    meas_r = np.bincount(label[labelled], weights=meas_f[labelled], minlength=n_regions)
     for k in range(n_regions):
         if area_r[k] <= 0:
             continue
@@ -279,7 +285,7 @@ def measure_coverage(
         per_region=tuple(regions),
         facet_fraction=fraction,
         facet_reason=facet_reason,
-        facet_unmeasured_mm2=np.where(label >= 0, unmeasured_f, 0.0),
+        facet_unmeasured_mm2=np.where(in_scope, unmeasured_f, 0.0),
         facet_region=label.copy(),
         by_reason_mm2=by_reason,
         samples=int(len(samples.points)),

@@ -1,0 +1,173 @@
+"""The ``views`` planner: grouping, gating and coverage properties on small machined parts."""
+
+from __future__ import annotations
+
+import json
+
+import manifold3d as mf
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Polygon
+
+from workbench.frames import angle_between_deg
+from workbench.params import ScanParams
+from workbench.part import fixture_facets, part_from_arrays
+from workbench.plan.alternatives import METHODS, plan_with_method
+from workbench.plan.lines import band_extents
+from workbench.plan.path import KINDS
+from workbench.plan.views import group_views, plan_views, small_region_area_mm2, split_gap_mm
+
+
+def _mesh(solid: mf.Manifold) -> tuple[np.ndarray, np.ndarray]:
+    m = solid.to_mesh64()
+    return np.asarray(m.vert_properties, dtype=float)[:, :3].copy(), np.asarray(m.tri_verts, dtype=np.int64)
+
+
+@pytest.fixture(scope="module")
+def holed_plate():
+    """A 240 x 160 x 8 mm plate with two through holes, a deep narrow bore and a pocket."""
+    plate = mf.Manifold.cube((240.0, 160.0, 8.0))
+    cuts = [
+        mf.Manifold.cylinder(10.0, 12.0, quality=24).translate((60.0, 80.0, -1.0)),
+        mf.Manifold.cylinder(10.0, 12.0, quality=24).translate((180.0, 80.0, -1.0)),
+        mf.Manifold.cylinder(10.0, 1.5, quality=12).translate((120.0, 30.0, 2.0)),  # blind, narrow
+        mf.Manifold.cube((40.0, 30.0, 5.0)).translate((100.0, 100.0, 4.0)),
+    ]
+    solid = plate - mf.Manifold.batch_boolean(cuts, mf.OpType.Add)
+    v, f = _mesh(solid)
+    return part_from_arrays(v, f, name="holed_plate", source="test:holed_plate")
+
+
+@pytest.fixture(scope="module")
+def plan(holed_plate):
+    return plan_views(holed_plate, ScanParams())
+
+
+def test_registered_and_named():
+    assert "views" in METHODS and "article" in METHODS
+
+
+def test_every_view_facet_within_theta_of_its_axis(plan):
+    seg, mesh = plan.segmentation, plan.mesh
+    labelled = seg.label >= 0
+    ang = angle_between_deg(mesh.normals[labelled], seg.axes[seg.label[labelled]])
+    assert ang.max() <= plan.params.theta_t_deg + 1e-6
+    for layer in plan.layers.layers:  # and the layers are laid along their view's axis
+        assert np.allclose(layer.axis, seg.axes[layer.region])
+
+
+def test_every_scannable_facet_in_one_view_or_reported(plan):
+    seg, mesh = plan.segmentation, plan.mesh
+    scannable = ~fixture_facets(mesh.normals)
+    reported = np.zeros(mesh.facet_count, dtype=int)
+    for feature in plan.completion.unscanned:
+        reported[feature.facets] += 1
+        assert feature.reason in ("occluded", "left_out") and feature.area_mm2 > 0
+    in_view = seg.label >= 0
+    assert np.all(reported <= 1)
+    assert np.all(in_view[scannable] ^ (reported[scannable] == 1))
+    assert not np.any(in_view[~scannable]) and not np.any(reported[~scannable])
+
+
+def test_narrow_bore_is_reported_not_scanned(plan):
+    """The 3 mm blind bore's wall and floor: no view within theta_T sees them past the plate."""
+    occluded = [u for u in plan.completion.unscanned if u.reason == "occluded"]
+    near = [u for u in occluded if np.linalg.norm(u.centre_mm[:2] - np.array([120.0, 30.0])) < 3.0]
+    assert near, "the narrow bore should be reported as not scannable"
+    doc = plan.completion.as_dict()
+    assert doc["not_scanned"] and doc["not_scanned_mm2"]["occluded"] > 0
+
+
+def test_no_sliver_gets_a_line_of_its_own(plan):
+    """Far fewer lines than regions of the article's division (one line per sliver there)."""
+    article = plan_with_method(plan.part, plan.params, "article")
+    assert sum(ll.count for ll in plan.lines) < 0.5 * sum(ll.count for ll in article.lines)
+
+
+def _footprints(plan):
+    """Per scan pose: its layer's pieces in the pose's scanner frame (x, y) and the fan half-width."""
+    path = plan.path
+    scan = np.flatnonzero(path.kind == KINDS.index("scan"))
+    for i in scan:
+        k = int(path.layer[i])
+        ll = plan.lines[k]
+        R = ll.frame.R_part_scanner
+        xy = ((ll.frame.layer.triangles - path.positions[i]) @ R)[:, :, :2]
+        yield i, xy, ll.effective_width_mm / 2.0
+
+
+def test_no_trigger_on_pose_over_a_gap(plan):
+    """Trigger on: a piece of the layer lies within a step of the fan's footprint; off: none does
+    (exact distances with shapely, not the planner's own test)."""
+    step = plan.params.step_mm
+    gated = 0
+    for i, xy, half in _footprints(plan):
+        footprint = LineString([(-half, 0.0), (half, 0.0)])
+        # only pieces whose bounding box comes within 2 steps of the footprint can be near it
+        box = (xy[:, :, 1].min(axis=1) <= 2 * step) & (xy[:, :, 1].max(axis=1) >= -2 * step)
+        box &= (xy[:, :, 0].min(axis=1) <= half + 2 * step) & (xy[:, :, 0].max(axis=1) >= -half - 2 * step)
+        near = min((Polygon(t).distance(footprint) for t in xy[box]), default=np.inf)
+        if plan.path.trigger[i]:
+            assert near <= step + 1e-6, f"pose {i} has the trigger on {near:.2f} mm from any surface"
+        else:
+            gated += 1
+            assert near >= step - 1e-6, f"pose {i} is gated {near:.2f} mm from the surface"
+    assert gated > 0, "the holes must gate some poses"
+    assert plan.path.gated_length_mm > 0
+    assert not plan.path.trigger[plan.path.kind != KINDS.index("scan")].any()
+
+
+def test_band_extents_exact():
+    s = np.array([[0.0, 10.0, 0.0]])
+    t = np.array([[0.0, 0.0, 10.0]])
+    lo, hi = band_extents(s, t, 4.0, 6.0)
+    assert np.allclose([lo[0], hi[0]], [0.0, 6.0])
+    lo, hi = band_extents(s, t, 11.0, 12.0)
+    assert np.isnan(lo[0]) and np.isnan(hi[0])
+
+
+def test_planned_coverage_reaches_target(plan):
+    c = plan.completion
+    assert c.planned_area_mm2 >= c.target * c.visible_area_mm2 - 1e-6
+    assert c.visible_area_mm2 <= c.scannable_area_mm2 + 1e-6
+
+
+def test_thresholds_follow_the_sensor():
+    p = ScanParams()
+    near = p.scan_width_mm * (p.standoff_mm - p.depth_of_field_mm / 2) / p.standoff_mm
+    assert small_region_area_mm2(p) == pytest.approx(near**2)
+    assert split_gap_mm(p) == pytest.approx(2 * p.clearance_mm + near)
+    assert small_region_area_mm2(ScanParams(scan_width_mm=50.0)) < small_region_area_mm2(p)
+
+
+def test_disconnected_patches_share_a_view(plan):
+    """Two plateaus of one normal that do not touch (plate top either side of the pocket rim and
+    the pocket floor) are one view."""
+    from workbench.part import refine
+    from workbench.plan.segment import segment
+
+    mesh = refine(plan.part, plan.params.scan_width_mm)
+    seg = segment(mesh, plan.params.theta_t_deg)
+    view, axes, _ = group_views(mesh, seg, plan.params.theta_t_deg, small_region_area_mm2(plan.params))
+    up = np.flatnonzero(seg.axes[:, 2] > 0.99)
+    assert len(up) >= 2 and len(set(view[up])) == 1
+
+
+def test_report_and_csv(plan):
+    from workbench.export.report import plan_report, program_csv
+
+    doc = plan_report(plan)
+    assert doc["method"]["planner"] == "views" and "views" in doc
+    json.dumps(doc)
+    assert program_csv(plan).count("\n") == len(plan.path.kind) + 1
+
+
+@pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
+def test_no_worse_than_article_on_benchmark_patches(name):
+    from workbench.cli import resolve_part
+
+    part = resolve_part(name)
+    views = plan_with_method(part, ScanParams(), "views")
+    article = plan_with_method(part, ScanParams(), "article")
+    assert views.path.path_length_mm <= article.path.path_length_mm * (1 + 1e-9)
+    assert views.completion.planned_area_mm2 >= 0.99 * views.completion.visible_area_mm2

@@ -1,0 +1,135 @@
+"""Machined parts: every planner on the machined-parts suite (and the shared real meshes), with the
+independent simulated coverage of its planned scan poses (no robot, occlusion included).
+
+Per part and method: regions, layers, lines, scan / transit / path length (mm), gated length,
+planning time, and the coverage of the simulator (``workbench.sim``: 640-ray profiles at every
+trigger-on scan pose, area-uniform samples every 2 mm) as a share of the scannable area and of the
+area some admissible view sees (the ``views`` planner's visibility estimate for that part).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.params import ScanParams
+
+METHODS = ("article", "kmeans", "box", "views")
+REAL_MESHES = (("plate_holes.STL", "mm"), ("featuretype.STL", "in"))
+
+
+@dataclass(frozen=True)
+class PlannedProgram:
+    """The planned path as the simulator's coverage reads a RobotProgram (no robot: all exported)."""
+
+    kind: np.ndarray
+    trigger: np.ndarray
+    layer: np.ndarray
+    line: np.ndarray
+    exported: np.ndarray
+    T_part_scanner: np.ndarray
+
+    @classmethod
+    def of(cls, plan) -> PlannedProgram:
+        from workbench.frames import make_pose, matrix_from_quat_wxyz
+
+        path = plan.path
+        return cls(
+            kind=np.asarray(path.kind), trigger=np.asarray(path.trigger, dtype=np.int64), layer=np.asarray(path.layer),
+            line=np.asarray(path.line), exported=np.ones(len(path.kind), dtype=bool),
+            T_part_scanner=make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions),
+        )  # fmt: skip
+
+
+def simulated_coverage(plan, caster=None) -> tuple[float, float]:
+    """(measured area mm^2, scannable area mm^2) of the plan's trigger-on scan poses, simulated."""
+    from workbench.sim.coverage import measure_coverage
+    from workbench.sim.scanner import LineScanner, RayCaster, simulate_scans
+
+    program = PlannedProgram.of(plan)
+    caster = caster or RayCaster.of(plan.mesh)
+    rows = np.flatnonzero((program.kind == 1) & (program.trigger == 1))
+    scan = simulate_scans(caster, program.T_part_scanner[rows], LineScanner.from_params(plan.params), pose_index=rows)
+    cov = measure_coverage(plan, scan, program, caster=caster)
+    return cov.measured_area_mm2, cov.scannable_area_mm2
+
+
+def machined_parts(real_dir: str | Path | None = None) -> list[tuple[str, object]]:
+    """(name, Part) of the machined suite, then the real meshes found in ``real_dir``."""
+    from workbench.cli import resolve_part
+    from workbench.machined import MACHINED_PARTS
+    from workbench.part import load_part
+
+    parts = [(name, resolve_part(name)) for name in MACHINED_PARTS]
+    if real_dir is not None and Path(real_dir).is_dir():
+        for file, units in REAL_MESHES:
+            if (Path(real_dir) / file).is_file():
+                parts.append((file, load_part(Path(real_dir) / file, units=units)))
+    return parts
+
+
+def bench_machined(
+    parts: list[tuple[str, object]] | None = None, methods: tuple[str, ...] = METHODS,
+    params: ScanParams | None = None, simulate: bool = True,
+) -> list[dict]:  # fmt: skip
+    """One row per (part, method); see the module. ``parts`` default :func:`machined_parts`."""
+    from workbench.plan.alternatives import plan_with_method
+    from workbench.plan.views import plan_views
+
+    p = params or ScanParams()
+    rows: list[dict] = []
+    for name, part in parts if parts is not None else machined_parts():
+        t0 = time.perf_counter()
+        reference = plan_views(part, p)  # its visibility estimate is the part's "visible at all"
+        views_s = time.perf_counter() - t0
+        visible_share = reference.completion.visible_area_mm2 / max(reference.completion.scannable_area_mm2, 1e-9)
+        caster = None
+        for method in methods:
+            t0 = time.perf_counter()
+            try:
+                plan = plan_with_method(part, p, method)
+            except Exception as exc:  # a planner that fails on a part is a result of the bench
+                rows.append({"part": name, "method": method, "error": f"{type(exc).__name__}: {exc}"})
+                continue
+            seconds = views_s if method == "views" else time.perf_counter() - t0  # (views: from the cache)
+            path = plan.path
+            row = {
+                "part": name, "facets": part.facet_count, "method": method,
+                "regions": plan.segmentation.region_count, "layers": len(plan.layers.layers),
+                "lines": int(sum(ll.count for ll in plan.lines)),
+                "scan_mm": path.scan_length_mm, "transit_mm": path.transit_length_mm,
+                "path_mm": path.path_length_mm, "gated_mm": path.gated_length_mm, "plan_s": seconds,
+            }  # fmt: skip
+            if simulate:
+                if caster is None:
+                    from workbench.sim.scanner import RayCaster
+
+                    caster = RayCaster.of(plan.mesh)
+                measured, scannable = simulated_coverage(plan, caster)
+                row["coverage_scannable"] = measured / max(scannable, 1e-9)
+                row["coverage_visible"] = row["coverage_scannable"] / max(visible_share, 1e-9)
+            rows.append(row)
+    return rows
+
+
+def bench_machined_lines(rows: list[dict]) -> list[str]:
+    """A markdown table of :func:`bench_machined` rows."""
+    out = [
+        "| part | method | regions | lines | scan mm | transit mm | path mm | transit/scan | coverage (scannable) "
+        "| coverage (visible) | plan s |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        if "error" in r:
+            out.append(f"| {r['part']} | {r['method']} | {r['error']} |")
+            continue
+        cs, cv = r.get("coverage_scannable"), r.get("coverage_visible")
+        out.append(
+            f"| {r['part']} | {r['method']} | {r['regions']} | {r['lines']} | {r['scan_mm']:.0f} | {r['transit_mm']:.0f} "
+            f"| {r['path_mm']:.0f} | {r['transit_mm'] / max(r['scan_mm'], 1e-9):.2f} "
+            f"| {'' if cs is None else f'{cs:.1%}'} | {'' if cv is None else f'{cv:.1%}'} | {r['plan_s']:.2f} |"
+        )
+    return out
