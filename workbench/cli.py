@@ -82,6 +82,10 @@ def summary_lines(report: dict) -> list[str]:
         f"{totals['path_length_mm']:.0f} mm; scan time {totals['scan_time_s']:.1f} s at {totals['scan_speed_mm_s']:g} mm/s",
         f"planned in {report['timings_ms']['total']:.0f} ms",
     ]
+    if "views" in report:
+        from workbench.plan.views import summary_line
+
+        lines.append(summary_line(report["views"]))
     lines += [f"warning: {w}" for w in part["warnings"]]
     return lines
 

@@ -35,7 +35,7 @@ from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sa
 __all__ = ["SurfaceSamples"]
 
 SAMPLE_SPACING_MM = 2.0
-MAX_PLAN_SAMPLES = 30_000
+MAX_PLAN_SAMPLES = 15_000
 AXIS_MERGE_DEG = 2.0
 DEFAULT_TARGET = 0.99
 
@@ -52,6 +52,8 @@ def merge_axes(axes: np.ndarray, limit_deg: float = AXIS_MERGE_DEG) -> np.ndarra
     cos = math.cos(math.radians(limit_deg))
     kept: list[np.ndarray] = []
     for a in np.asarray(axes, dtype=float):
+        if not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-9:
+            continue  # a degenerate axis (a region whose normals cancel) is no view
         if not kept or float(np.max(np.array(kept) @ a)) < cos:
             kept.append(a / np.linalg.norm(a))
     return np.array(kept).reshape(-1, 3)

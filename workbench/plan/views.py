@@ -50,7 +50,7 @@ from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints,
 from workbench.plan.path import build_path
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
-from workbench.plan.visibility import RayCaster, SensorModel, tilted_axes
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
 #: Views tilted towards what is left, per completion round, and the rounds.
 COMPLETION_AXES = 6
@@ -236,6 +236,7 @@ class Completion:
             "split_gap_mm": round(self.split_gap_mm, 2),
             "samples": self.samples,
             "not_scanned_mm2": {k: round(v, 2) for k, v in by_reason.items()},
+            "occluded_features": sum(1 for u in self.unscanned if u.reason == "occluded"),
             "not_scanned": [
                 {"facets": int(len(u.facets)), "area_mm2": round(u.area_mm2, 3),
                  "centre_mm": np.round(u.centre_mm, 3).tolist(), "normal": np.round(u.normal, 4).tolist(),
@@ -246,14 +247,19 @@ class Completion:
 
     def summary(self) -> str:
         """One line for the CLI."""
-        n_occ = sum(1 for u in self.unscanned if u.reason == "occluded")
-        a_occ = sum(u.area_mm2 for u in self.unscanned if u.reason == "occluded")
-        return (
-            f"views: {self.views} views, {self.kept_lines} of {self.candidate_lines} candidate lines; planned coverage "
-            f"{self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9):.1%} of the visible area "
-            f"({self.visible_area_mm2 / max(self.scannable_area_mm2, 1e-9):.1%} of the scannable area is visible); "
-            f"not scannable: {n_occ} features, {a_occ:.0f} mm^2 (occluded within theta_T)"
-        )
+        return summary_line(self.as_dict(feature_limit=0))
+
+
+def summary_line(doc: dict) -> str:
+    """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
+    scannable = max(doc["scannable_area_mm2"], 1e-9)
+    unscanned = doc["not_scanned_mm2"]
+    return (
+        f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
+        f"coverage {doc['planned_of_visible']:.1%} of the visible area ({doc['visible_area_mm2'] / scannable:.1%} of "
+        f"the scannable area is visible); not scannable (occluded within theta_T): "
+        f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
+    )
 
 
 def _features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
@@ -293,22 +299,40 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
         ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
         lls.append(ll)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
+        # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
+        # band of the fan's half-width at the far end of the window, between its ends.
+        frame = ll.frame
+        uv = samples.points[admissible] @ frame.basis.T - frame.rect.centre
+        d = frame.rect.long_dir
+        s_pt, t_pt = uv @ d, uv @ np.array([-d[1], d[0]])
+        reach = model.window_mm[1] * model.tan_half_fan + 1.0
+        start = ((ll.starts - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
+        end = ((ll.ends - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
         for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
-            sees = cover.line_sees(caster, samples, normals, poses, model, admissible)
+            near = (np.abs(t_pt - ll.offsets_mm[i]) <= reach) & (s_pt >= min(start[i], end[i]) - params.step_mm - 1.0)
+            near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
+            sees = cover.line_sees(caster, samples, normals, poses, model, admissible[near])
             length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
             cands.append(cover.Candidate(layer=first + j, line=i, length_mm=length, sees=sees))
     return lls, cands
 
 
-def complete(mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET) -> _Chosen:
-    """Views, candidate lines, the greedy cover and its completion rounds (see the module)."""
+def complete(
+    mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET,
+    caster: RayCaster | None = None, samples: SurfaceSamples | None = None,
+) -> _Chosen:  # fmt: skip
+    """Views, candidate lines, the greedy cover and its completion rounds (see the module).
+
+    ``caster`` (of ``mesh``) and ``samples`` (:func:`~workbench.plan.cover.plan_samples` of the
+    labelled facets) are built when not given.
+    """
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     model = SensorModel.of_params(params)
     small = small_region_area_mm2(params)
-    caster = RayCaster(mesh.vertices, mesh.faces)
+    caster = caster or RayCaster(mesh.vertices, mesh.faces)
     scannable = np.flatnonzero(seg.label >= 0)
-    samples = cover.plan_samples(mesh, scannable)
+    samples = samples or cover.plan_samples(mesh, scannable)
     normals = mesh.normals[samples.facet]
     w = samples.weight
     view, all_axes, minor = group_views(mesh, seg, params.theta_t_deg, small)
@@ -374,10 +398,13 @@ def complete(mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: f
     used_views = sorted({lls[j].frame.layer.region for j in keep})
     new_id = {v: k for k, v in enumerate(used_views)}
     out_lines = []
-    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], j)):
+    per_region: dict[int, int] = {}
+    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
         ll = lls[j]
         sel = np.array(sorted(keep[j]))
-        layer = replace(ll.frame.layer, region=new_id[ll.frame.layer.region])
+        region = new_id[ll.frame.layer.region]
+        per_region[region] = per_region.get(region, -1) + 1  # layers numbered 0.. within the region
+        layer = replace(ll.frame.layer, region=region, index=per_region[region])
         out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
                                  starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
     # Facet labels: the region whose kept lines measure most of the facet.
@@ -406,46 +433,59 @@ def complete(mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: f
 
 # ------------------------------------------------------------------------------------- planner
 
-_CACHE: OrderedDict[tuple, tuple] = OrderedDict()
+_CACHE: dict[str, OrderedDict[tuple, object]] = {}
 _CACHE_LOCK = threading.Lock()
 _CACHE_SIZE = 4
 
 
-def _cached(key: tuple, compute):
+def _cached(stage: str, key: tuple, compute):
+    """(value, reused) of ``compute()`` under an LRU of four entries per stage (thread-safe)."""
     with _CACHE_LOCK:
-        if key in _CACHE:
-            _CACHE.move_to_end(key)
-            return _CACHE[key], True
+        store = _CACHE.setdefault(stage, OrderedDict())
+        if key in store:
+            store.move_to_end(key)
+            return store[key], True
     value = compute()
     with _CACHE_LOCK:
-        _CACHE[key] = value
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
+        store[key] = value
+        while len(store) > _CACHE_SIZE:
+            store.popitem(last=False)
     return value, False
 
 
 def plan_views(part: Part, params: ScanParams | None = None, target: float = cover.DEFAULT_TARGET):
     """Plan ``part`` with the ``views`` method: a Plan whose ``completion`` holds the coverage report.
 
-    The geometry (refine, regions, views, candidates, selection) is cached on the part and every
-    parameter but the clearance (LRU of four), so a clearance change re-runs only the path.
+    Stages cached (LRU of four each) on the part and the parameters they read: ``refine`` (w),
+    ``segment`` (theta_T, scan_all), ``probe`` (the ray caster and the surface samples: w,
+    scan_all), ``lines`` (the views, candidates and the cover: all of the above, h, H, step,
+    clearance), ``viewpoints``; the path always re-runs.
     """
     from workbench.plan.pipeline import STAGES, Plan
 
     p = params or ScanParams()
     timings: dict[str, float] = {}
+    hits: list[str] = []
 
-    def geometry():
+    def stage(name: str, key: tuple, compute):
         t = time.perf_counter()
-        mesh = refine(part, p.scan_width_mm)
-        t1 = time.perf_counter()
-        seg = segment(mesh, p.theta_t_deg, p.scan_all)
-        t2 = time.perf_counter()
-        chosen = complete(mesh, seg, p, target)
-        t3 = time.perf_counter()
-        lines = chosen.lines
-        viewpoints = gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm))
-        t4 = time.perf_counter()
+        value, reused = _cached(name, key, compute)
+        timings[name] = 0.0 if reused else (time.perf_counter() - t) * 1e3
+        if reused:
+            hits.append(name)
+        return value
+
+    k_refine = (part.key, p.scan_width_mm)
+    k_segment = (*k_refine, p.theta_t_deg, p.scan_all)
+    mesh = stage("refine", k_refine, lambda: refine(part, p.scan_width_mm))
+    seg = stage("segment", k_segment, lambda: segment(mesh, p.theta_t_deg, p.scan_all))
+    # The ray caster and the samples depend on the mesh and the scannable facets only.
+    probe = stage("probe", (*k_refine, p.scan_all), lambda: (RayCaster(mesh.vertices, mesh.faces),
+                                                             cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
+    k_lines = (*k_segment, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target))
+
+    def lines_stage():
+        chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1])
         R = len(chosen.region_axes)
         seeds = np.zeros(R, dtype=np.int64)
         for r in range(R):
@@ -458,25 +498,22 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         )  # fmt: skip
         spread = np.zeros(R)
         for r in range(R):
-            h = [ll.frame.layer.triangles @ ll.frame.layer.axis for ll in lines if ll.frame.layer.region == r]
+            h = [ll.frame.layer.triangles @ ll.frame.layer.axis for ll in chosen.lines if ll.frame.layer.region == r]
             if h:
                 spread[r] = float(np.ptp(np.concatenate([x.ravel() for x in h])))
-        layers = Layers(layers=tuple(ll.frame.layer for ll in lines), depth_spread_mm=spread, split_facets=0)
-        ms = {"refine": (t1 - t) * 1e3, "segment": (t2 - t1) * 1e3, "layers": 0.0, "rectangles": 0.0,
-              "lines": (t3 - t2) * 1e3, "viewpoints": (t4 - t3) * 1e3}  # fmt: skip
-        return mesh, views_seg, layers, lines, viewpoints, chosen.completion, ms
+        layers = Layers(layers=tuple(ll.frame.layer for ll in chosen.lines), depth_spread_mm=spread, split_facets=0)
+        return views_seg, layers, chosen.lines, chosen.completion
 
-    key = (part.key, p.scan_width_mm, p.theta_t_deg, p.scan_all, p.depth_of_field_mm, p.standoff_mm, p.step_mm,
-           p.clearance_mm, float(target))  # fmt: skip
-    (mesh, seg, layers, lines, viewpoints, completion, ms), hit = _cached(key, geometry)
-    timings.update({k: (0.0 if hit else v) for k, v in ms.items()})
+    seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
+    viewpoints = stage("viewpoints", k_lines, lambda: gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)))
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
     path = build_path(viewpoints, p.clearance_mm, safe_z)
     timings["path"] = (time.perf_counter() - t) * 1e3
-    timings["total"] = sum(timings[s] for s in STAGES)
+    timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
+    timings["total"] = sum(timings[s] for s in (*STAGES, "probe"))
     return Plan(
-        part=part, params=p, mesh=mesh, segmentation=seg, layers=layers, frames=tuple(ll.frame for ll in lines),
+        part=part, params=p, mesh=mesh, segmentation=seg_v, layers=layers, frames=tuple(ll.frame for ll in lines),
         lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
-        cached=tuple(STAGES[:-1]) if hit else (), completion=completion,
+        cached=tuple(hits), completion=completion,
     )  # fmt: skip
