@@ -12,7 +12,8 @@ from shapely.geometry import LineString, Polygon
 from workbench.frames import angle_between_deg
 from workbench.params import ScanParams
 from workbench.part import fixture_facets, part_from_arrays
-from workbench.plan.alternatives import METHODS, plan_with_method
+from workbench.plan.alternatives import METHODS
+from workbench.plan.alternatives import plan as plan_with_method
 from workbench.plan.lines import band_extents
 from workbench.plan.path import KINDS
 from workbench.plan.views import group_views, plan_views, small_region_area_mm2, split_gap_mm
@@ -164,7 +165,7 @@ def test_report_and_csv(plan):
 
 @pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
 def test_no_worse_than_article_on_benchmark_patches(name):
-    from workbench.cli import resolve_part
+    from workbench.catalog import resolve_part
 
     part = resolve_part(name)
     views = plan_with_method(part, ScanParams(), "views")

@@ -59,11 +59,12 @@ def simulated_coverage(plan, caster=None) -> tuple[float, float]:
 
 def machined_parts(real_dir: str | Path | None = None) -> list[tuple[str, object]]:
     """(name, Part) of the machined suite, then the real meshes found in ``real_dir``."""
-    from workbench.cli import resolve_part
     from workbench.machined import MACHINED_PARTS
-    from workbench.part import load_part
+    from workbench.part import load_part, part_from_arrays
 
-    parts = [(name, resolve_part(name)) for name in MACHINED_PARTS]
+    parts = [
+        (name, part_from_arrays(*make(), name=name, source=f"embedded:{name}")) for name, make in MACHINED_PARTS.items()
+    ]
     if real_dir is not None and Path(real_dir).is_dir():
         for file, units in REAL_MESHES:
             if (Path(real_dir) / file).is_file():
@@ -76,7 +77,7 @@ def bench_machined(
     params: ScanParams | None = None, simulate: bool = True,
 ) -> list[dict]:  # fmt: skip
     """One row per (part, method); see the module. ``parts`` default :func:`machined_parts`."""
-    from workbench.plan.alternatives import plan_with_method
+    from workbench.plan.alternatives import plan as plan_with_method
     from workbench.plan.views import plan_views
 
     p = params or ScanParams()
