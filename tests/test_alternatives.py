@@ -23,6 +23,7 @@ from workbench.plan.alternatives import (
     BOX_GROWTH,
     BOX_OVERLAP_FRACTION,
     METHODS,
+    STRATEGIES,
     _weighted_kmeans,
     kmeans_segment,
 )
@@ -51,6 +52,10 @@ def plans(bench_parts, bench_plans):
 
 
 ALL_CASES = CASES + [("freeform-thin", m) for m in METHODS]
+#: The planners run as the Pipeline's stages (one region per facet label, layers of the regions'
+#: facets, every strip's line). ``views`` keeps a subset of candidate lines, labels a facet with the
+#: view that measures it and may tilt a view's axis off its facets' mean: tests/test_views.py.
+STAGED_CASES = [key for key in ALL_CASES if STRATEGIES[key[1]].whole is None]
 
 
 def test_the_cases_cover_heuristic_ordering_and_transits(plans):
@@ -61,7 +66,7 @@ def test_the_cases_cover_heuristic_ordering_and_transits(plans):
 # ------------------------------------------------------------------------------------- regions
 
 
-@pytest.mark.parametrize("key", ALL_CASES, ids=ids)
+@pytest.mark.parametrize("key", STAGED_CASES, ids=ids)
 def test_regions_cover_every_scannable_facet_within_theta_t(plans, key):
     plan = plans[key]
     mesh, seg, theta_t = plan.mesh, plan.segmentation, plan.params.theta_t_deg
@@ -145,7 +150,7 @@ def test_article_has_no_more_regions_than_kmeans(plans, name):
 # -------------------------------------------------------------------------------------- layers
 
 
-@pytest.mark.parametrize("key", ALL_CASES, ids=ids)
+@pytest.mark.parametrize("key", STAGED_CASES, ids=ids)
 def test_layers_inside_their_windows_and_complete(plans, key):
     plan = plans[key]
     mesh, seg, h = plan.mesh, plan.segmentation, plan.params.depth_of_field_mm
@@ -215,7 +220,7 @@ def test_frames_hold_the_layer_and_orient_the_scanner(plans, key):
             assert frame.rect.area_mm2 >= best * (1 - 1e-9)
 
 
-@pytest.mark.parametrize("key", ALL_CASES, ids=ids)
+@pytest.mark.parametrize("key", STAGED_CASES, ids=ids)
 def test_lines_cover_the_rectangle_width(plans, key):
     plan = plans[key]
     method = key[1]

@@ -155,7 +155,8 @@ def test_disconnected_patches_share_a_view(plan):
 
 
 def test_report_and_csv(plan):
-    from workbench.export.report import plan_report, program_csv
+    from workbench.export.csv import program_csv
+    from workbench.export.report import plan_report
 
     doc = plan_report(plan)
     assert doc["method"]["planner"] == "views" and "views" in doc

@@ -27,6 +27,7 @@ import numpy as np
 
 from workbench.benchparts import BENCHMARK_PARTS
 from workbench.errors import PartError, WorkbenchError
+from workbench.machined import MACHINED_PARTS
 from workbench.part import Part, load_part, part_from_arrays, part_from_bytes
 
 #: A part generator: () -> (vertices (n, 3) float mm, faces (m, 3) int).
@@ -39,6 +40,7 @@ BENCHMARK_NAMES: tuple[str, ...] = tuple(BENCHMARK_PARTS)
 #: known to the CLI, the browser and the bench.
 PART_GROUPS: dict[str, dict[str, PartMaker]] = {
     "benchmark": BENCHMARK_PARTS,
+    "machined": MACHINED_PARTS,
 }
 #: Environment variable naming the real-mesh folder of the bench.
 REAL_MESHES_ENV = "WORKBENCH_REAL_MESHES"

@@ -510,8 +510,9 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
     path = build_path(viewpoints, p.clearance_mm, safe_z)
     timings["path"] = (time.perf_counter() - t) * 1e3
+    timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
-    timings["total"] = sum(timings[s] for s in (*STAGES, "probe"))
+    timings["total"] = sum(timings[s] for s in STAGES)
     return Plan(
         part=part, params=p, mesh=mesh, segmentation=seg_v, layers=layers, frames=tuple(ll.frame for ll in lines),
         lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
