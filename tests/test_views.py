@@ -173,3 +173,18 @@ def test_no_worse_than_article_on_benchmark_patches(name):
     article = plan_with_method(part, ScanParams(), "article")
     assert views.path.path_length_mm <= article.path.path_length_mm * (1 + 1e-9)
     assert views.completion.planned_area_mm2 >= 0.99 * views.completion.visible_area_mm2
+
+
+@pytest.mark.parametrize("theta", [15.0, 45.0, 75.0])
+def test_grouping_properties_across_theta(holed_plate, theta):
+    """At other thresholds too: views within theta_T; every scannable facet in one view or reported."""
+    p = plan_views(holed_plate, ScanParams(theta_t_deg=theta))
+    seg, mesh = p.segmentation, p.mesh
+    labelled = seg.label >= 0
+    assert angle_between_deg(mesh.normals[labelled], seg.axes[seg.label[labelled]]).max() <= theta + 1e-6
+    reported = np.zeros(mesh.facet_count, dtype=int)
+    for feature in p.completion.unscanned:
+        reported[feature.facets] += 1
+    scannable = ~fixture_facets(mesh.normals)
+    assert np.all(labelled[scannable] ^ (reported[scannable] == 1))
+    assert p.completion.planned_area_mm2 >= 0.99 * p.completion.visible_area_mm2 - 1e-6
