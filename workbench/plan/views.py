@@ -348,7 +348,7 @@ def complete(
     visible = np.zeros(len(w), dtype=bool)
     for c in cands:
         visible[c.sees] = True
-    tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes]
+    tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes if np.linalg.norm(a) > 0.5]  # (finite, unit)
     probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
     rest = np.flatnonzero(~visible)
     if len(rest):
