@@ -14,8 +14,8 @@ measures the target share of what any admissible view can see.
   of the nearest profile to the sample.
 - **Selection** (:func:`select_lines`): greedy weighted set cover. Each step takes the line with the
   most still-unmeasured visible area per mm of cost (its length, one effective width for the move
-  to it, and ``2 clearance + w`` more if its layer has no line yet: the approach, retract and a
-  transit), until the measured share of the visible area reaches the target (default 99 %). Then
+  to it, and, if its layer has no line yet, the transit from the nearest layer with one, as the
+  path runs it: :func:`~workbench.plan.path.transit_costs`), until the measured share of the visible area reaches the target (default 99 %). Then
   lines whose area the others measure are dropped again (last picked first) while the target
   holds.
 """
@@ -138,13 +138,13 @@ class Candidate:
 
 def select_lines(
     candidates: list[Candidate], weights: np.ndarray, visible: np.ndarray, target: float,
-    join_mm: np.ndarray, centres_mm: np.ndarray, open_mm: float,
+    join_mm: np.ndarray, transit_mm: np.ndarray, open_mm: float,
 ) -> list[int]:  # fmt: skip
     """Greedy weighted set cover (see the module): indices into ``candidates``, in picking order.
 
     ``join_mm`` (one per candidate layer) is the move to a line; the first line of a layer costs
-    ``open_mm`` (approach and retract) and the distance from the layer's scanner centre
-    ``centres_mm`` (L, 3) to the nearest layer already opened (the transit to it).
+    the transit ``transit_mm`` (L, L) from the nearest layer already opened to it (``open_mm``, its
+    approach and retract, while none is).
     """
     if not candidates:
         return []
@@ -157,9 +157,9 @@ def select_lines(
     layer = np.array([c.layer for c in candidates])
     base_cost = np.array([c.length_mm for c in candidates]) + join_mm[layer]
     open_layers: set[int] = set()
-    centres = np.asarray(centres_mm, dtype=float)
-    to_open = np.full(len(centres), float(open_mm))  # per layer: cost of its first line
-    nearest = np.full(len(centres), np.inf)  # distance to the nearest opened layer
+    transit = np.asarray(transit_mm, dtype=float)
+    to_open = np.full(len(transit), float(open_mm))  # per layer: cost of its first line
+    nearest = np.full(len(transit), np.inf)  # transit from the nearest opened layer
     covered = np.zeros(S, dtype=bool)
     chosen: list[int] = []
     done = 0.0
@@ -176,8 +176,8 @@ def select_lines(
         first = int(layer[best])
         if first not in open_layers:
             open_layers.add(first)
-            nearest = np.minimum(nearest, np.linalg.norm(centres - centres[first], axis=1))
-            to_open = open_mm + nearest
+            nearest = np.minimum(nearest, transit[first])
+            to_open = nearest.copy()
             to_open[list(open_layers)] = 0.0
         covered[candidates[best].sees] = True
         done = float(w[covered].sum())

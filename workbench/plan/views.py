@@ -47,7 +47,7 @@ from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
-from workbench.plan.path import build_path
+from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
@@ -335,6 +335,7 @@ def complete(
     samples = samples or cover.plan_samples(mesh, scannable)
     normals = mesh.normals[samples.facet]
     w = samples.weight
+    safe_z = float(mesh.vertices[:, 2].max()) + params.clearance_mm
     view, all_axes, minor = group_views(mesh, seg, params.theta_t_deg, small)
     facets_per_view = [np.flatnonzero(np.isin(seg.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
     view_count = len(all_axes) - len(minor)
@@ -363,7 +364,9 @@ def complete(
         join = np.array([ll.effective_width_mm for ll in lls])
         centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
                             if ll.count else np.zeros(3) for ll in lls])  # fmt: skip
-        return cover.select_lines(cands, w, visible, target, join, centres, 2.0 * params.clearance_mm)
+        axes_l = np.array([ll.frame.layer.axis for ll in lls]).reshape(-1, 3)
+        transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
+        return cover.select_lines(cands, w, visible, target, join, transit, 2.0 * params.clearance_mm)
 
     t = time.perf_counter()
     chosen = select()
