@@ -188,3 +188,16 @@ def test_grouping_properties_across_theta(holed_plate, theta):
     scannable = ~fixture_facets(mesh.normals)
     assert np.all(labelled[scannable] ^ (reported[scannable] == 1))
     assert p.completion.planned_area_mm2 >= 0.99 * p.completion.visible_area_mm2 - 1e-6
+
+
+def test_machined_bench_rows(holed_plate):
+    from workbench.bench.machined import bench_machined, bench_machined_lines
+
+    rows = bench_machined([("holed_plate", holed_plate)], methods=("article", "views"))
+    assert [r["method"] for r in rows] == ["article", "views"]
+    for r in rows:
+        assert r["path_mm"] == pytest.approx(r["scan_mm"] + r["transit_mm"])
+        assert 0.0 < r["coverage_scannable"] <= r["coverage_visible"] + 1e-9
+    views = rows[1]
+    assert views["coverage_visible"] >= 0.97  # the simulator agrees with the planner's estimate
+    assert len(bench_machined_lines(rows)) == 4
