@@ -3,7 +3,7 @@ included, parsed with ``ast``), plus the module size limit and a headless planni
 
 Layers, lowest first; a module may import its own package and any lower layer, nothing above or beside:
 
-    base (errors, frames, params) <- part <- plan <- parts by name (benchparts, machined, catalog)
+    base (errors, frames, params) <- part, cad <- plan <- parts by name (benchparts, machined, machined_step, catalog)
     <- robot <- export <- sim <- ui | bench <- cli
 
 Only cli imports ui (and bench.browser, which serves the browser to time it); nothing imports cli.
@@ -22,9 +22,9 @@ MAX_LINES = 600
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"errors", "frames", "params"}),
-    frozenset({"part"}),
+    frozenset({"part", "cad"}),
     frozenset({"plan"}),
-    frozenset({"benchparts", "machined", "catalog"}),
+    frozenset({"benchparts", "machined", "machined_step", "catalog"}),
     frozenset({"robot"}),
     frozenset({"export"}),
     frozenset({"sim"}),
@@ -32,7 +32,11 @@ LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"cli"}),
 )
 #: Names sharing a layer that may import each other (the base, and the parts by name).
-SAME_LAYER_OK = (frozenset({"errors", "frames", "params"}), frozenset({"benchparts", "machined", "catalog"}))
+SAME_LAYER_OK = (
+    frozenset({"errors", "frames", "params"}),
+    frozenset({"part", "cad"}),
+    frozenset({"benchparts", "machined", "machined_step", "catalog"}),
+)
 #: (importing module, imported package) allowed beyond the layers: the browser-latency bench serves the UI.
 EXCEPTIONS = frozenset({("workbench.bench.browser", "ui")})
 

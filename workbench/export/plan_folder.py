@@ -107,7 +107,11 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
             f"{plan_json} has no robot program (planned with --robot none?): re-plan with a robot to simulate it"
         )
     spec = _part_spec(source, d, plan_json)
-    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)))
+    cad = (doc.get("faces") or {}).get("source") or {}  # a STEP/IGES part: same tessellation and solid
+    planned = cad.get("solids_planned", [])
+    part = resolve_part(spec, units=part_doc.get("units", "mm"), scale=float(part_doc.get("scale", 1.0)),
+                        tolerance_mm=cad.get("tolerance_mm"),
+                        solid=planned[0] if cad.get("solids", 1) > 1 and len(planned) == 1 else None)  # fmt: skip
     known = {f.name for f in fields(ScanParams)}
     params = ScanParams(**{k: v for k, v in (doc.get("params") or {}).items() if k in known})
     cell = _cell(doc, plan_json, cell_path)
