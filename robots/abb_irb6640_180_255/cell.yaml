@@ -1,4 +1,6 @@
 # Robot cell: ABB IRB 6640-180/2.55 carrying a Micro-Epsilon scanCONTROL 2600-100 line scanner.
+# The seed article's robot, its links as boxes (the default cell is the IRB 6640-185/2.80 with the
+# real link shapes, ../abb_irb6640_185_280). Every key is described in docs/cell.md.
 #
 # Units: every length in millimetres, every angle in degrees.
 # A pose is {x, y, z, rx, ry, rz}: translation in mm, then fixed-axis rotations about x, y, z in
@@ -11,12 +13,21 @@ robot:
   name: "ABB IRB 6640-180/2.55"
   urdf: irb6640_180_255.urdf      # path relative to this file (the URDF itself is in metres)
   tool_frame: tool0               # the controller's tool0 / flange frame, +Z out of the flange
-  # Link pairs never checked against each other (on top of adjacent links and pairs touching at the
-  # all-zero pose, which the collision checker skips by itself). The URDF's boxes are bounding
-  # boxes; the forearm box (link_4) includes the wrist fork, so the flange box (link_6) would hit it
-  # for |q5| > ~17 deg although the real flange clears the fork within the q5 limits.
+  # Link pairs never checked against each other (on top of the pairs joined by one joint). The
+  # URDF's boxes are bounding boxes, larger than the links:
+  # - the forearm box (link_4) includes the wrist fork, so the flange box (link_6) would hit it for
+  #   |q5| > ~17 deg although the real flange clears the fork within the q5 limits;
+  # - the lower-arm box (link_2) and the forearm box (link_4) overlap at every pose near zero
+  #   around the elbow, where the real links do not touch.
   allowed_collisions:
     - [link_4, link_6]
+    - [link_2, link_4]
+  # Home (joint_1 .. joint_6, deg): lower arm 20 deg back, forearm level, flange pointing down.
+  home: [0.0, -20.0, 20.0, 0.0, 90.0, 0.0]
+  # Cable-wrap limits (deg) of the scanner cable, inside the URDF limits.
+  cable_wrap:
+    joint_4: [-180.0, 180.0]
+    joint_6: [-200.0, 200.0]
   # Closed-form (OPW) kinematic parameters of the same arm (robot-facts.md; opw_kinematics naming),
   # lengths in mm, offsets in deg; the OPW tool frame equals tool0. Optional: without them the
   # numerical IK works alone (no closed-form seeds of the arm configurations).
@@ -30,6 +41,9 @@ robot:
     c4: 200.0
     offsets: [0.0, 0.0, -90.0, 0.0, 0.0, 0.0]
     signs: [1, 1, 1, 1, 1, 1]
+
+collision:
+  clearance_mm: 10.0   # every checked pair must stay this far apart
 
 scanner:
   name: "Micro-Epsilon scanCONTROL 2600-100"
@@ -49,6 +63,20 @@ scanner:
   housing:
     size: [85.0, 33.0, 96.0]
     T_scanner_housing: {x: 0.0, y: 0.0, z: -48.0, rx: 0.0, ry: 0.0, rz: 0.0}   # box centre
+
+  # What else rides on the flange, as collision shapes in the tool0 frame (T_flange_shape = shape
+  # centre; a cylinder's axis is its +Z). Envelopes, not drawings:
+  # - bracket: the adapter plate and arm between the flange (z = 0) and the housing's back
+  #   (z = 54): x -27.5 .. 102.5, y -30 .. 30, z 0 .. 54 mm.
+  # - cable: the scanner cable leaving the housing's side connector and running back to the flange,
+  #   radius 10 mm, z 0 .. 120 mm at x = 115 mm (beyond the housing's +X side at 102.5 mm).
+  tool_shapes:
+    - name: bracket
+      box: [130.0, 60.0, 54.0]
+      T_flange_shape: {x: 37.5, y: 0.0, z: 27.0}
+    - name: cable
+      cylinder: {radius: 10.0, length: 120.0}
+      T_flange_shape: {x: 115.0, y: 0.0, z: 60.0}
 
 part:
   # Default placement of the part frame in the robot base frame. Parts are surface patches (up to

@@ -25,8 +25,13 @@ from workbench.frames import make_pose, pose_from_xyz_rpy_deg
 from workbench.robot.errors import CellError
 from workbench.robot.opw import OpwParameters
 
-#: The cell file of our ABB IRB 6640-180/2.55 (the default of :func:`load_cell`).
-DEFAULT_CELL_PATH = Path(__file__).resolve().parents[2] / "robots" / "abb_irb6640_180_255" / "cell.yaml"
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+#: The cell file of our ABB IRB 6640-185/2.80 with the real link shapes (the default of :func:`load_cell`).
+DEFAULT_CELL_PATH = ROBOTS_DIR / "abb_irb6640_185_280" / "cell.yaml"
+#: The second cell: the IRB 6640-180/2.55 of the seed article, links as boxes.
+IRB6640_255_CELL_PATH = ROBOTS_DIR / "abb_irb6640_180_255" / "cell.yaml"
+#: Clearance kept between any two checked objects when the cell file does not say (mm).
+DEFAULT_CLEARANCE_MM = 10.0
 
 _POSE_KEYS = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -35,6 +40,29 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """A box or cylinder of the cell (tool bracket, cable, fixture), lengths in mm.
+
+    Attributes:
+        name: collision object name (e.g. "bracket").
+        kind: "box" (``size`` = edge lengths x, y, z) or "cylinder" (``size`` = radius, length
+            along its +Z, 0).
+        size: (3,) mm.
+        T_frame_shape: the shape's centre seen from the frame it hangs on (tool0 for tool shapes,
+            the robot base for fixtures), 4x4 mm.
+    """
+
+    name: str
+    kind: str
+    size: np.ndarray
+    T_frame_shape: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", _frozen(self.size))
+        object.__setattr__(self, "T_frame_shape", _frozen(self.T_frame_shape))
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +83,12 @@ class Cell:
         allowed_collisions: pairs of link names the collision checker never tests (optional).
         opw: closed-form kinematic parameters of the arm (metres, rad), or None (optional).
         source: the YAML file this cell was read from (None when built in code).
+        q_home: (6,) the home joints (rad) every program starts and ends at, or None.
+        cable_wrap: per joint name the (lower, upper) limits (rad) the tool cable allows, inside the
+            URDF limits; the robot model narrows its joint limits to them.
+        clearance_mm: distance every checked pair must keep; closer counts as a collision.
+        tool_shapes: bracket, cable ... mounted on the tool frame (collision geometry).
+        fixtures: static boxes in the robot base frame (``T_frame_shape`` = T_base_fixture).
     """
 
     name: str
@@ -70,6 +104,11 @@ class Cell:
     allowed_collisions: tuple[tuple[str, str], ...] = ()
     opw: OpwParameters | None = None
     source: Path | None = None
+    q_home: np.ndarray | None = None
+    cable_wrap: tuple[tuple[str, float, float], ...] = ()
+    clearance_mm: float = DEFAULT_CLEARANCE_MM
+    tool_shapes: tuple[Shape, ...] = ()
+    fixtures: tuple[Shape, ...] = ()
 
     def __post_init__(self) -> None:
         for f in (
@@ -82,6 +121,8 @@ class Cell:
         ):
             object.__setattr__(self, f, _frozen(getattr(self, f)))
         object.__setattr__(self, "urdf_path", Path(self.urdf_path))
+        if self.q_home is not None:
+            object.__setattr__(self, "q_home", _frozen(self.q_home))
 
     @property
     def T_flange_housing(self) -> np.ndarray:
@@ -148,6 +189,96 @@ class _Reader:
         xyz = [self.number(value.get(k, 0.0), f"{here}.{k}") for k in ("x", "y", "z")]
         rpy = [self.number(value.get(k, 0.0), f"{here}.{k}") for k in ("rx", "ry", "rz")]
         return pose_from_xyz_rpy_deg(np.array(xyz), np.array(rpy))
+
+
+def _shape(r: _Reader, node: Any, where: str, frame_key: str) -> Shape:
+    """``{name, box: [x, y, z]} | {name, cylinder: {radius, length}}`` plus a pose under frame_key."""
+    node = r.mapping(node, where)
+    name = r.string(node, "name", where)
+    if ("box" in node) == ("cylinder" in node):
+        raise r.fail(where, "give exactly one of box: [x, y, z] (mm) or cylinder: {radius, length} (mm)")
+    if "box" in node:
+        kind, size = "box", r.vec3(node, "box", where, positive=True)
+    else:
+        cyl = r.mapping(node["cylinder"], f"{where}.cylinder")
+        radius = r.number(r.get(cyl, "radius", f"{where}.cylinder"), f"{where}.cylinder.radius")
+        length = r.number(r.get(cyl, "length", f"{where}.cylinder"), f"{where}.cylinder.length")
+        if radius <= 0 or length <= 0:
+            raise r.fail(f"{where}.cylinder", f"radius and length must be > 0 mm, got {radius}, {length}")
+        kind, size = "cylinder", np.array([radius, length, 0.0])
+    return Shape(name, kind, size, r.pose(node, frame_key, where))
+
+
+def _shapes(r: _Reader, node: Any, where: str, frame_key: str, reserved: set[str]) -> tuple[Shape, ...]:
+    if node is None:
+        return ()
+    if not isinstance(node, list):
+        raise r.fail(where, f"expected a list of shapes, got {node!r}")
+    shapes = tuple(_shape(r, s, f"{where}[{i}]", frame_key) for i, s in enumerate(node))
+    names = [s.name for s in shapes]
+    clash = sorted({n for n in names if names.count(n) > 1 or n in reserved})
+    if clash:
+        raise r.fail(where, f"shape name(s) {', '.join(clash)} used twice or taken by a link or cell object")
+    return shapes
+
+
+def _joint_limits_deg(r: _Reader, robot: dict, urdf_path: Path) -> tuple[np.ndarray | None, tuple]:
+    """``robot.home`` (6 joint angles, deg) and ``robot.cable_wrap`` ({joint: [lo, hi]} deg), checked
+    against the URDF's joints and limits."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise r.fail("robot.urdf", f"{urdf_path} cannot be read: {exc}") from None
+    parent_of = {j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")}
+
+    def depth(link: str) -> int:
+        n = 0
+        while link in parent_of and n < 1000:
+            link, n = parent_of[link], n + 1
+        return n
+
+    limits = {}
+    movable = [j for j in root.findall("joint") if j.get("type") in ("revolute", "prismatic") and j.find("mimic") is None]
+    for j in sorted(movable, key=lambda j: depth(j.find("child").get("link"))):  # chain order, base first
+        lim = j.find("limit")
+        limits[j.get("name")] = (float(lim.get("lower", "nan")), float(lim.get("upper", "nan"))) if lim is not None else (
+            -np.inf, np.inf)
+    names = list(limits)
+    home = None
+    if robot.get("home") is not None:
+        value = robot["home"]
+        if not isinstance(value, list) or len(value) != len(names):
+            raise r.fail("robot.home", f"expected {len(names)} joint angles in degrees ({', '.join(names)})")
+        home = np.radians([r.number(v, f"robot.home[{i}]") for i, v in enumerate(value)])
+        for name, q in zip(names, home, strict=True):
+            lo, hi = limits[name]
+            if not lo - 1e-9 <= q <= hi + 1e-9:
+                raise r.fail("robot.home", f"{name} = {np.degrees(q):g} deg is outside its limits "
+                             f"{np.degrees(lo):.1f} .. {np.degrees(hi):.1f} deg")
+    wrap = []
+    node = robot.get("cable_wrap")
+    if node is not None:
+        node = r.mapping(node, "robot.cable_wrap")
+        for name, value in node.items():
+            here = f"robot.cable_wrap.{name}"
+            if name not in limits:
+                raise r.fail(here, f"no joint {name!r} in the URDF (joints: {', '.join(names)})")
+            if not isinstance(value, list) or len(value) != 2:
+                raise r.fail(here, f"expected [lower, upper] in degrees, got {value!r}")
+            lo, hi = (np.radians(r.number(v, f"{here}[{i}]")) for i, v in enumerate(value))
+            ulo, uhi = limits[name]
+            if not (ulo - 1e-9 <= lo < hi <= uhi + 1e-9):
+                raise r.fail(here, f"[{value[0]}, {value[1]}] deg must be increasing and inside the URDF limits "
+                             f"{np.degrees(ulo):.1f} .. {np.degrees(uhi):.1f} deg")
+            wrap.append((str(name), float(lo), float(hi)))
+        if home is not None:
+            for name, lo, hi in wrap:
+                q = home[names.index(name)]
+                if not lo - 1e-9 <= q <= hi + 1e-9:
+                    raise r.fail("robot.home", f"{name} = {np.degrees(q):g} deg is outside its cable-wrap limits")
+    return home, tuple(wrap)
 
 
 def _hand_eye_file(r: _Reader, cell_path: Path, value: Any) -> np.ndarray:
@@ -264,6 +395,19 @@ def load_cell(path: str | Path | None = None) -> Cell:
     c, s = np.cos(np.radians(table_rz)), np.sin(np.radians(table_rz))
     T_base_table = make_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), table_centre)
 
+    q_home, cable_wrap = _joint_limits_deg(r, robot, urdf_path)
+    clearance = DEFAULT_CLEARANCE_MM
+    if doc.get("collision") is not None:
+        node = r.mapping(doc["collision"], "collision")
+        if node.get("clearance_mm") is not None:
+            clearance = r.number(node["clearance_mm"], "collision.clearance_mm")
+            if clearance < 0:
+                raise r.fail("collision.clearance_mm", f"must be >= 0 mm, got {clearance:g}")
+    reserved = {"scanner", "part", "table"}
+    tool_shapes = _shapes(r, scanner.get("tool_shapes"), "scanner.tool_shapes", "T_flange_shape", reserved)
+    reserved |= {s.name for s in tool_shapes}
+    fixtures = _shapes(r, doc.get("fixtures"), "fixtures", "T_base_fixture", reserved)
+
     return Cell(
         name=name,
         urdf_path=urdf_path,
@@ -278,6 +422,11 @@ def load_cell(path: str | Path | None = None) -> Cell:
         allowed_collisions=tuple((a, b) for a, b in allowed),
         opw=opw,
         source=path.resolve(),
+        q_home=q_home,
+        cable_wrap=cable_wrap,
+        clearance_mm=clearance,
+        tool_shapes=tool_shapes,
+        fixtures=fixtures,
     )
 
 
@@ -312,7 +461,8 @@ def cell_for_urdf(urdf_path: str | Path, tool_frame: str = "tool0", base: Cell |
     the scanner, table and part placement of ``base`` (default: our IRB 6640 cell file).
 
     The robot's name is the URDF's ``<robot name=...>``; no OPW parameters (no closed-form seeds,
-    no ABB confdata, so no RAPID export) and no extra allowed collision pairs.
+    no ABB confdata, so no RAPID export), no extra allowed collision pairs, no home position and no
+    cable-wrap limits (they belong to the base cell's robot).
     """
     import xml.etree.ElementTree as ET
 
@@ -335,4 +485,6 @@ def cell_for_urdf(urdf_path: str | Path, tool_frame: str = "tool0", base: Cell |
         allowed_collisions=(),
         opw=None,
         source=None,
+        q_home=None,
+        cable_wrap=(),
     )

@@ -2,25 +2,34 @@
 
 The world holds
 - every robot link's collision geometry from the URDF (boxes, cylinders, spheres; meshes when the
-  file can be found), moving with the link,
-- the scanner housing box, fixed to the tool frame through ``T_flange_scanner @ T_scanner_housing``,
+  file can be found: a convex mesh becomes an fcl ``Convex``, any other a ``BVHModel``), moving
+  with the link (mimic-joint links such as a balancer included),
+- the tool: the scanner housing box (``T_flange_scanner @ T_scanner_housing``) and the cell's tool
+  shapes (bracket, cable), fixed to the tool frame,
 - the part mesh (an fcl ``BVHModel`` of its triangles, vertices in mm in the part frame, placed at
-  ``T_base_part``) and the table box (static).
+  ``T_base_part``), the table box and the cell's fixtures (static).
 
 Checked pairs: robot link vs robot link except links on the same rigid body or joined by one joint
-(adjacent) and, by default, pairs already touching at the all-zero joint pose (MoveIt's "default"
-collisions: the bounding boxes of neighbouring-but-one links can overlap there, which the real
-arm's shapes do not); the scanner vs every link but the one it is mounted on; every link and the
-scanner vs the part and the table. The part and table are not checked against each other.
+(parent and child) and the cell file's ``allowed_collisions``; every tool object vs every link but
+the one it is mounted on; every link and tool object vs the part, the table and the fixtures. The
+tool objects are not checked against each other, nor the static objects (a part that intersects
+the table or a fixture is refused when it is placed).
+
+Clearance: a pair whose distance is below ``clearance_mm`` (the cell file's, 10 mm by default)
+counts as a collision, so a check says "at least the clearance apart", not merely "not touching".
 
 Units: the API is in millimetres (poses 4x4 mm, vertices mm) and radians; the fcl objects are in
 metres inside. For speed, the fcl objects are built once and only their transforms are updated; a
-vectorised bounding-box (world AABB) and bounding-sphere prefilter over all poses and pairs leaves
-only the few plausible pairs for fcl's exact test.
+vectorised bounding-box (world AABB) and bounding-sphere prefilter (grown by the clearance) over all
+poses and pairs leaves only the few plausible pairs for fcl's exact test.
+
+Motions: :meth:`CollisionWorld.interpolate` samples a joint-space motion so that no point of any
+moving object travels more than ``max_step_mm`` between samples (a bound from each joint's
+lever arm over the geometry it carries), so a check with clearance c misses nothing closer than
+c - max_step_mm / 2 along the way.
 
 Limits: the part is a surface (triangles), so a link that went completely through a thin patch
-without touching a triangle is not reported (the table under it is); there is no clearance margin
-other than ``padding_mm`` (which inflates the robot and scanner boxes).
+without touching a triangle is not reported (the table under it is).
 """
 
 from __future__ import annotations
@@ -34,12 +43,14 @@ import fcl
 import numpy as np
 
 from workbench.frames import MM_PER_M, pose_from_xyz_rpy_deg
-from workbench.robot.errors import RobotError
+from workbench.robot.errors import CellError, RobotError
 from workbench.robot.kinematics import RobotModel
 
 SCANNER = "scanner"
 PART = "part"
 TABLE = "table"
+#: Largest travel (mm) of any point of the robot or tool between two checked poses of a motion.
+DEFAULT_MAX_STEP_MM = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +110,21 @@ def _fcl_transform(T_mm: np.ndarray) -> fcl.Transform:
 def _box(size_mm: np.ndarray) -> fcl.Box:
     s = np.asarray(size_mm, dtype=float) / MM_PER_M
     return fcl.Box(float(s[0]), float(s[1]), float(s[2]))
+
+
+def _convex(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.Convex:
+    v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float) / MM_PER_M)
+    f = np.asarray(faces, dtype=np.int64)
+    flat = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
+    return fcl.Convex(v, len(f), flat)
+
+
+def _shape_geometry(kind: str, size_mm: np.ndarray) -> tuple[object, np.ndarray]:
+    """fcl geometry and bounding-box half extents (mm) of a cell Shape (box or cylinder)."""
+    if kind == "box":
+        return _box(size_mm), np.asarray(size_mm, dtype=float) / 2.0
+    r, h = float(size_mm[0]), float(size_mm[1])
+    return fcl.Cylinder(r / MM_PER_M, h / MM_PER_M), np.array([r, r, h / 2.0])
 
 
 def _bvh(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
@@ -202,7 +228,8 @@ def urdf_collision_geometry(
                 scale = _floats(shape.get("scale"), 3, default=1.0)
                 v = np.asarray(mesh.vertices, dtype=float) * scale * MM_PER_M
                 lo, hi = v.min(axis=0), v.max(axis=0)
-                geoms.append((lname, name, _bvh(v, mesh.faces), T, (lo + hi) / 2.0, (hi - lo) / 2.0))
+                geom = _convex(v, mesh.faces) if mesh.is_convex else _bvh(v, mesh.faces)
+                geoms.append((lname, name, geom, T, (lo + hi) / 2.0, (hi - lo) / 2.0))
             else:
                 skipped.append(f"{name}: unsupported geometry {shape.tag}")
     joints = []
@@ -214,17 +241,20 @@ def urdf_collision_geometry(
 
 
 class CollisionWorld:
-    """The robot, scanner, part and table as fcl objects; collision checks of joint vectors.
+    """The robot, tool, part, table and fixtures as fcl objects; collision checks of joint vectors.
 
     Args:
         robot: the kinematic model (its URDF supplies the link collision geometry).
-        cell: supplies the scanner housing (mounted via ``T_flange_scanner``), the table box and the
-            default part placement. Without a cell only the robot (self-collision) is checked.
+        cell: supplies the tool (scanner housing via ``T_flange_scanner``, bracket, cable), the
+            table, the fixtures, the allowed pairs, the clearance and the default part placement.
+            Without a cell only the robot (self-collision) is checked.
         part_vertices_mm, part_faces: the part's triangle mesh in the part frame (mm), optional.
         T_base_part: part placement (4x4 mm); default ``cell.T_base_part``.
-        padding_mm: inflates every robot and scanner box by this much on each side.
+        clearance_mm: distance every checked pair must keep (default: the cell's, else 0).
         allowed_pairs: extra pairs of names never checked (added to ``cell.allowed_collisions``).
-        disable_default_collisions: skip link pairs already in collision at the zero joint pose.
+
+    Raises :class:`~workbench.robot.errors.CellError` when the part intersects the table or a
+    fixture (see :meth:`set_part`).
     """
 
     def __init__(
@@ -235,19 +265,23 @@ class CollisionWorld:
         part_vertices_mm: np.ndarray | None = None,
         part_faces: np.ndarray | None = None,
         T_base_part: np.ndarray | None = None,
-        padding_mm: float = 0.0,
+        clearance_mm: float | None = None,
         allowed_pairs: tuple[tuple[str, str], ...] | list[tuple[str, str]] = (),
-        disable_default_collisions: bool = True,
     ) -> None:
         if robot.urdf_path is None:
             raise RobotError("the robot model has no URDF path to read collision geometry from")
         self.robot = robot
         self.cell = cell
-        self.padding_mm = float(padding_mm)
+        if clearance_mm is None:
+            clearance_mm = float(getattr(cell, "clearance_mm", 0.0)) if cell is not None else 0.0
+        if not np.isfinite(clearance_mm) or clearance_mm < 0:
+            raise RobotError(f"the clearance must be a number >= 0 mm, got {clearance_mm!r}")
+        self.clearance_mm = float(clearance_mm)
         geoms, joints, skipped = urdf_collision_geometry(Path(robot.urdf_path))
         self.skipped_geometry: tuple[str, ...] = tuple(skipped)
 
         # rigid bodies: links joined by fixed joints; adjacent bodies: joined by one movable joint
+        # (mimic joints count as movable: a balancer link is adjacent to its own parent only)
         body = {}
         for p, c, _ in joints:
             body.setdefault(p, p)
@@ -258,56 +292,52 @@ class CollisionWorld:
                 x = body[x]
             return x
 
+        mimic = set(getattr(robot, "mimic", {}))
         for p, c, t in joints:
-            if t == "fixed":
+            if t == "fixed" and c not in mimic:
                 body[find(c)] = find(p)
         adjacent = set()
         for p, c, t in joints:
-            if t != "fixed":
+            if t != "fixed" or c in mimic:
                 adjacent.add(frozenset((find(p), find(c))))
         self._body_of = {k: find(k) for k in body}
+        self._parent_of = {c: p for p, c, _ in joints}
 
         self._objs: list[_Obj] = []
         for lname, name, geom, T, centre, half in geoms:
-            if self.padding_mm > 0 and isinstance(geom, fcl.Box):
-                size = 2.0 * half + 2.0 * self.padding_mm
-                geom, half = _box(size), size / 2.0
             self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half))
         self._link_names = sorted({o.link for o in self._objs if o.link is not None})
         if not self._link_names:
             raise RobotError(f"URDF {robot.urdf_path} has no usable collision geometry")
 
         tool_body = self._body_of.get(robot.tool_frame, robot.tool_frame)
+        self.tool_objects: tuple[str, ...] = ()
+        self.static_objects: tuple[str, ...] = ()
         if cell is not None:
-            size = np.asarray(cell.scanner_housing_size_mm, dtype=float) + 2.0 * self.padding_mm
-            self._objs.append(
-                _Obj(
-                    SCANNER,
-                    fcl.CollisionObject(_box(size), fcl.Transform()),
-                    robot.tool_frame,
-                    np.asarray(cell.T_flange_housing),
-                    np.zeros(3),
-                    size / 2.0,
+            size = np.asarray(cell.scanner_housing_size_mm, dtype=float)
+            tool = [(SCANNER, _box(size), np.asarray(cell.T_flange_housing), size / 2.0)]
+            for s in getattr(cell, "tool_shapes", ()):
+                geom, half = _shape_geometry(s.kind, s.size)
+                tool.append((s.name, geom, np.asarray(s.T_frame_shape), half))
+            for name, geom, T, half in tool:
+                self._objs.append(
+                    _Obj(name, fcl.CollisionObject(geom, fcl.Transform()), robot.tool_frame, T, np.zeros(3), half)
                 )
-            )
-            tsize = np.asarray(cell.table_size_mm, dtype=float)
-            self._objs.append(
-                _Obj(
-                    TABLE,
-                    fcl.CollisionObject(_box(tsize), _fcl_transform(cell.T_base_table)),
-                    None,
-                    np.asarray(cell.T_base_table),
-                    np.zeros(3),
-                    tsize / 2.0,
+            static = [(TABLE, _box(cell.table_size_mm), np.asarray(cell.T_base_table), cell.table_size_mm / 2.0)]
+            for s in getattr(cell, "fixtures", ()):
+                geom, half = _shape_geometry(s.kind, s.size)
+                static.append((s.name, geom, np.asarray(s.T_frame_shape), half))
+            for name, geom, T, half in static:
+                self._objs.append(
+                    _Obj(name, fcl.CollisionObject(geom, _fcl_transform(T)), None, T, np.zeros(3), np.asarray(half))
                 )
-            )
+            self.tool_objects = tuple(n for n, *_ in tool)
+            self.static_objects = tuple(n for n, *_ in static)
         self._part_index: int | None = None
         self._T_base_part = np.asarray(
             T_base_part if T_base_part is not None else (cell.T_base_part if cell is not None else np.eye(4)),
             dtype=float,
         )
-        if part_vertices_mm is not None:
-            self.set_part(part_vertices_mm, part_faces, self._T_base_part)
 
         # link frames whose poses the FK must supply
         self._frames = sorted({o.link for o in self._objs if o.link is not None})
@@ -318,36 +348,35 @@ class CollisionWorld:
         self._allowed = allowed
         self._tool_body = tool_body
         self._adjacent = adjacent
+        self._lever = self._lever_arms()
+        if part_vertices_mm is not None:
+            self.set_part(part_vertices_mm, part_faces, self._T_base_part)
         self._build_pairs()
-        self.disabled_pairs: tuple[tuple[str, str], ...] = ()
-        if disable_default_collisions:
-            res = self.check_poses(np.zeros((1, robot.nq)), all_pairs=True)
-            default = tuple(p for p in res.pairs[0] if not {PART, TABLE, SCANNER} & set(p))
-            if default:
-                self.disabled_pairs = default
-                self._allowed = allowed | {frozenset(p) for p in default}
-                self._build_pairs()
 
     # ------------------------------------------------------------------ set-up
     def set_part(
         self, vertices_mm: np.ndarray, faces: np.ndarray, T_base_part: np.ndarray | None = None
     ) -> None:
-        """Replace the part mesh (vertices mm in the part frame, faces (m, 3) int)."""
+        """Replace the part mesh (vertices mm in the part frame, faces (m, 3) int).
+
+        Raises CellError when the placed part intersects the table or a fixture."""
         v = np.asarray(vertices_mm, dtype=float)
         f = np.asarray(faces)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
             raise RobotError("the part mesh needs vertices (n, 3) and triangle faces (m, 3)")
-        if T_base_part is not None:
-            self._T_base_part = np.asarray(T_base_part, dtype=float)
+        T = self._T_base_part if T_base_part is None else np.asarray(T_base_part, dtype=float)
         lo, hi = v.min(axis=0), v.max(axis=0)
         obj = _Obj(
             PART,
-            fcl.CollisionObject(_bvh(v, f), _fcl_transform(self._T_base_part)),
+            fcl.CollisionObject(_bvh(v, f), _fcl_transform(T)),
             None,
-            self._T_base_part.copy(),
+            T.copy(),
             (lo + hi) / 2.0,
             np.maximum((hi - lo) / 2.0, 1e-6),
         )
+        self._refuse_part_in_obstacles(obj, v)
+        self._T_base_part = T.copy()
+        self._part_vertices = v
         if self._part_index is None:
             self._objs.append(obj)
             self._part_index = len(self._objs) - 1
@@ -357,14 +386,51 @@ class CollisionWorld:
             self._build_pairs()
 
     def set_part_pose(self, T_base_part: np.ndarray) -> None:
-        """Move the part (4x4 mm)."""
+        """Move the part (4x4 mm). Raises CellError when it would intersect the table or a fixture."""
         if self._part_index is None:
             raise RobotError("no part mesh in the collision world: call set_part first")
         o = self._objs[self._part_index]
-        o.T_link_geom = np.asarray(T_base_part, dtype=float).copy()
-        o.obj.setTransform(_fcl_transform(o.T_link_geom))
-        self._T_base_part = o.T_link_geom.copy()
+        T = np.asarray(T_base_part, dtype=float).copy()
+        old = o.T_link_geom
+        o.T_link_geom = T
+        o.obj.setTransform(_fcl_transform(T))
+        try:
+            self._refuse_part_in_obstacles(o, self._part_vertices)
+        except CellError:
+            o.T_link_geom = old
+            o.obj.setTransform(_fcl_transform(old))
+            raise
+        self._T_base_part = T.copy()
         self._build_pairs()
+
+    def part_obstacles(self, part: _Obj | None = None) -> tuple[str, ...]:
+        """Names of the static objects (table, fixtures) the placed part intersects (touching counts)."""
+        part = part if part is not None else (self._objs[self._part_index] if self._part_index is not None else None)
+        if part is None:
+            return ()
+        req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+        return tuple(
+            o.name
+            for o in self._objs
+            if o.name in self.static_objects and fcl.collide(part.obj, o.obj, req, fcl.CollisionResult()) > 0
+        )
+
+    def _refuse_part_in_obstacles(self, part: _Obj, vertices_mm: np.ndarray) -> None:
+        hit = self.part_obstacles(part)
+        if not hit:
+            return
+        T = part.T_link_geom
+        z_low = float(np.min(vertices_mm @ T[:3, :3].T[:, 2] + T[2, 3]))
+        where = f"at x {T[0, 3]:.0f}, y {T[1, 3]:.0f}, z {T[2, 3]:.0f} mm"
+        detail = ""
+        if TABLE in hit and self.cell is not None:
+            top = float(self.cell.T_base_table[2, 3] + self.cell.table_size_mm[2] / 2.0)
+            detail = f" (its lowest point is at z = {z_low:.1f} mm, the table top at z = {top:.1f} mm)"
+        raise CellError(
+            f"the part placed {where} intersects the {' and the '.join(hit)}{detail}: move the part clear "
+            "of them (--placement x,y,z,rx,ry,rz, the part placement in the cell file or the browser's "
+            "placement controls)"
+        )
 
     @property
     def object_names(self) -> tuple[str, ...]:
@@ -384,8 +450,8 @@ class CollisionWorld:
         ba, bb = self._body_of.get(a.link, a.link), self._body_of.get(b.link, b.link)
         if ba == bb:
             return True
-        if SCANNER in (a.name, b.name):
-            return False  # the scanner is only exempt from the body it is mounted on
+        if a.name in self.tool_objects or b.name in self.tool_objects:
+            return False  # the tool is only exempt from the body it is mounted on
         return frozenset((ba, bb)) in self._adjacent
 
     def _build_pairs(self) -> None:
@@ -403,6 +469,32 @@ class CollisionWorld:
         self._centre = np.array([o.centre for o in self._objs])
         self._half = np.array([o.half for o in self._objs])
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+        self._dreq = fcl.DistanceRequest(enable_nearest_points=False)
+
+    def _lever_arms(self) -> np.ndarray:
+        """(n_objects, nq) per object and joint a bound (mm) on the distance of any of the object's
+        points from that joint's origin, pose-independent (sum of the joint offsets down the chain
+        plus the object's reach in its link frame); a mimic link adds its multiplier times its own
+        reach to the joint it follows. Zero rows for static objects. So a joint step dq moves no
+        point of object o by more than ``lever[o] @ |dq|`` (mm), anywhere along the step."""
+        model = self.robot.model
+        mimic = getattr(self.robot, "mimic", {})
+        L = np.zeros((len(self._objs), self.robot.nq))
+        for i, o in enumerate(self._objs):
+            if o.link is None:
+                continue
+            frame = model.frames[model.getFrameId(o.link)]
+            reach = float(np.linalg.norm(o.T_link_geom[:3, :3] @ o.centre + o.T_link_geom[:3, 3]) + np.linalg.norm(o.half))
+            d = reach + float(np.linalg.norm(frame.placement.translation)) * MM_PER_M
+            j = int(frame.parentJoint)
+            while j > 0:  # joint j's origin is where its placement ends: walk down to the base
+                L[i, j - 1] = max(L[i, j - 1], d)
+                d += float(np.linalg.norm(model.jointPlacements[j].translation)) * MM_PER_M
+                j = int(model.parents[j])
+            m = mimic.get(o.link)
+            if m is not None:
+                L[i, m.source] += abs(m.multiplier) * reach
+        return L
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -418,7 +510,8 @@ class CollisionWorld:
         return P
 
     def check_poses(self, Q: np.ndarray, *, all_pairs: bool = False) -> CollisionResult:
-        """Collision state of joint vectors Q (n, nq) rad.
+        """Collision state of joint vectors Q (n, nq) rad: a checked pair closer than the
+        clearance (or touching, with clearance 0) collides.
 
         ``all_pairs=False`` stops at the first colliding pair of a pose (fast); ``True`` lists all.
         """
@@ -431,10 +524,11 @@ class CollisionWorld:
         centre = np.einsum("noij,oj->noi", R, self._centre) + P[..., :3, 3]  # (n, o, 3)
         ext = np.einsum("noij,oj->noi", np.abs(R), self._half)  # world AABB half extents
         pa, pb = self._pa, self._pb
+        c = self.clearance_mm
         d = np.abs(centre[:, pa] - centre[:, pb])
-        cand = np.all(d <= ext[:, pa] + ext[:, pb] + 1e-6, axis=2)
+        cand = np.all(d <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
         rad = np.linalg.norm(self._half, axis=1)
-        cand &= np.linalg.norm(centre[:, pa] - centre[:, pb], axis=2) <= (rad[pa] + rad[pb] + 1e-6)
+        cand &= np.linalg.norm(centre[:, pa] - centre[:, pb], axis=2) <= (rad[pa] + rad[pb] + c + 1e-6)
 
         hit = np.zeros(n, dtype=bool)
         pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
@@ -442,7 +536,17 @@ class CollisionWorld:
         moving = self._moving
         Pm = P.copy()
         Pm[..., :3, 3] /= MM_PER_M
-        req = self._req
+        if c > 0:
+            c_m, dreq = c / MM_PER_M, self._dreq
+
+            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+                return fcl.distance(a, b, dreq, fcl.DistanceResult()) < c_m
+        else:
+            req = self._req
+
+            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+                return fcl.collide(a, b, req, fcl.CollisionResult()) > 0
+
         for k in np.flatnonzero(cand.any(axis=1)):
             placed = set()
             found = []
@@ -453,7 +557,7 @@ class CollisionWorld:
                         objs[o].obj.setRotation(np.ascontiguousarray(Pm[k, o, :3, :3]))
                         objs[o].obj.setTranslation(np.ascontiguousarray(Pm[k, o, :3, 3]))
                         placed.add(o)
-                if fcl.collide(objs[a].obj, objs[b].obj, req, fcl.CollisionResult()) > 0:
+                if touching(objs[a].obj, objs[b].obj):
                     found.append((objs[a].name, objs[b].name))
                     if not all_pairs:
                         break
@@ -462,30 +566,34 @@ class CollisionWorld:
                 pairs_out[k] = tuple(found)
         return CollisionResult(hit, tuple(pairs_out))
 
-    @staticmethod
-    def interpolate(q_a: np.ndarray, q_b: np.ndarray, max_step_deg: float = 2.0) -> np.ndarray:
-        """Joint-space straight line from q_a to q_b, every joint step <= max_step_deg: (m, nq)."""
+    def max_travel_mm(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
+        """A bound (mm) on how far any point of the robot or tool travels on the joint-space
+        straight motion q_a -> q_b."""
+        dq = np.abs(np.asarray(q_b, dtype=float) - np.asarray(q_a, dtype=float))
+        return float(np.max(self._lever @ dq))
+
+    def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
+        """Joint-space straight line from q_a to q_b, sampled so that no point of any link or tool
+        object travels more than ``max_step_mm`` between samples: (m, nq), both ends included."""
         q_a = np.asarray(q_a, dtype=float)
         q_b = np.asarray(q_b, dtype=float)
-        if max_step_deg <= 0:
-            raise RobotError("max_step_deg must be > 0")
-        steps = max(1, math.ceil(float(np.max(np.abs(q_b - q_a))) / math.radians(max_step_deg) - 1e-12))
+        if not max_step_mm > 0:
+            raise RobotError("max_step_mm must be > 0")
+        steps = max(1, math.ceil(self.max_travel_mm(q_a, q_b) / max_step_mm - 1e-12))
         s = np.linspace(0.0, 1.0, steps + 1)[:, None]
         return q_a[None] + s * (q_b - q_a)[None]
 
-    def check_motion(self, q_a: np.ndarray, q_b: np.ndarray, max_step_deg: float = 2.0) -> MotionCheck:
-        """Check the joint-space straight motion q_a -> q_b, sampled every ``max_step_deg``
-        (largest joint), both ends included."""
-        return self.check_path(np.stack([np.asarray(q_a, float), np.asarray(q_b, float)]), max_step_deg)
+    def check_motion(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
+        """Check the joint-space straight motion q_a -> q_b (see :meth:`interpolate`)."""
+        return self.check_path(np.stack([np.asarray(q_a, float), np.asarray(q_b, float)]), max_step_mm)
 
-    def check_path(self, Q: np.ndarray, max_step_deg: float = 2.0) -> MotionCheck:
-        """Check a joint path (m, nq), densified so that no joint moves more than max_step_deg
-        between checked poses."""
+    def check_path(self, Q: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
+        """Check a joint path (m, nq), every segment densified by :meth:`interpolate`."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         dense = [Q[:1]]
         seg = [np.zeros(1, dtype=int)]
         for i in range(len(Q) - 1):
-            part = self.interpolate(Q[i], Q[i + 1], max_step_deg)[1:]
+            part = self.interpolate(Q[i], Q[i + 1], max_step_mm)[1:]
             dense.append(part)
             seg.append(np.full(len(part), i))
         D = np.concatenate(dense)

@@ -46,6 +46,65 @@ __all__ = [
     "opw_solutions",
 ]
 
+@dataclass(frozen=True)
+class MimicLink:
+    """A link moved by a mimic joint (URDF ``<mimic>``), e.g. a balancer following joint 2.
+
+    Its pose is ``parent frame @ origin @ Rot(axis, multiplier * q[source] + offset)``; pinocchio
+    sees the joint as fixed (the arm keeps its 6 joints) and :meth:`RobotModel.frame_poses_many`
+    adds the rotation.
+
+    Attributes:
+        link: the moved link's name.
+        source: index of the joint it follows in the joint vector.
+        multiplier, offset: of the URDF ``<mimic>`` element (offset in rad).
+        axis: (3,) unit axis in the joint frame.
+    """
+
+    link: str
+    source: int
+    multiplier: float
+    offset: float
+    axis: tuple[float, float, float]
+
+
+def _strip_mimic(text: str) -> tuple[str, list[tuple[str, str, float, float, tuple[float, float, float]]]]:
+    """The URDF text with every mimic joint made fixed, and (child link, followed joint name,
+    multiplier, offset, axis) per mimic joint."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(text)
+    mimics = []
+    for j in root.findall("joint"):
+        m = j.find("mimic")
+        if m is None:
+            continue
+        axis_el = j.find("axis")
+        axis = np.array([float(x) for x in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()])
+        axis = axis / np.linalg.norm(axis)
+        mimics.append(
+            (
+                j.find("child").get("link"),
+                m.get("joint"),
+                float(m.get("multiplier", 1.0)),
+                float(m.get("offset", 0.0)),
+                tuple(float(a) for a in axis),
+            )
+        )
+        j.set("type", "fixed")
+        for tag in ("mimic", "axis", "limit"):
+            for el in j.findall(tag):
+                j.remove(el)
+    return ET.tostring(root, encoding="unicode"), mimics
+
+
+def _axis_rotations(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Rotations (n, 3, 3) about a unit axis by angles theta (n,) rad (Rodrigues)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    c, s = np.cos(theta), np.sin(theta)
+    return np.eye(3)[None] + s[:, None, None] * K[None] + (1.0 - c)[:, None, None] * (K @ K)[None]
+
+
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
 
@@ -111,6 +170,8 @@ class RobotModel:
         tool_frame: str,
         urdf_path: Path | None = None,
         opw: OpwParameters | None = None,
+        mimic: tuple[MimicLink, ...] = (),
+        cable_wrap: tuple[tuple[str, float, float], ...] = (),
     ) -> None:
         if not model.existFrame(tool_frame):
             names = ", ".join(f.name for f in model.frames if f.type == pin.FrameType.BODY)
@@ -126,12 +187,20 @@ class RobotModel:
         self.tool_id = model.getFrameId(tool_frame)
         self.urdf_path = urdf_path
         self.opw = opw
+        self.mimic = {m.link: m for m in mimic}
         self.nq = model.nq
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
-        self.lower = np.array(model.lowerPositionLimit, dtype=float)
-        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.urdf_lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.urdf_upper = np.array(model.upperPositionLimit, dtype=float)
+        self.lower, self.upper = self.urdf_lower.copy(), self.urdf_upper.copy()
+        self.cable_wrap = tuple(cable_wrap)
+        for name, lo, hi in self.cable_wrap:
+            if name not in self.joint_names:
+                raise RobotError(f"cable-wrap limits for {name!r}, which is not a joint of the robot model")
+            i = self.joint_names.index(name)
+            self.lower[i], self.upper[i] = max(self.lower[i], lo), min(self.upper[i], hi)
         self.velocity_limits = np.array(model.velocityLimit, dtype=float)
-        for a in (self.lower, self.upper, self.velocity_limits):
+        for a in (self.lower, self.upper, self.urdf_lower, self.urdf_upper, self.velocity_limits):
             a.setflags(write=False)
         if not np.all(np.isfinite(self.lower) & np.isfinite(self.upper)) or np.any(self.lower > self.upper):
             raise RobotError("every joint needs finite lower <= upper position limits in the URDF")
@@ -140,23 +209,43 @@ class RobotModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(
-        cls, urdf_path: str | Path, tool_frame: str = "tool0", opw: OpwParameters | None = None
+        cls,
+        urdf_path: str | Path,
+        tool_frame: str = "tool0",
+        opw: OpwParameters | None = None,
+        cable_wrap: tuple[tuple[str, float, float], ...] = (),
     ) -> RobotModel:
-        """Load a URDF (no meshes needed). ``opw`` optionally enables closed-form seeds."""
+        """Load a URDF (no meshes needed). ``opw`` optionally enables closed-form seeds.
+
+        Mimic joints (e.g. a balancer following joint 2) are not joints of the model: their links
+        are moved from the joint they follow (:class:`MimicLink`). ``cable_wrap`` (joint name,
+        lower, upper rad) narrows those joints' limits (``lower`` / ``upper``; the URDF's stay in
+        ``urdf_lower`` / ``urdf_upper``): the IK, the OPW seeds and every limit check keep to them."""
+        import xml.etree.ElementTree as ET
+
         path = Path(urdf_path)
         if not path.is_file():
             raise RobotError(f"URDF file {path} does not exist")
         try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
+            text, mimics = _strip_mimic(path.read_text(encoding="utf-8"))
+            model = pin.buildModelFromXML(text)
+        except (RuntimeError, ValueError, OSError, ET.ParseError, AttributeError) as exc:
             raise RobotError(f"URDF file {path} cannot be read by pinocchio: {exc}") from None
-        return cls(model, tool_frame, urdf_path=path, opw=opw)
+        names = list(model.names[1:])
+        links = []
+        for link, joint, mult, off, axis in mimics:
+            if joint not in names:
+                raise RobotError(f"URDF file {path}: link {link} mimics joint {joint!r}, which is not a joint")
+            links.append(MimicLink(link, names.index(joint), mult, off, axis))
+        return cls(model, tool_frame, urdf_path=path, opw=opw, mimic=tuple(links), cable_wrap=cable_wrap)
 
     @classmethod
     def from_cell(cls, cell) -> RobotModel:
-        """The robot of a :class:`~workbench.robot.cell.Cell` (its URDF, tool frame and, when the
-        cell file gives them, OPW parameters for closed-form seeds)."""
-        return cls.from_urdf(cell.urdf_path, cell.tool_frame, opw=getattr(cell, "opw", None))
+        """The robot of a :class:`~workbench.robot.cell.Cell`: its URDF, tool frame and, when the
+        cell file gives them, OPW parameters for closed-form seeds and cable-wrap limits."""
+        return cls.from_urdf(
+            cell.urdf_path, cell.tool_frame, opw=getattr(cell, "opw", None), cable_wrap=getattr(cell, "cable_wrap", ())
+        )
 
     def _build_chain(self) -> list[tuple[int, np.ndarray, np.ndarray | None]] | None:
         """(parent, placement 4x4 in m, unit axis) per joint for the vectorised FK, or None."""
@@ -182,6 +271,8 @@ class RobotModel:
     def fk(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """Pose of the tool frame (or ``frame``) in the base frame, 4x4 in mm."""
         q = np.asarray(q, dtype=float).reshape(self.nq)
+        if frame in self.mimic:
+            return self.frame_poses_many(q[None], (frame,))[0, 0]
         fid = self.tool_id if frame is None else self._frame_id(frame)
         pin.forwardKinematics(self.model, self.data, q)
         T = pin.updateFramePlacement(self.model, self.data, fid).homogeneous.copy()
@@ -221,6 +312,10 @@ class RobotModel:
         for k, name in enumerate(frames):
             f = self.model.frames[self._frame_id(name)]
             out[:, k] = oMi[:, f.parentJoint] @ f.placement.homogeneous
+            m = self.mimic.get(name)
+            if m is not None:
+                R = _axis_rotations(np.asarray(m.axis), m.multiplier * Q[:, m.source] + m.offset)
+                out[:, k, :3, :3] = out[:, k, :3, :3] @ R
         out[..., :3, 3] *= MM_PER_M
         return out
 

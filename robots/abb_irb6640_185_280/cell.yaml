@@ -1,0 +1,104 @@
+# Robot cell: ABB IRB 6640-185/2.80 carrying a Micro-Epsilon scanCONTROL 2600-100 line scanner.
+# Every key is described in docs/cell.md.
+#
+# Units: every length in millimetres, every angle in degrees.
+# A pose is {x, y, z, rx, ry, rz}: translation in mm, then fixed-axis rotations about x, y, z in
+# degrees, applied in that order (R = Rz(rz) @ Ry(ry) @ Rx(rx)), the same convention as
+# workbench.frames.pose_from_xyz_rpy_deg. A pose named T_a_b gives frame b seen from frame a
+# (p_a = T_a_b @ p_b). Omitted pose keys default to 0.
+# Read by workbench.robot.cell.load_cell.
+
+robot:
+  name: "ABB IRB 6640-185/2.80"
+  urdf: irb6640_185_280.urdf      # path relative to this file (URDF and meshes in metres)
+  tool_frame: tool0               # the controller's tool0 / flange frame, +Z out of the flange
+  # Link pairs never checked against each other, on top of the pairs joined by one joint. Only the
+  # balancer: its cylinder (on link_1) and piston (on link_2) form a closed linkage with the lower
+  # arm that moves with joint 2 alone. The piston slides inside the cylinder and both pivot inside
+  # the hulls of link_1 / next to link_2, so these pairs touch by construction at every joint 2 angle;
+  # the real linkage never hits itself over the joint 2 range.
+  allowed_collisions:
+    - [cylinder_link, piston_link]
+    - [link_1, piston_link]
+    - [link_2, cylinder_link]
+  # Home (joint_1 .. joint_6, deg): lower arm 20 deg back, forearm level, flange pointing down, the
+  # scanner about 1 m above the part. Every program starts and ends here (MoveAbsJ).
+  home: [0.0, -20.0, 20.0, 0.0, 90.0, 0.0]
+  # Cable-wrap limits (deg) of the scanner cable, inside the URDF limits (joint_4 +-300, joint_6
+  # +-360). The IK and the configuration choice keep these joints inside them.
+  cable_wrap:
+    joint_4: [-180.0, 180.0]
+    joint_6: [-200.0, 200.0]
+  # Closed-form (OPW) kinematic parameters (opw_kinematics naming) computed from the joint
+  # figures of the URDF: a1 = joint_2 x, a2 = -(joint_4 z), b = 0, c1 = joint_1 z, c2 = joint_3 z,
+  # c3 = joint_5 x (the 2.80 m upper arm), c4 = joint_6 x; lengths in mm, offsets in deg; the OPW
+  # tool frame equals tool0.
+  opw:
+    a1: 320.0
+    a2: -200.0
+    b: 0.0
+    c1: 780.0
+    c2: 1075.0
+    c3: 1392.0
+    c4: 200.0
+    offsets: [0.0, 0.0, -90.0, 0.0, 0.0, 0.0]
+    signs: [1, 1, 1, 1, 1, 1]
+
+collision:
+  # Every checked pair (links, tool shapes, part, table, fixtures) must stay this far apart; closer
+  # counts as a collision.
+  clearance_mm: 10.0
+
+scanner:
+  name: "Micro-Epsilon scanCONTROL 2600-100"
+  # Hand-eye: the scanner frame seen from tool0. No calibrated value exists for our cell; this is
+  # the plausible default mounting: scanner origin (laser exit) 150 mm out along tool0 +Z and
+  # 60 mm off-axis along tool0 +X; identity rotation, so the laser (+Z of the scanner frame) points
+  # along tool0 +Z. Replace with the calibrated value when there is one: either its pose here, or
+  # `T_flange_scanner_file: RESULT.json` (the output of `workbench calibrate`, path relative to this
+  # file) instead of this entry.
+  T_flange_scanner: {x: 60.0, y: 0.0, z: 150.0, rx: 0.0, ry: 0.0, rz: 0.0}
+  # Housing (33 x 85 x 96 mm box), described in the scanner frame:
+  #   size x = 85 mm along the laser line (scanner +X),
+  #        y = 33 mm along the motion (scanner +Y),
+  #        z = 96 mm along the laser (scanner +Z).
+  # The housing sits behind the laser origin: it spans z = -96 .. 0 in the scanner frame, so its
+  # centre is at z = -48 mm.
+  housing:
+    size: [85.0, 33.0, 96.0]
+    T_scanner_housing: {x: 0.0, y: 0.0, z: -48.0, rx: 0.0, ry: 0.0, rz: 0.0}   # box centre
+  # What else rides on the flange, as collision shapes in the tool0 frame (T_flange_shape = shape
+  # centre; a cylinder's axis is its +Z). Envelopes, not drawings:
+  # - bracket: the adapter plate and arm between the flange (z = 0) and the housing's back
+  #   (z = 54): x -27.5 .. 102.5, y -30 .. 30, z 0 .. 54 mm.
+  # - cable: the scanner cable leaving the housing's side connector and running back to the flange,
+  #   radius 10 mm, z 0 .. 120 mm at x = 115 mm (beyond the housing's +X side at 102.5 mm).
+  tool_shapes:
+    - name: bracket
+      box: [130.0, 60.0, 54.0]
+      T_flange_shape: {x: 37.5, y: 0.0, z: 27.0}
+    - name: cable
+      cylinder: {radius: 10.0, length: 120.0}
+      T_flange_shape: {x: 115.0, y: 0.0, z: 60.0}
+
+part:
+  # Default placement of the part frame in the robot base frame. Parts are surface patches (up to
+  # about 1000 x 500 mm, normals up, +Z of the part frame) scanned from about 240 mm above; at
+  # x = 1600 mm the wrist stays well inside the 2.80 m reach for the whole patch and tilted views.
+  T_base_part: {x: 1600.0, y: 0.0, z: 600.0, rx: 0.0, ry: 0.0, rz: 0.0}
+
+table:
+  # The table is a box standing on the floor (robot base plane z = 0) in front of the robot. Its top
+  # surface is at z = 590 mm, 10 mm below the part origin, so a part whose surface sits at part z = 0
+  # does not touch it. Centre and size in the robot base frame; the box is axis-aligned unless
+  # rz (deg, about base +Z) is given.
+  size: [1200.0, 800.0, 590.0]
+  centre: [1600.0, 0.0, 295.0]
+  rz: 0.0
+
+# Static obstacles besides the table (boxes in the robot base frame), e.g. a clamping fixture:
+#   fixtures:
+#     - name: clamp
+#       box: [100.0, 50.0, 80.0]
+#       T_base_fixture: {x: 1200.0, y: 300.0, z: 630.0}
+# None in this cell.
