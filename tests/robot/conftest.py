@@ -14,6 +14,15 @@ if str(_REPO) not in sys.path:  # the package need not be installed to run these
 
 
 
+@pytest.fixture(scope="session", params=["irb6640_185_280", "irb6640_180_255"])
+def either_cell(request):
+    """Each of our two cells in turn (the 2.80 default with real link shapes, the 2.55 of boxes):
+    a module whose ``cell`` / ``robot`` fixtures take it runs once per cell."""
+    from workbench.robot.cell import ROBOTS_DIR, load_cell
+
+    return load_cell(ROBOTS_DIR / f"abb_{request.param}" / "cell.yaml")
+
+
 @pytest.fixture(scope="session")
 def rng():
     return np.random.default_rng(20240607)

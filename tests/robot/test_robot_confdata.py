@@ -3,9 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from workbench.robot.kinematics import confdata
 from workbench.robot.opw import OpwParameters
+
+
+@pytest.fixture(scope="module")
+def cell(either_cell):
+    return either_cell  # this module runs for both cells
+
+
+@pytest.fixture(scope="module")
+def robot(cell):
+    from workbench.robot.kinematics import RobotModel
+
+    return RobotModel.from_cell(cell)
+
 
 
 def deg(*a):
@@ -31,9 +45,9 @@ def test_confdata_hand_checked_irb6640():
 
 def test_confdata_batch_matches_single(robot, rng):
     Q = rng.uniform(robot.lower, robot.upper, (50, 6))
-    cf1, cf4, cf6, cfx = confdata(Q)
+    cf1, cf4, cf6, cfx = confdata(Q, robot.opw)
     for i, q in enumerate(Q):
-        assert confdata(q) == (cf1[i], cf4[i], cf6[i], cfx[i])
+        assert confdata(q, robot.opw) == (cf1[i], cf4[i], cf6[i], cfx[i])
     assert set(np.unique(cfx)) <= set(range(8))
 
 
@@ -41,12 +55,21 @@ def test_confdata_of_all_opw_branches_are_distinct(robot, rng):
     from workbench.robot.opw import opw_inverse
 
     Q = rng.uniform(robot.lower, robot.upper, (100, 6))
-    S = opw_inverse(robot.fk_many(Q))
+    S = opw_inverse(robot.fk_many(Q), robot.opw)
     full = np.all(np.isfinite(S), axis=(1, 2))
     assert full.sum() > 20
     for sols in S[full]:
         # the 8 closed-form branches are exactly the 8 cfx values (away from the singularities)
-        assert sorted(confdata(sols)[3].tolist()) == list(range(8))
+        assert sorted(confdata(sols, robot.opw)[3].tolist()) == list(range(8))
+
+
+def test_confdata_elbow_singularity_moves_with_the_upper_arm(cell):
+    """The lower-arm flag flips at q3 = -atan2(c3, -a2): -80.07 deg for the 2.55 m arm,
+    -81.82 deg for the 2.80 m one (c3 = 1.392 m, the joint figures' joint_5 x)."""
+    edge = -np.degrees(np.arctan2(cell.opw.c3, -cell.opw.a2))
+    assert edge == pytest.approx({1.142: -80.07, 1.392: -81.82}[round(cell.opw.c3, 3)], abs=0.01)
+    assert confdata(deg(0, 30, edge - 0.2, 0, 10, 0), cell.opw)[3] == 2
+    assert confdata(deg(0, 30, edge + 0.2, 0, 10, 0), cell.opw)[3] == 0
 
 
 def test_confdata_irb1660_reference_values():

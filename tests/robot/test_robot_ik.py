@@ -10,6 +10,19 @@ from workbench.robot.kinematics import flange_targets
 
 
 @pytest.fixture(scope="module")
+def cell(either_cell):
+    return either_cell  # this module runs for both cells
+
+
+@pytest.fixture(scope="module")
+def robot(cell):
+    from workbench.robot.kinematics import RobotModel
+
+    return RobotModel.from_cell(cell)
+
+
+
+@pytest.fixture(scope="module")
 def line_targets(cell, scanner_down):
     """200 scanner poses 1 mm apart along part x, 240 mm above the part, tilted 20 deg about y."""
     from scipy.spatial.transform import Rotation

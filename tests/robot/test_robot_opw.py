@@ -3,14 +3,28 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from workbench.robot.opw import IRB6640_OPW, _wrap, opw_inverse, opw_solutions
+from workbench.robot.opw import _wrap, opw_inverse, opw_solutions
+
+
+@pytest.fixture(scope="module")
+def cell(either_cell):
+    return either_cell  # this module runs for both cells
+
+
+@pytest.fixture(scope="module")
+def robot(cell):
+    from workbench.robot.kinematics import RobotModel
+
+    return RobotModel.from_cell(cell)
+
 
 
 def test_opw_solutions_reproduce_the_target_through_pinocchio(robot, rng):
     Q = rng.uniform(robot.lower, robot.upper, (150, 6))
     T = robot.fk_many(Q)
-    S = opw_inverse(T, IRB6640_OPW)
+    S = opw_inverse(T, robot.opw)
     assert S.shape == (150, 8, 6)
     n_checked = 0
     for i in range(len(Q)):
@@ -29,7 +43,7 @@ def test_opw_solutions_inside_limits_and_unreachable(robot, cell, scanner_down):
     from workbench.robot.kinematics import flange_targets
 
     T = flange_targets(cell.T_base_part, scanner_down(0, 0, 240)[None], cell.T_flange_scanner)[0]
-    q, branch = opw_solutions(T, robot.lower, robot.upper, IRB6640_OPW)
+    q, branch = opw_solutions(T, robot.lower, robot.upper, robot.opw)
     assert len(q) >= 2 and len(q) == len(branch)
     assert np.all(robot.within_limits(q))
     for qq in q:
@@ -39,6 +53,6 @@ def test_opw_solutions_inside_limits_and_unreachable(robot, cell, scanner_down):
 
     far = T.copy()
     far[:3, 3] = [5000.0, 0.0, 1000.0]
-    assert np.all(np.isnan(opw_inverse(far)))
-    q_far, _ = opw_solutions(far, robot.lower, robot.upper)
+    assert np.all(np.isnan(opw_inverse(far, robot.opw)))
+    q_far, _ = opw_solutions(far, robot.lower, robot.upper, robot.opw)
     assert q_far.shape == (0, 6)

@@ -24,8 +24,8 @@ vectorised bounding-box (world AABB) and bounding-sphere prefilter (grown by the
 poses and pairs leaves only the few plausible pairs for fcl's exact test.
 
 Motions: :meth:`CollisionWorld.interpolate` samples a joint-space motion so that no point of any
-moving object travels more than ``max_step_mm`` between samples (a bound from each joint's
-lever arm over the geometry it carries), so a check with clearance c misses nothing closer than
+moving object travels more than ``max_step_mm`` between samples (measured by FK of every
+object's bounding-box corners), so a check with clearance c misses nothing closer than
 c - max_step_mm / 2 along the way.
 
 Limits: the part is a surface (triangles), so a link that went completely through a thin patch
@@ -348,7 +348,7 @@ class CollisionWorld:
         self._allowed = allowed
         self._tool_body = tool_body
         self._adjacent = adjacent
-        self._lever = self._lever_arms()
+        self._corners = self._corner_points()
         if part_vertices_mm is not None:
             self.set_part(part_vertices_mm, part_faces, self._T_base_part)
         self._build_pairs()
@@ -471,30 +471,32 @@ class CollisionWorld:
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
         self._dreq = fcl.DistanceRequest(enable_nearest_points=False)
 
-    def _lever_arms(self) -> np.ndarray:
-        """(n_objects, nq) per object and joint a bound (mm) on the distance of any of the object's
-        points from that joint's origin, pose-independent (sum of the joint offsets down the chain
-        plus the object's reach in its link frame); a mimic link adds its multiplier times its own
-        reach to the joint it follows. Zero rows for static objects. So a joint step dq moves no
-        point of object o by more than ``lever[o] @ |dq|`` (mm), anywhere along the step."""
-        model = self.robot.model
-        mimic = getattr(self.robot, "mimic", {})
-        L = np.zeros((len(self._objs), self.robot.nq))
-        for i, o in enumerate(self._objs):
+    def _corner_points(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """The 8 bounding-box corners of every moving object in its link frame: (frames, point
+        frame index (k,), points (k, 3) mm). A rigid motion moves no point of a box farther than
+        its farthest corner (the displacement is affine in the point), so these corners bound
+        every point's travel between two poses."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+        frames = sorted({o.link for o in self._objs if o.link is not None})
+        idx, pts = [], []
+        for o in self._objs:
             if o.link is None:
                 continue
-            frame = model.frames[model.getFrameId(o.link)]
-            reach = float(np.linalg.norm(o.T_link_geom[:3, :3] @ o.centre + o.T_link_geom[:3, 3]) + np.linalg.norm(o.half))
-            d = reach + float(np.linalg.norm(frame.placement.translation)) * MM_PER_M
-            j = int(frame.parentJoint)
-            while j > 0:  # joint j's origin is where its placement ends: walk down to the base
-                L[i, j - 1] = max(L[i, j - 1], d)
-                d += float(np.linalg.norm(model.jointPlacements[j].translation)) * MM_PER_M
-                j = int(model.parents[j])
-            m = mimic.get(o.link)
-            if m is not None:
-                L[i, m.source] += abs(m.multiplier) * reach
-        return L
+            c = signs * o.half + o.centre
+            pts.append(c @ o.T_link_geom[:3, :3].T + o.T_link_geom[:3, 3])
+            idx.append(np.full(len(c), frames.index(o.link)))
+        return frames, np.concatenate(idx), np.concatenate(pts)
+
+    def max_travel_mm(self, Q: np.ndarray) -> float:
+        """The largest distance (mm) any point of the robot or tool moves between consecutive joint
+        vectors of Q (m, nq): the largest corner displacement of every object's bounding box."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if len(Q) < 2:
+            return 0.0
+        frames, idx, pts = self._corners
+        F = self.robot.frame_poses_many(Q, frames)[:, idx]  # (m, k, 4, 4)
+        X = np.einsum("nkij,kj->nki", F[..., :3, :3], pts) + F[..., :3, 3]
+        return float(np.max(np.linalg.norm(np.diff(X, axis=0), axis=2)))
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -566,22 +568,23 @@ class CollisionWorld:
                 pairs_out[k] = tuple(found)
         return CollisionResult(hit, tuple(pairs_out))
 
-    def max_travel_mm(self, q_a: np.ndarray, q_b: np.ndarray) -> float:
-        """A bound (mm) on how far any point of the robot or tool travels on the joint-space
-        straight motion q_a -> q_b."""
-        dq = np.abs(np.asarray(q_b, dtype=float) - np.asarray(q_a, dtype=float))
-        return float(np.max(self._lever @ dq))
-
     def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
         """Joint-space straight line from q_a to q_b, sampled so that no point of any link or tool
-        object travels more than ``max_step_mm`` between samples: (m, nq), both ends included."""
+        object moves more than ``max_step_mm`` between consecutive samples (measured by forward
+        kinematics of every object's box corners; no joint steps more than 5 deg, so a sample
+        step's chord is its arc within 0.1 %): (m, nq), both ends included."""
         q_a = np.asarray(q_a, dtype=float)
         q_b = np.asarray(q_b, dtype=float)
         if not max_step_mm > 0:
             raise RobotError("max_step_mm must be > 0")
-        steps = max(1, math.ceil(self.max_travel_mm(q_a, q_b) / max_step_mm - 1e-12))
-        s = np.linspace(0.0, 1.0, steps + 1)[:, None]
-        return q_a[None] + s * (q_b - q_a)[None]
+        n = max(1, math.ceil(float(np.max(np.abs(q_b - q_a))) / math.radians(5.0) - 1e-12))
+        while True:
+            s = np.linspace(0.0, 1.0, n + 1)[:, None]
+            D = q_a[None] + s * (q_b - q_a)[None]
+            travel = self.max_travel_mm(D)
+            if travel <= max_step_mm or n > 1_000_000:
+                return D
+            n = math.ceil(n * travel / max_step_mm * 1.02) + 1
 
     def check_motion(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
         """Check the joint-space straight motion q_a -> q_b (see :meth:`interpolate`)."""
