@@ -3,8 +3,8 @@
     python3 robots/abb_irb6640_185_280/make_meshes.py ../shared/robots-real/abb_irb6640_185_280
 
 - ``visual/<link>.glb``: the Collada visual meshes (metres, link frames), every sub-mesh decimated by
-  quadric edge collapse (fast-simplification) to at most ``VISUAL_FACES`` triangles, its Collada
-  colour kept as face colours. link_1 has no visual mesh in the source: its collision mesh stands in.
+  quadric edge collapse (fast-simplification) to about ``VISUAL_FACES`` triangles (more where
+  that would lose surface), its Collada colour kept as face colours. link_1 has no visual mesh in the source: its collision mesh stands in.
 - ``collision/<link>.stl``: the convex hull of each collision mesh (metres, link frames), the shape
   the collision checker (python-fcl) uses.
 
@@ -25,10 +25,16 @@ LINK_1_RGBA = (188, 89, 41, 255)  # the Collada ABB orange of the other links
 
 
 def _decimate(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
+    """Quadric decimation to ``faces`` triangles, more when that loses shape: the target grows until
+    the surface area stays within 3 % and the bounding box within 2 mm of the original."""
     mesh = mesh.copy()
     mesh.merge_vertices()
-    if len(mesh.faces) > faces:
-        mesh = mesh.simplify_quadric_decimation(face_count=faces)
+    while len(mesh.faces) > faces:
+        simple = mesh.simplify_quadric_decimation(face_count=faces)
+        if abs(simple.area - mesh.area) <= 0.03 * mesh.area and np.abs(simple.bounds - mesh.bounds).max() <= 0.002:
+            mesh = simple
+            break
+        faces = int(faces * 1.5)
     mesh.remove_unreferenced_vertices()
     return mesh
 
