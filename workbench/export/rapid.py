@@ -1,34 +1,48 @@
-"""ABB RAPID modules from a robot program (``program.mod`` or ``program_1.mod`` ... + a main module).
+"""ABB RAPID modules from a robot program: ``program_data.mod`` plus ``program.mod`` (or
+``program_1.mod`` ... and ``program_main.mod``).
 
 What is emitted (facts from docs/rapid.md; nothing was run on a real controller, so the program is
 kept conservative):
 
-- ``tooldata`` tScanner: the scanner TCP seen from tool0 (T_flange_scanner); the load (mass,
-  centre of gravity at the housing centre) is a placeholder to set on the controller.
-- ``wobjdata`` wobjPart: the user frame is the part placement T_base_part, so every robtarget is
-  the scanner TCP in part coordinates (the same numbers as program.csv).
-- One ``robtarget`` per exported pose that is kept (see thinning), confdata from the IK joints,
-  unused external axes 9E+09; names ``p<kind><row>`` (A approach, S scan, R retract, T transit,
-  D detour; row = the program.csv ``seq``).
+- A data module (``program_data.mod``, MODULE ``<P>_Data``) with the only task-global data: PERS
+  ``tooldata`` tScanner (the scanner TCP seen from tool0, T_flange_scanner; the load is a
+  placeholder to set on the controller) and PERS ``wobjdata`` wobjPart (the user frame is the part
+  placement T_base_part, so every robtarget is the scanner TCP in part coordinates, the numbers of
+  program.csv), and the event routine ``<P>_TrigOff`` that switches the trigger output off. Load it
+  once and calibrate tool and work object on the pendant: reloading the program modules never
+  touches these values.
+- Program modules (MODULE ``<P>_Prog``; split: ``<P>_Prog1`` ... and ``<P>_Main``) whose data is
+  all LOCAL: one ``robtarget`` per kept pose (confdata from the IK joints, unused external axes
+  9E+09, names ``p<kind><row>``: A approach, S scan, R retract, T transit, D detour; row = the
+  program.csv ``seq``), the speeds, the trigger data and the home ``jointtarget`` jHome.
+  Every module name starts with ``<P>_`` followed by Data, Prog or Main, a form none of the
+  generated data or routine names takes, so a module name never clashes with them.
+- ``main``: ``MoveAbsJ jHome`` (the cell's home) first and last, the scan routines in between.
 - ``MoveJ`` to approach, transit and detour poses (zones z10, detours z5: the collision checks
   assumed the waypoints themselves, and a zone lets the controller cut the corner by up to its
-  radius), ``MoveL`` for the linear moves
-  of the plan (approach -> line start, line -> next line, line end -> retract), ``fine`` at the start
-  and the end of every scan line, every move with ``\\WObj:=wobjPart``.
-- Each scan line is one ``TriggL`` at ``vScan`` (v_tcp = step x rate) from its start to its end:
-  ``TriggIO trOn, 0 \\Start \\DOp:=doScanTrigger, 1`` switches the scanner trigger output on at the
-  line's start and ``\\T2:=trOff`` (distance 0 to the end point, a fine point) off at its end.
+  radius), ``MoveL`` for the linear moves of the plan; every move into a fine point other than a
+  scan line's end (reached at vScan) at the reduced speed vApproach; every move with
+  ``\\WObj:=wobjPart``.
+- Each scan line: the robot stops at its start (fine), waits for the scanner-ready input
+  (``WaitDI`` with a time-out: on time-out the trigger output is reset, the reason written to the
+  event log and the program ends with ``EXIT``, the robot standing at the line start), then one
+  ``TriggL`` at vScan (v_tcp = step x rate) from its start to its end: ``TriggIO trOn, 0 \\Start
+  \\DOp:=doScanTrigger, 1`` switches the trigger on at the start and ``\\T2:=trOff`` off at the end.
+- Every routine that triggers sets up its own trigger data (so it can be started on its own), and
+  every routine has an ERROR handler that resets the trigger output and passes the error on; the
+  event routine covers a stop (to be registered for STOP, QSTOP and RESET in the controller's
+  system parameters).
 - Thinning: a scan line's poses lie on one straight segment at constant orientation (the planner
   samples it every ``step``); the controller's linear interpolation between the two end points
   moves the TCP along exactly that segment, so only the end points become robtargets (a line that
   is not straight within 0.001 mm / 0.0001 deg keeps the poses where it bends).
 - ``ConfJ \\On`` / ``ConfL \\On`` (the controller keeps the programmed configurations),
   ``SingArea \\Off`` (the program does not rely on wrist interpolation near singularities).
-- Poses the robot stage could not reach collision-free are left out (listed in the header); a move
-  that is still predicted to collide is preceded by ``Stop;`` and a comment.
-- Programs with more than ``max_targets_per_module`` robtargets are split: ``program_1.mod`` ... hold
-  the targets and routines, ``program_main.mod`` the shared data and ``main``, which calls them in
-  order (data declared without LOCAL is global in the task).
+- Poses the robot stage could not reach collision-free are left out (listed in the header). A
+  program that still holds a move predicted to collide is refused (:class:`RapidRefusedError`);
+  no ``Stop`` is ever written.
+- Programs with more than ``max_targets_per_module`` robtargets are split into modules of at most
+  that many targets, called in order from ``main``.
 
 Layout for ``rapidchecker``: 2-space indentation, upper-case keywords, LF line ends, no trailing
 spaces, a final newline.
@@ -49,6 +63,7 @@ from workbench.robot.program import MOVE_LINEAR, MOVE_SCAN, RobotProgram, rapid_
 
 __all__ = [
     "DEFAULT_MAX_TARGETS",
+    "RapidRefusedError",
     "RapidUnsupportedError",
     "TARGET_PATTERN",
     "rapid_comment",
@@ -82,6 +97,14 @@ RESERVED = frozenset(
 
 class RapidUnsupportedError(RobotError):
     """RAPID export asked for a robot it is not for (not ABB, or no confdata)."""
+
+
+class RapidRefusedError(RobotError):
+    """The robot program holds a move predicted to collide (or no home): no RAPID is written."""
+
+
+#: Module name suffixes (after ``<P>_``): no generated data or routine name has this form.
+MODULE_SUFFIXES = ("Data", "Prog", "Main")
 
 
 def rapid_identifier(text: str, max_len: int = 32, fallback: str = "Scan") -> str:
@@ -178,23 +201,43 @@ def rapid_modules(
     max_targets_per_module: int = DEFAULT_MAX_TARGETS,
     *,
     do_signal: str = "doScanTrigger",
+    ready_signal: str = "diScanReady",
+    ready_timeout_s: float = 5.0,
     tool_name: str = "tScanner",
     wobj_name: str = "wobjPart",
     tool_mass_kg: float = 1.0,
+    approach_speed_mm_s: float = 100.0,
+    q_home: np.ndarray | None = None,
 ) -> dict[str, str]:
-    """The RAPID module texts, by file name: ``{"program.mod": ...}`` or, when the program has more
-    than ``max_targets_per_module`` robtargets, ``program_1.mod`` ... plus ``program_main.mod``.
+    """The RAPID module texts, by file name: ``program_data.mod`` and ``program.mod`` or, when the
+    program has more than ``max_targets_per_module`` robtargets, ``program_1.mod`` ... plus
+    ``program_main.mod``.
 
+    ``q_home`` (6,) rad is the home of ``MoveAbsJ jHome`` (default: the program's ``q_home``).
     Raises :class:`RapidUnsupportedError` for robots that are not ABB or have no confdata
-    (check :func:`workbench.robot.program.rapid_supported` first and export CSV only then).
+    (check :func:`workbench.robot.program.rapid_supported` first and export CSV only then), and
+    :class:`RapidRefusedError` for a program without a home or with a move predicted to collide.
     """
     ok, why = rapid_supported(program)
     if not ok:
         raise RapidUnsupportedError(why)
     if max_targets_per_module < 2:
         raise RobotError(f"max_targets_per_module must be >= 2, got {max_targets_per_module}")
-    base = rapid_identifier(module_name, max_len=24, fallback="ScanProgram")
+    q_home = getattr(program, "q_home", None) if q_home is None else q_home
+    if q_home is None or np.shape(q_home) != (6,) or not np.all(np.isfinite(q_home)):
+        raise RapidRefusedError("the robot program has no home position (robot.home in the cell file): no RAPID")
+    colliding = np.flatnonzero(np.asarray(program.exported) & np.asarray(program.motion_collision))
+    if len(colliding):
+        pairs = sorted({"-".join(p) for i in colliding for p in program.collision_pairs[i]})
+        raise RapidRefusedError(
+            f"{len(colliding)} move(s) of the program are predicted to collide (rows "
+            f"{', '.join(str(int(i)) for i in colliding[:5])}{' ...' if len(colliding) > 5 else ''}; "
+            f"{', '.join(pairs[:3]) or 'unknown pair'}): no RAPID written; move the part or try "
+            "--placement auto"
+        )
+    prefix = "Wb" + rapid_identifier(module_name, max_len=20, fallback="Scan")
     sig = rapid_identifier(do_signal, fallback="doScanTrigger")
+    ready = rapid_identifier(ready_signal, fallback="diScanReady")
     tool = rapid_identifier(tool_name, fallback="tScanner")
     wobj = rapid_identifier(wobj_name, fallback="wobjPart")
     layers = plan.layers.layers
@@ -215,13 +258,6 @@ def rapid_modules(
     k = 0
     while k < len(exp):
         i = int(exp[k])
-        pre = []
-        if program.motion_collision[i]:
-            pairs = ", ".join("-".join(p) for p in program.collision_pairs[i]) or "unknown pair"
-            pre = [
-                rapid_comment(f"! WARNING: the next move is predicted to collide ({pairs}); check before going on"),
-                "Stop;",
-            ]
         # a scan line: this pose and the following poses reached along the line
         run = [i]
         while k + len(run) < len(exp) and program.move[int(exp[k + len(run)])] == MOVE_SCAN:
@@ -233,9 +269,15 @@ def rapid_modules(
             where = f"region {L.region} layer {L.index} line {int(program.line[i])}"
             length = float(np.linalg.norm(T[run[-1], :3, 3] - T[run[0], :3, 3]))
             lines = [
-                *pre,
                 rapid_comment(f"! {where}: {len(run)} poses, {length:.1f} mm, {len(keep)} targets"),
-                f"{instr} {target(keep[0])}, vTransit, fine, {wo};",
+                f"{instr} {target(keep[0])}, vApproach, fine, {wo};",
+                f"WaitDI {ready}, 1 \\MaxTime:={_n(ready_timeout_s, 3)} \\TimeFlag:=bNotReady;",
+                "IF bNotReady THEN",
+                f"  SetDO {sig}, 0;",
+                f'  ErrWrite "Scanner not ready", "{ready} still 0 after {_n(ready_timeout_s, 3)} s at a line start";',
+                '  TPWrite "Scanner not ready: the program ends here; restart from main";',
+                "  EXIT;",
+                "ENDIF",
             ]
             if len(keep) == 1:
                 lines += [f"SetDO {sig}, 1;", f"WaitTime {_n(1.0 / plan.params.rate_hz, 4)};", f"SetDO {sig}, 0;"]
@@ -251,14 +293,15 @@ def rapid_modules(
         # small zones: the collision check assumed the waypoints themselves, a zone cuts the corner
         zone = "z5" if program.path_index[i] < 0 else "z10"
         nxt = int(exp[k + 1]) if k + 1 < len(exp) else None
+        speed = "vTransit"
         if nxt is None:
-            zone = "fine"  # the last move of the program ends at rest
-        groups.append(_Group([*pre, f"{instr} {target(i)}, vTransit, {zone}, {wo};"], [i], int(program.layer[i])))
+            zone, speed = "fine", "vApproach"  # the last move of the program ends at rest
+        groups.append(_Group([f"{instr} {target(i)}, {speed}, {zone}, {wo};"], [i], int(program.layer[i])))
         k += 1
 
     # ------------------------------------------------------------ routines (one per layer run, split when large)
     routines: list[tuple[str, list[_Group]]] = []
-    used_names: set[str] = {base.lower(), "main"}
+    used_names: set[str] = {"main"}
 
     def unique(name: str) -> str:
         s, j = name, 2
@@ -289,11 +332,12 @@ def rapid_modules(
     # ------------------------------------------------------------ texts
     n_targets = sum(len(gr.targets) for _, grs in routines for gr in grs)
     split = n_targets > max_targets_per_module
+    data_module, main_module = f"{prefix}_Data", f"{prefix}_Prog" if not split else f"{prefix}_Main"
 
     def robtarget(i: int) -> str:
         c = ",".join(str(int(v)) for v in cf[i])
         eax = ",".join(["9E+09"] * 6)
-        return f"  CONST robtarget {target(i)} := {_pose_text(T[i])[:-1]},[{c}],[{eax}]];"
+        return f"  LOCAL CONST robtarget {target(i)} := {_pose_text(T[i])[:-1]},[{c}],[{eax}]];"
 
     Tt = program.T_flange_scanner
     cog = program.T_flange_housing[:3, 3]  # the housing centre, seen from tool0
@@ -302,11 +346,18 @@ def rapid_modules(
         f"[{_n(tool_mass_kg, 3)},[{','.join(_n(v, 1) for v in cog)}],[1,0,0,0],0,0,0]];"
     )
     wobjdata = f'  PERS wobjdata {wobj} := [FALSE,TRUE,"",{_pose_text(program.T_base_part)},[[0,0,0],[1,0,0,0]]];'
-    speeds = [
-        f"  CONST speeddata vScan := [{_n(program.scan_speed_mm_s, 3)},500,5000,1000];",
-        f"  CONST speeddata vTransit := [{_n(program.transit_speed_mm_s, 3)},500,5000,1000];",
+    v_approach = min(float(approach_speed_mm_s), float(program.transit_speed_mm_s))
+    local_data = [
+        f"  LOCAL CONST speeddata vScan := [{_n(program.scan_speed_mm_s, 3)},500,5000,1000];",
+        f"  LOCAL CONST speeddata vTransit := [{_n(program.transit_speed_mm_s, 3)},500,5000,1000];",
+        f"  LOCAL CONST speeddata vApproach := [{_n(v_approach, 3)},500,5000,1000];",
+        "  LOCAL VAR triggdata trOn;",
+        "  LOCAL VAR triggdata trOff;",
+        "  LOCAL VAR bool bNotReady := FALSE;",
     ]
-    trigg = ["  VAR triggdata trOn;", "  VAR triggdata trOff;"]
+    eax = ",".join(["9E+09"] * 6)
+    home_deg = np.degrees(np.asarray(q_home, dtype=float))
+    jhome = f"  LOCAL CONST jointtarget jHome := [[{','.join(_n(v, 4) for v in home_deg)}],[{eax}]];"
 
     omitted = [line for t in program.unreachable for line in rapid_comment_lines(t)]
     c = program.counts
@@ -314,14 +365,22 @@ def rapid_modules(
         rapid_comment(f"! Laser scan program for {program.robot_name}, part {program.part_name!r}, by workbench."),
         "! Units mm and degrees. Robtargets are the scanner TCP (tooldata "
         f"{tool}) in the part frame (wobjdata {wobj}).",
-        f"! Needs the digital output {sig} (the scanner's trigger input) in the I/O configuration.",
+        f"! Tool and work object are in module {data_module} (program_data.mod): load it once, calibrate",
+        "! them on the pendant; reloading the program modules leaves them as they are.",
+        f"! Needs the digital output {sig} (scanner trigger) and input {ready} (scanner ready).",
+        f"! Register {data_module}'s routine {prefix}_TrigOff as event routine for STOP, QSTOP and RESET",
+        f"! (system parameters, Controller, Event Routine): it switches {sig} off when the program stops.",
+        f"! main starts and ends with MoveAbsJ jHome (home joints {', '.join(_n(v, 1) for v in home_deg)} deg).",
+        "! A restart from main first moves to jHome by a joint move: jog clear of the part before.",
+        f"! Each scan line waits up to {_n(ready_timeout_s, 3)} s at its start for {ready}; on time-out",
+        f"! {sig} is reset, the event log says why and the program ends (EXIT) at the line start.",
         "! Scan lines are straight at constant orientation: each keeps only its end points; the",
         "! controller's linear interpolation moves the TCP along exactly the line the planned",
         "! poses sample, at vScan (step x rate). Profiles are denser where the TCP accelerates.",
+        f"! Fine points are approached at vApproach ({_n(v_approach, 1)} mm/s), scan line ends at vScan.",
         "! ConfJ/ConfL \\On: confdata from the planner's IK joints. SingArea \\Off: not relied on"
         f" ({c['near_singular']} poses near the wrist singularity).",
         "! Tool load (mass, centre of gravity) is a placeholder: set the scanner's real load data.",
-        "! The first MoveJ starts from wherever the robot stands (not checked): start above the part.",
         "! Collisions were checked at the waypoints; zones (z10, detours z5) cut corners by their radius.",
         f"! Estimated cycle {program.timing['cycle_s']:.1f} s (scan {program.timing['scan_s']:.1f} s, "
         f"transit {program.timing['transit_s']:.1f} s); {c['exported']} of {c['poses']} poses exported.",
@@ -329,21 +388,29 @@ def rapid_modules(
     if omitted:
         header.append(f"! LEFT OUT ({len(program.unreachable)}), not reachable collision-free:")
         header += omitted
-    setup = [
-        "    ConfJ \\On;",
-        "    ConfL \\On;",
-        "    SingArea \\Off;",
-        f"    TriggIO trOn, 0 \\Start \\DOp:={sig}, 1;",
-        f"    TriggIO trOff, 0 \\DOp:={sig}, 0;",
-        f"    SetDO {sig}, 0;",
-    ]
+    error_handler = ["  ERROR", f"    SetDO {sig}, 0;", "    RAISE;"]
+    trigg_setup = [f"    TriggIO trOn, 0 \\Start \\DOp:={sig}, 1;", f"    TriggIO trOff, 0 \\DOp:={sig}, 0;"]
+
+    def main_text() -> list[str]:
+        return [
+            "  PROC main()",
+            "    ConfJ \\On;",
+            "    ConfL \\On;",
+            "    SingArea \\Off;",
+            f"    SetDO {sig}, 0;",
+            f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
+            *[f"    {name};" for name, _ in routines],
+            f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
+            *error_handler,
+            "  ENDPROC",
+        ]
 
     def routine_text(name: str, grs: list[_Group]) -> list[str]:
-        out = [f"  PROC {name}()"]
+        triggers = any("TriggL" in s for gr in grs for s in gr.lines)
+        out = [f"  PROC {name}()", *(trigg_setup if triggers else [])]
         for gr in grs:
             out += ["    " + s for s in gr.lines]
-        out.append("  ENDPROC")
-        return out
+        return [*out, *error_handler, "  ENDPROC"]
 
     def decls(grs: list[_Group]) -> list[str]:
         return [robtarget(i) for gr in grs for i in gr.targets]
@@ -351,14 +418,26 @@ def rapid_modules(
     def finish(lines: list[str]) -> str:
         return "\n".join(s.rstrip() for s in lines) + "\n"
 
+    data = [
+        f"MODULE {data_module}",
+        rapid_comment(f"  ! Task-global data of {main_module} (part {program.part_name!r}): load once, calibrate here."),
+        tooldata,
+        wobjdata,
+        f"  PROC {prefix}_TrigOff()",
+        f"    SetDO {sig}, 0;",
+        "  ENDPROC",
+        "ENDMODULE",
+    ]
+    files = {"program_data.mod": finish(data)}
     if not split:
-        body = [f"MODULE {base}", *["  " + h for h in header], tooldata, wobjdata, *speeds, *trigg]
+        body = [f"MODULE {main_module}", *["  " + h for h in header], *local_data, jhome]
         body += decls([gr for _, grs in routines for gr in grs])
-        body += ["  PROC main()", *setup, *[f"    {name};" for name, _ in routines], "  ENDPROC"]
+        body += main_text()
         for name, grs in routines:
             body += routine_text(name, grs)
         body.append("ENDMODULE")
-        return {"program.mod": finish(body)}
+        files["program.mod"] = finish(body)
+        return files
 
     # split: pack routines into modules of at most max_targets_per_module targets
     modules: list[list[tuple[str, list[_Group]]]] = [[]]
@@ -370,19 +449,16 @@ def rapid_modules(
             count = 0
         modules[-1].append(r)
         count += n_t
-    files: dict[str, str] = {}
-    main_name = unique(f"{base}_main")
     for m, rs in enumerate(modules, start=1):
-        name = unique(f"{base}_{m}")
-        body = [f"MODULE {name}", f"  ! Part {m} of {len(modules)} of {base}; data and main in {main_name}."]
+        body = [f"MODULE {prefix}_Prog{m}", f"  ! Part {m} of {len(modules)}; main in {main_module}, data in {data_module}."]
+        body += local_data
         body += decls([gr for _, grs in rs for gr in grs])
         for rname, grs in rs:
             body += routine_text(rname, grs)
         body.append("ENDMODULE")
         files[f"program_{m}.mod"] = finish(body)
-    main = [f"MODULE {main_name}", *["  " + h for h in header]]
-    main.append(f"  ! Routines in program_1.mod .. program_{len(modules)}.mod (modules {base}_1 ..).")
-    main += [tooldata, wobjdata, *speeds, *trigg]
-    main += ["  PROC main()", *setup, *[f"    {name};" for name, _ in routines], "  ENDPROC", "ENDMODULE"]
+    main = [f"MODULE {main_module}", *["  " + h for h in header]]
+    main.append(f"  ! Routines in program_1.mod .. program_{len(modules)}.mod (modules {prefix}_Prog1 ..).")
+    main += [local_data[1], jhome, *main_text(), "ENDMODULE"]
     files["program_main.mod"] = finish(main)
     return files

@@ -15,7 +15,17 @@ robot program the modules were written from:
 - the scanner trigger: in the order ``main`` calls the routines, each ``trOn`` followed by a
   ``trOff`` before the next ``trOn`` and before the routine ends, one pair per exported scan line,
   both ``TriggIO`` set up, scan lines ending at ``fine``;
-- module shape: one ``main``, ``MODULE`` / ``ENDMODULE`` pairs, at most 5000 lines per module.
+- module shape: one ``main``, ``MODULE`` / ``ENDMODULE`` pairs, at most 5000 lines per module;
+- what a programmer needs to trust it: no ``Stop``; module names ``<P>_Data`` / ``<P>_Prog[n]`` /
+  ``<P>_Main`` clashing with no other name; tool and work object declared once, as PERS, in the
+  data module and nowhere else; every other declaration LOCAL (LOCAL names unique within their
+  module and against every global name); every routine that triggers sets up ``trOn`` and
+  ``trOff`` itself before using them; every routine with an ERROR handler that resets the trigger
+  output; an event routine (in the data module) that resets it; before every trigger-on a
+  ``WaitDI`` on the scanner-ready input with ``\\MaxTime`` and ``\\TimeFlag`` whose time-out
+  branch resets the trigger output and ends the program; every move into a fine point, other than
+  a scan line's end and the home moves, at most ``fine_speed_mm_s``; ``main`` starting and ending
+  with ``MoveAbsJ jHome`` at the program's home joints.
 """
 
 from __future__ import annotations
@@ -36,6 +46,10 @@ MAX_LINES_PER_MODULE = 5000
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _DECL = re.compile(r"^\s*(?:LOCAL\s+|TASK\s+)*(CONST|PERS|VAR)\s+(\w+)\s+(\w+)\s*(?::=\s*(.*))?;\s*$")
 _MOVE = re.compile(r"^\s*(MoveL|MoveJ|TriggL)\s+(\w+)\s*,(.*);\s*$")
+_ABSJ = re.compile(r"^\s*MoveAbsJ\s+(\w+)(?:\\NoEOffs)?\s*,\s*(\w+)\s*,\s*(\w+)\s*,(.*);\s*$")
+_MODULE_NAME = re.compile(r"^\w+_(Data|Prog\d*|Main)$")
+#: Largest TCP speed (mm/s) of a move into a fine point (scan line ends and home moves excepted).
+FINE_SPEED_MM_S = 100.0
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 
 
@@ -74,25 +88,47 @@ def _numbers(text: str) -> list[float]:
     return [float(x) for x in re.findall(_NUM, text)]
 
 
-def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
-    """Problems found in the module texts (by file name) written for ``program``; [] when clean."""
+def check_rapid(
+    texts: dict[str, str],
+    program: RobotProgram,
+    q_home: np.ndarray | None = None,
+    fine_speed_mm_s: float = FINE_SPEED_MM_S,
+) -> list[str]:
+    """Problems found in the module texts (by file name) written for ``program``; [] when clean.
+
+    ``q_home`` (6,) rad: the home ``jHome`` must hold (default: the program's ``q_home``)."""
     problems: list[str] = []
-    names: dict[str, str] = {}  # lower-case name -> where
+    names: dict[str, str] = {}  # lower-case global name -> where
+    local_names: dict[tuple[str, str], str] = {}  # (module, lower-case name) -> where
+    module_of: dict[str, str] = {}  # proc -> module
+    speeds: dict[tuple[str, str], float] = {}  # (module, speeddata name) -> v_tcp
+    jointtargets: dict[str, str] = {}  # name -> value
+    data_modules: list[str] = []
+    tool_wobj: list[tuple[str, str, str, str]] = []  # (module, storage, type, where)
     targets: dict[str, tuple[str, str]] = {}  # name -> (file, value)
     procs: dict[str, list[tuple[str, int, str]]] = {}  # name -> statements (file, line no, text)
     used: set[str] = set()
     has_on = has_off = False
 
-    def name_ok(name: str, where: str) -> None:
+    def name_ok(name: str, where: str, local_to: str | None = None) -> None:
         if not _IDENT.match(name):
             problems.append(f"{where}: {name!r} is not a RAPID identifier")
         if len(name) > 32:
             problems.append(f"{where}: {name!r} is longer than 32 characters ({len(name)})")
-        if name.lower() in RESERVED:
+        key = name.lower()
+        if key in RESERVED:
             problems.append(f"{where}: {name!r} is a reserved word or predefined name")
-        if name.lower() in names:
-            problems.append(f"{where}: {name!r} is declared twice (also {names[name.lower()]}; case-insensitive)")
-        names[name.lower()] = where
+        clash = names.get(key)
+        if local_to is None:
+            clash = clash or next((w for (_, n), w in local_names.items() if n == key), None)
+        else:
+            clash = clash or local_names.get((local_to, key))
+        if clash:
+            problems.append(f"{where}: {name!r} is declared twice (also {clash}; case-insensitive)")
+        if local_to is None:
+            names[key] = where
+        else:
+            local_names[(local_to, key)] = where
 
     for fname, text in texts.items():
         if "\r" in text:
@@ -114,6 +150,10 @@ def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
                     problems.append(f"{where}: MODULE inside MODULE {module}")
                 module = m.group(1)
                 name_ok(module, where)
+                if not _MODULE_NAME.match(module):
+                    problems.append(f"{where}: module name {module!r} is not <prefix>_Data, _Prog[n] or _Main")
+                elif module.endswith("_Data"):
+                    data_modules.append(module)
                 continue
             if line == "ENDMODULE":
                 if module is None or proc is not None:
@@ -127,6 +167,7 @@ def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
                 proc = m.group(1)
                 name_ok(proc, where)
                 procs[proc] = []
+                module_of[proc] = module
                 continue
             if line == "ENDPROC":
                 if proc is None:
@@ -138,12 +179,23 @@ def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
                 if not d:
                     problems.append(f"{where}: not a declaration: {line[:50]!r}")
                     continue
-                _, dtype, name, value = d.groups()
-                name_ok(name, where)
+                storage, dtype, name, value = d.groups()
+                is_local = line.startswith("LOCAL")
+                name_ok(name, where, module if is_local else None)
+                if dtype in ("tooldata", "wobjdata"):
+                    tool_wobj.append((module, storage, dtype, where))
+                elif not is_local:
+                    problems.append(f"{where}: {dtype} {name} is not LOCAL (only tool and work object are global)")
                 if dtype == "robtarget":
                     targets[name] = (where, value or "")
+                elif dtype == "speeddata" and value:
+                    speeds[(module, name)] = (_numbers(value) or [np.inf])[0]
+                elif dtype == "jointtarget":
+                    jointtargets[name] = value or ""
                 continue
             procs[proc].append((fname, no, line))
+            if re.match(r"^Stop\b", line, flags=re.I):
+                problems.append(f"{where}: Stop instruction (never stop the program mid-path)")
             if line.startswith("TriggIO"):
                 if re.match(r"^TriggIO\s+trOn\s*,\s*0\s*\\Start\s*\\DOp:=\w+\s*,\s*1\s*;$", line):
                     has_on = True
@@ -156,6 +208,15 @@ def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
                 used.add(tname)
                 if "\\WObj:=" not in rest:
                     problems.append(f"{where}: {instr} {tname} without \\WObj")
+                fields = [f.strip() for f in rest.split(",")]
+                if instr != "TriggL" and len(fields) >= 2 and fields[1] == "fine":
+                    v = speeds.get((module, fields[0].split("\\")[0].strip()))
+                    if v is None:
+                        problems.append(f"{where}: {instr} {tname} speed {fields[0]!r} is not a speeddata of its module")
+                    elif v > fine_speed_mm_s + 1e-9:
+                        problems.append(
+                            f"{where}: {instr} {tname} approaches a fine point at {v:g} mm/s (> {fine_speed_mm_s:g})"
+                        )
         if module is not None:
             problems.append(f"{fname}: MODULE {module} has no ENDMODULE")
 
@@ -258,7 +319,72 @@ def check_rapid(texts: dict[str, str], program: RobotProgram) -> list[str]:
     lines_exported = int(np.sum((program.kind[exp] == scan) & (program.move[exp] != MOVE_SCAN)))
     if pairs != lines_exported:
         problems.append(f"{pairs} trigger on/off pairs for {lines_exported} exported scan lines")
-    missing = set(procs) - set(order) - {"main"}
+    signals = {m.group(1) for st in procs.values() for _, _, s in st if (m := re.search(r"\\DOp:=(\w+)", s))}
+    event = {
+        name
+        for name, st in procs.items()
+        if module_of.get(name) in data_modules and any(re.match(rf"^SetDO\s+{s}\s*,\s*0\s*;$", x) for _, _, x in st for s in signals)
+    }
+    missing = set(procs) - set(order) - {"main"} - event
     if missing:
         problems.append(f"routines never called from main: {', '.join(sorted(missing))}")
+    problems += _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home)
+    return problems
+
+
+def _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home) -> list[str]:
+    """The checks of what makes a program safe to run (see the module docstring)."""
+    problems: list[str] = []
+    if len(data_modules) != 1:
+        problems.append(f"{len(data_modules)} data modules (<prefix>_Data); expected exactly one")
+    kinds = sorted(dtype for _, _, dtype, _ in tool_wobj)
+    if kinds != ["tooldata", "wobjdata"]:
+        problems.append(f"tool and work object declared {len(tool_wobj)} times ({', '.join(kinds) or 'none'}); expected once each")
+    for module, storage, dtype, where in tool_wobj:
+        if module not in data_modules or storage != "PERS":
+            problems.append(f"{where}: {dtype} must be PERS in the data module, so reloading the program keeps it")
+    if not event:
+        problems.append("no event routine in the data module that switches the trigger output off")
+    for name, statements in procs.items():
+        lines = [s for _, _, s in statements]
+        where = f"{statements[0][0]}:{statements[0][1]}" if statements else f"PROC {name}"
+        if name not in event:
+            try:
+                handler = lines[lines.index("ERROR") + 1 :]
+            except ValueError:
+                handler = None
+            if handler is None or not any(re.match(rf"^SetDO\s+{s}\s*,\s*0\s*;$", x) for x in handler for s in signals):
+                problems.append(f"PROC {name}: no ERROR handler that resets the trigger output")
+        uses = [k for k, s in enumerate(lines) if re.search(r"(,\s*trO(n|ff)\b|\\T2:=trOff\b)", s)]
+        if uses:
+            first = uses[0]
+            for trig in ("trOn", "trOff"):
+                if not any(s.startswith(f"TriggIO {trig},") for s in lines[:first]):
+                    problems.append(f"{where}: PROC {name} uses {trig} before setting it up (TriggIO) itself")
+        for k, s in enumerate(lines):
+            if not (re.search(r",\s*trOn\b", s) or re.match(r"^SetDO\s+\w+\s*,\s*1\s*;$", s)):
+                continue
+            wait = next((j for j in range(k - 1, -1, -1) if lines[j].startswith(("WaitDI", "MoveL", "MoveJ", "TriggL"))), None)
+            m = re.match(r"^WaitDI\s+\w+\s*,\s*1\s*\\MaxTime:=\S+\s*\\TimeFlag:=(\w+)\s*;$", lines[wait]) if wait is not None else None
+            if not m:
+                problems.append(f"PROC {name}: a scan line starts without a scanner-ready WaitDI with a time-out")
+                continue
+            block = lines[wait + 1 : k]
+            ok = bool(block) and block[0] == f"IF {m.group(1)} THEN" and "ENDIF" in block
+            body = block[1 : block.index("ENDIF")] if ok else []
+            if not (ok and any(re.match(r"^SetDO\s+\w+\s*,\s*0\s*;$", x) for x in body) and body[-1] in ("EXIT;", "RAISE;")):
+                problems.append(f"PROC {name}: the scanner-ready time-out does not reset the trigger and end the program")
+    # main: home first and last
+    main = [s for _, _, s in procs.get("main", [])]
+    motions = [s for s in main if re.match(r"^(MoveAbsJ|MoveL|MoveJ|TriggL)\b", s) or (re.match(r"^(\w+)\s*;$", s) and s[:-1] in procs)]
+    home = [_ABSJ.match(s) for s in motions[:1] + motions[-1:]]
+    if len(motions) < 2 or not all(home) or {h.group(1) for h in home} != {"jHome"}:
+        problems.append("main does not start and end with MoveAbsJ jHome")
+    q_home = getattr(program, "q_home", None) if q_home is None else q_home
+    if "jHome" not in jointtargets:
+        problems.append("no jointtarget jHome declared")
+    elif q_home is not None:
+        vals = _numbers(jointtargets["jHome"])
+        if len(vals) != 12 or np.max(np.abs(np.array(vals[:6]) - np.degrees(q_home))) > 1e-3:
+            problems.append(f"jHome {vals[:6]} is not the program's home {np.round(np.degrees(q_home), 4).tolist()} deg")
     return problems
