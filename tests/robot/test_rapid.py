@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from workbench.export.rapid import (
+    RapidRefusedError,
     RapidUnsupportedError,
     rapid_comment,
     rapid_identifier,
@@ -40,29 +41,45 @@ def _pose(text: str, name: str, kind: str) -> np.ndarray:
     return make_pose(matrix_from_quat_wxyz(np.array(nums[3:7])), nums[0:3])
 
 
+@pytest.fixture(scope="module")
+def home(cell):
+    return cell.q_home
+
+
 @pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
-def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_plans):
+def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_plans, home):
     plan, prog = bench_robot_plans[name], bench_programs[name]
-    mods = rapid_modules(plan, prog)
-    assert list(mods) == ["program.mod"]
-    text = mods["program.mod"]
-    assert check_rapid(mods, prog) == []
-    assert _rapidchecker_errors(text) == []
+    mods = rapid_modules(plan, prog, q_home=home)
+    assert list(mods) == ["program_data.mod", "program.mod"]
+    text, data = mods["program.mod"], mods["program_data.mod"]
+    assert check_rapid(mods, prog, q_home=home) == []
+    assert _rapidchecker_errors(text) == [] and _rapidchecker_errors(data) == []
     # thinning: each straight line keeps its two end points; one TriggL per line with the trigger
     n_lines = prog.counts["lines"]
-    scan_targets = re.findall(r"CONST robtarget (pS\d+) ", text)
+    scan_targets = re.findall(r"LOCAL CONST robtarget (pS\d+) ", text)
     assert len(scan_targets) == 2 * n_lines
     assert len(re.findall(r"^\s+TriggL .*trOn \\T2:=trOff, fine, ", text, flags=re.M)) == n_lines
-    assert "thinned" in text.lower() or "keeps only its end points" in text
+    assert "keeps only its end points" in text
     # every move in the part frame with the scanner tool; the scan speed is step x rate
-    moves = re.findall(r"^\s+(MoveJ|MoveL|TriggL) .*$", text, flags=re.M)
-    assert moves and all("\\WObj:=wobjPart" in m for m in re.findall(r"^\s+(?:MoveJ|MoveL|TriggL) .*$", text, flags=re.M))
+    moves = re.findall(r"^\s+(?:MoveJ|MoveL|TriggL|MoveAbsJ) .*$", text, flags=re.M)
+    assert moves and all("\\WObj:=wobjPart" in m for m in moves)
     v = float(re.search(r"CONST speeddata vScan := \[([\d.]+),", text).group(1))
     assert v == pytest.approx(plan.params.step_mm * plan.params.rate_hz)
     assert re.search(r"^\s+MoveJ pA\d+, vTransit, z10, ", text, flags=re.M)  # MoveJ to approach
-    # tooldata = hand-eye, wobjdata = placement
-    np.testing.assert_allclose(_pose(text, "tScanner", "tooldata"), prog.T_flange_scanner, atol=1e-4)
-    np.testing.assert_allclose(_pose(text, "wobjPart", "wobjdata"), prog.T_base_part, atol=1e-4)
+    # fine points at the reduced speed; each line waits for the scanner first
+    assert len(re.findall(r"^\s+MoveL pS\d+, vApproach, fine, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"^\s+WaitDI diScanReady, 1 \\MaxTime:=5 \\TimeFlag:=bNotReady;$", text, flags=re.M)) == n_lines
+    # home first and last; no Stop; the data module holds the only global data
+    main = text[text.index("PROC main()") : text.index("ENDPROC", text.index("PROC main()"))]
+    motions = [s.strip() for s in main.splitlines() if s.strip().startswith(("Move", "Scan_"))]
+    assert motions[0].startswith("MoveAbsJ jHome") and motions[-1].startswith("MoveAbsJ jHome")
+    assert "jointtarget jHome := [[0,-20,20,0,90,0]," in text
+    assert not re.search(r"^\s*Stop\b", text, flags=re.M)
+    assert "tooldata" not in text.replace("(tooldata", "") and "PERS" not in text
+    # tooldata = hand-eye, wobjdata = placement, in the data module
+    np.testing.assert_allclose(_pose(data, "tScanner", "tooldata"), prog.T_flange_scanner, atol=1e-4)
+    np.testing.assert_allclose(_pose(data, "wobjPart", "wobjdata"), prog.T_base_part, atol=1e-4)
+    assert re.search(r"PROC WbScanProgram_TrigOff\(\)\n\s+SetDO doScanTrigger, 0;", data)
     # robtargets are the CSV poses in the part frame, confdata from the joints
     for tname in scan_targets[:6]:
         i = int(tname[2:])
@@ -74,17 +91,24 @@ def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_
     assert text.endswith("ENDMODULE\n") and "\r" not in text and not re.search(r" +$", text, flags=re.M)
 
 
-def test_split_modules(bench_programs, bench_robot_plans, tmp_path):
+def test_split_modules(bench_programs, bench_robot_plans, tmp_path, home):
     plan, prog = bench_robot_plans["rotary"], bench_programs["rotary"]
-    mods = rapid_modules(plan, prog, module_name="Scan program: rotary part (v2)!", max_targets_per_module=7)
-    assert "program_main.mod" in mods and "program_1.mod" in mods and len(mods) >= 4
-    assert check_rapid(mods, prog) == []
+    mods = rapid_modules(
+        plan, prog, module_name="Scan program: rotary part (v2)!", max_targets_per_module=7, q_home=home
+    )
+    assert {"program_main.mod", "program_1.mod", "program_data.mod"} <= set(mods) and len(mods) >= 5
+    assert check_rapid(mods, prog, q_home=home) == []
     for fname, text in mods.items():
         assert _rapidchecker_errors(text) == [], fname
         n = len(re.findall(r"CONST robtarget ", text))
         assert n <= 7, fname
         mod = re.match(r"MODULE (\w+)", text).group(1)
-        assert len(mod) <= 32 and mod.startswith("Scan_program_rotary_part")
+        assert len(mod) <= 32 and re.match(r"^WbScan_program_rotary_(Data|Prog\d+|Main)$", mod), mod
+        if fname.startswith("program_") and fname[8].isdigit():  # every triggering routine sets up its data
+            for proc in re.findall(r"PROC (\w+)\(\)\n((?:.*\n)*?)\s+ENDPROC", text):
+                if "TriggL" in proc[1]:
+                    assert proc[1].lstrip().startswith("TriggIO trOn"), proc[0]
+                assert "ERROR\n    SetDO doScanTrigger, 0;\n    RAISE;" in proc[1], proc[0]
     main = mods["program_main.mod"]
     assert "PROC main()" in main and "CONST robtarget" not in main
     assert sum(t.count("PROC main()") for t in mods.values()) == 1
@@ -98,47 +122,41 @@ def test_split_modules(bench_programs, bench_robot_plans, tmp_path):
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_left_out_lines_and_flagged_moves(sunk_rotary):
-    plan, prog = sunk_rotary
-    assert prog.counts["lines_exported"] < prog.counts["lines"]
-    mods = rapid_modules(plan, prog)
-    text = mods["program.mod"]
-    assert check_rapid(mods, prog) == [] and _rapidchecker_errors(text) == []
-    assert f"LEFT OUT ({len(prog.unreachable)})" in text
-    assert re.sub(r"\n\s*!\s+", " ", text).count("line left out of the program") == len(prog.unreachable_lines)
-    names = {int(n) for n in re.findall(r"CONST robtarget p[ASRTD](\d+) ", text)}
-    assert all(prog.exported[i] and not prog.in_collision[i] for i in names)
-    # a move still predicted to collide: a Stop with a warning before it
+def test_a_colliding_move_refuses_the_export(bench_programs, bench_robot_plans, home):
+    plan, prog = bench_robot_plans["rotary"], bench_programs["rotary"]
     i = int(np.flatnonzero(prog.exported & (prog.kind == KINDS.index("approach")))[0])
     flag = prog.motion_collision.copy()
     flag[i] = True
     pairs = list(prog.collision_pairs)
     pairs[i] = (("link_5", "part"),)
     flagged = dataclasses.replace(prog, motion_collision=flag, collision_pairs=tuple(pairs))
-    text2 = rapid_modules(plan, flagged)["program.mod"]
-    assert re.search(r"! WARNING: the next move is predicted to collide \(link_5-part\).*\n\s+Stop;\n\s+MoveJ pA", text2)
-    assert _rapidchecker_errors(text2) == []
+    with pytest.raises(RapidRefusedError, match=rf"1 move\(s\) .* predicted to collide \(rows {i}; link_5-part\)"):
+        rapid_modules(plan, flagged, q_home=home)
+    with pytest.raises(RapidRefusedError, match="no home position"):
+        rapid_modules(plan, prog)
 
 
-def test_unreachable_program_gives_an_empty_but_valid_module(bench_robot_plans, cell, robot):
+def test_unreachable_program_gives_an_empty_but_valid_module(bench_robot_plans, cell, robot, home):
     from workbench.robot.cell import placement_from_string
     from workbench.robot.program import run_robot_stages
 
     plan = bench_robot_plans["freeform"]
     prog = run_robot_stages(plan, cell, robot, T_base_part=placement_from_string("5000,0,0,0,0,0"))
-    mods = rapid_modules(plan, prog)
-    assert check_rapid(mods, prog) == [] and _rapidchecker_errors(mods["program.mod"]) == []
+    mods = rapid_modules(plan, prog, q_home=home)
+    assert check_rapid(mods, prog, q_home=home) == [] and _rapidchecker_errors(mods["program.mod"]) == []
     assert "CONST robtarget" not in mods["program.mod"]
 
 
-def test_checker_catches_what_rapidchecker_does_not(bench_programs, bench_robot_plans):
+def test_checker_catches_what_rapidchecker_does_not(bench_programs, bench_robot_plans, home):
     plan, prog = bench_robot_plans["freeform"], bench_programs["freeform"]
-    mods = rapid_modules(plan, prog)
+    mods = rapid_modules(plan, prog, q_home=home)
     text = mods["program.mod"]
 
-    def problems(new: str) -> str:
-        return " | ".join(check_rapid({"program.mod": new}, prog))
+    def problems(new: str, data: str | None = None) -> str:
+        texts = {"program_data.mod": mods["program_data.mod"] if data is None else data, "program.mod": new}
+        return " | ".join(check_rapid(texts, prog, q_home=home))
 
+    assert problems(text) == ""
     first = re.search(r"CONST robtarget (pS\d+) := \[\[[^\]]*\],\[([^\]]*)\],\[([^\]]*)\]", text)
     name, quat, cf = first.groups()
     q = quat.split(",")
@@ -153,8 +171,24 @@ def test_checker_catches_what_rapidchecker_does_not(bench_programs, bench_robot_
     )
     assert "trigger" in problems(text.replace("trOn \\T2:=trOff", "trOn", 1))
     assert "declared twice" in problems(text.replace("VAR triggdata trOff;", "VAR triggdata TRON;"))
-    assert "reserved" in problems(text.replace("tScanner", "tool0"))
+    assert "reserved" in problems(text.replace("tScanner", "tool0"), mods["program_data.mod"].replace("tScanner", "tool0"))
     assert "\\WObj" in problems(text.replace(" \\WObj:=wobjPart;", ";", 1))
+    # what a programmer needs
+    first_move = re.search(r"^\s+MoveL pS\d+, vApproach, fine,.*\n", text, flags=re.M).group(0)
+    assert "Stop instruction" in problems(text.replace(first_move, "    Stop;\n" + first_move, 1))
+    assert "is not LOCAL" in problems(text.replace("LOCAL VAR triggdata trOn;", "VAR triggdata trOn;"))
+    assert "uses trOn before setting it up" in problems(re.sub(r"^\s+TriggIO trOn.*\n", "", text, flags=re.M))
+    assert "no ERROR handler" in problems(text.replace("  ERROR\n    SetDO doScanTrigger, 0;\n    RAISE;\n", "", 1))
+    assert "scanner-ready WaitDI" in problems(text.replace(" \\MaxTime:=5 ", " ", 1))
+    assert "time-out does not reset" in problems(text.replace("      EXIT;\n", "", 1))
+    assert "approaches a fine point at" in problems(text.replace(first_move, first_move.replace("vApproach", "vTransit"), 1))
+    assert "start and end with MoveAbsJ jHome" in problems(re.sub(r"^\s+MoveAbsJ jHome.*\n", "", text, count=1, flags=re.M))
+    assert "not the program's home" in problems(text.replace("[[0,-20,20,0,90,0],", "[[0,-20,20,0,80,0],"))
+    data = mods["program_data.mod"]
+    assert "must be PERS in the data module" in problems(text, data.replace("PERS tooldata", "CONST tooldata"))
+    assert "no event routine" in problems(text, re.sub(r"  PROC .*\n.*\n  ENDPROC\n", "", data))
+    assert "expected once each" in problems(text + data.replace("MODULE WbScanProgram_Data", "MODULE Other_Data"))
+    assert "is not <prefix>_Data" in problems(text.replace("MODULE WbScanProgram_Prog", "MODULE ScanProgram"))
     # rapidchecker accepts most of these: syntax only
     assert _rapidchecker_errors(text.replace(name, long)) == []
 

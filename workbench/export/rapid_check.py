@@ -203,6 +203,8 @@ def check_rapid(
                     has_off = True
                 else:
                     problems.append(f"{where}: unexpected TriggIO set-up {line!r}")
+            if (aj := _ABSJ.match(line)) and "\\WObj:=" not in aj.group(4):
+                problems.append(f"{where}: MoveAbsJ {aj.group(1)} without \\WObj")
             if mv := _MOVE.match(line):
                 instr, tname, rest = mv.groups()
                 used.add(tname)
@@ -281,7 +283,8 @@ def check_rapid(
     if "main" not in procs:
         problems.append("no PROC main()")
         return problems
-    if not (has_on and has_off):
+    triggers_used = any(re.search(r"\btrO(n|ff)\b", s) and not s.startswith("TriggIO") for st in procs.values() for _, _, s in st)
+    if triggers_used and not (has_on and has_off):
         problems.append("TriggIO set-up of trOn (\\Start, 1) and trOff (0) missing")
     order = []
     for _, _no, line in procs["main"]:
@@ -292,8 +295,14 @@ def check_rapid(
     previous_fine = True
     for name in order:
         on = False
+        depth = 0
         for fname, no, line in procs[name]:
             where = f"{fname}:{no}"
+            if line == "ERROR":
+                break  # the handler runs only on an error
+            depth += line.startswith("IF ") - (line == "ENDIF")
+            if depth or line == "ENDIF":
+                continue  # the scanner-ready time-out branch (checked on its own)
             mv = _MOVE.match(line)
             uses_on = re.search(r",\s*trOn\b", line) is not None
             uses_off = re.search(r"(,\s*trOff\b|\\T2:=trOff\b)", line) is not None
@@ -320,6 +329,7 @@ def check_rapid(
     if pairs != lines_exported:
         problems.append(f"{pairs} trigger on/off pairs for {lines_exported} exported scan lines")
     signals = {m.group(1) for st in procs.values() for _, _, s in st if (m := re.search(r"\\DOp:=(\w+)", s))}
+    signals |= {m.group(1) for _, _, s in procs.get("main", []) if (m := re.match(r"^SetDO\s+(\w+)\s*,\s*0\s*;$", s))}
     event = {
         name
         for name, st in procs.items()
