@@ -184,7 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="irb6640 (the default cell), a URDF path (CSV export only), or none (the core's outputs only)",
     )
     p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
-    p.add_argument("--cell", default=None, help="cell file (YAML) instead of robots/abb_irb6640_180_255/cell.yaml")
+    p.add_argument(
+        "--cell",
+        default=None,
+        help="cell file (YAML), or a bundled cell: abb_irb6640_185_280 (the default, real link shapes) or "
+        "abb_irb6640_180_255 (the 2.55 m arm, links as boxes); see docs/cell.md",
+    )
     p.add_argument("--placement", default=None, help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame")
     p.add_argument("--method", choices=METHODS, default="article",
                    help="planner: article (default), article-rect (lines along the minimum rectangle, as the "

@@ -10,7 +10,17 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from workbench.robot.cell import DEFAULT_CELL_PATH, Cell, cell_for_urdf, load_cell, placement_from_string
+from workbench.robot.cell import (
+    DEFAULT_CELL_PATH,
+    IRB6640_255_CELL_PATH,
+    Cell,
+    Shape,
+    bundled_cells,
+    cell_for_urdf,
+    cell_path,
+    load_cell,
+    placement_from_string,
+)
 from workbench.robot.errors import CellError, RobotError
 
 if TYPE_CHECKING:
@@ -51,6 +61,10 @@ _LAZY = {
 
 __all__ = [
     "DEFAULT_CELL_PATH",
+    "IRB6640_255_CELL_PATH",
+    "Shape",
+    "bundled_cells",
+    "cell_path",
     "IRB6640_OPW",
     "Cell",
     "CellError",

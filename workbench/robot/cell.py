@@ -310,13 +310,27 @@ def _hand_eye_file(r: _Reader, cell_path: Path, value: Any) -> np.ndarray:
     return make_pose(R, T[:3, 3])
 
 
+def bundled_cells() -> dict[str, Path]:
+    """The cells that ship with the project, by name (their folder under ``robots/``)."""
+    return {p.parent.name: p for p in sorted(ROBOTS_DIR.glob("*/cell.yaml"))}
+
+
+def cell_path(name_or_path: str | Path | None) -> Path:
+    """The cell file for ``--cell``: None is the default cell, a bundled cell's name (e.g.
+    ``abb_irb6640_180_255``) its file, anything else a path."""
+    if name_or_path is None:
+        return DEFAULT_CELL_PATH
+    return bundled_cells().get(str(name_or_path), Path(name_or_path))
+
+
 def load_cell(path: str | Path | None = None) -> Cell:
-    """Read a cell file (YAML, mm and degrees); the default is our IRB 6640 cell.
+    """Read a cell file (YAML, mm and degrees); the default is our IRB 6640-185/2.80 cell. ``path``
+    may also name a bundled cell (:func:`cell_path`).
 
     Raises :class:`~workbench.robot.errors.CellError` (a ``WorkbenchError``) naming the file and
     the entry when the file is missing, is not valid YAML, lacks an entry or holds a wrong value.
     """
-    path = DEFAULT_CELL_PATH if path is None else Path(path)
+    path = cell_path(path)
     r = _Reader(path)
     try:
         text = path.read_text(encoding="utf-8")
