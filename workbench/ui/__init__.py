@@ -1,19 +1,8 @@
 """The browser workbench (viser): the only package that imports viser.
 
-``serve`` and ``WorkbenchApp`` are loaded lazily, so importing ``workbench.ui`` stays cheap;
-``workbench.ui.draw``, ``.worker`` and ``.session`` do not import viser at all.
+Layers, each importing only those above it: ``session``, ``worker``, ``cellscene``, ``draw``,
+``timeline``, ``state``, ``library``, ``panels``, ``waves`` (no viser), then ``controls``, ``scene``,
+``animator``, ``presenter``, ``display`` (viser handles), then ``app``, which wires them and which
+nothing imports but the CLI (``serve``) and the bench. ``ui`` may import the core (params, part,
+plan, export), robot and sim; none of them may import ``ui``.
 """
-
-from __future__ import annotations
-
-from typing import Any
-
-__all__ = ["WorkbenchApp", "measure_replan_latency", "serve"]
-
-
-def __getattr__(name: str) -> Any:
-    if name in __all__:
-        from workbench.ui import app
-
-        return getattr(app, name)
-    raise AttributeError(f"module 'workbench.ui' has no attribute {name!r}")
