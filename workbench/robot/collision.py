@@ -35,15 +35,21 @@ without touching a triangle is not reported (the table under it is).
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import fcl
 import numpy as np
 
-from workbench.frames import MM_PER_M, pose_from_xyz_rpy_deg
+from workbench.frames import MM_PER_M
 from workbench.robot.errors import CellError, RobotError
+from workbench.robot.geometry import (
+    box_geometry,
+    bvh_geometry,
+    fcl_transform,
+    shape_geometry,
+    urdf_collision_geometry,
+)
 from workbench.robot.kinematics import RobotModel
 
 SCANNER = "scanner"
@@ -101,143 +107,6 @@ class _Obj:
     @property
     def radius(self) -> float:
         return float(np.linalg.norm(self.half))
-
-
-def _fcl_transform(T_mm: np.ndarray) -> fcl.Transform:
-    return fcl.Transform(np.ascontiguousarray(T_mm[:3, :3]), T_mm[:3, 3] / MM_PER_M)
-
-
-def _box(size_mm: np.ndarray) -> fcl.Box:
-    s = np.asarray(size_mm, dtype=float) / MM_PER_M
-    return fcl.Box(float(s[0]), float(s[1]), float(s[2]))
-
-
-def _convex(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.Convex:
-    v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float) / MM_PER_M)
-    f = np.asarray(faces, dtype=np.int64)
-    flat = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
-    return fcl.Convex(v, len(f), flat)
-
-
-def _shape_geometry(kind: str, size_mm: np.ndarray) -> tuple[object, np.ndarray]:
-    """fcl geometry and bounding-box half extents (mm) of a cell Shape (box or cylinder)."""
-    if kind == "box":
-        return _box(size_mm), np.asarray(size_mm, dtype=float) / 2.0
-    r, h = float(size_mm[0]), float(size_mm[1])
-    return fcl.Cylinder(r / MM_PER_M, h / MM_PER_M), np.array([r, r, h / 2.0])
-
-
-def _bvh(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
-    v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float) / MM_PER_M)
-    f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
-    m = fcl.BVHModel()
-    m.beginModel(len(v), len(f))
-    m.addSubModel(v, f)
-    m.endModel()
-    return m
-
-
-def _floats(text: str | None, n: int, default: float = 0.0) -> np.ndarray:
-    if not text:
-        return np.full(n, default)
-    vals = [float(x) for x in text.split()]
-    if len(vals) != n:
-        raise RobotError(f"URDF value {text!r} should hold {n} numbers")
-    return np.array(vals)
-
-
-def _resolve_mesh(filename: str, urdf_path: Path) -> Path | None:
-    """A mesh file of the URDF: relative to the URDF, or package://pkg/rest searched upwards."""
-    if filename.startswith("file://"):
-        p = Path(filename[7:])
-        return p if p.is_file() else None
-    if filename.startswith("package://"):
-        rest = filename[len("package://") :]
-        parts = rest.split("/", 1)
-        tail = parts[1] if len(parts) == 2 else parts[0]
-        for base in [urdf_path.parent, *urdf_path.parents]:
-            for cand in (base / rest, base / tail):
-                if cand.is_file():
-                    return cand
-        return None
-    p = (urdf_path.parent / filename).resolve()
-    return p if p.is_file() else None
-
-
-def urdf_collision_geometry(
-    urdf_path: Path,
-) -> tuple[
-    list[tuple[str, str, object, np.ndarray, np.ndarray, np.ndarray]], list[tuple[str, str, str]], list[str]
-]:
-    """Collision elements of a URDF.
-
-    Returns ``(geoms, joints, skipped)``: geoms as (link, name, fcl geometry, T_link_geom mm,
-    bbox centre mm, bbox half extents mm); joints as (parent, child, type); skipped names the
-    elements that could not be turned into fcl geometry (e.g. a mesh file not found).
-    """
-    try:
-        root = ET.parse(urdf_path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise RobotError(f"URDF file {urdf_path} cannot be read: {exc}") from None
-    geoms = []
-    skipped = []
-    for link in root.findall("link"):
-        lname = link.get("name")
-        for k, col in enumerate(link.findall("collision")):
-            name = lname if k == 0 else f"{lname}[{k}]"
-            org = col.find("origin")
-            xyz = _floats(org.get("xyz") if org is not None else None, 3) * MM_PER_M
-            rpy = _floats(org.get("rpy") if org is not None else None, 3)
-            T = pose_from_xyz_rpy_deg(xyz, np.degrees(rpy))
-            g = col.find("geometry")
-            shape = None if g is None else next(iter(g), None)
-            if shape is None:
-                skipped.append(f"{name}: no geometry")
-                continue
-            if shape.tag == "box":
-                size = _floats(shape.get("size"), 3) * MM_PER_M
-                geoms.append((lname, name, _box(size), T, np.zeros(3), size / 2.0))
-            elif shape.tag == "cylinder":
-                r = float(shape.get("radius")) * MM_PER_M
-                h = float(shape.get("length")) * MM_PER_M
-                geoms.append(
-                    (
-                        lname,
-                        name,
-                        fcl.Cylinder(r / MM_PER_M, h / MM_PER_M),
-                        T,
-                        np.zeros(3),
-                        np.array([r, r, h / 2.0]),
-                    )
-                )
-            elif shape.tag == "sphere":
-                r = float(shape.get("radius")) * MM_PER_M
-                geoms.append((lname, name, fcl.Sphere(r / MM_PER_M), T, np.zeros(3), np.full(3, r)))
-            elif shape.tag == "mesh":
-                path = _resolve_mesh(shape.get("filename", ""), urdf_path)
-                if path is None:
-                    skipped.append(f"{name}: mesh {shape.get('filename')} not found")
-                    continue
-                try:
-                    import trimesh
-
-                    mesh = trimesh.load(path, force="mesh")
-                except Exception as exc:  # noqa: BLE001 - any loader failure only skips the element
-                    skipped.append(f"{name}: mesh {path} unreadable ({exc})")
-                    continue
-                scale = _floats(shape.get("scale"), 3, default=1.0)
-                v = np.asarray(mesh.vertices, dtype=float) * scale * MM_PER_M
-                lo, hi = v.min(axis=0), v.max(axis=0)
-                geom = _convex(v, mesh.faces) if mesh.is_convex else _bvh(v, mesh.faces)
-                geoms.append((lname, name, geom, T, (lo + hi) / 2.0, (hi - lo) / 2.0))
-            else:
-                skipped.append(f"{name}: unsupported geometry {shape.tag}")
-    joints = []
-    for j in root.findall("joint"):
-        p, c = j.find("parent"), j.find("child")
-        if p is not None and c is not None:
-            joints.append((p.get("link"), c.get("link"), j.get("type", "fixed")))
-    return geoms, joints, skipped
 
 
 class CollisionWorld:
@@ -315,21 +184,21 @@ class CollisionWorld:
         self.static_objects: tuple[str, ...] = ()
         if cell is not None:
             size = np.asarray(cell.scanner_housing_size_mm, dtype=float)
-            tool = [(SCANNER, _box(size), np.asarray(cell.T_flange_housing), size / 2.0)]
+            tool = [(SCANNER, box_geometry(size), np.asarray(cell.T_flange_housing), size / 2.0)]
             for s in getattr(cell, "tool_shapes", ()):
-                geom, half = _shape_geometry(s.kind, s.size)
+                geom, half = shape_geometry(s.kind, s.size)
                 tool.append((s.name, geom, np.asarray(s.T_frame_shape), half))
             for name, geom, T, half in tool:
                 self._objs.append(
                     _Obj(name, fcl.CollisionObject(geom, fcl.Transform()), robot.tool_frame, T, np.zeros(3), half)
                 )
-            static = [(TABLE, _box(cell.table_size_mm), np.asarray(cell.T_base_table), cell.table_size_mm / 2.0)]
+            static = [(TABLE, box_geometry(cell.table_size_mm), np.asarray(cell.T_base_table), cell.table_size_mm / 2.0)]
             for s in getattr(cell, "fixtures", ()):
-                geom, half = _shape_geometry(s.kind, s.size)
+                geom, half = shape_geometry(s.kind, s.size)
                 static.append((s.name, geom, np.asarray(s.T_frame_shape), half))
             for name, geom, T, half in static:
                 self._objs.append(
-                    _Obj(name, fcl.CollisionObject(geom, _fcl_transform(T)), None, T, np.zeros(3), np.asarray(half))
+                    _Obj(name, fcl.CollisionObject(geom, fcl_transform(T)), None, T, np.zeros(3), np.asarray(half))
                 )
             self.tool_objects = tuple(n for n, *_ in tool)
             self.static_objects = tuple(n for n, *_ in static)
@@ -368,7 +237,7 @@ class CollisionWorld:
         lo, hi = v.min(axis=0), v.max(axis=0)
         obj = _Obj(
             PART,
-            fcl.CollisionObject(_bvh(v, f), _fcl_transform(T)),
+            fcl.CollisionObject(bvh_geometry(v, f), fcl_transform(T)),
             None,
             T.copy(),
             (lo + hi) / 2.0,
@@ -393,12 +262,12 @@ class CollisionWorld:
         T = np.asarray(T_base_part, dtype=float).copy()
         old = o.T_link_geom
         o.T_link_geom = T
-        o.obj.setTransform(_fcl_transform(T))
+        o.obj.setTransform(fcl_transform(T))
         try:
             self._refuse_part_in_obstacles(o, self._part_vertices)
         except CellError:
             o.T_link_geom = old
-            o.obj.setTransform(_fcl_transform(old))
+            o.obj.setTransform(fcl_transform(old))
             raise
         self._T_base_part = T.copy()
         self._build_pairs()
