@@ -102,6 +102,41 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}")
     print("wrote " + ", ".join(str(p) for p in written))
+    return program_exit_code(files, program)
+
+
+#: ``workbench plan`` exit codes beyond 0 / 1 / 2: the program leaves out scan lines (the files
+#: are written, the lines left out are listed); our RAPID check found problems in what was written.
+EXIT_LINES_LEFT_OUT = 3
+EXIT_RAPID_CHECK = 4
+
+
+def program_exit_code(files: dict[str, str], program) -> int:
+    """0, or EXIT_RAPID_CHECK when our RAPID check finds anything in the written modules, or
+    EXIT_LINES_LEFT_OUT when the robot program leaves out scan lines; says what and what to try."""
+    if program is None:
+        return 0
+    modules = {name: text for name, text in files.items() if name.endswith(".mod")}
+    if modules:
+        from workbench.export.rapid_check import check_rapid
+
+        problems = check_rapid(modules, program)
+        if problems:
+            for p in problems[:20]:
+                print(f"workbench: RAPID check: {p}", file=sys.stderr)
+            print(f"workbench: error: our RAPID check found {len(problems)} problem(s) in the modules written; "
+                  "do not load them (report it)", file=sys.stderr)  # fmt: skip
+            return EXIT_RAPID_CHECK
+    left = [r for r in program.unreachable_lines if not r.get("exported", False)]
+    if left:
+        where = ", ".join(f"region {r['region']} layer {r['layer']} line {r['line']}" for r in left[:8])
+        print(
+            f"workbench: incomplete program: {len(left)} of {program.counts['lines']} scan lines left out "
+            f"({where}{' ...' if len(left) > 8 else ''}; reasons above and in plan.json). Try: move the part "
+            "(--placement x,y,z,rx,ry,rz), --placement auto, or another theta_T (--theta-t)",
+            file=sys.stderr,
+        )
+        return EXIT_LINES_LEFT_OUT
     return 0
 
 
@@ -173,7 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; the exit code (0 success, 2 bad input, 1 internal error, 130 interrupted)."""
+    """Run one command; the exit code (0 success, 2 bad input, 1 internal error, 130 interrupted;
+    ``plan`` also 3 when scan lines are left out of the robot program, 4 when our RAPID check finds
+    a problem in the modules it wrote)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -15,8 +15,8 @@ class RobotOptions:
     singular_sigma: float = 0.02  # near_singular (any arm): smallest Jacobian singular value
     ramp_s: float = 0.5  # trapezoid: acceleration = velocity limit / ramp_s
     transit_speed_mm_s: float = 1000.0  # TCP speed cap of transit moves (RAPID vTransit)
-    motion_step_deg: float = 2.0  # joint moves are checked every this much (largest joint)
+    motion_step_mm: float = 4.0  # joint moves: no point of robot or tool moves more between checks
     linear_step_mm: float = 5.0  # linear moves are checked every this much along the line
     standoff_fractions: tuple[float, ...] = (1.0 / 3.0, 2.0 / 3.0, 1.0)
     detour_lifts_mm: tuple[float, ...] = (0.0, 100.0, 250.0, 500.0)  # above the safe height
-    q_home: tuple[float, ...] | None = None  # rad; default all zeros (clipped into the limits)
+    q_home: tuple[float, ...] | None = None  # rad; default the cell's home, else zeros (clipped into the limits)

@@ -28,12 +28,15 @@ Steps (all lengths mm, poses 4x4, joints rad inside, degrees in the outputs)
    1/3, 2/3 and all of that), (d) the larger standoff reversed. The first candidate without
    problems is kept; otherwise the one with the fewest; whatever remains is reported.
 4. Transit poses (rise / descend at the safe height) follow their neighbour's update and are solved
-   from its joints. Every move between consecutive exported poses is checked: linear moves
-   (approach -> line start, line -> next line of the layer, line end -> retract, as RAPID runs them
-   with MoveL) along the Cartesian line with IK every 5 mm, joint moves (MoveJ) interpolated in
-   joint space every 2 deg. A colliding move gets a detour through a safe height (two inserted
-   transit poses above its ends, in the part frame: the part's top + clearance, then 100, 250,
-   500 mm higher); a move still colliding is flagged on the pose it leads to and reported.
+   from its joints. Every move of the program is checked with the cell's clearance: from home
+   (the cell's ``robot.home``) to the first exported pose, between consecutive exported poses and
+   back home; linear moves (approach -> line start, line -> next line of the layer, line end ->
+   retract, as RAPID runs them with MoveL) along the Cartesian line with IK every 5 mm, joint
+   moves (MoveJ, MoveAbsJ) in joint space, sampled so that no point of the robot or tool moves more
+   than ``motion_step_mm`` (4 mm) between checks. A colliding move gets a detour through a safe
+   height (two inserted transit poses above its ends, in the part frame: the part's top +
+   clearance, then 100, 250, 500 mm higher); a move still colliding is never exported: the line it
+   leads into is left out (and reported) and the moves around the gap are checked instead.
 5. Cycle time: scan segments at ``step x rate``; every other move with a trapezoidal joint-space
    profile per joint (URDF velocity limit ``v``, acceleration ``v / ramp_s``, ``ramp_s = 0.5 s`` as
    robot-facts.md suggests), the slowest joint setting the move time, and never faster than its
@@ -130,6 +133,7 @@ class RobotProgram:
         T_base_part, T_flange_scanner, T_flange_housing: the frames used (4x4, mm).
         has_confdata: ABB confdata is meaningful (the arm has OPW parameters); opw: those.
         stats: work done and time spent (IK poses and seconds, collision checks and seconds).
+        q_home: (6,) rad, the home the program starts from and returns to (RAPID ``jHome``).
     """
 
     path_index: np.ndarray
@@ -172,6 +176,7 @@ class RobotProgram:
     part_name: str = ""
     opw: OpwParameters | None = None
     stats: dict = field(default_factory=dict)
+    q_home: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -251,21 +256,26 @@ def _rows(table: PoseTable, moves: Moves, exported: np.ndarray) -> list[ProgramR
             ProgramRow(i, i, tb.T[i], tb.q[i], bool(tb.ok[i]), bool(tb.coll[i]), pairs, bool(moves.collision[i]),
                        bool(tb.flip[i]), float(tb.delta[i]), float(tb.sigma[i]), bool(exported[i]), moves.move[i])
         )  # fmt: skip
+    last = int(np.flatnonzero(exported)[-1]) if exported.any() else tb.P - 1
+    for T, q, sg in moves.detours_home:  # on the way back home, after the last exported pose
+        rows.append(ProgramRow(-1, last, T, q, True, False, (), False, tb.flip[last], tb.delta[last], sg, True,
+                               MOVE_JOINT))  # fmt: skip
     return rows
 
 
-def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
-                   max_jump_deg: float) -> tuple[list[dict], list[str]]:  # fmt: skip
-    """Records and texts of every line left out, then the texts of unsolved transit poses."""
+def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str], max_jump_deg: float,
+                   left_out: dict[tuple[int, int], str]) -> tuple[list[dict], list[str]]:  # fmt: skip
+    """Records and texts of every line left out (a problem pose, or a move into it that collides),
+    then the texts of unsolved transit poses."""
     tb = table
     records, texts = [], []
-    for b in blocks:
+    for k, b in enumerate(blocks):
         for t in range(len(b.lines)):
             u = b.unit(t)
-            if not tb.has_problem(u):
+            if not tb.has_problem(u) and (k, t) not in left_out:
                 continue
             un, co, ju = ~tb.ok[u], tb.coll[u], tb.jump[u]
-            reason = tb.problem_text(u, max_jump_deg, jump_sep="/")
+            reason = tb.problem_text(u, max_jump_deg, jump_sep="/") if tb.has_problem(u) else left_out[(k, t)]
             if int(u[0]) in tried:
                 reason += f" ({tried[int(u[0])]})"
             L = tb.layers[b.layer]
@@ -288,8 +298,9 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
     path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
-    exported = _exported(tb, blocks, bad_lines)
-    moves = plan_moves(solver, tb, blocks, exported)
+    moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines))
+    exported = moves.exported
+    bad_lines |= set(moves.left_out)
     rows = _rows(tb, moves, exported)
     n = len(rows)
     src = _column(rows, "source", np.int64)
@@ -325,11 +336,11 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
 
     scan_s, transit_s, n_moves = cycle_times(T_o, Q, move_o, exp, solver.vmax, scan_speed, opt)
     warning = scan_speed_warning(T_o, Q, move_o, exp, solver.vmax, scan_speed)
-    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg)
-    for j in np.flatnonzero(mcoll):
+    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg, moves.left_out)
+    for j in np.flatnonzero(mcoll & (kind_o == TRANSIT)):
         texts.append(
             f"move to {describe(path, tb.layers, int(path_index[j]))}: {pair_text([pairs_o[j]])} collision along "
-            f"the move and no detour found; flagged (the RAPID program stops before it)"
+            f"the move and no detour found; the transit pose is skipped"
         )
 
     scan_mask = kind_o == SCAN
@@ -398,6 +409,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         part_name=str(plan.part.name),
         opw=robot.opw,
         stats=dict(solver.stats),
+        q_home=solver.q_home.copy(),
     )
 
 

@@ -90,7 +90,8 @@ class PoseSolver:
         self.vmax = np.asarray(robot.velocity_limits, dtype=float)
         if not np.all(self.vmax > 0):
             raise RobotError(f"the URDF of {cell.name!r} needs a velocity limit > 0 on every joint")
-        home = np.zeros(6) if opt.q_home is None else np.asarray(opt.q_home, dtype=float)
+        home = opt.q_home if opt.q_home is not None else getattr(cell, "q_home", None)
+        home = np.zeros(6) if home is None else np.asarray(home, dtype=float)
         self.q_home = np.clip(home, robot.lower, robot.upper)
         self.stats = {"ik_poses": 0, "ik_s": 0.0, "collision_checks": 0, "collision_s": 0.0}
         self.reach_mm = self._reach_bound()
@@ -203,9 +204,10 @@ class PoseSolver:
         return res
 
     def check_path(self, Q: np.ndarray):
-        """MotionCheck of the joint path through Q (m, 6) rad, every ``motion_step_deg``."""
+        """MotionCheck of the joint path through Q (m, 6) rad, sampled so that no point of the robot
+        or tool moves more than ``motion_step_mm`` between checks (with the cell's clearance)."""
         t0 = time.perf_counter()
-        res = self.world.check_path(Q, self.opt.motion_step_deg)
+        res = self.world.check_path(Q, max_step_mm=self.opt.motion_step_mm)
         self.stats["collision_s"] += time.perf_counter() - t0
         self.stats["collision_checks"] += len(res.q)
         return res

@@ -135,20 +135,62 @@ def detour(solver: PoseSolver, safe_z: float, T_a, T_b, q_a, q_b):
 
 @dataclass
 class Moves:
-    """The moves into the P plan poses: ``move`` (P,) type, ``collision`` (P,) the move collides with
-    no detour, its ``pairs``; ``detours`` maps a plan pose to the two (T, q, sigma) poses inserted
-    before it; ``updates`` says where detours were made."""
+    """The moves into the P plan poses: ``move`` (P,) type, ``collision`` (P,) the move into the pose
+    collides with no detour (the pose's line was then left out), its ``pairs``; ``detours`` maps a
+    plan pose to the two (T, q, sigma) poses inserted before it, ``detours_home`` the poses after
+    the last one on the way back home; ``exported`` (P,) what is left to export; ``left_out`` maps
+    (block, line) of every line left out because a move into it collides to the reason;
+    ``updates`` says where detours were made."""
 
     move: np.ndarray
     collision: np.ndarray
     pairs: list
+    exported: np.ndarray
     detours: dict[int, list[tuple[np.ndarray, np.ndarray, float]]] = field(default_factory=dict)
+    detours_home: list[tuple[np.ndarray, np.ndarray, float]] = field(default_factory=list)
+    left_out: dict[tuple[int, int], str] = field(default_factory=dict)
     updates: list[str] = field(default_factory=list)
 
 
+def home_pose(solver: PoseSolver) -> np.ndarray:
+    """The scanner pose (4, 4) in the part frame (mm) at the home joints."""
+    T_base_scanner = solver.robot.fk(solver.q_home) @ solver.T_flange_scanner
+    return np.linalg.solve(solver.T_base_part, T_base_scanner)
+
+
 def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray) -> Moves:
-    """Check every move between consecutive exported plan poses (``exported`` (P,) bool) and detour
-    the colliding ones through the part's top + clearance (and higher)."""
+    """Check every move of the program: home -> the first exported plan pose, between consecutive
+    exported poses (``exported`` (P,) bool), the last one -> home. A colliding move gets a detour
+    through the part's top + clearance (and higher); a move that still collides is never exported:
+    the line it leads into (with its approach / retract) is left out, a transit pose is skipped, and
+    the moves around the gap are checked in its place."""
+    units = {int(i): (k, t) for k, b in enumerate(blocks) for t in range(len(b.lines)) for i in b.unit(t)}
+    exported = exported.copy()
+    left_out: dict[tuple[int, int], str] = {}
+    collided: dict[int, tuple] = {}
+    for _ in range(len(units) + len(exported) + 2):
+        moves, drop = _check_moves(solver, table, blocks, exported)
+        if drop is None:
+            break
+        pose, pairs, what = drop
+        collided[pose] = pairs
+        unit = units.get(pose)
+        if unit is None:
+            exported[pose] = False  # a transit pose: the moves around it are checked instead
+            continue
+        k, t = unit
+        exported[blocks[k].unit(t)] = False
+        left_out[unit] = f"the move {what} would collide ({pair_text([pairs])}) and no detour clears it"
+    moves.exported, moves.left_out = exported, left_out
+    for pose, pairs in collided.items():
+        moves.collision[pose] = True
+        moves.pairs[pose] = pairs
+    return moves
+
+
+def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray):
+    """(Moves, None) when every move of the exported poses is free (detours made where needed), else
+    (partial Moves, (pose, pairs, what)) of the first move that collides without a detour."""
     plan, tb = table.plan, table
     path, P = plan.path, table.P
     safe_z = float(plan.part.vertices[:, 2].max()) + plan.params.clearance_mm
@@ -156,39 +198,51 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
     for k, b in enumerate(blocks):
         for i in [*b.transit, *b.body()]:
             block_of[i] = k
-    moves = Moves(np.full(P, MOVE_JOINT, dtype="<U1"), np.zeros(P, dtype=bool), [() for _ in range(P)])
+    moves = Moves(np.full(P, MOVE_JOINT, dtype="<U1"), np.zeros(P, dtype=bool), [() for _ in range(P)], exported)
     seq = np.flatnonzero(exported)
+    if not len(seq):
+        return moves, None
     kind, line = path.kind, path.line
-    for a, b in zip(seq[:-1], seq[1:], strict=True):
-        same_block = block_of[a] == block_of[b]
-        if kind[a] == SCAN and kind[b] == SCAN and same_block and line[a] == line[b] and b == a + 1:
-            moves.move[b] = MOVE_SCAN
-            continue
-        linear = bool(
-            same_block
-            and b == a + 1
-            and tb.flip[a] == tb.flip[b]
-            and (
-                (kind[a] == APPROACH and kind[b] == SCAN)
-                or (kind[a] == SCAN and kind[b] == RETRACT)
-                or (kind[a] == SCAN and kind[b] == SCAN and line[b] == line[a] + 1)
+    T_home, q_home = home_pose(solver), solver.q_home
+    steps = [(None, int(seq[0]))] + list(zip(seq[:-1].tolist(), seq[1:].tolist(), strict=True)) + [(int(seq[-1]), None)]
+    for a, b in steps:
+        if a is not None and b is not None:
+            same_block = block_of[a] == block_of[b]
+            if kind[a] == SCAN and kind[b] == SCAN and same_block and line[a] == line[b] and b == a + 1:
+                moves.move[b] = MOVE_SCAN
+                continue
+            linear = bool(
+                same_block
+                and b == a + 1
+                and tb.flip[a] == tb.flip[b]
+                and (
+                    (kind[a] == APPROACH and kind[b] == SCAN)
+                    or (kind[a] == SCAN and kind[b] == RETRACT)
+                    or (kind[a] == SCAN and kind[b] == SCAN and line[b] == line[a] + 1)
+                )
             )
-        )
-        mtype, res = check_move(solver, tb.T[a], tb.T[b], tb.q[a], tb.q[b], linear)
-        moves.move[b] = mtype
+        else:
+            linear = False  # from and back to home: joint moves (MoveJ / MoveAbsJ)
+        Ta, qa = (T_home, q_home) if a is None else (tb.T[a], tb.q[a])
+        Tb, qb = (T_home, q_home) if b is None else (tb.T[b], tb.q[b])
+        mtype, res = check_move(solver, Ta, Tb, qa, qb, linear)
+        if b is not None:
+            moves.move[b] = mtype
         if not res.in_collision:
             continue
-        det = detour(solver, safe_z, tb.T[a], tb.T[b], tb.q[a], tb.q[b])
-        target = describe(path, tb.layers, b)
+        det = detour(solver, safe_z, Ta, Tb, qa, qb)
+        target = "home" if b is None else describe(path, tb.layers, b)
         if det is None:
-            moves.collision[b] = True
-            moves.pairs[b] = res.pairs
-            continue
+            what = f"from home to {target}" if a is None else f"to {target}"
+            return moves, (int(a if b is None else b), res.pairs, what)
         z, pa, pb = det
-        moves.detours[int(b)] = [pa, pb]
-        moves.move[b] = MOVE_JOINT
+        if b is None:
+            moves.detours_home = [pa, pb]
+        else:
+            moves.detours[int(b)] = [pa, pb]
+            moves.move[b] = MOVE_JOINT
         moves.updates.append(
-            f"move to {target}: detour through z = {z:.0f} mm (part frame) to avoid "
-            f"{pair_text([res.pairs])} collision"
+            f"move {'from home ' if a is None else ''}to {target}: detour through z = {z:.0f} mm (part frame) "
+            f"to avoid {pair_text([res.pairs])} collision"
         )
-    return moves
+    return moves, None
