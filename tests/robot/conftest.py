@@ -107,13 +107,3 @@ def ur10_urdf():
     except PackageNotFoundError:
         pass
     pytest.skip("example-robot-data (UR10 URDF) is not installed")
-
-
-@pytest.fixture(scope="session")
-def sunk_rotary(bench_robot_plans, cell, robot):
-    """(plan, program) of the rotary part placed 300 mm too low: the table is in the way."""
-    from workbench.robot.cell import placement_from_string
-    from workbench.robot.program import run_robot_stages
-
-    plan = bench_robot_plans["rotary"]
-    return plan, run_robot_stages(plan, cell, robot, T_base_part=placement_from_string("1600,0,300,0,0,0"))

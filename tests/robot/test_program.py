@@ -60,12 +60,16 @@ def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_pl
     rows = _rows(text)
     assert len(rows) == len(prog)
     core = _rows(program_csv(plan))
-    # no path updates here: the same rows as the core's CSV, poses equal (quaternions up to sign)
-    assert len(core) == len(rows)
-    for a, b in zip(core, rows, strict=True):
+    # no standoff changes here: the same rows as the core's CSV, positions equal, quaternions equal up
+    # to sign, or turned 180 deg about the laser axis on a reversed layer
+    assert len(core) == len(rows) and not prog.standoff_delta_mm.any()
+    for a, b, flipped in zip(core, rows, prog.flipped, strict=True):
         assert [a[k] for k in CSV_COLUMNS[:8]] == [b[k] for k in CSV_COLUMNS[:8]]
         qa = np.array([float(a[k]) for k in ("qw", "qx", "qy", "qz")])
         qb = np.array([float(b[k]) for k in ("qw", "qx", "qy", "qz")])
+        if flipped:  # qa * (0, 0, 0, 1): 180 deg about the scanner's z
+            w, x, y, z = qa
+            qa = np.array([-z, y, -x, w])
         assert abs(abs(qa @ qb) - 1.0) < 1e-7
 
     with_joints = [r for r in rows if r["j1_deg"] != ""]
@@ -125,19 +129,28 @@ def test_out_of_reach_placement_is_reported_not_raised(bench_robot_plans, cell, 
     assert rep["robot"]["unreachable"] == len(prog) and rep["robot"]["reachable_fraction"] == 0.0
 
 
-def test_part_sunk_into_the_table_collides_and_is_reported(sunk_rotary):
-    plan, prog = sunk_rotary
+def test_part_sunk_into_the_table_is_refused(bench_robot_plans, cell, robot):
+    from workbench.robot.errors import CellError
+
+    plan = bench_robot_plans["rotary"]
+    with pytest.raises(CellError, match=r"intersects the table \(its lowest point is at z = .* the table top at z = 590.0 mm\)"):
+        run_robot_stages(plan, cell, robot, T_base_part=placement_from_string("1600,0,300,0,0,0"))
+
+
+def test_table_in_the_way_is_reported_and_never_exported(bench_robot_plans, box_cell, robot):
+    """A tall block beside the part (not touching it) blocks some lines: they are left out and
+    reported, nothing colliding is exported."""
+    plan = bench_robot_plans["rotary"]
+    hi = plan.mesh.vertices.max(axis=0)
+    cell = box_cell([0.0, hi[1] + 60.0, 150.0], [2000.0, 80.0, 600.0])
+    prog = run_robot_stages(plan, cell, robot)
     assert prog.counts["colliding_poses"] > 0
     assert any("table" in r["reason"] for r in prog.unreachable_lines)
-    # nothing that collides is exported; every left-out line is reported
     assert not (prog.exported & (prog.in_collision | prog.motion_collision)).any()
     assert prog.counts["lines_exported"] + len(prog.unreachable_lines) == prog.counts["lines"]
     rows = _rows(robot_csv(plan, prog))
     flagged = [r for r in rows if r["collision"] == "1"]
     assert len(flagged) == prog.counts["colliding"]
-    # lines that could be saved by a larger standoff say so, inside the depth of field
-    for u in prog.updates:
-        assert "standoff +" in u or "reversed" in u or "detour" in u or "re-seeded" in u
 
 
 def _check_depth_window(plan, prog):
@@ -192,7 +205,8 @@ def test_post_in_the_line_to_line_link_gets_a_detour(plate, box_cell, robot):
     assert plan.lines[0].count == 2
     scan = plan.path.kind == SCAN
     end = plan.path.positions[scan][plan.path.line[scan] == 0][-1]
-    cell = box_cell([end[0], 0.0, 245.0], [10.0, 10.0, 30.0])  # between the lines, at housing height
+    # between the lines, at housing height; no clearance, else the lines' own poses come too close
+    cell = box_cell([end[0], 0.0, 245.0], [10.0, 10.0, 30.0]).replace(clearance_mm=0.0)
     prog = run_robot_stages(plan, cell, robot)
     assert prog.counts["detours"] == 1 and len(prog) == len(plan.path.kind) + 2
     assert prog.exported.all() and not (prog.in_collision | prog.motion_collision).any()

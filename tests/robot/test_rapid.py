@@ -133,7 +133,7 @@ def test_a_colliding_move_refuses_the_export(bench_programs, bench_robot_plans, 
     with pytest.raises(RapidRefusedError, match=rf"1 move\(s\) .* predicted to collide \(rows {i}; link_5-part\)"):
         rapid_modules(plan, flagged, q_home=home)
     with pytest.raises(RapidRefusedError, match="no home position"):
-        rapid_modules(plan, prog)
+        rapid_modules(plan, dataclasses.replace(prog, q_home=None))
 
 
 def test_unreachable_program_gives_an_empty_but_valid_module(bench_robot_plans, cell, robot, home):

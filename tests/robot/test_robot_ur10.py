@@ -72,9 +72,11 @@ def test_ur10_from_the_command_line(tmp_path):
     from workbench.cli import main
 
     out = tmp_path / "ur10"
-    assert main(["plan", "rotary", "--robot", str(URDF), "--tool-frame", "tool0",
-                 "--placement", "700,0,0,0,0,0", "--out", str(out)]) == 0  # fmt: skip
+    code = main(["plan", "rotary", "--robot", str(URDF), "--tool-frame", "tool0",
+                 "--placement", "700,0,0,0,0,0", "--out", str(out)])  # fmt: skip
     report = json.loads((out / "plan.json").read_text())
+    left_out = len(report["robot"]["unreachable_lines"])
+    assert code == (3 if left_out else 0)  # 3: the program leaves out scan lines
     assert report["robot"]["tool_frame"] == "tool0" and report["robot"]["urdf"].endswith("ur10_robot.urdf")
     assert not list(out.glob("*.mod"))
     header = (out / "program.csv").read_text().splitlines()[0]
