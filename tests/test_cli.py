@@ -199,11 +199,13 @@ def test_robot_outputs_and_options(tmp_path: Path, capsys: pytest.CaptureFixture
     assert (out / "program.mod").exists()
     header = (out / "program.csv").read_text().splitlines()[0].split(",")
     assert tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS and header[-2:] == ["reachable", "collision"]
-    # Out of reach: planned, reported, exit 0, no RAPID module.
+    assert (out / "program_data.mod").exists()
+    # Out of reach: planned, reported, exit 3 (every line left out), no RAPID module.
     far = tmp_path / "far"
-    assert main(["plan", "rotary", "--placement", "5000,0,0,0,0,0", "--out", str(far)]) == 0
-    text = capsys.readouterr().out
-    assert "out of the robot's reach" in text and not (far / "program.mod").exists()
+    assert main(["plan", "rotary", "--placement", "5000,0,0,0,0,0", "--out", str(far)]) == 3
+    captured = capsys.readouterr()
+    assert "out of the robot's reach" in captured.out and not (far / "program.mod").exists()
+    assert "scan lines left out" in captured.err and "--placement" in captured.err
     # Bad placement is bad input; --robot none gives the core's outputs only.
     assert main(["plan", "rotary", "--placement", "1,2,3", "--out", str(far)]) == 2
     core = tmp_path / "core"

@@ -264,8 +264,11 @@ def test_accept_and_export_gating(app):
     assert name == "plan.json" and data.decode() == files["plan.json"]
     assert json.loads(data)["robot"]["reachable_fraction"] == 1.0
     c.export_mod.value = True
-    name, data = app.downloads[-1]
-    assert name == "program.mod" and data.decode() == files["program.mod"] and "MODULE" in data.decode()
+    name, data = app.downloads[-1]  # the program module and its data module (tool, work object)
+    assert name == "program_mod.zip"
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        mods = {n: z.read(n).decode() for n in z.namelist()}
+    assert mods == {k: v for k, v in files.items() if k.endswith(".mod")} and set(mods) == {"program.mod", "program_data.mod"}
     c.export_zip.value = True
     name, data = app.downloads[-1]
     assert name == "airfoil_program.zip"
@@ -313,26 +316,29 @@ def test_exported_files_equal_the_cli_outputs_for_the_same_inputs(make_app, tmp_
 
     app = make_app("rotary")
     app.controls.theta_t.value = 35.0
-    app.set_placement(x_mm=1500.0, y_mm=100.0, z_mm=550.0, rz_deg=20.0)
+    app.set_placement(x_mm=1500.0, y_mm=100.0, z_mm=600.0, rz_deg=20.0)
     assert app.wait_idle(30) and app.accept()
     got = {}
-    for what in ("mod", "csv", "json"):
+    for what in ("csv", "json"):
         data = app.export(what)
         got[app.downloads[-1][0]] = data.decode()
-    assert set(got) == {"program.mod", "program.csv", "plan.json"}
+    with zipfile.ZipFile(io.BytesIO(app.export("mod"))) as z:
+        got.update({n: z.read(n).decode() for n in z.namelist()})
+    assert set(got) == {"program.mod", "program_data.mod", "program.csv", "plan.json"}
     # The same program objects give the same files...
     files, _ = program_files(app.accepted_plan, app.accepted_program)
     assert all(got[k] == files[k] for k in got)
     # ... and so does a fresh run of the CLI.
     placement = app.placement
     T = placement.T_base_part
-    assert np.allclose(T[:3, 3], [1500.0, 100.0, 550.0])
+    assert np.allclose(T[:3, 3], [1500.0, 100.0, 600.0])
     out = tmp_path / "cli"
     code = main(["plan", "rotary", "--theta", "35", "--out", str(out),
                  "--placement", f"{placement.x_mm},{placement.y_mm},{placement.z_mm},0,0,{placement.rz_deg}"])
     assert code == 0
     assert (out / "program.csv").read_text() == got["program.csv"]
     assert (out / "program.mod").read_text() == got["program.mod"]
+    assert (out / "program_data.mod").read_text() == got["program_data.mod"]
     cli_json, ui_json = json.loads((out / "plan.json").read_text()), json.loads(got["plan.json"])
     cli_json.pop("timings_ms"), ui_json.pop("timings_ms")
     assert cli_json == ui_json
@@ -595,7 +601,7 @@ def test_out_of_reach_placement_shows_the_problem_and_exports_without_rapid(app)
 
 def test_partly_reachable_placement_holds_the_last_reachable_configuration(app):
     app.controls.step.value = 5.0  # fewer poses: the robot stages' repairs of a partly reachable path are slow
-    app.controls.place_x.value = 2300.0  # the far lines leave the reach
+    app.controls.place_x.value = 2600.0  # the far lines leave the 2.80 m reach
     assert app.wait_idle(120)
     prog, tl = app.program, app.animator.robot_timeline
     assert 0.0 < prog.reachable_fraction < 1.0
