@@ -188,8 +188,8 @@ def test_calibrate_cli_and_cell_file(tmp_path, capsys):
 
     # The cell file takes the result: scanner.T_flange_scanner_file instead of T_flange_scanner.
     text = DEFAULT_CELL_PATH.read_text()
-    urdf = str(DEFAULT_CELL_PATH.parent / "irb6640_180_255.urdf")
-    text = text.replace("urdf: irb6640_180_255.urdf", f"urdf: {urdf}")
+    urdf = str(DEFAULT_CELL_PATH.parent / "irb6640_185_280.urdf")
+    text = text.replace("urdf: irb6640_185_280.urdf", f"urdf: {urdf}")
     line = next(x for x in text.splitlines() if x.strip().startswith("T_flange_scanner:"))
     cell_path = tmp_path / "cell.yaml"
     cell_path.write_text(text.replace(line, "  T_flange_scanner_file: res/RESULT.json"))
