@@ -108,3 +108,21 @@ def test_browser_model_has_the_meshes_and_six_joints(cell):
     lo, hi = u.scene.bounds  # mm, the robot at zero joints
     # the flange face at x = 1912 mm, the elbow housing top at z = 780 + 1075 + 387 mm
     assert hi[0] == pytest.approx(1912.0, abs=5.0) and hi[2] == pytest.approx(2242.0, abs=5.0)
+
+
+def test_cable_wrap_limits_steer_the_configuration_choice(cell, robot):
+    """A flange pose the URDF would reach with joint 6 at 250 deg: the closed-form configurations
+    and the IK give joint 6 at -110 deg instead (cable-wrap limit +-200 deg)."""
+    q = np.radians([10.0, 20.0, -10.0, 30.0, 40.0, 250.0])
+    assert robot.urdf_lower[5] < q[5] < robot.urdf_upper[5] and q[5] > robot.upper[5]
+    T = robot.fk(q)
+    seeds = robot.seed_configurations(T)
+    assert len(seeds) and np.all(robot.within_limits(seeds))
+    assert np.min(np.abs(np.degrees(seeds[:, 5]) + 110.0)) < 1e-6
+    # the IK never leaves the narrowed limits: seeded at 250 deg it is clamped (and fails), from
+    # the closed-form configuration it converges at -110 deg
+    clamped = robot.solve_ik(T[None], q)
+    assert robot.lower[5] <= clamped.q[0, 5] <= robot.upper[5]
+    res = robot.solve_ik(T[None], seeds[np.argmin(np.abs(np.degrees(seeds[:, 5]) + 110.0))])
+    assert res.all_success
+    np.testing.assert_allclose(np.degrees(res.q[0, 5]), -110.0, atol=1e-3)

@@ -88,6 +88,9 @@ def test_channel_program_leaves_lines_out_and_exports_nothing_colliding(channel,
 def test_benchmark_program_moves_are_free_at_fine_sampling(bench_programs, bench_robot_plans, cell, robot):
     plan, prog = bench_robot_plans["rotary"], bench_programs["rotary"]
     assert prog.counts["lines_exported"] == prog.counts["lines"]
+    for name, program in bench_programs.items():  # the cable-wrap limits hold on every exported pose
+        q = np.degrees(program.q[program.exported])
+        assert np.all(np.abs(q[:, 3]) <= 180.0 + 1e-6) and np.all(np.abs(q[:, 5]) <= 200.0 + 1e-6), name
     assert _independent_check(plan, prog, cell, robot) == []
 
 

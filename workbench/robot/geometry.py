@@ -18,15 +18,18 @@ from workbench.robot.errors import RobotError
 
 
 def fcl_transform(T_mm: np.ndarray) -> fcl.Transform:
+    """An fcl transform (metres) of a 4x4 pose in mm."""
     return fcl.Transform(np.ascontiguousarray(T_mm[:3, :3]), T_mm[:3, 3] / MM_PER_M)
 
 
 def box_geometry(size_mm: np.ndarray) -> fcl.Box:
+    """An fcl box of edge lengths (3,) mm."""
     s = np.asarray(size_mm, dtype=float) / MM_PER_M
     return fcl.Box(float(s[0]), float(s[1]), float(s[2]))
 
 
 def convex_geometry(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.Convex:
+    """An fcl convex shape of a convex triangle mesh (vertices (n, 3) mm, faces (m, 3))."""
     v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float) / MM_PER_M)
     f = np.asarray(faces, dtype=np.int64)
     flat = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
@@ -42,6 +45,7 @@ def shape_geometry(kind: str, size_mm: np.ndarray) -> tuple[object, np.ndarray]:
 
 
 def bvh_geometry(vertices_mm: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
+    """An fcl triangle-mesh model (vertices (n, 3) mm, faces (m, 3))."""
     v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float) / MM_PER_M)
     f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
     m = fcl.BVHModel()
