@@ -168,8 +168,9 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
     exported = exported.copy()
     left_out: dict[tuple[int, int], str] = {}
     collided: dict[int, tuple] = {}
+    memo: dict = {}  # (a, b) -> (move type, check, detour): a pass after a drop re-checks only new moves
     for _ in range(len(units) + len(exported) + 2):
-        moves, drop = _check_moves(solver, table, blocks, exported)
+        moves, drop = _check_moves(solver, table, blocks, exported, memo)
         if drop is None:
             break
         pose, pairs, what = drop
@@ -188,9 +189,10 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
     return moves
 
 
-def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray):
+def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray, memo: dict):
     """(Moves, None) when every move of the exported poses is free (detours made where needed), else
-    (partial Moves, (pose, pairs, what)) of the first move that collides without a detour."""
+    (partial Moves, (pose, pairs, what)) of the first move that collides without a detour. ``memo``
+    keeps the checks of earlier passes, by (from, to) pose (None = home)."""
     plan, tb = table.plan, table
     path, P = plan.path, table.P
     safe_z = float(plan.part.vertices[:, 2].max()) + plan.params.clearance_mm
@@ -225,12 +227,14 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
             linear = False  # from and back to home: joint moves (MoveJ / MoveAbsJ)
         Ta, qa = (T_home, q_home) if a is None else (tb.T[a], tb.q[a])
         Tb, qb = (T_home, q_home) if b is None else (tb.T[b], tb.q[b])
-        mtype, res = check_move(solver, Ta, Tb, qa, qb, linear)
+        if (a, b) not in memo:
+            mtype, res = check_move(solver, Ta, Tb, qa, qb, linear)
+            memo[(a, b)] = (mtype, res, detour(solver, safe_z, Ta, Tb, qa, qb) if res.in_collision else None)
+        mtype, res, det = memo[(a, b)]
         if b is not None:
             moves.move[b] = mtype
         if not res.in_collision:
             continue
-        det = detour(solver, safe_z, Ta, Tb, qa, qb)
         target = "home" if b is None else describe(path, tb.layers, b)
         if det is None:
             what = f"from home to {target}" if a is None else f"to {target}"
