@@ -211,3 +211,24 @@ def test_part_can_be_moved_and_replaced(robot, cell, scanner_down):
     w.set_part_pose(T)
     res = w.check_poses(q_in[None], all_pairs=True)
     assert ("scanner", "part") not in res.pairs[0]
+
+
+def test_swept_sampling_catches_a_thin_plate_that_joint_steps_miss(robot, cell):
+    """A 4 mm plate across the tool's way on a 30 deg turn of joint 1: checks every 2 deg of the
+    largest joint (points travel 76 mm between them) miss it, the swept sampling does not."""
+    from workbench.frames import make_pose
+
+    q_a = np.radians([-15.0, 20.0, 10.0, 0.0, 60.0, 0.0])
+    q_b = q_a + np.radians([30.0, 0, 0, 0, 0, 0])
+    c = (robot.fk(q_a + np.radians([1.0, 0, 0, 0, 0, 0])) @ cell.T_flange_housing)[:3, 3]
+    along = np.cross([0.0, 0.0, 1.0], c)
+    along /= np.linalg.norm(along)  # the housing's direction of travel, between two 2 deg samples
+    R = np.column_stack([[0.0, 0.0, 1.0], np.cross(along, [0.0, 0.0, 1.0]), along])
+    plate = trimesh.creation.box((200.0, 200.0, 4.0))
+    w = CollisionWorld(robot, cell.replace(table_size_mm=np.ones(3)), part_vertices_mm=plate.vertices,
+                       part_faces=plate.faces, T_base_part=make_pose(R, c), clearance_mm=0.0)  # fmt: skip
+    every_2_deg = q_a + np.linspace(0.0, 1.0, 16)[:, None] * (q_b - q_a)
+    assert w.max_travel_mm(every_2_deg) > 60.0
+    assert not w.check_poses(every_2_deg).in_collision.any()
+    m = w.check_motion(q_a, q_b)
+    assert m.in_collision and any("part" in p for p in m.pairs) and w.max_travel_mm(m.q) <= 4.0
