@@ -378,7 +378,8 @@ def rapid_modules(
         "! Scan lines are straight at constant orientation: each keeps only its end points; the",
         "! controller's linear interpolation moves the TCP along exactly the line the planned",
         "! poses sample, at vScan (step x rate). Profiles are denser where the TCP accelerates.",
-        f"! Fine points are approached at vApproach ({_n(v_approach, 1)} mm/s), scan line ends at vScan.",
+        f"! Fine points are approached at vApproach ({_n(v_approach, 1)} mm/s), scan line ends at vScan,",
+        "! home (MoveAbsJ jHome, clear of the part) at vTransit.",
         "! ConfJ/ConfL \\On: confdata from the planner's IK joints. SingArea \\Off: not relied on"
         f" ({c['near_singular']} poses near the wrist singularity).",
         "! Tool load (mass, centre of gravity) is a placeholder: set the scanner's real load data.",
