@@ -14,6 +14,15 @@ if str(_REPO) not in sys.path:  # the package need not be installed to run these
 
 
 
+@pytest.fixture(scope="session", params=["irb6640_185_280", "irb6640_180_255"])
+def either_cell(request):
+    """Each of our two cells in turn (the 2.80 default with real link shapes, the 2.55 of boxes):
+    a module whose ``cell`` / ``robot`` fixtures take it runs once per cell."""
+    from workbench.robot.cell import ROBOTS_DIR, load_cell
+
+    return load_cell(ROBOTS_DIR / f"abb_{request.param}" / "cell.yaml")
+
+
 @pytest.fixture(scope="session")
 def rng():
     return np.random.default_rng(20240607)
@@ -98,13 +107,3 @@ def ur10_urdf():
     except PackageNotFoundError:
         pass
     pytest.skip("example-robot-data (UR10 URDF) is not installed")
-
-
-@pytest.fixture(scope="session")
-def sunk_rotary(bench_robot_plans, cell, robot):
-    """(plan, program) of the rotary part placed 300 mm too low: the table is in the way."""
-    from workbench.robot.cell import placement_from_string
-    from workbench.robot.program import run_robot_stages
-
-    plan = bench_robot_plans["rotary"]
-    return plan, run_robot_stages(plan, cell, robot, T_base_part=placement_from_string("1600,0,300,0,0,0"))
