@@ -7,7 +7,6 @@ import numpy as np
 from workbench.robot.opw import IRB6640_OPW, OpwParameters
 
 
-
 def confdata(q: np.ndarray, params: OpwParameters = IRB6640_OPW):
     """ABB robot configuration data ``(cf1, cf4, cf6, cfx)`` of joint angles (rad).
 
