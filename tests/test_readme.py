@@ -93,11 +93,15 @@ def test_examples_exit_with_the_documented_codes(examples) -> None:
 def test_example_outputs_are_the_documented_files(examples) -> None:
     """The files the Outputs section names, and no others (simulate's extra files only on request)."""
     folder, _ = examples
-    assert {p.name for p in (folder / "plan-airfoil").iterdir()} == {"plan.json", "program.csv", "program.mod"}
+    def rapid(names: set[str]) -> bool:  # program.mod (or program_1.mod ... program_main.mod) and program_data.mod
+        return "program_data.mod" in names and ("program.mod" in names or "program_main.mod" in names)
+
+    airfoil = {p.name for p in (folder / "plan-airfoil").iterdir()}
+    assert rapid(airfoil) and {n for n in airfoil if not n.endswith(".mod")} == {"plan.json", "program.csv"}
     assert {p.name for p in (folder / "plan-core").iterdir()} == {"plan.json", "program.csv"}
-    assert {p.name for p in (folder / "plan-rotary").iterdir()} == {
-        "plan.json", "program.csv", "program.mod", "scan.ply", "simulation.json"
-    }  # fmt: skip
+    rotary = {p.name for p in (folder / "plan-rotary").iterdir()}
+    assert rapid(rotary)
+    assert {n for n in rotary if not n.endswith(".mod")} == {"plan.json", "program.csv", "scan.ply", "simulation.json"}
     assert {p.name for p in (folder / "far").iterdir()} == {"plan.json", "program.csv"}
     assert (folder / "compare.json").is_file()
 
@@ -204,19 +208,22 @@ def cell_keys(node: object, prefix: str = "") -> set[str]:
 
 
 def test_every_cell_key_is_explained_in_docs_cell_md() -> None:
-    """docs/cell.md explains every key of every shipped cell file (`key` in its table)."""
+    """docs/cell.md explains every key of every shipped cell file: a section ``### `top``` per
+    top-level key, naming each key below it (its first level in backticks, its last as a word)."""
     import yaml
 
     from workbench.resources import CELL_FILE, robots_dir
 
     doc = (README.parent / "docs" / "cell.md").read_text(encoding="utf-8")
+    sections = dict(re.findall(r"^### `(\w+)`[^\n]*\n(.*?)(?=^### |^## |\Z)", doc, re.S | re.M))
     cells = sorted(robots_dir().glob(f"*/{CELL_FILE}"))
     assert cells
-    missing = {
-        f"{cell.parent.name}: {key}"
-        for cell in cells
-        for key in cell_keys(yaml.safe_load(cell.read_text(encoding="utf-8")))
-        if f"`{key}`" not in doc
-    }
+    missing = set()
+    for cell in cells:
+        for key in cell_keys(yaml.safe_load(cell.read_text(encoding="utf-8"))):
+            top, *rest = key.split(".")
+            text = sections.get(top)
+            if text is None or rest and (f"`{rest[0]}" not in text or not re.search(rf"\b{rest[-1]}\b", text)):
+                missing.add(f"{cell.parent.name}: {key}")
     assert not missing, "keys not explained in docs/cell.md: " + ", ".join(sorted(missing))
     assert "docs/cell.md" in TEXT

@@ -22,10 +22,11 @@ from workbench.errors import (
     EXIT_INTERNAL_ERROR,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    EXIT_RAPID_CHECK,
     ParameterError,
     WorkbenchError,
 )
-from workbench.export.summary import incomplete_summary, robot_summary_lines, summary_lines
+from workbench.export.summary import incomplete_summary, left_out_lines, robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
@@ -60,9 +61,13 @@ class WorkbenchParser(argparse.ArgumentParser):
 
 
 def _add_part_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
+    p.add_argument("part", nargs="?", default=None, help=f"mesh or STEP/IGES file, or an embedded part name (default {DEFAULT_PART})")
     p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file")
     p.add_argument("--scale", type=float, default=1.0, help="extra scale factor applied after the units")
+    p.add_argument("--tolerance", type=float, default=None, metavar="MM",
+                   help="STEP/IGES: chordal tolerance of the tessellation (default min(step, width/200))")  # fmt: skip
+    p.add_argument("--solid", default=None, metavar="NAME|INDEX",
+                   help="STEP/IGES: plan only this solid (default: every solid of the file, together)")  # fmt: skip
 
 
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
@@ -74,8 +79,9 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
         "placement), or none (no robot stages)",
     )
     p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF")
-    p.add_argument("--cell", default=None, metavar="CELL.yaml",
-                   help="cell file (YAML; keys in docs/cell.md) (default: the shipped robots/abb_irb6640_180_255/cell.yaml)")  # fmt: skip
+    p.add_argument("--cell", default=None, metavar="CELL.yaml|NAME",
+                   help="cell file (YAML; keys in docs/cell.md), or a shipped cell: abb_irb6640_185_280 (real link "
+                   "shapes) or abb_irb6640_180_255 (the 2.55 m arm, links as boxes) (default: abb_irb6640_185_280)")  # fmt: skip
 
 
 def _add_scan_args(p: argparse.ArgumentParser) -> None:
@@ -139,7 +145,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise ParameterError("--fill-gaps simulates the robot program: it needs a robot (drop --robot none)")
     if not 0.0 < args.coverage_target <= 100.0:
         raise ParameterError(f"--coverage-target {args.coverage_target} must be a percentage in (0, 100]")
-    part = resolve_part(args.part, units=args.units, scale=args.scale)
+    from workbench.cad.reader import default_tolerance_mm
+
+    tolerance = default_tolerance_mm(params.scan_width_mm, params.step_mm) if args.tolerance is None else args.tolerance
+    part = resolve_part(args.part, units=args.units, scale=args.scale, tolerance_mm=tolerance, solid=args.solid)
+    if part.brep is not None and args.units != "mm":
+        print(f"note: --units {args.units} ignored: {part.name} states its unit ({part.brep.file_unit})")
     plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program = robot_program(plan, args)
@@ -165,11 +176,30 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}")
     print("wrote " + ", ".join(str(p) for p in written))
+    return program_exit_code(files, program, report)
+
+
+def program_exit_code(files: dict[str, str], program, report: dict) -> int:
+    """EXIT_OK; EXIT_RAPID_CHECK when our RAPID check finds anything in the written modules;
+    EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`:
+    scan lines, poses, coverage below the target), after printing what and what to try."""
+    modules = {name: text for name, text in files.items() if name.endswith(".mod")}
+    if program is not None and modules:
+        from workbench.export.rapid_check import check_rapid
+
+        problems = check_rapid(modules, program)
+        if problems:
+            for p in problems[:20]:
+                print(f"workbench: RAPID check: {p}", file=sys.stderr)
+            print(f"workbench: error: our RAPID check found {len(problems)} problem(s) in the modules written; "
+                  "do not load them (report it)", file=sys.stderr)  # fmt: skip
+            return EXIT_RAPID_CHECK
     incomplete = incomplete_summary(report)
     for line in incomplete:
         print(line)
     if incomplete:
-        print(f"workbench: the program is incomplete (exit code {EXIT_INCOMPLETE})", file=sys.stderr)
+        print(f"workbench: incomplete program: {'; '.join(left_out_lines(report))} (exit code {EXIT_INCOMPLETE})",
+              file=sys.stderr)  # fmt: skip
         return EXIT_INCOMPLETE
     return EXIT_OK
 

@@ -29,6 +29,7 @@ EXIT_OK = 0
 EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
 EXIT_INCOMPLETE = 3
+EXIT_RAPID_CHECK = 4
 EXIT_INTERRUPTED = 130
 EXIT_CODES: dict[int, str] = {
     EXIT_OK: "complete: every file written, nothing left out",
@@ -36,5 +37,7 @@ EXIT_CODES: dict[int, str] = {
     EXIT_BAD_INPUT: "bad input: the reason and what to do on stderr, nothing written",
     EXIT_INCOMPLETE: "incomplete (workbench plan): the files are written, but the program leaves out scan "
     "lines or poses, or the coverage is below --coverage-target; the summary says what and what to try",
+    EXIT_RAPID_CHECK: "RAPID check failed (workbench plan): our check found problems in the written modules; "
+    "do not load them (report it)",
     EXIT_INTERRUPTED: "interrupted (Ctrl+C)",
 }

@@ -17,7 +17,7 @@ from pathlib import Path
 #: The folders shipped with the package.
 DATA_FOLDERS = ("robots", "parts")
 #: The default robot cell: the folder under robots/ and its cell file.
-DEFAULT_CELL = "abb_irb6640_180_255"
+DEFAULT_CELL = "abb_irb6640_185_280"
 CELL_FILE = "cell.yaml"
 
 
@@ -56,5 +56,5 @@ def cell_path(name: str = DEFAULT_CELL) -> Path:
 
 
 def default_cell_path() -> Path:
-    """The default robot cell's file: robots/abb_irb6640_180_255/cell.yaml."""
+    """The default robot cell's file: robots/abb_irb6640_185_280/cell.yaml."""
     return cell_path(DEFAULT_CELL)

@@ -7,6 +7,7 @@
 - :mod:`workbench.bench.robot`, :mod:`workbench.bench.browser`: the robot stages, the browser latency.
 - :mod:`workbench.bench.ik`: IK poses/s (closed form against DLS), collision checks/s, the robot
   stages at the default and a partly reachable placement.
+- :mod:`workbench.bench.machined`: every planner on the machined parts with simulated coverage (rows).
 - :mod:`workbench.bench.report`: runs the sections and writes docs/benchmarks.md.
 
 May import every package below it (catalog, plan, robot, export, sim, and ui for the browser

@@ -26,7 +26,9 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.frames import MM_PER_M, invert_pose
+from workbench.robot.confdata import confdata
 from workbench.robot.errors import RobotError
+from workbench.robot.mimic import MimicLink, strip_mimic
 from workbench.robot.opw import (
     IRB6640_OPW,
     OPW_BRANCHES,
@@ -52,6 +54,13 @@ __all__ = [
     "opw_solutions",
     "opw_solve_all",
 ]
+
+def _axis_rotations(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Rotations (n, 3, 3) about a unit axis by angles theta (n,) rad (Rodrigues)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    c, s = np.cos(theta), np.sin(theta)
+    return np.eye(3)[None] + s[:, None, None] * K[None] + (1.0 - c)[:, None, None] * (K @ K)[None]
+
 
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
@@ -118,6 +127,8 @@ class RobotModel:
         tool_frame: str,
         urdf_path: Path | None = None,
         opw: OpwParameters | None = None,
+        mimic: tuple[MimicLink, ...] = (),
+        cable_wrap: tuple[tuple[str, float, float], ...] = (),
     ) -> None:
         if not model.existFrame(tool_frame):
             names = ", ".join(f.name for f in model.frames if f.type == pin.FrameType.BODY)
@@ -133,12 +144,20 @@ class RobotModel:
         self.tool_id = model.getFrameId(tool_frame)
         self.urdf_path = urdf_path
         self.opw = opw
+        self.mimic = {m.link: m for m in mimic}
         self.nq = model.nq
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
-        self.lower = np.array(model.lowerPositionLimit, dtype=float)
-        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.urdf_lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.urdf_upper = np.array(model.upperPositionLimit, dtype=float)
+        self.lower, self.upper = self.urdf_lower.copy(), self.urdf_upper.copy()
+        self.cable_wrap = tuple(cable_wrap)
+        for name, lo, hi in self.cable_wrap:
+            if name not in self.joint_names:
+                raise RobotError(f"cable-wrap limits for {name!r}, which is not a joint of the robot model")
+            i = self.joint_names.index(name)
+            self.lower[i], self.upper[i] = max(self.lower[i], lo), min(self.upper[i], hi)
         self.velocity_limits = np.array(model.velocityLimit, dtype=float)
-        for a in (self.lower, self.upper, self.velocity_limits):
+        for a in (self.lower, self.upper, self.urdf_lower, self.urdf_upper, self.velocity_limits):
             a.setflags(write=False)
         if not np.all(np.isfinite(self.lower) & np.isfinite(self.upper)) or np.any(self.lower > self.upper):
             raise RobotError("every joint needs finite lower <= upper position limits in the URDF")
@@ -148,23 +167,43 @@ class RobotModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(
-        cls, urdf_path: str | Path, tool_frame: str = "tool0", opw: OpwParameters | None = None
+        cls,
+        urdf_path: str | Path,
+        tool_frame: str = "tool0",
+        opw: OpwParameters | None = None,
+        cable_wrap: tuple[tuple[str, float, float], ...] = (),
     ) -> RobotModel:
-        """Load a URDF (no meshes needed). ``opw`` optionally enables closed-form seeds."""
+        """Load a URDF (no meshes needed). ``opw`` optionally enables closed-form seeds.
+
+        Mimic joints (e.g. a balancer following joint 2) are not joints of the model: their links
+        are moved from the joint they follow (:class:`MimicLink`). ``cable_wrap`` (joint name,
+        lower, upper rad) narrows those joints' limits (``lower`` / ``upper``; the URDF's stay in
+        ``urdf_lower`` / ``urdf_upper``): the IK, the OPW seeds and every limit check keep to them."""
+        import xml.etree.ElementTree as ET
+
         path = Path(urdf_path)
         if not path.is_file():
             raise RobotError(f"URDF file {path} does not exist")
         try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
+            text, mimics = strip_mimic(path.read_text(encoding="utf-8"))
+            model = pin.buildModelFromXML(text)
+        except (RuntimeError, ValueError, OSError, ET.ParseError, AttributeError) as exc:
             raise RobotError(f"URDF file {path} cannot be read by pinocchio: {exc}") from None
-        return cls(model, tool_frame, urdf_path=path, opw=opw)
+        names = list(model.names[1:])
+        links = []
+        for link, joint, mult, off, axis in mimics:
+            if joint not in names:
+                raise RobotError(f"URDF file {path}: link {link} mimics joint {joint!r}, which is not a joint")
+            links.append(MimicLink(link, names.index(joint), mult, off, axis))
+        return cls(model, tool_frame, urdf_path=path, opw=opw, mimic=tuple(links), cable_wrap=cable_wrap)
 
     @classmethod
     def from_cell(cls, cell) -> RobotModel:
-        """The robot of a :class:`~workbench.robot.cell.Cell` (its URDF, tool frame and, when the
-        cell file gives them, OPW parameters for closed-form seeds)."""
-        return cls.from_urdf(cell.urdf_path, cell.tool_frame, opw=getattr(cell, "opw", None))
+        """The robot of a :class:`~workbench.robot.cell.Cell`: its URDF, tool frame and, when the
+        cell file gives them, OPW parameters for closed-form seeds and cable-wrap limits."""
+        return cls.from_urdf(
+            cell.urdf_path, cell.tool_frame, opw=getattr(cell, "opw", None), cable_wrap=getattr(cell, "cable_wrap", ())
+        )
 
     def _build_chain(self) -> list[tuple[int, np.ndarray, np.ndarray | None]] | None:
         """(parent, placement 4x4 in m, unit axis) per joint for the vectorised FK, or None."""
@@ -210,6 +249,8 @@ class RobotModel:
     def fk(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """Pose of the tool frame (or ``frame``) in the base frame, 4x4 in mm."""
         q = np.asarray(q, dtype=float).reshape(self.nq)
+        if frame in self.mimic:
+            return self.frame_poses_many(q[None], (frame,))[0, 0]
         fid = self.tool_id if frame is None else self._frame_id(frame)
         pin.forwardKinematics(self.model, self.data, q)
         T = pin.updateFramePlacement(self.model, self.data, fid).homogeneous.copy()
@@ -259,6 +300,10 @@ class RobotModel:
         for k, name in enumerate(frames):
             f = self.model.frames[self._frame_id(name)]
             out[:, k] = oMi[:, f.parentJoint] @ f.placement.homogeneous
+            m = self.mimic.get(name)
+            if m is not None:
+                R = _axis_rotations(np.asarray(m.axis), m.multiplier * Q[:, m.source] + m.offset)
+                out[:, k, :3, :3] = out[:, k, :3, :3] @ R
         out[..., :3, 3] *= MM_PER_M
         return out
 
@@ -538,61 +583,3 @@ class RobotModel:
         if seeds is None:
             seeds = self.seed_configurations(T[0])
         return [self.solve_ik(T, s, **kwargs) for s in np.atleast_2d(seeds)]
-
-
-# ---------------------------------------------------------------------------------- confdata
-
-
-def confdata(q: np.ndarray, params: OpwParameters = IRB6640_OPW):
-    """ABB robot configuration data ``(cf1, cf4, cf6, cfx)`` of joint angles (rad).
-
-    Source: ABB, "Technical reference manual - RAPID Instructions, Functions and Data types",
-    data type ``confdata`` (serial 6-axis robots). cf1, cf4, cf6 are the quadrant numbers of axes
-    1, 4 and 6: ``floor(angle / 90 deg)`` (so 0..90 deg -> 0, -90..0 deg -> -1, 180..270 -> 2).
-    cfx selects one of the 8 arm configurations (the three singularities), as a 3-bit number::
-
-        cfx | wrist centre relative to axis 1 | wrist centre relative to lower arm | axis 5
-         0  | in front of                     | in front of                        | positive
-         1  | in front of                     | in front of                        | negative
-         2  | in front of                     | behind                             | positive
-         3  | in front of                     | behind                             | negative
-         4  | behind                          | in front of                        | positive
-         5  | behind                          | in front of                        | negative
-         6  | behind                          | behind                             | positive
-         7  | behind                          | behind                             | negative
-
-    i.e. ``cfx = 4 * behind_axis1 + 2 * behind_lower_arm + (axis5 < 0)``. What is implemented, from
-    the OPW geometry (our IRB 6640 by default; joint 2 and 3 as in the controller, joint 3 = 0 with
-    the forearm horizontal):
-
-    - behind axis 1: the wrist centre's coordinate along the arm plane's forward direction (the x
-      axis of link_1, which turns with axis 1), measured from axis 1, is negative:
-      ``a1 + c2 sin q2 + c3 cos(q2+q3) - a2 sin(q2+q3) < 0``.
-    - behind the lower arm: the wrist centre lies behind the line through axes 2 and 3 (the lower
-      arm), seen in the lower arm's frame: ``c3 cos q3 - a2 sin q3 < 0``. For the IRB 6640
-      (a2 = -0.2 m, c3 = 1.142 m) that is q3 < -80.07 deg (the exact elbow singularity), not the
-      -90 deg that some tools use as an approximation.
-    - axis 5 negative: q5 < 0 (q5 = 0, the wrist singularity, counts as positive).
-
-    ``q`` (6,) gives a tuple of ints; ``q`` (n, 6) a tuple of four (n,) int arrays.
-    """
-    Q = np.asarray(q, dtype=float)
-    single = Q.ndim == 1
-    Q = np.atleast_2d(Q)
-    # the OPW joint angles (theta = q * sign - offset; for the IRB 6640 theta3 = q3 + 90 deg)
-    th = Q * np.asarray(params.signs) - np.asarray(params.offsets)
-    t2, t3 = th[:, 1], th[:, 2]
-    q5 = Q[:, 4] * params.signs[4]
-    psi3 = np.arctan2(params.a2, params.c3)
-    k = np.hypot(params.a2, params.c3)
-    # wrist centre along the arm plane's forward direction, from axis 1 (opw_forward's cx1)
-    radial = params.a1 + params.c2 * np.sin(t2) + k * np.sin(t2 + t3 + psi3)
-    behind_axis1 = radial < 0.0
-    # the wrist centre seen from axis 3 in the lower arm's frame: behind when its x is negative
-    behind_lower_arm = k * np.sin(t3 + psi3) < 0.0
-    wrist_neg = q5 < 0.0
-    quad = np.floor(np.degrees(Q[:, [0, 3, 5]]) / 90.0 + 1e-12).astype(int)
-    cfx = 4 * behind_axis1.astype(int) + 2 * behind_lower_arm.astype(int) + wrist_neg.astype(int)
-    if single:
-        return int(quad[0, 0]), int(quad[0, 1]), int(quad[0, 2]), int(cfx[0])
-    return quad[:, 0], quad[:, 1], quad[:, 2], cfx
