@@ -25,7 +25,7 @@ def test_data_folders_are_the_checkouts_or_the_installed_ones() -> None:
 
 def test_default_cell_is_the_one_cell_path() -> None:
     path = resources.default_cell_path()
-    assert path == resources.cell_path() == resources.robots_dir() / "abb_irb6640_180_255" / "cell.yaml"
+    assert path == resources.cell_path() == resources.robots_dir() / resources.DEFAULT_CELL / "cell.yaml"
     assert path == DEFAULT_CELL_PATH and path.is_file()
     assert load_cell().source == path
 

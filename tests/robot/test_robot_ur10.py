@@ -77,7 +77,7 @@ def test_ur10_from_the_command_line(tmp_path):
                  "--placement", "700,0,0,0,0,0", "--out", str(out)])  # fmt: skip
     report = json.loads((out / "plan.json").read_text())
     left_out = len(report["robot"]["unreachable_lines"])
-    assert code == (3 if left_out else 0)  # 3: the program leaves out scan lines
+    assert code == (EXIT_INCOMPLETE if left_out else 0)  # the program leaves out scan lines
     assert report["robot"]["tool_frame"] == "tool0" and report["robot"]["urdf"].endswith("ur10_robot.urdf")
     assert not list(out.glob("*.mod"))
     header = (out / "program.csv").read_text().splitlines()[0]
