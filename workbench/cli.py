@@ -87,18 +87,66 @@ def summary_lines(report: dict) -> list[str]:
 
 
 def robot_program(plan, args: argparse.Namespace):
-    """(cell, program) of the robot stages for ``--robot`` (default: the IRB 6640 cell);
-    (None, None) for ``--robot none``."""
+    """(cell, program, placement) of the robot stages for ``--robot`` (default: the IRB 6640 cell);
+    (None, None, None) for ``--robot none``. ``placement`` is the plan.json record of where the part
+    was put and why (:func:`place_part`)."""
     if args.robot == "none":
-        return None, None
-    from workbench.robot.cell import cell_for_urdf, load_cell, placement_from_string
-    from workbench.robot.program import run_robot_stages
+        return None, None, None
+    from workbench.robot.cell import cell_for_urdf, load_cell
 
     cell = load_cell(args.cell) if args.cell else load_cell()
     if args.robot not in ("irb6640", "default"):
         cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
-    T_base_part = placement_from_string(args.placement) if args.placement else None
-    return cell, run_robot_stages(plan, cell, T_base_part=T_base_part)
+    program, placement = place_part(plan, cell, args.placement)
+    return cell, program, placement
+
+
+def place_part(plan, cell, placement: str | None):
+    """The robot program at the placement asked for, and the plan.json record of it.
+
+    ``None`` (no ``--placement``): the cell's placement when its program exports every scan line,
+    else the automatic placement; ``"auto"``: the automatic placement (a search even when the cell's
+    placement is complete); ``x,y,z,rx,ry,rz``: that placement, always, with advice when its
+    program is partial and the automatic placement would export more.
+    """
+    from workbench.robot.cell import placement_from_string
+    from workbench.robot.kinematics import RobotModel
+    from workbench.robot.placement import PlacementSettings, advice, auto_place, yaw_deg
+    from workbench.robot.program import run_robot_stages
+
+    robot = RobotModel.from_cell(cell)
+    if placement is None or placement.strip().lower() == "auto":
+        keep = placement is None
+        result = auto_place(plan, cell, robot, settings=PlacementSettings(keep_complete_start=keep))
+        return result.program, result.report()
+    T = placement_from_string(placement)
+    program = run_robot_stages(plan, cell, robot, T_base_part=T)
+    record = {"mode": "user", "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
+              "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3),
+              "reason": "given with --placement (always respected)"}  # fmt: skip
+    if program.counts["lines_exported"] < program.counts["lines"]:
+        result = auto_place(plan, cell, robot, settings=PlacementSettings(keep_complete_start=False), start=T,
+                            start_program=program)  # fmt: skip
+        record["advice"] = advice(program, result)
+        record["automatic"] = result.report()
+    return program, record
+
+
+def placement_lines(placement: dict) -> list[str]:
+    """Where the part was put and why, for the summary."""
+    where = (f"x {placement['x_mm']:.0f}, y {placement['y_mm']:.0f}, z {placement['z_mm']:.0f} mm, "
+             f"rotated {placement['rz_deg']:g} deg about Z")  # fmt: skip
+    mode = {"auto": "placed automatically", "cell": "cell-file placement", "user": "placement as given"}
+    lines = [f"part {mode.get(placement['mode'], placement['mode'])}: {where}"]
+    if placement["mode"] != "user":
+        c = placement["chosen"]
+        lines.append(f"why: {placement['reason']}")
+        lines.append(f"reach score: {c['lines_exported']} of {c['lines']} scan lines, "
+                     f"{100 * (c['scan_exported_fraction'] or 0):.1f}% of scan poses exported; cycle {c['cycle_s']:.1f} s; "
+                     f"placement search {placement['search_s']:.1f} s")  # fmt: skip
+    elif placement.get("advice"):
+        lines.append(f"placement: {placement['advice']}")
+    return lines
 
 
 def robot_summary_lines(report: dict) -> list[str]:
@@ -131,19 +179,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
     part = resolve_part(args.part, units=args.units, scale=args.scale)
     plan = plan_with_method(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
-    cell, program = robot_program(plan, args)
+    cell, program, placement = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
 
         plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0)
-    files, notes = program_files(plan, program, fill_gaps=gap_report)
+    files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])
     for line in summary_lines(report):
         print(line)
     if program is not None:
-        for line in robot_summary_lines(report):
+        for line in [*placement_lines(placement), *robot_summary_lines(report)]:
             print(line)
     if gap_report is not None:
         print(
@@ -187,7 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
     p.add_argument("--cell", default=None, help="cell file (YAML) instead of robots/abb_irb6640_180_255/cell.yaml")
-    p.add_argument("--placement", default=None, help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame")
+    p.add_argument("--placement", default=None,
+                   help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame, or auto (search the "
+                   "table); default: the cell's placement when it reaches every scan line, else auto")  # fmt: skip
     p.add_argument("--method", choices=METHODS, default="article",
                    help="planner: article (default), article-rect (lines along the minimum rectangle, as the "
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip

@@ -12,7 +12,7 @@ from workbench.plan.pipeline import Plan
 
 
 def program_files(
-    plan: Plan, program: Any | None = None, fill_gaps: dict | None = None
+    plan: Plan, program: Any | None = None, fill_gaps: dict | None = None, placement: dict | None = None
 ) -> tuple[dict[str, str], list[str]]:
     """``{"plan.json": ..., "program.csv": ..., "program.mod" or "program_*.mod": ...}`` and notes.
 
@@ -20,6 +20,8 @@ def program_files(
     ABB robots with confdata and at least one exportable pose; otherwise a note says why.
     ``fill_gaps`` is the gap-filling report (:func:`workbench.sim.gaps.fill_gaps_for_cli`) of a
     plan extended by it, kept in plan.json so that ``workbench simulate`` re-creates the extension.
+    ``placement`` is the record of where the part was put and why (``workbench plan``), kept in
+    plan.json beside ``frames.T_base_part`` (the placement the program and RAPID's wobjPart use).
     """
     report = plan_report(plan)
     if fill_gaps is not None:
@@ -30,6 +32,8 @@ def program_files(
     from workbench.export.rapid import rapid_modules
 
     report.update(robot_report(program))
+    if placement is not None:
+        report["placement"] = placement
     files = {"plan.json": _json(report), "program.csv": robot_csv(plan, program)}
     ok, why = rapid_supported(program)
     if ok and not program.exported.any():

@@ -1,0 +1,593 @@
+"""Automatic part placement: where on the table (x, y) and turned how far about the vertical the part
+lets the robot run every scan line, then the shortest cycle.
+
+The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad inside):
+
+1. Candidates: the part's origin on a grid over the table top (``grid_mm``, in the table's own
+   frame) at rotations about the base's vertical every ``rz_step_deg``, keeping the height and tilt
+   of the start placement (the cell file's, or the user's), and only where the part's footprint lies
+   on the table. The start placement is candidate 0.
+2. Reach map (every candidate): a few sample poses of every scan line (``samples_per_line``, first
+   and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
+   repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
+   the two orientations, each sample has an arm configuration inside the joint limits
+   (:func:`reach_configurations`, the one call to the IK; arms without OPW parameters: the reach
+   sphere only). The reach score is the fraction of lines reachable.
+3. Collision score (the best ``collision_candidates`` of step 2): the same samples' configurations
+   checked against the table, the part and the robot itself (python-fcl); a line counts when each
+   sample has a configuration that is reachable and collision-free.
+4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
+   ``time_budget_s`` (at least one run, at most ``max_full_runs``): the choice is the most lines
+   exported, then the most scan poses exported, then the shortest cycle.
+
+With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
+placement is tried first and kept, without a search, when its program exports every scan line.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.frames import invert_pose, make_pose
+from workbench.plan.pipeline import Plan
+from workbench.robot.blocks import layer_blocks
+from workbench.robot.cell import Cell
+from workbench.robot.errors import RobotCancelled
+from workbench.robot.kinematics import RobotModel
+from workbench.robot.options import RobotOptions
+from workbench.robot.program import RobotProgram, run_robot_stages
+from workbench.robot.solver import RZ180
+
+#: progress(fraction in [0, 1], what is being done)
+Progress = Callable[[float, str], None]
+
+
+@dataclass(frozen=True)
+class PlacementSettings:
+    """Tunables of the search (lengths mm, angles deg, times s)."""
+
+    grid_mm: float = 100.0  # spacing of candidate part origins over the table
+    rz_step_deg: float = 45.0  # rotations about the vertical tried, from the start placement's
+    samples_per_line: int = 2  # sample poses per scan line of the cheap tests (first and last)
+    collision_candidates: int = 16  # candidates of the collision score (step 3)
+    max_full_runs: int = 4  # robot stage runs at most (step 4)
+    time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
+    keep_complete_start: bool = True  # keep the start placement when it exports every line
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementCandidate:
+    """One placement tried: the part origin (mm) and rotation about the vertical (deg) in the base
+    frame, its pose, and its scores. Scores are fractions in [0, 1]; None where that test did not
+    run on this candidate. ``lines_exported`` / ``scan_exported`` / ``cycle_s`` come from the robot
+    stages."""
+
+    x_mm: float
+    y_mm: float
+    rz_deg: float
+    T_base_part: np.ndarray
+    reach_lines: float
+    reach_poses: float
+    free_lines: float | None = None
+    free_poses: float | None = None
+    lines_exported: int | None = None
+    lines: int | None = None
+    scan_exported_fraction: float | None = None
+    cycle_s: float | None = None
+    robot_s: float | None = None
+
+    def __post_init__(self) -> None:
+        T = np.array(self.T_base_part, dtype=float)
+        T.setflags(write=False)
+        object.__setattr__(self, "T_base_part", T)
+
+    @property
+    def key(self) -> tuple[float, float, float]:
+        """(x, y, rz) rounded: the same placement has the same key."""
+        return (round(self.x_mm, 3), round(self.y_mm, 3), round(self.rz_deg % 360.0, 3) % 360.0)
+
+    @property
+    def label(self) -> str:
+        """``x 1600, y 0 mm, rotated 90 deg``."""
+        return f"x {self.x_mm:.0f}, y {self.y_mm:.0f} mm, rotated {self.rz_deg:g} deg"
+
+    def as_dict(self) -> dict:
+        """JSON-ready record (mm, deg, s)."""
+        def r(v, n=4):
+            return None if v is None else round(float(v), n)
+
+        return {
+            "x_mm": r(self.x_mm, 3), "y_mm": r(self.y_mm, 3), "rz_deg": r(self.rz_deg, 3),
+            "reach_lines": r(self.reach_lines), "reach_poses": r(self.reach_poses),
+            "free_lines": r(self.free_lines), "free_poses": r(self.free_poses),
+            "lines_exported": self.lines_exported, "lines": self.lines,
+            "scan_exported_fraction": r(self.scan_exported_fraction), "cycle_s": r(self.cycle_s, 3),
+        }  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class ReachMap:
+    """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
+    and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
+    ``score`` (nr, nv, nu): the fraction of scan lines reachable, NaN where the part does not fit on
+    the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
+
+    u_mm: np.ndarray
+    v_mm: np.ndarray
+    rz_deg: np.ndarray
+    score: np.ndarray
+    T_base_table: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("u_mm", "v_mm", "rz_deg", "score", "T_base_table"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def best(self) -> np.ndarray:
+        """(nv, nu) the best score over the rotations (NaN where no rotation fits)."""
+        s = self.score
+        fits = np.isfinite(s).any(axis=0)
+        return np.where(fits, np.nanmax(np.where(np.isfinite(s), s, -1.0), axis=0), np.nan)
+
+    def points(self) -> np.ndarray:
+        """(k, 3) x, y (mm, base frame) and best score of every grid point where the part fits."""
+        uu, vv = np.meshgrid(self.u_mm, self.v_mm)
+        best = self.best
+        keep = np.isfinite(best)
+        p = np.stack([uu[keep], vv[keep], np.zeros(keep.sum()), np.ones(keep.sum())], axis=1)
+        xy = (p @ self.T_base_table.T)[:, :2]
+        return np.column_stack([xy, best[keep]])
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementResult:
+    """The search's outcome: the chosen ``T_base_part`` (4, 4 mm) and its robot ``program``, every
+    candidate tried (``candidates[chosen]`` is the choice, ``candidates[0]`` the start placement),
+    the ``reason`` in words, the ``reach_map``, whether a search ran (``searched``: False when the
+    start placement was kept as complete), and times/counts in ``stats``."""
+
+    T_base_part: np.ndarray
+    program: RobotProgram
+    candidates: tuple[PlacementCandidate, ...]
+    chosen: int
+    reason: str
+    reach_map: ReachMap | None
+    searched: bool
+    stats: dict
+
+    def __post_init__(self) -> None:
+        T = np.array(self.T_base_part, dtype=float)
+        T.setflags(write=False)
+        object.__setattr__(self, "T_base_part", T)
+
+    @property
+    def choice(self) -> PlacementCandidate:
+        return self.candidates[self.chosen]
+
+    @property
+    def lines_any(self) -> int:
+        """Distinct scan lines exported at some placement the robot stages ran at."""
+        return int(self.stats.get("lines_any", 0))
+
+    def report(self) -> dict:
+        """The ``placement`` section of plan.json (mm, deg, s)."""
+        c = self.choice
+        full = [k for k, x in enumerate(self.candidates) if x.lines_exported is not None]
+        return {
+            "mode": "auto" if self.searched else "cell",
+            "x_mm": round(c.x_mm, 3), "y_mm": round(c.y_mm, 3), "z_mm": round(float(self.T_base_part[2, 3]), 3),
+            "rz_deg": round(c.rz_deg, 3), "reason": self.reason, "searched": self.searched,
+            "candidates_tried": len(self.candidates), "robot_stage_runs": len(full),
+            "lines_any_placement": self.lines_any,
+            "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
+            "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
+        }  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ geometry
+
+
+def _rz(deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_deg(T_base_part: np.ndarray) -> float:
+    """The rotation about the base's vertical of a placement (deg)."""
+    R = np.asarray(T_base_part, dtype=float)[:3, :3]
+    return math.degrees(math.atan2(R[1, 0], R[0, 0]))
+
+
+def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float) -> np.ndarray:
+    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical; its height
+    and its tilt (the rotation without the yaw) are kept."""
+    start = np.asarray(start, dtype=float)
+    tilt = _rz(-yaw_deg(start)) @ start[:3, :3]
+    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3]])
+
+
+def _footprint(vertices: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+    """(k, 2) convex hull of the part's vertices (tilted) seen from above, in the part's xy (mm)."""
+    from scipy.spatial import ConvexHull
+
+    xy = (np.asarray(vertices, dtype=float) @ tilt.T)[:, :2]
+    try:
+        return xy[ConvexHull(xy).vertices]
+    except Exception:  # degenerate (a line): every point
+        return xy
+
+
+def _grid(cell: Cell, start: np.ndarray, vertices: np.ndarray, s: PlacementSettings):
+    """Grid axes (u, v in the table frame), rotations, and every fitting candidate as
+    (iu, iv, ir, x, y, rz) rows, with the table pose."""
+    T_bt = np.asarray(cell.T_base_table, dtype=float)
+    half = np.asarray(cell.table_size_mm, dtype=float)[:2] / 2.0
+    g = float(s.grid_mm)
+    u = np.arange(-math.floor(half[0] / g), math.floor(half[0] / g) + 1) * g
+    v = np.arange(-math.floor(half[1] / g), math.floor(half[1] / g) + 1) * g
+    rz0 = yaw_deg(start)
+    n_rot = max(1, round(360.0 / s.rz_step_deg))
+    rz = np.array([((rz0 + k * 360.0 / n_rot + 180.0) % 360.0) - 180.0 for k in range(n_rot)])
+    tilt = _rz(-rz0) @ np.asarray(start, dtype=float)[:3, :3]
+    hull = _footprint(vertices, tilt)
+    table_yaw = yaw_deg(T_bt)
+    rows = []
+    for ir, r in enumerate(rz):
+        pts = hull @ _rz(r - table_yaw)[:2, :2].T  # footprint in table axes around the part origin
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        for iv, vv in enumerate(v):
+            for iu, uu in enumerate(u):
+                if uu + lo[0] < -half[0] - 1e-6 or uu + hi[0] > half[0] + 1e-6:
+                    continue
+                if vv + lo[1] < -half[1] - 1e-6 or vv + hi[1] > half[1] + 1e-6:
+                    continue
+                p = T_bt @ np.array([uu, vv, 0.0, 1.0])
+                rows.append((iu, iv, ir, p[0], p[1], r))
+    return u, v, rz, rows, T_bt
+
+
+# ------------------------------------------------------------------------------------ cheap tests
+
+
+def reach_configurations(F: np.ndarray, robot: RobotModel) -> tuple[np.ndarray | None, np.ndarray]:
+    """The arm configurations of flange targets ``F`` (n, 4, 4) mm inside the joint limits.
+
+    Returns ``(q (n, k, 6) rad or None, valid (n, k))``: with OPW parameters the k = 8 closed-form
+    configurations (each joint moved by 2 pi into its limits where that is possible, NaN where not
+    valid); otherwise only the reach sphere of the arm (k = 1, q None). This is the only IK call of
+    the cheap tests, so a faster closed form speeds the whole search.
+    """
+    from workbench.robot.opw import opw_inverse
+
+    F = np.asarray(F, dtype=float).reshape(-1, 4, 4)
+    if robot.opw is None:
+        m = robot.model
+        reach = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
+        reach = (reach + float(np.linalg.norm(m.frames[robot.tool_id].placement.translation))) * 1000.0
+        origin = m.jointPlacements[1].translation * 1000.0
+        return None, (np.linalg.norm(F[:, :3, 3] - origin, axis=1) <= reach)[:, None]
+    raw = opw_inverse(F, robot.opw)  # (n, 8, 6) wrapped into (-pi, pi]
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    q = raw.copy()
+    inside = np.zeros(raw.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for shift in (0.0, -2.0 * np.pi, 2.0 * np.pi):  # the first fitting value, nearest zero first
+            v = raw + shift
+            fit = (v >= lo - 1e-9) & (v <= hi + 1e-9) & ~inside
+            q = np.where(fit, v, q)
+            inside |= fit
+    valid = np.all(inside, axis=-1)
+    q[~valid] = np.nan
+    return np.clip(q, lo, hi), valid
+
+
+@dataclass
+class _Samples:
+    """Sample scanner poses of every scan line: ``T`` (2N, 4, 4) part frame, the N planned then the
+    N turned 180 deg; ``line`` (N,) line number (sorted), ``starts`` (L,) first sample of each line."""
+
+    T: np.ndarray
+    line: np.ndarray
+    starts: np.ndarray
+
+    @property
+    def n_lines(self) -> int:
+        return len(self.starts)
+
+
+def _samples(plan: Plan, per_line: int) -> _Samples:
+    from workbench.frames import matrix_from_quat_wxyz
+
+    path = plan.path
+    T_nom = make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions)
+    idx, line = [], []
+    for b in layer_blocks(path):
+        for t in range(len(b.lines)):
+            rows = b.lines[t]
+            pick = np.unique(np.round(np.linspace(0, len(rows) - 1, max(2, per_line))).astype(int))
+            idx.append(rows[pick])
+            line.append(np.full(len(pick), len(line)))
+    idx_a = np.concatenate(idx) if idx else np.zeros(0, dtype=int)
+    line_a = np.concatenate(line) if line else np.zeros(0, dtype=int)
+    T = T_nom[idx_a]
+    starts = np.flatnonzero(np.r_[True, np.diff(line_a) != 0]) if len(line_a) else np.zeros(0, dtype=int)
+    return _Samples(np.concatenate([T, T @ RZ180]), line_a, starts)
+
+
+def _line_scores(pose_ok: np.ndarray, smp: _Samples) -> tuple[np.ndarray, float]:
+    """pose_ok (2, N): per line (L,) True when all samples are ok in one orientation; and the
+    fraction of samples ok in some orientation."""
+    if smp.n_lines == 0:
+        return np.zeros(0, dtype=bool), 1.0
+    per_flip = np.logical_and.reduceat(pose_ok, smp.starts, axis=1)  # (2, L)
+    return per_flip.any(axis=0), float(pose_ok.any(axis=0).mean())
+
+
+def _reach_scores(Ts: np.ndarray, smp: _Samples, cell: Cell, robot: RobotModel,
+                  check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(C,) fraction of lines and of samples reachable at each placement Ts (C, 4, 4)."""
+    T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
+    n = len(local)
+    lines, poses = np.zeros(len(Ts)), np.zeros(len(Ts))
+    batch = max(1, 60_000 // max(n, 1))
+    for a in range(0, len(Ts), batch):
+        check()
+        F = Ts[a : a + batch, None] @ local[None]  # (b, 2N, 4, 4)
+        _, valid = reach_configurations(F.reshape(-1, 4, 4), robot)
+        ok = valid.any(axis=1).reshape(len(F), 2, n // 2)
+        for k in range(len(F)):
+            line_ok, pose_frac = _line_scores(ok[k], smp)
+            lines[a + k] = line_ok.mean() if len(line_ok) else 1.0
+            poses[a + k] = pose_frac
+    return lines, poses
+
+
+def _free_scores(T: np.ndarray, smp: _Samples, cell: Cell, robot: RobotModel, world) -> tuple[float, float]:
+    """Fractions of lines and samples reachable and collision-free at placement T (4, 4)."""
+    world.set_part_pose(T)
+    F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    q, valid = reach_configurations(F, robot)
+    n = len(F) // 2
+    free = np.zeros(len(F), dtype=bool)
+    if q is None:  # no closed form: reach only
+        free = valid[:, 0]
+    else:
+        for flip in (0, 1):
+            rows = np.arange(flip * n, (flip + 1) * n)
+            if flip == 1:  # only the lines the planned orientation leaves with a problem
+                line_ok, _ = _line_scores(free.reshape(2, n), smp)
+                rows = rows[~line_ok[smp.line]]
+            p, k = np.nonzero(valid[rows])
+            if len(p):
+                res = world.check_poses(q[rows][p, k])
+                hit_free = np.zeros(len(rows), dtype=bool)
+                np.logical_or.at(hit_free, p, ~res.in_collision)
+                free[rows] = hit_free
+    line_ok, pose_frac = _line_scores(free.reshape(2, n), smp)
+    return (float(line_ok.mean()) if len(line_ok) else 1.0), pose_frac
+
+
+# ------------------------------------------------------------------------------------ the search
+
+
+def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float) -> PlacementCandidate:
+    """``base`` with the figures of its robot stages."""
+    c = program.counts
+    scan = max(int(c["scan_poses"]), 1)
+    scan_exported = int((program.exported & (program.trigger == 1)).sum())
+    return PlacementCandidate(
+        base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_poses,
+        base.free_lines, base.free_poses, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
+        float(program.timing["cycle_s"]), elapsed,
+    )  # fmt: skip
+
+
+def _exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
+    """(layer, line) of every scan line the program exports."""
+    scan = (program.trigger == 1) & (program.path_index >= 0)
+    left_out = {(int(L), int(t)) for L, t in zip(program.layer[scan & ~program.exported],
+                                                  program.line[scan & ~program.exported], strict=True)}  # fmt: skip
+    every = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)}
+    return every - left_out
+
+
+def _full_key(c: PlacementCandidate) -> tuple:
+    """Sort key of candidates with robot stages: most lines, most scan poses, shortest cycle."""
+    return (-(c.lines_exported or 0), -round(c.scan_exported_fraction or 0.0, 4), c.cycle_s or math.inf)
+
+
+def _cheap_key(c: PlacementCandidate) -> tuple:
+    """Sort key of the cheap scores: collision-free lines, then reach (best first)."""
+    return (-(c.free_lines if c.free_lines is not None else -1.0), -(c.free_poses or 0.0), -c.reach_lines,
+            -c.reach_poses)  # fmt: skip
+
+
+def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
+    """``c`` is not a grid neighbour (same rotation, within one grid step) of a candidate run."""
+    for d in done:
+        same_turn = abs(((c.rz_deg - d.rz_deg + 180.0) % 360.0) - 180.0) < 1e-6
+        if same_turn and math.hypot(c.x_mm - d.x_mm, c.y_mm - d.y_mm) <= 1.01 * grid_mm:
+            return False
+    return True
+
+
+def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
+            lines_any: int) -> str:  # fmt: skip
+    """Why this placement, in words."""
+    total = chosen.lines or 0
+    what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
+            f"{len(runs)} run through the robot stages")  # fmt: skip
+    if chosen.lines_exported == total:
+        tied = [r for r in runs if r.lines_exported == total]
+        why = f"it exports all {total} scan lines"
+        if len(tied) > 1:
+            why += f" with the shortest cycle of the {len(tied)} complete placements ({chosen.cycle_s:.1f} s)"
+        else:
+            why += f" (cycle {chosen.cycle_s:.1f} s)"
+    else:
+        why = (f"it exports {chosen.lines_exported} of {total} scan lines, the most of any placement tried; "
+               f"{total - lines_any} lines are left out at every placement tried (out of reach or colliding)")
+    if chosen is start:
+        return f"{what}: the start placement is kept, {why}"
+    gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
+    vs = f" ({gain:+d} lines against the start placement)" if gain is not None else ""
+    return f"{what}: {chosen.label}, {why}{vs}"
+
+
+def auto_place(
+    plan: Plan,
+    cell: Cell,
+    robot: RobotModel | None = None,
+    options: RobotOptions | None = None,
+    settings: PlacementSettings | None = None,
+    start: np.ndarray | None = None,
+    start_program: RobotProgram | None = None,
+    progress: Progress | None = None,
+    cancelled: Callable[[], bool] | None = None,
+) -> PlacementResult:
+    """Search the part's placement on the table (module docstring) and run the robot stages there.
+
+    ``start`` (4, 4 mm; default ``cell.T_base_part``) gives the height and tilt kept and is
+    candidate 0; ``start_program`` is its robot program when already computed (not run again).
+    ``progress(fraction, text)`` is called along the way; ``cancelled()`` is polled between steps
+    and robot stage lines (:class:`RobotCancelled` when it returns True).
+    """
+    t0 = time.perf_counter()
+    s = settings or PlacementSettings()
+    robot = robot if robot is not None else RobotModel.from_cell(cell)
+    start = np.asarray(cell.T_base_part if start is None else start, dtype=float)
+    say: Progress = progress or (lambda f, text: None)
+    stop = cancelled or (lambda: False)
+
+    def check() -> None:
+        if stop():
+            raise RobotCancelled("placement search cancelled")
+
+    def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
+        t = time.perf_counter()
+        program = run_robot_stages(plan, cell, robot, T_base_part=c.T_base_part, options=options, cancelled=stop)
+        return program, _full(program, c, time.perf_counter() - t)
+
+    smp = _samples(plan, s.samples_per_line)
+    say(0.02, "placement: reach test of the start placement")
+    start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start, *[
+        float(v[0]) for v in _reach_scores(start[None], smp, cell, robot, check)])  # fmt: skip
+    programs: dict[int, RobotProgram] = {}
+    runs: list[PlacementCandidate] = []
+    exported_any: set[tuple[int, int]] = set()
+    stats: dict = {"sample_poses": int(len(smp.T))}
+
+    def record(c: PlacementCandidate, program: RobotProgram) -> PlacementCandidate:
+        programs[id(c)] = program
+        runs.append(c)
+        exported_any.update(_exported_lines(program))
+        return c
+
+    if start_program is not None:
+        start_c = record(_full(start_program, start_c, 0.0), start_program)
+    elif s.keep_complete_start and start_c.reach_lines == 1.0:
+        say(0.05, "placement: robot stages at the start placement")
+        program, start_c = run(start_c)
+        start_c = record(start_c, program)
+    if start_c.lines_exported is not None and start_c.lines_exported == start_c.lines and s.keep_complete_start:
+        stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=1)
+        return PlacementResult(start, programs[id(start_c)], (start_c,), 0,
+                               f"the start placement ({start_c.label}) exports all {start_c.lines} scan lines: "
+                               f"kept, no search (cycle {start_c.cycle_s:.1f} s)", None, False, stats)  # fmt: skip
+
+    # 1-2: the grid and its reach map
+    u, v, rz, rows, T_bt = _grid(cell, start, plan.mesh.vertices, s)
+    Ts = np.array([placement_pose(start, x, y, r) for *_, x, y, r in rows]).reshape(-1, 4, 4)
+    say(0.1, f"placement: reach test of {len(Ts)} placements on the table")
+    t1 = time.perf_counter()
+    lines, poses = _reach_scores(Ts, smp, cell, robot, check) if len(Ts) else (np.zeros(0), np.zeros(0))
+    stats["reach_s"] = time.perf_counter() - t1
+    stats["reach_poses_per_s"] = len(Ts) * len(smp.T) / max(stats["reach_s"], 1e-9)
+    score = np.full((len(rz), len(v), len(u)), np.nan)
+    grid: list[PlacementCandidate] = []
+    for k, (iu, iv, ir, x, y, r) in enumerate(rows):
+        score[ir, iv, iu] = lines[k]
+        grid.append(PlacementCandidate(x, y, r, Ts[k], float(lines[k]), float(poses[k])))
+    reach_map = ReachMap(u, v, rz, score, T_bt)
+
+    # 3: collisions of the samples at the best few
+    from workbench.robot.collision import CollisionWorld
+
+    world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
+                           T_base_part=start)  # fmt: skip
+    pool = sorted([start_c, *grid], key=_cheap_key)[: max(1, s.collision_candidates)]
+    t1 = time.perf_counter()
+    scored = []
+    for k, c in enumerate(pool):
+        check()
+        say(0.15 + 0.25 * k / len(pool), f"placement: collision test {k + 1}/{len(pool)}")
+        fl, fp = _free_scores(c.T_base_part, smp, cell, robot, world)
+        full = c.lines_exported is not None
+        new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_poses, fl, fp,
+                                 c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s)  # fmt: skip
+        if full:
+            programs[id(new)] = programs[id(c)]
+            runs[runs.index(c)] = new
+        if c is start_c:
+            start_c = new
+        scored.append(new)
+    stats["collision_s"] = time.perf_counter() - t1
+    scored.sort(key=_cheap_key)
+
+    # 4: robot stages on the best, within the time budget
+    t1 = time.perf_counter()
+    for c in scored:
+        if c.lines_exported is not None:
+            continue
+        if len(runs) >= s.max_full_runs:
+            break
+        done_runs = [r for r in runs if r.robot_s]
+        expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
+        if runs and time.perf_counter() - t0 + expect > s.time_budget_s:
+            break
+        best = min(runs, key=_full_key) if runs else None
+        if best is not None and (c.free_lines or 0.0) * smp.n_lines < (best.lines_exported or 0) - 0.5:
+            break  # cannot export more lines than its samples reach free (the list is sorted)
+        if not _distinct(c, runs, s.grid_mm):
+            continue
+        check()
+        say(0.4 + 0.55 * len(runs) / s.max_full_runs, f"placement: robot stages at {c.label}")
+        program, full_c = run(c)
+        record(full_c, program)
+    stats["robot_s"] = time.perf_counter() - t1
+    chosen_c = min(runs, key=_full_key)
+    latest: dict[tuple, PlacementCandidate] = {}
+    for c in [start_c, *runs, *scored, *grid]:  # the most informed version of each placement first
+        latest.setdefault(c.key, c)
+    candidates = list(latest.values())
+    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
+    say(1.0, f"placement: {chosen_c.label}")
+    reason = _reason(chosen_c, runs, start_c, len(candidates), len(exported_any))
+    return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
+                           candidates.index(chosen_c), reason, reach_map, True, stats)  # fmt: skip
+
+
+def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"
+           ) -> str | None:  # fmt: skip
+    """What the automatic placement would gain over a user placement whose program is partial (a
+    sentence ending in ``how``), or None when the user's program exports every line or the search
+    finds nothing better."""
+    c = user.counts
+    if c["lines_exported"] == c["lines"]:
+        return None
+    best = result.choice
+    if best.lines_exported is None or best.lines_exported <= c["lines_exported"]:
+        return None
+    return (
+        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines; the automatic "
+        f"placement ({best.label}) would export {best.lines_exported} (+{best.lines_exported - c['lines_exported']}), "
+        f"cycle {best.cycle_s:.1f} s: {how}"
+    )
