@@ -404,10 +404,13 @@ def _full_key(c: PlacementCandidate) -> tuple:
     return (-(c.lines_exported or 0), -round(c.scan_exported_fraction or 0.0, 4), c.cycle_s or math.inf)
 
 
-def _cheap_key(c: PlacementCandidate) -> tuple:
-    """Sort key of the cheap scores: collision-free lines, then reach (best first)."""
-    return (-(c.free_lines if c.free_lines is not None else -1.0), -(c.free_poses or 0.0), -c.reach_lines,
-            -c.reach_poses)  # fmt: skip
+def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
+    """Sort key of the cheap scores: collision-free lines, then reach (best first); ties go to the
+    placement nearest ``start`` (position, then turn)."""
+    turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
+    return (-round(c.free_lines if c.free_lines is not None else -1.0, 9), -round(c.free_poses or 0.0, 9),
+            -round(c.reach_lines, 9), -round(c.reach_poses, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
+            turn)  # fmt: skip
 
 
 def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
@@ -523,7 +526,7 @@ def auto_place(
 
     world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
                            T_base_part=start)  # fmt: skip
-    pool = sorted([start_c, *grid], key=_cheap_key)[: max(1, s.collision_candidates)]
+    pool = sorted([start_c, *grid], key=lambda c: _cheap_key(c, start_c))[: max(1, s.collision_candidates)]
     t1 = time.perf_counter()
     scored = []
     for k, c in enumerate(pool):
@@ -540,7 +543,7 @@ def auto_place(
             start_c = new
         scored.append(new)
     stats["collision_s"] = time.perf_counter() - t1
-    scored.sort(key=_cheap_key)
+    scored.sort(key=lambda c: _cheap_key(c, start_c))
 
     # 4: robot stages on the best, within the time budget
     t1 = time.perf_counter()

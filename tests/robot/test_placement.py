@@ -1,0 +1,122 @@
+"""Automatic placement (workbench/robot/placement.py) and its command-line wiring."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.frames import make_pose
+
+
+@pytest.fixture(scope="module")
+def long_table(cell):
+    """The default cell with a 2.4 m table (x 1100 to 3500 mm) reaching far beyond the arm, and the
+    part's placement at its far end (x 3300 mm: out of reach)."""
+    T_table = make_pose(np.eye(3), [2300.0, 0.0, 295.0])
+    T_part = make_pose(np.eye(3), [3300.0, 0.0, 600.0])
+    return cell.replace(table_size_mm=[2400.0, 800.0, 590.0], T_base_table=T_table, T_base_part=T_part)
+
+
+@pytest.fixture(scope="module")
+def small_plate(plate):
+    return plate(width=120.0, step=8.0)
+
+
+@pytest.fixture(scope="module")
+def far_result(small_plate, long_table, robot):
+    from workbench.robot.placement import PlacementSettings, auto_place
+
+    seen = []
+    settings = PlacementSettings(grid_mm=200.0, rz_step_deg=90.0, max_full_runs=2)
+    result = auto_place(small_plate, long_table, robot, settings=settings, progress=lambda f, t: seen.append(f))
+    return result, seen
+
+
+def test_search_from_out_of_reach_exports_every_line(far_result, long_table):
+    result, seen = far_result
+    start = result.candidates[0]
+    assert start.reach_lines == 0.0  # the far end of the table is out of reach
+    assert result.searched
+    c = result.program.counts
+    assert c["lines"] > 0 and c["lines_exported"] == c["lines"]
+    assert c["unreachable"] == 0 and c["colliding"] == 0
+    assert np.allclose(result.program.T_base_part, result.T_base_part)
+    assert result.T_base_part[0, 3] < 2800.0  # moved towards the robot
+    assert result.T_base_part[2, 3] == pytest.approx(600.0)  # height kept
+    assert result.choice.lines_exported == c["lines"]
+    assert "exports all" in result.reason
+    assert seen == sorted(seen) and seen[-1] == 1.0
+
+
+def test_reach_map_covers_the_table(far_result, long_table):
+    result, _ = far_result
+    m = result.reach_map
+    assert m.u_mm.tolist() == [-1200.0 + 200.0 * k for k in range(13)]
+    assert m.v_mm.tolist() == [-400.0 + 200.0 * k for k in range(5)]
+    assert m.rz_deg.tolist() == [0.0, 90.0, -180.0, -90.0]
+    assert m.score.shape == (4, 5, 13)
+    fits = np.isfinite(m.score)
+    assert not fits[:, [0, -1]].any() and not fits[:, :, [0, -1]].any()  # the 400 x 120 mm plate sticks out
+    assert fits[:, 2, 1:-1].all()  # on the table's middle line it fits at every rotation
+    assert np.nanmax(m.score) == 1.0 and np.nanmin(m.score) == 0.0  # reachable near the robot, not far
+    assert m.best[2, -2] == 0.0 and m.best[2, 1] == 1.0
+    pts = m.points()
+    assert pts.shape == (int(np.isfinite(m.best).sum()), 3)
+    assert pts[:, 0].min() >= 1100.0 and pts[:, 0].max() <= 3500.0
+
+
+def test_cell_placement_kept_when_complete(small_plate, cell, robot):
+    from workbench.robot.placement import auto_place
+
+    result = auto_place(small_plate, cell, robot)
+    assert not result.searched and result.reach_map is None
+    assert np.allclose(result.T_base_part, cell.T_base_part)
+    assert result.report()["mode"] == "cell"
+
+
+def test_cancel_stops_the_search(small_plate, long_table, robot):
+    from workbench.robot.errors import RobotCancelled
+    from workbench.robot.placement import auto_place
+
+    with pytest.raises(RobotCancelled):
+        auto_place(small_plate, long_table, robot, cancelled=lambda: True)
+
+
+def test_user_placement_respected_with_advice(small_plate, long_table):
+    from workbench.cli import place_part
+
+    program, record = place_part(small_plate, long_table, "3300,0,600,0,0,0")
+    assert np.allclose(program.T_base_part[:3, 3], [3300.0, 0.0, 600.0])
+    assert program.counts["lines_exported"] == 0
+    assert record["mode"] == "user"
+    assert "would export" in record["advice"] and f"of {program.counts['lines']} scan lines" in record["advice"]
+    assert record["automatic"]["chosen"]["lines_exported"] == program.counts["lines"]
+
+
+def test_plan_json_and_rapid_carry_the_chosen_placement(small_plate, long_table, far_result):
+    from workbench.export.outputs import program_files
+
+    result, _ = far_result
+    files, _ = program_files(small_plate, result.program, placement=result.report())
+    doc = json.loads(files["plan.json"])
+    assert np.allclose(doc["frames"]["T_base_part"], result.T_base_part, atol=1e-6)
+    assert doc["placement"]["mode"] == "auto"
+    assert doc["placement"]["x_mm"] == pytest.approx(result.T_base_part[0, 3])
+    from workbench.export.rapid import _pose_text
+
+    mod = next(text for name, text in files.items() if name.endswith(".mod"))
+    wobj = next(line for line in mod.splitlines() if "PERS wobjdata wobjPart" in line)
+    assert _pose_text(result.T_base_part) in wobj
+    assert not np.allclose(result.T_base_part, long_table.T_base_part)
+
+
+def test_benchmark_patch_keeps_its_cell_placement(tmp_path, cell):
+    from workbench.cli import main
+
+    assert main(["plan", "rotary", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    assert doc["placement"]["mode"] == "cell" and not doc["placement"]["searched"]
+    assert np.allclose(doc["frames"]["T_base_part"], cell.T_base_part)
+    assert doc["robot"]["counts"]["lines_exported"] == doc["robot"]["counts"]["lines"]
