@@ -85,7 +85,7 @@ def test_cancel_stops_the_search(small_plate, long_table, robot):
 
 
 def test_user_placement_respected_with_advice(small_plate, long_table):
-    from workbench.cli import place_part
+    from workbench.robot.placement import place_part
 
     program, record = place_part(small_plate, long_table, "3300,0,600,0,0,0")
     assert np.allclose(program.T_base_part[:3, 3], [3300.0, 0.0, 600.0])
