@@ -39,7 +39,7 @@ from workbench.robot.errors import RobotCancelled
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.options import RobotOptions
 from workbench.robot.program import RobotProgram, run_robot_stages
-from workbench.robot.reach import free_scores, line_samples, placement_pose, reach_scores, table_grid, yaw_deg
+from workbench.robot.reach import free_lines, line_samples, placement_pose, reach_scores, table_grid, yaw_deg
 
 #: progress(fraction in [0, 1], what is being done)
 Progress = Callable[[float, str], None]
@@ -170,6 +170,12 @@ class PlacementResult:
         return self.candidates[self.chosen]
 
     @property
+    def added_s(self) -> float:
+        """Seconds the placement took beyond the robot stages of the chosen placement (which a plan
+        at a fixed placement runs too)."""
+        return float(self.stats.get("total_s", 0.0)) - float(self.choice.robot_s or 0.0)
+
+    @property
     def lines_any(self) -> int:
         """Distinct scan lines exported at some placement the robot stages ran at."""
         return int(self.stats.get("lines_any", 0))
@@ -186,6 +192,7 @@ class PlacementResult:
             "lines_any_placement": self.lines_any,
             "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
             "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
+            "added_s": round(self.added_s, 3),
         }  # fmt: skip
 
 
@@ -343,10 +350,13 @@ def auto_place(
     pool = sorted([start_c, *grid], key=lambda c: _cheap_key(c, start_c))[: max(1, s.collision_candidates)]
     t1 = time.perf_counter()
     scored = []
+    free_any = np.zeros(smp.n_lines, dtype=bool)
     for k, c in enumerate(pool):
         check()
         say(0.15 + 0.25 * k / len(pool), f"placement: collision test {k + 1}/{len(pool)}")
-        fl, fp = free_scores(c.T_base_part, smp, cell, robot, world)
+        line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world)
+        free_any |= line_ok
+        fl = float(line_ok.mean()) if len(line_ok) else 1.0
         full = c.lines_exported is not None
         new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_poses, fl, fp,
                                  c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s)  # fmt: skip
@@ -357,6 +367,7 @@ def auto_place(
             start_c = new
         scored.append(new)
     stats["collision_s"] = time.perf_counter() - t1
+    stats["lines_free_any_sampled"] = int(free_any.sum())
     scored.sort(key=lambda c: _cheap_key(c, start_c))
 
     # 4: robot stages on the best, within the time budget

@@ -178,8 +178,9 @@ def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
     return lines, poses
 
 
-def free_scores(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[float, float]:
-    """Fractions of lines and samples reachable and collision-free at placement T (4, 4)."""
+def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[np.ndarray, float]:
+    """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
+    orientation, and the fraction of samples that are (in some orientation)."""
     world.set_part_pose(T)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
@@ -200,4 +201,4 @@ def free_scores(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, worl
                 np.logical_or.at(hit_free, p, ~res.in_collision)
                 free[rows] = hit_free
     line_ok, pose_frac = line_scores(free.reshape(2, n), smp)
-    return (float(line_ok.mean()) if len(line_ok) else 1.0), pose_frac
+    return line_ok, pose_frac
