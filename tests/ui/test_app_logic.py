@@ -321,8 +321,9 @@ def test_exported_files_equal_the_cli_outputs_for_the_same_inputs(make_app, tmp_
         got[app.downloads[-1][0]] = data.decode()
     assert set(got) == {"program.mod", "program.csv", "plan.json"}
     # The same program objects give the same files...
-    files, _ = program_files(app.accepted_plan, app.accepted_program)
+    files, _ = program_files(app.accepted_plan, app.accepted_program, placement=app.state.placement_record())
     assert all(got[k] == files[k] for k in got)
+    assert json.loads(got["plan.json"])["placement"]["mode"] == "user"
     # ... and so does a fresh run of the CLI.
     placement = app.placement
     T = placement.T_base_part
@@ -786,3 +787,62 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     assert app.controls.method.value == "box" and app.plan.method == "box"
     doc["method"] = "magic"
     assert not app.load_session(json.dumps(doc)) and "unknown planning method" in app.notifications[-1].body
+
+
+# ------------------------------------------------------------------------------------ automatic placement
+
+
+def _plate_stl(length: float = 400.0, width: float = 120.0) -> bytes:
+    """A flat plate (an open surface, normals up) as STL bytes, mm."""
+    import trimesh
+
+    n = 8
+    x = np.linspace(0.0, 1.0, n + 1)
+    xx, yy = np.meshgrid(x, x, indexing="ij")
+    v = np.stack([xx * length - length / 2, yy * width - width / 2, np.zeros_like(xx)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = (i * (n + 1) + j).ravel()
+    faces = np.concatenate([np.stack([a, a + n + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + 1], 1)])
+    return trimesh.Trimesh(v, faces, process=False).export(file_type="stl")
+
+
+def far_cell():
+    """The default cell with a 2.4 m table (x 1100 to 3500 mm) and the part's default placement at
+    its far end, out of the arm's reach."""
+    from workbench.frames import make_pose
+    from workbench.robot.cell import load_cell
+
+    return load_cell().replace(table_size_mm=[2400.0, 800.0, 590.0],
+                               T_base_table=make_pose(np.eye(3), [2300.0, 0.0, 295.0]),
+                               T_base_part=make_pose(np.eye(3), [3300.0, 0.0, 600.0]))
+
+
+def test_upload_places_the_part_automatically_and_the_button_searches(make_app, tmp_path):
+    plate = tmp_path / "plate.stl"
+    plate.write_bytes(_plate_stl())
+    app = make_app(str(plate), cell=far_cell(), default_stage=True, wait=False)
+    app.controls.step.value = 8.0
+    assert app.wait_idle(120)
+    assert app.placement.x_mm < 2800.0  # the first part is placed automatically too
+    app.set_placement(x_mm=3300.0)  # a user placement is respected (no search) ...
+    assert app.wait_idle(60) and app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] == 0
+    assert app.load_upload("narrow_plate.stl", _plate_stl(width=100.0))  # ... until a new part comes
+    assert app.wait_idle(120)
+    placement = app.placement
+    assert placement.x_mm < 2800.0 and placement.z_mm == 600.0  # moved within reach, height kept
+    prog = app.program
+    assert prog is not None and np.allclose(prog.T_base_part, placement.T_base_part)
+    assert prog.counts["lines_exported"] == prog.counts["lines"] > 0
+    assert f"| lines exported | {prog.counts['lines']} of {prog.counts['lines']} |" in app.controls.summary.content
+    assert app.controls.place_x.value == pytest.approx(placement.x_mm)
+    assert "/cell/reach_map" in app._handles and not app.controls.place_progress.visible
+    assert "Automatic placement" in app.controls.place_status.content
+    assert app.accept()
+    doc = json.loads(app.export_files[0]["plan.json"])
+    assert doc["placement"]["mode"] == "auto"
+    assert np.allclose(doc["frames"]["T_base_part"], placement.T_base_part, atol=1e-6)
+    app.set_placement(x_mm=3300.0)
+    assert app.wait_idle(60) and app.program.counts["lines_exported"] == 0
+    assert app.place_automatically()  # the button
+    assert app.wait_idle(120) and app.placement.x_mm < 2800.0
+    assert app.program.counts["lines_exported"] == app.program.counts["lines"]

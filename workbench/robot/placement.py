@@ -421,6 +421,14 @@ def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --place
     )
 
 
+def user_placement_record(T_base_part: np.ndarray) -> dict:
+    """The plan.json ``placement`` record of a placement the user gave (4, 4 mm; mm and deg)."""
+    T = np.asarray(T_base_part, dtype=float)
+    return {"mode": "user", "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
+            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3),
+            "reason": "given by the user (always respected)"}  # fmt: skip
+
+
 def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel | None = None,
                settings: PlacementSettings | None = None) -> tuple[RobotProgram, dict]:  # fmt: skip
     """The robot program at the placement asked for (``workbench plan --placement``) and the
@@ -441,9 +449,7 @@ def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel 
         return result.program, result.report()
     T = placement_from_string(placement)
     program = run_robot_stages(plan, cell, robot, T_base_part=T)
-    record = {"mode": "user", "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
-              "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3),
-              "reason": "given with --placement (always respected)"}  # fmt: skip
+    record = user_placement_record(T)
     if program.counts["lines_exported"] < program.counts["lines"]:
         s = dataclasses.replace(s, keep_complete_start=False)
         result = auto_place(plan, cell, robot, settings=s, start=T, start_program=program)

@@ -6,14 +6,12 @@ together and gives them callbacks:
 
 * :mod:`~workbench.ui.state` holds what is shown (plan, placement, results, acceptance) with
   generation counters; a result is shown only while its generations are current;
-* :mod:`~workbench.ui.waves` runs the geometry wave (re-plans off the callback threads; rapid
-  changes coalesce, the latest values win), the robot wave (IK, collisions with path repairs,
-  timing, on each published plan and each placement change) and, on request, the simulation wave
-  (profiles, coverage, the cloud through the joints);
-* :mod:`~workbench.ui.library` reads parts (benchmarks, uploads, session files);
-* :mod:`~workbench.ui.controls` builds the GUI handles, :mod:`~workbench.ui.panels` writes the
-  panels' text, :mod:`~workbench.ui.scene` draws the nodes, :mod:`~workbench.ui.animator` moves the
-  scanner and the robot along the path.
+* :mod:`~workbench.ui.waves` runs the geometry wave (re-plans off the callback threads, the latest
+  values win), the robot wave (the robot stages on each published plan and placement change; the
+  automatic placement on a new part and on request) and the simulation wave on request;
+* :mod:`~workbench.ui.library` reads parts; :mod:`~workbench.ui.controls` builds the GUI handles,
+  :mod:`~workbench.ui.panels` writes the panels' text, :mod:`~workbench.ui.scene` draws the nodes,
+  :mod:`~workbench.ui.animator` moves the scanner and the robot along the path.
 
 The UI never computes plan geometry. Export is :func:`workbench.export.outputs.program_files`, the
 same files as the CLI. Scene and GUI state are global on the server, so two tabs show the same thing
@@ -114,6 +112,8 @@ class WorkbenchApp:
             self.state, self.cell, robot_enabled=self.robot_enabled, robot_stage=robot_stage, errors=self.errors,
             on_plan=lambda *a: self.display.show_plan(*a), on_refused=lambda: self.display.after_refusal(),
             on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a),
+            on_place=lambda *a: self.display.show_placement(*a),
+            on_place_progress=lambda *a: self.display.show_place_progress(*a),
         )
         self.server = viser.ViserServer(host=host, port=port, label="Scan-path workbench", verbose=verbose)
         self.host = host
@@ -135,7 +135,7 @@ class WorkbenchApp:
         self.presenter = Presenter(self.state, self.controls, self.waves.plan_worker, self.cell, self.default_placement,
                                    self.scene.display_robot.joint_names, self.scene.robot_note, self.robot_enabled)
         self.display = Display(self.server, self.state, self.waves, self.scene, self.animator, self.presenter,
-                               self.controls, self.robot_enabled)
+                               self.controls, self.robot_enabled, self._quiet)
         #: Latency records (see :class:`~workbench.ui.display.Display`), read by the browser benchmark.
         self.latencies_ms, self.publish_times, self.robot_times = (
             self.display.latencies_ms, self.display.publish_times, self.display.robot_times)
@@ -239,6 +239,10 @@ class WorkbenchApp:
     @property
     def _timeline(self) -> Any | None:  # the plan's timeline (read by the browser tests)
         return self.animator.timeline
+
+    def place_automatically(self, client: viser.ClientHandle | None = None) -> bool:
+        """Search the part's placement on the robot wave, then move it there (False: no plan yet)."""
+        return self.display.place_automatically(lambda title, body: self._notify(client, title, body))
 
     def simulate(self, client: viser.ClientHandle | None = None) -> bool:
         """Simulate the scan of the plan shown with its robot program (off the callback thread):
@@ -355,7 +359,7 @@ class WorkbenchApp:
             self._notify(client, "Not accepted", "The robot stages are still running; accept when they finish.")
             return False
         program = None if result is None else result.program
-        files, notes = program_files(plan, program)
+        files, notes = program_files(plan, program, placement=None if program is None else state.placement_record())
         if result is not None and result.error:
             notes.insert(0, f"robot stages failed ({result.error}): the core's program.csv and plan.json only")
         with state.lock:
@@ -453,7 +457,7 @@ class WorkbenchApp:
                     c.placement(field).value = v
         if s.placement is not None:
             self.display.move_part(self.placement.with_values(s.placement), submit=False)
-        self._set_part(part, s.part, client, replan=False)
+        self._set_part(part, s.part, client, replan=False, place=s.placement is None)
         self.display.redraw_colours()
         self.request_replan("session")
         self._notify(client, "Session loaded", f"{s.part.label}; planning.", error=False)
@@ -478,6 +482,7 @@ class WorkbenchApp:
         for field, *_ in PLACEMENT_FIELDS:
             c.placement(field).on_update(g(lambda e: self._on_placement(e.client)))
         c.place_reset.on_click(g(lambda e: self.set_placement(e.client, **self.default_placement.values())))
+        c.place_auto.on_click(g(lambda e: self.place_automatically(e.client)))
         c.view_cell.on_click(g(lambda e: self.scene.frame_camera(self.scene.cell_points(self.part.vertices), e.client)))
         c.view_part.on_click(g(lambda e: self.scene.frame_camera(self.scene.part_points(), e.client, part=True)))
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))
@@ -527,8 +532,10 @@ class WorkbenchApp:
         ref = PartRef(ref.kind, ref.name, ref.sha1, str(self.controls.units.value), ref.path)
         self._set_part(self.library.resolve(ref), ref, event.client)
 
-    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan: bool = True) -> None:
+    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan: bool = True,
+                  place: bool = True) -> None:  # place: automatically, on the part's first plan
         changed = self.state.set_part(part, ref)
+        self.state.place_pending = place and (changed or self.state.place_pending)
         options = self.library.remember(ref)
         with self._quiet():
             dropdown = self.controls.part
@@ -537,6 +544,7 @@ class WorkbenchApp:
             dropdown.value = ref.label
         self.presenter.render_part_info()
         if changed:
+            self.scene.draw_reach_map(None)
             self.display.frame_pending = True
             self.scene.frame_camera(self.scene.cell_points(part.vertices))
         if replan:

@@ -76,6 +76,9 @@ class Controls:
     place_z: viser.GuiNumberHandle
     place_rz: viser.GuiSliderHandle
     place_reset: viser.GuiButtonHandle
+    place_auto: viser.GuiButtonHandle
+    place_progress: GuiProgressBarHandle
+    place_status: viser.GuiMarkdownHandle
     placement_info: viser.GuiMarkdownHandle
     # Display
     colour_by_layer: viser.GuiCheckboxHandle
@@ -167,6 +170,11 @@ def build_controls(
         _, label, lo, hi, step = PLACEMENT_FIELDS[3]
         h["place_rz"] = gui.add_slider(label, min=lo, max=hi, step=step, initial_value=placement["rz_deg"])
         h["place_reset"] = gui.add_button("Cell default placement", icon=viser.Icon.RESTORE)
+        h["place_auto"] = gui.add_button("Place automatically", icon=viser.Icon.WAND, disabled=not robot_enabled,
+                                         hint="search the table for the placement where every scan line is "
+                                         "reachable and collision-free, then the shortest cycle")  # fmt: skip
+        h["place_progress"] = gui.add_progress_bar(0.0, animated=True, visible=False)
+        h["place_status"] = gui.add_markdown("")
         h["placement_info"] = gui.add_markdown("")
     with gui.add_folder("Display"):
         h["colour_by_layer"] = gui.add_checkbox("Colour by depth layer", False)

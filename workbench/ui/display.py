@@ -4,10 +4,12 @@ scene update. Called on the waves' threads; ``lock`` order: the scene's, then th
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import deque
 from typing import Any
 
+import numpy as np
 import viser
 
 from workbench.part import Part
@@ -17,8 +19,19 @@ from workbench.ui.cellscene import Placement
 from workbench.ui.controls import Controls
 from workbench.ui.presenter import Presenter
 from workbench.ui.scene import SceneDrawer
-from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotResult, SimResult
+from workbench.ui.state import (
+    PLACE_NEW_PART,
+    PLACE_SEARCH,
+    STAGES,
+    AppState,
+    PlanRequest,
+    RobotRequest,
+    RobotResult,
+    SimResult,
+)
 from workbench.ui.waves import Waves
+
+_nothing = contextlib.nullcontext
 
 #: How many generations the latency records keep.
 RECORDS_KEPT = 1000
@@ -33,7 +46,8 @@ class Display:
     the next plan of the current part."""
 
     def __init__(self, server: viser.ViserServer, state: AppState, waves: Waves, scene: SceneDrawer,
-                 animator: Animator, presenter: Presenter, controls: Controls, robot_enabled: bool) -> None:
+                 animator: Animator, presenter: Presenter, controls: Controls, robot_enabled: bool,
+                 quiet: Any = None) -> None:
         self.server = server
         self.state = state
         self.waves = waves
@@ -42,6 +56,7 @@ class Display:
         self.presenter = presenter
         self.controls = controls
         self.robot_enabled = robot_enabled
+        self.quiet = quiet  # controls.Quiet: set control values without their callbacks acting
         self.frame_pending = True
         self.latencies_ms: deque[float] = deque(maxlen=RECORDS_KEPT)
         self.publish_times: dict[int, float] = {}
@@ -81,7 +96,10 @@ class Display:
             self.publish_times[gen] = done
             if len(self.publish_times) > RECORDS_KEPT:
                 self.publish_times.pop(next(iter(self.publish_times)))
-        self.waves.submit_robot()
+        with state.lock:
+            job = PLACE_NEW_PART if state.place_pending and plan.part is state.part else STAGES
+            state.place_pending = state.place_pending and job == STAGES
+        self.waves.submit_robot(job)
         self.presenter.render_status()
 
     def after_refusal(self) -> None:
@@ -134,6 +152,80 @@ class Display:
             self.presenter.render_sim_info()
             self.presenter.render_status()
             self.server.flush()
+
+    def place_automatically(self, notify: Any) -> bool:
+        """Queue the placement search (:data:`PLACE_SEARCH`) of the plan shown; False and
+        ``notify(title, body)`` when there is no current plan or no robot."""
+        with self.state.lock:
+            ready = self.state.plan is not None and self.waves.shown_is_current()
+        if not (ready and self.robot_enabled):
+            notify("Not placed", "Place automatically when the plan is shown (and the robot is on).")
+            return False
+        self.show_place_progress(0.0, "placement: starting")
+        self.waves.submit_robot(PLACE_SEARCH)
+        return True
+
+    def show_place_progress(self, fraction: float, text: str) -> None:
+        """The placement search's progress (``fraction`` < 0: it stopped) in the Placement folder."""
+        with self.state.lock:
+            self.state.placement_progress = None if fraction < 0 else (fraction, text)
+        bar = self.controls.place_progress
+        if fraction < 0:
+            bar.visible = False
+            return
+        bar.value = float(np.clip(100.0 * fraction, 0.0, 100.0))
+        bar.visible = True
+        self.controls.place_status.content = f"*{text}*"
+
+    def show_placement(self, req: RobotRequest, result: Any, error: str | None, elapsed_s: float) -> None:
+        """The automatic placement's result: move the part there with its robot program (no second
+        run of the robot stages) and draw the reachability map, if plan and placement are still shown."""
+        state, scene = self.state, self.scene
+        gen, pgen = req.plan_generation, req.placement_generation
+        self.controls.place_progress.visible = False
+        with scene.lock:
+            with state.lock:
+                state.placement_progress = None
+                if gen != state.plan_generation or pgen != state.placement_generation:
+                    return
+                if result is None:
+                    state.robot_result = RobotResult(gen, pgen, req.placement, None, error, elapsed_s)
+                else:
+                    placement = Placement.from_pose(result.T_base_part)
+                    if placement.values() == state.placement.values():
+                        placement = state.placement
+                    else:
+                        state.placement = placement
+                        state.placement_generation += 1
+                    state.clear_acceptance()
+                    state.placement_search, state.placement_search_generation = result, state.placement_generation
+                    state.robot_result = RobotResult(gen, state.placement_generation, placement, result.program,
+                                                     None, elapsed_s)  # fmt: skip
+                robot = state.robot_result
+            if result is not None:
+                with self.quiet() if self.quiet is not None else _nothing():
+                    for field, v in state.placement.values().items():
+                        self.controls.placement(field).value = round(v, 3)
+            with self.server.atomic():
+                scene.move_part_node()
+                scene.clear_sim()
+                if robot.program is not None:
+                    scene.draw_mesh(req.plan, self.controls.colour_by(), None)
+                    scene.draw_problems(req.plan, robot.program)
+                    self.animator.set_robot_program(req.plan, robot.program)
+                if result is not None:
+                    scene.draw_reach_map(result.reach_map)
+                self.controls.summary.content = self.presenter.summary(req.plan, scene.stride_note)
+                self.controls.robot_info.content = self.presenter.robot_info(robot)
+                self.animator.show_pose()
+            self.controls.place_status.content = (f"Automatic placement: {result.reason}." if result is not None
+                                                  else f"Automatic placement failed: {error}")  # fmt: skip
+            self.presenter.render_placement_info()
+            self.presenter.render_accept()
+            self.presenter.render_sim_info()
+            self.presenter.render_status()
+            self.server.flush()
+        self.robot_times[gen] = (req.submitted, req.submitted + elapsed_s, time.perf_counter())
 
     def move_part(self, placement: Placement, submit: bool = True) -> None:
         """A new placement: move the part node, drop the robot results, re-run the robot stages."""

@@ -457,3 +457,15 @@ def subsample_cloud(points: np.ndarray, limit: int = DISPLAY_CLOUD_LIMIT) -> tup
     points = np.asarray(points)
     stride = max(1, int(np.ceil(len(points) / max(limit, 1))))
     return np.ascontiguousarray(points[::stride], dtype=np.float32), stride
+
+
+#: Reach score colours: 0 (no scan line reachable) to 1 (every line), red through yellow to green.
+SCORE_COLOURS = np.array([(214, 39, 40), (255, 200, 40), (44, 160, 44)], dtype=float)
+
+
+def score_colours(score: np.ndarray) -> np.ndarray:
+    """(n, 3) uint8 colours of scores (n,) in [0, 1] (the placement's reachability map)."""
+    s = np.clip(np.nan_to_num(np.asarray(score, dtype=float), nan=0.0), 0.0, 1.0) * (len(SCORE_COLOURS) - 1)
+    k = np.minimum(np.floor(s).astype(int), len(SCORE_COLOURS) - 2)
+    f = (s - k)[:, None]
+    return np.round(SCORE_COLOURS[k] * (1.0 - f) + SCORE_COLOURS[k + 1] * f).astype(np.uint8)

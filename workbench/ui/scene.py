@@ -355,6 +355,23 @@ class SceneDrawer:
             )
         self.draw_mesh(plan, self.controls.colour_by(), self.shown_coverage())
 
+    def draw_reach_map(self, reach_map: Any | None) -> None:
+        """The placement search's reachability map (:class:`~workbench.robot.placement.ReachMap`) as
+        coloured tiles on the table top, red (no scan line reachable) to green (all); removed for None."""
+        self.remove("/cell/reach_map")
+        if reach_map is None:
+            return
+        pts = reach_map.points()
+        if not len(pts):
+            return
+        top = float(np.asarray(self.cell.T_base_table)[2, 3] + 0.5 * self.cell.table_size_mm[2]) + 2.0
+        xyz = np.column_stack([pts[:, :2], np.full(len(pts), top)]).astype(np.float32)
+        self.handles["/cell/reach_map"] = self.server.scene.add_point_cloud(
+            "/cell/reach_map", points=xyz, colors=draw.score_colours(pts[:, 2]),
+            point_size=float(0.6 * abs(reach_map.u_mm[1] - reach_map.u_mm[0])) if len(reach_map.u_mm) > 1 else 40.0,
+            point_shape="square", precision="float32", visible=bool(self.controls.show_cell.value),
+        )
+
     def clear_sim(self) -> None:
         """A new plan or placement: the simulated scan no longer fits (under ``lock``)."""
         with self.state.lock:
@@ -368,6 +385,7 @@ class SceneDrawer:
             "/part/axes": c.show_axes, "/part/axis_tips": c.show_axes, "/part/rectangles": c.show_rectangles,
             "/part/lines": c.show_lines, "/part/direction_marks": c.show_lines,
             "/part/viewpoints": c.show_viewpoints, "/part/moves": c.show_moves, "/cell/table": c.show_cell,
+            "/cell/reach_map": c.show_cell,
             "/cloud": c.show_cloud,
         }
         with self.lock:

@@ -38,15 +38,22 @@ class PlanRequest:
 RobotStage = Callable[[Plan, np.ndarray, Callable[[], bool]], Any]
 
 
+#: Robot-wave jobs: the robot stages at the placement shown; the automatic placement keeping the
+#: placement shown when it exports every line (a new part); the automatic placement (the button).
+STAGES, PLACE_NEW_PART, PLACE_SEARCH = "stages", "new-part", "search"
+
+
 @dataclass(frozen=True)
 class RobotRequest:
-    """A robot-wave job: a published plan at a placement (with both generations)."""
+    """A robot-wave job: a published plan at a placement (with both generations); ``job`` is
+    :data:`STAGES`, :data:`PLACE_NEW_PART` or :data:`PLACE_SEARCH`."""
 
     plan_generation: int
     plan: Plan
     placement_generation: int
     placement: Placement
     submitted: float  # perf_counter()
+    job: str = STAGES
 
 
 @dataclass(frozen=True)
@@ -123,6 +130,24 @@ class AppState:
         self.robot_result: RobotResult | None = None
         self.sim_result: SimResult | None = None
         self.sim_running = False
+        #: the next plan of the part places it automatically (the first part, a new upload or part choice)
+        self.place_pending = True
+        #: the last automatic placement (a PlacementResult) and the placement generation it made
+        self.placement_search: Any | None = None
+        self.placement_search_generation = -1
+        #: the running placement search: (fraction 0..1, what it does), None when none runs
+        self.placement_progress: tuple[float, str] | None = None
+
+    def placement_record(self) -> dict | None:
+        """The plan.json ``placement`` record of the placement shown: the
+        search's when the automatic placement made it, else the placement as given."""
+        from workbench.robot.placement import user_placement_record
+
+        with self.lock:
+            r = self.placement_search
+            if r is not None and self.placement_search_generation == self.placement_generation:
+                return r.report()
+            return user_placement_record(self.placement.T_base_part)
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""

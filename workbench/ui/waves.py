@@ -29,7 +29,7 @@ from workbench.plan.pipeline import Pipeline, Plan
 from workbench.robot.cell import Cell
 from workbench.robot.errors import RobotCancelled
 from workbench.ui import draw
-from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotStage, SimRequest, SimResult
+from workbench.ui.state import STAGES, AppState, PlanRequest, RobotRequest, RobotStage, SimRequest, SimResult
 from workbench.ui.worker import LatestWorker
 
 log = logging.getLogger("workbench.ui")
@@ -48,6 +48,8 @@ class Waves:
         on_refused: Callable[[], None],
         on_robot: Callable[[RobotRequest, Any, str | None, float, float], None],
         on_sim: Callable[[int, SimResult], None],
+        on_place: Callable[[RobotRequest, Any, str | None, float], None] | None = None,
+        on_place_progress: Callable[[float, str], None] | None = None,
     ) -> None:
         from workbench.robot.kinematics import RobotModel
 
@@ -56,6 +58,9 @@ class Waves:
         self.robot_enabled = robot_enabled
         self.errors = errors
         self._on_plan, self._on_refused, self._on_robot, self._on_sim = on_plan, on_refused, on_robot, on_sim
+        self._on_place = on_place
+        self._on_place_progress = on_place_progress or (lambda fraction, text: None)
+        self.custom_robot_stage = robot_stage is not None
         self._pipeline = Pipeline()
         # One RobotModel per thread that uses one (pinocchio data is not thread-safe).
         self._robot_model = RobotModel.from_cell(cell) if robot_enabled else None
@@ -73,17 +78,21 @@ class Waves:
         """Queue a re-plan (the latest request wins); returns its generation."""
         return self.plan_worker.submit(request)
 
-    def submit_robot(self) -> None:
-        """Queue the robot stages of the state's plan at its placement (nothing without robot or plan)."""
+    def submit_robot(self, job: str = STAGES) -> None:
+        """Queue a robot-wave ``job`` (default: the robot stages) of the state's plan at its placement
+        (nothing without robot or plan). A placement search needs the default robot stage (not a
+        ``robot_stage`` hook) and a placement callback; otherwise the robot stages run."""
         if not self.robot_enabled:
             return
+        if job != STAGES and (self.custom_robot_stage or self._on_place is None):
+            job = STAGES
         state = self.state
         with state.lock:
             plan = state.plan
             if plan is None:
                 return
             request = RobotRequest(
-                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter()
+                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job
             )
         self.robot_worker.submit(request)
 
@@ -157,6 +166,9 @@ class Waves:
 
         if cancelled():
             return  # a newer plan or placement is on its way and brings its own robot wave
+        if req.job != STAGES:
+            self._place_job(req, cancelled)
+            return
         start = time.perf_counter()
         program, error = None, None
         try:
@@ -171,6 +183,30 @@ class Waves:
             error = f"internal error {type(exc).__name__}: {exc}"
         elapsed = time.perf_counter() - start
         self._on_robot(req, program, error, elapsed, time.perf_counter())
+
+    def _place_job(self, req: RobotRequest, cancelled: Callable[[], bool]) -> None:
+        """The automatic placement (robot/placement.py) from the placement shown, with progress."""
+        from workbench.robot.placement import PlacementSettings, auto_place
+        from workbench.ui.state import PLACE_NEW_PART
+
+        start = time.perf_counter()
+        result, error = None, None
+        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
+        try:
+            result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
+                                start=req.placement.T_base_part, progress=self._on_place_progress,
+                                cancelled=cancelled)  # fmt: skip
+        except RobotCancelled:
+            self._on_place_progress(-1.0, "")
+            return
+        except WorkbenchError as exc:
+            error = str(exc)
+        except Exception as exc:
+            log.exception("placement search failed")
+            self.errors.append(f"placement search: {type(exc).__name__}: {exc}")
+            error = f"internal error {type(exc).__name__}: {exc}"
+        assert self._on_place is not None
+        self._on_place(req, result, error, time.perf_counter() - start)
 
     # -- the simulation wave
 
