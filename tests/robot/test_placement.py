@@ -120,3 +120,37 @@ def test_benchmark_patch_keeps_its_cell_placement(tmp_path, cell):
     assert doc["placement"]["mode"] == "cell" and not doc["placement"]["searched"]
     assert np.allclose(doc["frames"]["T_base_part"], cell.T_base_part)
     assert doc["robot"]["counts"]["lines_exported"] == doc["robot"]["counts"]["lines"]
+
+
+def test_cli_places_automatically_and_simulate_recreates_at_that_placement(tmp_path, capsys):
+    """`workbench plan` with a cell whose placement is out of reach places the plate automatically;
+    plan.json and RAPID carry the chosen placement and `workbench simulate` re-creates the program there."""
+    import trimesh
+    import yaml
+
+    from workbench.cli import main
+    from workbench.robot.cell import DEFAULT_CELL_PATH
+
+    doc = yaml.safe_load(DEFAULT_CELL_PATH.read_text())
+    doc["robot"]["urdf"] = str((DEFAULT_CELL_PATH.parent / doc["robot"]["urdf"]).resolve())
+    doc["table"].update(size=[2400.0, 800.0, 590.0], centre=[2300.0, 0.0, 295.0])
+    doc["part"]["T_base_part"] = {"x": 3300.0, "y": 0.0, "z": 600.0}
+    cell_file = tmp_path / "cell.yaml"
+    cell_file.write_text(yaml.safe_dump(doc))
+    v = np.array([[-200.0, -60.0, 0.0], [200.0, -60.0, 0.0], [200.0, 60.0, 0.0], [-200.0, 60.0, 0.0]])
+    stl = tmp_path / "plate.stl"
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False).export(stl)
+    out = tmp_path / "out"
+    assert main(["plan", str(stl), "--step", "8", "--cell", str(cell_file), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "part placed automatically: x " in printed and "why: " in printed and "reach score: " in printed
+    plan_doc = json.loads((out / "plan.json").read_text())
+    T = np.array(plan_doc["frames"]["T_base_part"])
+    assert plan_doc["placement"]["mode"] == "auto" and T[0, 3] < 2800.0
+    assert plan_doc["robot"]["counts"]["lines_exported"] == plan_doc["robot"]["counts"]["lines"]
+    from workbench.export.rapid import _pose_text
+
+    assert f"wobjdata wobjPart := [FALSE,TRUE,\"\",{_pose_text(T)}" in (out / "program.mod").read_text()
+    assert main(["simulate", str(out), "--no-deviation"]) == 0
+    sim = json.loads((out / "simulation.json").read_text())
+    assert sim["coverage"]["overall"] > 0.95

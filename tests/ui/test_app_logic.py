@@ -252,7 +252,7 @@ def test_accept_and_export_gating(app):
 
     c.accept.value = True  # a click
     assert app.accepted_plan is app.plan and app.accepted_program is app.program
-    files, notes = program_files(app.plan, app.program)
+    files, notes = program_files(app.plan, app.program, placement=app.state.placement_record())
     assert app.export_files == (files, notes) and notes == []
     assert not c.export_csv.disabled and not c.export_json.disabled and not c.export_mod.disabled
     c.export_csv.value = True
