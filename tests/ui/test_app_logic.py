@@ -18,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from ui_support import PARTS
+from ui_support import PARTS, far_cell, plate_stl
 
 from workbench.export.csv import ROBOT_CSV_COLUMNS
 from workbench.export.outputs import program_files
@@ -792,41 +792,16 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
 # ------------------------------------------------------------------------------------ automatic placement
 
 
-def _plate_stl(length: float = 400.0, width: float = 120.0) -> bytes:
-    """A flat plate (an open surface, normals up) as STL bytes, mm."""
-    import trimesh
-
-    n = 8
-    x = np.linspace(0.0, 1.0, n + 1)
-    xx, yy = np.meshgrid(x, x, indexing="ij")
-    v = np.stack([xx * length - length / 2, yy * width - width / 2, np.zeros_like(xx)], axis=-1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    a = (i * (n + 1) + j).ravel()
-    faces = np.concatenate([np.stack([a, a + n + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + 1], 1)])
-    return trimesh.Trimesh(v, faces, process=False).export(file_type="stl")
-
-
-def far_cell():
-    """The default cell with a 2.4 m table (x 1100 to 3500 mm) and the part's default placement at
-    its far end, out of the arm's reach."""
-    from workbench.frames import make_pose
-    from workbench.robot.cell import load_cell
-
-    return load_cell().replace(table_size_mm=[2400.0, 800.0, 590.0],
-                               T_base_table=make_pose(np.eye(3), [2300.0, 0.0, 295.0]),
-                               T_base_part=make_pose(np.eye(3), [3300.0, 0.0, 600.0]))
-
-
 def test_upload_places_the_part_automatically_and_the_button_searches(make_app, tmp_path):
     plate = tmp_path / "plate.stl"
-    plate.write_bytes(_plate_stl())
+    plate.write_bytes(plate_stl())
     app = make_app(str(plate), cell=far_cell(), default_stage=True, wait=False)
     app.controls.step.value = 8.0
     assert app.wait_idle(120)
     assert app.placement.x_mm < 2800.0  # the first part is placed automatically too
     app.set_placement(x_mm=3300.0)  # a user placement is respected (no search) ...
     assert app.wait_idle(60) and app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] == 0
-    assert app.load_upload("narrow_plate.stl", _plate_stl(width=100.0))  # ... until a new part comes
+    assert app.load_upload("narrow_plate.stl", plate_stl(width=100.0))  # ... until a new part comes
     assert app.wait_idle(120)
     placement = app.placement
     assert placement.x_mm < 2800.0 and placement.z_mm == 600.0  # moved within reach, height kept

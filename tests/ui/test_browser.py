@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from ui_support import PARTS, REPO, free_port
+from ui_support import PARTS, REPO, far_cell, free_port, plate_stl
 
 from workbench.export.csv import ROBOT_CSV_COLUMNS
 
@@ -242,3 +242,33 @@ def test_simulate_scan_shows_the_coverage(app, page):
     assert f"Coverage {100 * app.coverage.overall:.1f}%" in text.inner_text()
     page.get_by_text(re.compile(r"^coverage$")).first.wait_for()  # the summary row
     assert "/cloud" in app._handles
+
+
+def test_upload_places_the_part_automatically(browser, tmp_path):
+    """An upload the cell's placement cannot reach (the part's default at the far end of a long
+    table): the part moves to the chosen placement and the summary shows every line exported."""
+    from workbench.ui.app import WorkbenchApp
+
+    app = WorkbenchApp("rotary", port=free_port(), cell=far_cell())
+    try:
+        app.controls.step.value = 8.0
+        app.set_placement(x_mm=3300.0)
+        assert app.wait_idle(120)
+        context, page = open_page(app, browser, 960, 640)
+        try:
+            stl = tmp_path / "plate.stl"
+            stl.write_bytes(plate_stl(width=100.0))
+            page.locator("input[type=file][accept='.stl']").set_input_files(str(stl))
+            wait_for(lambda: app.part.name == "plate" and app.wait_idle(0.1) and app.program is not None,
+                     timeout=120, what="the automatic placement of the upload")
+            assert app.placement.x_mm < 2800.0
+            n = app.program.counts["lines"]
+            assert n > 0 and app.program.counts["lines_exported"] == n
+            page.get_by_text(f"{n} of {n}", exact=True).first.wait_for()  # the summary's lines exported
+            page.get_by_text(re.compile(r"^Automatic placement: ")).first.wait_for()
+            assert "/cell/reach_map" in app._handles
+        finally:
+            context.close()
+    finally:
+        app.stop()
+    assert app.errors == []

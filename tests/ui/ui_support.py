@@ -5,6 +5,8 @@ from __future__ import annotations
 import socket
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[2]
 PARTS = REPO / "parts"
 
@@ -14,3 +16,28 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def plate_stl(length: float = 400.0, width: float = 120.0) -> bytes:
+    """A flat plate (an open surface, normals up) as STL bytes, mm."""
+    import trimesh
+
+    n = 8
+    x = np.linspace(0.0, 1.0, n + 1)
+    xx, yy = np.meshgrid(x, x, indexing="ij")
+    v = np.stack([xx * length - length / 2, yy * width - width / 2, np.zeros_like(xx)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = (i * (n + 1) + j).ravel()
+    faces = np.concatenate([np.stack([a, a + n + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + 1], 1)])
+    return trimesh.Trimesh(v, faces, process=False).export(file_type="stl")
+
+
+def far_cell():
+    """The default cell with a 2.4 m table (x 1100 to 3500 mm) and the part's default placement at
+    its far end, out of the arm's reach."""
+    from workbench.frames import make_pose
+    from workbench.robot.cell import load_cell
+
+    return load_cell().replace(table_size_mm=[2400.0, 800.0, 590.0],
+                               T_base_table=make_pose(np.eye(3), [2300.0, 0.0, 295.0]),
+                               T_base_part=make_pose(np.eye(3), [3300.0, 0.0, 600.0]))

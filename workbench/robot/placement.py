@@ -13,7 +13,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    the two orientations, each sample has an arm configuration inside the joint limits
    (:func:`~workbench.robot.reach.reach_configurations`, the one call to the IK; arms without OPW parameters: the reach
    sphere only). The reach score is the fraction of lines reachable.
-3. Collision score (the best ``collision_candidates`` of step 2): the same samples' configurations
+3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
+   among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
    sample has a configuration that is reachable and collision-free.
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
@@ -53,6 +54,7 @@ class PlacementSettings:
     rz_step_deg: float = 45.0  # rotations about the vertical tried, from the start placement's
     samples_per_line: int = 2  # sample poses per scan line of the cheap tests (first and last)
     collision_candidates: int = 16  # candidates of the collision score (step 3)
+    reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
     max_full_runs: int = 4  # robot stage runs at most (step 4)
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
     keep_complete_start: bool = True  # keep the start placement when it exports every line
@@ -234,6 +236,25 @@ def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
             turn)  # fmt: skip
 
 
+def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandidate,
+                  tolerance: float) -> list[PlacementCandidate]:  # fmt: skip
+    """``n`` candidates for the collision score: among those whose reach score is within
+    ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
+    the best; 1 deg of turn counts as 3 mm), then the next best by reach."""
+    ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
+    near = [c for c in ranked if c.reach_lines >= ranked[0].reach_lines - tolerance]
+    xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg) for c in near])
+    pool = [0]
+    gap = np.full(len(near), np.inf)
+    while len(pool) < min(n, len(near)):
+        turn = np.abs(((xyr[:, 2] - xyr[pool[-1], 2] + 180.0) % 360.0) - 180.0)
+        gap = np.minimum(gap, np.hypot(*(xyr[:, :2] - xyr[pool[-1], :2]).T) + 3.0 * turn)
+        gap[pool] = -1.0
+        pool.append(int(np.argmax(gap)))
+    chosen = [near[k] for k in pool]
+    return chosen + [c for c in ranked if all(c is not d for d in chosen)][: n - len(chosen)]
+
+
 def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
     """``c`` is not a grid neighbour (same rotation, within one grid step) of a candidate run."""
     for d in done:
@@ -347,7 +368,7 @@ def auto_place(
 
     world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
                            T_base_part=start)  # fmt: skip
-    pool = sorted([start_c, *grid], key=lambda c: _cheap_key(c, start_c))[: max(1, s.collision_candidates)]
+    pool = _diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
     t1 = time.perf_counter()
     scored = []
     free_any = np.zeros(smp.n_lines, dtype=bool)
@@ -381,9 +402,6 @@ def auto_place(
         expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
         if runs and time.perf_counter() - t0 + expect > s.time_budget_s:
             break
-        best = min(runs, key=_full_key) if runs else None
-        if best is not None and (c.free_lines or 0.0) * smp.n_lines < (best.lines_exported or 0) - 0.5:
-            break  # cannot export more lines than its samples reach free (the list is sorted)
         if not _distinct(c, runs, s.grid_mm):
             continue
         check()
