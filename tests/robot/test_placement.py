@@ -154,3 +154,17 @@ def test_cli_places_automatically_and_simulate_recreates_at_that_placement(tmp_p
     assert main(["simulate", str(out), "--no-deviation"]) == 0
     sim = json.loads((out / "simulation.json").read_text())
     assert sim["coverage"]["overall"] > 0.95
+
+
+def test_bench_rows(small_plate, long_table):
+    from workbench.bench.placement import bench_placement, bench_placement_lines
+    from workbench.robot.placement import PlacementSettings
+
+    settings = PlacementSettings(grid_mm=200.0, rz_step_deg=90.0, max_full_runs=1)
+    (row,) = bench_placement({"plate": small_plate.part}, cell=long_table, settings=settings)
+    assert row["part"] == "plate" and row["searched"] and row["x_mm"] < 2800.0
+    assert row["lines_exported"] == row["lines"] == row["lines_any_run"] > 0
+    assert 0.0 <= row["added_s"] <= row["search_s"] and row["robot_runs"] == 1
+    assert row["coverage_planned"] > 0.9 and abs(row["coverage_gap_points"]) <= 1.0
+    lines = bench_placement_lines([row])
+    assert len(lines) == 3 and lines[2].startswith("| plate | x ")
