@@ -96,10 +96,7 @@ class Display:
             self.publish_times[gen] = done
             if len(self.publish_times) > RECORDS_KEPT:
                 self.publish_times.pop(next(iter(self.publish_times)))
-        with state.lock:
-            job = PLACE_NEW_PART if state.place_pending and plan.part is state.part else STAGES
-            state.place_pending = state.place_pending and job == STAGES
-        self.waves.submit_robot(job)
+        self.waves.submit_robot(self._robot_job())
         self.presenter.render_status()
 
     def after_refusal(self) -> None:
@@ -107,7 +104,7 @@ class Display:
         with self.state.lock:
             missing = self.robot_enabled and self.state.plan is not None and self.state.current_robot_result() is None
         if missing and not self.waves.robot_worker.busy():
-            self.waves.submit_robot()
+            self.waves.submit_robot(self._robot_job())
         self.presenter.render_status()
         self.presenter.render_accept()
 
@@ -153,6 +150,14 @@ class Display:
             self.presenter.render_status()
             self.server.flush()
 
+    def _robot_job(self) -> str:
+        """The robot-wave job of the plan shown: a new part is placed automatically (again on a
+        newer plan, until a search delivers or the user places the part), else the robot stages."""
+        with self.state.lock:
+            state = self.state
+            return PLACE_NEW_PART if state.place_pending and state.plan is not None and \
+                state.plan.part is state.part else STAGES
+
     def place_automatically(self, notify: Any) -> bool:
         """Queue the placement search (:data:`PLACE_SEARCH`) of the plan shown; False and
         ``notify(title, body)`` when there is no current plan or no robot."""
@@ -188,6 +193,7 @@ class Display:
                 state.placement_progress = None
                 if gen != state.plan_generation or pgen != state.placement_generation:
                     return
+                state.place_pending = False
                 if result is None:
                     state.robot_result = RobotResult(gen, pgen, req.placement, None, error, elapsed_s)
                 else:
@@ -234,6 +240,7 @@ class Display:
             with state.lock:
                 if placement == state.placement:
                     return
+                state.place_pending = False  # a placement given by the user is kept
                 state.placement = placement
                 state.placement_generation += 1
                 state.clear_acceptance()
