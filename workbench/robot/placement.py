@@ -265,7 +265,7 @@ def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: fl
 
 
 def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
-            lines_any: int) -> str:  # fmt: skip
+            free_any: int) -> str:  # fmt: skip
     """Why this placement, in words."""
     total = chosen.lines or 0
     what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
@@ -278,12 +278,13 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
         else:
             why += f" (cycle {chosen.cycle_s:.1f} s)"
     else:
-        why = (f"it exports {chosen.lines_exported} of {total} scan lines, the most of any placement tried; "
-               f"{total - lines_any} lines are left out at every placement tried (out of reach or colliding)")
+        why = (f"it exports {chosen.lines_exported} of {total} scan lines, the most of the {len(runs)} "
+               f"placement(s) run through the robot stages; {free_any} lines have their sample poses reachable "
+               f"and collision-free at some placement scored, {total - free_any} at none")
     if chosen is start:
-        return f"{what}: the start placement is kept, {why}"
+        return f"{what}: the current placement is kept, {why}"
     gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
-    vs = f" ({gain:+d} lines against the start placement)" if gain is not None else ""
+    vs = f" ({gain:+d} lines against the current placement)" if gain is not None else ""
     return f"{what}: {chosen.label}, {why}{vs}"
 
 
@@ -322,7 +323,7 @@ def auto_place(
         return program, _full(program, c, time.perf_counter() - t)
 
     smp = line_samples(plan, s.samples_per_line)
-    say(0.02, "placement: reach test of the start placement")
+    say(0.02, "placement: reach test of the current placement")
     start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start, *[
         float(v[0]) for v in reach_scores(start[None], smp, cell, robot, check)])  # fmt: skip
     programs: dict[int, RobotProgram] = {}
@@ -339,13 +340,13 @@ def auto_place(
     if start_program is not None:
         start_c = record(_full(start_program, start_c, 0.0), start_program)
     elif s.keep_complete_start and start_c.reach_lines == 1.0:
-        say(0.05, "placement: robot stages at the start placement")
+        say(0.05, "placement: robot stages at the current placement")
         program, start_c = run(start_c)
         start_c = record(start_c, program)
     if start_c.lines_exported is not None and start_c.lines_exported == start_c.lines and s.keep_complete_start:
         stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=1)
         return PlacementResult(start, programs[id(start_c)], (start_c,), 0,
-                               f"the start placement ({start_c.label}) exports all {start_c.lines} scan lines: "
+                               f"the current placement ({start_c.label}) exports all {start_c.lines} scan lines: "
                                f"kept, no search (cycle {start_c.cycle_s:.1f} s)", None, False, stats)  # fmt: skip
 
     # 1-2: the grid and its reach map
@@ -416,7 +417,7 @@ def auto_place(
     candidates = list(latest.values())
     stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
     say(1.0, f"placement: {chosen_c.label}")
-    reason = _reason(chosen_c, runs, start_c, len(candidates), len(exported_any))
+    reason = _reason(chosen_c, runs, start_c, len(candidates), max(int(free_any.sum()), len(exported_any)))
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
                            candidates.index(chosen_c), reason, reach_map, True, stats)  # fmt: skip
 
