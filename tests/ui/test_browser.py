@@ -252,8 +252,9 @@ def test_upload_places_the_part_automatically(browser, tmp_path):
     app = WorkbenchApp("rotary", port=free_port(), cell=far_cell())
     try:
         app.controls.step.value = 8.0
+        assert app.wait_idle(120)  # the first part is placed automatically; put it back out of reach
         app.set_placement(x_mm=3300.0)
-        assert app.wait_idle(120)
+        assert app.wait_idle(60) and app.program.counts["lines_exported"] == 0
         context, page = open_page(app, browser, 960, 640)
         try:
             stl = tmp_path / "plate.stl"
