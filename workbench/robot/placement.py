@@ -11,15 +11,17 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
    repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
    the two orientations, each sample has an arm configuration inside the joint limits
-   (:func:`~workbench.robot.reach.reach_configurations`, the one call to the IK; arms without OPW parameters: the reach
-   sphere only). The reach score is the fraction of lines reachable.
+   (:func:`~workbench.robot.reach.reach_configurations`, the one call to the IK; arms without OPW
+   parameters: the reach sphere only). The reach score is the fraction of the scan poses on
+   reachable lines (a line weighs its poses: its area), beside the fraction of lines.
 3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
    among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
    sample has a configuration that is reachable and collision-free.
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
-   ``time_budget_s`` (at least one run, at most ``max_full_runs``): the choice is the most lines
-   exported, then the most scan poses exported, then the shortest cycle.
+   ``time_budget_s`` (at least one run, at most ``max_full_runs``): the choice is a placement that
+   exports every line if one does, then the most scan poses exported (many short lines can cover
+   less than a few long ones), the most lines, the shortest cycle.
 
 With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
 placement is tried first and kept, without a search, when its program exports every scan line.
@@ -114,8 +116,8 @@ class PlacementCandidate:
 class ReachMap:
     """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
     and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
-    ``score`` (nr, nv, nu): the fraction of scan lines reachable, NaN where the part does not fit on
-    the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
+    ``score`` (nr, nv, nu): the fraction of the scan poses on reachable lines, NaN where the part
+    does not fit on the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
 
     u_mm: np.ndarray
     v_mm: np.ndarray
@@ -223,16 +225,20 @@ def _exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
 
 
 def _full_key(c: PlacementCandidate) -> tuple:
-    """Sort key of candidates with robot stages: most lines, most scan poses, shortest cycle."""
-    return (-(c.lines_exported or 0), -round(c.scan_exported_fraction or 0.0, 4), c.cycle_s or math.inf)
+    """Sort key of candidates with robot stages: every line first, then the most scan poses
+    exported (a line's poses measure its area: more short lines can cover less), the most lines,
+    the shortest cycle."""
+    complete = c.lines is not None and c.lines_exported == c.lines
+    return (not complete, -round(c.scan_exported_fraction or 0.0, 4), -(c.lines_exported or 0),
+            c.cycle_s or math.inf)  # fmt: skip
 
 
 def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
-    """Sort key of the cheap scores: collision-free lines, then reach (best first); ties go to the
-    placement nearest ``start`` (position, then turn)."""
+    """Sort key of the cheap scores: scan poses on collision-free lines, such lines, then the same
+    for reach (best first); ties go to the placement nearest ``start`` (position, then turn)."""
     turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
-    return (-round(c.free_lines if c.free_lines is not None else -1.0, 9), -round(c.free_poses or 0.0, 9),
-            -round(c.reach_lines, 9), -round(c.reach_poses, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
+    return (-round(c.free_poses if c.free_poses is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
+            -round(c.reach_poses, 9), -round(c.reach_lines, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
             turn)  # fmt: skip
 
 
@@ -242,7 +248,7 @@ def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandi
     ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
     the best; 1 deg of turn counts as 3 mm), then the next best by reach."""
     ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
-    near = [c for c in ranked if c.reach_lines >= ranked[0].reach_lines - tolerance]
+    near = [c for c in ranked if c.reach_poses >= ranked[0].reach_poses - tolerance]
     xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg) for c in near])
     pool = [0]
     gap = np.full(len(near), np.inf)
@@ -278,7 +284,8 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
         else:
             why += f" (cycle {chosen.cycle_s:.1f} s)"
     else:
-        why = (f"it exports {chosen.lines_exported} of {total} scan lines, the most of the {len(runs)} "
+        why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
+               f"{100 * (chosen.scan_exported_fraction or 0):.0f}% of the scan poses, the most of the {len(runs)} "
                f"placement(s) run through the robot stages; {free_any} lines have their sample poses reachable "
                f"and collision-free at some placement scored, {total - free_any} at none")
     if chosen is start:
@@ -360,7 +367,7 @@ def auto_place(
     score = np.full((len(rz), len(v), len(u)), np.nan)
     grid: list[PlacementCandidate] = []
     for k, (iu, iv, ir, x, y, r) in enumerate(rows):
-        score[ir, iv, iu] = lines[k]
+        score[ir, iv, iu] = poses[k]
         grid.append(PlacementCandidate(x, y, r, Ts[k], float(lines[k]), float(poses[k])))
     reach_map = ReachMap(u, v, rz, score, T_bt)
 

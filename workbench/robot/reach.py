@@ -119,11 +119,13 @@ def reach_configurations(F: np.ndarray, robot: RobotModel) -> tuple[np.ndarray |
 @dataclass
 class Samples:
     """Sample scanner poses of every scan line: ``T`` (2N, 4, 4) part frame, the N planned then the
-    N turned 180 deg; ``line`` (N,) line number (sorted), ``starts`` (L,) first sample of each line."""
+    N turned 180 deg; ``line`` (N,) line number (sorted), ``starts`` (L,) first sample of each line,
+    ``poses`` (L,) the line's scan poses (its weight: a line's poses measure its area)."""
 
     T: np.ndarray
     line: np.ndarray
     starts: np.ndarray
+    poses: np.ndarray
 
     @property
     def n_lines(self) -> int:
@@ -135,32 +137,34 @@ def line_samples(plan: Plan, per_line: int) -> Samples:
 
     path = plan.path
     T_nom = make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions)
-    idx, line = [], []
+    idx, line, poses = [], [], []
     for b in layer_blocks(path):
         for t in range(len(b.lines)):
             rows = b.lines[t]
             pick = np.unique(np.round(np.linspace(0, len(rows) - 1, max(2, per_line))).astype(int))
             idx.append(rows[pick])
             line.append(np.full(len(pick), len(line)))
+            poses.append(len(rows))
     idx_a = np.concatenate(idx) if idx else np.zeros(0, dtype=int)
     line_a = np.concatenate(line) if line else np.zeros(0, dtype=int)
     T = T_nom[idx_a]
     starts = np.flatnonzero(np.r_[True, np.diff(line_a) != 0]) if len(line_a) else np.zeros(0, dtype=int)
-    return Samples(np.concatenate([T, T @ RZ180]), line_a, starts)
+    return Samples(np.concatenate([T, T @ RZ180]), line_a, starts, np.asarray(poses, dtype=float))
 
 
 def line_scores(pose_ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, float]:
     """pose_ok (2, N): per line (L,) True when all samples are ok in one orientation; and the
-    fraction of samples ok in some orientation."""
+    fraction of the scan poses that lie on those lines."""
     if smp.n_lines == 0:
         return np.zeros(0, dtype=bool), 1.0
-    per_flip = np.logical_and.reduceat(pose_ok, smp.starts, axis=1)  # (2, L)
-    return per_flip.any(axis=0), float(pose_ok.any(axis=0).mean())
+    line_ok = np.logical_and.reduceat(pose_ok, smp.starts, axis=1).any(axis=0)  # (L,)
+    return line_ok, float((smp.poses * line_ok).sum() / max(smp.poses.sum(), 1.0))
 
 
 def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(C,) fraction of lines and of samples reachable at each placement Ts (C, 4, 4)."""
+    """(C,) fraction of the lines and of the scan poses (on those lines) reachable at each
+    placement Ts (C, 4, 4)."""
     T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
     n = len(local)
@@ -180,7 +184,7 @@ def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
 
 def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[np.ndarray, float]:
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
-    orientation, and the fraction of samples that are (in some orientation)."""
+    orientation, and the fraction of the scan poses on those lines."""
     world.set_part_pose(T)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
