@@ -19,7 +19,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
    sample has a configuration that is reachable and collision-free.
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
-   ``time_budget_s`` (at least one run, at most ``max_full_runs``): the choice is a placement that
+   ``time_budget_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
+   its collision score is within ``start_margin`` of the best run's: the choice is a placement that
    exports every line if one does, then the most scan poses exported (many short lines can cover
    less than a few long ones), the most lines, the shortest cycle.
 
@@ -60,6 +61,7 @@ class PlacementSettings:
     max_full_runs: int = 4  # robot stage runs at most (step 4)
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
     keep_complete_start: bool = True  # keep the start placement when it exports every line
+    start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
 
 
 @dataclass(frozen=True, eq=False)
@@ -377,6 +379,8 @@ def auto_place(
     world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
                            T_base_part=start)  # fmt: skip
     pool = _diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
+    if all(c is not start_c for c in pool):
+        pool.append(start_c)  # the fallback: scored always
     t1 = time.perf_counter()
     scored = []
     free_any = np.zeros(smp.n_lines, dtype=bool)
@@ -415,6 +419,13 @@ def auto_place(
         check()
         say(0.4 + 0.55 * len(runs) / s.max_full_runs, f"placement: robot stages at {c.label}")
         program, full_c = run(c)
+        record(full_c, program)
+    start_now = next(c for c in scored if c.key == start_c.key)
+    best_free = max((c.free_poses or 0.0) for c in runs)
+    if start_now.lines_exported is None and (start_now.free_poses or 0.0) >= best_free - s.start_margin:
+        check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
+        say(0.95, f"placement: robot stages at the current placement {start_now.label}")
+        program, full_c = run(start_now)
         record(full_c, program)
     stats["robot_s"] = time.perf_counter() - t1
     chosen_c = min(runs, key=_full_key)
