@@ -168,3 +168,15 @@ def test_bench_rows(small_plate, long_table):
     assert row["coverage_planned"] > 0.9 and abs(row["coverage_gap_points"]) <= 1.0
     lines = bench_placement_lines([row])
     assert len(lines) == 3 and lines[2].startswith("| plate | x ")
+
+
+def test_choice_prefers_complete_then_scan_poses_then_cycle():
+    from workbench.robot.placement import PlacementCandidate, _full_key
+
+    def cand(lines_exported, scan, cycle):
+        return PlacementCandidate(0.0, 0.0, 0.0, np.eye(4), 1.0, 1.0, None, None, lines_exported, 10, scan, cycle)
+
+    many_short, few_long = cand(8, 0.5, 50.0), cand(5, 0.8, 60.0)
+    assert min([many_short, few_long], key=_full_key) is few_long  # more area beats more lines
+    complete_slow, complete_fast = cand(10, 1.0, 90.0), cand(10, 1.0, 80.0)
+    assert min([few_long, complete_slow, complete_fast], key=_full_key) is complete_fast
