@@ -170,11 +170,12 @@ def test_bench_rows(small_plate, long_table):
     assert len(lines) == 3 and lines[2].startswith("| plate | x ")
 
 
-def test_choice_prefers_complete_then_scan_poses_then_cycle():
+def test_choice_prefers_complete_then_area_then_cycle():
     from workbench.robot.placement import PlacementCandidate, _full_key
 
-    def cand(lines_exported, scan, cycle):
-        return PlacementCandidate(0.0, 0.0, 0.0, np.eye(4), 1.0, 1.0, None, None, lines_exported, 10, scan, cycle)
+    def cand(lines_exported, area, cycle):
+        return PlacementCandidate(0.0, 0.0, 0.0, np.eye(4), 1.0, 1.0, None, None, lines_exported, 10, area, cycle,
+                                  1.0, area)
 
     many_short, few_long = cand(8, 0.5, 50.0), cand(5, 0.8, 60.0)
     assert min([many_short, few_long], key=_full_key) is few_long  # more area beats more lines

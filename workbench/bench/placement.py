@@ -71,7 +71,7 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
             "lines_free_any_sampled": result.stats.get("lines_free_any_sampled"),
             "robot_runs": sum(1 for x in result.candidates if x.lines_exported is not None),
             "search_s": total, "added_s": result.added_s, "chosen_robot_s": c.robot_s,
-            "cycle_s": float(p.timing["cycle_s"]),
+            "cycle_s": float(p.timing["cycle_s"]), "area_exported_fraction": c.area_exported_fraction,
             "unreachable": int(p.counts["unreachable"]), "colliding": int(p.counts["colliding"]),
         }  # fmt: skip
         if coverage:

@@ -50,7 +50,7 @@ def placement_lines(placement: dict) -> list[str]:
         c = placement["chosen"]
         lines.append(f"why: {placement['reason']}")
         lines.append(f"reach score: {c['lines_exported']} of {c['lines']} scan lines, "
-                     f"{100 * (c['scan_exported_fraction'] or 0):.1f}% of scan poses exported; cycle {c['cycle_s']:.1f} s; "
+                     f"{100 * (c['area_exported_fraction'] or 0):.1f}% of the area to scan; cycle {c['cycle_s']:.1f} s; "
                      f"placement search {placement['search_s']:.1f} s")  # fmt: skip
     elif placement.get("advice"):
         lines.append(f"placement: {placement['advice']}")

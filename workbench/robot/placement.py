@@ -12,8 +12,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
    the two orientations, each sample has an arm configuration inside the joint limits
    (:func:`~workbench.robot.reach.reach_configurations`, the one call to the IK; arms without OPW
-   parameters: the reach sphere only). The reach score is the fraction of the scan poses on
-   reachable lines (a line weighs its poses: its area), beside the fraction of lines.
+   parameters: the reach sphere only). The reach score is the fraction of the area the reachable
+   lines scan (a line weighs its share of its layer's area), beside the fraction of lines.
 3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
    among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
@@ -21,8 +21,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
    ``time_budget_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
    its collision score is within ``start_margin`` of the best run's: the choice is a placement that
-   exports every line if one does, then the most scan poses exported (many short lines can cover
-   less than a few long ones), the most lines, the shortest cycle.
+   exports every line if one does, then the most area scanned by the lines exported (many lines on
+   walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
 
 With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
 placement is tried first and kept, without a search, when its program exports every scan line.
@@ -43,7 +43,15 @@ from workbench.robot.errors import RobotCancelled
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.options import RobotOptions
 from workbench.robot.program import RobotProgram, run_robot_stages
-from workbench.robot.reach import free_lines, line_samples, placement_pose, reach_scores, table_grid, yaw_deg
+from workbench.robot.reach import (
+    Samples,
+    free_lines,
+    line_samples,
+    placement_pose,
+    reach_scores,
+    table_grid,
+    yaw_deg,
+)
 
 #: progress(fraction in [0, 1], what is being done)
 Progress = Callable[[float, str], None]
@@ -76,14 +84,15 @@ class PlacementCandidate:
     rz_deg: float
     T_base_part: np.ndarray
     reach_lines: float
-    reach_poses: float
+    reach_area: float
     free_lines: float | None = None
-    free_poses: float | None = None
+    free_area: float | None = None
     lines_exported: int | None = None
     lines: int | None = None
     scan_exported_fraction: float | None = None
     cycle_s: float | None = None
     robot_s: float | None = None
+    area_exported_fraction: float | None = None
 
     def __post_init__(self) -> None:
         T = np.array(self.T_base_part, dtype=float)
@@ -107,10 +116,11 @@ class PlacementCandidate:
 
         return {
             "x_mm": r(self.x_mm, 3), "y_mm": r(self.y_mm, 3), "rz_deg": r(self.rz_deg, 3),
-            "reach_lines": r(self.reach_lines), "reach_poses": r(self.reach_poses),
-            "free_lines": r(self.free_lines), "free_poses": r(self.free_poses),
+            "reach_lines": r(self.reach_lines), "reach_area": r(self.reach_area),
+            "free_lines": r(self.free_lines), "free_area": r(self.free_area),
             "lines_exported": self.lines_exported, "lines": self.lines,
-            "scan_exported_fraction": r(self.scan_exported_fraction), "cycle_s": r(self.cycle_s, 3),
+            "scan_exported_fraction": r(self.scan_exported_fraction),
+            "area_exported_fraction": r(self.area_exported_fraction), "cycle_s": r(self.cycle_s, 3),
         }  # fmt: skip
 
 
@@ -118,7 +128,7 @@ class PlacementCandidate:
 class ReachMap:
     """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
     and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
-    ``score`` (nr, nv, nu): the fraction of the scan poses on reachable lines, NaN where the part
+    ``score`` (nr, nv, nu): the fraction of the area the reachable lines scan, NaN where the part
     does not fit on the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
 
     u_mm: np.ndarray
@@ -205,15 +215,17 @@ class PlacementResult:
 # ------------------------------------------------------------------------------------ the search
 
 
-def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float) -> PlacementCandidate:
-    """``base`` with the figures of its robot stages."""
+def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: Samples) -> PlacementCandidate:
+    """``base`` with the figures of its robot stages (the area of ``smp``'s lines it exports)."""
     c = program.counts
     scan = max(int(c["scan_poses"]), 1)
     scan_exported = int((program.exported & (program.trigger == 1)).sum())
+    done = _exported_lines(program)
+    area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
     return PlacementCandidate(
-        base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_poses,
-        base.free_lines, base.free_poses, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
-        float(program.timing["cycle_s"]), elapsed,
+        base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_area,
+        base.free_lines, base.free_area, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
+        float(program.timing["cycle_s"]), elapsed, area,
     )  # fmt: skip
 
 
@@ -227,20 +239,20 @@ def _exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
 
 
 def _full_key(c: PlacementCandidate) -> tuple:
-    """Sort key of candidates with robot stages: every line first, then the most scan poses
-    exported (a line's poses measure its area: more short lines can cover less), the most lines,
-    the shortest cycle."""
+    """Sort key of candidates with robot stages: every line first, then the most area scanned by
+    the lines exported (more lines on walls and holes can cover less than a few on a face), the
+    most lines, the shortest cycle."""
     complete = c.lines is not None and c.lines_exported == c.lines
-    return (not complete, -round(c.scan_exported_fraction or 0.0, 4), -(c.lines_exported or 0),
+    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0),
             c.cycle_s or math.inf)  # fmt: skip
 
 
 def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
-    """Sort key of the cheap scores: scan poses on collision-free lines, such lines, then the same
+    """Sort key of the cheap scores: area of the collision-free lines, their number, then the same
     for reach (best first); ties go to the placement nearest ``start`` (position, then turn)."""
     turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
-    return (-round(c.free_poses if c.free_poses is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
-            -round(c.reach_poses, 9), -round(c.reach_lines, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
+    return (-round(c.free_area if c.free_area is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
+            -round(c.reach_area, 9), -round(c.reach_lines, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
             turn)  # fmt: skip
 
 
@@ -250,7 +262,7 @@ def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandi
     ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
     the best; 1 deg of turn counts as 3 mm), then the next best by reach."""
     ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
-    near = [c for c in ranked if c.reach_poses >= ranked[0].reach_poses - tolerance]
+    near = [c for c in ranked if c.reach_area >= ranked[0].reach_area - tolerance]
     xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg) for c in near])
     pool = [0]
     gap = np.full(len(near), np.inf)
@@ -287,7 +299,7 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
             why += f" (cycle {chosen.cycle_s:.1f} s)"
     else:
         why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
-               f"{100 * (chosen.scan_exported_fraction or 0):.0f}% of the scan poses, the most of the {len(runs)} "
+               f"{100 * (chosen.area_exported_fraction or 0):.0f}% of the area to scan, the most of the {len(runs)} "
                f"placement(s) run through the robot stages; {free_any} lines have their sample poses reachable "
                f"and collision-free at some placement scored, {total - free_any} at none")
     if chosen is start:
@@ -329,7 +341,7 @@ def auto_place(
     def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
         t = time.perf_counter()
         program = run_robot_stages(plan, cell, robot, T_base_part=c.T_base_part, options=options, cancelled=stop)
-        return program, _full(program, c, time.perf_counter() - t)
+        return program, _full(program, c, time.perf_counter() - t, smp)
 
     smp = line_samples(plan, s.samples_per_line)
     say(0.02, "placement: reach test of the current placement")
@@ -347,7 +359,7 @@ def auto_place(
         return c
 
     if start_program is not None:
-        start_c = record(_full(start_program, start_c, 0.0), start_program)
+        start_c = record(_full(start_program, start_c, 0.0, smp), start_program)
     elif s.keep_complete_start and start_c.reach_lines == 1.0:
         say(0.05, "placement: robot stages at the current placement")
         program, start_c = run(start_c)
@@ -391,8 +403,9 @@ def auto_place(
         free_any |= line_ok
         fl = float(line_ok.mean()) if len(line_ok) else 1.0
         full = c.lines_exported is not None
-        new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_poses, fl, fp,
-                                 c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s)  # fmt: skip
+        new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_area, fl, fp,
+                                 c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s,
+                                 c.area_exported_fraction)  # fmt: skip
         if full:
             programs[id(new)] = programs[id(c)]
             runs[runs.index(c)] = new
@@ -421,8 +434,8 @@ def auto_place(
         program, full_c = run(c)
         record(full_c, program)
     start_now = next(c for c in scored if c.key == start_c.key)
-    best_free = max((c.free_poses or 0.0) for c in runs)
-    if start_now.lines_exported is None and (start_now.free_poses or 0.0) >= best_free - s.start_margin:
+    best_free = max((c.free_area or 0.0) for c in runs)
+    if start_now.lines_exported is None and (start_now.free_area or 0.0) >= best_free - s.start_margin:
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
         say(0.95, f"placement: robot stages at the current placement {start_now.label}")
         program, full_c = run(start_now)

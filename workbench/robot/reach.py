@@ -120,12 +120,14 @@ def reach_configurations(F: np.ndarray, robot: RobotModel) -> tuple[np.ndarray |
 class Samples:
     """Sample scanner poses of every scan line: ``T`` (2N, 4, 4) part frame, the N planned then the
     N turned 180 deg; ``line`` (N,) line number (sorted), ``starts`` (L,) first sample of each line,
-    ``poses`` (L,) the line's scan poses (its weight: a line's poses measure its area)."""
+    ``area`` (L,) the surface a line scans (mm²: its layer's area shared by the layer's lines in
+    proportion to their poses), ``keys`` the lines' (plan layer, line) as the program numbers them."""
 
     T: np.ndarray
     line: np.ndarray
     starts: np.ndarray
-    poses: np.ndarray
+    area: np.ndarray
+    keys: tuple[tuple[int, int], ...]
 
     @property
     def n_lines(self) -> int:
@@ -137,33 +139,36 @@ def line_samples(plan: Plan, per_line: int) -> Samples:
 
     path = plan.path
     T_nom = make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions)
-    idx, line, poses = [], [], []
+    idx, line, area, keys = [], [], [], []
+    layers = plan.layers.layers
     for b in layer_blocks(path):
+        total = max(sum(len(r) for r in b.lines), 1)
         for t in range(len(b.lines)):
             rows = b.lines[t]
             pick = np.unique(np.round(np.linspace(0, len(rows) - 1, max(2, per_line))).astype(int))
             idx.append(rows[pick])
             line.append(np.full(len(pick), len(line)))
-            poses.append(len(rows))
+            area.append(layers[b.layer].area_mm2 * len(rows) / total)
+            keys.append((int(b.layer), int(path.line[rows[0]])))
     idx_a = np.concatenate(idx) if idx else np.zeros(0, dtype=int)
     line_a = np.concatenate(line) if line else np.zeros(0, dtype=int)
     T = T_nom[idx_a]
     starts = np.flatnonzero(np.r_[True, np.diff(line_a) != 0]) if len(line_a) else np.zeros(0, dtype=int)
-    return Samples(np.concatenate([T, T @ RZ180]), line_a, starts, np.asarray(poses, dtype=float))
+    return Samples(np.concatenate([T, T @ RZ180]), line_a, starts, np.asarray(area, dtype=float), tuple(keys))
 
 
 def line_scores(pose_ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, float]:
     """pose_ok (2, N): per line (L,) True when all samples are ok in one orientation; and the
-    fraction of the scan poses that lie on those lines."""
+    fraction of the scanned area those lines scan."""
     if smp.n_lines == 0:
         return np.zeros(0, dtype=bool), 1.0
     line_ok = np.logical_and.reduceat(pose_ok, smp.starts, axis=1).any(axis=0)  # (L,)
-    return line_ok, float((smp.poses * line_ok).sum() / max(smp.poses.sum(), 1.0))
+    return line_ok, float((smp.area * line_ok).sum() / max(smp.area.sum(), 1e-9))
 
 
 def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(C,) fraction of the lines and of the scan poses (on those lines) reachable at each
+    """(C,) fraction of the lines reachable and of the area they scan at each
     placement Ts (C, 4, 4)."""
     T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
@@ -184,7 +189,7 @@ def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
 
 def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[np.ndarray, float]:
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
-    orientation, and the fraction of the scan poses on those lines."""
+    orientation, and the fraction of the area those lines scan."""
     world.set_part_pose(T)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
