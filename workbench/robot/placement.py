@@ -461,12 +461,13 @@ def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --place
     c = user.counts
     if c["lines_exported"] == c["lines"]:
         return None
-    best = result.choice
-    if best.lines_exported is None or best.lines_exported <= c["lines_exported"]:
+    best, mine = result.choice, result.candidates[0]  # candidates[0]: the user's placement, run
+    if best is mine or best.lines_exported is None:
         return None
     return (
-        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines; the automatic "
-        f"placement ({best.label}) would export {best.lines_exported} (+{best.lines_exported - c['lines_exported']}), "
+        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines "
+        f"({100 * (mine.area_exported_fraction or 0):.0f}% of the area to scan); the automatic placement "
+        f"({best.label}) would export {best.lines_exported} ({100 * (best.area_exported_fraction or 0):.0f}%), "
         f"cycle {best.cycle_s:.1f} s: {how}"
     )
 
