@@ -181,3 +181,15 @@ def test_choice_prefers_complete_then_area_then_cycle():
     assert min([many_short, few_long], key=_full_key) is few_long  # more area beats more lines
     complete_slow, complete_fast = cand(10, 1.0, 90.0), cand(10, 1.0, 80.0)
     assert min([few_long, complete_slow, complete_fast], key=_full_key) is complete_fast
+
+
+def test_start_placement_run_in_the_search_is_a_candidate(small_plate, cell, robot):
+    """A search from a complete start (--placement auto): the start is scored, run, and can be chosen."""
+    from workbench.robot.placement import PlacementSettings, auto_place
+
+    settings = PlacementSettings(grid_mm=300.0, rz_step_deg=180.0, max_full_runs=1, keep_complete_start=False)
+    result = auto_place(small_plate, cell, robot, settings=settings)
+    assert result.searched
+    start = result.candidates[0]
+    assert start.lines_exported == start.lines  # the start ran (its score is the best's)
+    assert result.choice in result.candidates and result.choice.lines_exported == result.choice.lines

@@ -438,9 +438,10 @@ def auto_place(
     if start_now.lines_exported is None and (start_now.free_area or 0.0) >= best_free - s.start_margin:
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
         say(0.95, f"placement: robot stages at the current placement {start_now.label}")
-        program, full_c = run(start_now)
-        record(full_c, program)
+        program, start_c = run(start_now)
+        record(start_c, program)
     stats["robot_s"] = time.perf_counter() - t1
+    start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
     chosen_c = min(runs, key=_full_key)
     latest: dict[tuple, PlacementCandidate] = {}
     for c in [start_c, *runs, *scored, *grid]:  # the most informed version of each placement first
