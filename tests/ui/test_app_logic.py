@@ -818,6 +818,6 @@ def test_upload_places_the_part_automatically_and_the_button_searches(make_app, 
     assert np.allclose(doc["frames"]["T_base_part"], placement.T_base_part, atol=1e-6)
     app.set_placement(x_mm=3300.0)
     assert app.wait_idle(60) and app.program.counts["lines_exported"] == 0
-    assert app.place_automatically()  # the button
+    assert app.display.place_automatically()  # the button
     assert app.wait_idle(120) and app.placement.x_mm < 2800.0
     assert app.program.counts["lines_exported"] == app.program.counts["lines"]

@@ -4,18 +4,16 @@
 IRB 6640 cell file) and prints its URL. :class:`WorkbenchApp` wires the pieces of ``workbench.ui``
 together and gives them callbacks:
 
-* :mod:`~workbench.ui.state` holds what is shown (plan, placement, results, acceptance) with
-  generation counters; a result is shown only while its generations are current;
-* :mod:`~workbench.ui.waves` runs the geometry wave (re-plans off the callback threads, the latest
-  values win), the robot wave (the robot stages on each published plan and placement change; the
-  automatic placement on a new part and on request) and the simulation wave on request;
+* :mod:`~workbench.ui.state` holds what is shown with generation counters (a result is shown only
+  while its generations are current); :mod:`~workbench.ui.waves` runs the geometry wave (latest
+  values win), the robot wave (and the automatic placement) and, on request, the simulation wave;
 * :mod:`~workbench.ui.library` reads parts; :mod:`~workbench.ui.controls` builds the GUI handles,
-  :mod:`~workbench.ui.panels` writes the panels' text, :mod:`~workbench.ui.scene` draws the nodes,
-  :mod:`~workbench.ui.animator` moves the scanner and the robot along the path.
+  :mod:`~workbench.ui.scene` draws, :mod:`~workbench.ui.animator` moves the scanner and the robot.
 
-The UI never computes plan geometry. Export is :func:`workbench.export.outputs.program_files`, the
-same files as the CLI. Scene and GUI state are global on the server, so two tabs show the same thing
-and a reload reconnects to the current state; notifications and downloads go to the client that asked.
+The UI never computes plan geometry; export is :func:`workbench.export.outputs.program_files` (the
+CLI's files). Scene and GUI are global on the server: every tab shows and changes one state (a
+reload reconnects to it) unless :mod:`~workbench.ui.roles` runs the presenter mode; notifications
+and downloads go to the client that asked.
 """
 
 from __future__ import annotations
@@ -44,6 +42,8 @@ from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_contr
 from workbench.ui.display import Display
 from workbench.ui.library import BENCH_NAMES, MAX_UPLOAD_MB, PartLibrary, UploadRefused
 from workbench.ui.presenter import Presenter
+from workbench.ui.record import save_demo
+from workbench.ui.roles import install_roles
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.session import UI_PARAMS, PartRef, Session, SessionError, session_from_json, session_to_json
 from workbench.ui.state import (
@@ -89,6 +89,8 @@ class WorkbenchApp:
         cell: Cell | None = None,
         robot_stage: RobotStage | None = None,
         verbose: bool = False,
+        present: bool = False,
+        presenter_key: str | None = None,
     ) -> None:
         if units not in UNIT_TO_MM:
             raise PartError(f"unknown length unit {units!r}: use one of {', '.join(UNIT_TO_MM)}")
@@ -111,10 +113,7 @@ class WorkbenchApp:
         self.waves = Waves(
             self.state, self.cell, robot_enabled=self.robot_enabled, robot_stage=robot_stage, errors=self.errors,
             on_plan=lambda *a: self.display.show_plan(*a), on_refused=lambda: self.display.after_refusal(),
-            on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a),
-            on_place=lambda *a: self.display.show_placement(*a),
-            on_place_progress=lambda *a: self.display.show_place_progress(*a),
-        )
+            on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a))
         self.server = viser.ViserServer(host=host, port=port, label="Scan-path workbench", verbose=verbose)
         self.host = host
         self.port = self.server.get_port()
@@ -129,13 +128,14 @@ class WorkbenchApp:
             robot_enabled=self.robot_enabled,
         )
         self._wire(self.controls)
+        self.roles = install_roles(self.server, self.controls, present, presenter_key)
         self.scene = SceneDrawer(self.server, self.cell, RobotModel.from_cell(self.cell), self.state,
                                  self.controls, self.robot_enabled)
         self.animator = Animator(self.scene, self.controls, self._quiet, self.errors)
         self.presenter = Presenter(self.state, self.controls, self.waves.plan_worker, self.cell, self.default_placement,
                                    self.scene.display_robot.joint_names, self.scene.robot_note, self.robot_enabled)
         self.display = Display(self.server, self.state, self.waves, self.scene, self.animator, self.presenter,
-                               self.controls, self.robot_enabled, self._quiet)
+                               self.controls, self.robot_enabled, self._quiet, self._notify)
         #: Latency records (see :class:`~workbench.ui.display.Display`), read by the browser benchmark.
         self.latencies_ms, self.publish_times, self.robot_times = (
             self.display.latencies_ms, self.display.publish_times, self.display.robot_times)
@@ -240,10 +240,6 @@ class WorkbenchApp:
     def _timeline(self) -> Any | None:  # the plan's timeline (read by the browser tests)
         return self.animator.timeline
 
-    def place_automatically(self, client: viser.ClientHandle | None = None) -> bool:
-        """Search the part's placement on the robot wave, then move it there (False: no plan yet)."""
-        return self.display.place_automatically(lambda title, body: self._notify(client, title, body))
-
     def simulate(self, client: viser.ClientHandle | None = None) -> bool:
         """Simulate the scan of the plan shown with its robot program (off the callback thread):
         coverage colours on the part, the coverage in the summary, the simulated cloud. False (and
@@ -316,6 +312,7 @@ class WorkbenchApp:
     def stop(self) -> None:
         """Stop the animation, the workers and the server (frees the port)."""
         self.animator.stop()
+        self.roles.stop()
         self.waves.stop()
         self.server.stop()
 
@@ -482,10 +479,11 @@ class WorkbenchApp:
         for field, *_ in PLACEMENT_FIELDS:
             c.placement(field).on_update(g(lambda e: self._on_placement(e.client)))
         c.place_reset.on_click(g(lambda e: self.set_placement(e.client, **self.default_placement.values())))
-        c.place_auto.on_click(g(lambda e: self.place_automatically(e.client)))
+        c.place_auto.on_click(g(lambda e: self.display.place_automatically(e.client)))
         c.view_cell.on_click(g(lambda e: self.scene.frame_camera(self.scene.cell_points(self.part.vertices), e.client)))
         c.view_part.on_click(g(lambda e: self.scene.frame_camera(self.scene.part_points(), e.client, part=True)))
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))
+        c.follow_scanner.on_update(g(lambda e: self.animator.show_pose()))
         c.accept.on_click(g(lambda e: self.accept(e.client)))
         c.simulate.on_click(g(lambda e: self.simulate(e.client)))
         c.show_coverage.on_update(g(lambda e: self.display.redraw_colours()))
@@ -493,6 +491,8 @@ class WorkbenchApp:
         for what in EXPORTS:
             c.export_button(what).on_click(g(lambda e, w=what: self.export(w, e.client)))
         c.save_session.on_click(g(lambda e: self.save_session(e.client)))
+        c.save_demo.on_click(g(lambda e: self._download(e.client, *save_demo(self.state, self.cell,
+                                                                              self.robot_enabled, e.client))))
         c.load_session.on_upload(g(lambda e: self.load_session(e.target.value.content, e.client)))
 
     def _guard(self, fn: Callable[[Any], Any]) -> Callable[[Any], None]:
@@ -532,10 +532,8 @@ class WorkbenchApp:
         ref = PartRef(ref.kind, ref.name, ref.sha1, str(self.controls.units.value), ref.path)
         self._set_part(self.library.resolve(ref), ref, event.client)
 
-    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan: bool = True,
-                  place: bool = True) -> None:  # place: automatically, on the part's first plan
-        changed = self.state.set_part(part, ref)
-        self.state.place_pending = place and (changed or self.state.place_pending)
+    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan=True, place=True):
+        changed = self.state.set_part(part, ref, place)  # place: automatically, on its first plan
         options = self.library.remember(ref)
         with self._quiet():
             dropdown = self.controls.part
@@ -544,7 +542,6 @@ class WorkbenchApp:
             dropdown.value = ref.label
         self.presenter.render_part_info()
         if changed:
-            self.scene.draw_reach_map(None)
             self.display.frame_pending = True
             self.scene.frame_camera(self.scene.cell_points(part.vertices))
         if replan:
@@ -582,12 +579,15 @@ def serve(
     port: int = 8080,
     units: str = "mm",
     block: bool = True,
+    present: bool = False,
 ) -> WorkbenchApp:
-    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil)
-    and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
+    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil;
+    ``present``: presenter mode, its key printed) and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
     Raises PartError/WorkbenchError for a bad part (the CLI turns it into exit code 2)."""
-    app = WorkbenchApp(part_spec, host=host, port=port, units=units)
+    app = WorkbenchApp(part_spec, host=host, port=port, units=units, present=present)
     print(f"workbench: serving {app.part.name} at {app.url}  (Ctrl+C to stop)", flush=True)
+    if present:
+        print(f"workbench: presenter mode: the first tab presents; presenter key {app.roles.key}", flush=True)
     if not block:
         return app
     try:

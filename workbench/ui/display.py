@@ -47,7 +47,7 @@ class Display:
 
     def __init__(self, server: viser.ViserServer, state: AppState, waves: Waves, scene: SceneDrawer,
                  animator: Animator, presenter: Presenter, controls: Controls, robot_enabled: bool,
-                 quiet: Any = None) -> None:
+                 quiet: Any = None, notify: Any = None) -> None:
         self.server = server
         self.state = state
         self.waves = waves
@@ -57,6 +57,8 @@ class Display:
         self.controls = controls
         self.robot_enabled = robot_enabled
         self.quiet = quiet  # controls.Quiet: set control values without their callbacks acting
+        self.notify = notify or (lambda client, title, body: None)  # (client, title, body): a notification
+        waves.set_placement_callbacks(self.show_placement, self.show_place_progress)
         self.frame_pending = True
         self.latencies_ms: deque[float] = deque(maxlen=RECORDS_KEPT)
         self.publish_times: dict[int, float] = {}
@@ -75,6 +77,8 @@ class Display:
                     return  # a newer plan is already shown
             start = time.perf_counter()
             with state.lock:
+                if state.plan is not None and state.plan.part.key != plan.part.key:
+                    scene.draw_reach_map(None)  # the map was another part's
                 state.plan, state.plan_generation = plan, gen
                 state.clear_acceptance()
             self._clear_robot()
@@ -158,13 +162,13 @@ class Display:
             return PLACE_NEW_PART if state.place_pending and state.plan is not None and \
                 state.plan.part is state.part else STAGES
 
-    def place_automatically(self, notify: Any) -> bool:
-        """Queue the placement search (:data:`PLACE_SEARCH`) of the plan shown; False and
-        ``notify(title, body)`` when there is no current plan or no robot."""
+    def place_automatically(self, client: viser.ClientHandle | None = None) -> bool:
+        """The "Place automatically" button: queue the placement search (:data:`PLACE_SEARCH`) of
+        the plan shown; False (and a notification) when there is no current plan or no robot."""
         with self.state.lock:
             ready = self.state.plan is not None and self.waves.shown_is_current()
         if not (ready and self.robot_enabled):
-            notify("Not placed", "Place automatically when the plan is shown (and the robot is on).")
+            self.notify(client, "Not placed", "Place automatically when the plan is shown (and the robot is on).")
             return False
         self.show_place_progress(0.0, "placement: starting")
         self.waves.submit_robot(PLACE_SEARCH)

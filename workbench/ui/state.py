@@ -178,9 +178,11 @@ class AppState:
             if internal or generation > self.error_generation:
                 self.error_generation, self.last_error = generation, message
 
-    def set_part(self, part: Part, ref: PartRef) -> bool:
-        """Make ``part`` current; True when its geometry differs from the previous part."""
+    def set_part(self, part: Part, ref: PartRef, place: bool = True) -> bool:
+        """Make ``part`` current; True when its geometry differs from the previous part. A new part
+        is placed automatically on its first plan when ``place`` (not when a session places it)."""
         with self.lock:
             changed = part.key != self.part.key
             self.part, self.part_ref = part, ref
+            self.place_pending = place and (changed or self.place_pending)
         return changed

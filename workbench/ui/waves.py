@@ -48,8 +48,6 @@ class Waves:
         on_refused: Callable[[], None],
         on_robot: Callable[[RobotRequest, Any, str | None, float, float], None],
         on_sim: Callable[[int, SimResult], None],
-        on_place: Callable[[RobotRequest, Any, str | None, float], None] | None = None,
-        on_place_progress: Callable[[float, str], None] | None = None,
     ) -> None:
         from workbench.robot.kinematics import RobotModel
 
@@ -58,8 +56,8 @@ class Waves:
         self.robot_enabled = robot_enabled
         self.errors = errors
         self._on_plan, self._on_refused, self._on_robot, self._on_sim = on_plan, on_refused, on_robot, on_sim
-        self._on_place = on_place
-        self._on_place_progress = on_place_progress or (lambda fraction, text: None)
+        self._on_place: Callable[[RobotRequest, Any, str | None, float], None] | None = None
+        self._on_place_progress: Callable[[float, str], None] = lambda fraction, text: None
         self.custom_robot_stage = robot_stage is not None
         self._pipeline = Pipeline()
         # One RobotModel per thread that uses one (pinocchio data is not thread-safe).
@@ -73,6 +71,12 @@ class Waves:
         self.sim_worker = LatestWorker("sim", self._sim_job)
 
     # -- control
+
+    def set_placement_callbacks(self, on_place: Callable[[RobotRequest, Any, str | None, float], None],
+                                on_progress: Callable[[float, str], None]) -> None:  # fmt: skip
+        """Where the placement search's result ``(request, PlacementResult | None, error, elapsed_s)``
+        and progress ``(fraction, text; fraction < 0: stopped)`` go (both on the robot wave's thread)."""
+        self._on_place, self._on_place_progress = on_place, on_progress
 
     def submit_plan(self, request: PlanRequest) -> int:
         """Queue a re-plan (the latest request wins); returns its generation."""
