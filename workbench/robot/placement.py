@@ -11,8 +11,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
    repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
    the two orientations, each sample has an arm configuration inside the joint limits
-   (:func:`~workbench.robot.reach.reach_configurations`, the one call to the IK; arms without OPW
-   parameters: the reach sphere only). The reach score is the fraction of the area the reachable
+   (:func:`~workbench.robot.reach.reach_configurations`: ``RobotModel.solve_all``, the one call to the
+   IK; arms without a closed form: the reach sphere only). The reach score is the fraction of the area the reachable
    lines scan (a line weighs its share of its layer's area), beside the fraction of lines.
 3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
    among those within ``reach_tolerance`` of the best reach score): the same samples' configurations

@@ -87,33 +87,19 @@ def table_grid(cell: Cell, start: np.ndarray, vertices: np.ndarray, grid_mm: flo
 def reach_configurations(F: np.ndarray, robot: RobotModel) -> tuple[np.ndarray | None, np.ndarray]:
     """The arm configurations of flange targets ``F`` (n, 4, 4) mm inside the joint limits.
 
-    Returns ``(q (n, k, 6) rad or None, valid (n, k))``: with OPW parameters the k = 8 closed-form
-    configurations (each joint moved by 2 pi into its limits where that is possible, NaN where not
-    valid); otherwise only the reach sphere of the arm (k = 1, q None). This is the only IK call of
-    the cheap tests, so a faster closed form speeds the whole search.
+    Returns ``(q (n, k, 6) rad or None, valid (n, k))``: with the closed form
+    (:meth:`RobotModel.solve_all`, vectorised OPW) the k = 8 configurations (NaN where not valid);
+    otherwise only the reach sphere of the arm (k = 1, q None). This is the only IK call of the
+    cheap tests, so a faster closed form speeds the whole search.
     """
-    from workbench.robot.opw import opw_inverse
-
     F = np.asarray(F, dtype=float).reshape(-1, 4, 4)
-    if robot.opw is None:
+    if robot.closed_form is None:
         m = robot.model
         reach = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
         reach = (reach + float(np.linalg.norm(m.frames[robot.tool_id].placement.translation))) * 1000.0
         origin = m.jointPlacements[1].translation * 1000.0
         return None, (np.linalg.norm(F[:, :3, 3] - origin, axis=1) <= reach)[:, None]
-    raw = opw_inverse(F, robot.opw)  # (n, 8, 6) wrapped into (-pi, pi]
-    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
-    q = raw.copy()
-    inside = np.zeros(raw.shape, dtype=bool)
-    with np.errstate(invalid="ignore"):
-        for shift in (0.0, -2.0 * np.pi, 2.0 * np.pi):  # the first fitting value, nearest zero first
-            v = raw + shift
-            fit = (v >= lo - 1e-9) & (v <= hi + 1e-9) & ~inside
-            q = np.where(fit, v, q)
-            inside |= fit
-    valid = np.all(inside, axis=-1)
-    q[~valid] = np.nan
-    return np.clip(q, lo, hi), valid
+    return robot.solve_all(F)
 
 
 @dataclass
