@@ -27,6 +27,7 @@ import numpy as np
 
 from workbench.benchparts import BENCHMARK_PARTS
 from workbench.errors import PartError, WorkbenchError
+from workbench.machined import MACHINED_PARTS
 from workbench.part import Part, load_part, part_from_arrays, part_from_bytes
 
 #: A part generator: () -> (vertices (n, 3) float mm, faces (m, 3) int).
@@ -39,6 +40,7 @@ BENCHMARK_NAMES: tuple[str, ...] = tuple(BENCHMARK_PARTS)
 #: known to the CLI, the browser and the bench.
 PART_GROUPS: dict[str, dict[str, PartMaker]] = {
     "benchmark": BENCHMARK_PARTS,
+    "machined": MACHINED_PARTS,
 }
 #: Environment variable naming the real-mesh folder of the bench.
 REAL_MESHES_ENV = "WORKBENCH_REAL_MESHES"
@@ -76,27 +78,36 @@ def reading_part(label: str) -> Iterator[None]:
 
 
 def read_part_bytes(
-    data: bytes, file_name: str, source: str | None = None, units: str = "mm", scale: float = 1.0
-) -> Part:
-    """Mesh file content (a browser upload, a session's file) -> Part; the type from ``file_name``'s suffix."""
+    data: bytes, file_name: str, source: str | None = None, units: str = "mm", scale: float = 1.0,
+    tolerance_mm: float | None = None, solid: str | int | None = None,
+) -> Part:  # fmt: skip
+    """Part file content (a browser upload, a session's file) -> Part; the type from ``file_name``'s
+    suffix (a mesh, or STEP/IGES with ``tolerance_mm`` and ``solid``)."""
     path = Path(file_name)
     with reading_part(source or file_name):
         return part_from_bytes(
             data, path.suffix.lower().lstrip(".") or "stl", name=path.stem, source=source or file_name,
-            units=units, scale=scale,
+            units=units, scale=scale, tolerance_mm=tolerance_mm, solid=solid,
         )  # fmt: skip
 
 
-def read_part_file(path: str | Path, units: str = "mm", scale: float = 1.0) -> Part:
-    """A mesh file -> Part (:func:`workbench.part.load_part` inside :func:`reading_part`)."""
+def read_part_file(
+    path: str | Path, units: str = "mm", scale: float = 1.0, tolerance_mm: float | None = None,
+    solid: str | int | None = None,
+) -> Part:  # fmt: skip
+    """A mesh or STEP/IGES file -> Part (:func:`workbench.part.load_part` inside :func:`reading_part`)."""
     with reading_part(str(path)):
-        return load_part(path, units=units, scale=scale)
+        return load_part(path, units=units, scale=scale, tolerance_mm=tolerance_mm, solid=solid)
 
 
-def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Part:
-    """A mesh file path, or the name of an embedded part (default :data:`DEFAULT_PART`) -> Part.
+def resolve_part(
+    spec: str | None, units: str = "mm", scale: float = 1.0, tolerance_mm: float | None = None,
+    solid: str | int | None = None,
+) -> Part:  # fmt: skip
+    """A mesh or STEP/IGES file path, or the name of an embedded part (default :data:`DEFAULT_PART`) -> Part.
 
-    An existing file wins over an embedded part of the same name.
+    An existing file wins over an embedded part of the same name. ``tolerance_mm`` and ``solid``
+    apply to STEP/IGES files (see :func:`workbench.part.load_part`).
     """
     spec = spec or DEFAULT_PART
     path = Path(spec)
@@ -106,7 +117,7 @@ def resolve_part(spec: str | None, units: str = "mm", scale: float = 1.0) -> Par
                 f"part {spec!r} not found: give a mesh file (.stl, .obj, .ply) or one of the embedded "
                 f"parts: {', '.join(embedded_parts())}"
             )
-        return read_part_file(path, units=units, scale=scale)
+        return read_part_file(path, units=units, scale=scale, tolerance_mm=tolerance_mm, solid=solid)
     return embedded_part(spec, units=units, scale=scale)
 
 

@@ -23,6 +23,11 @@ same Plan and the robot stage, the exports and the simulator take any of them un
     (part X or Y projected on the layer's plane, whichever projects longer, and its in-plane
     perpendicular), long side = motion. Lines by eq. 21 with the same fan-aware spacing as the
     article, but every line runs the full box length and no strip is dropped.
+``views``
+    Beyond the article (issue 9, :mod:`workbench.plan.views`): regions grouped into views across
+    disconnected patches, lines gated over gaps, small features covered by compatible views, and
+    the lines kept by a coverage-driven set cover (ray-cast visibility) to 99 % of the visible area.
+    It runs its own stages (``Strategy.whole``), cached on their own parameters.
 ``box``
     The approach of ROS-Industrial's earlier profilometer planner on the article's region division
     and depth layers: each layer's oriented bounding box (principal axes of its projected vertices),
@@ -64,6 +69,7 @@ from workbench.plan.rectangles import (
     plane_basis,
 )
 from workbench.plan.segment import Segmentation, excluded_facets, farthest_normal_pair
+from workbench.plan.views import plan_views
 
 #: k-means: largest k tried before giving up, the seed and the restarts of every fit.
 KMEANS_MAX_K = 32
@@ -333,6 +339,10 @@ STRATEGIES: dict[str, Strategy] = {
     "box": Strategy(
         name="box", divide=ARTICLE.divide, frame=oriented_box_frame,
         lines=lambda f, p: box_lines(f, p.scan_width_mm, p.standoff_mm), path=ARTICLE.path,
+    ),
+    "views": Strategy(
+        name="views", divide=ARTICLE.divide, frame=fit_layer, lines=ARTICLE.lines, path=ARTICLE.path,
+        whole=plan_views,
     ),
 }  # fmt: skip
 METHODS = tuple(STRATEGIES)
