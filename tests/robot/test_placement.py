@@ -106,8 +106,8 @@ def test_plan_json_and_rapid_carry_the_chosen_placement(small_plate, long_table,
     assert doc["placement"]["x_mm"] == pytest.approx(result.T_base_part[0, 3])
     from workbench.export.rapid import _pose_text
 
-    mod = next(text for name, text in files.items() if name.endswith(".mod"))
-    wobj = next(line for line in mod.splitlines() if "PERS wobjdata wobjPart" in line)
+    mod = "".join(text for name, text in files.items() if name.endswith(".mod"))
+    wobj = next(line for line in mod.splitlines() if "wobjdata wobjPart :=" in line)
     assert _pose_text(result.T_base_part) in wobj
     assert not np.allclose(result.T_base_part, long_table.T_base_part)
 
@@ -148,9 +148,16 @@ def test_cli_places_automatically_and_simulate_recreates_at_that_placement(tmp_p
     T = np.array(plan_doc["frames"]["T_base_part"])
     assert plan_doc["placement"]["mode"] == "auto" and T[0, 3] < 2800.0
     assert plan_doc["robot"]["counts"]["lines_exported"] == plan_doc["robot"]["counts"]["lines"]
-    from workbench.export.rapid import _pose_text
+    import re
 
-    assert f"wobjdata wobjPart := [FALSE,TRUE,\"\",{_pose_text(T)}" in (out / "program.mod").read_text()
+    from workbench.frames import quat_wxyz_from_matrix
+
+    rapid = "".join(f.read_text() for f in out.glob("program*.mod"))  # the work object is in the data module
+    uframe = re.search(r'wobjdata wobjPart := \[FALSE,TRUE,"",\[\[([^\]]*)\],\[([^\]]*)\]\]', rapid)
+    assert uframe is not None
+    assert np.allclose([float(v) for v in uframe.group(1).split(",")], T[:3, 3], atol=1e-3)
+    q = quat_wxyz_from_matrix(T[:3, :3])
+    assert np.allclose(np.abs(np.dot([float(v) for v in uframe.group(2).split(",")], q)), 1.0, atol=1e-6)
     assert main(["simulate", str(out), "--no-deviation"]) == 0
     sim = json.loads((out / "simulation.json").read_text())
     assert sim["coverage"]["overall"] > 0.95
