@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 
-#: A placement of the part 700 mm further from the robot than the default cell's: the benchmark
-#: parts are then partly out of reach (about 70 % airfoil, 86 % rotary, 63 % freeform of the poses
-#: reachable), which is where the repair search of the robot stages works hardest.
-PARTLY_REACHABLE_PLACEMENT = "2300,0,600,0,0,0"
+#: A placement of the part 1,000 mm further from the robot than the default cell's: with the
+#: IRB 6640-185/2.80 the benchmark parts are then partly out of reach (about 66 % airfoil, 77 %
+#: rotary, 63 % freeform of the poses reachable), where the repair search works hardest.
+PARTLY_REACHABLE_PLACEMENT = "2600,0,600,0,0,0"
 
 
 def _sequences(robot, n: int, per_line: int, rng: np.random.Generator) -> np.ndarray:

@@ -31,11 +31,12 @@ def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[st
     robot = RobotModel.from_cell(cell)
     lines = [
         "",
-        "## Robot stages (IRB 6640 cell, default placement; one core)",
+        f"## Robot stages ({cell.name} cell, default placement; one core)",
         "",
-        "IK: damped least squares warm-started pose to pose along each layer path (goal >= 10,000 poses/s); "
-        "collision: robot links, scanner housing, part BVH and table with python-fcl (goal >= 20,000 poses/s); "
-        "stage: IK with arm-configuration seeds, collision checks of poses and moves, repairs and timing.",
+        "IK: the closed-form OPW solution followed along each layer path and checked by the URDF's forward "
+        "kinematics; collision: the links' convex hulls, scanner housing, bracket and cable, part BVH, table and "
+        "fixtures with python-fcl at the cell's clearance; stage: IK with arm-configuration seeds, collision "
+        "checks of poses and swept moves, repairs and timing.",
         "",
         "| part | poses | reached | colliding | cycle s | IK poses/s | collision checks/s | robot stage s |",
         "|---|---|---|---|---|---|---|---|",
@@ -50,6 +51,62 @@ def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[st
             f"| {_fmt(med['robot_stage_s'], 2)} |"
         )
     return lines
+
+
+def ik_section(quick: bool) -> list[str]:
+    """IK poses/s (closed form against damped least squares) and the robot stages at the default and
+    at a partly reachable placement (:mod:`workbench.bench.ik`), wall and CPU seconds."""
+    from workbench.bench.ik import PARTLY_REACHABLE_PLACEMENT, bench_ik, bench_robot_stages
+    from workbench.catalog import resolve_part
+    from workbench.plan.pipeline import plan_part
+
+    ik = bench_ik(poses=20_000 if quick else 100_000, dls_poses=500 if quick else 2_000)
+    names = ("rotary",) if quick else BENCH_PARTS
+    stages = bench_robot_stages({n: plan_part(resolve_part(n)) for n in names})
+    met = "met" if ik["solve_all_poses_per_s"] >= 100_000 else "NOT met"
+    lines = [
+        "",
+        "## Inverse kinematics and robot stage time (default cell, one core)",
+        "",
+        f"IK on {ik['poses']:,} reachable poses: all 8 configurations at once (closed-form OPW, joint limits) "
+        f"**{ik['solve_all_poses_per_s']:,.0f} poses/s** (CPU time: {ik['solve_all_poses_per_s_cpu']:,.0f}; goal "
+        f">= 100,000: {met}); followed along lines and checked by the URDF's forward kinematics "
+        f"{ik['closed_poses_per_s']:,.0f} poses/s; pinocchio's damped least squares {ik['dls_poses_per_s']:,.0f} "
+        f"poses/s ({ik['speedup']:.0f} x slower). Closed form: {100 * ik['closed_success_fraction']:.1f} % solved, "
+        f"largest position error {ik['closed_max_pos_err_mm']:.2g} mm.",
+        "",
+        f"Robot stages (IK, collisions with the clearance, repairs, moves, timing) per part; \"partly reachable\" "
+        f"is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). Goal <= 3 s.",
+        "",
+        "| part / placement | poses reached | lines exported | robot stages s | CPU s | goal |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, r in stages.items():
+        lines.append(
+            f"| {key} | {100 * r['reachable_fraction']:.1f}% | {r['lines_exported']}/{r['lines']} "
+            f"| {r['robot_stage_s']:.2f} | {r['robot_stage_cpu_s']:.2f} | {'met' if r['robot_stage_s'] <= 3 else 'NOT met'} |"
+        )
+    return lines
+
+
+def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
+    """Every planner on the machined-parts suite (and the real meshes), with simulated coverage."""
+    from workbench.bench.machined import bench_machined, bench_machined_lines, machined_parts
+
+    parts = machined_parts(None if quick else real_meshes)
+    if quick:
+        parts = parts[:1]
+    rows = bench_machined(parts)
+    return [
+        "",
+        "## Machined parts (defaults, no robot; coverage simulated, occlusion included)",
+        "",
+        "Coverage of the scannable area and of the area some admissible view sees (the `views` planner's "
+        "visibility estimate). Goals (issue 9): transit <= scan, coverage >= 99 % of the visible and >= 95 % of "
+        "the scannable area, path <= 0.8 x the shortest of article, kmeans and box.",
+        "",
+        *bench_machined_lines(rows),
+    ]
 
 
 def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list[str]:
@@ -138,6 +195,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
         lines.append(f"| {name} | " + " | ".join(_fmt(st[s], 2) for s in stages) + " |")
 
     lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
+    lines += ik_section(quick)
     if quick:
         lines += ui_section(("rotary",), 3, robot=False)
     else:
@@ -152,6 +210,11 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
 
     real_parts_loaded, real_notes = load_real_parts(real_meshes)
     lines += methods_section(quick, out.parent, real_parts_loaded)
+    lines += machined_section(quick, real_meshes)
+
+    from workbench.bench.ordering import ordering_section
+
+    lines += ["", *ordering_section(quick)]
 
     real = [] if quick else real_parts(real_parts_loaded, real_notes, 5)
     real_folder = f"{real_meshes.parent.name}/{real_meshes.name}" if real_meshes else ""
