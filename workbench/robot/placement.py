@@ -39,7 +39,7 @@ import numpy as np
 
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, placement_from_string
-from workbench.robot.errors import RobotCancelled
+from workbench.robot.errors import CellError, RobotCancelled
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.options import RobotOptions
 from workbench.robot.program import RobotProgram, run_robot_stages
@@ -388,8 +388,7 @@ def auto_place(
     # 3: collisions of the samples at the best few
     from workbench.robot.collision import CollisionWorld
 
-    world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
-                           T_base_part=start)  # fmt: skip
+    world = None
     pool = _diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
     if all(c is not start_c for c in pool):
         pool.append(start_c)  # the fallback: scored always
@@ -399,7 +398,13 @@ def auto_place(
     for k, c in enumerate(pool):
         check()
         say(0.15 + 0.25 * k / len(pool), f"placement: collision test {k + 1}/{len(pool)}")
-        line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world)
+        try:  # a placement where the part meets the table or a fixture scores nothing
+            if world is None:
+                world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
+                                       T_base_part=c.T_base_part)  # fmt: skip
+            line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world)
+        except CellError:
+            line_ok, fp = np.zeros(smp.n_lines, dtype=bool), 0.0
         free_any |= line_ok
         fl = float(line_ok.mean()) if len(line_ok) else 1.0
         full = c.lines_exported is not None
@@ -431,15 +436,24 @@ def auto_place(
             continue
         check()
         say(0.4 + 0.55 * len(runs) / s.max_full_runs, f"placement: robot stages at {c.label}")
-        program, full_c = run(c)
+        try:
+            program, full_c = run(c)
+        except CellError:  # the part meets the table or a fixture there
+            continue
         record(full_c, program)
     start_now = next(c for c in scored if c.key == start_c.key)
-    best_free = max((c.free_area or 0.0) for c in runs)
+    best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
     if start_now.lines_exported is None and (start_now.free_area or 0.0) >= best_free - s.start_margin:
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
         say(0.95, f"placement: robot stages at the current placement {start_now.label}")
-        program, start_c = run(start_now)
-        record(start_c, program)
+        try:
+            program, full_c = run(start_now)
+            start_c = record(full_c, program)
+        except CellError:
+            pass
+    if not runs:
+        raise CellError("no placement on the table keeps the part clear of the table and the fixtures at the "
+                        "current height and tilt: check the part placement's z (--placement or the cell file)")
     stats["robot_s"] = time.perf_counter() - t1
     start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
     chosen_c = min(runs, key=_full_key)
