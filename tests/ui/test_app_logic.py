@@ -18,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from ui_support import PARTS
+from ui_support import PARTS, far_cell, plate_stl
 
 from workbench.export.csv import ROBOT_CSV_COLUMNS
 from workbench.export.outputs import program_files
@@ -271,7 +271,7 @@ def test_accept_and_export_gating(app):
 
     c.accept.value = True  # a click
     assert app.accepted_plan is app.plan and app.accepted_program is app.program
-    files, notes = program_files(app.plan, app.program)
+    files, notes = program_files(app.plan, app.program, placement=app.state.placement_record())
     assert app.export_files == (files, notes) and notes == []
     assert not c.export_csv.disabled and not c.export_json.disabled and not c.export_mod.disabled
     c.export_csv.value = True
@@ -345,8 +345,9 @@ def test_exported_files_equal_the_cli_outputs_for_the_same_inputs(make_app, tmp_
         got.update({n: z.read(n).decode() for n in z.namelist()})
     assert set(got) == {"program.mod", "program_data.mod", "program.csv", "plan.json"}
     # The same program objects give the same files...
-    files, _ = program_files(app.accepted_plan, app.accepted_program)
+    files, _ = program_files(app.accepted_plan, app.accepted_program, placement=app.state.placement_record())
     assert all(got[k] == files[k] for k in got)
+    assert json.loads(got["plan.json"])["placement"]["mode"] == "user"
     # ... and so does a fresh run of the CLI.
     placement = app.placement
     T = placement.T_base_part
@@ -811,3 +812,37 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     assert app.controls.method.value == "box" and app.plan.method == "box"
     doc["method"] = "magic"
     assert not app.load_session(json.dumps(doc)) and "unknown planning method" in app.notifications[-1].body
+
+
+# ------------------------------------------------------------------------------------ automatic placement
+
+
+def test_upload_places_the_part_automatically_and_the_button_searches(make_app, tmp_path):
+    plate = tmp_path / "plate.stl"
+    plate.write_bytes(plate_stl())
+    app = make_app(str(plate), cell=far_cell(), default_stage=True, wait=False)
+    app.controls.step.value = 8.0
+    assert app.wait_idle(120)
+    assert app.placement.x_mm < 2800.0  # the first part is placed automatically too
+    app.set_placement(x_mm=3300.0)  # a user placement is respected (no search) ...
+    assert app.wait_idle(60) and app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] == 0
+    assert app.load_upload("narrow_plate.stl", plate_stl(width=100.0))  # ... until a new part comes
+    assert app.wait_idle(120)
+    placement = app.placement
+    assert placement.x_mm < 2800.0 and placement.z_mm == 600.0  # moved within reach, height kept
+    prog = app.program
+    assert prog is not None and np.allclose(prog.T_base_part, placement.T_base_part)
+    assert prog.counts["lines_exported"] == prog.counts["lines"] > 0
+    assert f"| lines exported | {prog.counts['lines']} of {prog.counts['lines']} |" in app.controls.summary.content
+    assert app.controls.place_x.value == pytest.approx(placement.x_mm)
+    assert "/cell/reach_map" in app._handles and not app.controls.place_progress.visible
+    assert "Automatic placement" in app.controls.place_status.content
+    assert app.accept()
+    doc = json.loads(app.export_files[0]["plan.json"])
+    assert doc["placement"]["mode"] == "auto"
+    assert np.allclose(doc["frames"]["T_base_part"], placement.T_base_part, atol=1e-6)
+    app.set_placement(x_mm=3300.0)
+    assert app.wait_idle(60) and app.program.counts["lines_exported"] == 0
+    assert app.display.place_automatically()  # the button
+    assert app.wait_idle(120) and app.placement.x_mm < 2800.0
+    assert app.program.counts["lines_exported"] == app.program.counts["lines"]

@@ -27,7 +27,8 @@ def summary_lines(report: dict) -> list[str]:
 def robot_summary_lines(report: dict) -> list[str]:
     """The robot part of the summary: reach, collisions, cycle time, path updates and problems (ten each)."""
     robot, timing = report["robot"], report["timing"]
-    lines = [
+    lines = placement_lines(report["placement"]) if report.get("placement") else []
+    lines += [
         f"robot {robot['name']}: {100 * robot['reachable_fraction']:.1f}% of poses reached, "
         f"{robot['unreachable']} unreachable, {robot['colliding']} colliding",
         f"cycle time {timing['cycle_s']:.1f} s (scan {timing['scan_s']:.1f} s + moves {timing['transit_s']:.1f} s)",
@@ -40,4 +41,21 @@ def robot_summary_lines(report: dict) -> list[str]:
     lines += [f"problem: {p}" for p in robot["problems"][:10]]
     if len(robot["problems"]) > 10:
         lines.append(f"... and {len(robot['problems']) - 10} more problems (plan.json)")
+    return lines
+
+
+def placement_lines(placement: dict) -> list[str]:
+    """Where the part was put and why (the ``placement`` record of plan.json)."""
+    where = (f"x {placement['x_mm']:.0f}, y {placement['y_mm']:.0f}, z {placement['z_mm']:.0f} mm, "
+             f"rotated {placement['rz_deg']:g} deg about Z")  # fmt: skip
+    mode = {"auto": "placed automatically", "cell": "cell-file placement", "user": "placement as given"}
+    lines = [f"part {mode.get(placement['mode'], placement['mode'])}: {where}"]
+    if placement["mode"] != "user":
+        c = placement["chosen"]
+        lines.append(f"why: {placement['reason']}")
+        lines.append(f"reach score: {c['lines_exported']} of {c['lines']} scan lines, "
+                     f"{100 * (c['area_exported_fraction'] or 0):.1f}% of the area to scan; cycle {c['cycle_s']:.1f} s; "
+                     f"placement search {placement['search_s']:.1f} s")  # fmt: skip
+    elif placement.get("advice"):
+        lines.append(f"placement: {placement['advice']}")
     return lines

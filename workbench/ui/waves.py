@@ -29,7 +29,7 @@ from workbench.plan.pipeline import Pipeline, Plan
 from workbench.robot.cell import Cell
 from workbench.robot.errors import RobotCancelled
 from workbench.ui import draw
-from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotStage, SimRequest, SimResult
+from workbench.ui.state import STAGES, AppState, PlanRequest, RobotRequest, RobotStage, SimRequest, SimResult
 from workbench.ui.worker import LatestWorker
 
 log = logging.getLogger("workbench.ui")
@@ -56,6 +56,9 @@ class Waves:
         self.robot_enabled = robot_enabled
         self.errors = errors
         self._on_plan, self._on_refused, self._on_robot, self._on_sim = on_plan, on_refused, on_robot, on_sim
+        self._on_place: Callable[[RobotRequest, Any, str | None, float], None] | None = None
+        self._on_place_progress: Callable[[float, str], None] = lambda fraction, text: None
+        self.custom_robot_stage = robot_stage is not None
         self._pipeline = Pipeline()
         # One RobotModel per thread that uses one (pinocchio data is not thread-safe).
         self._robot_model = RobotModel.from_cell(cell) if robot_enabled else None
@@ -69,21 +72,31 @@ class Waves:
 
     # -- control
 
+    def set_placement_callbacks(self, on_place: Callable[[RobotRequest, Any, str | None, float], None],
+                                on_progress: Callable[[float, str], None]) -> None:  # fmt: skip
+        """Where the placement search's result ``(request, PlacementResult | None, error, elapsed_s)``
+        and progress ``(fraction, text; fraction < 0: stopped)`` go (both on the robot wave's thread)."""
+        self._on_place, self._on_place_progress = on_place, on_progress
+
     def submit_plan(self, request: PlanRequest) -> int:
         """Queue a re-plan (the latest request wins); returns its generation."""
         return self.plan_worker.submit(request)
 
-    def submit_robot(self) -> None:
-        """Queue the robot stages of the state's plan at its placement (nothing without robot or plan)."""
+    def submit_robot(self, job: str = STAGES) -> None:
+        """Queue a robot-wave ``job`` (default: the robot stages) of the state's plan at its placement
+        (nothing without robot or plan). A placement search needs the default robot stage (not a
+        ``robot_stage`` hook) and a placement callback; otherwise the robot stages run."""
         if not self.robot_enabled:
             return
+        if job != STAGES and (self.custom_robot_stage or self._on_place is None):
+            job = STAGES
         state = self.state
         with state.lock:
             plan = state.plan
             if plan is None:
                 return
             request = RobotRequest(
-                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter()
+                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job
             )
         self.robot_worker.submit(request)
 
@@ -157,6 +170,9 @@ class Waves:
 
         if cancelled():
             return  # a newer plan or placement is on its way and brings its own robot wave
+        if req.job != STAGES:
+            self._place_job(req, cancelled)
+            return
         start = time.perf_counter()
         program, error = None, None
         try:
@@ -171,6 +187,30 @@ class Waves:
             error = f"internal error {type(exc).__name__}: {exc}"
         elapsed = time.perf_counter() - start
         self._on_robot(req, program, error, elapsed, time.perf_counter())
+
+    def _place_job(self, req: RobotRequest, cancelled: Callable[[], bool]) -> None:
+        """The automatic placement (robot/placement.py) from the placement shown, with progress."""
+        from workbench.robot.placement import PlacementSettings, auto_place
+        from workbench.ui.state import PLACE_NEW_PART
+
+        start = time.perf_counter()
+        result, error = None, None
+        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
+        try:
+            result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
+                                start=req.placement.T_base_part, progress=self._on_place_progress,
+                                cancelled=cancelled)  # fmt: skip
+        except RobotCancelled:
+            self._on_place_progress(-1.0, "")
+            return
+        except WorkbenchError as exc:
+            error = str(exc)
+        except Exception as exc:
+            log.exception("placement search failed")
+            self.errors.append(f"placement search: {type(exc).__name__}: {exc}")
+            error = f"internal error {type(exc).__name__}: {exc}"
+        assert self._on_place is not None
+        self._on_place(req, result, error, time.perf_counter() - start)
 
     # -- the simulation wave
 
