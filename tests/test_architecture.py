@@ -218,3 +218,37 @@ def test_planning_core_is_headless():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def missing_docstrings(package: Path = PACKAGE) -> list[str]:
+    """'path:line name' of every public class, module-level function and method (properties
+    included) without a docstring; names starting with ``_`` are exempt."""
+    out: list[tuple[str, int, str]] = []
+    for path in sorted(package.rglob("*.py")):
+        where = str(path.relative_to(package.parent))
+        # (node, depth below the module, the node is a class)
+        stack: list[tuple[ast.AST, int, bool]] = [(ast.parse(path.read_text(), filename=str(path)), 0, False)]
+        while stack:
+            node, depth, in_class = stack.pop()
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                    public = not child.name.startswith("_") and (depth == 0 or (in_class and depth == 1))
+                    if public and ast.get_docstring(child) is None:
+                        out.append((where, child.lineno, child.name))
+                    stack.append((child, depth + 1, isinstance(child, ast.ClassDef)))
+    return [f"{where}:{line} {name}" for where, line, name in sorted(out)]
+
+
+def test_the_docstring_check_catches_a_missing_one(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "m.py").write_text(
+        'def f():\n    """Doc."""\n\n\ndef g():\n    pass\n\n\ndef _h():\n    pass\n\n\n'
+        "class C:\n    @property\n    def p(self):\n        return 1\n\n    def _q(self):\n        pass\n"
+    )
+    assert missing_docstrings(pkg) == ["pkg/m.py:5 g", "pkg/m.py:13 C", "pkg/m.py:15 p"]
+
+
+def test_every_public_class_and_function_has_a_docstring():
+    missing = missing_docstrings()
+    assert not missing, "public classes/functions without a docstring (issue 12):\n" + "\n".join(missing)

@@ -69,7 +69,9 @@ class ScanParams:
 
     @property
     def theta_t_rad(self) -> float:
+        """The direction-angle threshold theta_T in radians."""
         return math.radians(self.theta_t_deg)
 
     def as_dict(self) -> dict:
+        """The parameters as a plain dict (field name: value)."""
         return asdict(self)

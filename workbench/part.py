@@ -80,14 +80,17 @@ class Part:
 
     @property
     def facet_count(self) -> int:
+        """Number of facets m."""
         return int(len(self.faces))
 
     @property
     def area_mm2(self) -> float:
+        """Total facet area (mm^2)."""
         return float(facet_areas(self.vertices[self.faces]).sum())
 
     @property
     def extents_mm(self) -> np.ndarray:
+        """(3,) bounding-box size along x, y, z (mm)."""
         return np.ptp(self.vertices, axis=0)
 
 
@@ -529,10 +532,12 @@ class RefinedMesh:
 
     @property
     def facet_count(self) -> int:
+        """Number of refined facets m."""
         return int(len(self.faces))
 
     @property
     def triangles(self) -> np.ndarray:
+        """(m, 3, 3) facet corners (mm)."""
         return self.vertices[self.faces]
 
 

@@ -34,6 +34,7 @@ class PlannedProgram:
 
     @classmethod
     def of(cls, plan) -> PlannedProgram:
+        """The plan's path as a program: every pose exported, scanner poses (P, 4, 4) mm in the part frame."""
         from workbench.frames import make_pose, matrix_from_quat_wxyz
 
         path = plan.path

@@ -71,6 +71,7 @@ class BrepFaces:
 
     @property
     def face_count(self) -> int:
+        """Number of B-rep faces."""
         return int(len(self.types))
 
     def triangle_types(self) -> np.ndarray:

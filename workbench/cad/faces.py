@@ -162,14 +162,17 @@ class FaceRules:
 
     @classmethod
     def from_params(cls, params) -> FaceRules:
+        """The rules of a plan's ScanParams (theta_T, H, h, w)."""
         return cls(params.theta_t_deg, params.standoff_mm, params.depth_of_field_mm, params.scan_width_mm)
 
     @property
     def visible_depth_per_radius(self) -> float:
+        """Deepest visible point of a hole per mm of its radius: 2 tan(theta_T)."""
         return 2.0 * math.tan(math.radians(self.theta_t_deg))
 
     @property
     def max_visible_depth_mm(self) -> float:
+        """Deepest visible point of any hole (mm): (H + h/2) sin(theta_T)."""
         return (self.standoff_mm + 0.5 * self.depth_of_field_mm) * math.sin(math.radians(self.theta_t_deg))
 
     def visible_depth_mm(self, radius_mm: np.ndarray) -> np.ndarray:
@@ -178,10 +181,12 @@ class FaceRules:
 
     @property
     def blend_arc_mm(self) -> float:
+        """Arc (mm) across its curvature below which a curved face can be a blend: w."""
         return self.scan_width_mm
 
     @property
     def small_feature_mm(self) -> float:
+        """Bounding diagonal (mm) below which a face is a small feature: w / 2."""
         return 0.5 * self.scan_width_mm
 
 

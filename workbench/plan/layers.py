@@ -43,6 +43,7 @@ class Layer:
 
     @property
     def area_mm2(self) -> float:
+        """Total area of the layer's pieces (mm^2)."""
         return float(facet_areas(self.triangles).sum())
 
     @property
@@ -61,6 +62,7 @@ class Layers:
     split_facets: int  # refined facets cut into pieces at layer boundaries
 
     def of_region(self, region: int) -> list[Layer]:
+        """The layers of ``region``."""
         return [layer for layer in self.layers if layer.region == region]
 
 

@@ -47,6 +47,7 @@ class LayerLines:
 
     @property
     def count(self) -> int:
+        """Number of lines N."""
         return int(len(self.offsets_mm))
 
 
@@ -222,6 +223,7 @@ class Viewpoints:
 
     @property
     def count(self) -> int:
+        """Number of viewpoints V."""
         return int(len(self.positions))
 
 

@@ -102,6 +102,7 @@ class OrderingProblem:
 
     @property
     def n(self) -> int:
+        """Number of layers n."""
         return len(self.entry)
 
     @cached_property

@@ -78,6 +78,7 @@ class ScanPath:
 
     @property
     def path_length_mm(self) -> float:
+        """Scan plus transit length (mm)."""
         return self.scan_length_mm + self.transit_length_mm
 
 

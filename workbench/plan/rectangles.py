@@ -26,6 +26,7 @@ class Rectangle2D:
 
     @property
     def area_mm2(self) -> float:
+        """Area (mm^2)."""
         return self.length_mm * self.width_mm
 
     @property

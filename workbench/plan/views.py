@@ -220,6 +220,7 @@ class Completion:
     timings_ms: dict
 
     def as_dict(self, feature_limit: int = 200) -> dict:
+        """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
         by_reason: dict[str, float] = {}
         for u in self.unscanned:
             by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2

@@ -27,6 +27,7 @@ MAX_SAMPLES = 400_000
 
 
 def has_embree() -> bool:
+    """True when the embree backend (embreex) can be imported."""
     try:
         import embreex  # noqa: F401
     except ImportError:
@@ -109,6 +110,7 @@ class RayCaster:
         return np.asarray(ids, dtype=np.int64)
 
     def first_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First hits of rays (origins, unit directions (n, 3)): facet (n,) int64 (-1: miss), t (n,) mm."""
         origins = np.asarray(origins, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
         tri = self._ids(origins, directions)

@@ -143,25 +143,30 @@ class _Reader:
         self.path = path
 
     def fail(self, where: str, what: str) -> CellError:
+        """A CellError naming the file and the entry ``where``."""
         return CellError(f"cell file {self.path}: {where}: {what}")
 
     def mapping(self, node: Any, where: str) -> dict:
+        """``node`` if it is a mapping, else a CellError."""
         if not isinstance(node, dict):
             raise self.fail(where, f"expected a mapping (key: value entries), got {type(node).__name__}")
         return node
 
     def get(self, node: dict, key: str, where: str) -> Any:
+        """``node[key]``; a CellError when it is missing or null."""
         if key not in node or node[key] is None:
             raise self.fail(f"{where}.{key}" if where else key, "missing required entry")
         return node[key]
 
     def string(self, node: dict, key: str, where: str) -> str:
+        """``node[key]`` as a stripped, non-empty text."""
         value = self.get(node, key, where)
         if not isinstance(value, str) or not value.strip():
             raise self.fail(f"{where}.{key}", f"expected a non-empty text, got {value!r}")
         return value.strip()
 
     def number(self, value: Any, where: str) -> float:
+        """``value`` as a finite float (a bool is refused)."""
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(where, f"expected a number, got {value!r}")
         if not np.isfinite(value):
@@ -169,6 +174,7 @@ class _Reader:
         return float(value)
 
     def vec3(self, node: dict, key: str, where: str, positive: bool = False) -> np.ndarray:
+        """``node[key]`` as (3,) mm, every entry > 0 when ``positive``."""
         value = self.get(node, key, where)
         here = f"{where}.{key}"
         if not isinstance(value, list | tuple) or len(value) != 3:
@@ -179,6 +185,7 @@ class _Reader:
         return v
 
     def pose(self, node: dict, key: str, where: str) -> np.ndarray:
+        """``node[key]`` {x, y, z (mm), rx, ry, rz (deg), missing ones 0} as a (4, 4) pose."""
         here = f"{where}.{key}"
         value = self.mapping(self.get(node, key, where), here)
         unknown = sorted(set(map(str, value)) - set(_POSE_KEYS))

@@ -106,6 +106,7 @@ class _Obj:
 
     @property
     def radius(self) -> float:
+        """Bounding-sphere radius (mm): half the box diagonal."""
         return float(np.linalg.norm(self.half))
 
 
@@ -303,10 +304,12 @@ class CollisionWorld:
 
     @property
     def object_names(self) -> tuple[str, ...]:
+        """Names of all collision objects."""
         return tuple(o.name for o in self._objs)
 
     @property
     def checked_pairs(self) -> tuple[tuple[str, str], ...]:
+        """The (name, name) object pairs a check tests."""
         return tuple((self._objs[a].name, self._objs[b].name) for a, b in self._pairs)
 
     def _skip(self, a: _Obj, b: _Obj) -> bool:

@@ -108,6 +108,7 @@ class IkResult:
 
     @property
     def all_success(self) -> bool:
+        """True when every pose was solved."""
         return bool(np.all(self.success))
 
     def __len__(self) -> int:

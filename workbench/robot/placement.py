@@ -183,6 +183,7 @@ class PlacementResult:
 
     @property
     def choice(self) -> PlacementCandidate:
+        """The chosen candidate, ``candidates[chosen]``."""
         return self.candidates[self.chosen]
 
     @property

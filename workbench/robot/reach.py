@@ -117,10 +117,12 @@ class Samples:
 
     @property
     def n_lines(self) -> int:
+        """Number of lines L."""
         return len(self.starts)
 
 
 def line_samples(plan: Plan, per_line: int) -> Samples:
+    """Poses spread evenly along every scan line of ``plan`` (``per_line``, at least 2)."""
     from workbench.frames import matrix_from_quat_wxyz
 
     path = plan.path

@@ -96,6 +96,7 @@ class Coverage:
         return f[np.argsort(-self.facet_unmeasured_mm2[f], kind="stable")]
 
     def unmeasured_records(self, limit: int | None = None) -> list[dict]:
+        """Per unmeasured facet (largest first, at most ``limit``): facet, region, mm^2, fraction, reason."""
         f = self.unmeasured_facets()
         if limit is not None:
             f = f[:limit]
@@ -111,6 +112,7 @@ class Coverage:
         ]
 
     def as_dict(self, facet_limit: int | None = 2000, per_facet: bool = True) -> dict:
+        """simulation.json's ``coverage`` section (at most ``facet_limit`` facets listed)."""
         out = {
             "overall": round(self.overall, 6),
             "scannable_area_mm2": round(self.scannable_area_mm2, 2),

@@ -319,6 +319,7 @@ class Deviation:
         return write_ply(path, pts, self.point_colours(limit_mm))
 
     def facet_colours(self, limit_mm: float | None = None) -> np.ndarray:
+        """(m, 3) uint8 colours of the facets' mean deviation (grey: no point)."""
         limit = self.colour_limit_mm if limit_mm is None else limit_mm
         return deviation_colours(self.facet_mean_mm, limit)
 
@@ -328,6 +329,7 @@ class Deviation:
         return max(float(self.stats.get("p95_abs_mm", 0.0)), 0.05)
 
     def as_dict(self, per_facet: bool = True) -> dict:
+        """The deviation as a JSON-ready dict (per-facet means when ``per_facet``)."""
         out = {
             "stats": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in self.stats.items()},
             "T_base_part_initial": np.round(self.T_base_part_initial, 6).tolist(),
@@ -344,6 +346,7 @@ class Deviation:
 
 
 def deviation_stats(d: np.ndarray) -> dict:
+    """Statistics (mm) of signed deviations d (n,): mean, std, rms, min, max, |d| mean, max, p95."""
     d = np.asarray(d, dtype=float)
     if not len(d):
         return {"count": 0}

@@ -84,6 +84,7 @@ class HandEyeScans:
         return len(self.point)
 
     def groups(self) -> dict[str, np.ndarray]:
+        """{point name: indices (k,) of its scans}."""
         names: dict[str, list[int]] = {}
         for i, name in enumerate(self.point):
             names.setdefault(name, []).append(i)
@@ -146,6 +147,7 @@ class HandEyeResult:
     optimizer: dict
 
     def as_dict(self) -> dict:
+        """RESULT.json: the transform, its cell-file pose and the residuals (mm)."""
         from scipy.spatial.transform import Rotation
 
         T = self.T_flange_scanner

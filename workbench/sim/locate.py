@@ -49,6 +49,7 @@ class Location:
 
     @property
     def rms_mm(self) -> float:
+        """RMS of the residuals (mm)."""
         return float(np.sqrt(np.mean(self.residuals_mm**2)))
 
     def placement(self) -> str:
@@ -60,6 +61,7 @@ class Location:
         return ",".join(f"{v:.6f}" for v in (*T[:3, 3], *r))
 
     def as_dict(self) -> dict:
+        """The location as a JSON-ready dict (mm)."""
         return {
             "T_base_part": np.round(self.T_base_part, 9).tolist(),
             "units": "mm",
@@ -110,6 +112,7 @@ def locate(measured: dict[str, np.ndarray], reference: dict[str, np.ndarray]) ->
 
 
 def locate_files(measured: str | Path, reference: str | Path, out: str | Path | None = None) -> Location:
+    """Locate from MEASURED.csv and REFERENCE.csv; write the JSON to ``out`` when given."""
     loc = locate(read_points(measured), read_points(reference))
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)

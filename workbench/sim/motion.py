@@ -91,11 +91,13 @@ class SpeedRamp:
 
     @property
     def duration_s(self) -> float:
+        """Duration of the ramp (s)."""
         t_j, t_a, _ = self._phases
         return 2.0 * t_j + t_a
 
     @property
     def distance_mm(self) -> float:
+        """Distance the ramp covers (mm): speed x duration / 2."""
         return self.speed * self.duration_s / 2.0
 
     def position(self, t: np.ndarray) -> np.ndarray:
@@ -187,6 +189,7 @@ class LineMotion:
 
     @property
     def length_mm(self) -> float:
+        """Arc length from the first to the last scan pose (mm)."""
         return float(self.arc_mm[-1])
 
     def path_coordinate(self, t: np.ndarray) -> np.ndarray:

@@ -111,6 +111,7 @@ class LineScanner:
 
     @property
     def fan_angle_deg(self) -> float:
+        """Full fan angle (deg): ``fan_deg``, else 2 atan(w / 2H)."""
         if self.fan_deg is not None:
             return float(self.fan_deg)
         return math.degrees(2.0 * math.atan(self.width_mm / (2.0 * self.standoff_mm)))
@@ -123,6 +124,7 @@ class LineScanner:
 
     @property
     def ray_angles_rad(self) -> np.ndarray:
+        """(points,) ray angles (rad) from the scanner axis, evenly across the fan."""
         half = math.radians(self.fan_angle_deg) / 2.0
         return np.linspace(-half, half, int(self.points))
 
@@ -137,6 +139,7 @@ class LineScanner:
         return 2.0 * z_mm * math.tan(math.radians(self.fan_angle_deg) / 2.0)
 
     def as_dict(self) -> dict:
+        """The scanner as a JSON-ready dict (mm, deg)."""
         return {
             "width_mm": self.width_mm,
             "standoff_mm": self.standoff_mm,
@@ -177,21 +180,26 @@ class ScanResult:
 
     @property
     def profiles(self) -> int:
+        """Number of profiles P."""
         return int(len(self.pose_index))
 
     @property
     def valid(self) -> np.ndarray:
+        """(P, N) bool, the ray measured a point."""
         return self.status == MEASURED
 
     @property
     def point_count(self) -> int:
+        """Number of measured points."""
         return int(np.count_nonzero(self.valid))
 
     def counts(self) -> dict[str, int]:
+        """{status name: number of rays}."""
         c = np.bincount(self.status.ravel(), minlength=len(STATUS_NAMES))
         return {name: int(c[k]) for k, name in enumerate(STATUS_NAMES)}
 
     def points_per_profile(self) -> np.ndarray:
+        """(P,) measured points of each profile."""
         return np.count_nonzero(self.valid, axis=1)
 
     def points_scanner(self) -> tuple[np.ndarray, np.ndarray]:

@@ -128,6 +128,7 @@ class PoseLog:
         return make_pose(matrix_from_quat_wxyz(quat), pos)
 
     def as_arrays(self) -> dict[str, np.ndarray]:
+        """The log's arrays by name (s, rad, mm)."""
         return {"t_s": self.t_s, "line_id": self.line_id, "q_rad": self.q, "position_mm": self.position_mm,
                 "quat_wxyz": self.quat_wxyz}  # fmt: skip
 
@@ -196,6 +197,7 @@ class LagCalibration:
     points_used: int
 
     def as_dict(self) -> dict:
+        """The calibration as a JSON-ready dict (ms, mm)."""
         return {"lag_ms": round(self.lag_ms, 4), "mean_abs_mm": self.mean_abs_mm,
                 "mean_abs_at_zero_mm": self.mean_abs_at_zero_mm, "points_used": self.points_used,
                 "method": "minimise mean |d| to the CAD at the nominal placement over the lag "

@@ -189,6 +189,7 @@ class _Recorder:
         return position, look_at
 
     def sleep(self, seconds: float) -> None:
+        """Advance the recording by ``seconds`` (s), after sending pending scene updates."""
         self.server.flush()
         self.serializer.insert_sleep(seconds)
         self.clock += seconds
@@ -205,6 +206,7 @@ class _Recorder:
         )
 
     def mesh(self, name: str, triangles: np.ndarray, colour: tuple[int, int, int]) -> None:
+        """Add (or replace) node ``name``: triangles (n, 3, 3) mm, matte, one sRGB colour."""
         tris = np.asarray(triangles, dtype=np.float64)
         mesh = trimesh.Trimesh(vertices=tris.reshape(-1, 3), faces=np.arange(3 * len(tris)).reshape(-1, 3),
                                process=False)
@@ -215,6 +217,7 @@ class _Recorder:
                                                                       receive_shadow=False)
 
     def stop(self) -> None:
+        """Stop the recording's server (its output silenced)."""
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
 
