@@ -122,16 +122,16 @@ def cell_from_args(args: argparse.Namespace) -> Cell:
 
 
 def robot_program(plan, args: argparse.Namespace):
-    """(cell, program) of the robot stages for ``--robot`` (default: the IRB 6640 cell);
-    (None, None) for ``--robot none``."""
+    """(cell, program, placement) of the robot stages for ``--robot`` (default: the IRB 6640 cell) at
+    ``--placement`` (default: automatic, see :func:`~workbench.robot.placement.place_part`);
+    (None, None, None) for ``--robot none``. ``placement`` is the plan.json record of where and why."""
     if args.robot == "none":
-        return None, None
-    from workbench.robot.cell import placement_from_string
-    from workbench.robot.program import run_robot_stages
+        return None, None, None
+    from workbench.robot.placement import place_part
 
     cell = cell_from_args(args)
-    T_base_part = placement_from_string(args.placement) if args.placement else None
-    return cell, run_robot_stages(plan, cell, T_base_part=T_base_part)
+    program, placement = place_part(plan, cell, args.placement)
+    return cell, program, placement
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -153,13 +153,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"note: --units {args.units} ignored: {part.name} states its unit ({part.brep.file_unit})")
     plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
-    cell, program = robot_program(plan, args)
+    cell, program, placement = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
 
         plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0)
-    files, notes = program_files(plan, program, fill_gaps=gap_report)
+    files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])
     for line in summary_lines(report):
@@ -221,7 +221,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     check_demo_path(args.out)
     part = resolve_part(args.part, units=args.units, scale=args.scale)
     plan = make_plan(part, params_from_args(args), args.method)
-    cell, program = robot_program(plan, args)
+    cell, program, _ = robot_program(plan, args)
     print(record_cli(plan, program, cell, args.out, simulate=not args.no_simulate))
     return EXIT_OK
 
@@ -259,8 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scan_args(p)
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/PARTNAME)")
     _add_robot_args(p)
-    p.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame "
-                   "(default: the cell file's)")  # fmt: skip
+    p.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ|auto",
+                   help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame, or auto (search the "
+                   "table); default: the cell's placement when it reaches every scan line, else auto")  # fmt: skip
     p.add_argument("--method", choices=METHODS, default="article",
                    help="planner: article (default), article-rect (lines along the minimum rectangle, as the "
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip

@@ -33,7 +33,8 @@ def summary_lines(report: dict) -> list[str]:
 def robot_summary_lines(report: dict) -> list[str]:
     """The robot part of the summary: reach, collisions, cycle time, path updates and problems (ten each)."""
     robot, timing = report["robot"], report["timing"]
-    lines = [
+    lines = placement_lines(report["placement"]) if report.get("placement") else []
+    lines += [
         f"robot {robot['name']}: {100 * robot['reachable_fraction']:.1f}% of poses reached, "
         f"{robot['unreachable']} unreachable, {robot['colliding']} colliding",
         f"cycle time {timing['cycle_s']:.1f} s (scan {timing['scan_s']:.1f} s + moves {timing['transit_s']:.1f} s)",
@@ -54,6 +55,7 @@ def robot_summary_lines(report: dict) -> list[str]:
 WHAT_TO_TRY: tuple[str, ...] = (
     "move the part: --placement x,y,z,rx,ry,rz (mm, deg; `workbench locate` measures it) or in the browser's "
     "placement controls",
+    "--placement auto (searches the table for a placement that reaches every line)",
     "another --theta-t (a larger one gives fewer, broader scan orientations; a smaller one steeper views)",
     "another robot or cell (--robot, --cell), or --fill-gaps for what the lines miss",
 )
@@ -91,3 +93,20 @@ def incomplete_summary(report: dict) -> list[str]:
     """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
     left = left_out_lines(report)
     return [*left, *(f"try: {t}" for t in WHAT_TO_TRY)] if left else []
+
+
+def placement_lines(placement: dict) -> list[str]:
+    """Where the part was put and why (the ``placement`` record of plan.json)."""
+    where = (f"x {placement['x_mm']:.0f}, y {placement['y_mm']:.0f}, z {placement['z_mm']:.0f} mm, "
+             f"rotated {placement['rz_deg']:g} deg about Z")  # fmt: skip
+    mode = {"auto": "placed automatically", "cell": "cell-file placement", "user": "placement as given"}
+    lines = [f"part {mode.get(placement['mode'], placement['mode'])}: {where}"]
+    if placement["mode"] != "user":
+        c = placement["chosen"]
+        lines.append(f"why: {placement['reason']}")
+        lines.append(f"reach score: {c['lines_exported']} of {c['lines']} scan lines, "
+                     f"{100 * (c['area_exported_fraction'] or 0):.1f}% of the area to scan; cycle {c['cycle_s']:.1f} s; "
+                     f"placement search {placement['search_s']:.1f} s")  # fmt: skip
+    elif placement.get("advice"):
+        lines.append(f"placement: {placement['advice']}")
+    return lines

@@ -6,7 +6,7 @@ together and gives them callbacks:
 
 * :mod:`~workbench.ui.state` holds what is shown with generation counters (a result is shown only
   while its generations are current); :mod:`~workbench.ui.waves` runs the geometry wave (latest
-  values win), the robot wave and, on request, the simulation wave;
+  values win), the robot wave (and the automatic placement) and, on request, the simulation wave;
 * :mod:`~workbench.ui.library` reads parts; :mod:`~workbench.ui.controls` builds the GUI handles,
   :mod:`~workbench.ui.scene` draws, :mod:`~workbench.ui.animator` moves the scanner and the robot.
 
@@ -113,8 +113,7 @@ class WorkbenchApp:
         self.waves = Waves(
             self.state, self.cell, robot_enabled=self.robot_enabled, robot_stage=robot_stage, errors=self.errors,
             on_plan=lambda *a: self.display.show_plan(*a), on_refused=lambda: self.display.after_refusal(),
-            on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a),
-        )
+            on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a))
         self.server = viser.ViserServer(host=host, port=port, label="Scan-path workbench", verbose=verbose)
         self.host = host
         self.port = self.server.get_port()
@@ -136,7 +135,7 @@ class WorkbenchApp:
         self.presenter = Presenter(self.state, self.controls, self.waves.plan_worker, self.cell, self.default_placement,
                                    self.scene.display_robot.joint_names, self.scene.robot_note, self.robot_enabled)
         self.display = Display(self.server, self.state, self.waves, self.scene, self.animator, self.presenter,
-                               self.controls, self.robot_enabled)
+                               self.controls, self.robot_enabled, self._quiet, self._notify)
         #: Latency records (see :class:`~workbench.ui.display.Display`), read by the browser benchmark.
         self.latencies_ms, self.publish_times, self.robot_times = (
             self.display.latencies_ms, self.display.publish_times, self.display.robot_times)
@@ -357,7 +356,7 @@ class WorkbenchApp:
             self._notify(client, "Not accepted", "The robot stages are still running; accept when they finish.")
             return False
         program = None if result is None else result.program
-        files, notes = program_files(plan, program)
+        files, notes = program_files(plan, program, placement=None if program is None else state.placement_record())
         if result is not None and result.error:
             notes.insert(0, f"robot stages failed ({result.error}): the core's program.csv and plan.json only")
         with state.lock:
@@ -455,7 +454,7 @@ class WorkbenchApp:
                     c.placement(field).value = v
         if s.placement is not None:
             self.display.move_part(self.placement.with_values(s.placement), submit=False)
-        self._set_part(part, s.part, client, replan=False)
+        self._set_part(part, s.part, client, replan=False, place=s.placement is None)
         self.display.redraw_colours()
         self.request_replan("session")
         self._notify(client, "Session loaded", f"{s.part.label}; planning.", error=False)
@@ -480,6 +479,7 @@ class WorkbenchApp:
         for field, *_ in PLACEMENT_FIELDS:
             c.placement(field).on_update(g(lambda e: self._on_placement(e.client)))
         c.place_reset.on_click(g(lambda e: self.set_placement(e.client, **self.default_placement.values())))
+        c.place_auto.on_click(g(lambda e: self.display.place_automatically(e.client)))
         c.view_cell.on_click(g(lambda e: self.scene.frame_camera(self.scene.cell_points(self.part.vertices), e.client)))
         c.view_part.on_click(g(lambda e: self.scene.frame_camera(self.scene.part_points(), e.client, part=True)))
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))
@@ -532,8 +532,8 @@ class WorkbenchApp:
         ref = PartRef(ref.kind, ref.name, ref.sha1, str(self.controls.units.value), ref.path)
         self._set_part(self.library.resolve(ref), ref, event.client)
 
-    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan: bool = True) -> None:
-        changed = self.state.set_part(part, ref)
+    def _set_part(self, part: Part, ref: PartRef, client: viser.ClientHandle | None, replan=True, place=True):
+        changed = self.state.set_part(part, ref, place)  # place: automatically, on its first plan
         options = self.library.remember(ref)
         with self._quiet():
             dropdown = self.controls.part

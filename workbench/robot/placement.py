@@ -1,0 +1,525 @@
+"""Automatic part placement: where on the table (x, y) and turned how far about the vertical the part
+lets the robot run every scan line, then the shortest cycle.
+
+The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad inside):
+
+1. Candidates: the part's origin on a grid over the table top (``grid_mm``, in the table's own
+   frame) at rotations about the base's vertical every ``rz_step_deg``, keeping the height and tilt
+   of the start placement (the cell file's, or the user's), and only where the part's footprint lies
+   on the table. The start placement is candidate 0.
+2. Reach map (every candidate): a few sample poses of every scan line (``samples_per_line``, first
+   and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
+   repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
+   the two orientations, each sample has an arm configuration inside the joint limits
+   (:func:`~workbench.robot.reach.reach_configurations`: ``RobotModel.solve_all``, the one call to the
+   IK; arms without a closed form: the reach sphere only). The reach score is the fraction of the area the reachable
+   lines scan (a line weighs its share of its layer's area), beside the fraction of lines.
+3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
+   among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
+   checked against the table, the part and the robot itself (python-fcl); a line counts when each
+   sample has a configuration that is reachable and collision-free.
+4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
+   ``time_budget_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
+   its collision score is within ``start_margin`` of the best run's: the choice is a placement that
+   exports every line if one does, then the most area scanned by the lines exported (many lines on
+   walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
+
+With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
+placement is tried first and kept, without a search, when its program exports every scan line.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.plan.pipeline import Plan
+from workbench.robot.cell import Cell, placement_from_string
+from workbench.robot.errors import CellError, RobotCancelled
+from workbench.robot.kinematics import RobotModel
+from workbench.robot.options import RobotOptions
+from workbench.robot.program import RobotProgram, run_robot_stages
+from workbench.robot.reach import (
+    Samples,
+    free_lines,
+    line_samples,
+    placement_pose,
+    reach_scores,
+    table_grid,
+    yaw_deg,
+)
+
+#: progress(fraction in [0, 1], what is being done)
+Progress = Callable[[float, str], None]
+
+
+@dataclass(frozen=True)
+class PlacementSettings:
+    """Tunables of the search (lengths mm, angles deg, times s)."""
+
+    grid_mm: float = 100.0  # spacing of candidate part origins over the table
+    rz_step_deg: float = 45.0  # rotations about the vertical tried, from the start placement's
+    samples_per_line: int = 2  # sample poses per scan line of the cheap tests (first and last)
+    collision_candidates: int = 16  # candidates of the collision score (step 3)
+    reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
+    max_full_runs: int = 4  # robot stage runs at most (step 4)
+    time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
+    keep_complete_start: bool = True  # keep the start placement when it exports every line
+    start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementCandidate:
+    """One placement tried: the part origin (mm) and rotation about the vertical (deg) in the base
+    frame, its pose, and its scores. Scores are fractions in [0, 1]; None where that test did not
+    run on this candidate. ``lines_exported`` / ``scan_exported`` / ``cycle_s`` come from the robot
+    stages."""
+
+    x_mm: float
+    y_mm: float
+    rz_deg: float
+    T_base_part: np.ndarray
+    reach_lines: float
+    reach_area: float
+    free_lines: float | None = None
+    free_area: float | None = None
+    lines_exported: int | None = None
+    lines: int | None = None
+    scan_exported_fraction: float | None = None
+    cycle_s: float | None = None
+    robot_s: float | None = None
+    area_exported_fraction: float | None = None
+
+    def __post_init__(self) -> None:
+        T = np.array(self.T_base_part, dtype=float)
+        T.setflags(write=False)
+        object.__setattr__(self, "T_base_part", T)
+
+    @property
+    def key(self) -> tuple[float, float, float]:
+        """(x, y, rz) rounded: the same placement has the same key."""
+        return (round(self.x_mm, 3), round(self.y_mm, 3), round(self.rz_deg % 360.0, 3) % 360.0)
+
+    @property
+    def label(self) -> str:
+        """``x 1600, y 0 mm, rotated 90 deg``."""
+        return f"x {self.x_mm:.0f}, y {self.y_mm:.0f} mm, rotated {self.rz_deg:g} deg"
+
+    def as_dict(self) -> dict:
+        """JSON-ready record (mm, deg, s)."""
+        def r(v, n=4):
+            return None if v is None else round(float(v), n)
+
+        return {
+            "x_mm": r(self.x_mm, 3), "y_mm": r(self.y_mm, 3), "rz_deg": r(self.rz_deg, 3),
+            "reach_lines": r(self.reach_lines), "reach_area": r(self.reach_area),
+            "free_lines": r(self.free_lines), "free_area": r(self.free_area),
+            "lines_exported": self.lines_exported, "lines": self.lines,
+            "scan_exported_fraction": r(self.scan_exported_fraction),
+            "area_exported_fraction": r(self.area_exported_fraction), "cycle_s": r(self.cycle_s, 3),
+        }  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class ReachMap:
+    """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
+    and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
+    ``score`` (nr, nv, nu): the fraction of the area the reachable lines scan, NaN where the part
+    does not fit on the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
+
+    u_mm: np.ndarray
+    v_mm: np.ndarray
+    rz_deg: np.ndarray
+    score: np.ndarray
+    T_base_table: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("u_mm", "v_mm", "rz_deg", "score", "T_base_table"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def best(self) -> np.ndarray:
+        """(nv, nu) the best score over the rotations (NaN where no rotation fits)."""
+        s = self.score
+        fits = np.isfinite(s).any(axis=0)
+        return np.where(fits, np.nanmax(np.where(np.isfinite(s), s, -1.0), axis=0), np.nan)
+
+    def points(self) -> np.ndarray:
+        """(k, 3) x, y (mm, base frame) and best score of every grid point where the part fits."""
+        uu, vv = np.meshgrid(self.u_mm, self.v_mm)
+        best = self.best
+        keep = np.isfinite(best)
+        p = np.stack([uu[keep], vv[keep], np.zeros(keep.sum()), np.ones(keep.sum())], axis=1)
+        xy = (p @ self.T_base_table.T)[:, :2]
+        return np.column_stack([xy, best[keep]])
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementResult:
+    """The search's outcome: the chosen ``T_base_part`` (4, 4 mm) and its robot ``program``, every
+    candidate tried (``candidates[chosen]`` is the choice, ``candidates[0]`` the start placement),
+    the ``reason`` in words, the ``reach_map``, whether a search ran (``searched``: False when the
+    start placement was kept as complete), and times/counts in ``stats``."""
+
+    T_base_part: np.ndarray
+    program: RobotProgram
+    candidates: tuple[PlacementCandidate, ...]
+    chosen: int
+    reason: str
+    reach_map: ReachMap | None
+    searched: bool
+    stats: dict
+
+    def __post_init__(self) -> None:
+        T = np.array(self.T_base_part, dtype=float)
+        T.setflags(write=False)
+        object.__setattr__(self, "T_base_part", T)
+
+    @property
+    def choice(self) -> PlacementCandidate:
+        """The chosen candidate, ``candidates[chosen]``."""
+        return self.candidates[self.chosen]
+
+    @property
+    def added_s(self) -> float:
+        """Seconds the placement took beyond the robot stages of the chosen placement (which a plan
+        at a fixed placement runs too)."""
+        return float(self.stats.get("total_s", 0.0)) - float(self.choice.robot_s or 0.0)
+
+    @property
+    def lines_any(self) -> int:
+        """Distinct scan lines exported at some placement the robot stages ran at."""
+        return int(self.stats.get("lines_any", 0))
+
+    def report(self) -> dict:
+        """The ``placement`` section of plan.json (mm, deg, s)."""
+        c = self.choice
+        full = [k for k, x in enumerate(self.candidates) if x.lines_exported is not None]
+        return {
+            "mode": "auto" if self.searched else "cell",
+            "x_mm": round(c.x_mm, 3), "y_mm": round(c.y_mm, 3), "z_mm": round(float(self.T_base_part[2, 3]), 3),
+            "rz_deg": round(c.rz_deg, 3), "reason": self.reason, "searched": self.searched,
+            "candidates_tried": len(self.candidates), "robot_stage_runs": len(full),
+            "lines_any_placement": self.lines_any,
+            "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
+            "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
+            "added_s": round(self.added_s, 3),
+        }  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ the search
+
+
+def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: Samples) -> PlacementCandidate:
+    """``base`` with the figures of its robot stages (the area of ``smp``'s lines it exports)."""
+    c = program.counts
+    scan = max(int(c["scan_poses"]), 1)
+    scan_exported = int((program.exported & (program.trigger == 1)).sum())
+    done = _exported_lines(program)
+    area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
+    return PlacementCandidate(
+        base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_area,
+        base.free_lines, base.free_area, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
+        float(program.timing["cycle_s"]), elapsed, area,
+    )  # fmt: skip
+
+
+def _exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
+    """(layer, line) of every scan line the program exports."""
+    scan = (program.trigger == 1) & (program.path_index >= 0)
+    left_out = {(int(L), int(t)) for L, t in zip(program.layer[scan & ~program.exported],
+                                                  program.line[scan & ~program.exported], strict=True)}  # fmt: skip
+    every = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)}
+    return every - left_out
+
+
+def _full_key(c: PlacementCandidate) -> tuple:
+    """Sort key of candidates with robot stages: every line first, then the most area scanned by
+    the lines exported (more lines on walls and holes can cover less than a few on a face), the
+    most lines, the shortest cycle."""
+    complete = c.lines is not None and c.lines_exported == c.lines
+    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0),
+            c.cycle_s or math.inf)  # fmt: skip
+
+
+def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
+    """Sort key of the cheap scores: area of the collision-free lines, their number, then the same
+    for reach (best first); ties go to the placement nearest ``start`` (position, then turn)."""
+    turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
+    return (-round(c.free_area if c.free_area is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
+            -round(c.reach_area, 9), -round(c.reach_lines, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
+            turn)  # fmt: skip
+
+
+def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandidate,
+                  tolerance: float) -> list[PlacementCandidate]:  # fmt: skip
+    """``n`` candidates for the collision score: among those whose reach score is within
+    ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
+    the best; 1 deg of turn counts as 3 mm), then the next best by reach."""
+    ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
+    near = [c for c in ranked if c.reach_area >= ranked[0].reach_area - tolerance]
+    xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg) for c in near])
+    pool = [0]
+    gap = np.full(len(near), np.inf)
+    while len(pool) < min(n, len(near)):
+        turn = np.abs(((xyr[:, 2] - xyr[pool[-1], 2] + 180.0) % 360.0) - 180.0)
+        gap = np.minimum(gap, np.hypot(*(xyr[:, :2] - xyr[pool[-1], :2]).T) + 3.0 * turn)
+        gap[pool] = -1.0
+        pool.append(int(np.argmax(gap)))
+    chosen = [near[k] for k in pool]
+    return chosen + [c for c in ranked if all(c is not d for d in chosen)][: n - len(chosen)]
+
+
+def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
+    """``c`` is not a grid neighbour (same rotation, within one grid step) of a candidate run."""
+    for d in done:
+        same_turn = abs(((c.rz_deg - d.rz_deg + 180.0) % 360.0) - 180.0) < 1e-6
+        if same_turn and math.hypot(c.x_mm - d.x_mm, c.y_mm - d.y_mm) <= 1.01 * grid_mm:
+            return False
+    return True
+
+
+def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
+            free_any: int) -> str:  # fmt: skip
+    """Why this placement, in words."""
+    total = chosen.lines or 0
+    what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
+            f"{len(runs)} run through the robot stages")  # fmt: skip
+    if chosen.lines_exported == total:
+        tied = [r for r in runs if r.lines_exported == total]
+        why = f"it exports all {total} scan lines"
+        if len(tied) > 1:
+            why += f" with the shortest cycle of the {len(tied)} complete placements ({chosen.cycle_s:.1f} s)"
+        else:
+            why += f" (cycle {chosen.cycle_s:.1f} s)"
+    else:
+        why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
+               f"{100 * (chosen.area_exported_fraction or 0):.0f}% of the area to scan, the most of the {len(runs)} "
+               f"placement(s) run through the robot stages; {free_any} lines have their sample poses reachable "
+               f"and collision-free at some placement scored, {total - free_any} at none")
+    if chosen is start:
+        return f"{what}: the current placement is kept, {why}"
+    gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
+    vs = f" ({gain:+d} lines against the current placement)" if gain is not None else ""
+    return f"{what}: {chosen.label}, {why}{vs}"
+
+
+def auto_place(
+    plan: Plan,
+    cell: Cell,
+    robot: RobotModel | None = None,
+    options: RobotOptions | None = None,
+    settings: PlacementSettings | None = None,
+    start: np.ndarray | None = None,
+    start_program: RobotProgram | None = None,
+    progress: Progress | None = None,
+    cancelled: Callable[[], bool] | None = None,
+) -> PlacementResult:
+    """Search the part's placement on the table (module docstring) and run the robot stages there.
+
+    ``start`` (4, 4 mm; default ``cell.T_base_part``) gives the height and tilt kept and is
+    candidate 0; ``start_program`` is its robot program when already computed (not run again).
+    ``progress(fraction, text)`` is called along the way; ``cancelled()`` is polled between steps
+    and robot stage lines (:class:`RobotCancelled` when it returns True).
+    """
+    t0 = time.perf_counter()
+    s = settings or PlacementSettings()
+    robot = robot if robot is not None else RobotModel.from_cell(cell)
+    start = np.asarray(cell.T_base_part if start is None else start, dtype=float)
+    say: Progress = progress or (lambda f, text: None)
+    stop = cancelled or (lambda: False)
+
+    def check() -> None:
+        if stop():
+            raise RobotCancelled("placement search cancelled")
+
+    def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
+        t = time.perf_counter()
+        program = run_robot_stages(plan, cell, robot, T_base_part=c.T_base_part, options=options, cancelled=stop)
+        return program, _full(program, c, time.perf_counter() - t, smp)
+
+    smp = line_samples(plan, s.samples_per_line)
+    say(0.02, "placement: reach test of the current placement")
+    start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start, *[
+        float(v[0]) for v in reach_scores(start[None], smp, cell, robot, check)])  # fmt: skip
+    programs: dict[int, RobotProgram] = {}
+    runs: list[PlacementCandidate] = []
+    exported_any: set[tuple[int, int]] = set()
+    stats: dict = {"sample_poses": int(len(smp.T))}
+
+    def record(c: PlacementCandidate, program: RobotProgram) -> PlacementCandidate:
+        programs[id(c)] = program
+        runs.append(c)
+        exported_any.update(_exported_lines(program))
+        return c
+
+    if start_program is not None:
+        start_c = record(_full(start_program, start_c, 0.0, smp), start_program)
+    elif s.keep_complete_start and start_c.reach_lines == 1.0:
+        say(0.05, "placement: robot stages at the current placement")
+        program, start_c = run(start_c)
+        start_c = record(start_c, program)
+    if start_c.lines_exported is not None and start_c.lines_exported == start_c.lines and s.keep_complete_start:
+        stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=1)
+        return PlacementResult(start, programs[id(start_c)], (start_c,), 0,
+                               f"the current placement ({start_c.label}) exports all {start_c.lines} scan lines: "
+                               f"kept, no search (cycle {start_c.cycle_s:.1f} s)", None, False, stats)  # fmt: skip
+
+    # 1-2: the grid and its reach map
+    u, v, rz, rows, T_bt = table_grid(cell, start, plan.mesh.vertices, s.grid_mm, s.rz_step_deg)
+    Ts = np.array([placement_pose(start, x, y, r) for *_, x, y, r in rows]).reshape(-1, 4, 4)
+    say(0.1, f"placement: reach test of {len(Ts)} placements on the table")
+    t1 = time.perf_counter()
+    lines, poses = reach_scores(Ts, smp, cell, robot, check) if len(Ts) else (np.zeros(0), np.zeros(0))
+    stats["reach_s"] = time.perf_counter() - t1
+    stats["reach_poses_per_s"] = len(Ts) * len(smp.T) / max(stats["reach_s"], 1e-9)
+    score = np.full((len(rz), len(v), len(u)), np.nan)
+    grid: list[PlacementCandidate] = []
+    for k, (iu, iv, ir, x, y, r) in enumerate(rows):
+        score[ir, iv, iu] = poses[k]
+        grid.append(PlacementCandidate(x, y, r, Ts[k], float(lines[k]), float(poses[k])))
+    reach_map = ReachMap(u, v, rz, score, T_bt)
+
+    # 3: collisions of the samples at the best few
+    from workbench.robot.collision import CollisionWorld
+
+    world = None
+    pool = _diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
+    if all(c is not start_c for c in pool):
+        pool.append(start_c)  # the fallback: scored always
+    t1 = time.perf_counter()
+    scored = []
+    free_any = np.zeros(smp.n_lines, dtype=bool)
+    for k, c in enumerate(pool):
+        check()
+        say(0.15 + 0.25 * k / len(pool), f"placement: collision test {k + 1}/{len(pool)}")
+        try:  # a placement where the part meets the table or a fixture scores nothing
+            if world is None:
+                world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
+                                       T_base_part=c.T_base_part)  # fmt: skip
+            line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world)
+        except CellError:
+            line_ok, fp = np.zeros(smp.n_lines, dtype=bool), 0.0
+        free_any |= line_ok
+        fl = float(line_ok.mean()) if len(line_ok) else 1.0
+        full = c.lines_exported is not None
+        new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_area, fl, fp,
+                                 c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s,
+                                 c.area_exported_fraction)  # fmt: skip
+        if full:
+            programs[id(new)] = programs[id(c)]
+            runs[runs.index(c)] = new
+        if c is start_c:
+            start_c = new
+        scored.append(new)
+    stats["collision_s"] = time.perf_counter() - t1
+    stats["lines_free_any_sampled"] = int(free_any.sum())
+    scored.sort(key=lambda c: _cheap_key(c, start_c))
+
+    # 4: robot stages on the best, within the time budget
+    t1 = time.perf_counter()
+    for c in scored:
+        if c.lines_exported is not None:
+            continue
+        if len(runs) >= s.max_full_runs:
+            break
+        done_runs = [r for r in runs if r.robot_s]
+        expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
+        if runs and time.perf_counter() - t0 + expect > s.time_budget_s:
+            break
+        if not _distinct(c, runs, s.grid_mm):
+            continue
+        check()
+        say(0.4 + 0.55 * len(runs) / s.max_full_runs, f"placement: robot stages at {c.label}")
+        try:
+            program, full_c = run(c)
+        except CellError:  # the part meets the table or a fixture there
+            continue
+        record(full_c, program)
+    start_now = next(c for c in scored if c.key == start_c.key)
+    best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
+    if start_now.lines_exported is None and (start_now.free_area or 0.0) >= best_free - s.start_margin:
+        check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
+        say(0.95, f"placement: robot stages at the current placement {start_now.label}")
+        try:
+            program, full_c = run(start_now)
+            start_c = record(full_c, program)
+        except CellError:
+            pass
+    if not runs:
+        raise CellError("no placement on the table keeps the part clear of the table and the fixtures at the "
+                        "current height and tilt: check the part placement's z (--placement or the cell file)")
+    stats["robot_s"] = time.perf_counter() - t1
+    start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
+    chosen_c = min(runs, key=_full_key)
+    latest: dict[tuple, PlacementCandidate] = {}
+    for c in [start_c, *runs, *scored, *grid]:  # the most informed version of each placement first
+        latest.setdefault(c.key, c)
+    candidates = list(latest.values())
+    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
+    say(1.0, f"placement: {chosen_c.label}")
+    reason = _reason(chosen_c, runs, start_c, len(candidates), max(int(free_any.sum()), len(exported_any)))
+    return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
+                           candidates.index(chosen_c), reason, reach_map, True, stats)  # fmt: skip
+
+
+def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"
+           ) -> str | None:  # fmt: skip
+    """What the automatic placement would gain over a user placement whose program is partial (a
+    sentence ending in ``how``), or None when the user's program exports every line or the search
+    finds nothing better."""
+    c = user.counts
+    if c["lines_exported"] == c["lines"]:
+        return None
+    best, mine = result.choice, result.candidates[0]  # candidates[0]: the user's placement, run
+    if best is mine or best.lines_exported is None:
+        return None
+    return (
+        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines "
+        f"({100 * (mine.area_exported_fraction or 0):.0f}% of the area to scan); the automatic placement "
+        f"({best.label}) would export {best.lines_exported} ({100 * (best.area_exported_fraction or 0):.0f}%), "
+        f"cycle {best.cycle_s:.1f} s: {how}"
+    )
+
+
+def user_placement_record(T_base_part: np.ndarray) -> dict:
+    """The plan.json ``placement`` record of a placement the user gave (4, 4 mm; mm and deg)."""
+    T = np.asarray(T_base_part, dtype=float)
+    return {"mode": "user", "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
+            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3),
+            "reason": "given by the user (always respected)"}  # fmt: skip
+
+
+def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel | None = None,
+               settings: PlacementSettings | None = None) -> tuple[RobotProgram, dict]:  # fmt: skip
+    """The robot program at the placement asked for (``workbench plan --placement``) and the
+    plan.json record of where the part is and why.
+
+    ``None``: the cell's placement when its program exports every scan line, else the automatic
+    placement; ``"auto"``: the automatic placement (searched even when the cell's placement is
+    complete); ``"x,y,z,rx,ry,rz"``: that placement, always, with ``advice`` in the record when its
+    program is partial and the automatic placement (searched at its height and tilt) exports more.
+    """
+    import dataclasses
+
+    robot = robot if robot is not None else RobotModel.from_cell(cell)
+    s = settings or PlacementSettings()
+    if placement is None or placement.strip().lower() == "auto":
+        s = dataclasses.replace(s, keep_complete_start=placement is None)
+        result = auto_place(plan, cell, robot, settings=s)
+        return result.program, result.report()
+    T = placement_from_string(placement)
+    program = run_robot_stages(plan, cell, robot, T_base_part=T)
+    record = user_placement_record(T)
+    if program.counts["lines_exported"] < program.counts["lines"]:
+        s = dataclasses.replace(s, keep_complete_start=False)
+        result = auto_place(plan, cell, robot, settings=s, start=T, start_program=program)
+        record["advice"] = advice(program, result)
+        record["automatic"] = result.report()
+    return program, record

@@ -1,0 +1,201 @@
+"""The cheap tests of the placement search (:mod:`workbench.robot.placement`): candidate placements
+on the table, the closed-form reach of sampled scan poses and their collisions.
+
+Lengths mm, poses 4x4 (``T_a_b``), angles deg outside and rad inside.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.frames import invert_pose, make_pose
+from workbench.plan.pipeline import Plan
+from workbench.robot.blocks import layer_blocks
+from workbench.robot.cell import Cell
+from workbench.robot.kinematics import RobotModel
+from workbench.robot.solver import RZ180
+
+# ------------------------------------------------------------------------------------ geometry
+
+
+def _rz(deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_deg(T_base_part: np.ndarray) -> float:
+    """The rotation about the base's vertical of a placement (deg)."""
+    R = np.asarray(T_base_part, dtype=float)[:3, :3]
+    return math.degrees(math.atan2(R[1, 0], R[0, 0]))
+
+
+def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float) -> np.ndarray:
+    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical; its height
+    and its tilt (the rotation without the yaw) are kept."""
+    start = np.asarray(start, dtype=float)
+    tilt = _rz(-yaw_deg(start)) @ start[:3, :3]
+    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3]])
+
+
+def _footprint(vertices: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+    """(k, 2) convex hull of the part's vertices (tilted) seen from above, in the part's xy (mm)."""
+    from scipy.spatial import ConvexHull
+
+    xy = (np.asarray(vertices, dtype=float) @ tilt.T)[:, :2]
+    try:
+        return xy[ConvexHull(xy).vertices]
+    except Exception:  # degenerate (a line): every point
+        return xy
+
+
+def table_grid(cell: Cell, start: np.ndarray, vertices: np.ndarray, grid_mm: float, rz_step_deg: float):
+    """Grid axes (u, v in the table frame), rotations, and every fitting candidate as
+    (iu, iv, ir, x, y, rz) rows, with the table pose."""
+    T_bt = np.asarray(cell.T_base_table, dtype=float)
+    half = np.asarray(cell.table_size_mm, dtype=float)[:2] / 2.0
+    g = float(grid_mm)
+    u = np.arange(-math.floor(half[0] / g), math.floor(half[0] / g) + 1) * g
+    v = np.arange(-math.floor(half[1] / g), math.floor(half[1] / g) + 1) * g
+    rz0 = yaw_deg(start)
+    n_rot = max(1, round(360.0 / rz_step_deg))
+    rz = np.array([((rz0 + k * 360.0 / n_rot + 180.0) % 360.0) - 180.0 for k in range(n_rot)])
+    tilt = _rz(-rz0) @ np.asarray(start, dtype=float)[:3, :3]
+    hull = _footprint(vertices, tilt)
+    table_yaw = yaw_deg(T_bt)
+    rows = []
+    for ir, r in enumerate(rz):
+        pts = hull @ _rz(r - table_yaw)[:2, :2].T  # footprint in table axes around the part origin
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        for iv, vv in enumerate(v):
+            for iu, uu in enumerate(u):
+                if uu + lo[0] < -half[0] - 1e-6 or uu + hi[0] > half[0] + 1e-6:
+                    continue
+                if vv + lo[1] < -half[1] - 1e-6 or vv + hi[1] > half[1] + 1e-6:
+                    continue
+                p = T_bt @ np.array([uu, vv, 0.0, 1.0])
+                rows.append((iu, iv, ir, p[0], p[1], r))
+    return u, v, rz, rows, T_bt
+
+
+# ------------------------------------------------------------------------------------ cheap tests
+
+
+def reach_configurations(F: np.ndarray, robot: RobotModel) -> tuple[np.ndarray | None, np.ndarray]:
+    """The arm configurations of flange targets ``F`` (n, 4, 4) mm inside the joint limits.
+
+    Returns ``(q (n, k, 6) rad or None, valid (n, k))``: with the closed form
+    (:meth:`RobotModel.solve_all`, vectorised OPW) the k = 8 configurations (NaN where not valid);
+    otherwise only the reach sphere of the arm (k = 1, q None). This is the only IK call of the
+    cheap tests, so a faster closed form speeds the whole search.
+    """
+    F = np.asarray(F, dtype=float).reshape(-1, 4, 4)
+    if robot.closed_form is None:
+        m = robot.model
+        reach = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
+        reach = (reach + float(np.linalg.norm(m.frames[robot.tool_id].placement.translation))) * 1000.0
+        origin = m.jointPlacements[1].translation * 1000.0
+        return None, (np.linalg.norm(F[:, :3, 3] - origin, axis=1) <= reach)[:, None]
+    return robot.solve_all(F)
+
+
+@dataclass
+class Samples:
+    """Sample scanner poses of every scan line: ``T`` (2N, 4, 4) part frame, the N planned then the
+    N turned 180 deg; ``line`` (N,) line number (sorted), ``starts`` (L,) first sample of each line,
+    ``area`` (L,) the surface a line scans (mm²: its layer's area shared by the layer's lines in
+    proportion to their poses), ``keys`` the lines' (plan layer, line) as the program numbers them."""
+
+    T: np.ndarray
+    line: np.ndarray
+    starts: np.ndarray
+    area: np.ndarray
+    keys: tuple[tuple[int, int], ...]
+
+    @property
+    def n_lines(self) -> int:
+        """Number of lines L."""
+        return len(self.starts)
+
+
+def line_samples(plan: Plan, per_line: int) -> Samples:
+    """Poses spread evenly along every scan line of ``plan`` (``per_line``, at least 2)."""
+    from workbench.frames import matrix_from_quat_wxyz
+
+    path = plan.path
+    T_nom = make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions)
+    idx, line, area, keys = [], [], [], []
+    layers = plan.layers.layers
+    for b in layer_blocks(path):
+        total = max(sum(len(r) for r in b.lines), 1)
+        for t in range(len(b.lines)):
+            rows = b.lines[t]
+            pick = np.unique(np.round(np.linspace(0, len(rows) - 1, max(2, per_line))).astype(int))
+            idx.append(rows[pick])
+            line.append(np.full(len(pick), len(line)))
+            area.append(layers[b.layer].area_mm2 * len(rows) / total)
+            keys.append((int(b.layer), int(path.line[rows[0]])))
+    idx_a = np.concatenate(idx) if idx else np.zeros(0, dtype=int)
+    line_a = np.concatenate(line) if line else np.zeros(0, dtype=int)
+    T = T_nom[idx_a]
+    starts = np.flatnonzero(np.r_[True, np.diff(line_a) != 0]) if len(line_a) else np.zeros(0, dtype=int)
+    return Samples(np.concatenate([T, T @ RZ180]), line_a, starts, np.asarray(area, dtype=float), tuple(keys))
+
+
+def line_scores(pose_ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, float]:
+    """pose_ok (2, N): per line (L,) True when all samples are ok in one orientation; and the
+    fraction of the scanned area those lines scan."""
+    if smp.n_lines == 0:
+        return np.zeros(0, dtype=bool), 1.0
+    line_ok = np.logical_and.reduceat(pose_ok, smp.starts, axis=1).any(axis=0)  # (L,)
+    return line_ok, float((smp.area * line_ok).sum() / max(smp.area.sum(), 1e-9))
+
+
+def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
+                  check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(C,) fraction of the lines reachable and of the area they scan at each
+    placement Ts (C, 4, 4)."""
+    T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
+    n = len(local)
+    lines, poses = np.zeros(len(Ts)), np.zeros(len(Ts))
+    batch = max(1, 60_000 // max(n, 1))
+    for a in range(0, len(Ts), batch):
+        check()
+        F = Ts[a : a + batch, None] @ local[None]  # (b, 2N, 4, 4)
+        _, valid = reach_configurations(F.reshape(-1, 4, 4), robot)
+        ok = valid.any(axis=1).reshape(len(F), 2, n // 2)
+        for k in range(len(F)):
+            line_ok, pose_frac = line_scores(ok[k], smp)
+            lines[a + k] = line_ok.mean() if len(line_ok) else 1.0
+            poses[a + k] = pose_frac
+    return lines, poses
+
+
+def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[np.ndarray, float]:
+    """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
+    orientation, and the fraction of the area those lines scan."""
+    world.set_part_pose(T)
+    F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    q, valid = reach_configurations(F, robot)
+    n = len(F) // 2
+    free = np.zeros(len(F), dtype=bool)
+    if q is None:  # no closed form: reach only
+        free = valid[:, 0]
+    else:
+        for flip in (0, 1):
+            rows = np.arange(flip * n, (flip + 1) * n)
+            if flip == 1:  # only the lines the planned orientation leaves with a problem
+                line_ok, _ = line_scores(free.reshape(2, n), smp)
+                rows = rows[~line_ok[smp.line]]
+            p, k = np.nonzero(valid[rows])
+            if len(p):
+                res = world.check_poses(q[rows][p, k])
+                hit_free = np.zeros(len(rows), dtype=bool)
+                np.logical_or.at(hit_free, p, ~res.in_collision)
+                free[rows] = hit_free
+    line_ok, pose_frac = line_scores(free.reshape(2, n), smp)
+    return line_ok, pose_frac
