@@ -3,7 +3,7 @@ included, parsed with ``ast``), plus the module size limit and a headless planni
 
 Layers, lowest first; a module may import its own package and any lower layer, nothing above or beside:
 
-    base (errors, frames, params) <- part, cad <- plan <- parts by name (benchparts, machined, machined_step, catalog)
+    base (errors, frames, params, resources) <- part, cad <- plan <- parts by name (benchparts, machined, machined_step, catalog)
     <- robot <- export <- sim <- ui | bench <- cli
 
 Only cli imports ui (and bench.browser, which serves the browser to time it); nothing imports cli.
@@ -21,7 +21,7 @@ MAX_LINES = 600
 
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"errors", "frames", "params"}),
+    frozenset({"errors", "frames", "params", "resources"}),
     frozenset({"part", "cad"}),
     frozenset({"plan"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
@@ -33,7 +33,7 @@ LAYERS: tuple[frozenset[str], ...] = (
 )
 #: Names sharing a layer that may import each other (the base, and the parts by name).
 SAME_LAYER_OK = (
-    frozenset({"errors", "frames", "params"}),
+    frozenset({"errors", "frames", "params", "resources"}),
     frozenset({"part", "cad"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
 )

@@ -1,6 +1,9 @@
 """Command line: ``workbench plan | serve | record | bench | simulate | compare | calibrate | locate``.
 
-Exit codes: 0 success, 2 bad input (the message on stderr, no traceback), 1 an internal error.
+Exit codes (:data:`workbench.errors.EXIT_CODES`): 0 complete, 2 bad input (the message on stderr,
+no traceback), 1 an internal error, 3 a program that leaves out scan lines or poses or misses the
+coverage target (the files are written; the summary says what and what to try).
+Every command's ``--help`` shows each option's default and unit (:class:`HelpFormatter`).
 """
 
 from __future__ import annotations
@@ -9,19 +12,57 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workbench.catalog import DEFAULT_PART, resolve_part
-from workbench.errors import ParameterError, WorkbenchError
-from workbench.export.summary import robot_summary_lines, summary_lines
+from workbench.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES,
+    EXIT_INCOMPLETE,
+    EXIT_INTERNAL_ERROR,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_RAPID_CHECK,
+    ParameterError,
+    WorkbenchError,
+)
+from workbench.export.summary import incomplete_summary, left_out_lines, robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
 from workbench.sim.commands import add_commands as add_sim_commands
 
+if TYPE_CHECKING:  # the robot libraries load only when a command needs them
+    from workbench.robot.cell import Cell
+
+#: The bench's output folder when neither --out nor --write-docs is given (git-ignored).
+BENCH_OUT = "bench-out"
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends "(default: X)" to every option's help unless the help already says its default;
+    flags (store_true) and defaults of None are left to the help text (tests/test_readme.py checks
+    that every option with a value says its default)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.nargs == 0 or action.default in (None, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
+class WorkbenchParser(argparse.ArgumentParser):
+    """An ArgumentParser whose help (and every sub-command's: they are made with this class too)
+    uses :class:`HelpFormatter`."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
 
 def _add_part_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("part", nargs="?", default=None, help=f"mesh or STEP/IGES file, or an embedded part name (default {DEFAULT_PART})")
-    p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
+    p.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file")
     p.add_argument("--scale", type=float, default=1.0, help="extra scale factor applied after the units")
     p.add_argument("--tolerance", type=float, default=None, metavar="MM",
                    help="STEP/IGES: chordal tolerance of the tessellation (default min(step, width/200))")  # fmt: skip
@@ -29,15 +70,29 @@ def _add_part_args(p: argparse.ArgumentParser) -> None:
                    help="STEP/IGES: plan only this solid (default: every solid of the file, together)")  # fmt: skip
 
 
+def _add_robot_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--robot",
+        default="irb6640",
+        metavar="irb6640|URDF|none",
+        help="irb6640 (the cell file's robot), a URDF path (CSV export only, the cell's scanner, table and "
+        "placement), or none (no robot stages)",
+    )
+    p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF")
+    p.add_argument("--cell", default=None, metavar="CELL.yaml|NAME",
+                   help="cell file (YAML; keys in docs/cell.md), or a shipped cell: abb_irb6640_185_280 (real link "
+                   "shapes) or abb_irb6640_180_255 (the 2.55 m arm, links as boxes) (default: abb_irb6640_185_280)")  # fmt: skip
+
+
 def _add_scan_args(p: argparse.ArgumentParser) -> None:
     d = ScanParams()
-    p.add_argument("--theta-t", type=float, default=d.theta_t_deg, help="direction-angle threshold, deg")
-    p.add_argument("--width", type=float, default=d.scan_width_mm, help="scan line width w, mm")
-    p.add_argument("--standoff", type=float, default=d.standoff_mm, help="best distance H, mm")
-    p.add_argument("--depth", type=float, default=d.depth_of_field_mm, help="depth of field h, mm")
-    p.add_argument("--step", type=float, default=d.step_mm, help="scan step between profiles, mm")
-    p.add_argument("--rate", type=float, default=d.rate_hz, help="profile rate, Hz")
-    p.add_argument("--clearance", type=float, default=d.clearance_mm, help="approach/retract clearance, mm")
+    p.add_argument("--theta-t", type=float, metavar="DEG", default=d.theta_t_deg, help="direction-angle threshold, deg")
+    p.add_argument("--width", type=float, metavar="MM", default=d.scan_width_mm, help="scan line width w, mm")
+    p.add_argument("--standoff", type=float, metavar="MM", default=d.standoff_mm, help="best distance H, mm")
+    p.add_argument("--depth", type=float, metavar="MM", default=d.depth_of_field_mm, help="depth of field h, mm")
+    p.add_argument("--step", type=float, metavar="MM", default=d.step_mm, help="scan step between profiles, mm")
+    p.add_argument("--rate", type=float, metavar="HZ", default=d.rate_hz, help="profile rate, Hz")
+    p.add_argument("--clearance", type=float, metavar="MM", default=d.clearance_mm, help="approach/retract clearance, mm")
     p.add_argument("--scan-all", action="store_true", help="also scan facets facing the fixture (down)")
 
 
@@ -55,24 +110,33 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
     )
 
 
+def cell_from_args(args: argparse.Namespace) -> Cell:
+    """The Cell of ``--cell`` (default: the shipped IRB 6640 cell) with ``--robot URDF --tool-frame``
+    applied; the same for ``plan`` and ``serve``."""
+    from workbench.robot.cell import cell_for_urdf, load_cell
+
+    cell = load_cell(args.cell) if args.cell else load_cell()
+    if args.robot not in ("irb6640", "default", "none"):
+        cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
+    return cell
+
+
 def robot_program(plan, args: argparse.Namespace):
     """(cell, program, placement) of the robot stages for ``--robot`` (default: the IRB 6640 cell) at
     ``--placement`` (default: automatic, see :func:`~workbench.robot.placement.place_part`);
     (None, None, None) for ``--robot none``. ``placement`` is the plan.json record of where and why."""
     if args.robot == "none":
         return None, None, None
-    from workbench.robot.cell import cell_for_urdf, load_cell
     from workbench.robot.placement import place_part
 
-    cell = load_cell(args.cell) if args.cell else load_cell()
-    if args.robot not in ("irb6640", "default"):
-        cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
+    cell = cell_from_args(args)
     program, placement = place_part(plan, cell, args.placement)
     return cell, program, placement
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary."""
+    """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary;
+    EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`)."""
     from workbench.export.outputs import program_files, write_program_files
     from workbench.plan.alternatives import plan as make_plan
 
@@ -112,22 +176,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}")
     print("wrote " + ", ".join(str(p) for p in written))
-    return program_exit_code(files, program)
+    return program_exit_code(files, program, report)
 
 
-#: ``workbench plan`` exit codes beyond 0 / 1 / 2: the program leaves out scan lines (the files
-#: are written, the lines left out are listed); our RAPID check found problems in what was written.
-EXIT_LINES_LEFT_OUT = 3
-EXIT_RAPID_CHECK = 4
-
-
-def program_exit_code(files: dict[str, str], program) -> int:
-    """0, or EXIT_RAPID_CHECK when our RAPID check finds anything in the written modules, or
-    EXIT_LINES_LEFT_OUT when the robot program leaves out scan lines; says what and what to try."""
-    if program is None:
-        return 0
+def program_exit_code(files: dict[str, str], program, report: dict) -> int:
+    """EXIT_OK; EXIT_RAPID_CHECK when our RAPID check finds anything in the written modules;
+    EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`:
+    scan lines, poses, coverage below the target), after printing what and what to try."""
     modules = {name: text for name, text in files.items() if name.endswith(".mod")}
-    if modules:
+    if program is not None and modules:
         from workbench.export.rapid_check import check_rapid
 
         problems = check_rapid(modules, program)
@@ -137,25 +194,23 @@ def program_exit_code(files: dict[str, str], program) -> int:
             print(f"workbench: error: our RAPID check found {len(problems)} problem(s) in the modules written; "
                   "do not load them (report it)", file=sys.stderr)  # fmt: skip
             return EXIT_RAPID_CHECK
-    left = [r for r in program.unreachable_lines if not r.get("exported", False)]
-    if left:
-        where = ", ".join(f"region {r['region']} layer {r['layer']} line {r['line']}" for r in left[:8])
-        print(
-            f"workbench: incomplete program: {len(left)} of {program.counts['lines']} scan lines left out "
-            f"({where}{' ...' if len(left) > 8 else ''}; reasons above and in plan.json). Try: move the part "
-            "(--placement x,y,z,rx,ry,rz), --placement auto, or another theta_T (--theta-t)",
-            file=sys.stderr,
-        )
-        return EXIT_LINES_LEFT_OUT
-    return 0
+    incomplete = incomplete_summary(report)
+    for line in incomplete:
+        print(line)
+    if incomplete:
+        print(f"workbench: incomplete program: {'; '.join(left_out_lines(report))} (exit code {EXIT_INCOMPLETE})",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_INCOMPLETE
+    return EXIT_OK
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """``workbench serve``: start the browser workbench."""
     from workbench.ui.app import serve
 
-    serve(args.part, host=args.host, port=args.port, units=args.units, present=args.present)
-    return 0
+    serve(args.part, host=args.host, port=args.port, units=args.units, present=args.present,
+          cell=cell_from_args(args), robot=args.robot != "none")  # fmt: skip
+    return EXIT_OK
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -166,43 +221,45 @@ def cmd_record(args: argparse.Namespace) -> int:
     check_demo_path(args.out)
     part = resolve_part(args.part, units=args.units, scale=args.scale)
     plan = make_plan(part, params_from_args(args), args.method)
-    cell, program = robot_program(plan, args)
+    cell, program, _ = robot_program(plan, args)
     print(record_cli(plan, program, cell, args.out, simulate=not args.no_simulate))
-    return 0
+    return EXIT_OK
+
+
+def bench_out_dir(args: argparse.Namespace) -> Path:
+    """The bench's output folder: ``--out DIR``, docs/ with ``--write-docs``, else :data:`BENCH_OUT`."""
+    if args.write_docs and args.out is not None:
+        raise ParameterError("--write-docs writes into docs/: drop --out, or drop --write-docs to write into --out")
+    return Path("docs") if args.write_docs else Path(args.out or BENCH_OUT)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """``workbench bench``: run the benchmark and write its report."""
+    """``workbench bench``: run the benchmark and write its report (benchmarks.md and the plots) into
+    ``--out`` (default bench-out/), or into docs/ with ``--write-docs``."""
     from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
-    run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes))
-    return 0
+    out_dir = bench_out_dir(args)
+    run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes))
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``workbench`` argument parser with every command."""
-    parser = argparse.ArgumentParser(prog="workbench", description="Scan paths for a robot-carried 2-D laser scanner.")
+    parser = WorkbenchParser(
+        prog="workbench",
+        description="Scan paths for a robot-carried 2-D laser scanner. Lengths in mm, angles in degrees.",
+        epilog="exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items()),
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plan", help="plan a part headless and write plan.json and program.csv")
     _add_part_args(p)
     _add_scan_args(p)
-    p.add_argument("--out", default=None, help="output folder (default out/PARTNAME)")
-    p.add_argument(
-        "--robot",
-        default="irb6640",
-        help="irb6640 (the default cell), a URDF path (CSV export only), or none (the core's outputs only)",
-    )
-    p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
-    p.add_argument(
-        "--cell",
-        default=None,
-        help="cell file (YAML), or a bundled cell: abb_irb6640_185_280 (the default, real link shapes) or "
-        "abb_irb6640_180_255 (the 2.55 m arm, links as boxes); see docs/cell.md",
-    )
-    p.add_argument("--placement", default=None,
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/PARTNAME)")
+    _add_robot_args(p)
+    p.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ|auto",
                    help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame, or auto (search the "
                    "table); default: the cell's placement when it reaches every scan line, else auto")  # fmt: skip
     p.add_argument("--method", choices=METHODS, default="article",
@@ -210,13 +267,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip
     p.add_argument("--fill-gaps", action="store_true",
                    help="simulate the program and add short lines over unmeasured areas until --coverage-target")  # fmt: skip
-    p.add_argument("--coverage-target", type=float, default=99.5, help="coverage goal of --fill-gaps, %% (default 99.5)")
+    p.add_argument("--coverage-target", type=float, default=99.5, metavar="PCT", help="coverage goal of --fill-gaps, %% (default 99.5)")
     p.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("serve", help="start the browser workbench (default: the embedded airfoil)")
     s.add_argument("part", nargs="?", default=None, help=f"mesh file, or an embedded part name (default {DEFAULT_PART})")
-    s.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file (default mm)")
-    s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine only)")
+    s.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the file")
+    _add_robot_args(s)
+    s.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1: this machine "
+                   "only; 0.0.0.0 every interface)")  # fmt: skip
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
     s.add_argument("--present", action="store_true",
                    help="presenter mode: the first tab (or the one with the printed key) controls the plan, "
@@ -226,18 +285,19 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("record", help="write an offline demo: one HTML file that plays the plan in the cell")
     _add_part_args(r)
     _add_scan_args(r)
-    r.add_argument("--out", default="demo.html", help="the HTML file to write (default demo.html)")
+    r.add_argument("--out", default="demo.html", metavar="FILE.html", help="the HTML file to write (default demo.html)")
     r.add_argument("--method", choices=METHODS, default="article", help="planner (default article)")
-    r.add_argument("--robot", default="irb6640", help="irb6640 (the default cell), a URDF path, or none (scanner only)")
-    r.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF (default tool0)")
-    r.add_argument("--cell", default=None, help="cell file (YAML) instead of the default cell")
-    r.add_argument("--placement", default=None, help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame")
+    _add_robot_args(r)
+    r.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="part placement x,y,z,rx,ry,rz "
+                   "(mm, deg) in the robot base frame (default: the cell file's)")  # fmt: skip
     r.add_argument("--no-simulate", action="store_true", help="leave out the simulated cloud and the coverage")
     r.set_defaults(func=cmd_record)
 
-    b = sub.add_parser("bench", help="run the benchmark and write docs/benchmarks.md")
+    b = sub.add_parser("bench", help=f"run the benchmark and write benchmarks.md and its plots into {BENCH_OUT}/")
     b.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
-    b.add_argument("--out", default="docs/benchmarks.md", help="report file (default docs/benchmarks.md)")
+    b.add_argument("--out", default=None, metavar="DIR", help=f"output folder (default {BENCH_OUT}/)")
+    b.add_argument("--write-docs", action="store_true",
+                   help="write docs/benchmarks.md and its plots (the committed report) instead of --out")  # fmt: skip
     b.add_argument("--real-meshes", default=None, metavar="DIR",
                    help="folder of real meshes to plan too (default $WORKBENCH_REAL_MESHES, else shared/parts-real "
                    "beside the checkout if it exists)")  # fmt: skip
@@ -248,19 +308,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; the exit code (0 success, 2 bad input, 1 internal error, 130 interrupted;
-    ``plan`` also 3 when scan lines are left out of the robot program, 4 when our RAPID check finds
-    a problem in the modules it wrote)."""
+    """Run one command; the exit code (:data:`workbench.errors.EXIT_CODES`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
     except WorkbenchError as exc:
         print(f"workbench: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("workbench: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
             raise
@@ -269,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
             "and report it)",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_INTERNAL_ERROR
 
 
 if __name__ == "__main__":

@@ -95,18 +95,22 @@ def test_benchmark_program_moves_are_free_at_fine_sampling(bench_programs, bench
 
 
 def test_plan_exit_code_says_what_was_left_out(channel, capsys):
-    from workbench.cli import EXIT_LINES_LEFT_OUT, program_exit_code
+    import json
+
+    from workbench.cli import program_exit_code
+    from workbench.errors import EXIT_INCOMPLETE, EXIT_RAPID_CHECK
     from workbench.export.outputs import program_files
 
     plan, prog = channel
     files, _ = program_files(plan, prog)
-    assert program_exit_code(files, prog) == EXIT_LINES_LEFT_OUT == 3
-    err = capsys.readouterr().err
+    report = json.loads(files["plan.json"])
+    assert program_exit_code(files, prog, report) == EXIT_INCOMPLETE == 3
+    captured = capsys.readouterr()
     left = prog.counts["lines"] - prog.counts["lines_exported"]
-    assert f"{left} of {prog.counts['lines']} scan lines left out" in err
-    assert "--placement" in err and "--theta-t" in err
+    assert f"{left} of {prog.counts['lines']} scan lines" in captured.err
+    assert "--placement" in captured.out and "--theta-t" in captured.out
     broken = {**files, "program.mod": files["program.mod"].replace("LOCAL CONST speeddata vApproach", "CONST speeddata vApproach")}
-    assert program_exit_code(broken, prog) == 4
+    assert program_exit_code(broken, prog, report) == EXIT_RAPID_CHECK == 4
 
 
 def test_a_move_that_collides_leaves_its_line_out(monkeypatch, bench_robot_plans, cell, robot):

@@ -4,14 +4,20 @@ printed by ``workbench plan``."""
 from __future__ import annotations
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 region``, ``2 regions``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def summary_lines(report: dict) -> list[str]:
     """The short human summary of a plan.json document (its ``part``, ``totals``, ``method``, ``timings_ms``)."""
     part, totals, method = report["part"], report["totals"], report["method"]
     lines = [
         f"{part['name']}: {part['facets']} facets ({part['refined_facets']} after refinement), "
         f"{part['excluded_facets']} excluded as fixture-facing, extents {' x '.join(f'{e:.0f}' for e in part['extents_mm'])} mm",
-        f"theta_max {method['theta_max_deg']:.1f} deg -> {totals['regions']} regions, {totals['layers']} layers, "
-        f"{totals['lines']} lines, {totals['viewpoints']} viewpoints",
+        f"theta_max {method['theta_max_deg']:.1f} deg -> {_count(totals['regions'], 'region')}, "
+        f"{_count(totals['layers'], 'layer')}, {_count(totals['lines'], 'line')}, "
+        f"{_count(totals['viewpoints'], 'viewpoint')}",
         f"scan {totals['scan_length_mm']:.0f} mm + transit {totals['transit_length_mm']:.0f} mm = path "
         f"{totals['path_length_mm']:.0f} mm; scan time {totals['scan_time_s']:.1f} s at {totals['scan_speed_mm_s']:g} mm/s",
         f"planned in {report['timings_ms']['total']:.0f} ms",
@@ -42,6 +48,51 @@ def robot_summary_lines(report: dict) -> list[str]:
     if len(robot["problems"]) > 10:
         lines.append(f"... and {len(robot['problems']) - 10} more problems (plan.json)")
     return lines
+
+
+#: What to try when a program leaves something out (printed after :func:`left_out_lines`). Helpers
+#: that add a remedy (another CLI option) add its line here.
+WHAT_TO_TRY: tuple[str, ...] = (
+    "move the part: --placement x,y,z,rx,ry,rz (mm, deg; `workbench locate` measures it) or in the browser's "
+    "placement controls",
+    "--placement auto (searches the table for a placement that reaches every line)",
+    "another --theta-t (a larger one gives fewer, broader scan orientations; a smaller one steeper views)",
+    "another robot or cell (--robot, --cell), or --fill-gaps for what the lines miss",
+)
+
+
+def left_out_lines(report: dict) -> list[str]:
+    """What the program of a plan.json document leaves out, one line each; [] when it is complete.
+
+    Left out: scan lines not exported (unreachable or colliding), poses not exported, and with
+    ``--fill-gaps`` a final coverage below its target. A plan without a robot program leaves out nothing.
+    ``workbench plan`` prints these with :data:`WHAT_TO_TRY` and exits with
+    :data:`workbench.errors.EXIT_INCOMPLETE`.
+    """
+    lines: list[str] = []
+    robot = report.get("robot")
+    if robot is not None:
+        c = robot["counts"]
+        if c["lines_exported"] < c["lines"]:
+            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
+        if c["exported"] < c["poses"]:
+            lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
+        if lines:
+            lines.append("which and why: the problem lines above, all of them in plan.json (robot.problems, "
+                         "robot.unreachable_lines)")
+    gaps = report.get("fill_gaps")
+    if gaps is not None and not gaps["reached"]:
+        lines.append(
+            f"coverage {100 * gaps['final_coverage']:.2f}% is below the target {100 * gaps['target']:g}% "
+            f"({gaps['stopped']})"
+        )
+    return lines
+
+
+def incomplete_summary(report: dict) -> list[str]:
+    """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
+    left = left_out_lines(report)
+    return [*left, *(f"try: {t}" for t in WHAT_TO_TRY)] if left else []
 
 
 def placement_lines(placement: dict) -> list[str]:

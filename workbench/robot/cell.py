@@ -22,14 +22,17 @@ import numpy as np
 import yaml
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+from workbench.resources import cell_path as shipped_cell_path
+from workbench.resources import default_cell_path, robots_dir
 from workbench.robot.errors import CellError
 from workbench.robot.opw import OpwParameters
 
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+#: The folder of the shipped cells (:func:`workbench.resources.robots_dir`: installed with the package).
+ROBOTS_DIR = robots_dir()
 #: The cell file of our ABB IRB 6640-185/2.80 with the real link shapes (the default of :func:`load_cell`).
-DEFAULT_CELL_PATH = ROBOTS_DIR / "abb_irb6640_185_280" / "cell.yaml"
+DEFAULT_CELL_PATH = default_cell_path()
 #: The second cell: the IRB 6640-180/2.55 of the seed article, links as boxes.
-IRB6640_255_CELL_PATH = ROBOTS_DIR / "abb_irb6640_180_255" / "cell.yaml"
+IRB6640_255_CELL_PATH = shipped_cell_path("abb_irb6640_180_255")
 #: Clearance kept between any two checked objects when the cell file does not say (mm).
 DEFAULT_CLEARANCE_MM = 10.0
 

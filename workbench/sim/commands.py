@@ -5,9 +5,11 @@ function takes the argparse Namespace and returns an exit code, and raises Workb
 subclasses for bad input (the CLI prints the message and exits with 2). Everything heavy is
 imported inside the functions, so importing this module costs nothing.
 
-``simulate DIR`` writes DIR/scan.ply (the cloud, robot base frame, mm), DIR/simulation.json
-(scanner, profiles, points, coverage, deviation, program, timings), DIR/profiles.npz (every
-profile as the sensor gives it) and DIR/deviation.ply (the deviation colour map).
+``simulate DIR`` writes DIR/scan.ply (the cloud, robot base frame, mm, binary PLY) and
+DIR/simulation.json (scanner, profiles, points, coverage, deviation, program, timings); on request
+DIR/profiles.npz (``--profiles``: every profile as the sensor gives it, compressed) and
+DIR/deviation.ply (``--deviation-map``: the deviation colour map, binary PLY). A file not asked for
+is removed, so the folder never holds one of an earlier run.
 ``compare PART CLOUD`` takes a PLY, or a CSV / XYZ file; ``--map`` writes its colour map.
 
 """
@@ -18,6 +20,7 @@ import argparse
 from typing import Any
 
 from workbench.errors import WorkbenchError
+from workbench.frames import UNIT_TO_MM
 
 
 class SimulationError(WorkbenchError):
@@ -36,31 +39,38 @@ def add_commands(subparsers: Any) -> None:
     s.add_argument("--max-angle", type=float, default=None, help="direction-angle limit, deg (default the plan's theta_T)")
     s.add_argument("--angle-reference", choices=("axis", "ray"), default="axis",
                    help="direction angle between the facet normal and the scanner axis (the article's) or each ray")  # fmt: skip
-    s.add_argument("--camera", default=None, help="camera position x,y,z in the scanner frame (mm) to model the "
+    s.add_argument("--camera", default=None, metavar="X,Y,Z", help="camera position x,y,z in the scanner frame (mm) to model the "
                    "triangulation camera's occlusion (default off)")  # fmt: skip
     s.add_argument("--cell", default=None, help="cell file (YAML) the plan was made with (default: the one plan.json names)")
     s.add_argument("--seed", type=int, default=0, help="random seed of the noise and the samples")
     s.add_argument("--no-deviation", action="store_true", help="skip the ICP alignment and deviation")
+    s.add_argument("--profiles", action="store_true",
+                   help="also write DIR/profiles.npz: every profile (x_mm, z_mm in the scanner frame, status, "
+                   "facet, program_row), compressed")  # fmt: skip
+    s.add_argument("--deviation-map", action="store_true",
+                   help="also write DIR/deviation.ply: the cloud's points coloured by their deviation from CAD")  # fmt: skip
     s.add_argument("--speed-override", type=float, default=None, help="also run the program in time at this factor "
-                   "of the programmed speed (e.g. 0.9), with a 4 ms pose log and the profiles on the scanner's clock")  # fmt: skip
+                   "of the programmed speed (e.g. 0.9), with a 4 ms pose log and the profiles on the scanner's clock "
+                   "(default: not run in time; 1.0 with --trigger-lag-ms)")  # fmt: skip
     s.add_argument("--trigger-lag-ms", type=float, default=None, help="also run the program in time with this lag "
-                   "between the trigger output and the scanner (ms), and calibrate it")  # fmt: skip
+                   "between the trigger output and the scanner (ms), and calibrate it (default: not run in time; 0 ms "
+                   "with --speed-override)")  # fmt: skip
     s.set_defaults(func=cmd_simulate)
 
     c = subparsers.add_parser("compare", help="align a point cloud to the part (ICP) and report the deviation")
     c.add_argument("part", help="mesh file, or an embedded part name")
     c.add_argument("cloud", help="point cloud: .ply, or .csv with columns x_mm,y_mm,z_mm (or x,y,z)")
-    c.add_argument("--units", default="mm", help="length unit of the part file (mm, m, in; default mm)")
+    c.add_argument("--units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the part file")
     c.add_argument("--scale", type=float, default=1.0, help="extra scale factor of the part after the units")
-    c.add_argument("--cloud-units", default="mm", help="length unit of the cloud (default mm)")
-    c.add_argument("--placement", default=None, help="starting T_base_part x,y,z,rx,ry,rz (mm, deg): the cloud is in "
+    c.add_argument("--cloud-units", choices=sorted(UNIT_TO_MM), default="mm", help="length unit of the cloud")
+    c.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="starting T_base_part x,y,z,rx,ry,rz (mm, deg): the cloud is in "
                    "the robot base frame (default: the cell's placement; 0,0,0,0,0,0 for a cloud in the part frame)")  # fmt: skip
-    c.add_argument("--cell", default=None, help="cell file whose part placement is the default start")
+    c.add_argument("--cell", default=None, help="cell file whose part placement is the default start (default: the shipped IRB 6640 cell)")
     c.add_argument("--no-icp", action="store_true", help="deviation at the placement as given, without ICP")
     c.add_argument("--no-robust", action="store_true", help="plain least-squares ICP (no down-weighting of outliers)")
-    c.add_argument("--out", default=None, help="write the result as JSON here")
+    c.add_argument("--out", default=None, help="write the result as JSON here (default: printed only)")
     c.add_argument("--map", default=None, help="write the deviation colour map here: a PLY of the cloud's points "
-                   "coloured blue (-limit) .. green (0) .. red (+limit), limit the 95th percentile of |d|")  # fmt: skip
+                   "coloured blue (-limit) .. green (0) .. red (+limit), limit the 95th percentile of |d| (default: not written)")  # fmt: skip
     c.set_defaults(func=cmd_compare)
 
     k = subparsers.add_parser("calibrate", help="hand-eye calibration (T_flange_scanner) from scans of fixed points")
@@ -76,7 +86,7 @@ def add_commands(subparsers: Any) -> None:
     lo = subparsers.add_parser("locate", help="the part's placement T_base_part from measured corners (rigid fit)")
     lo.add_argument("measured", help="MEASURED.csv: name,x_mm,y_mm,z_mm in the robot base frame")
     lo.add_argument("--reference", required=True, help="REFERENCE.csv: name,x_mm,y_mm,z_mm in the part frame")
-    lo.add_argument("--out", default=None, help="write T_base_part and the residuals as JSON here")
+    lo.add_argument("--out", default=None, help="write T_base_part and the residuals as JSON here (default: printed only)")
     lo.set_defaults(func=cmd_locate)
 
 
@@ -136,10 +146,14 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     chain_gap = float(np.abs(cloud.points - planned.points).max()) if len(cloud) else 0.0
     out_dir = Path(args.dir)
     ply = write_ply(out_dir / "scan.ply", cloud.points)
-    np.savez(
-        out_dir / "profiles.npz", program_row=scan.pose_index, x_mm=scan.x_mm.astype(np.float32),
-        z_mm=scan.z_mm.astype(np.float32), status=scan.status, facet=scan.facet,
-    )  # fmt: skip
+    profiles_file = out_dir / "profiles.npz"
+    if getattr(args, "profiles", False):
+        np.savez_compressed(
+            profiles_file, program_row=scan.pose_index, x_mm=scan.x_mm.astype(np.float32),
+            z_mm=scan.z_mm.astype(np.float32), status=scan.status, facet=scan.facet,
+        )  # fmt: skip
+    else:
+        profiles_file.unlink(missing_ok=True)  # no stale profiles of an earlier run
     times["assemble_s"] = time.perf_counter() - t
     t = time.perf_counter()
     cov = measure_coverage(plan, scan, program, caster=caster, seed=getattr(args, "seed", 0))
@@ -149,9 +163,11 @@ def simulate_dir(args: argparse.Namespace) -> dict:
         t = time.perf_counter()
         dev = compare_cloud(cloud.points, plan.mesh.vertices, plan.mesh.faces, program.T_base_part,
                             seed=getattr(args, "seed", 0))  # fmt: skip
-        dev.write_map(out_dir / "deviation.ply", cloud.points)
+        if getattr(args, "deviation_map", False):
+            dev.write_map(out_dir / "deviation.ply", cloud.points)
         times["deviation_s"] = time.perf_counter() - t
-    if dev is None:
+    map_written = dev is not None and getattr(args, "deviation_map", False)
+    if not map_written:
         (out_dir / "deviation.ply").unlink(missing_ok=True)  # no stale map of an earlier run
     timed = None
     if timed_options is not None:
@@ -161,6 +177,11 @@ def simulate_dir(args: argparse.Namespace) -> dict:
         timed = run_timed_for_cli(plan, program, robot, caster, scanner, timed_options, out_dir,
                                   seed=getattr(args, "seed", 0))  # fmt: skip
         times["timed_s"] = time.perf_counter() - t
+    else:
+        from workbench.sim.timed import TIMED_FILES
+
+        for name in TIMED_FILES:
+            (out_dir / name).unlink(missing_ok=True)  # no stale files of an earlier timed run
     counts = scan.counts()
     result = {
         "plan_dir": str(out_dir),
@@ -173,7 +194,8 @@ def simulate_dir(args: argparse.Namespace) -> dict:
             "program_rows": [int(r) for r in scan.pose_index],
             "points": [int(v) for v in scan.points_per_profile()],
             "rays_by_status": counts,
-            "file": "profiles.npz (x_mm, z_mm in the scanner frame, NaN: no point; status, facet, program_row)",
+            "file": "profiles.npz (x_mm, z_mm in the scanner frame, NaN: no point; status, facet, program_row)"
+            if profiles_file.is_file() else None,
             "rays_per_s": round(float(scan.stats["rays_per_s"]), 1),
         },
         "points": {
@@ -187,7 +209,7 @@ def simulate_dir(args: argparse.Namespace) -> dict:
             "bounds_mm": np.round([cloud.points.min(axis=0), cloud.points.max(axis=0)], 3).tolist() if len(cloud) else None,
         },
         "coverage": cov.as_dict(),
-        "deviation": {**dev.as_dict(), "map_file": "deviation.ply"} if dev is not None else None,
+        "deviation": {**dev.as_dict(), "map_file": "deviation.ply" if map_written else None} if dev is not None else None,
         "program": {"poses": len(program), "exported": int(program.exported.sum()),
                     "lines": int(program.counts["lines"]), "lines_exported": int(program.counts["lines_exported"]),
                     "unreachable_lines": [dict(r) for r in program.unreachable_lines]},  # fmt: skip
@@ -238,8 +260,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for line in simulation_summary(result):
         print(line)
     d = Path(args.dir)
-    extra = f", {d / 'deviation.ply'} (deviation colour map)" if result.get("deviation") else ""
-    print(f"wrote {d / 'scan.ply'}, {d / 'simulation.json'}, {d / 'profiles.npz'}{extra}")
+    written = [d / "scan.ply", d / "simulation.json"]
+    if result["profiles"]["file"]:
+        written.append(d / "profiles.npz")
+    if (result.get("deviation") or {}).get("map_file"):
+        written.append(d / "deviation.ply")
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

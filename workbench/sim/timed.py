@@ -31,6 +31,9 @@ from workbench.sim.assemble import Cloud
 from workbench.sim.motion import MotionSettings, TimedMotion, _unit_trapezoid, slerp_quat
 from workbench.sim.scanner import ScanResult, simulate_scans
 
+#: The files the timed run writes into the plan folder (``workbench simulate --speed-override/--trigger-lag-ms``).
+TIMED_FILES = ("scan_timed.ply", "pose_log.csv", "profiles_timed.npz")
+
 # ------------------------------------------------------------------------------ profile stream
 
 
@@ -508,10 +511,10 @@ def run_timed_for_cli(plan, program, robot, caster, scanner, options: tuple, out
     d = Path(out_dir)
     write_ply(d / "scan_timed.ply", cloud.points)
     write_pose_log_csv(d / "pose_log.csv", run.log)
-    np.savez(d / "profiles_timed.npz", t_stamp_s=run.stream.t_stamp_s, line_id=run.stream.line_id,
+    np.savez_compressed(d / "profiles_timed.npz", t_stamp_s=run.stream.t_stamp_s, line_id=run.stream.line_id,
              x_mm=run.scan.x_mm.astype(np.float32), z_mm=run.scan.z_mm.astype(np.float32),
              status=run.scan.status)  # fmt: skip
-    report["files"] = ["scan_timed.ply", "pose_log.csv", "profiles_timed.npz"]
+    report["files"] = list(TIMED_FILES)
     return report
 
 

@@ -573,18 +573,14 @@ class WorkbenchApp:
             client.send_file_download(name, data, save_immediately=True)
 
 
-def serve(
-    part_spec: str | None = None,
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    units: str = "mm",
-    block: bool = True,
-    present: bool = False,
-) -> WorkbenchApp:
-    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil;
-    ``present``: presenter mode, its key printed) and print its URL (the real port: a busy one is bumped). With ``block`` it runs until Ctrl+C.
-    Raises PartError/WorkbenchError for a bad part (the CLI turns it into exit code 2)."""
-    app = WorkbenchApp(part_spec, host=host, port=port, units=units, present=present)
+def serve(part_spec: str | None = None, host: str = "127.0.0.1", port: int = 8080, units: str = "mm",
+          block: bool = True, present: bool = False, *, cell: Cell | None = None, robot: bool = True) -> WorkbenchApp:  # fmt: skip
+    """Start the workbench on ``part_spec`` (a mesh file or a benchmark name; default the airfoil)
+    in ``cell`` (default: the IRB 6640 cell file) and print its URL (the real port: a busy one is
+    bumped). ``present``: presenter mode, its key printed. ``robot=False`` draws the cell but runs no
+    robot stages. With ``block`` it runs until Ctrl+C. Raises PartError/WorkbenchError for a bad part
+    (the CLI turns it into exit code 2)."""
+    app = WorkbenchApp(part_spec, host=host, port=port, units=units, present=present, cell=cell, robot=robot)
     print(f"workbench: serving {app.part.name} at {app.url}  (Ctrl+C to stop)", flush=True)
     if present:
         print(f"workbench: presenter mode: the first tab presents; presenter key {app.roles.key}", flush=True)
