@@ -133,7 +133,7 @@ def test_one_pipeline_serves_every_method(bench_parts):
         np.testing.assert_array_equal(first.path.positions, fresh.path.positions)
         np.testing.assert_array_equal(again.segmentation.label, fresh.segmentation.label)
         stepped = make_plan(part, ScanParams(step_mm=2.0), method, pipeline=pipe)
-        assert stepped.cached == ("refine", "segment", "layers", "rectangles", "lines")
+        assert stepped.cached == ("refine", "segment", "select", "layers", "rectangles", "lines")
     assert make_plan(part, ScanParams(), "box", pipeline=pipe).cached == ("refine",)
 
 

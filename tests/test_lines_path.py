@@ -415,12 +415,12 @@ def test_pipeline_cache_reruns_only_what_changed(bench_parts):
     assert again.path is first.path
 
     expect = {
-        "step_mm": (2.0, ("refine", "segment", "layers", "rectangles", "lines")),
+        "step_mm": (2.0, ("refine", "segment", "select", "layers", "rectangles", "lines")),
         "theta_t_deg": (20.0, ("refine",)),
         "scan_all": (True, ("refine",)),
-        "depth_of_field_mm": (60.0, ("refine", "segment")),
-        "standoff_mm": (300.0, ("refine", "segment", "layers", "rectangles")),
-        "clearance_mm": (80.0, ("refine", "segment", "layers", "rectangles", "lines", "viewpoints")),
+        "depth_of_field_mm": (60.0, ("refine", "segment", "select")),
+        "standoff_mm": (300.0, ("refine", "segment", "select", "layers", "rectangles")),
+        "clearance_mm": (80.0, ("refine", "segment", "select", "layers", "rectangles", "lines", "viewpoints")),
         "scan_width_mm": (80.0, ()),
         "rate_hz": (100.0, STAGES),
     }

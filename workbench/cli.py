@@ -35,6 +35,12 @@ def _add_scan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=d.rate_hz, help="profile rate, Hz")
     p.add_argument("--clearance", type=float, default=d.clearance_mm, help="approach/retract clearance, mm")
     p.add_argument("--scan-all", action="store_true", help="also scan facets facing the fixture (down)")
+    p.add_argument("--min-region-mm2", type=float, default=d.min_region_mm2,
+                   help="leave out regions smaller than this area, mm^2 (default 0: every region)")
+    p.add_argument("--skip-facets", type=_facet_list, default=(), metavar="I,J,...",
+                   help="leave out the regions holding these input facets (indices of the mesh file)")
+    p.add_argument("--only-facets", type=_facet_list, default=(), metavar="I,J,...",
+                   help="scan only the regions holding these input facets")
 
 
 def params_from_args(args: argparse.Namespace) -> ScanParams:
@@ -48,7 +54,15 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
         rate_hz=args.rate,
         scan_all=args.scan_all,
         clearance_mm=args.clearance,
+        min_region_mm2=args.min_region_mm2,
+        skip_facets=args.skip_facets,
+        only_facets=args.only_facets,
     )
+
+
+def _facet_list(text: str) -> tuple[int, ...]:
+    """"3,17,40" -> (3, 17, 40); argparse turns the ValueError into a usage message."""
+    return tuple(int(t) for t in text.replace(" ", "").split(",") if t)
 
 
 def robot_program(plan, args: argparse.Namespace):

@@ -21,6 +21,9 @@ class ScanParams:
     scan_all: keep facets that face the fixture (normal z < -sin 10 deg).
     clearance_mm: approach/retract distance behind the first/last viewpoint, and the
         height above the part's top used for transit moves.
+    min_region_mm2: regions smaller than this area are not scanned (0: every region).
+    skip_facets: input facet indices (``Part.faces``) whose regions are not scanned.
+    only_facets: when not empty, only the regions holding one of these input facets are scanned.
     """
 
     theta_t_deg: float = 30.0
@@ -31,6 +34,9 @@ class ScanParams:
     rate_hz: float = 200.0
     scan_all: bool = False
     clearance_mm: float = 50.0
+    min_region_mm2: float = 0.0
+    skip_facets: tuple[int, ...] = ()
+    only_facets: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -39,6 +45,8 @@ class ScanParams:
                 if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
                     raise ParameterError(f"{f.name} must be a finite number, got {value!r}")
                 object.__setattr__(self, f.name, float(value))
+        for name in ("skip_facets", "only_facets"):
+            object.__setattr__(self, name, _facet_tuple(name, getattr(self, name)))
         checks = [
             (0.0 < self.theta_t_deg < 90.0, f"theta_T must be between 0 and 90 degrees (exclusive), got {self.theta_t_deg:g}"),
             (self.scan_width_mm > 0.0, f"scan width must be > 0 mm, got {self.scan_width_mm:g}"),
@@ -47,6 +55,7 @@ class ScanParams:
             (self.step_mm > 0.0, f"scan step must be > 0 mm, got {self.step_mm:g}"),
             (self.rate_hz > 0.0, f"profile rate must be > 0 Hz, got {self.rate_hz:g}"),
             (self.clearance_mm >= 0.0, f"clearance must be >= 0 mm, got {self.clearance_mm:g}"),
+            (self.min_region_mm2 >= 0.0, f"minimum region area must be >= 0 mm^2, got {self.min_region_mm2:g}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -62,6 +71,11 @@ class ScanParams:
                 "profiles would leave gaps along the line; use a step of a few mm at most"
             )
 
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["skip_facets"], d["only_facets"] = list(self.skip_facets), list(self.only_facets)
+        return d
+
     @property
     def scan_speed_mm_s(self) -> float:
         """Scanner speed along a line: one profile every step."""
@@ -71,5 +85,15 @@ class ScanParams:
     def theta_t_rad(self) -> float:
         return math.radians(self.theta_t_deg)
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+
+def _facet_tuple(name: str, value: object) -> tuple[int, ...]:
+    """``value`` (any iterable of facet indices) as a sorted tuple of unique ints >= 0."""
+    try:
+        items = [int(v) for v in value]  # type: ignore[union-attr]
+        if any(isinstance(v, bool) or float(v) != int(v) for v in value):  # type: ignore[union-attr]
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a list of facet indices (whole numbers), got {value!r}") from None
+    if any(v < 0 for v in items):
+        raise ParameterError(f"{name} must hold facet indices >= 0, got {min(items)}")
+    return tuple(sorted(set(items)))

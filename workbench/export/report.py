@@ -171,6 +171,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             "division_rounds": seg.rounds,
             "regions_merged": seg.merged,
             "facets_split_at_layers": plan.layers.split_facets,
+            "region_choice": plan.choice.as_dict() if plan.choice is not None else None,
         },
         "regions": regions,
         "path": {

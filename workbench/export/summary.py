@@ -9,13 +9,20 @@ def summary_lines(report: dict) -> list[str]:
     part, totals, method = report["part"], report["totals"], report["method"]
     lines = [
         f"{part['name']}: {part['facets']} facets ({part['refined_facets']} after refinement), "
-        f"{part['excluded_facets']} excluded as fixture-facing, extents {' x '.join(f'{e:.0f}' for e in part['extents_mm'])} mm",
+        f"{part['excluded_facets']} input facets excluded as fixture-facing, extents {' x '.join(f'{e:.0f}' for e in part['extents_mm'])} mm",
         f"theta_max {method['theta_max_deg']:.1f} deg -> {totals['regions']} regions, {totals['layers']} layers, "
         f"{totals['lines']} lines, {totals['viewpoints']} viewpoints",
         f"scan {totals['scan_length_mm']:.0f} mm + transit {totals['transit_length_mm']:.0f} mm = path "
         f"{totals['path_length_mm']:.0f} mm; scan time {totals['scan_time_s']:.1f} s at {totals['scan_speed_mm_s']:g} mm/s",
         f"planned in {report['timings_ms']['total']:.0f} ms",
     ]
+    choice = method.get("region_choice") or {}
+    if choice.get("dropped_regions"):
+        reasons: dict[str, int] = {}
+        for d in choice["dropped"]:
+            reasons[d["reason"]] = reasons.get(d["reason"], 0) + 1
+        said = ", ".join(f"{n} {r}" for r, n in reasons.items())
+        lines.insert(2, f"region choice: {choice['dropped_regions']} of {choice['source_regions']} regions left out ({said})")
     lines += [f"warning: {w}" for w in part["warnings"]]
     return lines
 

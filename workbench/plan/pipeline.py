@@ -1,7 +1,8 @@
 """The planning pipeline: pure stages, cached per stage on (its own parameters, upstream key).
 
 Moving the step re-runs only the viewpoint sampling and the path; moving theta_T re-runs the
-segmentation and everything after it; changing the width also re-refines the mesh.
+segmentation and everything after it; the region choice re-runs from the selection; changing the
+width also re-refines the mesh.
 
 A planner is a :class:`Strategy` (the functions of the stages where planners differ); this module
 holds the article's, :data:`ARTICLE`; the others and the one entry point ``plan(part, params,
@@ -24,8 +25,9 @@ from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan
 from workbench.plan.path import ScanPath, build_path
 from workbench.plan.rectangles import LayerFrame, fit_layer
 from workbench.plan.segment import Segmentation, segment
+from workbench.plan.select import RegionChoice, select_regions
 
-STAGES = ("refine", "segment", "layers", "rectangles", "lines", "viewpoints", "path")
+STAGES = ("refine", "segment", "select", "layers", "rectangles", "lines", "viewpoints", "path")
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,8 @@ class Plan:
 
     ``frames`` are the layers' frames as scanned (``lines[k].frame``: the rectangle the lines were
     laid in and the scanner orientation); each keeps the minimum-area rectangle as ``min_rect``.
+    ``segmentation`` holds the scanned regions; ``choice`` says which regions the engineer's choice
+    (min_region_mm2, skip_facets, only_facets) left out of the division's.
     """
 
     part: Part
@@ -49,6 +53,7 @@ class Plan:
     cached: tuple[str, ...] = ()
     #: the planner that made it (one of ``workbench.plan.alternatives.METHODS``)
     method: str = "article"
+    choice: RegionChoice | None = None
 
     @property
     def scan_time_s(self) -> float:
@@ -89,6 +94,7 @@ def _stage_params(params: ScanParams) -> dict[str, tuple]:
     return {
         "refine": (params.scan_width_mm,),
         "segment": (params.theta_t_deg, params.scan_all),
+        "select": (params.min_region_mm2, params.skip_facets, params.only_facets),
         "layers": (params.depth_of_field_mm,),
         "rectangles": (),
         "lines": (params.scan_width_mm, params.standoff_mm),
@@ -139,7 +145,8 @@ class Pipeline:
             return self._cached(stage, key, compute, timings, hits)
 
         mesh = step("refine", lambda: refine(part, params.scan_width_mm))
-        seg = step("segment", lambda: strategy.divide(mesh, params))
+        divided = step("segment", lambda: strategy.divide(mesh, params))
+        seg, choice = step("select", lambda: select_regions(mesh, divided, params))
         layers = step("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
         frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
@@ -160,6 +167,7 @@ class Pipeline:
             timings_ms=timings,
             cached=tuple(hits),
             method=strategy.name,
+            choice=choice,
         )
 
 
