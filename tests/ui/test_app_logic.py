@@ -57,7 +57,7 @@ def test_default_plan_and_summary(app):
     # Every panel parameter is a slider with the stated range.
     ranges = {s.control: (s.lo, s.hi) for s in SLIDERS.values()}
     assert ranges == {"theta_t": (5, 85), "width": (10, 300), "depth": (10, 400), "standoff": (50, 1000),
-                      "step": (0.1, 20)}
+                      "step": (0.1, 20), "min_area": (0, 20_000)}
     for name, (lo, hi) in ranges.items():
         h = getattr(app.controls, name)
         assert (h.min, h.max) == (lo, hi)

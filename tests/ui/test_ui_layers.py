@@ -8,8 +8,8 @@ from pathlib import Path
 
 UI = Path(__file__).resolve().parents[2] / "workbench" / "ui"
 #: Top to bottom: a module may import only modules listed before it.
-LAYERS = ("session", "worker", "cellscene", "draw", "timeline", "camera", "state", "library", "panels", "waves",
-          "controls", "roles", "scene", "animator", "presenter", "display", "record", "app")
+LAYERS = ("session", "worker", "cellscene", "draw", "timeline", "camera", "regions", "state", "library", "panels",
+          "waves", "controls", "roles", "scene", "animator", "presenter", "picker", "display", "record", "app")
 NO_VISER = ("session", "worker", "cellscene", "draw", "timeline", "camera", "state", "library", "panels", "waves")
 
 

@@ -32,20 +32,21 @@ from workbench.errors import PartError, WorkbenchError
 from workbench.export.downloads import zip_files
 from workbench.export.outputs import program_files
 from workbench.frames import UNIT_TO_MM
-from workbench.params import ScanParams
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, load_cell
 from workbench.ui.animator import Animator
 from workbench.ui.cellscene import PLACEMENT_FIELDS, Placement
-from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_controls
+from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_controls, check_session
 from workbench.ui.display import Display
 from workbench.ui.library import BENCH_NAMES, MAX_UPLOAD_MB, PartLibrary, UploadRefused
+from workbench.ui.picker import RegionPicker
 from workbench.ui.presenter import Presenter
 from workbench.ui.record import save_demo
+from workbench.ui.regions import RegionChoiceState
 from workbench.ui.roles import install_roles
 from workbench.ui.scene import SceneDrawer
-from workbench.ui.session import UI_PARAMS, PartRef, Session, SessionError, session_from_json, session_to_json
+from workbench.ui.session import UI_PARAMS, PartRef, Session, session_from_json, session_to_json
 from workbench.ui.state import (
     AppState,
     Notice,
@@ -133,6 +134,9 @@ class WorkbenchApp:
         self.scene = SceneDrawer(self.server, self.cell, RobotModel.from_cell(self.cell), self.state,
                                  self.controls, self.robot_enabled)
         self.animator = Animator(self.scene, self.controls, self._quiet, self.errors)
+        self.picker = RegionPicker(self.state, self.controls, self._quiet, self.request_replan, self._notify,
+                                   self.roles.is_presenter)
+        self.scene.on_part_click = self._guard(self.picker.on_click)
         self.presenter = Presenter(self.state, self.controls, self.waves.plan_worker, self.cell, self.default_placement,
                                    self.scene.display_robot.joint_names, self.scene.robot_note, self.robot_enabled)
         self.display = Display(self.server, self.state, self.waves, self.scene, self.animator, self.presenter,
@@ -291,8 +295,8 @@ class WorkbenchApp:
         return self._connected.wait(timeout)
 
     def current_values(self) -> dict[str, Any]:
-        """The ScanParams values the panel shows now."""
-        return self.controls.scan_values()
+        """The ScanParams values the panel shows now (with the region choice)."""
+        return {**self.controls.scan_values(), **self.picker.values()}
 
     def request_replan(self, reason: str = "") -> int:
         """Snapshot the controls and the part and queue a re-plan; returns its generation."""
@@ -426,18 +430,7 @@ class WorkbenchApp:
         """Apply a session file: part, parameters, units. False (and a notification) if refused;
         then nothing changes."""
         try:
-            s = session_from_json(content)
-            for spec in SLIDERS.values():
-                v = s.params[spec.field]
-                if not spec.lo <= v <= spec.hi:
-                    raise SessionError(f"{spec.label} = {v:g} in the session is outside the slider range "
-                                       f"{spec.lo:g}..{spec.hi:g}")
-            ScanParams(**s.params)  # a parameter set the planner refuses is refused here, with its reason
-            if s.placement is not None:
-                for field, label, lo, hi, _ in PLACEMENT_FIELDS:
-                    v = s.placement[field]
-                    if not lo <= v <= hi:
-                        raise SessionError(f"{label} = {v:g} in the session is outside the range {lo:g}..{hi:g}")
+            s = check_session(session_from_json(content))
             part = self.library.resolve(s.part)
         except WorkbenchError as exc:
             self._notify(client, "Session not loaded", str(exc))
@@ -456,6 +449,8 @@ class WorkbenchApp:
         if s.placement is not None:
             self.display.move_part(self.placement.with_values(s.placement), submit=False)
         self._set_part(part, s.part, client, replan=False)
+        with self.state.lock:
+            self.state.region_choice = RegionChoiceState(s.params["skip_facets"], s.params["only_facets"])
         self.display.redraw_colours()
         self.request_replan("session")
         self._notify(client, "Session loaded", f"{s.part.label}; planning.", error=False)
@@ -470,6 +465,8 @@ class WorkbenchApp:
             c.slider(spec.field).on_update(g(lambda e, n=spec.control: self.request_replan(n)))
         c.rate.on_update(g(lambda e: self.request_replan("rate")))
         c.method.on_update(g(lambda e: self.request_replan("method")))
+        c.skip_unreachable.on_click(g(lambda e: self.picker.skip_unreachable(e.client)))
+        c.clear_choice.on_click(g(lambda e: self.picker.clear()))
         c.part.on_update(g(self._on_part_choice))
         c.units.on_update(g(lambda e: self._reload_in_units(str(c.units.value), e.client)))
         c.upload.on_upload(g(lambda e: self.load_upload(e.target.value.name, e.target.value.content, e.client)))

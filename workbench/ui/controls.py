@@ -17,6 +17,8 @@ from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
 from workbench.ui.cellscene import PLACEMENT_FIELDS
 from workbench.ui.panels import ROBOT_NOT_RUN, ROBOT_RUNNING
+from workbench.ui.regions import CLICK_MODES
+from workbench.ui.session import Session, SessionError
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,7 @@ SLIDERS: dict[str, SliderSpec] = {
         SliderSpec("depth", "Depth of field h (mm)", "depth_of_field_mm", 10.0, 400.0, 1.0),
         SliderSpec("standoff", "Best distance H (mm)", "standoff_mm", 50.0, 1000.0, 1.0),
         SliderSpec("step", "Scan step (mm)", "step_mm", 0.1, 20.0, 0.1),
+        SliderSpec("min_area", "Minimum region area (mm²)", "min_region_mm2", 0.0, 20_000.0, 50.0),
     )
 }
 RATE_RANGE = (1.0, 100_000.0)
@@ -64,8 +67,14 @@ class Controls:
     depth: viser.GuiSliderHandle
     standoff: viser.GuiSliderHandle
     step: viser.GuiSliderHandle
+    min_area: viser.GuiSliderHandle
     rate: viser.GuiNumberHandle
     method: viser.GuiDropdownHandle
+    # Regions
+    click_mode: viser.GuiDropdownHandle
+    skip_unreachable: viser.GuiButtonHandle
+    clear_choice: viser.GuiButtonHandle
+    choice_info: viser.GuiMarkdownHandle
     # Plan
     status: viser.GuiMarkdownHandle
     progress: GuiProgressBarHandle
@@ -138,6 +147,22 @@ class Controls:
         return values
 
 
+def check_session(s: Session) -> Session:
+    """``s`` if its values fit the sliders, the placement ranges and ScanParams; else SessionError."""
+    for spec in SLIDERS.values():
+        v = s.params[spec.field]
+        if not spec.lo <= v <= spec.hi:
+            raise SessionError(f"{spec.label} = {v:g} in the session is outside the slider range "
+                               f"{spec.lo:g}..{spec.hi:g}")
+    ScanParams(**s.params)  # a parameter set the planner refuses is refused here, with its reason
+    if s.placement is not None:
+        for field, label, lo, hi, _ in PLACEMENT_FIELDS:
+            v = s.placement[field]
+            if not lo <= v <= hi:
+                raise SessionError(f"{label} = {v:g} in the session is outside the range {lo:g}..{hi:g}")
+    return s
+
+
 def build_controls(
     gui: viser.GuiApi, *, part_options: tuple[str, ...], part_label: str, units: str, max_upload_mb: float,
     placement: dict[str, float], robot_enabled: bool,
@@ -153,12 +178,22 @@ def build_controls(
                                             icon=viser.Icon.UPLOAD)
         h["part_info"] = gui.add_markdown("")
     with gui.add_folder("Scanner and method"):
-        for s in SLIDERS.values():
+        for s in list(SLIDERS.values())[:-1]:
             h[s.control] = gui.add_slider(s.label, min=s.lo, max=s.hi, step=s.step,
                                           initial_value=float(getattr(d, s.field)))
         h["rate"] = gui.add_number("Profile rate (Hz)", float(d.rate_hz), min=RATE_RANGE[0], max=RATE_RANGE[1], step=1.0)
         h["method"] = gui.add_dropdown("Method", METHODS, initial_value="article",
                                        hint="article: the article's method (cached stages); the others for comparison")
+    with gui.add_folder("Regions"):
+        s = SLIDERS["min_region_mm2"]
+        h[s.control] = gui.add_slider(s.label, min=s.lo, max=s.hi, step=s.step, initial_value=d.min_region_mm2,
+                                      hint="regions smaller than this are not scanned")
+        h["click_mode"] = gui.add_dropdown("A click on the part", CLICK_MODES, initial_value=CLICK_MODES[0])
+        h["skip_unreachable"] = gui.add_button("Skip what is out of reach", icon=viser.Icon.CUT,
+                                               disabled=not robot_enabled,
+                                               hint="leave out every region with a scan pose the robot cannot reach")
+        h["clear_choice"] = gui.add_button("Scan every region", icon=viser.Icon.RESTORE)
+        h["choice_info"] = gui.add_markdown("")
     with gui.add_folder("Plan"):
         h["status"] = gui.add_markdown("**Status:** starting...")
         h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)

@@ -71,6 +71,7 @@ class Display:
             self.controls.summary.content = self.presenter.summary(plan, note)
             self.presenter.render_accept()
             self.presenter.render_sim_info()
+            self.presenter.render_choice()
             if self.frame_pending and plan.part is self._current_part():
                 self.frame_pending = False
                 scene.frame_camera(scene.cell_points(plan.part.vertices))

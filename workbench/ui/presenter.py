@@ -11,6 +11,7 @@ from workbench.robot.cell import Cell
 from workbench.ui import panels
 from workbench.ui.cellscene import Placement
 from workbench.ui.controls import Controls
+from workbench.ui.regions import choice_text
 from workbench.ui.state import AppState, RobotResult
 from workbench.ui.worker import LatestWorker
 
@@ -35,6 +36,13 @@ class Presenter:
         self.publish_ms = 0.0
         self.status_text = ""
         self._status_lock = threading.Lock()
+
+    def render_choice(self) -> None:
+        """The Regions folder's line: what the region choice leaves out."""
+        with self.state.lock:
+            plan, choice = self.state.plan, self.state.region_choice
+        area = 0.0 if plan is None else plan.params.min_region_mm2
+        self.controls.choice_info.content = choice_text(plan, choice, area)
 
     def summary(self, plan: Plan, note: str = "") -> str:
         """The summary of ``plan`` with its robot and simulation results when it is the plan shown."""

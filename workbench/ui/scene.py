@@ -75,6 +75,8 @@ class SceneDrawer:
         self._drawn: dict[str, tuple] = {}
         self._lines: Any | None = None  # the scan lines of the path drawn (Timeline.lines)
         self._cell_part_rows: int | None = None
+        #: called with viser's click event on the part mesh (the region tools), or None
+        self.on_part_click: Callable[[Any], None] | None = None
         self._build_static()
 
     # -- the static scene
@@ -341,8 +343,10 @@ class SceneDrawer:
         colours = draw.srgb_to_linear_u8(cm.colours)
         mesh.visual.face_colors = np.concatenate([colours, np.full((len(tris), 1), 255, np.uint8)], axis=1)
         matte(mesh)
-        self.handles["/part/mesh"] = self.server.scene.add_mesh_trimesh("/part/mesh", mesh, cast_shadow=False,
-                                                                        receive_shadow=False)
+        handle = self.server.scene.add_mesh_trimesh("/part/mesh", mesh, cast_shadow=False, receive_shadow=False)
+        if self.on_part_click is not None:
+            handle.on_click(self.on_part_click)
+        self.handles["/part/mesh"] = handle
 
     def draw_problems(self, plan: Plan, program: Any) -> None:
         """The robot program's unreachable or colliding poses as red marks (under ``lock``)."""

@@ -18,7 +18,10 @@ from workbench.frames import UNIT_TO_MM
 SESSION_FORMAT = "workbench-session"
 SESSION_VERSION = 1
 #: ScanParams fields the panel controls, in panel order.
-UI_PARAMS = ("theta_t_deg", "scan_width_mm", "depth_of_field_mm", "standoff_mm", "step_mm", "rate_hz")
+UI_PARAMS = ("theta_t_deg", "scan_width_mm", "depth_of_field_mm", "standoff_mm", "step_mm", "rate_hz",
+             "min_region_mm2", "skip_facets", "only_facets")
+#: Parameters older sessions may lack, with the value they then get (the region choice: none).
+OPTIONAL_PARAMS = {"min_region_mm2": 0.0, "skip_facets": (), "only_facets": ()}
 PART_KINDS = ("benchmark", "upload", "file")
 #: Placement fields (part frame in the robot base frame: mm and a rotation about Z in degrees).
 PLACEMENT_KEYS = ("x_mm", "y_mm", "z_mm", "rz_deg")
@@ -64,7 +67,7 @@ class Session:
     """What a session file holds: the part, the ScanParams values, units, colouring, placement, method."""
 
     part: PartRef
-    params: dict[str, float]
+    params: dict[str, Any]
     units: str
     colour_by: str = "region"
     #: x_mm, y_mm, z_mm, rz_deg; None in a session saved without one (the placement is kept).
@@ -79,7 +82,7 @@ def session_to_json(session: Session) -> str:
         "format": SESSION_FORMAT,
         "version": SESSION_VERSION,
         "part": session.part.as_dict(),
-        "params": {k: session.params[k] for k in UI_PARAMS},
+        "params": {k: list(v) if isinstance(v, tuple) else v for k, v in session.params.items() if k in UI_PARAMS},
         "units": session.units,
         "colour_by": session.colour_by,
         "method": session.method,
@@ -120,9 +123,14 @@ def session_from_json(data: bytes | str) -> Session:
     params = doc.get("params")
     if not isinstance(params, dict):
         raise SessionError("the session has no params")
-    values: dict[str, float] = {}
+    values: dict[str, Any] = {}
     for key in UI_PARAMS:
-        v = params.get(key)
+        v = params.get(key, OPTIONAL_PARAMS.get(key))
+        if key in ("skip_facets", "only_facets"):
+            if not isinstance(v, list | tuple) or not all(isinstance(i, int) and not isinstance(i, bool) for i in v):
+                raise SessionError(f"the session's {key} must be a list of facet indices, got {v!r}")
+            values[key] = tuple(v)
+            continue
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise SessionError(f"the session's parameter {key} must be a number, got {v!r}")
         values[key] = float(v)

@@ -17,6 +17,7 @@ import numpy as np
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.ui.cellscene import Placement
+from workbench.ui.regions import RegionChoiceState
 from workbench.ui.session import PartRef
 
 
@@ -123,6 +124,8 @@ class AppState:
         self.robot_result: RobotResult | None = None
         self.sim_result: SimResult | None = None
         self.sim_running = False
+        #: the faces clicked to skip or choose regions (input facet indices of ``part``)
+        self.region_choice = RegionChoiceState()
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""
@@ -158,4 +161,6 @@ class AppState:
         with self.lock:
             changed = part.key != self.part.key
             self.part, self.part_ref = part, ref
+            if changed:
+                self.region_choice = RegionChoiceState()  # facet indices of another part
         return changed

@@ -1,0 +1,111 @@
+"""The region tools in-process: a click on the part skips or chooses its region, the minimum-area
+slider, "Skip what is out of reach", "Scan every region", and the choice in the session."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.frames import transform_points
+from workbench.plan.pipeline import plan_part
+from workbench.robot.problems import out_of_reach_facets
+from workbench.ui.regions import CLICK_OFF, CLICK_ONLY
+
+
+def _ray_onto(app, facet: int) -> tuple[np.ndarray, np.ndarray]:
+    """A click ray (base frame) that hits input ``facet`` of the shown part from outside."""
+    part = app.part
+    tri = part.vertices[part.faces[facet]]
+    centre = tri.mean(axis=0)
+    n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    n /= np.linalg.norm(n)
+    T = app.placement.T_base_part
+    origin = transform_points(T, (centre + 300.0 * n)[None])[0]
+    return origin, -(T[:3, :3] @ n)
+
+
+def _facet_of_region(plan, region: int) -> int:
+    facets = plan.segmentation.facets_of(region)
+    return int(plan.mesh.parent[facets[len(facets) // 2]])
+
+
+def test_click_skips_a_region_and_a_second_click_brings_it_back(make_app):
+    app = make_app("rotary")
+    full = app.plan
+    regions = full.segmentation.region_count
+    assert regions >= 2 and f"all {regions} regions scanned" in app.controls.choice_info.content
+    facet = _facet_of_region(full, 1)
+    assert app.picker.click_ray(*_ray_onto(app, facet)) == facet
+    assert app.wait_idle(60)
+    assert app.plan.segmentation.region_count == regions - 1
+    assert app.plan.params.skip_facets == (facet,)
+    assert "left out: 1 skipped" in app.controls.choice_info.content
+    hit = np.isin(app.plan.mesh.parent, [facet])
+    assert (app.plan.segmentation.label[hit] == -1).all()
+    # the same region, clicked anywhere, is scanned again
+    other = int(app.plan.mesh.parent[np.flatnonzero(full.segmentation.label == 1)[0]])
+    app.picker.click_ray(*_ray_onto(app, other))
+    assert app.wait_idle(60) and app.plan.segmentation.region_count == regions
+    assert app.plan.params.skip_facets == ()
+
+
+def test_only_the_chosen_regions_then_every_region(make_app):
+    app = make_app("rotary")
+    full = app.plan
+    app.controls.click_mode.value = CLICK_ONLY
+    facet = _facet_of_region(full, 0)
+    app.picker.click_ray(*_ray_onto(app, facet))
+    assert app.wait_idle(60)
+    assert app.plan.segmentation.region_count == 1 and app.plan.params.only_facets == (facet,)
+    np.testing.assert_allclose(app.plan.segmentation.axes[0], full.segmentation.axes[0])
+    app.controls.click_mode.value = CLICK_OFF
+    assert app.picker.click_ray(*_ray_onto(app, _facet_of_region(full, 1))) is not None
+    assert app.wait_idle(60) and app.plan.segmentation.region_count == 1  # a click does nothing now
+    app.controls.min_area.value = 1000.0
+    assert app.wait_idle(60)
+    app.picker.clear()
+    assert app.wait_idle(60)
+    assert app.plan.segmentation.region_count == full.segmentation.region_count
+    assert app.controls.min_area.value == 0.0 and app.plan.params.only_facets == ()
+
+
+def test_area_slider_drops_small_regions_like_the_core(make_app):
+    app = make_app("freeform")
+    app.controls.theta_t.value = 20.0  # small regions (a few hundred mm^2) beside large ones
+    assert app.wait_idle(60)
+    areas = app.plan.choice.areas_mm2
+    limit = 1000.0
+    assert (areas < limit).any() and (areas >= limit).any()
+    app.controls.min_area.value = limit
+    assert app.wait_idle(60)
+    assert app.plan.segmentation.region_count == int((areas >= limit).sum())
+    core = plan_part(app.part, app.plan.params)
+    np.testing.assert_array_equal(app.plan.path.positions, core.path.positions)
+    assert "below the minimum area" in app.controls.choice_info.content
+
+
+def test_the_choice_is_part_of_the_session(make_app):
+    a = make_app("rotary")
+    facet = _facet_of_region(a.plan, 1)
+    a.picker.click_ray(*_ray_onto(a, facet))
+    a.controls.min_area.value = 500.0
+    assert a.wait_idle(60)
+    data = a.save_session()
+    b = make_app("airfoil")
+    assert b.load_session(data) and b.wait_idle(60)
+    assert b.plan.params == a.plan.params
+    assert b.plan.params.skip_facets == (facet,) and b.plan.params.min_region_mm2 == 500.0
+
+
+def test_skip_what_is_out_of_reach(make_app):
+    app = make_app("freeform")
+    assert not app.picker.skip_unreachable()  # in the default placement every region is in reach
+    app.set_placement(x_mm=app.placement.x_mm + 600.0)  # one of the three regions goes beyond the arm
+    assert app.wait_idle(120)
+    program, regions = app.program, app.plan.segmentation.region_count
+    facets = out_of_reach_facets(app.plan, program)
+    assert 0 < len(facets) < regions
+    assert app.picker.skip_unreachable() and app.wait_idle(120)
+    assert app.plan.segmentation.region_count == regions - len(facets)
+    assert set(facets) <= set(app.plan.params.skip_facets)
+    scan = (app.program.trigger == 1) & (app.program.path_index >= 0)
+    assert app.program.reachable[scan].all()
