@@ -21,7 +21,7 @@ MAX_LINES = 600
 
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"errors", "frames", "params"}),
+    frozenset({"errors", "frames", "params", "progress"}),
     frozenset({"part"}),
     frozenset({"plan"}),
     frozenset({"benchparts", "machined", "catalog"}),
@@ -32,7 +32,7 @@ LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"cli"}),
 )
 #: Names sharing a layer that may import each other (the base, and the parts by name).
-SAME_LAYER_OK = (frozenset({"errors", "frames", "params"}), frozenset({"benchparts", "machined", "catalog"}))
+SAME_LAYER_OK = (frozenset({"errors", "frames", "params", "progress"}), frozenset({"benchparts", "machined", "catalog"}))
 #: (importing module, imported package) allowed beyond the layers: the browser-latency bench serves the UI.
 EXCEPTIONS = frozenset({("workbench.bench.browser", "ui")})
 

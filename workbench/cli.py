@@ -16,6 +16,7 @@ from workbench.export.summary import robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
+from workbench.progress import terminal_progress
 from workbench.sim.commands import add_commands as add_sim_commands
 
 
@@ -77,7 +78,8 @@ def robot_program(plan, args: argparse.Namespace):
     if args.robot not in ("irb6640", "default"):
         cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
     T_base_part = placement_from_string(args.placement) if args.placement else None
-    return cell, run_robot_stages(plan, cell, T_base_part=T_base_part)
+    with terminal_progress() as progress:
+        return cell, run_robot_stages(plan, cell, T_base_part=T_base_part, progress=progress)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -98,7 +100,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
 
-        plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0)
+        with terminal_progress() as progress:
+            plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
+                                                          progress=progress)
     files, notes = program_files(plan, program, fill_gaps=gap_report)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])
@@ -145,7 +149,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from workbench.bench.report import run_bench
     from workbench.catalog import real_meshes_dir
 
-    run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes))
+    with terminal_progress() as progress:
+        run_bench(quick=args.quick, out=Path(args.out), real_meshes=real_meshes_dir(args.real_meshes),
+                  progress=progress)
     return 0
 
 

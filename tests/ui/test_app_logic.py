@@ -38,7 +38,7 @@ ROTARY_STL = PARTS / "rotary.stl"
 
 def params_of(app) -> dict:
     p = app.plan.params
-    return {f: getattr(p, f) for f in ("theta_t_deg", "scan_width_mm", "depth_of_field_mm", "standoff_mm", "step_mm", "rate_hz")}
+    return {f: getattr(p, f) for f in app.current_values()}
 
 
 # ------------------------------------------------------------------------------------------ planning
@@ -371,7 +371,8 @@ def test_session_round_trip(make_app):
     assert a.controls.place_x.value == 1700.0 and a.controls.place_rz.value == 15.0
     assert a.robot_result.placement == a.placement and a.program.T_base_part[0, 3] == 1700.0
     assert params_of(a) == {"theta_t_deg": 35.0, "scan_width_mm": 100.0, "depth_of_field_mm": 100.0,
-                            "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0}
+                            "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0, "min_region_mm2": 0.0,
+                            "skip_facets": (), "only_facets": ()}
     assert a.controls.colour_by_layer.value is True
 
     # A fresh server never saw that upload: a clear notification, nothing changes.

@@ -17,6 +17,7 @@ from workbench.bench.planning import plan_figures, real_parts, scaling
 from workbench.bench.simulator import bench_handeye, bench_handeye_lines, bench_sim, bench_sim_lines
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.params import ScanParams
+from workbench.progress import Progress, no_progress
 
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
@@ -84,10 +85,12 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
     return lines
 
 
-def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None) -> str:
+def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None,
+              progress: Progress = no_progress) -> str:
     """Run the benchmark, write the markdown report to ``out`` and return it.
 
-    ``real_meshes``: a folder of real meshes to plan too (``--real-meshes``; skipped in quick mode).
+    ``real_meshes``: a folder of real meshes to plan too (``--real-meshes``; skipped in quick mode);
+    ``progress(fraction, label)`` hears each section start (:mod:`workbench.progress`).
     """
     from workbench.catalog import resolve_part
 
@@ -113,6 +116,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     stage_rows = []
+    progress(0.0, "bench: planning the benchmark parts")
     for name in BENCH_PARTS:
         fig = plan_figures(resolve_part(name), ScanParams(), repeats)
         t, e = fig["totals"], fig["efficiency"]
@@ -137,16 +141,19 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     for name, st in stage_rows:
         lines.append(f"| {name} | " + " | ".join(_fmt(st[s], 2) for s in stages) + " |")
 
+    progress(0.15, "bench: robot stages")
     lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
     if quick:
         lines += ui_section(("rotary",), 3, robot=False)
     else:
         lines += ui_section(BENCH_PARTS, 20)
 
+    progress(0.5, "bench: simulator")
     lines += bench_sim_lines(bench_sim(quick=quick))
     lines += bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
 
     real_parts_loaded, real_notes = load_real_parts(real_meshes)
+    progress(0.7, "bench: planners compared")
     lines += methods_section(quick, out.parent, real_parts_loaded)
 
     real = [] if quick else real_parts(real_parts_loaded, real_notes, 5)

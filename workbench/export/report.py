@@ -65,12 +65,20 @@ def _turn_deg(frame) -> float:
     return float(np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)) % 180.0)
 
 
+def excluded_part_facets(plan: Plan) -> np.ndarray:
+    """Mask (n,) of the *input* facets (``Part.faces``) excluded as fixture-facing: the one
+    definition of the excluded-facet count of plan.json, the CLI summary and the browser."""
+    part = plan.part
+    if plan.params.scan_all:
+        return np.zeros(part.facet_count, dtype=bool)
+    return fixture_facets(facet_normals(part.vertices[part.faces]))
+
+
 def plan_report(plan: Plan) -> dict[str, Any]:
     """The whole plan.json document as a dict."""
     part, mesh, seg = plan.part, plan.mesh, plan.segmentation
-    part_normals = facet_normals(part.vertices[part.faces])
     part_areas = facet_areas(part.vertices[part.faces])
-    excluded = np.zeros(part.facet_count, dtype=bool) if plan.params.scan_all else fixture_facets(part_normals)
+    excluded = excluded_part_facets(plan)
     rep = part.report
     regions = []
     layer_index = {id(layer): k for k, layer in enumerate(plan.layers.layers)}

@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.plan.pipeline import Plan
+from workbench.progress import Progress, no_progress
 from workbench.robot.blocks import (
     APPROACH,
     MOVE_JOINT,
@@ -411,6 +412,7 @@ def run_robot_stages(
     T_base_part: np.ndarray | None = None,
     options: RobotOptions | None = None,
     cancelled: Callable[[], bool] | None = None,
+    progress: Progress = no_progress,
 ) -> RobotProgram:
     """IK, collision checks with path repairs, and timing of ``plan`` in ``cell``.
 
@@ -418,6 +420,7 @@ def run_robot_stages(
     overrides the cell's part placement (see :func:`placement_from_string`). Unreachable or
     colliding poses never raise: they are flagged per pose and reported per line. ``cancelled``
     is polled between lines; when it returns True the stages stop with :class:`RobotCancelled`.
+    ``progress(fraction, label)`` hears how far they are (:mod:`workbench.progress`).
     """
     t0 = time.perf_counter()
     robot = robot if robot is not None else RobotModel.from_cell(cell)
@@ -426,9 +429,10 @@ def run_robot_stages(
         raise RobotError(f"T_base_part must be a finite 4x4 pose, got shape {T.shape}")
     solver = PoseSolver(plan, cell, robot, T, options or RobotOptions())
     table = PoseTable(plan)
-    repairs = LayerRepairs(solver, table, cancelled)
+    repairs = LayerRepairs(solver, table, cancelled, progress)
     blocks = layer_blocks(plan.path)
     repairs.solve_blocks(blocks)
+    progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
     program = _assemble(solver, table, blocks, repairs)
     program.stats["total_s"] = time.perf_counter() - t0

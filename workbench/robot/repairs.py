@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from workbench.progress import Progress, no_progress
 from workbench.robot.blocks import Block, where
 from workbench.robot.errors import RobotCancelled
 from workbench.robot.solver import Candidate, IkSolution, PoseSolver, PoseTable
@@ -23,9 +24,11 @@ class LayerRepairs:
     ``cancelled`` is polled before each layer and line (:class:`RobotCancelled` when it says so).
     """
 
-    def __init__(self, solver: PoseSolver, table: PoseTable, cancelled: Callable[[], bool] | None = None):
+    def __init__(self, solver: PoseSolver, table: PoseTable, cancelled: Callable[[], bool] | None = None,
+                 progress: Progress = no_progress):
         self.solver, self.table, self.opt = solver, table, solver.opt
         self.cancelled: Callable[[], bool] = cancelled or (lambda: False)
+        self.progress = progress
         self.updates: list[str] = []
         self.tried: dict[int, str] = {}
 
@@ -48,8 +51,9 @@ class LayerRepairs:
         layer, then :meth:`repair_unit` per line."""
         sv, tb = self.solver, self.table
         q_prev = sv.q_home.copy()
-        for b in blocks:
+        for done, b in enumerate(blocks):
             self._check_cancelled()
+            self.progress(0.9 * done / max(len(blocks), 1), f"robot stages: layer {done + 1} of {len(blocks)}")
             body = b.body()
             if not len(body):
                 continue

@@ -98,11 +98,7 @@ class PoseSolver:
 
     # ---------------------------------------------------------------- kinematics
     def _reach_bound(self) -> float:
-        """Upper bound (mm) of the tool frame's distance from joint 1's origin."""
-        m = self.robot.model
-        total = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
-        total += float(np.linalg.norm(m.frames[self.robot.tool_id].placement.translation))
-        return total * 1000.0 + 1.0
+        return reach_bound_mm(self.robot)
 
     def flange(self, T_scanner: np.ndarray) -> np.ndarray:
         """Flange targets (n, 4, 4) in the base frame of scanner poses (n, 4, 4) in the part frame."""
@@ -331,3 +327,11 @@ class PoseTable:
         """Joints (6,) rad of the last solved pose before plan pose ``i``, else ``fallback``."""
         ok = np.flatnonzero(self.ok[:i])
         return self.q[ok[-1]].copy() if len(ok) else fallback
+
+
+def reach_bound_mm(robot) -> float:
+    """Upper bound (mm) of the tool frame's distance from joint 1's origin (a RobotModel)."""
+    m = robot.model
+    total = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, m.njoints))
+    total += float(np.linalg.norm(m.frames[robot.tool_id].placement.translation))
+    return total * 1000.0 + 1.0

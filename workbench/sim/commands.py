@@ -18,6 +18,7 @@ import argparse
 from typing import Any
 
 from workbench.errors import WorkbenchError
+from workbench.progress import terminal_progress
 
 
 class SimulationError(WorkbenchError):
@@ -127,7 +128,8 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     )  # fmt: skip
     t = time.perf_counter()
     caster = RayCaster.of(plan.mesh)
-    scan = simulate_program(program, caster, scanner, seed=getattr(args, "seed", 0))
+    with terminal_progress() as progress:
+        scan = simulate_program(program, caster, scanner, seed=getattr(args, "seed", 0), progress=progress)
     times["simulate_s"] = time.perf_counter() - t
     t = time.perf_counter()
     robot = RobotModel.from_cell(cell)

@@ -37,6 +37,7 @@ import time
 
 import numpy as np
 
+from workbench.progress import Progress, no_progress
 from workbench.sim.coverage import REASONS, Coverage, measure_coverage
 from workbench.sim.scanner import LineScanner, RayCaster, simulate_program
 
@@ -239,10 +240,12 @@ def _round_record(k: int, cov: Coverage, program, plan) -> dict:
 def fill_gaps_program(
     plan, program, cell, target: float = 0.995, max_rounds: int = 5, robot=None,
     scanner: LineScanner | None = None, T_base_part: np.ndarray | None = None, views: bool = True,
+    progress: Progress = no_progress,
 ):  # fmt: skip
     """Gap filling from a plan and its program; returns (plan, program, coverage, report).
 
-    ``views=False`` looks at every gap group along its mean normal only (no :func:`choose_views`).
+    ``views=False`` looks at every gap group along its mean normal only (no :func:`choose_views`);
+    ``progress(fraction, label)`` hears each round (:mod:`workbench.progress`).
     """
     from workbench.errors import ParameterError
     from workbench.robot.kinematics import RobotModel
@@ -272,6 +275,8 @@ def fill_gaps_program(
     initial = cov.overall
     stopped = "max rounds"
     for k in range(1, max_rounds + 1):
+        progress((k - 1) / max(max_rounds, 1), f"filling gaps: round {k} of at most {max_rounds}, "
+                                               f"coverage {100 * cov.overall:.1f}%")
         if cov.overall >= target:
             stopped = "target reached"
             break
@@ -341,7 +346,8 @@ def fill_gaps(plan, cell, target: float = 0.995, max_rounds: int = 5, **kwargs):
     return new_plan, report
 
 
-def fill_gaps_for_cli(plan, program, cell, target: float = 0.995, max_rounds: int = 5):
+def fill_gaps_for_cli(plan, program, cell, target: float = 0.995, max_rounds: int = 5,
+                      progress: Progress = no_progress):
     """The ``workbench plan --fill-gaps`` hook: (plan, program, report) after gap filling.
 
     ``program`` is the plan's robot program (its T_base_part is kept). The report says how the
@@ -349,5 +355,5 @@ def fill_gaps_for_cli(plan, program, cell, target: float = 0.995, max_rounds: in
     simulate`` can re-create the extended plan (it re-runs the gap filling with the same target and
     rounds when it finds that entry).
     """
-    new_plan, new_program, _, report = fill_gaps_program(plan, program, cell, target, max_rounds)
+    new_plan, new_program, _, report = fill_gaps_program(plan, program, cell, target, max_rounds, progress=progress)
     return new_plan, new_program, report

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from workbench.errors import ParameterError
+from workbench.progress import Progress, no_progress
 
 #: Status of a ray: a measured point, or why not.
 MEASURED, MISS, DEPTH, ANGLE, CAMERA = 0, 1, 2, 3, 4
@@ -344,10 +345,12 @@ def simulate_scans(
     pose_index: np.ndarray | None = None,
     seed: int | None = 0,
     batch_rays: int = BATCH_RAYS,
+    progress: Progress = no_progress,
 ) -> ScanResult:
     """Cast the fan of every scan pose ``T_part_scanner`` (P, 4, 4) against ``mesh`` (part frame).
 
-    ``mesh``: a RayCaster, or anything :meth:`RayCaster.of` takes. ``seed`` drives the noise.
+    ``mesh``: a RayCaster, or anything :meth:`RayCaster.of` takes. ``seed`` drives the noise;
+    ``progress(fraction, label)`` hears how many poses are done (:mod:`workbench.progress`).
     """
     scanner = scanner or LineScanner()
     caster = RayCaster.of(mesh)
@@ -372,6 +375,7 @@ def simulate_scans(
     d32 = dirs_s.astype(np.float32)
     centre = caster.centre
     for s in range(0, P, per):
+        progress(s / max(P, 1), f"simulating {P:,} profiles")
         sl = slice(s, min(P, s + per))
         Tc = T[sl]
         R, o = Tc[:, :3, :3], Tc[:, :3, 3]
@@ -454,6 +458,7 @@ def simulate_program(
     params=None,
     seed: int | None = 0,
     rows: np.ndarray | None = None,
+    progress: Progress = no_progress,
 ) -> ScanResult:
     """Simulate a RobotProgram: a profile at every exported scan pose, at the planned pose
     (``program.T_part_scanner``; the robot's joints come in at the assembly, eq. 25).
@@ -464,4 +469,4 @@ def simulate_program(
     if scanner is None:
         scanner = LineScanner.from_params(params) if params is not None else LineScanner()
     rows = scan_rows(program) if rows is None else np.asarray(rows, dtype=np.int64)
-    return simulate_scans(mesh, program.T_part_scanner[rows], scanner, pose_index=rows, seed=seed)
+    return simulate_scans(mesh, program.T_part_scanner[rows], scanner, pose_index=rows, seed=seed, progress=progress)

@@ -35,6 +35,7 @@ from workbench.frames import UNIT_TO_MM
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, load_cell
+from workbench.robot.solver import reach_bound_mm
 from workbench.ui.animator import Animator
 from workbench.ui.cellscene import PLACEMENT_FIELDS, Placement
 from workbench.ui.controls import EXPORTS, SLIDERS, Controls, Quiet, build_controls, check_session
@@ -145,6 +146,7 @@ class WorkbenchApp:
         self.latencies_ms, self.publish_times, self.robot_times = (
             self.display.latencies_ms, self.display.publish_times, self.display.robot_times)
         self.scene.frame_camera(self.scene.cell_points(part.vertices))
+        self.presenter.reach_mm = reach_bound_mm(self.scene.display_robot) if self.robot_enabled else None
         self.presenter.render_part_info()
         self.presenter.render_placement_info()
         self.animator.start()
@@ -504,8 +506,8 @@ class WorkbenchApp:
             except Exception as exc:
                 log.exception("workbench UI callback failed")
                 self.errors.append(f"{type(exc).__name__}: {exc}")
-                self._notify(getattr(event, "client", None), "Internal error",
-                             f"{type(exc).__name__}: {exc} (see the server log and report it)")
+                self._notify(getattr(event, "client", None), "Not done",
+                             "an unexpected error stopped this; details in the server log")
 
         return wrapped
 

@@ -170,6 +170,8 @@ def build_controls(
     """Add every folder and control to ``gui`` (no callbacks yet) and return their handles."""
     d = ScanParams()
     h: dict[str, Any] = {}
+    with gui.add_folder("Legend"):  # first, so the page opens on it
+        h["legend"] = gui.add_markdown("")
     with gui.add_folder("Part"):
         h["part"] = gui.add_dropdown("Part", part_options, initial_value=part_label)
         h["units"] = gui.add_dropdown("Units (uploads)", tuple(UNIT_TO_MM), initial_value=units,
@@ -207,7 +209,6 @@ def build_controls(
         h["placement_info"] = gui.add_markdown("")
     with gui.add_folder("Display"):
         h["colour_by_layer"] = gui.add_checkbox("Colour by depth layer", False)
-        h["legend"] = gui.add_markdown("")
         h["show_axes"] = gui.add_checkbox("Region axes", True)
         h["show_rectangles"] = gui.add_checkbox("Layer rectangles", True)
         h["show_lines"] = gui.add_checkbox("Scan lines", True)

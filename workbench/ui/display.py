@@ -42,6 +42,7 @@ class Display:
         self.presenter = presenter
         self.controls = controls
         self.robot_enabled = robot_enabled
+        waves.on_progress = presenter.render_status
         self.frame_pending = True
         self.latencies_ms: deque[float] = deque(maxlen=RECORDS_KEPT)
         self.publish_times: dict[int, float] = {}

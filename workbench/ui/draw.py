@@ -35,7 +35,7 @@ PALETTE: tuple[tuple[int, int, int], ...] = (
     (197, 176, 213),
 )
 EXCLUDED_GREY = (150, 150, 150)
-MOVE_COLOUR = (200, 0, 160)
+MOVE_COLOUR = (170, 170, 185)  # light: moves recede behind the scan lines
 VIEWPOINT_COLOUR = (40, 40, 40)  # legend swatch: markers are a dark shade of their line's colour
 LASER_COLOUR = (255, 30, 30)
 WINDOW_COLOUR = (255, 150, 150)
@@ -50,6 +50,12 @@ DISPLAY_VIEWPOINT_LIMIT = 100_000
 TRANSIT_SPEED_MM_S = 250.0
 COLOUR_MODES = ("region", "layer")
 KIND_SCAN = KINDS.index("scan")
+
+
+def ordinal(n: int) -> str:
+    """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, 21st."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
 
 
 def palette_colour(index: int) -> tuple[int, int, int]:
@@ -351,7 +357,7 @@ def laser_fan(scan_width_mm: float, standoff_mm: float, depth_of_field_mm: float
 # ------------------------------------------------------------------------------------------ robot
 
 
-PROBLEM_COLOUR = (230, 0, 0)
+PROBLEM_COLOUR = (255, 0, 255)  # magenta: apart from the red laser fan
 
 
 def region_boundary(plan: Plan, region: int) -> np.ndarray:
@@ -410,7 +416,7 @@ COVERAGE_COLOURS: dict[str, tuple[int, int, int]] = {
     "angle": (23, 190, 207),
     "not_swept": (227, 119, 194),
 }
-CLOUD_COLOUR = (25, 25, 25)
+CLOUD_COLOUR = (200, 200, 205)  # light grey: the coverage colours beneath stay readable
 #: At most this many simulated points are sent to the browser (every k-th beyond it).
 DISPLAY_CLOUD_LIMIT = 200_000
 

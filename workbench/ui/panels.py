@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.export.report import plan_totals
+from workbench.export.report import excluded_part_facets, plan_totals
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
@@ -57,7 +57,7 @@ def status_text(
     return text
 
 
-def part_info_text(part: Part, ref: PartRef) -> str:
+def part_info_text(part: Part, ref: PartRef, scan_width_mm: float = 100.0, reach_mm: float | None = None) -> str:
     """The part's name, origin, facet count, extents (mm) and reading warnings."""
     ext = " x ".join(f"{e:.0f}" for e in part.extents_mm)
     lines = [
@@ -65,7 +65,23 @@ def part_info_text(part: Part, ref: PartRef) -> str:
         f"{part.facet_count:,} facets, {ext} mm",
     ]
     lines += [f"- {w}" for w in part.report.warnings]
+    hint = units_hint(part.extents_mm, scan_width_mm, reach_mm)
+    if hint:
+        lines.append(f"- **units?** {hint}")
     return "\n".join(lines)
+
+
+def units_hint(extents_mm: Any, scan_width_mm: float, reach_mm: float | None) -> str:
+    """A sentence when the part is smaller than the scan width or larger than the robot's reach
+    (often a file in m or inches read as mm), else ""."""
+    size = float(max(extents_mm))
+    if size < scan_width_mm:
+        return (f"the part is {size:.3g} mm across, less than the scan width {scan_width_mm:g} mm: "
+                "is the file in m, cm or inches? Choose its unit under Units and upload it again")
+    if reach_mm is not None and size > reach_mm:
+        return (f"the part is {size:,.0f} mm across, more than the robot's reach ({reach_mm:,.0f} mm): "
+                "is the file in µm or 0.1 mm? Choose its unit under Units and upload it again")
+    return ""
 
 
 def placement_info_text(placement: Placement, default: Placement, cell: Cell) -> str:
@@ -87,10 +103,12 @@ def summary_text(
     p = plan.params
     seg = plan.segmentation
     rows = [
-        ("part", f"{plan.part.name} ({plan.mesh.facet_count:,} facets refined, {seg.excluded:,} excluded)"),
+        ("part", f"{plan.part.name} ({plan.part.facet_count:,} facets, {plan.mesh.facet_count:,} refined; "
+                 f"{int(excluded_part_facets(plan).sum()):,} of the part's facets excluded as fixture-facing)"),
         ("method", plan.method),
         ("theta_max", f"{seg.theta_max_deg:.1f} deg"),
-        ("regions", f"{t['regions']}"),
+        ("regions", f"{t['regions']}" + (f" ({plan.choice.dropped} left out by the region choice)"
+                                          if plan.choice is not None and plan.choice.dropped else "")),
         ("layers", f"{t['layers']}"),
         ("lines", f"{t['lines']}"),
         ("viewpoints", f"{t['viewpoints']:,}"),
@@ -190,13 +208,15 @@ def legend_text(mesh: draw.ColouredMesh, mode: str) -> str:
     if len(mesh.legend) > LEGEND_ENTRIES:
         entries.append(f"... and {len(mesh.legend) - LEGEND_ENTRIES} more (the palette repeats)")
     fixed = [
-        (draw.EXCLUDED_GREY, "excluded (fixture-facing)"),
+        (draw.EXCLUDED_GREY, "not scanned: fixture-facing, or left out by the region choice"),
         (draw.MOVE_COLOUR, "approach/retract/transit (dashed)"),
         (draw.VIEWPOINT_COLOUR, "viewpoints"),
         (draw.LASER_COLOUR, "laser fan; pale: depth-of-field window"),
         (draw.HIGHLIGHT_COLOUR, "current line and region"),
-        (draw.PROBLEM_COLOUR, "unreachable or colliding poses"),
+        (draw.PROBLEM_COLOUR, "unreachable or colliding poses (crosses)"),
     ]
+    entries.append("Region axes, layer rectangles, scan lines and viewpoints take their region's (or layer's) "
+                   "colour; scan lines are drawn bold, moves thin and dashed.")
     entries += [f"{_swatch(c)} {label}" for c, label in fixed]
     rows.append("<br>".join(entries))
     if mesh.note:
@@ -232,7 +252,7 @@ def sim_info_text(result: SimResult | None, running: bool) -> str:
         "of its unmeasured area.",
     ]
     if result.cloud is not None:
-        shown = f"every {result.cloud_stride}th shown" if result.cloud_stride > 1 else "all shown"
+        shown = f"every {draw.ordinal(result.cloud_stride)} shown" if result.cloud_stride > 1 else "all shown"
         rows += ["", f"Simulated cloud: {result.cloud_points:,} points in the robot base frame ({shown})."]
     else:
         rows += ["", f"No simulated cloud: {result.cloud_note or 'no measured points'}."]

@@ -34,6 +34,8 @@ class Presenter:
         self.robot_note = robot_note
         self.robot_enabled = robot_enabled
         self.publish_ms = 0.0
+        #: the robot's reach (mm) for the units hint, None without a robot
+        self.reach_mm: float | None = None
         self.status_text = ""
         self._status_lock = threading.Lock()
 
@@ -61,7 +63,8 @@ class Presenter:
         """The Part folder's line."""
         with self.state.lock:
             part, ref = self.state.part, self.state.part_ref
-        self.controls.part_info.content = panels.part_info_text(part, ref)
+        width = float(self.controls.width.value)
+        self.controls.part_info.content = panels.part_info_text(part, ref, width, self.reach_mm)
 
     def render_placement_info(self) -> None:
         """The Placement folder's line."""
@@ -94,9 +97,18 @@ class Presenter:
                     robot_result=result, sim_busy=state.sim_running, publish_ms=self.publish_ms,
                 )
                 busy = bool(pending or robot_busy or state.sim_running)
+                waves = dict(state.progress)
+            if waves and not pending:  # a wave that says how far it is: its fraction on the bar
+                fraction, label = min(waves.values())
+                text += f" ({label}: {100 * fraction:.0f}%)"
+                value, animated = 100.0 * fraction, False
+            else:
+                value, animated = 100.0, True
             self.status_text = text
             if c.status.content != text:
                 c.status.content = text
+            if c.progress.value != value or c.progress.animated != animated:
+                c.progress.value, c.progress.animated = value, animated
             if c.progress.visible != busy:
                 c.progress.visible = busy
 

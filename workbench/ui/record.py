@@ -55,7 +55,6 @@ CLOUD_PIECES = 60
 #: Time given to the regions and to the layers before the robot starts (s, at most).
 REGIONS_PHASE_S = 5.0
 LAYERS_PHASE_S = 6.0
-CLOUD_COLOUR = (70, 70, 80)
 #: Above this many refined facets the part is not recoloured by layer (each colouring is a copy of
 #: the mesh in the file).
 LAYER_RECOLOUR_FACETS = 100_000
@@ -339,7 +338,7 @@ def _play(rec: _Recorder, plan: Plan, program: Any | None, scan: DemoScan | None
             if upto - shown >= piece_size or (f == frames - 1 and upto > shown):
                 upto = len(points) if f == frames - 1 else upto
                 clouds.append(server.scene.add_point_cloud(
-                    f"/cloud/{piece}", points=points[order[shown:upto]], colors=CLOUD_COLOUR,
+                    f"/cloud/{piece}", points=points[order[shown:upto]], colors=draw.CLOUD_COLOUR,
                     point_size=float(np.clip(p.step_mm, 0.8, 3.0)), point_shape="circle", precision="float32",
                 ))
                 shown, piece = upto, piece + 1

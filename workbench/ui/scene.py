@@ -317,7 +317,7 @@ class SceneDrawer:
                     precision="float32", visible=c.show_viewpoints.value,
                 )
             self.stride_note = (
-                f"display: every {stride}th of {plan.viewpoints.count:,} viewpoints shown" if stride > 1 else ""
+                f"display: every {draw.ordinal(stride)} of {plan.viewpoints.count:,} viewpoints shown" if stride > 1 else ""
             )
         p = plan.params
         if self._changed("fan", (p.scan_width_mm, p.standoff_mm, p.depth_of_field_mm)):

@@ -126,6 +126,8 @@ class AppState:
         self.sim_running = False
         #: the faces clicked to skip or choose regions (input facet indices of ``part``)
         self.region_choice = RegionChoiceState()
+        #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
+        self.progress: dict[str, tuple[float, str]] = {}
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""

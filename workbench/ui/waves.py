@@ -26,6 +26,7 @@ from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
 from workbench.plan.alternatives import plan
 from workbench.plan.pipeline import Pipeline, Plan
+from workbench.progress import Progress, no_progress
 from workbench.robot.cell import Cell
 from workbench.robot.errors import RobotCancelled
 from workbench.ui import draw
@@ -33,6 +34,11 @@ from workbench.ui.state import AppState, PlanRequest, RobotRequest, RobotStage, 
 from workbench.ui.worker import LatestWorker
 
 log = logging.getLogger("workbench.ui")
+#: The progress bar is redrawn at most this often (s).
+PROGRESS_INTERVAL_S = 0.1
+WAVE_LABELS = {"robot": "robot stages", "sim": "simulating the scan"}
+#: What the page says about an unexpected error (its traceback goes to the server log).
+INTERNAL_ERROR_TEXT = "could not plan this setting; the last good plan is kept; details in the server log"
 
 
 class Waves:
@@ -66,6 +72,28 @@ class Waves:
         self.plan_worker = LatestWorker("plan", self._plan_job)
         self.robot_worker = LatestWorker("robot", self._robot_job)
         self.sim_worker = LatestWorker("sim", self._sim_job)
+        #: called (throttled) when a wave's progress (``state.progress``) changes
+        self.on_progress: Callable[[], None] = lambda: None
+        self._robot_progress: Progress = no_progress
+        self._progress_shown = 0.0
+
+    def _progress(self, wave: str) -> Progress:
+        """The Progress listener of ``wave`` ("robot", "sim"): into ``state.progress``, then redrawn."""
+
+        def listen(fraction: float, label: str) -> None:
+            with self.state.lock:
+                self.state.progress[wave] = (float(fraction), label)
+            now = time.perf_counter()
+            if now - self._progress_shown >= PROGRESS_INTERVAL_S:
+                self._progress_shown = now
+                self.on_progress()
+
+        listen(0.0, WAVE_LABELS[wave])
+        return listen
+
+    def _progress_done(self, wave: str) -> None:
+        with self.state.lock:
+            self.state.progress.pop(wave, None)
 
     # -- control
 
@@ -138,7 +166,7 @@ class Waves:
         except Exception as exc:
             log.exception("planning failed")
             self.errors.append(f"{type(exc).__name__}: {exc}")
-            self.state.record_refusal(gen, f"internal error: {type(exc).__name__}: {exc}", internal=True)
+            self.state.record_refusal(gen, INTERNAL_ERROR_TEXT, internal=True)
             self._on_refused()
 
     # -- the robot wave
@@ -146,7 +174,8 @@ class Waves:
     def _default_robot_stage(self, plan: Plan, T_base_part: np.ndarray, cancelled: Callable[[], bool]) -> Any:
         from workbench.robot.program import run_robot_stages
 
-        return run_robot_stages(plan, self.cell, self._robot_model, T_base_part=T_base_part, cancelled=cancelled)
+        return run_robot_stages(plan, self.cell, self._robot_model, T_base_part=T_base_part, cancelled=cancelled,
+                                progress=self._robot_progress)
 
     def _robot_job(self, rgen: int, req: RobotRequest) -> None:
         gen, pgen = req.plan_generation, req.placement_generation
@@ -159,17 +188,20 @@ class Waves:
             return  # a newer plan or placement is on its way and brings its own robot wave
         start = time.perf_counter()
         program, error = None, None
+        self._robot_progress = self._progress("robot")
         try:
             program = self._robot_stage(req.plan, req.placement.T_base_part, cancelled)
         except RobotCancelled:
+            self._progress_done("robot")
             return  # superseded: the newer request's wave draws its own results
         except WorkbenchError as exc:
             error = str(exc)
         except Exception as exc:
             log.exception("robot stages failed")
             self.errors.append(f"robot stages: {type(exc).__name__}: {exc}")
-            error = f"internal error {type(exc).__name__}: {exc}"
+            error = "unexpected error in the robot stages; details in the server log"
         elapsed = time.perf_counter() - start
+        self._progress_done("robot")
         self._on_robot(req, program, error, elapsed, time.perf_counter())
 
     # -- the simulation wave
@@ -216,7 +248,7 @@ class Waves:
                 from workbench.sim.scanner import simulate_program
 
                 caster = self._caster(req.plan.mesh)
-                scan = simulate_program(req.program, caster, params=req.plan.params)
+                scan = simulate_program(req.program, caster, params=req.plan.params, progress=self._progress("sim"))
                 profiles = scan.profiles
                 if not stale():
                     coverage = measure_coverage(req.plan, scan, req.program, caster=caster)
@@ -227,8 +259,9 @@ class Waves:
         except Exception as exc:
             log.exception("simulation failed")
             self.errors.append(f"simulation: {type(exc).__name__}: {exc}")
-            error = f"internal error {type(exc).__name__}: {exc}"
+            error = "unexpected error in the simulation; details in the server log"
         elapsed = time.perf_counter() - start
+        self._progress_done("sim")
         result = SimResult(req.plan_generation, req.placement_generation, coverage, cloud, n_points, stride, note,
                            profiles, error, elapsed)
         self._on_sim(sgen, result)
