@@ -4,6 +4,7 @@ slider, "Skip what is out of reach", "Scan every region", and the choice in the 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from workbench.frames import transform_points
 from workbench.plan.pipeline import plan_part
@@ -109,3 +110,26 @@ def test_skip_what_is_out_of_reach(make_app):
     assert set(facets) <= set(app.plan.params.skip_facets)
     scan = (app.program.trigger == 1) & (app.program.path_index >= 0)
     assert app.program.reachable[scan].all()
+
+
+def test_plots_follow_the_plan_robot_and_simulation(make_app):
+    from workbench.ui.panels import COVERAGE_PLOT_EMPTY
+
+    app = make_app("rotary")
+    c = app.controls
+    x, y = c.plot_cycle.data
+    breakdown = app.program.timing["breakdown_s"]
+    np.testing.assert_allclose(y, list(breakdown.values()))
+    assert sum(list(breakdown.values())[:3]) == pytest.approx(app.program.timing["cycle_s"], abs=0.01)
+    assert c.plot_coverage.title == COVERAGE_PLOT_EMPTY and len(c.plot_coverage.data[0]) == 0
+    assert app.simulate() and app.wait_idle(120)
+    rx, ry = c.plot_coverage.data
+    per_region = app.coverage.per_region
+    np.testing.assert_allclose(ry, [100 * r["fraction"] for r in per_region])
+    assert len(rx) == app.plan.segmentation.region_count
+    before = c.plot_cycle.title
+    c.theta_t.value = 20.0  # more regions: the plots follow the new plan
+    assert app.wait_idle(120)
+    assert c.plot_coverage.title == COVERAGE_PLOT_EMPTY  # the simulation no longer fits
+    assert c.plot_cycle.title != before
+    np.testing.assert_allclose(c.plot_cycle.data[1], list(app.program.timing["breakdown_s"].values()))

@@ -241,6 +241,7 @@ def robot_report(program: RobotProgram) -> dict[str, Any]:
             "scan_s": program.timing["scan_s"],
             "transit_s": program.timing["transit_s"],
             "cycle_s": program.timing["cycle_s"],
+            "breakdown_s": program.timing.get("breakdown_s"),
             "acceleration_assumption": program.timing["acceleration_assumption"],
         },
     }

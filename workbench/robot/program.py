@@ -77,7 +77,7 @@ from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
 from workbench.robot.solver import PoseSolver, PoseTable
-from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, timing_report
+from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, time_breakdown, timing_report
 from workbench.robot.transits import Moves, plan_moves, solve_transits
 
 __all__ = [
@@ -384,7 +384,8 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         unreachable_lines=tuple(records),
         warnings=() if warning is None else (warning,),
         counts=counts,
-        timing=timing_report(scan_s, transit_s, scan_speed, opt),
+        timing={**timing_report(scan_s, transit_s, scan_speed, opt),
+                "breakdown_s": time_breakdown(T_o, Q, move_o, kind_o, exp, solver.vmax, scan_speed, opt, solver.q_home)},
         T_base_part=solver.T_base_part.copy(),
         T_flange_scanner=solver.T_flange_scanner.copy(),
         T_flange_housing=np.asarray(cell.T_flange_housing, dtype=float).copy(),

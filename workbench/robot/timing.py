@@ -50,6 +50,37 @@ def cycle_times(
     return scan_s, transit_s, n_moves
 
 
+#: The cycle-time breakdown's parts (``RobotProgram.timing["breakdown_s"]``), in the panel's order.
+BREAKDOWN = ("scan", "moves between lines", "line ends", "from home")
+
+
+def time_breakdown(
+    T: np.ndarray, q: np.ndarray, move: np.ndarray, kind: np.ndarray, exported: np.ndarray, vmax: np.ndarray,
+    scan_speed_mm_s: float, opt: RobotOptions, q_home: np.ndarray,
+) -> dict[str, float]:  # fmt: skip
+    """The cycle time by :data:`BREAKDOWN` part, s: along the scan lines; the moves between lines
+    (into a transit pose, or from a retract to the next approach); the line ends (approach and
+    retract); from the home joints to the first exported pose (not in ``cycle_s``).
+
+    The scan, between-lines and line-end parts sum to :func:`cycle_times`'s scan + transit.
+    ``kind`` (n,) indexes ``workbench.plan.path.KINDS`` (approach, scan, retract, transit).
+    """
+    approach, retract, transit = 0, 2, 3
+    e = np.flatnonzero(exported)
+    out = dict.fromkeys(BREAKDOWN, 0.0)
+    for a, b in zip(e[:-1], e[1:], strict=True):
+        chord = float(np.linalg.norm(T[b, :3, 3] - T[a, :3, 3]))
+        if move[b] == MOVE_SCAN:
+            out["scan"] += chord / scan_speed_mm_s
+            continue
+        t = max(move_time_s(q[b] - q[a], vmax, opt.ramp_s), chord / opt.transit_speed_mm_s)
+        between = kind[b] == transit or (kind[a] in (retract, transit) and kind[b] == approach)
+        out["moves between lines" if between else "line ends"] += t
+    if len(e):
+        out["from home"] = move_time_s(q[e[0]] - q_home, vmax, opt.ramp_s)
+    return {k: round(v, 3) for k, v in out.items()}
+
+
 def scan_speed_warning(
     T: np.ndarray, q: np.ndarray, move: np.ndarray, exported: np.ndarray, vmax: np.ndarray, scan_speed_mm_s: float
 ) -> str | None:

@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import viser
 from viser._gui_handles import GuiProgressBarHandle
 
@@ -16,7 +17,7 @@ from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
 from workbench.ui.cellscene import PLACEMENT_FIELDS
-from workbench.ui.panels import ROBOT_NOT_RUN, ROBOT_RUNNING
+from workbench.ui.panels import COVERAGE_PLOT_EMPTY, CYCLE_PLOT_EMPTY, ROBOT_NOT_RUN, ROBOT_RUNNING
 from workbench.ui.regions import CLICK_MODES
 from workbench.ui.session import Session, SessionError
 
@@ -79,6 +80,9 @@ class Controls:
     status: viser.GuiMarkdownHandle
     progress: GuiProgressBarHandle
     summary: viser.GuiMarkdownHandle
+    # Plots
+    plot_coverage: Any
+    plot_cycle: Any
     # Placement in the cell
     place_x: viser.GuiNumberHandle
     place_y: viser.GuiNumberHandle
@@ -163,6 +167,22 @@ def check_session(s: Session) -> Session:
     return s
 
 
+def _plot(gui: viser.GuiApi, title: str, x_label: str, y_label: str, y_range: tuple[float, float] | None,
+          colour: tuple[int, int, int]) -> Any:
+    """A uPlot dot chart (bundled with viser's client: no network) of one series over integer x."""
+    stroke = "#{:02x}{:02x}{:02x}".format(*colour)
+    y_scale: dict[str, Any] = {"auto": y_range is None}
+    if y_range is not None:
+        y_scale["range"] = list(y_range)
+    return gui.add_uplot(
+        (np.zeros(0), np.zeros(0)),
+        ({"label": x_label}, {"label": y_label, "stroke": stroke, "width": 1,
+                              "points": {"show": True, "size": 9, "fill": stroke, "stroke": stroke}}),
+        title=title, scales={"x": {"time": False, "auto": True}, "y": y_scale},
+        axes=({"label": x_label}, {"label": y_label}), legend={"show": False}, aspect=1.6,
+    )
+
+
 def build_controls(
     gui: viser.GuiApi, *, part_options: tuple[str, ...], part_label: str, units: str, max_upload_mb: float,
     placement: dict[str, float], robot_enabled: bool,
@@ -200,6 +220,10 @@ def build_controls(
         h["status"] = gui.add_markdown("**Status:** starting...")
         h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)
         h["summary"] = gui.add_markdown("*no plan yet*")
+    with gui.add_folder("Plots"):
+        h["plot_coverage"] = _plot(gui, COVERAGE_PLOT_EMPTY, "region", "measured %", (0.0, 100.0), (44, 160, 44))
+        h["plot_cycle"] = _plot(gui, CYCLE_PLOT_EMPTY, "scan | between lines | line ends | from home", "s",
+                                None, (31, 119, 180))
     with gui.add_folder("Placement in the cell"):
         for field, label, lo, hi, step in PLACEMENT_FIELDS[:3]:
             h[PLACEMENT_CONTROLS[field]] = gui.add_number(label, placement[field], min=lo, max=hi, step=step)

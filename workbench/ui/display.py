@@ -73,6 +73,7 @@ class Display:
             self.presenter.render_accept()
             self.presenter.render_sim_info()
             self.presenter.render_choice()
+            self.presenter.render_plots()
             if self.frame_pending and plan.part is self._current_part():
                 self.frame_pending = False
                 scene.frame_camera(scene.cell_points(plan.part.vertices))
@@ -111,6 +112,7 @@ class Display:
                     self.animator.set_robot_program(req.plan, program)
                 self.controls.summary.content = self.presenter.summary(req.plan, scene.stride_note)
                 self.controls.robot_info.content = self.presenter.robot_info(result)
+            self.presenter.render_plots()
             self.presenter.render_accept()
             self.presenter.render_status()
             self.server.flush()
@@ -134,6 +136,7 @@ class Display:
                     scene.draw_sim_result(plan)
                     self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
             self.presenter.render_sim_info()
+            self.presenter.render_plots()
             self.presenter.render_status()
             self.server.flush()
 
@@ -160,6 +163,7 @@ class Display:
             self.presenter.render_placement_info()
             self.presenter.render_accept()
             self.presenter.render_sim_info()
+            self.presenter.render_plots()
             self.server.flush()
         if submit:
             self.waves.submit_robot()

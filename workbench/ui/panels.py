@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from workbench.export.report import excluded_part_facets, plan_totals
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
@@ -288,3 +290,34 @@ def pose_text(pose: Any, region: int, t: float, duration_s: float, *, held: bool
     elif robot_running:
         text += f" · {ROBOT_RUNNING} (scanner only)"
     return text
+
+
+# ------------------------------------------------------------------------------------------ plots
+
+#: The plots' titles when there is nothing to plot yet.
+COVERAGE_PLOT_EMPTY = "Coverage per region: simulate the scan to see it"
+CYCLE_PLOT_EMPTY = "Cycle time: waiting for the robot stages"
+
+
+def coverage_plot(plan: Plan | None, result: SimResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
+    """((region ids, measured %), title) of the coverage-per-region plot (empty arrays: none yet)."""
+    cov = None if result is None else result.coverage
+    if plan is None or cov is None or not cov.per_region:
+        return (np.zeros(0), np.zeros(0)), COVERAGE_PLOT_EMPTY
+    x = np.array([float(r["region"]) for r in cov.per_region])
+    y = np.array([100.0 * float(r["fraction"]) for r in cov.per_region])
+    worst = int(np.argmin(y))
+    return (x, y), (f"Coverage per region (%): {100 * cov.overall:.1f}% overall; lowest region "
+                    f"{int(x[worst])} at {y[worst]:.1f}%")
+
+
+def cycle_plot(result: RobotResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
+    """((part index, seconds), title) of the cycle-time breakdown plot: scan, moves between lines,
+    line ends, from home (``RobotProgram.timing["breakdown_s"]``, as in plan.json)."""
+    program = None if result is None else result.program
+    parts = None if program is None else program.timing.get("breakdown_s")
+    if not parts:
+        return (np.zeros(0), np.zeros(0)), CYCLE_PLOT_EMPTY
+    values = np.array([float(v) for v in parts.values()])
+    title = "Cycle time (s): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items())
+    return (np.arange(len(values), dtype=float), values), title

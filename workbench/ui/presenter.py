@@ -6,6 +6,8 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import numpy as np
+
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
 from workbench.ui import panels
@@ -71,6 +73,17 @@ class Presenter:
         with self.state.lock:
             placement = self.state.placement
         self.controls.placement_info.content = panels.placement_info_text(placement, self.default_placement, self.cell)
+
+    def render_plots(self) -> None:
+        """The coverage-per-region and cycle-time plots of the plan shown (empty while not known)."""
+        with self.state.lock:
+            plan, robot, sim = self.state.plan, self.state.current_robot_result(), self.state.current_sim_result()
+        for handle, (data, title) in ((self.controls.plot_coverage, panels.coverage_plot(plan, sim)),
+                                      (self.controls.plot_cycle, panels.cycle_plot(robot))):
+            old = handle.data
+            same = len(old) == len(data) and all(np.array_equal(a, b) for a, b in zip(old, data, strict=True))
+            if handle.title != title or not same:
+                handle.data, handle.title = data, title
 
     def render_sim_info(self) -> None:
         """The Simulation folder's text."""
