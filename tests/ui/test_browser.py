@@ -113,7 +113,7 @@ def close_notifications(page, timeout: float = 15.0) -> None:
 
 def test_page_loads_the_default_part_and_panel(app, page, tmp_path):
     assert app.plan.part.name == "airfoil"
-    page.get_by_text(re.compile(r"^airfoil \([0-9,]+ facets refined")).first.wait_for()
+    page.get_by_text(re.compile(r"^airfoil \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()
     for label in ("theta_T (deg)", "Scan width w (mm)", "Depth of field h (mm)", "Best distance H (mm)",
                   "Scan step (mm)"):
         assert slider(page, label).count() == 1, label
@@ -165,7 +165,7 @@ def test_fifty_quick_key_presses_end_with_the_last_value(app, page):
 
 def test_stl_upload_replans(app, page):
     page.locator("input[type=file][accept='.stl']").set_input_files(str(PARTS / "rotary.stl"))
-    page.get_by_text(re.compile(r"^rotary \([0-9,]+ facets refined")).first.wait_for()
+    page.get_by_text(re.compile(r"^rotary \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()
     assert app.wait_idle(30)
     assert app.plan.part.name == "rotary" and app.part_ref.kind == "upload"
 
@@ -220,7 +220,7 @@ def test_session_save_and_load(app, page, tmp_path):
 def test_second_tab_and_reload_show_the_current_state(app, page, browser):
     context, other = open_page(app, browser, 800, 560)
     try:
-        other.get_by_text(re.compile(r"^rotary \([0-9,]+ facets refined")).first.wait_for()  # the state, not the default part
+        other.get_by_text(re.compile(r"^rotary \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()  # the state, not the default part
         assert slider(other, "Scan step (mm)").get_attribute("aria-valuenow") == "6"
         # A change in one tab shows in the other (GUI state is shared).
         theta = slider(other, "theta_T (deg)")
