@@ -176,7 +176,7 @@ def _plot(gui: viser.GuiApi, title: str, x_label: str, y_label: str, y_range: tu
         y_scale["range"] = list(y_range)
     return gui.add_uplot(
         (np.zeros(0), np.zeros(0)),
-        ({"label": x_label}, {"label": y_label, "stroke": stroke, "width": 1,
+        ({"label": x_label}, {"label": y_label, "stroke": stroke, "width": 0,
                               "points": {"show": True, "size": 9, "fill": stroke, "stroke": stroke}}),
         title=title, scales={"x": {"time": False, "auto": True}, "y": y_scale},
         axes=({"label": x_label}, {"label": y_label}), legend={"show": False}, aspect=1.6,
@@ -192,6 +192,10 @@ def build_controls(
     h: dict[str, Any] = {}
     with gui.add_folder("Legend"):  # first, so the page opens on it
         h["legend"] = gui.add_markdown("")
+    with gui.add_folder("Plots"):
+        h["plot_cycle"] = _plot(gui, CYCLE_PLOT_EMPTY, "0 scan · 1 moves · 2 ends · 3 home", "s",
+                                None, (31, 119, 180))
+        h["plot_coverage"] = _plot(gui, COVERAGE_PLOT_EMPTY, "region", "measured %", (0.0, 100.0), (44, 160, 44))
     with gui.add_folder("Part"):
         h["part"] = gui.add_dropdown("Part", part_options, initial_value=part_label)
         h["units"] = gui.add_dropdown("Units (uploads)", tuple(UNIT_TO_MM), initial_value=units,
@@ -220,10 +224,6 @@ def build_controls(
         h["status"] = gui.add_markdown("**Status:** starting...")
         h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)
         h["summary"] = gui.add_markdown("*no plan yet*")
-    with gui.add_folder("Plots"):
-        h["plot_coverage"] = _plot(gui, COVERAGE_PLOT_EMPTY, "region", "measured %", (0.0, 100.0), (44, 160, 44))
-        h["plot_cycle"] = _plot(gui, CYCLE_PLOT_EMPTY, "scan | between lines | line ends | from home", "s",
-                                None, (31, 119, 180))
     with gui.add_folder("Placement in the cell"):
         for field, label, lo, hi, step in PLACEMENT_FIELDS[:3]:
             h[PLACEMENT_CONTROLS[field]] = gui.add_number(label, placement[field], min=lo, max=hi, step=step)
