@@ -394,17 +394,25 @@ def test_session_round_trip(make_app):
                             "skip_facets": (), "only_facets": ()}
     assert a.controls.colour_by_layer.value is True
 
-    # A fresh server never saw that upload: a clear notification, nothing changes.
+    # A fresh server never saw that upload: the session embeds it (compressed), so it loads there too.
+    assert "embedded" in json.loads(data)["part"]
     b = make_app()
-    plan = b.plan
-    assert not b.load_session(data)
-    note = b.notifications[-1]
-    assert note.title == "Session not loaded" and "upload the same file again" in note.body
-    assert b.plan is plan and b.controls.theta_t.value == 30.0
-    # After uploading it there, the session loads.
-    assert b.load_upload("rotary.stl", ROTARY_STL.read_bytes())
     assert b.load_session(data) and b.wait_idle(30)
     assert b.plan.params.step_mm == 2.5 and b.plan.part.name == "rotary"
+    assert b.plan.part.key == a.plan.part.key and b.part_ref.kind == "upload"
+    # Without the embedded part (an older session), a clear notification and nothing changes.
+    doc = json.loads(data)
+    del doc["part"]["embedded"]
+    c = make_app()
+    plan = c.plan
+    assert not c.load_session(json.dumps(doc))
+    note = c.notifications[-1]
+    assert note.title == "Session not loaded" and "upload the same file again" in note.body
+    assert c.plan is plan and c.controls.theta_t.value == 30.0
+    # A damaged embedded part is refused with its reason.
+    doc["part"]["embedded"] = {"encoding": "zlib+base64", "data": "bm90IHpsaWI="}
+    assert not c.load_session(json.dumps(doc))
+    assert "damaged" in c.notifications[-1].body
 
 
 def test_benchmark_session_and_bad_session_files(app):

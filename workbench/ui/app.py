@@ -419,7 +419,7 @@ class WorkbenchApp:
             units=str(self.controls.units.value),
             colour_by=self.controls.colour_by(),
             placement=placement,
-            method=str(self.controls.method.value),
+            method=str(self.controls.method.value), part_bytes=self.library.content_of(ref),
         )
 
     def save_session(self, client: viser.ClientHandle | None = None) -> bytes:
@@ -433,7 +433,7 @@ class WorkbenchApp:
         then nothing changes."""
         try:
             s = check_session(session_from_json(content))
-            part = self.library.resolve(s.part)
+            part = self.library.resolve(s.part, s.part_bytes)
         except WorkbenchError as exc:
             self._notify(client, "Session not loaded", str(exc))
             return False

@@ -118,8 +118,24 @@ class PartLibrary:
                 self._parsed.popitem(last=False)
         return part
 
-    def resolve(self, ref: PartRef) -> Part:
-        """The part a session (or the dropdown) names; SessionError when this server cannot have it."""
+    def content_of(self, ref: PartRef) -> bytes | None:
+        """The file bytes of an uploaded or file part (what a session embeds), None for benchmarks."""
+        if ref.kind == "upload":
+            with self._lock:
+                stored = self._uploads.get(ref.sha1 or "")
+            return None if stored is None else stored[1]
+        path = Path(ref.path or ref.name)
+        return path.read_bytes() if ref.kind == "file" and path.is_file() else None
+
+    def resolve(self, ref: PartRef, content: bytes | None = None) -> Part:
+        """The part a session (or the dropdown) names; SessionError when this server cannot have it.
+        ``content``: the session's embedded file, used when this server does not have the part."""
+        if content is not None and ref.kind in ("upload", "file") and sha1_of(content) == ref.sha1:
+            path = Path(ref.path or ref.name)
+            if ref.kind == "upload" or not path.is_file():
+                with self._lock:
+                    self._uploads.setdefault(ref.sha1 or "", (Path(ref.name).name, content))
+                ref = PartRef("upload", Path(ref.name).name, ref.sha1, ref.units)
         if ref.kind == "benchmark":
             if not is_embedded(ref.name):
                 raise SessionError(f"the session's benchmark part {ref.name!r} does not exist here")

@@ -1,14 +1,17 @@
 """Session files: a small JSON naming the part, the UI parameters, the units and the part's
 placement in the robot cell (no viser here).
 
-A session does not embed the mesh. It names a benchmark part, or an uploaded file by name and SHA-1
-(the server keeps recent uploads in memory; after a restart the file must be uploaded again), or a
-file on the server's disk by path and SHA-1.
+A session names a benchmark part, or an uploaded file by name and SHA-1, or a file on the server's
+disk by path and SHA-1; an uploaded or file part is also embedded (its file's bytes, zlib-compressed,
+base64), so the session loads on any server, also after a restart.
 """
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import json
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +28,8 @@ OPTIONAL_PARAMS = {"min_region_mm2": 0.0, "skip_facets": (), "only_facets": ()}
 PART_KINDS = ("benchmark", "upload", "file")
 #: Placement fields (part frame in the robot base frame: mm and a rotation about Z in degrees).
 PLACEMENT_KEYS = ("x_mm", "y_mm", "z_mm", "rz_deg")
-MAX_SESSION_BYTES = 1_000_000
+#: A session with an embedded part of the largest upload (50 MB, compressed, base64) stays below this.
+MAX_SESSION_BYTES = 100_000_000
 
 
 class SessionError(WorkbenchError):
@@ -74,6 +78,8 @@ class Session:
     placement: dict[str, float] | None = None
     #: the planner (``workbench.plan.alternatives.METHODS``); "article" in older sessions.
     method: str = "article"
+    #: the part file's bytes (uploads and files; None for benchmark parts and older sessions)
+    part_bytes: bytes | None = None
 
 
 def session_to_json(session: Session) -> str:
@@ -89,7 +95,26 @@ def session_to_json(session: Session) -> str:
     }
     if session.placement is not None:
         doc["placement"] = {k: session.placement[k] for k in PLACEMENT_KEYS}
+    if session.part_bytes is not None:
+        doc["part"]["embedded"] = {"encoding": "zlib+base64",
+                                   "data": base64.b64encode(zlib.compress(session.part_bytes, 9)).decode("ascii")}
     return json.dumps(doc, indent=1) + "\n"
+
+
+def _embedded(part: dict) -> bytes | None:
+    """The embedded part file of a session's ``part`` entry (checked against its sha1), or None."""
+    emb = part.get("embedded")
+    if emb is None:
+        return None
+    if not isinstance(emb, dict) or emb.get("encoding") != "zlib+base64" or not isinstance(emb.get("data"), str):
+        raise SessionError("the session's embedded part must have \"encoding\": \"zlib+base64\" and its data")
+    try:
+        content = zlib.decompress(base64.b64decode(emb["data"], validate=True))
+    except (ValueError, zlib.error):
+        raise SessionError("the session's embedded part is damaged (not zlib+base64 data)") from None
+    if hashlib.sha1(content).hexdigest() != part.get("sha1"):
+        raise SessionError("the session's embedded part does not match its sha1: the file was changed")
+    return content
 
 
 def session_from_json(data: bytes | str) -> Session:
@@ -157,4 +182,5 @@ def session_from_json(data: bytes | str) -> Session:
         kind=part["kind"], name=part["name"], sha1=sha1, units=part_units,
         path=part.get("path") if isinstance(part.get("path"), str) else None,
     )
-    return Session(part=ref, params=values, units=units, colour_by=colour_by, placement=placement, method=method)
+    return Session(part=ref, params=values, units=units, colour_by=colour_by, placement=placement, method=method,
+                   part_bytes=_embedded(part) if ref.kind in ("upload", "file") else None)
