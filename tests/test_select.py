@@ -129,3 +129,16 @@ def test_plan_json_and_cli_record_the_choice(rotary, tmp_path: Path, bench_meshe
     assert choice["dropped_regions"] == len(choice["dropped"]) >= 2
     assert {d["reason"] for d in choice["dropped"]} == {SKIPPED, SMALL}
     assert len(doc["regions"]) == full.segmentation.region_count - choice["dropped_regions"]
+
+
+def test_cli_skip_unreachable_leaves_out_the_regions_beyond_the_arm(tmp_path: Path, capsys):
+    out = tmp_path / "far"
+    # the freeform part 600 mm further from the robot: one of its three regions is out of reach
+    assert main(["plan", "freeform", "--placement", "2200,0,600,0,0,0", "--skip-unreachable",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    assert len(doc["params"]["skip_facets"]) == 1
+    assert doc["method"]["region_choice"]["dropped_regions"] == 1
+    assert doc["robot"]["reachable_fraction"] == 1.0
+    assert "skipping 1 region(s) out of reach" in capsys.readouterr().out
+    assert main(["plan", "freeform", "--robot", "none", "--skip-unreachable", "--out", str(out)]) == 2

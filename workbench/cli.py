@@ -92,6 +92,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from workbench.plan.alternatives import plan as make_plan
 
     params = params_from_args(args)
+    if args.skip_unreachable and args.robot == "none":
+        raise ParameterError("--skip-unreachable needs the robot stages (drop --robot none)")
     if args.fill_gaps and args.robot == "none":
         raise ParameterError("--fill-gaps simulates the robot program: it needs a robot (drop --robot none)")
     if not 0.0 < args.coverage_target <= 100.0:
@@ -105,6 +107,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program = robot_program(plan, args)
+    if args.skip_unreachable and program is not None:
+        from workbench.robot.problems import out_of_reach_facets
+
+        far = out_of_reach_facets(plan, program)
+        if far:  # leave those regions out (recorded as skip_facets in plan.json) and run again
+            print(f"skipping {len(far)} region(s) out of reach of the robot")
+            params = ScanParams(**{**params.as_dict(), "skip_facets": params.skip_facets + far})
+            plan = make_plan(part, params, args.method)
+            cell, program = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
@@ -187,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip
     p.add_argument("--fill-gaps", action="store_true",
                    help="simulate the program and add short lines over unmeasured areas until --coverage-target")  # fmt: skip
+    p.add_argument("--skip-unreachable", action="store_true",
+                   help="leave out every region with a scan pose the robot cannot reach, then plan again")
     p.add_argument("--coverage-target", type=float, default=99.5, help="coverage goal of --fill-gaps, %% (default 99.5)")
     p.set_defaults(func=cmd_plan)
 
