@@ -6,14 +6,13 @@ asks here, so the names are spelled once:
 - :data:`DEFAULT_PART`: the part used when none is given.
 - :data:`BENCHMARK_NAMES`: the article's benchmark patches (generated in code, :mod:`workbench.benchparts`).
 - :data:`PART_GROUPS`: every embedded part by group, a generator ``() -> (vertices (n, 3) mm, faces
-  (m, 3))`` per name. The machined test parts (``workbench/machined.py``, to come) join as one more
-  entry, ``"machined": MACHINED_PARTS``; nothing else needs to change.
+  (m, 3))`` per name: the benchmark patches and the machined parts (:mod:`workbench.machined`).
 - :func:`resolve_part`: a mesh file path or an embedded part name -> Part.
 - :func:`read_part_bytes` / :func:`read_part_file`: file content or a file -> Part, with the one
   error wrapper (a reader failing in an unexpected way is still a bad file: PartError).
 - :func:`real_meshes_dir`: the folder of real meshes for the bench, when there is one.
 
-May import: frames, errors, params, part, benchparts. Imported by export, sim, ui, bench and cli; never by plan.
+May import: frames, errors, params, part, benchparts, machined. Imported by export, sim, ui, bench and cli; never by plan.
 """
 
 from __future__ import annotations
@@ -27,6 +26,7 @@ import numpy as np
 
 from workbench.benchparts import BENCHMARK_PARTS
 from workbench.errors import PartError, WorkbenchError
+from workbench.machined import MACHINED_PARTS
 from workbench.part import Part, load_part, part_from_arrays, part_from_bytes
 
 #: A part generator: () -> (vertices (n, 3) float mm, faces (m, 3) int).
@@ -39,6 +39,7 @@ BENCHMARK_NAMES: tuple[str, ...] = tuple(BENCHMARK_PARTS)
 #: known to the CLI, the browser and the bench.
 PART_GROUPS: dict[str, dict[str, PartMaker]] = {
     "benchmark": BENCHMARK_PARTS,
+    "machined": MACHINED_PARTS,
 }
 #: Environment variable naming the real-mesh folder of the bench.
 REAL_MESHES_ENV = "WORKBENCH_REAL_MESHES"

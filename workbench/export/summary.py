@@ -23,6 +23,10 @@ def summary_lines(report: dict) -> list[str]:
             reasons[d["reason"]] = reasons.get(d["reason"], 0) + 1
         said = ", ".join(f"{n} {r}" for r, n in reasons.items())
         lines.insert(2, f"region choice: {choice['dropped_regions']} of {choice['source_regions']} regions left out ({said})")
+    if "views" in report:  # the views planner: its coverage and what it cannot scan
+        from workbench.plan.views import summary_line
+
+        lines.append(summary_line(report["views"]))
     lines += [f"warning: {w}" for w in part["warnings"]]
     return lines
 

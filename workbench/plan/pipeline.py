@@ -54,6 +54,8 @@ class Plan:
     #: the planner that made it (one of ``workbench.plan.alternatives.METHODS``)
     method: str = "article"
     choice: RegionChoice | None = None
+    #: the ``views`` planner's coverage report (:class:`workbench.plan.views.Completion`), else None
+    completion: Any = None
 
     @property
     def scan_time_s(self) -> float:
@@ -69,6 +71,8 @@ class Strategy:
     ``divide(mesh, params) -> Segmentation``; ``frame(layer) -> LayerFrame`` (the rectangle scanned);
     ``lines(frame, params) -> LayerLines``; ``path(viewpoints, params, safe_z_mm) -> ScanPath``.
     ``name`` is one of ``workbench.plan.alternatives.METHODS`` and part of the cache key.
+    ``whole(part, params) -> Plan``: a planner that runs stages of its own shape (``views``) and
+    keeps its own stage caches; the pipeline then only calls it.
     """
 
     name: str
@@ -76,6 +80,7 @@ class Strategy:
     frame: Callable[[Layer], LayerFrame]
     lines: Callable[[LayerFrame, ScanParams], LayerLines]
     path: Callable[[Viewpoints, ScanParams, float], ScanPath]
+    whole: Callable[[Part, ScanParams], Plan] | None = None
 
 
 #: The article's method: region division (steps 1-3 and the merge), minimum rectangles, lines clipped
@@ -134,6 +139,8 @@ class Pipeline:
 
     def run(self, part: Part, params: ScanParams, strategy: Strategy = ARTICLE) -> Plan:
         """Plan ``part`` with ``strategy`` (default the article's), reusing cached stages."""
+        if strategy.whole is not None:
+            return strategy.whole(part, params)
         sp = _stage_params(params)
         timings: dict[str, float] = {}
         hits: list[str] = []
