@@ -50,8 +50,8 @@ from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints,
 from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
-from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 from workbench.plan.select import select_regions
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
 #: Views tilted towards what is left, per completion round, and the rounds.
 COMPLETION_AXES = 6
