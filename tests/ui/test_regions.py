@@ -133,3 +133,21 @@ def test_plots_follow_the_plan_robot_and_simulation(make_app):
     assert c.plot_coverage.title == COVERAGE_PLOT_EMPTY  # the simulation no longer fits
     assert c.plot_cycle.title != before
     np.testing.assert_allclose(c.plot_cycle.data[1], list(app.program.timing["breakdown_s"].values()))
+
+
+def test_small_things_units_hint_ordinals_and_one_excluded_count(bench_plans):
+    from workbench.export.report import excluded_part_facets, plan_report
+    from workbench.ui import draw
+    from workbench.ui.panels import summary_text, units_hint
+
+    assert "scan width" in units_hint((0.4, 0.3, 0.1), 100.0, 2600.0)  # a part in m read as mm
+    assert "reach" in units_hint((25_000.0, 100.0, 10.0), 100.0, 2600.0)  # in 0.1 mm
+    assert units_hint((500.0, 300.0, 100.0), 100.0, 2600.0) == ""
+    assert [draw.ordinal(n) for n in (1, 2, 3, 4, 11, 12, 13, 21, 22, 103)] == [
+        "1st", "2nd", "3rd", "4th", "11th", "12th", "13th", "21st", "22nd", "103rd"]
+    plan = bench_plans["rotary"]
+    n = int(excluded_part_facets(plan).sum())
+    assert plan_report(plan)["part"]["excluded_facets"] == n
+    text = summary_text(plan, "", robot_enabled=False, robot_result=None, sim=None)
+    assert f"{n:,} of the part's facets excluded as fixture-facing" in text
+    assert draw.PROBLEM_COLOUR != draw.LASER_COLOUR and min(draw.CLOUD_COLOUR) > 150
