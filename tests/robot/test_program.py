@@ -106,7 +106,12 @@ def test_report_shape(bench_programs):
         assert k in r
     assert r["reachable_fraction"] == 1.0 and r["unreachable"] == 0 and r["colliding"] == 0
     assert r["urdf"].endswith(".urdf") and r["tool_frame"] == "tool0" and r["rapid"] is True
-    assert set(rep["timing"]) == {"scan_s", "transit_s", "cycle_s", "acceleration_assumption"}
+    assert set(rep["timing"]) == {"scan_s", "transit_s", "cycle_s", "breakdown_s", "acceleration_assumption"}
+    parts = rep["timing"]["breakdown_s"]
+    assert list(parts) == ["scan", "moves between lines", "line ends", "from home"]
+    assert parts["scan"] == pytest.approx(rep["timing"]["scan_s"], abs=0.002)
+    assert parts["moves between lines"] + parts["line ends"] == pytest.approx(rep["timing"]["transit_s"], abs=0.003)
+    assert parts["from home"] > 0
     import json
 
     json.dumps(rep)  # plain JSON types only
