@@ -21,7 +21,7 @@ MAX_LINES = 600
 
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"errors", "frames", "params", "resources"}),
+    frozenset({"errors", "frames", "params", "resources", "progress"}),
     frozenset({"part", "cad"}),
     frozenset({"plan"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
@@ -33,7 +33,7 @@ LAYERS: tuple[frozenset[str], ...] = (
 )
 #: Names sharing a layer that may import each other (the base, and the parts by name).
 SAME_LAYER_OK = (
-    frozenset({"errors", "frames", "params", "resources"}),
+    frozenset({"errors", "frames", "params", "resources", "progress"}),
     frozenset({"part", "cad"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
 )

@@ -30,6 +30,7 @@ from workbench.export.summary import incomplete_summary, left_out_lines, robot_s
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import METHODS
+from workbench.progress import terminal_progress
 from workbench.sim.commands import add_commands as add_sim_commands
 
 if TYPE_CHECKING:  # the robot libraries load only when a command needs them
@@ -94,6 +95,12 @@ def _add_scan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, metavar="HZ", default=d.rate_hz, help="profile rate, Hz")
     p.add_argument("--clearance", type=float, metavar="MM", default=d.clearance_mm, help="approach/retract clearance, mm")
     p.add_argument("--scan-all", action="store_true", help="also scan facets facing the fixture (down)")
+    p.add_argument("--min-region-mm2", type=float, metavar="MM2", default=d.min_region_mm2,
+                   help="leave out regions smaller than this area, mm^2 (default 0: every region)")
+    p.add_argument("--skip-facets", type=_facet_list, default=(), metavar="I,J,...",
+                   help="leave out the regions holding these input facets (indices of the mesh file)")
+    p.add_argument("--only-facets", type=_facet_list, default=(), metavar="I,J,...",
+                   help="scan only the regions holding these input facets")
 
 
 def params_from_args(args: argparse.Namespace) -> ScanParams:
@@ -107,7 +114,15 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
         rate_hz=args.rate,
         scan_all=args.scan_all,
         clearance_mm=args.clearance,
+        min_region_mm2=args.min_region_mm2,
+        skip_facets=args.skip_facets,
+        only_facets=args.only_facets,
     )
+
+
+def _facet_list(text: str) -> tuple[int, ...]:
+    """"3,17,40" -> (3, 17, 40); argparse turns the ValueError into a usage message."""
+    return tuple(int(t) for t in text.replace(" ", "").split(",") if t)
 
 
 def cell_from_args(args: argparse.Namespace) -> Cell:
@@ -141,6 +156,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from workbench.plan.alternatives import plan as make_plan
 
     params = params_from_args(args)
+    if args.skip_unreachable and args.robot == "none":
+        raise ParameterError("--skip-unreachable needs the robot stages (drop --robot none)")
     if args.fill_gaps and args.robot == "none":
         raise ParameterError("--fill-gaps simulates the robot program: it needs a robot (drop --robot none)")
     if not 0.0 < args.coverage_target <= 100.0:
@@ -154,11 +171,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program, placement = robot_program(plan, args)
+    if args.skip_unreachable and program is not None:
+        from workbench.robot.problems import out_of_reach_facets
+
+        far = out_of_reach_facets(plan, program)
+        if far:  # leave those regions out (recorded as skip_facets in plan.json) and run again
+            print(f"skipping {len(far)} region(s) out of reach of the robot")
+            params = ScanParams(**{**params.as_dict(), "skip_facets": params.skip_facets + far})
+            plan = make_plan(part, params, args.method)
+            cell, program, placement = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
 
-        plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0)
+        with terminal_progress() as progress:
+            plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
+                                                          progress=progress)
     files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])
@@ -240,7 +268,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from workbench.catalog import real_meshes_dir
 
     out_dir = bench_out_dir(args)
-    run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes))
+    with terminal_progress() as progress:
+        run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes),
+                  progress=progress)
     return EXIT_OK
 
 
@@ -267,6 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip
     p.add_argument("--fill-gaps", action="store_true",
                    help="simulate the program and add short lines over unmeasured areas until --coverage-target")  # fmt: skip
+    p.add_argument("--skip-unreachable", action="store_true",
+                   help="leave out every region with a scan pose the robot cannot reach, then plan again")
     p.add_argument("--coverage-target", type=float, default=99.5, metavar="PCT", help="coverage goal of --fill-gaps, %% (default 99.5)")
     p.set_defaults(func=cmd_plan)
 

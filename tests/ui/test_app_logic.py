@@ -38,7 +38,7 @@ ROTARY_STL = PARTS / "rotary.stl"
 
 def params_of(app) -> dict:
     p = app.plan.params
-    return {f: getattr(p, f) for f in ("theta_t_deg", "scan_width_mm", "depth_of_field_mm", "standoff_mm", "step_mm", "rate_hz")}
+    return {f: getattr(p, f) for f in app.current_values()}
 
 
 # ------------------------------------------------------------------------------------------ planning
@@ -57,7 +57,7 @@ def test_default_plan_and_summary(app):
     # Every panel parameter is a slider with the stated range.
     ranges = {s.control: (s.lo, s.hi) for s in SLIDERS.values()}
     assert ranges == {"theta_t": (5, 85), "width": (10, 300), "depth": (10, 400), "standoff": (50, 1000),
-                      "step": (0.1, 20)}
+                      "step": (0.1, 20), "min_area": (0, 20_000)}
     for name, (lo, hi) in ranges.items():
         h = getattr(app.controls, name)
         assert (h.min, h.max) == (lo, hi)
@@ -397,20 +397,29 @@ def test_session_round_trip(make_app):
     assert a.controls.place_x.value == 1700.0 and a.controls.place_rz.value == 15.0
     assert a.robot_result.placement == a.placement and a.program.T_base_part[0, 3] == 1700.0
     assert params_of(a) == {"theta_t_deg": 35.0, "scan_width_mm": 100.0, "depth_of_field_mm": 100.0,
-                            "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0}
+                            "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0, "min_region_mm2": 0.0,
+                            "skip_facets": (), "only_facets": ()}
     assert a.controls.colour_by_layer.value is True
 
-    # A fresh server never saw that upload: a clear notification, nothing changes.
+    # A fresh server never saw that upload: the session embeds it (compressed), so it loads there too.
+    assert "embedded" in json.loads(data)["part"]
     b = make_app()
-    plan = b.plan
-    assert not b.load_session(data)
-    note = b.notifications[-1]
-    assert note.title == "Session not loaded" and "upload the same file again" in note.body
-    assert b.plan is plan and b.controls.theta_t.value == 30.0
-    # After uploading it there, the session loads.
-    assert b.load_upload("rotary.stl", ROTARY_STL.read_bytes())
     assert b.load_session(data) and b.wait_idle(30)
     assert b.plan.params.step_mm == 2.5 and b.plan.part.name == "rotary"
+    assert b.plan.part.key == a.plan.part.key and b.part_ref.kind == "upload"
+    # Without the embedded part (an older session), a clear notification and nothing changes.
+    doc = json.loads(data)
+    del doc["part"]["embedded"]
+    c = make_app()
+    plan = c.plan
+    assert not c.load_session(json.dumps(doc))
+    note = c.notifications[-1]
+    assert note.title == "Session not loaded" and "upload the same file again" in note.body
+    assert c.plan is plan and c.controls.theta_t.value == 30.0
+    # A damaged embedded part is refused with its reason.
+    doc["part"]["embedded"] = {"encoding": "zlib+base64", "data": "bm90IHpsaWI="}
+    assert not c.load_session(json.dumps(doc))
+    assert "damaged" in c.notifications[-1].body
 
 
 def test_benchmark_session_and_bad_session_files(app):

@@ -66,12 +66,20 @@ def _turn_deg(frame) -> float:
     return float(np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)) % 180.0)
 
 
+def excluded_part_facets(plan: Plan) -> np.ndarray:
+    """Mask (n,) of the *input* facets (``Part.faces``) excluded as fixture-facing: the one
+    definition of the excluded-facet count of plan.json, the CLI summary and the browser."""
+    part = plan.part
+    if plan.params.scan_all:
+        return np.zeros(part.facet_count, dtype=bool)
+    return fixture_facets(facet_normals(part.vertices[part.faces]))
+
+
 def plan_report(plan: Plan) -> dict[str, Any]:
     """The whole plan.json document as a dict."""
     part, mesh, seg = plan.part, plan.mesh, plan.segmentation
-    part_normals = facet_normals(part.vertices[part.faces])
     part_areas = facet_areas(part.vertices[part.faces])
-    excluded = np.zeros(part.facet_count, dtype=bool) if plan.params.scan_all else fixture_facets(part_normals)
+    excluded = excluded_part_facets(plan)
     rep = part.report
     regions = []
     layer_index = {id(layer): k for k, layer in enumerate(plan.layers.layers)}
@@ -172,6 +180,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             "division_rounds": seg.rounds,
             "regions_merged": seg.merged,
             "facets_split_at_layers": plan.layers.split_facets,
+            "region_choice": plan.choice.as_dict() if plan.choice is not None else None,
         },
         "regions": regions,
         "path": {
@@ -234,6 +243,7 @@ def robot_report(program: RobotProgram) -> dict[str, Any]:
             "scan_s": program.timing["scan_s"],
             "transit_s": program.timing["transit_s"],
             "cycle_s": program.timing["cycle_s"],
+            "breakdown_s": program.timing.get("breakdown_s"),
             "acceleration_assumption": program.timing["acceleration_assumption"],
         },
     }

@@ -50,6 +50,7 @@ from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints,
 from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
+from workbench.plan.select import select_regions
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
 #: Views tilted towards what is left, per completion round, and the rounds.
@@ -482,11 +483,14 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     k_refine = (part.key, p.scan_width_mm)
     k_segment = (*k_refine, p.theta_t_deg, p.scan_all)
     mesh = stage("refine", k_refine, lambda: refine(part, p.scan_width_mm))
-    seg = stage("segment", k_segment, lambda: segment(mesh, p.theta_t_deg, p.scan_all))
-    # The ray caster and the samples depend on the mesh and the scannable facets only.
-    probe = stage("probe", (*k_refine, p.scan_all), lambda: (RayCaster(mesh.vertices, mesh.faces),
-                                                             cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
-    k_lines = (*k_segment, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target))
+    divided = stage("segment", k_segment, lambda: segment(mesh, p.theta_t_deg, p.scan_all))
+    # The region choice (plan/select.py) leaves regions out before the views are chosen.
+    k_choice = (p.min_region_mm2, p.skip_facets, p.only_facets)
+    seg, choice = stage("select", (*k_segment, *k_choice), lambda: select_regions(mesh, divided, p))
+    # The ray caster and the samples depend on the mesh and the facets to scan only.
+    probe = stage("probe", (*k_refine, p.scan_all, *k_choice), lambda: (
+        RayCaster(mesh.vertices, mesh.faces), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
+    k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target))
 
     def lines_stage():
         chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1])
@@ -520,5 +524,5 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     return Plan(
         part=part, params=p, mesh=mesh, segmentation=seg_v, layers=layers, frames=tuple(ll.frame for ll in lines),
         lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
-        cached=tuple(hits), completion=completion,
+        cached=tuple(hits), completion=completion, choice=choice,
     )  # fmt: skip

@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.plan.pipeline import Plan
+from workbench.progress import Progress, no_progress
 from workbench.robot.blocks import (
     APPROACH,
     MOVE_JOINT,
@@ -79,7 +80,7 @@ from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
 from workbench.robot.solver import PoseSolver, PoseTable
-from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, timing_report
+from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, time_breakdown, timing_report
 from workbench.robot.transits import Moves, plan_moves, solve_transits
 
 __all__ = [
@@ -394,7 +395,8 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         unreachable_lines=tuple(records),
         warnings=() if warning is None else (warning,),
         counts=counts,
-        timing=timing_report(scan_s, transit_s, scan_speed, opt),
+        timing={**timing_report(scan_s, transit_s, scan_speed, opt),
+                "breakdown_s": time_breakdown(T_o, Q, move_o, kind_o, exp, solver.vmax, scan_speed, opt, solver.q_home)},
         T_base_part=solver.T_base_part.copy(),
         T_flange_scanner=solver.T_flange_scanner.copy(),
         T_flange_housing=np.asarray(cell.T_flange_housing, dtype=float).copy(),
@@ -423,6 +425,7 @@ def run_robot_stages(
     T_base_part: np.ndarray | None = None,
     options: RobotOptions | None = None,
     cancelled: Callable[[], bool] | None = None,
+    progress: Progress = no_progress,
 ) -> RobotProgram:
     """IK, collision checks with path repairs, and timing of ``plan`` in ``cell``.
 
@@ -430,6 +433,7 @@ def run_robot_stages(
     overrides the cell's part placement (see :func:`placement_from_string`). Unreachable or
     colliding poses never raise: they are flagged per pose and reported per line. ``cancelled``
     is polled between lines; when it returns True the stages stop with :class:`RobotCancelled`.
+    ``progress(fraction, label)`` hears how far they are (:mod:`workbench.progress`).
     """
     t0 = time.perf_counter()
     robot = robot if robot is not None else RobotModel.from_cell(cell)
@@ -438,9 +442,10 @@ def run_robot_stages(
         raise RobotError(f"T_base_part must be a finite 4x4 pose, got shape {T.shape}")
     solver = PoseSolver(plan, cell, robot, T, options or RobotOptions())
     table = PoseTable(plan)
-    repairs = LayerRepairs(solver, table, cancelled)
+    repairs = LayerRepairs(solver, table, cancelled, progress)
     blocks = layer_blocks(plan.path)
     repairs.solve_blocks(blocks)
+    progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
     program = _assemble(solver, table, blocks, repairs)
     program.stats["total_s"] = time.perf_counter() - t0

@@ -59,6 +59,7 @@ class Display:
         self.quiet = quiet  # controls.Quiet: set control values without their callbacks acting
         self.notify = notify or (lambda client, title, body: None)  # (client, title, body): a notification
         waves.set_placement_callbacks(self.show_placement, self.show_place_progress)
+        waves.on_progress = presenter.render_status
         self.frame_pending = True
         self.latencies_ms: deque[float] = deque(maxlen=RECORDS_KEPT)
         self.publish_times: dict[int, float] = {}
@@ -90,6 +91,8 @@ class Display:
             self.controls.summary.content = self.presenter.summary(plan, note)
             self.presenter.render_accept()
             self.presenter.render_sim_info()
+            self.presenter.render_choice()
+            self.presenter.render_plots()
             if self.frame_pending and plan.part is self._current_part():
                 self.frame_pending = False
                 scene.frame_camera(scene.cell_points(plan.part.vertices))
@@ -128,6 +131,7 @@ class Display:
                     self.animator.set_robot_program(req.plan, program)
                 self.controls.summary.content = self.presenter.summary(req.plan, scene.stride_note)
                 self.controls.robot_info.content = self.presenter.robot_info(result)
+            self.presenter.render_plots()
             self.presenter.render_accept()
             self.presenter.render_status()
             self.server.flush()
@@ -151,6 +155,7 @@ class Display:
                     scene.draw_sim_result(plan)
                     self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
             self.presenter.render_sim_info()
+            self.presenter.render_plots()
             self.presenter.render_status()
             self.server.flush()
 
@@ -261,6 +266,7 @@ class Display:
             self.presenter.render_placement_info()
             self.presenter.render_accept()
             self.presenter.render_sim_info()
+            self.presenter.render_plots()
             self.server.flush()
         if submit:
             self.waves.submit_robot()

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.export.report import plan_totals
+import numpy as np
+
+from workbench.export.report import excluded_part_facets, plan_totals
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
@@ -57,7 +59,7 @@ def status_text(
     return text
 
 
-def part_info_text(part: Part, ref: PartRef) -> str:
+def part_info_text(part: Part, ref: PartRef, scan_width_mm: float = 100.0, reach_mm: float | None = None) -> str:
     """The part's name, origin, facet count, extents (mm) and reading warnings."""
     ext = " x ".join(f"{e:.0f}" for e in part.extents_mm)
     lines = [
@@ -65,7 +67,23 @@ def part_info_text(part: Part, ref: PartRef) -> str:
         f"{part.facet_count:,} facets, {ext} mm",
     ]
     lines += [f"- {w}" for w in part.report.warnings]
+    hint = units_hint(part.extents_mm, scan_width_mm, reach_mm)
+    if hint:
+        lines.append(f"- **units?** {hint}")
     return "\n".join(lines)
+
+
+def units_hint(extents_mm: Any, scan_width_mm: float, reach_mm: float | None) -> str:
+    """A sentence when the part is smaller than the scan width or larger than the robot's reach
+    (often a file in m or inches read as mm), else ""."""
+    size = float(max(extents_mm))
+    if size < scan_width_mm:
+        return (f"the part is {size:.3g} mm across, less than the scan width {scan_width_mm:g} mm: "
+                "is the file in m, cm or inches? Choose its unit under Units and upload it again")
+    if reach_mm is not None and size > reach_mm:
+        return (f"the part is {size:,.0f} mm across, more than the robot's reach ({reach_mm:,.0f} mm): "
+                "is the file in µm or 0.1 mm? Choose its unit under Units and upload it again")
+    return ""
 
 
 def placement_info_text(placement: Placement, default: Placement, cell: Cell) -> str:
@@ -87,10 +105,12 @@ def summary_text(
     p = plan.params
     seg = plan.segmentation
     rows = [
-        ("part", f"{plan.part.name} ({plan.mesh.facet_count:,} facets refined, {seg.excluded:,} excluded)"),
+        ("part", f"{plan.part.name} ({plan.part.facet_count:,} facets, {plan.mesh.facet_count:,} refined; "
+                 f"{int(excluded_part_facets(plan).sum()):,} of the part's facets excluded as fixture-facing)"),
         ("method", plan.method),
         ("theta_max", f"{seg.theta_max_deg:.1f} deg"),
-        ("regions", f"{t['regions']}"),
+        ("regions", f"{t['regions']}" + (f" ({plan.choice.dropped} left out by the region choice)"
+                                          if plan.choice is not None and plan.choice.dropped else "")),
         ("layers", f"{t['layers']}"),
         ("lines", f"{t['lines']}"),
         ("viewpoints", f"{t['viewpoints']:,}"),
@@ -190,13 +210,15 @@ def legend_text(mesh: draw.ColouredMesh, mode: str) -> str:
     if len(mesh.legend) > LEGEND_ENTRIES:
         entries.append(f"... and {len(mesh.legend) - LEGEND_ENTRIES} more (the palette repeats)")
     fixed = [
-        (draw.EXCLUDED_GREY, "excluded (fixture-facing)"),
+        (draw.EXCLUDED_GREY, "not scanned: fixture-facing, or left out by the region choice"),
         (draw.MOVE_COLOUR, "approach/retract/transit (dashed)"),
         (draw.VIEWPOINT_COLOUR, "viewpoints"),
         (draw.LASER_COLOUR, "laser fan; pale: depth-of-field window"),
         (draw.HIGHLIGHT_COLOUR, "current line and region"),
-        (draw.PROBLEM_COLOUR, "unreachable or colliding poses"),
+        (draw.PROBLEM_COLOUR, "unreachable or colliding poses (crosses)"),
     ]
+    entries.append("Region axes, layer rectangles, scan lines and viewpoints take their region's (or layer's) "
+                   "colour; scan lines are drawn bold, moves thin and dashed.")
     entries += [f"{_swatch(c)} {label}" for c, label in fixed]
     rows.append("<br>".join(entries))
     if mesh.note:
@@ -232,7 +254,7 @@ def sim_info_text(result: SimResult | None, running: bool) -> str:
         "of its unmeasured area.",
     ]
     if result.cloud is not None:
-        shown = f"every {result.cloud_stride}th shown" if result.cloud_stride > 1 else "all shown"
+        shown = f"every {draw.ordinal(result.cloud_stride)} shown" if result.cloud_stride > 1 else "all shown"
         rows += ["", f"Simulated cloud: {result.cloud_points:,} points in the robot base frame ({shown})."]
     else:
         rows += ["", f"No simulated cloud: {result.cloud_note or 'no measured points'}."]
@@ -268,3 +290,34 @@ def pose_text(pose: Any, region: int, t: float, duration_s: float, *, held: bool
     elif robot_running:
         text += f" · {ROBOT_RUNNING} (scanner only)"
     return text
+
+
+# ------------------------------------------------------------------------------------------ plots
+
+#: The plots' titles when there is nothing to plot yet.
+COVERAGE_PLOT_EMPTY = "Coverage per region: simulate the scan to see it"
+CYCLE_PLOT_EMPTY = "Cycle time: waiting for the robot stages"
+
+
+def coverage_plot(plan: Plan | None, result: SimResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
+    """((region ids, measured %), title) of the coverage-per-region plot (empty arrays: none yet)."""
+    cov = None if result is None else result.coverage
+    if plan is None or cov is None or not cov.per_region:
+        return (np.zeros(0), np.zeros(0)), COVERAGE_PLOT_EMPTY
+    x = np.array([float(r["region"]) for r in cov.per_region])
+    y = np.array([100.0 * float(r["fraction"]) for r in cov.per_region])
+    worst = int(np.argmin(y))
+    return (x, y), (f"Coverage per region (%): {100 * cov.overall:.1f}% overall; lowest region "
+                    f"{int(x[worst])} at {y[worst]:.1f}%")
+
+
+def cycle_plot(result: RobotResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
+    """((part index, seconds), title) of the cycle-time breakdown plot: scan, moves between lines,
+    line ends, from home (``RobotProgram.timing["breakdown_s"]``, as in plan.json)."""
+    program = None if result is None else result.program
+    parts = None if program is None else program.timing.get("breakdown_s")
+    if not parts:
+        return (np.zeros(0), np.zeros(0)), CYCLE_PLOT_EMPTY
+    values = np.array([float(v) for v in parts.values()])
+    title = "Cycle time (s): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items())
+    return (np.arange(len(values), dtype=float), values), title

@@ -6,11 +6,14 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import numpy as np
+
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
 from workbench.ui import panels
 from workbench.ui.cellscene import Placement
 from workbench.ui.controls import Controls
+from workbench.ui.regions import choice_text
 from workbench.ui.state import AppState, RobotResult
 from workbench.ui.worker import LatestWorker
 
@@ -33,8 +36,17 @@ class Presenter:
         self.robot_note = robot_note
         self.robot_enabled = robot_enabled
         self.publish_ms = 0.0
+        #: the robot's reach (mm) for the units hint, None without a robot
+        self.reach_mm: float | None = None
         self.status_text = ""
         self._status_lock = threading.Lock()
+
+    def render_choice(self) -> None:
+        """The Regions folder's line: what the region choice leaves out."""
+        with self.state.lock:
+            plan, choice = self.state.plan, self.state.region_choice
+        area = 0.0 if plan is None else plan.params.min_region_mm2
+        self.controls.choice_info.content = choice_text(plan, choice, area)
 
     def summary(self, plan: Plan, note: str = "") -> str:
         """The summary of ``plan`` with its robot and simulation results when it is the plan shown."""
@@ -53,13 +65,25 @@ class Presenter:
         """The Part folder's line."""
         with self.state.lock:
             part, ref = self.state.part, self.state.part_ref
-        self.controls.part_info.content = panels.part_info_text(part, ref)
+        width = float(self.controls.width.value)
+        self.controls.part_info.content = panels.part_info_text(part, ref, width, self.reach_mm)
 
     def render_placement_info(self) -> None:
         """The Placement folder's line."""
         with self.state.lock:
             placement = self.state.placement
         self.controls.placement_info.content = panels.placement_info_text(placement, self.default_placement, self.cell)
+
+    def render_plots(self) -> None:
+        """The coverage-per-region and cycle-time plots of the plan shown (empty while not known)."""
+        with self.state.lock:
+            plan, robot, sim = self.state.plan, self.state.current_robot_result(), self.state.current_sim_result()
+        for handle, (data, title) in ((self.controls.plot_coverage, panels.coverage_plot(plan, sim)),
+                                      (self.controls.plot_cycle, panels.cycle_plot(robot))):
+            old = handle.data
+            same = len(old) == len(data) and all(np.array_equal(a, b) for a, b in zip(old, data, strict=True))
+            if handle.title != title or not same:
+                handle.data, handle.title = data, title
 
     def render_sim_info(self) -> None:
         """The Simulation folder's text."""
@@ -86,9 +110,18 @@ class Presenter:
                     robot_result=result, sim_busy=state.sim_running, publish_ms=self.publish_ms,
                 )
                 busy = bool(pending or robot_busy or state.sim_running)
+                waves = dict(state.progress)
+            if waves and not pending:  # a wave that says how far it is: its fraction on the bar
+                fraction, label = min(waves.values())
+                text += f" ({label}: {100 * fraction:.0f}%)"
+                value, animated = 100.0 * fraction, False
+            else:
+                value, animated = 100.0, True
             self.status_text = text
             if c.status.content != text:
                 c.status.content = text
+            if c.progress.value != value or c.progress.animated != animated:
+                c.progress.value, c.progress.animated = value, animated
             if c.progress.visible != busy:
                 c.progress.visible = busy
 

@@ -17,6 +17,7 @@ import numpy as np
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
 from workbench.ui.cellscene import Placement
+from workbench.ui.regions import RegionChoiceState
 from workbench.ui.session import PartRef
 
 
@@ -148,6 +149,10 @@ class AppState:
             if r is not None and self.placement_search_generation == self.placement_generation:
                 return r.report()
             return user_placement_record(self.placement.T_base_part)
+        #: the faces clicked to skip or choose regions (input facet indices of ``part``)
+        self.region_choice = RegionChoiceState()
+        #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
+        self.progress: dict[str, tuple[float, str]] = {}
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""
@@ -185,4 +190,6 @@ class AppState:
             changed = part.key != self.part.key
             self.part, self.part_ref = part, ref
             self.place_pending = place and (changed or self.place_pending)
+            if changed:
+                self.region_choice = RegionChoiceState()  # facet indices of another part
         return changed
