@@ -138,6 +138,10 @@ class AppState:
         self.placement_search_generation = -1
         #: the running placement search: (fraction 0..1, what it does), None when none runs
         self.placement_progress: tuple[float, str] | None = None
+        #: the faces clicked to skip or choose regions (input facet indices of ``part``)
+        self.region_choice = RegionChoiceState()
+        #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
+        self.progress: dict[str, tuple[float, str]] = {}
 
     def placement_record(self) -> dict | None:
         """The plan.json ``placement`` record of the placement shown: the
@@ -149,10 +153,6 @@ class AppState:
             if r is not None and self.placement_search_generation == self.placement_generation:
                 return r.report()
             return user_placement_record(self.placement.T_base_part)
-        #: the faces clicked to skip or choose regions (input facet indices of ``part``)
-        self.region_choice = RegionChoiceState()
-        #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
-        self.progress: dict[str, tuple[float, str]] = {}
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""
