@@ -297,6 +297,7 @@ def pose_text(pose: Any, region: int, t: float, duration_s: float, *, held: bool
 #: The plots' titles when there is nothing to plot yet.
 COVERAGE_PLOT_EMPTY = "Coverage per region: simulate the scan to see it"
 CYCLE_PLOT_EMPTY = "Cycle time: waiting for the robot stages"
+CYCLE_PLOT_NO_ROBOT = "Cycle time: no robot (--robot none), so no cycle time"
 
 
 def coverage_plot(plan: Plan | None, result: SimResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
@@ -311,13 +312,13 @@ def coverage_plot(plan: Plan | None, result: SimResult | None) -> tuple[tuple[np
                     f"{int(x[worst])} at {y[worst]:.1f}%")
 
 
-def cycle_plot(result: RobotResult | None) -> tuple[tuple[np.ndarray, np.ndarray], str]:
+def cycle_plot(result: RobotResult | None, robot_enabled: bool = True) -> tuple[tuple[np.ndarray, np.ndarray], str]:
     """((part index, seconds), title) of the cycle-time breakdown plot: scan, moves between lines,
     line ends, from home (``RobotProgram.timing["breakdown_s"]``, as in plan.json)."""
     program = None if result is None else result.program
     parts = None if program is None else program.timing.get("breakdown_s")
     if not parts:
-        return (np.zeros(0), np.zeros(0)), CYCLE_PLOT_EMPTY
+        return (np.zeros(0), np.zeros(0)), CYCLE_PLOT_EMPTY if robot_enabled else CYCLE_PLOT_NO_ROBOT
     values = np.array([float(v) for v in parts.values()])
     title = "Cycle time (s): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items())
     return (np.arange(len(values), dtype=float), values), title

@@ -79,7 +79,7 @@ class Presenter:
         with self.state.lock:
             plan, robot, sim = self.state.plan, self.state.current_robot_result(), self.state.current_sim_result()
         for handle, (data, title) in ((self.controls.plot_coverage, panels.coverage_plot(plan, sim)),
-                                      (self.controls.plot_cycle, panels.cycle_plot(robot))):
+                                      (self.controls.plot_cycle, panels.cycle_plot(robot, self.robot_enabled))):
             old = handle.data
             same = len(old) == len(data) and all(np.array_equal(a, b) for a, b in zip(old, data, strict=True))
             if handle.title != title or not same:
