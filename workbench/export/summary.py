@@ -64,6 +64,7 @@ WHAT_TO_TRY: tuple[str, ...] = (
     "placement controls",
     "--placement auto (searches the table for a placement that reaches every line)",
     "another --theta-t (a larger one gives fewer, broader scan orientations; a smaller one steeper views)",
+    "--method views (one set of lines per scanner orientation across holes and pockets: machined parts)",
     "another robot or cell (--robot, --cell), or --fill-gaps for what the lines miss",
 )
 
@@ -99,7 +100,9 @@ def left_out_lines(report: dict) -> list[str]:
 def incomplete_summary(report: dict) -> list[str]:
     """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
     left = left_out_lines(report)
-    return [*left, *(f"try: {t}" for t in WHAT_TO_TRY)] if left else []
+    searched = (report.get("placement") or {}).get("mode") == "auto"
+    tries = [t for t in WHAT_TO_TRY if not (searched and t.startswith("--placement auto"))]
+    return [*left, *(f"try: {t}" for t in tries)] if left else []
 
 
 def placement_lines(placement: dict) -> list[str]:
