@@ -166,7 +166,9 @@ def test_fifty_quick_key_presses_end_with_the_last_value(app, page):
 def test_stl_upload_replans(app, page):
     page.locator("input[type=file][accept='.stl']").set_input_files(str(PARTS / "rotary.stl"))
     page.get_by_text(re.compile(r"^rotary \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()
-    assert app.wait_idle(30)
+    # The part is set (and its name shown) a moment before its plan is requested: wait for its plan.
+    wait_for(lambda: app.plan is not None and app.plan.part is app.part and app.wait_idle(0.1),
+             timeout=60, what="the plan of the upload")
     assert app.plan.part.name == "rotary" and app.part_ref.kind == "upload"
 
 
@@ -260,7 +262,9 @@ def test_upload_places_the_part_automatically(browser, tmp_path):
             stl = tmp_path / "plate.stl"
             stl.write_bytes(plate_stl(width=100.0))
             page.locator("input[type=file][accept='.stl']").set_input_files(str(stl))
-            wait_for(lambda: app.part.name == "plate" and app.wait_idle(0.1) and app.program is not None,
+            # The upload is the current part a moment before its plan is requested: wait for its plan.
+            wait_for(lambda: app.part.name == "plate" and app.plan is not None and app.plan.part is app.part
+                     and app.wait_idle(0.1) and app.program is not None,
                      timeout=120, what="the automatic placement of the upload")
             assert app.placement.x_mm < 2800.0
             n = app.program.counts["lines"]
