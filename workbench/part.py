@@ -10,6 +10,7 @@ import io
 import math
 import numbers
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -540,6 +541,12 @@ class RefinedMesh:
         """(m, 3, 3) facet corners (mm)."""
         return self.vertices[self.faces]
 
+    @cached_property
+    def normal_classes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(distinct normals (u, 3), class (m,) of each facet): rows of ``normals`` equal bit for bit
+        share a class, so per-normal work (angles, the farthest pair) runs once per flat face."""
+        return distinct_rows(self.normals)
+
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""
@@ -563,6 +570,19 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         rounds=rounds,
         face_id=None if part.brep is None else np.asarray(part.brep.face_id)[parent],
     )
+
+
+def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct rows (u, k), class (n,) of each row) of a float array (n, k), rows compared bit for bit
+    (so -0.0 and 0.0 differ and every class's rows are interchangeable in any computation)."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if len(values) == 0:
+        return values.reshape(0, values.shape[1]), np.zeros(0, dtype=np.int64)
+    keys = values.view(np.dtype((np.void, values.itemsize * values.shape[1]))).ravel()
+    _, first, classes = np.unique(keys, return_index=True, return_inverse=True)
+    distinct = values[first]
+    _readonly(distinct, classes)
+    return distinct, classes.reshape(-1).astype(np.int64, copy=False)
 
 
 def fixture_facets(normals: np.ndarray) -> np.ndarray:

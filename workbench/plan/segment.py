@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
 from workbench.frames import angle_between_deg, unit
-from workbench.part import RefinedMesh, fixture_facets
+from workbench.part import RefinedMesh, distinct_rows, fixture_facets
 
 
 @dataclass(frozen=True)
@@ -49,38 +49,49 @@ class Segmentation:
         return np.flatnonzero(self.label == region)
 
 
-def farthest_normal_pair(normals: np.ndarray) -> tuple[int, int, float]:
+def farthest_normal_pair(normals: np.ndarray, classes: np.ndarray | None = None) -> tuple[int, int, float]:
     """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
 
     The partner of n that maximises the angle is the normal nearest to -n, so one k-d tree query per
     normal finds the pair in O(k log k) rather than O(k^2). A first guess by alternating farthest
-    points bounds the search radius, so each query stops as soon as it cannot beat the guess.
-    Returns (i, j, angle_deg).
+    points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
+    search runs over the distinct normals only (a flat face repeats one normal over many facets);
+    ``classes`` (k,) labels rows with equal normals (``part.distinct_rows``), computed when omitted.
+    Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
     if len(normals) == 1:
         return 0, 0, 0.0
-    a = int(np.argmin(normals @ _mean_axis(normals, np.ones(len(normals)))))
+    if classes is None:
+        _, classes = distinct_rows(normals)
+    # first: the smallest row of each distinct normal; reps: those normals; weight: their rows
+    counts = np.bincount(classes)
+    present = np.flatnonzero(counts)
+    first = np.full(len(counts), len(classes), dtype=np.int64)
+    np.minimum.at(first, classes, np.arange(len(classes)))
+    first, weight = first[present], counts[present]
+    reps = normals[first]
+    a = int(np.argmin(reps @ _mean_axis(reps, weight.astype(float))))
     best_i, best_j, best = a, a, np.inf
     for _ in range(4):
-        b = int(np.argmin(normals @ normals[a]))
-        gap = float(np.linalg.norm(normals[a] + normals[b]))
+        b = int(np.argmin(reps @ reps[a]))
+        gap = float(np.linalg.norm(reps[a] + reps[b]))
         if gap < best:
             best_i, best_j, best = a, b, gap
         a = b
-    # Flat areas repeat one normal many times; the balanced build is very slow on such ties.
-    tree = cKDTree(normals, balanced_tree=False, compact_nodes=False)
-    dist, partner = tree.query(-normals, k=1, distance_upper_bound=best * (1 + 1e-9) + 1e-12)
+    tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
+    dist, _ = tree.query(-reps, k=1, distance_upper_bound=best * (1 + 1e-9) + 1e-12)
     k = int(np.argmin(dist))
     if np.isfinite(dist[k]) and dist[k] < best:
         best = float(dist[k])
     # Several pairs often share the largest angle (a flat face at each extreme); round-off alone
-    # would pick one. Take the smallest facet indices among the tied pairs, so the seeds (and the
+    # would pick one. Take the smallest row indices among the tied pairs, so the seeds (and the
     # plan) do not change when the part is moved.
     tied = np.flatnonzero(dist <= best + 1e-9)
     if len(tied) == 0:
-        return best_i, best_j, float(angle_between_deg(normals[best_i], normals[best_j]))
-    i = int(tied.min())
-    j = int(min(tree.query_ball_point(-normals[i], best + 1e-9)))
+        i, j = int(first[best_i]), int(first[best_j])
+        return i, j, float(angle_between_deg(normals[i], normals[j]))
+    i = int(first[tied].min())
+    j = int(first[tree.query_ball_point(-normals[i], best + 1e-9)].min())
     i, j = min(i, j), max(i, j)
     return i, j, float(angle_between_deg(normals[i], normals[j]))
 
@@ -99,6 +110,18 @@ def _axis_of_sum(weighted_sum: np.ndarray, area: float) -> np.ndarray:
 def _mean_axis(normals: np.ndarray, areas: np.ndarray) -> np.ndarray:
     """Area-weighted mean unit normal (3,) of (k, 3) normals; zeros when they cancel."""
     return _axis_of_sum(np.sum(normals * areas[:, None], axis=0), float(np.sum(areas)))
+
+
+def facet_angles_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Angles (k,) deg between the normals of ``facets`` (k,) and one unit ``direction`` (3,).
+
+    Equal to ``angle_between_deg(mesh.normals[facets], direction)``; when the facets outnumber the
+    part's distinct normals it computes one angle per distinct normal and gathers them.
+    """
+    distinct, classes = mesh.normal_classes
+    if len(facets) <= len(distinct):
+        return angle_between_deg(mesh.normals[facets], direction)
+    return angle_between_deg(distinct, direction)[classes[facets]]
 
 
 def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
@@ -128,7 +151,7 @@ def trim_region(mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: f
         axis = _mean_axis(mesh.normals[current], mesh.areas[current])
         if not axis.any():
             axis = mesh.normals[seed].copy()
-        ok = angle_between_deg(mesh.normals[current], axis) <= theta_t_deg
+        ok = facet_angles_deg(mesh, current, axis) <= theta_t_deg
         kept = _component_with(mesh.adjacency, current[ok], seed)
         if len(kept) == len(current):
             return current, axis
@@ -147,21 +170,25 @@ def _grow_pair(
     """
     limit = 2.0 * theta_t_deg
 
-    def rings_from(seed: int) -> tuple[np.ndarray, np.ndarray]:
-        admissible = pool[angle_between_deg(mesh.normals[pool], mesh.normals[seed]) <= limit]
+    def rings_from(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(angle to the seed's normal per pool facet, admissible mask over pool, rings of the admissible)."""
+        angle = facet_angles_deg(mesh, pool, mesh.normals[seed])
+        ok = angle <= limit
+        admissible = pool[ok]
         sub = mesh.adjacency[admissible][:, admissible]
         dist = csgraph.dijkstra(sub, indices=int(np.searchsorted(admissible, seed)), unweighted=True)
-        return admissible, dist
+        return angle, ok, dist
 
-    adm_i, ring_i = rings_from(seed_i)
-    adm_j, ring_j = rings_from(seed_j)
-    candidates = np.union1d(adm_i, adm_j)
-    dist_i = np.full(len(candidates), np.inf)
-    dist_j = np.full(len(candidates), np.inf)
-    dist_i[np.searchsorted(candidates, adm_i)] = ring_i
-    dist_j[np.searchsorted(candidates, adm_j)] = ring_j
-    ang_i = angle_between_deg(mesh.normals[candidates], mesh.normals[seed_i])
-    ang_j = angle_between_deg(mesh.normals[candidates], mesh.normals[seed_j])
+    angle_i, ok_i, ring_i = rings_from(seed_i)
+    angle_j, ok_j, ring_j = rings_from(seed_j)
+    either = ok_i | ok_j
+    candidates = pool[either]  # the sorted union of both admissible sets
+    dist_i = np.full(len(pool), np.inf)
+    dist_j = np.full(len(pool), np.inf)
+    dist_i[ok_i] = ring_i
+    dist_j[ok_j] = ring_j
+    dist_i, dist_j = dist_i[either], dist_j[either]
+    ang_i, ang_j = angle_i[either], angle_j[either]
     to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | ((dist_i == dist_j) & (ang_i <= ang_j)))
     to_j = np.isfinite(dist_j) & ~to_i
     return candidates[to_i], candidates[to_j]
@@ -196,6 +223,8 @@ def merge_neighbours(
         neighbours[j].add(i)
     alive = np.ones(n, dtype=bool)
     seed_of = np.asarray(seeds, dtype=np.int64).copy()
+    distinct, classes = mesh.normal_classes
+    kinds = [np.unique(classes[f]) for f in members]  # each region's distinct normals (class ids)
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
     cache: dict[tuple[int, int], float] = {}
@@ -207,8 +236,8 @@ def merge_neighbours(
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
                 return cache[key]
-            cache[key] = float(max(angle_between_deg(mesh.normals[members[i]], axis).max(),
-                                   angle_between_deg(mesh.normals[members[j]], axis).max()))  # fmt: skip
+            cache[key] = float(max(angle_between_deg(distinct[kinds[i]], axis).max(),
+                                   angle_between_deg(distinct[kinds[j]], axis).max()))  # fmt: skip
         return cache[key]
 
     absorbed = 0
@@ -229,6 +258,7 @@ def merge_neighbours(
             small, big = big, small
         keep_id, gone = min(small, big), max(small, big)
         members[keep_id] = np.union1d(members[small], members[big])
+        kinds[keep_id] = np.union1d(kinds[small], kinds[big])
         sums[keep_id] = sums[small] + sums[big]
         seed_of[keep_id] = seed_of[big]
         areas[keep_id] = areas[small] + areas[big]
@@ -286,7 +316,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     theta_max = 0.0
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        i, j, theta = farthest_normal_pair(mesh.normals[pool])
+        i, j, theta = farthest_normal_pair(mesh.normals[pool], mesh.normal_classes[1][pool])
         if rounds == 0:
             theta_max = theta
         rounds += 1
