@@ -206,17 +206,26 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
     x = problem.exit_[order[:-1]]  # (n-1, 4)
     e = problem.entry[order[1:]]
     step_cost = problem.cost(x[:, :, None], e[:, None, :])  # (n-1, 4, 4) all steps at once
-    acc = np.zeros(4)
-    back = np.empty((len(order) - 1, 4), dtype=np.int64)
-    for t in range(len(order) - 1):
-        step = acc[:, None] + step_cost[t]
-        back[t] = np.argmin(step, axis=0)
-        acc = step[back[t], np.arange(4)]
-    variants = np.empty(len(order), dtype=np.int64)
-    variants[-1] = int(np.argmin(acc))
+    # The recursion is sequential and has 4 states: plain floats beat numpy calls per step.
+    # acc[w]: cheapest tour so far ending in variant w; back[t][w]: its previous variant (first minimum).
+    acc = [0.0, 0.0, 0.0, 0.0]
+    back = []
+    for rows in step_cost.tolist():
+        best_acc, best_prev = [], []
+        for w in range(4):
+            best, prev = acc[0] + rows[0][w], 0
+            for p in range(1, 4):
+                value = acc[p] + rows[p][w]
+                if value < best:
+                    best, prev = value, p
+            best_acc.append(best)
+            best_prev.append(prev)
+        acc = best_acc
+        back.append(best_prev)
+    variants = [min(range(4), key=acc.__getitem__)]
     for t in range(len(order) - 2, -1, -1):
-        variants[t] = back[t, variants[t + 1]]
-    return variants
+        variants.append(back[t][variants[-1]])
+    return np.array(variants[::-1], dtype=np.int64)
 
 
 # ---------------------------------------------------------------------------------- heuristic

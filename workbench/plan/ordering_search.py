@@ -173,9 +173,11 @@ class _Tour:
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
-        d = self.high32[a] - self.high32[b]
+        # np.take: the same values as fancy indexing, gathered about twice as fast
+        d = np.take(self.high32, a, axis=0) - np.take(self.high32, b, axis=0)
         return np.maximum(
-            self.up32[a] + self.up32[b] + np.sqrt(np.einsum("...k,...k->...", d, d)), np.float32(0.0)
+            np.take(self.up32, a) + np.take(self.up32, b) + np.sqrt(np.einsum("...k,...k->...", d, d)),
+            np.float32(0.0),
         )
 
     def c(self, a: int, b: int) -> float:
