@@ -547,6 +547,18 @@ class RefinedMesh:
         share a class, so per-normal work (angles, the farthest pair) runs once per flat face."""
         return distinct_rows(self.normals)
 
+    @cached_property
+    def opposite_classes(self) -> np.ndarray:
+        """(u,) the class of the exact negation of each distinct normal (``normal_classes``), -1 if none."""
+        distinct = self.normal_classes[0]
+        width = distinct.itemsize * distinct.shape[1]
+        keys = np.ascontiguousarray(distinct).view(np.dtype((np.void, width))).ravel()  # sorted (np.unique)
+        negated = np.ascontiguousarray(-distinct).view(np.dtype((np.void, width))).ravel()
+        at = np.minimum(np.searchsorted(keys, negated), max(len(keys) - 1, 0))
+        opposite = np.where(keys[at] == negated, at, -1) if len(keys) else np.zeros(0, dtype=np.int64)
+        _readonly(opposite)
+        return opposite.astype(np.int64, copy=False)
+
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""

@@ -49,14 +49,18 @@ class Segmentation:
         return np.flatnonzero(self.label == region)
 
 
-def farthest_normal_pair(normals: np.ndarray, classes: np.ndarray | None = None) -> tuple[int, int, float]:
+def farthest_normal_pair(
+    normals: np.ndarray, classes: np.ndarray | None = None, opposite: np.ndarray | None = None
+) -> tuple[int, int, float]:
     """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
 
     The partner of n that maximises the angle is the normal nearest to -n, so one k-d tree query per
     normal finds the pair in O(k log k) rather than O(k^2). A first guess by alternating farthest
     points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
     search runs over the distinct normals only (a flat face repeats one normal over many facets);
-    ``classes`` (k,) labels rows with equal normals (``part.distinct_rows``), computed when omitted.
+    ``classes`` (k,) labels rows with equal normals (``part.distinct_rows``), computed when omitted;
+    ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
+    exactly opposite pair (180 deg, common on machined parts) is known without the search.
     Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
     if len(normals) == 1:
@@ -78,8 +82,17 @@ def farthest_normal_pair(normals: np.ndarray, classes: np.ndarray | None = None)
         if gap < best:
             best_i, best_j, best = a, b, gap
         a = b
+    bound = best * (1 + 1e-9) + 1e-12
+    # exactly opposite normals (reps indices): nothing beats 180 deg, only the ties are left to find
+    opposed = np.array([best_i, best_j]) if best == 0.0 else np.zeros(0, dtype=np.int64)
+    if opposite is not None:
+        where = np.full(len(opposite) + 1, -1, dtype=np.int64)  # class -> reps index (last: "none")
+        where[present] = np.arange(len(present))
+        opposed = np.union1d(opposed, np.flatnonzero(where[opposite[present]] >= 0))
+    if len(opposed):
+        return _antipodal_pair(normals, reps, first, bound, opposed)
     tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
-    dist, _ = tree.query(-reps, k=1, distance_upper_bound=best * (1 + 1e-9) + 1e-12)
+    dist, _ = tree.query(-reps, k=1, distance_upper_bound=bound)
     k = int(np.argmin(dist))
     if np.isfinite(dist[k]) and dist[k] < best:
         best = float(dist[k])
@@ -93,6 +106,35 @@ def farthest_normal_pair(normals: np.ndarray, classes: np.ndarray | None = None)
     i = int(first[tied].min())
     j = int(first[tree.query_ball_point(-normals[i], best + 1e-9)].min())
     i, j = min(i, j), max(i, j)
+    return i, j, float(angle_between_deg(normals[i], normals[j]))
+
+
+def _antipodal_pair(
+    normals: np.ndarray, reps: np.ndarray, first: np.ndarray, bound: float, opposed: np.ndarray
+) -> tuple[int, int, float]:
+    """``farthest_normal_pair`` when some of the distinct normals ``reps`` (u, 3) are exactly opposite.
+
+    ``opposed``: indices into reps of normals whose exact negation is among them (their nearest
+    -normal is at distance 0); ``first`` (u,): each normal's smallest row. The same tie rule as the
+    k-d tree search with the largest angle at 180 deg: the smallest row whose nearest -normal lies
+    strictly within ``bound`` and within 1e-9, then its smallest partner within 1e-9. Only the normals
+    on rows before the first opposed one can win the tie, so only those are searched.
+    """
+    row = int(first[opposed].min())
+    earlier = np.flatnonzero(first < row)
+    if len(earlier):
+        if len(earlier) <= 64:
+            diff = -reps[earlier][:, None, :] - reps[None, :, :]
+            near = np.sqrt(np.einsum("qpk,qpk->qp", diff, diff).min(axis=1))
+        else:
+            tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
+            near, _ = tree.query(-reps[earlier], k=1, distance_upper_bound=bound)
+        tied = earlier[(near < bound) & (near <= 1e-9)]
+        if len(tied):
+            row = int(first[tied].min())
+    diff = -normals[row] - reps
+    j = int(first[np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= 1e-9].min())
+    i, j = min(row, j), max(row, j)
     return i, j, float(angle_between_deg(normals[i], normals[j]))
 
 
@@ -316,7 +358,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     theta_max = 0.0
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        i, j, theta = farthest_normal_pair(mesh.normals[pool], mesh.normal_classes[1][pool])
+        i, j, theta = farthest_normal_pair(mesh.normals[pool], mesh.normal_classes[1][pool], mesh.opposite_classes)
         if rounds == 0:
             theta_max = theta
         rounds += 1
