@@ -97,8 +97,13 @@ def angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    dot = np.sum(a * b, axis=-1)
+    # np.cross, np.linalg.norm and np.sum written out: the same operations in the same order (the same
+    # bits), without their generic per-call work (this runs per facet in the region division)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    cross = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    dot = a0 * b0 + a1 * b1 + a2 * b2
     none = (cross == 0) & (dot == 0)  # only when a or b is zero (any two unit vectors have one > 0)
     return np.where(none, 180.0, np.degrees(np.arctan2(cross, dot)))
 

@@ -174,19 +174,30 @@ def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int
     if len(members) == 0:
         return members
     sub = adjacency[members][:, members]
-    _, comp = csgraph.connected_components(sub, directed=False)
     where = np.flatnonzero(members == seed)
-    target = comp[where[0]] if len(where) else np.argmax(np.bincount(comp))
-    return members[comp == target]
+    if len(where):
+        return members[_reached(sub, int(where[0]))]
+    _, comp = csgraph.connected_components(sub, directed=False)
+    return members[comp == np.argmax(np.bincount(comp))]
 
 
-def trim_region(mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def _reached(graph: sparse.csr_matrix, start: int) -> np.ndarray:
+    """Mask (k,) of the nodes of the symmetric ``graph`` (k, k) connected to node ``start`` (breadth first)."""
+    mask = np.zeros(graph.shape[0], dtype=bool)
+    mask[csgraph.breadth_first_order(graph, start, directed=True, return_predecessors=False)] = True
+    return mask
+
+
+def trim_region(
+    mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: float, connected: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Step 3: keep the facets within theta_T of the region's mean normal, as one connected patch.
 
     Repeats (mean, drop, keep the seed's patch) until nothing changes, so at the end every facet is
     within theta_T of the mean normal of exactly the facets kept. The set only shrinks, so this ends;
     if it would end empty, the region is the seed alone (its own mean normal). When the normals cancel
-    (no mean direction) the seed's normal stands in for that round. Returns (facets, axis).
+    (no mean direction) the seed's normal stands in for that round. ``connected``: the facets are
+    known to form one patch with the seed. Returns (facets, axis).
     """
     current = facets
     while len(current):
@@ -194,10 +205,13 @@ def trim_region(mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: f
         if not axis.any():
             axis = mesh.normals[seed].copy()
         ok = facet_angles_deg(mesh, current, axis) <= theta_t_deg
+        if connected and ok.all():  # one patch, nothing dropped: the seed's patch is all of it
+            return current, axis
         kept = _component_with(mesh.adjacency, current[ok], seed)
         if len(kept) == len(current):
             return current, axis
         current = kept
+        connected = True  # the seed's patch
     return np.array([seed]), mesh.normals[seed].copy()
 
 
@@ -212,17 +226,23 @@ def _grow_pair(
     """
     limit = 2.0 * theta_t_deg
 
-    def rings_from(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(angle to the seed's normal per pool facet, admissible mask over pool, rings of the admissible)."""
-        angle = facet_angles_deg(mesh, pool, mesh.normals[seed])
-        ok = angle <= limit
+    angle_i = facet_angles_deg(mesh, pool, mesh.normals[seed_i])
+    angle_j = facet_angles_deg(mesh, pool, mesh.normals[seed_j])
+    ok_i, ok_j = angle_i <= limit, angle_j <= limit
+    # Ring counts only decide the facets both seeds admit; without such (opposite seeds, as on most
+    # rounds) reaching a facet at all is what counts, and a breadth-first visit is cheaper.
+    rings = bool((ok_i & ok_j).any())
+
+    def rings_from(seed: int, ok: np.ndarray) -> np.ndarray:
+        """Rings (admissible facets,) from the seed over its admissible facets (inf: not reached)."""
         admissible = pool[ok]
         sub = mesh.adjacency[admissible][:, admissible]
-        dist = csgraph.dijkstra(sub, indices=int(np.searchsorted(admissible, seed)), unweighted=True)
-        return angle, ok, dist
+        start = int(np.searchsorted(admissible, seed))
+        if rings:
+            return csgraph.dijkstra(sub, indices=start, unweighted=True)
+        return np.where(_reached(sub, start), 0.0, np.inf)
 
-    angle_i, ok_i, ring_i = rings_from(seed_i)
-    angle_j, ok_j, ring_j = rings_from(seed_j)
+    ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
     either = ok_i | ok_j
     candidates = pool[either]  # the sorted union of both admissible sets
     dist_i = np.full(len(pool), np.inf)
@@ -362,7 +382,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
         if rounds == 0:
             theta_max = theta
         rounds += 1
-        candidates: list[tuple[np.ndarray, int]] = []
+        candidates: list[tuple[np.ndarray, int, bool]] = []
         if theta < 2.0 * theta_t_deg:
             sub = mesh.adjacency[pool][:, pool]
             n_comp, comp = csgraph.connected_components(sub, directed=False)
@@ -374,13 +394,13 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
                 # (ties within round-off go to the smallest index, so a moved part seeds alike)
                 closeness = mesh.normals[members] @ axis
                 seed = int(members[closeness >= closeness.max() - 1e-12].min())
-                candidates.append((members, seed))
+                candidates.append((members, seed, True))  # a connected component
         else:
             seed_i, seed_j = int(pool[i]), int(pool[j])
             region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg)
-            candidates = [(region_i, seed_i), (region_j, seed_j)]
-        for members, seed in candidates:
-            facets, axis = trim_region(mesh, members, seed, theta_t_deg)
+            candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
+        for members, seed, connected in candidates:
+            facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
             label[facets] = len(axes)
             unmarked[facets] = False
             axes.append(axis)
