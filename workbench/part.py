@@ -124,8 +124,8 @@ class EdgeTopology:
 def edge_topology(faces: np.ndarray) -> EdgeTopology:
     """Unique undirected edges of ``faces`` (m, 3) and the face-to-edge map, vectorised."""
     directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    lo = directed.min(axis=1).astype(np.int64)
-    hi = directed.max(axis=1).astype(np.int64)
+    lo = np.minimum(directed[:, 0], directed[:, 1]).astype(np.int64)  # (faster than min(axis=1))
+    hi = np.maximum(directed[:, 0], directed[:, 1]).astype(np.int64)
     n_vertices = int(hi.max()) + 1 if len(hi) else 1
     codes, inverse, counts = np.unique(lo * n_vertices + hi, return_inverse=True, return_counts=True)
     edges = np.stack([codes // n_vertices, codes % n_vertices], axis=1)
@@ -456,7 +456,8 @@ def _subdivide(
     rounds = 0
     while True:
         topo = edge_topology(faces)
-        length = np.linalg.norm(vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]], axis=1)
+        d = vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]]
+        length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
         long_edge = length >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds, topo
