@@ -309,3 +309,63 @@ def test_seeds_do_not_depend_on_where_the_part_stands(bench_parts):
     sa, sb = segment(a, 30.0), segment(b, 30.0)
     np.testing.assert_array_equal(sa.seeds, sb.seeds)
     np.testing.assert_array_equal(sa.label, sb.label)
+
+
+def _reference_pair(n: np.ndarray) -> tuple[int, int, float]:
+    """The tie rule of farthest_normal_pair by brute force over all rows: the smallest row whose
+    nearest -normal is within 1e-9 of the best, then its smallest partner within 1e-9."""
+    gap = np.linalg.norm(n[:, None, :] + n[None, :, :], axis=2)  # |a + b| = distance from -a to b
+    best = gap.min()
+    i = int(np.flatnonzero(gap.min(axis=1) <= best + 1e-9).min())
+    j = int(np.flatnonzero(gap[i] <= best + 1e-9).min())
+    i, j = min(i, j), max(i, j)
+    return i, j, float(angle_between_deg(n[i], n[j]))
+
+
+@given(seed=st.integers(0, 100_000), k=st.integers(2, 12), opposite=st.booleans())
+@settings(max_examples=40, deadline=None)
+def test_farthest_normal_pair_distinct_and_opposite_classes(seed, k, opposite):
+    """Repeated normals (a flat face), exact negations (opposite walls), round-off copies: the pair
+    found over the distinct normals (with the opposite map) is the one the all-rows rule picks."""
+    from workbench.part import distinct_rows
+
+    rng = np.random.default_rng(seed)
+    base = rng.normal(size=(k, 3))
+    base /= np.linalg.norm(base, axis=1, keepdims=True)
+    if opposite:
+        base = np.vstack([base, -base[: max(1, k // 2)]])
+    rows = base[rng.integers(0, len(base), 60)]
+    rows[::7] *= 1 + 1e-16 * rng.integers(1, 4, len(rows[::7]))[:, None]  # copies off by round-off
+    distinct, classes = distinct_rows(rows)
+    keys = {r.tobytes(): c for c, r in enumerate(distinct)}
+    opposites = np.array([keys.get((-r).tobytes(), -1) for r in distinct])
+    expected = _reference_pair(rows)
+    assert farthest_normal_pair(rows) == expected
+    assert farthest_normal_pair(rows, classes, opposites) == expected
+
+
+def test_refined_mesh_normal_classes():
+    box = trimesh.creation.box(extents=(100.0, 80.0, 60.0))
+    mesh = refine(part_from_arrays(box.vertices, box.faces, name="box"), 40.0)
+    distinct, classes = mesh.normal_classes
+    np.testing.assert_array_equal(distinct[classes], mesh.normals)
+    assert len(np.unique(distinct + 0.0, axis=0)) == 6  # a box: six face normals (and signed zeros)
+    assert len(distinct) < mesh.facet_count / 4
+    opposite = mesh.opposite_classes
+    has = opposite >= 0
+    assert has.any()
+    assert (distinct[opposite[has]].tobytes() == (-distinct[has]).tobytes())
+    keys = {r.tobytes() for r in distinct}
+    assert all(((-r).tobytes() in keys) == h for r, h in zip(distinct, has, strict=True))
+
+
+def test_angle_between_deg_same_bits_as_numpy_cross():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(20_000, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    a[5] = 0.0
+    for b in (a[7], a[::-1], a[:1]):
+        cross = np.linalg.norm(np.cross(a, b), axis=-1)
+        dot = np.sum(a * b, axis=-1)
+        reference = np.where((cross == 0) & (dot == 0), 180.0, np.degrees(np.arctan2(cross, dot)))
+        np.testing.assert_array_equal(angle_between_deg(a, b), reference)

@@ -123,7 +123,7 @@ def _antipodal_pair(
     row = int(first[opposed].min())
     earlier = np.flatnonzero(first < row)
     if len(earlier):
-        if len(earlier) <= 64:
+        if len(earlier) * len(reps) <= 200_000:  # a small brute force (a few MB)
             diff = -reps[earlier][:, None, :] - reps[None, :, :]
             near = np.sqrt(np.einsum("qpk,qpk->qp", diff, diff).min(axis=1))
         else:
