@@ -50,7 +50,10 @@ class Segmentation:
 
 
 def farthest_normal_pair(
-    normals: np.ndarray, classes: np.ndarray | None = None, opposite: np.ndarray | None = None
+    normals: np.ndarray | None,
+    classes: np.ndarray | None = None,
+    opposite: np.ndarray | None = None,
+    distinct: np.ndarray | None = None,
 ) -> tuple[int, int, float]:
     """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
 
@@ -59,21 +62,22 @@ def farthest_normal_pair(
     points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
     search runs over the distinct normals only (a flat face repeats one normal over many facets);
     ``classes`` (k,) labels rows with equal normals (``part.distinct_rows``), computed when omitted;
+    with ``distinct`` (c, 3), the normal of each class, ``normals`` is not needed (None).
     ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
     exactly opposite pair (180 deg, common on machined parts) is known without the search.
     Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
-    if len(normals) == 1:
-        return 0, 0, 0.0
     if classes is None:
-        _, classes = distinct_rows(normals)
+        distinct, classes = distinct_rows(normals)
+    if len(classes) == 1:
+        return 0, 0, 0.0
     # first: the smallest row of each distinct normal; reps: those normals; weight: their rows
     counts = np.bincount(classes)
     present = np.flatnonzero(counts)
     first = np.full(len(counts), len(classes), dtype=np.int64)
     np.minimum.at(first, classes, np.arange(len(classes)))
     first, weight = first[present], counts[present]
-    reps = normals[first]
+    reps = normals[first] if distinct is None else distinct[present]
     a = int(np.argmin(reps @ _mean_axis(reps, weight.astype(float))))
     best_i, best_j, best = a, a, np.inf
     for _ in range(4):
@@ -90,7 +94,7 @@ def farthest_normal_pair(
         where[present] = np.arange(len(present))
         opposed = np.union1d(opposed, np.flatnonzero(where[opposite[present]] >= 0))
     if len(opposed):
-        return _antipodal_pair(normals, reps, first, bound, opposed)
+        return _antipodal_pair(reps, first, bound, opposed)
     tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
     dist, _ = tree.query(-reps, k=1, distance_upper_bound=bound)
     k = int(np.argmin(dist))
@@ -101,16 +105,28 @@ def farthest_normal_pair(
     # plan) do not change when the part is moved.
     tied = np.flatnonzero(dist <= best + 1e-9)
     if len(tied) == 0:
-        i, j = int(first[best_i]), int(first[best_j])
-        return i, j, float(angle_between_deg(normals[i], normals[j]))
-    i = int(first[tied].min())
-    j = int(first[tree.query_ball_point(-normals[i], best + 1e-9)].min())
-    i, j = min(i, j), max(i, j)
-    return i, j, float(angle_between_deg(normals[i], normals[j]))
+        return _ordered_pair(reps, first, best_i, best_j)
+    at_i = _first_row(first, tied)
+    return _ordered_pair(
+        reps, first, at_i, _first_row(first, tree.query_ball_point(-reps[at_i], best + 1e-9))
+    )
+
+
+def _first_row(first: np.ndarray, candidates) -> int:
+    """The one of ``candidates`` (indices into reps) on the smallest row."""
+    candidates = np.asarray(candidates, dtype=np.int64)
+    return int(candidates[np.argmin(first[candidates])])
+
+
+def _ordered_pair(reps: np.ndarray, first: np.ndarray, a: int, b: int) -> tuple[int, int, float]:
+    """(smaller row, larger row, angle deg) of the distinct normals a and b (indices into reps)."""
+    if first[a] > first[b]:
+        a, b = b, a
+    return int(first[a]), int(first[b]), float(angle_between_deg(reps[a], reps[b]))
 
 
 def _antipodal_pair(
-    normals: np.ndarray, reps: np.ndarray, first: np.ndarray, bound: float, opposed: np.ndarray
+    reps: np.ndarray, first: np.ndarray, bound: float, opposed: np.ndarray
 ) -> tuple[int, int, float]:
     """``farthest_normal_pair`` when some of the distinct normals ``reps`` (u, 3) are exactly opposite.
 
@@ -120,8 +136,8 @@ def _antipodal_pair(
     strictly within ``bound`` and within 1e-9, then its smallest partner within 1e-9. Only the normals
     on rows before the first opposed one can win the tie, so only those are searched.
     """
-    row = int(first[opposed].min())
-    earlier = np.flatnonzero(first < row)
+    at = _first_row(first, opposed)
+    earlier = np.flatnonzero(first < first[at])
     if len(earlier):
         if len(earlier) * len(reps) <= 200_000:  # a small brute force (a few MB)
             diff = -reps[earlier][:, None, :] - reps[None, :, :]
@@ -131,11 +147,11 @@ def _antipodal_pair(
             near, _ = tree.query(-reps[earlier], k=1, distance_upper_bound=bound)
         tied = earlier[(near < bound) & (near <= 1e-9)]
         if len(tied):
-            row = int(first[tied].min())
-    diff = -normals[row] - reps
-    j = int(first[np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= 1e-9].min())
-    i, j = min(row, j), max(row, j)
-    return i, j, float(angle_between_deg(normals[i], normals[j]))
+            at = _first_row(first, tied)
+    diff = -reps[at] - reps
+    return _ordered_pair(
+        reps, first, at, _first_row(first, np.flatnonzero(np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= 1e-9))
+    )
 
 
 #: A summed normal shorter than this fraction of the summed area is no direction: the normals cancel
@@ -274,7 +290,9 @@ def merge_neighbours(
     order = labelled[np.argsort(label[labelled], kind="stable")]
     members = np.split(order, np.cumsum(np.bincount(label[labelled], minlength=n))[:-1])
     weighted = mesh.normals[labelled] * mesh.areas[labelled, None]
-    sums = list(np.stack([np.bincount(label[labelled], weighted[:, c], minlength=n) for c in range(3)], axis=1))
+    sums = list(
+        np.stack([np.bincount(label[labelled], weighted[:, c], minlength=n) for c in range(3)], axis=1)
+    )
     areas = np.bincount(label[labelled], mesh.areas[labelled], minlength=n)
     adj = mesh.adjacency.tocoo()
     a, b = label[adj.row], label[adj.col]
@@ -378,7 +396,8 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     theta_max = 0.0
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        i, j, theta = farthest_normal_pair(mesh.normals[pool], mesh.normal_classes[1][pool], mesh.opposite_classes)
+        distinct, classes = mesh.normal_classes
+        i, j, theta = farthest_normal_pair(None, classes[pool], mesh.opposite_classes, distinct)
         if rounds == 0:
             theta_max = theta
         rounds += 1
