@@ -156,6 +156,7 @@ class _Tour:
         # the batch evaluation only ranks moves (each is re-checked exactly before it is applied):
         # float32, and the dummy rises by -inf so that max(cost, 0) makes its every transit 0
         self.high32 = np.vstack([problem.high, np.zeros((1, 3))]).astype(np.float32)
+        self.xyz32 = [np.ascontiguousarray(self.high32[:, k]) for k in range(3)]
         self.up32 = np.append(problem.up + problem.base_mm / 2.0, -np.inf).astype(np.float32)
         self.order = np.array(order, dtype=np.int64)
         self.var = np.array(variants, dtype=np.int64)
@@ -173,12 +174,17 @@ class _Tour:
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
-        # np.take: the same values as fancy indexing, gathered about twice as fast
-        d = np.take(self.high32, a, axis=0) - np.take(self.high32, b, axis=0)
-        return np.maximum(
-            np.take(self.up32, a) + np.take(self.up32, b) + np.sqrt(np.einsum("...k,...k->...", d, d)),
-            np.float32(0.0),
-        )
+        # per coordinate with np.take, in place: the same float32 operations as the (..., 3) form
+        # (d . d summed x, y, z in order), about three times faster
+        x, y, z = (np.take(c, a) - np.take(c, b) for c in self.xyz32)
+        x *= x
+        y *= y
+        z *= z
+        x += y
+        x += z
+        out = np.take(self.up32, a) + np.take(self.up32, b)
+        out += np.sqrt(x, out=x)
+        return np.maximum(out, np.float32(0.0), out=out)
 
     def c(self, a: int, b: int) -> float:
         """Transit a -> b for two point ids (scalar)."""
