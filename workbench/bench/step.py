@@ -3,7 +3,8 @@ tolerance), and STEP load + tessellation time against the face count.
 
 For each model of ``workbench.machined_step`` the bench writes the STEP and the STL, times loading
 each (the STEP time is OpenCASCADE's read, transfer and tessellation plus the mesh cleaning), plans
-both with the same ScanParams (the core's plan, no robot: ``plan --robot none``) and compares
+both with the same ScanParams and each method asked for (the core's plan, no robot: ``plan --robot
+none``; the bench section: the article's and ``views``, which plans on a STEP's faces) and compares
 regions, lines, scan/transit/path length and coverage. Coverage is independent of either plan's
 mesh: the planned scan poses of each plan are simulated (workbench.sim's line scanner, embree)
 against one reference surface, the STEP tessellated 5x finer, and the reference's scannable area
@@ -67,14 +68,16 @@ def _figures(plan) -> dict:
 
 
 def bench_step(
-    names: tuple[str, ...] | None = None, params: ScanParams | None = None, repeats: int = 1, coverage: bool = True
+    names: tuple[str, ...] | None = None, params: ScanParams | None = None, repeats: int = 1, coverage: bool = True,
+    methods: tuple[str, ...] = ("article",),
 ) -> list[dict]:
-    """One row per model: faces, facets, load times (s), plan figures from STEP and STL, coverage."""
+    """One row per model and planning method (``methods``, of ``workbench.plan.alternatives``):
+    faces, facets, load times (s), plan figures from STEP and STL, coverage."""
     from workbench.cad.faces import FACE_TYPES, ROLES, FaceRules, classify_faces, face_geometry
     from workbench.cad.reader import default_tolerance_mm
     from workbench.machined_step import MACHINED_STEP_PARTS, write_machined
     from workbench.part import load_part
-    from workbench.plan.pipeline import plan_part
+    from workbench.plan.alternatives import plan
 
     params = params or ScanParams()
     tol = default_tolerance_mm(params.scan_width_mm, params.step_mm)
@@ -101,14 +104,16 @@ def bench_step(
             "step_load_s": step_s,
             "stl_load_s": stl_s,
         }
-        for label, part in (("step", step_part), ("stl", stl_part)):
-            t0 = time.perf_counter()
-            plan = plan_part(part, params)
-            row[f"{label}_plan_s"] = time.perf_counter() - t0
-            row[label] = _figures(plan)
-            if coverage:
-                row[label]["coverage"] = planned_coverage(plan, reference)
-        rows.append(row)
+        for method in methods:
+            mrow = {**row, "method": method}
+            for label, part in (("step", step_part), ("stl", stl_part)):
+                t0 = time.perf_counter()
+                planned = plan(part, params, method)
+                mrow[f"{label}_plan_s"] = time.perf_counter() - t0
+                mrow[label] = _figures(planned)
+                if coverage:
+                    mrow[label]["coverage"] = planned_coverage(planned, reference)
+            rows.append(mrow)
     return rows
 
 
@@ -135,17 +140,17 @@ def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> lis
         "| part | faces | STEP facets | STEP load + tessellate, s | STL load, s | hole walls | blends |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for r in rows:
+    for r in [r for r in rows if r["method"] == rows[0]["method"]]:  # one row per part
         out.append(f"| {r['part']} | {r['faces']} | {r['step_facets']:,} | {r['step_load_s']:.3f} | {r['stl_load_s']:.3f} | "
                    f"{r['face_roles']['hole_wall']} | {r['face_roles']['blend']} |")  # fmt: skip
-    out += ["", "| part | from | regions | lines | scan mm | transit mm | path mm | coverage |",
-            "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
-    for r in rows:
+    out += ["", "| part | from | method | regions | lines | scan mm | transit mm | path mm | coverage |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for r in sorted(rows, key=lambda r: r["method"] != rows[0]["method"]):  # stable: by method, then part
         for label in ("step", "stl"):
             f = r[label]
             cov = f"{100 * f['coverage']:.2f}%" if "coverage" in f else ""
-            out.append(f"| {r['part']} | {label.upper()} | {f['regions']} | {f['lines']} | {f['scan_length_mm']:.0f} | "
-                       f"{f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
+            out.append(f"| {r['part']} | {label.upper()} | {r['method']} | {f['regions']} | {f['lines']} | "
+                       f"{f['scan_length_mm']:.0f} | {f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
     if scaling:
         out += ["", "| perforated plate: holes | faces | facets | STEP kB | load + tessellate, s | ms per face |",
                 "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
@@ -163,12 +168,14 @@ def step_section(quick: bool = False) -> list[str]:
         import OCP  # noqa: F401
     except ImportError:
         return head + ["Not run: needs `pip install 'workbench[cad,cad-models]'` (OpenCASCADE, build123d).", ""]
-    rows = bench_step(("flanged_bracket",) if quick else None, repeats=1 if quick else 3, coverage=not quick)
+    rows = bench_step(("flanged_bracket",) if quick else None, repeats=1 if quick else 3, coverage=not quick,
+                      methods=("article",) if quick else ("article", "views"))
     scaling = step_scaling((2, 6) if quick else (2, 6, 12, 20), repeats=1 if quick else 3)
     text = [
         "Each model (workbench/machined_step.py, build123d) is written as STEP and as STL (build123d's",
         "tessellation at the same 0.5 mm chordal tolerance); both are planned with the default parameters",
-        "(no robot). STEP load = OpenCASCADE read + transfer + tessellation + the mesh cleaning. Coverage:",
+        "(no robot), with the article's method and with `views` (which plans on the B-rep faces of a STEP:",
+        "workbench/plan/faceviews.py). STEP load = OpenCASCADE read + transfer + tessellation + the mesh cleaning. Coverage:",
         "the planned scan poses simulated against one reference (the STEP at 0.1 mm), 2 mm samples of its",
         "scannable area. Hole walls and blends: `workbench.cad.faces.classify_faces` (see FaceRules).",
         "",

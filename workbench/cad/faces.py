@@ -175,6 +175,13 @@ class FaceRules:
         """Deepest visible point of any hole (mm): (H + h/2) sin(theta_T)."""
         return (self.standoff_mm + 0.5 * self.depth_of_field_mm) * math.sin(math.radians(self.theta_t_deg))
 
+    def min_visible_radius_mm(self, depth_mm: np.ndarray) -> np.ndarray:
+        """Smallest radius (mm) of a hole whose wall the fan sees to ``depth_mm`` below the rim:
+        depth / (2 tan theta_T); NaN where the depth exceeds (H + h/2) sin theta_T (no radius)."""
+        d = np.asarray(depth_mm, float)
+        with np.errstate(invalid="ignore"):
+            return np.where(d <= self.max_visible_depth_mm, d / self.visible_depth_per_radius, np.nan)
+
     def visible_depth_mm(self, radius_mm: np.ndarray) -> np.ndarray:
         """Deepest point (mm below the rim) of a hole of radius r the fan can reach."""
         return np.minimum(self.visible_depth_per_radius * np.asarray(radius_mm, float), self.max_visible_depth_mm)

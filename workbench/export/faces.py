@@ -17,6 +17,7 @@ from workbench.cad.faces import (
     classify_faces,
     face_geometry,
 )
+from workbench.plan.faceviews import must_split
 
 
 def _f(x: Any, digits: int = 3) -> Any:
@@ -76,7 +77,8 @@ def faces_report(part, plan) -> dict[str, Any] | None:
                              "faces": np.flatnonzero(mine).tolist()}  # fmt: skip
     holes = [
         {"face": f, "type": FACE_TYPES[brep.types[f]], "radius_mm": _f(brep.radius[f]), "depth_mm": _f(geo.depth_mm[f]),
-         "visible_depth_mm": _f(visible[f]), "area_mm2": _f(geo.area_mm2[f], 2), "axis": _v(brep.axis[f]),
+         "visible_depth_mm": _f(visible[f]), "min_visible_radius_mm": _f(rules.min_visible_radius_mm(geo.depth_mm[f])),
+         "area_mm2": _f(geo.area_mm2[f], 2), "axis": _v(brep.axis[f]),
          "centre_mm": _v(geo.centre_mm[f], 3)}
         for f in np.flatnonzero(role == HOLE_WALL).tolist()
     ]  # fmt: skip
@@ -88,6 +90,8 @@ def faces_report(part, plan) -> dict[str, Any] | None:
                        "between_faces": geo.neighbours[f].tolist()})  # fmt: skip
     scanned = [f for f in range(F) if regions[f]]
     split = [f for f in scanned if len(regions[f]) > 1]
+    must = must_split(plan.mesh, label, plan.segmentation.axes, plan.params.theta_t_deg, F)
+    needless = [f for f in split if not must[f]]
     seeds = np.flatnonzero(role == VIEW_SEED)
     return {
         "source": {
@@ -108,5 +112,33 @@ def faces_report(part, plan) -> dict[str, Any] | None:
         "blends": blends,
         "scanned_faces": len(scanned),
         "faces_split_between_regions": split,
+        # Split although one region's axis is within theta_T of every normal of the face (the
+        # ``views`` planner on faces leaves none: workbench.plan.faceviews).
+        "faces_split_without_need": needless,
         "faces": faces,
     }  # fmt: skip
+
+
+def faces_summary_lines(doc: dict) -> list[str]:
+    """The CLI's lines of plan.json's ``faces`` section (:func:`faces_report`): the faces by type,
+    the hole walls and blends by face with their size, the faces split between regions."""
+    types = ", ".join(f"{v['count']} {k}" for k, v in doc["by_type"].items())
+    src = doc["source"]
+    lines = [f"B-rep faces ({src['format']}, {src['file_unit']}): {doc['count']} ({types}); "
+             f"{len(doc['view_seeds'])} seed views, {len(doc['hole_walls'])} hole walls, {len(doc['blends'])} blends"]  # fmt: skip
+    for h in doc["hole_walls"][:10]:
+        r_min = h["min_visible_radius_mm"]
+        full = "no radius shows it to the bottom" if r_min is None else f"fully visible from r {r_min:g} mm"
+        lines.append(f"  hole wall: face {h['face']} {h['type']} r {h['radius_mm']:g} mm, depth {h['depth_mm']:g} mm "
+                     f"(seen to {h['visible_depth_mm']:g} mm; {full})")  # fmt: skip
+    for b in doc["blends"][:10]:
+        r = "" if b["radius_mm"] is None else f" r {b['radius_mm']:g} mm,"
+        lines.append(f"  blend: face {b['face']} {b['type']}{r} {b['area_mm2']:g} mm^2 between faces "
+                     f"{', '.join(str(n) for n in b['between_faces'])}")  # fmt: skip
+    more = max(len(doc["hole_walls"]) - 10, 0) + max(len(doc["blends"]) - 10, 0)
+    if more:
+        lines.append(f"  ... and {more} more hole walls and blends (plan.json 'faces')")
+    needless = doc.get("faces_split_without_need", [])
+    lines.append(f"faces split between regions: {len(doc['faces_split_between_regions'])}, "
+                 f"of them {len(needless)} without need")  # fmt: skip
+    return lines

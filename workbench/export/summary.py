@@ -33,6 +33,10 @@ def summary_lines(report: dict) -> list[str]:
         from workbench.plan.views import summary_line
 
         lines.append(summary_line(report["views"]))
+    if report.get("faces"):  # a STEP/IGES part: its faces, hole walls and blends
+        from workbench.export.faces import faces_summary_lines
+
+        lines += faces_summary_lines(report["faces"])
     lines += [f"warning: {w}" for w in part["warnings"]]
     return lines
 

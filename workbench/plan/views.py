@@ -35,7 +35,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import ndimage
@@ -45,6 +45,7 @@ from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover
+from workbench.plan.faceviews import face_split_report, face_units, whole_face_labels
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
@@ -82,21 +83,23 @@ def _unique_normals(normals: np.ndarray, areas: np.ndarray) -> tuple[np.ndarray,
 
 
 def group_views(
-    mesh: RefinedMesh, seg: Segmentation, theta_t_deg: float, small_mm2: float
+    mesh: RefinedMesh, seg: Segmentation, theta_t_deg: float, small_mm2: float, may_seed: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Views of regions: (view (R,) per region; axes (V, 3); minor (k,) the views opened by a small
-    region, which only small regions joined).
+    """Views of regions: (view (R,) per region; axes (V, 3); minor (k,) the views opened by a
+    region that may not seed, which only such regions joined).
 
-    Large regions first, by area; each joins the view that stays most compatible (largest least
-    cosine to the union's axis) if the union stays within theta_T, else opens a view. Small regions
-    then join a view the same way; one that none takes opens a minor view (its lines are candidates
-    like all others: the completion keeps them only where nothing else measures its facets).
+    Regions that may seed first (``may_seed`` (R,) bool; default: not small), by area; each joins
+    the view that stays most compatible (largest least cosine to the union's axis) if the union
+    stays within theta_T, else opens a view. The others then join a view the same way; one that
+    none takes opens a minor view (its lines are candidates like all others: the completion keeps
+    them only where nothing else measures its facets).
     """
     cos_limit = math.cos(math.radians(theta_t_deg)) - 1e-12
     R = seg.region_count
     labelled = seg.label >= 0
     area = np.bincount(seg.label[labelled], weights=mesh.areas[labelled], minlength=R)
-    order = np.lexsort((np.arange(R), -area, area < small_mm2))
+    seeds = area >= small_mm2 if may_seed is None else np.asarray(may_seed, dtype=bool)
+    order = np.lexsort((np.arange(R), -area, ~seeds))
     facets_of = np.split(np.argsort(seg.label, kind="stable")[np.count_nonzero(~labelled):],
                          np.cumsum(np.bincount(seg.label[labelled], minlength=R))[:-1])  # fmt: skip
     view = np.full(R, -1, dtype=np.int64)
@@ -118,7 +121,7 @@ def group_views(
         else:
             members.append((n_r, w_r))
             view[r] = len(members) - 1
-            if area[r] < small_mm2:
+            if not seeds[r]:
                 minor.add(len(members) - 1)
     axes = np.array([unit(n.T @ w) for n, w in members]).reshape(-1, 3)
     return view, axes, np.array(sorted(minor), dtype=np.int64)
@@ -204,7 +207,9 @@ class Completion:
 
     scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
     planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
-    feature; candidates / kept: lines; thresholds: small region area, split gap.
+    feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
+    faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
+    open a view) and the faces split between views (``split_faces``, ``must_split``).
     """
 
     scannable_area_mm2: float
@@ -219,6 +224,7 @@ class Completion:
     split_gap_mm: float
     samples: int
     timings_ms: dict
+    faces: dict = field(default_factory=dict)
 
     def as_dict(self, feature_limit: int = 200) -> dict:
         """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
@@ -245,6 +251,7 @@ class Completion:
                  "reason": u.reason}
                 for u in self.unscanned[:feature_limit]
             ],  # fmt: skip
+            **({"faces": self.faces} if self.faces else {}),
         }
 
     def summary(self) -> str:
@@ -321,12 +328,13 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
 
 def complete(
     mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET,
-    caster: RayCaster | None = None, samples: SurfaceSamples | None = None,
+    caster: RayCaster | None = None, samples: SurfaceSamples | None = None, part: Part | None = None,
 ) -> _Chosen:  # fmt: skip
     """Views, candidate lines, the greedy cover and its completion rounds (see the module).
 
     ``caster`` (of ``mesh``) and ``samples`` (:func:`~workbench.plan.cover.plan_samples` of the
-    labelled facets) are built when not given.
+    labelled facets) are built when not given. ``part``: the part of ``mesh``; with B-rep faces the
+    views are grouped from whole faces (:mod:`workbench.plan.faceviews`).
     """
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -338,8 +346,14 @@ def complete(
     normals = mesh.normals[samples.facet]
     w = samples.weight
     safe_z = float(mesh.vertices[:, 2].max()) + params.clearance_mm
-    view, all_axes, minor = group_views(mesh, seg, params.theta_t_deg, small)
-    facets_per_view = [np.flatnonzero(np.isin(seg.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
+    units = grouping = None
+    if part is not None and part.brep is not None and mesh.face_id is not None:  # B-rep faces: plan/faceviews.py
+        units = face_units(part, mesh, seg.label, params, small)
+        grouping = replace(seg, label=units.label, axes=np.zeros((len(units.face), 3)))
+    grouping = grouping or seg
+    view, all_axes, minor = group_views(mesh, grouping, params.theta_t_deg, small,
+                                        None if units is None else units.may_seed)
+    facets_per_view = [np.flatnonzero(np.isin(grouping.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
     view_count = len(all_axes) - len(minor)
     timings["group"] = (time.perf_counter() - t0) * 1e3
     t = time.perf_counter()
@@ -422,6 +436,8 @@ def complete(
         np.add.at(measured[:, region], samples.facet[s], w[s])
         covered[s] = True
     label = np.where(measured.max(axis=1) > 0, np.argmax(measured, axis=1), -1).astype(np.int64)
+    if units is not None:  # each face whole to one view where one admits it
+        label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
@@ -432,6 +448,7 @@ def complete(
         candidate_lines=len(cands), kept_lines=len(chosen), views=view_count, small_region_mm2=small,
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
+        faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 
@@ -493,7 +510,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target))
 
     def lines_stage():
-        chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1])
+        chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part)
         R = len(chosen.region_axes)
         seeds = np.zeros(R, dtype=np.int64)
         for r in range(R):
