@@ -1,7 +1,10 @@
 """The ``views`` planner (beyond the article): views across disconnected patches, small features
 absorbed, coverage-driven completion.
 
-1. **Regions** as the article divides them (:func:`~workbench.plan.segment.segment`).
+1. **Regions** as the article divides them (:func:`~workbench.plan.segment.segment`); on a part
+   with B-rep faces (STEP/IGES) whole faces where one view can take them
+   (:mod:`workbench.plan.faceviews`: planes and large cylinders seed views, hole walls and blends
+   only join, no face split between views unless it must be).
 2. **Views** (:func:`group_views`): a scanner orientation serves every patch it sees within theta_T,
    connected or not. Regions join a view, largest first, while every facet of the union stays within
    theta_T of the union's area-weighted mean normal (the view's axis; the scanner looks along it).
