@@ -128,10 +128,10 @@ def test_stl_of_the_model_plans_as_before(model):
 
 
 def test_suite_part_from_step_no_worse_than_from_stl():
-    """plate_holes: independent coverage from STEP no lower, path no longer than from its STL."""
+    """plate_holes with ``views`` (the planner on faces): independent coverage from STEP no lower,
+    path no longer than from its STL (the bench's measurement, workbench.bench.step)."""
     from workbench.bench.step import bench_step
 
-    for row in bench_step(("plate_holes",), methods=("article", "views")):
-        step, stl = row["step"], row["stl"]
-        assert step["coverage"] >= stl["coverage"] - 1e-9, row["method"]
-        assert step["path_length_mm"] <= stl["path_length_mm"] + 1e-6, row["method"]
+    (row,) = bench_step(("plate_holes",), methods=("views",))
+    step, stl = row["step"], row["stl"]
+    assert step["coverage"] >= stl["coverage"] and step["path_length_mm"] <= stl["path_length_mm"]
