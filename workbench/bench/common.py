@@ -53,9 +53,37 @@ def fmt(x: float, digits: int = 1) -> str:
     return f"{x:,.{digits}f}"
 
 
+def goal_mark(met: bool | None) -> str:
+    """The report's mark of a goal: "met", "NOT met", or "not measured" (None: this run has no figure for it)."""
+    if met is None:
+        return "not measured"
+    return "met" if met else "NOT met"
+
+
 def fitted_exponent(xs: list[float], ys: list[float]) -> float:
     """Slope of log(y) against log(x) by least squares."""
     return float(np.polyfit(np.log(xs), np.log(ys), 1)[0])
+
+
+def rss_kb() -> float | None:
+    """This process's resident memory now (kB, VmRSS); None where /proc is missing."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def reset_peak_rss() -> bool:
+    """Reset this process's peak resident memory (VmHWM) to its current size (Linux >= 4.0:
+    /proc/self/clear_refs "5"); False where that is not possible (the peak then keeps what came before)."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
 
 
 def peak_rss_kb() -> float:

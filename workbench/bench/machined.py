@@ -135,3 +135,40 @@ def bench_machined_lines(rows: list[dict]) -> list[str]:
             f"| {'' if cs is None else f'{cs:.1%}'} | {'' if cv is None else f'{cv:.1%}'} | {r['plan_s']:.2f} |"
         )
     return out
+
+
+#: Goals of issue 9 for the planner built for it, per part: coverage of the visible and of the
+#: scannable area (fractions), path against the shortest of the earlier planners (ratio).
+GOAL_COVERAGE_VISIBLE = 0.99
+GOAL_COVERAGE_SCANNABLE = 0.95
+GOAL_PATH_RATIO = 0.8
+EARLIER_PLANNERS = ("article", "kmeans", "box")
+
+
+def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[str]:
+    """A markdown table of issue 9's goals for ``method`` on each part of :func:`bench_machined` rows,
+    each marked met or NOT met (not measured where the part lacks the figure)."""
+    from workbench.bench.common import goal_mark
+
+    out = [
+        f"| part | `{method}`: transit <= scan | coverage >= {GOAL_COVERAGE_VISIBLE:.0%} of the visible "
+        f"| >= {GOAL_COVERAGE_SCANNABLE:.0%} of the scannable | path <= {GOAL_PATH_RATIO:g} x the shortest of "
+        f"{', '.join(EARLIER_PLANNERS)} |",
+        "|---|---|---|---|---|",
+    ]
+    ok = [r for r in rows if "error" not in r]
+    for part in dict.fromkeys(r["part"] for r in rows):
+        mine = next((r for r in ok if r["part"] == part and r["method"] == method), None)
+        if mine is None:
+            out.append(f"| {part} | not planned | | | |")
+            continue
+        earlier = [r["path_mm"] for r in ok if r["part"] == part and r["method"] in EARLIER_PLANNERS]
+        cv, cs = mine.get("coverage_visible"), mine.get("coverage_scannable")
+        ratio = mine["path_mm"] / min(earlier) if earlier else None
+        out.append(
+            f"| {part} | {goal_mark(mine['transit_mm'] <= mine['scan_mm'])} "
+            f"| {goal_mark(None if cv is None else cv >= GOAL_COVERAGE_VISIBLE)} "
+            f"| {goal_mark(None if cs is None else cs >= GOAL_COVERAGE_SCANNABLE)} "
+            f"| {'' if ratio is None else f'{ratio:.2f} x: '}{goal_mark(None if ratio is None else ratio <= GOAL_PATH_RATIO)} |"
+        )
+    return out

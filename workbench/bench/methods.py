@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.bench.robustness import robustness, robustness_lines, sign
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
@@ -27,6 +28,10 @@ from workbench.plan.alternatives import (
     METHODS,
 )
 from workbench.plan.alternatives import plan as make_plan
+
+#: Copies of each benchmark part in the round-off tables (:mod:`workbench.bench.robustness`).
+ROUND_OFF_COPIES = 16
+ROUND_OFF_COPIES_QUICK = 3
 
 #: The article's reported path-length savings against its comparison method (Wu et al.), mm.
 ARTICLE_SAVINGS_MM = {"rotary": 804.0, "freeform": 1182.4}
@@ -178,8 +183,14 @@ def markdown(
     repeats: int | None = None,
     figures: Sequence[Path | str] = (),
     scaling_rows: Sequence[dict[str, Any]] = (),
+    robust: tuple[Sequence[dict[str, Any]], Sequence[dict[str, Any]]] | None = None,
 ) -> str:
-    """The "against alternative planners" section of docs/benchmarks.md."""
+    """The "against alternative planners" section of docs/benchmarks.md.
+
+    ``robust``: (rows, differences) of :func:`workbench.bench.robustness.robustness`; their tables
+    follow the one-run differences, and the comparison with the article's figures uses their medians
+    and spreads.
+    """
     lines = [
         "## The article's method against alternative planners",
         "",
@@ -234,7 +245,8 @@ def markdown(
                   "the measured fraction of the scannable area (area-uniform samples, see `workbench/sim/coverage.py`)."]
     lines += [
         "",
-        "Differences, alternative minus article (positive: the article needs fewer regions / a shorter path):",
+        "Differences, alternative minus article (positive: the article needs fewer regions / a shorter path), "
+        "one run on each part as given" + ("; the round-off tables below give their spread and sign." if robust else ":"),
         "",
         "| part | against | regions | path mm | path % of the article's | scan mm | transit mm | cycle s "
         "| coverage (points) |",
@@ -247,14 +259,26 @@ def markdown(
             f"| {d['part']} | {d['against']} | {d['regions']:+d} | {d['path_mm']:+,.0f} | {d['path_pct']:+.1f} "
             f"| {d['scan_mm']:+,.0f} | {d['transit_mm']:+,.0f} | {cycle} | {cov} |"
         )
+    if robust:
+        lines += ["", *robustness_lines(list(robust[0]), list(robust[1]))]
     lines += ["", "Against the article's own figures (its comparison was the method of Wu et al., not these baselines; "
               "our parts reproduce the article's geometry but not its unprinted sizes):", ""]
+    spread_of = {(d["part"], d["against"]): d for d in (robust[1] if robust else ())}
     for part, saving in ARTICLE_SAVINGS_MM.items():
         mine = [d for d in diffs if d["part"] == part and d["against"] in ("kmeans", "box")]
         if not mine:
             continue
-        ours = "; ".join(f"{d['path_mm']:+,.0f} mm against `{d['against']}` ({d['regions']:+d} regions)" for d in mine)
-        lines.append(f"- {part}: the article reports a path {saving:,.1f} mm shorter and fewer regions; here {ours}.")
+        said = []
+        for d in mine:
+            r = spread_of.get((part, d["against"]))
+            if r is None:
+                said.append(f"{d['path_mm']:+,.0f} mm against `{d['against']}` ({d['regions']:+d} regions)")
+                continue
+            (med, low, high), regions = r["path_mm"], r["regions"]
+            said.append(f"{med:+,.0f} mm against `{d['against']}` (median of {r['copies']} copies, {low:+,.0f}.."
+                        f"{high:+,.0f}, sign {sign(low, high)}; regions {regions[0]:+.0f})")
+        lines.append(f"- {part}: the article reports a path {saving:,.1f} mm shorter and fewer regions; here "
+                     f"{'; '.join(said)}.")
     if scaling_rows:
         from workbench.bench.common import fitted_exponent
 
@@ -417,4 +441,5 @@ def methods_section(quick: bool, out_dir: Path, real: dict) -> list[str]:
     if not quick and real:
         table += method_table(real, repeats=3, robot=False)
     figures = plot_methods([r for r in table if r["part"] in BENCH_PARTS], out_dir)
-    return ["", *markdown(table, differences(table), repeats=repeats, figures=figures).splitlines()]
+    robust = robustness(parts, METHODS, ROUND_OFF_COPIES_QUICK if quick else ROUND_OFF_COPIES)
+    return ["", *markdown(table, differences(table), repeats=repeats, figures=figures, robust=robust).splitlines()]

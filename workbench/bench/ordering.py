@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from workbench.bench.common import goal_mark
 from workbench.plan.ordering import OrderingProblem, held_karp, heuristic_order, ordering_problem
 
 #: Cost unit handed to OR-Tools: hundredths of a millimetre.
@@ -240,7 +241,8 @@ def markdown(
     if exact:
         out.append(
             f"Against Held-Karp (exact) on {exact['cases']} random cases of 9-12 layers: median "
-            f"{100 * exact['median_excess']:.2f} %, worst {100 * exact['max_excess']:.2f} % longer transit."
+            f"{100 * exact['median_excess']:.2f} %, worst {100 * exact['max_excess']:.2f} % longer transit "
+            f"(goal: median within {100 * GOAL_HELD_KARP_MEDIAN:g} %: {goal_mark(exact['median_excess'] <= GOAL_HELD_KARP_MEDIAN)})."
         )
         out.append("")
     if reference:
@@ -264,14 +266,19 @@ def markdown(
             "",
             f"Dense machined part ({dense['facets']:,} facets, {dense['layers']} layers): planned "
             f"(--robot none) in {dense['plan_s']:.2f} s, of which the path stage {dense['path_stage_s']:.3f} s; "
-            f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x.",
+            f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x (goal <= "
+            f"{GOAL_DENSE_RATIO:g} x: {goal_mark(dense['ratio'] <= GOAL_DENSE_RATIO)}).",
         ]
     return "\n".join(out) + "\n"
 
 
-#: Goals of issue 9: ordering 5,000 layers within this many seconds; within this ratio of OR-Tools.
+#: Goals of issue 9: ordering 5,000 layers within this many seconds; within this ratio of OR-Tools;
+#: the dense machined part planned within this many times trimesh's load and face adjacency.
 GOAL_5000_S = 1.0
 GOAL_RATIO = 1.05
+GOAL_DENSE_RATIO = 5.0
+#: Goal of issue 17: the heuristic's median excess over Held-Karp on 9-12 layers (fraction).
+GOAL_HELD_KARP_MEDIAN = 0.05
 
 
 def ordering_section(quick: bool = False, parts: dict | None = None) -> list[str]:
@@ -299,12 +306,12 @@ def ordering_section(quick: bool = False, parts: dict | None = None) -> list[str
     lines += [
         "",
         f"- Goal: 5,000 layers in <= {GOAL_5000_S:g} s: {at_5000:.2f} s CPU (wall {row['seconds']:.2f} s, load "
-        f"{os.getloadavg()[0]:.1f}), {'met' if at_5000 <= GOAL_5000_S else 'NOT met'}.",
+        f"{os.getloadavg()[0]:.1f}), {goal_mark(at_5000 <= GOAL_5000_S)}.",
     ]
     if reference:
         worst = max(r["ratio"] for r in reference)
         lines.append(
             f"- Goal: within {100 * (GOAL_RATIO - 1):.0f} % of OR-Tools ({limit:g} s each): worst ratio {worst:.3f}, "
-            f"{'met' if worst <= GOAL_RATIO else 'NOT met'}."
+            f"{goal_mark(worst <= GOAL_RATIO)}."
         )
     return lines + [""]

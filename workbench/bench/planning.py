@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from workbench.bench.common import median_ms, peak_rss_kb, scaled_freeform
+from workbench.bench.common import median_ms, peak_rss_kb, reset_peak_rss, rss_kb, scaled_freeform
 from workbench.params import ScanParams
 
 
@@ -45,14 +45,26 @@ def plan_figures(part, params: ScanParams, repeats: int) -> dict:
 
 
 def _scaling_child(target: int, repeats: int) -> None:
-    """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory."""
+    """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory.
+
+    Memory of planning alone: once the part is built, the process's peak RSS is reset to its current
+    size (:func:`reset_peak_rss`), so the peak after planning less the RSS before it is what planning
+    added (``plan_rss_peak_mb``, None where the peak cannot be reset); ``plan_peak_mb`` is the
+    planner's peak allocation seen by tracemalloc (numpy's buffers and Python objects, not C++
+    libraries' own), one more untimed run; ``peak_mb`` is the whole process's peak, making the part
+    included.
+    """
+    import gc
+
     start = time.perf_counter()
     part = scaled_freeform(target)
     load_ms = (time.perf_counter() - start) * 1000.0
-    base_kb = peak_rss_kb()
+    gc.collect()
+    before_kb = rss_kb()
+    made_peak_kb = peak_rss_kb()
+    reset = reset_peak_rss() and before_kb is not None
     figures = plan_figures(part, ScanParams(), repeats)
-    peak_kb = peak_rss_kb()
-    # The planner's own peak: numpy reports its buffers to tracemalloc (one more, untimed run).
+    planning_peak_kb = peak_rss_kb()
     import tracemalloc
 
     from workbench.plan.pipeline import plan_part
@@ -68,8 +80,9 @@ def _scaling_child(target: int, repeats: int) -> None:
                 "make_ms": load_ms,
                 "plan_ms": figures["plan_ms"],
                 "stages_ms": figures["stages_ms"],
-                "peak_mb": peak_kb / 1024.0,
-                "before_plan_mb": base_kb / 1024.0,
+                "peak_mb": max(made_peak_kb, planning_peak_kb, peak_rss_kb()) / 1024.0,
+                "before_plan_mb": (before_kb if before_kb is not None else made_peak_kb) / 1024.0,
+                "plan_rss_peak_mb": (planning_peak_kb - before_kb) / 1024.0 if reset else None,
                 "plan_peak_mb": plan_peak_mb,
                 "regions": figures["totals"]["regions"],
             }

@@ -10,14 +10,32 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
-from workbench.bench.common import REAL_PART_SIZE_MM, fitted_exponent, load_real_parts, machine_info
+from workbench.bench.common import (
+    REAL_PART_SIZE_MM,
+    fitted_exponent,
+    goal_mark,
+    load_real_parts,
+    machine_info,
+)
 from workbench.bench.common import fmt as _fmt
 from workbench.bench.methods import method_scaling, methods_section, plot_scaling
 from workbench.bench.planning import plan_figures, real_parts, scaling
 from workbench.bench.simulator import bench_handeye, bench_handeye_lines, bench_sim, bench_sim_lines
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.params import ScanParams
+from workbench.part import Part
 from workbench.progress import Progress, no_progress
+
+#: Goals the report marks (the issues' figures): plan time of a benchmark part (ms), IK poses/s,
+#: robot stages (s), browser re-plan median (ms), scaling (facets: plan ms), peak memory at 1M
+#: facets (MB) and the largest fitted exponent that counts as near-linear growth.
+GOAL_PLAN_MS = 50.0
+GOAL_IK_POSES_PER_S = 100_000
+GOAL_ROBOT_STAGES_S = 3.0
+GOAL_REPLAN_MS = 150.0
+GOAL_SCALING_MS = {100_000: 1_000.0, 1_000_000: 10_000.0}
+GOAL_PEAK_MB_1M = 2048.0
+GOAL_NEAR_LINEAR_EXPONENT = 1.2
 
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
@@ -64,20 +82,20 @@ def ik_section(quick: bool) -> list[str]:
     ik = bench_ik(poses=20_000 if quick else 100_000, dls_poses=500 if quick else 2_000)
     names = ("rotary",) if quick else BENCH_PARTS
     stages = bench_robot_stages({n: plan_part(resolve_part(n)) for n in names})
-    met = "met" if ik["solve_all_poses_per_s"] >= 100_000 else "NOT met"
+    met = goal_mark(ik["solve_all_poses_per_s"] >= GOAL_IK_POSES_PER_S)
     lines = [
         "",
         "## Inverse kinematics and robot stage time (default cell, one core)",
         "",
         f"IK on {ik['poses']:,} reachable poses: all 8 configurations at once (closed-form OPW, joint limits) "
         f"**{ik['solve_all_poses_per_s']:,.0f} poses/s** (CPU time: {ik['solve_all_poses_per_s_cpu']:,.0f}; goal "
-        f">= 100,000: {met}); followed along lines and checked by the URDF's forward kinematics "
+        f">= {GOAL_IK_POSES_PER_S:,}: {met}); followed along lines and checked by the URDF's forward kinematics "
         f"{ik['closed_poses_per_s']:,.0f} poses/s; pinocchio's damped least squares {ik['dls_poses_per_s']:,.0f} "
         f"poses/s ({ik['speedup']:.0f} x slower). Closed form: {100 * ik['closed_success_fraction']:.1f} % solved, "
         f"largest position error {ik['closed_max_pos_err_mm']:.2g} mm.",
         "",
         f"Robot stages (IK, collisions with the clearance, repairs, moves, timing) per part; \"partly reachable\" "
-        f"is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). Goal <= 3 s.",
+        f"is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). Goal <= {GOAL_ROBOT_STAGES_S:g} s.",
         "",
         "| part / placement | poses reached | lines exported | robot stages s | CPU s | goal |",
         "|---|---|---|---|---|---|",
@@ -85,14 +103,19 @@ def ik_section(quick: bool) -> list[str]:
     for key, r in stages.items():
         lines.append(
             f"| {key} | {100 * r['reachable_fraction']:.1f}% | {r['lines_exported']}/{r['lines']} "
-            f"| {r['robot_stage_s']:.2f} | {r['robot_stage_cpu_s']:.2f} | {'met' if r['robot_stage_s'] <= 3 else 'NOT met'} |"
+            f"| {r['robot_stage_s']:.2f} | {r['robot_stage_cpu_s']:.2f} | {goal_mark(r['robot_stage_s'] <= GOAL_ROBOT_STAGES_S)} |"
         )
     return lines
 
 
 def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
     """Every planner on the machined-parts suite (and the real meshes), with simulated coverage."""
-    from workbench.bench.machined import bench_machined, bench_machined_lines, machined_parts
+    from workbench.bench.machined import (
+        bench_machined,
+        bench_machined_goal_lines,
+        bench_machined_lines,
+        machined_parts,
+    )
 
     parts = machined_parts(None if quick else real_meshes)
     if quick:
@@ -107,6 +130,8 @@ def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
         "the scannable area, path <= 0.8 x the shortest of article, kmeans and box.",
         "",
         *bench_machined_lines(rows),
+        "",
+        *bench_machined_goal_lines(rows),
     ]
 
 
@@ -120,12 +145,12 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
         "",
         f"A theta_T change (distinct values, {changes} changes, each planned to completion) on a server started in "
         "process with a websocket client attached: time from the change to the geometry wave's messages "
-        "flushed (goal <= 150 ms median), and the bytes sent for that update. The robot wave (IK, collisions, "
-        "timing) follows on its own thread and is timed separately.",
+        f"flushed (goal <= {GOAL_REPLAN_MS:g} ms median), and the bytes sent for that update. The robot wave (IK, "
+        "collisions, timing) follows on its own thread and is timed separately.",
         "",
-        "| part | median ms (goal <= 150) | p90 ms | max ms | plan ms | client received ms | update KB "
-        "| robot wave ms |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| part | median ms (goal <= {GOAL_REPLAN_MS:g}) | goal | p90 ms | max ms | plan ms | client received ms "
+        "| update KB | robot wave ms |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in parts:
         r = measure_replan_latency(name, n=changes, slider="theta_t", robot=robot)
@@ -134,12 +159,112 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
             return "n/a" if r.get(key) is None else _fmt(r[key] / scale)
 
         lines.append(
-            f"| {name} | {cell('median_ms')} | {cell('p90_ms')} | {cell('max_ms')} | {cell('median_plan_ms')} "
+            f"| {name} | {cell('median_ms')} "
+            f"| {goal_mark(None if r.get('median_ms') is None else r['median_ms'] <= GOAL_REPLAN_MS)} | {cell('p90_ms')} | {cell('max_ms')} | {cell('median_plan_ms')} "
             f"| {cell('median_received_ms')} | {cell('median_wire_bytes', 1024)} | {cell('median_robot_wave_ms')} |"
         )
         if r.get("errors"):
-            lines.append(f"| {name}: server errors: {'; '.join(map(str, r['errors']))[:200]} | | | | | | | |")
+            lines.append(f"| {name}: server errors: {'; '.join(map(str, r['errors']))[:200]} | | | | | | | | |")
     return lines
+
+
+def planning_section(parts: dict[str, Part], repeats: int, params: ScanParams | None = None) -> list[str]:
+    """The report's first section: per part the plan's counts, lengths (mm), scan time and its lower
+    bound (s), efficiency (:func:`plan_figures`), plan time against its goal, re-plan times; then the
+    median time per stage."""
+    params = params or ScanParams()
+    lines = [
+        f"## Planning the benchmark parts (defaults: w {params.scan_width_mm:g}, H {params.standoff_mm:g}, "
+        f"h {params.depth_of_field_mm:g} mm, step {params.step_mm:g} mm, {params.rate_hz:g} Hz, "
+        f"theta_T {params.theta_t_deg:g} deg)",
+        "",
+        "| part | facets | regions | layers | lines | viewpoints | scan mm | transit mm | path mm | scan s "
+        f"| lower bound s | efficiency | plan ms | goal <= {GOAL_PLAN_MS:g} ms | re-plan after step ms "
+        "| after theta_T ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    stage_rows = []
+    for name, part in parts.items():
+        fig = plan_figures(part, params, repeats)
+        t, e = fig["totals"], fig["efficiency"]
+        lines.append(
+            f"| {name} | {fig['facets']} | {t['regions']} | {t['layers']} | {t['lines']} | {t['viewpoints']} "
+            f"| {_fmt(t['scan_length_mm'], 0)} | {_fmt(t['transit_length_mm'], 0)} | {_fmt(t['path_length_mm'], 0)} "
+            f"| {_fmt(t['scan_time_s'])} | {_fmt(e['scan_time_lower_bound_s'])} | {e['scan_efficiency']:.3f} "
+            f"| {_fmt(fig['plan_ms'])} | {goal_mark(fig['plan_ms'] <= GOAL_PLAN_MS)} | {_fmt(fig['replan_step_ms'])} "
+            f"| {_fmt(fig['replan_theta_ms'])} |"
+        )
+        stage_rows.append((name, fig["stages_ms"]))
+    stages = list(stage_rows[0][1])
+    lines += [
+        "",
+        "Scan efficiency = total line length x w / the scannable area projected on each layer's plane "
+        "(1.0 would be no overlap and no overhang); the lower bound sweeps that area once at w and the scan speed.",
+        "",
+        "Median time per stage (ms):",
+        "",
+        "| part | " + " | ".join(stages) + " |",
+        "|---|" + "---|" * len(stages),
+    ]
+    for name, st in stage_rows:
+        lines.append(f"| {name} | " + " | ".join(_fmt(st[s], 2) for s in stages) + " |")
+    return lines
+
+
+def _nearest_row(rows: list[dict], facets: int) -> dict | None:
+    """The scaling row within 20 % of ``facets`` (the patch is refined to about each target), or None."""
+    near = [r for r in rows if abs(r["facets"] / facets - 1) <= 0.2]
+    return min(near, key=lambda r: abs(r["facets"] - facets)) if near else None
+
+
+def scaling_section(rows: list[dict]) -> list[str]:
+    """The scaling table of :func:`workbench.bench.planning.scaling` rows, its fitted exponents and
+    each goal marked (not measured where this run has no row for it)."""
+    exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_ms"] for r in rows])
+
+    def mb(x: float | None) -> str:
+        return "n/a" if x is None else _fmt(x, 0)
+
+    lines = [
+        "",
+        "## Scaling with facet count (the freeform patch refined; each size in a fresh process)",
+        "",
+        "Memory: *planning's peak RSS* is the process's peak while planning (peak reset once the part is built, "
+        "Linux clear_refs) less its resident size just before: what planning alone adds. The planner's peak "
+        "allocation is what tracemalloc sees (numpy buffers and Python objects, not C++ libraries' own). The "
+        "process peak includes making the part (refining the patch), which dominates it.",
+        "",
+        "| facets | plan ms | segment ms | refine ms | planning's peak RSS MB | planner's peak allocation MB "
+        "(tracemalloc) | RSS before planning MB | process peak RSS MB (making the part included) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['facets']:,} | {_fmt(r['plan_ms'])} | {_fmt(r['stages_ms']['segment'])} "
+            f"| {_fmt(r['stages_ms']['refine'])} | {mb(r.get('plan_rss_peak_mb'))} | {mb(r['plan_peak_mb'])} "
+            f"| {mb(r['before_plan_mb'])} | {mb(r['peak_mb'])} |"
+        )
+    mem_exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_peak_mb"] for r in rows])
+    goals = []
+    for facets, goal_ms in GOAL_SCALING_MS.items():
+        row = _nearest_row(rows, facets)
+        got = "no row in this run" if row is None else f"{_fmt(row['plan_ms'] / 1000.0, 2)} s"
+        goals.append(f"- Goal: {facets:,} facets planned in <= {goal_ms / 1000.0:g} s: {got}, "
+                     f"{goal_mark(None if row is None else row['plan_ms'] <= goal_ms)}.")
+    row = _nearest_row(rows, 1_000_000)
+    got = "no row in this run" if row is None else f"{_fmt(row['peak_mb'], 0)} MB (the whole process)"
+    goals.append(f"- Goal: 1,000,000 facets in <= {GOAL_PEAK_MB_1M / 1024:g} GB peak memory: {got}, "
+                 f"{goal_mark(None if row is None else row['peak_mb'] <= GOAL_PEAK_MB_1M)}.")
+    goals.append(f"- Goal: near-linear growth (fitted exponent <= {GOAL_NEAR_LINEAR_EXPONENT:g}): {exponent:.2f}, "
+                 f"{goal_mark(exponent <= GOAL_NEAR_LINEAR_EXPONENT if len(rows) >= 2 else None)}.")
+    return lines + [
+        "",
+        f"Fitted exponent of plan time against facets (log-log least squares): **{exponent:.2f}**; of the "
+        f"planner's peak allocation: {mem_exponent:.2f}.",
+        "",
+        *goals,
+        "",
+    ]
 
 
 def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None,
@@ -166,37 +291,9 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
         *(["**Quick run** (`--quick`, for CI): the robot and browser figures on the rotary part only, the baselines "
            "without robot and simulator, no real meshes, scaling to 100k facets. `workbench bench` runs it all.", ""]
           if quick else []),
-        "## Planning the benchmark parts (defaults: w 100, H 240, h 100 mm, step 1 mm, 200 Hz, theta_T 30 deg)",
-        "",
-        "| part | facets | regions | layers | lines | viewpoints | scan mm | transit mm | path mm | scan s "
-        "| lower bound s | efficiency | plan ms (goal <= 50) | re-plan after step ms | after theta_T ms |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    stage_rows = []
     progress(0.0, "bench: planning the benchmark parts")
-    for name in BENCH_PARTS:
-        fig = plan_figures(resolve_part(name), ScanParams(), repeats)
-        t, e = fig["totals"], fig["efficiency"]
-        lines.append(
-            f"| {name} | {fig['facets']} | {t['regions']} | {t['layers']} | {t['lines']} | {t['viewpoints']} "
-            f"| {_fmt(t['scan_length_mm'], 0)} | {_fmt(t['transit_length_mm'], 0)} | {_fmt(t['path_length_mm'], 0)} "
-            f"| {_fmt(t['scan_time_s'])} | {_fmt(e['scan_time_lower_bound_s'])} | {e['scan_efficiency']:.3f} "
-            f"| {_fmt(fig['plan_ms'])} | {_fmt(fig['replan_step_ms'])} | {_fmt(fig['replan_theta_ms'])} |"
-        )
-        stage_rows.append((name, fig["stages_ms"]))
-    stages = list(stage_rows[0][1])
-    lines += [
-        "",
-        "Scan efficiency = total line length x w / the scannable area projected on each layer's plane "
-        "(1.0 would be no overlap and no overhang); the lower bound sweeps that area once at w and the scan speed.",
-        "",
-        "Median time per stage (ms):",
-        "",
-        "| part | " + " | ".join(stages) + " |",
-        "|---|" + "---|" * len(stages),
-    ]
-    for name, st in stage_rows:
-        lines.append(f"| {name} | " + " | ".join(_fmt(st[s], 2) for s in stages) + " |")
+    lines += planning_section({name: resolve_part(name) for name in BENCH_PARTS}, repeats)
 
     progress(0.15, "bench: robot stages")
     lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
@@ -245,30 +342,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
 
     targets = [10_000, 100_000] if quick else [10_000, 100_000, 300_000, 1_000_000]
     rows = scaling(targets, 1 if quick else 3)
-    exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_ms"] for r in rows])
-    lines += [
-        "",
-        "## Scaling with facet count (the freeform patch refined; each size in a fresh process)",
-        "",
-        "Goals: 100k facets <= 1 s, 1M facets <= 10 s and <= 2 GB peak memory, near-linear growth.",
-        "",
-        "| facets | plan ms | segment ms | refine ms | planner's peak allocation MB (tracemalloc) "
-        "| process peak RSS MB | of which before planning (imports, making the part) MB |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['facets']:,} | {_fmt(r['plan_ms'])} | {_fmt(r['stages_ms']['segment'])} "
-            f"| {_fmt(r['stages_ms']['refine'])} | {_fmt(r['plan_peak_mb'], 0)} | {_fmt(r['peak_mb'], 0)} "
-            f"| {_fmt(r['before_plan_mb'], 0)} |"
-        )
-    mem_exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_peak_mb"] for r in rows])
-    lines += [
-        "",
-        f"Fitted exponent of plan time against facets (log-log least squares): **{exponent:.2f}**; of the "
-        f"planner's peak allocation: {mem_exponent:.2f}.",
-        "",
-    ]
+    lines += scaling_section(rows)
     scaling_rows = [{**r, "method": "article"} for r in rows]
     if not quick:
         others = method_scaling([10_000, 30_000, 100_000], methods=("kmeans", "box"))

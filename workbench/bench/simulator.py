@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from workbench.bench.common import goal_mark
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 
 GOAL_RAYS_PER_S = 2_000_000
@@ -140,7 +141,7 @@ def bench_sim_lines(result: dict) -> list[str]:
         "",
         f"Ray casting {result['rays_per_s'] / 1e6:.1f} M rays/s, median of {result.get('runs', 0)} runs "
         f"(goal >= {result['goal_rays_per_s'] / 1e6:.0f} M: "
-        f"{'met' if result['rays_per_s'] >= result['goal_rays_per_s'] else 'NOT met'}); "
+        f"{goal_mark(result['rays_per_s'] >= result['goal_rays_per_s'])}); "
         f"{result['rays_per_s_end_to_end'] / 1e6:.1f} M rays/s end to end (fans, float64 hit points, depth and "
         f"angle tests). Time to simulate {what}; goal <= {goal_s:g} s a part. 640 rays a profile.",
         "",
@@ -152,7 +153,7 @@ def bench_sim_lines(result: dict) -> list[str]:
         cov = f"{100 * r['coverage']:.3f}%" if "coverage" in r else "-"
         lines.append(
             f"| {name} | {r['profiles']} | {r['rays']:,} | {r['points']:,} | {r['simulate_s']:.2f} "
-            f"| {'met' if r['simulate_s'] <= goal_s else 'NOT met'} | {cov} "
+            f"| {goal_mark(r['simulate_s'] <= goal_s)} | {cov} "
             f"| {_cell(r.get('assemble_s'), '.2f') or '-'} | {_cell(r.get('coverage_s'), '.2f') or '-'} "
             f"| {_cell(r.get('deviation_s'), '.2f') or '-'} | {_cell(r.get('mean_abs_deviation_mm'), '.2g') or '-'} |"
         )

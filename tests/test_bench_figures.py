@@ -1,0 +1,204 @@
+"""The bench's published figures recomputed from the plans themselves.
+
+The sections of docs/benchmarks.md are built by the functions ``workbench bench`` calls
+(:func:`planning_section`, :func:`method_table` + :func:`markdown`, :func:`robustness`); here they run
+on the benchmark parts (the whole quick bench takes minutes) and every count, length, time and
+efficiency in their tables is recomputed from :func:`plan_totals` and from the plan's own arrays
+(path poses, layers' triangles), independently of ``ScanPath``'s sums and of :func:`efficiency`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.bench.methods import differences, markdown, method_table
+from workbench.bench.report import planning_section
+from workbench.bench.robustness import perturbed_part, robustness, robustness_lines, sign
+from workbench.catalog import BENCHMARK_NAMES, resolve_part
+from workbench.export.report import plan_totals
+from workbench.params import ScanParams
+from workbench.plan.alternatives import METHODS
+from workbench.plan.alternatives import plan as make_plan
+from workbench.plan.path import KINDS
+
+SCAN = KINDS.index("scan")
+
+
+def _tables(lines: list[str]) -> list[list[dict[str, str]]]:
+    """Every markdown table in ``lines`` as a list of rows keyed by the header."""
+    tables, current = [], []
+    for line in [*lines, ""]:
+        if line.startswith("|"):
+            current.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif current:
+            header, _rule, *rows = current
+            tables.append([dict(zip(header, r, strict=True)) for r in rows])
+            current = []
+    return tables
+
+
+def _num(cell: str) -> float:
+    return float(cell.replace(",", "").replace("%", "").strip())
+
+
+def _spread(cell: str) -> tuple[float, float, float]:
+    """"median (min..max)" or a single value, as (median, min, max)."""
+    if "(" not in cell:
+        v = _num(cell)
+        return v, v, v
+    med, rest = cell.split("(")
+    low, high = rest.rstrip(")").split("..")
+    return _num(med), _num(low), _num(high)
+
+
+def _lengths(plan) -> tuple[float, float]:
+    """(scan, transit) mm from the path's poses: a step is scanning when both ends are scan poses of
+    the same line of the same layer; every other step is transit."""
+    path = plan.path
+    kind, line, layer = np.asarray(path.kind), np.asarray(path.line), np.asarray(path.layer)
+    step = np.linalg.norm(np.diff(np.asarray(path.positions), axis=0), axis=1)
+    scanning = (kind[1:] == SCAN) & (kind[:-1] == SCAN) & (line[1:] == line[:-1]) & (layer[1:] == layer[:-1])
+    return float(step[scanning].sum()), float(step[~scanning].sum())
+
+
+def _projected_area(plan) -> float:
+    """Each layer's pieces projected on the plane normal to its axis, by the shoelace formula in
+    in-plane coordinates (a right-handed basis u, v, axis)."""
+    total = 0.0
+    for layer in plan.layers.layers:
+        axis = np.asarray(layer.axis) / np.linalg.norm(layer.axis)
+        u = np.linalg.svd(axis[None, :])[2][1]
+        v = np.cross(axis, u)
+        tri = np.asarray(layer.triangles)
+        x, y = tri @ u, tri @ v
+        total += 0.5 * float(np.sum((x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])))
+    return total
+
+
+def _counts(plan) -> dict[str, int]:
+    label = np.asarray(plan.segmentation.label)
+    return {
+        "regions": len(np.unique(label[label >= 0])),
+        "layers": len(plan.layers.layers),
+        "lines": sum(len(ll.starts) for ll in plan.lines),
+        "viewpoints": int((np.asarray(plan.path.kind) == SCAN).sum()),
+    }
+
+
+def _close(cell: str, value: float, digits: int) -> None:
+    """The cell shows ``value`` rounded to ``digits`` decimals: half a unit of the last digit, and a tenth
+    for the figures rounded twice (plan_totals and efficiency round before the table does)."""
+    assert abs(_num(cell) - value) <= 0.6 * 10.0**-digits, (cell, value)
+
+
+@pytest.fixture(scope="module")
+def parts():
+    return {name: resolve_part(name) for name in BENCHMARK_NAMES}
+
+
+def test_planning_table_recomputed_from_the_plans(parts) -> None:
+    params = ScanParams()
+    lines = planning_section(parts, repeats=1, params=params)
+    table, stages = _tables(lines)
+    assert [r["part"] for r in table] == list(parts) == [r["part"] for r in stages]
+    speed = params.step_mm * params.rate_hz
+    w = params.scan_width_mm
+    for row in table:
+        plan = make_plan(parts[row["part"]], params)
+        totals = plan_totals(plan)
+        counts = _counts(plan)
+        scan, transit = _lengths(plan)
+        area = _projected_area(plan)
+        assert int(row["facets"]) == parts[row["part"]].facet_count
+        for key, value in counts.items():
+            assert int(row[key].replace(",", "")) == value == totals[key], key
+        _close(row["scan mm"], scan, 0)
+        _close(row["transit mm"], transit, 0)
+        _close(row["path mm"], scan + transit, 0)
+        for key, mine in (("scan_length_mm", scan), ("transit_length_mm", transit), ("path_length_mm", scan + transit)):
+            assert totals[key] == pytest.approx(mine, abs=0.01), key
+        _close(row["scan s"], scan / speed, 1)
+        assert totals["scan_time_s"] == pytest.approx(scan / speed, abs=1e-3)
+        _close(row["lower bound s"], area / w / speed, 1)
+        _close(row["efficiency"], scan * w / area, 3)
+        mark = row[next(k for k in row if k.startswith("goal <="))]
+        assert mark == ("met" if _num(row["plan ms"]) <= 50 else "NOT met")
+
+
+def test_methods_tables_recomputed_from_the_plans(parts) -> None:
+    params = ScanParams()
+    table = method_table(parts, params, repeats=1, robot=False)
+    text = markdown(table, differences(table), repeats=1).splitlines()
+    rows, diffs = _tables(text)[:2]
+    assert {(r["part"], r["method"]) for r in rows} == {(p, m) for p in parts for m in METHODS}
+    mine = {}
+    for row in rows:
+        plan = make_plan(parts[row["part"]], params, row["method"])
+        scan, transit = _lengths(plan)
+        counts = _counts(plan)
+        mine[row["part"], row["method"]] = {**counts, "scan": scan, "transit": transit, "path": scan + transit}
+        for key, value in counts.items():
+            assert int(row[key].replace(",", "")) == value == plan_totals(plan)[key], (row["part"], row["method"], key)
+        _close(row["scan mm"], scan, 0)
+        _close(row["transit mm"], transit, 0)
+        _close(row["path mm"], scan + transit, 0)
+    assert len(diffs) == len(parts) * (len(METHODS) - 1)
+    for d in diffs:
+        alt, base = mine[d["part"], d["against"]], mine[d["part"], "article"]
+        assert int(d["regions"]) == alt["regions"] - base["regions"]
+        _close(d["path mm"], alt["path"] - base["path"], 0)
+        _close(d["path % of the article's"], 100.0 * (alt["path"] - base["path"]) / base["path"], 1)
+        _close(d["scan mm"], alt["scan"] - base["scan"], 0)
+        _close(d["transit mm"], alt["transit"] - base["transit"], 0)
+
+
+def test_perturbed_copies_are_rigid_motions_plus_jitter(parts) -> None:
+    part = parts["rotary"]
+    assert perturbed_part(part, 0) is part
+    jittered, moved = perturbed_part(part, 1), perturbed_part(part, 2)
+    assert np.array_equal(jittered.faces, part.faces) and np.array_equal(moved.faces, part.faces)
+    assert 0 < np.abs(jittered.vertices - part.vertices).max() < 1e-7  # 1e-9 mm sigma
+    i, j = np.random.default_rng(0).integers(0, len(part.vertices), size=(2, 200))
+    d0 = np.linalg.norm(part.vertices[i] - part.vertices[j], axis=1)
+    d1 = np.linalg.norm(moved.vertices[i] - moved.vertices[j], axis=1)
+    assert np.abs(d1 - d0).max() < 1e-6 and np.abs(moved.vertices - part.vertices).max() > 1e-3
+    np.testing.assert_array_equal(perturbed_part(part, 2).vertices, moved.vertices)  # the same copies every run
+
+
+def test_round_off_tables_show_each_copy_s_spread(parts) -> None:
+    """The report shows the spread over the copies (the choice made for k-means: its split of the
+    rotary part flips with a 1e-9 mm jitter, so no single run's sign is published)."""
+    subset, methods, copies = {"rotary": parts["rotary"]}, ("article", "kmeans", "box"), 3
+    rows, diffs = robustness(subset, methods, copies)
+    table, diff_table = _tables(robustness_lines(rows, diffs))
+    per_copy = {m: [] for m in methods}
+    for k in range(copies):
+        copy = perturbed_part(parts["rotary"], k)
+        for m in methods:
+            plan = make_plan(copy, ScanParams(), m)
+            scan, transit = _lengths(plan)
+            per_copy[m].append({**_counts(plan), "scan": scan, "transit": transit, "path": scan + transit})
+    for row in table:
+        got = per_copy[row["method"]]
+        for col, key in (("regions", "regions"), ("lines", "lines"), ("scan mm", "scan"), ("transit mm", "transit"),
+                         ("path mm", "path")):
+            values = [g[key] for g in got]
+            med, low, high = _spread(row[col])
+            _close(str(med), float(np.median(values)), 0)
+            _close(str(low), min(values), 0)
+            _close(str(high), max(values), 0)
+    for d in diff_table:
+        delta = [a["path"] - b["path"] for a, b in zip(per_copy[d["against"]], per_copy["article"], strict=True)]
+        med, low, high = _spread(d["path mm"])
+        _close(str(med), float(np.median(delta)), 0)
+        _close(str(low), min(delta), 0)
+        _close(str(high), max(delta), 0)
+        assert d["sign"] == sign(min(delta), max(delta))
+
+
+def test_sign_is_published_only_when_every_copy_agrees() -> None:
+    assert sign(6.0, 48.0) == "+" and sign(-470.0, -2.0) == "-"
+    assert sign(-470.0, 48.0) == "+/-"
+    assert sign(-1e-9, 1e-9) == "0"  # round-off below the shown mm is no sign
+    assert sign(-0.4, 3.0) == "+/-"  # -0.4 shows as -0: not above zero on every copy
