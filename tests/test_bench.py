@@ -41,7 +41,17 @@ def test_quick_bench_report(tmp_path: Path) -> None:
     assert set(parts) == {"airfoil", "rotary", "freeform"}
     assert parts["airfoil"]["regions"] == "1" and parts["airfoil"]["layers"] == "2"
     for row in parts.values():
-        assert float(row["plan ms (goal <= 50)"].replace(",", "")) > 0
+        assert float(row["plan ms"].replace(",", "")) > 0
+        assert row["goal <= 50 ms"] in ("met", "NOT met")
+    # Every goal carries its mark: a "goal" column holds one, a "Goal:" line ends with one.
+    marks = ("met", "NOT met", "not measured")
+    for table in tables:
+        for k, name in enumerate(table[0]):
+            if name.startswith("goal") and "(" not in name:
+                assert all(r[k] in marks for r in table[2:]), name
+    goal_lines = [line for line in text.splitlines() if line.startswith("- Goal:")]
+    assert len(goal_lines) >= 6
+    assert all(line.rstrip(".").endswith(marks) for line in goal_lines), goal_lines
     exponent = float(re.search(r"Fitted exponent.*\*\*([-0-9.]+)\*\*", text).group(1))
     assert 0.3 < exponent < 2.5
     assert "cores" in text and "Python" in text

@@ -202,3 +202,25 @@ def test_sign_is_published_only_when_every_copy_agrees() -> None:
     assert sign(-470.0, 48.0) == "+/-"
     assert sign(-1e-9, 1e-9) == "0"  # round-off below the shown mm is no sign
     assert sign(-0.4, 3.0) == "+/-"  # -0.4 shows as -0: not above zero on every copy
+
+
+def _scaling_row(facets: int, plan_ms: float, peak_mb: float) -> dict:
+    stages = {"segment": plan_ms / 2, "refine": plan_ms / 4}
+    return {"facets": facets, "plan_ms": plan_ms, "stages_ms": stages, "peak_mb": peak_mb, "before_plan_mb": peak_mb / 2,
+            "plan_rss_peak_mb": peak_mb / 4, "plan_peak_mb": peak_mb / 8}
+
+
+def test_scaling_goals_are_marked() -> None:
+    from workbench.bench.report import scaling_section
+
+    def goals(rows: list[dict]) -> list[str]:
+        return [line for line in scaling_section(rows) if line.startswith("- Goal:")]
+
+    quick = goals([_scaling_row(9_000, 80.0, 130.0), _scaling_row(104_000, 1_200.0, 260.0)])
+    assert len(quick) == 4
+    assert quick[0].endswith("1.20 s, NOT met.")  # 100k facets > 1 s
+    assert quick[1].endswith("no row in this run, not measured.") and quick[2].endswith("not measured.")
+    assert quick[3].endswith(", met.")  # exponent 1.11 <= 1.2
+    full = goals([_scaling_row(10_000, 70.0, 130.0), _scaling_row(1_000_000, 9_000.0, 2_100.0)])
+    assert full[0].endswith("no row in this run, not measured.")
+    assert full[1].endswith("9.00 s, met.") and full[2].endswith("2,100 MB (the whole process), NOT met.")

@@ -1,8 +1,10 @@
 """``workbench bench``: every benchmark in one place, one module per subject.
 
-- :mod:`workbench.bench.common`: medians, machine facts, formats, exponents, memory, real meshes.
+- :mod:`workbench.bench.common`: medians, machine facts, formats, the goal mark, exponents, memory,
+  real meshes.
 - :mod:`workbench.bench.planning`: planning time per part and stage, re-plans, scaling with facets.
 - :mod:`workbench.bench.methods`: the article against the alternative planners (table, plots).
+- :mod:`workbench.bench.robustness`: the planners on moved and jittered copies (median and spread).
 - :mod:`workbench.bench.simulator`: ray casting, programs simulated, hand-eye error.
 - :mod:`workbench.bench.robot`, :mod:`workbench.bench.browser`: the robot stages, the browser latency.
 - :mod:`workbench.bench.ik`: IK poses/s (closed form against DLS), collision checks/s, the robot

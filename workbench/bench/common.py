@@ -76,6 +76,23 @@ def rss_kb() -> float | None:
     return None
 
 
+def release_free_memory() -> None:
+    """Collect garbage and hand the allocator's free heap back to the system (glibc ``malloc_trim``;
+    nothing more elsewhere), so the resident size that follows counts live memory only."""
+    import ctypes
+    import ctypes.util
+    import gc
+
+    gc.collect()
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        if libc is not None and hasattr(libc, "malloc_trim"):
+            libc.malloc_trim(0)
+    except OSError:
+        pass
+
+
 def reset_peak_rss() -> bool:
     """Reset this process's peak resident memory (VmHWM) to its current size (Linux >= 4.0:
     /proc/self/clear_refs "5"); False where that is not possible (the peak then keeps what came before)."""

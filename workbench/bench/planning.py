@@ -9,7 +9,14 @@ import subprocess
 import sys
 import time
 
-from workbench.bench.common import median_ms, peak_rss_kb, reset_peak_rss, rss_kb, scaled_freeform
+from workbench.bench.common import (
+    median_ms,
+    peak_rss_kb,
+    release_free_memory,
+    reset_peak_rss,
+    rss_kb,
+    scaled_freeform,
+)
 from workbench.params import ScanParams
 
 
@@ -47,19 +54,18 @@ def plan_figures(part, params: ScanParams, repeats: int) -> dict:
 def _scaling_child(target: int, repeats: int) -> None:
     """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory.
 
-    Memory of planning alone: once the part is built, the process's peak RSS is reset to its current
-    size (:func:`reset_peak_rss`), so the peak after planning less the RSS before it is what planning
+    Memory of planning alone: once the part is built and the heap it freed handed back
+    (:func:`release_free_memory`), the process's peak RSS is reset to its current size
+    (:func:`reset_peak_rss`), so the peak after planning less the RSS before it is what planning
     added (``plan_rss_peak_mb``, None where the peak cannot be reset); ``plan_peak_mb`` is the
     planner's peak allocation seen by tracemalloc (numpy's buffers and Python objects, not C++
     libraries' own), one more untimed run; ``peak_mb`` is the whole process's peak, making the part
     included.
     """
-    import gc
-
     start = time.perf_counter()
     part = scaled_freeform(target)
     load_ms = (time.perf_counter() - start) * 1000.0
-    gc.collect()
+    release_free_memory()
     before_kb = rss_kb()
     made_peak_kb = peak_rss_kb()
     reset = reset_peak_rss() and before_kb is not None

@@ -230,9 +230,10 @@ def scaling_section(rows: list[dict]) -> list[str]:
         "## Scaling with facet count (the freeform patch refined; each size in a fresh process)",
         "",
         "Memory: *planning's peak RSS* is the process's peak while planning (peak reset once the part is built, "
-        "Linux clear_refs) less its resident size just before: what planning alone adds. The planner's peak "
+        "Linux clear_refs, after the heap freed by making it is handed back) less its resident size just before: "
+        "what planning alone adds. The planner's peak "
         "allocation is what tracemalloc sees (numpy buffers and Python objects, not C++ libraries' own). The "
-        "process peak includes making the part (refining the patch), which dominates it.",
+        "process peak includes making the part (refining the patch).",
         "",
         "| facets | plan ms | segment ms | refine ms | planning's peak RSS MB | planner's peak allocation MB "
         "(tracemalloc) | RSS before planning MB | process peak RSS MB (making the part included) |",
@@ -245,6 +246,10 @@ def scaling_section(rows: list[dict]) -> list[str]:
             f"| {mb(r['before_plan_mb'])} | {mb(r['peak_mb'])} |"
         )
     mem_exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_peak_mb"] for r in rows])
+    rss = [(r["facets"], r.get("plan_rss_peak_mb")) for r in rows]
+    rss_exponent = ""
+    if len(rss) >= 2 and all(mb is not None and mb > 0 for _, mb in rss):
+        rss_exponent = f"; of planning's peak RSS: {fitted_exponent(*map(list, zip(*rss, strict=True))):.2f}"
     goals = []
     for facets, goal_ms in GOAL_SCALING_MS.items():
         row = _nearest_row(rows, facets)
@@ -260,7 +265,7 @@ def scaling_section(rows: list[dict]) -> list[str]:
     return lines + [
         "",
         f"Fitted exponent of plan time against facets (log-log least squares): **{exponent:.2f}**; of the "
-        f"planner's peak allocation: {mem_exponent:.2f}.",
+        f"planner's peak allocation: {mem_exponent:.2f}{rss_exponent}.",
         "",
         *goals,
         "",
