@@ -224,3 +224,53 @@ def test_scaling_goals_are_marked() -> None:
     full = goals([_scaling_row(10_000, 70.0, 130.0), _scaling_row(1_000_000, 9_000.0, 2_100.0)])
     assert full[0].endswith("no row in this run, not measured.")
     assert full[1].endswith("9.00 s, met.") and full[2].endswith("2,100 MB (the whole process), NOT met.")
+
+
+def test_real_meshes_table_recomputed_from_the_plans(parts) -> None:
+    from workbench.bench.planning import real_parts
+    from workbench.bench.report import real_meshes_section
+
+    subset = {name: parts[name] for name in ("airfoil", "rotary")}
+    rows = real_parts(subset, ["empty.stl: holds no facets"], repeats=1)
+    (table,) = _tables(real_meshes_section(rows, "shared/parts-real"))
+    assert [r["file"] for r in table] == ["airfoil", "empty.stl", "rotary"]
+    assert table[1]["facets"] == "not planned: holds no facets"
+    for row in (table[0], table[2]):
+        plan = make_plan(subset[row["file"]], ScanParams())
+        scan, transit = _lengths(plan)
+        assert int(row["facets"]) == subset[row["file"]].facet_count and int(row["refined"]) == plan.mesh.facet_count
+        for key, value in _counts(plan).items():
+            assert int(row[key]) == value, key
+        _close(row["path mm"], scan + transit, 0)
+
+
+def test_machined_table_recomputed_from_the_plans(parts) -> None:
+    from workbench.bench.machined import (
+        EARLIER_PLANNERS,
+        bench_machined,
+        bench_machined_goal_lines,
+        bench_machined_lines,
+    )
+
+    rows = bench_machined([("rotary", parts["rotary"])], simulate=False)
+    (table,) = _tables(bench_machined_lines(rows))
+    (goals,) = _tables(bench_machined_goal_lines(rows))
+    mine = {}
+    for row in table:
+        plan = make_plan(parts["rotary"], ScanParams(), row["method"])
+        scan, transit = _lengths(plan)
+        mine[row["method"]] = scan + transit
+        counts = _counts(plan)
+        assert (int(row["regions"]), int(row["lines"])) == (counts["regions"], counts["lines"])
+        _close(row["scan mm"], scan, 0)
+        _close(row["transit mm"], transit, 0)
+        _close(row["path mm"], scan + transit, 0)
+        _close(row["transit/scan"], transit / scan, 2)
+        if row["method"] == "views":
+            views = (scan, transit)
+    (goal,) = goals
+    keys = list(goal)
+    assert goal[keys[1]] == ("met" if views[1] <= views[0] else "NOT met")
+    assert goal[keys[2]] == goal[keys[3]] == "not measured"  # no simulation here
+    ratio = mine["views"] / min(mine[m] for m in EARLIER_PLANNERS)
+    assert goal[keys[4]] == f"{ratio:.2f} x: " + ("met" if ratio <= 0.8 else "NOT met")

@@ -272,6 +272,28 @@ def scaling_section(rows: list[dict]) -> list[str]:
     ]
 
 
+def real_meshes_section(rows: list[tuple[str, dict | str]], folder: str) -> list[str]:
+    """The real meshes' table of :func:`workbench.bench.planning.real_parts` rows (a row's message
+    where the mesh could not be loaded or planned); ``folder`` names where they came from."""
+    lines = [
+        "",
+        f"## Real meshes ({folder}, each scaled so its largest extent is {REAL_PART_SIZE_MM:.0f} mm)",
+        "",
+        "| file | facets | refined | regions | layers | lines | viewpoints | path mm | plan ms |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, fig in rows:
+        if isinstance(fig, str):
+            lines.append(f"| {name} | not planned: {fig} | | | | | | | |")
+            continue
+        t = fig["totals"]
+        lines.append(
+            f"| {name} | {fig['facets']} | {fig['refined']} | {t['regions']} | {t['layers']} | {t['lines']} "
+            f"| {t['viewpoints']} | {_fmt(t['path_length_mm'], 0)} | {_fmt(fig['plan_ms'])} |"
+        )
+    return lines
+
+
 def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None,
               progress: Progress = no_progress) -> str:
     """Run the benchmark, write the markdown report to ``out`` and return it.
@@ -326,24 +348,8 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     lines += ["", *ordering_section(quick)]
 
     real = [] if quick else real_parts(real_parts_loaded, real_notes, 5)
-    real_folder = f"{real_meshes.parent.name}/{real_meshes.name}" if real_meshes else ""
     if real:
-        lines += [
-            "",
-            f"## Real meshes ({real_folder}, each scaled so its largest extent is {REAL_PART_SIZE_MM:.0f} mm)",
-            "",
-            "| file | facets | refined | regions | layers | lines | viewpoints | path mm | plan ms |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for name, fig in real:
-            if isinstance(fig, str):
-                lines.append(f"| {name} | not planned: {fig} | | | | | | | |")
-                continue
-            t = fig["totals"]
-            lines.append(
-                f"| {name} | {fig['facets']} | {fig['refined']} | {t['regions']} | {t['layers']} | {t['lines']} "
-                f"| {t['viewpoints']} | {_fmt(t['path_length_mm'], 0)} | {_fmt(fig['plan_ms'])} |"
-            )
+        lines += real_meshes_section(real, f"{real_meshes.parent.name}/{real_meshes.name}")
 
     targets = [10_000, 100_000] if quick else [10_000, 100_000, 300_000, 1_000_000]
     rows = scaling(targets, 1 if quick else 3)
