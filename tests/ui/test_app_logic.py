@@ -18,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from ui_support import PARTS, far_cell, plate_stl
+from ui_support import PARTS, block_step, far_cell, plate_stl
 
 from workbench.export.csv import ROBOT_CSV_COLUMNS
 from workbench.export.outputs import program_files
@@ -193,22 +193,42 @@ def test_good_upload_replans(app):
     assert app.wait_idle(30) and app.plan.part.name == "rotary"
 
 
-def test_step_upload_plans_with_faces(app):
-    pytest.importorskip("OCP")
-    bd = pytest.importorskip("build123d")
+def test_step_upload_plans_with_faces_and_colours_by_face_type(app):
     from workbench.cad.faces import face_type_colours
-    from workbench.machined_step import cad_bytes
+    from workbench.ui.controls import FACE_TYPE_CHOICE
 
-    with bd.BuildPart() as p:
-        bd.Box(120, 80, 30)
-        with bd.Locations((30, 0, 15)):
-            bd.Hole(5, 30)
-    assert app.load_upload("block.step", cad_bytes(p.part, "step", "INCH"))
+    data = block_step("INCH")
+    assert FACE_TYPE_CHOICE not in app.controls.colour_mode.options  # the airfoil is a mesh: no faces
+    assert app.load_upload("block.step", data)
     assert app.wait_idle(60)
     part = app.plan.part
     assert part.name == "block" and part.brep is not None and part.units == "in"
     assert np.allclose(part.extents_mm, [120, 80, 30], atol=1e-6)
     assert app.plan.mesh.face_id is not None and face_type_colours(part).shape == (part.facet_count, 3)
+    info = app.controls.part_info.content
+    assert "(upload, in)" in info and "STEP: unit inch from the file" in info and "B-rep faces (" in info
+    # Colour by face type: the part's triangles by their face's type, the hole wall and the blends marked.
+    assert FACE_TYPE_CHOICE in app.controls.colour_mode.options
+    app.controls.colour_mode.value = FACE_TYPE_CHOICE
+    assert app.controls.colour_by() == "face"
+    sent = app.scene.sent_mesh
+    assert len(sent.triangles) == part.facet_count
+    faces = np.asarray(part.brep.face_id)
+    hole = np.all(sent.colours == draw.HOLE_WALL_COLOUR, axis=1)
+    blend = np.all(sent.colours == draw.BLEND_COLOUR, axis=1)
+    assert hole.any() and blend.any() and len(np.unique(faces[hole])) == 1 and len(np.unique(faces[blend])) == 4
+    plain = ~(hole | blend)
+    assert np.array_equal(sent.colours[plain], face_type_colours(part)[plain])
+    legend = app.controls.legend.content
+    assert "Colours by B-rep face type" in legend and "plane (6 faces)" in legend
+    assert "hole wall: too deep to see to its bottom (1 cylinder face)" in legend
+    assert "blend: fillet, round or chamfer (4 cylinder faces)" in legend and "not scanned" not in legend
+    assert app.session().colour_by == "face"
+    # A mesh part has no faces: the mode is not offered and the part is coloured by region.
+    app.controls.part.value = "rotary"
+    assert app.wait_idle(30) and app.plan.part.name == "rotary"
+    assert FACE_TYPE_CHOICE not in app.controls.colour_mode.options and app.controls.colour_by() == "region"
+    assert "Colours by region" in app.controls.legend.content
 
 
 @pytest.mark.parametrize(
@@ -373,7 +393,7 @@ def test_session_round_trip(make_app):
     a.controls.theta_t.value = 35.0
     a.controls.step.value = 2.5
     a.controls.rate.value = 300.0
-    a.controls.colour_by_layer.value = True
+    a.controls.colour_mode.value = "depth layer"
     assert a.wait_idle(30)
     data = a.save_session()
     assert a.downloads[-1][0] == "workbench-session.json"
@@ -399,7 +419,7 @@ def test_session_round_trip(make_app):
     assert params_of(a) == {"theta_t_deg": 35.0, "scan_width_mm": 100.0, "depth_of_field_mm": 100.0,
                             "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0, "min_region_mm2": 0.0,
                             "skip_facets": (), "only_facets": ()}
-    assert a.controls.colour_by_layer.value is True
+    assert a.controls.colour_mode.value == "depth layer"
 
     # A fresh server never saw that upload: the session embeds it (compressed), so it loads there too.
     assert "embedded" in json.loads(data)["part"]
@@ -457,7 +477,7 @@ def test_benchmark_session_and_bad_session_files(app):
 def test_colour_toggle_and_visibility(app):
     app.controls.part.value = "rotary"
     assert app.wait_idle(30)
-    app.controls.colour_by_layer.value = True
+    app.controls.colour_mode.value = "depth layer"
     assert "Colours by layer" in app.controls.legend.content
     assert "region 1" in app.controls.legend.content  # rotary: 2 regions, one layer each
     app.controls.show_viewpoints.value = False
@@ -469,7 +489,7 @@ def test_colour_toggle_and_visibility(app):
     assert app.scene.robot_root.visible is False
     app.controls.show_cell.value = False
     assert app.scene.handles["/cell/table"].visible is False
-    app.controls.colour_by_layer.value = False
+    app.controls.colour_mode.value = "region"
     assert "Colours by region" in app.controls.legend.content
 
 

@@ -41,3 +41,21 @@ def far_cell():
     return load_cell().replace(table_size_mm=[2400.0, 800.0, 590.0],
                                T_base_table=make_pose(np.eye(3), [2300.0, 0.0, 295.0]),
                                T_base_part=make_pose(np.eye(3), [3300.0, 0.0, 600.0]))
+
+
+def block_step(unit: str = "MM") -> bytes:
+    """A 120 x 80 x 30 mm block as STEP bytes (``unit``: the file's length unit, MM or INCH) with
+    rounded top edges (four blends) and a 10 mm hole through it (a hole wall): build123d's
+    B-rep, written by ``workbench.machined_step.cad_bytes``. Skips the test without build123d."""
+    import pytest
+
+    pytest.importorskip("OCP")
+    bd = pytest.importorskip("build123d")
+    from workbench.machined_step import cad_bytes
+
+    with bd.BuildPart() as p:
+        bd.Box(120, 80, 30)
+        bd.fillet(p.edges().group_by(bd.Axis.Z)[-1], 4)
+        with bd.Locations((30, 0, 15)):
+            bd.Hole(5, 30)
+    return cad_bytes(p.part, "step", unit)

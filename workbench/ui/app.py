@@ -127,7 +127,7 @@ class WorkbenchApp:
         self.controls: Controls = build_controls(
             self.server.gui, part_options=self.library.options(), part_label=ref.label, units=units,
             max_upload_mb=self.max_upload_mb, placement=self.default_placement.values(),
-            robot_enabled=self.robot_enabled,
+            robot_enabled=self.robot_enabled, face_types=part.brep is not None,
         )
         self._wire(self.controls)
         self.roles = install_roles(self.server, self.controls, present, presenter_key)
@@ -333,7 +333,7 @@ class WorkbenchApp:
         return True
 
     def load_upload(self, name: str, content: bytes, client: viser.ClientHandle | None = None) -> bool:
-        """An uploaded mesh file: check, parse in the panel's units, plan. False (and a
+        """An uploaded mesh or CAD file: check, parse in the panel's units, plan. False (and a
         notification) if it is refused; the current part and plan stay."""
         try:
             part, ref = self.library.upload(name, content, str(self.controls.units.value))
@@ -443,7 +443,7 @@ class WorkbenchApp:
             c.rate.value = s.params["rate_hz"]
             c.units.value = s.units
             c.method.value = s.method
-            c.colour_by_layer.value = s.colour_by == "layer"
+            c.set_colour_by(s.colour_by, part.brep is not None)
             if s.placement is not None:
                 for field, v in s.placement.items():
                     c.placement(field).value = v
@@ -471,7 +471,7 @@ class WorkbenchApp:
         c.part.on_update(g(self._on_part_choice))
         c.units.on_update(g(lambda e: self._reload_in_units(str(c.units.value), e.client)))
         c.upload.on_upload(g(lambda e: self.load_upload(e.target.value.name, e.target.value.content, e.client)))
-        c.colour_by_layer.on_update(g(lambda e: self.display.redraw_colours()))
+        c.colour_mode.on_update(g(lambda e: self.display.redraw_colours()))
         for flag in (c.show_axes, c.show_rectangles, c.show_lines, c.show_viewpoints, c.show_moves,
                      c.show_robot, c.show_cell, c.show_cloud):
             flag.on_update(g(lambda e: self.scene.apply_visibility()))
@@ -539,6 +539,7 @@ class WorkbenchApp:
             if tuple(dropdown.options) != options:
                 dropdown.options = options
             dropdown.value = ref.label
+            self.controls.offer_face_types(part.brep is not None)  # a mesh part has no B-rep faces
         self.presenter.render_part_info()
         if changed:
             self.display.frame_pending = True

@@ -15,6 +15,7 @@ from viser._gui_handles import GuiProgressBarHandle
 
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
+from workbench.part import CAD_SUFFIXES, MESH_SUFFIXES, SUPPORTED_SUFFIXES
 from workbench.plan.alternatives import METHODS
 from workbench.ui.cellscene import PLACEMENT_FIELDS
 from workbench.ui.panels import COVERAGE_PLOT_EMPTY, CYCLE_PLOT_EMPTY, ROBOT_NOT_RUN, ROBOT_RUNNING
@@ -51,6 +52,12 @@ RATE_RANGE = (1.0, 100_000.0)
 #: Placement field -> the Controls attribute of its handle.
 PLACEMENT_CONTROLS = {"x_mm": "place_x", "y_mm": "place_y", "z_mm": "place_z", "rz_deg": "place_rz"}
 EXPORTS = ("mod", "csv", "json", "zip")
+#: What the part upload accepts: every file type the reader takes (meshes, STEP and IGES).
+UPLOAD_ACCEPT = ",".join(SUPPORTED_SUFFIXES)
+#: The colour modes of the Display folder's dropdown: its label -> the mode the drawing takes.
+COLOUR_CHOICES = {"region": "region", "depth layer": "layer", "B-rep face type": "face"}
+#: The label of the face-type mode: offered only while the part has B-rep faces (STEP, IGES).
+FACE_TYPE_CHOICE = "B-rep face type"
 
 
 @dataclass(frozen=True)
@@ -94,7 +101,7 @@ class Controls:
     place_status: viser.GuiMarkdownHandle
     placement_info: viser.GuiMarkdownHandle
     # Display
-    colour_by_layer: viser.GuiCheckboxHandle
+    colour_mode: viser.GuiDropdownHandle
     legend: viser.GuiMarkdownHandle
     show_axes: viser.GuiCheckboxHandle
     show_rectangles: viser.GuiCheckboxHandle
@@ -144,14 +151,33 @@ class Controls:
         return getattr(self, f"export_{what}")
 
     def colour_by(self) -> str:
-        """'layer' or 'region': how the panel asks the part to be coloured."""
-        return "layer" if self.colour_by_layer.value else "region"
+        """'region', 'layer' or 'face': how the panel asks the part to be coloured."""
+        return COLOUR_CHOICES.get(str(self.colour_mode.value), "region")
+
+    def offer_face_types(self, available: bool) -> None:
+        """Offer the face-type colouring only for a part with B-rep faces (a mesh file has none):
+        without them the mode falls back to region. Call inside ``quiet()``."""
+        options = colour_options(available)
+        if tuple(self.colour_mode.options) != options:
+            self.colour_mode.options = options  # viser resets a value no longer offered to the first
+
+    def set_colour_by(self, mode: str, faces_available: bool) -> None:
+        """Show colour mode ``mode`` ('region', 'layer', 'face'; 'face' only with B-rep faces, else
+        'region'). Call inside ``quiet()``."""
+        self.offer_face_types(faces_available)
+        label = next((k for k, v in COLOUR_CHOICES.items() if v == mode), "region")
+        self.colour_mode.value = label if label in self.colour_mode.options else "region"
 
     def scan_values(self) -> dict[str, float]:
         """The ScanParams values the panel shows now (sliders and the profile rate)."""
         values = {field: float(self.slider(field).value) for field in SLIDERS}
         values["rate_hz"] = float(self.rate.value)
         return values
+
+
+def colour_options(faces_available: bool) -> tuple[str, ...]:
+    """The colour dropdown's labels: the face-type mode only when the part has B-rep faces."""
+    return tuple(k for k in COLOUR_CHOICES if faces_available or k != FACE_TYPE_CHOICE)
 
 
 def check_session(s: Session) -> Session:
@@ -188,9 +214,10 @@ def _plot(gui: viser.GuiApi, title: str, x_label: str, y_label: str, y_range: tu
 
 def build_controls(
     gui: viser.GuiApi, *, part_options: tuple[str, ...], part_label: str, units: str, max_upload_mb: float,
-    placement: dict[str, float], robot_enabled: bool,
+    placement: dict[str, float], robot_enabled: bool, face_types: bool = False,
 ) -> Controls:
-    """Add every folder and control to ``gui`` (no callbacks yet) and return their handles."""
+    """Add every folder and control to ``gui`` (no callbacks yet) and return their handles.
+    ``face_types``: the first part has B-rep faces (the face-type colouring is offered)."""
     d = ScanParams()
     h: dict[str, Any] = {}
     with gui.add_folder("Legend"):  # first, so the page opens on it
@@ -203,8 +230,10 @@ def build_controls(
         h["part"] = gui.add_dropdown("Part", part_options, initial_value=part_label)
         h["units"] = gui.add_dropdown("Units (uploads)", tuple(UNIT_TO_MM), initial_value=units,
                                       hint="length unit of uploaded files")
-        h["upload"] = gui.add_upload_button(f"Upload STL (max {max_upload_mb:g} MB)", mime_type=".stl",
-                                            icon=viser.Icon.UPLOAD)
+        h["upload"] = gui.add_upload_button(f"Upload STL, STEP or IGES (max {max_upload_mb:g} MB)",
+                                            mime_type=UPLOAD_ACCEPT, icon=viser.Icon.UPLOAD,
+                                            hint="meshes: " + ", ".join(MESH_SUFFIXES) + "; CAD (units from the "
+                                            "file, B-rep faces kept): " + ", ".join(CAD_SUFFIXES))
         h["part_info"] = gui.add_markdown("")
     with gui.add_folder("Scanner and method"):
         for s in list(SLIDERS.values())[:-1]:
@@ -240,7 +269,9 @@ def build_controls(
         h["place_status"] = gui.add_markdown("")
         h["placement_info"] = gui.add_markdown("")
     with gui.add_folder("Display"):
-        h["colour_by_layer"] = gui.add_checkbox("Colour by depth layer", False)
+        h["colour_mode"] = gui.add_dropdown("Colour the part by", colour_options(face_types), initial_value="region",
+                                            hint="B-rep face type: offered for parts read from STEP or IGES "
+                                            "(a mesh file such as STL has no faces)")  # fmt: skip
         h["show_axes"] = gui.add_checkbox("Region axes", True)
         h["show_rectangles"] = gui.add_checkbox("Layer rectangles", True)
         h["show_lines"] = gui.add_checkbox("Scan lines", True)

@@ -48,7 +48,11 @@ DISPLAY_VIEWPOINT_LIMIT = 100_000
 #: Display-only speed of approach/retract/transit moves for the animation (the robot stage will
 #: give real timing): mm/s.
 TRANSIT_SPEED_MM_S = 250.0
-COLOUR_MODES = ("region", "layer")
+#: How the part can be coloured: by region, by depth layer, by B-rep face type (STEP/IGES parts).
+COLOUR_MODES = ("region", "layer", "face")
+#: Face-type mode: the roles of ``workbench.cad.faces.classify_faces`` drawn over the type colours.
+HOLE_WALL_COLOUR = (120, 0, 30)  # dark crimson: a hole wall the fan cannot see to its bottom
+BLEND_COLOUR = (0, 200, 200)  # teal: a fillet, round or conical chamfer
 KIND_SCAN = KINDS.index("scan")
 
 
@@ -110,9 +114,14 @@ def layer_colour_ids(plan: Plan) -> np.ndarray:
 
 
 def coloured_mesh(plan: Plan, colour_by: str = "region") -> ColouredMesh:
-    """The part coloured by region (refined facets) or by depth layer (layer pieces); excluded grey."""
+    """The part coloured by region (refined facets), by depth layer (layer pieces), excluded grey,
+    or by B-rep face type (``face_type_mesh``; by region for a part without B-rep faces)."""
     if colour_by not in COLOUR_MODES:
         raise ValueError(f"colour_by must be one of {COLOUR_MODES}, got {colour_by!r}")
+    if colour_by == "face":
+        if plan.part.brep is not None:
+            return face_type_mesh(plan)
+        colour_by = "region"
     mesh, seg = plan.mesh, plan.segmentation
     layers = plan.layers.layers
     note = ""
@@ -145,6 +154,49 @@ def coloured_mesh(plan: Plan, colour_by: str = "region") -> ColouredMesh:
     part_id = np.where(first_child >= 0, facet_id[np.maximum(first_child, 0)], -1)
     note = f"drawn with the part's {part.facet_count:,} facets (the refined mesh has {mesh.facet_count:,})"
     return ColouredMesh(part.vertices[part.faces], palette_array(part_id), legend, note)
+
+
+def _faces(n: int, kind: str = "") -> str:
+    """'1 face', '3 faces', '1 cylinder face'."""
+    return f"{int(n)} {kind + ' ' if kind else ''}face{'' if int(n) == 1 else 's'}"
+
+
+def face_type_mesh(plan: Plan) -> ColouredMesh:
+    """The part's own triangles by their B-rep face's type (``cad.brep.FACE_TYPE_RGB``), hole walls
+    and blends (``cad.faces.classify_faces`` under the plan's parameters) in their own colours;
+    legend rows for the types and roles present, with face counts. Needs ``plan.part.brep``."""
+    from workbench.cad.faces import (
+        BLEND,
+        FACE_TYPE_RGB,
+        FACE_TYPES,
+        HOLE_WALL,
+        FaceRules,
+        classify_faces,
+        face_geometry,
+        face_type_colours,
+    )
+
+    part = plan.part
+    brep = part.brep
+    if brep is None:
+        raise ValueError(f"{part.name} has no B-rep faces (read from a mesh file): colour it by region")
+    role = classify_faces(face_geometry(part.vertices, part.faces, brep), brep, FaceRules.from_params(plan.params))
+    colours = face_type_colours(part).copy()
+    triangle_role = role[np.asarray(brep.face_id)]
+    colours[triangle_role == HOLE_WALL] = HOLE_WALL_COLOUR
+    colours[triangle_role == BLEND] = BLEND_COLOUR
+    used = np.unique(np.asarray(brep.face_id))  # faces that kept triangles through cleaning
+    types, roles = np.asarray(brep.types)[used], role[used]
+    marked = (roles == HOLE_WALL) | (roles == BLEND)
+    legend = [(f"{FACE_TYPES[t]} ({_faces(n)})", tuple(int(c) for c in FACE_TYPE_RGB[t]))
+              for t, n in zip(*np.unique(types[~marked], return_counts=True), strict=True)]  # fmt: skip
+    for code, colour, what in ((HOLE_WALL, HOLE_WALL_COLOUR, "hole wall: too deep to see to its bottom"),
+                               (BLEND, BLEND_COLOUR, "blend: fillet, round or chamfer")):  # fmt: skip
+        n = int(np.count_nonzero(roles == code))
+        if n:
+            kinds = ", ".join(sorted({FACE_TYPES[t] for t in types[roles == code]}))
+            legend.append((f"{what} ({_faces(n, kinds)})", colour))
+    return ColouredMesh(part.vertices[part.faces], colours, tuple(legend))
 
 
 # ------------------------------------------------------------------------------------------ axes, rectangles

@@ -60,14 +60,21 @@ def status_text(
 
 
 def part_info_text(part: Part, ref: PartRef, scan_width_mm: float = 100.0, reach_mm: float | None = None) -> str:
-    """The part's name, origin, facet count, extents (mm) and reading warnings."""
+    """The part's name, origin, facet count, extents (mm), its B-rep faces (STEP/IGES) and reading warnings."""
     ext = " x ".join(f"{e:.0f}" for e in part.extents_mm)
-    lines = [
-        f"**{part.name}** ({ref.kind}{', ' + ref.units if ref.kind != 'benchmark' else ''}): "
-        f"{part.facet_count:,} facets, {ext} mm",
-    ]
+    brep = part.brep
+    units = "" if ref.kind == "benchmark" else ", " + (part.units if brep is not None else ref.units)
+    lines = [f"**{part.name}** ({ref.kind}{units}): {part.facet_count:,} facets, {ext} mm"]
+    if brep is not None:
+        from workbench.cad.faces import FACE_TYPES
+
+        kinds, counts = np.unique(np.asarray(brep.types)[np.unique(np.asarray(brep.face_id))], return_counts=True)
+        by_type = ", ".join(f"{n} {FACE_TYPES[k]}" for k, n in zip(kinds, counts, strict=True))
+        lines.append(f"- {brep.source_format}: unit {(brep.file_unit or part.units).lower()} from the file (the "
+                     f"Units choice applies to mesh files); {int(counts.sum())} B-rep faces ({by_type}), shown "
+                     "by Display: Colour the part by B-rep face type")  # fmt: skip
     lines += [f"- {w}" for w in part.report.warnings]
-    hint = units_hint(part.extents_mm, scan_width_mm, reach_mm)
+    hint = "" if brep is not None else units_hint(part.extents_mm, scan_width_mm, reach_mm)
     if hint:
         lines.append(f"- **units?** {hint}")
     return "\n".join(lines)
@@ -203,14 +210,20 @@ def robot_info_text(
     return "\n\n".join(md)
 
 
+#: The legend's heading per colour mode.
+LEGEND_HEADINGS = {"region": "region", "layer": "layer", "face": "B-rep face type", "coverage": "coverage"}
+
+
 def legend_text(mesh: draw.ColouredMesh, mode: str) -> str:
-    """The colour legend of the part mesh (by ``mode``: region, layer or coverage) and the fixed colours."""
-    rows = [f"**Colours by {mode}**", ""]
+    """The colour legend of the part mesh (by ``mode``: region, layer, face or coverage) and the fixed colours."""
+    rows = [f"**Colours by {LEGEND_HEADINGS.get(mode, mode)}**", ""]
     entries = [f"{_swatch(c)} {label}" for label, c in mesh.legend[:LEGEND_ENTRIES]]
     if len(mesh.legend) > LEGEND_ENTRIES:
         entries.append(f"... and {len(mesh.legend) - LEGEND_ENTRIES} more (the palette repeats)")
-    fixed = [
+    fixed = [] if mode == "face" else [  # by face type every face shows its type, scanned or not
         (draw.EXCLUDED_GREY, "not scanned: fixture-facing, or left out by the region choice"),
+    ]
+    fixed += [
         (draw.MOVE_COLOUR, "approach/retract/transit (dashed)"),
         (draw.VIEWPOINT_COLOUR, "viewpoints"),
         (draw.LASER_COLOUR, "laser fan; pale: depth-of-field window"),

@@ -283,6 +283,7 @@ class SceneDrawer:
         with self.state.lock:
             shown = self.state.plan is plan
         self.draw_mesh(plan, mode, self.shown_coverage() if shown else None)
+        mode = "layer" if mode == "layer" else "region"  # rectangles and lines: by face type, their region's colour
         if self._changed("axes", (plan.segmentation, plan.mesh)):
             arrows = draw.region_axes(plan)
             self.segments("/part/axes", arrows.shafts, arrows.colours, 3.0, c.show_axes.value)
@@ -326,9 +327,15 @@ class SceneDrawer:
         return self.stride_note
 
     def draw_mesh(self, plan: Plan, mode: str, coverage: Any | None = None) -> None:
-        """The part by region or layer (``mode``), or by ``coverage`` when given; updates the legend."""
+        """The part by region, layer or B-rep face type (``mode``; a part without faces by region), or
+        by ``coverage`` when given; updates the legend."""
+        if mode == "face" and plan.part.brep is None:
+            mode = "region"
         shown = "coverage" if coverage is not None else mode
-        if not self._changed("mesh", (plan.mesh, plan.segmentation, plan.layers, shown, coverage if coverage is not None else 0)):
+        p = plan.params  # the face roles (hole walls, blends) follow theta_T, H, h and w
+        rules = (p.theta_t_deg, p.standoff_mm, p.depth_of_field_mm, p.scan_width_mm) if shown == "face" else ()
+        key = (plan.mesh, plan.segmentation, plan.layers, shown, coverage if coverage is not None else 0, *rules)
+        if not self._changed("mesh", key):
             return
         cm = draw.coverage_mesh(plan, coverage) if coverage is not None else draw.coloured_mesh(plan, mode)
         self.controls.legend.content = legend_text(cm, shown)

@@ -159,10 +159,12 @@ def session_from_json(data: bytes | str) -> Session:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise SessionError(f"the session's parameter {key} must be a number, got {v!r}")
         values[key] = float(v)
-    colour_by = doc.get("colour_by", "region")
-    if colour_by not in ("region", "layer"):
-        colour_by = "region"
     from workbench.plan.alternatives import METHODS
+    from workbench.ui.draw import COLOUR_MODES
+
+    colour_by = doc.get("colour_by", "region")
+    if colour_by not in COLOUR_MODES:
+        colour_by = "region"
 
     method = doc.get("method", "article")
     if method not in METHODS:
