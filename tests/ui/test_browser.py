@@ -19,9 +19,11 @@ import time
 from pathlib import Path
 
 import pytest
-from ui_support import PARTS, REPO, far_cell, free_port, plate_stl
+from ui_support import PARTS, REPO, block_step, far_cell, free_port, plate_stl, sheet_step
 
 from workbench.export.csv import ROBOT_CSV_COLUMNS
+from workbench.ui import draw
+from workbench.ui.controls import FACE_TYPE_CHOICE, UPLOAD_ACCEPT
 
 CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.exists():
@@ -35,6 +37,7 @@ LAUNCH_ARGS = [
 TIMEOUT_MS = 60_000
 SCREENSHOT = REPO / "docs" / "screenshot.png"
 CSV_HEADER = list(ROBOT_CSV_COLUMNS)  # the robot program: the core columns, then joints and flags
+PART_UPLOAD = f"input[type=file][accept='{UPLOAD_ACCEPT}']"  # meshes, STEP and IGES
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +167,7 @@ def test_fifty_quick_key_presses_end_with_the_last_value(app, page):
 
 
 def test_stl_upload_replans(app, page):
-    page.locator("input[type=file][accept='.stl']").set_input_files(str(PARTS / "rotary.stl"))
+    page.locator(PART_UPLOAD).set_input_files(str(PARTS / "rotary.stl"))
     page.get_by_text(re.compile(r"^rotary \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()
     # The part is set (and its name shown) a moment before its plan is requested: wait for its plan.
     wait_for(lambda: app.plan is not None and app.plan.part is app.part and app.wait_idle(0.1),
@@ -197,7 +200,7 @@ def test_accept_and_export_download_csv(app, page, tmp_path):
 def test_bad_upload_shows_a_notification(app, page):
     plan = app.plan
     close_notifications(page)
-    page.locator("input[type=file][accept='.stl']").set_input_files(
+    page.locator(PART_UPLOAD).set_input_files(
         files=[{"name": "bad.stl", "mimeType": "model/stl", "buffer": b"this is a text file, not a mesh\n"}]
     )
     page.get_by_text("Upload refused").wait_for()
@@ -246,6 +249,50 @@ def test_simulate_scan_shows_the_coverage(app, page):
     assert "/cloud" in app._handles
 
 
+def test_step_upload_plans_and_colours_by_face_type(app, page):
+    assert ".step" in UPLOAD_ACCEPT and ".igs" in UPLOAD_ACCEPT
+    data = block_step("MM")
+    close_notifications(page)
+    page.locator(PART_UPLOAD).set_input_files(files=[{"name": "block.step", "mimeType": "model/step", "buffer": data}])
+    page.get_by_text("STEP: unit millimetre from the file", exact=False).first.wait_for()
+    wait_for(lambda: app.plan is not None and app.plan.part is app.part and app.wait_idle(0.1),
+             timeout=60, what="the plan of the STEP upload")
+    part = app.plan.part
+    assert part.name == "block" and part.brep is not None and app.part_ref.kind == "upload"
+    page.get_by_text(re.compile(r"^block \([0-9,]+ facets, [0-9,]+ refined")).first.wait_for()  # the summary
+    assert app.controls.colour_by() == "region" and FACE_TYPE_CHOICE in app.controls.colour_mode.options
+    before = app.scene.sent_mesh
+    # The colour dropdown in the page: pick the face-type mode.
+    page.get_by_label("Colour the part by").click()
+    page.get_by_role("option", name=FACE_TYPE_CHOICE).click()
+    wait_for(lambda: app.controls.colour_by() == "face" and app.scene.sent_mesh is not before,
+             what="the part coloured by face type")
+    sent = app.scene.sent_mesh
+    assert len(sent.triangles) == part.facet_count  # the part's own triangles, one colour per B-rep face
+    by_face = {tuple(c) for c in sent.colours}
+    assert draw.HOLE_WALL_COLOUR in by_face and draw.BLEND_COLOUR in by_face and len(by_face) == 3
+    page.get_by_text("Colours by B-rep face type").first.wait_for()
+    page.get_by_text("hole wall: too deep to see to its bottom (1 cylinder face)", exact=False).first.wait_for()
+    page.get_by_text("blend: fillet, round or chamfer (4 cylinder faces)", exact=False).first.wait_for()
+
+
+def test_bad_step_uploads_are_refused_and_the_part_stays(app, page):
+    plan, part = app.plan, app.part
+    assert part.brep is not None  # the STEP block of the test before
+    good = block_step("MM")
+    for name, content, why in [("half.step", good[: len(good) // 2], "corrupt|no shape"),
+                               ("sheet.step", sheet_step(), r"sheet.step holds no solid \(")]:  # fmt: skip
+        close_notifications(page)
+        page.locator(PART_UPLOAD).set_input_files(files=[{"name": name, "mimeType": "model/step", "buffer": content}])
+        page.get_by_text("Upload refused").wait_for()
+        page.get_by_text(re.compile(why)).first.wait_for()
+        assert app.wait_idle(30) and app.plan is plan and app.part is part
+        note = app.notifications[-1]
+        assert note.title == "Upload refused" and re.search(why, note.body) and "Traceback" not in note.body
+        assert note.body.endswith("The current part and plan are kept.")
+    assert app.controls.colour_by() == "face"  # the STEP part (and its colouring) stays
+
+
 def test_upload_places_the_part_automatically(browser, tmp_path):
     """An upload the cell's placement cannot reach (the part's default at the far end of a long
     table): the part moves to the chosen placement and the summary shows every line exported."""
@@ -261,7 +308,7 @@ def test_upload_places_the_part_automatically(browser, tmp_path):
         try:
             stl = tmp_path / "plate.stl"
             stl.write_bytes(plate_stl(width=100.0))
-            page.locator("input[type=file][accept='.stl']").set_input_files(str(stl))
+            page.locator(PART_UPLOAD).set_input_files(str(stl))
             # The upload is the current part a moment before its plan is requested: wait for its plan.
             wait_for(lambda: app.part.name == "plate" and app.plan is not None and app.plan.part is app.part
                      and app.wait_idle(0.1) and app.program is not None,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import socket
 from pathlib import Path
 
@@ -50,7 +51,14 @@ def block_step(unit: str = "MM") -> bytes:
     import pytest
 
     pytest.importorskip("OCP")
-    bd = pytest.importorskip("build123d")
+    pytest.importorskip("build123d")
+    return _block_step(unit)
+
+
+@functools.lru_cache(maxsize=4)
+def _block_step(unit: str) -> bytes:
+    import build123d as bd
+
     from workbench.machined_step import cad_bytes
 
     with bd.BuildPart() as p:
@@ -59,3 +67,14 @@ def block_step(unit: str = "MM") -> bytes:
         with bd.Locations((30, 0, 15)):
             bd.Hole(5, 30)
     return cad_bytes(p.part, "step", unit)
+
+
+def sheet_step() -> bytes:
+    """A STEP file holding one 50 x 30 mm face and no solid (build123d). Skips without build123d."""
+    import pytest
+
+    pytest.importorskip("OCP")
+    bd = pytest.importorskip("build123d")
+    from workbench.machined_step import cad_bytes
+
+    return cad_bytes(bd.Face(bd.Rectangle(50, 30).wires()[0]), "step")
