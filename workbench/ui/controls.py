@@ -20,7 +20,7 @@ from workbench.plan.alternatives import METHODS
 from workbench.ui.cellscene import PLACEMENT_FIELDS
 from workbench.ui.panels import COVERAGE_PLOT_EMPTY, CYCLE_PLOT_EMPTY, ROBOT_NOT_RUN, ROBOT_RUNNING
 from workbench.ui.regions import CLICK_MODES
-from workbench.ui.session import Session, SessionError
+from workbench.ui.session import COLOUR_MODES, Session, SessionError
 
 
 @dataclass(frozen=True)
@@ -54,10 +54,10 @@ PLACEMENT_CONTROLS = {"x_mm": "place_x", "y_mm": "place_y", "z_mm": "place_z", "
 EXPORTS = ("mod", "csv", "json", "zip")
 #: What the part upload accepts: every file type the reader takes (meshes, STEP and IGES).
 UPLOAD_ACCEPT = ",".join(SUPPORTED_SUFFIXES)
-#: The colour modes of the Display folder's dropdown: its label -> the mode the drawing takes.
-COLOUR_CHOICES = {"region": "region", "depth layer": "layer", "B-rep face type": "face"}
 #: The label of the face-type mode: offered only while the part has B-rep faces (STEP, IGES).
 FACE_TYPE_CHOICE = "B-rep face type"
+#: The colour modes of the Display folder's dropdown: its label -> the mode (session.COLOUR_MODES).
+COLOUR_CHOICES = dict(zip(("region", "depth layer", FACE_TYPE_CHOICE), COLOUR_MODES, strict=True))
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ import numpy as np
 from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix, scanner_rotation, unit
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import Plan
+from workbench.ui.session import COLOUR_MODES
 
 #: A fixed, distinguishable palette (Tableau 10 without its grey, then the light variants).
 PALETTE: tuple[tuple[int, int, int], ...] = (
@@ -48,8 +49,6 @@ DISPLAY_VIEWPOINT_LIMIT = 100_000
 #: Display-only speed of approach/retract/transit moves for the animation (the robot stage will
 #: give real timing): mm/s.
 TRANSIT_SPEED_MM_S = 250.0
-#: How the part can be coloured: by region, by depth layer, by B-rep face type (STEP/IGES parts).
-COLOUR_MODES = ("region", "layer", "face")
 #: Face-type mode: the roles of ``workbench.cad.faces.classify_faces`` drawn over the type colours.
 HOLE_WALL_COLOUR = (120, 0, 30)  # dark crimson: a hole wall the fan cannot see to its bottom
 BLEND_COLOUR = (0, 200, 200)  # teal: a fillet, round or conical chamfer

@@ -36,6 +36,10 @@ class SessionError(WorkbenchError):
     """A session file that cannot be loaded (the message says why and what to do)."""
 
 
+#: How the part can be coloured (a session keeps one): by region, by depth layer, by B-rep face
+#: type (parts read from STEP/IGES). ``workbench.ui.draw`` draws them.
+COLOUR_MODES = ("region", "layer", "face")
+
 @dataclass(frozen=True)
 class PartRef:
     """Where the current part came from.
@@ -160,7 +164,6 @@ def session_from_json(data: bytes | str) -> Session:
             raise SessionError(f"the session's parameter {key} must be a number, got {v!r}")
         values[key] = float(v)
     from workbench.plan.alternatives import METHODS
-    from workbench.ui.draw import COLOUR_MODES
 
     colour_by = doc.get("colour_by", "region")
     if colour_by not in COLOUR_MODES:
