@@ -223,12 +223,17 @@ def test_step_upload_plans_with_faces_and_colours_by_face_type(app):
     assert "Colours by B-rep face type" in legend and "plane (6 faces)" in legend
     assert "hole wall: too deep to see to its bottom (1 cylinder face)" in legend
     assert "blend: fillet, round or chamfer (4 cylinder faces)" in legend and "not scanned" not in legend
-    assert app.session().colour_by == "face"
+    session = app.save_session()
+    assert json.loads(session)["colour_by"] == "face"
     # A mesh part has no faces: the mode is not offered and the part is coloured by region.
     app.controls.part.value = "rotary"
     assert app.wait_idle(30) and app.plan.part.name == "rotary"
     assert FACE_TYPE_CHOICE not in app.controls.colour_mode.options and app.controls.colour_by() == "region"
     assert "Colours by region" in app.controls.legend.content
+    # The session brings the STEP part back, coloured by face type.
+    assert app.load_session(session) and app.wait_idle(60)
+    assert app.plan.part.brep is not None and app.controls.colour_mode.value == FACE_TYPE_CHOICE
+    assert "Colours by B-rep face type" in app.controls.legend.content
 
 
 @pytest.mark.parametrize(
