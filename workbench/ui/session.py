@@ -36,6 +36,10 @@ class SessionError(WorkbenchError):
     """A session file that cannot be loaded (the message says why and what to do)."""
 
 
+#: How the part can be coloured (a session keeps one): by region, by depth layer, by B-rep face
+#: type (parts read from STEP/IGES). ``workbench.ui.draw`` draws them.
+COLOUR_MODES = ("region", "layer", "face")
+
 @dataclass(frozen=True)
 class PartRef:
     """Where the current part came from.
@@ -159,10 +163,11 @@ def session_from_json(data: bytes | str) -> Session:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise SessionError(f"the session's parameter {key} must be a number, got {v!r}")
         values[key] = float(v)
-    colour_by = doc.get("colour_by", "region")
-    if colour_by not in ("region", "layer"):
-        colour_by = "region"
     from workbench.plan.alternatives import METHODS
+
+    colour_by = doc.get("colour_by", "region")
+    if colour_by not in COLOUR_MODES:
+        colour_by = "region"
 
     method = doc.get("method", "article")
     if method not in METHODS:
