@@ -327,7 +327,7 @@ def _reference_pair(n: np.ndarray) -> tuple[int, int, float]:
 def test_farthest_normal_pair_distinct_and_opposite_classes(seed, k, opposite):
     """Repeated normals (a flat face), exact negations (opposite walls), round-off copies: the pair
     found over the distinct normals (with the opposite map) is the one the all-rows rule picks."""
-    from workbench.part import distinct_rows
+    from workbench.frames import distinct_rows
 
     rng = np.random.default_rng(seed)
     base = rng.normal(size=(k, 3))

@@ -118,3 +118,20 @@ def scanner_rotation(z_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
     y = unit(y - np.dot(y, z) * z)
     x = np.cross(y, z)
     return np.column_stack([x, y, z])
+
+
+def row_keys(values: np.ndarray) -> np.ndarray:
+    """(n,) the rows of a float array (n, k) as byte strings: equal keys for rows equal bit for bit."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    return values.view(np.dtype((np.void, 8 * values.shape[1]))).ravel()
+
+
+def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct rows (u, k), class (n,) of each row) of a float array (n, k), rows compared bit for bit
+    (so -0.0 and 0.0 differ and every class's rows are interchangeable in any computation)."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    _, first, classes = np.unique(row_keys(values), return_index=True, return_inverse=True)
+    distinct, classes = values[first], classes.reshape(-1).astype(np.int64)
+    distinct.setflags(write=False)
+    classes.setflags(write=False)
+    return distinct, classes

@@ -20,7 +20,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from workbench.errors import PartError
-from workbench.frames import unit, unit_scale_mm
+from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
 
 if TYPE_CHECKING:
     from workbench.cad.brep import BrepFaces
@@ -551,14 +551,11 @@ class RefinedMesh:
     @cached_property
     def opposite_classes(self) -> np.ndarray:
         """(u,) the class of the exact negation of each distinct normal (``normal_classes``), -1 if none."""
-        distinct = self.normal_classes[0]
-        width = distinct.itemsize * distinct.shape[1]
-        keys = np.ascontiguousarray(distinct).view(np.dtype((np.void, width))).ravel()  # sorted (np.unique)
-        negated = np.ascontiguousarray(-distinct).view(np.dtype((np.void, width))).ravel()
-        at = np.minimum(np.searchsorted(keys, negated), max(len(keys) - 1, 0))
-        opposite = np.where(keys[at] == negated, at, -1) if len(keys) else np.zeros(0, dtype=np.int64)
-        _readonly(opposite)
-        return opposite.astype(np.int64, copy=False)
+        keys, negated = row_keys(self.normal_classes[0]), row_keys(-self.normal_classes[0])  # keys: sorted
+        at = np.searchsorted(keys, negated).clip(0, max(len(keys) - 1, 0))
+        opposite = np.where(keys[at] == negated, at, -1).astype(np.int64)
+        opposite.setflags(write=False)
+        return opposite
 
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
@@ -583,19 +580,6 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         rounds=rounds,
         face_id=None if part.brep is None else np.asarray(part.brep.face_id)[parent],
     )
-
-
-def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distinct rows (u, k), class (n,) of each row) of a float array (n, k), rows compared bit for bit
-    (so -0.0 and 0.0 differ and every class's rows are interchangeable in any computation)."""
-    values = np.ascontiguousarray(values, dtype=np.float64)
-    if len(values) == 0:
-        return values.reshape(0, values.shape[1]), np.zeros(0, dtype=np.int64)
-    keys = values.view(np.dtype((np.void, values.itemsize * values.shape[1]))).ravel()
-    _, first, classes = np.unique(keys, return_index=True, return_inverse=True)
-    distinct = values[first]
-    _readonly(distinct, classes)
-    return distinct, classes.reshape(-1).astype(np.int64, copy=False)
 
 
 def fixture_facets(normals: np.ndarray) -> np.ndarray:

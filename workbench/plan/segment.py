@@ -11,8 +11,8 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
-from workbench.frames import angle_between_deg, unit
-from workbench.part import RefinedMesh, distinct_rows, fixture_facets
+from workbench.frames import angle_between_deg, distinct_rows, unit
+from workbench.part import RefinedMesh, fixture_facets
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ def farthest_normal_pair(
     normal finds the pair in O(k log k) rather than O(k^2). A first guess by alternating farthest
     points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
     search runs over the distinct normals only (a flat face repeats one normal over many facets);
-    ``classes`` (k,) labels rows with equal normals (``part.distinct_rows``), computed when omitted;
+    ``classes`` (k,) labels rows with equal normals (``frames.distinct_rows``), computed when omitted;
     with ``distinct`` (c, 3), the normal of each class, ``normals`` is not needed (None).
     ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
     exactly opposite pair (180 deg, common on machined parts) is known without the search.
