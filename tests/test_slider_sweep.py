@@ -144,3 +144,31 @@ def test_a_zero_vector_is_within_no_angle() -> None:
     assert angle_between_deg(np.zeros(3), np.array([0.0, 0.0, 1.0])) == 180.0
     assert angle_between_deg(np.array([1.0, 0.0, 0.0]), np.zeros(3)) == 180.0
     assert angle_between_deg(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])) == pytest.approx(90.0)
+
+
+@pytest.mark.parametrize("file_name", list(REAL_MESHES))
+def test_every_method_exports_the_real_meshes(file_name: str) -> None:
+    """Each planner on each real mesh (default settings) gives a plan whose plan.json and CSV are
+    written, or a WorkbenchError: featuretype.STL in inch with ``views`` once left a view without
+    facets, and its report crashed."""
+    import json
+
+    from workbench.export.outputs import program_files
+    from workbench.plan.alternatives import STRATEGIES
+
+    folder = default_real_meshes_dir()
+    path = (folder or Path("absent")) / file_name
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    part = read_part_file(path, units=REAL_MESHES[file_name])
+    crashes = []
+    for method in STRATEGIES:
+        try:
+            result = plan(part, ScanParams(), method)
+            files, _ = program_files(result, None)
+            json.loads(files["plan.json"])
+        except WorkbenchError as exc:
+            assert str(exc), "a WorkbenchError must say what is wrong"
+        except Exception as exc:  # noqa: BLE001 (the crash is the finding)
+            crashes.append(f"{file_name} {method}: {type(exc).__name__}: {exc}")
+    assert not crashes, "\n".join(crashes)

@@ -143,7 +143,10 @@ def plan_report(plan: Plan) -> dict[str, Any]:
                 "area_mm2": _r(float(mesh.areas[facets].sum()), 2),
                 "axis": _r(axis, 6),
                 "seed_facet": int(seg.seeds[r]),
-                "max_angle_to_axis_deg": _r(float(angle_between_deg(mesh.normals[facets], axis).max()), 3),
+                # A view's facets may all be attributed to other views (views method): no angle then.
+                "max_angle_to_axis_deg": (
+                    _r(float(angle_between_deg(mesh.normals[facets], axis).max()), 3) if len(facets) else None
+                ),
                 "depth_spread_mm": _r(float(plan.layers.depth_spread_mm[r]), 3),
                 "layers": layers,
             }
