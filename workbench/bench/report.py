@@ -20,6 +20,25 @@ from workbench.params import ScanParams
 from workbench.progress import Progress, no_progress
 
 
+def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
+    """Every exported move of the safe-program parts re-checked at 0.1 deg (the rotary part when
+    ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one."""
+    from workbench.bench.robot import SAFETY_PARTS, bench_safety, safety_lines
+    from workbench.catalog import resolve_part
+    from workbench.plan.pipeline import plan_part
+    from workbench.robot.cell import load_cell
+    from workbench.robot.kinematics import RobotModel
+
+    cell = load_cell()
+    robot = RobotModel.from_cell(cell)
+    parts = {n: resolve_part(n) for n in (("rotary",) if quick else SAFETY_PARTS)}
+    if not quick:
+        real, _ = load_real_parts(real_meshes)
+        parts.update({n: p for n, p in real.items() if "channel" in n.lower().replace("-", "_")})
+    rows = [bench_safety(name, plan_part(part), cell, robot) for name, part in parts.items()]
+    return safety_lines(rows, cell)
+
+
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
     """IK and collision throughput and the robot stage time per benchmark part (medians)."""
     from workbench.bench.robot import bench_robot
@@ -201,6 +220,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     progress(0.15, "bench: robot stages")
     lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
     lines += ik_section(quick)
+    lines += safety_section(quick, real_meshes)
     if quick:
         lines += ui_section(("rotary",), 3, robot=False)
     else:

@@ -60,3 +60,77 @@ def bench_robot(plan: Plan, cell: Cell, robot: RobotModel | None = None) -> dict
         world.check_poses(Q)
         out["collision_checks_per_s"] = len(Q) / (time.perf_counter() - t0)
     return out
+
+
+#: The parts of the safe-program re-check: the benchmark parts, a pocketed part and a U-channel.
+SAFETY_PARTS = ("airfoil", "rotary", "freeform", "pocket_block", "u_channel")
+
+
+def rapid_home_and_stop(files: dict[str, str]) -> list[str]:
+    """Problems of the written RAPID modules (``{name: text}``, the ``.mod`` files), read as text
+    and apart from our RAPID check: a ``Stop`` anywhere, or ``main`` not starting and ending with
+    ``MoveAbsJ jHome`` (its first and last instruction that moves or calls a routine)."""
+    import re
+
+    problems = []
+    mods = {n: t for n, t in files.items() if n.endswith(".mod")}
+    for name, text in mods.items():
+        if re.search(r"^\s*Stop\s*[;\\]", text, flags=re.I | re.M):
+            problems.append(f"{name}: Stop instruction")
+    mains = [re.search(r"PROC main\(\)(.*?)(?:\n\s*ERROR|\n\s*ENDPROC)", t, flags=re.S) for t in mods.values()]
+    mains = [m.group(1) for m in mains if m is not None]
+    if len(mains) != 1:
+        return [*problems, f"{len(mains)} PROC main in the modules (one expected)"]
+    setup = re.compile(r"^(ConfJ|ConfL|SingArea|SetDO|AccSet|VelSet|!)", flags=re.I)
+    body = [s.strip() for s in mains[0].splitlines() if s.strip() and not setup.match(s.strip())]
+    home = re.compile(r"^MoveAbsJ\s+jHome\b")
+    if not body or not home.match(body[0]) or not home.match(body[-1]):
+        problems.append(f"main does not start and end with MoveAbsJ jHome ({body[:1]} ... {body[-1:]})")
+    return problems
+
+
+def bench_safety(name: str, plan: Plan, cell: Cell, robot: RobotModel, joint_step_deg: float = 0.1) -> dict:
+    """The safe-program figures of one plan: the robot stages, the written program's RAPID read as
+    text (:func:`rapid_home_and_stop`), and every exported move re-checked at ``joint_step_deg``
+    with the clearance (:func:`~workbench.robot.recheck.recheck_moves`)."""
+    from workbench.export.outputs import program_files
+    from workbench.robot.recheck import recheck_moves
+
+    t0 = time.perf_counter()
+    program = run_robot_stages(plan, cell, robot)
+    stage_s = time.perf_counter() - t0
+    files, _ = program_files(plan, program)
+    check = recheck_moves(plan, program, cell, robot, joint_step_deg=joint_step_deg)
+    c = program.counts
+    return {"part": name, "lines": c["lines"], "lines_exported": c["lines_exported"],
+            "lines_occluded": c["lines_occluded"], "moves": check.moves, "samples": check.samples,
+            "colliding": list(check.colliding), "ik_failures": list(check.ik_failures),
+            "rapid_problems": rapid_home_and_stop(files), "robot_stage_s": stage_s,
+            "occlusion_s": program.stats["occlusion_s"], "recheck_s": check.seconds}  # fmt: skip
+
+
+def safety_lines(rows: list[dict], cell: Cell, joint_step_deg: float = 0.1) -> list[str]:
+    """The bench report's table of :func:`bench_safety` rows."""
+    lines = [
+        "",
+        f"## Safe programs re-checked ({cell.name} cell, default placement)",
+        "",
+        f"Every exported move of the written program (home, the exported rows, home) re-sampled apart from the "
+        f"planner's own sweep: joint moves every {joint_step_deg:g} deg of the joint moving most, linear moves every "
+        f"1 mm by IK, each checked by a fresh collision world at the cell's {cell.clearance_mm:g} mm clearance; "
+        "the RAPID modules read as text for a `Stop` and for `MoveAbsJ jHome` first and last in `main`. "
+        "Occluded: lines left out because their own simulated profiles see less than 5 % of their layer.",
+        "",
+        "| part | lines exported | occluded | moves | samples | colliding | RAPID (home, Stop) | robot stage s "
+        "| occlusion check s | re-check s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        rapid = "; ".join(r["rapid_problems"]) or "ok"
+        bad = len(r["colliding"]) + len(r["ik_failures"])
+        lines.append(
+            f"| {r['part']} | {r['lines_exported']} of {r['lines']} | {r['lines_occluded']} | {r['moves']} "
+            f"| {r['samples']} | {bad} | {rapid} | {r['robot_stage_s']:.1f} | {r['occlusion_s']:.2f} "
+            f"| {r['recheck_s']:.1f} |"
+        )
+    return lines

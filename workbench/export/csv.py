@@ -35,6 +35,7 @@ ROBOT_CSV_COLUMNS = CSV_COLUMNS + (
     "trigger",
     "reachable",
     "collision",
+    "occluded",
 )
 
 
@@ -64,7 +65,7 @@ def robot_csv(plan: Plan, program: RobotProgram) -> str:
     """program.csv with the robot: the core's columns (pose = scanner TCP in the part frame, mm,
     quaternion w, x, y, z, consecutive quaternions in one hemisphere) in path order, with any
     inserted detour poses, then joints (deg; empty where unreachable), confdata, the programmed
-    speed (mm/s), the scanner trigger and the reachable / collision flags (0/1)."""
+    speed (mm/s), the scanner trigger and the reachable / collision / occluded flags (0/1)."""
     layers = plan.layers.layers
     region = np.array([L.region for L in layers])[program.layer]
     layer_no = np.array([L.index for L in layers])[program.layer]
@@ -85,6 +86,6 @@ def robot_csv(plan: Plan, program: RobotProgram) -> str:
         collision = int(program.in_collision[i] or program.motion_collision[i])
         out.append(
             f"{i},{core[i]},{joints},{cf},{program.speed_mm_s[i]:.3f},{int(program.trigger[i])},"
-            f"{int(program.reachable[i])},{collision}"
+            f"{int(program.reachable[i])},{collision},{int(program.occluded[i])}"
         )
     return "\n".join(out) + "\n"

@@ -72,7 +72,7 @@ WHAT_TO_TRY: tuple[str, ...] = (
 def left_out_lines(report: dict) -> list[str]:
     """What the program of a plan.json document leaves out, one line each; [] when it is complete.
 
-    Left out: scan lines not exported (unreachable or colliding), poses not exported, and with
+    Left out: scan lines not exported (unreachable, colliding or occluded), poses not exported, and with
     ``--fill-gaps`` a final coverage below its target. A plan without a robot program leaves out nothing.
     ``workbench plan`` prints these with :data:`WHAT_TO_TRY` and exits with
     :data:`workbench.errors.EXIT_INCOMPLETE`.
@@ -82,7 +82,7 @@ def left_out_lines(report: dict) -> list[str]:
     if robot is not None:
         c = robot["counts"]
         if c["lines_exported"] < c["lines"]:
-            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
+            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable, colliding or occluded)")
         if c["exported"] < c["poses"]:
             lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
         if lines:

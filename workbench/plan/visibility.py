@@ -15,7 +15,9 @@ coverage reasons and by the planner's coverage-driven completion (``workbench.pl
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -139,6 +141,28 @@ class RayCaster:
         if own_facet is not None:
             out &= tri != np.asarray(own_facet)
         return out
+
+
+_CASTERS: OrderedDict[int, tuple[object, RayCaster]] = OrderedDict()  # id(mesh) -> (mesh, its caster)
+_CASTERS_LOCK = threading.Lock()
+
+
+def cached_caster(mesh, keep: int = 2) -> RayCaster:
+    """The RayCaster of ``mesh`` (anything :meth:`RayCaster.of` takes), built once and kept for the
+    last ``keep`` meshes (by identity: the mesh is held, so its id stays its own)."""
+    if isinstance(mesh, RayCaster):
+        return mesh
+    with _CASTERS_LOCK:
+        hit = _CASTERS.get(id(mesh))
+    if hit is not None and hit[0] is mesh:
+        return hit[1]
+    caster = RayCaster.of(mesh)
+    with _CASTERS_LOCK:
+        _CASTERS[id(mesh)] = (mesh, caster)
+        _CASTERS.move_to_end(id(mesh))
+        while len(_CASTERS) > keep:
+            _CASTERS.popitem(last=False)
+    return caster
 
 
 @dataclass(frozen=True, eq=False)

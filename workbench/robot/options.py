@@ -19,4 +19,6 @@ class RobotOptions:
     linear_step_mm: float = 5.0  # linear moves are checked every this much along the line
     standoff_fractions: tuple[float, ...] = (1.0 / 3.0, 2.0 / 3.0, 1.0)
     detour_lifts_mm: tuple[float, ...] = (0.0, 100.0, 250.0, 500.0)  # above the safe height
+    occlusion_rays: int = 33  # rays a simulated profile casts for the occlusion check (robot/occlusion.py)
+    occlusion_min_seen: float = 0.05  # a line is occluded below this share of profiles seeing their layer (0: off)
     q_home: tuple[float, ...] | None = None  # rad; default the cell's home, else zeros (clipped into the limits)

@@ -76,6 +76,7 @@ from workbench.robot.blocks import (
 from workbench.robot.cell import Cell, cell_for_urdf, placement_from_string
 from workbench.robot.errors import RobotError
 from workbench.robot.kinematics import OpwParameters, RobotModel, confdata
+from workbench.robot.occlusion import occluded_lines
 from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
@@ -126,6 +127,8 @@ class RobotProgram:
         flipped: (n,) the scanner is turned 180 deg about its laser axis against the plan.
         standoff_delta_mm: (n,) extra standoff against the plan.
         exported: (n,) the pose goes into RAPID (reachable, free, on a line without problems).
+        occluded: (n,) the pose's line was left out as occluded (its simulated profiles see too
+            little of its own layer, :mod:`workbench.robot.occlusion`).
         updates: human-readable path updates ("region 1 layer 0 line 3: reversed to avoid ...").
         unreachable: per problem line (or pose), the reason, human-readable.
         unreachable_lines: the same as records (region, layer, line, poses, problems, reason).
@@ -157,6 +160,7 @@ class RobotProgram:
     flipped: np.ndarray
     standoff_delta_mm: np.ndarray
     exported: np.ndarray
+    occluded: np.ndarray
     updates: tuple[str, ...]
     unreachable: tuple[str, ...]
     unreachable_lines: tuple[dict, ...]
@@ -183,7 +187,7 @@ class RobotProgram:
         for name in (
             "path_index", "kind", "layer", "line", "T_part_scanner", "q", "reachable", "in_collision",
             "motion_collision", "near_singular", "near_limit", "jump", "confdata", "speed_mm_s",
-            "trigger", "move", "flipped", "standoff_delta_mm", "exported", "T_base_part",
+            "trigger", "move", "flipped", "standoff_delta_mm", "exported", "occluded", "T_base_part",
             "T_flange_scanner", "T_flange_housing",
         ):  # fmt: skip
             getattr(self, name).setflags(write=False)
@@ -265,7 +269,7 @@ def _rows(table: PoseTable, moves: Moves, exported: np.ndarray) -> list[ProgramR
 
 
 def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str], max_jump_deg: float,
-                   left_out: dict[tuple[int, int], str]) -> tuple[list[dict], list[str]]:  # fmt: skip
+                   left_out: dict[tuple[int, int], str], occluded: dict) -> tuple[list[dict], list[str]]:  # fmt: skip
     """Records and texts of every line left out (a problem pose, or a move into it that collides),
     then the texts of unsolved transit poses."""
     tb = table
@@ -283,7 +287,7 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
             records.append(
                 {"region": L.region, "layer": L.index, "line": t, "poses": int(len(u)),
                  "unreachable": int(un.sum()), "colliding": int(co.sum()), "jumps": int(ju.sum()),
-                 "reason": reason, "exported": False}
+                 "occluded": (k, t) in occluded, "reason": reason, "exported": False}
             )  # fmt: skip
             texts.append(f"{where(tb.layers, b.layer, t)}: {reason}; line left out of the program")
     for b in blocks:
@@ -299,9 +303,15 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
     path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
+    occluded, occ_stats = occluded_lines(solver, tb, blocks, bad_lines)
+    bad_lines |= set(occluded)
     moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines))
     exported = moves.exported
     bad_lines |= set(moves.left_out)
+    left_out = {**occluded, **moves.left_out}
+    occluded_plan = np.zeros(P, dtype=bool)
+    for k, t in occluded:
+        occluded_plan[blocks[k].unit(t)] = True
     rows = _rows(tb, moves, exported)
     n = len(rows)
     src = _column(rows, "source", np.int64)
@@ -337,7 +347,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
 
     scan_s, transit_s, n_moves = cycle_times(T_o, Q, move_o, exp, solver.vmax, scan_speed, opt)
     warning = scan_speed_warning(T_o, Q, move_o, exp, solver.vmax, scan_speed)
-    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg, moves.left_out)
+    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg, left_out, occluded)
     for j in np.flatnonzero(mcoll & (kind_o == TRANSIT)):
         texts.append(
             f"move to {describe(path, tb.layers, int(path_index[j]))}: {pair_text([pairs_o[j]])} collision along "
@@ -362,6 +372,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "jumps": int(jump.sum()),
         "lines": n_lines,
         "lines_exported": int(n_lines - len(bad_lines)),
+        "lines_occluded": int(len(occluded)),
         "lines_reversed": int(sum(bool(tb.flip[i]) for i in first_poses)),
         "lines_standoff_changed": int(sum(bool(tb.delta[i]) for i in first_poses)),
         "detours": int(len(moves.detours)),
@@ -390,6 +401,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         flipped=_column(rows, "flipped", bool),
         standoff_delta_mm=_column(rows, "standoff_delta_mm", float),
         exported=exp,
+        occluded=np.where(path_index >= 0, occluded_plan[src], False),
         updates=tuple(repairs.updates + moves.updates),
         unreachable=tuple(texts),
         unreachable_lines=tuple(records),
@@ -410,7 +422,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         transit_speed_mm_s=float(opt.transit_speed_mm_s),
         part_name=str(plan.part.name),
         opw=robot.opw,
-        stats=dict(solver.stats),
+        stats={**solver.stats, "occlusion_s": occ_stats["s"], "occlusion_rays": occ_stats["rays"]},
         q_home=solver.q_home.copy(),
     )
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -70,7 +69,6 @@ class Waves:
         self._robot_model = RobotModel.from_cell(cell) if robot_enabled else None
         self._robot_stage: RobotStage = robot_stage or self._default_robot_stage
         self._sim_robot: Any | None = None
-        self._casters: OrderedDict[int, tuple[Any, Any]] = OrderedDict()  # id(mesh) -> (mesh, RayCaster)
         self._lock = threading.Lock()
         self.plan_worker = LatestWorker("plan", self._plan_job)
         self.robot_worker = LatestWorker("robot", self._robot_job)
@@ -247,19 +245,11 @@ class Waves:
     # -- the simulation wave
 
     def _caster(self, mesh: Any) -> Any:
-        """A RayCaster of the refined mesh (kept for the last two meshes: re-simulating is cheap)."""
-        from workbench.sim.scanner import RayCaster
+        """The RayCaster of the refined mesh (the shared cache: the robot stages' occlusion check
+        builds the same one, and re-simulating is cheap)."""
+        from workbench.plan.visibility import cached_caster
 
-        with self._lock:
-            hit = self._casters.get(id(mesh))
-        if hit is not None and hit[0] is mesh:
-            return hit[1]
-        caster = RayCaster.of(mesh)
-        with self._lock:
-            self._casters[id(mesh)] = (mesh, caster)
-            while len(self._casters) > 2:
-                self._casters.popitem(last=False)
-        return caster
+        return cached_caster(mesh)
 
     def _assemble_cloud(self, scan: Any, program: Any) -> tuple[np.ndarray | None, int, int, str]:
         """The simulated cloud in the base frame through the robot's joints, subsampled for display:
