@@ -13,10 +13,15 @@ robot:
   urdf: irb6640_185_280.urdf      # path relative to this file (URDF and meshes in metres)
   tool_frame: tool0               # the controller's tool0 / flange frame, +Z out of the flange
   # Link pairs never checked against each other, on top of the pairs joined by one joint. Only the
-  # balancer: its cylinder (on link_1) and piston (on link_2) form a closed linkage with the lower
-  # arm that moves with joint 2 alone. The piston slides inside the cylinder and both pivot inside
-  # the hulls of link_1 / next to link_2, so these pairs touch by construction at every joint 2 angle;
-  # the real linkage never hits itself over the joint 2 range.
+  # balancer linkage, and only because its parts are mechanically linked, not because a hull is too
+  # big: the cylinder (pivoting on link_1) and the piston (pivoting on link_2) form a closed linkage
+  # with the lower arm that moves with joint 2 alone. Measured on ROS-Industrial's own collision
+  # meshes (not only our convex hulls): the piston rod runs inside the cylinder (cylinder/piston) and
+  # its end sits in the cylinder's pivot bracket on link_1 (link_1/piston) at every joint 2 angle; the
+  # cylinder lies along the lower arm and meets it for joint 2 below about -35 deg (link_2/cylinder;
+  # within the 10 mm clearance below about -27 deg). The real linkage never hits itself over the
+  # joint 2 range. Every other pair of links, hulls as they are, keeps the clearance at home
+  # (tests/robot/test_real_robot.py checks both).
   allowed_collisions:
     - [cylinder_link, piston_link]
     - [link_1, piston_link]

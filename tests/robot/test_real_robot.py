@@ -126,3 +126,29 @@ def test_cable_wrap_limits_steer_the_configuration_choice(cell, robot):
     res = robot.solve_ik(T[None], seeds[np.argmin(np.abs(np.degrees(seeds[:, 5]) + 110.0))])
     assert res.all_success
     np.testing.assert_allclose(np.degrees(res.q[0, 5]), -110.0, atol=1e-3)
+
+
+def test_only_the_balancer_linkage_is_left_unchecked():
+    """The cell leaves out only pairs of the balancer linkage, and only because they touch by
+    construction: with no pair allowed, at home and over the joint 2 range the only contacts
+    of links (clearance 0) are between the balancer and the links it joins; every other pair clears the
+    cell's clearance at home, so no pair is left out because hulls overlap at rest."""
+    from workbench.robot.cell import load_cell
+    from workbench.robot.collision import CollisionWorld
+    from workbench.robot.kinematics import RobotModel
+
+    cell = load_cell()
+    robot = RobotModel.from_cell(cell)
+    balancer = {"cylinder_link", "piston_link"}
+    allowed = {frozenset(p) for p in cell.allowed_collisions}
+    assert allowed and all(balancer & p for p in allowed)
+    touching = CollisionWorld(robot, cell.replace(allowed_collisions=(), clearance_mm=0.0))
+    Q = np.tile(np.asarray(cell.q_home, dtype=float), (12, 1))
+    Q[:, 1] = np.linspace(robot.lower[1], robot.upper[1], 12)
+    res = touching.check_poses(np.vstack([cell.q_home, Q]), all_pairs=True)
+    contacts = {frozenset(p) for pairs in res.pairs for p in pairs if set(p) <= set(LINKS)}  # link vs link
+    assert contacts == allowed  # every allowed pair is needed, and no other pair of links touches
+    at_home = CollisionWorld(robot, cell.replace(allowed_collisions=()))
+    home_pairs = {frozenset(p) for p in at_home.check_poses(np.asarray(cell.q_home)[None], all_pairs=True).pairs[0]}
+    assert home_pairs <= allowed
+    assert not CollisionWorld(robot, cell).check_poses(np.asarray(cell.q_home)[None]).in_collision[0]
