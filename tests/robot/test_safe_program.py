@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from workbench.robot.blocks import MOVE_JOINT, MOVE_LINEAR, MOVE_SCAN
-from workbench.robot.collision import CollisionWorld
+from workbench.bench.robot import rapid_home_and_stop
+from workbench.robot.recheck import recheck_moves
 
 
 def _box_channel(length: float = 200.0) -> tuple[np.ndarray, np.ndarray]:
@@ -37,43 +37,13 @@ def channel(cell, robot):
     return plan, run_robot_stages(plan, cell, robot)
 
 
-def _independent_check(plan, prog, cell, robot) -> list[str]:
+def _independent_check(plan, prog, cell, robot, joint_step_deg: float = 0.1) -> list[str]:
     """Every move between consecutive exported rows, and from / to home, sampled at 0.1 deg of the
     largest joint (joint moves) or 1 mm along the line (linear moves, IK from the row's joints),
     checked with the cell's clearance by a fresh collision world. Returns the colliding moves."""
-    world = CollisionWorld(
-        robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces, T_base_part=prog.T_base_part
-    )
-    rows = np.flatnonzero(prog.exported)
-    Q = [prog.q_home, *prog.q[rows], prog.q_home]
-    kinds = [MOVE_JOINT, *prog.move[rows], MOVE_JOINT]
-    bad = []
-    for k in range(1, len(Q)):
-        qa, qb = Q[k - 1], Q[k]
-        if kinds[k] == MOVE_LINEAR:
-            i, j = rows[k - 2], rows[k - 1]
-            Ta = cell.T_base_part @ prog.T_part_scanner[i]
-            Tb = cell.T_base_part @ prog.T_part_scanner[j]
-            n = max(2, int(np.ceil(np.linalg.norm(Tb[:3, 3] - Ta[:3, 3]) / 1.0)))
-            s = np.linspace(0.0, 1.0, n + 1)
-            from scipy.spatial.transform import Rotation, Slerp
-
-            R = Slerp([0, 1], Rotation.from_matrix(np.stack([Ta[:3, :3], Tb[:3, :3]])))(s).as_matrix()
-            T = np.tile(np.eye(4), (len(s), 1, 1))
-            T[:, :3, :3], T[:, :3, 3] = R, Ta[:3, 3] + s[:, None] * (Tb[:3, 3] - Ta[:3, 3])
-            F = T @ np.linalg.inv(cell.T_flange_scanner)
-            ik = robot.solve_ik(F, qa)
-            assert ik.all_success
-            D = ik.q
-        elif kinds[k] == MOVE_SCAN:
-            D = np.stack([qa, qb])
-        else:
-            m = max(1, int(np.ceil(np.max(np.abs(qb - qa)) / np.radians(0.1))))
-            D = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
-        res = world.check_poses(D)
-        if res.in_collision.any():
-            bad.append(f"move {k} ({kinds[k]}): {res.pairs[int(np.flatnonzero(res.in_collision)[0])]}")
-    return bad
+    check = recheck_moves(plan, prog, cell, robot, joint_step_deg=joint_step_deg)
+    assert check.moves == int(prog.exported.sum()) + 1 and check.samples > check.moves
+    return [*check.colliding, *check.ik_failures]
 
 
 def test_channel_program_leaves_lines_out_and_exports_nothing_colliding(channel, cell, robot):
@@ -139,3 +109,58 @@ def test_a_move_that_collides_leaves_its_line_out(monkeypatch, bench_robot_plans
     assert "would collide (link_5-fixture) and no detour clears it" in rec["reason"]
     assert not prog.exported[prog.path_index == approach_2].any()
     assert prog.motion_collision[prog.path_index == approach_2].all()
+
+
+@pytest.fixture(scope="module", params=["pocket_block", "u_channel"])
+def machined_program(request, cell, robot):
+    """(plan, program) of a pocketed part and a U-channel of the machined suite: 10 mm step, regions
+    of 1500 mm^2 and more, so the robot stages take seconds (the bench runs them at full size)."""
+    from workbench.catalog import resolve_part
+    from workbench.params import ScanParams
+    from workbench.plan.pipeline import plan_part
+    from workbench.robot.program import run_robot_stages
+
+    plan = plan_part(resolve_part(request.param), ScanParams(step_mm=10.0, min_region_mm2=1500.0))
+    return plan, run_robot_stages(plan, cell, robot)
+
+
+def test_machined_programs_are_free_at_fine_sampling_and_start_and_end_at_home(machined_program, cell, robot):
+    """Pocket and U-channel: lines are exported, none of their moves collides at 0.1 deg joint
+    sampling with the clearance, and the RAPID written starts and ends with MoveAbsJ jHome and
+    holds no Stop."""
+    from workbench.export.outputs import program_files
+
+    plan, prog = machined_program
+    assert prog.counts["lines_exported"] >= 1
+    assert not (prog.exported & (prog.in_collision | prog.motion_collision | prog.occluded)).any()
+    assert _independent_check(plan, prog, cell, robot) == []
+    files, _ = program_files(plan, prog)
+    assert rapid_home_and_stop(files) == []
+    mod = files["program.mod"]
+    stop = mod.replace("    TriggIO trOn", "    Stop;\n    TriggIO trOn", 1)
+    assert rapid_home_and_stop({**files, "program.mod": stop}) == ["program.mod: Stop instruction"]
+    cut = mod.rindex("    MoveAbsJ jHome")  # main's last line: the way home
+    no_home = mod[:cut] + mod[mod.index("\n", cut) + 1:]
+    (problem,) = rapid_home_and_stop({**files, "program.mod": no_home})
+    assert problem.startswith("main does not start and end with MoveAbsJ jHome")
+
+
+def test_a_real_u_channel_is_safe_too(cell, robot):
+    """A U-channel among the real meshes (../shared/parts-real, or $WORKBENCH_REAL_MESHES), when
+    there is one: the same checks. Skipped when there is none."""
+    from workbench.bench.common import load_real_parts
+    from workbench.catalog import default_real_meshes_dir
+    from workbench.export.outputs import program_files
+    from workbench.params import ScanParams
+    from workbench.plan.pipeline import plan_part
+    from workbench.robot.program import run_robot_stages
+
+    parts, _ = load_real_parts(default_real_meshes_dir())
+    channels = {n: p for n, p in parts.items() if "channel" in n.lower().replace("-", "_")}
+    if not channels:
+        pytest.skip("no U-channel among the real meshes")
+    for name, part in channels.items():
+        plan = plan_part(part, ScanParams(step_mm=10.0, min_region_mm2=1500.0))
+        prog = run_robot_stages(plan, cell, robot)
+        assert _independent_check(plan, prog, cell, robot) == [], name
+        assert rapid_home_and_stop(program_files(plan, prog)[0]) == [], name

@@ -127,3 +127,73 @@ def _quiet_wire(frames: list[tuple[float, int]], quiet_s: float = 0.15, timeout:
         if time.perf_counter() - last >= quiet_s:
             return
         time.sleep(0.02)
+
+
+def measure_page_ready(part_name: str = "airfoil", runs: int = 3, width: int = 1280, height: int = 800,
+                       quiet_s: float = 0.3, timeout_s: float = 60.0, robot: bool = True,
+                       cell=None) -> dict[str, Any]:  # fmt: skip
+    """Seconds from opening the page to a ready page, in headless Chromium (Playwright, Debian's
+    /usr/bin/chromium; WebGL through SwiftShader), the app already planned (robot wave included).
+
+    Ready: our GUI shows (the plan panel's "scan length"), the websocket has been quiet for
+    ``quiet_s`` (the scene, robot meshes included, received) and two animation frames have been
+    drawn after that; the quiet wait itself is not counted. ``robot`` False: an app without the
+    robot (what the page costs without it); ``cell`` another cell than the default. Reported: median / max of ``runs`` fresh pages (each a new browser context),
+    when the GUI showed, when the first websocket frame came (the viser client loaded and
+    connected), and the websocket bytes a page received. Raises RuntimeError when
+    Playwright or Chromium is missing.
+    """
+    from pathlib import Path
+
+    chromium = Path("/usr/bin/chromium")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        raise RuntimeError("the playwright package is missing (pip install playwright)") from exc
+    if not chromium.exists():
+        raise RuntimeError(f"{chromium} not found (apt-get install -y chromium)")
+    app = WorkbenchApp(part_name, port=0, robot=robot, cell=cell)
+    ready, gui, received, first = [], [], [], []
+    try:
+        app.wait_idle(120)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(chromium), headless=True,
+                                        args=["--no-sandbox", "--disable-gpu", "--no-first-run"])  # fmt: skip
+            try:
+                for _ in range(runs):
+                    context = browser.new_context(viewport={"width": width, "height": height})
+                    page = context.new_page()
+                    page.set_default_timeout(timeout_s * 1000)
+                    frames: list[tuple[float, int]] = []
+
+                    def on_ws(ws, frames=frames) -> None:
+                        ws.on("framereceived", lambda payload: frames.append((time.perf_counter(), len(payload))))
+
+                    page.on("websocket", on_ws)
+                    t0 = time.perf_counter()
+                    page.goto(app.url)
+                    page.get_by_text("scan length").first.wait_for()
+                    t_gui = time.perf_counter()
+                    _quiet_wire(frames, quiet_s=quiet_s, timeout=timeout_s)
+                    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+                    t_ready = time.perf_counter()
+                    last = max(frames[-1][0] if frames else t0, t0)
+                    ready.append(t_ready - t0 - quiet_s)  # the quiet wait itself is not page time
+                    gui.append(t_gui - t0)
+                    first.append(frames[0][0] - t0 if frames else float("nan"))
+                    received.append(sum(b for t, b in frames if t <= last))
+                    context.close()
+            finally:
+                browser.close()
+    finally:
+        app.stop()
+    return {
+        "part": part_name,
+        "runs": runs,
+        "median_ready_s": statistics.median(ready),
+        "max_ready_s": max(ready),
+        "median_gui_s": statistics.median(gui),
+        "median_first_frame_s": statistics.median(first),
+        "median_received_bytes": int(statistics.median(received)),
+        "errors": list(app.errors),
+    }

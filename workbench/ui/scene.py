@@ -32,6 +32,7 @@ TABLE_COLOUR = (196, 178, 150)
 HOUSING_COLOUR = (70, 72, 82)
 HOUSING_PROBLEM_COLOUR = (220, 30, 30)
 BRACKET_COLOUR = (120, 122, 130)
+CABLE_COLOUR = (30, 30, 34)
 #: Camera direction (world, from the target towards the camera) of the cell view.
 CELL_VIEW = np.array([1350.0, -1650.0, 800.0]) / np.linalg.norm([1350.0, -1650.0, 800.0])
 
@@ -112,18 +113,27 @@ class SceneDrawer:
         self.part_node = scene.add_frame("/part", axes_length=80.0, axes_radius=2.5, origin_radius=5.0)
         self.move_part_node()
         # The scanner: a frame placed from the robot's FK (or on the path while the robot wave runs),
-        # its housing box, a bracket to the flange, and the laser fan.
+        # its housing box, the cell's bracket and cable (its tool shapes), and the laser fan.
         self.scanner = scene.add_frame("/scanner", axes_length=40.0, axes_radius=2.0, origin_radius=4.0, visible=False)
         Th = np.asarray(cell.T_scanner_housing, dtype=float)
         self.housing = scene.add_box(
             "/scanner/housing", color=HOUSING_COLOUR, dimensions=tuple(cell.scanner_housing_size_mm),
             position=tuple(Th[:3, 3]), wxyz=tuple(quat_wxyz_from_matrix(Th[:3, :3])),
         )
-        flange = np.linalg.inv(np.asarray(cell.T_flange_scanner, dtype=float))[:3, 3]  # in the scanner frame
+        T_scanner_flange = np.linalg.inv(np.asarray(cell.T_flange_scanner, dtype=float))
+        for shape in cell.tool_shapes:  # the bracket and cable the collision checks use, as they are
+            T = T_scanner_flange @ np.asarray(shape.T_frame_shape, dtype=float)
+            where = {"position": tuple(T[:3, 3]), "wxyz": tuple(quat_wxyz_from_matrix(T[:3, :3]))}
+            if shape.kind == "box":
+                scene.add_box(f"/scanner/{shape.name}", color=BRACKET_COLOUR, dimensions=tuple(shape.size), **where)
+            else:
+                scene.add_cylinder(f"/scanner/{shape.name}", radius=float(shape.size[0]), height=float(shape.size[1]),
+                                   color=CABLE_COLOUR, radial_segments=16, **where)  # fmt: skip
+        flange = T_scanner_flange[:3, 3]  # in the scanner frame
         centre = Th[:3, 3]
         span = centre - flange
         length = float(np.linalg.norm(span))
-        if length > 1.0:
+        if not cell.tool_shapes and length > 1.0:  # no bracket in the cell: a bar from the flange
             z = span / length
             helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
             x = np.cross(helper, z)
