@@ -21,8 +21,8 @@ from workbench.progress import Progress, no_progress
 
 
 def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
-    """Every exported move of the safe-program parts re-checked at 0.1 deg (the rotary part when
-    ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one."""
+    """Every exported move of the safe-program parts re-checked at 0.1 deg (the rotary part at
+    0.5 deg when ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one."""
     from workbench.bench.robot import SAFETY_PARTS, bench_safety, safety_lines
     from workbench.catalog import resolve_part
     from workbench.plan.pipeline import plan_part
@@ -35,8 +35,9 @@ def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
     if not quick:
         real, _ = load_real_parts(real_meshes)
         parts.update({n: p for n, p in real.items() if "channel" in n.lower().replace("-", "_")})
-    rows = [bench_safety(name, plan_part(part), cell, robot) for name, part in parts.items()]
-    return safety_lines(rows, cell)
+    step = 0.5 if quick else 0.1
+    rows = [bench_safety(name, plan_part(part), cell, robot, joint_step_deg=step) for name, part in parts.items()]
+    return safety_lines(rows, cell, joint_step_deg=step)
 
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
@@ -158,6 +159,26 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
         )
         if r.get("errors"):
             lines.append(f"| {name}: server errors: {'; '.join(map(str, r['errors']))[:200]} | | | | | | | |")
+    if robot:
+        lines += page_ready_lines()
+    return lines
+
+
+def page_ready_lines(runs: int = 5) -> list[str]:
+    """Page-ready time of the browser (headless Chromium), with and without the robot drawn."""
+    from workbench.bench.browser import measure_page_ready
+
+    lines = ["", "Page ready (goal <= 5 s): headless Chromium (SwiftShader WebGL, 1280 x 800) opening the page of an "
+             "app that has planned the airfoil, until our panel shows, the websocket is quiet (the scene received) and "
+             f"two frames are drawn; median and max of {runs} fresh pages.", "",
+             "| app | median s | max s | panel shown s | received KB |", "|---|---|---|---|---|"]  # fmt: skip
+    for robot in (True, False):
+        try:
+            r = measure_page_ready("airfoil", runs=runs, robot=robot)
+        except RuntimeError as exc:
+            return [*lines[:3], f"Not measured: {exc}."]
+        lines.append(f"| {'with the robot' if robot else 'without the robot'} | {r['median_ready_s']:.2f} "
+                     f"| {r['max_ready_s']:.2f} | {r['median_gui_s']:.2f} | {r['median_received_bytes'] / 1024:.0f} |")
     return lines
 
 

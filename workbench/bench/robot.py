@@ -1,5 +1,6 @@
 """Throughput of the robot stages for ``workbench bench``: IK poses and collision checks per second,
-the stage end to end (:func:`bench_robot`)."""
+the stage end to end (:func:`bench_robot`); safe programs (:func:`bench_safety`): every exported
+move re-checked at 0.1 deg and the RAPID read for home first and last and no ``Stop``."""
 
 from __future__ import annotations
 
