@@ -200,7 +200,7 @@ def test_robot_outputs_and_options(tmp_path: Path, capsys: pytest.CaptureFixture
     assert report["timing"]["cycle_s"] > report["timing"]["scan_s"] > 0
     assert (out / "program.mod").exists()
     header = (out / "program.csv").read_text().splitlines()[0].split(",")
-    assert tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS and header[-2:] == ["reachable", "collision"]
+    assert tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS and header[-3:] == ["reachable", "collision", "occluded"]
     assert (out / "program_data.mod").exists()
     # Out of reach: planned, reported, the files written but no RAPID module, exit EXIT_INCOMPLETE with
     # the summary of what was left out and what to try.

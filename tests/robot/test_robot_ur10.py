@@ -81,5 +81,5 @@ def test_ur10_from_the_command_line(tmp_path):
     assert report["robot"]["tool_frame"] == "tool0" and report["robot"]["urdf"].endswith("ur10_robot.urdf")
     assert not list(out.glob("*.mod"))
     header = (out / "program.csv").read_text().splitlines()[0]
-    assert header.endswith("speed_mm_s,trigger,reachable,collision")
+    assert header.endswith("speed_mm_s,trigger,reachable,collision,occluded")
     assert main(["plan", "rotary", "--robot", str(URDF), "--tool-frame", "no_such_frame", "--out", str(out)]) == 2
