@@ -46,7 +46,8 @@ Steps (all lengths mm, poses 4x4, joints rad inside, degrees in the outputs)
 
 Exported poses (``RobotProgram.exported``): reachable, collision-free poses of lines whose every
 pose is reachable, collision-free and continuous; a line with a problem is left out as a whole
-(and reported), never exported silently. The CSV still lists every pose with its flags.
+(and reported), never exported silently; so is an occluded line, whose own profiles, ray-cast
+from its final poses, see too little of its layer in the depth of field (:mod:`.occlusion`). The CSV still lists every pose with its flags.
 """
 
 from __future__ import annotations
