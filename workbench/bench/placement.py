@@ -46,9 +46,15 @@ def simulated_coverage(plan: Plan, program) -> float:
     return float(measure_coverage(plan, scan, program, caster=caster).overall)
 
 
-def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, settings=None) -> list[dict]:
+#: The goals of issues 15 and 11 (2): search time (s), coverage gap to ``--robot none`` (points).
+SEARCH_GOAL_S = 30.0
+COVERAGE_GOAL_POINTS = 1.0
+
+
+def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, settings=None,
+                    method: str = "article") -> list[dict]:  # fmt: skip
     """One row per part of ``parts`` (name -> Part) with the figures of the module docstring
-    (times s, placement mm / deg, coverage fractions)."""
+    (times s, placement mm / deg, coverage fractions) and the goals met."""
     from workbench.plan.alternatives import plan as make_plan
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
@@ -58,43 +64,78 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
     robot = RobotModel.from_cell(cell)
     rows = []
     for name, part in parts.items():
-        plan = make_plan(part)
-        t0 = time.perf_counter()
+        plan = make_plan(part, method=method)
+        t0, c0 = time.perf_counter(), time.process_time()
         result = auto_place(plan, cell, robot, settings=settings or PlacementSettings())
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
         c, p = result.choice, result.program
+        verdict = result.stats.get("lines") or {}
+        nowhere = len(verdict.get("no_placement", ()))
         row = {
-            "part": name, "searched": result.searched,
+            "part": name, "method": method, "searched": result.searched,
             "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg,
             "lines": int(p.counts["lines"]), "lines_exported": int(p.counts["lines_exported"]),
+            "lines_no_placement": nowhere, "lines_reachable_somewhere": int(p.counts["lines"]) - nowhere,
+            "lines_other_placement": len(verdict.get("other_placement", ())),
+            "lines_not_settled": len(verdict.get("not_settled", ())),
             "lines_any_run": result.lines_any,
             "lines_free_any_sampled": result.stats.get("lines_free_any_sampled"),
             "robot_runs": sum(1 for x in result.candidates if x.lines_exported is not None),
-            "search_s": total, "added_s": result.added_s, "chosen_robot_s": c.robot_s,
+            "search_s": total, "search_cpu_s": cpu, "added_s": result.added_s, "chosen_robot_s": c.robot_s,
             "cycle_s": float(p.timing["cycle_s"]), "area_exported_fraction": c.area_exported_fraction,
             "unreachable": int(p.counts["unreachable"]), "colliding": int(p.counts["colliding"]),
         }  # fmt: skip
+        row["lines_goal_met"] = row["lines_exported"] >= row["lines_reachable_somewhere"]
+        row["time_goal_met"] = total <= SEARCH_GOAL_S
         if coverage:
             row["coverage"] = simulated_coverage(plan, p)
             row["coverage_planned"] = simulated_coverage(plan, planned_program(plan))
             row["coverage_gap_points"] = 100.0 * (row["coverage_planned"] - row["coverage"])
+            row["coverage_goal_met"] = row["coverage_gap_points"] <= COVERAGE_GOAL_POINTS
         rows.append(row)
     return rows
 
 
+def _met(ok: bool | None) -> str:
+    return "" if ok is None else ("met" if ok else "NOT met")
+
+
 def bench_placement_lines(rows: list[dict]) -> list[str]:
-    """A markdown table of :func:`bench_placement`'s rows."""
+    """A markdown table of :func:`bench_placement`'s rows, the goals marked met / NOT met."""
     out = [
-        "| part | placement | lines exported / any run / all | search s | added s | cycle s | coverage | "
-        "--robot none | gap (points) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"Goals: every scan line some placement on the table can run is exported; the exported program's "
+        f"simulated coverage within {COVERAGE_GOAL_POINTS:g} point of the `--robot none` plan's; the search within "
+        f"{SEARCH_GOAL_S:g} s. Lines: exported / some placement runs (all lines less those no placement on the "
+        "table can run, each with its reason in plan.json) / all; 'other' runs only at another placement, "
+        "'unsettled' collided wherever the search's budget tested it. Added s: the search beyond the robot stages "
+        "at the chosen placement (which a fixed placement runs too).",
+        "",
+        "| part | method | placement | lines exported / runnable / all | other / unsettled | lines goal "
+        "| search s (CPU s) | added s | cycle s | coverage | --robot none | gap (points) | coverage goal | time goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         where = f"x {r['x_mm']:.0f}, y {r['y_mm']:.0f}, {r['rz_deg']:g} deg" + ("" if r["searched"] else " (cell)")
         cov = (f"{100 * r['coverage']:.1f}% | {100 * r['coverage_planned']:.1f}% | {r['coverage_gap_points']:.1f}"
                if "coverage" in r else " | | ")  # fmt: skip
         out.append(
-            f"| {r['part']} | {where} | {r['lines_exported']} / {r['lines_any_run']} / {r['lines']} | "
-            f"{r['search_s']:.1f} | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} |"
+            f"| {r['part']} | {r['method']} | {where} | {r['lines_exported']} / {r['lines_reachable_somewhere']} / "
+            f"{r['lines']} | {r['lines_other_placement']} / {r['lines_not_settled']} | {_met(r['lines_goal_met'])} "
+            f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
+            f"| {_met(r.get('coverage_goal_met'))} | {_met(r['time_goal_met'])} |"
         )
     return out
+
+
+def placement_section(quick: bool, methods: tuple[str, ...] = ("article", "views")) -> list[str]:
+    """The bench's placement section: every machined part and benchmark part (quick: one), each
+    planner of ``methods``, at the default cell."""
+    from workbench.catalog import BENCHMARK_NAMES, embedded_part
+    from workbench.machined import MACHINED_PARTS
+
+    names = ("pocket_block",) if quick else (*MACHINED_PARTS, *BENCHMARK_NAMES)
+    rows = []
+    for method in methods[:1] if quick else methods:
+        rows += bench_placement({n: embedded_part(n) for n in names}, method=method)
+    return ["", "## Automatic placement (default cell, `workbench plan` without `--placement`)", "",
+            *bench_placement_lines(rows)]  # fmt: skip

@@ -219,6 +219,11 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     lines += methods_section(quick, out.parent, real_parts_loaded)
     lines += machined_section(quick, real_meshes)
 
+    from workbench.bench.placement import placement_section
+
+    progress(0.75, "bench: automatic placement")
+    lines += placement_section(quick)
+
     from workbench.bench.ordering import ordering_section
 
     lines += ["", *ordering_section(quick)]

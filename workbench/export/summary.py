@@ -81,9 +81,15 @@ def left_out_lines(report: dict) -> list[str]:
     robot = report.get("robot")
     if robot is not None:
         c = robot["counts"]
-        if c["lines_exported"] < c["lines"]:
-            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
-        if c["exported"] < c["poses"]:
+        left = c["lines"] - c["lines_exported"]
+        nowhere = min(left, len(no_placement_lines(report)))
+        if left > nowhere:
+            but = (f"; {nowhere} of them no placement on the table can run, not counted (placement.lines.no_placement)"
+                   if nowhere else "")  # fmt: skip
+            lines.append(f"left out: {left} of {c['lines']} scan lines (unreachable or colliding{but})")
+            if c["exported"] < c["poses"]:
+                lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
+        elif not left and c["exported"] < c["poses"]:
             lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
         if lines:
             lines.append("which and why: the problem lines above, all of them in plan.json (robot.problems, "
@@ -95,6 +101,15 @@ def left_out_lines(report: dict) -> list[str]:
             f"({gaps['stopped']})"
         )
     return lines
+
+
+def no_placement_lines(report: dict) -> list[dict]:
+    """The scan lines no placement on the table can run, with the reason of each (the placement
+    search's ``placement.lines.no_placement``, or that of the automatic placement searched beside a
+    user placement); [] when no search ran."""
+    placement = report.get("placement") or {}
+    verdict = placement.get("lines") or (placement.get("automatic") or {}).get("lines") or {}
+    return list(verdict.get("no_placement", ()))
 
 
 def incomplete_summary(report: dict) -> list[str]:
@@ -119,4 +134,16 @@ def placement_lines(placement: dict) -> list[str]:
                      f"placement search {placement['search_s']:.1f} s")  # fmt: skip
     elif placement.get("advice"):
         lines.append(f"placement: {placement['advice']}")
+    nowhere = no_placement_lines({"placement": placement})
+    if nowhere:
+        lines.append(f"{len(nowhere)} scan line(s) no placement on the table can run (left out, not counted "
+                     "against the placement):")  # fmt: skip
+        lines += [f"  {r['where']}: {r['reason']}" for r in nowhere[:10]]
+        if len(nowhere) > 10:
+            lines.append(f"  ... and {len(nowhere) - 10} more (plan.json placement.lines.no_placement)")
+    other = ((placement.get("lines") or {}).get("other_placement")) or []
+    if other:
+        p = other[0]["placement"]
+        lines.append(f"{len(other)} scan line(s) run only at another placement (e.g. x {p['x_mm']:.0f}, "
+                     f"y {p['y_mm']:.0f} mm, rotated {p['rz_deg']:g} deg: a second set-up)")  # fmt: skip
     return lines

@@ -479,3 +479,32 @@ class CollisionWorld:
             return MotionCheck(False, None, None, (), D)
         k = int(idx[0])
         return MotionCheck(True, k, int(S[k]), res.pairs[k], D)
+
+    def tool_clear_of_part(self, T_base_flange: np.ndarray) -> np.ndarray:
+        """(n,) the tool shapes (scanner housing, bracket, cable) at flange poses ``T_base_flange``
+        (n, 4, 4) mm keep the clearance from the part; the arm is not placed (no IK needed). The
+        tool rides on the flange, so this holds for every robot configuration of each pose."""
+        F = np.asarray(T_base_flange, dtype=float).reshape(-1, 4, 4)
+        ok = np.ones(len(F), dtype=bool)
+        if self._part_index is None:
+            return ok
+        part = self._objs[self._part_index]
+        tools = [o for o in self._objs if o.name in self.tool_objects]
+        c_m = self.clearance_mm / MM_PER_M
+        P = part.T_link_geom
+        reach = np.linalg.norm(part.half) + max((np.linalg.norm(o.half) + np.linalg.norm(o.T_link_geom[:3, 3])
+                                                 for o in tools), default=0.0) + self.clearance_mm  # fmt: skip
+        near = np.linalg.norm(F[:, :3, 3] - (P[:3, :3] @ part.centre + P[:3, 3]), axis=1) <= reach
+        for k in np.flatnonzero(near):
+            for o in tools:
+                T = F[k] @ o.T_link_geom
+                o.obj.setRotation(np.ascontiguousarray(T[:3, :3]))
+                o.obj.setTranslation(np.ascontiguousarray(T[:3, 3] / MM_PER_M))
+                if c_m > 0:
+                    hit = fcl.distance(o.obj, part.obj, self._dreq, fcl.DistanceResult()) < c_m
+                else:
+                    hit = fcl.collide(o.obj, part.obj, self._req, fcl.CollisionResult()) > 0
+                if hit:
+                    ok[k] = False
+                    break
+        return ok

@@ -41,6 +41,14 @@ from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, placement_from_string
 from workbench.robot.errors import CellError, RobotCancelled
 from workbench.robot.kinematics import RobotModel
+from workbench.robot.line_reach import (
+    explore,
+    line_reach,
+    line_verdicts,
+    note_free,
+    standoff_variants,
+    tool_blocked,
+)
 from workbench.robot.options import RobotOptions
 from workbench.robot.program import RobotProgram, run_robot_stages
 from workbench.robot.reach import (
@@ -48,7 +56,8 @@ from workbench.robot.reach import (
     free_lines,
     line_samples,
     placement_pose,
-    reach_scores,
+    reach_matrix,
+    subset,
     table_grid,
     yaw_deg,
 )
@@ -63,13 +72,14 @@ class PlacementSettings:
 
     grid_mm: float = 100.0  # spacing of candidate part origins over the table
     rz_step_deg: float = 45.0  # rotations about the vertical tried, from the start placement's
-    samples_per_line: int = 2  # sample poses per scan line of the cheap tests (first and last)
+    samples_per_line: int = 3  # sample poses per scan line of the cheap tests (first, middle, last)
     collision_candidates: int = 16  # candidates of the collision score (step 3)
     reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
     max_full_runs: int = 4  # robot stage runs at most (step 4)
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
+    explore_s: float = 6.0  # the search for a free placement of each line the best ones leave out
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +220,7 @@ class PlacementResult:
             "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
             "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
             "added_s": round(self.added_s, 3),
+            **({"lines": self.stats["lines"]} if "lines" in self.stats else {}),
         }  # fmt: skip
 
 
@@ -286,7 +297,7 @@ def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: fl
 
 
 def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
-            free_any: int) -> str:  # fmt: skip
+            verdicts: dict) -> str:  # fmt: skip
     """Why this placement, in words."""
     total = chosen.lines or 0
     what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
@@ -299,15 +310,29 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
         else:
             why += f" (cycle {chosen.cycle_s:.1f} s)"
     else:
+        none, other = len(verdicts["no_placement"]), len(verdicts["other_placement"])
         why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
                f"{100 * (chosen.area_exported_fraction or 0):.0f}% of the area to scan, the most of the {len(runs)} "
-               f"placement(s) run through the robot stages; {free_any} lines have their sample poses reachable "
-               f"and collision-free at some placement scored, {total - free_any} at none")
+               f"placement(s) run through the robot stages; {none} lines no placement on the table can run "
+               f"(placement.lines.no_placement has the reason of each), {other} run only at another placement")
     if chosen is start:
         return f"{what}: the current placement is kept, {why}"
     gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
     vs = f" ({gain:+d} lines against the current placement)" if gain is not None else ""
     return f"{what}: {chosen.label}, {why}{vs}"
+
+
+def _fractions(ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) fraction of the lines ``ok`` (C, L) and of the area they scan."""
+    if smp.n_lines == 0:
+        return np.ones(len(ok)), np.ones(len(ok))
+    return ok.mean(axis=1), (ok @ smp.area) / max(float(smp.area.sum()), 1e-9)
+
+
+def _reach_fractions(Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, check) -> np.ndarray:
+    """(C, 2) fraction of the lines in reach (closed form) in some variant, and of their area."""
+    ok = np.logical_or.reduce([reach_matrix(Ts, v, cell, robot, check) for v in variants])
+    return np.column_stack(_fractions(ok, variants[0]))
 
 
 def auto_place(
@@ -345,9 +370,10 @@ def auto_place(
         return program, _full(program, c, time.perf_counter() - t, smp)
 
     smp = line_samples(plan, s.samples_per_line)
+    variants = standoff_variants(plan, smp, (options or RobotOptions()).standoff_fractions)
     say(0.02, "placement: reach test of the current placement")
-    start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start, *[
-        float(v[0]) for v in reach_scores(start[None], smp, cell, robot, check)])  # fmt: skip
+    start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start,
+                                 *_reach_fractions(start[None], variants, cell, robot, check)[0])  # fmt: skip
     programs: dict[int, RobotProgram] = {}
     runs: list[PlacementCandidate] = []
     exported_any: set[tuple[int, int]] = set()
@@ -376,7 +402,9 @@ def auto_place(
     Ts = np.array([placement_pose(start, x, y, r) for *_, x, y, r in rows]).reshape(-1, 4, 4)
     say(0.1, f"placement: reach test of {len(Ts)} placements on the table")
     t1 = time.perf_counter()
-    lines, poses = reach_scores(Ts, smp, cell, robot, check) if len(Ts) else (np.zeros(0), np.zeros(0))
+    grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0).key for k, (*_, x, y, r) in enumerate(rows)]
+    lr = line_reach(Ts, grid_keys, variants, cell, robot, check)
+    lines, poses = _fractions(lr.reach, smp)
     stats["reach_s"] = time.perf_counter() - t1
     stats["reach_poses_per_s"] = len(Ts) * len(smp.T) / max(stats["reach_s"], 1e-9)
     score = np.full((len(rz), len(v), len(u)), np.nan)
@@ -407,6 +435,7 @@ def auto_place(
         except CellError:
             line_ok, fp = np.zeros(smp.n_lines, dtype=bool), 0.0
         free_any |= line_ok
+        note_free(lr, c.key, line_ok, np.zeros(len(line_ok), dtype=bool))
         fl = float(line_ok.mean()) if len(line_ok) else 1.0
         full = c.lines_exported is not None
         new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_area, fl, fp,
@@ -419,7 +448,13 @@ def auto_place(
             start_c = new
         scored.append(new)
     stats["collision_s"] = time.perf_counter() - t1
-    stats["lines_free_any_sampled"] = int(free_any.sum())
+    if world is not None:  # which lines the best few leave out does some other placement run, and why not
+        say(0.4, "placement: a free placement for each line the best ones leave out")
+        rest = ~lr.free_any
+        if rest.any():
+            lr.tool_blocked[rest] = tool_blocked([subset(v, rest) for v in variants], cell, world)
+        explore(lr, Ts, variants, cell, robot, world, s.explore_s, check)
+    stats["lines_free_any_sampled"] = int(lr.free_any.sum())
     scored.sort(key=lambda c: _cheap_key(c, start_c))
 
     # 4: robot stages on the best, within the time budget
@@ -456,15 +491,20 @@ def auto_place(
         raise CellError("no placement on the table keeps the part clear of the table and the fixtures at the "
                         "current height and tilt: check the part placement's z (--placement or the cell file)")
     stats["robot_s"] = time.perf_counter() - t1
+    exported_at = {c.key: _exported_lines(programs[id(c)]) for c in runs}
     start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
     chosen_c = min(runs, key=_full_key)
     latest: dict[tuple, PlacementCandidate] = {}
     for c in [start_c, *runs, *scored, *grid]:  # the most informed version of each placement first
         latest.setdefault(c.key, c)
     candidates = list(latest.values())
-    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
+    table_top = float(cell.T_base_table[2, 3] + cell.table_size_mm[2] / 2.0)
+    verdicts = line_verdicts(plan, smp, lr, exported_at[chosen_c.key], chosen_c.key, exported_at,
+                             chosen_c.T_base_part, table_top)  # fmt: skip
+    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates),
+                 lines=verdicts)  # fmt: skip
     say(1.0, f"placement: {chosen_c.label}")
-    reason = _reason(chosen_c, runs, start_c, len(candidates), max(int(free_any.sum()), len(exported_any)))
+    reason = _reason(chosen_c, runs, start_c, len(candidates), verdicts)
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
                            candidates.index(chosen_c), reason, reach_map, True, stats)  # fmt: skip
 

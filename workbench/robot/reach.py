@@ -154,34 +154,113 @@ def line_scores(pose_ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, float]:
     return line_ok, float((smp.area * line_ok).sum() / max(smp.area.sum(), 1e-9))
 
 
+def tool_points(cell: Cell) -> np.ndarray:
+    """(k, 3) mm, tool0 frame: the flange origin and the corners of the scanner housing and of every
+    box-shaped tool shape; any of them inside the table means the tool meets the table."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    boxes = [(np.asarray(cell.T_flange_housing, dtype=float), np.asarray(cell.scanner_housing_size_mm) / 2.0)]
+    boxes += [(np.asarray(t.T_frame_shape, dtype=float), np.asarray(t.size) / 2.0)
+              for t in getattr(cell, "tool_shapes", ()) if t.kind == "box"]  # fmt: skip
+    pts = [np.zeros((1, 3))] + [(signs * half) @ T[:3, :3].T + T[:3, 3] for T, half in boxes]
+    return np.concatenate(pts)
+
+
+def _in_table(F: np.ndarray, pts: np.ndarray, cell: Cell) -> np.ndarray:
+    """(n,) some tool point ``pts`` (k, 3) at flange poses F (n, 4, 4) lies inside the table box."""
+    T_tb = invert_pose(np.asarray(cell.T_base_table, dtype=float))
+    G = T_tb @ F  # flange in the table frame
+    X = np.einsum("nij,kj->nki", G[:, :3, :3], pts) + G[:, None, :3, 3]
+    return np.all(np.abs(X) < np.asarray(cell.table_size_mm) / 2.0, axis=2).any(axis=1)
+
+
+def reach_matrix(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
+                 check: Callable[[], None]) -> np.ndarray:  # fmt: skip
+    """(C, L) the line's samples all have an arm configuration inside the joint limits and no tool
+    point (:func:`tool_points`) inside the table (a sure collision), in one of the two orientations,
+    at each placement Ts (C, 4, 4)."""
+    return reach_matrices(Ts, smp, cell, robot, check)[1]
+
+
+def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
+                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(C, L) twice: in reach of the arm (closed form, joint limits) in one orientation, and the
+    same with no tool point inside the table (:func:`reach_matrix`)."""
+    T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
+    n = len(local)
+    out = np.zeros((len(Ts), smp.n_lines), dtype=bool)
+    arm = out.copy()
+    if smp.n_lines == 0:
+        return arm, out
+    pts = tool_points(cell)
+    batch = max(1, 60_000 // max(n, 1))
+    for a in range(0, len(Ts), batch):
+        check()
+        F = (Ts[a : a + batch, None] @ local[None]).reshape(-1, 4, 4)  # (b 2N, 4, 4)
+        _, valid = reach_configurations(F, robot)
+        ik = valid.any(axis=1)
+        for ok, dest in ((ik, arm), (ik & ~_in_table(F, pts, cell), out)):
+            ok = ok.reshape(-1, 2, n // 2)
+            dest[a : a + len(ok)] = np.logical_and.reduceat(ok, smp.starts, axis=2).any(axis=1)
+    return arm, out
+
+
+def subset(smp: Samples, lines: np.ndarray) -> Samples:
+    """The samples of the lines ``lines`` (L,) bool only, renumbered."""
+    keep = np.asarray(lines, dtype=bool)
+    rows = keep[smp.line]
+    n = len(smp.line)
+    line = np.cumsum(keep)[smp.line[rows]] - 1
+    starts = np.flatnonzero(np.r_[True, np.diff(line) != 0]) if len(line) else np.zeros(0, dtype=int)
+    return Samples(np.concatenate([smp.T[:n][rows], smp.T[n:][rows]]), line, starts, smp.area[keep],
+                   tuple(k for k, m in zip(smp.keys, keep, strict=True) if m))  # fmt: skip
+
+
 def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(C,) fraction of the lines reachable and of the area they scan at each
     placement Ts (C, 4, 4)."""
-    T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
-    local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
-    n = len(local)
-    lines, poses = np.zeros(len(Ts)), np.zeros(len(Ts))
-    batch = max(1, 60_000 // max(n, 1))
-    for a in range(0, len(Ts), batch):
-        check()
-        F = Ts[a : a + batch, None] @ local[None]  # (b, 2N, 4, 4)
-        _, valid = reach_configurations(F.reshape(-1, 4, 4), robot)
-        ok = valid.any(axis=1).reshape(len(F), 2, n // 2)
-        for k in range(len(F)):
-            line_ok, pose_frac = line_scores(ok[k], smp)
-            lines[a + k] = line_ok.mean() if len(line_ok) else 1.0
-            poses[a + k] = pose_frac
-    return lines, poses
+    ok = reach_matrix(Ts, smp, cell, robot, check)
+    if smp.n_lines == 0:
+        return np.ones(len(Ts)), np.ones(len(Ts))
+    return ok.mean(axis=1), (ok * smp.area).sum(axis=1) / max(float(smp.area.sum()), 1e-9)
 
 
-def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world) -> tuple[np.ndarray, float]:
+def tool_blocked_lines(smp: Samples, cell: Cell, world) -> np.ndarray:
+    """(L,) in both orientations some sample's scanner, bracket or cable meets the part: the tool
+    is fixed to the flange and the part frame moves with the part, so no placement clears it."""
+    F = world._T_base_part @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
+    clear = world.tool_clear_of_part(F).reshape(2, -1)
+    if smp.n_lines == 0:
+        return np.zeros(0, dtype=bool)
+    return ~np.logical_and.reduceat(clear, smp.starts, axis=1).any(axis=0)
+
+
+def view_words(smp: Samples, line: int, T_base_part: np.ndarray, table_top_mm: float) -> str:
+    """How line ``line`` is seen, in words (the laser direction and the scanner's height above the
+    table top at the part's height and tilt), for the reason a line is out of reach everywhere."""
+    T = np.asarray(T_base_part, dtype=float) @ smp.T[: len(smp.line)][smp.line == line]
+    up = float(T[:, 2, 2].mean())  # laser direction's vertical component (+1: looking up)
+    low = float(T[:, 2, 3].min()) - table_top_mm
+    tilt = math.degrees(math.acos(float(np.clip(-up, -1.0, 1.0))))
+    if low < 0:
+        return f"the scanner would be {-low:.0f} mm below the table top (laser {tilt:.0f} deg from straight down)"
+    if up > 0.05:
+        return f"the laser points upward ({tilt:.0f} deg from straight down), the scanner {low:.0f} mm above the table top"
+    return f"laser {tilt:.0f} deg from straight down, the scanner {low:.0f} mm above the table top"
+
+
+def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world,
+               only: np.ndarray | None = None) -> tuple[np.ndarray, float]:  # fmt: skip
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
-    orientation, and the fraction of the area those lines scan."""
+    orientation, and the fraction of the area those lines scan; ``only`` (L,) bool checks just
+    those lines (the others come out False)."""
     world.set_part_pose(T)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
     n = len(F) // 2
+    if only is not None:  # poses of lines not asked for: treated as unreachable
+        valid = valid & np.tile(np.asarray(only, dtype=bool)[smp.line], 2)[:, None]
     free = np.zeros(len(F), dtype=bool)
     if q is None:  # no closed form: reach only
         free = valid[:, 0]

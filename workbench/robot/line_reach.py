@@ -1,0 +1,197 @@
+"""Which scan lines any placement on the table can run, and why the others cannot (issue 15).
+
+"Any placement on the table" is what the placement search moves: the part's origin anywhere on the
+table top with the part's footprint on it, turned by any angle about the vertical, at the height
+and tilt of the start placement (the part rests on the table; lifting or tilting it needs a
+fixture, which the cell file would describe). A line can run at a placement when every sample
+pose (:func:`~workbench.robot.reach.line_samples`) has an arm configuration inside the joint limits
+that is free of collisions, in one scanner orientation (as planned or turned 180 deg about the
+laser axis) at one standoff the robot stages may use (the planned one, or a larger one that keeps
+the layer in the depth of field).
+
+:func:`explore` finds the lines some placement runs (a greedy search over the grid for the lines
+not yet free, within a time budget); :func:`line_verdicts` sorts every line of a program into
+exported, runs at another placement (named), no placement (with the reason: proved by the closed
+form on every grid placement, or by the tool meeting the part in the part's own frame, or by
+collisions at every placement where it is in reach), or not settled (the budget ran out).
+Lengths mm, poses 4x4.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from workbench.plan.pipeline import Plan
+from workbench.robot.blocks import where
+from workbench.robot.cell import Cell
+from workbench.robot.errors import CellError
+from workbench.robot.kinematics import RobotModel
+from workbench.robot.reach import Samples, free_lines, reach_matrices, subset, tool_blocked_lines, view_words
+
+
+def standoff_variants(plan: Plan, smp: Samples, fractions: tuple[float, ...]) -> list[Samples]:
+    """``smp`` at the planned standoff, then at the larger standoffs the robot stages' repair tries
+    (``fractions`` of the most the layer's depth window allows, :mod:`workbench.robot.repairs`)."""
+    h = plan.params.depth_of_field_mm
+    layers = plan.layers.layers
+    d_max = np.array([max(0.0, L.occupied_mm[0] - (L.mid_height_mm - h / 2.0)) for L in layers])
+    axis = np.array([L.axis for L in layers]).reshape(-1, 3)
+    line_layer = np.array([k[0] for k in smp.keys], dtype=int)
+    out = [smp]
+    for f in fractions:
+        shift = (np.floor(d_max * f * 10.0) / 10.0)[:, None] * axis  # (layers, 3)
+        d = np.tile(shift[line_layer[smp.line]], (2, 1))
+        if not np.any(np.abs(d) >= 1.0):
+            continue
+        T = smp.T.copy()
+        T[:, :3, 3] += d
+        out.append(replace(smp, T=T))
+    return out
+
+
+@dataclass
+class LineReach:
+    """What the search learnt per line (L,): ``reach_any`` in reach (closed form) at some grid
+    placement in some variant; ``tool_blocked`` the tool meets the part in every variant; ``free_at``
+    the key (x, y, rz) of a placement where the line runs, or None; ``in_reach`` (L,) how many grid
+    placements have it in reach and ``tried`` at how many of those the collisions were checked."""
+
+    reach: np.ndarray  # (C, L) bool, any variant
+    reach_any: np.ndarray
+    tool_blocked: np.ndarray
+    free_at: list
+    tried: np.ndarray
+    keys: list  # (C,) placement keys (x, y, rz) of the grid rows
+    arm_any: np.ndarray  # (L,) in reach of the arm at some placement (the table aside)
+    explore_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.row = {k: i for i, k in enumerate(self.keys)}
+
+    @property
+    def free_any(self) -> np.ndarray:
+        """(L,) some placement tested runs the line."""
+        return np.array([k is not None for k in self.free_at], dtype=bool)
+
+    @property
+    def in_reach(self) -> np.ndarray:
+        return self.reach.sum(axis=0)
+
+
+def line_reach(Ts: np.ndarray, keys: list, variants: list[Samples], cell: Cell, robot: RobotModel,
+               check: Callable[[], None]) -> LineReach:  # fmt: skip
+    """The closed-form reach (and no tool point in the table) of every line at every grid placement
+    ``Ts`` (C, 4, 4): the planned standoff for every line, the other variants for the lines it
+    leaves out everywhere (``tool_blocked`` left False: :func:`tool_blocked` fills it)."""
+    arm, reach = reach_matrices(Ts, variants[0], cell, robot, check)
+    rest = ~reach.any(axis=0)
+    for v in variants[1:]:
+        if rest.any():
+            a, r = reach_matrices(Ts, subset(v, rest), cell, robot, check)
+            arm[:, rest] |= a
+            reach[:, rest] |= r
+    L = variants[0].n_lines
+    return LineReach(reach, reach.any(axis=0), np.zeros(L, dtype=bool), [None] * L, np.zeros(L, dtype=int),
+                     list(keys), arm.any(axis=0))  # fmt: skip
+
+
+def tool_blocked(variants: list[Samples], cell: Cell, world) -> np.ndarray:
+    """(L,) the tool meets the part in every variant (:func:`~workbench.robot.reach.tool_blocked_lines`)."""
+    return np.logical_and.reduce([tool_blocked_lines(v, cell, world) for v in variants])
+
+
+def note_free(lr: LineReach, key: tuple, line_ok: np.ndarray, tested: np.ndarray | None = None) -> None:
+    """Record a collision test at placement ``key``: lines ``line_ok`` run there; ``tested`` (L,)
+    the lines it tested (default all)."""
+    tested = np.ones(len(line_ok), dtype=bool) if tested is None else tested
+    for i in np.flatnonzero(line_ok & np.array([k is None for k in lr.free_at])):
+        lr.free_at[i] = key
+    if key in lr.row:
+        lr.tried += tested & lr.reach[lr.row[key]]
+
+
+def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, world,
+            budget_s: float, check: Callable[[], None]) -> None:  # fmt: skip
+    """Greedy over the grid: the placement that has most of the lines still without a free
+    placement in reach is tested on those lines (every variant), until every such line is free
+    somewhere or tested at every placement that reaches it, or ``budget_s`` is spent."""
+    t0 = time.perf_counter()
+    tested = np.zeros(len(Ts), dtype=bool)
+    while time.perf_counter() - t0 < budget_s:
+        check()
+        need = ~lr.free_any & lr.reach_any & ~lr.tool_blocked
+        gain = (lr.reach[:, need]).sum(axis=1) * ~tested
+        if not need.any() or gain.max() <= 0:
+            break
+        c = int(np.argmax(gain))
+        tested[c] = True
+        ok = np.zeros(len(need), dtype=bool)
+        try:
+            for v in variants:
+                ask = need & lr.reach[c] & ~ok
+                if ask.any():
+                    ok |= free_lines(Ts[c], v, cell, robot, world, only=ask)[0]
+        except CellError:  # the part meets the table or a fixture there
+            continue
+        note_free(lr, lr.keys[c], ok, need)
+    lr.explore_s += time.perf_counter() - t0
+
+
+def _line_where(plan: Plan, key: tuple[int, int]) -> dict:
+    return {"layer": int(key[0]), "line": int(key[1]), "where": where(plan.layers.layers, int(key[0]), int(key[1]))}
+
+
+def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen_key: tuple,
+                  exported_at: dict, T_base_part: np.ndarray, table_top_mm: float) -> dict:  # fmt: skip
+    """The ``lines`` record of the placement report: every scan line not exported at the chosen
+    placement, sorted by why. ``exported_at`` maps placement keys of robot stage runs to the lines
+    (layer, line) they export."""
+    n_grid = len(lr.keys)
+    no_place, other, unsettled, here = [], [], [], []
+    for i, key in enumerate(smp.keys):
+        if key in exported:
+            continue
+        rec = _line_where(plan, key)
+        run_at = next((k for k, lines in exported_at.items() if key in lines and k != chosen_key), None)
+        free_at = run_at or lr.free_at[i]
+        if not lr.arm_any[i]:
+            rec["reason"] = (f"out of the arm's reach (joint limits included) at all {n_grid} placements on the "
+                             f"table, both scanner orientations, every standoff tried: "
+                             f"{view_words(smp, i, T_base_part, table_top_mm)}")  # fmt: skip
+            no_place.append(rec)
+        elif not lr.reach_any[i]:
+            rec["reason"] = (f"at every one of the {n_grid} placements on the table either out of the arm's reach or "
+                             f"with the scanner or its bracket inside the table (both orientations, every standoff "
+                             f"tried): {view_words(smp, i, T_base_part, table_top_mm)}")  # fmt: skip
+            no_place.append(rec)
+        elif lr.tool_blocked[i]:
+            rec["reason"] = ("the scanner, its bracket or its cable meets the part in both scanner orientations "
+                             "and every standoff tried (in the part's own frame: the same at every placement)")
+            no_place.append(rec)
+        elif free_at is not None and free_at != chosen_key:
+            rec["placement"] = {"x_mm": free_at[0], "y_mm": free_at[1], "rz_deg": free_at[2]}
+            rec["reason"] = (f"runs at another placement (x {free_at[0]:.0f}, y {free_at[1]:.0f} mm, rotated "
+                             f"{free_at[2]:g} deg) but not with the rest at this one")  # fmt: skip
+            other.append(rec)
+        elif free_at is not None:
+            rec["reason"] = "its sample poses are free here, but the robot stages leave it out (see robot.problems)"
+            here.append(rec)
+        elif lr.tried[i] >= lr.in_reach[i]:
+            rec["reason"] = (f"collides at all {int(lr.in_reach[i])} placements on the table where it is in reach "
+                             f"(both orientations, every standoff tried): "
+                             f"{view_words(smp, i, T_base_part, table_top_mm)}")  # fmt: skip
+            no_place.append(rec)
+        else:
+            rec["reason"] = (f"in reach at {int(lr.in_reach[i])} placements, collides at the {int(lr.tried[i])} "
+                             "tested within the search's time budget")
+            unsettled.append(rec)
+    return {
+        "lines": smp.n_lines, "exported": len(exported & set(smp.keys)),
+        "reachable_somewhere": smp.n_lines - len(no_place),
+        "no_placement": no_place, "other_placement": other, "not_settled": unsettled, "left_out_here": here,
+        "explore_s": round(lr.explore_s, 3),
+    }  # fmt: skip
