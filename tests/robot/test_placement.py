@@ -48,6 +48,9 @@ def test_search_from_out_of_reach_exports_every_line(far_result, long_table):
     assert result.choice.lines_exported == c["lines"]
     assert "exports all" in result.reason
     assert seen == sorted(seen) and seen[-1] == 1.0
+    verdict = result.report()["lines"]  # every line exported: nothing left to explain
+    assert verdict["exported"] == verdict["lines"] == verdict["reachable_somewhere"] == c["lines"]
+    assert verdict["no_placement"] == verdict["other_placement"] == verdict["not_settled"] == []
 
 
 def test_reach_map_covers_the_table(far_result, long_table):

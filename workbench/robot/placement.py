@@ -73,13 +73,13 @@ class PlacementSettings:
     grid_mm: float = 100.0  # spacing of candidate part origins over the table
     rz_step_deg: float = 45.0  # rotations about the vertical tried, from the start placement's
     samples_per_line: int = 3  # sample poses per scan line of the cheap tests (first, middle, last)
-    collision_candidates: int = 16  # candidates of the collision score (step 3)
+    collision_candidates: int = 8  # candidates of the collision score (step 3)
     reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
     max_full_runs: int = 4  # robot stage runs at most (step 4)
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
-    explore_s: float = 6.0  # the search for a free placement of each line the best ones leave out
+    explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
 
 
 @dataclass(frozen=True, eq=False)
