@@ -297,7 +297,7 @@ def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: fl
 
 
 def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
-            verdicts: dict) -> str:  # fmt: skip
+            verdicts: dict | None) -> str:  # fmt: skip
     """Why this placement, in words."""
     total = chosen.lines or 0
     what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
@@ -310,11 +310,13 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
         else:
             why += f" (cycle {chosen.cycle_s:.1f} s)"
     else:
-        none, other = len(verdicts["no_placement"]), len(verdicts["other_placement"])
         why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
                f"{100 * (chosen.area_exported_fraction or 0):.0f}% of the area to scan, the most of the {len(runs)} "
-               f"placement(s) run through the robot stages; {none} lines no placement on the table can run "
-               f"(placement.lines.no_placement has the reason of each), {other} run only at another placement")
+               f"placement(s) run through the robot stages")  # fmt: skip
+        if verdicts is not None:
+            why += (f"; {len(verdicts['no_placement'])} lines no placement on the table can run (placement.lines."
+                    f"no_placement has the reason of each), {len(verdicts['other_placement'])} run only at another "
+                    "placement")  # fmt: skip
     if chosen is start:
         return f"{what}: the current placement is kept, {why}"
     gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
@@ -499,10 +501,13 @@ def auto_place(
         latest.setdefault(c.key, c)
     candidates = list(latest.values())
     table_top = float(cell.T_base_table[2, 3] + cell.table_size_mm[2] / 2.0)
-    verdicts = line_verdicts(plan, smp, lr, exported_at[chosen_c.key], chosen_c.key, exported_at,
-                             chosen_c.T_base_part, table_top)  # fmt: skip
-    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates),
-                 lines=verdicts)  # fmt: skip
+    verdicts = None  # no verdict when the part meets the table at every placement of the grid
+    if world is not None:
+        verdicts = line_verdicts(plan, smp, lr, exported_at[chosen_c.key], chosen_c.key, exported_at,
+                                 chosen_c.T_base_part, table_top)  # fmt: skip
+    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
+    if verdicts is not None:
+        stats["lines"] = verdicts
     say(1.0, f"placement: {chosen_c.label}")
     reason = _reason(chosen_c, runs, start_c, len(candidates), verdicts)
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
