@@ -177,9 +177,14 @@ def test_bench_rows(small_plate, long_table):
     assert 0.0 <= row["added_s"] <= row["search_s"] and row["robot_runs"] == 1
     assert row["coverage_planned"] > 0.9 and abs(row["coverage_gap_points"]) <= 1.0
     lines = bench_placement_lines([row])
-    assert len(lines) == 5 and lines[4].startswith("| plate | article | x ")
+    assert len(lines) == 9 and lines[4].startswith("| plate | article | x ")
     assert row["lines_goal_met"] and row["coverage_goal_met"] and row["lines_no_placement"] == 0
     assert "| met | met |" in lines[4]
+    assert lines[-3:] == [
+        "- Goal: every scan line some placement on the table can run is exported: on 1 of 1 part plans; met.",
+        "- Goal: simulated coverage within 1 point of `--robot none`: on 1 of 1 part plans; met.",
+        f"- Goal: the search within 30 s: on 1 of 1 part plans; {'met' if row['search_s'] <= 30 else 'NOT met'}.",
+    ]
 
 
 def test_choice_prefers_complete_then_area_then_cycle():

@@ -124,16 +124,24 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
             f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
             f"| {_met(r.get('coverage_goal_met'))} | {_met(r['time_goal_met'])} |"
         )
+    out.append("")
+    for key, goal in (("lines_goal_met", "every scan line some placement on the table can run is exported"),
+                      ("coverage_goal_met", f"simulated coverage within {COVERAGE_GOAL_POINTS:g} point of "
+                                            "`--robot none`"),
+                      ("time_goal_met", f"the search within {SEARCH_GOAL_S:g} s")):  # fmt: skip
+        done = [r[key] for r in rows if key in r]
+        mark = "not measured" if not done else ("met" if all(done) else "NOT met")
+        out.append(f"- Goal: {goal}: on {sum(done)} of {len(done)} part plans; {mark}.")
     return out
 
 
 def placement_section(quick: bool, methods: tuple[str, ...] = ("article", "views")) -> list[str]:
-    """The bench's placement section: every machined part and benchmark part (quick: one), each
-    planner of ``methods``, at the default cell."""
+    """The bench's placement section: every machined part and benchmark part (quick: one benchmark
+    part, the article's planner), each planner of ``methods``, at the default cell."""
     from workbench.catalog import BENCHMARK_NAMES, embedded_part
     from workbench.machined import MACHINED_PARTS
 
-    names = ("pocket_block",) if quick else (*MACHINED_PARTS, *BENCHMARK_NAMES)
+    names = ("rotary",) if quick else (*MACHINED_PARTS, *BENCHMARK_NAMES)
     rows = []
     for method in methods[:1] if quick else methods:
         rows += bench_placement({n: embedded_part(n) for n in names}, method=method)
