@@ -87,9 +87,25 @@ def test_every_line_left_out_gets_its_verdict(small_plate):
     assert "meets the part" in out["no_placement"][0]["reason"]
     out = _verdict(small_plate, free_at=[(2000.0, 0.0, 90.0)] * L)
     assert len(out["other_placement"]) == L and out["other_placement"][0]["placement"]["rz_deg"] == 90.0
+    assert out["set_ups"] == []  # no placement's free lines recorded (free_sets)
     out = _verdict(small_plate, tried=np.full(L, 2))  # tested at both placements that reach it
     assert len(out["no_placement"]) == L and "collides at all 2" in out["no_placement"][0]["reason"]
     assert out["reachable_somewhere"] == out["lines"] - L
+
+
+def test_set_ups_cover_the_lines_left_out_greedily():
+    from workbench.robot.line_reach import LineReach, set_ups
+    from workbench.robot.reach import Samples
+
+    keys = [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (2.0, 0.0, 0.0)]
+    lr = LineReach(np.ones((3, 4), dtype=bool), np.ones(4, dtype=bool), np.zeros(4, dtype=bool), [None] * 4,
+                   np.zeros(4, dtype=int), keys, np.ones(4, dtype=bool))  # fmt: skip
+    lr.free_sets = {keys[0]: np.array([1, 1, 0, 0], bool), keys[1]: np.array([0, 1, 1, 0], bool),
+                    keys[2]: np.array([0, 0, 1, 1], bool)}  # fmt: skip
+    smp = Samples(np.zeros((8, 4, 4)), np.repeat(np.arange(4), 1), np.arange(4), np.ones(4),
+                  ((0, 0), (0, 1), (0, 2), (0, 3)))  # fmt: skip
+    ups = set_ups(lr, smp, {(0, 0), (0, 1)}, keys[0])  # the chosen (keys[0]) exports lines 0 and 1
+    assert ups == [{"x_mm": 2.0, "y_mm": 0.0, "rz_deg": 0.0, "more_lines": 2}]
 
 
 def test_lines_no_placement_runs_do_not_count_against_it():
@@ -104,6 +120,10 @@ def test_lines_no_placement_runs_do_not_count_against_it():
     report = {"robot": {"counts": counts}, "placement": placement}
     assert left_out_lines(report) == []
     assert any("region 0 layer 0 line 3: out of the arm's reach" in s for s in placement_lines(placement))
+    other = {**placement, "lines": {"no_placement": [], "other_placement": [{"placement": {}}] * 2,
+                                    "set_ups": [{"x_mm": 2000.0, "y_mm": 300.0, "rz_deg": 90.0, "more_lines": 2}]}}
+    assert placement_lines(other)[-1] == ("2 scan line(s) run only at another placement; further set-ups (the part "
+                                          "moved, another program each): x 2000, y 300 mm, rotated 90 deg: +2")
     report["robot"]["counts"] = {**counts, "lines_exported": 8}
     left = left_out_lines(report)
     assert left and "left out: 2 of 10 scan lines" in left[0] and "1 of them no placement" in left[0]

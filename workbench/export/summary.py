@@ -145,9 +145,11 @@ def placement_lines(placement: dict) -> list[str]:
         lines += [f"  {r['where']}: {r['reason']}" for r in nowhere[:10]]
         if len(nowhere) > 10:
             lines.append(f"  ... and {len(nowhere) - 10} more (plan.json placement.lines.no_placement)")
-    other = ((placement.get("lines") or {}).get("other_placement")) or []
+    verdict = placement.get("lines") or {}
+    other = verdict.get("other_placement") or []
     if other:
-        p = other[0]["placement"]
-        lines.append(f"{len(other)} scan line(s) run only at another placement (e.g. x {p['x_mm']:.0f}, "
-                     f"y {p['y_mm']:.0f} mm, rotated {p['rz_deg']:g} deg: a second set-up)")  # fmt: skip
+        ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg: +{u['more_lines']}"
+                        for u in verdict.get("set_ups", ()))  # fmt: skip
+        lines.append(f"{len(other)} scan line(s) run only at another placement"
+                     + (f"; further set-ups (the part moved, another program each): {ups}" if ups else ""))
     return lines

@@ -71,6 +71,7 @@ class LineReach:
 
     def __post_init__(self) -> None:
         self.row = {k: i for i, k in enumerate(self.keys)}
+        self.free_sets: dict[tuple, np.ndarray] = {}  # placement key -> (L,) lines found free there
 
     @property
     def free_any(self) -> np.ndarray:
@@ -108,6 +109,7 @@ def note_free(lr: LineReach, key: tuple, line_ok: np.ndarray, tested: np.ndarray
     """Record a collision test at placement ``key``: lines ``line_ok`` run there; ``tested`` (L,)
     the lines it tested (default all)."""
     tested = np.ones(len(line_ok), dtype=bool) if tested is None else tested
+    lr.free_sets[key] = lr.free_sets.get(key, np.zeros(len(line_ok), dtype=bool)) | line_ok
     for i in np.flatnonzero(line_ok & np.array([k is None for k in lr.free_at])):
         lr.free_at[i] = key
     if key in lr.row:
@@ -141,6 +143,23 @@ def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, 
     lr.explore_s += time.perf_counter() - t0
 
 
+def set_ups(lr: LineReach, smp: Samples, exported: set, chosen_key: tuple, limit: int = 4) -> list[dict]:
+    """More placements (set-ups: the part moved between programs) for the lines the chosen one
+    leaves out, greedy: each the placement found to run most of the lines still left (sample poses
+    free; the robot stages there may still drop some). At most ``limit``; mm, deg."""
+    left = np.array([k not in exported for k in smp.keys], dtype=bool)
+    out: list[dict] = []
+    sets = {k: v for k, v in lr.free_sets.items() if k != chosen_key}
+    while left.any() and len(out) < limit and sets:
+        key, got = max(sets.items(), key=lambda kv: int((kv[1] & left).sum()))
+        n = int((got & left).sum())
+        if n == 0:
+            break
+        out.append({"x_mm": key[0], "y_mm": key[1], "rz_deg": key[2], "more_lines": n})
+        left &= ~got
+    return out
+
+
 def _line_where(plan: Plan, key: tuple[int, int]) -> dict:
     return {"layer": int(key[0]), "line": int(key[1]), "where": where(plan.layers.layers, int(key[0]), int(key[1]))}
 
@@ -151,6 +170,8 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
     placement, sorted by why. ``exported_at`` maps placement keys of robot stage runs to the lines
     (layer, line) they export."""
     n_grid = len(lr.keys)
+    for k, lines in exported_at.items():  # what other robot stage runs exported is free there
+        note_free(lr, k, np.array([key in lines for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, dtype=bool))
     no_place, other, unsettled, here = [], [], [], []
     for i, key in enumerate(smp.keys):
         if key in exported:
@@ -193,5 +214,5 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
         "lines": smp.n_lines, "exported": len(exported & set(smp.keys)),
         "reachable_somewhere": smp.n_lines - len(no_place),
         "no_placement": no_place, "other_placement": other, "not_settled": unsettled, "left_out_here": here,
-        "explore_s": round(lr.explore_s, 3),
+        "set_ups": set_ups(lr, smp, exported, chosen_key), "explore_s": round(lr.explore_s, 3),
     }  # fmt: skip
