@@ -254,27 +254,37 @@ def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world
                only: np.ndarray | None = None) -> tuple[np.ndarray, float]:  # fmt: skip
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
     orientation, and the fraction of the area those lines scan; ``only`` (L,) bool checks just
-    those lines (the others come out False)."""
+    those lines (the others come out False).
+
+    Cheapest first: a pose whose tool lies in the table is never checked, nor the other samples of
+    a line one of whose samples has no configuration left; the configurations are checked one at a
+    time, each only on the poses no earlier one cleared."""
     world.set_part_pose(T)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
     n = len(F) // 2
+    valid = valid & ~_in_table(F, tool_points(cell), cell)[:, None]
     if only is not None:  # poses of lines not asked for: treated as unreachable
         valid = valid & np.tile(np.asarray(only, dtype=bool)[smp.line], 2)[:, None]
     free = np.zeros(len(F), dtype=bool)
     if q is None:  # no closed form: reach only
         free = valid[:, 0]
-    else:
+    elif smp.n_lines:
         for flip in (0, 1):
             rows = np.arange(flip * n, (flip + 1) * n)
             if flip == 1:  # only the lines the planned orientation leaves with a problem
                 line_ok, _ = line_scores(free.reshape(2, n), smp)
                 rows = rows[~line_ok[smp.line]]
-            p, k = np.nonzero(valid[rows])
-            if len(p):
-                res = world.check_poses(q[rows][p, k])
-                hit_free = np.zeros(len(rows), dtype=bool)
-                np.logical_or.at(hit_free, p, ~res.in_collision)
-                free[rows] = hit_free
+            left = valid[rows].copy()  # (r, 8) configurations not yet checked
+            base = rows - flip * n  # sample index within the orientation
+            for k in range(valid.shape[1]):
+                hope = np.zeros(n, dtype=bool)  # cleared, or a configuration left to check
+                hope[base] = free[rows] | left.any(axis=1)
+                possible = np.logical_and.reduceat(hope, smp.starts)  # (L,)
+                ask = left[:, k] & ~free[rows] & possible[smp.line[base]]
+                if ask.any():
+                    free[rows[ask]] = ~world.check_poses(q[rows[ask], k]).in_collision
+                left[:, k] = False
     line_ok, pose_frac = line_scores(free.reshape(2, n), smp)
     return line_ok, pose_frac
+
