@@ -481,7 +481,11 @@ def auto_place(
         record(full_c, program)
     start_now = next(c for c in scored if c.key == start_c.key)
     best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
-    if start_now.lines_exported is None and (start_now.free_area or 0.0) >= best_free - s.start_margin:
+    done_runs = [r for r in runs if r.robot_s]
+    expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
+    in_budget = not runs or time.perf_counter() - t0 + expect <= s.time_budget_s
+    close = (start_now.free_area or 0.0) >= best_free - s.start_margin
+    if start_now.lines_exported is None and close and (in_budget or (start_now.free_area or 0.0) > best_free):
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
         say(0.95, f"placement: robot stages at the current placement {start_now.label}")
         try:
