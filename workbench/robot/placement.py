@@ -12,17 +12,24 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
    the two orientations, each sample has an arm configuration inside the joint limits
    (:func:`~workbench.robot.reach.reach_configurations`: ``RobotModel.solve_all``, the one call to the
-   IK; arms without a closed form: the reach sphere only). The reach score is the fraction of the area the reachable
-   lines scan (a line weighs its share of its layer's area), beside the fraction of lines.
+   IK; arms without a closed form: the reach sphere only) and no point of the tool inside the table
+   (a sure collision); a line out of reach everywhere is tried again at the larger standoffs the
+   repairs use. The reach score is the fraction of the area the reachable lines scan (a line weighs
+   its share of its layer's area), beside the fraction of lines.
 3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
    among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
-   sample has a configuration that is reachable and collision-free.
+   sample has a configuration that is reachable and collision-free. Then, within ``explore_s``,
+   the lines these leave out are looked for at the other placements
+   (:mod:`~workbench.robot.line_reach`: which lines any placement on the table runs, and why not).
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
    ``time_budget_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
    its collision score is within ``start_margin`` of the best run's: the choice is a placement that
    exports every line if one does, then the most area scanned by the lines exported (many lines on
    walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
+5. Every line the choice leaves out gets its verdict (``report()["lines"]``): runs at another
+   placement (with the further set-ups that would run them), no placement on the table can run it
+   (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
 
 With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
 placement is tried first and kept, without a search, when its program exports every scan line.
