@@ -216,16 +216,6 @@ def subset(smp: Samples, lines: np.ndarray) -> Samples:
                    tuple(k for k, m in zip(smp.keys, keep, strict=True) if m))  # fmt: skip
 
 
-def reach_scores(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
-                  check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """(C,) fraction of the lines reachable and of the area they scan at each
-    placement Ts (C, 4, 4)."""
-    ok = reach_matrix(Ts, smp, cell, robot, check)
-    if smp.n_lines == 0:
-        return np.ones(len(Ts)), np.ones(len(Ts))
-    return ok.mean(axis=1), (ok * smp.area).sum(axis=1) / max(float(smp.area.sum()), 1e-9)
-
-
 def tool_blocked_lines(smp: Samples, cell: Cell, world) -> np.ndarray:
     """(L,) in both orientations some sample's scanner, bracket or cable meets the part: the tool
     is fixed to the flange and the part frame moves with the part, so no placement clears it."""
