@@ -80,6 +80,7 @@ class LineReach:
 
     @property
     def in_reach(self) -> np.ndarray:
+        """(L,) how many grid placements have the line in reach."""
         return self.reach.sum(axis=0)
 
 
