@@ -129,3 +129,13 @@ def test_lines_no_placement_runs_do_not_count_against_it():
     assert left and "left out: 2 of 10 scan lines" in left[0] and "1 of them no placement" in left[0]
     report["placement"] = {**placement, "lines": {"no_placement": []}}
     assert "no placement" not in left_out_lines(report)[0]
+
+
+def test_views_plan_is_not_told_to_try_views():
+    from workbench.export.summary import incomplete_summary
+
+    report = {"robot": {"counts": {"lines": 2, "lines_exported": 1, "poses": 10, "exported": 5}},
+              "method": {"planner": "views"}}  # fmt: skip
+    assert not any("--method views" in t for t in incomplete_summary(report))
+    report["method"] = {"planner": "article"}
+    assert any("--method views" in t for t in incomplete_summary(report))

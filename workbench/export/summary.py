@@ -120,7 +120,9 @@ def incomplete_summary(report: dict) -> list[str]:
     """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
     left = left_out_lines(report)
     searched = (report.get("placement") or {}).get("mode") == "auto"
-    tries = [t for t in WHAT_TO_TRY if not (searched and t.startswith("--placement auto"))]
+    views = (report.get("method") or {}).get("planner") == "views"
+    tries = [t for t in WHAT_TO_TRY if not (searched and t.startswith("--placement auto"))
+             and not (views and t.startswith("--method views"))]  # fmt: skip
     return [*left, *(f"try: {t}" for t in tries)] if left else []
 
 
