@@ -1,6 +1,6 @@
 # Robot cell: ABB IRB 6640-180/2.55 carrying a Micro-Epsilon scanCONTROL 2600-100 line scanner.
-# The seed article's robot, its links as boxes (the default cell is the IRB 6640-185/2.80 with the
-# real link shapes, ../abb_irb6640_185_280). Every key is described in docs/cell.md.
+# The seed article's robot, its links as boxes and cylinders (the default cell is the IRB 6640-185/2.80
+# with the real link shapes, ../abb_irb6640_185_280). Every key is described in docs/cell.md.
 #
 # Units: every length in millimetres, every angle in degrees.
 # A pose is {x, y, z, rx, ry, rz}: translation in mm, then fixed-axis rotations about x, y, z in
@@ -13,15 +13,12 @@ robot:
   name: "ABB IRB 6640-180/2.55"
   urdf: irb6640_180_255.urdf      # path relative to this file (the URDF itself is in metres)
   tool_frame: tool0               # the controller's tool0 / flange frame, +Z out of the flange
-  # Link pairs never checked against each other (on top of the pairs joined by one joint). The
-  # URDF's boxes are bounding boxes, larger than the links:
-  # - the forearm box (link_4) includes the wrist fork, so the flange box (link_6) would hit it for
-  #   |q5| > ~17 deg although the real flange clears the fork within the q5 limits;
-  # - the lower-arm box (link_2) and the forearm box (link_4) overlap at every pose near zero
-  #   around the elbow, where the real links do not touch.
-  allowed_collisions:
-    - [link_4, link_6]
-    - [link_2, link_4]
+  # No link pairs are exempt from the checks (allowed_collisions, docs/cell.md): only the pairs joined
+  # by one joint go unchecked. The lower arm (link_2), forearm (link_4) and flange (link_6) are
+  # several boxes and cylinders each (make_shapes.py, from slabs of the 2.80 cell's hulls), so the
+  # forearm clears the lower arm and the flange clears the wrist fork at rest and over the range
+  # the planner uses (joint 3 within -80 .. +50 deg, |joint 5| <= 100 deg keep the 10 mm clearance;
+  # tests/robot/test_robot_collision.py checks home and sampled poses).
   # Home (joint_1 .. joint_6, deg): lower arm 20 deg back, forearm level, flange pointing down.
   home: [0.0, -20.0, 20.0, 0.0, 90.0, 0.0]
   # Cable-wrap limits (deg) of the scanner cable, inside the URDF limits.

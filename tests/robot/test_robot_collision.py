@@ -232,3 +232,29 @@ def test_swept_sampling_catches_a_thin_plate_that_joint_steps_miss(robot, cell):
     assert not w.check_poses(every_2_deg).in_collision.any()
     m = w.check_motion(q_a, q_b)
     assert m.in_collision and any("part" in p for p in m.pairs) and w.max_travel_mm(m.q) <= 4.0
+
+
+def test_boxes_cell_needs_no_exempt_pairs(rng):
+    """The 2.55 cell (links as boxes and cylinders) lists no allowed pairs: no pair of links within
+    the clearance at home or zero, nor at sampled poses over the range the planner uses (joint 2
+    from -55 deg, joint 3 within -80 .. +50 deg, |joint 5| <= 100 deg), except the arm reaching down
+    onto its base; the flange does meet the wrist fork at the joint 5 limit. (With joint 2 at its
+    -65 deg limit the elbow box can meet the bounding box of link_1.)"""
+    from workbench.robot.cell import IRB6640_255_CELL_PATH, load_cell
+    from workbench.robot.kinematics import RobotModel
+
+    cell = load_cell(IRB6640_255_CELL_PATH)
+    robot = RobotModel.from_cell(cell)
+    assert cell.allowed_collisions == ()
+    w = CollisionWorld(robot, cell.replace(table_size_mm=np.ones(3)))
+    pairs = {frozenset(p) for p in w.checked_pairs}
+    assert {frozenset(("link_2", "link_4")), frozenset(("link_4", "link_6"))} <= pairs
+    assert not w.check_poses(np.stack([cell.q_home, np.zeros(6)])).in_collision.any()
+    lo = np.radians([-170, -55, -80, -180, -100, -200])
+    hi = np.radians([170, 85, 50, 180, 100, 200])
+    res = w.check_poses(rng.uniform(lo, hi, (300, 6)), all_pairs=True)
+    seen = {p for pp in res.pairs for p in pp if "table" not in p}
+    assert seen <= {("base_link", f"link_{k}") for k in (4, 5, 6)} | {("base_link", t) for t in w.tool_objects}
+    wrist = w.check_poses(np.radians([[0, 0, 0, 0, q5, 0] for q5 in (0, 60, 100, 120)]), all_pairs=True)
+    assert wrist.in_collision.tolist() == [False, False, False, True]
+    assert ("link_4", "link_6") in wrist.pairs[3]

@@ -9,8 +9,9 @@ The world holds
 - the part mesh (an fcl ``BVHModel`` of its triangles, vertices in mm in the part frame, placed at
   ``T_base_part``), the table box and the cell's fixtures (static).
 
-Checked pairs: robot link vs robot link except links on the same rigid body or joined by one joint
-(parent and child) and the cell file's ``allowed_collisions``; every tool object vs every link but
+A link may have several collision elements (its shapes ``link``, ``link[1]``, ...); pairs, allowed
+pairs and results name the link. Checked pairs: robot link vs robot link except links on the same
+rigid body or joined by one joint (parent and child) and the cell file's ``allowed_collisions``; every tool object vs every link but
 the one it is mounted on; every link and tool object vs the part, the table and the fixtures. The
 tool objects are not checked against each other, nor the static objects (a part that intersects
 the table or a fixture is refused when it is placed).
@@ -103,6 +104,10 @@ class _Obj:
     T_link_geom: np.ndarray  # mm; for static objects T_base_geom
     centre: np.ndarray  # bounding-box centre in the geometry frame (mm)
     half: np.ndarray  # bounding-box half extents (mm)
+    label: str = ""  # name in pairs and allowed pairs: the link for a URDF shape, else ``name``
+
+    def __post_init__(self) -> None:
+        self.label = self.label or self.name
 
     @property
     def radius(self) -> float:
@@ -174,8 +179,8 @@ class CollisionWorld:
         self._parent_of = {c: p for p, c, _ in joints}
 
         self._objs: list[_Obj] = []
-        for lname, name, geom, T, centre, half in geoms:
-            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half))
+        for lname, name, geom, T, centre, half in geoms:  # a link of several shapes: link, link[1], ...
+            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half, lname))
         self._link_names = sorted({o.link for o in self._objs if o.link is not None})
         if not self._link_names:
             raise RobotError(f"URDF {robot.urdf_path} has no usable collision geometry")
@@ -309,11 +314,11 @@ class CollisionWorld:
 
     @property
     def checked_pairs(self) -> tuple[tuple[str, str], ...]:
-        """The (name, name) object pairs a check tests."""
-        return tuple((self._objs[a].name, self._objs[b].name) for a, b in self._pairs)
+        """The (name, name) pairs a check tests (a link of several shapes by its link name, once)."""
+        return tuple(dict.fromkeys((self._objs[a].label, self._objs[b].label) for a, b in self._pairs))
 
     def _skip(self, a: _Obj, b: _Obj) -> bool:
-        if frozenset((a.name, b.name)) in self._allowed:
+        if frozenset((a.label, b.label)) in self._allowed or frozenset((a.name, b.name)) in self._allowed:
             return True
         if a.link is None and b.link is None:
             return True  # static vs static
@@ -432,12 +437,12 @@ class CollisionWorld:
                         objs[o].obj.setTranslation(np.ascontiguousarray(Pm[k, o, :3, 3]))
                         placed.add(o)
                 if touching(objs[a].obj, objs[b].obj):
-                    found.append((objs[a].name, objs[b].name))
+                    found.append((objs[a].label, objs[b].label))
                     if not all_pairs:
                         break
             if found:
                 hit[k] = True
-                pairs_out[k] = tuple(found)
+                pairs_out[k] = tuple(dict.fromkeys(found))  # one entry per pair of links / objects
         return CollisionResult(hit, tuple(pairs_out))
 
     def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
