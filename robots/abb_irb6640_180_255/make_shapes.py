@@ -26,6 +26,7 @@ bounding boxes (docs/robot-facts.md).
 from __future__ import annotations
 
 import re
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -76,14 +77,14 @@ def _cylinder(centre: np.ndarray, rpy: str, radius: float, length: float, note: 
 def link_2_shapes() -> list[tuple[str, str, str]]:
     hull = trimesh.load(HULLS / "link_2.stl", force="mesh")
     out = []
-    for lo, hi in zip(LINK_2_Z[:-1], LINK_2_Z[1:]):
+    for lo, hi in pairwise(LINK_2_Z):
         v = _slab(hull, 2, lo, hi)
         if lo < LINK_2_SPLIT_Z:
             out.append(_box(v.min(axis=0), v.max(axis=0), f"z {lo:.3f} .. {hi:.3f}"))
             continue
         slab = trimesh.convex.convex_hull(v)
         edges = (-1.0, *LINK_2_X, 1.0)
-        for x0, x1 in zip(edges[:-1], edges[1:]):
+        for x0, x1 in pairwise(edges):
             w = _slab(slab, 0, x0, x1)
             if len(w) == 0:
                 continue  # the slab is narrower than the cut
@@ -102,12 +103,12 @@ def link_4_shapes() -> list[tuple[str, str, str]]:
             return _slab(hull, 0, lo + SHORTER, hi + SHORTER) - [SHORTER, 0.0, 0.0]
         return _slab(hull, 0, lo, hi)
 
-    for lo, hi in zip(LINK_4_TUBE_X[:-1], LINK_4_TUBE_X[1:]):
+    for lo, hi in pairwise(LINK_4_TUBE_X):
         v = source(lo, hi)
         r = float(np.max(np.hypot(v[:, 1], v[:, 2])))
         out.append(_cylinder(np.array([(lo + hi) / 2.0, 0.0, 0.0]), f"0 {PI_2} 0", r, hi - lo,
                              f"tube x {lo:.3f} .. {hi:.3f}, about joint 4"))  # fmt: skip
-    for lo, hi in zip(LINK_4_FORK_X[:-1], LINK_4_FORK_X[1:]):
+    for lo, hi in pairwise(LINK_4_FORK_X):
         v = source(lo, hi)
         out.append(_box(v.min(axis=0), v.max(axis=0), f"tube and wrist fork x {lo:.3f} .. {hi:.3f}"))
     v = source(JOINT_5_X, JOINT_5_X + 0.2) - [JOINT_5_X, 0.0, 0.0]
@@ -142,7 +143,7 @@ def main() -> None:
         ("link_6", link_6_shapes(), "abb_grey"),
     ):
         body = link_xml(shapes, material)
-        text, n = re.subn(rf'(<link name="{name}">\n).*?(\n  </link>)', lambda m: m.group(1) + body + m.group(2),
+        text, n = re.subn(rf'(<link name="{name}">\n).*?(\n  </link>)', lambda m, body=body: m.group(1) + body + m.group(2),
                           text, flags=re.S)  # fmt: skip
         if n != 1:
             raise SystemExit(f"{URDF}: no single <link name=\"{name}\"> element")

@@ -60,7 +60,7 @@ def _absolute_urdf(text: str) -> str:
 def test_second_cell_the_255_of_boxes():
     cell = load_cell(IRB6640_255_CELL_PATH)
     assert cell.name == "ABB IRB 6640-180/2.55" and cell.opw.c3 == pytest.approx(1.142)
-    assert ("link_4", "link_6") in cell.allowed_collisions and ("link_2", "link_4") in cell.allowed_collisions
+    assert cell.allowed_collisions == ()  # its boxes and cylinders do not overlap at rest
     assert cell.q_home is not None and cell.clearance_mm == 10.0 and len(cell.tool_shapes) == 2
 
 
