@@ -47,7 +47,7 @@ from scipy.sparse import csgraph
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover
+from workbench.plan import cover, trim
 from workbench.plan.faceviews import face_split_report, face_units, whole_face_labels
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
@@ -60,6 +60,8 @@ from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, ti
 #: Views tilted towards what is left, per completion round, and the rounds.
 COMPLETION_AXES = 6
 COMPLETION_ROUNDS = 4
+#: Lines trimmed to what they measure (plan/trim.py): candidates before, kept lines after the cover.
+TRIM_LINES = True
 
 
 def near_width_mm(params: ScanParams) -> float:
@@ -309,7 +311,6 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
     lls, cands = [], []
     for j, layer in enumerate(layers):
         ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
-        lls.append(ll)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
         # band of the fan's half-width at the far end of the window, between its ends.
@@ -320,13 +321,22 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
         reach = model.window_mm[1] * model.tan_half_fan + 1.0
         start = ((ll.starts - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
         end = ((ll.ends - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
+        seen = []
         for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
             near = (np.abs(t_pt - ll.offsets_mm[i]) <= reach) & (s_pt >= min(start[i], end[i]) - params.step_mm - 1.0)
             near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
-            sees = cover.line_sees(caster, samples, normals, poses, model, admissible[near])
-            length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
-            cands.append(cover.Candidate(layer=first + j, line=i, length_mm=length, sees=sees))
+            seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
+        if TRIM_LINES:
+            ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
+        lls.append(ll)
+        for i, sees in enumerate(seen):
+            cands.append(cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees))
     return lls, cands
+
+
+def trim_margin_mm(params: ScanParams) -> float:
+    """Length kept beyond a line's outermost measured sample (:mod:`workbench.plan.trim`): two steps."""
+    return 2.0 * params.step_mm
 
 
 def complete(
@@ -411,6 +421,12 @@ def complete(
         lls += more_lls
         cands += more
         chosen = select()
+    if TRIM_LINES and chosen:
+        lls, trimmed = trim.trim_to_needed(
+            lls, np.array([cands[c].layer for c in chosen]), np.array([cands[c].line for c in chosen]),
+            [cands[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
+        for c, sees in zip(chosen, trimmed, strict=True):
+            cands[c] = replace(cands[c], sees=sees, length_mm=trim.line_length(lls[cands[c].layer], cands[c].line))
     timings["select"] = (time.perf_counter() - t) * 1e3
 
     # Kept lines per layer, regions renumbered in view order.
