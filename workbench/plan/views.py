@@ -62,6 +62,8 @@ COMPLETION_AXES = 6
 COMPLETION_ROUNDS = 4
 #: Lines trimmed to what they measure (plan/trim.py): candidates before, kept lines after the cover.
 TRIM_LINES = True
+#: Completion axes also as views of all they see (plan/views.py, step 4).
+WHOLE_COMPLETION_VIEWS = True
 
 
 def near_width_mm(params: ScanParams) -> float:
@@ -412,6 +414,11 @@ def complete(
         if not top:
             break
         new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+        if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
+            seen_all = cover.visible_along(caster, samples, normals, probe_axes[top], model.cos_limit,
+                                           params.standoff_mm, visible)  # fmt: skip
+            new_facets += [np.unique(samples.facet[seen_all[:, k]]) for k in range(len(top))]
+            top = top + top
         base = len(facets_per_view)
         facets_per_view += new_facets
         all_axes = np.concatenate([all_axes, probe_axes[top]])
