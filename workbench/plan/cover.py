@@ -144,50 +144,137 @@ def select_lines(
 
     ``join_mm`` (one per candidate layer) is the move to a line; the first line of a layer costs
     the transit ``transit_mm`` (L, L) from the nearest layer already opened to it (``open_mm``, its
-    approach and retract, while none is).
+    approach and retract, while none is). Then the redundant lines are dropped
+    (:func:`drop_redundant`) and layers closed where that costs less (:func:`close_layers`).
     """
     if not candidates:
         return []
-    S = len(weights)
-    rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
-    cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
-    A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(candidates), S))
-    w = np.where(visible, weights, 0.0)
-    need = target * float(w.sum())
-    layer = np.array([c.layer for c in candidates])
-    base_cost = np.array([c.length_mm for c in candidates]) + join_mm[layer]
-    open_layers: set[int] = set()
-    transit = np.asarray(transit_mm, dtype=float)
-    to_open = np.full(len(transit), float(open_mm))  # per layer: cost of its first line
-    nearest = np.full(len(transit), np.inf)  # transit from the nearest opened layer
-    covered = np.zeros(S, dtype=bool)
-    chosen: list[int] = []
-    done = 0.0
-    taken = np.zeros(len(candidates), dtype=bool)
-    while done < need - 1e-9:
-        gain = A @ (w * ~covered)
-        cost = base_cost + to_open[layer]
-        score = np.where(taken | (gain <= 1e-12), -1.0, gain / np.maximum(cost, 1e-9))
-        best = int(np.argmax(score))
-        if score[best] <= 0:
-            break
-        chosen.append(best)
-        taken[best] = True
-        first = int(layer[best])
-        if first not in open_layers:
-            open_layers.add(first)
-            nearest = np.minimum(nearest, transit[first])
-            to_open = nearest.copy()
-            to_open[list(open_layers)] = 0.0
-        covered[candidates[best].sees] = True
-        done = float(w[covered].sum())
-    # Drop lines the others make redundant (last picked first), keeping the target.
-    count = np.asarray(A[chosen].sum(axis=0)).ravel() if chosen else np.zeros(S)
-    for c in reversed(list(chosen)):
-        s = candidates[c].sees
-        lost = float(w[s[count[s] == 1]].sum())
-        if len(chosen) > 1 and (lost <= 1e-12 or done - lost >= need - 1e-9):
-            chosen.remove(c)
-            count[s] -= 1
-            done -= lost
-    return chosen
+    problem = _Cover.of(candidates, weights, visible, target, join_mm, transit_mm, open_mm)
+    chosen = problem.drop_redundant(problem.greedy([]))
+    return problem.close_layers(chosen) if CLOSE_LAYERS else chosen
+
+
+#: After the cover, try closing each opened layer (its lines replaced by others) while that is cheaper.
+CLOSE_LAYERS = True
+#: At most this many layers are tried per opened layer (the search is bounded).
+CLOSE_TRIES_PER_LAYER = 2
+
+
+@dataclass(frozen=True, eq=False)
+class _Cover:
+    """The set-cover problem of :func:`select_lines`: incidence (C, S), visible weights, need, line
+    costs (length + join), candidate layers, transit (L, L) between layers, the cost of the first."""
+
+    A: sparse.csr_matrix
+    A_csc: sparse.csc_matrix
+    w: np.ndarray
+    need: float
+    line_cost: np.ndarray
+    layer: np.ndarray
+    transit: np.ndarray
+    open_mm: float
+
+    @classmethod
+    def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm) -> _Cover:
+        S = len(weights)
+        rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
+        cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
+        A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(candidates), S))
+        w = np.where(visible, weights, 0.0)
+        layer = np.array([c.layer for c in candidates])
+        line_cost = np.array([c.length_mm for c in candidates]) + np.asarray(join_mm, dtype=float)[layer]
+        return cls(A=A, A_csc=A.tocsc(), w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
+                   transit=np.asarray(transit_mm, dtype=float), open_mm=float(open_mm))  # fmt: skip
+
+    def counts(self, chosen: list[int]) -> np.ndarray:
+        """(S,) how many of ``chosen`` measure each sample."""
+        return np.asarray(self.A[chosen].sum(axis=0)).ravel() if chosen else np.zeros(self.A.shape[1])
+
+    def cost(self, chosen: list[int]) -> float:
+        """Lines' cost plus, per opened layer, the transit from the nearest other one (mm)."""
+        opened = np.unique(self.layer[chosen])
+        if len(opened) <= 1:
+            return float(self.line_cost[chosen].sum()) + self.open_mm * len(opened)
+        sub = self.transit[np.ix_(opened, opened)].copy()
+        np.fill_diagonal(sub, np.inf)
+        return float(self.line_cost[chosen].sum() + sub.min(axis=0).sum())
+
+    def greedy(self, chosen: list[int], banned: np.ndarray | None = None) -> list[int]:
+        """``chosen`` extended greedily (most unmeasured visible area per mm) until the need is met."""
+        chosen = list(chosen)
+        covered = self.counts(chosen) > 0
+        done = float(self.w[covered].sum())
+        if done >= self.need - 1e-9:
+            return chosen
+        # Only candidates measuring something still unmeasured, on those samples only.
+        rest = np.flatnonzero(~covered & (self.w > 0))
+        sub = self.A_csc[:, rest].tocsr()
+        useful = np.flatnonzero(np.diff(sub.indptr) > 0)
+        taken = np.zeros(self.A.shape[0], dtype=bool)
+        taken[chosen] = True
+        if banned is not None:
+            taken |= banned
+        useful = useful[~taken[useful]]
+        sub = sub[useful]
+        layer = self.layer[useful]
+        opened = set(self.layer[chosen].tolist())
+        nearest = self.transit[sorted(opened)].min(axis=0) if opened else np.full(len(self.transit), np.inf)
+        w_rest = self.w[rest].copy()
+        picked = np.zeros(len(useful), dtype=bool)
+        while done < self.need - 1e-9:
+            to_open = nearest.copy() if opened else np.full(len(self.transit), self.open_mm)
+            to_open[sorted(opened)] = 0.0
+            gain = sub @ w_rest
+            score = np.where(picked | (gain <= 1e-12), -1.0, gain / np.maximum(self.line_cost[useful] + to_open[layer], 1e-9))
+            if not len(score) or score.max() <= 0:
+                break
+            best = int(np.argmax(score))
+            picked[best] = True
+            chosen.append(int(useful[best]))
+            if int(layer[best]) not in opened:
+                opened.add(int(layer[best]))
+                nearest = np.minimum(nearest, self.transit[int(layer[best])])
+            done += float(gain[best])
+            w_rest[sub[best].indices] = 0.0
+        return chosen
+
+    def drop_redundant(self, chosen: list[int]) -> list[int]:
+        """Lines the others make redundant dropped, most costly first (a line alone in its layer
+        counts that layer's transit), while the need holds."""
+        chosen = list(chosen)
+        count = self.counts(chosen)
+        done = float(self.w[count > 0].sum())
+        per_layer = np.bincount(self.layer[chosen], minlength=len(self.transit)) if chosen else None
+        opening = np.array([self.cost([c]) if per_layer[self.layer[c]] == 1 else 0.0 for c in chosen])
+        for k in np.argsort(-(self.line_cost[chosen] + opening), kind="stable") if chosen else []:
+            c = chosen[k]
+            s = self.A.indices[self.A.indptr[c] : self.A.indptr[c + 1]]
+            lost = float(self.w[s[count[s] == 1]].sum())
+            if sum(x >= 0 for x in chosen) > 1 and (lost <= 1e-12 or done - lost >= self.need - 1e-9):
+                chosen[k] = -1
+                count[s] -= 1
+                done -= lost
+        return [c for c in chosen if c >= 0]
+
+    def close_layers(self, chosen: list[int]) -> list[int]:
+        """Opened layers closed one at a time (their lines out, the greedy refills) while the
+        selection's :meth:`cost` falls; layers with the fewest lines tried first."""
+        best = self.cost(chosen)
+        tried: set[int] = set()
+        budget = CLOSE_TRIES_PER_LAYER * len(np.unique(self.layer[chosen])) if chosen else 0
+        while budget > 0:
+            opened, lines = np.unique(self.layer[chosen], return_counts=True)
+            todo = [int(j) for j in opened[np.argsort(lines, kind="stable")] if int(j) not in tried]
+            if len(opened) <= 1 or not todo:
+                break
+            j = todo[0]
+            tried.add(j)
+            budget -= 1
+            trial = self.greedy([c for c in chosen if self.layer[c] != j], banned=self.layer == j)
+            if float(self.w[self.counts(trial) > 0].sum()) < self.need - 1e-9:
+                continue
+            trial = self.drop_redundant(trial)
+            cost = self.cost(trial)
+            if cost < best - 1e-6:
+                chosen, best = trial, cost
+        return chosen
