@@ -16,8 +16,10 @@ measures the target share of what any admissible view can see.
   most still-unmeasured visible area per mm of cost (its length, one effective width for the move
   to it, and, if its layer has no line yet, the transit from the nearest layer with one, as the
   path runs it: :func:`~workbench.plan.path.transit_costs`), until the measured share of the visible area reaches the target (default 99 %). Then
-  lines whose area the others measure are dropped again (last picked first) while the target
-  holds.
+  lines whose area the others measure are dropped again (most costly first: length, move and, for
+  a line alone in its layer, that layer's transit) while the target holds, and each opened layer,
+  fewest lines first, is closed (its lines out, the greedy refills from the others) where the
+  selection's cost (lines plus, per opened layer, the transit from the nearest other) falls.
 """
 
 from __future__ import annotations

@@ -15,9 +15,11 @@ absorbed, coverage-driven completion.
    the move between them costs less as a transit than as a line running across). Smaller gaps are
    crossed by the lines with the trigger off (:func:`~workbench.plan.lines.gate_viewpoints`).
 4. **Lines** as the ``article`` method lays them (minimum rectangle, turned to the shortest layout,
-   fan-aware spacing), then **completion** (``workbench.plan.cover``): every line is a candidate,
-   together with lines of views tilted towards what is left; the fewest, shortest lines that
-   measure the target share of the visible area are kept.
+   fan-aware spacing), then **completion** (``workbench.plan.cover``): every line, trimmed to what
+   it sees (``workbench.plan.trim``), is a candidate, together with lines of views tilted towards
+   what is left (each such axis twice: a view of what is left, and one of all it sees, whose
+   layers take in more lines); the fewest, shortest lines that measure the target share of the
+   visible area are kept, each then trimmed to what no other kept line measures.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
