@@ -10,6 +10,7 @@ import io
 import math
 import numbers
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -19,7 +20,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from workbench.errors import PartError
-from workbench.frames import unit, unit_scale_mm
+from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
 
 if TYPE_CHECKING:
     from workbench.cad.brep import BrepFaces
@@ -123,8 +124,8 @@ class EdgeTopology:
 def edge_topology(faces: np.ndarray) -> EdgeTopology:
     """Unique undirected edges of ``faces`` (m, 3) and the face-to-edge map, vectorised."""
     directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    lo = directed.min(axis=1).astype(np.int64)
-    hi = directed.max(axis=1).astype(np.int64)
+    lo = np.minimum(directed[:, 0], directed[:, 1]).astype(np.int64)  # (faster than min(axis=1))
+    hi = np.maximum(directed[:, 0], directed[:, 1]).astype(np.int64)
     n_vertices = int(hi.max()) + 1 if len(hi) else 1
     codes, inverse, counts = np.unique(lo * n_vertices + hi, return_inverse=True, return_counts=True)
     edges = np.stack([codes // n_vertices, codes % n_vertices], axis=1)
@@ -455,7 +456,8 @@ def _subdivide(
     rounds = 0
     while True:
         topo = edge_topology(faces)
-        length = np.linalg.norm(vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]], axis=1)
+        d = vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]]
+        length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
         long_edge = length >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds, topo
@@ -539,6 +541,21 @@ class RefinedMesh:
     def triangles(self) -> np.ndarray:
         """(m, 3, 3) facet corners (mm)."""
         return self.vertices[self.faces]
+
+    @cached_property
+    def normal_classes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(distinct normals (u, 3), class (m,) of each facet): rows of ``normals`` equal bit for bit
+        share a class, so per-normal work (angles, the farthest pair) runs once per flat face."""
+        return distinct_rows(self.normals)
+
+    @cached_property
+    def opposite_classes(self) -> np.ndarray:
+        """(u,) the class of the exact negation of each distinct normal (``normal_classes``), -1 if none."""
+        keys, negated = row_keys(self.normal_classes[0]), row_keys(-self.normal_classes[0])  # keys: sorted
+        at = np.searchsorted(keys, negated).clip(0, max(len(keys) - 1, 0))
+        opposite = np.where(keys[at] == negated, at, -1).astype(np.int64)
+        opposite.setflags(write=False)
+        return opposite
 
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:

@@ -11,7 +11,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
-from workbench.frames import angle_between_deg, unit
+from workbench.frames import angle_between_deg, distinct_rows, unit
 from workbench.part import RefinedMesh, fixture_facets
 
 
@@ -49,40 +49,109 @@ class Segmentation:
         return np.flatnonzero(self.label == region)
 
 
-def farthest_normal_pair(normals: np.ndarray) -> tuple[int, int, float]:
+def farthest_normal_pair(
+    normals: np.ndarray | None,
+    classes: np.ndarray | None = None,
+    opposite: np.ndarray | None = None,
+    distinct: np.ndarray | None = None,
+) -> tuple[int, int, float]:
     """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
 
     The partner of n that maximises the angle is the normal nearest to -n, so one k-d tree query per
     normal finds the pair in O(k log k) rather than O(k^2). A first guess by alternating farthest
-    points bounds the search radius, so each query stops as soon as it cannot beat the guess.
-    Returns (i, j, angle_deg).
+    points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
+    search runs over the distinct normals only (a flat face repeats one normal over many facets);
+    ``classes`` (k,) labels rows with equal normals (``frames.distinct_rows``), computed when omitted;
+    with ``distinct`` (c, 3), the normal of each class, ``normals`` is not needed (None).
+    ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
+    exactly opposite pair (180 deg, common on machined parts) is known without the search.
+    Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
-    if len(normals) == 1:
+    if classes is None:
+        distinct, classes = distinct_rows(normals)
+    if len(classes) == 1:
         return 0, 0, 0.0
-    a = int(np.argmin(normals @ _mean_axis(normals, np.ones(len(normals)))))
+    # first: the smallest row of each distinct normal; reps: those normals; weight: their rows
+    counts = np.bincount(classes)
+    present = np.flatnonzero(counts)
+    first = np.full(len(counts), len(classes), dtype=np.int64)
+    np.minimum.at(first, classes, np.arange(len(classes)))
+    first, weight = first[present], counts[present]
+    reps = normals[first] if distinct is None else distinct[present]
+    a = int(np.argmin(reps @ _mean_axis(reps, weight.astype(float))))
     best_i, best_j, best = a, a, np.inf
     for _ in range(4):
-        b = int(np.argmin(normals @ normals[a]))
-        gap = float(np.linalg.norm(normals[a] + normals[b]))
+        b = int(np.argmin(reps @ reps[a]))
+        gap = float(np.linalg.norm(reps[a] + reps[b]))
         if gap < best:
             best_i, best_j, best = a, b, gap
         a = b
-    # Flat areas repeat one normal many times; the balanced build is very slow on such ties.
-    tree = cKDTree(normals, balanced_tree=False, compact_nodes=False)
-    dist, partner = tree.query(-normals, k=1, distance_upper_bound=best * (1 + 1e-9) + 1e-12)
+    bound = best * (1 + 1e-9) + 1e-12
+    # exactly opposite normals (reps indices): nothing beats 180 deg, only the ties are left to find
+    opposed = np.array([best_i, best_j]) if best == 0.0 else np.zeros(0, dtype=np.int64)
+    if opposite is not None:
+        where = np.full(len(opposite) + 1, -1, dtype=np.int64)  # class -> reps index (last: "none")
+        where[present] = np.arange(len(present))
+        opposed = np.union1d(opposed, np.flatnonzero(where[opposite[present]] >= 0))
+    if len(opposed):
+        return _antipodal_pair(reps, first, bound, opposed)
+    tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
+    dist, _ = tree.query(-reps, k=1, distance_upper_bound=bound)
     k = int(np.argmin(dist))
     if np.isfinite(dist[k]) and dist[k] < best:
         best = float(dist[k])
     # Several pairs often share the largest angle (a flat face at each extreme); round-off alone
-    # would pick one. Take the smallest facet indices among the tied pairs, so the seeds (and the
+    # would pick one. Take the smallest row indices among the tied pairs, so the seeds (and the
     # plan) do not change when the part is moved.
     tied = np.flatnonzero(dist <= best + 1e-9)
     if len(tied) == 0:
-        return best_i, best_j, float(angle_between_deg(normals[best_i], normals[best_j]))
-    i = int(tied.min())
-    j = int(min(tree.query_ball_point(-normals[i], best + 1e-9)))
-    i, j = min(i, j), max(i, j)
-    return i, j, float(angle_between_deg(normals[i], normals[j]))
+        return _ordered_pair(reps, first, best_i, best_j)
+    at_i = _first_row(first, tied)
+    return _ordered_pair(
+        reps, first, at_i, _first_row(first, tree.query_ball_point(-reps[at_i], best + 1e-9))
+    )
+
+
+def _first_row(first: np.ndarray, candidates) -> int:
+    """The one of ``candidates`` (indices into reps) on the smallest row."""
+    candidates = np.asarray(candidates, dtype=np.int64)
+    return int(candidates[np.argmin(first[candidates])])
+
+
+def _ordered_pair(reps: np.ndarray, first: np.ndarray, a: int, b: int) -> tuple[int, int, float]:
+    """(smaller row, larger row, angle deg) of the distinct normals a and b (indices into reps)."""
+    if first[a] > first[b]:
+        a, b = b, a
+    return int(first[a]), int(first[b]), float(angle_between_deg(reps[a], reps[b]))
+
+
+def _antipodal_pair(
+    reps: np.ndarray, first: np.ndarray, bound: float, opposed: np.ndarray
+) -> tuple[int, int, float]:
+    """``farthest_normal_pair`` when some of the distinct normals ``reps`` (u, 3) are exactly opposite.
+
+    ``opposed``: indices into reps of normals whose exact negation is among them (their nearest
+    -normal is at distance 0); ``first`` (u,): each normal's smallest row. The same tie rule as the
+    k-d tree search with the largest angle at 180 deg: the smallest row whose nearest -normal lies
+    strictly within ``bound`` and within 1e-9, then its smallest partner within 1e-9. Only the normals
+    on rows before the first opposed one can win the tie, so only those are searched.
+    """
+    at = _first_row(first, opposed)
+    earlier = np.flatnonzero(first < first[at])
+    if len(earlier):
+        if len(earlier) * len(reps) <= 200_000:  # a small brute force (a few MB)
+            diff = -reps[earlier][:, None, :] - reps[None, :, :]
+            near = np.sqrt(np.einsum("qpk,qpk->qp", diff, diff).min(axis=1))
+        else:
+            tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
+            near, _ = tree.query(-reps[earlier], k=1, distance_upper_bound=bound)
+        tied = earlier[(near < bound) & (near <= 1e-9)]
+        if len(tied):
+            at = _first_row(first, tied)
+    diff = -reps[at] - reps
+    return _ordered_pair(
+        reps, first, at, _first_row(first, np.flatnonzero(np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= 1e-9))
+    )
 
 
 #: A summed normal shorter than this fraction of the summed area is no direction: the normals cancel
@@ -101,6 +170,18 @@ def _mean_axis(normals: np.ndarray, areas: np.ndarray) -> np.ndarray:
     return _axis_of_sum(np.sum(normals * areas[:, None], axis=0), float(np.sum(areas)))
 
 
+def facet_angles_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Angles (k,) deg between the normals of ``facets`` (k,) and one unit ``direction`` (3,).
+
+    Equal to ``angle_between_deg(mesh.normals[facets], direction)``; when the facets outnumber the
+    part's distinct normals it computes one angle per distinct normal and gathers them.
+    """
+    distinct, classes = mesh.normal_classes
+    if len(facets) <= len(distinct):
+        return angle_between_deg(mesh.normals[facets], direction)
+    return angle_between_deg(distinct, direction)[classes[facets]]
+
+
 def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
     """Facets of ``members`` connected to ``seed`` within the subgraph induced by ``members``.
 
@@ -109,30 +190,44 @@ def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int
     if len(members) == 0:
         return members
     sub = adjacency[members][:, members]
-    _, comp = csgraph.connected_components(sub, directed=False)
     where = np.flatnonzero(members == seed)
-    target = comp[where[0]] if len(where) else np.argmax(np.bincount(comp))
-    return members[comp == target]
+    if len(where):
+        return members[_reached(sub, int(where[0]))]
+    _, comp = csgraph.connected_components(sub, directed=False)
+    return members[comp == np.argmax(np.bincount(comp))]
 
 
-def trim_region(mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def _reached(graph: sparse.csr_matrix, start: int) -> np.ndarray:
+    """Mask (k,) of the nodes of the symmetric ``graph`` (k, k) connected to node ``start`` (breadth first)."""
+    mask = np.zeros(graph.shape[0], dtype=bool)
+    mask[csgraph.breadth_first_order(graph, start, directed=True, return_predecessors=False)] = True
+    return mask
+
+
+def trim_region(
+    mesh: RefinedMesh, facets: np.ndarray, seed: int, theta_t_deg: float, connected: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Step 3: keep the facets within theta_T of the region's mean normal, as one connected patch.
 
     Repeats (mean, drop, keep the seed's patch) until nothing changes, so at the end every facet is
     within theta_T of the mean normal of exactly the facets kept. The set only shrinks, so this ends;
     if it would end empty, the region is the seed alone (its own mean normal). When the normals cancel
-    (no mean direction) the seed's normal stands in for that round. Returns (facets, axis).
+    (no mean direction) the seed's normal stands in for that round. ``connected``: the facets are
+    known to form one patch with the seed. Returns (facets, axis).
     """
     current = facets
     while len(current):
         axis = _mean_axis(mesh.normals[current], mesh.areas[current])
         if not axis.any():
             axis = mesh.normals[seed].copy()
-        ok = angle_between_deg(mesh.normals[current], axis) <= theta_t_deg
+        ok = facet_angles_deg(mesh, current, axis) <= theta_t_deg
+        if connected and ok.all():  # one patch, nothing dropped: the seed's patch is all of it
+            return current, axis
         kept = _component_with(mesh.adjacency, current[ok], seed)
         if len(kept) == len(current):
             return current, axis
         current = kept
+        connected = True  # the seed's patch
     return np.array([seed]), mesh.normals[seed].copy()
 
 
@@ -147,21 +242,31 @@ def _grow_pair(
     """
     limit = 2.0 * theta_t_deg
 
-    def rings_from(seed: int) -> tuple[np.ndarray, np.ndarray]:
-        admissible = pool[angle_between_deg(mesh.normals[pool], mesh.normals[seed]) <= limit]
-        sub = mesh.adjacency[admissible][:, admissible]
-        dist = csgraph.dijkstra(sub, indices=int(np.searchsorted(admissible, seed)), unweighted=True)
-        return admissible, dist
+    angle_i = facet_angles_deg(mesh, pool, mesh.normals[seed_i])
+    angle_j = facet_angles_deg(mesh, pool, mesh.normals[seed_j])
+    ok_i, ok_j = angle_i <= limit, angle_j <= limit
+    # Ring counts only decide the facets both seeds admit; without such (opposite seeds, as on most
+    # rounds) reaching a facet at all is what counts, and a breadth-first visit is cheaper.
+    rings = bool((ok_i & ok_j).any())
 
-    adm_i, ring_i = rings_from(seed_i)
-    adm_j, ring_j = rings_from(seed_j)
-    candidates = np.union1d(adm_i, adm_j)
-    dist_i = np.full(len(candidates), np.inf)
-    dist_j = np.full(len(candidates), np.inf)
-    dist_i[np.searchsorted(candidates, adm_i)] = ring_i
-    dist_j[np.searchsorted(candidates, adm_j)] = ring_j
-    ang_i = angle_between_deg(mesh.normals[candidates], mesh.normals[seed_i])
-    ang_j = angle_between_deg(mesh.normals[candidates], mesh.normals[seed_j])
+    def rings_from(seed: int, ok: np.ndarray) -> np.ndarray:
+        """Rings (admissible facets,) from the seed over its admissible facets (inf: not reached)."""
+        admissible = pool[ok]
+        sub = mesh.adjacency[admissible][:, admissible]
+        start = int(np.searchsorted(admissible, seed))
+        if rings:
+            return csgraph.dijkstra(sub, indices=start, unweighted=True)
+        return np.where(_reached(sub, start), 0.0, np.inf)
+
+    ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
+    either = ok_i | ok_j
+    candidates = pool[either]  # the sorted union of both admissible sets
+    dist_i = np.full(len(pool), np.inf)
+    dist_j = np.full(len(pool), np.inf)
+    dist_i[ok_i] = ring_i
+    dist_j[ok_j] = ring_j
+    dist_i, dist_j = dist_i[either], dist_j[either]
+    ang_i, ang_j = angle_i[either], angle_j[either]
     to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | ((dist_i == dist_j) & (ang_i <= ang_j)))
     to_j = np.isfinite(dist_j) & ~to_i
     return candidates[to_i], candidates[to_j]
@@ -185,7 +290,9 @@ def merge_neighbours(
     order = labelled[np.argsort(label[labelled], kind="stable")]
     members = np.split(order, np.cumsum(np.bincount(label[labelled], minlength=n))[:-1])
     weighted = mesh.normals[labelled] * mesh.areas[labelled, None]
-    sums = list(np.stack([np.bincount(label[labelled], weighted[:, c], minlength=n) for c in range(3)], axis=1))
+    sums = list(
+        np.stack([np.bincount(label[labelled], weighted[:, c], minlength=n) for c in range(3)], axis=1)
+    )
     areas = np.bincount(label[labelled], mesh.areas[labelled], minlength=n)
     adj = mesh.adjacency.tocoo()
     a, b = label[adj.row], label[adj.col]
@@ -196,6 +303,8 @@ def merge_neighbours(
         neighbours[j].add(i)
     alive = np.ones(n, dtype=bool)
     seed_of = np.asarray(seeds, dtype=np.int64).copy()
+    distinct, classes = mesh.normal_classes
+    kinds = [np.unique(classes[f]) for f in members]  # each region's distinct normals (class ids)
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
     cache: dict[tuple[int, int], float] = {}
@@ -207,8 +316,8 @@ def merge_neighbours(
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
                 return cache[key]
-            cache[key] = float(max(angle_between_deg(mesh.normals[members[i]], axis).max(),
-                                   angle_between_deg(mesh.normals[members[j]], axis).max()))  # fmt: skip
+            cache[key] = float(max(angle_between_deg(distinct[kinds[i]], axis).max(),
+                                   angle_between_deg(distinct[kinds[j]], axis).max()))  # fmt: skip
         return cache[key]
 
     absorbed = 0
@@ -229,6 +338,7 @@ def merge_neighbours(
             small, big = big, small
         keep_id, gone = min(small, big), max(small, big)
         members[keep_id] = np.union1d(members[small], members[big])
+        kinds[keep_id] = np.union1d(kinds[small], kinds[big])
         sums[keep_id] = sums[small] + sums[big]
         seed_of[keep_id] = seed_of[big]
         areas[keep_id] = areas[small] + areas[big]
@@ -286,11 +396,12 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     theta_max = 0.0
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        i, j, theta = farthest_normal_pair(mesh.normals[pool])
+        distinct, classes = mesh.normal_classes
+        i, j, theta = farthest_normal_pair(None, classes[pool], mesh.opposite_classes, distinct)
         if rounds == 0:
             theta_max = theta
         rounds += 1
-        candidates: list[tuple[np.ndarray, int]] = []
+        candidates: list[tuple[np.ndarray, int, bool]] = []
         if theta < 2.0 * theta_t_deg:
             sub = mesh.adjacency[pool][:, pool]
             n_comp, comp = csgraph.connected_components(sub, directed=False)
@@ -302,13 +413,13 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
                 # (ties within round-off go to the smallest index, so a moved part seeds alike)
                 closeness = mesh.normals[members] @ axis
                 seed = int(members[closeness >= closeness.max() - 1e-12].min())
-                candidates.append((members, seed))
+                candidates.append((members, seed, True))  # a connected component
         else:
             seed_i, seed_j = int(pool[i]), int(pool[j])
             region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg)
-            candidates = [(region_i, seed_i), (region_j, seed_j)]
-        for members, seed in candidates:
-            facets, axis = trim_region(mesh, members, seed, theta_t_deg)
+            candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
+        for members, seed, connected in candidates:
+            facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
             label[facets] = len(axes)
             unmarked[facets] = False
             axes.append(axis)
