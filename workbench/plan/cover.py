@@ -178,6 +178,7 @@ class _Cover:
 
     @classmethod
     def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm) -> _Cover:
+        """The problem of :func:`select_lines`' arguments."""
         S = len(weights)
         rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
         cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
