@@ -82,7 +82,7 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tool-frame", default="tool0", help="flange frame of a --robot URDF")
     p.add_argument("--cell", default=None, metavar="CELL.yaml|NAME",
                    help="cell file (YAML; keys in docs/cell.md), or a shipped cell: abb_irb6640_185_280 (real link "
-                   "shapes) or abb_irb6640_180_255 (the 2.55 m arm, links as boxes) (default: abb_irb6640_185_280)")  # fmt: skip
+                   "shapes) or abb_irb6640_180_255 (the 2.55 m arm, links as boxes and cylinders) (default: abb_irb6640_185_280)")  # fmt: skip
 
 
 def _add_scan_args(p: argparse.ArgumentParser) -> None:
