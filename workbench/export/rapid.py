@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.export.rapid_log import log_module
 from workbench.export.report import rapid_supported
 from workbench.frames import quat_wxyz_from_matrix, rotation_angle_deg
 from workbench.plan.path import KINDS
@@ -77,7 +78,7 @@ __all__ = [
 #: Default split size: robtargets per module (one post processor splits every 5000 lines).
 DEFAULT_MAX_TARGETS = 1000
 #: Robtarget names: kind letter and the program row (program.csv seq).
-TARGET_PATTERN = re.compile(r"^p([ASRTD])(\d+)$")
+TARGET_PATTERN = re.compile(r"^p([ASRTDIO])(\d+)$")
 _KIND_LETTER = {"approach": "A", "scan": "S", "retract": "R", "transit": "T"}
 
 #: RAPID reserved words and predefined data names a generated identifier must never take.
@@ -186,6 +187,78 @@ def thin_line(T: np.ndarray, tol_mm: float = 1e-3, tol_deg: float = 1e-4) -> lis
     return sorted(keep)
 
 
+def _on_intervals(trigger: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True in ``trigger`` (n,); a run of one pose is widened to
+    the next pose (the trigger needs a stretch to be on over), when there is one."""
+    on = np.flatnonzero(trigger)
+    if not len(on):
+        return []
+    cut = np.flatnonzero(np.diff(on) > 1)
+    starts, ends = on[np.r_[0, cut + 1]], on[np.r_[cut, len(on) - 1]]
+    return [(int(a), int(b) + (b == a and b + 1 < len(trigger))) for a, b in zip(starts, ends, strict=True)]
+
+
+def _scan_line(program: RobotProgram, run: list[int], target, instr: str, wo: str, label: str, *, line_id: int,
+               line_var: str, sig: str, ready: str, ready_timeout_s: float, lag_mm: float, rate_hz: float,
+               last_move: bool) -> tuple[list[str], list[int], tuple[int, int]]:  # fmt: skip
+    """Statements of one scan line (program rows ``run``: run-in, scan poses, run-out), its kept
+    targets and (trigger on/off pairs, trigger distances shortened to their segment).
+
+    The robot stops at the line's first target (fine: the scanner-ready WaitDI follows), sets the
+    line ID, then runs every segment at vScan through z0 (the targets lie on the line), and flies
+    out of the last one (z1) unless it is the program's last move. The trigger switches at the first
+    and the last pose of every run of trigger-on poses (several runs on a line gated over gaps):
+    ``TriggIO`` ``lag_mm`` before the end of the segment that reaches that pose, so that a scanner
+    ``lag`` late sees the gate change there (a switch at the line's start: at the start point)."""
+    T = program.T_part_scanner
+    R = np.asarray(run)
+    trig = np.asarray(program.trigger)[R] == 1
+    intervals = _on_intervals(trig)
+    keep = set(thin_line(T[R])) | {j for ab in intervals for j in ab}
+    keep_l = sorted(keep)
+    on_at = {a for a, _ in intervals}
+    off_at = {b for _, b in intervals}
+    lines = [
+        rapid_comment(f"! {label}, {len(keep_l)} targets, {len(intervals)} trigger pair(s)"),
+        f"{instr} {target(int(R[keep_l[0]]))}, vApproach, fine, {wo};",
+        f"WaitDI {ready}, 1 \\MaxTime:={_n(ready_timeout_s, 3)} \\TimeFlag:=bNotReady;",
+        "IF bNotReady THEN",
+        f"  SetDO {sig}, 0;",
+        f'  ErrWrite "Scanner not ready", "{ready} still 0 after {_n(ready_timeout_s, 3)} s at a line start";',
+        '  TPWrite "Scanner not ready: the program ends here; restart from main";',
+        "  EXIT;",
+        "ENDIF",
+        f"{line_var} := {line_id};",
+    ]
+    if len(keep_l) == 1:
+        if intervals:
+            lines += [f"SetDO {sig}, 1;", f"WaitTime {_n(1.0 / rate_hz, 4)};", f"SetDO {sig}, 0;"]
+        return lines, [int(R[j]) for j in keep_l], (len(intervals), 0)
+    clamped = 0
+    for a, b in zip(keep_l[:-1], keep_l[1:], strict=True):
+        seg = float(np.linalg.norm(T[R[b], :3, 3] - T[R[a], :3, 3]))
+        d = min(lag_mm, seg)
+        events = []
+        if a == 0 and 0 in on_at:
+            lines.append(f"TriggIO trOn, 0 \\Start \\DOp:={sig}, 1;")
+            events.append("trOn")
+        elif b in on_at:
+            lines.append(f"TriggIO trOn, {_n(d, 3)} \\DOp:={sig}, 1;")
+            events.append("trOn")
+        if b in off_at:
+            lines.append(f"TriggIO trOff, {_n(d, 3)} \\DOp:={sig}, 0;")
+            events.append("trOff")
+        clamped += int(bool(events) and d < lag_mm)
+        zone = ("fine" if last_move else "z1") if b == keep_l[-1] else "z0"
+        tg = target(int(R[b]))
+        if events:
+            trig_args = events[0] + "".join(f" \\T{n + 2}:={e}" for n, e in enumerate(events[1:]))
+            lines.append(f"TriggL {tg}, vScan, {trig_args}, {zone}, {wo};")
+        else:
+            lines.append(f"MoveL {tg}, vScan, {zone}, {wo};")
+    return lines, [int(R[j]) for j in keep_l], (len(intervals), clamped)
+
+
 @dataclass
 class _Group:
     """Statements that must stay together (one scan line, or one move) and the targets they use."""
@@ -209,12 +282,17 @@ def rapid_modules(
     tool_mass_kg: float = 1.0,
     approach_speed_mm_s: float = 100.0,
     q_home: np.ndarray | None = None,
+    trigger_lag_ms: float | None = None,
+    motion_task: str = "T_ROB1",
 ) -> dict[str, str]:
     """The RAPID module texts, by file name: ``program_data.mod`` and ``program.mod`` or, when the
     program has more than ``max_targets_per_module`` robtargets, ``program_1.mod`` ... plus
     ``program_main.mod``.
 
     ``q_home`` (6,) rad is the home of ``MoveAbsJ jHome`` (default: the program's ``q_home``).
+    ``trigger_lag_ms``: the scanner's trigger lag the trigger distances make up for (default: the
+    program's, from the cell's ``scanner.trigger_lag_ms``); ``motion_task``: the RAPID task that runs
+    the program, read by the pose-logging task (``program_log.mod``).
     Raises :class:`RapidUnsupportedError` for robots that are not ABB or have no confdata
     (check :func:`workbench.robot.program.rapid_supported` first and export CSV only then), and
     :class:`RapidRefusedError` for a program without a home or with a move predicted to collide.
@@ -236,6 +314,11 @@ def rapid_modules(
             f"{', '.join(pairs[:3]) or 'unknown pair'}): no RAPID written; move the part or try "
             "--placement auto"
         )
+    trigger_lag_ms = float(getattr(program, "trigger_lag_ms", 0.0) if trigger_lag_ms is None else trigger_lag_ms)
+    if not (np.isfinite(trigger_lag_ms) and 0.0 <= trigger_lag_ms <= 500.0):
+        raise RobotError(f"trigger lag must be within 0..500 ms, got {trigger_lag_ms:g}")
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", motion_task):
+        raise RobotError(f"motion task name {motion_task!r} is not a RAPID task name (letters, digits, _)")
     prefix = "Wb" + rapid_identifier(module_name, max_len=20, fallback="Scan")
     sig = rapid_identifier(do_signal, fallback="doScanTrigger")
     ready = rapid_identifier(ready_signal, fallback="diScanReady")
@@ -250,13 +333,29 @@ def rapid_modules(
 
     def target(i: int) -> str:
         if i not in names:
-            letter = "D" if program.path_index[i] < 0 else _KIND_LETTER[KINDS[int(program.kind[i])]]
+            if program.run[i]:
+                letter = "I" if program.run[i] < 0 else "O"
+            else:
+                letter = "D" if program.path_index[i] < 0 else _KIND_LETTER[KINDS[int(program.kind[i])]]
             names[i] = f"p{letter}{i}"
         return names[i]
 
     wo = f"{tool} \\WObj:={wobj}"
     groups: list[_Group] = []
     k = 0
+    n_lines = clamped = 0
+    line_var, log_var = f"{prefix}_LineId", f"{prefix}_LogOn"
+    lag_mm = float(program.scan_speed_mm_s) * float(trigger_lag_ms) / 1000.0
+
+    def line_label(i: int, run: list[int]) -> str:
+        L = layers[int(program.layer[i])]
+        scan_rows = [j for j in run if not program.run[j]]
+        length = float(np.linalg.norm(T[scan_rows[-1], :3, 3] - T[scan_rows[0], :3, 3])) if scan_rows else 0.0
+        r_in = float(np.linalg.norm(T[run[0], :3, 3] - T[scan_rows[0], :3, 3])) if program.run[run[0]] < 0 else 0.0
+        r_out = float(np.linalg.norm(T[run[-1], :3, 3] - T[scan_rows[-1], :3, 3])) if program.run[run[-1]] > 0 else 0.0
+        return (f"R{L.region} L{L.index} line {int(program.line[i])} (ID {n_lines}): {len(scan_rows)} poses, "
+                f"{length:.1f} mm, run-in {r_in:.1f}, run-out {r_out:.1f} mm")  # fmt: skip
+
     while k < len(exp):
         i = int(exp[k])
         # a scan line: this pose and the following poses reached along the line
@@ -264,35 +363,20 @@ def rapid_modules(
         while k + len(run) < len(exp) and program.move[int(exp[k + len(run)])] == MOVE_SCAN:
             run.append(int(exp[k + len(run)]))
         instr = "MoveL" if program.move[i] == MOVE_LINEAR else "MoveJ"
-        L = layers[int(program.layer[i])]
         if program.kind[i] == KINDS.index("scan"):
-            keep = [run[j] for j in thin_line(T[run])]
-            where = f"region {L.region} layer {L.index} line {int(program.line[i])}"
-            length = float(np.linalg.norm(T[run[-1], :3, 3] - T[run[0], :3, 3]))
-            lines = [
-                rapid_comment(f"! {where}: {len(run)} poses, {length:.1f} mm, {len(keep)} targets"),
-                f"{instr} {target(keep[0])}, vApproach, fine, {wo};",
-                f"WaitDI {ready}, 1 \\MaxTime:={_n(ready_timeout_s, 3)} \\TimeFlag:=bNotReady;",
-                "IF bNotReady THEN",
-                f"  SetDO {sig}, 0;",
-                f'  ErrWrite "Scanner not ready", "{ready} still 0 after {_n(ready_timeout_s, 3)} s at a line start";',
-                '  TPWrite "Scanner not ready: the program ends here; restart from main";',
-                "  EXIT;",
-                "ENDIF",
-            ]
-            if len(keep) == 1:
-                lines += [f"SetDO {sig}, 1;", f"WaitTime {_n(1.0 / plan.params.rate_hz, 4)};", f"SetDO {sig}, 0;"]
-            elif len(keep) == 2:
-                lines.append(f"TriggL {target(keep[1])}, vScan, trOn \\T2:=trOff, fine, {wo};")
-            else:
-                lines.append(f"TriggL {target(keep[1])}, vScan, trOn, z0, {wo};")
-                lines += [f"MoveL {target(j)}, vScan, z0, {wo};" for j in keep[2:-1]]
-                lines.append(f"TriggL {target(keep[-1])}, vScan, trOff, fine, {wo};")
+            last_move = k + len(run) >= len(exp)
+            lines, keep, n_pairs = _scan_line(
+                program, run, target, instr, wo, line_label(i, run), line_id=n_lines, line_var=line_var, sig=sig,
+                ready=ready, ready_timeout_s=ready_timeout_s, lag_mm=lag_mm, rate_hz=plan.params.rate_hz,
+                last_move=last_move,
+            )  # fmt: skip
+            n_lines += 1
+            clamped += n_pairs[1]
             groups.append(_Group(lines, keep, int(program.layer[i])))
             k += len(run)
             continue
         # small zones: the collision check assumed the waypoints themselves, a zone cuts the corner
-        zone = "z5" if program.path_index[i] < 0 else "z10"
+        zone = "z5" if program.path_index[i] < 0 and not program.run[i] else "z10"
         nxt = int(exp[k + 1]) if k + 1 < len(exp) else None
         speed = "vTransit"
         if nxt is None:
@@ -375,15 +459,28 @@ def rapid_modules(
         "! A restart from main first moves to jHome by a joint move: jog clear of the part before.",
         f"! Each scan line waits up to {_n(ready_timeout_s, 3)} s at its start for {ready}; on time-out",
         f"! {sig} is reset, the event log says why and the program ends (EXIT) at the line start.",
-        "! Scan lines are straight at constant orientation: each keeps only its end points; the",
-        "! controller's linear interpolation moves the TCP along exactly the line the planned",
-        "! poses sample, at vScan (step x rate). Profiles are denser where the TCP accelerates.",
-        f"! Fine points are approached at vApproach ({_n(v_approach, 1)} mm/s), scan line ends at vScan,",
-        "! home (MoveAbsJ jHome, clear of the part) at vTransit.",
+        "! Scan lines are straight at constant orientation: each keeps only its end points (and the",
+        "! trigger switch points); the controller's linear interpolation moves the TCP along exactly",
+        f"! the line the planned poses sample, at vScan = step x rate ({_n(program.scan_speed_mm_s, 3)} mm/s at 100 %",
+        "! override; a lower override scales it and the profile spacing, step x override).",
+        f"! Each line runs from a run-in (pI, planned {_n(getattr(program, 'run_in_mm', 0.0), 1)} mm before its first scan",
+        "! pose) to a run-out (pO, as far after the last): the speed ramp from rest plus a margin",
+        "! at the path acceleration the planner assumed, so the TCP is at vScan over the whole part.",
+        "! Wiring: the scanner runs in gate mode on its own clock; {sig} is its gate input. TriggIO".replace("{sig}", sig),
+        f"! switches {sig} on at the first and off at the last trigger-on pose of each stretch (lines",
+        f"! gated over gaps have several), {_n(lag_mm, 3)} mm before it (the scanner's trigger lag",
+        f"! {_n(trigger_lag_ms, 3)} ms x vScan), so the gate changes there{'' if not clamped else f' ({clamped} distances cut to their segment)'}.",
+        f"! {line_var} (PERS, shared with the pose-logging task of program_log.mod) holds the ID of",
+        "! the line started last, set at its run-in (fine); -1 at home. Run program_log.mod's",
+        f"! {prefix}_Log in a background task (see it) while {log_var} is TRUE (set by main).",
+        "! Fine points only where the robot must stop: a line's start (scanner-ready WaitDI) and the",
+        f"! home moves; approached at vApproach ({_n(v_approach, 1)} mm/s), home (MoveAbsJ jHome) at vTransit.",
+        "! Line targets fly through z0 (collinear: no corner), line ends through z1.",
         "! ConfJ/ConfL \\On: confdata from the planner's IK joints. SingArea \\Off: not relied on"
         f" ({c['near_singular']} poses near the wrist singularity).",
         "! Tool load (mass, centre of gravity) is a placeholder: set the scanner's real load data.",
-        "! Collisions were checked at the waypoints; zones (z10, detours z5) cut corners by their radius.",
+        "! Collisions were checked at the waypoints and along the moves; zones (z10, detours z5, line",
+        "! ends z1) cut corners by their radius.",
         f"! Estimated cycle {program.timing['cycle_s']:.1f} s (scan {program.timing['scan_s']:.1f} s, "
         f"transit {program.timing['transit_s']:.1f} s); {c['exported']} of {c['poses']} poses exported.",
     ]
@@ -391,7 +488,6 @@ def rapid_modules(
         header.append(f"! LEFT OUT ({len(program.unreachable)}), not reachable collision-free:")
         header += omitted
     error_handler = ["  ERROR", f"    SetDO {sig}, 0;", "    RAISE;"]
-    trigg_setup = [f"    TriggIO trOn, 0 \\Start \\DOp:={sig}, 1;", f"    TriggIO trOff, 0 \\DOp:={sig}, 0;"]
 
     def main_text() -> list[str]:
         return [
@@ -400,16 +496,19 @@ def rapid_modules(
             "    ConfL \\On;",
             "    SingArea \\Off;",
             f"    SetDO {sig}, 0;",
+            f"    {line_var} := -1;",
+            f"    {log_var} := TRUE;",
             f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
             *[f"    {name};" for name, _ in routines],
             f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
+            f"    {line_var} := -1;",
+            f"    {log_var} := FALSE;",
             *error_handler,
             "  ENDPROC",
         ]
 
     def routine_text(name: str, grs: list[_Group]) -> list[str]:
-        triggers = any("TriggL" in s for gr in grs for s in gr.lines)
-        out = [f"  PROC {name}()", *(trigg_setup if triggers else [])]
+        out = [f"  PROC {name}()"]
         for gr in grs:
             out += ["    " + s for s in gr.lines]
         return [*out, *error_handler, "  ENDPROC"]
@@ -425,12 +524,15 @@ def rapid_modules(
         rapid_comment(f"  ! Task-global data of {main_module} (part {program.part_name!r}): load once, calibrate here."),
         tooldata,
         wobjdata,
+        f"  ! {line_var}, {log_var}: shared with the pose-logging task (program_log.mod declares them too).",
+        f"  PERS num {line_var} := -1;",
+        f"  PERS bool {log_var} := FALSE;",
         f"  PROC {prefix}_TrigOff()",
         f"    SetDO {sig}, 0;",
         "  ENDPROC",
         "ENDMODULE",
     ]
-    files = {"program_data.mod": finish(data)}
+    files = {"program_data.mod": finish(data), "program_log.mod": finish(log_module(prefix, sig, motion_task))}
     if not split:
         body = [f"MODULE {main_module}", *["  " + h for h in header], *local_data, jhome]
         body += decls([gr for _, grs in routines for gr in grs])

@@ -35,8 +35,8 @@ import re
 import numpy as np
 
 from workbench.export.rapid import RESERVED, TARGET_PATTERN
+from workbench.export.rapid_rules import check_lines, check_log_module, program_line_counts
 from workbench.frames import matrix_from_quat_wxyz, rotation_angle_deg
-from workbench.plan.path import KINDS
 from workbench.robot.opw import opw_forward
 from workbench.robot.program import MOVE_SCAN, RobotProgram
 
@@ -48,6 +48,8 @@ _DECL = re.compile(r"^\s*(?:LOCAL\s+|TASK\s+)*(CONST|PERS|VAR)\s+(\w+)\s+(\w+)\s
 _MOVE = re.compile(r"^\s*(MoveL|MoveJ|TriggL)\s+(\w+)\s*,(.*);\s*$")
 _ABSJ = re.compile(r"^\s*MoveAbsJ\s+(\w+)(?:\\NoEOffs)?\s*,\s*(\w+)\s*,\s*(\w+)\s*,(.*);\s*$")
 _MODULE_NAME = re.compile(r"^\w+_(Data|Prog\d*|Main)$")
+_SHARED = re.compile(r"^\w+_(LineId|LogOn)$")  # the PERS shared with the pose-logging task
+_TRIGGIO = re.compile(r"^TriggIO\s+(trOn|trOff)\s*,\s*(" + r"[-+]?(?:\d+\.?\d*|\.\d+)" + r")\s*(\\Start\s*)?\\DOp:=(\w+)\s*,\s*([01])\s*;$")
 #: Largest TCP speed (mm/s) of a move into a fine point (scan line ends and home moves excepted).
 FINE_SPEED_MM_S = 100.0
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -93,10 +95,16 @@ def check_rapid(
     program: RobotProgram,
     q_home: np.ndarray | None = None,
     fine_speed_mm_s: float = FINE_SPEED_MM_S,
+    trigger_lag_ms: float | None = None,
 ) -> list[str]:
     """Problems found in the module texts (by file name) written for ``program``; [] when clean.
 
-    ``q_home`` (6,) rad: the home ``jHome`` must hold (default: the program's ``q_home``)."""
+    ``q_home`` (6,) rad: the home ``jHome`` must hold (default: the program's ``q_home``);
+    ``trigger_lag_ms``: the lag the trigger distances make up for (default: the program's)."""
+    texts = dict(texts)
+    log_texts = {f: t for f, t in texts.items() if re.search(r"^MODULE\s+\w+_Log\b", t, flags=re.M)}
+    for f in log_texts:
+        del texts[f]
     problems: list[str] = []
     names: dict[str, str] = {}  # lower-case global name -> where
     local_names: dict[tuple[str, str], str] = {}  # (module, lower-case name) -> where
@@ -109,6 +117,8 @@ def check_rapid(
     procs: dict[str, list[tuple[str, int, str]]] = {}  # name -> statements (file, line no, text)
     used: set[str] = set()
     has_on = has_off = False
+    shared: dict[str, str] = {}  # the data module's PERS shared with the logging task: name -> type
+    positions: dict[str, np.ndarray] = {}  # robtarget name -> position (mm)
 
     def name_ok(name: str, where: str, local_to: str | None = None) -> None:
         if not _IDENT.match(name):
@@ -184,8 +194,11 @@ def check_rapid(
                 name_ok(name, where, module if is_local else None)
                 if dtype in ("tooldata", "wobjdata"):
                     tool_wobj.append((module, storage, dtype, where))
+                elif not is_local and not (storage == "PERS" and _SHARED.match(name) and module.endswith("_Data")):
+                    problems.append(f"{where}: {dtype} {name} is not LOCAL (only tool, work object and the "
+                                    "PERS shared with the logging task are global)")  # fmt: skip
                 elif not is_local:
-                    problems.append(f"{where}: {dtype} {name} is not LOCAL (only tool and work object are global)")
+                    shared[name] = dtype
                 if dtype == "robtarget":
                     targets[name] = (where, value or "")
                 elif dtype == "speeddata" and value:
@@ -197,9 +210,10 @@ def check_rapid(
             if re.match(r"^Stop\b", line, flags=re.I):
                 problems.append(f"{where}: Stop instruction (never stop the program mid-path)")
             if line.startswith("TriggIO"):
-                if re.match(r"^TriggIO\s+trOn\s*,\s*0\s*\\Start\s*\\DOp:=\w+\s*,\s*1\s*;$", line):
+                t = _TRIGGIO.match(line)
+                if t and t.group(1) == "trOn" and t.group(5) == "1":
                     has_on = True
-                elif re.match(r"^TriggIO\s+trOff\s*,\s*0\s*\\DOp:=\w+\s*,\s*0\s*;$", line):
+                elif t and t.group(1) == "trOff" and t.group(5) == "0" and not t.group(3):
                     has_off = True
                 else:
                     problems.append(f"{where}: unexpected TriggIO set-up {line!r}")
@@ -250,6 +264,7 @@ def check_rapid(
         if not program.exported[i]:
             problems.append(f"{where}: robtarget {name} is a pose the robot stage did not export")
         T = program.T_part_scanner[i]
+        positions[name] = np.array(p)
         if np.linalg.norm(np.array(p) - T[:3, 3]) > pos_tol:
             problems.append(f"{where}: robtarget {name} position differs from program row {i}")
         if float(rotation_angle_deg(matrix_from_quat_wxyz(np.array(q)), T[:3, :3])) > ang_tol:
@@ -291,43 +306,14 @@ def check_rapid(
         m = re.match(r"^(\w+)\s*;$", line)
         if m and m.group(1) in procs:
             order.append(m.group(1))
-    pairs = 0
-    previous_fine = True
-    for name in order:
-        on = False
-        depth = 0
-        for fname, no, line in procs[name]:
-            where = f"{fname}:{no}"
-            if line == "ERROR":
-                break  # the handler runs only on an error
-            depth += line.startswith("IF ") - (line == "ENDIF")
-            if depth or line == "ENDIF":
-                continue  # the scanner-ready time-out branch (checked on its own)
-            mv = _MOVE.match(line)
-            uses_on = re.search(r",\s*trOn\b", line) is not None
-            uses_off = re.search(r"(,\s*trOff\b|\\T2:=trOff\b)", line) is not None
-            sd = re.match(r"^SetDO\s+\w+\s*,\s*([01])\s*;$", line)
-            if uses_on or (sd and sd.group(1) == "1"):
-                if on:
-                    problems.append(f"{where}: trigger switched on while already on")
-                if not previous_fine:
-                    problems.append(f"{where}: scan line does not start at a fine point")
-                on = True
-            if uses_off or (sd and sd.group(1) == "0" and on):
-                if not on:
-                    problems.append(f"{where}: trigger switched off while off")
-                if mv and not re.search(r",\s*fine\s*,", mv.group(3)):
-                    problems.append(f"{where}: scan line does not end at a fine point")
-                on = False
-                pairs += 1
-            if mv:
-                previous_fine = re.search(r",\s*fine\s*,", mv.group(3)) is not None
-        if on:
-            problems.append(f"PROC {name}: ends with the trigger on")
-    scan = KINDS.index("scan")
-    lines_exported = int(np.sum((program.kind[exp] == scan) & (program.move[exp] != MOVE_SCAN)))
-    if pairs != lines_exported:
-        problems.append(f"{pairs} trigger on/off pairs for {lines_exported} exported scan lines")
+    lag = float(getattr(program, "trigger_lag_ms", 0.0) if trigger_lag_ms is None else trigger_lag_ms)
+    lag_mm = float(program.scan_speed_mm_s) * lag / 1000.0
+    pairs, lines_seen = check_lines(procs, order, positions, lag_mm, program, problems)
+    want_pairs, want_lines = program_line_counts(program)
+    if pairs != want_pairs:
+        problems.append(f"{pairs} trigger on/off pairs for {want_pairs} trigger-on stretches of the exported scan lines")
+    if lines_seen != want_lines:
+        problems.append(f"{lines_seen} scan lines in the modules for {want_lines} exported scan lines")
     signals = {m.group(1) for st in procs.values() for _, _, s in st if (m := re.search(r"\\DOp:=(\w+)", s))}
     signals |= {m.group(1) for _, _, s in procs.get("main", []) if (m := re.match(r"^SetDO\s+(\w+)\s*,\s*0\s*;$", s))}
     event = {
@@ -339,6 +325,7 @@ def check_rapid(
     if missing:
         problems.append(f"routines never called from main: {', '.join(sorted(missing))}")
     problems += _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home)
+    problems += check_log_module(log_texts, shared, signals, procs)
     return problems
 
 
@@ -365,21 +352,21 @@ def _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, p
                 handler = None
             if handler is None or not any(re.match(rf"^SetDO\s+{s}\s*,\s*0\s*;$", x) for x in handler for s in signals):
                 problems.append(f"PROC {name}: no ERROR handler that resets the trigger output")
-        uses = [k for k, s in enumerate(lines) if re.search(r"(,\s*trO(n|ff)\b|\\T2:=trOff\b)", s)]
-        if uses:
-            first = uses[0]
-            for trig in ("trOn", "trOff"):
-                if not any(s.startswith(f"TriggIO {trig},") for s in lines[:first]):
-                    problems.append(f"{where}: PROC {name} uses {trig} before setting it up (TriggIO) itself")
+        for trig in ("trOn", "trOff"):
+            uses = [k for k, s in enumerate(lines) if s.startswith("TriggL") and re.search(rf"(,\s*|\\T\d:=){trig}\b", s)]
+            if uses and not any(s.startswith(f"TriggIO {trig},") for s in lines[: uses[0]]):
+                problems.append(f"{where}: PROC {name} uses {trig} before setting it up (TriggIO) itself")
         for k, s in enumerate(lines):
             if not (re.search(r",\s*trOn\b", s) or re.match(r"^SetDO\s+\w+\s*,\s*1\s*;$", s)):
                 continue
-            wait = next((j for j in range(k - 1, -1, -1) if lines[j].startswith(("WaitDI", "MoveL", "MoveJ", "TriggL"))), None)
+            wait = next((j for j in range(k - 1, -1, -1) if lines[j].startswith("WaitDI")
+                         or (lines[j].startswith(("MoveL", "MoveJ", "TriggL")) and ", vScan," not in lines[j])), None)  # fmt: skip
             m = re.match(r"^WaitDI\s+\w+\s*,\s*1\s*\\MaxTime:=\S+\s*\\TimeFlag:=(\w+)\s*;$", lines[wait]) if wait is not None else None
             if not m:
                 problems.append(f"PROC {name}: a scan line starts without a scanner-ready WaitDI with a time-out")
                 continue
             block = lines[wait + 1 : k]
+            block = block[: block.index("ENDIF") + 1] if "ENDIF" in block else block
             ok = bool(block) and block[0] == f"IF {m.group(1)} THEN" and "ENDIF" in block
             body = block[1 : block.index("ENDIF")] if ok else []
             if not (ok and any(re.match(r"^SetDO\s+\w+\s*,\s*0\s*;$", x) for x in body) and body[-1] in ("EXIT;", "RAISE;")):

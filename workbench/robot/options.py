@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from workbench.robot.runin import PATH_ACCEL_MM_S2, PATH_JERK_MM_S3, RUN_MARGIN_MM
+
 
 @dataclass(frozen=True)
 class RobotOptions:
@@ -20,3 +22,8 @@ class RobotOptions:
     standoff_fractions: tuple[float, ...] = (1.0 / 3.0, 2.0 / 3.0, 1.0)
     detour_lifts_mm: tuple[float, ...] = (0.0, 100.0, 250.0, 500.0)  # above the safe height
     q_home: tuple[float, ...] | None = None  # rad; default the cell's home, else zeros (clipped into the limits)
+    # run-in / run-out of the scan lines (workbench.robot.runin): None = the speed ramp + margin, 0 = none
+    run_in_mm: float | None = None
+    path_accel_mm_s2: float = PATH_ACCEL_MM_S2  # scan lines' path acceleration (the simulator's too)
+    path_jerk_mm_s3: float | None = PATH_JERK_MM_S3
+    run_margin_mm: float = RUN_MARGIN_MM

@@ -44,6 +44,13 @@ Steps (all lengths mm, poses 4x4, joints rad inside, degrees in the outputs)
    and ends at rest (conservative: the controller blends zone points); moves from/to a home pose,
    settling at fine points and the scanner's own start-up are not included.
 
+Run-in and run-out (:mod:`.runin`): before step 2 every scan line of at least two poses gets a run
+pose before its first and after its last scan pose (trigger off), as long as the TCP needs to reach
+the scan speed from rest plus a margin, so the robot is at constant speed over the whole part. They
+are poses of the line like any other (solved, checked, repaired with it); one still unreachable, in
+collision or jumping after the repairs, while its line is fine, is shortened to 3/4, 1/2, 1/4 of its
+length or dropped (reported in ``updates``).
+
 Exported poses (``RobotProgram.exported``): reachable, collision-free poses of lines whose every
 pose is reachable, collision-free and continuous; a line with a problem is left out as a whole
 (and reported), never exported silently. The CSV still lists every pose with its flags.
@@ -54,7 +61,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,6 +86,7 @@ from workbench.robot.kinematics import OpwParameters, RobotModel, confdata
 from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
+from workbench.robot.runin import RunIns, run_in_length_mm, with_run_ins
 from workbench.robot.solver import PoseSolver, PoseTable
 from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, time_breakdown, timing_report
 from workbench.robot.transits import Moves, plan_moves, solve_transits
@@ -121,7 +129,11 @@ class RobotProgram:
         jump: (n,) the joints jump (or change configuration) from the previous pose of the line.
         confdata: (n, 4) int ABB cf1, cf4, cf6, cfx (0 where unreachable or no OPW parameters).
         speed_mm_s: (n,) programmed TCP speed of the move into the pose (scan or transit speed).
-        trigger: (n,) 1 on the scan poses of a line, 0 elsewhere.
+        trigger: (n,) 1 on the scan poses of a line whose viewpoint has the trigger on (the plan's
+            gating over gaps, ``plan.path.trigger``), 0 elsewhere (run-in / run-out included).
+        run: (n,) -1 a run-in pose (before a line's first scan pose), 1 a run-out pose (after its
+            last), 0 otherwise (:mod:`workbench.robot.runin`); run poses are kind scan, trigger 0,
+            ``path_index`` -1.
         move: (n,) how the robot gets there: "S" along the scan line, "L" linear, "J" joint move.
         flipped: (n,) the scanner is turned 180 deg about its laser axis against the plan.
         standoff_delta_mm: (n,) extra standoff against the plan.
@@ -178,13 +190,17 @@ class RobotProgram:
     opw: OpwParameters | None = None
     stats: dict = field(default_factory=dict)
     q_home: np.ndarray | None = None
+    run: np.ndarray | None = None
+    run_in_mm: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.run is None:
+            object.__setattr__(self, "run", np.zeros(len(self.kind), dtype=np.int64))
         for name in (
             "path_index", "kind", "layer", "line", "T_part_scanner", "q", "reachable", "in_collision",
             "motion_collision", "near_singular", "near_limit", "jump", "confdata", "speed_mm_s",
             "trigger", "move", "flipped", "standoff_delta_mm", "exported", "T_base_part",
-            "T_flange_scanner", "T_flange_housing",
+            "T_flange_scanner", "T_flange_housing", "run",
         ):  # fmt: skip
             getattr(self, name).setflags(write=False)
 
@@ -294,20 +310,25 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
     return records, texts
 
 
-def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs) -> RobotProgram:
-    """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports."""
+def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs, runs: RunIns,
+              no_run: np.ndarray, run_updates: list[str]) -> RobotProgram:  # fmt: skip
+    """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
+    ``no_run`` (P,) marks run poses shortened to nothing (never exported)."""
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
     path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
-    moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines))
+    moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines) & ~no_run)
     exported = moves.exported
     bad_lines |= set(moves.left_out)
     rows = _rows(tb, moves, exported)
     n = len(rows)
     src = _column(rows, "source", np.int64)
     path_index = _column(rows, "path_index", np.int64)
+    run_o = np.where(path_index >= 0, runs.run[np.maximum(path_index, 0)], 0)
     kind_o = np.where(path_index >= 0, path.kind[src], TRANSIT)
+    trigger_o = (path_index >= 0) & (kind_o == SCAN) & (run_o == 0) & np.asarray(path.trigger)[src]
     line_o = np.where(path_index >= 0, path.line[src], -1)
+    path_index = np.where(path_index >= 0, runs.origin[np.maximum(path_index, 0)], -1)
     layer_o = path.layer[src].copy()
     T_o = _column(rows, "T").reshape(n, 4, 4)
     Q = _column(rows, "q").reshape(n, 6)
@@ -344,12 +365,12 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
             f"the move and no detour found; the transit pose is skipped"
         )
 
-    scan_mask = kind_o == SCAN
+    scan_mask = (kind_o == SCAN) & (run_o == 0)
     n_lines = int(sum(len(b.lines) for b in blocks))
     first_poses = [b.lines[t][0] for b in blocks for t in range(len(b.lines))]
     counts = {
         "poses": int(n),
-        "plan_poses": int(P),
+        "plan_poses": int(np.count_nonzero(runs.origin >= 0)),
         "scan_poses": int(scan_mask.sum()),
         "reachable": int(ok.sum()),
         "unreachable": int((~ok).sum()),
@@ -357,6 +378,9 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "colliding_moves": int(mcoll.sum()),
         "colliding": int(coll.sum() + mcoll.sum()),
         "scan_reachable_free": int((scan_mask & ok & ~coll).sum()),
+        "run_poses": int((run_o != 0).sum()),
+        "run_poses_exported": int(((run_o != 0) & exp).sum()),
+        "run_ins_shortened": int(len(run_updates)),
         "near_singular": int(near_sing.sum()),
         "near_limit": int(near_lim.sum()),
         "jumps": int(jump.sum()),
@@ -385,12 +409,12 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         jump=jump,
         confdata=cf,
         speed_mm_s=speed.astype(float),
-        trigger=scan_mask.astype(np.int64),
+        trigger=trigger_o.astype(np.int64),
         move=move_o,
         flipped=_column(rows, "flipped", bool),
         standoff_delta_mm=_column(rows, "standoff_delta_mm", float),
         exported=exp,
-        updates=tuple(repairs.updates + moves.updates),
+        updates=tuple(repairs.updates + run_updates + moves.updates),
         unreachable=tuple(texts),
         unreachable_lines=tuple(records),
         warnings=() if warning is None else (warning,),
@@ -412,7 +436,74 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         opw=robot.opw,
         stats=dict(solver.stats),
         q_home=solver.q_home.copy(),
+        run=run_o.astype(np.int64),
+        run_in_mm=runs.length_mm,
     )
+
+
+def _run_length_mm(plan: Plan, opt: RobotOptions) -> float:
+    """The planned run-in / run-out length (mm): ``opt.run_in_mm``, else the speed ramp + margin."""
+    if opt.run_in_mm is not None:
+        if not (math.isfinite(opt.run_in_mm) and opt.run_in_mm >= 0):
+            raise RobotError(f"run-in must be a length >= 0 mm (0: none), got {opt.run_in_mm!r}")
+        return float(opt.run_in_mm)
+    return run_in_length_mm(plan.params.scan_speed_mm_s, opt.path_accel_mm_s2, opt.path_jerk_mm_s3, opt.run_margin_mm)
+
+
+def _shorten_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns,
+                  fractions: tuple[float, ...] = (0.75, 0.5, 0.25)) -> tuple[np.ndarray, list[str]]:  # fmt: skip
+    """Shorten every run pose that is unreachable, in collision or jumps from its line while the
+    line's own poses are fine: the longest of ``fractions`` of the planned length that is clear,
+    else none (the pose then takes its scan pose's solution and is never exported). Returns
+    ((P,) the run poses shortened to nothing, the texts of what was shortened)."""
+    tb, opt = table, solver.opt
+    no_run = np.zeros(tb.P, dtype=bool)
+    texts: list[str] = []
+    if runs.length_mm <= 0:
+        return no_run, texts
+    ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
+    for b in blocks:
+        for t, idx in enumerate(b.lines):
+            run = runs.run[idx]
+            core = idx[run == 0]
+            bad = ~tb.ok[idx] | tb.coll[idx] | solver.jumps(idx, tb.q[idx], tb.ok[idx])
+            if not bad.any() or not len(core):
+                continue
+            if solver.jumps(core, tb.q[core], tb.ok[core]).any() or (~tb.ok[core] | tb.coll[core]).any():
+                continue  # the line's own poses have a problem: the line's report says so
+            for r in idx[run != 0]:
+                s = int(runs.scan_of[r])
+                pair = np.array([r, s] if runs.run[r] < 0 else [s, r])
+                if tb.ok[r] and not tb.coll[r] and not solver.jumps(pair, tb.q[pair], tb.ok[pair]).any():
+                    continue
+                u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
+                u /= max(float(np.linalg.norm(u)), 1e-12)
+                kept = 0.0
+                for f in fractions:
+                    T = tb.T[s].copy()
+                    T[:3, 3] += f * runs.length_mm * u
+                    ik = solver.ik(T[None], tb.q[s])
+                    if not ik.ok[0]:
+                        continue
+                    Q = np.stack([ik.q[0], tb.q[s]] if runs.run[r] < 0 else [tb.q[s], ik.q[0]])
+                    if solver.jumps(pair, Q, np.ones(2, bool)).any() or solver.check(ik.q[:1]).in_collision[0]:
+                        continue
+                    tb.T[r], tb.q[r], tb.ok[r], tb.reason[r], tb.sigma[r] = T, ik.q[0], True, 0, ik.sigma[0]
+                    tb.coll[r], tb.pairs[r] = False, ()
+                    kept = f * runs.length_mm
+                    break
+                if kept == 0.0:
+                    tb.T[r], tb.q[r], tb.ok[r], tb.reason[r], tb.sigma[r] = tb.T[s], tb.q[s], True, 0, tb.sigma[s]
+                    tb.coll[r], tb.pairs[r] = False, ()
+                    no_run[r] = True
+                name = "run-in" if runs.run[r] < 0 else "run-out"
+                note = "" if kept >= ramp else (
+                    f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
+                )
+                texts.append(f"{where(tb.layers, b.layer, t)}: {name} shortened from {runs.length_mm:.1f} to "
+                             f"{kept:.1f} mm (the full one is unreachable or collides){note}")  # fmt: skip
+            tb.jump[idx] = solver.jumps(idx, tb.q[idx], tb.ok[idx])
+    return no_run, texts
 
 
 # ------------------------------------------------------------------------------------ public API
@@ -440,13 +531,17 @@ def run_robot_stages(
     T = np.asarray(cell.T_base_part if T_base_part is None else T_base_part, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise RobotError(f"T_base_part must be a finite 4x4 pose, got shape {T.shape}")
-    solver = PoseSolver(plan, cell, robot, T, options or RobotOptions())
-    table = PoseTable(plan)
+    opt = options or RobotOptions()
+    runs = with_run_ins(plan.path, _run_length_mm(plan, opt))
+    plan_x = replace(plan, path=runs.path)  # the plan's path with every line's run-in and run-out
+    solver = PoseSolver(plan_x, cell, robot, T, opt)
+    table = PoseTable(plan_x)
     repairs = LayerRepairs(solver, table, cancelled, progress)
-    blocks = layer_blocks(plan.path)
+    blocks = layer_blocks(plan_x.path)
     repairs.solve_blocks(blocks)
+    no_run, run_updates = _shorten_runs(solver, table, blocks, runs)
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
-    program = _assemble(solver, table, blocks, repairs)
+    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates)
     program.stats["total_s"] = time.perf_counter() - t0
     return program

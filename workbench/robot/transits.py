@@ -212,6 +212,16 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
             same_block = block_of[a] == block_of[b]
             if kind[a] == SCAN and kind[b] == SCAN and same_block and line[a] == line[b] and b == a + 1:
                 moves.move[b] = MOVE_SCAN
+                if np.linalg.norm(tb.T[b, :3, 3] - tb.T[a, :3, 3]) <= solver.opt.linear_step_mm:
+                    continue  # neighbouring scan poses: each pose is checked itself
+                # a longer stretch of the line (a run-in or run-out): checked along the Cartesian line
+                if (a, b) not in memo:
+                    mtype, res = check_move(solver, tb.T[a], tb.T[b], tb.q[a], tb.q[b], True)
+                    memo[(a, b)] = (mtype, res, None)
+                mtype, res, _ = memo[(a, b)]
+                if res.in_collision or mtype != MOVE_LINEAR:
+                    what = f"along {describe(path, tb.layers, b)}"
+                    return moves, (int(b), res.pairs, what)
                 continue
             linear = bool(
                 same_block

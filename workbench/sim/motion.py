@@ -30,6 +30,15 @@ import numpy as np
 
 from workbench.errors import ParameterError
 from workbench.frames import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from workbench.robot.runin import (
+    PATH_ACCEL_MM_S2,
+    PATH_JERK_MM_S3,
+    RUN_MARGIN_MM,
+    SpeedRamp,
+    run_in_length_mm,
+)
+
+__all__ = ["MotionSettings", "SpeedRamp", "TimedMotion", "LineMotion", "program_lines", "slerp_quat", "time_program"]
 
 
 @dataclass(frozen=True)
@@ -37,10 +46,10 @@ class MotionSettings:
     """How the simulated controller runs the program (mm, s)."""
 
     speed_override: float = 1.0  # factor on the programmed speed, (0, 2]
-    accel_mm_s2: float = 2000.0  # path acceleration of the scan lines
-    jerk_mm_s3: float | None = 20000.0  # None: trapezoidal speed profile
+    accel_mm_s2: float = PATH_ACCEL_MM_S2  # path acceleration of the scan lines (the robot stages' run-in)
+    jerk_mm_s3: float | None = PATH_JERK_MM_S3  # None: trapezoidal speed profile
     run_in_mm: float | None = None  # None: the speed ramp's length + run_margin_mm
-    run_margin_mm: float = 5.0
+    run_margin_mm: float = RUN_MARGIN_MM
     ramp_s: float = 0.5  # joint moves between lines: time to reach the joint velocity limit
 
     def __post_init__(self) -> None:
@@ -60,63 +69,6 @@ class MotionSettings:
         for ok, message in checks:
             if not ok:
                 raise ParameterError(message)
-
-
-# ---------------------------------------------------------------------------------- speed profile
-
-
-@dataclass(frozen=True)
-class SpeedRamp:
-    """Rest to ``speed`` (mm/s) at acceleration ``accel`` and, if given, jerk ``jerk`` (S curve).
-
-    ``duration_s`` and ``distance_mm`` of the ramp; :meth:`position` (mm) of times in [0, duration].
-    The ramp is point-symmetric (the speed at t and duration - t add up to ``speed``), so its
-    length is speed x duration / 2 and braking is the same ramp reversed.
-    """
-
-    speed: float
-    accel: float
-    jerk: float | None = None
-
-    @property
-    def _phases(self) -> tuple[float, float, float]:
-        """(jerk phase t_j, constant-acceleration phase t_a, peak acceleration)."""
-        v, a, j = self.speed, self.accel, self.jerk
-        if j is None:
-            return 0.0, v / a, a
-        if v * j >= a * a:
-            return a / j, v / a - a / j, a
-        t_j = math.sqrt(v / j)
-        return t_j, 0.0, j * t_j
-
-    @property
-    def duration_s(self) -> float:
-        """Duration of the ramp (s)."""
-        t_j, t_a, _ = self._phases
-        return 2.0 * t_j + t_a
-
-    @property
-    def distance_mm(self) -> float:
-        """Distance the ramp covers (mm): speed x duration / 2."""
-        return self.speed * self.duration_s / 2.0
-
-    def position(self, t: np.ndarray) -> np.ndarray:
-        """Distance travelled (mm) at times t (s) within the ramp (clipped to [0, duration])."""
-        t_j, t_a, a_p = self._phases
-        T = self.duration_s
-        t = np.clip(np.asarray(t, dtype=float), 0.0, T)
-        v = self.speed
-        if self.jerk is None:
-            return 0.5 * a_p * t**2
-        j = self.jerk
-        v1 = 0.5 * j * t_j**2
-        s1 = j * t_j**3 / 6.0
-        tau = t - t_j
-        u = T - t
-        return np.where(
-            t <= t_j, j * t**3 / 6.0,
-            np.where(t <= t_j + t_a, s1 + v1 * tau + 0.5 * a_p * tau**2, self.distance_mm - v * u + j * u**3 / 6.0),
-        )  # fmt: skip
 
 
 def _rest_to_rest(t: np.ndarray, ramp: SpeedRamp, length_mm: float) -> np.ndarray:
@@ -267,7 +219,8 @@ def time_program(program, robot, settings: MotionSettings | None = None) -> Time
     v_prog = float(program.scan_speed_mm_s)
     v = v_prog * settings.speed_override
     ramp = SpeedRamp(v, settings.accel_mm_s2, settings.jerk_mm_s3)
-    run = ramp.distance_mm + settings.run_margin_mm if settings.run_in_mm is None else float(settings.run_in_mm)
+    run = (run_in_length_mm(v, settings.accel_mm_s2, settings.jerk_mm_s3, settings.run_margin_mm)
+           if settings.run_in_mm is None else float(settings.run_in_mm))
     if run + 1e-9 < ramp.distance_mm:
         raise ParameterError(
             f"run-in {run:g} mm is shorter than the {ramp.distance_mm:.1f} mm the robot needs to reach "

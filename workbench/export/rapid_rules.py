@@ -1,0 +1,241 @@
+"""The scan-line and pose-log rules of the in-project RAPID checker (:mod:`.rapid_check`).
+
+Per scan line, in the order ``main`` calls the routines (a line runs from the scanner-ready
+``WaitDI`` to its last ``vScan`` move):
+
+- it starts at a fine point (the move before the ``WaitDI``), at the line's run-in target (``pI``)
+  when the program exports one, and ends at its run-out (``pO``) when there is one; the run-in is
+  at least as long as the program planned unless the robot stage reported it shortened;
+- the line ID (``<P>_LineId := n``) is set after the ``WaitDI``, n counting the lines from 0;
+- every move on the line is at vScan through z0, the last through z1 or fine (never a stop inside);
+- every trigger-on is followed by its trigger-off on the same line, one pair per stretch of
+  trigger-on poses of the exported line (several on a line gated over gaps); each ``TriggIO``
+  distance is the trigger lag x vScan, or the whole segment when that is shorter (``\\Start`` 0
+  only on the line's first segment).
+
+The pose-logging module (``<P>_Log``, a background task): the PERS line ID and log switch of the
+data module declared there too (so the two tasks share them), the robot position and joints read
+from the motion task (``CRobT`` / ``CJointT`` with ``\\TaskName``), time stamps from ``ClkRead``,
+a period of at most 4 ms, an interrupt on the trigger output's edges, files opened and closed;
+``main`` switches the log on before its first move and off after its last.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from workbench.export.rapid import TARGET_PATTERN
+from workbench.plan.path import KINDS
+
+__all__ = ["check_lines", "check_log_module", "program_line_counts"]
+
+_MOVE = re.compile(r"^\s*(MoveL|MoveJ|TriggL)\s+(\w+)\s*,(.*);\s*$")
+_TRIGGIO = re.compile(r"^TriggIO\s+(trOn|trOff)\s*,\s*([-+]?(?:\d+\.?\d*|\.\d+))\s*(\\Start\s*)?\\DOp:=\w+\s*,\s*([01])\s*;$")
+_LOG_PERIOD_S = 0.004
+
+
+def program_line_counts(program) -> tuple[int, int]:
+    """(trigger-on stretches, scan lines) of the program's exported rows, as the RAPID must hold them:
+    a line starts at an exported scan-kind row not reached along a line, and runs on while the
+    following exported rows are reached along it; a stretch is a run of trigger-on rows on a line."""
+    from workbench.robot.program import MOVE_SCAN
+
+    scan = KINDS.index("scan")
+    exp = np.flatnonzero(program.exported)
+    stretches = lines = 0
+    on_before = False
+    for k, i in enumerate(exp):
+        along = program.move[i] == MOVE_SCAN and k > 0
+        if not along:
+            on_before = False
+            lines += int(program.kind[i] == scan)
+        on = bool(program.trigger[i]) and (along or program.kind[i] == scan)
+        stretches += int(on and not on_before)
+        on_before = on
+    return stretches, lines
+
+
+def _fields(rest: str) -> list[str]:
+    return [f.strip() for f in rest.split(",")]
+
+
+def check_lines(procs, order, positions, lag_mm: float, program, problems: list[str]) -> tuple[int, int]:
+    """Check every scan line of the routines ``order`` (see the module docstring); append to
+    ``problems``. Returns (trigger on/off pairs, scan lines) found."""
+    pairs = lines_seen = 0
+    short_run_ins = 0
+    for name in order:
+        statements = procs[name]
+        depth = 0
+        prev_move: tuple[str, str] | None = None  # (target, zone) of the last move
+        line: dict | None = None
+        on = False
+        setup: dict[str, tuple[float, bool]] = {}
+
+        def close(where: str) -> None:
+            nonlocal on, line, short_run_ins
+            if line is None:
+                return
+            if on:
+                problems.append(f"{where}: scan line {line['id']} ends with the trigger on")
+                on = False
+            if line["moves"] and line["moves"][-1][1] not in ("z0", "z1", "fine"):
+                problems.append(f"{where}: scan line {line['id']} ends through zone {line['moves'][-1][1]}")
+            for tgt, zone in line["moves"][:-1]:
+                if zone != "z0":
+                    problems.append(f"{where}: scan line {line['id']} moves through {tgt} at {zone}, not z0")
+            short_run_ins += _check_runs(line, positions, program, problems, where)
+            line = None
+
+        for fname, no, s in statements:
+            where = f"{fname}:{no}"
+            if s == "ERROR":
+                break
+            depth += s.startswith("IF ") - (s == "ENDIF")
+            if depth or s == "ENDIF":
+                continue
+            if s.startswith("WaitDI"):
+                close(where)
+                if prev_move is None or prev_move[1] != "fine":
+                    problems.append(f"{where}: scan line does not start at a fine point")
+                line = {"id": lines_seen, "start": prev_move[0] if prev_move else None, "moves": [], "set_id": False}
+                lines_seen += 1
+                continue
+            if m := re.match(r"^(\w+_LineId)\s*:=\s*(-?\d+)\s*;$", s):
+                if line is None or int(m.group(2)) != line["id"]:
+                    problems.append(f"{where}: line ID {m.group(2)} set outside its line (expected {line and line['id']})")
+                else:
+                    line["set_id"] = True
+                continue
+            if t := _TRIGGIO.match(s):
+                setup[t.group(1)] = (float(t.group(2)), bool(t.group(3)))
+                continue
+            sd = re.match(r"^SetDO\s+\w+\s*,\s*([01])\s*;$", s)
+            if sd and line is not None:
+                if sd.group(1) == "1":
+                    on = True
+                elif on:
+                    on, pairs = False, pairs + 1
+                continue
+            mv = _MOVE.match(s)
+            if not mv:
+                continue
+            instr, tgt, rest = mv.groups()
+            f = _fields(rest)
+            speed, zone = f[0].split("\\")[0].strip(), f[-2] if instr == "TriggL" else f[1]
+            if line is not None and speed != "vScan":
+                close(where)
+            if line is not None:
+                if not line["set_id"] and not line["moves"]:
+                    problems.append(f"{where}: scan line {line['id']} starts without setting its line ID")
+                seg = float(np.linalg.norm(positions[tgt] - positions[prev_move[0]])) \
+                    if prev_move and tgt in positions and prev_move[0] in positions else None  # fmt: skip
+                if instr == "TriggL":
+                    events = [f[1].split("\\")[0].strip()] + re.findall(r"\\T\d:=(\w+)", f[1])
+                    for e in events:
+                        d, start = setup.get(e, (None, False))
+                        if d is None:
+                            problems.append(f"{where}: {e} used before its TriggIO set-up")
+                            continue
+                        if start and (line["moves"] or d != 0.0 or e != "trOn"):
+                            problems.append(f"{where}: {e} at the start point only on a line's first segment")
+                        elif not start and seg is not None and abs(d - min(lag_mm, seg)) > 1e-3:
+                            problems.append(f"{where}: {e} distance {d:g} mm is not the trigger lag x vScan "
+                                            f"({lag_mm:g} mm, or the {seg:.3f} mm segment)")  # fmt: skip
+                        if e == "trOn":
+                            if on:
+                                problems.append(f"{where}: trigger switched on while already on")
+                            on = True
+                        elif e == "trOff":
+                            if not on:
+                                problems.append(f"{where}: trigger switched off while off")
+                            on, pairs = False, pairs + (1 if on else 0)
+                line["moves"].append((tgt, zone))
+            elif instr == "TriggL":
+                problems.append(f"{where}: TriggL {tgt} outside a scan line (no scanner-ready WaitDI before it)")
+            prev_move = (tgt, zone)
+        close(f"PROC {name}")
+    if short_run_ins > int(program.counts.get("run_ins_shortened", 0)):
+        problems.append(f"{short_run_ins} run-in/out(s) shorter than planned, "
+                        f"{program.counts.get('run_ins_shortened', 0)} reported shortened")  # fmt: skip
+    return pairs, lines_seen
+
+
+def _row(name: str | None) -> tuple[str, int] | None:
+    m = TARGET_PATTERN.match(name or "")
+    return (m.group(1), int(m.group(2))) if m else None
+
+
+def _check_runs(line: dict, positions, program, problems: list[str], where: str) -> int:
+    """Run-in / run-out of one line: present when the program exports them, first / last, long
+    enough. Returns how many are shorter than planned."""
+    names = [line["start"]] + [t for t, _ in line["moves"]]
+    rows = [r for r in map(_row, names) if r]
+    scan = [i for letter, i in rows if letter == "S"]
+    if not scan:
+        return 0
+    n = len(program)
+    short = 0
+    for end, letter, first_or_last, run in ((scan[0], "I", rows[0], -1), (scan[-1], "O", rows[-1], 1)):
+        j = end + run
+        expected = 0 <= j < n and program.run[j] == run and program.exported[j]
+        what = "run-in" if run < 0 else "run-out"
+        if expected and first_or_last != (letter, j):
+            problems.append(f"{where}: scan line {line['id']} does not {'start' if run < 0 else 'end'} at its {what} p{letter}{j}")
+        elif expected:
+            a, b = f"p{letter}{j}", f"pS{end}"
+            if a in positions and b in positions:
+                length = float(np.linalg.norm(positions[a] - positions[b]))
+                short += int(length < float(program.run_in_mm) - 1e-3)
+        elif any(r[0] == letter for r in rows):
+            problems.append(f"{where}: scan line {line['id']} has a {what} target the program does not export there")
+    return short
+
+
+def check_log_module(log_texts: dict[str, str], shared: dict[str, str], signals: set[str], procs) -> list[str]:
+    """The pose-logging module's rules (see the module docstring)."""
+    problems: list[str] = []
+    if not shared and not log_texts:
+        return problems
+    if len(log_texts) != 1:
+        return [f"{len(log_texts)} pose-logging modules (<prefix>_Log); expected one beside the shared PERS"]
+    (fname, text), = log_texts.items()
+    body = "\n".join(line.split("!")[0] if '"' not in line else line for line in text.split("\n"))
+    for name, dtype in shared.items():
+        if not re.search(rf"^\s*PERS\s+{dtype}\s+{name}\s*:=", body, flags=re.M):
+            problems.append(f"{fname}: does not declare PERS {dtype} {name} (shared with the motion task)")
+    missing = sorted(set(shared_kind(shared)) ^ {"LineId", "LogOn"})
+    if missing:
+        problems.append(f"data module lacks the shared PERS {', '.join(missing)} of the pose log")
+    rules = [
+        (r"CRobT\(\\TaskName:=\"\w+\"\s*\\Tool:=tool0\s*\\WObj:=wobj0\)", "reads no flange pose of the motion task (CRobT)"),
+        (r"CJointT\(\\TaskName:=\"\w+\"\)", "reads no joints of the motion task (CJointT)"),
+        (r"ClkRead\(", "stamps no sample with ClkRead"),
+        (r"^\s*TRAP\s+\w+", "has no TRAP for the trigger output's edges"),
+        (r"^\s*Close\s+\w+;", "never closes its files"),
+        (r"^\s*Open\s+\"", "opens no file"),
+    ]
+    for pattern, what in rules:
+        if not re.search(pattern, body, flags=re.M):
+            problems.append(f"{fname}: {what}")
+    if not any(re.search(rf"ISignalDO\s+{s}\s*,\s*2\s*,", body) for s in signals) and signals:
+        problems.append(f"{fname}: no interrupt on both edges of the trigger output ({', '.join(sorted(signals))})")
+    waits = [float(x) for x in re.findall(r"^\s*WaitTime\s+([\d.]+)\s*;", body, flags=re.M)]
+    if not waits or max(waits) > _LOG_PERIOD_S + 1e-9:
+        problems.append(f"{fname}: logs less often than every {_LOG_PERIOD_S * 1000:g} ms (WaitTime {waits})")
+    main = [s for _, _, s in procs.get("main", [])]
+    log_on = next((n for n, t in shared.items() if n.endswith("_LogOn")), None)
+    motion = [k for k, s in enumerate(main) if re.match(r"^(MoveAbsJ|MoveL|MoveJ|TriggL)\b", s)]
+    if log_on and motion:
+        on = [k for k, s in enumerate(main) if s == f"{log_on} := TRUE;"]
+        off = [k for k, s in enumerate(main) if s == f"{log_on} := FALSE;"]
+        if not on or on[0] > motion[0] or not off or off[-1] < motion[-1]:
+            problems.append(f"main does not switch {log_on} on before its first move and off after its last")
+    return problems
+
+
+def shared_kind(shared: dict[str, str]) -> list[str]:
+    """The kinds (LineId, LogOn) of the shared PERS names."""
+    return [n.rsplit("_", 1)[1] for n in shared]

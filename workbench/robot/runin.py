@@ -1,0 +1,182 @@
+"""Run-in and run-out of the scan lines: how long, and the plan path with them.
+
+A scan line is run from rest to rest. So that the TCP is at constant speed over the whole part, each
+line starts a run-in before its first scan pose and ends a run-out after its last, along the line
+(the first / last segment's direction, the end pose's orientation). Their length is the distance
+the TCP needs to reach the scan speed from rest (:class:`SpeedRamp`, the path acceleration and jerk
+below) plus a margin. The simulator's timed run (:mod:`workbench.sim.motion`) uses the same numbers,
+so the program and the simulation accelerate on the same stretch.
+
+The run poses are scan poses of their line (kind ``scan``, trigger off) in an extended plan path,
+so the robot stages solve, check and repair them like every other pose of the line
+(:func:`with_run_ins`); one that stays unreachable or in collision is shortened
+(:mod:`workbench.robot.program`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from workbench.plan.path import KINDS, ScanPath
+
+__all__ = [
+    "PATH_ACCEL_MM_S2",
+    "PATH_JERK_MM_S3",
+    "RUN_IN",
+    "RUN_MARGIN_MM",
+    "RUN_OUT",
+    "RunIns",
+    "SpeedRamp",
+    "run_in_length_mm",
+    "with_run_ins",
+]
+
+#: Path acceleration (mm/s^2) and jerk (mm/s^3) of a scan line's linear move: conservative for a large
+#: arm carrying a scanner (robot-facts.md: about 0.5 s to full speed); the simulator's defaults too.
+PATH_ACCEL_MM_S2 = 2000.0
+PATH_JERK_MM_S3 = 20000.0
+#: Run-in / run-out beyond the speed ramp (mm): the trigger never fires on the ramp's last sample.
+RUN_MARGIN_MM = 5.0
+#: ``RobotProgram.run`` values: a run-in pose (before a line's first scan pose), a run-out pose.
+RUN_IN, RUN_OUT = -1, 1
+
+_SCAN = KINDS.index("scan")
+
+
+@dataclass(frozen=True)
+class SpeedRamp:
+    """Rest to ``speed`` (mm/s) at acceleration ``accel`` and, if given, jerk ``jerk`` (S curve).
+
+    ``duration_s`` and ``distance_mm`` of the ramp; :meth:`position` (mm) of times in [0, duration].
+    The ramp is point-symmetric (the speed at t and duration - t add up to ``speed``), so its
+    length is speed x duration / 2 and braking is the same ramp reversed.
+    """
+
+    speed: float
+    accel: float
+    jerk: float | None = None
+
+    @property
+    def _phases(self) -> tuple[float, float, float]:
+        """(jerk phase t_j, constant-acceleration phase t_a, peak acceleration)."""
+        v, a, j = self.speed, self.accel, self.jerk
+        if j is None:
+            return 0.0, v / a, a
+        if v * j >= a * a:
+            return a / j, v / a - a / j, a
+        t_j = math.sqrt(v / j)
+        return t_j, 0.0, j * t_j
+
+    @property
+    def duration_s(self) -> float:
+        """Duration of the ramp (s)."""
+        t_j, t_a, _ = self._phases
+        return 2.0 * t_j + t_a
+
+    @property
+    def distance_mm(self) -> float:
+        """Distance the ramp covers (mm): speed x duration / 2."""
+        return self.speed * self.duration_s / 2.0
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Distance travelled (mm) at times t (s) within the ramp (clipped to [0, duration])."""
+        t_j, t_a, a_p = self._phases
+        T = self.duration_s
+        t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+        v = self.speed
+        if self.jerk is None:
+            return 0.5 * a_p * t**2
+        j = self.jerk
+        v1 = 0.5 * j * t_j**2
+        s1 = j * t_j**3 / 6.0
+        tau = t - t_j
+        u = T - t
+        return np.where(
+            t <= t_j, j * t**3 / 6.0,
+            np.where(t <= t_j + t_a, s1 + v1 * tau + 0.5 * a_p * tau**2, self.distance_mm - v * u + j * u**3 / 6.0),
+        )  # fmt: skip
+
+
+def run_in_length_mm(speed_mm_s: float, accel_mm_s2: float = PATH_ACCEL_MM_S2,
+                     jerk_mm_s3: float | None = PATH_JERK_MM_S3, margin_mm: float = RUN_MARGIN_MM) -> float:  # fmt: skip
+    """Run-in (= run-out) length (mm) for a line at ``speed_mm_s``: the speed ramp from rest plus the margin."""
+    return SpeedRamp(float(speed_mm_s), float(accel_mm_s2), jerk_mm_s3).distance_mm + float(margin_mm)
+
+
+@dataclass(frozen=True, eq=False)
+class RunIns:
+    """The plan path with run poses: ``path`` (P', ...) the extended ScanPath; ``origin`` (P',) the
+    row of the original path (-1: a run pose); ``run`` (P',) RUN_IN / RUN_OUT / 0; ``length_mm``
+    the planned run length; ``scan_of`` (P',) the scan pose each run pose extends (itself otherwise)."""
+
+    path: ScanPath
+    origin: np.ndarray
+    run: np.ndarray
+    scan_of: np.ndarray
+    length_mm: float
+
+
+def _line_starts(path: ScanPath) -> np.ndarray:
+    """(L,) first path rows of the scan lines (a run of scan poses of one layer and line)."""
+    scan = np.asarray(path.kind) == _SCAN
+    prev = np.concatenate([[False], scan[:-1]])
+    same = np.concatenate([[False], (np.diff(path.layer) == 0) & (np.diff(path.line) == 0)])
+    return np.flatnonzero(scan & ~(prev & same))
+
+
+def with_run_ins(path: ScanPath, length_mm: float) -> RunIns:
+    """``path`` with a run-in before and a run-out after every scan line of at least two poses:
+    ``length_mm`` along its first / last segment, the end pose's orientation, trigger off."""
+    n = len(path.kind)
+    starts = _line_starts(path)
+    scan = np.asarray(path.kind) == _SCAN
+    ends = np.empty_like(starts)
+    for k, s in enumerate(starts):
+        e = s
+        while e + 1 < n and scan[e + 1] and path.layer[e + 1] == path.layer[s] and path.line[e + 1] == path.line[s]:
+            e += 1
+        ends[k] = e
+    pos = np.asarray(path.positions, float)
+    use = (ends > starts) & (length_mm > 0)
+    d_in = pos[starts + 1] - pos[starts]
+    d_out = pos[ends] - pos[ends - 1]
+    norm_in, norm_out = np.linalg.norm(d_in, axis=1), np.linalg.norm(d_out, axis=1)
+    use &= (norm_in > 1e-9) & (norm_out > 1e-9)
+    rows: list[int] = []  # original row per new row, -1 for a run pose
+    run: list[int] = []
+    scan_of: list[int] = []
+    extra: dict[int, np.ndarray] = {}
+    before = {int(s): k for k, s in enumerate(starts) if use[k]}
+    after = {int(e): k for k, e in enumerate(ends) if use[k]}
+    for i in range(n):
+        if i in before:
+            k = before[i]
+            extra[len(rows)] = pos[i] - length_mm * d_in[k] / norm_in[k]
+            rows.append(-1), run.append(RUN_IN), scan_of.append(i)
+        rows.append(i), run.append(0), scan_of.append(i)
+        if i in after:
+            k = after[i]
+            extra[len(rows)] = pos[i] + length_mm * d_out[k] / norm_out[k]
+            rows.append(-1), run.append(RUN_OUT), scan_of.append(i)
+    origin = np.array(rows, dtype=np.int64)
+    src = np.array(scan_of, dtype=np.int64)
+    positions = pos[src].copy()
+    for j, p in extra.items():
+        positions[j] = p
+    trigger = np.where(origin >= 0, np.asarray(path.trigger)[src], False)
+    new = replace(
+        path,
+        kind=np.asarray(path.kind)[src].copy(),
+        layer=np.asarray(path.layer)[src].copy(),
+        line=np.asarray(path.line)[src].copy(),
+        positions=positions,
+        quat_wxyz=np.asarray(path.quat_wxyz)[src].copy(),
+        trigger=trigger,
+    )
+    run_a = np.array(run, dtype=np.int64)
+    for a in (origin, run_a, src):
+        a.setflags(write=False)
+    return RunIns(new, origin, run_a, src, float(length_mm))
