@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -133,6 +134,11 @@ def cell_from_args(args: argparse.Namespace) -> Cell:
     cell = load_cell(args.cell) if args.cell else load_cell()
     if args.robot not in ("irb6640", "default", "none"):
         cell = cell_for_urdf(args.robot, args.tool_frame, base=cell)
+    lag = getattr(args, "trigger_lag_ms", None)
+    if lag is not None:
+        if not (math.isfinite(lag) and 0.0 <= lag <= 500.0):
+            raise ParameterError(f"--trigger-lag-ms must be within 0..500 ms, got {lag:g}")
+        cell = cell.replace(trigger_lag_ms=float(lag))
     return cell
 
 
@@ -300,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skip-unreachable", action="store_true",
                    help="leave out every region with a scan pose the robot cannot reach, then plan again")
     p.add_argument("--coverage-target", type=float, default=99.5, metavar="PCT", help="coverage goal of --fill-gaps, %% (default 99.5)")
+    p.add_argument("--trigger-lag-ms", type=float, default=None, metavar="MS",
+                   help="the scanner's trigger lag the RAPID trigger distances make up for (default: the cell's "
+                   "scanner.trigger_lag_ms, else 0)")  # fmt: skip
     p.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("serve", help="start the browser workbench (default: the embedded airfoil)")

@@ -30,6 +30,11 @@ def _rapidchecker_errors(text: str) -> list[str]:
     return [str(e) for e in rc.check_file(text)]
 
 
+def main_and_lines(text: str) -> str:
+    """The statements of a module (declarations and comments dropped)."""
+    return "\n".join(s for s in text.splitlines() if not s.strip().startswith(("!", "LOCAL")))
+
+
 def _pose(text: str, name: str, kind: str) -> np.ndarray:
     """4x4 of a tooldata / wobjdata / robtarget declaration's (first) pose."""
     m = re.search(rf"{kind} {name} := (.*);", text)
@@ -50,15 +55,20 @@ def home(cell):
 def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_plans, home):
     plan, prog = bench_robot_plans[name], bench_programs[name]
     mods = rapid_modules(plan, prog, q_home=home)
-    assert list(mods) == ["program_data.mod", "program.mod"]
+    assert list(mods) == ["program_data.mod", "program_log.mod", "program.mod"]
     text, data = mods["program.mod"], mods["program_data.mod"]
     assert check_rapid(mods, prog, q_home=home) == []
-    assert _rapidchecker_errors(text) == [] and _rapidchecker_errors(data) == []
-    # thinning: each straight line keeps its two end points; one TriggL per line with the trigger
+    assert all(_rapidchecker_errors(t) == [] for t in mods.values())
+    # thinning: each straight line keeps its two end points, with a run-in before and a run-out after;
+    # the trigger on at the first scan pose, off at the last (TriggL), flying through z0, out through z1
     n_lines = prog.counts["lines"]
     scan_targets = re.findall(r"LOCAL CONST robtarget (pS\d+) ", text)
     assert len(scan_targets) == 2 * n_lines
-    assert len(re.findall(r"^\s+TriggL .*trOn \\T2:=trOff, fine, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"LOCAL CONST robtarget pI\d+ ", text)) == len(re.findall(r"robtarget pO\d+ ", text)) == n_lines
+    assert len(re.findall(r"^\s+TriggL pS\d+, vScan, trOn, z0, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"^\s+TriggL pS\d+, vScan, trOff, z0, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"^\s+MoveL pO\d+, vScan, z1, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"^\s+WbScanProgram_LineId := \d+;$", text, flags=re.M)) == n_lines
     assert "keeps only its end points" in text
     # every move in the part frame with the scanner tool; the scan speed is step x rate
     moves = re.findall(r"^\s+(?:MoveJ|MoveL|TriggL|MoveAbsJ) .*$", text, flags=re.M)
@@ -67,7 +77,8 @@ def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_
     assert v == pytest.approx(plan.params.step_mm * plan.params.rate_hz)
     assert re.search(r"^\s+MoveJ pA\d+, vTransit, z10, ", text, flags=re.M)  # MoveJ to approach
     # fine points at the reduced speed; each line waits for the scanner first
-    assert len(re.findall(r"^\s+MoveL pS\d+, vApproach, fine, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"^\s+MoveL pI\d+, vApproach, fine, ", text, flags=re.M)) == n_lines
+    assert len(re.findall(r"\bfine\b", main_and_lines(text))) == n_lines + 2  # line starts and home only
     assert len(re.findall(r"^\s+WaitDI diScanReady, 1 \\MaxTime:=5 \\TimeFlag:=bNotReady;$", text, flags=re.M)) == n_lines
     # home first and last; no Stop; the data module holds the only global data
     main = text[text.index("PROC main()") : text.index("ENDPROC", text.index("PROC main()"))]
@@ -75,7 +86,8 @@ def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_
     assert motions[0].startswith("MoveAbsJ jHome") and motions[-1].startswith("MoveAbsJ jHome")
     assert "jointtarget jHome := [[0,-20,20,0,90,0]," in text
     assert not re.search(r"^\s*Stop\b", text, flags=re.M)
-    assert "tooldata" not in text.replace("(tooldata", "") and "PERS" not in text
+    assert "tooldata" not in text.replace("(tooldata", "") and not re.search(r"^\s*PERS", text, flags=re.M)
+    assert re.search(r"^  PERS num WbScanProgram_LineId := -1;$", data, flags=re.M)
     # tooldata = hand-eye, wobjdata = placement, in the data module
     np.testing.assert_allclose(_pose(data, "tScanner", "tooldata"), prog.T_flange_scanner, atol=1e-4)
     np.testing.assert_allclose(_pose(data, "wobjPart", "wobjdata"), prog.T_base_part, atol=1e-4)
@@ -103,15 +115,15 @@ def test_split_modules(bench_programs, bench_robot_plans, tmp_path, home):
         n = len(re.findall(r"CONST robtarget ", text))
         assert n <= 7, fname
         mod = re.match(r"MODULE (\w+)", text).group(1)
-        assert len(mod) <= 32 and re.match(r"^WbScan_program_rotary_(Data|Prog\d+|Main)$", mod), mod
+        assert len(mod) <= 32 and re.match(r"^WbScan_program_rotary_(Data|Prog\d+|Main|Log)$", mod), mod
         if fname.startswith("program_") and fname[8].isdigit():  # every triggering routine sets up its data
             for proc in re.findall(r"PROC (\w+)\(\)\n((?:.*\n)*?)\s+ENDPROC", text):
                 if "TriggL" in proc[1]:
-                    assert proc[1].lstrip().startswith("TriggIO trOn"), proc[0]
+                    assert proc[1].index("TriggIO trOn") < proc[1].index("TriggL"), proc[0]
                 assert "ERROR\n    SetDO doScanTrigger, 0;\n    RAISE;" in proc[1], proc[0]
     main = mods["program_main.mod"]
     assert "PROC main()" in main and "CONST robtarget" not in main
-    assert sum(t.count("PROC main()") for t in mods.values()) == 1
+    assert sum(t.count("PROC main()") for f, t in mods.items() if f != "program_log.mod") == 1  # the log: its own task
     # the command-line checker on the written files (exit code 0)
     paths = []
     for fname, text in mods.items():
@@ -152,8 +164,9 @@ def test_checker_catches_what_rapidchecker_does_not(bench_programs, bench_robot_
     mods = rapid_modules(plan, prog, q_home=home)
     text = mods["program.mod"]
 
-    def problems(new: str, data: str | None = None) -> str:
-        texts = {"program_data.mod": mods["program_data.mod"] if data is None else data, "program.mod": new}
+    def problems(new: str, data: str | None = None, log: str | None = None) -> str:
+        texts = {"program_data.mod": mods["program_data.mod"] if data is None else data, "program.mod": new,
+                 "program_log.mod": log if log is not None else mods["program_log.mod"]}
         return " | ".join(check_rapid(texts, prog, q_home=home))
 
     assert problems(text) == ""
@@ -169,12 +182,34 @@ def test_checker_catches_what_rapidchecker_does_not(bench_programs, bench_robot_
     assert "declared but never used" in problems(re.sub(rf"^.*TriggL {name}.*\n", "", text, count=1, flags=re.M)) or (
         "never used" in problems(re.sub(rf"^\s+MoveL {name},.*\n", "", text, count=1, flags=re.M))
     )
-    assert "trigger" in problems(text.replace("trOn \\T2:=trOff", "trOn", 1))
+    off = re.search(r"TriggL (pS\d+), vScan, trOff, z0,", text)
+    assert "ends with the trigger on" in problems(text.replace(off.group(0), f"MoveL {off.group(1)}, vScan, z0,", 1))
+    # the scan-line rules: zones, run-in / run-out, the line ID, the trigger distance
+    assert "not z0" in problems(text.replace(", vScan, trOn, z0,", ", vScan, trOn, z10,", 1))
+    assert "stops" in problems(text.replace(", vScan, trOn, z0,", ", vScan, trOn, fine,", 1)) or (
+        "not z0" in problems(text.replace(", vScan, trOn, z0,", ", vScan, trOn, fine,", 1))
+    )
+    assert "ends through zone z10" in problems(re.sub(r"(MoveL pO\d+, vScan), z1,", r"\1, z10,", text, count=1))
+    assert "line ID 7 set outside its line" in problems(text.replace("WbScanProgram_LineId := 0;", "WbScanProgram_LineId := 7;"))
+    assert "without setting its line ID" in problems(text.replace("    WbScanProgram_LineId := 0;\n", ""))
+    assert "is not the trigger lag" in problems(text.replace("TriggIO trOn, 0 \\DOp", "TriggIO trOn, 2 \\DOp", 1))
+    run_in = re.search(r"MoveL (pI\d+), vApproach, fine,", text).group(1)
+    scan_1 = re.search(r"TriggL (pS\d+), vScan, trOn,", text).group(1)
+    swapped = text.replace(f"MoveL {run_in}, vApproach", f"MoveL {scan_1}, vApproach", 1).replace(
+        f"TriggL {scan_1}, vScan, trOn", f"TriggL {run_in}, vScan, trOn", 1
+    )
+    assert "does not start at its run-in" in problems(swapped)
+    # the pose log
+    log = mods["program_log.mod"]
+    assert "reads no flange pose" in problems(text, log=log.replace("CRobT(", "CRobX("))
+    assert "logs less often than every 4 ms" in problems(text, log=log.replace("WaitTime 0.004;", "WaitTime 0.05;"))
+    assert "does not declare PERS num WbScanProgram_LineId" in problems(text, log=log.replace("PERS num", "VAR num"))
+    assert "switch WbScanProgram_LogOn on" in problems(text.replace("    WbScanProgram_LogOn := TRUE;\n", ""))
     assert "declared twice" in problems(text.replace("VAR triggdata trOff;", "VAR triggdata TRON;"))
     assert "reserved" in problems(text.replace("tScanner", "tool0"), mods["program_data.mod"].replace("tScanner", "tool0"))
     assert "\\WObj" in problems(text.replace(" \\WObj:=wobjPart;", ";", 1))
     # what a programmer needs
-    first_move = re.search(r"^\s+MoveL pS\d+, vApproach, fine,.*\n", text, flags=re.M).group(0)
+    first_move = re.search(r"^\s+MoveL pI\d+, vApproach, fine,.*\n", text, flags=re.M).group(0)
     assert "Stop instruction" in problems(text.replace(first_move, "    Stop;\n" + first_move, 1))
     assert "is not LOCAL" in problems(text.replace("LOCAL VAR triggdata trOn;", "VAR triggdata trOn;"))
     assert "uses trOn before setting it up" in problems(re.sub(r"^\s+TriggIO trOn.*\n", "", text, flags=re.M))

@@ -377,10 +377,7 @@ def rapid_modules(
             continue
         # small zones: the collision check assumed the waypoints themselves, a zone cuts the corner
         zone = "z5" if program.path_index[i] < 0 and not program.run[i] else "z10"
-        nxt = int(exp[k + 1]) if k + 1 < len(exp) else None
-        speed = "vTransit"
-        if nxt is None:
-            zone, speed = "fine", "vApproach"  # the last move of the program ends at rest
+        speed = "vTransit"  # the last one flies too: MoveAbsJ jHome (fine) follows
         groups.append(_Group([f"{instr} {target(i)}, {speed}, {zone}, {wo};"], [i], int(program.layer[i])))
         k += 1
 

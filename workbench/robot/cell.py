@@ -92,6 +92,8 @@ class Cell:
         clearance_mm: distance every checked pair must keep; closer counts as a collision.
         tool_shapes: bracket, cable ... mounted on the tool frame (collision geometry).
         fixtures: static boxes in the robot base frame (``T_frame_shape`` = T_base_fixture).
+        trigger_lag_ms: ``scanner.trigger_lag_ms``, how late the scanner's gate sees the trigger
+            output change (ms, optional, default 0); the RAPID trigger distances make up for it.
     """
 
     name: str
@@ -112,6 +114,7 @@ class Cell:
     clearance_mm: float = DEFAULT_CLEARANCE_MM
     tool_shapes: tuple[Shape, ...] = ()
     fixtures: tuple[Shape, ...] = ()
+    trigger_lag_ms: float = 0.0
 
     def __post_init__(self) -> None:
         for f in (
@@ -397,6 +400,11 @@ def load_cell(path: str | Path | None = None) -> Cell:
     scanner_name = scanner.get("name") or ""
     if not isinstance(scanner_name, str):
         raise r.fail("scanner.name", f"expected a text, got {scanner_name!r}")
+    trigger_lag_ms = 0.0
+    if scanner.get("trigger_lag_ms") is not None:
+        trigger_lag_ms = r.number(scanner["trigger_lag_ms"], "scanner.trigger_lag_ms")
+        if not 0.0 <= trigger_lag_ms <= 500.0:
+            raise r.fail("scanner.trigger_lag_ms", f"must be within 0..500 ms, got {trigger_lag_ms:g}")
     if scanner.get("T_flange_scanner_file") is not None:
         if scanner.get("T_flange_scanner") is not None:
             raise r.fail(
@@ -451,6 +459,7 @@ def load_cell(path: str | Path | None = None) -> Cell:
         clearance_mm=clearance,
         tool_shapes=tool_shapes,
         fixtures=fixtures,
+        trigger_lag_ms=trigger_lag_ms,
     )
 
 

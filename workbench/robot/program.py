@@ -147,6 +147,8 @@ class RobotProgram:
         has_confdata: ABB confdata is meaningful (the arm has OPW parameters); opw: those.
         stats: work done and time spent (IK poses and seconds, collision checks and seconds).
         q_home: (6,) rad, the home the program starts from and returns to (RAPID ``jHome``).
+        run_in_mm: the planned run-in / run-out length (mm; 0: none).
+        trigger_lag_ms: the scanner's trigger lag (the cell's), made up for by the RAPID trigger distances.
     """
 
     path_index: np.ndarray
@@ -192,6 +194,7 @@ class RobotProgram:
     q_home: np.ndarray | None = None
     run: np.ndarray | None = None
     run_in_mm: float = 0.0
+    trigger_lag_ms: float = 0.0
 
     def __post_init__(self) -> None:
         if self.run is None:
@@ -438,6 +441,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         q_home=solver.q_home.copy(),
         run=run_o.astype(np.int64),
         run_in_mm=runs.length_mm,
+        trigger_lag_ms=float(cell.trigger_lag_ms),
     )
 
 
