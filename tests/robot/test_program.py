@@ -30,17 +30,24 @@ def _rows(text: str) -> list[dict]:
 @pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
 def test_benchmark_part_every_scan_pose_reached_without_collision(name, bench_programs, bench_robot_plans):
     prog, plan = bench_programs[name], bench_robot_plans[name]
-    scan = prog.kind == SCAN
+    scan = (prog.kind == SCAN) & (prog.run == 0)
     assert scan.sum() == (plan.path.kind == SCAN).sum() > 0
+    # every line has a run-in and a run-out (scan speed ramp + margin), reached and exported, trigger off
+    assert (prog.run == -1).sum() == (prog.run == 1).sum() == prog.counts["lines"]
+    assert prog.run_in_mm == pytest.approx(25.0) and prog.counts["run_ins_shortened"] == 0
     assert prog.reachable.all() and not prog.in_collision.any() and not prog.motion_collision.any()
     assert prog.exported.all() and not prog.jump.any()
     assert prog.unreachable == () and prog.unreachable_lines == ()
     assert prog.counts["lines_exported"] == prog.counts["lines"] == sum(ll.count for ll in plan.lines)
     assert prog.trigger[scan].all() and not prog.trigger[~scan].any()
-    np.testing.assert_allclose(prog.speed_mm_s[scan], plan.params.scan_speed_mm_s)
-    # timing: the scan time is the core's, transits take time, the cycle is their sum
+    np.testing.assert_allclose(prog.speed_mm_s[prog.kind == SCAN], plan.params.scan_speed_mm_s)
+    runs = np.flatnonzero(prog.run != 0)
+    ends = np.where(prog.run[runs] < 0, runs + 1, runs - 1)  # the scan pose each run extends
+    lengths = np.linalg.norm(prog.T_part_scanner[runs, :3, 3] - prog.T_part_scanner[ends, :3, 3], axis=1)
+    np.testing.assert_allclose(lengths, prog.run_in_mm, atol=1e-6)
+    # timing: the scan time is the core's plus the run-ins and run-outs, the cycle is scan + transit
     t = prog.timing
-    assert t["scan_s"] == pytest.approx(plan.scan_time_s, rel=1e-6)
+    assert t["scan_s"] == pytest.approx(plan.scan_time_s + lengths.sum() / plan.params.scan_speed_mm_s, rel=1e-6)
     assert t["transit_s"] > 0.0 and t["cycle_s"] >= t["scan_s"]
     assert t["cycle_s"] == pytest.approx(t["scan_s"] + t["transit_s"], abs=2e-3)
     assert "velocity / 0.5 s" in t["acceleration_assumption"]
@@ -59,12 +66,15 @@ def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_pl
     assert tuple(header) == ROBOT_CSV_COLUMNS and tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS
     rows = _rows(text)
     assert len(rows) == len(prog)
+    assert [r["kind"] for r in rows].count("run-in") == (prog.run < 0).sum() > 0
+    assert all(r["trigger"] == "0" for r in rows if r["kind"] in ("run-in", "run-out"))
+    all_rows, rows = rows, [r for r in rows if r["kind"] not in ("run-in", "run-out")]
     core = _rows(program_csv(plan))
     # no standoff changes here: the same rows as the core's CSV, positions equal, quaternions equal up
     # to sign, or turned 180 deg about the laser axis on a reversed layer
     assert len(core) == len(rows) and not prog.standoff_delta_mm.any()
-    for a, b, flipped in zip(core, rows, prog.flipped, strict=True):
-        assert [a[k] for k in CSV_COLUMNS[:8]] == [b[k] for k in CSV_COLUMNS[:8]]
+    for a, b, flipped in zip(core, rows, prog.flipped[prog.run == 0], strict=True):
+        assert [a[k] for k in CSV_COLUMNS[1:8]] == [b[k] for k in CSV_COLUMNS[1:8]]
         qa = np.array([float(a[k]) for k in ("qw", "qx", "qy", "qz")])
         qb = np.array([float(b[k]) for k in ("qw", "qx", "qy", "qz")])
         if flipped:  # qa * (0, 0, 0, 1): 180 deg about the scanner's z
@@ -72,6 +82,7 @@ def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_pl
             qa = np.array([-z, y, -x, w])
         assert abs(abs(qa @ qb) - 1.0) < 1e-7
 
+    rows = all_rows
     with_joints = [r for r in rows if r["j1_deg"] != ""]
     assert len(with_joints) == len(rows)
     Q = np.radians([[float(r[f"j{j}_deg"]) for j in range(1, 7)] for r in with_joints])
@@ -88,8 +99,8 @@ def test_csv_joints_reproduce_the_csv_poses(name, bench_programs, bench_robot_pl
     # hemisphere continuity of the quaternions (rapid.md)
     assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0.0)
     # continuity: neighbouring poses of a line, no jump above 10 deg, no configuration change
-    key = [(r["region"], r["layer"], r["line"], r["kind"]) for r in with_joints]
-    same = np.array([a == b and a[3] == "scan" for a, b in zip(key[:-1], key[1:], strict=True)])
+    key = [(r["region"], r["layer"], r["line"], r["kind"] in ("scan", "run-in", "run-out")) for r in with_joints]
+    same = np.array([a == b and a[3] for a, b in zip(key[:-1], key[1:], strict=True)])
     steps = np.degrees(np.max(np.abs(np.diff(Q, axis=0)), axis=1))
     assert same.any() and steps[same].max() <= 10.0
     assert all(cf[i][3] == cf[i + 1][3] for i in np.flatnonzero(same))  # cfx; cf4/cf6 quadrants may turn
@@ -182,9 +193,10 @@ def test_wall_beside_the_line_reverses_the_scanner(plate, box_cell, robot):
     assert prog.flipped[prog.kind == SCAN].all()
     assert any("reversed" in u and "table" in u for u in prog.updates)
     # the viewpoints are the plan's; the orientation is turned by 180 deg about the laser (Z)
-    np.testing.assert_allclose(prog.T_part_scanner[:, :3, 3], plan.path.positions, atol=1e-9)
+    own = prog.run == 0  # the plan's poses (the run-ins and run-outs extend the lines)
+    np.testing.assert_allclose(prog.T_part_scanner[own, :3, 3], plan.path.positions, atol=1e-9)
     R0 = matrix_from_quat_wxyz(plan.path.quat_wxyz)
-    np.testing.assert_allclose(prog.T_part_scanner[:, :3, :3], R0 @ np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
+    np.testing.assert_allclose(prog.T_part_scanner[:, :3, :3][own], R0 @ np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
     assert rapid_supported(prog)[0]
 
 
@@ -195,13 +207,13 @@ def test_overhang_over_the_housing_raises_the_standoff_within_the_depth_of_field
     cell = box_cell([0.0, y, 225.0], [500.0, 30.0, 50.0])  # 200 .. 250 mm above the plate
     prog = run_robot_stages(plan, cell, robot)
     assert prog.exported.all() and not prog.in_collision.any()
-    scan = prog.kind == SCAN
+    scan = (prog.kind == SCAN) & (prog.run == 0)
     d = prog.standoff_delta_mm[scan]
     assert np.all(d > 10.0) and np.all(d <= 50.0) and np.ptp(d) == 0.0
     assert any("standoff +" in u for u in prog.updates)
     _check_depth_window(plan, prog)
     # moved back along the laser axis (the layer normal), nothing else
-    shift = prog.T_part_scanner[scan, :3, 3] - plan.path.positions[scan]
+    shift = prog.T_part_scanner[scan, :3, 3] - plan.path.positions[prog.path_index[scan]]
     np.testing.assert_allclose(shift, d[:, None] * plan.layers.layers[0].axis[None], atol=1e-9)
 
 
@@ -209,17 +221,21 @@ def test_post_in_the_line_to_line_link_gets_a_detour(plate, box_cell, robot):
     plan = plate(200.0)
     assert plan.lines[0].count == 2
     scan = plan.path.kind == SCAN
-    end = plan.path.positions[scan][plan.path.line[scan] == 0][-1]
+    line0 = plan.path.positions[scan][plan.path.line[scan] == 0]
+    from workbench.robot.runin import run_in_length_mm
+
+    run = run_in_length_mm(plan.params.scan_speed_mm_s)  # the link runs from its run-out to the next run-in
+    end = line0[-1] + run * (line0[-1] - line0[-2]) / np.linalg.norm(line0[-1] - line0[-2])
     # between the lines, at housing height; no clearance, else the lines' own poses come too close
     cell = box_cell([end[0], 0.0, 245.0], [10.0, 10.0, 30.0]).replace(clearance_mm=0.0)
     prog = run_robot_stages(plan, cell, robot)
-    assert prog.counts["detours"] == 1 and len(prog) == len(plan.path.kind) + 2
+    assert prog.counts["detours"] == 1 and len(prog) == len(plan.path.kind) + 2 + 2 * plan.lines[0].count
     assert prog.exported.all() and not (prog.in_collision | prog.motion_collision).any()
-    new = np.flatnonzero(prog.path_index < 0)
+    new = np.flatnonzero((prog.path_index < 0) & (prog.run == 0))
     assert list(prog.kind[new]) == [KINDS.index("transit")] * 2 and np.all(prog.T_part_scanner[new, 2, 3] > end[2])
     assert any("detour" in u for u in prog.updates)
     rows = _rows(robot_csv(plan, prog))
-    assert [r["kind"] for r in rows[new[0] - 1 : new[1] + 2]] == ["scan", "transit", "transit", "scan"]
+    assert [r["kind"] for r in rows[new[0] - 1 : new[1] + 2]] == ["run-out", "transit", "transit", "run-in"]
     assert [int(r["seq"]) for r in rows] == list(range(len(rows)))
 
 
@@ -287,6 +303,7 @@ def test_ur10_runs_csv_only(plate, ur10_urdf):
     plan = plate(60.0, step=4.0)
     prog = run_robot_stages(plan, ur_cell, T_base_part=placement_from_string("700,0,0,0,0,0"))
     assert prog.reachable.all() and prog.exported.all()
+    assert prog.run_in_mm == pytest.approx(205.0)  # 800 mm/s: 200 mm to reach it at 2 m/s^2, jerk-limited, + 5
     assert not rapid_supported(prog)[0] and "ABB" in rapid_supported(prog)[1]
     rows = _rows(robot_csv(plan, prog))
     assert all(r["j1_deg"] != "" and r["cf1"] == "" for r in rows)
@@ -320,16 +337,17 @@ def test_transit_poses_follow_a_standoff_update(box_cell, robot):
     prog = run_robot_stages(plan, box_cell([-150.0, y, 225.0], [260.0, 30.0, 50.0]), robot)
     assert prog.exported.all() and not (prog.in_collision | prog.motion_collision).any()
     assert any("standoff +" in u for u in prog.updates)
-    rise, descend = transit
+    rise_p, descend_p = transit  # plan rows; the program's rows (run-ins and run-outs come between)
+    rise, descend = (int(np.flatnonzero(prog.path_index == i)[0]) for i in transit)
     approach = int(np.flatnonzero((prog.kind == KINDS.index("approach")) & (prog.layer == low))[0])
     d = prog.standoff_delta_mm[approach]
     assert d > 10.0 and prog.standoff_delta_mm[descend] == d and prog.standoff_delta_mm[rise] == 0.0
     np.testing.assert_allclose(prog.T_part_scanner[rise], make_pose(
-        matrix_from_quat_wxyz(plan.path.quat_wxyz[rise]), plan.path.positions[rise]), atol=1e-9)
+        matrix_from_quat_wxyz(plan.path.quat_wxyz[rise_p]), plan.path.positions[rise_p]), atol=1e-9)
     want = prog.T_part_scanner[approach, :3, 3].copy()
-    want[2] = max(want[2], plan.path.positions[descend, 2])
+    want[2] = max(want[2], plan.path.positions[descend_p, 2])
     np.testing.assert_allclose(prog.T_part_scanner[descend, :3, 3], want, atol=1e-9)
-    assert prog.reachable[transit].all()
+    assert prog.reachable[[rise, descend]].all()
 
 
 def test_cancelled_callback_stops_the_stages(bench_robot_plans, cell, robot):

@@ -41,11 +41,12 @@ ROBOT_CSV_COLUMNS = CSV_COLUMNS + (
 def pose_csv_lines(
     region: np.ndarray, layer: np.ndarray, line: np.ndarray, kind: np.ndarray, positions: np.ndarray, quats: np.ndarray
 ) -> list[str]:
-    """The core's CSV columns (after ``seq``) as text, one string per pose; kind indexes KINDS."""
+    """The core's CSV columns (after ``seq``) as text, one string per pose; kind indexes KINDS (or
+    holds the kind names)."""
     fmt = "%d,%d,%d,%s,%.4f,%.4f,%.4f,%.8f,%.8f,%.8f,%.8f"
     columns = (
         np.asarray(region).tolist(), np.asarray(layer).tolist(), np.asarray(line).tolist(),
-        np.array(KINDS)[kind].tolist(), *np.asarray(positions).T.tolist(), *np.asarray(quats).T.tolist(),
+        (np.array(KINDS)[kind] if np.asarray(kind).dtype.kind in "iu" else np.asarray(kind)).tolist(), *np.asarray(positions).T.tolist(), *np.asarray(quats).T.tolist(),
     )
     return list(map(fmt.__mod__, zip(*columns, strict=True)))
 
@@ -63,7 +64,8 @@ def program_csv(plan: Plan) -> str:
 def robot_csv(plan: Plan, program: RobotProgram) -> str:
     """program.csv with the robot: the core's columns (pose = scanner TCP in the part frame, mm,
     quaternion w, x, y, z, consecutive quaternions in one hemisphere) in path order, with any
-    inserted detour poses, then joints (deg; empty where unreachable), confdata, the programmed
+    inserted detour poses and every line's run-in / run-out (kind ``run-in`` / ``run-out``: scan
+    line poses with the trigger off, before the first and after the last scan pose), then joints (deg; empty where unreachable), confdata, the programmed
     speed (mm/s), the scanner trigger and the reachable / collision flags (0/1)."""
     layers = plan.layers.layers
     region = np.array([L.region for L in layers])[program.layer]
@@ -73,7 +75,9 @@ def robot_csv(plan: Plan, program: RobotProgram) -> str:
         if float(quat[i] @ quat[i - 1]) < 0.0:
             quat[i] = -quat[i]
     pos = program.T_part_scanner[:, :3, 3]
-    core = pose_csv_lines(region, layer_no, program.line, program.kind, pos, quat)
+    kinds = np.array(KINDS, dtype="<U8")[program.kind]
+    kinds[program.run < 0], kinds[program.run > 0] = "run-in", "run-out"
+    core = pose_csv_lines(region, layer_no, program.line, kinds, pos, quat)
     qdeg = np.round(np.degrees(program.q), 6) + 0.0  # no '-0.000000'
     out = [",".join(ROBOT_CSV_COLUMNS)]
     for i in range(len(program)):

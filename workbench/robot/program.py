@@ -47,9 +47,9 @@ Steps (all lengths mm, poses 4x4, joints rad inside, degrees in the outputs)
 Run-in and run-out (:mod:`.runin`): before step 2 every scan line of at least two poses gets a run
 pose before its first and after its last scan pose (trigger off), as long as the TCP needs to reach
 the scan speed from rest plus a margin, so the robot is at constant speed over the whole part. They
-are poses of the line like any other (solved, checked, repaired with it); one still unreachable, in
-collision or jumping after the repairs, while its line is fine, is shortened to 3/4, 1/2, 1/4 of its
-length or dropped (reported in ``updates``).
+are solved after the repairs from the line's solved ends (IK followed out along the line, every
+sample collision-checked) and their moves checked like the others; one that cannot be run to its
+full length is cut back to its last clear sample, or dropped (reported in ``updates``).
 
 Exported poses (``RobotProgram.exported``): reachable, collision-free poses of lines whose every
 pose is reachable, collision-free and continuous; a line with a problem is left out as a whole
@@ -318,7 +318,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
     ``no_run`` (P,) marks run poses shortened to nothing (never exported)."""
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
-    path, P = plan.path, tb.P
+    path = plan.path
     bad_lines = _bad_lines(tb, blocks)
     moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines) & ~no_run)
     exported = moves.exported
@@ -454,59 +454,58 @@ def _run_length_mm(plan: Plan, opt: RobotOptions) -> float:
     return run_in_length_mm(plan.params.scan_speed_mm_s, opt.path_accel_mm_s2, opt.path_jerk_mm_s3, opt.run_margin_mm)
 
 
-def _shorten_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns,
-                  fractions: tuple[float, ...] = (0.75, 0.5, 0.25)) -> tuple[np.ndarray, list[str]]:  # fmt: skip
-    """Shorten every run pose that is unreachable, in collision or jumps from its line while the
-    line's own poses are fine: the longest of ``fractions`` of the planned length that is clear,
-    else none (the pose then takes its scan pose's solution and is never exported). Returns
-    ((P,) the run poses shortened to nothing, the texts of what was shortened)."""
+def _solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns) -> tuple[np.ndarray, list[str]]:
+    """Solve every run pose from its line's solved end (after the repairs, which never see them):
+    the scanner pose of the end moved along the line, IK followed out from the end's joints every
+    ``linear_step_mm``, each sample collision-checked; a run is cut back to its last sample that is
+    reachable, collision-free, in the end's configuration and without a joint step over
+    ``max_jump_deg`` (none: the pose is never exported). Returns ((P,) the runs cut to nothing, the
+    texts of what was cut)."""
     tb, opt = table, solver.opt
     no_run = np.zeros(tb.P, dtype=bool)
     texts: list[str] = []
-    if runs.length_mm <= 0:
-        return no_run, texts
     ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
     for b in blocks:
         for t, idx in enumerate(b.lines):
-            run = runs.run[idx]
-            core = idx[run == 0]
-            bad = ~tb.ok[idx] | tb.coll[idx] | solver.jumps(idx, tb.q[idx], tb.ok[idx])
-            if not bad.any() or not len(core):
-                continue
-            if solver.jumps(core, tb.q[core], tb.ok[core]).any() or (~tb.ok[core] | tb.coll[core]).any():
-                continue  # the line's own poses have a problem: the line's report says so
-            for r in idx[run != 0]:
+            for r in idx[runs.run[idx] != 0]:
                 s = int(runs.scan_of[r])
-                pair = np.array([r, s] if runs.run[r] < 0 else [s, r])
-                if tb.ok[r] and not tb.coll[r] and not solver.jumps(pair, tb.q[pair], tb.ok[pair]).any():
-                    continue
+                tb.flip[r], tb.delta[r] = tb.flip[s], tb.delta[s]
                 u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
                 u /= max(float(np.linalg.norm(u)), 1e-12)
                 kept = 0.0
-                for f in fractions:
-                    T = tb.T[s].copy()
-                    T[:3, 3] += f * runs.length_mm * u
-                    ik = solver.ik(T[None], tb.q[s])
-                    if not ik.ok[0]:
-                        continue
-                    Q = np.stack([ik.q[0], tb.q[s]] if runs.run[r] < 0 else [tb.q[s], ik.q[0]])
-                    if solver.jumps(pair, Q, np.ones(2, bool)).any() or solver.check(ik.q[:1]).in_collision[0]:
-                        continue
-                    tb.T[r], tb.q[r], tb.ok[r], tb.reason[r], tb.sigma[r] = T, ik.q[0], True, 0, ik.sigma[0]
-                    tb.coll[r], tb.pairs[r] = False, ()
-                    kept = f * runs.length_mm
-                    break
-                if kept == 0.0:
-                    tb.T[r], tb.q[r], tb.ok[r], tb.reason[r], tb.sigma[r] = tb.T[s], tb.q[s], True, 0, tb.sigma[s]
-                    tb.coll[r], tb.pairs[r] = False, ()
+                if tb.ok[s] and not tb.coll[s]:
+                    n = max(1, math.ceil(runs.length_mm / opt.linear_step_mm))
+                    f = np.arange(1, n + 1) / n * runs.length_mm
+                    T = np.repeat(tb.T[s][None], n, axis=0)
+                    T[:, :3, 3] += f[:, None] * u
+                    ik = solver.ik(T, tb.q[s])
+                    good = ik.ok.copy()
+                    Q = np.concatenate([tb.q[s][None], np.nan_to_num(ik.q)])
+                    good &= np.degrees(np.max(np.abs(np.diff(Q, axis=0)), axis=1)) <= opt.max_jump_deg
+                    cfx = solver.cfx(Q)
+                    if cfx is not None:
+                        good &= cfx[1:] == cfx[0]
+                    m = int(np.argmin(good)) if not good.all() else n  # the samples before the first bad one
+                    if m:
+                        hit = solver.check(ik.q[:m]).in_collision
+                        m = int(np.argmax(hit)) if hit.any() else m
+                    if m:
+                        kept = float(f[m - 1])
+                        tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
+                if not kept:  # none: the pose takes its scan pose's solution and state, never exported
+                    tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
                     no_run[r] = True
-                name = "run-in" if runs.run[r] < 0 else "run-out"
-                note = "" if kept >= ramp else (
-                    f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
-                )
-                texts.append(f"{where(tb.layers, b.layer, t)}: {name} shortened from {runs.length_mm:.1f} to "
-                             f"{kept:.1f} mm (the full one is unreachable or collides){note}")  # fmt: skip
-            tb.jump[idx] = solver.jumps(idx, tb.q[idx], tb.ok[idx])
+                tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
+                tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
+                tb.jump[r] = False
+                if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
+                    name = "run-in" if runs.run[r] < 0 else "run-out"
+                    note = "" if kept >= ramp else (
+                        f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
+                    )
+                    texts.append(f"{where(tb.layers, b.layer, t)}: {name} shortened from {runs.length_mm:.1f} to "
+                                 f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
+                                 f"{note}")  # fmt: skip
     return no_run, texts
 
 
@@ -542,8 +541,9 @@ def run_robot_stages(
     table = PoseTable(plan_x)
     repairs = LayerRepairs(solver, table, cancelled, progress)
     blocks = layer_blocks(plan_x.path)
-    repairs.solve_blocks(blocks)
-    no_run, run_updates = _shorten_runs(solver, table, blocks, runs)
+    # the lines without their runs through the repairs (a run never changes how its line is solved)
+    repairs.solve_blocks([replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks])
+    no_run, run_updates = _solve_runs(solver, table, blocks, runs)
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
     program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates)

@@ -110,7 +110,8 @@ def run_in_length_mm(speed_mm_s: float, accel_mm_s2: float = PATH_ACCEL_MM_S2,
 class RunIns:
     """The plan path with run poses: ``path`` (P', ...) the extended ScanPath; ``origin`` (P',) the
     row of the original path (-1: a run pose); ``run`` (P',) RUN_IN / RUN_OUT / 0; ``length_mm``
-    the planned run length; ``scan_of`` (P',) the scan pose each run pose extends (itself otherwise)."""
+    the planned run length; ``scan_of`` (P',) the row (of the extended path) of the scan pose each
+    run pose extends (itself otherwise)."""
 
     path: ScanPath
     origin: np.ndarray
@@ -177,6 +178,7 @@ def with_run_ins(path: ScanPath, length_mm: float) -> RunIns:
         trigger=trigger,
     )
     run_a = np.array(run, dtype=np.int64)
-    for a in (origin, run_a, src):
+    scan_of_new = np.arange(len(run_a)) - run_a  # a run-in's scan pose follows it, a run-out's precedes it
+    for a in (origin, run_a, scan_of_new):
         a.setflags(write=False)
-    return RunIns(new, origin, run_a, src, float(length_mm))
+    return RunIns(new, origin, run_a, scan_of_new, float(length_mm))
