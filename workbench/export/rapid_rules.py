@@ -169,28 +169,26 @@ def _row(name: str | None) -> tuple[str, int] | None:
 
 
 def _check_runs(line: dict, positions, program, problems: list[str], where: str) -> int:
-    """Run-in / run-out of one line: present when the program exports them, first / last, long
-    enough. Returns how many are shorter than planned."""
+    """Run-in / run-out of one line: first / last when the program exports them, nowhere else, as
+    long as planned. Returns how many are shorter than planned."""
     names = [line["start"]] + [t for t, _ in line["moves"]]
     rows = [r for r in map(_row, names) if r]
-    scan = [i for letter, i in rows if letter == "S"]
-    if not scan:
+    if not rows:
         return 0
-    n = len(program)
-    short = 0
-    for end, letter, first_or_last, run in ((scan[0], "I", rows[0], -1), (scan[-1], "O", rows[-1], 1)):
-        j = end + run
-        expected = 0 <= j < n and program.run[j] == run and program.exported[j]
-        what = "run-in" if run < 0 else "run-out"
-        if expected and first_or_last != (letter, j):
-            problems.append(f"{where}: scan line {line['id']} does not {'start' if run < 0 else 'end'} at its {what} p{letter}{j}")
-        elif expected:
-            a, b = f"p{letter}{j}", f"pS{end}"
-            if a in positions and b in positions:
-                length = float(np.linalg.norm(positions[a] - positions[b]))
-                short += int(length < float(program.run_in_mm) - 1e-3)
-        elif any(r[0] == letter for r in rows):
-            problems.append(f"{where}: scan line {line['id']} has a {what} target the program does not export there")
+    n, short = len(program), 0
+    for (letter, row), run, other, what in ((rows[0], -1, "I", "run-in"), (rows[-1], 1, "O", "run-out")):
+        if letter == other:
+            if program.run[row] != run:
+                problems.append(f"{where}: scan line {line['id']} {what} target p{other}{row} is not a {what} of the program")
+                continue
+            length = float(np.linalg.norm(program.T_part_scanner[row, :3, 3] - program.T_part_scanner[row - run, :3, 3]))
+            short += int(length < float(program.run_in_mm) - 1e-3)
+        else:
+            j = row + run
+            if 0 <= j < n and program.run[j] == run and program.exported[j]:
+                problems.append(f"{where}: scan line {line['id']} does not {'start' if run < 0 else 'end'} at its {what} p{other}{j}")
+    if any(letter in "IO" for letter, _ in rows[1:-1]):
+        problems.append(f"{where}: scan line {line['id']} has a run-in / run-out target inside the line")
     return short
 
 
