@@ -1,43 +1,40 @@
-"""ABB RAPID modules from a robot program: ``program_data.mod`` plus ``program.mod`` (or
-``program_1.mod`` ... and ``program_main.mod``).
+"""ABB RAPID modules from a robot program: ``program_data.mod``, ``program_log.mod`` and
+``program.mod`` (or ``program_1.mod`` ... and ``program_main.mod``).
 
 What is emitted (facts from docs/rapid.md; nothing was run on a real controller, so the program is
 kept conservative):
 
 - A data module (``program_data.mod``, MODULE ``<P>_Data``) with the only task-global data: PERS
-  ``tooldata`` tScanner (the scanner TCP seen from tool0, T_flange_scanner; the load is a
-  placeholder to set on the controller) and PERS ``wobjdata`` wobjPart (the user frame is the part
-  placement T_base_part, so every robtarget is the scanner TCP in part coordinates, the numbers of
-  program.csv), and the event routine ``<P>_TrigOff`` that switches the trigger output off. Load it
-  once and calibrate tool and work object on the pendant: reloading the program modules never
-  touches these values.
+  ``tooldata`` tScanner (T_flange_scanner; the load is a placeholder to set on the controller),
+  PERS ``wobjdata`` wobjPart (user frame = the placement T_base_part, so robtargets are the
+  program.csv poses in part coordinates), the PERS line ID ``<P>_LineId`` and log switch
+  ``<P>_LogOn`` shared with the logging task, and the event routine ``<P>_TrigOff`` that switches
+  the trigger output off. Load it once and calibrate tool and work object on the pendant.
 - Program modules (MODULE ``<P>_Prog``; split: ``<P>_Prog1`` ... and ``<P>_Main``) whose data is
-  all LOCAL: one ``robtarget`` per kept pose (confdata from the IK joints, unused external axes
-  9E+09, names ``p<kind><row>``: A approach, S scan, R retract, T transit, D detour; row = the
-  program.csv ``seq``), the speeds, the trigger data and the home ``jointtarget`` jHome.
-  Every module name starts with ``<P>_`` followed by Data, Prog or Main, a form none of the
-  generated data or routine names takes, so a module name never clashes with them.
-- ``main``: ``MoveAbsJ jHome`` (the cell's home) first and last, the scan routines in between.
-- ``MoveJ`` to approach, transit and detour poses (zones z10, detours z5: the collision checks
-  assumed the waypoints themselves, and a zone lets the controller cut the corner by up to its
-  radius), ``MoveL`` for the linear moves of the plan; every move into a fine point other than a
-  scan line's end (reached at vScan) at the reduced speed vApproach; every move with
-  ``\\WObj:=wobjPart``.
-- Each scan line: the robot stops at its start (fine), waits for the scanner-ready input
-  (``WaitDI`` with a time-out: on time-out the trigger output is reset, the reason written to the
-  event log and the program ends with ``EXIT``, the robot standing at the line start), then one
-  ``TriggL`` at vScan (v_tcp = step x rate) from its start to its end: ``TriggIO trOn, 0 \\Start
-  \\DOp:=doScanTrigger, 1`` switches the trigger on at the start and ``\\T2:=trOff`` off at the end.
-- Every routine that triggers sets up its own trigger data (so it can be started on its own), and
-  every routine has an ERROR handler that resets the trigger output and passes the error on; the
-  event routine covers a stop (to be registered for STOP, QSTOP and RESET in the controller's
-  system parameters).
-- Thinning: a scan line's poses lie on one straight segment at constant orientation (the planner
-  samples it every ``step``); the controller's linear interpolation between the two end points
-  moves the TCP along exactly that segment, so only the end points become robtargets (a line that
-  is not straight within 0.001 mm / 0.0001 deg keeps the poses where it bends).
-- ``ConfJ \\On`` / ``ConfL \\On`` (the controller keeps the programmed configurations),
-  ``SingArea \\Off`` (the program does not rely on wrist interpolation near singularities).
+  all LOCAL: one ``robtarget`` per kept pose (confdata from the IK joints, external axes 9E+09,
+  names ``p<kind><row>``: A approach, S scan, R retract, T transit, D detour, I run-in, O run-out;
+  row = the program.csv ``seq``), the speeds, the trigger data and the home ``jointtarget`` jHome.
+- A pose-logging module (``program_log.mod``, :mod:`.rapid_log`) for a background task.
+- ``main``: log on, ``MoveAbsJ jHome`` first and last, the scan routines in between, log off.
+- Moves: ``MoveJ`` to approach, transit and detour poses (z10, detours z5), ``MoveL`` for the
+  plan's linear moves, every move with ``\\WObj:=wobjPart``. Fine points only where the robot must
+  stop: each line's start (the scanner-ready ``WaitDI``), reached at vApproach, and home.
+- Each scan line (wiring: the scanner in gate mode on its own clock, the trigger output its gate):
+  the robot stops at the line's run-in (fine), waits for the scanner-ready input (``WaitDI`` with a
+  time-out: the trigger output is reset, the reason logged, ``EXIT``), sets ``<P>_LineId``, then
+  runs at vScan (step x rate) through z0 to the run-out, and flies out of it (z1). The run-in and
+  run-out (:mod:`workbench.robot.runin`) cover the speed ramp, so the TCP is at vScan over the
+  whole part. The trigger switches at the first and the last trigger-on pose of each stretch
+  (several on a line gated over gaps, ``plan.path.trigger``): ``TriggIO`` ``lag x vScan`` before
+  the end of the ``TriggL`` segment reaching that pose, so a scanner that sees the gate ``lag``
+  late sees it change there (the lag: the cell's ``scanner.trigger_lag_ms`` or
+  ``--trigger-lag-ms``; a distance longer than its segment is cut to it and counted in the header).
+- Every routine has an ERROR handler that resets the trigger output and passes the error on; the
+  event routine covers a stop (register it for STOP, QSTOP and RESET).
+- Thinning: a scan line's poses lie on one straight segment at constant orientation; only its end
+  points and trigger switch points become robtargets (a line that is not straight within 0.001 mm /
+  0.0001 deg keeps the poses where it bends).
+- ``ConfJ \\On`` / ``ConfL \\On``, ``SingArea \\Off``.
 - Poses the robot stage could not reach collision-free are left out (listed in the header). A
   program that still holds a move predicted to collide is refused (:class:`RapidRefusedError`);
   no ``Stop`` is ever written.

@@ -12,9 +12,11 @@ robot program the modules were written from:
   behind axis 1, behind the lower arm, axis 5 negative) independently of the planner's function;
 - every declared robtarget used by a move and every moved-to target declared; every move with
   ``\\WObj``; every exported program pose present unless it is inside a thinned straight line;
-- the scanner trigger: in the order ``main`` calls the routines, each ``trOn`` followed by a
-  ``trOff`` before the next ``trOn`` and before the routine ends, one pair per exported scan line,
-  both ``TriggIO`` set up, scan lines ending at ``fine``;
+- the scan lines (:mod:`.rapid_rules`): in the order ``main`` calls the routines, each ``trOn``
+  followed by its ``trOff`` on the same line, one pair per trigger-on stretch of the exported lines
+  (several on a gated line), ``TriggIO`` distances = trigger lag x vScan; lines from a fine start at
+  their run-in to their run-out, z0 inside, z1 (or fine) at the end, the line ID set; the
+  pose-logging module (``<P>_Log``) and the PERS it shares with the data module;
 - module shape: one ``main``, ``MODULE`` / ``ENDMODULE`` pairs, at most 5000 lines per module;
 - what a programmer needs to trust it: no ``Stop``; module names ``<P>_Data`` / ``<P>_Prog[n]`` /
   ``<P>_Main`` clashing with no other name; tool and work object declared once, as PERS, in the

@@ -238,6 +238,15 @@ def robot_report(program: RobotProgram) -> dict[str, Any]:
             "problems": list(program.unreachable),
             "warnings": list(program.warnings),
             "rapid": rapid_supported(program)[0],
+            "scanning": {
+                "run_in_mm": round(float(getattr(program, "run_in_mm", 0.0)), 3),
+                "run_ins_shortened": int(c.get("run_ins_shortened", 0)),
+                "trigger_lag_ms": float(getattr(program, "trigger_lag_ms", 0.0)),
+                "scan_speed_mm_s": float(program.scan_speed_mm_s),
+                "note": "each line runs from a run-in to a run-out off the part (the scan speed's ramp from rest "
+                        "plus a margin): constant speed over the part; the trigger is on over the line's "
+                        "trigger-on poses only",
+            },
         },
         "timing": {
             "scan_s": program.timing["scan_s"],

@@ -46,6 +46,12 @@ def robot_summary_lines(report: dict) -> list[str]:
         f"{robot['unreachable']} unreachable, {robot['colliding']} colliding",
         f"cycle time {timing['cycle_s']:.1f} s (scan {timing['scan_s']:.1f} s + moves {timing['transit_s']:.1f} s)",
     ]
+    scanning = robot.get("scanning")
+    if scanning and scanning["run_in_mm"] > 0:
+        short = scanning["run_ins_shortened"]
+        lines.append(f"scan lines run {scanning['run_in_mm']:.1f} mm in and out off the part (constant "
+                     f"{scanning['scan_speed_mm_s']:g} mm/s over it){f'; {short} run-in/out(s) shortened' if short else ''}; "
+                     f"trigger lag {scanning['trigger_lag_ms']:g} ms made up for in the RAPID")  # fmt: skip
     if robot["reachable_fraction"] == 0:
         lines.append("the part is out of the robot's reach at this placement: move it (--placement) or the robot")
     lines += [f"path update: {u}" for u in robot["updates"][:10]]
@@ -83,8 +89,9 @@ def left_out_lines(report: dict) -> list[str]:
         c = robot["counts"]
         if c["lines_exported"] < c["lines"]:
             lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
-        if c["exported"] < c["poses"]:
-            lines.append(f"left out: {c['poses'] - c['exported']} of {c['poses']} poses")
+        runs_dropped = c.get("run_poses", 0) - c.get("run_poses_exported", 0)  # reported as path updates
+        if c["exported"] < c["poses"] - runs_dropped:
+            lines.append(f"left out: {c['poses'] - runs_dropped - c['exported']} of {c['poses'] - runs_dropped} poses")
         if lines:
             lines.append("which and why: the problem lines above, all of them in plan.json (robot.problems, "
                          "robot.unreachable_lines)")
