@@ -44,14 +44,16 @@ def test_plan_benchmark_file(tmp_path: Path, name: str, capsys: pytest.CaptureFi
 
     # CSV and JSON tell the same story.
     kinds = [r["kind"] for r in rows]
-    assert set(kinds) <= {"approach", "scan", "retract", "transit"}
+    assert set(kinds) <= {"approach", "scan", "retract", "transit", "run-in", "run-out"}
+    assert kinds.count("run-in") == kinds.count("run-out") == totals["lines"]  # one each per line (robot)
     assert kinds.count("scan") == totals["viewpoints"]
     assert kinds.count("approach") == kinds.count("retract") == totals["layers"]
     assert [int(r["seq"]) for r in rows] == list(range(len(rows)))
     assert kinds[0] == "approach" and kinds[-1] == "retract"
-    xyz = np.array([[float(r[c]) for c in ("x_mm", "y_mm", "z_mm")] for r in rows])
     q = np.array([[float(r[c]) for c in ("qw", "qx", "qy", "qz")] for r in rows])
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+    # the plan's path is the program without its run-ins and run-outs (the robot's extension of each line)
+    xyz = np.array([[float(r[c]) for c in ("x_mm", "y_mm", "z_mm")] for r in rows if r["kind"] not in ("run-in", "run-out")])
     polyline = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
     assert polyline == pytest.approx(totals["path_length_mm"], rel=1e-4)
     assert totals["path_length_mm"] == pytest.approx(totals["scan_length_mm"] + totals["transit_length_mm"], abs=0.05)
