@@ -173,3 +173,11 @@ def test_log_module_shares_the_line_id(plate, cell, robot):
     assert ids == list(range(plan.lines[0].count))
     with pytest.raises(Exception, match="motion task name"):
         rapid_modules(plan, prog, motion_task="T ROB1")
+
+
+def test_fast_scan_run_in_is_capped_and_said(plate, cell, robot):
+    plan = plate(60.0, step=10.0)  # 2000 mm/s: 1105 mm to reach from rest
+    prog = run_robot_stages(plan, cell, robot)
+    assert prog.run_in_mm == 300.0
+    assert any("needs 1105 mm" in w and "cut to 300 mm" in w for w in prog.warnings)
+    assert check_rapid(rapid_modules(plan, prog), prog) == []

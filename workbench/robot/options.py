@@ -27,3 +27,4 @@ class RobotOptions:
     path_accel_mm_s2: float = PATH_ACCEL_MM_S2  # scan lines' path acceleration (the simulator's too)
     path_jerk_mm_s3: float | None = PATH_JERK_MM_S3
     run_margin_mm: float = RUN_MARGIN_MM
+    max_run_in_mm: float = 300.0  # a longer ramp (a fast scan) is cut here and the cut reported

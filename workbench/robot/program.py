@@ -445,13 +445,22 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     )
 
 
-def _run_length_mm(plan: Plan, opt: RobotOptions) -> float:
-    """The planned run-in / run-out length (mm): ``opt.run_in_mm``, else the speed ramp + margin."""
+def _run_length_mm(plan: Plan, opt: RobotOptions) -> tuple[float, str | None]:
+    """The planned run-in / run-out length (mm): ``opt.run_in_mm``, else the speed ramp + margin, at
+    most ``opt.max_run_in_mm``; and the warning when the ramp had to be cut."""
     if opt.run_in_mm is not None:
         if not (math.isfinite(opt.run_in_mm) and opt.run_in_mm >= 0):
             raise RobotError(f"run-in must be a length >= 0 mm (0: none), got {opt.run_in_mm!r}")
-        return float(opt.run_in_mm)
-    return run_in_length_mm(plan.params.scan_speed_mm_s, opt.path_accel_mm_s2, opt.path_jerk_mm_s3, opt.run_margin_mm)
+        return float(opt.run_in_mm), None
+    v = plan.params.scan_speed_mm_s
+    need = run_in_length_mm(v, opt.path_accel_mm_s2, opt.path_jerk_mm_s3, opt.run_margin_mm)
+    if need <= opt.max_run_in_mm:
+        return need, None
+    return float(opt.max_run_in_mm), (
+        f"the scan speed {v:g} mm/s needs {need:.0f} mm to reach from rest at {opt.path_accel_mm_s2:g} mm/s^2: "
+        f"run-ins cut to {opt.max_run_in_mm:g} mm, the TCP still accelerates over the first "
+        f"{need - opt.max_run_in_mm:.0f} mm of each line (a smaller step or rate scans slower)"
+    )
 
 
 def _solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns) -> tuple[np.ndarray, list[str]]:
@@ -535,7 +544,8 @@ def run_robot_stages(
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise RobotError(f"T_base_part must be a finite 4x4 pose, got shape {T.shape}")
     opt = options or RobotOptions()
-    runs = with_run_ins(plan.path, _run_length_mm(plan, opt))
+    run_mm, run_warning = _run_length_mm(plan, opt)
+    runs = with_run_ins(plan.path, run_mm)
     plan_x = replace(plan, path=runs.path)  # the plan's path with every line's run-in and run-out
     solver = PoseSolver(plan_x, cell, robot, T, opt)
     table = PoseTable(plan_x)
@@ -547,5 +557,7 @@ def run_robot_stages(
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
     program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates)
+    if run_warning is not None:
+        program = replace(program, warnings=(*program.warnings, run_warning))
     program.stats["total_s"] = time.perf_counter() - t0
     return program
