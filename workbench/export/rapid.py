@@ -216,7 +216,7 @@ def _scan_line(program: RobotProgram, run: list[int], target, instr: str, wo: st
     on_at = {a for a, _ in intervals}
     off_at = {b for _, b in intervals}
     lines = [
-        rapid_comment(f"! {label}, {len(keep_l)} targets, {len(intervals)} trigger pair(s)"),
+        rapid_comment(f"! {label}, {len(keep_l)} targets, {len(intervals)} on/off"),
         f"{instr} {target(int(R[keep_l[0]]))}, vApproach, fine, {wo};",
         f"WaitDI {ready}, 1 \\MaxTime:={_n(ready_timeout_s, 3)} \\TimeFlag:=bNotReady;",
         "IF bNotReady THEN",
@@ -351,7 +351,7 @@ def rapid_modules(
         r_in = float(np.linalg.norm(T[run[0], :3, 3] - T[scan_rows[0], :3, 3])) if program.run[run[0]] < 0 else 0.0
         r_out = float(np.linalg.norm(T[run[-1], :3, 3] - T[scan_rows[-1], :3, 3])) if program.run[run[-1]] > 0 else 0.0
         return (f"R{L.region} L{L.index} line {int(program.line[i])} (ID {n_lines}): {len(scan_rows)} poses, "
-                f"{length:.1f} mm, run-in {r_in:.1f}, run-out {r_out:.1f} mm")  # fmt: skip
+                f"{length:.1f} mm, run-in/out {r_in:.1f}/{r_out:.1f} mm")  # fmt: skip
 
     while k < len(exp):
         i = int(exp[k])
