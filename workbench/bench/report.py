@@ -36,6 +36,27 @@ GOAL_REPLAN_MS = 150.0
 GOAL_SCALING_MS = {100_000: 1_000.0, 1_000_000: 10_000.0}
 GOAL_PEAK_MB_1M = 2048.0
 GOAL_NEAR_LINEAR_EXPONENT = 1.2
+GOAL_PAGE_READY_S = 5.0
+
+
+def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
+    """Every exported move of the safe-program parts re-checked at 0.1 deg (the rotary part at
+    0.5 deg when ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one."""
+    from workbench.bench.robot import SAFETY_PARTS, bench_safety, safety_lines
+    from workbench.catalog import resolve_part
+    from workbench.plan.pipeline import plan_part
+    from workbench.robot.cell import load_cell
+    from workbench.robot.kinematics import RobotModel
+
+    cell = load_cell()
+    robot = RobotModel.from_cell(cell)
+    parts = {n: resolve_part(n) for n in (("rotary",) if quick else SAFETY_PARTS)}
+    if not quick:
+        real, _ = load_real_parts(real_meshes)
+        parts.update({n: p for n, p in real.items() if "channel" in n.lower().replace("-", "_")})
+    step = 0.5 if quick else 0.1
+    rows = [bench_safety(name, plan_part(part), cell, robot, joint_step_deg=step) for name, part in parts.items()]
+    return safety_lines(rows, cell, joint_step_deg=step)
 
 
 def robot_section(repeats: int, parts: tuple[str, ...] = BENCH_PARTS) -> list[str]:
@@ -165,6 +186,26 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
         )
         if r.get("errors"):
             lines.append(f"| {name}: server errors: {'; '.join(map(str, r['errors']))[:200]} | | | | | | | | |")
+    if robot:
+        lines += page_ready_lines()
+    return lines
+
+
+def page_ready_lines(runs: int = 5) -> list[str]:
+    """Page-ready time of the browser (headless Chromium), with and without the robot drawn."""
+    from workbench.bench.browser import measure_page_ready
+
+    lines = ["", f"Page ready (goal <= {GOAL_PAGE_READY_S:g} s): headless Chromium (SwiftShader WebGL, 1280 x 800) opening the page of an "
+             "app that has planned the airfoil, until our panel shows, the websocket is quiet (the scene received) and "
+             f"two frames are drawn; median and max of {runs} fresh pages.", "",
+             "| app | median s | goal | max s | panel shown s | received KB |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for robot in (True, False):
+        try:
+            r = measure_page_ready("airfoil", runs=runs, robot=robot)
+        except RuntimeError as exc:
+            return [*lines[:3], f"Not measured: {exc}."]
+        lines.append(f"| {'with the robot' if robot else 'without the robot'} | {r['median_ready_s']:.2f} "
+                     f"| {goal_mark(r['median_ready_s'] <= GOAL_PAGE_READY_S)} | {r['max_ready_s']:.2f} | {r['median_gui_s']:.2f} | {r['median_received_bytes'] / 1024:.0f} |")
     return lines
 
 
@@ -325,6 +366,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     progress(0.15, "bench: robot stages")
     lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
     lines += ik_section(quick)
+    lines += safety_section(quick, real_meshes)
     if quick:
         lines += ui_section(("rotary",), 3, robot=False)
     else:
@@ -342,6 +384,11 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
     progress(0.7, "bench: planners compared")
     lines += methods_section(quick, out.parent, real_parts_loaded)
     lines += machined_section(quick, real_meshes)
+
+    from workbench.bench.placement import placement_section
+
+    progress(0.75, "bench: automatic placement")
+    lines += placement_section(quick)
 
     from workbench.bench.ordering import ordering_section
 

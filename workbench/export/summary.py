@@ -82,7 +82,7 @@ WHAT_TO_TRY: tuple[str, ...] = (
 def left_out_lines(report: dict) -> list[str]:
     """What the program of a plan.json document leaves out, one line each; [] when it is complete.
 
-    Left out: scan lines not exported (unreachable or colliding), poses not exported, and with
+    Left out: scan lines not exported (unreachable, colliding or occluded), poses not exported, and with
     ``--fill-gaps`` a final coverage below its target. A plan without a robot program leaves out nothing.
     ``workbench plan`` prints these with :data:`WHAT_TO_TRY` and exits with
     :data:`workbench.errors.EXIT_INCOMPLETE`.
@@ -91,8 +91,12 @@ def left_out_lines(report: dict) -> list[str]:
     robot = report.get("robot")
     if robot is not None:
         c = robot["counts"]
-        if c["lines_exported"] < c["lines"]:
-            lines.append(f"left out: {c['lines'] - c['lines_exported']} of {c['lines']} scan lines (unreachable or colliding)")
+        left = c["lines"] - c["lines_exported"]
+        if left:
+            # Lines no placement can run still count as left out (exit 3): the program is incomplete.
+            nowhere = min(left, len(no_placement_lines(report)))
+            but = f"; {nowhere} of them no placement on the table can run (placement.lines.no_placement)" if nowhere else ""
+            lines.append(f"left out: {left} of {c['lines']} scan lines (unreachable, colliding or occluded{but})")
         runs_dropped = c.get("run_poses", 0) - c.get("run_poses_exported", 0)  # reported as path updates
         if c["exported"] < c["poses"] - runs_dropped:
             lines.append(f"left out: {c['poses'] - runs_dropped - c['exported']} of {c['poses'] - runs_dropped} poses")
@@ -108,11 +112,22 @@ def left_out_lines(report: dict) -> list[str]:
     return lines
 
 
+def no_placement_lines(report: dict) -> list[dict]:
+    """The scan lines no placement on the table can run, with the reason of each (the placement
+    search's ``placement.lines.no_placement``, or that of the automatic placement searched beside a
+    user placement); [] when no search ran."""
+    placement = report.get("placement") or {}
+    verdict = placement.get("lines") or (placement.get("automatic") or {}).get("lines") or {}
+    return list(verdict.get("no_placement", ()))
+
+
 def incomplete_summary(report: dict) -> list[str]:
     """:func:`left_out_lines` followed by :data:`WHAT_TO_TRY`; [] when the program is complete."""
     left = left_out_lines(report)
     searched = (report.get("placement") or {}).get("mode") == "auto"
-    tries = [t for t in WHAT_TO_TRY if not (searched and t.startswith("--placement auto"))]
+    views = (report.get("method") or {}).get("planner") == "views"
+    tries = [t for t in WHAT_TO_TRY if not (searched and t.startswith("--placement auto"))
+             and not (views and t.startswith("--method views"))]  # fmt: skip
     return [*left, *(f"try: {t}" for t in tries)] if left else []
 
 
@@ -130,4 +145,18 @@ def placement_lines(placement: dict) -> list[str]:
                      f"placement search {placement['search_s']:.1f} s")  # fmt: skip
     elif placement.get("advice"):
         lines.append(f"placement: {placement['advice']}")
+    nowhere = no_placement_lines({"placement": placement})
+    if nowhere:
+        lines.append(f"{len(nowhere)} scan line(s) no placement on the table can run (left out, and "
+                     "not counted against this placement):")  # fmt: skip
+        lines += [f"  {r['where']}: {r['reason']}" for r in nowhere[:10]]
+        if len(nowhere) > 10:
+            lines.append(f"  ... and {len(nowhere) - 10} more (plan.json placement.lines.no_placement)")
+    verdict = placement.get("lines") or {}
+    other = verdict.get("other_placement") or []
+    if other:
+        ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg: +{u['more_lines']}"
+                        for u in verdict.get("set_ups", ()))  # fmt: skip
+        lines.append(f"{len(other)} scan line(s) run only at another placement"
+                     + (f"; further set-ups (the part moved, another program each): {ups}" if ups else ""))
     return lines

@@ -53,7 +53,8 @@ full length is cut back to its last clear sample, or dropped (reported in ``upda
 
 Exported poses (``RobotProgram.exported``): reachable, collision-free poses of lines whose every
 pose is reachable, collision-free and continuous; a line with a problem is left out as a whole
-(and reported), never exported silently. The CSV still lists every pose with its flags.
+(and reported), never exported silently; so is an occluded line, whose own profiles, ray-cast
+from its final poses, see too little of its layer in the depth of field (:mod:`.occlusion`). The CSV still lists every pose with its flags.
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ from workbench.robot.blocks import (
 from workbench.robot.cell import Cell, cell_for_urdf, placement_from_string
 from workbench.robot.errors import RobotError
 from workbench.robot.kinematics import OpwParameters, RobotModel, confdata
+from workbench.robot.occlusion import occluded_lines
 from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
@@ -138,6 +140,8 @@ class RobotProgram:
         flipped: (n,) the scanner is turned 180 deg about its laser axis against the plan.
         standoff_delta_mm: (n,) extra standoff against the plan.
         exported: (n,) the pose goes into RAPID (reachable, free, on a line without problems).
+        occluded: (n,) the pose's line was left out as occluded (its simulated profiles see too
+            little of its own layer, :mod:`workbench.robot.occlusion`).
         updates: human-readable path updates ("region 1 layer 0 line 3: reversed to avoid ...").
         unreachable: per problem line (or pose), the reason, human-readable.
         unreachable_lines: the same as records (region, layer, line, poses, problems, reason).
@@ -171,6 +175,7 @@ class RobotProgram:
     flipped: np.ndarray
     standoff_delta_mm: np.ndarray
     exported: np.ndarray
+    occluded: np.ndarray
     updates: tuple[str, ...]
     unreachable: tuple[str, ...]
     unreachable_lines: tuple[dict, ...]
@@ -202,7 +207,7 @@ class RobotProgram:
         for name in (
             "path_index", "kind", "layer", "line", "T_part_scanner", "q", "reachable", "in_collision",
             "motion_collision", "near_singular", "near_limit", "jump", "confdata", "speed_mm_s",
-            "trigger", "move", "flipped", "standoff_delta_mm", "exported", "T_base_part",
+            "trigger", "move", "flipped", "standoff_delta_mm", "exported", "occluded", "T_base_part",
             "T_flange_scanner", "T_flange_housing", "run",
         ):  # fmt: skip
             getattr(self, name).setflags(write=False)
@@ -284,7 +289,7 @@ def _rows(table: PoseTable, moves: Moves, exported: np.ndarray) -> list[ProgramR
 
 
 def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str], max_jump_deg: float,
-                   left_out: dict[tuple[int, int], str]) -> tuple[list[dict], list[str]]:  # fmt: skip
+                   left_out: dict[tuple[int, int], str], occluded: dict) -> tuple[list[dict], list[str]]:  # fmt: skip
     """Records and texts of every line left out (a problem pose, or a move into it that collides),
     then the texts of unsolved transit poses."""
     tb = table
@@ -302,7 +307,7 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
             records.append(
                 {"region": L.region, "layer": L.index, "line": t, "poses": int(len(u)),
                  "unreachable": int(un.sum()), "colliding": int(co.sum()), "jumps": int(ju.sum()),
-                 "reason": reason, "exported": False}
+                 "occluded": (k, t) in occluded, "reason": reason, "exported": False}
             )  # fmt: skip
             texts.append(f"{where(tb.layers, b.layer, t)}: {reason}; line left out of the program")
     for b in blocks:
@@ -318,11 +323,18 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
     ``no_run`` (P,) marks run poses shortened to nothing (never exported)."""
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
-    path = plan.path
+    path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
+    core = [replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks]  # without the runs
+    occluded, occ_stats = occluded_lines(solver, tb, core, bad_lines)
+    bad_lines |= set(occluded)
     moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines) & ~no_run)
     exported = moves.exported
     bad_lines |= set(moves.left_out)
+    left_out = {**occluded, **moves.left_out}
+    occluded_plan = np.zeros(P, dtype=bool)
+    for k, t in occluded:
+        occluded_plan[blocks[k].unit(t)] = True
     rows = _rows(tb, moves, exported)
     n = len(rows)
     src = _column(rows, "source", np.int64)
@@ -361,7 +373,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
 
     scan_s, transit_s, n_moves = cycle_times(T_o, Q, move_o, exp, solver.vmax, scan_speed, opt)
     warning = scan_speed_warning(T_o, Q, move_o, exp, solver.vmax, scan_speed)
-    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg, moves.left_out)
+    records, texts = _line_problems(tb, blocks, repairs.tried, opt.max_jump_deg, left_out, occluded)
     for j in np.flatnonzero(mcoll & (kind_o == TRANSIT)):
         texts.append(
             f"move to {describe(path, tb.layers, int(path_index[j]))}: {pair_text([pairs_o[j]])} collision along "
@@ -389,6 +401,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "jumps": int(jump.sum()),
         "lines": n_lines,
         "lines_exported": int(n_lines - len(bad_lines)),
+        "lines_occluded": int(len(occluded)),
         "lines_reversed": int(sum(bool(tb.flip[i]) for i in first_poses)),
         "lines_standoff_changed": int(sum(bool(tb.delta[i]) for i in first_poses)),
         "detours": int(len(moves.detours)),
@@ -417,6 +430,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         flipped=_column(rows, "flipped", bool),
         standoff_delta_mm=_column(rows, "standoff_delta_mm", float),
         exported=exp,
+        occluded=np.where((path_index >= 0) | (run_o != 0), occluded_plan[src], False),
         updates=tuple(repairs.updates + run_updates + moves.updates),
         unreachable=tuple(texts),
         unreachable_lines=tuple(records),
@@ -437,7 +451,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         transit_speed_mm_s=float(opt.transit_speed_mm_s),
         part_name=str(plan.part.name),
         opw=robot.opw,
-        stats=dict(solver.stats),
+        stats={**solver.stats, "occlusion_s": occ_stats["s"], "occlusion_rays": occ_stats["rays"]},
         q_home=solver.q_home.copy(),
         run=run_o.astype(np.int64),
         run_in_mm=runs.length_mm,
