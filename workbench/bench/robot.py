@@ -78,11 +78,12 @@ def rapid_home_and_stop(files: dict[str, str]) -> list[str]:
     for name, text in mods.items():
         if re.search(r"^\s*Stop\s*[;\\]", text, flags=re.I | re.M):
             problems.append(f"{name}: Stop instruction")
-    mains = [re.search(r"PROC main\(\)(.*?)(?:\n\s*ERROR|\n\s*ENDPROC)", t, flags=re.S) for t in mods.values()]
+    motion = [t for t in mods.values() if not re.search(r"^MODULE\s+\w+_Log\b", t, flags=re.M)]  # the log: own task
+    mains = [re.search(r"PROC main\(\)(.*?)(?:\n\s*ERROR|\n\s*ENDPROC)", t, flags=re.S) for t in motion]
     mains = [m.group(1) for m in mains if m is not None]
     if len(mains) != 1:
         return [*problems, f"{len(mains)} PROC main in the modules (one expected)"]
-    setup = re.compile(r"^(ConfJ|ConfL|SingArea|SetDO|AccSet|VelSet|!)", flags=re.I)
+    setup = re.compile(r"^(ConfJ|ConfL|SingArea|SetDO|AccSet|VelSet|!|\w+\s*:=)", flags=re.I)  # := : data, no move
     body = [s.strip() for s in mains[0].splitlines() if s.strip() and not setup.match(s.strip())]
     home = re.compile(r"^MoveAbsJ\s+jHome\b")
     if not body or not home.match(body[0]) or not home.match(body[-1]):

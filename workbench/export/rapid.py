@@ -196,14 +196,14 @@ def _on_intervals(trigger: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _scan_line(program: RobotProgram, run: list[int], target, instr: str, wo: str, label: str, *, line_id: int,
-               line_var: str, sig: str, ready: str, ready_timeout_s: float, lag_mm: float, rate_hz: float,
-               last_move: bool) -> tuple[list[str], list[int], tuple[int, int]]:  # fmt: skip
+               line_var: str, sig: str, ready: str, ready_timeout_s: float, lag_mm: float,
+               rate_hz: float) -> tuple[list[str], list[int], tuple[int, int]]:  # fmt: skip
     """Statements of one scan line (program rows ``run``: run-in, scan poses, run-out), its kept
     targets and (trigger on/off pairs, trigger distances shortened to their segment).
 
     The robot stops at the line's first target (fine: the scanner-ready WaitDI follows), sets the
     line ID, then runs every segment at vScan through z0 (the targets lie on the line), and flies
-    out of the last one (z1) unless it is the program's last move. The trigger switches at the first
+    out of the last one (z1). The trigger switches at the first
     and the last pose of every run of trigger-on poses (several runs on a line gated over gaps):
     ``TriggIO`` ``lag_mm`` before the end of the segment that reaches that pose, so that a scanner
     ``lag`` late sees the gate change there (a switch at the line's start: at the start point)."""
@@ -246,7 +246,7 @@ def _scan_line(program: RobotProgram, run: list[int], target, instr: str, wo: st
             lines.append(f"TriggIO trOff, {_n(d, 3)} \\DOp:={sig}, 0;")
             events.append("trOff")
         clamped += int(bool(events) and d < lag_mm)
-        zone = ("fine" if last_move else "z1") if b == keep_l[-1] else "z0"
+        zone = "z1" if b == keep_l[-1] else "z0"  # out of the line flying, also into main's MoveAbsJ jHome
         tg = target(int(R[b]))
         if events:
             trig_args = events[0] + "".join(f" \\T{n + 2}:={e}" for n, e in enumerate(events[1:]))
@@ -361,11 +361,9 @@ def rapid_modules(
             run.append(int(exp[k + len(run)]))
         instr = "MoveL" if program.move[i] == MOVE_LINEAR else "MoveJ"
         if program.kind[i] == KINDS.index("scan"):
-            last_move = k + len(run) >= len(exp)
             lines, keep, n_pairs = _scan_line(
                 program, run, target, instr, wo, line_label(i, run), line_id=n_lines, line_var=line_var, sig=sig,
                 ready=ready, ready_timeout_s=ready_timeout_s, lag_mm=lag_mm, rate_hz=plan.params.rate_hz,
-                last_move=last_move,
             )  # fmt: skip
             n_lines += 1
             clamped += n_pairs[1]
