@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from workbench.robot.runin import PATH_ACCEL_MM_S2, PATH_JERK_MM_S3, RUN_MARGIN_MM
+
 
 @dataclass(frozen=True)
 class RobotOptions:
@@ -22,3 +24,9 @@ class RobotOptions:
     occlusion_rays: int = 33  # rays a simulated profile casts for the occlusion check (robot/occlusion.py)
     occlusion_min_seen: float = 0.05  # a line is occluded below this share of profiles seeing their layer (0: off)
     q_home: tuple[float, ...] | None = None  # rad; default the cell's home, else zeros (clipped into the limits)
+    # run-in / run-out of the scan lines (workbench.robot.runin): None = the speed ramp + margin, 0 = none
+    run_in_mm: float | None = None
+    path_accel_mm_s2: float = PATH_ACCEL_MM_S2  # scan lines' path acceleration (the simulator's too)
+    path_jerk_mm_s3: float | None = PATH_JERK_MM_S3
+    run_margin_mm: float = RUN_MARGIN_MM
+    max_run_in_mm: float = 300.0  # a longer ramp (a fast scan) is cut here and the cut reported

@@ -44,6 +44,13 @@ Steps (all lengths mm, poses 4x4, joints rad inside, degrees in the outputs)
    and ends at rest (conservative: the controller blends zone points); moves from/to a home pose,
    settling at fine points and the scanner's own start-up are not included.
 
+Run-in and run-out (:mod:`.runin`): before step 2 every scan line of at least two poses gets a run
+pose before its first and after its last scan pose (trigger off), as long as the TCP needs to reach
+the scan speed from rest plus a margin, so the robot is at constant speed over the whole part. They
+are solved after the repairs from the line's solved ends (IK followed out along the line, every
+sample collision-checked) and their moves checked like the others; one that cannot be run to its
+full length is cut back to its last clear sample, or dropped (reported in ``updates``).
+
 Exported poses (``RobotProgram.exported``): reachable, collision-free poses of lines whose every
 pose is reachable, collision-free and continuous; a line with a problem is left out as a whole
 (and reported), never exported silently; so is an occluded line, whose own profiles, ray-cast
@@ -55,7 +62,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -81,6 +88,7 @@ from workbench.robot.occlusion import occluded_lines
 from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
+from workbench.robot.runin import RunIns, run_in_length_mm, with_run_ins
 from workbench.robot.solver import PoseSolver, PoseTable
 from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, time_breakdown, timing_report
 from workbench.robot.transits import Moves, plan_moves, solve_transits
@@ -123,7 +131,11 @@ class RobotProgram:
         jump: (n,) the joints jump (or change configuration) from the previous pose of the line.
         confdata: (n, 4) int ABB cf1, cf4, cf6, cfx (0 where unreachable or no OPW parameters).
         speed_mm_s: (n,) programmed TCP speed of the move into the pose (scan or transit speed).
-        trigger: (n,) 1 on the scan poses of a line, 0 elsewhere.
+        trigger: (n,) 1 on the scan poses of a line whose viewpoint has the trigger on (the plan's
+            gating over gaps, ``plan.path.trigger``), 0 elsewhere (run-in / run-out included).
+        run: (n,) -1 a run-in pose (before a line's first scan pose), 1 a run-out pose (after its
+            last), 0 otherwise (:mod:`workbench.robot.runin`); run poses are kind scan, trigger 0,
+            ``path_index`` -1.
         move: (n,) how the robot gets there: "S" along the scan line, "L" linear, "J" joint move.
         flipped: (n,) the scanner is turned 180 deg about its laser axis against the plan.
         standoff_delta_mm: (n,) extra standoff against the plan.
@@ -139,6 +151,8 @@ class RobotProgram:
         has_confdata: ABB confdata is meaningful (the arm has OPW parameters); opw: those.
         stats: work done and time spent (IK poses and seconds, collision checks and seconds).
         q_home: (6,) rad, the home the program starts from and returns to (RAPID ``jHome``).
+        run_in_mm: the planned run-in / run-out length (mm; 0: none).
+        trigger_lag_ms: the scanner's trigger lag (the cell's), made up for by the RAPID trigger distances.
     """
 
     path_index: np.ndarray
@@ -183,13 +197,18 @@ class RobotProgram:
     opw: OpwParameters | None = None
     stats: dict = field(default_factory=dict)
     q_home: np.ndarray | None = None
+    run: np.ndarray | None = None
+    run_in_mm: float = 0.0
+    trigger_lag_ms: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.run is None:
+            object.__setattr__(self, "run", np.zeros(len(self.kind), dtype=np.int64))
         for name in (
             "path_index", "kind", "layer", "line", "T_part_scanner", "q", "reachable", "in_collision",
             "motion_collision", "near_singular", "near_limit", "jump", "confdata", "speed_mm_s",
             "trigger", "move", "flipped", "standoff_delta_mm", "exported", "occluded", "T_base_part",
-            "T_flange_scanner", "T_flange_housing",
+            "T_flange_scanner", "T_flange_housing", "run",
         ):  # fmt: skip
             getattr(self, name).setflags(write=False)
 
@@ -299,14 +318,17 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
     return records, texts
 
 
-def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs) -> RobotProgram:
-    """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports."""
+def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs, runs: RunIns,
+              no_run: np.ndarray, run_updates: list[str]) -> RobotProgram:  # fmt: skip
+    """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
+    ``no_run`` (P,) marks run poses shortened to nothing (never exported)."""
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
     path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
-    occluded, occ_stats = occluded_lines(solver, tb, blocks, bad_lines)
+    core = [replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks]  # without the runs
+    occluded, occ_stats = occluded_lines(solver, tb, core, bad_lines)
     bad_lines |= set(occluded)
-    moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines))
+    moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines) & ~no_run)
     exported = moves.exported
     bad_lines |= set(moves.left_out)
     left_out = {**occluded, **moves.left_out}
@@ -317,8 +339,11 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     n = len(rows)
     src = _column(rows, "source", np.int64)
     path_index = _column(rows, "path_index", np.int64)
+    run_o = np.where(path_index >= 0, runs.run[np.maximum(path_index, 0)], 0)
     kind_o = np.where(path_index >= 0, path.kind[src], TRANSIT)
+    trigger_o = (path_index >= 0) & (kind_o == SCAN) & (run_o == 0) & np.asarray(path.trigger)[src]
     line_o = np.where(path_index >= 0, path.line[src], -1)
+    path_index = np.where(path_index >= 0, runs.origin[np.maximum(path_index, 0)], -1)
     layer_o = path.layer[src].copy()
     T_o = _column(rows, "T").reshape(n, 4, 4)
     Q = _column(rows, "q").reshape(n, 6)
@@ -355,12 +380,12 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
             f"the move and no detour found; the transit pose is skipped"
         )
 
-    scan_mask = kind_o == SCAN
+    scan_mask = (kind_o == SCAN) & (run_o == 0)
     n_lines = int(sum(len(b.lines) for b in blocks))
     first_poses = [b.lines[t][0] for b in blocks for t in range(len(b.lines))]
     counts = {
         "poses": int(n),
-        "plan_poses": int(P),
+        "plan_poses": int(np.count_nonzero(runs.origin >= 0)),
         "scan_poses": int(scan_mask.sum()),
         "reachable": int(ok.sum()),
         "unreachable": int((~ok).sum()),
@@ -368,6 +393,9 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "colliding_moves": int(mcoll.sum()),
         "colliding": int(coll.sum() + mcoll.sum()),
         "scan_reachable_free": int((scan_mask & ok & ~coll).sum()),
+        "run_poses": int((run_o != 0).sum()),
+        "run_poses_exported": int(((run_o != 0) & exp).sum()),
+        "run_ins_shortened": int(len(run_updates)),
         "near_singular": int(near_sing.sum()),
         "near_limit": int(near_lim.sum()),
         "jumps": int(jump.sum()),
@@ -397,13 +425,13 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         jump=jump,
         confdata=cf,
         speed_mm_s=speed.astype(float),
-        trigger=scan_mask.astype(np.int64),
+        trigger=trigger_o.astype(np.int64),
         move=move_o,
         flipped=_column(rows, "flipped", bool),
         standoff_delta_mm=_column(rows, "standoff_delta_mm", float),
         exported=exp,
-        occluded=np.where(path_index >= 0, occluded_plan[src], False),
-        updates=tuple(repairs.updates + moves.updates),
+        occluded=np.where((path_index >= 0) | (run_o != 0), occluded_plan[src], False),
+        updates=tuple(repairs.updates + run_updates + moves.updates),
         unreachable=tuple(texts),
         unreachable_lines=tuple(records),
         warnings=() if warning is None else (warning,),
@@ -425,7 +453,83 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         opw=robot.opw,
         stats={**solver.stats, "occlusion_s": occ_stats["s"], "occlusion_rays": occ_stats["rays"]},
         q_home=solver.q_home.copy(),
+        run=run_o.astype(np.int64),
+        run_in_mm=runs.length_mm,
+        trigger_lag_ms=float(cell.trigger_lag_ms),
     )
+
+
+def _run_length_mm(plan: Plan, opt: RobotOptions) -> tuple[float, str | None]:
+    """The planned run-in / run-out length (mm): ``opt.run_in_mm``, else the speed ramp + margin, at
+    most ``opt.max_run_in_mm``; and the warning when the ramp had to be cut."""
+    if opt.run_in_mm is not None:
+        if not (math.isfinite(opt.run_in_mm) and opt.run_in_mm >= 0):
+            raise RobotError(f"run-in must be a length >= 0 mm (0: none), got {opt.run_in_mm!r}")
+        return float(opt.run_in_mm), None
+    v = plan.params.scan_speed_mm_s
+    need = run_in_length_mm(v, opt.path_accel_mm_s2, opt.path_jerk_mm_s3, opt.run_margin_mm)
+    if need <= opt.max_run_in_mm:
+        return need, None
+    return float(opt.max_run_in_mm), (
+        f"the scan speed {v:g} mm/s needs {need:.0f} mm to reach from rest at {opt.path_accel_mm_s2:g} mm/s^2: "
+        f"run-ins cut to {opt.max_run_in_mm:g} mm, the TCP still accelerates over the first "
+        f"{need - opt.max_run_in_mm:.0f} mm of each line (a smaller step or rate scans slower)"
+    )
+
+
+def _solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns) -> tuple[np.ndarray, list[str]]:
+    """Solve every run pose from its line's solved end (after the repairs, which never see them):
+    the scanner pose of the end moved along the line, IK followed out from the end's joints every
+    ``linear_step_mm``, each sample collision-checked; a run is cut back to its last sample that is
+    reachable, collision-free, in the end's configuration and without a joint step over
+    ``max_jump_deg`` (none: the pose is never exported). Returns ((P,) the runs cut to nothing, the
+    texts of what was cut)."""
+    tb, opt = table, solver.opt
+    no_run = np.zeros(tb.P, dtype=bool)
+    texts: list[str] = []
+    ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
+    for b in blocks:
+        for t, idx in enumerate(b.lines):
+            for r in idx[runs.run[idx] != 0]:
+                s = int(runs.scan_of[r])
+                tb.flip[r], tb.delta[r] = tb.flip[s], tb.delta[s]
+                u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
+                u /= max(float(np.linalg.norm(u)), 1e-12)
+                kept = 0.0
+                if tb.ok[s] and not tb.coll[s]:
+                    n = max(1, math.ceil(runs.length_mm / opt.linear_step_mm))
+                    f = np.arange(1, n + 1) / n * runs.length_mm
+                    T = np.repeat(tb.T[s][None], n, axis=0)
+                    T[:, :3, 3] += f[:, None] * u
+                    ik = solver.ik(T, tb.q[s])
+                    good = ik.ok.copy()
+                    Q = np.concatenate([tb.q[s][None], np.nan_to_num(ik.q)])
+                    good &= np.degrees(np.max(np.abs(np.diff(Q, axis=0)), axis=1)) <= opt.max_jump_deg
+                    cfx = solver.cfx(Q)
+                    if cfx is not None:
+                        good &= cfx[1:] == cfx[0]
+                    m = int(np.argmin(good)) if not good.all() else n  # the samples before the first bad one
+                    if m:
+                        hit = solver.check(ik.q[:m]).in_collision
+                        m = int(np.argmax(hit)) if hit.any() else m
+                    if m:
+                        kept = float(f[m - 1])
+                        tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
+                if not kept:  # none: the pose takes its scan pose's solution and state, never exported
+                    tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
+                    no_run[r] = True
+                tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
+                tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
+                tb.jump[r] = False
+                if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
+                    name = "run-in" if runs.run[r] < 0 else "run-out"
+                    note = "" if kept >= ramp else (
+                        f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
+                    )
+                    texts.append(f"{where(tb.layers, b.layer, t)}: {name} shortened from {runs.length_mm:.1f} to "
+                                 f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
+                                 f"{note}")  # fmt: skip
+    return no_run, texts
 
 
 # ------------------------------------------------------------------------------------ public API
@@ -453,13 +557,21 @@ def run_robot_stages(
     T = np.asarray(cell.T_base_part if T_base_part is None else T_base_part, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise RobotError(f"T_base_part must be a finite 4x4 pose, got shape {T.shape}")
-    solver = PoseSolver(plan, cell, robot, T, options or RobotOptions())
-    table = PoseTable(plan)
+    opt = options or RobotOptions()
+    run_mm, run_warning = _run_length_mm(plan, opt)
+    runs = with_run_ins(plan.path, run_mm)
+    plan_x = replace(plan, path=runs.path)  # the plan's path with every line's run-in and run-out
+    solver = PoseSolver(plan_x, cell, robot, T, opt)
+    table = PoseTable(plan_x)
     repairs = LayerRepairs(solver, table, cancelled, progress)
-    blocks = layer_blocks(plan.path)
-    repairs.solve_blocks(blocks)
+    blocks = layer_blocks(plan_x.path)
+    # the lines without their runs through the repairs (a run never changes how its line is solved)
+    repairs.solve_blocks([replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks])
+    no_run, run_updates = _solve_runs(solver, table, blocks, runs)
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
-    program = _assemble(solver, table, blocks, repairs)
+    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates)
+    if run_warning is not None:
+        program = replace(program, warnings=(*program.warnings, run_warning))
     program.stats["total_s"] = time.perf_counter() - t0
     return program
