@@ -509,8 +509,6 @@ def test_scene_is_batched(app):
     assert len(lines.run_start) == len(lines.segments)
 
 
-@pytest.mark.xfail(strict=True, reason="ui/timeline.py times a run-in / run-out move (path_index -1) as a joint move; "
-                   "it should take program.move == 'S' as the scan moves (the robot stages' own flag)")
 def test_animation_follows_the_ik_solution(app):
     tl = app.animator.robot_timeline
     prog = app.program

@@ -120,6 +120,7 @@ class RobotTimeline:
     """
 
     def __init__(self, plan: Plan, program, velocity_limits: np.ndarray, scan_lines_: ScanLines | None = None) -> None:
+        from workbench.robot.blocks import MOVE_SCAN
         from workbench.robot.program import move_time_s  # numpy only; no viser
 
         T = np.asarray(program.T_part_scanner, dtype=float)
@@ -139,11 +140,8 @@ class RobotTimeline:
         dt = np.zeros(max(n - 1, 0))
         if n >= 2:
             chord = np.linalg.norm(np.diff(self.positions, axis=0), axis=1)
-            pidx = np.asarray(program.path_index)
-            k, ln, la = self.kind, self.line, self.layer
-            scan = (k[1:] == KIND_SCAN) & (k[:-1] == KIND_SCAN) & (ln[1:] == ln[:-1]) & (la[1:] == la[:-1]) & (
-                pidx[1:] == pidx[:-1] + 1
-            ) & (pidx[:-1] >= 0)
+            # The robot stages' own flag (as their cycle time): moves along a line, run-in/out included.
+            scan = np.asarray(program.move)[1:] == MOVE_SCAN
             both = self.ok[1:] & self.ok[:-1]
             dt = np.where(scan, chord / scan_speed, chord / transit)
             for i in np.flatnonzero(~scan & both):
