@@ -383,7 +383,7 @@ def test_robot_stage_reaches_the_scan_poses(plans, cell, key):
 
     plan = plans[key]
     program = run_robot_stages(plan, cell)
-    scan = program.kind == SCAN
+    scan = (program.kind == SCAN) & (program.run == 0)  # the planned scan poses (not the run-in/out)
     assert scan.sum() == plan.viewpoints.count
     assert program.reachable[scan].all()
     assert program.exported[scan].all()

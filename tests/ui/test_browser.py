@@ -192,8 +192,11 @@ def test_accept_and_export_download_csv(app, page, tmp_path):
     assert text == app.export_files[0]["program.csv"]  # the accepted plan's file, byte for byte
     rows = list(csv.reader(io.StringIO(text)))
     assert rows[0] == CSV_HEADER
-    assert len(rows) - 1 == len(app.accepted_plan.path.kind)
-    assert {r[4] for r in rows[1:]} <= {"approach", "scan", "retract", "transit"}
+    kinds = [r[4] for r in rows[1:]]
+    assert len(kinds) == len(app.accepted_program.kind)  # one row per program pose
+    # The plan's poses, then each line's run-in and run-out (no detour on this part).
+    assert sum(k not in ("run-in", "run-out") for k in kinds) == len(app.accepted_plan.path.kind)
+    assert set(kinds) <= {"approach", "scan", "retract", "transit", "run-in", "run-out"} and "run-in" in kinds
     float(rows[1][5])
 
 
