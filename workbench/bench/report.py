@@ -7,6 +7,7 @@ runs each size in a fresh process so its peak memory is its own.
 
 from __future__ import annotations
 
+import os
 import statistics
 from pathlib import Path
 
@@ -354,7 +355,8 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
         f"Packages: {info['packages']}.",
         "",
         f"Every time is the median of {repeats} runs with an empty cache unless it says otherwise; "
-        "the machine is shared, so compare figures within one report.",
+        "the machine is shared, so compare figures within one report. How idle it was: the 1-min load "
+        f"average {os.getloadavg()[0]:.2f} at the start (the end's is the report's last line).",
         "",
         *(["**Quick run** (`--quick`, for CI): the robot and browser figures on the rotary part only, the baselines "
            "without robot and simulator, no real meshes, scaling to 100k facets. `workbench bench` runs it all.", ""]
@@ -414,6 +416,7 @@ def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_
             "",
         ]
     lines += [f"![scaling]({plot_scaling(scaling_rows, out.parent).name})", ""]
+    lines += [f"1-min load average at the end of the run: {os.getloadavg()[0]:.2f}.", ""]
     text = "\n".join(lines)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
