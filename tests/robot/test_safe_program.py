@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from workbench.bench.robot import rapid_home_and_stop
+from workbench.bench.robot import rapid_check_problems, rapid_home_and_stop
 from workbench.robot.recheck import recheck_moves
 
 
@@ -143,6 +143,11 @@ def test_machined_programs_are_free_at_fine_sampling_and_start_and_end_at_home(m
     no_home = mod[:cut] + mod[mod.index("\n", cut) + 1:]
     (problem,) = rapid_home_and_stop({**files, "program.mod": no_home})
     assert problem.startswith("main does not start and end with MoveAbsJ jHome")
+    # The bench's RAPID checks (ours and rapidchecker) on every module: clean, and a broken one found.
+    pytest.importorskip("rapidchecker")
+    assert rapid_check_problems(files, prog) == []
+    broken = rapid_check_problems({**files, "program.mod": mod.replace("ENDPROC", "", 1)}, prog)
+    assert any(p.startswith("rapidchecker program.mod") for p in broken)
 
 
 def test_a_real_u_channel_is_safe_too(cell, robot):

@@ -91,6 +91,23 @@ def rapid_home_and_stop(files: dict[str, str]) -> list[str]:
     return problems
 
 
+def rapid_check_problems(files: dict[str, str], program) -> list[str]:
+    """Our RAPID check (:func:`~workbench.export.rapid_check.check_rapid`) and rapidchecker (PyPI,
+    each ``.mod`` file on its own) on the written modules; [] when both are clean. Without
+    rapidchecker installed its part is one problem saying so."""
+    from workbench.export.rapid_check import check_rapid
+
+    mods = {n: t for n, t in files.items() if n.endswith(".mod")}
+    problems = [f"our check: {p}" for p in check_rapid(mods, program)]
+    try:
+        from rapidchecker.cli import check_file
+    except ImportError:
+        return [*problems, "rapidchecker not installed (pip install rapidchecker)"]
+    for name, text in mods.items():
+        problems += [f"rapidchecker {name}: {e}" for e in check_file(text)]
+    return problems
+
+
 def bench_safety(name: str, plan: Plan, cell: Cell, robot: RobotModel, joint_step_deg: float = 0.1) -> dict:
     """The safe-program figures of one plan: the robot stages, the written program's RAPID read as
     text (:func:`rapid_home_and_stop`), and every exported move re-checked at ``joint_step_deg``
@@ -107,7 +124,8 @@ def bench_safety(name: str, plan: Plan, cell: Cell, robot: RobotModel, joint_ste
     return {"part": name, "lines": c["lines"], "lines_exported": c["lines_exported"],
             "lines_occluded": c["lines_occluded"], "moves": check.moves, "samples": check.samples,
             "colliding": list(check.colliding), "ik_failures": list(check.ik_failures),
-            "rapid_problems": rapid_home_and_stop(files), "robot_stage_s": stage_s,
+            "rapid_problems": rapid_home_and_stop(files), "rapid_check": rapid_check_problems(files, program),
+            "rapid_modules": sum(n.endswith(".mod") for n in files), "robot_stage_s": stage_s,
             "occlusion_s": program.stats["occlusion_s"], "recheck_s": check.seconds}  # fmt: skip
 
 
@@ -120,19 +138,21 @@ def safety_lines(rows: list[dict], cell: Cell, joint_step_deg: float = 0.1) -> l
         f"Every exported move of the written program (home, the exported rows, home) re-sampled apart from the "
         f"planner's own sweep: joint moves every {joint_step_deg:g} deg of the joint moving most, linear moves every "
         f"1 mm by IK, each checked by a fresh collision world at the cell's {cell.clearance_mm:g} mm clearance; "
-        "the RAPID modules read as text for a `Stop` and for `MoveAbsJ jHome` first and last in `main`. "
+        "the RAPID modules read as text for a `Stop` and for `MoveAbsJ jHome` first and last in `main`, and "
+        "checked by our RAPID check and by rapidchecker (PyPI), every module (the pose-log task's included). "
         "Occluded: lines left out because their own simulated profiles see less than 5 % of their layer.",
         "",
-        "| part | lines exported | occluded | moves | samples | colliding | RAPID (home, Stop) | robot stage s "
-        "| occlusion check s | re-check s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| part | lines exported | occluded | moves | samples | colliding | RAPID (home, Stop) "
+        "| RAPID checks (modules) | robot stage s | occlusion check s | re-check s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         rapid = "; ".join(r["rapid_problems"]) or "ok"
         bad = len(r["colliding"]) + len(r["ik_failures"])
         lines.append(
             f"| {r['part']} | {r['lines_exported']} of {r['lines']} | {r['lines_occluded']} | {r['moves']} "
-            f"| {r['samples']} | {bad} | {rapid} | {r['robot_stage_s']:.1f} | {r['occlusion_s']:.2f} "
+            f"| {r['samples']} | {bad} | {rapid} | {'; '.join(r['rapid_check']) or 'ok'} ({r['rapid_modules']}) "
+            f"| {r['robot_stage_s']:.1f} | {r['occlusion_s']:.2f} "
             f"| {r['recheck_s']:.1f} |"
         )
     return lines
