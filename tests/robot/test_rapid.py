@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from workbench.bench.robot import rapidchecker_errors
 from workbench.export.rapid import (
     RapidRefusedError,
     RapidUnsupportedError,
@@ -26,8 +27,8 @@ SCAN = KINDS.index("scan")
 
 
 def _rapidchecker_errors(text: str) -> list[str]:
-    rc = pytest.importorskip("rapidchecker.cli", reason="rapidchecker (PyPI) is not installed")
-    return [str(e) for e in rc.check_file(text)]
+    pytest.importorskip("rapidchecker.cli", reason="rapidchecker (PyPI) is not installed")
+    return rapidchecker_errors(text)
 
 
 def main_and_lines(text: str) -> str:

@@ -9,6 +9,7 @@ import re
 import numpy as np
 import pytest
 
+from workbench.bench.robot import rapidchecker_errors
 from workbench.export.rapid import rapid_modules
 from workbench.export.rapid_check import check_rapid
 from workbench.export.rapid_rules import program_line_counts
@@ -26,8 +27,8 @@ SCAN = KINDS.index("scan")
 
 
 def _rapidchecker_errors(text: str) -> list[str]:
-    rc = pytest.importorskip("rapidchecker.cli", reason="rapidchecker (PyPI) is not installed")
-    return [str(e) for e in rc.check_file(text)]
+    pytest.importorskip("rapidchecker.cli", reason="rapidchecker (PyPI) is not installed")
+    return rapidchecker_errors(text)
 
 
 def _both_checkers(mods: dict[str, str], prog, **kw) -> None:

@@ -91,6 +91,13 @@ def rapid_home_and_stop(files: dict[str, str]) -> list[str]:
     return problems
 
 
+def rapidchecker_errors(text: str) -> list[str]:
+    """rapidchecker's (PyPI) findings on one module's text; [] when clean. ImportError without it."""
+    from rapidchecker.cli import check_file
+
+    return [str(e) for e in check_file(text)]
+
+
 def rapid_check_problems(files: dict[str, str], program) -> list[str]:
     """Our RAPID check (:func:`~workbench.export.rapid_check.check_rapid`) and rapidchecker (PyPI,
     each ``.mod`` file on its own) on the written modules; [] when both are clean. Without
@@ -100,11 +107,10 @@ def rapid_check_problems(files: dict[str, str], program) -> list[str]:
     mods = {n: t for n, t in files.items() if n.endswith(".mod")}
     problems = [f"our check: {p}" for p in check_rapid(mods, program)]
     try:
-        from rapidchecker.cli import check_file
+        for name, text in mods.items():
+            problems += [f"rapidchecker {name}: {e}" for e in rapidchecker_errors(text)]
     except ImportError:
         return [*problems, "rapidchecker not installed (pip install rapidchecker)"]
-    for name, text in mods.items():
-        problems += [f"rapidchecker {name}: {e}" for e in check_file(text)]
     return problems
 
 
