@@ -68,6 +68,7 @@ from workbench.robot.reach import (
     table_grid,
     yaw_deg,
 )
+from workbench.robot.setups import exported_lines
 
 #: progress(fraction in [0, 1], what is being done)
 Progress = Callable[[float, str], None]
@@ -239,22 +240,13 @@ def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: 
     c = program.counts
     scan = max(int(c["scan_poses"]), 1)
     scan_exported = int((program.exported & (program.trigger == 1)).sum())
-    done = _exported_lines(program)
+    done = exported_lines(program)
     area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
     return PlacementCandidate(
         base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_area,
         base.free_lines, base.free_area, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
         float(program.timing["cycle_s"]), elapsed, area,
     )  # fmt: skip
-
-
-def _exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
-    """(layer, line) of every scan line the program exports."""
-    scan = (program.trigger == 1) & (program.path_index >= 0)
-    left_out = {(int(L), int(t)) for L, t in zip(program.layer[scan & ~program.exported],
-                                                  program.line[scan & ~program.exported], strict=True)}  # fmt: skip
-    every = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)}
-    return every - left_out
 
 
 def _full_key(c: PlacementCandidate) -> tuple:
@@ -391,7 +383,7 @@ def auto_place(
     def record(c: PlacementCandidate, program: RobotProgram) -> PlacementCandidate:
         programs[id(c)] = program
         runs.append(c)
-        exported_any.update(_exported_lines(program))
+        exported_any.update(exported_lines(program))
         return c
 
     if start_program is not None:
@@ -504,7 +496,7 @@ def auto_place(
         raise CellError("no placement on the table keeps the part clear of the table and the fixtures at the "
                         "current height and tilt: check the part placement's z (--placement or the cell file)")
     stats["robot_s"] = time.perf_counter() - t1
-    exported_at = {c.key: _exported_lines(programs[id(c)]) for c in runs}
+    exported_at = {c.key: exported_lines(programs[id(c)]) for c in runs}
     start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
     chosen_c = min(runs, key=_full_key)
     latest: dict[tuple, PlacementCandidate] = {}
