@@ -143,16 +143,17 @@ def cell_from_args(args: argparse.Namespace) -> Cell:
 
 
 def robot_program(plan, args: argparse.Namespace):
-    """(cell, program, placement) of the robot stages for ``--robot`` (default: the IRB 6640 cell) at
-    ``--placement`` (default: automatic, see :func:`~workbench.robot.placement.place_part`);
-    (None, None, None) for ``--robot none``. ``placement`` is the plan.json record of where and why."""
+    """(cell, program, placement, setups) of the robot stages for ``--robot`` (default: the IRB 6640
+    cell) at ``--placement`` (default: automatic, see :func:`~workbench.robot.placement.place_part`);
+    all None for ``--robot none``. ``placement`` is the plan.json record of where and why; ``setups``
+    the set-ups (set-up 1 runs ``program``; more when the part is moved for the lines it leaves out)."""
     if args.robot == "none":
-        return None, None, None
+        return None, None, None, None
     from workbench.robot.placement import place_part
 
     cell = cell_from_args(args)
-    program, placement = place_part(plan, cell, args.placement)
-    return cell, program, placement
+    program, placement, setups = place_part(plan, cell, args.placement)
+    return cell, program, placement, setups
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -176,7 +177,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"note: --units {args.units} ignored: {part.name} states its unit ({part.brep.file_unit})")
     plan = make_plan(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
-    cell, program, placement = robot_program(plan, args)
+    cell, program, placement, setups = robot_program(plan, args)
     if args.skip_unreachable and program is not None:
         from workbench.robot.problems import out_of_reach_facets
 
@@ -185,7 +186,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"skipping {len(far)} region(s) out of reach of the robot")
             params = ScanParams(**{**params.as_dict(), "skip_facets": params.skip_facets + far})
             plan = make_plan(part, params, args.method)
-            cell, program, placement = robot_program(plan, args)
+            cell, program, placement, setups = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
@@ -255,7 +256,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     check_demo_path(args.out)
     part = resolve_part(args.part, units=args.units, scale=args.scale)
     plan = make_plan(part, params_from_args(args), args.method)
-    cell, program, _ = robot_program(plan, args)
+    cell, program, _, _ = robot_program(plan, args)
     print(record_cli(plan, program, cell, args.out, simulate=not args.no_simulate))
     return EXIT_OK
 

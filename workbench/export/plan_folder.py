@@ -5,8 +5,10 @@ re-creates the Plan, the RobotProgram and the Cell: the part from ``part.file`` 
 ``embedded:NAME``) with its ``units`` and ``scale``, the ScanParams from ``params``, the planner
 from ``method.planner``, the cell (the file plan.json names, or ``cell_path``) with the plan's URDF
 and ``frames`` (T_flange_scanner, T_base_part), and the ``--fill-gaps`` extension when plan.json has
-a ``fill_gaps`` entry. The result must match program.csv (pose count and positions), else
-PlanFolderError.
+a ``fill_gaps`` entry. The result must match program.csv (pose count and positions; set-up 1's
+rows when it has a ``setup`` column), else PlanFolderError. With ``placement.setups`` (the part
+moved between set-ups) the further set-ups' programs are re-created too: the robot stages at each
+set-up's ``T_base_part`` on only its lines, which must export exactly those lines.
 
 Import direction: ``sim`` reads plan folders through this module (sim may import export); export
 never imports sim. The gap-filling extension is the simulator's, so the caller passes it in as
@@ -31,6 +33,7 @@ from workbench.plan.alternatives import METHODS, plan
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, cell_for_urdf, load_cell
 from workbench.robot.program import RobotProgram, run_robot_stages
+from workbench.robot.setups import SetUp
 
 #: (plan, program, cell, target coverage 0..1, max rounds) -> (plan, program, report): the gap filling.
 Extend = Callable[[Plan, RobotProgram, Cell, float, int], tuple[Plan, RobotProgram, Any]]
@@ -42,12 +45,14 @@ class PlanFolderError(WorkbenchError):
 
 @dataclass(frozen=True)
 class PlanFolder:
-    """A plan folder read back: the re-created Plan, its RobotProgram, the Cell, and plan.json as a dict."""
+    """A plan folder read back: the re-created Plan, its RobotProgram, the Cell, plan.json as a dict,
+    and the set-ups (set-up 1 runs ``program``; one set-up when plan.json records no others)."""
 
     plan: Plan
     program: RobotProgram
     cell: Cell
     doc: dict
+    setups: tuple[SetUp, ...] = ()
 
 
 def _part_spec(source: str, plan_dir: Path, plan_json: Path) -> str:
@@ -125,7 +130,7 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
         if extend is None:
             raise PlanFolderError(f"{plan_json} was planned with --fill-gaps: re-creating it needs the gap filling")
         the_plan, program, _ = extend(the_plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)))
-    rows = program_csv_positions(program_csv)
+    rows = program_csv_positions(program_csv, setup=1)
     if len(rows) != len(program):
         raise PlanFolderError(
             f"the plan in {d} does not re-create: program.csv has {len(rows)} poses, the re-planned program "
@@ -138,11 +143,35 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
                 f"the plan in {d} does not re-create: the re-planned poses differ from program.csv by up to "
                 f"{gap:.3g} mm; re-plan the part"
             )
-    return PlanFolder(plan=the_plan, program=program, cell=cell, doc=doc)
+    return PlanFolder(plan=the_plan, program=program, cell=cell, doc=doc,
+                      setups=_setups(doc, the_plan, cell, program, plan_json))  # fmt: skip
 
 
-def program_csv_positions(path: str | Path) -> np.ndarray:
-    """Scanner positions (n, 3) mm of program.csv's rows (columns x_mm, y_mm, z_mm; NaN where missing)."""
+def _setups(doc: dict, the_plan: Plan, cell: Cell, program: RobotProgram, plan_json: Path) -> tuple[SetUp, ...]:
+    """The set-ups of plan.json's ``placement.setups`` re-created (set-up 1: ``program``)."""
+    records = (doc.get("placement") or {}).get("setups") or []
+    first = records[0] if records else {}
+    out = [SetUp(1, program, first.get("label", ""), first.get("reason", ""))]
+    for rec in records[1:]:
+        try:
+            T = np.array(rec["T_base_part"], dtype=float).reshape(4, 4)
+            lines = frozenset((int(a), int(b)) for a, b in rec["lines"])
+            number = int(rec["number"])
+        except (KeyError, TypeError, ValueError):
+            raise PlanFolderError(f"{plan_json}: placement.setups needs number, T_base_part (4x4) and lines "
+                                  "([layer, line] pairs) per set-up; re-plan the part") from None  # fmt: skip
+        setup = SetUp(number, run_robot_stages(the_plan, cell, T_base_part=T, only_lines=lines),
+                      rec.get("label", ""), rec.get("reason", ""))  # fmt: skip
+        if setup.lines != lines:
+            raise PlanFolderError(f"the plan in {plan_json.parent} does not re-create: set-up {number} exports "
+                                  f"{len(setup.lines)} scan lines, plan.json names {len(lines)}; re-plan the part")  # fmt: skip
+        out.append(setup)
+    return tuple(out)
+
+
+def program_csv_positions(path: str | Path, setup: int | None = None) -> np.ndarray:
+    """Scanner positions (n, 3) mm of program.csv's rows (columns x_mm, y_mm, z_mm; NaN where missing);
+    with ``setup`` only the rows of that set-up when the file has a ``setup`` column."""
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
         try:
@@ -150,9 +179,10 @@ def program_csv_positions(path: str | Path) -> np.ndarray:
         except StopIteration:
             return np.zeros((0, 3))
         cols = [header.index(c) if c in header else -1 for c in ("x_mm", "y_mm", "z_mm")]
+        which = header.index("setup") if setup is not None and "setup" in header else -1
         out = []
         for row in reader:
-            if not row:
+            if not row or (which >= 0 and row[which].strip() not in (str(setup), "")):
                 continue
             try:
                 out.append([float(row[c]) if c >= 0 else np.nan for c in cols])

@@ -89,7 +89,20 @@ def left_out_lines(report: dict) -> list[str]:
     """
     lines: list[str] = []
     robot = report.get("robot")
-    if robot is not None:
+    union = (report.get("placement") or {}).get("setups_exported")
+    if robot is not None and union is not None and union["setups"] > 1:  # lines exported in any set-up
+        left = union["lines"] - union["lines_exported"]
+        if left:
+            nowhere = min(left, len(no_placement_lines(report)))
+            but = f"; {nowhere} of them no placement on the table can run (placement.lines.no_placement)" if nowhere else ""
+            lines.append(f"left out: {left} of {union['lines']} scan lines in all {union['setups']} set-ups "
+                         f"(unreachable, colliding or occluded{but})")  # fmt: skip
+        if union["scan_poses_exported"] < union["scan_poses"]:
+            lines.append(f"left out: {union['scan_poses'] - union['scan_poses_exported']} of {union['scan_poses']} "
+                         "scan poses in all set-ups")  # fmt: skip
+        if lines:
+            lines.append("which and why: plan.json placement.lines (the lines no set-up exports, and why)")
+    elif robot is not None:
         c = robot["counts"]
         left = c["lines"] - c["lines_exported"]
         if left:
@@ -153,6 +166,16 @@ def placement_lines(placement: dict) -> list[str]:
         if len(nowhere) > 10:
             lines.append(f"  ... and {len(nowhere) - 10} more (plan.json placement.lines.no_placement)")
     verdict = placement.get("lines") or {}
+    setups = placement.get("setups") or []
+    if len(setups) > 1:
+        u = placement["setups_exported"]
+        runnable = u["lines"] - len(nowhere)
+        done = min(u["lines_exported"], runnable)
+        what = f"all {runnable}" if done >= runnable else f"{done} of {runnable}"
+        lines.append(f"{what} runnable scan lines exported in {len(setups)} set-ups (the operator moves the part "
+                     "between them: see plan.json placement.setups)")  # fmt: skip
+        lines += [f"  set-up {x['number']}: {x['label']}, {x['lines_count']} scan lines, cycle {x['cycle_s']:.1f} s"
+                  for x in setups]  # fmt: skip
     other = verdict.get("other_placement") or []
     if other:
         ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg: +{u['more_lines']}"

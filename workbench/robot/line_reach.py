@@ -84,6 +84,42 @@ class LineReach:
         return self.reach.sum(axis=0)
 
 
+@dataclass(frozen=True, eq=False)
+class ReachMap:
+    """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
+    and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
+    ``score`` (nr, nv, nu): the fraction of the area the reachable lines scan, NaN where the part
+    does not fit on the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
+
+    u_mm: np.ndarray
+    v_mm: np.ndarray
+    rz_deg: np.ndarray
+    score: np.ndarray
+    T_base_table: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("u_mm", "v_mm", "rz_deg", "score", "T_base_table"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def best(self) -> np.ndarray:
+        """(nv, nu) the best score over the rotations (NaN where no rotation fits)."""
+        s = self.score
+        fits = np.isfinite(s).any(axis=0)
+        return np.where(fits, np.nanmax(np.where(np.isfinite(s), s, -1.0), axis=0), np.nan)
+
+    def points(self) -> np.ndarray:
+        """(k, 3) x, y (mm, base frame) and best score of every grid point where the part fits."""
+        uu, vv = np.meshgrid(self.u_mm, self.v_mm)
+        best = self.best
+        keep = np.isfinite(best)
+        p = np.stack([uu[keep], vv[keep], np.zeros(keep.sum()), np.ones(keep.sum())], axis=1)
+        xy = (p @ self.T_base_table.T)[:, :2]
+        return np.column_stack([xy, best[keep]])
+
+
 def line_reach(Ts: np.ndarray, keys: list, variants: list[Samples], cell: Cell, robot: RobotModel,
                check: Callable[[], None]) -> LineReach:  # fmt: skip
     """The closed-form reach (and no tool point in the table) of every line at every grid placement

@@ -27,7 +27,12 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    its collision score is within ``start_margin`` of the best run's: the choice is a placement that
    exports every line if one does, then the most area scanned by the lines exported (many lines on
    walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
-5. Every line the choice leaves out gets its verdict (``report()["lines"]``): runs at another
+5. Further set-ups (:func:`~workbench.robot.setups.more_setups`, up to ``max_setups`` in all): the
+   part moved to the placement found to run most of the lines still left out (the lines found free
+   there, and each round ``setup_probes`` grid placements tested on those lines), the robot stages
+   run there on only those lines, what they export kept; until no placement found runs a line still
+   left, or the time budget (the whole search's) would run out.
+6. Every line the set-ups leave out gets its verdict (``report()["lines"]``): runs at another
    placement (with the further set-ups that would run them), no placement on the table can run it
    (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
 
@@ -49,6 +54,7 @@ from workbench.robot.cell import Cell, placement_from_string
 from workbench.robot.errors import CellError, RobotCancelled
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.line_reach import (
+    ReachMap,
     explore,
     line_reach,
     line_verdicts,
@@ -68,7 +74,15 @@ from workbench.robot.reach import (
     table_grid,
     yaw_deg,
 )
-from workbench.robot.setups import exported_lines
+from workbench.robot.setups import (
+    SetUp,
+    exported_lines,
+    more_setups,
+    proposer,
+    setup_label,
+    setups_record,
+    union_counts,
+)
 
 #: progress(fraction in [0, 1], what is being done)
 Progress = Callable[[float, str], None]
@@ -88,6 +102,8 @@ class PlacementSettings:
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
+    max_setups: int = 4  # set-ups at most (the chosen placement and the part moved for the lines it leaves out)
+    setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +141,7 @@ class PlacementCandidate:
     @property
     def label(self) -> str:
         """``x 1600, y 0 mm, rotated 90 deg``."""
-        return f"x {self.x_mm:.0f}, y {self.y_mm:.0f} mm, rotated {self.rz_deg:g} deg"
+        return setup_label(self.x_mm, self.y_mm, self.rz_deg)
 
     def as_dict(self) -> dict:
         """JSON-ready record (mm, deg, s)."""
@@ -143,47 +159,12 @@ class PlacementCandidate:
 
 
 @dataclass(frozen=True, eq=False)
-class ReachMap:
-    """Reach score over the table (as ROS-Industrial's REACH shows it): the grid axes ``u_mm`` (nu,)
-    and ``v_mm`` (nv,) in the table frame (centre at 0), the rotations ``rz_deg`` (nr,), and
-    ``score`` (nr, nv, nu): the fraction of the area the reachable lines scan, NaN where the part
-    does not fit on the table. ``T_base_table`` (4, 4) places the grid in the base frame."""
-
-    u_mm: np.ndarray
-    v_mm: np.ndarray
-    rz_deg: np.ndarray
-    score: np.ndarray
-    T_base_table: np.ndarray
-
-    def __post_init__(self) -> None:
-        for name in ("u_mm", "v_mm", "rz_deg", "score", "T_base_table"):
-            a = np.array(getattr(self, name), dtype=float)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
-
-    @property
-    def best(self) -> np.ndarray:
-        """(nv, nu) the best score over the rotations (NaN where no rotation fits)."""
-        s = self.score
-        fits = np.isfinite(s).any(axis=0)
-        return np.where(fits, np.nanmax(np.where(np.isfinite(s), s, -1.0), axis=0), np.nan)
-
-    def points(self) -> np.ndarray:
-        """(k, 3) x, y (mm, base frame) and best score of every grid point where the part fits."""
-        uu, vv = np.meshgrid(self.u_mm, self.v_mm)
-        best = self.best
-        keep = np.isfinite(best)
-        p = np.stack([uu[keep], vv[keep], np.zeros(keep.sum()), np.ones(keep.sum())], axis=1)
-        xy = (p @ self.T_base_table.T)[:, :2]
-        return np.column_stack([xy, best[keep]])
-
-
-@dataclass(frozen=True, eq=False)
 class PlacementResult:
     """The search's outcome: the chosen ``T_base_part`` (4, 4 mm) and its robot ``program``, every
     candidate tried (``candidates[chosen]`` is the choice, ``candidates[0]`` the start placement),
     the ``reason`` in words, the ``reach_map``, whether a search ran (``searched``: False when the
-    start placement was kept as complete), and times/counts in ``stats``."""
+    start placement was kept as complete), times/counts in ``stats``, and the ``setups`` (set-up 1:
+    ``program`` at ``T_base_part``; further ones run the lines it leaves out, the part moved)."""
 
     T_base_part: np.ndarray
     program: RobotProgram
@@ -193,11 +174,14 @@ class PlacementResult:
     reach_map: ReachMap | None
     searched: bool
     stats: dict
+    setups: tuple[SetUp, ...] = ()
 
     def __post_init__(self) -> None:
         T = np.array(self.T_base_part, dtype=float)
         T.setflags(write=False)
         object.__setattr__(self, "T_base_part", T)
+        if not self.setups:
+            object.__setattr__(self, "setups", (SetUp(1, self.program, self.choice.label, "the chosen placement"),))
 
     @property
     def choice(self) -> PlacementCandidate:
@@ -229,6 +213,7 @@ class PlacementResult:
             "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
             "added_s": round(self.added_s, 3),
             **({"lines": self.stats["lines"]} if "lines" in self.stats else {}),
+            "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
         }  # fmt: skip
 
 
@@ -504,17 +489,34 @@ def auto_place(
         latest.setdefault(c.key, c)
     candidates = list(latest.values())
     table_top = float(cell.T_base_table[2, 3] + cell.table_size_mm[2] / 2.0)
+    setups = (SetUp(1, programs[id(chosen_c)], chosen_c.label, "the chosen placement"),)
+    if world is not None and s.max_setups > 1 and len(setups[0].lines) < smp.n_lines:  # 5: further set-ups
+        say(0.96, "placement: further set-ups (the part moved) for the lines left out")
+        for k, done in exported_at.items():  # what the robot stage runs exported is free there
+            note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))
+        propose = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
+                           s.setup_probes, check)  # fmt: skip
+        setups, setup_stats = more_setups(
+            setups[0], smp.keys, propose,
+            lambda T, lines: run_robot_stages(plan, cell, robot, T_base_part=T, options=options, cancelled=stop,
+                                              only_lines=lines),
+            s.max_setups, lambda: s.time_budget_s - (time.perf_counter() - t0))  # fmt: skip
+        stats.update(setup_stats)
+    done_any = set().union(*(u.lines for u in setups))
+    exported_any |= done_any
     verdicts = None  # no verdict when the part meets the table at every placement of the grid
     if world is not None:
-        verdicts = line_verdicts(plan, smp, lr, exported_at[chosen_c.key], chosen_c.key, exported_at,
-                                 chosen_c.T_base_part, table_top)  # fmt: skip
+        verdicts = line_verdicts(plan, smp, lr, done_any, chosen_c.key, exported_at, chosen_c.T_base_part, table_top)
     stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
     if verdicts is not None:
         stats["lines"] = verdicts
     say(1.0, f"placement: {chosen_c.label}")
     reason = _reason(chosen_c, runs, start_c, len(candidates), verdicts)
+    if len(setups) > 1:
+        reason += (f"; with {len(setups) - 1} further set-up(s) (the part moved between programs) "
+                   f"{len(done_any)} of {smp.n_lines} scan lines are exported")  # fmt: skip
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
-                           candidates.index(chosen_c), reason, reach_map, True, stats)  # fmt: skip
+                           candidates.index(chosen_c), reason, reach_map, True, stats, setups)  # fmt: skip
 
 
 def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"
@@ -545,9 +547,11 @@ def user_placement_record(T_base_part: np.ndarray) -> dict:
 
 
 def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel | None = None,
-               settings: PlacementSettings | None = None) -> tuple[RobotProgram, dict]:  # fmt: skip
-    """The robot program at the placement asked for (``workbench plan --placement``) and the
-    plan.json record of where the part is and why.
+               settings: PlacementSettings | None = None) -> tuple[RobotProgram, dict, tuple[SetUp, ...]]:  # fmt: skip
+    """The robot program at the placement asked for (``workbench plan --placement``), the
+    plan.json record of where the part is and why, and the set-ups (set-up 1 is that program; the
+    automatic placement adds further ones, the part moved, for the lines it leaves out; a placement
+    given by the user is one set-up).
 
     ``None``: the cell's placement when its program exports every scan line, else the automatic
     placement; ``"auto"``: the automatic placement (searched even when the cell's placement is
@@ -561,7 +565,7 @@ def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel 
     if placement is None or placement.strip().lower() == "auto":
         s = dataclasses.replace(s, keep_complete_start=placement is None)
         result = auto_place(plan, cell, robot, settings=s)
-        return result.program, result.report()
+        return result.program, result.report(), result.setups
     T = placement_from_string(placement)
     program = run_robot_stages(plan, cell, robot, T_base_part=T)
     record = user_placement_record(T)
@@ -570,4 +574,4 @@ def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel 
         result = auto_place(plan, cell, robot, settings=s, start=T, start_program=program)
         record["advice"] = advice(program, result)
         record["automatic"] = result.report()
-    return program, record
+    return program, record, (SetUp(1, program, setup_label(T[0, 3], T[1, 3], yaw_deg(T)), "given by the user"),)

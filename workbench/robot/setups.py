@@ -8,11 +8,18 @@ out, with the operator moving the part between them. Set-up 1 is the chosen plac
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.robot.cell import Cell
+from workbench.robot.errors import CellError, RobotError
+from workbench.robot.kinematics import RobotModel
+from workbench.robot.line_reach import LineReach, note_free
 from workbench.robot.program import RobotProgram
+from workbench.robot.reach import Samples, free_lines, yaw_deg
 
 
 @dataclass(frozen=True)
@@ -50,3 +57,132 @@ def exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
                                                   program.line[scan & ~program.exported], strict=True)}  # fmt: skip
     every = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)}
     return every - left_out
+
+
+#: (4, 4) T_base_part of a placement and the scan lines (layer, line) to run there -> its program.
+RunAt = Callable[[np.ndarray, frozenset], RobotProgram]
+#: lines still left (L,) bool -> {placement key (x, y, rz): (T_base_part (4, 4), lines (L,) bool it runs)}.
+Propose = Callable[[np.ndarray], dict]
+
+
+def setup_label(x_mm: float, y_mm: float, rz_deg: float) -> str:
+    """``x 1600, y 0 mm, rotated 90 deg``: where the part is, for people."""
+    return f"x {x_mm:.0f}, y {y_mm:.0f} mm, rotated {rz_deg:g} deg"
+
+
+def more_setups(
+    first: SetUp,
+    keys: Sequence[tuple[int, int]],
+    propose: Propose,
+    run_at: RunAt,
+    limit: int,
+    time_left: Callable[[], float],
+) -> tuple[tuple[SetUp, ...], dict]:
+    """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
+
+    ``keys`` (L,) the (layer, line) of every scan line. Each round ``propose(left)`` names
+    placements (key (x mm, y mm, rz deg) -> ``T_base_part`` (4, 4) and the lines (L,) bool found
+    to run there) for the lines still left (``left`` (L,) bool); the one that runs most of them
+    (not tried before) gets the robot stages on only those lines (``run_at``), and what they export
+    is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
+    included), or when the next run is expected to take longer than ``time_left()`` (s; from the
+    seconds per line of the runs so far). Returns the set-ups (disjoint lines, numbered from 1) and
+    stats (runs, seconds, why it stopped).
+    """
+    setups = [first]
+    index = {k: i for i, k in enumerate(keys)}
+    left = np.array([k not in first.lines for k in keys], dtype=bool)
+    tried = [first.T_base_part]
+    per_line_s = float(first.program.stats.get("total_s", 0.0)) / max(int(first.program.counts["lines"]), 1)
+    stats: dict = {"setup_runs": 0, "setup_s": 0.0, "stopped": "no line left that a placement found runs"}
+    while left.any():
+        if len(setups) >= limit:
+            stats["stopped"] = f"the limit of {limit} set-ups"
+            break
+        options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
+                   if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
+        key = max(options, key=lambda k: (int(options[k][1].sum()), k), default=None)
+        if key is None or not options[key][1].any():
+            break
+        T, runs = options[key]
+        wanted = frozenset(keys[i] for i in np.flatnonzero(runs))
+        expect = per_line_s * len(wanted)
+        if expect > time_left():
+            stats["stopped"] = (f"the search's time budget (the next set-up, {len(wanted)} lines, would take about "
+                                f"{expect:.1f} s, {max(time_left(), 0.0):.1f} s left)")  # fmt: skip
+            break
+        tried.append(T)
+        t = time.perf_counter()
+        program = run_at(T, wanted)
+        took = time.perf_counter() - t
+        stats["setup_runs"] += 1
+        stats["setup_s"] += took
+        per_line_s = took / max(len(wanted), 1)
+        got = exported_lines(program)
+        if not got <= wanted:
+            raise RobotError(f"a set-up run exported {len(got - wanted)} scan lines it was not asked to run "
+                             "(run_robot_stages only_lines)")  # fmt: skip
+        if not got:
+            continue
+        setups.append(SetUp(len(setups) + 1, program, setup_label(*key),
+                            f"runs {len(got)} scan lines the set-up(s) before it cannot"))  # fmt: skip
+        left[[index[k] for k in got]] = False
+    return tuple(setups), stats
+
+
+def union_counts(setups: Sequence[SetUp]) -> dict:
+    """Lines and scan poses of the plan (set-up 1 has every line) and how many some set-up exports."""
+    first = setups[0].program
+    lines = set().union(*(s.lines for s in setups))
+    scan_exported = sum(int((s.program.exported & (s.program.trigger == 1) & (s.program.path_index >= 0)).sum())
+                        for s in setups)  # fmt: skip
+    scan = int(((first.trigger == 1) & (first.path_index >= 0)).sum())
+    return {"setups": len(setups), "lines": int(first.counts["lines"]), "lines_exported": len(lines),
+            "scan_poses": scan, "scan_poses_exported": scan_exported}  # fmt: skip
+
+
+def setups_record(setups: Sequence[SetUp]) -> list[dict]:
+    """plan.json ``placement.setups``: per set-up its number, where (mm, deg), ``T_base_part``, the
+    lines it runs, their count, its cycle (s) and why."""
+    out = []
+    for s in setups:
+        T, rz = s.T_base_part, yaw_deg(s.T_base_part)
+        out.append({
+            "number": s.number, "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
+            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(float(rz), 3), "label": s.label,
+            "T_base_part": np.round(T, 6).tolist(),
+            "lines": [list(k) for k in sorted(s.lines)], "lines_count": len(s.lines),
+            "cycle_s": round(float(s.program.timing["cycle_s"]), 3), "reason": s.reason,
+        })  # fmt: skip
+    return out
+
+
+def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], variants: list[Samples], cell: Cell,
+             robot: RobotModel, world, probes: int, check: Callable[[], None]) -> Propose:  # fmt: skip
+    """The ``propose`` of :func:`more_setups` from what the placement search learnt: the lines found
+    free at each placement (``lr.free_sets``, robot stage runs included), and each round the
+    ``probes`` grid placements with the most lines still left in reach (closed form) tested on
+    those lines (sample collisions, every standoff variant; :func:`~workbench.robot.reach.free_lines`).
+    ``Ts`` (C, 4, 4) are the grid placements (``lr.keys``); ``poses`` maps placement keys outside the
+    grid (robot stage runs) to their ``T_base_part``."""
+    probed: set[tuple] = set()
+
+    def pose(key: tuple) -> np.ndarray | None:
+        return poses.get(key) if key not in lr.row else Ts[lr.row[key]]
+
+    def propose(left: np.ndarray) -> dict:
+        gain = lr.reach[:, left].sum(axis=1)
+        for c in [c for c in np.argsort(-gain, kind="stable") if gain[c] > 0 and lr.keys[c] not in probed][:probes]:
+            check()
+            probed.add(lr.keys[c])
+            ask, ok = left & lr.reach[c], np.zeros(len(left), dtype=bool)
+            try:
+                for v in variants:
+                    if (ask & ~ok).any():
+                        ok |= free_lines(Ts[c], v, cell, robot, world, only=ask & ~ok)[0]
+            except CellError:  # the part meets the table or a fixture there
+                continue
+            note_free(lr, lr.keys[c], ok, ask)
+        return {k: (pose(k), runs) for k, runs in lr.free_sets.items() if pose(k) is not None}
+
+    return propose

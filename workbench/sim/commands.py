@@ -160,6 +160,13 @@ def simulate_dir(args: argparse.Namespace) -> dict:
     t = time.perf_counter()
     cov = measure_coverage(plan, scan, program, caster=caster, seed=getattr(args, "seed", 0))
     times["coverage_s"] = time.perf_counter() - t
+    setups = None
+    if len(folder.setups) > 1:  # the part moved between set-ups: each at its placement, coverage of them all
+        from workbench.sim.setups import simulate_setups
+
+        t = time.perf_counter()
+        cov, setups = simulate_setups(plan, folder.setups, scan, cov, caster, scanner, seed=getattr(args, "seed", 0))
+        times["setups_s"] = time.perf_counter() - t
     dev = None
     if not getattr(args, "no_deviation", False) and len(cloud):
         t = time.perf_counter()
@@ -211,6 +218,7 @@ def simulate_dir(args: argparse.Namespace) -> dict:
             "bounds_mm": np.round([cloud.points.min(axis=0), cloud.points.max(axis=0)], 3).tolist() if len(cloud) else None,
         },
         "coverage": cov.as_dict(),
+        **({"setups": setups} if setups is not None else {}),
         "deviation": {**dev.as_dict(), "map_file": "deviation.ply" if map_written else None} if dev is not None else None,
         "program": {"poses": len(program), "exported": int(program.exported.sum()),
                     "lines": int(program.counts["lines"]), "lines_exported": int(program.counts["lines_exported"]),
@@ -237,6 +245,11 @@ def simulation_summary(result: dict) -> list[str]:
     if un:
         lines.append(f"unmeasured: {', '.join(f'{k} {v:.1f} mm^2' for k, v in un.items())} "
                      f"({cov['unmeasured_facet_count']} facets)")  # fmt: skip
+    if result.get("setups"):
+        lines[1] = f"coverage of all {len(result['setups'])} set-ups together (part frame) " + lines[1][len("coverage "):]
+        lines += [f"  set-up {u['number']} ({u['label']}): {u['lines_count']} scan lines, {u['profiles']} profiles, "
+                  f"coverage {100 * u['coverage']:.2f}% alone" for u in result["setups"]]  # fmt: skip
+        lines.append("the cloud (scan.ply), deviation and timed run are set-up 1's, in its robot base frame")
     lines.append(f"assembly by forward kinematics vs planned poses: {pts['fk_vs_planned_max_mm']:.2g} mm at most")
     dev = result.get("deviation")
     if dev:
