@@ -3,7 +3,8 @@ and move types, and how a layer, line or pose is named in the reports."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Collection
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,13 +19,32 @@ MOVE_SCAN, MOVE_LINEAR, MOVE_JOINT = "S", "L", "J"
 @dataclass
 class Block:
     """One layer's run of the path (plan pose indices): the transit poses before it, the approach,
-    the scan lines (each an (m,) index array, in run order) and the retract."""
+    the scan lines (each an (m,) index array, in run order) and the retract; ``numbers`` the
+    layer's line number (``ScanPath.line``) of each line (empty: 0, 1, ... in order)."""
 
     layer: int
     transit: list[int]
     approach: int | None
     lines: list[np.ndarray]
     retract: int | None
+    numbers: list[int] = field(default_factory=list)
+
+    def number(self, t: int) -> int:
+        """The layer's line number of line t of the block."""
+        return int(self.numbers[t]) if self.numbers else t
+
+    def subset(self, keep: Collection[int]) -> Block:
+        """The block with only the lines numbered in ``keep``: the approach stays with the first
+        line, the retract with the last; the transits stay (the caller chooses them)."""
+        ts = [t for t in range(len(self.lines)) if self.number(t) in keep]
+        return Block(
+            layer=self.layer,
+            transit=list(self.transit),
+            approach=self.approach if 0 in ts else None,
+            lines=[self.lines[t] for t in ts],
+            retract=self.retract if len(self.lines) - 1 in ts else None,
+            numbers=[self.number(t) for t in ts],
+        )
 
     def unit(self, t: int) -> np.ndarray:
         """Plan indices of line t with the approach (first line) and the retract (last line)."""
@@ -56,6 +76,7 @@ def layer_blocks(path) -> list[Block]:
         scan = idx[k == SCAN]
         _, first = np.unique(line[scan], return_index=True)
         lines = [scan[line[scan] == line[scan[f]]] for f in sorted(first)]
+        numbers = [int(line[scan[f]]) for f in sorted(first)]
         app = idx[k == APPROACH]
         ret = idx[k == RETRACT]
         blocks.append(
@@ -65,6 +86,7 @@ def layer_blocks(path) -> list[Block]:
                 approach=int(app[0]) if len(app) else None,
                 lines=lines,
                 retract=int(ret[-1]) if len(ret) else None,
+                numbers=numbers,
             )
         )
         start = end

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -88,10 +88,10 @@ from workbench.robot.occlusion import occluded_lines
 from workbench.robot.options import RobotOptions
 from workbench.robot.problems import pair_text, reason_text
 from workbench.robot.repairs import LayerRepairs
-from workbench.robot.runin import RunIns, run_in_length_mm, with_run_ins
+from workbench.robot.runin import RunIns, run_in_length_mm, solve_runs, with_run_ins
 from workbench.robot.solver import PoseSolver, PoseTable
 from workbench.robot.timing import cycle_times, move_time_s, scan_speed_warning, time_breakdown, timing_report
-from workbench.robot.transits import Moves, plan_moves, solve_transits
+from workbench.robot.transits import Moves, plan_moves, solve_transits, transit_owner
 
 __all__ = [
     "APPROACH",
@@ -153,6 +153,9 @@ class RobotProgram:
         q_home: (6,) rad, the home the program starts from and returns to (RAPID ``jHome``).
         run_in_mm: the planned run-in / run-out length (mm; 0: none).
         trigger_lag_ms: the scanner's trigger lag (the cell's), made up for by the RAPID trigger distances.
+        skipped: (n,) the pose is not run here (its line is not in ``only_lines`` of
+            :func:`run_robot_stages`): never solved (q NaN, not reachable), never exported, not a problem.
+        skipped_lines: the lines not run here as records (region, layer, line, poses, reason).
     """
 
     path_index: np.ndarray
@@ -200,15 +203,19 @@ class RobotProgram:
     run: np.ndarray | None = None
     run_in_mm: float = 0.0
     trigger_lag_ms: float = 0.0
+    skipped: np.ndarray | None = None
+    skipped_lines: tuple[dict, ...] = ()
 
     def __post_init__(self) -> None:
         if self.run is None:
             object.__setattr__(self, "run", np.zeros(len(self.kind), dtype=np.int64))
+        if self.skipped is None:
+            object.__setattr__(self, "skipped", np.zeros(len(self.kind), dtype=bool))
         for name in (
             "path_index", "kind", "layer", "line", "T_part_scanner", "q", "reachable", "in_collision",
             "motion_collision", "near_singular", "near_limit", "jump", "confdata", "speed_mm_s",
             "trigger", "move", "flipped", "standoff_delta_mm", "exported", "occluded", "T_base_part",
-            "T_flange_scanner", "T_flange_housing", "run",
+            "T_flange_scanner", "T_flange_housing", "run", "skipped",
         ):  # fmt: skip
             getattr(self, name).setflags(write=False)
 
@@ -218,8 +225,9 @@ class RobotProgram:
 
     @property
     def reachable_fraction(self) -> float:
-        """Share of the program's poses with an IK solution (1.0 for an empty program)."""
-        return float(self.reachable.mean()) if len(self.reachable) else 1.0
+        """Share of the program's poses run here with an IK solution (1.0 when none is run)."""
+        run = ~self.skipped
+        return float(self.reachable[run].mean()) if run.any() else 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,11 +313,11 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
                 reason += f" ({tried[int(u[0])]})"
             L = tb.layers[b.layer]
             records.append(
-                {"region": L.region, "layer": L.index, "line": t, "poses": int(len(u)),
+                {"region": L.region, "layer": L.index, "line": b.number(t), "poses": int(len(u)),
                  "unreachable": int(un.sum()), "colliding": int(co.sum()), "jumps": int(ju.sum()),
                  "occluded": (k, t) in occluded, "reason": reason, "exported": False}
             )  # fmt: skip
-            texts.append(f"{where(tb.layers, b.layer, t)}: {reason}; line left out of the program")
+            texts.append(f"{where(tb.layers, b.layer, b.number(t))}: {reason}; line left out of the program")
     for b in blocks:
         for i in b.transit:
             if not tb.ok[i] or tb.coll[i]:
@@ -319,9 +327,11 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
 
 
 def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs, runs: RunIns,
-              no_run: np.ndarray, run_updates: list[str]) -> RobotProgram:  # fmt: skip
+              no_run: np.ndarray, run_updates: list[str], skipped: np.ndarray,
+              skipped_lines: tuple[dict, ...]) -> RobotProgram:  # fmt: skip
     """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
-    ``no_run`` (P,) marks run poses shortened to nothing (never exported)."""
+    ``no_run`` (P,) marks run poses shortened to nothing (never exported), ``skipped`` (P,) the
+    poses of the lines not run (``blocks`` hold only the lines run)."""
     plan, robot, opt, tb = solver.plan, solver.robot, solver.opt, table
     path, P = plan.path, tb.P
     bad_lines = _bad_lines(tb, blocks)
@@ -339,6 +349,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     n = len(rows)
     src = _column(rows, "source", np.int64)
     path_index = _column(rows, "path_index", np.int64)
+    skip_o = (path_index >= 0) & skipped[src]
     run_o = np.where(path_index >= 0, runs.run[np.maximum(path_index, 0)], 0)
     kind_o = np.where(path_index >= 0, path.kind[src], TRANSIT)
     trigger_o = (path_index >= 0) & (kind_o == SCAN) & (run_o == 0) & np.asarray(path.trigger)[src]
@@ -388,7 +399,8 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "plan_poses": int(np.count_nonzero(runs.origin >= 0)),
         "scan_poses": int(scan_mask.sum()),
         "reachable": int(ok.sum()),
-        "unreachable": int((~ok).sum()),
+        "unreachable": int((~ok & ~skip_o).sum()),
+        "skipped_poses": int(skip_o.sum()),
         "colliding_poses": int(coll.sum()),
         "colliding_moves": int(mcoll.sum()),
         "colliding": int(coll.sum() + mcoll.sum()),
@@ -401,6 +413,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         "jumps": int(jump.sum()),
         "lines": n_lines,
         "lines_exported": int(n_lines - len(bad_lines)),
+        "lines_skipped": int(len(skipped_lines)),
         "lines_occluded": int(len(occluded)),
         "lines_reversed": int(sum(bool(tb.flip[i]) for i in first_poses)),
         "lines_standoff_changed": int(sum(bool(tb.delta[i]) for i in first_poses)),
@@ -456,6 +469,8 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         run=run_o.astype(np.int64),
         run_in_mm=runs.length_mm,
         trigger_lag_ms=float(cell.trigger_lag_ms),
+        skipped=skip_o,
+        skipped_lines=skipped_lines,
     )
 
 
@@ -477,59 +492,36 @@ def _run_length_mm(plan: Plan, opt: RobotOptions) -> tuple[float, str | None]:
     )
 
 
-def _solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns) -> tuple[np.ndarray, list[str]]:
-    """Solve every run pose from its line's solved end (after the repairs, which never see them):
-    the scanner pose of the end moved along the line, IK followed out from the end's joints every
-    ``linear_step_mm``, each sample collision-checked; a run is cut back to its last sample that is
-    reachable, collision-free, in the end's configuration and without a joint step over
-    ``max_jump_deg`` (none: the pose is never exported). Returns ((P,) the runs cut to nothing, the
-    texts of what was cut)."""
-    tb, opt = table, solver.opt
-    no_run = np.zeros(tb.P, dtype=bool)
-    texts: list[str] = []
-    ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
+def _run_blocks(table: PoseTable, blocks: list[Block], runs: RunIns, only_lines: Collection[tuple[int, int]],
+                reason: str) -> tuple[list[Block], np.ndarray, tuple[dict, ...]]:  # fmt: skip
+    """The blocks with only the scan lines keyed (plan layer, line) in ``only_lines``, and the transit
+    poses into a layer run that belong to a pose run (:func:`~workbench.robot.transits.transit_owner`); the (P,) mask
+    of the poses left out, and a record (region, layer, line, poses, reason) per line left out."""
+    try:
+        keep = {(int(k[0]), int(k[1])) for k in only_lines}
+    except (TypeError, ValueError, IndexError) as exc:
+        raise RobotError(f"only_lines must hold (layer, line) pairs of integers: {exc}") from None
+    every = {(b.layer, b.number(t)) for b in blocks for t in range(len(b.lines))}
+    unknown = sorted(keep - every)
+    if unknown:
+        raise RobotError(f"only_lines names scan lines the plan does not have (layer, line): {unknown[:5]}"
+                         f"{' ...' if len(unknown) > 5 else ''}; use the keys of the plan's scan path")  # fmt: skip
+    subs = [b.subset({t for L, t in keep if L == b.layer}) for b in blocks]
+    run_poses = {int(i) for sb in subs for i in sb.body()}
+    for k, (b, sb) in enumerate(zip(blocks, subs, strict=True)):
+        owners = [transit_owner(table, blocks, k, j) for j in range(len(b.transit))]
+        sb.transit = [i for i, o in zip(b.transit, owners, strict=True) if sb.lines and o in run_poses | {None}]
+    skipped = np.ones(table.P, dtype=bool)
+    skipped[[int(i) for i in run_poses] + [i for sb in subs for i in sb.transit]] = False
+    records = []
     for b in blocks:
-        for t, idx in enumerate(b.lines):
-            for r in idx[runs.run[idx] != 0]:
-                s = int(runs.scan_of[r])
-                tb.flip[r], tb.delta[r] = tb.flip[s], tb.delta[s]
-                u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
-                u /= max(float(np.linalg.norm(u)), 1e-12)
-                kept = 0.0
-                if tb.ok[s] and not tb.coll[s]:
-                    n = max(1, math.ceil(runs.length_mm / opt.linear_step_mm))
-                    f = np.arange(1, n + 1) / n * runs.length_mm
-                    T = np.repeat(tb.T[s][None], n, axis=0)
-                    T[:, :3, 3] += f[:, None] * u
-                    ik = solver.ik(T, tb.q[s])
-                    good = ik.ok.copy()
-                    Q = np.concatenate([tb.q[s][None], np.nan_to_num(ik.q)])
-                    good &= np.degrees(np.max(np.abs(np.diff(Q, axis=0)), axis=1)) <= opt.max_jump_deg
-                    cfx = solver.cfx(Q)
-                    if cfx is not None:
-                        good &= cfx[1:] == cfx[0]
-                    m = int(np.argmin(good)) if not good.all() else n  # the samples before the first bad one
-                    if m:
-                        hit = solver.check(ik.q[:m]).in_collision
-                        m = int(np.argmax(hit)) if hit.any() else m
-                    if m:
-                        kept = float(f[m - 1])
-                        tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
-                if not kept:  # none: the pose takes its scan pose's solution and state, never exported
-                    tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
-                    no_run[r] = True
-                tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
-                tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
-                tb.jump[r] = False
-                if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
-                    name = "run-in" if runs.run[r] < 0 else "run-out"
-                    note = "" if kept >= ramp else (
-                        f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
-                    )
-                    texts.append(f"{where(tb.layers, b.layer, t)}: {name} shortened from {runs.length_mm:.1f} to "
-                                 f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
-                                 f"{note}")  # fmt: skip
-    return no_run, texts
+        L = table.layers[b.layer]
+        for t, ln in enumerate(b.lines):
+            if (b.layer, b.number(t)) not in keep:
+                records.append({"region": L.region, "layer": L.index, "line": b.number(t),
+                                "poses": int(np.count_nonzero(runs.run[ln] == 0)), "reason": reason,
+                                "exported": False})  # fmt: skip
+    return subs, skipped, tuple(records)
 
 
 # ------------------------------------------------------------------------------------ public API
@@ -543,6 +535,8 @@ def run_robot_stages(
     options: RobotOptions | None = None,
     cancelled: Callable[[], bool] | None = None,
     progress: Progress = no_progress,
+    only_lines: Collection[tuple[int, int]] | None = None,
+    skip_reason: str = "run in another set-up",
 ) -> RobotProgram:
     """IK, collision checks with path repairs, and timing of ``plan`` in ``cell``.
 
@@ -551,6 +545,10 @@ def run_robot_stages(
     colliding poses never raise: they are flagged per pose and reported per line. ``cancelled``
     is polled between lines; when it returns True the stages stop with :class:`RobotCancelled`.
     ``progress(fraction, label)`` hears how far they are (:mod:`workbench.progress`).
+    ``only_lines``: the (plan layer, line) keys (as ``ScanPath.layer`` / ``.line``) of the scan
+    lines to run; the others are not solved at all (``RobotProgram.skipped``, ``skipped_lines``
+    with ``skip_reason``), never exported, not counted as problems, and the moves join only the
+    lines run. None: every line.
     """
     t0 = time.perf_counter()
     robot = robot if robot is not None else RobotModel.from_cell(cell)
@@ -565,12 +563,15 @@ def run_robot_stages(
     table = PoseTable(plan_x)
     repairs = LayerRepairs(solver, table, cancelled, progress)
     blocks = layer_blocks(plan_x.path)
+    skipped, skipped_lines = np.zeros(table.P, dtype=bool), ()
+    if only_lines is not None:
+        blocks, skipped, skipped_lines = _run_blocks(table, blocks, runs, only_lines, skip_reason)
     # the lines without their runs through the repairs (a run never changes how its line is solved)
     repairs.solve_blocks([replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks])
-    no_run, run_updates = _solve_runs(solver, table, blocks, runs)
+    no_run, run_updates = solve_runs(solver, table, blocks, runs)
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
-    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates)
+    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates, skipped, skipped_lines)
     if run_warning is not None:
         program = replace(program, warnings=(*program.warnings, run_warning))
     program.stats["total_s"] = time.perf_counter() - t0

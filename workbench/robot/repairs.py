@@ -158,7 +158,7 @@ class LayerRepairs:
                 if not changes:
                     changes.append("joints re-seeded from another arm configuration")
                 self.updates.append(
-                    f"{where(tb.layers, b.layer, t)}: {' and '.join(changes)} to avoid "
+                    f"{where(tb.layers, b.layer, b.number(t))}: {' and '.join(changes)} to avoid "
                     f"{current.problem_text(self.opt.max_jump_deg)}"
                 )
                 return

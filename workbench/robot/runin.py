@@ -9,18 +9,22 @@ so the program and the simulation accelerate on the same stretch.
 
 The run poses are scan poses of their line (kind ``scan``, trigger off) in an extended plan path,
 so the robot stages solve, check and repair them like every other pose of the line
-(:func:`with_run_ins`); one that stays unreachable or in collision is shortened
-(:mod:`workbench.robot.program`).
+(:func:`with_run_ins`); one that stays unreachable or in collision is shortened (:func:`solve_runs`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from workbench.plan.path import KINDS, ScanPath
+from workbench.robot.blocks import Block, where
+
+if TYPE_CHECKING:  # the solver imports the options, which import this module
+    from workbench.robot.solver import PoseSolver, PoseTable
 
 __all__ = [
     "PATH_ACCEL_MM_S2",
@@ -31,6 +35,7 @@ __all__ = [
     "RunIns",
     "SpeedRamp",
     "run_in_length_mm",
+    "solve_runs",
     "with_run_ins",
 ]
 
@@ -182,3 +187,58 @@ def with_run_ins(path: ScanPath, length_mm: float) -> RunIns:
     for a in (origin, run_a, scan_of_new):
         a.setflags(write=False)
     return RunIns(new, origin, run_a, scan_of_new, float(length_mm))
+
+
+def solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: RunIns) -> tuple[np.ndarray, list[str]]:
+    """Solve every run pose from its line's solved end (after the repairs, which never see them):
+    the scanner pose of the end moved along the line, IK followed out from the end's joints every
+    ``linear_step_mm``, each sample collision-checked; a run is cut back to its last sample that is
+    reachable, collision-free, in the end's configuration and without a joint step over
+    ``max_jump_deg`` (none: the pose is never exported). Returns ((P,) the runs cut to nothing, the
+    texts of what was cut)."""
+    tb, opt = table, solver.opt
+    no_run = np.zeros(tb.P, dtype=bool)
+    texts: list[str] = []
+    ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
+    for b in blocks:
+        for t, idx in enumerate(b.lines):
+            for r in idx[runs.run[idx] != 0]:
+                s = int(runs.scan_of[r])
+                tb.flip[r], tb.delta[r] = tb.flip[s], tb.delta[s]
+                u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
+                u /= max(float(np.linalg.norm(u)), 1e-12)
+                kept = 0.0
+                if tb.ok[s] and not tb.coll[s]:
+                    n = max(1, math.ceil(runs.length_mm / opt.linear_step_mm))
+                    f = np.arange(1, n + 1) / n * runs.length_mm
+                    T = np.repeat(tb.T[s][None], n, axis=0)
+                    T[:, :3, 3] += f[:, None] * u
+                    ik = solver.ik(T, tb.q[s])
+                    good = ik.ok.copy()
+                    Q = np.concatenate([tb.q[s][None], np.nan_to_num(ik.q)])
+                    good &= np.degrees(np.max(np.abs(np.diff(Q, axis=0)), axis=1)) <= opt.max_jump_deg
+                    cfx = solver.cfx(Q)
+                    if cfx is not None:
+                        good &= cfx[1:] == cfx[0]
+                    m = int(np.argmin(good)) if not good.all() else n  # the samples before the first bad one
+                    if m:
+                        hit = solver.check(ik.q[:m]).in_collision
+                        m = int(np.argmax(hit)) if hit.any() else m
+                    if m:
+                        kept = float(f[m - 1])
+                        tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
+                if not kept:  # none: the pose takes its scan pose's solution and state, never exported
+                    tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
+                    no_run[r] = True
+                tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
+                tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
+                tb.jump[r] = False
+                if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
+                    name = "run-in" if runs.run[r] < 0 else "run-out"
+                    note = "" if kept >= ramp else (
+                        f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
+                    )
+                    texts.append(f"{where(tb.layers, b.layer, b.number(t))}: {name} shortened from {runs.length_mm:.1f} to "
+                                 f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
+                                 f"{note}")  # fmt: skip
+    return no_run, texts

@@ -28,27 +28,31 @@ from workbench.robot.problems import pair_text
 from workbench.robot.solver import RZ180, PoseSolver, PoseTable
 
 
+def transit_owner(table: PoseTable, blocks: list[Block], k: int, j: int) -> int | None:
+    """The plan pose transit pose ``j`` of block ``k`` belongs to: the previous block's retract it
+    rises from, else the approach (or first line pose) it descends to; None without either."""
+    tb, b = table, blocks[k]
+    i = b.transit[j]
+    prev = blocks[k - 1] if k > 0 else None
+    nxt = b.approach if b.approach is not None else (int(b.lines[0][0]) if b.lines else None)
+    # build_path: the rise above the previous retract (its orientation), then the descent above
+    # this approach; each follows its neighbour's update
+    if prev is not None and prev.retract is not None:
+        r = prev.retract
+        same_xy = np.allclose(tb.T_nom[i, :2, 3], tb.T_nom[r, :2, 3], atol=1e-6)
+        same_rot = rotation_angle_deg(tb.T_nom[i, :3, :3], tb.T_nom[r, :3, :3]) < 1e-6
+        if (j == 0 and len(b.transit) == 2) or (len(b.transit) != 2 and same_xy and same_rot):
+            return r
+    return nxt
+
+
 def solve_transits(solver: PoseSolver, table: PoseTable, blocks: list[Block]) -> None:
-    """Solve every transit pose into ``table``: moved and turned like the pose it belongs to (the
-    previous retract it rises from, else the approach it descends to), IK from that pose's joints."""
+    """Solve every transit pose into ``table``: moved and turned like the pose it belongs to
+    (:func:`transit_owner`), IK from that pose's joints."""
     tb = table
     for k, b in enumerate(blocks):
-        if not b.transit:
-            continue
-        prev = blocks[k - 1] if k > 0 else None
-        nxt = b.approach if b.approach is not None else (int(b.lines[0][0]) if b.lines else None)
         for j, i in enumerate(b.transit):
-            # build_path: the rise above the previous retract (its orientation), then the
-            # descent above this approach; each follows its neighbour's update
-            owner = None
-            if prev is not None and prev.retract is not None:
-                r = prev.retract
-                same_xy = np.allclose(tb.T_nom[i, :2, 3], tb.T_nom[r, :2, 3], atol=1e-6)
-                same_rot = rotation_angle_deg(tb.T_nom[i, :3, :3], tb.T_nom[r, :3, :3]) < 1e-6
-                if (j == 0 and len(b.transit) == 2) or (len(b.transit) != 2 and same_xy and same_rot):
-                    owner = r
-            if owner is None:
-                owner = nxt
+            owner = transit_owner(tb, blocks, k, j)
             T = tb.T_nom[i].copy()
             if owner is not None:
                 if tb.flip[owner]:
