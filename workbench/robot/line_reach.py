@@ -25,11 +25,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from workbench.frames import make_pose, matrix_from_quat_wxyz
 from workbench.plan.pipeline import Plan
-from workbench.robot.blocks import where
+from workbench.robot.blocks import layer_blocks, where
 from workbench.robot.cell import Cell
 from workbench.robot.errors import CellError
 from workbench.robot.kinematics import RobotModel
+from workbench.robot.occlusion import line_views
 from workbench.robot.reach import Samples, free_lines, reach_matrices, subset, tool_blocked_lines, view_words
 
 
@@ -68,6 +70,8 @@ class LineReach:
     keys: list  # (C,) placement keys (x, y, rz) of the grid rows
     arm_any: np.ndarray  # (L,) in reach of the arm at some placement (the table aside)
     explore_s: float = 0.0
+    occluded: np.ndarray | None = None  # (L,) occluded by the part itself at every standoff (self_occluded)
+    occluded_why: tuple[str, ...] = ()  # (L,) its reason ("" when not occluded)
 
     def __post_init__(self) -> None:
         self.row = {k: i for i, k in enumerate(self.keys)}
@@ -137,6 +141,38 @@ def line_reach(Ts: np.ndarray, keys: list, variants: list[Samples], cell: Cell, 
                      list(keys), arm.any(axis=0))  # fmt: skip
 
 
+def self_occluded(plan: Plan, smp: Samples, variants: list[Samples], rays: int, min_seen: float
+                  ) -> tuple[np.ndarray, tuple[str, ...]]:  # fmt: skip
+    """(L,) lines the part itself occludes at every standoff of ``variants`` (every planned scan pose
+    of the line, shifted as the variant shifts its samples; the robot stages' occlusion test,
+    :mod:`~workbench.robot.occlusion`, without the table: in the part's own frame, so the same at
+    every placement), and the reason of each (at the planned standoff; "" when not occluded)."""
+    L = smp.n_lines
+    if L == 0 or min_seen <= 0:
+        return np.zeros(L, dtype=bool), ("",) * L
+    path = plan.path
+    T_nom = make_pose(matrix_from_quat_wxyz(path.quat_wxyz), path.positions)
+    units = [(b.layer, rows) for b in layer_blocks(path) for rows in b.lines]  # line_samples' order
+    occluded, why = np.ones(L, dtype=bool), [""] * L
+    for k, v in enumerate(variants):
+        shift = v.T[smp.starts, :3, 3] - smp.T[smp.starts, :3, 3]  # (L, 3)
+        ask = np.flatnonzero(occluded)
+        poses = []
+        for j in ask:
+            T = T_nom[units[j][1]].copy()
+            T[:, :3, 3] += shift[j]
+            poses.append(T)
+        views, _ = line_views(plan, poses, [units[j][0] for j in ask], None, rays)
+        for j, view in zip(ask, views, strict=True):
+            if view.seen_fraction >= min_seen:
+                occluded[j] = False
+            elif k == 0:
+                why[j] = view.reason(min_seen)
+        if not occluded.any():
+            break
+    return occluded, tuple(w if o else "" for w, o in zip(why, occluded, strict=True))
+
+
 def tool_blocked(variants: list[Samples], cell: Cell, world) -> np.ndarray:
     """(L,) the tool meets the part in every variant (:func:`~workbench.robot.reach.tool_blocked_lines`)."""
     return np.logical_and.reduce([tool_blocked_lines(v, cell, world) for v in variants])
@@ -163,6 +199,8 @@ def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, 
     while time.perf_counter() - t0 < budget_s:
         check()
         need = ~lr.free_any & lr.reach_any & ~lr.tool_blocked
+        if lr.occluded is not None:
+            need &= ~lr.occluded
         gain = (lr.reach[:, need]).sum(axis=1) * ~tested
         if not need.any() or gain.max() <= 0:
             break
@@ -225,6 +263,10 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
             rec["reason"] = (f"at every one of the {n_grid} placements on the table either out of the arm's reach or "
                              f"with the scanner or its bracket inside the table (both orientations, every standoff "
                              f"tried): {view_words(smp, i, T_base_part, table_top_mm)}")  # fmt: skip
+            no_place.append(rec)
+        elif lr.occluded is not None and lr.occluded[i]:
+            rec["reason"] = (f"the part itself hides the line from the scanner at every standoff tried (in the "
+                             f"part's own frame: the same at every placement): {lr.occluded_why[i]}")  # fmt: skip
             no_place.append(rec)
         elif lr.tool_blocked[i]:
             rec["reason"] = ("the scanner, its bracket or its cable meets the part in both scanner orientations "

@@ -23,7 +23,7 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    the lines these leave out are looked for at the other placements
    (:mod:`~workbench.robot.line_reach`: which lines any placement on the table runs, and why not).
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
-   ``time_budget_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
+   ``time_budget_s`` less ``setup_min_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
    its collision score is within ``start_margin`` of the best run's: the choice is a placement that
    exports every line if one does, then the most area scanned by the lines exported (many lines on
    walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
@@ -31,7 +31,9 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    part moved to the placement found to run most of the lines still left out (the lines found free
    there, and each round ``setup_probes`` grid placements tested on those lines), the robot stages
    run there on only those lines, what they export kept; until no placement found runs a line still
-   left, or the time budget (the whole search's) would run out.
+   left, or the time budget (the whole search's; at least ``setup_min_s``) would run out. Lines the
+   part itself hides from the scanner at every standoff (:func:`~workbench.robot.line_reach.self_occluded`)
+   are never tried: no placement can run them.
 6. Every line the set-ups leave out gets its verdict (``report()["lines"]``): runs at another
    placement (with the further set-ups that would run them), no placement on the table can run it
    (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
@@ -59,6 +61,7 @@ from workbench.robot.line_reach import (
     line_reach,
     line_verdicts,
     note_free,
+    self_occluded,
     standoff_variants,
     tool_blocked,
 )
@@ -104,6 +107,7 @@ class PlacementSettings:
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
     max_setups: int = 4  # set-ups at most (the chosen placement and the part moved for the lines it leaves out)
     setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
+    setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
 
 
 @dataclass(frozen=True, eq=False)
@@ -390,6 +394,8 @@ def auto_place(
     t1 = time.perf_counter()
     grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0).key for k, (*_, x, y, r) in enumerate(rows)]
     lr = line_reach(Ts, grid_keys, variants, cell, robot, check)
+    opt = options or RobotOptions()
+    lr.occluded, lr.occluded_why = self_occluded(plan, smp, variants, opt.occlusion_rays, opt.occlusion_min_seen)
     lines, poses = _fractions(lr.reach, smp)
     stats["reach_s"] = time.perf_counter() - t1
     stats["reach_poses_per_s"] = len(Ts) * len(smp.T) / max(stats["reach_s"], 1e-9)
@@ -443,7 +449,8 @@ def auto_place(
     stats["lines_free_any_sampled"] = int(lr.free_any.sum())
     scored.sort(key=lambda c: _cheap_key(c, start_c))
 
-    # 4: robot stages on the best, within the time budget
+    # 4: robot stages on the best, within the time budget (less what the further set-ups are kept)
+    budget_4 = s.time_budget_s - (s.setup_min_s if s.max_setups > 1 else 0.0)
     t1 = time.perf_counter()
     for c in scored:
         if c.lines_exported is not None:
@@ -452,7 +459,7 @@ def auto_place(
             break
         done_runs = [r for r in runs if r.robot_s]
         expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
-        if runs and time.perf_counter() - t0 + expect > s.time_budget_s:
+        if runs and time.perf_counter() - t0 + expect > budget_4:
             break
         if not _distinct(c, runs, s.grid_mm):
             continue
@@ -467,7 +474,7 @@ def auto_place(
     best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
     done_runs = [r for r in runs if r.robot_s]
     expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
-    in_budget = not runs or time.perf_counter() - t0 + expect <= s.time_budget_s
+    in_budget = not runs or time.perf_counter() - t0 + expect <= budget_4
     close = (start_now.free_area or 0.0) >= best_free - s.start_margin
     if start_now.lines_exported is None and close and (in_budget or (start_now.free_area or 0.0) > best_free):
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
@@ -494,13 +501,15 @@ def auto_place(
         say(0.96, "placement: further set-ups (the part moved) for the lines left out")
         for k, done in exported_at.items():  # what the robot stage runs exported is free there
             note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))
+        t_setups = time.perf_counter()
         propose = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
                            s.setup_probes, check)  # fmt: skip
         setups, setup_stats = more_setups(
             setups[0], smp.keys, propose,
             lambda T, lines: run_robot_stages(plan, cell, robot, T_base_part=T, options=options, cancelled=stop,
                                               only_lines=lines),
-            s.max_setups, lambda: s.time_budget_s - (time.perf_counter() - t0))  # fmt: skip
+            s.max_setups, lambda: max(s.time_budget_s - (time.perf_counter() - t0), t_setups + s.setup_min_s
+                                      - time.perf_counter()))  # fmt: skip
         stats.update(setup_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any

@@ -171,6 +171,8 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
         return poses.get(key) if key not in lr.row else Ts[lr.row[key]]
 
     def propose(left: np.ndarray) -> dict:
+        if lr.occluded is not None:  # the part hides these at every placement
+            left = left & ~lr.occluded
         gain = lr.reach[:, left].sum(axis=1)
         for c in [c for c in np.argsort(-gain, kind="stable") if gain[c] > 0 and lr.keys[c] not in probed][:probes]:
             check()
@@ -183,6 +185,6 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
             except CellError:  # the part meets the table or a fixture there
                 continue
             note_free(lr, lr.keys[c], ok, ask)
-        return {k: (pose(k), runs) for k, runs in lr.free_sets.items() if pose(k) is not None}
+        return {k: (pose(k), runs & left) for k, runs in lr.free_sets.items() if pose(k) is not None}
 
     return propose
