@@ -47,6 +47,8 @@ def test_search_from_out_of_reach_exports_every_line(far_result, long_table):
     assert result.T_base_part[2, 3] == pytest.approx(600.0)  # height kept
     assert result.choice.lines_exported == c["lines"]
     assert "exports all" in result.reason
+    assert len(result.setups) == 1 and result.setups[0].program is result.program  # complete: one set-up
+    assert result.report()["setups_exported"]["lines_exported"] == c["lines"]
     assert seen == sorted(seen) and seen[-1] == 1.0
     verdict = result.report()["lines"]  # every line exported: nothing left to explain
     assert verdict["exported"] == verdict["lines"] == verdict["reachable_somewhere"] == c["lines"]
@@ -90,7 +92,8 @@ def test_cancel_stops_the_search(small_plate, long_table, robot):
 def test_user_placement_respected_with_advice(small_plate, long_table):
     from workbench.robot.placement import place_part
 
-    program, record = place_part(small_plate, long_table, "3300,0,600,0,0,0")
+    program, record, setups = place_part(small_plate, long_table, "3300,0,600,0,0,0")
+    assert len(setups) == 1 and setups[0].program is program  # a user placement is one set-up
     assert np.allclose(program.T_base_part[:3, 3], [3300.0, 0.0, 600.0])
     assert program.counts["lines_exported"] == 0
     assert record["mode"] == "user"

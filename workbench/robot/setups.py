@@ -136,9 +136,10 @@ def union_counts(setups: Sequence[SetUp]) -> dict:
     lines = set().union(*(s.lines for s in setups))
     scan_exported = sum(int((s.program.exported & (s.program.trigger == 1) & (s.program.path_index >= 0)).sum())
                         for s in setups)  # fmt: skip
-    scan = int(((first.trigger == 1) & (first.path_index >= 0)).sum())
-    return {"setups": len(setups), "lines": int(first.counts["lines"]), "lines_exported": len(lines),
-            "scan_poses": scan, "scan_poses_exported": scan_exported}  # fmt: skip
+    scan = (first.trigger == 1) & (first.path_index >= 0)  # every line's rows (lines not run: skipped rows)
+    every = set(zip(first.layer[scan].tolist(), first.line[scan].tolist(), strict=True))
+    return {"setups": len(setups), "lines": len(every), "lines_exported": len(lines),
+            "scan_poses": int(scan.sum()), "scan_poses_exported": scan_exported}  # fmt: skip
 
 
 def setups_record(setups: Sequence[SetUp]) -> list[dict]:
