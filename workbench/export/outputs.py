@@ -3,16 +3,27 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from workbench.export.csv import program_csv, robot_csv
+import numpy as np
+
+from workbench.errors import WorkbenchError
+from workbench.export.csv import program_csv, robot_csv, setups_csv
 from workbench.export.report import plan_report, rapid_supported, robot_report
 from workbench.plan.pipeline import Plan
 
+if TYPE_CHECKING:
+    from workbench.robot.setups import SetUp
+
 
 def program_files(
-    plan: Plan, program: Any | None = None, fill_gaps: dict | None = None, placement: dict | None = None
+    plan: Plan,
+    program: Any | None = None,
+    fill_gaps: dict | None = None,
+    placement: dict | None = None,
+    setups: Sequence[SetUp] | None = None,
 ) -> tuple[dict[str, str], list[str]]:
     """``{"plan.json": ..., "program.csv": ..., "program.mod" or "program_*.mod": ...}`` and notes.
 
@@ -22,6 +33,10 @@ def program_files(
     plan extended by it, kept in plan.json so that ``workbench simulate`` re-creates the extension.
     ``placement`` is the record of where the part was put and why (``workbench plan``), kept in
     plan.json beside ``frames.T_base_part`` (the placement the program and RAPID's wobjPart use).
+    ``setups``: two or more :class:`~workbench.robot.setups.SetUp` (``setups[0].program`` is
+    ``program``) make one RAPID program that runs them all, a program.csv with every set-up's rows
+    (:func:`~workbench.export.csv.setups_csv`) and plan.json's ``setups``; one set-up or None:
+    the single-placement files.
     """
     report = plan_report(plan)
     if plan.part.brep is not None:  # a STEP/IGES part: its B-rep faces (workbench.export.faces)
@@ -32,21 +47,43 @@ def program_files(
         report["fill_gaps"] = fill_gaps
     notes: list[str] = []
     if program is None:
+        if setups:
+            raise WorkbenchError("set-ups need a robot program: pass the program of set-up 1 too")
         return {"plan.json": _json(report), "program.csv": program_csv(plan)}, notes
     from workbench.export.rapid import rapid_modules
+    from workbench.export.rapid_setups import setup_exports
 
     report.update(robot_report(program))
     if placement is not None:
         report["placement"] = placement
-    files = {"plan.json": _json(report), "program.csv": robot_csv(plan, program)}
+    runs = setup_exports(program, setups, "wobjPart")
+    multi = len(runs) > 1
+    if multi:
+        report["setups"] = [_setup_record(s, setups[k]) for k, s in enumerate(runs)]
+    csv = setups_csv(plan, setups) if multi else robot_csv(plan, program)
+    files = {"plan.json": _json(report), "program.csv": csv}
     ok, why = rapid_supported(program)
-    if ok and not program.exported.any():
+    if ok and not any(s.program.exported.any() for s in runs):
         notes.append("no pose can go into a robot program (none reachable without collision): RAPID not written")
     elif ok:
-        files.update(rapid_modules(plan, program, module_name=plan.part.name))
+        files.update(rapid_modules(plan, program, module_name=plan.part.name, setups=setups if multi else None))
     else:
         notes.append(why)
     return files, notes
+
+
+def _setup_record(s: Any, setup: SetUp) -> dict:
+    """plan.json's record of one set-up: where the part is, why, its work object and its rows."""
+    from workbench.robot.reach import yaw_deg
+
+    p, T = s.program, np.asarray(s.program.T_base_part, dtype=float)
+    return {
+        "number": s.number, "label": s.label, "reason": s.reason, "work_object": s.wobj,
+        "T_base_part": np.round(T, 6).tolist(), "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
+        "rz_deg": round(yaw_deg(T), 3), "lines_exported": len(setup.lines),
+        "poses_exported": int(np.count_nonzero(p.exported)), "cycle_s": round(float(p.timing["cycle_s"]), 3),
+        "csv_seq": [s.row0, s.row0 + len(p)],
+    }  # fmt: skip
 
 
 def _json(report: dict) -> str:

@@ -6,7 +6,9 @@ re-creates the Plan, the RobotProgram and the Cell: the part from ``part.file`` 
 from ``method.planner``, the cell (the file plan.json names, or ``cell_path``) with the plan's URDF
 and ``frames`` (T_flange_scanner, T_base_part), and the ``--fill-gaps`` extension when plan.json has
 a ``fill_gaps`` entry. The result must match program.csv (pose count and positions), else
-PlanFolderError.
+PlanFolderError. A program in several set-ups (program.csv's ``setup`` column, plan.json's
+``setups``): the program re-created is set-up 1's (``frames.T_base_part``), matched against the
+rows of set-up 1; ``PlanFolder.setup_of_row`` says which set-up each row belongs to.
 
 Import direction: ``sim`` reads plan folders through this module (sim may import export); export
 never imports sim. The gap-filling extension is the simulator's, so the caller passes it in as
@@ -42,12 +44,15 @@ class PlanFolderError(WorkbenchError):
 
 @dataclass(frozen=True)
 class PlanFolder:
-    """A plan folder read back: the re-created Plan, its RobotProgram, the Cell, and plan.json as a dict."""
+    """A plan folder read back: the re-created Plan, its RobotProgram (set-up 1's), the Cell,
+    plan.json as a dict and ``setup_of_row`` (n,) int: the set-up (1-based) of each program.csv row
+    (all 1 for a program in one placement)."""
 
     plan: Plan
     program: RobotProgram
     cell: Cell
     doc: dict
+    setup_of_row: np.ndarray
 
 
 def _part_spec(source: str, plan_dir: Path, plan_json: Path) -> str:
@@ -125,10 +130,12 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
         if extend is None:
             raise PlanFolderError(f"{plan_json} was planned with --fill-gaps: re-creating it needs the gap filling")
         the_plan, program, _ = extend(the_plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)))
-    rows = program_csv_positions(program_csv)
+    columns = program_csv_columns(program_csv, ("x_mm", "y_mm", "z_mm", "setup"))
+    setup_of_row = np.nan_to_num(columns["setup"], nan=1.0).astype(int)  # no column: one placement
+    rows = np.stack([columns[c] for c in ("x_mm", "y_mm", "z_mm")], axis=1)[setup_of_row == 1]
     if len(rows) != len(program):
         raise PlanFolderError(
-            f"the plan in {d} does not re-create: program.csv has {len(rows)} poses, the re-planned program "
+            f"the plan in {d} does not re-create: program.csv has {len(rows)} poses{' in set-up 1' if setup_of_row.max(initial=1) > 1 else ''}, the re-planned program "
             f"{len(program)} (edited files, another cell, or another workbench version?); re-plan the part"
         )
     if len(rows) and np.isfinite(rows).all():
@@ -138,18 +145,25 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
                 f"the plan in {d} does not re-create: the re-planned poses differ from program.csv by up to "
                 f"{gap:.3g} mm; re-plan the part"
             )
-    return PlanFolder(plan=the_plan, program=program, cell=cell, doc=doc)
+    return PlanFolder(plan=the_plan, program=program, cell=cell, doc=doc, setup_of_row=setup_of_row)
 
 
 def program_csv_positions(path: str | Path) -> np.ndarray:
     """Scanner positions (n, 3) mm of program.csv's rows (columns x_mm, y_mm, z_mm; NaN where missing)."""
+    columns = program_csv_columns(path, ("x_mm", "y_mm", "z_mm"))
+    return np.stack([columns[c] for c in ("x_mm", "y_mm", "z_mm")], axis=1).reshape(-1, 3)
+
+
+def program_csv_columns(path: str | Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Numeric columns of program.csv by name: (n,) float per name, NaN where the column is missing
+    (e.g. ``setup``, absent from a one-placement file) and on a row with a value that is not a number."""
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
         try:
             header = next(reader)
         except StopIteration:
-            return np.zeros((0, 3))
-        cols = [header.index(c) if c in header else -1 for c in ("x_mm", "y_mm", "z_mm")]
+            return {c: np.zeros(0) for c in names}
+        cols = [header.index(c) if c in header else -1 for c in names]
         out = []
         for row in reader:
             if not row:
@@ -157,5 +171,6 @@ def program_csv_positions(path: str | Path) -> np.ndarray:
             try:
                 out.append([float(row[c]) if c >= 0 else np.nan for c in cols])
             except (ValueError, IndexError):
-                out.append([np.nan] * 3)
-    return np.asarray(out, dtype=float).reshape(-1, 3)
+                out.append([np.nan] * len(cols))
+    table = np.asarray(out, dtype=float).reshape(-1, len(names))
+    return {c: table[:, j] for j, c in enumerate(names)}

@@ -40,6 +40,9 @@ kept conservative):
   no ``Stop`` is ever written.
 - Programs with more than ``max_targets_per_module`` robtargets are split into modules of at most
   that many targets, called in order from ``main``.
+- Several set-ups (``setups``, :mod:`.rapid_setups`): one work object per set-up, each set-up's
+  lines in its own routines, ``main`` prompting the operator to put the part before each set-up
+  and going home between them; the pose log records the set-up number too.
 
 Layout for ``rapidchecker``: 2-space indentation, upper-case keywords, LF line ends, no trailing
 spaces, a final newline.
@@ -48,20 +51,44 @@ spaces, a final newline.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from workbench.export.rapid_lines import (
+    KIND_LETTER,
+    RESERVED,
+    TARGET_PATTERN,
+    Group,
+    rapid_comment,
+    rapid_comment_lines,
+    rapid_identifier,
+    scan_line_statements,
+    thin_line,
+)
+from workbench.export.rapid_lines import num_text as _n
+from workbench.export.rapid_lines import pose_text as _pose_text
 from workbench.export.rapid_log import log_module
+from workbench.export.rapid_setups import (
+    SETUP_KEY_VAR,
+    SetupExport,
+    prompt_statements,
+    setup_exports,
+    where_words,
+)
 from workbench.export.report import rapid_supported
-from workbench.frames import quat_wxyz_from_matrix, rotation_angle_deg
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import Plan
 from workbench.robot.errors import RobotError
 from workbench.robot.program import MOVE_LINEAR, MOVE_SCAN, RobotProgram
 
+if TYPE_CHECKING:
+    from workbench.robot.setups import SetUp
+
 __all__ = [
     "DEFAULT_MAX_TARGETS",
+    "RESERVED",
     "RapidRefusedError",
     "RapidUnsupportedError",
     "TARGET_PATTERN",
@@ -74,24 +101,6 @@ __all__ = [
 
 #: Default split size: robtargets per module (one post processor splits every 5000 lines).
 DEFAULT_MAX_TARGETS = 1000
-#: Robtarget names: kind letter and the program row (program.csv seq).
-TARGET_PATTERN = re.compile(r"^p([ASRTDIO])(\d+)$")
-_KIND_LETTER = {"approach": "A", "scan": "S", "retract": "R", "transit": "T"}
-
-#: RAPID reserved words and predefined data names a generated identifier must never take.
-RESERVED = frozenset(
-    w.lower()
-    for w in (
-        "ALIAS AND BACKWARD CASE CONNECT CONST DEFAULT DIV DO ELSE ELSEIF ENDFOR ENDFUNC ENDIF "
-        "ENDMODULE ENDPROC ENDRECORD ENDTEST ENDTRAP ENDWHILE ERROR EXIT FALSE FOR FROM FUNC GOTO IF "
-        "INOUT LOCAL MOD MODULE NOSTEPIN NOT NOVIEW OR PERS PROC RAISE READONLY RECORD RETRY RETURN "
-        "STEP SYSMODULE TEST THEN TO TRAP TRUE TRYNEXT UNDO VAR VIEWONLY WHILE WITH XOR TASK "
-        "tool0 wobj0 load0 fine vmax vrot vlin v5 v10 v20 v30 v40 v50 v60 v80 v100 v150 v200 v300 "
-        "v400 v500 v600 v800 v1000 v1500 v2000 v2500 v3000 v4000 v5000 v6000 v7000 z0 z1 z5 z10 z15 "
-        "z20 z30 z40 z50 z60 z80 z100 z150 z200 robtarget jointtarget tooldata wobjdata speeddata "
-        "zonedata triggdata confdata loaddata pose orient pos num bool string signaldo"
-    ).split()
-)
 
 
 class RapidUnsupportedError(RobotError):
@@ -102,247 +111,44 @@ class RapidRefusedError(RobotError):
     """The robot program holds a move predicted to collide (or no home): no RAPID is written."""
 
 
-#: Module name suffixes (after ``<P>_``): no generated data or routine name has this form.
-MODULE_SUFFIXES = ("Data", "Prog", "Main")
-
-
-def rapid_identifier(text: str, max_len: int = 32, fallback: str = "Scan") -> str:
-    """A RAPID identifier from free text: letters, digits and ``_``, starting with a letter, at most
-    ``max_len`` characters, never a reserved word or predefined name (a ``_1`` suffix then)."""
-    s = re.sub(r"[^A-Za-z0-9_]+", "_", str(text)).strip("_")
-    s = re.sub(r"_+", "_", s)
-    if not s or not s[0].isalpha():
-        s = (fallback + "_" + s).strip("_") if s else fallback
-    s = s[:max_len].rstrip("_") or fallback[:max_len]
-    if s.lower() in RESERVED or s.lower() == "main":
-        s = (s[: max_len - 2] + "_1").lstrip("_")
-    return s
-
-
-def rapid_comment(text: str, max_len: int = 100) -> str:
-    """Text safe inside a ``!`` comment: printable ASCII, one line, at most ``max_len`` characters."""
-    s = "".join(c if 32 <= ord(c) < 127 else "?" for c in str(text).replace("\n", " ").replace("\r", " "))
-    s = s.rstrip()
-    return s if len(s) <= max_len else s[: max_len - 3] + "..."
-
-
-def rapid_comment_lines(text: str, width: int = 96, indent: str = "!   ") -> list[str]:
-    """Free text as ``!`` comment lines of at most ``width`` characters (wrapped, not cut)."""
-    import textwrap
-
-    clean = rapid_comment(text, max_len=10_000)
-    return [indent + w for w in textwrap.wrap(clean, width=width - len(indent), subsequent_indent="  ")] or [indent]
-
-
-def _n(v: float, digits: int) -> str:
-    """A number without exponent, trailing zeros or a negative zero."""
-    s = f"{float(v):.{digits}f}"
-    if "." in s:
-        s = s.rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    q = quat_wxyz_from_matrix(np.asarray(R, dtype=float))
-    return q / np.linalg.norm(q)
-
-
-def _pose_text(T: np.ndarray) -> str:
-    p = T[:3, 3]
-    q = _quat(T[:3, :3])
-    return f"[[{','.join(_n(v, 4) for v in p)}],[{','.join(_n(v, 9) for v in q)}]]"
-
-
-def thin_line(T: np.ndarray, tol_mm: float = 1e-3, tol_deg: float = 1e-4) -> list[int]:
-    """Indices of the poses (n, 4, 4) of one scan line to keep: its end points, plus every pose
-    needed so that the straight segments between kept poses (at constant orientation) pass every
-    dropped pose within ``tol_mm`` and ``tol_deg`` (Douglas-Peucker)."""
-    n = len(T)
-    if n <= 2:
-        return list(range(n))
-    P = T[:, :3, 3]
-    keep = {0, n - 1}
-    stack = [(0, n - 1)]
-    while stack:
-        a, b = stack.pop()
-        if b - a < 2:
-            continue
-        inner = np.arange(a + 1, b)
-        d = P[b] - P[a]
-        L2 = float(d @ d)
-        s = np.clip(((P[inner] - P[a]) @ d) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(inner))
-        dev = np.linalg.norm(P[inner] - (P[a] + s[:, None] * d), axis=1) / tol_mm
-        if rotation_angle_deg(T[a, :3, :3], T[b, :3, :3]) > tol_deg:
-            dev = np.full(len(inner), np.inf)  # orientation changes: keep splitting
-        else:
-            dev = np.maximum(dev, rotation_angle_deg(T[inner, :3, :3], T[a, :3, :3]) / tol_deg)
-        k = int(np.argmax(dev))
-        if dev[k] > 1.0:
-            m = int(inner[k])
-            keep.add(m)
-            stack += [(a, m), (m, b)]
-    return sorted(keep)
-
-
-def _on_intervals(trigger: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) index of every run of True in ``trigger`` (n,); a run of one pose is widened to
-    the next pose (the trigger needs a stretch to be on over), when there is one."""
-    on = np.flatnonzero(trigger)
-    if not len(on):
-        return []
-    cut = np.flatnonzero(np.diff(on) > 1)
-    starts, ends = on[np.r_[0, cut + 1]], on[np.r_[cut, len(on) - 1]]
-    return [(int(a), int(b) + (b == a and b + 1 < len(trigger))) for a, b in zip(starts, ends, strict=True)]
-
-
-def _scan_line(program: RobotProgram, run: list[int], target, instr: str, wo: str, label: str, *, line_id: int,
-               line_var: str, sig: str, ready: str, ready_timeout_s: float, lag_mm: float,
-               rate_hz: float) -> tuple[list[str], list[int], tuple[int, int]]:  # fmt: skip
-    """Statements of one scan line (program rows ``run``: run-in, scan poses, run-out), its kept
-    targets and (trigger on/off pairs, trigger distances shortened to their segment).
-
-    The robot stops at the line's first target (fine: the scanner-ready WaitDI follows), sets the
-    line ID, then runs every segment at vScan through z0 (the targets lie on the line), and flies
-    out of the last one (z1). The trigger switches at the first
-    and the last pose of every run of trigger-on poses (several runs on a line gated over gaps):
-    ``TriggIO`` ``lag_mm`` before the end of the segment that reaches that pose, so that a scanner
-    ``lag`` late sees the gate change there (a switch at the line's start: at the start point)."""
-    T = program.T_part_scanner
-    R = np.asarray(run)
-    trig = np.asarray(program.trigger)[R] == 1
-    intervals = _on_intervals(trig)
-    keep = set(thin_line(T[R])) | {j for ab in intervals for j in ab}
-    keep_l = sorted(keep)
-    on_at = {a for a, _ in intervals}
-    off_at = {b for _, b in intervals}
-    lines = [
-        rapid_comment(f"! {label}, {len(keep_l)} targets, {len(intervals)} on/off"),
-        f"{instr} {target(int(R[keep_l[0]]))}, vApproach, fine, {wo};",
-        f"WaitDI {ready}, 1 \\MaxTime:={_n(ready_timeout_s, 3)} \\TimeFlag:=bNotReady;",
-        "IF bNotReady THEN",
-        f"  SetDO {sig}, 0;",
-        f'  ErrWrite "Scanner not ready", "{ready} still 0 after {_n(ready_timeout_s, 3)} s at a line start";',
-        '  TPWrite "Scanner not ready: the program ends here; restart from main";',
-        "  EXIT;",
-        "ENDIF",
-        f"{line_var} := {line_id};",
-    ]
-    if len(keep_l) == 1:
-        if intervals:
-            lines += [f"SetDO {sig}, 1;", f"WaitTime {_n(1.0 / rate_hz, 4)};", f"SetDO {sig}, 0;"]
-        return lines, [int(R[j]) for j in keep_l], (len(intervals), 0)
-    clamped = 0
-    for a, b in zip(keep_l[:-1], keep_l[1:], strict=True):
-        seg = float(np.linalg.norm(T[R[b], :3, 3] - T[R[a], :3, 3]))
-        d = min(lag_mm, seg)
-        events = []
-        if a == 0 and 0 in on_at:
-            lines.append(f"TriggIO trOn, 0 \\Start \\DOp:={sig}, 1;")
-            events.append("trOn")
-        elif b in on_at:
-            lines.append(f"TriggIO trOn, {_n(d, 3)} \\DOp:={sig}, 1;")
-            events.append("trOn")
-        if b in off_at:
-            lines.append(f"TriggIO trOff, {_n(d, 3)} \\DOp:={sig}, 0;")
-            events.append("trOff")
-        clamped += int(bool(events) and d < lag_mm)
-        zone = "z1" if b == keep_l[-1] else "z0"  # out of the line flying, also into main's MoveAbsJ jHome
-        tg = target(int(R[b]))
-        if events:
-            trig_args = events[0] + "".join(f" \\T{n + 2}:={e}" for n, e in enumerate(events[1:]))
-            lines.append(f"TriggL {tg}, vScan, {trig_args}, {zone}, {wo};")
-        else:
-            lines.append(f"MoveL {tg}, vScan, {zone}, {wo};")
-    return lines, [int(R[j]) for j in keep_l], (len(intervals), clamped)
-
-
-@dataclass
-class _Group:
-    """Statements that must stay together (one scan line, or one move) and the targets they use."""
-
-    lines: list[str]
-    targets: list[int]
-    layer: int
-
-
-def rapid_modules(
-    plan: Plan,
-    program: RobotProgram,
-    module_name: str = "ScanProgram",
-    max_targets_per_module: int = DEFAULT_MAX_TARGETS,
-    *,
-    do_signal: str = "doScanTrigger",
-    ready_signal: str = "diScanReady",
-    ready_timeout_s: float = 5.0,
-    tool_name: str = "tScanner",
-    wobj_name: str = "wobjPart",
-    tool_mass_kg: float = 1.0,
-    approach_speed_mm_s: float = 100.0,
-    q_home: np.ndarray | None = None,
-    trigger_lag_ms: float | None = None,
-    motion_task: str = "T_ROB1",
-) -> dict[str, str]:
-    """The RAPID module texts, by file name: ``program_data.mod`` and ``program.mod`` or, when the
-    program has more than ``max_targets_per_module`` robtargets, ``program_1.mod`` ... plus
-    ``program_main.mod``.
-
-    ``q_home`` (6,) rad is the home of ``MoveAbsJ jHome`` (default: the program's ``q_home``).
-    ``trigger_lag_ms``: the scanner's trigger lag the trigger distances make up for (default: the
-    program's, from the cell's ``scanner.trigger_lag_ms``); ``motion_task``: the RAPID task that runs
-    the program, read by the pose-logging task (``program_log.mod``).
-    Raises :class:`RapidUnsupportedError` for robots that are not ABB or have no confdata
-    (check :func:`workbench.robot.program.rapid_supported` first and export CSV only then), and
-    :class:`RapidRefusedError` for a program without a home or with a move predicted to collide.
-    """
-    ok, why = rapid_supported(program)
-    if not ok:
-        raise RapidUnsupportedError(why)
-    if max_targets_per_module < 2:
-        raise RobotError(f"max_targets_per_module must be >= 2, got {max_targets_per_module}")
-    q_home = getattr(program, "q_home", None) if q_home is None else q_home
-    if q_home is None or np.shape(q_home) != (6,) or not np.all(np.isfinite(q_home)):
-        raise RapidRefusedError("the robot program has no home position (robot.home in the cell file): no RAPID")
+def _refuse_colliding(program: RobotProgram, what: str) -> None:
+    """RapidRefusedError when an exported move of ``program`` is predicted to collide."""
     colliding = np.flatnonzero(np.asarray(program.exported) & np.asarray(program.motion_collision))
     if len(colliding):
         pairs = sorted({"-".join(p) for i in colliding for p in program.collision_pairs[i]})
         raise RapidRefusedError(
-            f"{len(colliding)} move(s) of the program are predicted to collide (rows "
+            f"{len(colliding)} move(s) of {what} are predicted to collide (rows "
             f"{', '.join(str(int(i)) for i in colliding[:5])}{' ...' if len(colliding) > 5 else ''}; "
             f"{', '.join(pairs[:3]) or 'unknown pair'}): no RAPID written; move the part or try "
             "--placement auto"
         )
-    trigger_lag_ms = float(getattr(program, "trigger_lag_ms", 0.0) if trigger_lag_ms is None else trigger_lag_ms)
-    if not (np.isfinite(trigger_lag_ms) and 0.0 <= trigger_lag_ms <= 500.0):
-        raise RobotError(f"trigger lag must be within 0..500 ms, got {trigger_lag_ms:g}")
-    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", motion_task):
-        raise RobotError(f"motion task name {motion_task!r} is not a RAPID task name (letters, digits, _)")
-    prefix = "Wb" + rapid_identifier(module_name, max_len=20, fallback="Scan")
-    sig = rapid_identifier(do_signal, fallback="doScanTrigger")
-    ready = rapid_identifier(ready_signal, fallback="diScanReady")
-    tool = rapid_identifier(tool_name, fallback="tScanner")
-    wobj = rapid_identifier(wobj_name, fallback="wobjPart")
-    layers = plan.layers.layers
 
-    # ------------------------------------------------------------ the statement groups
+
+def _setup_groups(plan: Plan, s: SetupExport, tool: str, line_id0: int,
+                  **line_args) -> tuple[list[Group], dict[str, str], int, int]:  # fmt: skip
+    """The statement groups of set-up ``s`` (moves and scan lines, in program order), the
+    declaration of every robtarget they use (by name), the trigger distances cut to their segment
+    and the next line ID; its scan lines get the IDs ``line_id0``, ``line_id0 + 1`` ..."""
+    program, layers = s.program, plan.layers.layers
     T, cf = program.T_part_scanner, program.confdata
     exp = np.flatnonzero(program.exported)
     names: dict[int, str] = {}
+    eax = ",".join(["9E+09"] * 6)
 
     def target(i: int) -> str:
         if i not in names:
             if program.run[i]:
                 letter = "I" if program.run[i] < 0 else "O"
             else:
-                letter = "D" if program.path_index[i] < 0 else _KIND_LETTER[KINDS[int(program.kind[i])]]
-            names[i] = f"p{letter}{i}"
+                letter = "D" if program.path_index[i] < 0 else KIND_LETTER[KINDS[int(program.kind[i])]]
+            names[i] = f"p{letter}{s.row0 + i}"
         return names[i]
 
-    wo = f"{tool} \\WObj:={wobj}"
-    groups: list[_Group] = []
+    wo = f"{tool} \\WObj:={s.wobj}"
+    groups: list[Group] = []
     k = 0
-    n_lines = clamped = 0
-    line_var, log_var = f"{prefix}_LineId", f"{prefix}_LogOn"
-    lag_mm = float(program.scan_speed_mm_s) * float(trigger_lag_ms) / 1000.0
+    n_lines = line_id0
+    clamped = 0
 
     def line_label(i: int, run: list[int]) -> str:
         L = layers[int(program.layer[i])]
@@ -361,23 +167,122 @@ def rapid_modules(
             run.append(int(exp[k + len(run)]))
         instr = "MoveL" if program.move[i] == MOVE_LINEAR else "MoveJ"
         if program.kind[i] == KINDS.index("scan"):
-            lines, keep, n_pairs = _scan_line(
-                program, run, target, instr, wo, line_label(i, run), line_id=n_lines, line_var=line_var, sig=sig,
-                ready=ready, ready_timeout_s=ready_timeout_s, lag_mm=lag_mm, rate_hz=plan.params.rate_hz,
-            )  # fmt: skip
+            lines, keep, n_pairs = scan_line_statements(
+                program, run, target, instr, wo, line_label(i, run), line_id=n_lines, **line_args
+            )
             n_lines += 1
             clamped += n_pairs[1]
-            groups.append(_Group(lines, keep, int(program.layer[i])))
+            groups.append(Group(lines, [target(j) for j in keep], int(program.layer[i])))
             k += len(run)
             continue
         # small zones: the collision check assumed the waypoints themselves, a zone cuts the corner
         zone = "z5" if program.path_index[i] < 0 and not program.run[i] else "z10"
         speed = "vTransit"  # the last one flies too: MoveAbsJ jHome (fine) follows
-        groups.append(_Group([f"{instr} {target(i)}, {speed}, {zone}, {wo};"], [i], int(program.layer[i])))
+        groups.append(Group([f"{instr} {target(i)}, {speed}, {zone}, {wo};"], [target(i)], int(program.layer[i])))
         k += 1
+    decl = {}
+    for i, name in names.items():
+        c = ",".join(str(int(v)) for v in cf[i])
+        decl[name] = f"  LOCAL CONST robtarget {name} := {_pose_text(T[i])[:-1]},[{c}],[{eax}]];"
+    return groups, decl, clamped, n_lines
 
-    # ------------------------------------------------------------ routines (one per layer run, split when large)
-    routines: list[tuple[str, list[_Group]]] = []
+
+def _routines(groups: list[Group], plan: Plan, base: str, max_targets: int,
+              unique: Callable[[str], str]) -> list[tuple[str, list[Group]]]:  # fmt: skip
+    """The groups as routines ``<base>_R<region>_L<layer>``: one per run of groups on a layer,
+    split (``_2``, ``_3`` ...) when it would hold more than ``max_targets`` robtargets."""
+    layers = plan.layers.layers
+    routines: list[tuple[str, list[Group]]] = []
+    g = 0
+    while g < len(groups):
+        layer = groups[g].layer
+        L = layers[layer]
+        chunk: list[Group] = []
+        count = 0
+        part = 1
+        while g < len(groups) and groups[g].layer == layer:
+            n_t = len(groups[g].targets)
+            if chunk and count + n_t > max_targets:
+                routines.append((unique(f"{base}_R{L.region}_L{L.index}_{part}"), chunk))
+                chunk, count, part = [], 0, part + 1
+            chunk.append(groups[g])
+            count += n_t
+            g += 1
+        suffix = f"_{part}" if part > 1 else ""
+        routines.append((unique(f"{base}_R{L.region}_L{L.index}{suffix}"), chunk))
+    return routines
+
+
+def _left_out_lines(plan: Plan, runs: list[SetupExport]) -> list[str]:
+    """Names (``R<region> L<layer> line <t>``) of the scan lines no set-up exports."""
+    from workbench.robot.setups import exported_lines
+
+    first = runs[0].program
+    scan = (first.trigger == 1) & (first.path_index >= 0)
+    every = {(int(L), int(t)) for L, t in zip(first.layer[scan], first.line[scan], strict=True)}
+    done = set().union(*(exported_lines(s.program) for s in runs))
+    layers = plan.layers.layers
+    return [f"R{layers[L].region} L{layers[L].index} line {t}" for L, t in sorted(every - done)]
+
+
+def rapid_modules(
+    plan: Plan,
+    program: RobotProgram,
+    module_name: str = "ScanProgram",
+    max_targets_per_module: int = DEFAULT_MAX_TARGETS,
+    *,
+    do_signal: str = "doScanTrigger",
+    ready_signal: str = "diScanReady",
+    ready_timeout_s: float = 5.0,
+    tool_name: str = "tScanner",
+    wobj_name: str = "wobjPart",
+    tool_mass_kg: float = 1.0,
+    approach_speed_mm_s: float = 100.0,
+    q_home: np.ndarray | None = None,
+    trigger_lag_ms: float | None = None,
+    motion_task: str = "T_ROB1",
+    setups: Sequence[SetUp] | None = None,
+) -> dict[str, str]:
+    """The RAPID module texts, by file name: ``program_data.mod`` and ``program.mod`` or, when the
+    program has more than ``max_targets_per_module`` robtargets, ``program_1.mod`` ... plus
+    ``program_main.mod``.
+
+    ``q_home`` (6,) rad is the home of ``MoveAbsJ jHome`` (default: the program's ``q_home``).
+    ``trigger_lag_ms``: the scanner's trigger lag the trigger distances make up for (default: the
+    program's, from the cell's ``scanner.trigger_lag_ms``); ``motion_task``: the RAPID task that runs
+    the program, read by the pose-logging task (``program_log.mod``). ``setups``: two or more
+    :class:`~workbench.robot.setups.SetUp` (``setups[0].program`` is ``program``) make one program
+    that runs them all (:mod:`.rapid_setups`); one set-up or None: the single-placement program.
+    Raises :class:`RapidUnsupportedError` for robots that are not ABB or have no confdata
+    (check :func:`workbench.robot.program.rapid_supported` first and export CSV only then), and
+    :class:`RapidRefusedError` for a program without a home or with a move predicted to collide.
+    """
+    ok, why = rapid_supported(program)
+    if not ok:
+        raise RapidUnsupportedError(why)
+    if max_targets_per_module < 2:
+        raise RobotError(f"max_targets_per_module must be >= 2, got {max_targets_per_module}")
+    q_home = getattr(program, "q_home", None) if q_home is None else q_home
+    if q_home is None or np.shape(q_home) != (6,) or not np.all(np.isfinite(q_home)):
+        raise RapidRefusedError("the robot program has no home position (robot.home in the cell file): no RAPID")
+    wobj = rapid_identifier(wobj_name, fallback="wobjPart")
+    runs = setup_exports(program, setups, wobj)
+    multi = len(runs) > 1
+    for s in runs:
+        _refuse_colliding(s.program, f"set-up {s.number}" if multi else "the program")
+    trigger_lag_ms = float(getattr(program, "trigger_lag_ms", 0.0) if trigger_lag_ms is None else trigger_lag_ms)
+    if not (np.isfinite(trigger_lag_ms) and 0.0 <= trigger_lag_ms <= 500.0):
+        raise RobotError(f"trigger lag must be within 0..500 ms, got {trigger_lag_ms:g}")
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", motion_task):
+        raise RobotError(f"motion task name {motion_task!r} is not a RAPID task name (letters, digits, _)")
+    prefix = "Wb" + rapid_identifier(module_name, max_len=20, fallback="Scan")
+    sig = rapid_identifier(do_signal, fallback="doScanTrigger")
+    ready = rapid_identifier(ready_signal, fallback="diScanReady")
+    tool = rapid_identifier(tool_name, fallback="tScanner")
+
+    # ------------------------------------------------------------ statement groups and routines, per set-up
+    line_var, log_var, setup_var = f"{prefix}_LineId", f"{prefix}_LogOn", f"{prefix}_SetupNo"
+    lag_mm = float(program.scan_speed_mm_s) * float(trigger_lag_ms) / 1000.0
     used_names: set[str] = {"main"}
 
     def unique(name: str) -> str:
@@ -388,33 +293,24 @@ def rapid_modules(
         used_names.add(s.lower())
         return s
 
-    g = 0
-    while g < len(groups):
-        layer = groups[g].layer
-        L = layers[layer]
-        chunk: list[_Group] = []
-        count = 0
-        part = 1
-        while g < len(groups) and groups[g].layer == layer:
-            n_t = len(groups[g].targets)
-            if chunk and count + n_t > max_targets_per_module:
-                routines.append((unique(f"Scan_R{L.region}_L{L.index}_{part}"), chunk))
-                chunk, count, part = [], 0, part + 1
-            chunk.append(groups[g])
-            count += n_t
-            g += 1
-        suffix = f"_{part}" if part > 1 else ""
-        routines.append((unique(f"Scan_R{L.region}_L{L.index}{suffix}"), chunk))
+    routines: list[tuple[str, list[Group]]] = []
+    routines_of: list[list[str]] = []  # routine names per set-up
+    decl: dict[str, str] = {}
+    n_lines = clamped = 0
+    for s in runs:
+        groups, d, cut, n_lines = _setup_groups(plan, s, tool, n_lines, line_var=line_var, sig=sig, ready=ready,
+                                                ready_timeout_s=ready_timeout_s, lag_mm=lag_mm,
+                                                rate_hz=plan.params.rate_hz)  # fmt: skip
+        clamped += cut
+        decl.update(d)
+        rs = _routines(groups, plan, f"Setup{s.number}" if multi else "Scan", max_targets_per_module, unique)
+        routines += rs
+        routines_of.append([name for name, _ in rs])
 
     # ------------------------------------------------------------ texts
     n_targets = sum(len(gr.targets) for _, grs in routines for gr in grs)
     split = n_targets > max_targets_per_module
     data_module, main_module = f"{prefix}_Data", f"{prefix}_Prog" if not split else f"{prefix}_Main"
-
-    def robtarget(i: int) -> str:
-        c = ",".join(str(int(v)) for v in cf[i])
-        eax = ",".join(["9E+09"] * 6)
-        return f"  LOCAL CONST robtarget {target(i)} := {_pose_text(T[i])[:-1]},[{c}],[{eax}]];"
 
     Tt = program.T_flange_scanner
     cog = program.T_flange_housing[:3, 3]  # the housing centre, seen from tool0
@@ -422,7 +318,10 @@ def rapid_modules(
         f"  PERS tooldata {tool} := [TRUE,{_pose_text(Tt)},"
         f"[{_n(tool_mass_kg, 3)},[{','.join(_n(v, 1) for v in cog)}],[1,0,0,0],0,0,0]];"
     )
-    wobjdata = f'  PERS wobjdata {wobj} := [FALSE,TRUE,"",{_pose_text(program.T_base_part)},[[0,0,0],[1,0,0,0]]];'
+
+    def wobjdata(s: SetupExport) -> str:
+        return f'  PERS wobjdata {s.wobj} := [FALSE,TRUE,"",{_pose_text(s.program.T_base_part)},[[0,0,0],[1,0,0,0]]];'
+
     v_approach = min(float(approach_speed_mm_s), float(program.transit_speed_mm_s))
     local_data = [
         f"  LOCAL CONST speeddata vScan := [{_n(program.scan_speed_mm_s, 3)},500,5000,1000];",
@@ -435,14 +334,16 @@ def rapid_modules(
     eax = ",".join(["9E+09"] * 6)
     home_deg = np.degrees(np.asarray(q_home, dtype=float))
     jhome = f"  LOCAL CONST jointtarget jHome := [[{','.join(_n(v, 4) for v in home_deg)}],[{eax}]];"
+    main_data = [jhome, f"  LOCAL VAR num {SETUP_KEY_VAR} := 0;"] if multi else [jhome]
 
-    omitted = [line for t in program.unreachable for line in rapid_comment_lines(t)]
     c = program.counts
+    wobj_words = f"wobjdata {wobj}" if not multi else "the wobjdata of its set-up"
     header = [
         rapid_comment(f"! Laser scan program for {program.robot_name}, part {program.part_name!r}, by workbench."),
         "! Units mm and degrees. Robtargets are the scanner TCP (tooldata "
-        f"{tool}) in the part frame (wobjdata {wobj}).",
-        f"! Tool and work object are in module {data_module} (program_data.mod): load it once, calibrate",
+        f"{tool}) in the part frame ({wobj_words}).",
+        f"! Tool and work object{'s are' if multi else ' are'} in module {data_module} (program_data.mod): "
+        "load it once, calibrate",
         "! them on the pendant; reloading the program modules leaves them as they are.",
         f"! Needs the digital output {sig} (scanner trigger) and input {ready} (scanner ready).",
         f"! Register {data_module}'s routine {prefix}_TrigOff as event routine for STOP, QSTOP and RESET",
@@ -473,60 +374,73 @@ def rapid_modules(
         "! Tool load (mass, centre of gravity) is a placeholder: set the scanner's real load data.",
         "! Collisions were checked at the waypoints and along the moves; zones (z10, detours z5, line",
         "! ends z1) cut corners by their radius.",
-        f"! Estimated cycle {program.timing['cycle_s']:.1f} s (scan {program.timing['scan_s']:.1f} s, "
-        f"transit {program.timing['transit_s']:.1f} s); {c['exported']} of {c['poses']} poses exported.",
     ]
-    if omitted:
-        header.append(f"! LEFT OUT ({len(program.unreachable)}), not reachable collision-free:")
-        header += omitted
+    if not multi:
+        header.append(
+            f"! Estimated cycle {program.timing['cycle_s']:.1f} s (scan {program.timing['scan_s']:.1f} s, "
+            f"transit {program.timing['transit_s']:.1f} s); {c['exported']} of {c['poses']} poses exported."
+        )
+        omitted = [line for t in program.unreachable for line in rapid_comment_lines(t)]
+        if omitted:
+            header.append(f"! LEFT OUT ({len(program.unreachable)}), not reachable collision-free:")
+            header += omitted
+    else:
+        header += _setups_header(plan, runs, setup_var)
     error_handler = ["  ERROR", f"    SetDO {sig}, 0;", "    RAISE;"]
 
-    def main_text() -> list[str]:
-        return [
-            "  PROC main()",
-            "    ConfJ \\On;",
-            "    ConfL \\On;",
-            "    SingArea \\Off;",
-            f"    SetDO {sig}, 0;",
-            f"    {line_var} := -1;",
-            f"    {log_var} := TRUE;",
-            f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
-            *[f"    {name};" for name, _ in routines],
-            f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={wobj};",
-            f"    {line_var} := -1;",
-            f"    {log_var} := FALSE;",
-            *error_handler,
-            "  ENDPROC",
-        ]
+    def home_move(s: SetupExport) -> str:
+        return f"    MoveAbsJ jHome\\NoEOffs, vTransit, fine, {tool} \\WObj:={s.wobj};"
 
-    def routine_text(name: str, grs: list[_Group]) -> list[str]:
+    def main_text() -> list[str]:
+        head = ["  PROC main()", "    ConfJ \\On;", "    ConfL \\On;", "    SingArea \\Off;", f"    SetDO {sig}, 0;",
+                f"    {line_var} := -1;"]  # fmt: skip
+        tail = [f"    {line_var} := -1;", f"    {log_var} := FALSE;", *error_handler, "  ENDPROC"]
+        if not multi:
+            return [*head, f"    {log_var} := TRUE;", home_move(runs[0]), *[f"    {name};" for name, _ in routines],
+                    home_move(runs[0]), *tail]  # fmt: skip
+        body = [*head, f"    {setup_var} := 1;", f"    {log_var} := TRUE;", home_move(runs[0])]
+        for s, names in zip(runs, routines_of, strict=True):
+            if s.number > 1:
+                body += [home_move(runs[s.number - 2]), f"    {line_var} := -1;"]
+            body += prompt_statements(s, len(runs), log_var)
+            body += [f"    {setup_var} := {s.number};"] if s.number > 1 else []  # set-up 1's: before the log starts
+            body += [f"    {name};" for name in names]
+        return [*body, home_move(runs[-1]), *tail]
+
+    def routine_text(name: str, grs: list[Group]) -> list[str]:
         out = [f"  PROC {name}()"]
         for gr in grs:
             out += ["    " + s for s in gr.lines]
         return [*out, *error_handler, "  ENDPROC"]
 
-    def decls(grs: list[_Group]) -> list[str]:
-        return [robtarget(i) for gr in grs for i in gr.targets]
+    def decls(grs: list[Group]) -> list[str]:
+        return [decl[name] for gr in grs for name in gr.targets]
 
     def finish(lines: list[str]) -> str:
         return "\n".join(s.rstrip() for s in lines) + "\n"
 
+    shared = f"{line_var}, {log_var}" if not multi else f"{line_var}, {log_var}, {setup_var}"
+    wobjs = [wobjdata(runs[0])] if not multi else [
+        line for s in runs for line in (rapid_comment(f"  ! Set-up {s.number}: {where_words(s.program.T_base_part)}."),
+                                        wobjdata(s))]  # fmt: skip
     data = [
         f"MODULE {data_module}",
         rapid_comment(f"  ! Task-global data of {main_module} (part {program.part_name!r}): load once, calibrate here."),
         tooldata,
-        wobjdata,
-        f"  ! {line_var}, {log_var}: shared with the pose-logging task (program_log.mod declares them too).",
+        *wobjs,
+        f"  ! {shared}: shared with the pose-logging task (program_log.mod declares them too).",
         f"  PERS num {line_var} := -1;",
         f"  PERS bool {log_var} := FALSE;",
+        *([f"  PERS num {setup_var} := 0;"] if multi else []),
         f"  PROC {prefix}_TrigOff()",
         f"    SetDO {sig}, 0;",
         "  ENDPROC",
         "ENDMODULE",
     ]
-    files = {"program_data.mod": finish(data), "program_log.mod": finish(log_module(prefix, sig, motion_task))}
+    files = {"program_data.mod": finish(data),
+             "program_log.mod": finish(log_module(prefix, sig, motion_task, setups=multi))}  # fmt: skip
     if not split:
-        body = [f"MODULE {main_module}", *["  " + h for h in header], *local_data, jhome]
+        body = [f"MODULE {main_module}", *["  " + h for h in header], *local_data, *main_data]
         body += decls([gr for _, grs in routines for gr in grs])
         body += main_text()
         for name, grs in routines:
@@ -536,7 +450,7 @@ def rapid_modules(
         return files
 
     # split: pack routines into modules of at most max_targets_per_module targets
-    modules: list[list[tuple[str, list[_Group]]]] = [[]]
+    modules: list[list[tuple[str, list[Group]]]] = [[]]
     count = 0
     for r in routines:
         n_t = sum(len(gr.targets) for gr in r[1])
@@ -555,6 +469,32 @@ def rapid_modules(
         files[f"program_{m}.mod"] = finish(body)
     main = [f"MODULE {main_module}", *["  " + h for h in header]]
     main.append(f"  ! Routines in program_1.mod .. program_{len(modules)}.mod (modules {prefix}_Prog1 ..).")
-    main += [local_data[1], jhome, *main_text(), "ENDMODULE"]
+    main += [local_data[1], *main_data, *main_text(), "ENDMODULE"]
     files["program_main.mod"] = finish(main)
     return files
+
+
+def _setups_header(plan: Plan, runs: list[SetupExport], setup_var: str) -> list[str]:
+    """The header lines that say what each set-up is and how main runs them."""
+    n = len(runs)
+    out = [
+        f"! SET-UPS: the part is placed {n} times. main goes home, asks the operator to put the part",
+        "! (TPReadFK: Placed goes on, Abort ends the program at home), runs that set-up's routines",
+        f"! (Setup<k>_...) and goes home again, for set-up 1 to {n}. {setup_var} (PERS, logged with",
+        "! the line ID) holds the set-up running. Calibrate each set-up's work object where the part is.",
+    ]
+    total = 0.0
+    for s in runs:
+        p = s.program
+        total += float(p.timing["cycle_s"])
+        lines = len({(int(a), int(b)) for a, b, e, t in zip(p.layer, p.line, p.exported, p.trigger, strict=True)
+                     if e and t == 1})  # fmt: skip
+        out.append(rapid_comment(f"! Set-up {s.number} ({s.wobj}): {where_words(p.T_base_part)}; {lines} lines, "
+                                 f"{int(np.count_nonzero(p.exported))} poses, about {p.timing['cycle_s']:.1f} s."))  # fmt: skip
+        out += [line for text in (s.label, s.reason) if text for line in rapid_comment_lines(text)]
+    out.append(f"! Estimated cycle {total:.1f} s in all, plus the operator's part moves.")
+    left = _left_out_lines(plan, runs)
+    if left:
+        out.append(f"! LEFT OUT ({len(left)}), run by no set-up (plan.json says why per placement):")
+        out += rapid_comment_lines(", ".join(left))
+    return out

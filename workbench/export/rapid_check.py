@@ -33,11 +33,12 @@ robot program the modules were written from:
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 
 import numpy as np
 
 from workbench.export.rapid import RESERVED, TARGET_PATTERN
-from workbench.export.rapid_rules import check_lines, check_log_module, program_line_counts
+from workbench.export.rapid_rules import check_lines, check_log_module, check_setups, program_line_counts
 from workbench.frames import matrix_from_quat_wxyz, rotation_angle_deg
 from workbench.robot.opw import opw_forward
 from workbench.robot.program import MOVE_SCAN, RobotProgram
@@ -50,7 +51,7 @@ _DECL = re.compile(r"^\s*(?:LOCAL\s+|TASK\s+)*(CONST|PERS|VAR)\s+(\w+)\s+(\w+)\s
 _MOVE = re.compile(r"^\s*(MoveL|MoveJ|TriggL)\s+(\w+)\s*,(.*);\s*$")
 _ABSJ = re.compile(r"^\s*MoveAbsJ\s+(\w+)(?:\\NoEOffs)?\s*,\s*(\w+)\s*,\s*(\w+)\s*,(.*);\s*$")
 _MODULE_NAME = re.compile(r"^\w+_(Data|Prog\d*|Main)$")
-_SHARED = re.compile(r"^\w+_(LineId|LogOn)$")  # the PERS shared with the pose-logging task
+_SHARED = re.compile(r"^\w+_(LineId|LogOn|SetupNo)$")  # the PERS shared with the pose-logging task
 _TRIGGIO = re.compile(r"^TriggIO\s+(trOn|trOff)\s*,\s*(" + r"[-+]?(?:\d+\.?\d*|\.\d+)" + r")\s*(\\Start\s*)?\\DOp:=(\w+)\s*,\s*([01])\s*;$")
 #: Largest TCP speed (mm/s) of a move into a fine point (scan line ends and home moves excepted).
 FINE_SPEED_MM_S = 100.0
@@ -98,11 +99,15 @@ def check_rapid(
     q_home: np.ndarray | None = None,
     fine_speed_mm_s: float = FINE_SPEED_MM_S,
     trigger_lag_ms: float | None = None,
+    setups: Sequence | None = None,
 ) -> list[str]:
     """Problems found in the module texts (by file name) written for ``program``; [] when clean.
 
     ``q_home`` (6,) rad: the home ``jHome`` must hold (default: the program's ``q_home``);
-    ``trigger_lag_ms``: the lag the trigger distances make up for (default: the program's)."""
+    ``trigger_lag_ms``: the lag the trigger distances make up for (default: the program's);
+    ``setups``: the :class:`~workbench.robot.setups.SetUp` list the modules were written for (two
+    or more: ``setups[0].program`` is ``program``; the set-up rules of :func:`.rapid_rules.check_setups`)."""
+    runs = setup_runs(program, setups)
     texts = dict(texts)
     log_texts = {f: t for f, t in texts.items() if re.search(r"^MODULE\s+\w+_Log\b", t, flags=re.M)}
     for f in log_texts:
@@ -121,6 +126,8 @@ def check_rapid(
     has_on = has_off = False
     shared: dict[str, str] = {}  # the data module's PERS shared with the logging task: name -> type
     positions: dict[str, np.ndarray] = {}  # robtarget name -> position (mm)
+    wobjs: dict[str, str] = {}  # wobjdata name -> value
+    setup_of: dict[str, int] = {}  # robtarget name -> the set-up (0-based) whose program row it is
 
     def name_ok(name: str, where: str, local_to: str | None = None) -> None:
         if not _IDENT.match(name):
@@ -196,6 +203,8 @@ def check_rapid(
                 name_ok(name, where, module if is_local else None)
                 if dtype in ("tooldata", "wobjdata"):
                     tool_wobj.append((module, storage, dtype, where))
+                    if dtype == "wobjdata":
+                        wobjs[name] = value or ""
                 elif not is_local and not (storage == "PERS" and _SHARED.match(name) and module.endswith("_Data")):
                     problems.append(f"{where}: {dtype} {name} is not LOCAL (only tool, work object and the "
                                     "PERS shared with the logging task are global)")  # fmt: skip
@@ -259,22 +268,25 @@ def check_rapid(
         if not m:
             problems.append(f"{where}: robtarget {name} is not named p<kind><row>")
             continue
-        i = int(m.group(2))
-        if i >= len(program):
-            problems.append(f"{where}: robtarget {name} points at row {i}, beyond the program")
+        seq = int(m.group(2))
+        k = next((k for k, (p, row0) in enumerate(runs) if row0 <= seq < row0 + len(p)), None)
+        if k is None:
+            problems.append(f"{where}: robtarget {name} points at row {seq}, beyond the program")
             continue
-        if not program.exported[i]:
+        prog, i = runs[k][0], seq - runs[k][1]
+        setup_of[name] = k
+        if not prog.exported[i]:
             problems.append(f"{where}: robtarget {name} is a pose the robot stage did not export")
-        T = program.T_part_scanner[i]
+        T = prog.T_part_scanner[i]
         positions[name] = np.array(p)
         if np.linalg.norm(np.array(p) - T[:3, 3]) > pos_tol:
             problems.append(f"{where}: robtarget {name} position differs from program row {i}")
         if float(rotation_angle_deg(matrix_from_quat_wxyz(np.array(q)), T[:3, :3])) > ang_tol:
             problems.append(f"{where}: robtarget {name} orientation differs from program row {i}")
-        if program.opw is None:
+        if prog.opw is None:
             problems.append(f"{where}: robtarget {name}: no OPW parameters to check confdata against")
-        elif np.all(np.isfinite(program.q[i])):
-            want = confdata_from_joints(program.q[i], program.opw)
+        elif np.all(np.isfinite(prog.q[i])):
+            want = confdata_from_joints(prog.q[i], prog.opw)
             if tuple(int(v) for v in c) != want:
                 problems.append(f"{where}: robtarget {name} confdata {tuple(int(v) for v in c)} != {want} from the joints")
         else:
@@ -286,15 +298,13 @@ def check_rapid(
 
     # ---- exported poses all present, except inside thinned scan lines
     present = {int(TARGET_PATTERN.match(n).group(2)) for n in targets if TARGET_PATTERN.match(n)}
-    exp = np.flatnonzero(program.exported)
-    for k, i in enumerate(exp):
-        inside = (
-            program.move[i] == MOVE_SCAN
-            and k + 1 < len(exp)
-            and program.move[exp[k + 1]] == MOVE_SCAN
-        )
-        if not inside and int(i) not in present:
-            problems.append(f"exported program row {int(i)} ({'line end' if program.move[i] == MOVE_SCAN else 'move'}) has no robtarget")
+    for prog, row0 in runs:
+        exp = np.flatnonzero(prog.exported)
+        for k, i in enumerate(exp):
+            inside = prog.move[i] == MOVE_SCAN and k + 1 < len(exp) and prog.move[exp[k + 1]] == MOVE_SCAN
+            if not inside and int(i) + row0 not in present:
+                problems.append(f"exported program row {int(i) + row0} "
+                                f"({'line end' if prog.move[i] == MOVE_SCAN else 'move'}) has no robtarget")  # fmt: skip
 
     # ---- trigger pairing in call order
     if "main" not in procs:
@@ -310,12 +320,20 @@ def check_rapid(
             order.append(m.group(1))
     lag = float(getattr(program, "trigger_lag_ms", 0.0) if trigger_lag_ms is None else trigger_lag_ms)
     lag_mm = float(program.scan_speed_mm_s) * lag / 1000.0
-    pairs, lines_seen = check_lines(procs, order, positions, lag_mm, program, problems)
-    want_pairs, want_lines = program_line_counts(program)
-    if pairs != want_pairs:
-        problems.append(f"{pairs} trigger on/off pairs for {want_pairs} trigger-on stretches of the exported scan lines")
-    if lines_seen != want_lines:
-        problems.append(f"{lines_seen} scan lines in the modules for {want_lines} exported scan lines")
+    main_statements = [s for _, _, s in procs["main"]]
+    segments = check_setups(main_statements, procs, wobjs, runs, setup_of, problems)
+    if len(segments) != len(runs):
+        segments = [order] if len(runs) == 1 else []  # said so; the line rules need each set-up's routines
+    first_id = 0
+    for k, ((prog, row0), seg) in enumerate(zip(runs, segments, strict=True)):
+        what = f"set-up {k + 1}'s" if len(runs) > 1 else "the"
+        pairs, lines_seen = check_lines(procs, seg, positions, lag_mm, prog, problems, row0=row0, first_id=first_id)
+        first_id += lines_seen
+        want_pairs, want_lines = program_line_counts(prog)
+        if pairs != want_pairs:
+            problems.append(f"{pairs} trigger on/off pairs for {want_pairs} trigger-on stretches of {what} exported scan lines")
+        if lines_seen != want_lines:
+            problems.append(f"{lines_seen} scan lines in the modules for {want_lines} exported scan lines of {what} program")
     signals = {m.group(1) for st in procs.values() for _, _, s in st if (m := re.search(r"\\DOp:=(\w+)", s))}
     signals |= {m.group(1) for _, _, s in procs.get("main", []) if (m := re.match(r"^SetDO\s+(\w+)\s*,\s*0\s*;$", s))}
     event = {
@@ -326,19 +344,28 @@ def check_rapid(
     missing = set(procs) - set(order) - {"main"} - event
     if missing:
         problems.append(f"routines never called from main: {', '.join(sorted(missing))}")
-    problems += _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home)
-    problems += check_log_module(log_texts, shared, signals, procs)
+    problems += _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home, len(runs))
+    problems += check_log_module(log_texts, shared, signals, procs, setups=len(runs) > 1)
     return problems
 
 
-def _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home) -> list[str]:
+def setup_runs(program: RobotProgram, setups: Sequence | None) -> list[tuple[RobotProgram, int]]:
+    """(program, program.csv seq of its first row) per set-up: ``[(program, 0)]`` for one placement."""
+    if not setups or len(setups) < 2:
+        return [(program, 0)]
+    starts = np.cumsum([0] + [len(s.program) for s in setups])
+    return [(s.program, int(r)) for s, r in zip(setups, starts[:-1], strict=True)]
+
+
+def _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, program, q_home, n_setups) -> list[str]:
     """The checks of what makes a program safe to run (see the module docstring)."""
     problems: list[str] = []
     if len(data_modules) != 1:
         problems.append(f"{len(data_modules)} data modules (<prefix>_Data); expected exactly one")
     kinds = sorted(dtype for _, _, dtype, _ in tool_wobj)
-    if kinds != ["tooldata", "wobjdata"]:
-        problems.append(f"tool and work object declared {len(tool_wobj)} times ({', '.join(kinds) or 'none'}); expected once each")
+    if kinds != ["tooldata"] + ["wobjdata"] * n_setups:
+        problems.append(f"tool and work object declared {len(tool_wobj)} times ({', '.join(kinds) or 'none'}); "
+                        f"expected the tool once and one work object per set-up ({n_setups})")
     for module, storage, dtype, where in tool_wobj:
         if module not in data_modules or storage != "PERS":
             problems.append(f"{where}: {dtype} must be PERS in the data module, so reloading the program keeps it")

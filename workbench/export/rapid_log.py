@@ -35,10 +35,15 @@ POSE_LOG_FILE = "wb_pose_log.csv"
 TRIGGER_LOG_FILE = "wb_trigger_log.csv"
 
 
-def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: float = 0.004) -> list[str]:
+def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: float = 0.004,
+               setups: bool = False) -> list[str]:  # fmt: skip
     """Lines of MODULE ``<prefix>_Log`` (see the module docstring): ``signal`` the trigger output,
-    ``motion_task`` the RAPID task that runs the program, ``period_s`` the log period."""
+    ``motion_task`` the RAPID task that runs the program, ``period_s`` the log period; ``setups``:
+    the program runs several set-ups, so both files log the set-up number (the PERS num
+    ``<prefix>_SetupNo``) before the line ID."""
     line_id, log_on, edge = f"{prefix}_LineId", f"{prefix}_LogOn", f"{prefix}_Edge"
+    setup_no = f"{prefix}_SetupNo"
+    col, value = (",setup", f'NumToStr({setup_no}, 0) + "," + ') if setups else ("", "")
     task = f'\\TaskName:="{motion_task}"'
     q = [f"NumToStr(pNow.rot.q{k}, 6)" for k in range(1, 5)]
     joints = [f"NumToStr(jNow.robax.rax_{k}, 4)" for k in range(1, 7)]
@@ -46,11 +51,12 @@ def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: 
         f"MODULE {prefix}_Log",
         "  ! Pose log of the scan program, for a background task without motion (SEMISTATIC or NORMAL,",
         f"  ! e.g. T_LOG; Multitasking option). Reads the robot of task {motion_task}. Every {period_s * 1000:g} ms",
-        f"  ! while {log_on}: {POSE_LOG_FILE} (t_s from ClkRead, line_id, flange pose in the",
+        f"  ! while {log_on}: {POSE_LOG_FILE} (t_s from ClkRead,{' setup,' if setups else ''} line_id, flange pose in the",
         "  ! base frame mm and q1..q4 = w,x,y,z, joints deg). At every edge of the trigger output:",
-        f"  ! {TRIGGER_LOG_FILE} (t_s, state, line_id), the tie to the scanner's gate-edge stamp.",
+        f"  ! {TRIGGER_LOG_FILE} (t_s, state,{' setup,' if setups else ''} line_id), the tie to the scanner's gate-edge stamp.",
         f"  PERS num {line_id} := -1;",
         f"  PERS bool {log_on} := FALSE;",
+        *([f"  PERS num {setup_no} := 0;"] if setups else []),
         "  LOCAL VAR iodev fPose;",
         "  LOCAL VAR iodev fEdge;",
         "  LOCAL VAR clock cLog;",
@@ -67,9 +73,9 @@ def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: 
         f"      IF {log_on} AND NOT bOpen THEN",
         f'        Open "HOME:" \\File:="{POSE_LOG_FILE}", fPose \\Write;',
         f'        Open "HOME:" \\File:="{TRIGGER_LOG_FILE}", fEdge \\Write;',
-        '        Write fPose, "t_s,line_id,x_mm,y_mm,z_mm,qw,qx,qy,qz" \\NoNewLine;',
+        f'        Write fPose, "t_s{col},line_id,x_mm,y_mm,z_mm,qw,qx,qy,qz" \\NoNewLine;',
         '        Write fPose, ",j1_deg,j2_deg,j3_deg,j4_deg,j5_deg,j6_deg";',
-        '        Write fEdge, "t_s,state,line_id";',
+        f'        Write fEdge, "t_s,state{col},line_id";',
         "        ClkReset cLog;",
         "        ClkStart cLog;",
         "        bOpen := TRUE;",
@@ -82,7 +88,7 @@ def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: 
         "        tNow := ClkRead(cLog \\HighRes);",
         f"        pNow := CRobT({task} \\Tool:=tool0 \\WObj:=wobj0);",
         f"        jNow := CJointT({task});",
-        f'        Write fPose, NumToStr(tNow, 4) + "," + NumToStr({line_id}, 0) \\NoNewLine;',
+        f'        Write fPose, NumToStr(tNow, 4) + "," + {value}NumToStr({line_id}, 0) \\NoNewLine;',
         '        Write fPose, "," + NumToStr(pNow.trans.x, 3) + "," + NumToStr(pNow.trans.y, 3) \\NoNewLine;',
         '        Write fPose, "," + NumToStr(pNow.trans.z, 3) \\NoNewLine;',
         f'        Write fPose, "," + {q[0]} + "," + {q[1]} \\NoNewLine;',
@@ -102,7 +108,7 @@ def log_module(prefix: str, signal: str, motion_task: str = "T_ROB1", period_s: 
         f"  TRAP {edge}",
         "    IF bOpen THEN",
         f'      Write fEdge, NumToStr(ClkRead(cLog \\HighRes), 4) + "," + NumToStr(DOutput({signal}), 0) \\NoNewLine;',
-        f'      Write fEdge, "," + NumToStr({line_id}, 0);',
+        f'      Write fEdge, "," + {value}NumToStr({line_id}, 0);',
         "    ENDIF",
         "  ENDTRAP",
         "ENDMODULE",

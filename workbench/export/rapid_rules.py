@@ -61,9 +61,11 @@ def _fields(rest: str) -> list[str]:
     return [f.strip() for f in rest.split(",")]
 
 
-def check_lines(procs, order, positions, lag_mm: float, program, problems: list[str]) -> tuple[int, int]:
+def check_lines(procs, order, positions, lag_mm: float, program, problems: list[str], row0: int = 0,
+                first_id: int = 0) -> tuple[int, int]:  # fmt: skip
     """Check every scan line of the routines ``order`` (see the module docstring); append to
-    ``problems``. Returns (trigger on/off pairs, scan lines) found."""
+    ``problems``. ``program`` is the routines' (set-up's) program, its row 0 the robtarget row
+    ``row0``; its first line has the ID ``first_id``. Returns (trigger on/off pairs, scan lines) found."""
     pairs = lines_seen = 0
     short_run_ins = 0
     for name in order:
@@ -86,7 +88,7 @@ def check_lines(procs, order, positions, lag_mm: float, program, problems: list[
             for tgt, zone in line["moves"][:-1]:
                 if zone != "z0":
                     problems.append(f"{where}: scan line {line['id']} moves through {tgt} at {zone}, not z0")
-            short_run_ins += _check_runs(line, positions, program, problems, where)
+            short_run_ins += _check_runs(line, positions, program, problems, where, row0)
             line = None
 
         for fname, no, s in statements:
@@ -100,7 +102,7 @@ def check_lines(procs, order, positions, lag_mm: float, program, problems: list[
                 close(where)
                 if prev_move is None or prev_move[1] != "fine":
                     problems.append(f"{where}: scan line does not start at a fine point")
-                line = {"id": lines_seen, "start": prev_move[0] if prev_move else None, "moves": [], "set_id": False}
+                line = {"id": first_id + lines_seen, "start": prev_move[0] if prev_move else None, "moves": [], "set_id": False}
                 lines_seen += 1
                 continue
             if m := re.match(r"^(\w+_LineId)\s*:=\s*(-?\d+)\s*;$", s):
@@ -168,32 +170,34 @@ def _row(name: str | None) -> tuple[str, int] | None:
     return (m.group(1), int(m.group(2))) if m else None
 
 
-def _check_runs(line: dict, positions, program, problems: list[str], where: str) -> int:
+def _check_runs(line: dict, positions, program, problems: list[str], where: str, row0: int = 0) -> int:
     """Run-in / run-out of one line: first / last when the program exports them, nowhere else, as
     long as planned. Returns how many are shorter than planned."""
     names = [line["start"]] + [t for t, _ in line["moves"]]
-    rows = [r for r in map(_row, names) if r]
+    rows = [(r[0], r[1] - row0) for r in map(_row, names) if r and 0 <= r[1] - row0 < len(program)]
     if not rows:
         return 0
     n, short = len(program), 0
     for (letter, row), run, other, what in ((rows[0], -1, "I", "run-in"), (rows[-1], 1, "O", "run-out")):
         if letter == other:
             if program.run[row] != run:
-                problems.append(f"{where}: scan line {line['id']} {what} target p{other}{row} is not a {what} of the program")
+                problems.append(f"{where}: scan line {line['id']} {what} target p{other}{row + row0} is not a {what} of the program")
                 continue
             length = float(np.linalg.norm(program.T_part_scanner[row, :3, 3] - program.T_part_scanner[row - run, :3, 3]))
             short += int(length < float(program.run_in_mm) - 1e-3)
         else:
             j = row + run
             if 0 <= j < n and program.run[j] == run and program.exported[j]:
-                problems.append(f"{where}: scan line {line['id']} does not {'start' if run < 0 else 'end'} at its {what} p{other}{j}")
+                problems.append(f"{where}: scan line {line['id']} does not {'start' if run < 0 else 'end'} at its {what} p{other}{j + row0}")
     if any(letter in "IO" for letter, _ in rows[1:-1]):
         problems.append(f"{where}: scan line {line['id']} has a run-in / run-out target inside the line")
     return short
 
 
-def check_log_module(log_texts: dict[str, str], shared: dict[str, str], signals: set[str], procs) -> list[str]:
-    """The pose-logging module's rules (see the module docstring)."""
+def check_log_module(log_texts: dict[str, str], shared: dict[str, str], signals: set[str], procs,
+                     setups: bool = False) -> list[str]:  # fmt: skip
+    """The pose-logging module's rules (see the module docstring); ``setups``: a program in
+    several set-ups, whose set-up number (``<P>_SetupNo``) is shared and logged too."""
     problems: list[str] = []
     if not shared and not log_texts:
         return problems
@@ -204,9 +208,13 @@ def check_log_module(log_texts: dict[str, str], shared: dict[str, str], signals:
     for name, dtype in shared.items():
         if not re.search(rf"^\s*PERS\s+{dtype}\s+{name}\s*:=", body, flags=re.M):
             problems.append(f"{fname}: does not declare PERS {dtype} {name} (shared with the motion task)")
-    missing = sorted(set(shared_kind(shared)) ^ {"LineId", "LogOn"})
+    missing = sorted(set(shared_kind(shared)) ^ ({"LineId", "LogOn", "SetupNo"} if setups else {"LineId", "LogOn"}))
     if missing:
-        problems.append(f"data module lacks the shared PERS {', '.join(missing)} of the pose log")
+        problems.append(f"data module shares PERS {', '.join(missing)} with the pose log: not as expected "
+                        f"({'with' if setups else 'without'} set-ups)")  # fmt: skip
+    for name in (n for n in shared if n.endswith("_SetupNo")):
+        if len(re.findall(rf"NumToStr\({name}, 0\)", body)) < 2:
+            problems.append(f"{fname}: does not log the set-up number {name} in both files")
     rules = [
         (r"CRobT\(\\TaskName:=\"\w+\"\s*\\Tool:=tool0\s*\\WObj:=wobj0\)", "reads no flange pose of the motion task (CRobT)"),
         (r"CJointT\(\\TaskName:=\"\w+\"\)", "reads no joints of the motion task (CJointT)"),
@@ -237,3 +245,131 @@ def check_log_module(log_texts: dict[str, str], shared: dict[str, str], signals:
 def shared_kind(shared: dict[str, str]) -> list[str]:
     """The kinds (LineId, LogOn) of the shared PERS names."""
     return [n.rsplit("_", 1)[1] for n in shared]
+
+
+def _pose7(text: str) -> np.ndarray | None:
+    """The first [[x,y,z],[q1..q4]] of a wobjdata value as a 4x4 (None when it has none)."""
+    from workbench.frames import make_pose, matrix_from_quat_wxyz
+
+    m = re.search(r"\[\[([^\[\]]*)\],\[([^\[\]]*)\]\]", text)
+    try:
+        p, q = ([float(v) for v in g.split(",")] for g in m.groups()) if m else (None, None)
+    except ValueError:
+        return None
+    if p is None or len(p) != 3 or len(q) != 4:
+        return None
+    return make_pose(matrix_from_quat_wxyz(np.array(q) / np.linalg.norm(q)), np.array(p))
+
+
+def check_setups(main: list[str], procs, wobjs: dict[str, str], runs, setup_of: dict[str, int],
+                 problems: list[str]) -> list[list[str]]:  # fmt: skip
+    """The set-up rules on ``main``'s statements; append to ``problems``; returns the routines of
+    each set-up in call order (one list per set-up; the calls of ``main`` split at its prompts).
+
+    ``runs``: (program, first robtarget row) per set-up; ``wobjs``: wobjdata name -> value;
+    ``setup_of``: robtarget name -> its set-up (0-based). Each set-up's moves use one work object
+    of their own, whose user frame is that set-up's placement (and an identity object frame),
+    and only that set-up's robtargets; every work object declared is used; home moves use the work
+    object of the set-up they end (set-up 1's before). With several set-ups: before each set-up,
+    the robot at home (its last motion ``MoveAbsJ jHome``), an operator prompt (``TPWrite`` lines
+    naming the set-up and its placement x, y mm and rotation deg as the program holds it, then
+    ``TPReadFK`` whose answer other than 1 switches the log off and ends the program) and the
+    set-up number ``<P>_SetupNo`` set to it before its first routine."""
+    from workbench.frames import rotation_angle_deg
+
+    n = len(runs)
+    calls = [(k, m.group(1)) for k, s in enumerate(main) if (m := re.match(r"^(\w+)\s*;$", s)) and m.group(1) in procs]
+    prompts = [k for k, s in enumerate(main) if s.startswith("TPReadFK")]
+    if n == 1:
+        if prompts:
+            problems.append("main prompts the operator in a program of one set-up")
+        segments = [[name for _, name in calls]]
+        bounds = [(0, len(main))]
+    else:
+        if len(prompts) != n:
+            problems.append(f"main has {len(prompts)} operator prompts (TPReadFK) for {n} set-ups")
+            return []
+        bounds = list(zip(prompts, [*prompts[1:], len(main)], strict=True))
+        if any(k < prompts[0] for k, _ in calls):
+            problems.append("main runs scan routines before set-up 1's operator prompt")
+        segments = [[name for k, name in calls if a < k < b] for a, b in bounds]
+        for number, ((a, b), (prog, _)) in enumerate(zip(bounds, runs, strict=True), start=1):
+            first_call = next((k for k, _ in calls if a < k < b), b)
+            _check_prompt(main, a, first_call, number, prog.T_base_part, problems, set(procs))
+    used_by: dict[str, int] = {}
+    for k, (names, (prog, _)) in enumerate(zip(segments, runs, strict=True)):
+        what = f"set-up {k + 1}" if n > 1 else "the program"
+        statements = [s for name in names for _, _, s in procs[name]]
+        moves = [s for s in statements if re.match(r"^(MoveL|MoveJ|TriggL)\s", s)]
+        used = {m.group(1) for s in moves if (m := re.search(r"\\WObj:=(\w+)", s))}
+        if len(used) != 1:
+            problems.append(f"{what}'s moves use {len(used)} work objects ({', '.join(sorted(used)) or 'none'}); expected one")
+            continue
+        (w,) = used
+        if w in used_by:
+            problems.append(f"work object {w} is used by set-up {used_by[w] + 1} and set-up {k + 1}")
+        used_by[w] = k
+        T = _pose7(wobjs.get(w, ""))
+        if w not in wobjs or T is None:
+            problems.append(f"{what}'s work object {w} is not declared as a wobjdata")
+        elif (np.linalg.norm(T[:3, 3] - prog.T_base_part[:3, 3]) > 1e-3
+              or rotation_angle_deg(T[:3, :3], prog.T_base_part[:3, :3]) > 1e-4):  # fmt: skip
+            problems.append(f"{what}'s work object {w}: user frame is not its placement T_base_part")
+        elif not re.search(r"\[\[0,0,0\],\[1,0,0,0\]\]\]$", wobjs[w].replace(" ", "")):
+            problems.append(f"{what}'s work object {w}: object frame is not the identity")
+        foreign = sorted({m.group(1) for s in moves if (m := re.match(r"^\w+\s+(\w+)", s))
+                          and setup_of.get(m.group(1), k) != k})  # fmt: skip
+        if foreign:
+            problems.append(f"{what}'s routines move to robtargets of another set-up: {', '.join(foreign[:5])}")
+    for w in sorted(set(wobjs) - set(used_by)):
+        problems.append(f"work object {w} is declared but no set-up's moves use it")
+    # home moves: the work object of the set-up they end (set-up 1's before any)
+    wobj_of = {k: w for w, k in used_by.items()}
+    setup_of_routine = {name: k for k, names in enumerate(segments) for name in names}
+    last = 0
+    for s in main:
+        last = setup_of_routine.get(s.rstrip(";").strip(), last)
+        m = re.match(r"^MoveAbsJ\b.*\\WObj:=(\w+)", s)
+        if m and last in wobj_of and m.group(1) != wobj_of[last]:
+            problems.append(f"main: a home move after set-up {last + 1}'s routines uses {m.group(1)}, not {wobj_of[last]}")
+    return segments
+
+
+def _check_prompt(main: list[str], a: int, first_call: int, number: int, T_base_part, problems: list[str],
+                  routines: set[str]) -> None:  # fmt: skip
+    """The operator prompt of set-up ``number`` at ``main[a]`` (``TPReadFK``); ``main[first_call]``
+    calls its first routine."""
+    from workbench.robot.reach import yaw_deg
+
+    before = []
+    for s in reversed(main[:a]):
+        if not s.startswith(("TPWrite", "TPErase")):
+            break
+        before.append(s)
+    text = " ".join(re.findall(r'"([^"]*)"', " ".join(reversed(before))))
+    what = f"set-up {number}'s prompt"
+    motion = [s for s in main[:a] if re.match(r"^(MoveAbsJ|MoveL|MoveJ|TriggL)\b", s) or s.rstrip(";") in routines]
+    if not motion or not motion[-1].startswith("MoveAbsJ jHome"):
+        problems.append(f"{what}: the robot is not at home (MoveAbsJ jHome) when the operator moves the part")
+    if not re.search(rf"\bSet-up {number}\b", text):
+        problems.append(f"{what} does not name set-up {number}")
+    m = re.search(r"x (-?[\d.]+) mm, y (-?[\d.]+) mm, rotated (-?[\d.]+) deg", text)
+    T = np.asarray(T_base_part, dtype=float)
+    if not m:
+        problems.append(f"{what} does not say where the part goes (x .. mm, y .. mm, rotated .. deg)")
+    else:
+        x, y, rz = (float(v) for v in m.groups())
+        turn = abs((rz - yaw_deg(T) + 180.0) % 360.0 - 180.0)
+        if abs(x - T[0, 3]) > 0.051 or abs(y - T[1, 3]) > 0.051 or turn > 0.051:
+            problems.append(f"{what} says x {x:g}, y {y:g} mm, rotated {rz:g} deg; the set-up's placement is "
+                            f"x {T[0, 3]:.1f}, y {T[1, 3]:.1f} mm, rotated {yaw_deg(T):.1f} deg")  # fmt: skip
+    fk = re.match(r'^TPReadFK\s+(\w+)\s*,\s*"[^"]*"(\s*,\s*("[^"]*"|stEmpty)){5}\s*;$', main[a])
+    after = main[a + 1 :]
+    ok = bool(fk) and after[:1] == [f"IF {fk.group(1)} <> 1 THEN"] and "ENDIF" in after
+    body = after[1 : after.index("ENDIF")] if ok else []
+    if not (ok and body and body[-1] == "EXIT;" and any(re.match(r"^\w+_LogOn\s*:=\s*FALSE;$", s) for s in body)
+            and not any(re.match(r"^(MoveAbsJ|MoveL|MoveJ|TriggL)\b", s) for s in body)):  # fmt: skip
+        problems.append(f"{what}: TPReadFK without an answer check that switches the log off and ends the program")
+    sets = [int(m.group(1)) for s in main[:first_call] if (m := re.match(r"^\w+_SetupNo\s*:=\s*(\d+);$", s))]
+    if not sets or sets[-1] != number:
+        problems.append(f"{what}: <P>_SetupNo is not set to {number} before its routines")
