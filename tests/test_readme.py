@@ -22,7 +22,7 @@ import pytest
 
 from workbench.cli import HelpFormatter, build_parser, main
 from workbench.errors import EXIT_CODES
-from workbench.export.csv import CSV_COLUMNS, ROBOT_CSV_COLUMNS
+from workbench.export.csv import CSV_COLUMNS, ROBOT_CSV_COLUMNS, SETUP_CSV_COLUMNS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 TEXT = README.read_text(encoding="utf-8")
@@ -112,9 +112,9 @@ def test_csv_columns_are_the_written_header(examples) -> None:
     rows = table_rows(marked("csv-columns"))
     documented = tuple(r[0].strip("`") for r in rows)
     assert all(len(r) == 3 and r[1] and r[2] for r in rows), "each column needs a unit (or -) and a meaning"
-    assert documented == ROBOT_CSV_COLUMNS
+    assert documented == SETUP_CSV_COLUMNS  # the last two only in a program of several set-ups
     header = (folder / "plan-airfoil" / "program.csv").read_text().splitlines()[0].split(",")
-    assert tuple(header) == documented
+    assert tuple(header) == documented[: len(ROBOT_CSV_COLUMNS)] == ROBOT_CSV_COLUMNS
     core = (folder / "plan-core" / "program.csv").read_text().splitlines()[0].split(",")
     assert tuple(core) == documented[: len(CSV_COLUMNS)] == CSV_COLUMNS
 

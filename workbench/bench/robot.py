@@ -98,14 +98,15 @@ def rapidchecker_errors(text: str) -> list[str]:
     return [str(e) for e in check_file(text)]
 
 
-def rapid_check_problems(files: dict[str, str], program) -> list[str]:
+def rapid_check_problems(files: dict[str, str], program, setups=None) -> list[str]:
     """Our RAPID check (:func:`~workbench.export.rapid_check.check_rapid`) and rapidchecker (PyPI,
     each ``.mod`` file on its own) on the written modules; [] when both are clean. Without
-    rapidchecker installed its part is one problem saying so."""
+    rapidchecker installed its part is one problem saying so. ``setups``: the set-ups the files
+    were written for (``program`` is set-up 1's)."""
     from workbench.export.rapid_check import check_rapid
 
     mods = {n: t for n, t in files.items() if n.endswith(".mod")}
-    problems = [f"our check: {p}" for p in check_rapid(mods, program)]
+    problems = [f"our check: {p}" for p in check_rapid(mods, program, setups=setups)]
     try:
         for name, text in mods.items():
             problems += [f"rapidchecker {name}: {e}" for e in rapidchecker_errors(text)]

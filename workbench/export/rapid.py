@@ -489,9 +489,10 @@ def _setups_header(plan: Plan, runs: list[SetupExport], setup_var: str) -> list[
         total += float(p.timing["cycle_s"])
         lines = len({(int(a), int(b)) for a, b, e, t in zip(p.layer, p.line, p.exported, p.trigger, strict=True)
                      if e and t == 1})  # fmt: skip
-        out.append(rapid_comment(f"! Set-up {s.number} ({s.wobj}): {where_words(p.T_base_part)}; {lines} lines, "
-                                 f"{int(np.count_nonzero(p.exported))} poses, about {p.timing['cycle_s']:.1f} s."))  # fmt: skip
-        out += [line for text in (s.label, s.reason) if text for line in rapid_comment_lines(text)]
+        out.append(f"! Set-up {s.number} ({s.wobj}): {where_words(p.T_base_part)}:")
+        words = [f"{lines} lines, {int(np.count_nonzero(p.exported))} poses, about {p.timing['cycle_s']:.1f} s",
+                 *(text for text in (s.label, s.reason) if text)]  # fmt: skip
+        out += rapid_comment_lines("; ".join(words))
     out.append(f"! Estimated cycle {total:.1f} s in all, plus the operator's part moves.")
     left = _left_out_lines(plan, runs)
     if left:

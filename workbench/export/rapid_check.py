@@ -27,7 +27,14 @@ robot program the modules were written from:
   ``WaitDI`` on the scanner-ready input with ``\\MaxTime`` and ``\\TimeFlag`` whose time-out
   branch resets the trigger output and ends the program; every move into a fine point, other than
   a scan line's end and the home moves, at most ``fine_speed_mm_s``; ``main`` starting and ending
-  with ``MoveAbsJ jHome`` at the program's home joints.
+  with ``MoveAbsJ jHome`` at the program's home joints;
+- set-ups (:func:`.rapid_rules.check_setups`; one placement is one set-up): each set-up's moves
+  with one work object of their own whose user frame is its placement, only its own robtargets
+  (checked against its program: the robtarget row is the program.csv ``seq``, counting on over the
+  set-ups), one PERS wobjdata per set-up; with several: before each set-up the robot at home, an
+  operator prompt naming the set-up and its placement and ending the program unless confirmed, the
+  set-up number set for the pose log, and each set-up's lines, trigger pairs and run-ins checked
+  against its own program.
 """
 
 from __future__ import annotations
@@ -322,10 +329,10 @@ def check_rapid(
     lag_mm = float(program.scan_speed_mm_s) * lag / 1000.0
     main_statements = [s for _, _, s in procs["main"]]
     segments = check_setups(main_statements, procs, wobjs, runs, setup_of, problems)
-    if len(segments) != len(runs):
-        segments = [order] if len(runs) == 1 else []  # said so; the line rules need each set-up's routines
+    if len(segments) != len(runs):  # said so; the line rules need each set-up's routines
+        segments = [order] if len(runs) == 1 else []
     first_id = 0
-    for k, ((prog, row0), seg) in enumerate(zip(runs, segments, strict=True)):
+    for k, ((prog, row0), seg) in enumerate(zip(runs, segments, strict=False) if segments else ()):
         what = f"set-up {k + 1}'s" if len(runs) > 1 else "the"
         pairs, lines_seen = check_lines(procs, seg, positions, lag_mm, prog, problems, row0=row0, first_id=first_id)
         first_id += lines_seen
@@ -364,8 +371,8 @@ def _check_trust(procs, data_modules, tool_wobj, signals, event, jointtargets, p
         problems.append(f"{len(data_modules)} data modules (<prefix>_Data); expected exactly one")
     kinds = sorted(dtype for _, _, dtype, _ in tool_wobj)
     if kinds != ["tooldata"] + ["wobjdata"] * n_setups:
-        problems.append(f"tool and work object declared {len(tool_wobj)} times ({', '.join(kinds) or 'none'}); "
-                        f"expected the tool once and one work object per set-up ({n_setups})")
+        expected = "expected once each" if n_setups == 1 else f"expected the tool once and a work object per set-up ({n_setups})"
+        problems.append(f"tool and work object declared {len(tool_wobj)} times ({', '.join(kinds) or 'none'}); {expected}")
     for module, storage, dtype, where in tool_wobj:
         if module not in data_modules or storage != "PERS":
             problems.append(f"{where}: {dtype} must be PERS in the data module, so reloading the program keeps it")

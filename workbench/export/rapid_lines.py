@@ -89,6 +89,7 @@ def _quat(R: np.ndarray) -> np.ndarray:
 
 
 def pose_text(T: np.ndarray) -> str:
+    """A (4, 4) pose (mm) as RAPID's ``[[x,y,z],[q1,q2,q3,q4]]`` (quaternion scalar-first, normalised)."""
     p = T[:3, 3]
     q = _quat(T[:3, :3])
     return f"[[{','.join(num_text(v, 4) for v in p)}],[{','.join(num_text(v, 9) for v in q)}]]"

@@ -13,7 +13,9 @@ parameters Controller / Task; needs the Multitasking option), records the other 
 - ``wb_trigger_log.csv`` at every edge of the trigger output (an interrupt, ``ISignalDO`` on both
   edges): the log clock, the new state, the line ID. The scanner stamps the gate's rising edge on
   its clock too: that pair ties the two clocks (``t_profile = t_edge + (c_profile - c_edge)``), as
-  :mod:`workbench.sim.timed` assembles the simulated scan.
+  :mod:`workbench.sim.timed` assembles the simulated scan;
+- with several set-ups (:mod:`.rapid_setups`), both files carry the set-up number (the PERS num
+  ``<P>_SetupNo`` main sets before each set-up) before the line ID: ``t_s,setup,line_id,...``.
 
 The files are open while the PERS bool ``<P>_LogOn`` is TRUE (the motion task sets it at the start
 of ``main`` and clears it at the end). A background task runs below the motion task's priority, and

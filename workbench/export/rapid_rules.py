@@ -1,4 +1,4 @@
-"""The scan-line and pose-log rules of the in-project RAPID checker (:mod:`.rapid_check`).
+"""The scan-line, pose-log and set-up rules of the in-project RAPID checker (:mod:`.rapid_check`).
 
 Per scan line, in the order ``main`` calls the routines (a line runs from the scanner-ready
 ``WaitDI`` to its last ``vScan`` move):
@@ -17,7 +17,10 @@ The pose-logging module (``<P>_Log``, a background task): the PERS line ID and l
 data module declared there too (so the two tasks share them), the robot position and joints read
 from the motion task (``CRobT`` / ``CJointT`` with ``\\TaskName``), time stamps from ``ClkRead``,
 a period of at most 4 ms, an interrupt on the trigger output's edges, files opened and closed;
-``main`` switches the log on before its first move and off after its last.
+``main`` switches the log on before its first move and off after its last; with several set-ups
+the set-up number shared and written to both files.
+
+The set-ups (:func:`check_setups`): work objects, operator prompts and home between set-ups.
 """
 
 from __future__ import annotations
@@ -302,6 +305,8 @@ def check_setups(main: list[str], procs, wobjs: dict[str, str], runs, setup_of: 
         statements = [s for name in names for _, _, s in procs[name]]
         moves = [s for s in statements if re.match(r"^(MoveL|MoveJ|TriggL)\s", s)]
         used = {m.group(1) for s in moves if (m := re.search(r"\\WObj:=(\w+)", s))}
+        if not moves and n == 1 and len(wobjs) == 1:  # a program that exports nothing: its one work object
+            used = set(wobjs)
         if len(used) != 1:
             problems.append(f"{what}'s moves use {len(used)} work objects ({', '.join(sorted(used)) or 'none'}); expected one")
             continue
