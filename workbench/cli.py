@@ -194,7 +194,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         with terminal_progress() as progress:
             plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
                                                           progress=progress)
-    files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement)
+    if gap_report is not None and setups is not None and len(setups) > 1:  # the plan grew: set-ups on it
+        from workbench.robot.setups import with_first_program
+
+        setups = with_first_program(plan, cell, setups, program)
+    files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement, setups=setups)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])
     for line in summary_lines(report):
@@ -211,10 +215,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"note: {note}")
     print("wrote " + ", ".join(str(p) for p in written))
-    return program_exit_code(files, program, report)
+    return program_exit_code(files, program, report, setups)
 
 
-def program_exit_code(files: dict[str, str], program, report: dict) -> int:
+def program_exit_code(files: dict[str, str], program, report: dict, setups=None) -> int:
     """EXIT_OK; EXIT_RAPID_CHECK when our RAPID check finds anything in the written modules;
     EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`:
     scan lines, poses, coverage below the target), after printing what and what to try."""
@@ -222,7 +226,7 @@ def program_exit_code(files: dict[str, str], program, report: dict) -> int:
     if program is not None and modules:
         from workbench.export.rapid_check import check_rapid
 
-        problems = check_rapid(modules, program)
+        problems = check_rapid(modules, program, setups=setups if setups is not None and len(setups) > 1 else None)
         if problems:
             for p in problems[:20]:
                 print(f"workbench: RAPID check: {p}", file=sys.stderr)

@@ -3,11 +3,11 @@
 For each part: the default plan, then the placement ``workbench plan`` makes without
 ``--placement`` (:func:`~workbench.robot.placement.place_part`: the cell's placement when complete,
 else the search). Reported: the search's total time, the time it adds beyond the robot stages at
-the chosen placement (which a plan at a fixed placement runs too), the scan lines exported (of all
-lines, of the lines exported at some placement the robot stages ran at, and of the lines whose
-sampled poses are reachable and collision-free at some placement scored), the cycle time, and
-with ``coverage`` the simulated coverage of the exported program against the coverage of every
-planned scan pose (the ``--robot none`` plan).
+the chosen placement (which a plan at a fixed placement runs too), the scan lines exported in any
+set-up (the part moved between programs, :mod:`workbench.robot.setups`; of all lines, and of the
+lines some placement on the table can run), the set-ups, the cycle time, and with ``coverage`` the
+simulated coverage of the set-ups' programs together (in the part frame) against the coverage of
+every planned scan pose (the ``--robot none`` plan). The search time includes the set-ups.
 """
 
 from __future__ import annotations
@@ -36,14 +36,19 @@ def planned_program(plan: Plan) -> SimpleNamespace:
     )  # fmt: skip
 
 
-def simulated_coverage(plan: Plan, program) -> float:
-    """Simulated coverage (fraction of the scannable area) of a program's exported scan poses."""
+def simulated_coverage(plan: Plan, program, more: tuple = ()) -> float:
+    """Simulated coverage (fraction of the scannable area) of a program's exported scan poses, with
+    ``more`` programs (further set-ups) their profiles together in the part frame."""
     from workbench.sim.coverage import measure_coverage
     from workbench.sim.scanner import LineScanner, RayCaster, simulate_program
+    from workbench.sim.setups import union_coverage
 
-    caster = RayCaster.of(plan.mesh)
-    scan = simulate_program(program, caster, LineScanner.from_params(plan.params))
-    return float(measure_coverage(plan, scan, program, caster=caster).overall)
+    caster, scanner = RayCaster.of(plan.mesh), LineScanner.from_params(plan.params)
+    programs = (program, *more)
+    scans = [simulate_program(p, caster, scanner) for p in programs]
+    if len(programs) > 1:
+        return float(union_coverage(plan, scans, programs, caster).overall)
+    return float(measure_coverage(plan, scans[0], program, caster=caster).overall)
 
 
 #: The goals of issues 15 and 11 (2): search time (s), coverage gap to ``--robot none`` (points).
@@ -59,6 +64,7 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
     from workbench.robot.placement import PlacementSettings, auto_place
+    from workbench.robot.setups import union_counts
 
     cell = cell if cell is not None else load_cell()
     robot = RobotModel.from_cell(cell)
@@ -71,10 +77,13 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
         c, p = result.choice, result.program
         verdict = result.stats.get("lines") or {}
         nowhere = len(verdict.get("no_placement", ()))
+        union = union_counts(result.setups)
         row = {
             "part": name, "method": method, "searched": result.searched,
-            "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg,
-            "lines": int(p.counts["lines"]), "lines_exported": int(p.counts["lines_exported"]),
+            "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg, "setups": len(result.setups),
+            "setup_runs": int(result.stats.get("setup_runs", 0)), "setup_s": float(result.stats.get("setup_s", 0.0)),
+            "lines": int(p.counts["lines"]), "lines_exported": union["lines_exported"],
+            "lines_exported_setup_1": int(p.counts["lines_exported"]),
             "lines_no_placement": nowhere, "lines_reachable_somewhere": int(p.counts["lines"]) - nowhere,
             "lines_other_placement": len(verdict.get("other_placement", ())),
             "lines_not_settled": len(verdict.get("not_settled", ())),
@@ -82,13 +91,13 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
             "lines_free_any_sampled": result.stats.get("lines_free_any_sampled"),
             "robot_runs": sum(1 for x in result.candidates if x.lines_exported is not None),
             "search_s": total, "search_cpu_s": cpu, "added_s": result.added_s, "chosen_robot_s": c.robot_s,
-            "cycle_s": float(p.timing["cycle_s"]), "area_exported_fraction": c.area_exported_fraction,
+            "cycle_s": sum(float(u.program.timing["cycle_s"]) for u in result.setups), "area_exported_fraction": c.area_exported_fraction,
             "unreachable": int(p.counts["unreachable"]), "colliding": int(p.counts["colliding"]),
         }  # fmt: skip
         row["lines_goal_met"] = row["lines_exported"] >= row["lines_reachable_somewhere"]
         row["time_goal_met"] = total <= SEARCH_GOAL_S
         if coverage:
-            row["coverage"] = simulated_coverage(plan, p)
+            row["coverage"] = simulated_coverage(plan, p, tuple(u.program for u in result.setups[1:]))
             row["coverage_planned"] = simulated_coverage(plan, planned_program(plan))
             row["coverage_gap_points"] = 100.0 * (row["coverage_planned"] - row["coverage"])
             row["coverage_goal_met"] = row["coverage_gap_points"] <= COVERAGE_GOAL_POINTS
@@ -105,14 +114,17 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
     out = [
         f"Goals: every scan line some placement on the table can run is exported; the exported program's "
         f"simulated coverage within {COVERAGE_GOAL_POINTS:g} point of the `--robot none` plan's; the search within "
-        f"{SEARCH_GOAL_S:g} s. Lines: exported / some placement runs (all lines less those no placement on the "
-        "table can run, each with its reason in plan.json) / all; 'other' runs only at another placement, "
-        "'unsettled' collided wherever the search's budget tested it. Added s: the search beyond the robot stages "
-        "at the chosen placement (which a fixed placement runs too).",
+        f"{SEARCH_GOAL_S:g} s. Lines: exported in any set-up / some placement runs (all lines less those no "
+        "placement on the table can run, each with its reason in plan.json) / all; set-ups: the placements the "
+        "operator moves the part between (set-up 1 is the placement shown; the lines it exports in brackets); "
+        "'other' runs only at a placement no set-up uses, 'unsettled' collided wherever the search's budget tested "
+        "it. Coverage: of every set-up's program together. Search s includes the set-ups; added s: the search "
+        "beyond the robot stages at set-up 1 (which a fixed placement runs too); cycle s: of every set-up, summed.",
         "",
-        "| part | method | placement | lines exported / runnable / all | other / unsettled | lines goal "
-        "| search s (CPU s) | added s | cycle s | coverage | --robot none | gap (points) | coverage goal | time goal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| part | method | placement | lines exported / runnable / all | set-ups (set-up 1 lines) | other / unsettled "
+        "| lines goal | search s (CPU s) | added s | cycle s | coverage | --robot none | gap (points) | coverage goal "
+        "| time goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         where = f"x {r['x_mm']:.0f}, y {r['y_mm']:.0f}, {r['rz_deg']:g} deg" + ("" if r["searched"] else " (cell)")
@@ -120,7 +132,8 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
                if "coverage" in r else " | | ")  # fmt: skip
         out.append(
             f"| {r['part']} | {r['method']} | {where} | {r['lines_exported']} / {r['lines_reachable_somewhere']} / "
-            f"{r['lines']} | {r['lines_other_placement']} / {r['lines_not_settled']} | {_met(r['lines_goal_met'])} "
+            f"{r['lines']} | {r['setups']} ({r['lines_exported_setup_1']}) "
+            f"| {r['lines_other_placement']} / {r['lines_not_settled']} | {_met(r['lines_goal_met'])} "
             f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
             f"| {_met(r.get('coverage_goal_met'))} | {_met(r['time_goal_met'])} |"
         )

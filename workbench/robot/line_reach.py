@@ -222,7 +222,9 @@ def set_ups(lr: LineReach, smp: Samples, exported: set, chosen_key: tuple, limit
     """More placements (set-ups: the part moved between programs) for the lines the chosen one
     leaves out, greedy: each the placement found to run most of the lines still left (sample poses
     free; the robot stages there may still drop some). At most ``limit``; mm, deg."""
-    left = np.array([k not in exported for k in smp.keys], dtype=bool)
+    left = np.array([k not in exported for k in smp.keys], dtype=bool) & ~lr.tool_blocked
+    if lr.occluded is not None:
+        left &= ~lr.occluded  # the part hides these at every placement
     out: list[dict] = []
     sets = {k: v for k, v in lr.free_sets.items() if k != chosen_key}
     while left.any() and len(out) < limit and sets:

@@ -218,6 +218,8 @@ class PlacementResult:
             "added_s": round(self.added_s, 3),
             **({"lines": self.stats["lines"]} if "lines" in self.stats else {}),
             "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
+            "setups_search": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in self.stats.items()
+                              if k in ("setup_runs", "setup_s", "stopped")},
         }  # fmt: skip
 
 

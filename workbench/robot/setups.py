@@ -189,3 +189,16 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
         return {k: (pose(k), runs & left) for k, runs in lr.free_sets.items() if pose(k) is not None}
 
     return propose
+
+
+def with_first_program(plan, cell: Cell, setups: Sequence[SetUp], program: RobotProgram) -> tuple[SetUp, ...]:
+    """``setups`` with set-up 1 running ``program`` (a plan changed after the set-ups were chosen,
+    e.g. by gap filling) and the further set-ups' robot stages run again on ``plan``, each on its
+    own lines at its placement (keeping only what they still export)."""
+    from workbench.robot.program import run_robot_stages
+
+    out = [SetUp(1, program, setups[0].label, setups[0].reason)]
+    for u in setups[1:]:
+        redo = run_robot_stages(plan, cell, T_base_part=u.T_base_part, only_lines=u.lines)
+        out.append(SetUp(u.number, redo, u.label, u.reason))
+    return tuple(out)
