@@ -146,3 +146,18 @@ def test_union_coverage_of_the_setups(two_setups, wide_plate, cell, robot):
     assert [r["number"] for r in rows] == [1, 2]
     assert max(r["coverage"] for r in rows) < union.overall - 0.1
     assert union.overall == pytest.approx(alone, abs=0.01)
+
+
+def test_placement_result_reports_its_setups(two_setups):
+    from workbench.robot.placement import PlacementCandidate, PlacementResult
+
+    keys, setups = two_setups
+    T = setups[0].T_base_part
+    cand = PlacementCandidate(T[0, 3], T[1, 3], 0.0, T, 1.0, 1.0, lines_exported=1, lines=len(keys), cycle_s=1.0)
+    result = PlacementResult(T, setups[0].program, (cand,), 0, "test", None, True, {"setup_runs": 1}, setups)
+    rec = result.report()
+    assert [s["number"] for s in rec["setups"]] == [1, 2]
+    assert rec["setups"][1]["lines"] == [list(k) for k in keys[1:]]
+    assert rec["setups_exported"]["lines_exported"] == len(keys) and rec["setups_search"] == {"setup_runs": 1}
+    single = PlacementResult(T, setups[0].program, (cand,), 0, "test", None, True, {})
+    assert len(single.setups) == 1 and single.setups[0].program is setups[0].program

@@ -81,7 +81,7 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
         row = {
             "part": name, "method": method, "searched": result.searched,
             "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg, "setups": len(result.setups),
-            "setup_runs": int(result.stats.get("setup_runs", 0)), "setup_s": float(result.stats.get("setup_s", 0.0)),
+            "setup_runs": int(result.stats.get("setup_runs", 0)), "setup_cpu_s": float(result.stats.get("setup_cpu_s", 0.0)),
             "lines": int(p.counts["lines"]), "lines_exported": union["lines_exported"],
             "lines_exported_setup_1": int(p.counts["lines_exported"]),
             "lines_no_placement": nowhere, "lines_reachable_somewhere": int(p.counts["lines"]) - nowhere,

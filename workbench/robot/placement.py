@@ -101,7 +101,7 @@ class PlacementSettings:
     collision_candidates: int = 8  # candidates of the collision score (step 3)
     reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
     max_full_runs: int = 4  # robot stage runs at most (step 4)
-    time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this
+    time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this (CPU s)
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
@@ -215,11 +215,12 @@ class PlacementResult:
             "lines_any_placement": self.lines_any,
             "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
             "search_s": round(float(self.stats.get("total_s", 0.0)), 3),
+            "search_cpu_s": round(float(self.stats.get("total_cpu_s", 0.0)), 3),
             "added_s": round(self.added_s, 3),
             **({"lines": self.stats["lines"]} if "lines" in self.stats else {}),
             "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
             "setups_search": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in self.stats.items()
-                              if k in ("setup_runs", "setup_s", "stopped")},
+                              if k in ("setup_runs", "setup_cpu_s", "stopped")},
         }  # fmt: skip
 
 
@@ -345,7 +346,7 @@ def auto_place(
     ``progress(fraction, text)`` is called along the way; ``cancelled()`` is polled between steps
     and robot stage lines (:class:`RobotCancelled` when it returns True).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()  # the budgets count CPU s: the same choice under load
     s = settings or PlacementSettings()
     robot = robot if robot is not None else RobotModel.from_cell(cell)
     start = np.asarray(cell.T_base_part if start is None else start, dtype=float)
@@ -357,9 +358,15 @@ def auto_place(
             raise RobotCancelled("placement search cancelled")
 
     def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.process_time()
         program = run_robot_stages(plan, cell, robot, T_base_part=c.T_base_part, options=options, cancelled=stop)
+        run_cpu[id(program)] = time.process_time() - tc
         return program, _full(program, c, time.perf_counter() - t, smp)
+
+    def cpu_used() -> float:
+        return time.process_time() - c0
+
+    run_cpu: dict[int, float] = {}
 
     smp = line_samples(plan, s.samples_per_line)
     variants = standoff_variants(plan, smp, (options or RobotOptions()).standoff_fractions)
@@ -384,7 +391,8 @@ def auto_place(
         program, start_c = run(start_c)
         start_c = record(start_c, program)
     if start_c.lines_exported is not None and start_c.lines_exported == start_c.lines and s.keep_complete_start:
-        stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=1)
+        stats.update(total_s=time.perf_counter() - t0, total_cpu_s=cpu_used(), lines_any=len(exported_any),
+                     candidates=1)  # fmt: skip
         return PlacementResult(start, programs[id(start_c)], (start_c,), 0,
                                f"the current placement ({start_c.label}) exports all {start_c.lines} scan lines: "
                                f"kept, no search (cycle {start_c.cycle_s:.1f} s)", None, False, stats)  # fmt: skip
@@ -459,9 +467,8 @@ def auto_place(
             continue
         if len(runs) >= s.max_full_runs:
             break
-        done_runs = [r for r in runs if r.robot_s]
-        expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
-        if runs and time.perf_counter() - t0 + expect > budget_4:
+        expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
+        if runs and cpu_used() + expect > budget_4:
             break
         if not _distinct(c, runs, s.grid_mm):
             continue
@@ -474,9 +481,8 @@ def auto_place(
         record(full_c, program)
     start_now = next(c for c in scored if c.key == start_c.key)
     best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
-    done_runs = [r for r in runs if r.robot_s]
-    expect = (sum(r.robot_s for r in done_runs) / len(done_runs)) if done_runs else 0.0
-    in_budget = not runs or time.perf_counter() - t0 + expect <= budget_4
+    expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
+    in_budget = not runs or cpu_used() + expect <= budget_4
     close = (start_now.free_area or 0.0) >= best_free - s.start_margin
     if start_now.lines_exported is None and close and (in_budget or (start_now.free_area or 0.0) > best_free):
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
@@ -503,22 +509,24 @@ def auto_place(
         say(0.96, "placement: further set-ups (the part moved) for the lines left out")
         for k, done in exported_at.items():  # what the robot stage runs exported is free there
             note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))
-        t_setups = time.perf_counter()
+        c_setups = cpu_used()
+        first = programs[id(chosen_c)]
         propose = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
                            s.setup_probes, check)  # fmt: skip
         setups, setup_stats = more_setups(
             setups[0], smp.keys, propose,
             lambda T, lines: run_robot_stages(plan, cell, robot, T_base_part=T, options=options, cancelled=stop,
                                               only_lines=lines),
-            s.max_setups, lambda: max(s.time_budget_s - (time.perf_counter() - t0), t_setups + s.setup_min_s
-                                      - time.perf_counter()))  # fmt: skip
+            s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
+            run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1))  # fmt: skip
         stats.update(setup_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any
     verdicts = None  # no verdict when the part meets the table at every placement of the grid
     if world is not None:
         verdicts = line_verdicts(plan, smp, lr, done_any, chosen_c.key, exported_at, chosen_c.T_base_part, table_top)
-    stats.update(total_s=time.perf_counter() - t0, lines_any=len(exported_any), candidates=len(candidates))
+    stats.update(total_s=time.perf_counter() - t0, total_cpu_s=cpu_used(), lines_any=len(exported_any),
+                 candidates=len(candidates))  # fmt: skip
     if verdicts is not None:
         stats["lines"] = verdicts
     say(1.0, f"placement: {chosen_c.label}")

@@ -77,6 +77,7 @@ def more_setups(
     run_at: RunAt,
     limit: int,
     time_left: Callable[[], float],
+    per_line_s: float | None = None,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -85,16 +86,18 @@ def more_setups(
     to run there) for the lines still left (``left`` (L,) bool); the one that runs most of them
     (not tried before) gets the robot stages on only those lines (``run_at``), and what they export
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
-    included), or when the next run is expected to take longer than ``time_left()`` (s; from the
-    seconds per line of the runs so far). Returns the set-ups (disjoint lines, numbered from 1) and
+    included), or when the next run is expected to take longer than ``time_left()`` (CPU s; from
+    the seconds per line of the runs so far, ``per_line_s`` before the first; default: set-up 1's
+    robot stages' time per line). Returns the set-ups (disjoint lines, numbered from 1) and
     stats (runs, seconds, why it stopped).
     """
     setups = [first]
     index = {k: i for i, k in enumerate(keys)}
     left = np.array([k not in first.lines for k in keys], dtype=bool)
     tried = [first.T_base_part]
-    per_line_s = float(first.program.stats.get("total_s", 0.0)) / max(int(first.program.counts["lines"]), 1)
-    stats: dict = {"setup_runs": 0, "setup_s": 0.0, "stopped": "no line left that a placement found runs"}
+    if per_line_s is None:
+        per_line_s = float(first.program.stats.get("total_s", 0.0)) / max(int(first.program.counts["lines"]), 1)
+    stats: dict = {"setup_runs": 0, "setup_cpu_s": 0.0, "stopped": "no line left that a placement found runs"}
     while left.any():
         if len(setups) >= limit:
             stats["stopped"] = f"the limit of {limit} set-ups"
@@ -112,11 +115,11 @@ def more_setups(
                                 f"{expect:.1f} s, {max(time_left(), 0.0):.1f} s left)")  # fmt: skip
             break
         tried.append(T)
-        t = time.perf_counter()
+        t = time.process_time()
         program = run_at(T, wanted)
-        took = time.perf_counter() - t
+        took = time.process_time() - t
         stats["setup_runs"] += 1
-        stats["setup_s"] += took
+        stats["setup_cpu_s"] += took
         per_line_s = took / max(len(wanted), 1)
         got = exported_lines(program)
         if not got <= wanted:
