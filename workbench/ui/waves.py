@@ -225,7 +225,8 @@ class Waves:
 
         start = time.perf_counter()
         result, error = None, None
-        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
+        # one set-up: the browser shows and downloads one placement's program (no set-up selector yet)
+        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART, max_setups=1)
         try:
             result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
                                 start=req.placement.T_base_part, progress=self._on_place_progress,
