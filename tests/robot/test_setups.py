@@ -161,3 +161,18 @@ def test_placement_result_reports_its_setups(two_setups):
     assert rec["setups_exported"]["lines_exported"] == len(keys) and rec["setups_search"] == {"setup_runs": 1}
     single = PlacementResult(T, setups[0].program, (cand,), 0, "test", None, True, {})
     assert len(single.setups) == 1 and single.setups[0].program is setups[0].program
+
+
+def test_plan_folder_recreates_the_further_setups(two_setups, wide_plate, cell, tmp_path):
+    from workbench.export.plan_folder import PlanFolderError, _setups
+    from workbench.robot.setups import setups_record
+
+    keys, setups = two_setups
+    doc = {"placement": {"setups": setups_record(setups)}}
+    again = _setups(doc, wide_plate, cell, setups[0].program, tmp_path / "plan.json")
+    assert [u.number for u in again] == [1, 2] and again[0].program is setups[0].program
+    assert again[1].lines == setups[1].lines and np.allclose(again[1].T_base_part, setups[1].T_base_part)
+    assert len(_setups({}, wide_plate, cell, setups[0].program, tmp_path / "plan.json")) == 1
+    bad = {"placement": {"setups": [doc["placement"]["setups"][0], {"number": 2, "lines": [[0, 1]]}]}}
+    with pytest.raises(PlanFolderError, match="T_base_part"):
+        _setups(bad, wide_plate, cell, setups[0].program, tmp_path / "plan.json")
