@@ -28,7 +28,7 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    exports every line if one does, then the most area scanned by the lines exported (many lines on
    walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
 5. Further set-ups (:func:`~workbench.robot.setups.more_setups`, up to ``max_setups`` in all): the
-   part moved to the placement found to run most of the lines still left out (the lines found free
+   part moved to the placement found to run most of the area of the lines still left out (the lines found free
    there, and each round ``setup_probes`` grid placements tested on those lines), the robot stages
    run there on only those lines, what they export kept; until no placement found runs a line still
    left, or the time budget (the whole search's; at least ``setup_min_s``) would run out. Lines the
@@ -105,7 +105,7 @@ class PlacementSettings:
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
-    max_setups: int = 4  # set-ups at most (the chosen placement and the part moved for the lines it leaves out)
+    max_setups: int = 6  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
     setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
 
@@ -512,13 +512,14 @@ def auto_place(
         c_setups = cpu_used()
         first = programs[id(chosen_c)]
         propose = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
-                           s.setup_probes, check)  # fmt: skip
+                           s.setup_probes, check, smp.area)  # fmt: skip
         setups, setup_stats = more_setups(
             setups[0], smp.keys, propose,
             lambda T, lines: run_robot_stages(plan, cell, robot, T_base_part=T, options=options, cancelled=stop,
                                               only_lines=lines),
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
-            run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1))  # fmt: skip
+            run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
+            smp.area)  # fmt: skip
         stats.update(setup_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any

@@ -78,13 +78,14 @@ def more_setups(
     limit: int,
     time_left: Callable[[], float],
     per_line_s: float | None = None,
+    weight: np.ndarray | None = None,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
     ``keys`` (L,) the (layer, line) of every scan line. Each round ``propose(left)`` names
     placements (key (x mm, y mm, rz deg) -> ``T_base_part`` (4, 4) and the lines (L,) bool found
     to run there) for the lines still left (``left`` (L,) bool); the one that runs most of them
-    (not tried before) gets the robot stages on only those lines (``run_at``), and what they export
+    (by ``weight`` (L,), e.g. the area each line scans; default: one per line; not tried before) gets the robot stages on only those lines (``run_at``), and what they export
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
     included), or when the next run is expected to take longer than ``time_left()`` (CPU s; from
     the seconds per line of the runs so far, ``per_line_s`` before the first; default: set-up 1's
@@ -92,6 +93,7 @@ def more_setups(
     stats (runs, seconds, why it stopped).
     """
     setups = [first]
+    w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
     index = {k: i for i, k in enumerate(keys)}
     left = np.array([k not in first.lines for k in keys], dtype=bool)
     tried = [first.T_base_part]
@@ -104,7 +106,7 @@ def more_setups(
             break
         options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
                    if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
-        key = max(options, key=lambda k: (int(options[k][1].sum()), k), default=None)
+        key = max(options, key=lambda k: (float(w @ options[k][1]), int(options[k][1].sum()), k), default=None)
         if key is None or not options[key][1].any():
             break
         T, runs = options[key]
@@ -162,10 +164,12 @@ def setups_record(setups: Sequence[SetUp]) -> list[dict]:
 
 
 def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], variants: list[Samples], cell: Cell,
-             robot: RobotModel, world, probes: int, check: Callable[[], None]) -> Propose:  # fmt: skip
+             robot: RobotModel, world, probes: int, check: Callable[[], None],
+             weight: np.ndarray | None = None) -> Propose:  # fmt: skip
     """The ``propose`` of :func:`more_setups` from what the placement search learnt: the lines found
     free at each placement (``lr.free_sets``, robot stage runs included), and each round the
-    ``probes`` grid placements with the most lines still left in reach (closed form) tested on
+    ``probes`` grid placements with the most lines still left in reach (closed form; by ``weight``
+    (L,), default one per line) tested on
     those lines (sample collisions, every standoff variant; :func:`~workbench.robot.reach.free_lines`).
     ``Ts`` (C, 4, 4) are the grid placements (``lr.keys``); ``poses`` maps placement keys outside the
     grid (robot stage runs) to their ``T_base_part``."""
@@ -177,7 +181,8 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
     def propose(left: np.ndarray) -> dict:
         if lr.occluded is not None:  # the part hides these at every placement
             left = left & ~lr.occluded
-        gain = lr.reach[:, left].sum(axis=1)
+        w = np.ones(len(left)) if weight is None else np.asarray(weight, dtype=float)
+        gain = lr.reach[:, left] @ w[left]
         for c in [c for c in np.argsort(-gain, kind="stable") if gain[c] > 0 and lr.keys[c] not in probed][:probes]:
             check()
             probed.add(lr.keys[c])
