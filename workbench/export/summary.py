@@ -45,8 +45,9 @@ def robot_summary_lines(report: dict) -> list[str]:
     """The robot part of the summary: reach, collisions, cycle time, path updates and problems (ten each)."""
     robot, timing = report["robot"], report["timing"]
     lines = placement_lines(report["placement"]) if report.get("placement") else []
+    several = len((report.get("placement") or {}).get("setups") or []) > 1
     lines += [
-        f"robot {robot['name']}: {100 * robot['reachable_fraction']:.1f}% of poses reached, "
+        f"{'set-up 1: ' if several else ''}robot {robot['name']}: {100 * robot['reachable_fraction']:.1f}% of poses reached, "
         f"{robot['unreachable']} unreachable, {robot['colliding']} colliding",
         f"cycle time {timing['cycle_s']:.1f} s (scan {timing['scan_s']:.1f} s + moves {timing['transit_s']:.1f} s)",
     ]
