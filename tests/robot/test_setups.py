@@ -176,3 +176,14 @@ def test_plan_folder_recreates_the_further_setups(two_setups, wide_plate, cell, 
     bad = {"placement": {"setups": [doc["placement"]["setups"][0], {"number": 2, "lines": [[0, 1]]}]}}
     with pytest.raises(PlanFolderError, match="T_base_part"):
         _setups(bad, wide_plate, cell, setups[0].program, tmp_path / "plan.json")
+
+
+def test_with_first_program_reruns_the_further_setups(two_setups, wide_plate, cell):
+    """What `workbench plan --fill-gaps` does with set-ups: set-up 1 takes the new program, the
+    others run their own lines again on the (grown) plan."""
+    from workbench.robot.setups import with_first_program
+
+    _, setups = two_setups
+    again = with_first_program(wide_plate, cell, setups, setups[0].program)
+    assert again[0].program is setups[0].program and again[1].program is not setups[1].program
+    assert [u.lines for u in again] == [u.lines for u in setups]
