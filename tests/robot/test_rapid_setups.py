@@ -88,8 +88,8 @@ def test_two_setups_module_structure(two_setups):
     assert f'TPWrite "x {T2[0, 3]:.1f} mm, y {T2[1, 3]:.1f} mm, rotated 90.0 deg";' in main
     assert "TPWrite \"x 1600, y -250 mm, rotated 90 deg 'second'\";" in main  # the label, quotes made safe
     k = main.index(next(s for s in main if s.startswith("TPReadFK") and "set-up 2" in s))
-    assert main[k + 1 : k + 4] == ["IF nSetupKey <> 1 THEN", "Wbrotary_LogOn := FALSE;",
-                                   'TPWrite "Set-up 2 not confirmed: the program ends at home";']  # fmt: skip
+    assert main[k + 1 : k + 6] == ["IF nSetupKey <> 1 THEN", "SetDO doScanTrigger, 0;", "Wbrotary_LogOn := FALSE;",
+                                   'TPWrite "Set-up 2 not confirmed: the program ends at home";', "EXIT;"]  # fmt: skip
     assert "LOCAL VAR num nSetupKey := 0;" in text
     # the set-ups in the header; the pose log writes the set-up number before the line ID
     assert "! SET-UPS: the part is placed 2 times." in text and "! Set-up 2 (wobjSetup2): x 1600.0 mm" in text
@@ -132,10 +132,13 @@ MUTATIONS = {
                                      "says x 1600, y 250"),
     "prompt not waited for": ("program.mod", "TPReadFK nSetupKey, \"Part in place for set-up 2?\"",
                               "TPWrite \"Part in place for set-up 2?\"", "operator prompts"),
-    "confirmation not checked": ("program.mod", "    IF nSetupKey <> 1 THEN\n      Wbrotary_LogOn := FALSE;\n      TPWrite "
+    "confirmation not checked": ("program.mod", "    IF nSetupKey <> 1 THEN\n      SetDO doScanTrigger, 0;\n      Wbrotary_LogOn := FALSE;\n      TPWrite "
                                  "\"Set-up 2 not confirmed: the program ends at home\";\n      EXIT;\n    ENDIF\n", "",
                                  "answer check"),
     "set-up number not logged": ("program.mod", "    Wbrotary_SetupNo := 2;\n", "", "SetupNo is not set to 2"),
+    "last home in set-up 1's work object": ("program.mod", "MoveAbsJ jHome\\NoEOffs, vTransit, fine, tScanner \\WObj:=wobjSetup2;",
+                                            "MoveAbsJ jHome\\NoEOffs, vTransit, fine, tScanner \\WObj:=wobjPart;",
+                                            "home move after set-up 2's routines uses wobjPart"),
     "log without the set-up": ("program_log.mod", 'NumToStr(Wbrotary_SetupNo, 0) + "," + ', "", "set-up number"),
 }  # fmt: skip
 
@@ -156,6 +159,19 @@ def test_our_check_catches_a_routine_of_the_wrong_setup(two_setups):
     swapped = _edit(files, "program.mod", f"    {first1}\n", f"    {first1}\n    {first2}\n")  # set-up 2's lines in set-up 1
     problems = check_rapid(swapped, setups[0].program, setups=setups)
     assert any("work objects" in p for p in problems), problems
+
+
+def test_our_check_catches_a_target_of_the_wrong_setup(two_setups):
+    _, setups, files, _ = two_setups
+    text = files["program.mod"]
+    routines = re.findall(r"^  PROC (Setup\d_\w+)\(\)", text, flags=re.M)
+    mine = next(re.search(r"MoveJ (p\w+),", s).group(1) for r in routines if r.startswith("Setup2")
+                for s in _routine(text, r) if s.startswith("MoveJ"))  # fmt: skip
+    other = next(re.search(r"MoveJ (p\w+),", s).group(1) for r in routines if r.startswith("Setup1")
+                 for s in _routine(text, r) if s.startswith("MoveJ"))  # fmt: skip
+    wrong = _edit(files, "program.mod", f"MoveJ {mine},", f"MoveJ {other},")
+    problems = check_rapid(wrong, setups[0].program, setups=setups)
+    assert any("robtargets of another set-up" in p and other in p for p in problems), problems
 
 
 def test_setups_program_csv(two_setups):

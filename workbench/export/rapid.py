@@ -402,7 +402,7 @@ def rapid_modules(
         for s, names in zip(runs, routines_of, strict=True):
             if s.number > 1:
                 body += [home_move(runs[s.number - 2]), f"    {line_var} := -1;"]
-            body += prompt_statements(s, len(runs), log_var)
+            body += prompt_statements(s, len(runs), log_var, sig)
             body += [f"    {setup_var} := {s.number};"] if s.number > 1 else []  # set-up 1's: before the log starts
             body += [f"    {name};" for name in names]
         return [*body, home_move(runs[-1]), *tail]

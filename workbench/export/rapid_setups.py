@@ -111,9 +111,10 @@ def where_words(T_base_part: np.ndarray) -> str:
     return f"x {T[0, 3]:.1f} mm, y {T[1, 3]:.1f} mm, rotated {yaw_deg(T):.1f} deg"
 
 
-def prompt_statements(s: SetupExport, n_setups: int, log_var: str) -> list[str]:
+def prompt_statements(s: SetupExport, n_setups: int, log_var: str, sig: str) -> list[str]:
     """``main``'s statements (indent 4) that ask the operator to put the part for set-up ``s`` and
-    wait for the confirmation; anything but "Placed" ends the program (at home, log off)."""
+    wait for the confirmation; anything but "Placed" ends the program (at home, trigger output
+    ``sig`` and the log ``log_var`` off)."""
     k = s.number
     lines = [
         f"    ! Set-up {k} of {n_setups}: the operator puts the part, then confirms on the FlexPendant.",
@@ -128,6 +129,7 @@ def prompt_statements(s: SetupExport, n_setups: int, log_var: str) -> list[str]:
         *lines,
         f'    TPReadFK {SETUP_KEY_VAR}, "Part in place for set-up {k}?", "Placed", stEmpty, stEmpty, stEmpty, "Abort";',
         f"    IF {SETUP_KEY_VAR} <> 1 THEN",
+        f"      SetDO {sig}, 0;",
         f"      {log_var} := FALSE;",
         f'      TPWrite "Set-up {k} not confirmed: the program ends at home";',
         "      EXIT;",
