@@ -200,6 +200,23 @@ def test_setups_program_csv(two_setups):
     assert doc["setups"][1]["lines_exported"] == len(setups[1].lines)
 
 
+def test_lines_no_setup_runs_are_listed(two_setups):
+    plan, setups, _, _ = two_setups
+    b = setups[1].program
+    scan = b.exported & (b.trigger == 1)
+    first = min(zip(b.layer[scan].tolist(), b.line[scan].tolist(), strict=True))
+    last = max(i for i in np.flatnonzero(b.exported) if (b.layer[i], b.line[i]) == first)
+    mask = b.exported.copy()
+    mask[last + 1 :] = False  # set-up 2 runs its first line only
+    fewer = [setups[0], dataclasses.replace(setups[1], program=dataclasses.replace(b, exported=mask))]
+    mods = rapid_modules(plan, setups[0].program, module_name="rotary", setups=fewer)
+    assert check_rapid(mods, setups[0].program, setups=fewer) == []
+    left = len(setups[1].lines) - 1
+    L = plan.layers.layers[first[0]]
+    assert f"! LEFT OUT ({left}), run by no set-up" in mods["program.mod"]
+    assert f"R{L.region} L{L.index} line {first[1] + 1}" in mods["program.mod"]
+
+
 def test_one_setup_is_the_single_placement_export(two_setups):
     plan, setups, _, _ = two_setups
     program = setups[0].program

@@ -83,6 +83,7 @@ def _setup_record(s: Any, setup: SetUp) -> dict:
         "rz_deg": round(yaw_deg(T), 3), "lines_exported": len(setup.lines),
         "poses_exported": int(np.count_nonzero(p.exported)), "cycle_s": round(float(p.timing["cycle_s"]), 3),
         "csv_seq": [s.row0, s.row0 + len(p)],
+        "unreachable_lines": [dict(r) for r in p.unreachable_lines], "problems": list(p.unreachable),
     }  # fmt: skip
 
 

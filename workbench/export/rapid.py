@@ -496,6 +496,6 @@ def _setups_header(plan: Plan, runs: list[SetupExport], setup_var: str) -> list[
     out.append(f"! Estimated cycle {total:.1f} s in all, plus the operator's part moves.")
     left = _left_out_lines(plan, runs)
     if left:
-        out.append(f"! LEFT OUT ({len(left)}), run by no set-up (plan.json says why per placement):")
+        out.append(f"! LEFT OUT ({len(left)}), run by no set-up (why, per set-up: plan.json setups, unreachable_lines):")
         out += rapid_comment_lines(", ".join(left))
     return out
