@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("OCP")
 pytest.importorskip("build123d")
 
-from workbench.bench.step import bench_step, bench_step_lines  # noqa: E402
+from workbench.bench.step import JITTER_MM, bench_step, bench_step_lines, jittered, reference_part  # noqa: E402
 from workbench.cad.faces import BLEND, HOLE_WALL, FaceRules, classify_faces, face_geometry  # noqa: E402
 from workbench.machined_step import MACHINED_STEP_PARTS, write_machined  # noqa: E402
 from workbench.params import ScanParams  # noqa: E402
@@ -30,10 +30,29 @@ def test_models_are_solid_machined_parts(name, tmp_path):
 
 
 def test_bench_step_rows(tmp_path):
-    (row,) = bench_step(("flanged_bracket",), coverage=False)
+    (row,) = bench_step(("flanged_bracket",), coverage=False, draws=2)
     assert row["faces"] == 17 and 0.5 < row["step_facets"] / row["stl_facets"] < 2
     assert row["face_roles"]["hole_wall"] == 6 and row["step_load_s"] > 0
     for label in ("step", "stl"):
         assert row[label]["regions"] > 0 and row[label]["path_length_mm"] > row[label]["scan_length_mm"] > 0
+        low, median, high = row[label]["spread"]["path_length_mm"]
+        assert 0 < low <= median <= high
     lines = bench_step_lines([row])
     assert any(line.startswith("| flanged_bracket | STEP |") for line in lines)
+    assert any(line.startswith("| flanged_bracket | STL | article | ") and line.count(" / ") == 2 for line in lines)
+
+
+def test_step_and_stl_share_vertices_and_the_reference_is_neither(tmp_path):
+    """build123d's STL (relative deflection) and the reader's STEP mesh are both set by the 10 deg
+    angle: the same vertices (to the STL's float32). The coverage reference, finer in chord and
+    angle, has its own; a jittered part is the same surface and facets."""
+    files = write_machined("flanged_bracket", tmp_path, ("step", "stl"))
+    step, stl = load_part(files["step"]), load_part(files["stl"])
+    key = lambda v: np.unique(np.round(v, 3), axis=0)  # noqa: E731
+    assert np.array_equal(key(step.vertices), key(stl.vertices))
+    reference = reference_part(files["step"], step.brep.tolerance_mm)
+    assert reference.facet_count > 2 * step.facet_count and reference.brep.face_count == step.brep.face_count
+    moved = jittered(step, seed=1)
+    assert np.array_equal(moved.faces, step.faces) and np.array_equal(moved.brep.face_id, step.brep.face_id)
+    shift = np.abs(moved.vertices - step.vertices)
+    assert 0 < shift.max() <= JITTER_MM

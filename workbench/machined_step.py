@@ -14,8 +14,11 @@ from pathlib import Path
 
 from workbench.errors import PartError
 
-#: STL export of the suite: the same chordal tolerance as the STEP reader's default (mm), and
-#: the reader's angular deflection, so the two tessellations are comparable.
+#: STL export of the suite: build123d's ``export_stl`` deflection (the reader's default chordal
+#: tolerance in mm, which build123d passes to OpenCASCADE as *relative*: 0.5 of each edge's size)
+#: and the reader's angular deflection. At these part sizes the 10 deg angle sets every vertex of
+#: both meshes (it is the finer bound on every curved face below ~130 mm radius), so the STL and
+#: the STEP as read have the same vertices, in another order, with other diagonals on some faces.
 STL_TOLERANCE_MM = 0.5
 
 

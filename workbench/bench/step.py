@@ -1,5 +1,5 @@
-"""Bench: the machined suite planned from STEP and from its STL (same model, same tessellation
-tolerance), and STEP load + tessellation time against the face count.
+"""Bench: the machined suite planned from STEP and from its STL (the same model), and STEP load +
+tessellation time against the face count.
 
 For each model of ``workbench.machined_step`` the bench writes the STEP and the STL, times loading
 each (the STEP time is OpenCASCADE's read, transfer and tessellation plus the mesh cleaning), plans
@@ -7,9 +7,10 @@ both with the same ScanParams and each method asked for (the core's plan, no rob
 none``; the bench section: the article's and ``views``, which plans on a STEP's faces) and compares
 regions, lines, scan/transit/path length and coverage. Coverage is independent of either plan's
 mesh: the planned scan poses of each plan are simulated (workbench.sim's line scanner, embree)
-against one reference surface, the STEP tessellated 5x finer, and the reference's scannable area
-(not fixture-facing) is sampled every 2 mm; a sample is measured within the footprint radius of a
-measured point (``workbench.sim.coverage``'s definition).
+against one reference surface, the STEP tessellated REFERENCE_REFINEMENT times finer in chord and
+in angle, and the reference's scannable area (not fixture-facing) is sampled every 2 mm; a sample
+is measured within the footprint radius of a measured point (``workbench.sim.coverage``'s
+definition). ``draws`` adds the spread of each plan over sub-micron vertex jitter (``jittered``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,23 @@ def _median_s(fn, repeats: int):
         value = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), value
+
+
+#: The coverage reference: the STEP tessellated this much finer than the planned parts, in chord
+#: and in angle, so that it is neither the STEP's triangles nor the STL's (ANGULAR_DEFLECTION_DEG,
+#: not the chord, sets the triangles of every face below ~130 mm radius: at the planned parts' own
+#: angle the reference would be the STEP's mesh again, favouring it).
+REFERENCE_REFINEMENT = 5.0
+
+
+def reference_part(step_path: Path, tolerance_mm: float):
+    """The coverage reference of a STEP file planned at ``tolerance_mm`` (a Part, see REFERENCE_REFINEMENT)."""
+    from workbench.cad.reader import ANGULAR_DEFLECTION_DEG, read_cad_bytes
+    from workbench.part import part_from_arrays
+
+    cad = read_cad_bytes(Path(step_path).read_bytes(), "step", name="reference", tolerance_mm=tolerance_mm / REFERENCE_REFINEMENT,
+                         angular_deflection_deg=ANGULAR_DEFLECTION_DEG / REFERENCE_REFINEMENT)  # fmt: skip
+    return part_from_arrays(cad.vertices, cad.triangles, name="reference", brep=cad.brep)
 
 
 def planned_coverage(plan, reference, spacing_mm: float = 2.0, seed: int = 0) -> float:
@@ -59,6 +77,25 @@ def planned_coverage(plan, reference, spacing_mm: float = 2.0, seed: int = 0) ->
     return float(samples.weight[np.isfinite(dist)].sum() / samples.weight.sum())
 
 
+#: Vertex jitter (mm, per axis, uniform) of the spread draws: far below every tolerance (an STL's
+#: float32 rounds a 500 mm part's coordinates by up to 3e-5 mm), so every draw is the same surface.
+JITTER_MM = 1e-5
+
+
+def jittered(part, seed: int, jitter_mm: float = JITTER_MM):
+    """``part`` (a Part) with every vertex moved by a uniform draw in [-jitter_mm, jitter_mm] per
+    axis: the same facets (and B-rep faces), the same surface to far below the tessellation."""
+    from workbench.part import part_from_arrays
+
+    rng = np.random.default_rng(seed)
+    moved = part.vertices + rng.uniform(-jitter_mm, jitter_mm, part.vertices.shape)
+    return part_from_arrays(moved, part.faces, name=part.name, source=part.source, brep=part.brep)
+
+
+def _spread(values: list[float]) -> list[float]:
+    return [float(min(values)), float(statistics.median(values)), float(max(values))]
+
+
 def _figures(plan) -> dict:
     from workbench.export.report import plan_totals
 
@@ -69,10 +106,16 @@ def _figures(plan) -> dict:
 
 def bench_step(
     names: tuple[str, ...] | None = None, params: ScanParams | None = None, repeats: int = 1, coverage: bool = True,
-    methods: tuple[str, ...] = ("article",),
+    methods: tuple[str, ...] = ("article",), draws: int = 0,
 ) -> list[dict]:
     """One row per model and planning method (``methods``, of ``workbench.plan.alternatives``):
-    faces, facets, load times (s), plan figures from STEP and STL, coverage."""
+    faces, facets, load times (s), plan figures from STEP and STL, coverage.
+
+    ``draws``: also plan that many ``jittered`` copies of each (seeds 1..draws) and record, under
+    ``spread``, [min, median, max] of their path (mm) and coverage: the plans change far more with
+    sub-micron vertex noise and with the facets' order than between a STEP and its STL (see
+    docs/benchmarks.md), so one plan of each is one draw and the spread tells whether a difference
+    between them is one."""
     from workbench.cad.faces import FACE_TYPES, ROLES, FaceRules, classify_faces, face_geometry
     from workbench.cad.reader import default_tolerance_mm
     from workbench.machined_step import MACHINED_STEP_PARTS, write_machined
@@ -89,7 +132,7 @@ def bench_step(
             model_s = time.perf_counter() - t0
             step_s, step_part = _median_s(lambda f=files: load_part(f["step"], tolerance_mm=tol), repeats)
             stl_s, stl_part = _median_s(lambda f=files: load_part(f["stl"]), repeats)
-            reference = load_part(files["step"], tolerance_mm=tol / 5.0) if coverage else None
+            reference = reference_part(files["step"], tol) if coverage else None
         brep = step_part.brep
         roles = classify_faces(face_geometry(step_part.vertices, step_part.faces, brep), brep, FaceRules.from_params(params))
         row = {
@@ -113,6 +156,11 @@ def bench_step(
                 mrow[label] = _figures(planned)
                 if coverage:
                     mrow[label]["coverage"] = planned_coverage(planned, reference)
+                if draws:
+                    drawn = [plan(jittered(part, seed), params, method) for seed in range(1, draws + 1)]
+                    mrow[label]["spread"] = {"path_length_mm": _spread([_figures(d)["path_length_mm"] for d in drawn])}
+                    if coverage:
+                        mrow[label]["spread"]["coverage"] = _spread([planned_coverage(d, reference) for d in drawn])
             rows.append(mrow)
     return rows
 
@@ -151,6 +199,16 @@ def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> lis
             cov = f"{100 * f['coverage']:.2f}%" if "coverage" in f else ""
             out.append(f"| {r['part']} | {label.upper()} | {r['method']} | {f['regions']} | {f['lines']} | "
                        f"{f['scan_length_mm']:.0f} | {f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
+    spread = [r for r in rows if "spread" in r["step"]]
+    if spread:
+        out += ["", f"Over {JITTER_MM:g} mm vertex jitter (min / median / max of the draws):", "",
+                "| part | from | method | path mm | coverage |", "|---|---|---|---:|---:|"]  # fmt: skip
+        for r in spread:
+            for label in ("step", "stl"):
+                sp = r[label]["spread"]
+                cov = " / ".join(f"{100 * c:.2f}" for c in sp["coverage"]) if "coverage" in sp else ""
+                out.append(f"| {r['part']} | {label.upper()} | {r['method']} | "
+                           f"{' / '.join(f'{p:.0f}' for p in sp['path_length_mm'])} | {cov} |")  # fmt: skip
     if scaling:
         out += ["", "| perforated plate: holes | faces | facets | STEP kB | load + tessellate, s | ms per face |",
                 "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
@@ -169,15 +227,19 @@ def step_section(quick: bool = False) -> list[str]:
     except ImportError:
         return head + ["Not run: needs `pip install 'workbench[cad,cad-models]'` (OpenCASCADE, build123d).", ""]
     rows = bench_step(("flanged_bracket",) if quick else None, repeats=1 if quick else 3, coverage=not quick,
-                      methods=("article",) if quick else ("article", "views"))
+                      methods=("article",) if quick else ("article", "views"), draws=0 if quick else 3)
     scaling = step_scaling((2, 6) if quick else (2, 6, 12, 20), repeats=1 if quick else 3)
     text = [
         "Each model (workbench/machined_step.py, build123d) is written as STEP and as STL (build123d's",
-        "tessellation at the same 0.5 mm chordal tolerance); both are planned with the default parameters",
+        "export: OpenCASCADE's mesher at a relative 0.5 deflection and the reader's 10 deg angle, so the 10 deg",
+        "sets both meshes: the STEP and the STL have the same vertices, in another order, with other",
+        "diagonals where OpenCASCADE's two triangulators differ); both are planned with the default parameters",
         "(no robot), with the article's method and with `views` (which plans on the B-rep faces of a STEP:",
         "workbench/plan/faceviews.py). STEP load = OpenCASCADE read + transfer + tessellation + the mesh cleaning. Coverage:",
-        "the planned scan poses simulated against one reference (the STEP at 0.1 mm), 2 mm samples of its",
-        "scannable area. Hole walls and blends: `workbench.cad.faces.classify_faces` (see FaceRules).",
+        "the planned scan poses simulated against one reference (the STEP at 0.1 mm and 2 deg: neither",
+        "mesh's triangles), 2 mm samples of its scannable area. Hole walls and blends:",
+        "`workbench.cad.faces.classify_faces` (see FaceRules). The spread: each part planned again",
+        "three times with its vertices jittered (`bench.step.jittered`): the same surface, another draw.",
         "",
     ]
     return head + text + bench_step_lines(rows, scaling) + [""]

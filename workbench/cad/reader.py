@@ -271,7 +271,7 @@ def _sew(shape, tolerance_mm: float):
     return sewn
 
 
-def _mesh_parameters(tolerance_mm: float):
+def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float):
     """BRepMesh parameters: chordal ``tolerance_mm``, ANGULAR_DEFLECTION_DEG, in parallel, with the
     Delabella triangulator (the default Watson one is ~10x slower on a plane with hundreds of holes:
     41 s against 3.5 s for a 400-hole plate)."""
@@ -279,14 +279,15 @@ def _mesh_parameters(tolerance_mm: float):
 
     p = IMeshTools_Parameters()
     p.Deflection = float(tolerance_mm)
-    p.Angle = math.radians(ANGULAR_DEFLECTION_DEG)
+    p.Angle = math.radians(angular_deflection_deg)
     p.Relative = False
     p.InParallel = True
     p.MeshAlgo = IMeshTools_MeshAlgoType.IMeshTools_MeshAlgoType_Delabella
     return p
 
 
-def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, dict]:
+def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float,
+               angular_deflection_deg: float = ANGULAR_DEFLECTION_DEG) -> tuple[np.ndarray, np.ndarray, dict]:
     """(vertices (n, 3) mm, triangles (m, 3), face arrays) of the faces of ``shapes``.
 
     Faces are meshed with OpenCASCADE's BRepMesh (``_mesh_parameters``); a reversed face's triangles are flipped so they wind outward.
@@ -301,7 +302,7 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float) -> tup
     info: dict[str, list] = {k: [] for k in ("types", "origin", "axis", "radius", "minor", "half", "solid")}
     offset = 0
     for shape, owner in zip(shapes, solid_index, strict=True):
-        BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm))
+        BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm, angular_deflection_deg))
         for face_shape in _subshapes(shape, TopAbs_FACE):
             face = TopoDS.Face(face_shape) if hasattr(TopoDS, "Face") else TopoDS.Face_s(face_shape)
             loc = TopLoc_Location()
@@ -351,6 +352,7 @@ def read_cad_bytes(
     source: str | None = None,
     tolerance_mm: float | None = None,
     solid: str | int | None = None,
+    angular_deflection_deg: float = ANGULAR_DEFLECTION_DEG,
 ) -> CadMesh:
     """Read STEP/IGES content (``file_type`` step, stp, iges, igs) into a tessellated CadMesh in mm.
 
@@ -408,7 +410,7 @@ def read_cad_bytes(
         if len(solids) > 1 and solid is None:
             listing = ", ".join(f"{k}:{n or '(unnamed)'}" for k, n in enumerate(names))
             warnings.append(f"{len(solids)} solids ({listing}) planned together: give --solid NAME|INDEX for one")
-    vertices, triangles, info = tessellate(shapes, owners, float(tolerance_mm))
+    vertices, triangles, info = tessellate(shapes, owners, float(tolerance_mm), float(angular_deflection_deg))
     # Round to VERTEX_GRID_MM: the unit conversion leaves ~1e-12 mm noise (an inch file states 12
     # digits), which would otherwise break ties in the planner differently for mm and inch files.
     vertices = np.round(vertices / VERTEX_GRID_MM) * VERTEX_GRID_MM
