@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("OCP")
 pytest.importorskip("build123d")
 
-from workbench.bench.step import JITTER_MM, bench_step, bench_step_lines, jittered, reference_part  # noqa: E402
+from workbench.bench.step import bench_step, bench_step_lines, reference_part, reordered  # noqa: E402
 from workbench.cad.faces import BLEND, HOLE_WALL, FaceRules, classify_faces, face_geometry  # noqa: E402
 from workbench.machined_step import MACHINED_STEP_PARTS, write_machined  # noqa: E402
 from workbench.params import ScanParams  # noqa: E402
@@ -45,14 +45,21 @@ def test_bench_step_rows(tmp_path):
 def test_step_and_stl_share_vertices_and_the_reference_is_neither(tmp_path):
     """build123d's STL (relative deflection) and the reader's STEP mesh are both set by the 10 deg
     angle: the same vertices (to the STL's float32). The coverage reference, finer in chord and
-    angle, has its own; a jittered part is the same surface and facets."""
+    angle, has its own; a reordered part holds the same triangles and faces."""
     files = write_machined("flanged_bracket", tmp_path, ("step", "stl"))
     step, stl = load_part(files["step"]), load_part(files["stl"])
     key = lambda v: np.unique(np.round(v, 3), axis=0)  # noqa: E731
     assert np.array_equal(key(step.vertices), key(stl.vertices))
     reference = reference_part(files["step"], step.brep.tolerance_mm)
     assert reference.facet_count > 2 * step.facet_count and reference.brep.face_count == step.brep.face_count
-    moved = jittered(step, seed=1)
-    assert np.array_equal(moved.faces, step.faces) and np.array_equal(moved.brep.face_id, step.brep.face_id)
-    shift = np.abs(moved.vertices - step.vertices)
-    assert 0 < shift.max() <= JITTER_MM
+    moved = reordered(step, seed=1)
+    assert not np.array_equal(moved.faces, step.faces)
+
+    def triangles(part):  # (m, 10): each triangle's sorted corners and its face, rows sorted
+        corners = np.sort(part.vertices[part.faces].reshape(-1, 3).view("f8,f8,f8").reshape(-1, 3), axis=1)
+        rows = np.hstack([corners.view(float).reshape(-1, 9), part.brep.face_id[:, None]])
+        return rows[np.lexsort(rows.T[::-1])]
+
+    assert np.array_equal(triangles(moved), triangles(step))
+    normal_of = lambda p: np.cross(*(p.vertices[p.faces[:, 1:]] - p.vertices[p.faces[:, :1]]).transpose(1, 0, 2))  # noqa: E731
+    assert np.allclose(np.sort(normal_of(moved), axis=0), np.sort(normal_of(step), axis=0))  # winding kept

@@ -10,7 +10,7 @@ mesh: the planned scan poses of each plan are simulated (workbench.sim's line sc
 against one reference surface, the STEP tessellated REFERENCE_REFINEMENT times finer in chord and
 in angle, and the reference's scannable area (not fixture-facing) is sampled every 2 mm; a sample
 is measured within the footprint radius of a measured point (``workbench.sim.coverage``'s
-definition). ``draws`` adds the spread of each plan over sub-micron vertex jitter (``jittered``).
+definition). ``draws`` adds the spread of each plan over the order of its triangles (``reordered``).
 """
 
 from __future__ import annotations
@@ -77,19 +77,19 @@ def planned_coverage(plan, reference, spacing_mm: float = 2.0, seed: int = 0) ->
     return float(samples.weight[np.isfinite(dist)].sum() / samples.weight.sum())
 
 
-#: Vertex jitter (mm, per axis, uniform) of the spread draws: far below every tolerance (an STL's
-#: float32 rounds a 500 mm part's coordinates by up to 3e-5 mm), so every draw is the same surface.
-JITTER_MM = 1e-5
-
-
-def jittered(part, seed: int, jitter_mm: float = JITTER_MM):
-    """``part`` (a Part) with every vertex moved by a uniform draw in [-jitter_mm, jitter_mm] per
-    axis: the same facets (and B-rep faces), the same surface to far below the tessellation."""
+def reordered(part, seed: int):
+    """``part`` (a Part) with its facets and vertices in a random order (``seed``): the same
+    triangles, bit for bit, and the same B-rep faces, as an STL and a STEP of one model are."""
     from workbench.part import part_from_arrays
 
     rng = np.random.default_rng(seed)
-    moved = part.vertices + rng.uniform(-jitter_mm, jitter_mm, part.vertices.shape)
-    return part_from_arrays(moved, part.faces, name=part.name, source=part.source, brep=part.brep)
+    facets = rng.permutation(part.facet_count)
+    vertices = rng.permutation(len(part.vertices))
+    new_index = np.empty_like(vertices)
+    new_index[vertices] = np.arange(len(vertices))
+    brep = None if part.brep is None else part.brep.select(facets)
+    return part_from_arrays(part.vertices[vertices], new_index[part.faces[facets]], name=part.name,
+                            source=part.source, brep=brep)  # fmt: skip
 
 
 def _spread(values: list[float]) -> list[float]:
@@ -111,11 +111,10 @@ def bench_step(
     """One row per model and planning method (``methods``, of ``workbench.plan.alternatives``):
     faces, facets, load times (s), plan figures from STEP and STL, coverage.
 
-    ``draws``: also plan that many ``jittered`` copies of each (seeds 1..draws) and record, under
-    ``spread``, [min, median, max] of their path (mm) and coverage: the plans change far more with
-    sub-micron vertex noise and with the facets' order than between a STEP and its STL (see
-    docs/benchmarks.md), so one plan of each is one draw and the spread tells whether a difference
-    between them is one."""
+    ``draws``: also plan that many ``reordered`` copies of each (seeds 1..draws) and record, under
+    ``spread``, [min, median, max] of their path (mm) and coverage: the plans change with the order
+    of the same triangles about as much as between a STEP and its STL (see docs/benchmarks.md), so
+    one plan of each is one draw and the spread tells whether a difference between them is one."""
     from workbench.cad.faces import FACE_TYPES, ROLES, FaceRules, classify_faces, face_geometry
     from workbench.cad.reader import default_tolerance_mm
     from workbench.machined_step import MACHINED_STEP_PARTS, write_machined
@@ -157,7 +156,7 @@ def bench_step(
                 if coverage:
                     mrow[label]["coverage"] = planned_coverage(planned, reference)
                 if draws:
-                    drawn = [plan(jittered(part, seed), params, method) for seed in range(1, draws + 1)]
+                    drawn = [plan(reordered(part, seed), params, method) for seed in range(1, draws + 1)]
                     mrow[label]["spread"] = {"path_length_mm": _spread([_figures(d)["path_length_mm"] for d in drawn])}
                     if coverage:
                         mrow[label]["spread"]["coverage"] = _spread([planned_coverage(d, reference) for d in drawn])
@@ -201,7 +200,7 @@ def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> lis
                        f"{f['scan_length_mm']:.0f} | {f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
     spread = [r for r in rows if "spread" in r["step"]]
     if spread:
-        out += ["", f"Over {JITTER_MM:g} mm vertex jitter (min / median / max of the draws):", "",
+        out += ["", "The same triangles in other orders (min / median / max of the draws):", "",
                 "| part | from | method | path mm | coverage |", "|---|---|---|---:|---:|"]  # fmt: skip
         for r in spread:
             for label in ("step", "stl"):
@@ -239,7 +238,7 @@ def step_section(quick: bool = False) -> list[str]:
         "the planned scan poses simulated against one reference (the STEP at 0.1 mm and 2 deg: neither",
         "mesh's triangles), 2 mm samples of its scannable area. Hole walls and blends:",
         "`workbench.cad.faces.classify_faces` (see FaceRules). The spread: each part planned again",
-        "three times with its vertices jittered (`bench.step.jittered`): the same surface, another draw.",
+        "three times with its facets and vertices shuffled (`bench.step.reordered`): the same triangles.",
         "",
     ]
     return head + text + bench_step_lines(rows, scaling) + [""]
