@@ -144,10 +144,10 @@ def test_suite_part_from_step_covers_no_less_than_from_stl(plate_holes_step_and_
 
 @pytest.mark.xfail(strict=True, reason=(
     "issue 16 goal NOT met, and not a STEP matter: the STEP and its STL have the same vertices (the "
-    "10 deg angular deflection sets both); the views plan of one mesh is one draw of a cover that "
-    "1e-5 mm of vertex jitter (or the facets' order) moves by up to a quarter: plate_holes STEP "
-    "19.1-22.7 m (25.99 m as read, 98.05 % coverage), STL 21.0-24.5 m (23.74 m as read, 97.19 %); "
-    "without its B-rep faces the STEP mesh plans the same 25.99 m"))
+    "10 deg angular deflection sets both); the views plan of one mesh is one draw of a cover that the "
+    "order of the same triangles (bench.step.reordered) moves by a quarter: plate_holes STEP 18.7-23.6 m "
+    "(25.99 m as read, 98.05 % coverage), STL 21.6-24.3 m (23.74 m as read, 97.19 %); without its B-rep "
+    "faces the STEP mesh plans the same 25.99 m"))
 def test_suite_part_from_step_path_no_longer_than_from_stl(plate_holes_step_and_stl):
     step, stl = plate_holes_step_and_stl
     assert step["path_length_mm"] <= stl["path_length_mm"]
