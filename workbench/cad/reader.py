@@ -272,7 +272,9 @@ def _sew(shape, tolerance_mm: float):
 
 
 def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float):
-    """BRepMesh parameters: chordal ``tolerance_mm``, ANGULAR_DEFLECTION_DEG, in parallel, with the
+    """BRepMesh parameters: chordal ``tolerance_mm``, angular ``angular_deflection_deg`` (the reader's
+    ANGULAR_DEFLECTION_DEG; it, not the chord, sets the triangles of every curved face below ~130 mm
+    radius at the default 0.5 mm, as it does build123d's STL export), in parallel, with the
     Delabella triangulator (the default Watson one is ~10x slower on a plane with hundreds of holes:
     41 s against 3.5 s for a 400-hole plate)."""
     from OCP.IMeshTools import IMeshTools_MeshAlgoType, IMeshTools_Parameters
@@ -358,7 +360,8 @@ def read_cad_bytes(
 
     ``tolerance_mm``: chordal deflection (default ``default_tolerance_mm`` of the default scan
     parameters). ``solid``: only that solid (name or 0-based index); by default every solid of the
-    file, together as one part. Raises PartError for every bad input. ``workbench.part.load_part``
+    file, together as one part. ``angular_deflection_deg``: the mesher's angular deflection
+    (finer for a reference surface, ``workbench.bench.step.reference_part``). Raises PartError for every bad input. ``workbench.part.load_part``
     and ``part_from_bytes`` call this and clean the result into a Part (``Part.brep``).
     """
     from workbench.params import ScanParams
