@@ -40,11 +40,10 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import csgraph
 
 from workbench.frames import unit
 from workbench.params import ScanParams
@@ -57,7 +56,10 @@ from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
+from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
+
+__all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
 #: Views tilted towards what is left, per completion round, and the rounds.
 COMPLETION_AXES = 6
@@ -187,112 +189,6 @@ def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.n
                            theta_max_deg=0.0, rounds=0, excluded=0)  # fmt: skip
         for layer in build_layers(mesh, one, params.depth_of_field_mm).layers:
             out += [replace(piece, region=v) for piece in split_at_gaps(layer, split_gap_mm(params))]
-    return out
-
-
-# ----------------------------------------------------------------------------------- the result
-
-
-@dataclass(frozen=True)
-class Unscanned:
-    """A feature (connected facets) the plan does not measure: refined facets, area (mm^2), centre
-    (3,) mm, mean outward normal (3,), and why (``occluded``: no view within theta_T of its normals
-    sees it past the part; ``left_out``: visible, but the lines kept reach the target without it)."""
-
-    facets: np.ndarray
-    area_mm2: float
-    centre_mm: np.ndarray
-    normal: np.ndarray
-    reason: str
-
-    def __post_init__(self) -> None:
-        for a in (self.facets, self.centre_mm, self.normal):
-            a.setflags(write=False)
-
-
-@dataclass(frozen=True)
-class Completion:
-    """What the ``views`` planner knows of its coverage (planner's estimate, its sensor model).
-
-    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
-    planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
-    feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
-    faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
-    open a view) and the faces split between views (``split_faces``, ``must_split``).
-    """
-
-    scannable_area_mm2: float
-    visible_area_mm2: float
-    planned_area_mm2: float
-    target: float
-    unscanned: tuple[Unscanned, ...]
-    candidate_lines: int
-    kept_lines: int
-    views: int
-    small_region_mm2: float
-    split_gap_mm: float
-    samples: int
-    timings_ms: dict
-    faces: dict = field(default_factory=dict)
-
-    def as_dict(self, feature_limit: int = 200) -> dict:
-        """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
-        by_reason: dict[str, float] = {}
-        for u in self.unscanned:
-            by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2
-        return {
-            "views": self.views,
-            "scannable_area_mm2": round(self.scannable_area_mm2, 2),
-            "visible_area_mm2": round(self.visible_area_mm2, 2),
-            "planned_area_mm2": round(self.planned_area_mm2, 2),
-            "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
-            "target_of_visible": self.target,
-            "candidate_lines": self.candidate_lines,
-            "kept_lines": self.kept_lines,
-            "small_region_mm2": round(self.small_region_mm2, 2),
-            "split_gap_mm": round(self.split_gap_mm, 2),
-            "samples": self.samples,
-            "not_scanned_mm2": {k: round(v, 2) for k, v in by_reason.items()},
-            "occluded_features": sum(1 for u in self.unscanned if u.reason == "occluded"),
-            "not_scanned": [
-                {"facets": int(len(u.facets)), "area_mm2": round(u.area_mm2, 3),
-                 "centre_mm": np.round(u.centre_mm, 3).tolist(), "normal": np.round(u.normal, 4).tolist(),
-                 "reason": u.reason}
-                for u in self.unscanned[:feature_limit]
-            ],  # fmt: skip
-            **({"faces": self.faces} if self.faces else {}),
-        }
-
-    def summary(self) -> str:
-        """One line for the CLI."""
-        return summary_line(self.as_dict(feature_limit=0))
-
-
-def summary_line(doc: dict) -> str:
-    """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
-    scannable = max(doc["scannable_area_mm2"], 1e-9)
-    unscanned = doc["not_scanned_mm2"]
-    return (
-        f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
-        f"coverage {doc['planned_of_visible']:.1%} of the visible area ({doc['visible_area_mm2'] / scannable:.1%} of "
-        f"the scannable area is visible); not scannable (occluded within theta_T): "
-        f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
-    )
-
-
-def _features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
-    if not len(facets):
-        return []
-    sub = mesh.adjacency[facets][:, facets]
-    n, comp = csgraph.connected_components(sub, directed=False)
-    out = []
-    for c in range(n):
-        f = facets[comp == c]
-        a = mesh.areas[f]
-        centre = (mesh.vertices[mesh.faces[f]].mean(axis=1) * a[:, None]).sum(axis=0) / max(a.sum(), 1e-300)
-        out.append(Unscanned(facets=f, area_mm2=float(a.sum()), centre_mm=centre,
-                             normal=unit(mesh.normals[f].T @ a), reason=reason))  # fmt: skip
-    out.sort(key=lambda u: -u.area_mm2)
     return out
 
 
@@ -469,7 +365,7 @@ def complete(
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
-    unscanned = _features(mesh, missing[~vis_f[missing]], "occluded") + _features(mesh, missing[vis_f[missing]], "left_out")
+    unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
     completion = Completion(
         scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
         planned_area_mm2=float(w[covered & visible].sum()), target=float(target), unscanned=tuple(unscanned),

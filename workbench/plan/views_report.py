@@ -1,0 +1,115 @@
+"""The ``views`` planner's coverage report (plan.json's ``views`` section, the CLI line): what its kept
+lines measure of the visible and scannable area and, per feature, what they do not and why."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csgraph
+
+from workbench.frames import unit
+from workbench.part import RefinedMesh
+
+
+@dataclass(frozen=True)
+class Unscanned:
+    """A feature (connected facets) the plan does not measure: refined facets, area (mm^2), centre
+    (3,) mm, mean outward normal (3,), and why (``occluded``: no view within theta_T of its normals
+    sees it past the part; ``left_out``: visible, but the lines kept reach the target without it)."""
+
+    facets: np.ndarray
+    area_mm2: float
+    centre_mm: np.ndarray
+    normal: np.ndarray
+    reason: str
+
+    def __post_init__(self) -> None:
+        for a in (self.facets, self.centre_mm, self.normal):
+            a.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class Completion:
+    """What the ``views`` planner knows of its coverage (planner's estimate, its sensor model).
+
+    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
+    planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
+    feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
+    faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
+    open a view) and the faces split between views (``split_faces``, ``must_split``).
+    """
+
+    scannable_area_mm2: float
+    visible_area_mm2: float
+    planned_area_mm2: float
+    target: float
+    unscanned: tuple[Unscanned, ...]
+    candidate_lines: int
+    kept_lines: int
+    views: int
+    small_region_mm2: float
+    split_gap_mm: float
+    samples: int
+    timings_ms: dict
+    faces: dict = field(default_factory=dict)
+
+    def as_dict(self, feature_limit: int = 200) -> dict:
+        """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
+        by_reason: dict[str, float] = {}
+        for u in self.unscanned:
+            by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2
+        return {
+            "views": self.views,
+            "scannable_area_mm2": round(self.scannable_area_mm2, 2),
+            "visible_area_mm2": round(self.visible_area_mm2, 2),
+            "planned_area_mm2": round(self.planned_area_mm2, 2),
+            "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
+            "target_of_visible": self.target,
+            "candidate_lines": self.candidate_lines,
+            "kept_lines": self.kept_lines,
+            "small_region_mm2": round(self.small_region_mm2, 2),
+            "split_gap_mm": round(self.split_gap_mm, 2),
+            "samples": self.samples,
+            "not_scanned_mm2": {k: round(v, 2) for k, v in by_reason.items()},
+            "occluded_features": sum(1 for u in self.unscanned if u.reason == "occluded"),
+            "not_scanned": [
+                {"facets": int(len(u.facets)), "area_mm2": round(u.area_mm2, 3),
+                 "centre_mm": np.round(u.centre_mm, 3).tolist(), "normal": np.round(u.normal, 4).tolist(),
+                 "reason": u.reason}
+                for u in self.unscanned[:feature_limit]
+            ],  # fmt: skip
+            **({"faces": self.faces} if self.faces else {}),
+        }
+
+    def summary(self) -> str:
+        """One line for the CLI."""
+        return summary_line(self.as_dict(feature_limit=0))
+
+
+def summary_line(doc: dict) -> str:
+    """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
+    scannable = max(doc["scannable_area_mm2"], 1e-9)
+    unscanned = doc["not_scanned_mm2"]
+    return (
+        f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
+        f"coverage {doc['planned_of_visible']:.1%} of the visible area ({doc['visible_area_mm2'] / scannable:.1%} of "
+        f"the scannable area is visible); not scannable (occluded within theta_T): "
+        f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
+    )
+
+
+def features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
+    if not len(facets):
+        return []
+    sub = mesh.adjacency[facets][:, facets]
+    n, comp = csgraph.connected_components(sub, directed=False)
+    out = []
+    for c in range(n):
+        f = facets[comp == c]
+        a = mesh.areas[f]
+        centre = (mesh.vertices[mesh.faces[f]].mean(axis=1) * a[:, None]).sum(axis=0) / max(a.sum(), 1e-300)
+        out.append(Unscanned(facets=f, area_mm2=float(a.sum()), centre_mm=centre,
+                             normal=unit(mesh.normals[f].T @ a), reason=reason))  # fmt: skip
+    out.sort(key=lambda u: -u.area_mm2)
+    return out
