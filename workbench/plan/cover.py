@@ -191,7 +191,11 @@ class _Cover:
 
     def counts(self, chosen: list[int]) -> np.ndarray:
         """(S,) how many of ``chosen`` measure each sample."""
-        return np.asarray(self.A[chosen].sum(axis=0)).ravel() if chosen else np.zeros(self.A.shape[1])
+        if not len(chosen):
+            return np.zeros(self.A.shape[1])
+        ptr, idx = self.A.indptr, self.A.indices
+        hits = np.concatenate([idx[ptr[c] : ptr[c + 1]] for c in chosen])
+        return np.bincount(hits, minlength=self.A.shape[1]).astype(float)
 
     def cost(self, chosen: list[int]) -> float:
         """Lines' cost plus, per opened layer, the transit from the nearest other one (mm)."""

@@ -61,8 +61,10 @@ from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, ti
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
-#: Views tilted towards what is left, per completion round, and the rounds.
-COMPLETION_AXES = 6
+#: Views tilted towards what is left, per completion round: one run of the cover and its rounds per
+#: count (each a different candidate pool); the run whose kept lines give the shortest path is kept.
+COMPLETION_AXES = (6, 10)
+#: Completion rounds per run.
 COMPLETION_ROUNDS = 4
 #: Lines trimmed to what they measure (plan/trim.py): candidates before, kept lines after the cover.
 TRIM_LINES = True
@@ -239,6 +241,51 @@ def trim_margin_mm(params: ScanParams) -> float:
     return 2.0 * params.step_mm
 
 
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """One run of the cover and its completion rounds: kept candidates, the candidate layers' lines
+    and candidates as the run left them, view axes, visible samples, kept lines, their views, the
+    planned path length (mm)."""
+
+    chosen: list[int]
+    lls: list[LayerLines]
+    cands: list[cover.Candidate]
+    axes: np.ndarray
+    visible: np.ndarray
+    lines: tuple[LayerLines, ...]
+    used_views: list[int]
+    path_mm: float
+
+
+def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
+    """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
+    each (in view, layer order), and the views they use (ids of ``lls``' regions, sorted)."""
+    keep: dict[int, list[int]] = {}
+    for c in kept:
+        keep.setdefault(c.layer, []).append(c.line)
+    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    new_id = {v: k for k, v in enumerate(used_views)}
+    out_lines = []
+    per_region: dict[int, int] = {}
+    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
+        ll = lls[j]
+        sel = np.array(sorted(keep[j]))
+        region = new_id[ll.frame.layer.region]
+        per_region[region] = per_region.get(region, -1) + 1
+        layer = replace(ll.frame.layer, region=region, index=per_region[region])
+        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
+                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    return tuple(out_lines), used_views
+
+
+def _path_length(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float) -> float:
+    """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
+    if not lines:
+        return math.inf
+    vp = gate_viewpoints(sample_viewpoints(lines, params.step_mm, params.standoff_mm))
+    return build_path(vp, params.clearance_mm, safe_z_mm).path_length_mm
+
+
 def complete(
     mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET,
     caster: RayCaster | None = None, samples: SurfaceSamples | None = None, part: Part | None = None,
@@ -287,69 +334,96 @@ def complete(
         visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes, model.cos_limit, params.standoff_mm)
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
-    def select() -> list[int]:
-        for c in cands:
-            visible[c.sees] = True
-        join = np.array([ll.effective_width_mm for ll in lls])
-        centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
-                            if ll.count else np.zeros(3) for ll in lls])  # fmt: skip
-        axes_l = np.array([ll.frame.layer.axis for ll in lls]).reshape(-1, 3)
-        transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
-        return cover.select_lines(cands, w, visible, target, join, transit, 2.0 * params.clearance_mm)
+    # Shared by the runs (their first round is the same): what each probe axis sees of what is left
+    # (by the left mask), what one sees of the visible (by the mask and the axis), each view's candidates.
+    first_seen: dict[bytes, np.ndarray] = {}
+    whole_seen: dict[tuple[bytes, int], np.ndarray] = {}
+    view_cands: dict[tuple[int, bytes], tuple[list[LayerLines], list[cover.Candidate]]] = {}
+
+    def candidates_of_view(k: int, facets: np.ndarray, region: int, first: int):
+        """Lines and candidates of the view of ``facets`` along probe axis ``k`` (region, first layer)."""
+        key = (k, facets.tobytes())
+        if key not in view_cands:
+            view_cands[key] = _candidates(view_layers(mesh, [facets], probe_axes[k : k + 1], params), 0, params,
+                                          caster, samples, normals, model)  # fmt: skip
+        v_lls, v_cands = view_cands[key]
+        v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
+        return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
+
+    def run(axes_per_round: int) -> _Run:
+        """The cover and its completion rounds with ``axes_per_round`` tilted views per round."""
+        lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
+        axes_r, views_r = all_axes, len(facets_per_view)
+        marked = [0]  # candidates whose samples are in ``vis`` already
+
+        def select() -> list[int]:
+            for c in cands_r[marked[0]:]:
+                vis[c.sees] = True
+            marked[0] = len(cands_r)
+            join = np.array([ll.effective_width_mm for ll in lls_r])
+            centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
+                                if ll.count else np.zeros(3) for ll in lls_r])  # fmt: skip
+            axes_l = np.array([ll.frame.layer.axis for ll in lls_r]).reshape(-1, 3)
+            transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
+            return cover.select_lines(cands_r, w, vis, target, join, transit, 2.0 * params.clearance_mm)
+
+        chosen = select()
+        for _ in range(COMPLETION_ROUNDS):
+            covered = np.zeros(len(w), dtype=bool)
+            for c in chosen:
+                covered[cands_r[c].sees] = True
+            left = vis & ~covered
+            if float(w[covered & vis].sum()) >= target * float(w[vis].sum()) - 1e-9 or not left.any():
+                break
+            key = np.packbits(left).tobytes()
+            if key not in first_seen:  # (the first round is the same for every run)
+                first_seen[key] = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit,
+                                                      params.standoff_mm, left)  # fmt: skip
+            seen = first_seen[key]
+            gain = w[left] @ seen[left]  # (seen is False outside what is left)
+            top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
+            if not top:
+                break
+            new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+            if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
+                vis_key = np.packbits(vis).tobytes()
+                todo = [k for k in top if (vis_key, k) not in whole_seen]
+                if todo:
+                    seen_all = cover.visible_along(caster, samples, normals, probe_axes[todo], model.cos_limit,
+                                                   params.standoff_mm, vis)  # fmt: skip
+                    whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
+                new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
+                top = top + top
+            axes_r = np.concatenate([axes_r, probe_axes[top]])
+            for k, facets in zip(top, new_facets, strict=True):
+                if len(facets):
+                    more_lls, more = candidates_of_view(k, facets, views_r, len(lls_r))
+                    lls_r += more_lls
+                    cands_r += more
+                views_r += 1
+            chosen = select()
+        if TRIM_LINES and chosen:
+            lls_r, trimmed = trim.trim_to_needed(
+                lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
+                [cands_r[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
+            for c, sees in zip(chosen, trimmed, strict=True):
+                cands_r[c] = replace(cands_r[c], sees=sees,
+                                     length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
+        out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
+        path_mm = _path_length(out_lines, params, safe_z)
+        return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
+                    used_views=used_views, path_mm=path_mm)  # fmt: skip
 
     t = time.perf_counter()
-    chosen = select()
-    for _ in range(COMPLETION_ROUNDS):
-        covered = np.zeros(len(w), dtype=bool)
-        for c in chosen:
-            covered[cands[c].sees] = True
-        left = visible & ~covered
-        if float(w[covered & visible].sum()) >= target * float(w[visible].sum()) - 1e-9 or not left.any():
-            break
-        seen = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm, left)
-        gain = (w[:, None] * seen).sum(axis=0)
-        top = [int(k) for k in np.argsort(-gain, kind="stable")[:COMPLETION_AXES] if gain[k] > 0]
-        if not top:
-            break
-        new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
-        if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
-            seen_all = cover.visible_along(caster, samples, normals, probe_axes[top], model.cos_limit,
-                                           params.standoff_mm, visible)  # fmt: skip
-            new_facets += [np.unique(samples.facet[seen_all[:, k]]) for k in range(len(top))]
-            top = top + top
-        base = len(facets_per_view)
-        facets_per_view += new_facets
-        all_axes = np.concatenate([all_axes, probe_axes[top]])
-        extra = [replace(layer, region=layer.region + base)
-                 for layer in view_layers(mesh, new_facets, probe_axes[top], params)]  # fmt: skip
-        more_lls, more = _candidates(extra, len(lls), params, caster, samples, normals, model)
-        lls += more_lls
-        cands += more
-        chosen = select()
-    if TRIM_LINES and chosen:
-        lls, trimmed = trim.trim_to_needed(
-            lls, np.array([cands[c].layer for c in chosen]), np.array([cands[c].line for c in chosen]),
-            [cands[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
-        for c, sees in zip(chosen, trimmed, strict=True):
-            cands[c] = replace(cands[c], sees=sees, length_mm=trim.line_length(lls[cands[c].layer], cands[c].line))
-    timings["select"] = (time.perf_counter() - t) * 1e3
-
-    # Kept lines per layer, regions renumbered in view order.
-    keep: dict[int, list[int]] = {}
-    for c in chosen:
-        keep.setdefault(cands[c].layer, []).append(cands[c].line)
-    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    runs = [run(k) for k in COMPLETION_AXES]
+    best = min(runs, key=lambda r: r.path_mm)  # (the first of equals)
+    chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
+    out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
-    out_lines = []
-    per_region: dict[int, int] = {}
-    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
-        ll = lls[j]
-        sel = np.array(sorted(keep[j]))
-        region = new_id[ll.frame.layer.region]
-        per_region[region] = per_region.get(region, -1) + 1  # layers numbered 0.. within the region
-        layer = replace(ll.frame.layer, region=region, index=per_region[region])
-        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
-                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    timings["select"] = (time.perf_counter() - t) * 1e3
+    completion_runs = {"axes_per_round": list(COMPLETION_AXES), "path_mm": [round(r.path_mm, 1) for r in runs],
+                       "kept": COMPLETION_AXES[runs.index(best)]}  # fmt: skip
+
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
     measured = np.zeros((mesh.facet_count, max(R, 1)))
@@ -373,6 +447,7 @@ def complete(
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
+        runs=completion_runs,
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 

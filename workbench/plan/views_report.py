@@ -37,7 +37,8 @@ class Completion:
     planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
     feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
     faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
-    open a view) and the faces split between views (``split_faces``, ``must_split``).
+    open a view) and the faces split between views (``split_faces``, ``must_split``); runs: the
+    completion runs (tilted views per round, the path length of each, the one kept).
     """
 
     scannable_area_mm2: float
@@ -53,6 +54,7 @@ class Completion:
     samples: int
     timings_ms: dict
     faces: dict = field(default_factory=dict)
+    runs: dict = field(default_factory=dict)
 
     def as_dict(self, feature_limit: int = 200) -> dict:
         """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
@@ -80,6 +82,7 @@ class Completion:
                 for u in self.unscanned[:feature_limit]
             ],  # fmt: skip
             **({"faces": self.faces} if self.faces else {}),
+            **({"completion_runs": self.runs} if self.runs else {}),
         }
 
     def summary(self) -> str:
