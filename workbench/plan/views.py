@@ -19,7 +19,10 @@ absorbed, coverage-driven completion.
    it sees (``workbench.plan.trim``), is a candidate, together with lines of views tilted towards
    what is left (each such axis twice: a view of what is left, and one of all it sees, whose
    layers take in more lines); the fewest, shortest lines that measure the target share of the
-   visible area are kept, each then trimmed to what no other kept line measures.
+   visible area are kept, each then trimmed to what no other kept line measures. The greedy
+   cover is sensitive to its candidate pool, so it runs twice (``COMPLETION_AXES``: 6 and 10
+   tilted views per round; the first round and each view's candidates are shared) and the run
+   whose kept lines give the shorter ordered path is kept (``Completion.runs`` says which).
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
