@@ -248,7 +248,7 @@ def trim_margin_mm(params: ScanParams) -> float:
 class _Run:
     """One run of the cover and its completion rounds: kept candidates, the candidate layers' lines
     and candidates as the run left them, view axes, visible samples, kept lines, their views, the
-    planned path length (mm)."""
+    planned path length (mm), the completion rounds that added views."""
 
     chosen: list[int]
     lls: list[LayerLines]
@@ -258,6 +258,7 @@ class _Run:
     lines: tuple[LayerLines, ...]
     used_views: list[int]
     path_mm: float
+    rounds: int
 
 
 def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
@@ -371,6 +372,7 @@ def complete(
             return cover.select_lines(cands_r, w, vis, target, join, transit, 2.0 * params.clearance_mm)
 
         chosen = select()
+        rounds = 0
         for _ in range(COMPLETION_ROUNDS):
             covered = np.zeros(len(w), dtype=bool)
             for c in chosen:
@@ -404,6 +406,7 @@ def complete(
                     lls_r += more_lls
                     cands_r += more
                 views_r += 1
+            rounds += 1
             chosen = select()
         if TRIM_LINES and chosen:
             lls_r, trimmed = trim.trim_to_needed(
@@ -415,17 +418,19 @@ def complete(
         out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
         path_mm = _path_length(out_lines, params, safe_z)
         return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
-                    used_views=used_views, path_mm=path_mm)  # fmt: skip
+                    used_views=used_views, path_mm=path_mm, rounds=rounds)  # fmt: skip
 
     t = time.perf_counter()
-    runs = [run(k) for k in COMPLETION_AXES]
+    runs = [run(COMPLETION_AXES[0])]
+    if runs[0].rounds:  # (without a completion round every run is the same)
+        runs += [run(k) for k in COMPLETION_AXES[1:]]
     best = min(runs, key=lambda r: r.path_mm)  # (the first of equals)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    completion_runs = {"axes_per_round": list(COMPLETION_AXES), "path_mm": [round(r.path_mm, 1) for r in runs],
-                       "kept": COMPLETION_AXES[runs.index(best)]}  # fmt: skip
+    completion_runs = {"axes_per_round": list(COMPLETION_AXES[: len(runs)]),
+                       "path_mm": [round(r.path_mm, 1) for r in runs], "kept": COMPLETION_AXES[runs.index(best)]}  # fmt: skip
 
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
