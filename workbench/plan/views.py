@@ -69,6 +69,8 @@ __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region
 COMPLETION_AXES = (6, 10)
 #: Completion rounds per run.
 COMPLETION_ROUNDS = 4
+#: A third run: the cover on both runs' candidates together.
+UNION_RUN = True
 #: Lines trimmed to what they measure (plan/trim.py): candidates before, kept lines after the cover.
 TRIM_LINES = True
 #: Completion axes also as views of all they see (plan/views.py, step 4).
@@ -259,6 +261,7 @@ class _Run:
     used_views: list[int]
     path_mm: float
     rounds: int
+    pool: tuple
 
 
 def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
@@ -354,10 +357,13 @@ def complete(
         v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
         return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
 
-    def run(axes_per_round: int) -> _Run:
-        """The cover and its completion rounds with ``axes_per_round`` tilted views per round."""
+    def run(axes_per_round: int, pool: tuple | None = None) -> _Run:
+        """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
+        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count)."""
         lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
         axes_r, views_r = all_axes, len(facets_per_view)
+        if pool is not None:
+            lls_r, cands_r, vis, axes_r, views_r = list(pool[0]), list(pool[1]), pool[2].copy(), pool[3], pool[4]
         marked = [0]  # candidates whose samples are in ``vis`` already
 
         def select() -> list[int]:
@@ -373,7 +379,7 @@ def complete(
 
         chosen = select()
         rounds = 0
-        for _ in range(COMPLETION_ROUNDS):
+        for _ in range(COMPLETION_ROUNDS if pool is None else 0):
             covered = np.zeros(len(w), dtype=bool)
             for c in chosen:
                 covered[cands_r[c].sees] = True
@@ -408,6 +414,7 @@ def complete(
                 views_r += 1
             rounds += 1
             chosen = select()
+        grown = (list(lls_r), list(cands_r), vis.copy(), axes_r, views_r)
         if TRIM_LINES and chosen:
             lls_r, trimmed = trim.trim_to_needed(
                 lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
@@ -418,19 +425,30 @@ def complete(
         out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
         path_mm = _path_length(out_lines, params, safe_z)
         return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
-                    used_views=used_views, path_mm=path_mm, rounds=rounds)  # fmt: skip
+                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown)  # fmt: skip
+
+    def union_pool(a: tuple, b: tuple) -> tuple:
+        """The candidates of two runs' pools together (b's views after a's)."""
+        n0, c0, v0 = len(lls), len(cands), len(facets_per_view)
+        shift_v, shift_l = a[4] - v0, len(a[0]) - n0
+        b_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=ll.frame.layer.region + shift_v)))
+                 for ll in b[0][n0:]]  # fmt: skip
+        b_cands = [replace(c, layer=c.layer + shift_l) for c in b[1][c0:]]
+        return (a[0] + b_lls, a[1] + b_cands, a[2] | b[2], np.concatenate([a[3], b[3][v0:]]), a[4] + b[4] - v0)
 
     t = time.perf_counter()
     runs = [run(COMPLETION_AXES[0])]
     if runs[0].rounds:  # (without a completion round every run is the same)
         runs += [run(k) for k in COMPLETION_AXES[1:]]
+        if UNION_RUN:
+            runs.append(run(0, union_pool(runs[0].pool, runs[1].pool)))
     best = min(runs, key=lambda r: r.path_mm)  # (the first of equals)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    completion_runs = {"axes_per_round": list(COMPLETION_AXES[: len(runs)]),
-                       "path_mm": [round(r.path_mm, 1) for r in runs], "kept": COMPLETION_AXES[runs.index(best)]}  # fmt: skip
+    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs)] + ["both together"][: max(len(runs) - len(COMPLETION_AXES), 0)]
+    completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs], "kept": names[runs.index(best)]}
 
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
