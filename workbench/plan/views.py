@@ -21,8 +21,10 @@ absorbed, coverage-driven completion.
    layers take in more lines); the fewest, shortest lines that measure the target share of the
    visible area are kept, each then trimmed to what no other kept line measures. The greedy
    cover is sensitive to its candidate pool, so it runs twice (``COMPLETION_AXES``: 6 and 10
-   tilted views per round; the first round and each view's candidates are shared) and the run
-   whose kept lines give the shorter ordered path is kept (``Completion.runs`` says which).
+   tilted views per round; the first round and each view's candidates are shared), then once on
+   both runs' candidates together; of the runs that reach the target, the one whose kept lines
+   give the shortest ordered path is kept (if none does, the one that measures most);
+   ``Completion.runs`` says which.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
@@ -250,7 +252,9 @@ def trim_margin_mm(params: ScanParams) -> float:
 class _Run:
     """One run of the cover and its completion rounds: kept candidates, the candidate layers' lines
     and candidates as the run left them, view axes, visible samples, kept lines, their views, the
-    planned path length (mm), the completion rounds that added views."""
+    planned path length (mm), the completion rounds that added views, the candidates before the
+    trim (its pool: layers' lines, candidates, visible, axes, view count), the visible area its lines
+    measure (mm^2) and whether that reaches the target."""
 
     chosen: list[int]
     lls: list[LayerLines]
@@ -262,6 +266,8 @@ class _Run:
     path_mm: float
     rounds: int
     pool: tuple
+    planned_mm2: float
+    reached: bool
 
 
 def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
@@ -424,8 +430,13 @@ def complete(
                                      length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
         out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
         path_mm = _path_length(out_lines, params, safe_z)
+        measured = np.zeros(len(w), dtype=bool)
+        for c in chosen:
+            measured[cands_r[c].sees] = True
+        planned = float(w[measured & vis].sum())
         return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
-                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown)  # fmt: skip
+                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
+                    reached=planned >= target * float(w[vis].sum()) * (1.0 - 1e-9) - 1e-9)  # fmt: skip
 
     def union_pool(a: tuple, b: tuple) -> tuple:
         """The candidates of two runs' pools together (b's views after a's)."""
@@ -441,8 +452,12 @@ def complete(
     if runs[0].rounds:  # (without a completion round every run is the same)
         runs += [run(k) for k in COMPLETION_AXES[1:]]
         if UNION_RUN:
-            runs.append(run(0, union_pool(runs[0].pool, runs[1].pool)))
-    best = min(runs, key=lambda r: r.path_mm)  # (the first of equals)
+            pool = runs[0].pool
+            for other in runs[1:]:
+                pool = union_pool(pool, other.pool)
+            runs.append(run(0, pool))
+    # Runs that reach the target first, by path length; else the most coverage (the first of equals).
+    best = min(runs, key=lambda r: (0.0, r.path_mm) if r.reached else (1.0, -r.planned_mm2))
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
