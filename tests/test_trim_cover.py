@@ -118,3 +118,15 @@ def test_each_step_shortens_the_channel_path(channel):
     assert c.planned_area_mm2 >= c.target * c.visible_area_mm2 - 1e-6
     for off in ("trim", "whole", "close"):
         assert full.path.path_length_mm < _plan(channel, **{off: False}).path.path_length_mm, off
+
+
+def test_completion_keeps_the_shortest_run_that_reaches_the_target(channel):
+    """u_channel needs completion rounds: several runs, each listed; the plan is the kept one's."""
+    plan = _plan(channel)
+    runs = plan.completion.runs
+    assert len(runs["runs"]) == len(runs["path_mm"]) == len(runs["reached_target"]) >= 2
+    kept = runs["runs"].index(runs["kept"])
+    assert plan.path.path_length_mm == pytest.approx(runs["path_mm"][kept], abs=0.1)
+    reaching = [p for p, ok in zip(runs["path_mm"], runs["reached_target"], strict=True) if ok]
+    assert runs["reached_target"][kept] and runs["path_mm"][kept] == min(reaching)
+    assert plan.completion.as_dict()["completion_runs"] == runs

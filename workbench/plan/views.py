@@ -463,7 +463,8 @@ def complete(
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
     names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs)] + ["both together"][: max(len(runs) - len(COMPLETION_AXES), 0)]
-    completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs], "kept": names[runs.index(best)]}
+    completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
+                       "reached_target": [bool(r.reached) for r in runs], "kept": names[runs.index(best)]}  # fmt: skip
 
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
