@@ -103,6 +103,7 @@ def summary_line(doc: dict) -> str:
 
 
 def features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
+    """``facets`` (refined facet ids) as features, connected by edges, each with ``reason``; largest first."""
     if not len(facets):
         return []
     sub = mesh.adjacency[facets][:, facets]
