@@ -142,9 +142,6 @@ def test_suite_part_from_step_covers_no_less_than_from_stl(plate_holes_step_and_
     assert step["coverage"] >= stl["coverage"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 16 goal NOT met: the views plan depends on the order of the facets (the STEP and the STL "
-    "hold the same triangles in another order); plate_holes STEP path about 26.0 m against 23.7 m"))
 def test_suite_part_from_step_path_no_longer_than_from_stl(plate_holes_step_and_stl):
     step, stl = plate_holes_step_and_stl
     assert step["path_length_mm"] <= stl["path_length_mm"]
