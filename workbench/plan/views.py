@@ -19,7 +19,12 @@ absorbed, coverage-driven completion.
    it sees (``workbench.plan.trim``), is a candidate, together with lines of views tilted towards
    what is left (each such axis twice: a view of what is left, and one of all it sees, whose
    layers take in more lines); the fewest, shortest lines that measure the target share of the
-   visible area are kept, each then trimmed to what no other kept line measures.
+   visible area are kept, each then trimmed to what no other kept line measures. The greedy
+   cover is sensitive to its candidate pool, so it runs twice (``COMPLETION_AXES``: 6 and 10
+   tilted views per round; the first round and each view's candidates are shared), then once on
+   both runs' candidates together; of the runs that reach the target, the one whose kept lines
+   give the shortest ordered path is kept (if none does, the one that measures most);
+   ``Completion.runs`` says which.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
@@ -40,11 +45,10 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import csgraph
 
 from workbench.frames import unit
 from workbench.params import ScanParams
@@ -57,11 +61,18 @@ from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer, plane_basis
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
+from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
-#: Views tilted towards what is left, per completion round, and the rounds.
-COMPLETION_AXES = 6
+__all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
+
+#: Views tilted towards what is left, per completion round: one run of the cover and its rounds per
+#: count (each a different candidate pool); the run whose kept lines give the shortest path is kept.
+COMPLETION_AXES = (6, 10)
+#: Completion rounds per run.
 COMPLETION_ROUNDS = 4
+#: A third run: the cover on both runs' candidates together.
+UNION_RUN = True
 #: Lines trimmed to what they measure (plan/trim.py): candidates before, kept lines after the cover.
 TRIM_LINES = True
 #: Completion axes also as views of all they see (plan/views.py, step 4).
@@ -190,112 +201,6 @@ def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.n
     return out
 
 
-# ----------------------------------------------------------------------------------- the result
-
-
-@dataclass(frozen=True)
-class Unscanned:
-    """A feature (connected facets) the plan does not measure: refined facets, area (mm^2), centre
-    (3,) mm, mean outward normal (3,), and why (``occluded``: no view within theta_T of its normals
-    sees it past the part; ``left_out``: visible, but the lines kept reach the target without it)."""
-
-    facets: np.ndarray
-    area_mm2: float
-    centre_mm: np.ndarray
-    normal: np.ndarray
-    reason: str
-
-    def __post_init__(self) -> None:
-        for a in (self.facets, self.centre_mm, self.normal):
-            a.setflags(write=False)
-
-
-@dataclass(frozen=True)
-class Completion:
-    """What the ``views`` planner knows of its coverage (planner's estimate, its sensor model).
-
-    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
-    planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
-    feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
-    faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
-    open a view) and the faces split between views (``split_faces``, ``must_split``).
-    """
-
-    scannable_area_mm2: float
-    visible_area_mm2: float
-    planned_area_mm2: float
-    target: float
-    unscanned: tuple[Unscanned, ...]
-    candidate_lines: int
-    kept_lines: int
-    views: int
-    small_region_mm2: float
-    split_gap_mm: float
-    samples: int
-    timings_ms: dict
-    faces: dict = field(default_factory=dict)
-
-    def as_dict(self, feature_limit: int = 200) -> dict:
-        """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
-        by_reason: dict[str, float] = {}
-        for u in self.unscanned:
-            by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2
-        return {
-            "views": self.views,
-            "scannable_area_mm2": round(self.scannable_area_mm2, 2),
-            "visible_area_mm2": round(self.visible_area_mm2, 2),
-            "planned_area_mm2": round(self.planned_area_mm2, 2),
-            "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
-            "target_of_visible": self.target,
-            "candidate_lines": self.candidate_lines,
-            "kept_lines": self.kept_lines,
-            "small_region_mm2": round(self.small_region_mm2, 2),
-            "split_gap_mm": round(self.split_gap_mm, 2),
-            "samples": self.samples,
-            "not_scanned_mm2": {k: round(v, 2) for k, v in by_reason.items()},
-            "occluded_features": sum(1 for u in self.unscanned if u.reason == "occluded"),
-            "not_scanned": [
-                {"facets": int(len(u.facets)), "area_mm2": round(u.area_mm2, 3),
-                 "centre_mm": np.round(u.centre_mm, 3).tolist(), "normal": np.round(u.normal, 4).tolist(),
-                 "reason": u.reason}
-                for u in self.unscanned[:feature_limit]
-            ],  # fmt: skip
-            **({"faces": self.faces} if self.faces else {}),
-        }
-
-    def summary(self) -> str:
-        """One line for the CLI."""
-        return summary_line(self.as_dict(feature_limit=0))
-
-
-def summary_line(doc: dict) -> str:
-    """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
-    scannable = max(doc["scannable_area_mm2"], 1e-9)
-    unscanned = doc["not_scanned_mm2"]
-    return (
-        f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
-        f"coverage {doc['planned_of_visible']:.1%} of the visible area ({doc['visible_area_mm2'] / scannable:.1%} of "
-        f"the scannable area is visible); not scannable (occluded within theta_T): "
-        f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
-    )
-
-
-def _features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscanned]:
-    if not len(facets):
-        return []
-    sub = mesh.adjacency[facets][:, facets]
-    n, comp = csgraph.connected_components(sub, directed=False)
-    out = []
-    for c in range(n):
-        f = facets[comp == c]
-        a = mesh.areas[f]
-        centre = (mesh.vertices[mesh.faces[f]].mean(axis=1) * a[:, None]).sum(axis=0) / max(a.sum(), 1e-300)
-        out.append(Unscanned(facets=f, area_mm2=float(a.sum()), centre_mm=centre,
-                             normal=unit(mesh.normals[f].T @ a), reason=reason))  # fmt: skip
-    out.sort(key=lambda u: -u.area_mm2)
-    return out
-
-
 # ---------------------------------------------------------------------------------- completion
 
 
@@ -341,6 +246,57 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
 def trim_margin_mm(params: ScanParams) -> float:
     """Length kept beyond a line's outermost measured sample (:mod:`workbench.plan.trim`): two steps."""
     return 2.0 * params.step_mm
+
+
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """One run of the cover and its completion rounds: kept candidates, the candidate layers' lines
+    and candidates as the run left them, view axes, visible samples, kept lines, their views, the
+    planned path length (mm), the completion rounds that added views, the candidates before the
+    trim (its pool: layers' lines, candidates, visible, axes, view count), the visible area its lines
+    measure (mm^2) and whether that reaches the target."""
+
+    chosen: list[int]
+    lls: list[LayerLines]
+    cands: list[cover.Candidate]
+    axes: np.ndarray
+    visible: np.ndarray
+    lines: tuple[LayerLines, ...]
+    used_views: list[int]
+    path_mm: float
+    rounds: int
+    pool: tuple
+    planned_mm2: float
+    reached: bool
+
+
+def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
+    """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
+    each (in view, layer order), and the views they use (ids of ``lls``' regions, sorted)."""
+    keep: dict[int, list[int]] = {}
+    for c in kept:
+        keep.setdefault(c.layer, []).append(c.line)
+    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    new_id = {v: k for k, v in enumerate(used_views)}
+    out_lines = []
+    per_region: dict[int, int] = {}
+    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
+        ll = lls[j]
+        sel = np.array(sorted(keep[j]))
+        region = new_id[ll.frame.layer.region]
+        per_region[region] = per_region.get(region, -1) + 1
+        layer = replace(ll.frame.layer, region=region, index=per_region[region])
+        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
+                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    return tuple(out_lines), used_views
+
+
+def _path_length(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float) -> float:
+    """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
+    if not lines:
+        return math.inf
+    vp = gate_viewpoints(sample_viewpoints(lines, params.step_mm, params.standoff_mm))
+    return build_path(vp, params.clearance_mm, safe_z_mm).path_length_mm
 
 
 def complete(
@@ -391,69 +347,125 @@ def complete(
         visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes, model.cos_limit, params.standoff_mm)
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
-    def select() -> list[int]:
-        for c in cands:
-            visible[c.sees] = True
-        join = np.array([ll.effective_width_mm for ll in lls])
-        centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
-                            if ll.count else np.zeros(3) for ll in lls])  # fmt: skip
-        axes_l = np.array([ll.frame.layer.axis for ll in lls]).reshape(-1, 3)
-        transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
-        return cover.select_lines(cands, w, visible, target, join, transit, 2.0 * params.clearance_mm)
+    # Shared by the runs (their first round is the same): what each probe axis sees of what is left
+    # (by the left mask), what one sees of the visible (by the mask and the axis), each view's candidates.
+    first_seen: dict[bytes, np.ndarray] = {}
+    whole_seen: dict[tuple[bytes, int], np.ndarray] = {}
+    view_cands: dict[tuple[int, bytes], tuple[list[LayerLines], list[cover.Candidate]]] = {}
+
+    def candidates_of_view(k: int, facets: np.ndarray, region: int, first: int):
+        """Lines and candidates of the view of ``facets`` along probe axis ``k`` (region, first layer)."""
+        key = (k, facets.tobytes())
+        if key not in view_cands:
+            view_cands[key] = _candidates(view_layers(mesh, [facets], probe_axes[k : k + 1], params), 0, params,
+                                          caster, samples, normals, model)  # fmt: skip
+        v_lls, v_cands = view_cands[key]
+        v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
+        return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
+
+    def run(axes_per_round: int, pool: tuple | None = None) -> _Run:
+        """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
+        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count)."""
+        lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
+        axes_r, views_r = all_axes, len(facets_per_view)
+        if pool is not None:
+            lls_r, cands_r, vis, axes_r, views_r = list(pool[0]), list(pool[1]), pool[2].copy(), pool[3], pool[4]
+        marked = [0]  # candidates whose samples are in ``vis`` already
+
+        def select() -> list[int]:
+            for c in cands_r[marked[0]:]:
+                vis[c.sees] = True
+            marked[0] = len(cands_r)
+            join = np.array([ll.effective_width_mm for ll in lls_r])
+            centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
+                                if ll.count else np.zeros(3) for ll in lls_r])  # fmt: skip
+            axes_l = np.array([ll.frame.layer.axis for ll in lls_r]).reshape(-1, 3)
+            transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
+            return cover.select_lines(cands_r, w, vis, target, join, transit, 2.0 * params.clearance_mm)
+
+        chosen = select()
+        rounds = 0
+        for _ in range(COMPLETION_ROUNDS if pool is None else 0):
+            covered = np.zeros(len(w), dtype=bool)
+            for c in chosen:
+                covered[cands_r[c].sees] = True
+            left = vis & ~covered
+            if float(w[covered & vis].sum()) >= target * float(w[vis].sum()) - 1e-9 or not left.any():
+                break
+            key = np.packbits(left).tobytes()
+            if key not in first_seen:  # (the first round is the same for every run)
+                first_seen[key] = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit,
+                                                      params.standoff_mm, left)  # fmt: skip
+            seen = first_seen[key]
+            gain = w[left] @ seen[left]  # (seen is False outside what is left)
+            top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
+            if not top:
+                break
+            new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+            if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
+                vis_key = np.packbits(vis).tobytes()
+                todo = [k for k in top if (vis_key, k) not in whole_seen]
+                if todo:
+                    seen_all = cover.visible_along(caster, samples, normals, probe_axes[todo], model.cos_limit,
+                                                   params.standoff_mm, vis)  # fmt: skip
+                    whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
+                new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
+                top = top + top
+            axes_r = np.concatenate([axes_r, probe_axes[top]])
+            for k, facets in zip(top, new_facets, strict=True):
+                if len(facets):
+                    more_lls, more = candidates_of_view(k, facets, views_r, len(lls_r))
+                    lls_r += more_lls
+                    cands_r += more
+                views_r += 1
+            rounds += 1
+            chosen = select()
+        grown = (list(lls_r), list(cands_r), vis.copy(), axes_r, views_r)
+        if TRIM_LINES and chosen:
+            lls_r, trimmed = trim.trim_to_needed(
+                lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
+                [cands_r[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
+            for c, sees in zip(chosen, trimmed, strict=True):
+                cands_r[c] = replace(cands_r[c], sees=sees,
+                                     length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
+        out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
+        path_mm = _path_length(out_lines, params, safe_z)
+        measured = np.zeros(len(w), dtype=bool)
+        for c in chosen:
+            measured[cands_r[c].sees] = True
+        planned = float(w[measured & vis].sum())
+        return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
+                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
+                    reached=planned >= target * float(w[vis].sum()) * (1.0 - 1e-9) - 1e-9)  # fmt: skip
+
+    def union_pool(a: tuple, b: tuple) -> tuple:
+        """The candidates of two runs' pools together (b's views after a's)."""
+        n0, c0, v0 = len(lls), len(cands), len(facets_per_view)
+        shift_v, shift_l = a[4] - v0, len(a[0]) - n0
+        b_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=ll.frame.layer.region + shift_v)))
+                 for ll in b[0][n0:]]  # fmt: skip
+        b_cands = [replace(c, layer=c.layer + shift_l) for c in b[1][c0:]]
+        return (a[0] + b_lls, a[1] + b_cands, a[2] | b[2], np.concatenate([a[3], b[3][v0:]]), a[4] + b[4] - v0)
 
     t = time.perf_counter()
-    chosen = select()
-    for _ in range(COMPLETION_ROUNDS):
-        covered = np.zeros(len(w), dtype=bool)
-        for c in chosen:
-            covered[cands[c].sees] = True
-        left = visible & ~covered
-        if float(w[covered & visible].sum()) >= target * float(w[visible].sum()) - 1e-9 or not left.any():
-            break
-        seen = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm, left)
-        gain = (w[:, None] * seen).sum(axis=0)
-        top = [int(k) for k in np.argsort(-gain, kind="stable")[:COMPLETION_AXES] if gain[k] > 0]
-        if not top:
-            break
-        new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
-        if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
-            seen_all = cover.visible_along(caster, samples, normals, probe_axes[top], model.cos_limit,
-                                           params.standoff_mm, visible)  # fmt: skip
-            new_facets += [np.unique(samples.facet[seen_all[:, k]]) for k in range(len(top))]
-            top = top + top
-        base = len(facets_per_view)
-        facets_per_view += new_facets
-        all_axes = np.concatenate([all_axes, probe_axes[top]])
-        extra = [replace(layer, region=layer.region + base)
-                 for layer in view_layers(mesh, new_facets, probe_axes[top], params)]  # fmt: skip
-        more_lls, more = _candidates(extra, len(lls), params, caster, samples, normals, model)
-        lls += more_lls
-        cands += more
-        chosen = select()
-    if TRIM_LINES and chosen:
-        lls, trimmed = trim.trim_to_needed(
-            lls, np.array([cands[c].layer for c in chosen]), np.array([cands[c].line for c in chosen]),
-            [cands[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
-        for c, sees in zip(chosen, trimmed, strict=True):
-            cands[c] = replace(cands[c], sees=sees, length_mm=trim.line_length(lls[cands[c].layer], cands[c].line))
-    timings["select"] = (time.perf_counter() - t) * 1e3
-
-    # Kept lines per layer, regions renumbered in view order.
-    keep: dict[int, list[int]] = {}
-    for c in chosen:
-        keep.setdefault(cands[c].layer, []).append(cands[c].line)
-    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    runs = [run(COMPLETION_AXES[0])]
+    if runs[0].rounds:  # (without a completion round every run is the same)
+        runs += [run(k) for k in COMPLETION_AXES[1:]]
+        if UNION_RUN:
+            pool = runs[0].pool
+            for other in runs[1:]:
+                pool = union_pool(pool, other.pool)
+            runs.append(run(0, pool))
+    # Runs that reach the target first, by path length; else the most coverage (the first of equals).
+    best = min(runs, key=lambda r: (0.0, r.path_mm) if r.reached else (1.0, -r.planned_mm2))
+    chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
+    out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
-    out_lines = []
-    per_region: dict[int, int] = {}
-    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
-        ll = lls[j]
-        sel = np.array(sorted(keep[j]))
-        region = new_id[ll.frame.layer.region]
-        per_region[region] = per_region.get(region, -1) + 1  # layers numbered 0.. within the region
-        layer = replace(ll.frame.layer, region=region, index=per_region[region])
-        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
-                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    timings["select"] = (time.perf_counter() - t) * 1e3
+    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs)] + ["both together"][: max(len(runs) - len(COMPLETION_AXES), 0)]
+    completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
+                       "reached_target": [bool(r.reached) for r in runs], "kept": names[runs.index(best)]}  # fmt: skip
+
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
     measured = np.zeros((mesh.facet_count, max(R, 1)))
@@ -469,7 +481,7 @@ def complete(
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
-    unscanned = _features(mesh, missing[~vis_f[missing]], "occluded") + _features(mesh, missing[vis_f[missing]], "left_out")
+    unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
     completion = Completion(
         scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
         planned_area_mm2=float(w[covered & visible].sum()), target=float(target), unscanned=tuple(unscanned),
@@ -477,6 +489,7 @@ def complete(
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
+        runs=completion_runs,
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 
