@@ -194,7 +194,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         with terminal_progress() as progress:
             plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
                                                           progress=progress)
-    if gap_report is not None and setups is not None and len(setups) > 1:  # the plan grew: set-ups on it
+    if gap_report is not None and setups is not None:  # the plan grew: set-up 1 is its program, the rest re-run
         from workbench.robot.setups import with_first_program
 
         setups = with_first_program(plan, cell, setups, program)

@@ -195,9 +195,9 @@ def test_setups_program_csv(two_setups):
     import json
 
     doc = json.loads(files["plan.json"])
-    assert [s["work_object"] for s in doc["setups"]] == ["wobjPart", "wobjSetup2"]
-    assert doc["setups"][1]["csv_seq"] == [len(a), len(a) + len(b)] and doc["setups"][1]["rz_deg"] == pytest.approx(90.0)
-    assert doc["setups"][1]["lines_exported"] == len(setups[1].lines)
+    assert [s["work_object"] for s in doc["placement"]["setups"]] == ["wobjPart", "wobjSetup2"]
+    assert doc["placement"]["setups"][1]["csv_seq"] == [len(a), len(a) + len(b)] and doc["placement"]["setups"][1]["rz_deg"] == pytest.approx(90.0)
+    assert doc["placement"]["setups"][1]["lines_exported"] == len(setups[1].lines)
 
 
 def test_lines_no_setup_runs_are_listed(two_setups):
@@ -249,4 +249,4 @@ def test_plan_folder_reads_a_setups_program_csv(two_setups, tmp_path):
     np.testing.assert_array_equal(cols["setup"], np.r_[np.ones(n1), np.full(len(setups[1].program), 2.0)])
     folder = read_plan_folder(tmp_path)  # re-creates set-up 1 and matches it against its rows
     assert len(folder.program) == n1 and folder.setup_of_row.tolist() == cols["setup"].astype(int).tolist()
-    assert folder.doc["setups"][1]["work_object"] == "wobjSetup2"
+    assert folder.doc["placement"]["setups"][1]["work_object"] == "wobjSetup2"

@@ -58,8 +58,10 @@ def program_files(
         report["placement"] = placement
     runs = setup_exports(program, setups, "wobjPart")
     multi = len(runs) > 1
-    if multi:
-        report["setups"] = [_setup_record(s, setups[k]) for k, s in enumerate(runs)]
+    if multi:  # one record per set-up: the search's (placement.setups) with the export's facts added
+        found = {r.get("number"): r for r in ((placement or {}).get("setups") or [])}
+        records = [{**found.get(s.number, {}), **_setup_record(s, setups[k])} for k, s in enumerate(runs)]
+        report["placement"] = {**(placement or {}), "setups": records}
     csv = setups_csv(plan, setups) if multi else robot_csv(plan, program)
     files = {"plan.json": _json(report), "program.csv": csv}
     ok, why = rapid_supported(program)
@@ -73,14 +75,16 @@ def program_files(
 
 
 def _setup_record(s: Any, setup: SetUp) -> dict:
-    """plan.json's record of one set-up: where the part is, why, its work object and its rows."""
+    """plan.json's ``placement.setups`` record of one set-up from the export: where the part is, why, the
+    lines it runs, its work object and its program.csv rows."""
     from workbench.robot.reach import yaw_deg
 
     p, T = s.program, np.asarray(s.program.T_base_part, dtype=float)
     return {
         "number": s.number, "label": s.label, "reason": s.reason, "work_object": s.wobj,
         "T_base_part": np.round(T, 6).tolist(), "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
-        "rz_deg": round(yaw_deg(T), 3), "lines_exported": len(setup.lines),
+        "rz_deg": round(yaw_deg(T), 3), "lines": [list(k) for k in sorted(setup.lines)],
+        "lines_exported": len(setup.lines),
         "poses_exported": int(np.count_nonzero(p.exported)), "cycle_s": round(float(p.timing["cycle_s"]), 3),
         "csv_seq": [s.row0, s.row0 + len(p)],
         "unreachable_lines": [dict(r) for r in p.unreachable_lines], "problems": list(p.unreachable),
