@@ -18,6 +18,7 @@ import numpy as np
 import trimesh
 from scipy import sparse
 from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
 
 from workbench.errors import PartError
 from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
@@ -35,6 +36,9 @@ MAX_REFINED_FACETS = 6_000_000
 
 #: A facet facing further down than this below the horizontal rests on the fixture.
 FIXTURE_ANGLE_DEG = 10.0
+
+#: Two unit normals whose sum is at most this long are opposite (180 deg apart up to round-off).
+NEAR_OPPOSITE = 1e-9
 
 
 def _readonly(*arrays: np.ndarray) -> None:
@@ -556,6 +560,29 @@ class RefinedMesh:
         opposite = np.where(keys[at] == negated, at, -1).astype(np.int64)
         opposite.setflags(write=False)
         return opposite
+
+    @cached_property
+    def unit_normal_classes(self) -> np.ndarray:
+        """(u,) whether each distinct normal (``normal_classes``) has unit length (within 1e-12)."""
+        distinct = self.normal_classes[0]
+        unit_length = np.abs(np.einsum("ij,ij->i", distinct, distinct) - 1.0) <= 1e-12
+        unit_length.setflags(write=False)
+        return unit_length
+
+    @cached_property
+    def near_opposite_classes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair of distinct normals (``normal_classes``) n_a, n_b with |-n_a - n_b| <= NEAR_OPPOSITE:
+        (a (q,), b (q,), that length (q,)), found once by a k-d tree, the length as the region
+        division measures it."""
+        distinct = self.normal_classes[0]
+        found = cKDTree(distinct).sparse_distance_matrix(cKDTree(-distinct), 2 * NEAR_OPPOSITE, output_type="ndarray")
+        a, b = found["i"].astype(np.int64), found["j"].astype(np.int64)
+        diff = -distinct[a] - distinct[b]
+        length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
+        close = length <= NEAR_OPPOSITE
+        pairs = (a[close], b[close], length[close])
+        _readonly(*pairs)
+        return pairs
 
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:

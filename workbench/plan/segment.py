@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
 from workbench.frames import angle_between_deg, distinct_rows, unit
-from workbench.part import RefinedMesh, fixture_facets
+from workbench.part import NEAR_OPPOSITE, RefinedMesh, fixture_facets
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,7 @@ def farthest_normal_pair(
     classes: np.ndarray | None = None,
     opposite: np.ndarray | None = None,
     distinct: np.ndarray | None = None,
+    near_opposite: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, int, float]:
     """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
 
@@ -65,6 +66,9 @@ def farthest_normal_pair(
     with ``distinct`` (c, 3), the normal of each class, ``normals`` is not needed (None).
     ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
     exactly opposite pair (180 deg, common on machined parts) is known without the search.
+    ``near_opposite`` (with ``opposite``): the class pairs (a, b, distance) whose normals n_a, n_b have
+    |-n_a - n_b| <= ``NEAR_OPPOSITE`` (``RefinedMesh.near_opposite_classes``), which settles the ties at
+    180 deg without a k-d tree per call.
     Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
     if classes is None:
@@ -92,9 +96,14 @@ def farthest_normal_pair(
     if opposite is not None:
         where = np.full(len(opposite) + 1, -1, dtype=np.int64)  # class -> reps index (last: "none")
         where[present] = np.arange(len(present))
-        opposed = np.union1d(opposed, np.flatnonzero(where[opposite[present]] >= 0))
+        opposed = np.concatenate([opposed, np.flatnonzero(where[opposite[present]] >= 0)])  # (a set)
     if len(opposed):
-        return _antipodal_pair(reps, first, bound, opposed)
+        near = None
+        if near_opposite is not None and opposite is not None:
+            a_rep, b_rep = where[near_opposite[0]], where[near_opposite[1]]
+            both = (a_rep >= 0) & (b_rep >= 0)
+            near = (a_rep[both], near_opposite[2][both])
+        return _antipodal_pair(reps, first, bound, opposed, near)
     tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
     dist, _ = tree.query(-reps, k=1, distance_upper_bound=bound)
     k = int(np.argmin(dist))
@@ -126,7 +135,11 @@ def _ordered_pair(reps: np.ndarray, first: np.ndarray, a: int, b: int) -> tuple[
 
 
 def _antipodal_pair(
-    reps: np.ndarray, first: np.ndarray, bound: float, opposed: np.ndarray
+    reps: np.ndarray,
+    first: np.ndarray,
+    bound: float,
+    opposed: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, int, float]:
     """``farthest_normal_pair`` when some of the distinct normals ``reps`` (u, 3) are exactly opposite.
 
@@ -134,9 +147,18 @@ def _antipodal_pair(
     -normal is at distance 0); ``first`` (u,): each normal's smallest row. The same tie rule as the
     k-d tree search with the largest angle at 180 deg: the smallest row whose nearest -normal lies
     strictly within ``bound`` and within 1e-9, then its smallest partner within 1e-9. Only the normals
-    on rows before the first opposed one can win the tie, so only those are searched.
+    on rows before the first opposed one can win the tie, so only those are searched. ``near``:
+    (rep index a, distance) of every pair of reps with |-reps[a] - reps[b]| <= NEAR_OPPOSITE, which
+    decides the same ties without the search (a rep's nearest -normal is within the bound and
+    NEAR_OPPOSITE exactly when one of its pairs is).
     """
     at = _first_row(first, opposed)
+    if near is not None:
+        a_rep, distance = near
+        tied = a_rep[(first[a_rep] < first[at]) & (distance < bound) & (distance <= NEAR_OPPOSITE)]
+        if len(tied):
+            at = _first_row(first, tied)
+        return _antipodal_partner(reps, first, at)
     earlier = np.flatnonzero(first < first[at])
     if len(earlier):
         if len(earlier) * len(reps) <= 200_000:  # a small brute force (a few MB)
@@ -145,13 +167,17 @@ def _antipodal_pair(
         else:
             tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
             near, _ = tree.query(-reps[earlier], k=1, distance_upper_bound=bound)
-        tied = earlier[(near < bound) & (near <= 1e-9)]
+        tied = earlier[(near < bound) & (near <= NEAR_OPPOSITE)]
         if len(tied):
             at = _first_row(first, tied)
+    return _antipodal_partner(reps, first, at)
+
+
+def _antipodal_partner(reps: np.ndarray, first: np.ndarray, at: int) -> tuple[int, int, float]:
+    """(rows, angle) of rep ``at`` and its opposite rep on the smallest row (within NEAR_OPPOSITE)."""
     diff = -reps[at] - reps
-    return _ordered_pair(
-        reps, first, at, _first_row(first, np.flatnonzero(np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= 1e-9))
-    )
+    partners = np.flatnonzero(np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= NEAR_OPPOSITE)
+    return _ordered_pair(reps, first, at, _first_row(first, partners))
 
 
 #: A summed normal shorter than this fraction of the summed area is no direction: the normals cancel
@@ -182,6 +208,60 @@ def facet_angles_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarra
     return angle_between_deg(distinct, direction)[classes[facets]]
 
 
+#: Dot products farther than this from cos(limit) decide ``angle <= limit`` without the angle: the
+#: angle's round-off (about 1e-13 deg) is far below the angle change this margin stands for (> 5e-5 deg).
+_DOT_MARGIN = 1e-6
+
+
+def facets_within_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray, limit_deg: float) -> np.ndarray:
+    """Mask (k,): ``facet_angles_deg(mesh, facets, direction) <= limit_deg``, bit for bit.
+
+    Decided on the dot products with the unit ``direction`` (one product per distinct normal, or per
+    facet when they are fewer); only the normals within ``_DOT_MARGIN`` of the limit's cosine (and any
+    normal or direction not of unit length) have their angle computed.
+    """
+    distinct, classes = mesh.normal_classes
+    per_class = len(facets) > len(distinct)
+    vectors = distinct if per_class else mesh.normals[facets]
+    if abs(float(np.dot(direction, direction)) - 1.0) > 1e-12:
+        ok = angle_between_deg(vectors, direction) <= limit_deg
+    else:
+        cos_limit = math.cos(math.radians(limit_deg))
+        dot = vectors @ direction
+        ok = dot > cos_limit + _DOT_MARGIN
+        exact = (dot >= cos_limit - _DOT_MARGIN) & ~ok
+        exact |= ~(mesh.unit_normal_classes if per_class else mesh.unit_normal_classes[classes[facets]])
+        if exact.any():
+            ok[exact] = angle_between_deg(vectors[exact], direction) <= limit_deg
+    return ok[classes[facets]] if per_class else ok
+
+
+#: Subsets of at most this fraction of the facets gather their own rows (cheaper than scipy's slicing).
+_GATHER_FRACTION = 0.1
+
+
+def induced_subgraph(adjacency: sparse.csr_matrix, members: np.ndarray) -> sparse.csr_matrix:
+    """The graph (k, k) ``adjacency[members][:, members]`` among distinct ``members`` (k,).
+
+    A small subset gathers its members' rows itself (scipy's slicing costs a pass over the whole
+    graph); the graph is the same, with float64 weights (csgraph's type, so it is not converted).
+    """
+    n, k = adjacency.shape[0], len(members)
+    if k > _GATHER_FRACTION * n:
+        return adjacency[members][:, members].astype(np.float64)
+    local = np.full(n, -1, dtype=np.int32)
+    local[members] = np.arange(k, dtype=np.int32)
+    start = adjacency.indptr[members]
+    count = adjacency.indptr[members + 1] - start
+    offset = np.cumsum(count) - count
+    column = local[adjacency.indices[np.repeat(start - offset, count) + np.arange(int(count.sum()))]]
+    keep = column >= 0
+    indptr = np.zeros(k + 1, dtype=np.int32)
+    np.cumsum(np.bincount(np.repeat(np.arange(k), count)[keep], minlength=k), out=indptr[1:])
+    column = column[keep]
+    return sparse.csr_matrix((np.ones(len(column)), column, indptr), shape=(k, k))
+
+
 def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
     """Facets of ``members`` connected to ``seed`` within the subgraph induced by ``members``.
 
@@ -189,7 +269,7 @@ def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int
     """
     if len(members) == 0:
         return members
-    sub = adjacency[members][:, members]
+    sub = induced_subgraph(adjacency, members)
     where = np.flatnonzero(members == seed)
     if len(where):
         return members[_reached(sub, int(where[0]))]
@@ -220,7 +300,7 @@ def trim_region(
         axis = _mean_axis(mesh.normals[current], mesh.areas[current])
         if not axis.any():
             axis = mesh.normals[seed].copy()
-        ok = facet_angles_deg(mesh, current, axis) <= theta_t_deg
+        ok = facets_within_deg(mesh, current, axis, theta_t_deg)
         if connected and ok.all():  # one patch, nothing dropped: the seed's patch is all of it
             return current, axis
         kept = _component_with(mesh.adjacency, current[ok], seed)
@@ -241,10 +321,9 @@ def _grow_pair(
     them in fewer rings (ties: the nearer normal). Returns the two regions' facet indices.
     """
     limit = 2.0 * theta_t_deg
-
-    angle_i = facet_angles_deg(mesh, pool, mesh.normals[seed_i])
-    angle_j = facet_angles_deg(mesh, pool, mesh.normals[seed_j])
-    ok_i, ok_j = angle_i <= limit, angle_j <= limit
+    normal_i, normal_j = mesh.normals[seed_i], mesh.normals[seed_j]
+    ok_i = facets_within_deg(mesh, pool, normal_i, limit)
+    ok_j = facets_within_deg(mesh, pool, normal_j, limit)
     # Ring counts only decide the facets both seeds admit; without such (opposite seeds, as on most
     # rounds) reaching a facet at all is what counts, and a breadth-first visit is cheaper.
     rings = bool((ok_i & ok_j).any())
@@ -252,7 +331,7 @@ def _grow_pair(
     def rings_from(seed: int, ok: np.ndarray) -> np.ndarray:
         """Rings (admissible facets,) from the seed over its admissible facets (inf: not reached)."""
         admissible = pool[ok]
-        sub = mesh.adjacency[admissible][:, admissible]
+        sub = induced_subgraph(mesh.adjacency, admissible)
         start = int(np.searchsorted(admissible, seed))
         if rings:
             return csgraph.dijkstra(sub, indices=start, unweighted=True)
@@ -266,8 +345,13 @@ def _grow_pair(
     dist_i[ok_i] = ring_i
     dist_j[ok_j] = ring_j
     dist_i, dist_j = dist_i[either], dist_j[either]
-    ang_i, ang_j = angle_i[either], angle_j[either]
-    to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | ((dist_i == dist_j) & (ang_i <= ang_j)))
+    # Reached by both in as many rings: the nearer normal (angles of those facets only).
+    tie = np.isfinite(dist_i) & (dist_i == dist_j)
+    nearer_i = np.zeros(len(candidates), dtype=bool)
+    if tie.any():
+        tied = candidates[tie]
+        nearer_i[tie] = facet_angles_deg(mesh, tied, normal_i) <= facet_angles_deg(mesh, tied, normal_j)
+    to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | nearer_i)
     to_j = np.isfinite(dist_j) & ~to_i
     return candidates[to_i], candidates[to_j]
 
@@ -397,13 +481,15 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
         distinct, classes = mesh.normal_classes
-        i, j, theta = farthest_normal_pair(None, classes[pool], mesh.opposite_classes, distinct)
+        i, j, theta = farthest_normal_pair(
+            None, classes[pool], mesh.opposite_classes, distinct, mesh.near_opposite_classes
+        )
         if rounds == 0:
             theta_max = theta
         rounds += 1
         candidates: list[tuple[np.ndarray, int, bool]] = []
         if theta < 2.0 * theta_t_deg:
-            sub = mesh.adjacency[pool][:, pool]
+            sub = induced_subgraph(mesh.adjacency, pool)
             n_comp, comp = csgraph.connected_components(sub, directed=False)
             order = np.argsort(comp, kind="stable")
             splits = np.flatnonzero(np.diff(comp[order])) + 1
