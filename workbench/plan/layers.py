@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -46,9 +47,9 @@ class Layer:
         """Total area of the layer's pieces (mm^2)."""
         return float(facet_areas(self.triangles).sum())
 
-    @property
+    @cached_property
     def occupied_mm(self) -> tuple[float, float]:
-        """Lowest and highest height the layer's pieces actually reach."""
+        """Lowest and highest height the layer's pieces actually reach (computed once)."""
         h = self.triangles @ self.axis
         return float(h.min()), float(h.max())
 

@@ -120,6 +120,25 @@ def layout_lengths_mm(uv: np.ndarray, motion_dirs: np.ndarray, w_eff: float) -> 
     width = t_hi.max(axis=0) - t0
     n = np.where(width <= w_eff, 1, np.ceil(width / w_eff)).astype(np.int64)  # (K,)
     strip = np.where(width > 0, width / n, 1.0)
+    # One strip: one line over the whole extent (what the strips below give for it, bit for bit).
+    length = s_hi.max(axis=0) - s_lo.min(axis=0)
+    count = np.ones(k_count, dtype=np.int64)
+    several = np.flatnonzero(n > 1)
+    if len(several):
+        length[several], count[several] = _strip_lengths(
+            s_lo[:, several], s_hi[:, several], t_lo[:, several], t_hi[:, several], t0[several], n[several],
+            strip[several],
+        )  # fmt: skip
+    return length, count
+
+
+def _strip_lengths(
+    s_lo: np.ndarray, s_hi: np.ndarray, t_lo: np.ndarray, t_hi: np.ndarray, t0: np.ndarray, n: np.ndarray,
+    strip: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """:func:`layout_lengths_mm` for K directions of n (K,) strips ``strip`` (K,) wide from t0 (K,):
+    the pieces' extents (p, K) along (s) and across (t) each direction. Returns (K,) lengths, lines."""
+    k_count = len(n)
     n_max = int(n.max())
     first = np.clip(((t_lo - t0) / strip).astype(np.int64), 0, n - 1)
     last = np.clip(((t_hi - t0) / strip).astype(np.int64), 0, n - 1)

@@ -37,12 +37,58 @@ class Rectangle2D:
         return self.centre + np.array([-u - v, u - v, u + v, -u + v])
 
 
+#: Point sets at least this large are first thinned to the points the hull can have (below: Qhull alone):
+#: repeated points go from this size, points inside the polygon of extremes from ``_INSIDE_FROM``.
+_THIN_FROM = 64
+_INSIDE_FROM = 1000
+
+
+def _hull_candidates(points: np.ndarray) -> np.ndarray | None:
+    """Indices of the points (n, 2) not strictly inside the polygon of the extremes along x, y, x + y
+    and x - y (Akl-Toussaint): no hull vertex lies strictly inside, so the hull of these points is the
+    hull of all, and Qhull meets them in the same order. None when that polygon has no area.
+
+    A point is dropped only when it lies inside every edge by more than 1e-9 of the squared extent, so
+    round-off never drops a point on the boundary.
+    """
+    x, y = points[:, 0], points[:, 1]
+    s, d = x + y, x - y
+    # The extremes in counter-clockwise order of their directions (the polygon is convex).
+    corners = points[[np.argmin(y), np.argmax(d), np.argmax(x), np.argmax(s),
+                      np.argmax(y), np.argmin(d), np.argmin(x), np.argmin(s)]]  # fmt: skip
+    edges = np.roll(corners, -1, axis=0) - corners
+    real = np.any(edges != 0.0, axis=1)
+    corners, edges = corners[real], edges[real]
+    extent = float(max(x.max() - x.min(), y.max() - y.min()))
+    area2 = float(np.sum(corners[:, 0] * np.roll(corners[:, 1], -1) - np.roll(corners[:, 0], -1) * corners[:, 1]))
+    if len(corners) < 3 or not area2 > 1e-9 * extent * extent:
+        return None
+    inside = np.ones(len(points), dtype=bool)
+    margin = 1e-9 * extent * extent
+    for (ax, ay), (ex, ey) in zip(corners, edges, strict=True):
+        inside &= ex * (y - ay) - ey * (x - ax) > margin
+    return np.flatnonzero(~inside)
+
+
 def convex_hull_2d(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise hull vertices (h, 2) of points (n, 2) (Qhull); collinear sets give 2 ends."""
+    """Counter-clockwise hull vertices (h, 2) of points (n, 2) (Qhull); collinear sets give 2 ends.
+
+    Large sets are thinned first: the first of each repeated point is kept (a layer's pieces share
+    their corners), then the points inside the polygon of extremes go (:func:`_hull_candidates`).
+    Neither can be a hull vertex, and the rest keep their order, so the hull and its vertex order are
+    Qhull's on all the points.
+    """
     points = np.asarray(points, dtype=float)
     try:
-        hull = ConvexHull(points)
-        return points[hull.vertices]
+        candidates = points
+        if len(points) >= _THIN_FROM:
+            _, first = np.unique(np.ascontiguousarray(points).view(np.complex128).ravel(), return_index=True)
+            candidates = points[np.sort(first)]
+        if len(candidates) >= _INSIDE_FROM:
+            keep = _hull_candidates(candidates)
+            candidates = candidates if keep is None else candidates[keep]
+        hull = ConvexHull(candidates)
+        return candidates[hull.vertices]
     except (QhullError, ValueError):
         # All points on a line (or one point): the hull is the segment between the extremes.
         centred = points - points.mean(axis=0)
