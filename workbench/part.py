@@ -429,8 +429,18 @@ def estimate_refined_facets(vertices: np.ndarray, faces: np.ndarray, max_edge_mm
     """Rough facet count after refining to ``max_edge_mm`` (each long edge halved until short)."""
     tri = vertices[faces]
     longest = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2).max(axis=1)
-    halvings = np.ceil(np.log2(np.maximum(longest / max_edge_mm, 1.0) + 1e-12)).clip(0, 60)
-    return int(np.sum(np.minimum(4.0**halvings, 1e12)))
+    return int(np.sum(np.minimum(4.0 ** _halvings(longest, max_edge_mm), 1e12)))
+
+
+def _halvings(longest_mm: np.ndarray, max_edge_mm: float) -> np.ndarray:
+    """How many times an edge ``longest_mm`` long is halved to be shorter than ``max_edge_mm`` (0-60)."""
+    return np.ceil(np.log2(np.maximum(longest_mm / max_edge_mm, 1.0) + 1e-12)).clip(0, 60)
+
+
+def _edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Lengths (e,) of edges (e, 2) (vertex ids)."""
+    d = vertices[edges[:, 0]] - vertices[edges[:, 1]]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
 
 
 def subdivide_to_edge(
@@ -444,8 +454,9 @@ def subdivide_to_edge(
 
 
 def _subdivide(
-    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:
+    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64,
+    topo: EdgeTopology | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:  # fmt: skip
     """Midpoint subdivision until every edge is shorter than ``max_edge_mm``.
 
     Every edge at least as long as the limit is split at its midpoint, globally, so neighbours split
@@ -575,8 +586,18 @@ class RefinedMesh:
         (a (q,), b (q,), that length (q,)), found once by a k-d tree, the length as the region
         division measures it."""
         distinct = self.normal_classes[0]
-        found = cKDTree(distinct).sparse_distance_matrix(cKDTree(-distinct), 2 * NEAR_OPPOSITE, output_type="ndarray")
-        a, b = found["i"].astype(np.int64), found["j"].astype(np.int64)
+        u, radius, k = len(distinct), 2 * NEAR_OPPOSITE, 16
+        tree = cKDTree(distinct)
+        distance, found = tree.query(-distinct, k=min(k, max(u, 1)), distance_upper_bound=radius)
+        near = np.isfinite(distance.reshape(u, -1))
+        a, b = np.repeat(np.arange(u), near.sum(axis=1)), found.reshape(u, -1)[near]
+        crowded = near[:, -1] & (near.shape[1] == k)  # k neighbours found: there may be more
+        if crowded.any():
+            more = tree.query_ball_point(-distinct[crowded], radius)
+            keep = ~crowded[a]
+            a = np.concatenate([a[keep], np.repeat(np.flatnonzero(crowded), [len(m) for m in more])])
+            b = np.concatenate([b[keep], *[np.asarray(m, dtype=np.int64) for m in more]])
+        a, b = a.astype(np.int64), b.astype(np.int64)
         diff = -distinct[a] - distinct[b]
         length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
         close = length <= NEAR_OPPOSITE
@@ -587,14 +608,21 @@ class RefinedMesh:
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""
-    estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm)
-    if estimate > MAX_REFINED_FACETS:
+    topo = edge_topology(part.faces)
+    # Every facet is halved at most as often as the part's longest edge (a hair longer, for round-off):
+    # the estimate is needed only when that bound is over the limit.
+    longest = float(_edge_lengths(part.vertices, topo.edges).max(initial=0.0)) * (1.0 + 1e-9)
+    most = float(_halvings(np.array(longest), scan_width_mm))
+    estimate = None
+    if part.facet_count * min(4.0**most, 1e12) > MAX_REFINED_FACETS:
+        estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm)
+    if estimate is not None and estimate > MAX_REFINED_FACETS:
         raise PartError(
             f"refining {part.name} to edges under the scan width {scan_width_mm:g} mm would make about "
             f"{estimate:,} facets (limit {MAX_REFINED_FACETS:,}); the part is "
             f"{part.extents_mm.max():.0f} mm across: check --units / --scale or use a larger scan width"
         )
-    vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm)
+    vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
     tri = vertices[faces]
     return RefinedMesh(
         vertices=vertices,
