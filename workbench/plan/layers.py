@@ -142,6 +142,10 @@ def build_layers(mesh: RefinedMesh, seg: Segmentation, depth_of_field_mm: float)
         spreads[region] = hi - lo
         k = layer_count(hi - lo, depth_of_field_mm)
         edges = np.linspace(lo, hi, k + 1)
+        if k == 1:  # one window: nothing to cut or sort
+            layers.append(Layer(region=region, index=0, axis=axis.copy(), window_mm=(float(edges[0]), float(edges[1])),
+                                triangles=tri, parent=facets))  # fmt: skip
+            continue
         parent = facets
         for boundary in edges[1:-1]:
             tri, parent = split_triangles_at_height(tri, parent, axis, float(boundary))

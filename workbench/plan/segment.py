@@ -356,6 +356,16 @@ def _grow_pair(
     return candidates[to_i], candidates[to_j]
 
 
+def _largest_angle_deg(mesh: RefinedMesh, kinds: np.ndarray, axis: np.ndarray) -> float:
+    """``angle_between_deg(distinct[kinds], axis).max()`` for distinct normals (``mesh.normal_classes``)
+    ``kinds`` and a unit ``axis``: the angle is computed only for the normals whose dot product with
+    the axis is within ``_DOT_MARGIN`` of the smallest (and any normal not of unit length)."""
+    vectors = mesh.normal_classes[0][kinds]
+    dot = vectors @ axis
+    exact = (dot <= dot.min() + _DOT_MARGIN) | ~mesh.unit_normal_classes[kinds]
+    return float(angle_between_deg(vectors[exact], axis).max())
+
+
 def merge_neighbours(
     mesh: RefinedMesh, label: np.ndarray, seeds: np.ndarray, theta_t_deg: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -400,8 +410,7 @@ def merge_neighbours(
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
                 return cache[key]
-            cache[key] = float(max(angle_between_deg(distinct[kinds[i]], axis).max(),
-                                   angle_between_deg(distinct[kinds[j]], axis).max()))  # fmt: skip
+            cache[key] = max(_largest_angle_deg(mesh, kinds[i], axis), _largest_angle_deg(mesh, kinds[j], axis))
         return cache[key]
 
     absorbed = 0
