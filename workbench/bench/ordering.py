@@ -201,7 +201,13 @@ def part_rows(parts: dict, time_limit_s: float = 30.0) -> list[dict]:
 
 def dense_part_figures(repeats: int = 3) -> dict:
     """The dense machined part (``machined.dense_housing``, about 84k facets) planned with the core only
-    (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s)."""
+    (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s).
+
+    The two sides alternate, so both see the same load on the machine. The plan starts from the
+    loaded Part (``read_part_bytes``: trimesh's load, then our cleaning), as trimesh's side ends at a
+    loaded mesh with its adjacency; reading the Part is reported alongside (``read_part_s``), not in
+    the ratio. ``stages_s``: the median time of each planning stage.
+    """
     import io
 
     import trimesh
@@ -210,6 +216,7 @@ def dense_part_figures(repeats: int = 3) -> dict:
     from workbench.machined import dense_housing
     from workbench.params import ScanParams
     from workbench.plan.alternatives import plan
+    from workbench.plan.pipeline import STAGES
 
     v, f = dense_housing()
     stl = trimesh.Trimesh(v, f, process=False).export(file_type="stl")
@@ -218,17 +225,23 @@ def dense_part_figures(repeats: int = 3) -> dict:
         mesh = trimesh.load(io.BytesIO(stl), file_type="stl")
         _ = mesh.face_adjacency
 
-    load_s = float(np.median([_timed(load)[1] for _ in range(repeats)]))
-    part = read_part_bytes(stl, "dense_housing.stl")
-    plans = [_timed(plan, part, ScanParams()) for _ in range(repeats)]
+    loads, reads, plans = [], [], []
+    for _ in range(repeats):
+        loads.append(_timed(load)[1])
+        part, read_s = _timed(read_part_bytes, stl, "dense_housing.stl")
+        reads.append(read_s)
+        plans.append(_timed(plan, part, ScanParams()))
+    load_s = float(np.median(loads))
     best = plans[int(np.argmin([t for _, t in plans]))][0]
     plan_s = float(np.median([t for _, t in plans]))
     return {
         "facets": int(len(f)),
         "layers": len(best.lines),
         "load_adjacency_s": load_s,
+        "read_part_s": float(np.median(reads)),
         "plan_s": plan_s,
         "path_stage_s": best.timings_ms.get("path", float("nan")) / 1000.0,
+        "stages_s": {s: float(np.median([p.timings_ms[s] for p, _ in plans])) / 1000.0 for s in STAGES},
         "ratio": plan_s / load_s,
     }
 
@@ -269,6 +282,12 @@ def markdown(
             f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x (goal <= "
             f"{GOAL_DENSE_RATIO:g} x: {goal_mark(dense['ratio'] <= GOAL_DENSE_RATIO)}).",
         ]
+        if "stages_s" in dense:
+            stages = ", ".join(f"{s} {1000 * t:.0f}" for s, t in dense["stages_s"].items())
+            out.append(
+                f"Its stages (median ms): {stages}; reading the Part (trimesh's load and our cleaning, before "
+                f"planning, not in the ratio) {dense['read_part_s']:.2f} s."
+            )
     return "\n".join(out) + "\n"
 
 

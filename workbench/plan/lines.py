@@ -78,16 +78,19 @@ def place_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> 
     uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre  # (p, 3, 2)
     s = uv @ long_dir
     t = uv @ across
-    t_lo, t_hi = t.min(axis=1), t.max(axis=1)
-    s_lo, s_hi = s.min(axis=1), s.max(axis=1)
     half_strip = width / n / 2
     keep, starts_s, ends_s = [], [], []
-    for i, o in enumerate(offsets):
-        inside = (t_hi >= o - half_strip - 1e-9) & (t_lo <= o + half_strip + 1e-9)
-        if inside.any():
-            keep.append(i)
-            starts_s.append(s_lo[inside].min())
-            ends_s.append(s_hi[inside].max())
+    if n == 1 and t.min() >= offsets[0] - half_strip - 1e-9 and t.max() <= offsets[0] + half_strip + 1e-9:
+        keep, starts_s, ends_s = [0], [s.min()], [s.max()]  # one strip holding every piece
+    else:
+        t_lo, t_hi = t.min(axis=1), t.max(axis=1)
+        s_lo, s_hi = s.min(axis=1), s.max(axis=1)
+        for i, o in enumerate(offsets):
+            inside = (t_hi >= o - half_strip - 1e-9) & (t_lo <= o + half_strip + 1e-9)
+            if inside.any():
+                keep.append(i)
+                starts_s.append(s_lo[inside].min())
+                ends_s.append(s_hi[inside].max())
     offsets = offsets[keep]
     centres = rect.centre + offsets[:, None] * across
     starts = centres + np.array(starts_s)[:, None] * long_dir
@@ -106,29 +109,37 @@ def layout_lengths_mm(uv: np.ndarray, motion_dirs: np.ndarray, w_eff: float) -> 
     :func:`place_lines` would lay along each unit direction ``motion_dirs`` (K, 2) over pieces
     ``uv`` (p, 3, 2) in plane coordinates (strips of equal width, each line clipped to its pieces).
     Returns that and (K,) the number of lines."""
+    corners = np.ascontiguousarray(np.asarray(uv).transpose(1, 0, 2)).reshape(-1, 2)
+    return _corner_layout_lengths(corners, motion_dirs, w_eff)
+
+
+def _corner_layout_lengths(
+    corners: np.ndarray, motion_dirs: np.ndarray, w_eff: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`layout_lengths_mm` of the pieces' corners laid out corner-major (3p, 2): all first
+    corners, then all second, then all third."""
     d = np.asarray(motion_dirs, dtype=float)
     k_count = len(d)
     across = np.stack([-d[:, 1], d[:, 0]], axis=1)
-    # One BLAS product of the corners laid out corner-major, (3p, 2) @ (2, 2K); then the three
-    # corners are contiguous (p, 2K) blocks (batched tiny matmuls and strided reductions are slow).
-    corners = np.ascontiguousarray(uv.transpose(1, 0, 2)).reshape(-1, 2)
-    st = (corners @ np.concatenate([d, across]).T).reshape(3, len(uv), 2 * k_count)
-    st_lo, st_hi = st.min(axis=0), st.max(axis=0)
-    s_lo, t_lo = st_lo[:, :k_count], st_lo[:, k_count:]
-    s_hi, t_hi = st_hi[:, :k_count], st_hi[:, k_count:]
-    t0 = t_lo.min(axis=0)
-    width = t_hi.max(axis=0) - t0
+    # One BLAS product of the corners, (3p, 2) @ (2, 2K); the three corners of the pieces are then
+    # contiguous (p, 2K) blocks (batched tiny matmuls and strided reductions are slow).
+    st = corners @ np.concatenate([d, across]).T
+    st_min, st_max = st.min(axis=0), st.max(axis=0)  # over all corners, (2K,)
+    t0 = st_min[k_count:]
+    width = st_max[k_count:] - t0
     n = np.where(width <= w_eff, 1, np.ceil(width / w_eff)).astype(np.int64)  # (K,)
     strip = np.where(width > 0, width / n, 1.0)
     # One strip: one line over the whole extent (what the strips below give for it, bit for bit).
-    length = s_hi.max(axis=0) - s_lo.min(axis=0)
+    length = st_max[:k_count] - st_min[:k_count]
     count = np.ones(k_count, dtype=np.int64)
     several = np.flatnonzero(n > 1)
     if len(several):
+        st = st.reshape(3, -1, 2 * k_count)[:, :, np.concatenate([several, several + k_count])]
+        st_lo, st_hi = st.min(axis=0), st.max(axis=0)  # per piece
+        k = len(several)
         length[several], count[several] = _strip_lengths(
-            s_lo[:, several], s_hi[:, several], t_lo[:, several], t_hi[:, several], t0[several], n[several],
-            strip[several],
-        )  # fmt: skip
+            st_lo[:, :k], st_hi[:, :k], st_lo[:, k:], st_hi[:, k:], t0[several], n[several], strip[several]
+        )
     return length, count
 
 
@@ -182,6 +193,7 @@ def orient_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) ->
     stride = max(1, math.ceil(len(triangles) / MAX_TURN_PIECES))
     sample = triangles[::stride]
     uv = (sample.reshape(-1, 3) @ frame.basis.T).reshape(len(sample), 3, 2) - frame.min_rect.centre
+    corners = np.ascontiguousarray(uv.transpose(1, 0, 2)).reshape(-1, 2)
     d0 = frame.min_rect.long_dir
 
     def turned(deg: np.ndarray) -> np.ndarray:
@@ -189,7 +201,7 @@ def orient_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) ->
         return np.stack([c * d0[0] - s * d0[1], s * d0[0] + c * d0[1]], axis=1)
 
     def cost(deg: np.ndarray) -> np.ndarray:
-        length, lines = layout_lengths_mm(uv, turned(deg), w_eff)
+        length, lines = _corner_layout_lengths(corners, turned(deg), w_eff)
         return length + lines * LINE_OVERHEAD * w_eff
 
     coarse = cost(TURN_CANDIDATES_DEG)
