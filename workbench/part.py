@@ -18,7 +18,6 @@ import numpy as np
 import trimesh
 from scipy import sparse
 from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
 from workbench.errors import PartError
 from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
@@ -36,9 +35,6 @@ MAX_REFINED_FACETS = 6_000_000
 
 #: A facet facing further down than this below the horizontal rests on the fixture.
 FIXTURE_ANGLE_DEG = 10.0
-
-#: Two unit normals whose sum is at most this long are opposite (180 deg apart up to round-off).
-NEAR_OPPOSITE = 1e-9
 
 
 def _readonly(*arrays: np.ndarray) -> None:
@@ -410,16 +406,9 @@ def part_from_arrays(
         warnings=tuple(warnings),
     )
     return Part(
-        name=name,
-        source=source,
-        units=units if units_label is None else units_label,
-        scale=float(scale),
-        vertices=vertices,
-        faces=faces,
-        report=report,
-        key=digest.hexdigest(),
-        brep=brep,
-    )
+        name=name, source=source, units=units if units_label is None else units_label, scale=float(scale),
+        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep,
+    )  # fmt: skip
 
 
 # -------------------------------------------------------------------------------------- refinement
@@ -429,18 +418,14 @@ def estimate_refined_facets(vertices: np.ndarray, faces: np.ndarray, max_edge_mm
     """Rough facet count after refining to ``max_edge_mm`` (each long edge halved until short)."""
     tri = vertices[faces]
     longest = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2).max(axis=1)
-    return int(np.sum(np.minimum(4.0 ** _halvings(longest, max_edge_mm), 1e12)))
-
-
-def _halvings(longest_mm: np.ndarray, max_edge_mm: float) -> np.ndarray:
-    """How many times an edge ``longest_mm`` long is halved to be shorter than ``max_edge_mm`` (0-60)."""
-    return np.ceil(np.log2(np.maximum(longest_mm / max_edge_mm, 1.0) + 1e-12)).clip(0, 60)
+    halvings = np.ceil(np.log2(np.maximum(longest / max_edge_mm, 1.0) + 1e-12)).clip(0, 60)
+    return int(np.sum(np.minimum(4.0**halvings, 1e12)))
 
 
 def _edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Lengths (e,) of edges (e, 2) (vertex ids)."""
+    """Lengths (e,) of edges (e, 2) (vertex ids), ``norm(d, axis=1)`` written out."""
     d = vertices[edges[:, 0]] - vertices[edges[:, 1]]
-    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
 def subdivide_to_edge(
@@ -454,9 +439,8 @@ def subdivide_to_edge(
 
 
 def _subdivide(
-    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64,
-    topo: EdgeTopology | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:  # fmt: skip
+    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64, topo: EdgeTopology | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:
     """Midpoint subdivision until every edge is shorter than ``max_edge_mm``.
 
     Every edge at least as long as the limit is split at its midpoint, globally, so neighbours split
@@ -465,14 +449,14 @@ def _subdivide(
     trimesh's subdivide_to_size leaves T-junctions between refined and unrefined facets, which would
     break the edge adjacency the region growing needs; hence this.
 
+    ``topo``: the edge topology of ``faces``, when the caller has it.
     Returns (vertices, faces, parent facet index (m',), rounds, edge topology of the result).
     """
     parent = np.arange(len(faces))
     rounds = 0
     while True:
-        topo = edge_topology(faces)
-        d = vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]]
-        length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
+        topo = edge_topology(faces) if topo is None or rounds > 0 else topo
+        length = _edge_lengths(vertices, topo.edges)
         long_edge = length >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds, topo
@@ -576,47 +560,18 @@ class RefinedMesh:
     def unit_normal_classes(self) -> np.ndarray:
         """(u,) whether each distinct normal (``normal_classes``) has unit length (within 1e-12)."""
         distinct = self.normal_classes[0]
-        unit_length = np.abs(np.einsum("ij,ij->i", distinct, distinct) - 1.0) <= 1e-12
-        unit_length.setflags(write=False)
+        (unit_length := np.abs(np.einsum("ij,ij->i", distinct, distinct) - 1.0) <= 1e-12).setflags(write=False)
         return unit_length
-
-    @cached_property
-    def near_opposite_classes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every pair of distinct normals (``normal_classes``) n_a, n_b with |-n_a - n_b| <= NEAR_OPPOSITE:
-        (a (q,), b (q,), that length (q,)), found once by a k-d tree, the length as the region
-        division measures it."""
-        distinct = self.normal_classes[0]
-        u, radius, k = len(distinct), 2 * NEAR_OPPOSITE, 16
-        tree = cKDTree(distinct)
-        distance, found = tree.query(-distinct, k=min(k, max(u, 1)), distance_upper_bound=radius)
-        near = np.isfinite(distance.reshape(u, -1))
-        a, b = np.repeat(np.arange(u), near.sum(axis=1)), found.reshape(u, -1)[near]
-        crowded = near[:, -1] & (near.shape[1] == k)  # k neighbours found: there may be more
-        if crowded.any():
-            more = tree.query_ball_point(-distinct[crowded], radius)
-            keep = ~crowded[a]
-            a = np.concatenate([a[keep], np.repeat(np.flatnonzero(crowded), [len(m) for m in more])])
-            b = np.concatenate([b[keep], *[np.asarray(m, dtype=np.int64) for m in more]])
-        a, b = a.astype(np.int64), b.astype(np.int64)
-        diff = -distinct[a] - distinct[b]
-        length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
-        close = length <= NEAR_OPPOSITE
-        pairs = (a[close], b[close], length[close])
-        _readonly(*pairs)
-        return pairs
 
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""
     topo = edge_topology(part.faces)
-    # Every facet is halved at most as often as the part's longest edge (a hair longer, for round-off):
-    # the estimate is needed only when that bound is over the limit.
+    # No facet is halved more often than the longest edge (+ round-off) needs: estimate over that bound.
     longest = float(_edge_lengths(part.vertices, topo.edges).max(initial=0.0)) * (1.0 + 1e-9)
-    most = float(_halvings(np.array(longest), scan_width_mm))
-    estimate = None
-    if part.facet_count * min(4.0**most, 1e12) > MAX_REFINED_FACETS:
-        estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm)
-    if estimate is not None and estimate > MAX_REFINED_FACETS:
+    bound = part.facet_count * 4.0 ** min(math.ceil(math.log2(max(longest / scan_width_mm, 1.0) + 1e-12)), 60)
+    estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm) if bound > MAX_REFINED_FACETS else 0
+    if estimate > MAX_REFINED_FACETS:
         raise PartError(
             f"refining {part.name} to edges under the scan width {scan_width_mm:g} mm would make about "
             f"{estimate:,} facets (limit {MAX_REFINED_FACETS:,}); the part is "

@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
 from workbench.frames import angle_between_deg, distinct_rows, unit
-from workbench.part import NEAR_OPPOSITE, RefinedMesh, fixture_facets
+from workbench.part import RefinedMesh, fixture_facets
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,34 @@ class Segmentation:
         return np.flatnonzero(self.label == region)
 
 
+#: Two unit normals whose sum is at most this long are opposite (180 deg apart up to round-off).
+NEAR_OPPOSITE = 1e-9
+
+
+def near_opposite_pairs(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair of rows a, b of ``distinct`` (u, 3) with |-n_a - n_b| <= NEAR_OPPOSITE: (a (q,), b (q,),
+    that length (q,), measured as :func:`farthest_normal_pair` measures it), by one k-d tree query."""
+    u, radius, k = len(distinct), 2 * NEAR_OPPOSITE, 16
+    tree = cKDTree(distinct)
+    distance, found = tree.query(-distinct, k=min(k, max(u, 1)), distance_upper_bound=radius)
+    near = np.isfinite(distance.reshape(u, -1))
+    a, b = np.repeat(np.arange(u), near.sum(axis=1)), found.reshape(u, -1)[near]
+    crowded = near[:, -1] & (near.shape[1] == k)  # k neighbours found: there may be more
+    if crowded.any():
+        more = tree.query_ball_point(-distinct[crowded], radius)
+        keep = ~crowded[a]
+        a = np.concatenate([a[keep], np.repeat(np.flatnonzero(crowded), [len(m) for m in more])])
+        b = np.concatenate([b[keep], *[np.asarray(m, dtype=np.int64) for m in more]])
+    a, b = a.astype(np.int64), b.astype(np.int64)
+    diff = -distinct[a] - distinct[b]
+    length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
+    close = length <= NEAR_OPPOSITE
+    pairs = (a[close], b[close], length[close])
+    for array in pairs:
+        array.setflags(write=False)
+    return pairs
+
+
 def farthest_normal_pair(
     normals: np.ndarray | None,
     classes: np.ndarray | None = None,
@@ -67,7 +95,7 @@ def farthest_normal_pair(
     ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
     exactly opposite pair (180 deg, common on machined parts) is known without the search.
     ``near_opposite`` (with ``opposite``): the class pairs (a, b, distance) whose normals n_a, n_b have
-    |-n_a - n_b| <= ``NEAR_OPPOSITE`` (``RefinedMesh.near_opposite_classes``), which settles the ties at
+    |-n_a - n_b| <= ``NEAR_OPPOSITE`` (:func:`near_opposite_pairs`), which settles the ties at
     180 deg without a k-d tree per call.
     Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
     """
@@ -213,14 +241,20 @@ def facet_angles_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarra
 _DOT_MARGIN = 1e-6
 
 
-def facets_within_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray, limit_deg: float) -> np.ndarray:
+def facets_within_deg(
+    mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray, limit_deg: float,
+    facet_classes: np.ndarray | None = None,
+) -> np.ndarray:  # fmt: skip
     """Mask (k,): ``facet_angles_deg(mesh, facets, direction) <= limit_deg``, bit for bit.
 
     Decided on the dot products with the unit ``direction`` (one product per distinct normal, or per
     facet when they are fewer); only the normals within ``_DOT_MARGIN`` of the limit's cosine (and any
-    normal or direction not of unit length) have their angle computed.
+    normal or direction not of unit length) have their angle computed. ``facet_classes``: the normal
+    classes of ``facets`` when the caller has them.
     """
     distinct, classes = mesh.normal_classes
+    if facet_classes is None:
+        facet_classes = classes[facets]
     per_class = len(facets) > len(distinct)
     vectors = distinct if per_class else mesh.normals[facets]
     if abs(float(np.dot(direction, direction)) - 1.0) > 1e-12:
@@ -230,10 +264,10 @@ def facets_within_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarr
         dot = vectors @ direction
         ok = dot > cos_limit + _DOT_MARGIN
         exact = (dot >= cos_limit - _DOT_MARGIN) & ~ok
-        exact |= ~(mesh.unit_normal_classes if per_class else mesh.unit_normal_classes[classes[facets]])
+        exact |= ~(mesh.unit_normal_classes if per_class else mesh.unit_normal_classes[facet_classes])
         if exact.any():
             ok[exact] = angle_between_deg(vectors[exact], direction) <= limit_deg
-    return ok[classes[facets]] if per_class else ok
+    return ok[facet_classes] if per_class else ok
 
 
 #: Subsets of at most this fraction of the facets gather their own rows (cheaper than scipy's slicing).
@@ -312,8 +346,9 @@ def trim_region(
 
 
 def _grow_pair(
-    mesh: RefinedMesh, pool: np.ndarray, seed_i: int, seed_j: int, theta_t_deg: float
-) -> tuple[np.ndarray, np.ndarray]:
+    mesh: RefinedMesh, pool: np.ndarray, seed_i: int, seed_j: int, theta_t_deg: float,
+    pool_classes: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Step 2: grow both seeds through the neighbourhood rings over unmarked facets.
 
     A facet joins a seed's region when its normal is within 2 theta_T of the seed's normal and it is
@@ -322,8 +357,9 @@ def _grow_pair(
     """
     limit = 2.0 * theta_t_deg
     normal_i, normal_j = mesh.normals[seed_i], mesh.normals[seed_j]
-    ok_i = facets_within_deg(mesh, pool, normal_i, limit)
-    ok_j = facets_within_deg(mesh, pool, normal_j, limit)
+    pool_classes = mesh.normal_classes[1][pool] if pool_classes is None else pool_classes
+    ok_i = facets_within_deg(mesh, pool, normal_i, limit, pool_classes)
+    ok_j = facets_within_deg(mesh, pool, normal_j, limit, pool_classes)
     # Ring counts only decide the facets both seeds admit; without such (opposite seeds, as on most
     # rounds) reaching a facet at all is what counts, and a breadth-first visit is cheaper.
     rings = bool((ok_i & ok_j).any())
@@ -487,12 +523,12 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     seeds: list[int] = []
     rounds = 0
     theta_max = 0.0
+    near_opposite = near_opposite_pairs(mesh.normal_classes[0])
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
         distinct, classes = mesh.normal_classes
-        i, j, theta = farthest_normal_pair(
-            None, classes[pool], mesh.opposite_classes, distinct, mesh.near_opposite_classes
-        )
+        pool_classes = classes[pool]
+        i, j, theta = farthest_normal_pair(None, pool_classes, mesh.opposite_classes, distinct, near_opposite)
         if rounds == 0:
             theta_max = theta
         rounds += 1
@@ -511,7 +547,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
                 candidates.append((members, seed, True))  # a connected component
         else:
             seed_i, seed_j = int(pool[i]), int(pool[j])
-            region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg)
+            region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
             candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
         for members, seed, connected in candidates:
             facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
