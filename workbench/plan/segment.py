@@ -53,25 +53,30 @@ class Segmentation:
 NEAR_OPPOSITE = 1e-9
 
 
+#: A direction no two distinct normals of a part are likely to share a projection on (unit length).
+_PROBE = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
+
+
 def near_opposite_pairs(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every pair of rows a, b of ``distinct`` (u, 3) with |-n_a - n_b| <= NEAR_OPPOSITE: (a (q,), b (q,),
-    that length (q,), measured as :func:`farthest_normal_pair` measures it), by one k-d tree query."""
-    u, radius, k = len(distinct), 2 * NEAR_OPPOSITE, 16
-    tree = cKDTree(distinct)
-    distance, found = tree.query(-distinct, k=min(k, max(u, 1)), distance_upper_bound=radius)
-    near = np.isfinite(distance.reshape(u, -1))
-    a, b = np.repeat(np.arange(u), near.sum(axis=1)), found.reshape(u, -1)[near]
-    crowded = near[:, -1] & (near.shape[1] == k)  # k neighbours found: there may be more
-    if crowded.any():
-        more = tree.query_ball_point(-distinct[crowded], radius)
-        keep = ~crowded[a]
-        a = np.concatenate([a[keep], np.repeat(np.flatnonzero(crowded), [len(m) for m in more])])
-        b = np.concatenate([b[keep], *[np.asarray(m, dtype=np.int64) for m in more]])
-    a, b = a.astype(np.int64), b.astype(np.int64)
+    that length (q,), measured as :func:`farthest_normal_pair` measures it).
+
+    Such a pair's projections on a fixed direction sum to within NEAR_OPPOSITE (plus round-off), so
+    the candidates for each row are a range of the sorted projections; only those are measured.
+    """
+    projection = distinct @ _PROBE
+    order = np.argsort(projection, kind="stable")
+    ordered = projection[order]
+    slack = 2 * NEAR_OPPOSITE + 1e-12
+    lo = np.searchsorted(ordered, -projection - slack, side="left")
+    hi = np.searchsorted(ordered, -projection + slack, side="right")
+    count = hi - lo
+    a = np.repeat(np.arange(len(distinct)), count)
+    b = order[np.repeat(lo - (np.cumsum(count) - count), count) + np.arange(int(count.sum()))]
     diff = -distinct[a] - distinct[b]
     length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
     close = length <= NEAR_OPPOSITE
-    pairs = (a[close], b[close], length[close])
+    pairs = (a[close], b[close].astype(np.int64), length[close])
     for array in pairs:
         array.setflags(write=False)
     return pairs
@@ -392,13 +397,12 @@ def _grow_pair(
     return candidates[to_i], candidates[to_j]
 
 
-def _largest_angle_deg(mesh: RefinedMesh, kinds: np.ndarray, axis: np.ndarray) -> float:
-    """``angle_between_deg(distinct[kinds], axis).max()`` for distinct normals (``mesh.normal_classes``)
-    ``kinds`` and a unit ``axis``: the angle is computed only for the normals whose dot product with
-    the axis is within ``_DOT_MARGIN`` of the smallest (and any normal not of unit length)."""
-    vectors = mesh.normal_classes[0][kinds]
+def _largest_angle_deg(vectors: np.ndarray, unit_length: np.ndarray, axis: np.ndarray) -> float:
+    """``angle_between_deg(vectors, axis).max()`` for normals ``vectors`` (k, 3) (``unit_length`` (k,):
+    which are of unit length) and a unit ``axis``: the angle is computed only for the normals whose
+    dot product with the axis is within ``_DOT_MARGIN`` of the smallest (and those not of unit length)."""
     dot = vectors @ axis
-    exact = (dot <= dot.min() + _DOT_MARGIN) | ~mesh.unit_normal_classes[kinds]
+    exact = (dot <= dot.min() + _DOT_MARGIN) | ~unit_length
     return float(angle_between_deg(vectors[exact], axis).max())
 
 
@@ -435,6 +439,7 @@ def merge_neighbours(
     seed_of = np.asarray(seeds, dtype=np.int64).copy()
     distinct, classes = mesh.normal_classes
     kinds = [np.unique(classes[f]) for f in members]  # each region's distinct normals (class ids)
+    normals_of = [(distinct[k], mesh.unit_normal_classes[k]) for k in kinds]  # and those normals
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
     cache: dict[tuple[int, int], float] = {}
@@ -446,7 +451,7 @@ def merge_neighbours(
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
                 return cache[key]
-            cache[key] = max(_largest_angle_deg(mesh, kinds[i], axis), _largest_angle_deg(mesh, kinds[j], axis))
+            cache[key] = max(_largest_angle_deg(*normals_of[i], axis), _largest_angle_deg(*normals_of[j], axis))
         return cache[key]
 
     absorbed = 0
@@ -468,6 +473,7 @@ def merge_neighbours(
         keep_id, gone = min(small, big), max(small, big)
         members[keep_id] = np.union1d(members[small], members[big])
         kinds[keep_id] = np.union1d(kinds[small], kinds[big])
+        normals_of[keep_id] = (distinct[kinds[keep_id]], mesh.unit_normal_classes[kinds[keep_id]])
         sums[keep_id] = sums[small] + sums[big]
         seed_of[keep_id] = seed_of[big]
         areas[keep_id] = areas[small] + areas[big]
