@@ -579,11 +579,13 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         )
     vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
     tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # once for facet_normals and facet_areas
+    length = np.linalg.norm(cross, axis=-1, keepdims=True)
     return RefinedMesh(
         vertices=vertices,
         faces=faces,
-        normals=facet_normals(tri),
-        areas=facet_areas(tri),
+        normals=np.divide(cross, length, out=np.zeros_like(cross), where=length > 0),
+        areas=0.5 * length[:, 0],
         parent=parent,
         adjacency=face_adjacency(faces, topo),
         max_edge_mm=float(scan_width_mm),

@@ -14,7 +14,8 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -108,6 +109,31 @@ def _stage_params(params: ScanParams) -> dict[str, tuple]:
     }
 
 
+_blas_lock = threading.Lock()
+_blas_state: dict[str, Any] = {"plans": 0, "limit": None}  # plans running, the limit they share
+
+
+@contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread while plans run: the stages' products are small (a few columns), so a second
+    thread costs more than it saves, and on a shared machine the two wait on each other. Plans in
+    several threads share one limit; the last to finish restores the setting."""
+    from threadpoolctl import threadpool_limits
+
+    with _blas_lock:
+        if _blas_state["plans"] == 0:
+            _blas_state["limit"] = threadpool_limits(limits=1, user_api="blas")
+        _blas_state["plans"] += 1
+    try:
+        yield
+    finally:
+        with _blas_lock:
+            _blas_state["plans"] -= 1
+            if _blas_state["plans"] == 0:
+                _blas_state["limit"].restore_original_limits()
+                _blas_state["limit"] = None
+
+
 class Pipeline:
     """Runs the stages with a small LRU cache per stage; thread-safe.
 
@@ -141,6 +167,10 @@ class Pipeline:
         """Plan ``part`` with ``strategy`` (default the article's), reusing cached stages."""
         if strategy.whole is not None:
             return strategy.whole(part, params)
+        with _one_blas_thread():
+            return self._run(part, params, strategy)
+
+    def _run(self, part: Part, params: ScanParams, strategy: Strategy) -> Plan:
         sp = _stage_params(params)
         timings: dict[str, float] = {}
         hits: list[str] = []
