@@ -196,9 +196,16 @@ class LayerFrame:
 def plane_basis(axis: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane vectors (u, v) with u x v = axis."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = unit(np.cross(helper, axis))
-    v = np.cross(axis, u)
+    u = unit(_cross3(helper, axis))
+    v = _cross3(axis, u)
     return np.stack([u, v])
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors (the same products and differences, without its per-call work)."""
+    a0, a1, a2 = (float(x) for x in a)
+    b0, b1, b2 = (float(x) for x in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def fit_layer(layer: Layer) -> LayerFrame:
