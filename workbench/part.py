@@ -406,16 +406,9 @@ def part_from_arrays(
         warnings=tuple(warnings),
     )
     return Part(
-        name=name,
-        source=source,
-        units=units if units_label is None else units_label,
-        scale=float(scale),
-        vertices=vertices,
-        faces=faces,
-        report=report,
-        key=digest.hexdigest(),
-        brep=brep,
-    )
+        name=name, source=source, units=units if units_label is None else units_label, scale=float(scale),
+        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep,
+    )  # fmt: skip
 
 
 # -------------------------------------------------------------------------------------- refinement
@@ -429,6 +422,12 @@ def estimate_refined_facets(vertices: np.ndarray, faces: np.ndarray, max_edge_mm
     return int(np.sum(np.minimum(4.0**halvings, 1e12)))
 
 
+def _edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Lengths (e,) of edges (e, 2) (vertex ids), ``norm(d, axis=1)`` written out."""
+    d = vertices[edges[:, 0]] - vertices[edges[:, 1]]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+
+
 def subdivide_to_edge(
     vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -440,7 +439,7 @@ def subdivide_to_edge(
 
 
 def _subdivide(
-    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64
+    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64, topo: EdgeTopology | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:
     """Midpoint subdivision until every edge is shorter than ``max_edge_mm``.
 
@@ -450,14 +449,14 @@ def _subdivide(
     trimesh's subdivide_to_size leaves T-junctions between refined and unrefined facets, which would
     break the edge adjacency the region growing needs; hence this.
 
+    ``topo``: the edge topology of ``faces``, when the caller has it.
     Returns (vertices, faces, parent facet index (m',), rounds, edge topology of the result).
     """
     parent = np.arange(len(faces))
     rounds = 0
     while True:
-        topo = edge_topology(faces)
-        d = vertices[topo.edges[:, 0]] - vertices[topo.edges[:, 1]]
-        length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])  # norm(d, axis=1)
+        topo = edge_topology(faces) if topo is None or rounds > 0 else topo
+        length = _edge_lengths(vertices, topo.edges)
         long_edge = length >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds, topo
@@ -557,23 +556,36 @@ class RefinedMesh:
         opposite.setflags(write=False)
         return opposite
 
+    @cached_property
+    def unit_normal_classes(self) -> np.ndarray:
+        """(u,) whether each distinct normal (``normal_classes``) has unit length (within 1e-12)."""
+        distinct = self.normal_classes[0]
+        (unit_length := np.abs(np.einsum("ij,ij->i", distinct, distinct) - 1.0) <= 1e-12).setflags(write=False)
+        return unit_length
+
 
 def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""
-    estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm)
+    topo = edge_topology(part.faces)
+    # No facet is halved more often than the longest edge (+ round-off) needs: estimate over that bound.
+    longest = float(_edge_lengths(part.vertices, topo.edges).max(initial=0.0)) * (1.0 + 1e-9)
+    bound = part.facet_count * 4.0 ** min(math.ceil(math.log2(max(longest / scan_width_mm, 1.0) + 1e-12)), 60)
+    estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm) if bound > MAX_REFINED_FACETS else 0
     if estimate > MAX_REFINED_FACETS:
         raise PartError(
             f"refining {part.name} to edges under the scan width {scan_width_mm:g} mm would make about "
             f"{estimate:,} facets (limit {MAX_REFINED_FACETS:,}); the part is "
             f"{part.extents_mm.max():.0f} mm across: check --units / --scale or use a larger scan width"
         )
-    vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm)
+    vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
     tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # once for facet_normals and facet_areas
+    length = np.linalg.norm(cross, axis=-1, keepdims=True)
     return RefinedMesh(
         vertices=vertices,
         faces=faces,
-        normals=facet_normals(tri),
-        areas=facet_areas(tri),
+        normals=np.divide(cross, length, out=np.zeros_like(cross), where=length > 0),
+        areas=0.5 * length[:, 0],
         parent=parent,
         adjacency=face_adjacency(faces, topo),
         max_edge_mm=float(scan_width_mm),
