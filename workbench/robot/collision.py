@@ -47,6 +47,7 @@ from workbench.robot.errors import CellError, RobotError
 from workbench.robot.geometry import (
     box_geometry,
     bvh_geometry,
+    convex_geometry,
     fcl_transform,
     shape_geometry,
     urdf_collision_geometry,
@@ -86,7 +87,8 @@ class MotionCheck:
         first_index: index of the first colliding pose in ``q`` (None when free).
         first_segment: the path segment (i -> i+1) holding it (0 for a single motion).
         pairs: the colliding pairs at that pose.
-        q: (m, nq) the interpolated joint vectors that were checked.
+        q: (m, nq) the interpolated joint vectors of the path.
+        checked: how many of them were checked (in order: the check stops at the first collision).
     """
 
     in_collision: bool
@@ -94,6 +96,7 @@ class MotionCheck:
     first_segment: int | None
     pairs: tuple[tuple[str, str], ...]
     q: np.ndarray = field(repr=False)
+    checked: int = 0
 
 
 @dataclass
@@ -105,6 +108,8 @@ class _Obj:
     centre: np.ndarray  # bounding-box centre in the geometry frame (mm)
     half: np.ndarray  # bounding-box half extents (mm)
     label: str = ""  # name in pairs and allowed pairs: the link for a URDF shape, else ``name``
+    bound: fcl.CollisionObject | None = None  # static mesh: its convex hull (a cheap bound), same pose
+    mesh: bool = False  # a triangle mesh (BVH): the exact distance to it is slow
 
     def __post_init__(self) -> None:
         self.label = self.label or self.name
@@ -113,6 +118,39 @@ class _Obj:
     def radius(self) -> float:
         """Bounding-sphere radius (mm): half the box diagonal."""
         return float(np.linalg.norm(self.half))
+
+
+def _obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
+                 eb: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
+    rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
+    Rab = np.einsum("mji,mjk->mik", Ra, Rb)  # b's axes in a's frame
+    t = np.einsum("mji,mj->mi", Ra, cb - ca)  # b's centre in a's frame
+    A = np.abs(Rab) + 1e-9
+    sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
+    sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
+    for i in range(3):  # a_i x b_j
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            ra = ea[:, i1] * A[:, i2, j] + ea[:, i2] * A[:, i1, j]
+            rb = eb[:, j1] * A[:, i, j2] + eb[:, j2] * A[:, i, j1]
+            sep |= np.abs(t[:, i2] * Rab[:, i1, j] - t[:, i1] * Rab[:, i2, j]) > ra + rb
+    return ~sep
+
+
+def _hull_object(vertices_mm: np.ndarray, T_base_mesh: np.ndarray) -> fcl.CollisionObject | None:
+    """The convex hull of a static mesh as an fcl object at its pose (None when the points span no
+    volume): anything the clearance away from the hull is that far from the mesh."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(vertices_mm)
+    except (QhullError, ValueError):
+        return None
+    used, faces = np.unique(hull.simplices, return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    return fcl.CollisionObject(convex_geometry(vertices_mm[used], faces), fcl_transform(T_base_mesh))
 
 
 class CollisionWorld:
@@ -180,7 +218,9 @@ class CollisionWorld:
 
         self._objs: list[_Obj] = []
         for lname, name, geom, T, centre, half in geoms:  # a link of several shapes: link, link[1], ...
-            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half, lname))
+            mesh = isinstance(geom, fcl.BVHModel)
+            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half, lname,
+                                   mesh=mesh))  # fmt: skip
         self._link_names = sorted({o.link for o in self._objs if o.link is not None})
         if not self._link_names:
             raise RobotError(f"URDF {robot.urdf_path} has no usable collision geometry")
@@ -224,6 +264,10 @@ class CollisionWorld:
         self._tool_body = tool_body
         self._adjacent = adjacent
         self._corners = self._corner_points()
+        frames, idx, pts = self._corners  # (frames, 3, kmax): each frame's corners, the last repeated
+        kmax = int(np.bincount(idx, minlength=len(frames)).max())
+        self._corners_by_frame = np.stack([pts[idx == f][np.minimum(np.arange(kmax), np.count_nonzero(idx == f) - 1)].T
+                                           for f in range(len(frames))])  # fmt: skip
         if part_vertices_mm is not None:
             self.set_part(part_vertices_mm, part_faces, self._T_base_part)
         self._build_pairs()
@@ -248,6 +292,8 @@ class CollisionWorld:
             T.copy(),
             (lo + hi) / 2.0,
             np.maximum((hi - lo) / 2.0, 1e-6),
+            bound=_hull_object(v, T),
+            mesh=True,
         )
         self._refuse_part_in_obstacles(obj, v)
         self._T_base_part = T.copy()
@@ -269,11 +315,15 @@ class CollisionWorld:
         old = o.T_link_geom
         o.T_link_geom = T
         o.obj.setTransform(fcl_transform(T))
+        if o.bound is not None:
+            o.bound.setTransform(fcl_transform(T))
         try:
             self._refuse_part_in_obstacles(o, self._part_vertices)
         except CellError:
             o.T_link_geom = old
             o.obj.setTransform(fcl_transform(old))
+            if o.bound is not None:
+                o.bound.setTransform(fcl_transform(old))
             raise
         self._T_base_part = T.copy()
         self._build_pairs()
@@ -371,9 +421,10 @@ class CollisionWorld:
         if len(Q) < 2:
             return 0.0
         frames, idx, pts = self._corners
-        F = self.robot.frame_poses_many(Q, frames)[:, idx]  # (m, k, 4, 4)
-        X = np.einsum("nkij,kj->nki", F[..., :3, :3], pts) + F[..., :3, 3]
-        return float(np.max(np.linalg.norm(np.diff(X, axis=0), axis=2)))
+        F = self.robot.frame_poses_many(Q, frames)  # (m, frames, 4, 4)
+        X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (m, frames, 3, k)
+        D = np.diff(X, axis=0)
+        return float(np.sqrt(np.max(np.sum(D * D, axis=2))))
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -408,35 +459,31 @@ class CollisionWorld:
         cand = np.all(d <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
         rad = np.linalg.norm(self._half, axis=1)
         cand &= np.linalg.norm(centre[:, pa] - centre[:, pb], axis=2) <= (rad[pa] + rad[pb] + c + 1e-6)
+        kk, pp = np.nonzero(cand)  # the oriented boxes, the first grown by the clearance, must overlap
+        if len(kk):
+            a_, b_ = pa[pp], pb[pp]
+            cand[kk, pp] = _obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
+                                        centre[kk, b_], R[kk, b_], self._half[b_])  # fmt: skip
 
         hit = np.zeros(n, dtype=bool)
         pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
         objs = self._objs
         moving = self._moving
-        Pm = P.copy()
-        Pm[..., :3, 3] /= MM_PER_M
-        if c > 0:
-            c_m, dreq = c / MM_PER_M, self._dreq
-
-            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
-                return fcl.distance(a, b, dreq, fcl.DistanceResult()) < c_m
-        else:
-            req = self._req
-
-            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
-                return fcl.collide(a, b, req, fcl.CollisionResult()) > 0
-
+        rot = np.ascontiguousarray(P[..., :3, :3])
+        pos = np.ascontiguousarray(P[..., :3, 3] / MM_PER_M)
+        touching = self._touching()
         for k in np.flatnonzero(cand.any(axis=1)):
             placed = set()
             found = []
-            for p in np.flatnonzero(cand[k]):
+            for p in np.flatnonzero(cand[k]).tolist():
                 a, b = int(pa[p]), int(pb[p])
                 for o in (a, b):
                     if moving[o] and o not in placed:
-                        objs[o].obj.setRotation(np.ascontiguousarray(Pm[k, o, :3, :3]))
-                        objs[o].obj.setTranslation(np.ascontiguousarray(Pm[k, o, :3, 3]))
+                        ob = objs[o]
+                        ob.obj.setRotation(rot[k, o])
+                        ob.obj.setTranslation(pos[k, o])
                         placed.add(o)
-                if touching(objs[a].obj, objs[b].obj):
+                if touching(objs[a], objs[b]):
                     found.append((objs[a].label, objs[b].label))
                     if not all_pairs:
                         break
@@ -444,6 +491,33 @@ class CollisionWorld:
                 hit[k] = True
                 pairs_out[k] = tuple(dict.fromkeys(found))  # one entry per pair of links / objects
         return CollisionResult(hit, tuple(pairs_out))
+
+    def _touching(self):
+        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (touching
+        with clearance 0). A static mesh's convex hull is tested first: apart from the hull by the
+        clearance, apart from the mesh (the hull holds it), without the slow distance to its
+        triangles; touching the mesh (a fast collide) settles it too."""
+        c, req = self.clearance_mm, self._req
+        if c > 0:
+            c_m, dreq = c / MM_PER_M, self._dreq
+
+            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+                return fcl.distance(a, b, dreq, fcl.DistanceResult()) < c_m
+        else:
+
+            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+                return fcl.collide(a, b, req, fcl.CollisionResult()) > 0
+
+        def touching(a: _Obj, b: _Obj) -> bool:
+            if (a.bound is not None or b.bound is not None) and not near(
+                a.obj if a.bound is None else a.bound, b.obj if b.bound is None else b.bound
+            ):
+                return False  # apart from the bounds: apart
+            if (a.mesh or b.mesh) and c > 0 and fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()) > 0:
+                return True  # touching a mesh: no need for the (slower) distance to it
+            return near(a.obj, b.obj)
+
+        return touching
 
     def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
         """Joint-space straight line from q_a to q_b, sampled so that no point of any link or tool
@@ -478,12 +552,15 @@ class CollisionWorld:
             seg.append(np.full(len(part), i))
         D = np.concatenate(dense)
         S = np.concatenate(seg)
-        res = self.check_poses(D)
-        idx = np.flatnonzero(res.in_collision)
-        if len(idx) == 0:
-            return MotionCheck(False, None, None, (), D)
-        k = int(idx[0])
-        return MotionCheck(True, k, int(S[k]), res.pairs[k], D)
+        start, size = 0, 16
+        while start < len(D):  # in order, growing chunks: a colliding path stops at its first hit
+            res = self.check_poses(D[start : start + size])
+            idx = np.flatnonzero(res.in_collision)
+            if len(idx):
+                k = start + int(idx[0])
+                return MotionCheck(True, k, int(S[k]), res.pairs[int(idx[0])], D, k + 1)
+            start, size = start + size, size * 2
+        return MotionCheck(False, None, None, (), D, len(D))
 
     def tool_clear_of_part(self, T_base_flange: np.ndarray) -> np.ndarray:
         """(n,) the tool shapes (scanner housing, bracket, cable) at flange poses ``T_base_flange``
@@ -495,7 +572,7 @@ class CollisionWorld:
             return ok
         part = self._objs[self._part_index]
         tools = [o for o in self._objs if o.name in self.tool_objects]
-        c_m = self.clearance_mm / MM_PER_M
+        touching = self._touching()
         P = part.T_link_geom
         reach = np.linalg.norm(part.half) + max((np.linalg.norm(o.half) + np.linalg.norm(o.T_link_geom[:3, 3])
                                                  for o in tools), default=0.0) + self.clearance_mm  # fmt: skip
@@ -505,11 +582,7 @@ class CollisionWorld:
                 T = F[k] @ o.T_link_geom
                 o.obj.setRotation(np.ascontiguousarray(T[:3, :3]))
                 o.obj.setTranslation(np.ascontiguousarray(T[:3, 3] / MM_PER_M))
-                if c_m > 0:
-                    hit = fcl.distance(o.obj, part.obj, self._dreq, fcl.DistanceResult()) < c_m
-                else:
-                    hit = fcl.collide(o.obj, part.obj, self._req, fcl.CollisionResult()) > 0
-                if hit:
+                if touching(o, part):
                     ok[k] = False
                     break
         return ok

@@ -112,9 +112,35 @@ class LayerRepairs:
             if len(last):
                 q_prev = tb.q[body[last[-1]]].copy()
 
+    @staticmethod
+    def _quick_rows(n: int, stride: int = 16) -> np.ndarray:
+        """The poses of :meth:`_quick_ok` among n: every ``stride``-th and the last."""
+        return np.unique(np.r_[np.arange(0, n, stride), n - 1])
+
+    def _hopeless(self, Ts: list[np.ndarray]) -> np.ndarray:
+        """(V,) variant v (scanner poses ``Ts[v]`` (n_v, 4, 4)) fails :meth:`_quick_ok` from every
+        seed: one of its quick poses has no arm configuration (closed form, inside the joint limits)
+        free of collisions, and the IK from any seed lands on one of them. All variants at once,
+        configuration by configuration, each checked only where no earlier one is free."""
+        sv, V = self.solver, len(Ts)
+        if sv.robot.closed_form is None or not V:
+            return np.zeros(V, dtype=bool)
+        rows = [self._quick_rows(len(T)) for T in Ts]
+        q, valid = sv.robot.solve_all(sv.flange(np.concatenate([T[r] for T, r in zip(Ts, rows, strict=True)])))
+        owner = np.repeat(np.arange(V), [len(r) for r in rows])
+        free = np.zeros(len(q), dtype=bool)
+        alive = np.ones(V, dtype=bool)
+        for k in range(q.shape[1]):
+            ask = valid[:, k] & ~free & alive[owner]
+            if ask.any():
+                free[ask] = ~sv.check(q[ask, k]).in_collision
+            dead = ~free & ~valid[:, k + 1 :].any(axis=1)  # no configuration left to clear the pose
+            alive[owner[dead]] = False
+        return ~alive
+
     def _quick_ok(self, T: np.ndarray, seed: np.ndarray, stride: int = 16) -> bool:
         """Cheap rejection: every ``stride``-th pose (and the last) reachable and free."""
-        sub = np.unique(np.r_[np.arange(0, len(T), stride), len(T) - 1])
+        sub = self._quick_rows(len(T), stride)
         ik = self.solver.ik(T[sub], seed)
         if not ik.ok.all():
             return False
@@ -136,10 +162,12 @@ class LayerRepairs:
         ds, d_max = self._standoff_options(b.layer)
         variants = [(flip0, 0.0), (not flip0, 0.0)]
         variants += [(flip0, d) for d in ds] + [(not flip0, d) for d in ds]
-        for flip, d in variants:
-            T = tb.variant(idx, flip, d)
-            if sv.prefilter(sv.flange(T)).any():
-                continue  # a pose no configuration reaches: no seed can clear this variant
+        # a pose no configuration reaches, or none without a collision: no seed clears the variant
+        Ts = [tb.variant(idx, flip, d) for flip, d in variants]
+        keep = [v for v, T in enumerate(Ts) if not sv.prefilter(sv.flange(T)).any()]
+        hopeless = self._hopeless([Ts[v] for v in keep])
+        for v in (v for v, h in zip(keep, hopeless, strict=True) if not h):
+            (flip, d), T = variants[v], Ts[v]
             for s in sv.seeds(T, q_ref, include_ref=(flip, d) != (flip0, 0.0), order_from=q_ref):
                 if not self._quick_ok(T, s):
                     continue

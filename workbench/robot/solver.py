@@ -214,7 +214,7 @@ class PoseSolver:
         t0 = time.perf_counter()
         res = self.world.check_path(Q, max_step_mm=self.opt.motion_step_mm)
         self.stats["collision_s"] += time.perf_counter() - t0
-        self.stats["collision_checks"] += len(res.q)
+        self.stats["collision_checks"] += res.checked
         return res
 
     # ---------------------------------------------------------------- candidates
@@ -240,8 +240,9 @@ class PoseSolver:
         seed time is measured from ``q_from`` (rad) when given.
 
         ``worth(candidate) -> bool``, when given, sees the candidate before its collision checks
-        (its problems so far: a lower bound, collisions only add some); when it says no, the
-        checks are skipped and None is returned (the candidate cannot win).
+        and after each chunk of them that finds a collision (its problems so far: a lower bound,
+        collisions only add some); when it says no, the other checks are skipped and None is
+        returned (the candidate cannot win).
         """
         ik = self.ik(T, seed)
         coll = np.zeros(len(idx), dtype=bool)
@@ -250,11 +251,16 @@ class PoseSolver:
         if worth is not None and not worth(cand):
             return None
         good = np.flatnonzero(ik.ok)
-        if len(good):
-            res = self.check(ik.q[good])
-            coll[good] = res.in_collision
-            for k, g in enumerate(good):
+        start, size = 0, 32
+        while start < len(good):  # in growing chunks: a candidate that can no longer win stops early
+            part = good[start : start + size]
+            res = self.check(ik.q[part])
+            coll[part] = res.in_collision
+            for k, g in enumerate(part):
                 pairs[g] = res.pairs[k]
+            start, size = start + size, size * 2
+            if start < len(good) and res.in_collision.any() and worth is not None and not worth(cand):
+                return None
         if len(good) and q_from is not None and np.all(np.isfinite(q_from)):
             cand.seed_time = move_time_s(ik.q[good[0]] - q_from, self.vmax, self.opt.ramp_s)
         return cand
