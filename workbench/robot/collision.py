@@ -47,8 +47,9 @@ from workbench.robot.errors import CellError, RobotError
 from workbench.robot.geometry import (
     box_geometry,
     bvh_geometry,
-    convex_geometry,
     fcl_transform,
+    hull_object,
+    obb_overlap,
     shape_geometry,
     urdf_collision_geometry,
 )
@@ -118,39 +119,6 @@ class _Obj:
     def radius(self) -> float:
         """Bounding-sphere radius (mm): half the box diagonal."""
         return float(np.linalg.norm(self.half))
-
-
-def _obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
-                 eb: np.ndarray) -> np.ndarray:  # fmt: skip
-    """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
-    rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
-    Rab = np.einsum("mji,mjk->mik", Ra, Rb)  # b's axes in a's frame
-    t = np.einsum("mji,mj->mi", Ra, cb - ca)  # b's centre in a's frame
-    A = np.abs(Rab) + 1e-9
-    sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
-    sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
-    for i in range(3):  # a_i x b_j
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            ra = ea[:, i1] * A[:, i2, j] + ea[:, i2] * A[:, i1, j]
-            rb = eb[:, j1] * A[:, i, j2] + eb[:, j2] * A[:, i, j1]
-            sep |= np.abs(t[:, i2] * Rab[:, i1, j] - t[:, i1] * Rab[:, i2, j]) > ra + rb
-    return ~sep
-
-
-def _hull_object(vertices_mm: np.ndarray, T_base_mesh: np.ndarray) -> fcl.CollisionObject | None:
-    """The convex hull of a static mesh as an fcl object at its pose (None when the points span no
-    volume): anything the clearance away from the hull is that far from the mesh."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(vertices_mm)
-    except (QhullError, ValueError):
-        return None
-    used, faces = np.unique(hull.simplices, return_inverse=True)
-    faces = faces.reshape(-1, 3)
-    return fcl.CollisionObject(convex_geometry(vertices_mm[used], faces), fcl_transform(T_base_mesh))
 
 
 class CollisionWorld:
@@ -292,7 +260,7 @@ class CollisionWorld:
             T.copy(),
             (lo + hi) / 2.0,
             np.maximum((hi - lo) / 2.0, 1e-6),
-            bound=_hull_object(v, T),
+            bound=hull_object(v, T),
             mesh=True,
         )
         self._refuse_part_in_obstacles(obj, v)
@@ -432,11 +400,9 @@ class CollisionWorld:
         n = len(Q)
         F = self.robot.frame_poses_many(Q, self._frames)  # (n, k, 4, 4)
         P = np.empty((n, len(self._objs), 4, 4))
-        for i, o in enumerate(self._objs):
-            if o.link is None:
-                P[:, i] = o.T_link_geom
-            else:
-                P[:, i] = F[:, self._obj_frame[i]] @ o.T_link_geom
+        mv = self._moving
+        P[:, ~mv] = self._T_local[~mv]
+        P[:, mv] = F[:, self._obj_frame[mv]] @ self._T_local[mv]
         return P
 
     def check_poses(self, Q: np.ndarray, *, all_pairs: bool = False) -> CollisionResult:
@@ -462,42 +428,44 @@ class CollisionWorld:
         kk, pp = np.nonzero(cand)  # the oriented boxes, the first grown by the clearance, must overlap
         if len(kk):
             a_, b_ = pa[pp], pb[pp]
-            cand[kk, pp] = _obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
+            cand[kk, pp] = obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
                                         centre[kk, b_], R[kk, b_], self._half[b_])  # fmt: skip
 
         hit = np.zeros(n, dtype=bool)
-        pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
+        found: dict[int, list[tuple[str, str]]] = {}
         objs = self._objs
-        moving = self._moving
+        moving = self._moving.tolist()
         rot = np.ascontiguousarray(P[..., :3, :3])
         pos = np.ascontiguousarray(P[..., :3, 3] / MM_PER_M)
         touching = self._touching()
-        for k in np.flatnonzero(cand.any(axis=1)):
-            placed = set()
-            found = []
-            for p in np.flatnonzero(cand[k]).tolist():
-                a, b = int(pa[p]), int(pb[p])
-                for o in (a, b):
-                    if moving[o] and o not in placed:
-                        ob = objs[o]
-                        ob.obj.setRotation(rot[k, o])
-                        ob.obj.setTranslation(pos[k, o])
-                        placed.add(o)
-                if touching(objs[a], objs[b]):
-                    found.append((objs[a].label, objs[b].label))
-                    if not all_pairs:
-                        break
-            if found:
-                hit[k] = True
-                pairs_out[k] = tuple(dict.fromkeys(found))  # one entry per pair of links / objects
+        kk, pp = np.nonzero(cand)  # pose by pose, pairs in order
+        current, done, placed = -1, -1, set()
+        for k, a, b in zip(kk.tolist(), pa[pp].tolist(), pb[pp].tolist(), strict=True):
+            if k == done:
+                continue  # the pose collides and only its first pair is asked for
+            if k != current:
+                current, placed = k, set()
+            for o in (a, b):
+                if moving[o] and o not in placed:
+                    objs[o].obj.setRotation(rot[k, o])
+                    objs[o].obj.setTranslation(pos[k, o])
+                    placed.add(o)
+            if touching(objs[a], objs[b]):
+                found.setdefault(k, []).append((objs[a].label, objs[b].label))
+                if not all_pairs:
+                    done = k
+        pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
+        for k, f in found.items():
+            hit[k] = True
+            pairs_out[k] = tuple(dict.fromkeys(f))  # one entry per pair of links / objects
         return CollisionResult(hit, tuple(pairs_out))
 
-    def _touching(self):
-        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (touching
-        with clearance 0). A static mesh's convex hull is tested first: apart from the hull by the
+    def _touching(self, clearance_mm: float | None = None):
+        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (default
+        the world's; touching with clearance 0). A static mesh's convex hull is tested first: apart from the hull by the
         clearance, apart from the mesh (the hull holds it), without the slow distance to its
         triangles; touching the mesh (a fast collide) settles it too."""
-        c, req = self.clearance_mm, self._req
+        c, req = self.clearance_mm if clearance_mm is None else float(clearance_mm), self._req
         if c > 0:
             c_m, dreq = c / MM_PER_M, self._dreq
 
@@ -586,3 +554,32 @@ class CollisionWorld:
                     ok[k] = False
                     break
         return ok
+
+    def tool_in_obstacles(self, T_base_flange: np.ndarray, margin_mm: float = 1.0) -> np.ndarray:
+        """(n,) at flange poses ``T_base_flange`` (n, 4, 4) mm some tool shape (scanner housing,
+        bracket, cable) is nearer than the clearance less ``margin_mm`` to a static object it is
+        checked against (the part, the table, a fixture): the tool rides on the flange, so every
+        arm configuration reaching the pose collides (the margin covers the IK's pose error)."""
+        F = np.asarray(T_base_flange, dtype=float).reshape(-1, 4, 4)
+        out = np.zeros(len(F), dtype=bool)
+        limit = self.clearance_mm - margin_mm
+        objs = self._objs
+        tools = set(self.tool_objects)
+        pairs = [(t, s) for a, b in self._pairs for t, s in ((a, b), (b, a))
+                 if objs[t].name in tools and objs[s].link is None]  # fmt: skip
+        if limit <= 0 or not pairs or not len(F):
+            return out
+        touching = self._touching(limit)
+        for t, s in pairs:
+            G = F @ objs[t].T_link_geom  # (n, 4, 4) the tool shape's frame
+            S = objs[s].T_link_geom
+            centre = G[:, :3, :3] @ objs[t].centre + G[:, :3, 3]
+            n = len(F)
+            cand = ~out & obb_overlap(centre, G[:, :3, :3], np.broadcast_to(objs[t].half + limit + 1e-6, (n, 3)),
+                                       np.broadcast_to(S[:3, :3] @ objs[s].centre + S[:3, 3], (n, 3)),
+                                       np.broadcast_to(S[:3, :3], (n, 3, 3)), np.broadcast_to(objs[s].half, (n, 3)))  # fmt: skip
+            for k in np.flatnonzero(cand).tolist():
+                objs[t].obj.setRotation(np.ascontiguousarray(G[k, :3, :3]))
+                objs[t].obj.setTranslation(np.ascontiguousarray(G[k, :3, 3] / MM_PER_M))
+                out[k] = touching(objs[t], objs[s])
+        return out

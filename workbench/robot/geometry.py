@@ -156,3 +156,36 @@ def urdf_collision_geometry(
         if p is not None and c is not None:
             joints.append((p.get("link"), c.get("link"), j.get("type", "fixed")))
     return geoms, joints, skipped
+
+
+def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
+                 eb: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
+    rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
+    Rab = np.einsum("mji,mjk->mik", Ra, Rb)  # b's axes in a's frame
+    t = np.einsum("mji,mj->mi", Ra, cb - ca)  # b's centre in a's frame
+    A = np.abs(Rab) + 1e-9
+    sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
+    sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
+    for i in range(3):  # a_i x b_j
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            ra = ea[:, i1] * A[:, i2, j] + ea[:, i2] * A[:, i1, j]
+            rb = eb[:, j1] * A[:, i, j2] + eb[:, j2] * A[:, i, j1]
+            sep |= np.abs(t[:, i2] * Rab[:, i1, j] - t[:, i1] * Rab[:, i2, j]) > ra + rb
+    return ~sep
+
+
+def hull_object(vertices_mm: np.ndarray, T_base_mesh: np.ndarray) -> fcl.CollisionObject | None:
+    """The convex hull of a static mesh as an fcl object at its pose (None when the points span no
+    volume): anything the clearance away from the hull is that far from the mesh."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(vertices_mm)
+    except (QhullError, ValueError):
+        return None
+    used, faces = np.unique(hull.simplices, return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    return fcl.CollisionObject(convex_geometry(vertices_mm[used], faces), fcl_transform(T_base_mesh))

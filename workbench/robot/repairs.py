@@ -64,21 +64,25 @@ class LayerRepairs:
                 return sum(bool(part.any()) for part in np.split(c.bad, sizes))
 
             cands: list[Candidate] = []
-            best_key: list[tuple[int, int]] = []  # the best (lines, poses) with problems so far
+            best_key: list[tuple] = []  # the best (lines, poses with problems, flip, seed time) so far
 
-            def worth(c: Candidate, best_key=best_key, unit_bad=unit_bad) -> bool:
-                """Before its collision checks: can the candidate still be the best (or tie)?"""
-                return not best_key or (unit_bad(c), c.n_bad) <= best_key[0]
+            def key_of(c: Candidate, unit_bad=unit_bad) -> tuple:
+                return (unit_bad(c), c.n_bad, c.flip, c.seed_time)
 
+            def worth(c: Candidate, best_key=best_key, key_of=key_of) -> bool:
+                """With the problems found so far (a lower bound): can the candidate still be the best?"""
+                return not best_key or key_of(c) <= best_key[0]
+
+            hot = np.zeros(len(body), dtype=bool)  # poses that collided in a candidate: checked first
             for flip in (False, True):
                 T = tb.variant(body, flip, 0.0)
+                doomed = sv.tool_blocked(T)
                 for s in sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev):
-                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth)
+                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed)
                     if c is None:
                         continue
                     cands.append(c)
-                    key = (unit_bad(c), c.n_bad)
-                    best_key[:] = [min(best_key[0], key) if best_key else key]
+                    best_key[:] = [min(best_key[0], key_of(c)) if best_key else key_of(c)]
                     if c.n_bad == 0:
                         break  # seeds come nearest first: the first clean one is the best
                 if cands and min(c.n_bad for c in cands) == 0:
@@ -164,7 +168,8 @@ class LayerRepairs:
         variants += [(flip0, d) for d in ds] + [(not flip0, d) for d in ds]
         # a pose no configuration reaches, or none without a collision: no seed clears the variant
         Ts = [tb.variant(idx, flip, d) for flip, d in variants]
-        keep = [v for v, T in enumerate(Ts) if not sv.prefilter(sv.flange(T)).any()]
+        reach = np.split(sv.prefilter(sv.flange(np.concatenate(Ts))), len(Ts))  # one closed-form call
+        keep = [v for v, r in enumerate(reach) if not r.any()]
         hopeless = self._hopeless([Ts[v] for v in keep])
         for v in (v for v, h in zip(keep, hopeless, strict=True) if not h):
             (flip, d), T = variants[v], Ts[v]

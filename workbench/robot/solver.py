@@ -235,35 +235,60 @@ class PoseSolver:
         return jump
 
     def evaluate(self, idx: np.ndarray, T: np.ndarray, seed: np.ndarray, flip: bool, delta: float,
-                 q_from: np.ndarray | None, worth=None) -> Candidate | None:  # fmt: skip
+                 q_from: np.ndarray | None, worth=None, hot: np.ndarray | None = None,
+                 doomed: np.ndarray | None = None) -> Candidate | None:  # fmt: skip
         """Plan poses ``idx`` at scanner poses ``T`` solved from ``seed``, checked and scored; the
         seed time is measured from ``q_from`` (rad) when given.
 
         ``worth(candidate) -> bool``, when given, sees the candidate before its collision checks
         and after each chunk of them that finds a collision (its problems so far: a lower bound,
         collisions only add some); when it says no, the other checks are skipped and None is
-        returned (the candidate cannot win).
+        returned (the candidate cannot win). ``hot`` (n,) bool: poses to check first (those that
+        collided in other candidates; updated with this one's), so a losing candidate shows it early.
+        ``doomed`` (n,) bool: poses that collide in every arm configuration (:meth:`tool_blocked`),
+        counted as colliding from the start and checked last (for their pairs).
         """
         ik = self.ik(T, seed)
         coll = np.zeros(len(idx), dtype=bool)
         pairs: list = [() for _ in idx]
         cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
+        good = np.flatnonzero(ik.ok)
+        if len(good) and q_from is not None and np.all(np.isfinite(q_from)):
+            cand.seed_time = move_time_s(ik.q[good[0]] - q_from, self.vmax, self.opt.ramp_s)
+        sure = np.zeros(len(idx), dtype=bool) if doomed is None else doomed & ik.ok
+        coll[sure] = True
         if worth is not None and not worth(cand):
             return None
-        good = np.flatnonzero(ik.ok)
+        last = good[sure[good]]
+        good = good[~sure[good]]
+        if hot is not None:
+            good = np.concatenate([good[hot[good]], good[~hot[good]]])
         start, size = 0, 32
         while start < len(good):  # in growing chunks: a candidate that can no longer win stops early
             part = good[start : start + size]
             res = self.check(ik.q[part])
             coll[part] = res.in_collision
+            if hot is not None:
+                hot[part] |= res.in_collision
             for k, g in enumerate(part):
                 pairs[g] = res.pairs[k]
             start, size = start + size, size * 2
             if start < len(good) and res.in_collision.any() and worth is not None and not worth(cand):
                 return None
-        if len(good) and q_from is not None and np.all(np.isfinite(q_from)):
-            cand.seed_time = move_time_s(ik.q[good[0]] - q_from, self.vmax, self.opt.ramp_s)
+        if len(last):
+            res = self.check(ik.q[last])
+            coll[last] = res.in_collision
+            for k, g in enumerate(last):
+                pairs[g] = res.pairs[k]
         return cand
+
+    def tool_blocked(self, T_scanner: np.ndarray) -> np.ndarray:
+        """(n,) scanner poses (n, 4, 4) part frame whose tool meets the part, the table or a fixture
+        in every arm configuration (:meth:`CollisionWorld.tool_in_obstacles`)."""
+        t0 = time.perf_counter()
+        out = self.world.tool_in_obstacles(self.flange(T_scanner))
+        self.stats["collision_s"] += time.perf_counter() - t0
+        return out
 
 
 class PoseTable:
