@@ -570,16 +570,22 @@ class CollisionWorld:
         if limit <= 0 or not pairs or not len(F):
             return out
         touching = self._touching(limit)
-        for t, s in pairs:
-            G = F @ objs[t].T_link_geom  # (n, 4, 4) the tool shape's frame
-            S = objs[s].T_link_geom
-            centre = G[:, :3, :3] @ objs[t].centre + G[:, :3, 3]
-            n = len(F)
-            cand = ~out & obb_overlap(centre, G[:, :3, :3], np.broadcast_to(objs[t].half + limit + 1e-6, (n, 3)),
-                                       np.broadcast_to(S[:3, :3] @ objs[s].centre + S[:3, 3], (n, 3)),
-                                       np.broadcast_to(S[:3, :3], (n, 3, 3)), np.broadcast_to(objs[s].half, (n, 3)))  # fmt: skip
-            for k in np.flatnonzero(cand).tolist():
-                objs[t].obj.setRotation(np.ascontiguousarray(G[k, :3, :3]))
-                objs[t].obj.setTranslation(np.ascontiguousarray(G[k, :3, 3] / MM_PER_M))
-                out[k] = touching(objs[t], objs[s])
+        n, ts, ss = len(F), [t for t, _ in pairs], [s for _, s in pairs]
+        G = F[:, None] @ self._T_local[ts][None]  # (n, pairs, 4, 4): the tool shapes' frames
+        S = self._T_local[ss]  # (pairs, 4, 4): the static objects'
+        centre = np.einsum("npij,pj->npi", G[..., :3, :3], self._centre[ts]) + G[..., :3, 3]
+        c_static = np.einsum("pij,pj->pi", S[:, :3, :3], self._centre[ss]) + S[:, :3, 3]
+        shape = (n, len(pairs))
+        cand = obb_overlap(centre.reshape(-1, 3), G[..., :3, :3].reshape(-1, 3, 3),
+                           np.broadcast_to(self._half[ts] + limit + 1e-6, shape + (3,)).reshape(-1, 3),
+                           np.broadcast_to(c_static, shape + (3,)).reshape(-1, 3),
+                           np.broadcast_to(S[:, :3, :3], shape + (3, 3)).reshape(-1, 3, 3),
+                           np.broadcast_to(self._half[ss], shape + (3,)).reshape(-1, 3)).reshape(shape)  # fmt: skip
+        for k, j in zip(*np.nonzero(cand), strict=True):
+            if out[k]:
+                continue
+            o = objs[ts[j]]
+            o.obj.setRotation(np.ascontiguousarray(G[k, j, :3, :3]))
+            o.obj.setTranslation(np.ascontiguousarray(G[k, j, :3, 3] / MM_PER_M))
+            out[k] = touching(o, objs[ss[j]])
         return out

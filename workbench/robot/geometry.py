@@ -167,13 +167,11 @@ def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, 
     A = np.abs(Rab) + 1e-9
     sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
     sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
-    for i in range(3):  # a_i x b_j
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            ra = ea[:, i1] * A[:, i2, j] + ea[:, i2] * A[:, i1, j]
-            rb = eb[:, j1] * A[:, i, j2] + eb[:, j2] * A[:, i, j1]
-            sep |= np.abs(t[:, i2] * Rab[:, i1, j] - t[:, i1] * Rab[:, i2, j]) > ra + rb
+    n1, n2 = [1, 2, 0], [2, 0, 1]  # the axes a_i x b_j, all nine at once: (m, i, j)
+    ra = ea[:, n1, None] * A[:, n2, :] + ea[:, n2, None] * A[:, n1, :]
+    rb = eb[:, None, n1] * A[:, :, n2] + eb[:, None, n2] * A[:, :, n1]
+    gap = np.abs(t[:, n2, None] * Rab[:, n1, :] - t[:, n1, None] * Rab[:, n2, :])
+    sep |= np.any(gap > ra + rb, axis=(1, 2))
     return ~sep
 
 
