@@ -99,10 +99,11 @@ def ik_section(quick: bool) -> list[str]:
     at a partly reachable placement (:mod:`workbench.bench.ik`), wall and CPU seconds."""
     from workbench.bench.ik import PARTLY_REACHABLE_PLACEMENT, bench_ik, bench_robot_stages
     from workbench.catalog import resolve_part
+    from workbench.machined import MACHINED_PARTS
     from workbench.plan.pipeline import plan_part
 
     ik = bench_ik(poses=20_000 if quick else 100_000, dls_poses=500 if quick else 2_000)
-    names = ("rotary",) if quick else BENCH_PARTS
+    names = ("rotary",) if quick else (*BENCH_PARTS, *MACHINED_PARTS)  # the machined parts: partly reachable
     stages = bench_robot_stages({n: plan_part(resolve_part(n)) for n in names})
     met = goal_mark(ik["solve_all_poses_per_s"] >= GOAL_IK_POSES_PER_S)
     lines = [
@@ -116,8 +117,10 @@ def ik_section(quick: bool) -> list[str]:
         f"poses/s ({ik['speedup']:.0f} x slower). Closed form: {100 * ik['closed_success_fraction']:.1f} % solved, "
         f"largest position error {ik['closed_max_pos_err_mm']:.2g} mm.",
         "",
-        f"Robot stages (IK, collisions with the clearance, repairs, moves, timing) per part; \"partly reachable\" "
-        f"is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). Goal <= {GOAL_ROBOT_STAGES_S:g} s.",
+        f"Robot stages (IK, collisions with the clearance, repairs, moves, timing) per part (the benchmark "
+        f"parts, then the machined suite, whose lines are partly reachable even at the default placement); "
+        f"\"partly reachable\" is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). "
+        f"Goal <= {GOAL_ROBOT_STAGES_S:g} s.",
         "",
         "| part / placement | poses reached | lines exported | robot stages s | CPU s | goal |",
         "|---|---|---|---|---|---|",
