@@ -48,6 +48,8 @@ from workbench.robot.geometry import (
     box_geometry,
     bvh_geometry,
     fcl_transform,
+    hull_object,
+    obb_overlap,
     shape_geometry,
     urdf_collision_geometry,
 )
@@ -86,7 +88,8 @@ class MotionCheck:
         first_index: index of the first colliding pose in ``q`` (None when free).
         first_segment: the path segment (i -> i+1) holding it (0 for a single motion).
         pairs: the colliding pairs at that pose.
-        q: (m, nq) the interpolated joint vectors that were checked.
+        q: (m, nq) the interpolated joint vectors of the path.
+        checked: how many of them were checked (in order: the check stops at the first collision).
     """
 
     in_collision: bool
@@ -94,6 +97,7 @@ class MotionCheck:
     first_segment: int | None
     pairs: tuple[tuple[str, str], ...]
     q: np.ndarray = field(repr=False)
+    checked: int = 0
 
 
 @dataclass
@@ -105,6 +109,8 @@ class _Obj:
     centre: np.ndarray  # bounding-box centre in the geometry frame (mm)
     half: np.ndarray  # bounding-box half extents (mm)
     label: str = ""  # name in pairs and allowed pairs: the link for a URDF shape, else ``name``
+    bound: fcl.CollisionObject | None = None  # static mesh: its convex hull (a cheap bound), same pose
+    mesh: bool = False  # a triangle mesh (BVH): the exact distance to it is slow
 
     def __post_init__(self) -> None:
         self.label = self.label or self.name
@@ -180,7 +186,9 @@ class CollisionWorld:
 
         self._objs: list[_Obj] = []
         for lname, name, geom, T, centre, half in geoms:  # a link of several shapes: link, link[1], ...
-            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half, lname))
+            mesh = isinstance(geom, fcl.BVHModel)
+            self._objs.append(_Obj(name, fcl.CollisionObject(geom, fcl.Transform()), lname, T, centre, half, lname,
+                                   mesh=mesh))  # fmt: skip
         self._link_names = sorted({o.link for o in self._objs if o.link is not None})
         if not self._link_names:
             raise RobotError(f"URDF {robot.urdf_path} has no usable collision geometry")
@@ -224,6 +232,10 @@ class CollisionWorld:
         self._tool_body = tool_body
         self._adjacent = adjacent
         self._corners = self._corner_points()
+        frames, idx, pts = self._corners  # (frames, 3, kmax): each frame's corners, the last repeated
+        kmax = int(np.bincount(idx, minlength=len(frames)).max())
+        self._corners_by_frame = np.stack([pts[idx == f][np.minimum(np.arange(kmax), np.count_nonzero(idx == f) - 1)].T
+                                           for f in range(len(frames))])  # fmt: skip
         if part_vertices_mm is not None:
             self.set_part(part_vertices_mm, part_faces, self._T_base_part)
         self._build_pairs()
@@ -248,6 +260,8 @@ class CollisionWorld:
             T.copy(),
             (lo + hi) / 2.0,
             np.maximum((hi - lo) / 2.0, 1e-6),
+            bound=hull_object(v, T),
+            mesh=True,
         )
         self._refuse_part_in_obstacles(obj, v)
         self._T_base_part = T.copy()
@@ -269,11 +283,15 @@ class CollisionWorld:
         old = o.T_link_geom
         o.T_link_geom = T
         o.obj.setTransform(fcl_transform(T))
+        if o.bound is not None:
+            o.bound.setTransform(fcl_transform(T))
         try:
             self._refuse_part_in_obstacles(o, self._part_vertices)
         except CellError:
             o.T_link_geom = old
             o.obj.setTransform(fcl_transform(old))
+            if o.bound is not None:
+                o.bound.setTransform(fcl_transform(old))
             raise
         self._T_base_part = T.copy()
         self._build_pairs()
@@ -371,9 +389,10 @@ class CollisionWorld:
         if len(Q) < 2:
             return 0.0
         frames, idx, pts = self._corners
-        F = self.robot.frame_poses_many(Q, frames)[:, idx]  # (m, k, 4, 4)
-        X = np.einsum("nkij,kj->nki", F[..., :3, :3], pts) + F[..., :3, 3]
-        return float(np.max(np.linalg.norm(np.diff(X, axis=0), axis=2)))
+        F = self.robot.frame_poses_many(Q, frames)  # (m, frames, 4, 4)
+        X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (m, frames, 3, k)
+        D = np.diff(X, axis=0)
+        return float(np.sqrt(np.max(np.sum(D * D, axis=2))))
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -381,11 +400,9 @@ class CollisionWorld:
         n = len(Q)
         F = self.robot.frame_poses_many(Q, self._frames)  # (n, k, 4, 4)
         P = np.empty((n, len(self._objs), 4, 4))
-        for i, o in enumerate(self._objs):
-            if o.link is None:
-                P[:, i] = o.T_link_geom
-            else:
-                P[:, i] = F[:, self._obj_frame[i]] @ o.T_link_geom
+        mv = self._moving
+        P[:, ~mv] = self._T_local[~mv]
+        P[:, mv] = F[:, self._obj_frame[mv]] @ self._T_local[mv]
         return P
 
     def check_poses(self, Q: np.ndarray, *, all_pairs: bool = False) -> CollisionResult:
@@ -408,42 +425,67 @@ class CollisionWorld:
         cand = np.all(d <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
         rad = np.linalg.norm(self._half, axis=1)
         cand &= np.linalg.norm(centre[:, pa] - centre[:, pb], axis=2) <= (rad[pa] + rad[pb] + c + 1e-6)
+        kk, pp = np.nonzero(cand)  # the oriented boxes, the first grown by the clearance, must overlap
+        if len(kk):
+            a_, b_ = pa[pp], pb[pp]
+            cand[kk, pp] = obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
+                                        centre[kk, b_], R[kk, b_], self._half[b_])  # fmt: skip
 
         hit = np.zeros(n, dtype=bool)
-        pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
+        found: dict[int, list[tuple[str, str]]] = {}
         objs = self._objs
-        moving = self._moving
-        Pm = P.copy()
-        Pm[..., :3, 3] /= MM_PER_M
+        moving = self._moving.tolist()
+        rot = np.ascontiguousarray(P[..., :3, :3])
+        pos = np.ascontiguousarray(P[..., :3, 3] / MM_PER_M)
+        touching = self._touching()
+        kk, pp = np.nonzero(cand)  # pose by pose, pairs in order
+        current, done, placed = -1, -1, set()
+        for k, a, b in zip(kk.tolist(), pa[pp].tolist(), pb[pp].tolist(), strict=True):
+            if k == done:
+                continue  # the pose collides and only its first pair is asked for
+            if k != current:
+                current, placed = k, set()
+            for o in (a, b):
+                if moving[o] and o not in placed:
+                    objs[o].obj.setRotation(rot[k, o])
+                    objs[o].obj.setTranslation(pos[k, o])
+                    placed.add(o)
+            if touching(objs[a], objs[b]):
+                found.setdefault(k, []).append((objs[a].label, objs[b].label))
+                if not all_pairs:
+                    done = k
+        pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
+        for k, f in found.items():
+            hit[k] = True
+            pairs_out[k] = tuple(dict.fromkeys(f))  # one entry per pair of links / objects
+        return CollisionResult(hit, tuple(pairs_out))
+
+    def _touching(self, clearance_mm: float | None = None):
+        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (default
+        the world's; touching with clearance 0). A static mesh's convex hull is tested first: apart from the hull by the
+        clearance, apart from the mesh (the hull holds it), without the slow distance to its
+        triangles; touching the mesh (a fast collide) settles it too."""
+        c, req = self.clearance_mm if clearance_mm is None else float(clearance_mm), self._req
         if c > 0:
             c_m, dreq = c / MM_PER_M, self._dreq
 
-            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
                 return fcl.distance(a, b, dreq, fcl.DistanceResult()) < c_m
         else:
-            req = self._req
 
-            def touching(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
                 return fcl.collide(a, b, req, fcl.CollisionResult()) > 0
 
-        for k in np.flatnonzero(cand.any(axis=1)):
-            placed = set()
-            found = []
-            for p in np.flatnonzero(cand[k]):
-                a, b = int(pa[p]), int(pb[p])
-                for o in (a, b):
-                    if moving[o] and o not in placed:
-                        objs[o].obj.setRotation(np.ascontiguousarray(Pm[k, o, :3, :3]))
-                        objs[o].obj.setTranslation(np.ascontiguousarray(Pm[k, o, :3, 3]))
-                        placed.add(o)
-                if touching(objs[a].obj, objs[b].obj):
-                    found.append((objs[a].label, objs[b].label))
-                    if not all_pairs:
-                        break
-            if found:
-                hit[k] = True
-                pairs_out[k] = tuple(dict.fromkeys(found))  # one entry per pair of links / objects
-        return CollisionResult(hit, tuple(pairs_out))
+        def touching(a: _Obj, b: _Obj) -> bool:
+            if (a.bound is not None or b.bound is not None) and not near(
+                a.obj if a.bound is None else a.bound, b.obj if b.bound is None else b.bound
+            ):
+                return False  # apart from the bounds: apart
+            if (a.mesh or b.mesh) and c > 0 and fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()) > 0:
+                return True  # touching a mesh: no need for the (slower) distance to it
+            return near(a.obj, b.obj)
+
+        return touching
 
     def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
         """Joint-space straight line from q_a to q_b, sampled so that no point of any link or tool
@@ -478,12 +520,15 @@ class CollisionWorld:
             seg.append(np.full(len(part), i))
         D = np.concatenate(dense)
         S = np.concatenate(seg)
-        res = self.check_poses(D)
-        idx = np.flatnonzero(res.in_collision)
-        if len(idx) == 0:
-            return MotionCheck(False, None, None, (), D)
-        k = int(idx[0])
-        return MotionCheck(True, k, int(S[k]), res.pairs[k], D)
+        start, size = 0, 16
+        while start < len(D):  # in order, growing chunks: a colliding path stops at its first hit
+            res = self.check_poses(D[start : start + size])
+            idx = np.flatnonzero(res.in_collision)
+            if len(idx):
+                k = start + int(idx[0])
+                return MotionCheck(True, k, int(S[k]), res.pairs[int(idx[0])], D, k + 1)
+            start, size = start + size, size * 2
+        return MotionCheck(False, None, None, (), D, len(D))
 
     def tool_clear_of_part(self, T_base_flange: np.ndarray) -> np.ndarray:
         """(n,) the tool shapes (scanner housing, bracket, cable) at flange poses ``T_base_flange``
@@ -495,7 +540,7 @@ class CollisionWorld:
             return ok
         part = self._objs[self._part_index]
         tools = [o for o in self._objs if o.name in self.tool_objects]
-        c_m = self.clearance_mm / MM_PER_M
+        touching = self._touching()
         P = part.T_link_geom
         reach = np.linalg.norm(part.half) + max((np.linalg.norm(o.half) + np.linalg.norm(o.T_link_geom[:3, 3])
                                                  for o in tools), default=0.0) + self.clearance_mm  # fmt: skip
@@ -505,11 +550,42 @@ class CollisionWorld:
                 T = F[k] @ o.T_link_geom
                 o.obj.setRotation(np.ascontiguousarray(T[:3, :3]))
                 o.obj.setTranslation(np.ascontiguousarray(T[:3, 3] / MM_PER_M))
-                if c_m > 0:
-                    hit = fcl.distance(o.obj, part.obj, self._dreq, fcl.DistanceResult()) < c_m
-                else:
-                    hit = fcl.collide(o.obj, part.obj, self._req, fcl.CollisionResult()) > 0
-                if hit:
+                if touching(o, part):
                     ok[k] = False
                     break
         return ok
+
+    def tool_in_obstacles(self, T_base_flange: np.ndarray, margin_mm: float = 1.0) -> np.ndarray:
+        """(n,) at flange poses ``T_base_flange`` (n, 4, 4) mm some tool shape (scanner housing,
+        bracket, cable) is nearer than the clearance less ``margin_mm`` to a static object it is
+        checked against (the part, the table, a fixture): the tool rides on the flange, so every
+        arm configuration reaching the pose collides (the margin covers the IK's pose error)."""
+        F = np.asarray(T_base_flange, dtype=float).reshape(-1, 4, 4)
+        out = np.zeros(len(F), dtype=bool)
+        limit = self.clearance_mm - margin_mm
+        objs = self._objs
+        tools = set(self.tool_objects)
+        pairs = [(t, s) for a, b in self._pairs for t, s in ((a, b), (b, a))
+                 if objs[t].name in tools and objs[s].link is None]  # fmt: skip
+        if limit <= 0 or not pairs or not len(F):
+            return out
+        touching = self._touching(limit)
+        n, ts, ss = len(F), [t for t, _ in pairs], [s for _, s in pairs]
+        G = F[:, None] @ self._T_local[ts][None]  # (n, pairs, 4, 4): the tool shapes' frames
+        S = self._T_local[ss]  # (pairs, 4, 4): the static objects'
+        centre = np.einsum("npij,pj->npi", G[..., :3, :3], self._centre[ts]) + G[..., :3, 3]
+        c_static = np.einsum("pij,pj->pi", S[:, :3, :3], self._centre[ss]) + S[:, :3, 3]
+        shape = (n, len(pairs))
+        cand = obb_overlap(centre.reshape(-1, 3), G[..., :3, :3].reshape(-1, 3, 3),
+                           np.broadcast_to(self._half[ts] + limit + 1e-6, shape + (3,)).reshape(-1, 3),
+                           np.broadcast_to(c_static, shape + (3,)).reshape(-1, 3),
+                           np.broadcast_to(S[:, :3, :3], shape + (3, 3)).reshape(-1, 3, 3),
+                           np.broadcast_to(self._half[ss], shape + (3,)).reshape(-1, 3)).reshape(shape)  # fmt: skip
+        for k, j in zip(*np.nonzero(cand), strict=True):
+            if out[k]:
+                continue
+            o = objs[ts[j]]
+            o.obj.setRotation(np.ascontiguousarray(G[k, j, :3, :3]))
+            o.obj.setTranslation(np.ascontiguousarray(G[k, j, :3, 3] / MM_PER_M))
+            out[k] = touching(o, objs[ss[j]])
+        return out
