@@ -197,7 +197,7 @@ def test_setups_program_csv(two_setups):
     doc = json.loads(files["plan.json"])
     assert [s["work_object"] for s in doc["placement"]["setups"]] == ["wobjPart", "wobjSetup2"]
     assert doc["placement"]["setups"][1]["csv_seq"] == [len(a), len(a) + len(b)] and doc["placement"]["setups"][1]["rz_deg"] == pytest.approx(90.0)
-    assert doc["placement"]["setups"][1]["lines_exported"] == len(setups[1].lines)
+    assert doc["placement"]["setups"][1]["lines_count"] == len(setups[1].lines)
 
 
 def test_lines_no_setup_runs_are_listed(two_setups):

@@ -58,9 +58,10 @@ def program_files(
         report["placement"] = placement
     runs = setup_exports(program, setups, "wobjPart")
     multi = len(runs) > 1
-    if multi:  # one record per set-up: the search's (placement.setups) with the export's facts added
-        found = {r.get("number"): r for r in ((placement or {}).get("setups") or [])}
-        records = [{**found.get(s.number, {}), **_setup_record(s, setups[k])} for k, s in enumerate(runs)]
+    if multi:  # plan.json placement.setups: the set-ups' records with the export's facts added
+        from workbench.robot.setups import setups_record
+
+        records = [{**rec, **_export_facts(s)} for rec, s in zip(setups_record(setups), runs, strict=True)]
         report["placement"] = {**(placement or {}), "setups": records}
     csv = setups_csv(plan, setups) if multi else robot_csv(plan, program)
     files = {"plan.json": _json(report), "program.csv": csv}
@@ -74,19 +75,11 @@ def program_files(
     return files, notes
 
 
-def _setup_record(s: Any, setup: SetUp) -> dict:
-    """plan.json's ``placement.setups`` record of one set-up from the export: where the part is, why, the
-    lines it runs, its work object and its program.csv rows."""
-    from workbench.robot.reach import yaw_deg
-
-    p, T = s.program, np.asarray(s.program.T_base_part, dtype=float)
+def _export_facts(s: Any) -> dict:
+    """What the export adds to a set-up's record: its work object, poses, program.csv rows and problems."""
+    p = s.program
     return {
-        "number": s.number, "label": s.label, "reason": s.reason, "work_object": s.wobj,
-        "T_base_part": np.round(T, 6).tolist(), "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
-        "rz_deg": round(yaw_deg(T), 3), "lines": [list(k) for k in sorted(setup.lines)],
-        "lines_exported": len(setup.lines),
-        "poses_exported": int(np.count_nonzero(p.exported)), "cycle_s": round(float(p.timing["cycle_s"]), 3),
-        "csv_seq": [s.row0, s.row0 + len(p)],
+        "work_object": s.wobj, "poses_exported": int(np.count_nonzero(p.exported)), "csv_seq": [s.row0, s.row0 + len(p)],
         "unreachable_lines": [dict(r) for r in p.unreachable_lines], "problems": list(p.unreachable),
     }  # fmt: skip
 
