@@ -880,3 +880,61 @@ def test_upload_places_the_part_automatically_and_the_button_searches(make_app, 
     assert app.display.place_automatically()  # the button
     assert app.wait_idle(120) and app.placement.x_mm < 3300.0
     assert app.program.counts["lines_exported"] == app.program.counts["lines"]
+
+
+def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
+    """A machined part one placement cannot scan whole (pocket_block, views method): the automatic
+    placement runs the command line's set-ups; the summary and the Placement folder say so in the
+    command line's words; the selector shows each set-up (the part moved, its program animated);
+    the accepted files are program_files with the set-ups; a user placement is one set-up."""
+    from workbench.export.summary import setups_lines
+    from workbench.robot.setups import union_counts
+
+    app = make_app("rotary", default_stage=True, wait=False)
+    with app._quiet():
+        app.controls.method.value = "views"
+    assert app.select_benchmark("pocket_block")
+    assert app.wait_idle(300)
+    result, c = app.robot_result, app.controls
+    assert app.plan.part.name == "pocket_block" and app.plan.method == "views" and result.program is not None
+    setups = result.setups
+    assert len(setups) >= 2 and setups[0].program is result.program
+    assert np.allclose(setups[0].T_base_part, app.placement.T_base_part)
+    union = union_counts(setups)
+    record = app.state.placement_record()
+    lines = setups_lines(record)
+    assert lines[0].startswith(f"all {union['lines'] - len(record['lines'].get('no_placement', ()))} runnable "
+                               f"scan lines exported in {len(setups)} set-ups")  # fmt: skip
+    assert lines[0] in c.summary.content and lines[0] in c.placement_info.content
+    for u in setups:
+        assert f"set-up {u.number}: {u.label}, {len(u.lines)} scan lines" in c.summary.content
+    # the selector: set-up 1 by default; set-up 2 moves the part and animates its program
+    assert c.place_setup.visible and len(c.place_setup.options) == len(setups)
+    assert c.place_setup.value == c.place_setup.options[0]
+    assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
+    c.place_setup.value = c.place_setup.options[1]
+    assert np.allclose(app.scene.part_node.position, setups[1].T_base_part[:3, 3])
+    assert not np.allclose(setups[1].T_base_part, setups[0].T_base_part)
+    assert app.animator.robot_timeline.program is setups[1].program
+    assert c.place_setup.value.startswith(f"set-up 2: {setups[1].label} ({len(setups[1].lines)} line")
+    n = setups[1].program.counts  # the lines set-up 2 was given (the ones set-up 1 leaves out), its exported ones
+    assert f"| lines exported | {n['lines_exported']} of {n['lines']} (set-up 2 of {len(setups)}) |" in c.summary.content
+    assert f"**set-up 2: {setups[1].label}," in c.summary.content  # the set-up shown, in bold
+    assert app.placement.values() == Placement.from_pose(setups[0].T_base_part).values()  # the placement stays
+    # the accepted files are the command line's: one RAPID program over every set-up
+    assert app.accept()
+    files, _ = app.export_files
+    expected, _ = program_files(app.plan, result.program, placement=record, setups=setups)
+    assert files == expected
+    doc = json.loads(files["plan.json"])
+    assert len(doc["setups"]) == len(setups) == len(doc["placement"]["setups"])
+    assert app.show_setup(1)
+    assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
+    assert app.animator.robot_timeline.program is result.program and app.accepted_program is result.program
+    assert not app.show_setup(len(setups) + 1)
+    # a user placement is one set-up, as on the command line
+    app.set_placement(x_mm=app.placement.x_mm + 20.0)
+    assert app.wait_idle(120)
+    assert app.robot_result.setups == () and not c.place_setup.visible
+    assert "runnable scan lines exported in" not in c.summary.content
+    assert app.accept() and "setups" not in json.loads(app.export_files[0]["plan.json"])

@@ -167,16 +167,7 @@ def placement_lines(placement: dict) -> list[str]:
         if len(nowhere) > 10:
             lines.append(f"  ... and {len(nowhere) - 10} more (plan.json placement.lines.no_placement)")
     verdict = placement.get("lines") or {}
-    setups = placement.get("setups") or []
-    if len(setups) > 1:
-        u = placement["setups_exported"]
-        runnable = u["lines"] - len(nowhere)
-        done = min(u["lines_exported"], runnable)
-        what = f"all {runnable}" if done >= runnable else f"{done} of {runnable}"
-        lines.append(f"{what} runnable scan lines exported in {len(setups)} set-ups (the operator moves the part "
-                     "between them: see plan.json placement.setups)")  # fmt: skip
-        lines += [f"  set-up {x['number']}: {x['label']}, {x['lines_count']} scan lines, cycle {x['cycle_s']:.1f} s"
-                  for x in setups]  # fmt: skip
+    lines += setups_lines(placement)
     other = verdict.get("other_placement") or []
     if other:
         ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg: +{u['more_lines']}"
@@ -184,3 +175,19 @@ def placement_lines(placement: dict) -> list[str]:
         lines.append(f"{len(other)} scan line(s) run only at another placement"
                      + (f"; further set-ups (the part moved, another program each): {ups}" if ups else ""))
     return lines
+
+
+def setups_lines(placement: dict) -> list[str]:
+    """How many runnable scan lines the set-ups of the ``placement`` record of plan.json export, then
+    one indented line per set-up (where the part is, its lines, its cycle); [] for one set-up."""
+    setups = placement.get("setups") or []
+    if len(setups) < 2:
+        return []
+    u = placement["setups_exported"]
+    runnable = u["lines"] - len(no_placement_lines({"placement": placement}))
+    done = min(u["lines_exported"], runnable)
+    what = f"all {runnable}" if done >= runnable else f"{done} of {runnable}"
+    return [f"{what} runnable scan lines exported in {len(setups)} set-ups (the operator moves the part "
+            "between them: see plan.json placement.setups)",
+            *(f"  set-up {x['number']}: {x['label']}, {x['lines_count']} scan lines, cycle {x['cycle_s']:.1f} s"
+              for x in setups)]  # fmt: skip

@@ -99,7 +99,7 @@ class Animator:
                 return
             pose = tl.pose_at(t)
             with scene.state.lock:
-                T_part = scene.state.placement.T_base_part
+                T_part = scene.state.part_pose()
             T_scanner_part = make_pose(matrix_from_quat_wxyz(pose.wxyz), pose.position)
             held, q = False, None
             if robot_tl is not None and isinstance(pose, RobotPose):

@@ -48,15 +48,7 @@ from workbench.ui.regions import RegionChoiceState
 from workbench.ui.roles import install_roles
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.session import UI_PARAMS, PartRef, Session, session_from_json, session_to_json
-from workbench.ui.state import (
-    AppState,
-    Notice,
-    PlanRequest,
-    RobotResult,
-    RobotStage,
-    SimRequest,
-    SimResult,
-)
+from workbench.ui.state import AppState, Notice, PlanRequest, RobotResult, RobotStage, SimRequest, SimResult
 from workbench.ui.waves import Waves
 
 log = logging.getLogger("workbench.ui")
@@ -254,7 +246,7 @@ class WorkbenchApp:
         with state.lock:
             plan = state.plan
             current = self.waves.shown_is_current()
-            result = state.current_robot_result()
+            result, setup = state.shown_robot_result(), state.setup_index()  # the set-up shown's program
             gen, pgen = state.plan_generation, state.placement_generation
         why = None
         if plan is None or not current:
@@ -270,7 +262,7 @@ class WorkbenchApp:
             return False
         with state.lock:
             state.sim_running = True
-            self.waves.submit_sim(SimRequest(gen, plan, pgen, result.program, time.perf_counter()))
+            self.waves.submit_sim(SimRequest(gen, plan, pgen, result.program, time.perf_counter(), setup))
         self.presenter.render_sim_info()
         self.presenter.render_status()
         return True
@@ -285,6 +277,11 @@ class WorkbenchApp:
             for field, v in values.items():
                 self.controls.placement(field).value = float(v)
         self._on_placement(client)
+
+    def show_setup(self, number: int) -> bool:
+        """Show set-up ``number`` (1-based) of the automatic placement shown, as its selector does:
+        the part at that set-up's placement with its program; False when there is no such set-up."""
+        return self.display.show_setup(int(number) - 1)
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
         """Wait until every wave is idle (planning, robot stages, simulation; nothing waiting);
@@ -362,7 +359,8 @@ class WorkbenchApp:
             self._notify(client, "Not accepted", "The robot stages are still running; accept when they finish.")
             return False
         program = None if result is None else result.program
-        files, notes = program_files(plan, program, placement=None if program is None else state.placement_record())
+        files, notes = program_files(plan, program, placement=None if program is None else state.placement_record(),
+                                     setups=(result.setups or None) if program is not None else None)  # fmt: skip
         if result is not None and result.error:
             notes.insert(0, f"robot stages failed ({result.error}): the core's program.csv and plan.json only")
         with state.lock:
@@ -479,6 +477,7 @@ class WorkbenchApp:
             c.placement(field).on_update(g(lambda e: self._on_placement(e.client)))
         c.place_reset.on_click(g(lambda e: self.set_placement(e.client, **self.default_placement.values())))
         c.place_auto.on_click(g(lambda e: self.display.place_automatically(e.client)))
+        c.place_setup.on_update(g(lambda e: self.display.show_setup(list(c.place_setup.options).index(c.place_setup.value))))
         c.view_cell.on_click(g(lambda e: self.scene.frame_camera(self.scene.cell_points(self.part.vertices), e.client)))
         c.view_part.on_click(g(lambda e: self.scene.frame_camera(self.scene.part_points(), e.client, part=True)))
         c.time.on_update(g(lambda e: self.animator.show_pose(float(c.time.value))))

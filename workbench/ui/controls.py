@@ -99,6 +99,7 @@ class Controls:
     place_auto: viser.GuiButtonHandle
     place_progress: GuiProgressBarHandle
     place_status: viser.GuiMarkdownHandle
+    place_setup: viser.GuiDropdownHandle  # the set-up shown (visible with two or more)
     placement_info: viser.GuiMarkdownHandle
     # Display
     colour_mode: viser.GuiDropdownHandle
@@ -267,6 +268,9 @@ def build_controls(
                                          "reachable and collision-free, then the shortest cycle")  # fmt: skip
         h["place_progress"] = gui.add_progress_bar(0.0, animated=True, visible=False)
         h["place_status"] = gui.add_markdown("")
+        h["place_setup"] = gui.add_dropdown("Set-up", ("set-up 1",), initial_value="set-up 1", visible=False,
+                                            hint="the part moves between set-ups: show one, its placement and "
+                                            "program")  # fmt: skip
         h["placement_info"] = gui.add_markdown("")
     with gui.add_folder("Display"):
         h["colour_mode"] = gui.add_dropdown("Colour the part by", colour_options(face_types), initial_value="region",

@@ -14,6 +14,7 @@ import viser
 
 from workbench.part import Part
 from workbench.plan.pipeline import Plan
+from workbench.ui import panels
 from workbench.ui.animator import Animator
 from workbench.ui.cellscene import Placement
 from workbench.ui.controls import Controls
@@ -89,6 +90,7 @@ class Display:
                 scene.scanner.visible = True
                 self.animator.show_pose()
             self.controls.summary.content = self.presenter.summary(plan, note)
+            self.offer_setups()
             self.presenter.render_accept()
             self.presenter.render_sim_info()
             self.presenter.render_choice()
@@ -124,13 +126,15 @@ class Display:
                 if gen != state.plan_generation or pgen != state.placement_generation:
                     return
                 result = RobotResult(gen, pgen, req.placement, program, error, elapsed_s)
-                state.robot_result = result
+                state.robot_result, state.shown_setup = result, 0
             with self.server.atomic():
                 if program is not None:
                     scene.draw_problems(req.plan, program)
                     self.animator.set_robot_program(req.plan, program)
                 self.controls.summary.content = self.presenter.summary(req.plan, scene.stride_note)
                 self.controls.robot_info.content = self.presenter.robot_info(result)
+            self.offer_setups()
+            self.presenter.render_placement_info()
             self.presenter.render_plots()
             self.presenter.render_accept()
             self.presenter.render_status()
@@ -215,7 +219,8 @@ class Display:
                     state.clear_acceptance()
                     state.placement_search, state.placement_search_generation = result, state.placement_generation
                     state.robot_result = RobotResult(gen, state.placement_generation, placement, result.program,
-                                                     None, elapsed_s)  # fmt: skip
+                                                     None, elapsed_s, tuple(result.setups))  # fmt: skip
+                state.shown_setup = 0
                 robot = state.robot_result
             if result is not None:
                 with self.quiet() if self.quiet is not None else _nothing():
@@ -235,12 +240,55 @@ class Display:
                 self.animator.show_pose()
             self.controls.place_status.content = (f"Automatic placement: {result.reason}." if result is not None
                                                   else f"Automatic placement failed: {error}")  # fmt: skip
+            self.offer_setups()
             self.presenter.render_placement_info()
             self.presenter.render_accept()
             self.presenter.render_sim_info()
             self.presenter.render_status()
             self.server.flush()
         self.robot_times[gen] = (req.submitted, req.submitted + elapsed_s, time.perf_counter())
+
+    def offer_setups(self) -> None:
+        """The set-up selector: an option per set-up of the robot result shown, visible with two or more."""
+        with self.state.lock:
+            setups, k = self.state.current_setups(), self.state.setup_index()
+        options = tuple(panels.setup_option(u.number, u.label, len(u.lines)) for u in setups) or ("set-up 1",)
+        d = self.controls.place_setup
+        with self.quiet() if self.quiet is not None else _nothing():
+            if tuple(d.options) != options:
+                d.options = options
+            if d.value != options[k]:
+                d.value = options[k]
+        if d.visible != (len(setups) > 1):
+            d.visible = len(setups) > 1
+
+    def show_setup(self, index: int) -> bool:
+        """Show set-up ``index`` (0: set-up 1) of the robot result shown: the part at its placement,
+        its program animated, its problems, summary and Robot folder (the placement, the acceptance
+        and the export stay: they hold every set-up). False when there is no such set-up."""
+        state, scene = self.state, self.scene
+        with scene.lock:
+            with state.lock:
+                if not 0 <= index < max(len(state.current_setups()), 1) or state.current_robot_result() is None:
+                    return False
+                state.shown_setup = index
+                plan, shown = state.plan, state.shown_robot_result()
+            with self.server.atomic():
+                scene.move_part_node()
+                scene.clear_sim()  # the simulated scan is one set-up's
+                scene.draw_mesh(plan, self.controls.colour_by(), None)
+                if shown.program is not None:
+                    scene.draw_problems(plan, shown.program)
+                    self.animator.set_robot_program(plan, shown.program)
+                self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
+                self.controls.robot_info.content = self.presenter.robot_info(shown)
+                self.animator.show_pose()
+            self.offer_setups()
+            self.presenter.render_placement_info()
+            self.presenter.render_sim_info()
+            self.presenter.render_plots()
+            self.server.flush()
+        return True
 
     def move_part(self, placement: Placement, submit: bool = True) -> None:
         """A new placement: move the part node, drop the robot results, re-run the robot stages."""
@@ -263,6 +311,7 @@ class Display:
                     self.controls.summary.content = self.presenter.summary(plan, scene.stride_note)
                 self.controls.robot_info.content = self.presenter.robot_info(None)
                 self.animator.show_pose()
+            self.offer_setups()
             self.presenter.render_placement_info()
             self.presenter.render_accept()
             self.presenter.render_sim_info()

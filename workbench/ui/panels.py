@@ -105,9 +105,12 @@ def placement_info_text(placement: Placement, default: Placement, cell: Cell) ->
 
 def summary_text(
     plan: Plan, note: str, *, robot_enabled: bool, robot_result: RobotResult | None, sim: SimResult | None,
+    setups: list[str] | tuple[str, ...] = (), shown_setup: int = 0,
 ) -> str:
     """The plan summary: parameters, a table of totals (with the robot's and the simulation's when
-    known), problems and warnings. ``robot_result``/``sim`` are those of ``plan`` (None: not yet)."""
+    known), problems and warnings. ``robot_result``/``sim`` are those of ``plan`` (None: not yet) and
+    of the set-up shown (index ``shown_setup``); ``setups`` are the command line's set-up lines
+    (:func:`workbench.export.summary.setups_lines`; empty for one set-up)."""
     t = plan_totals(plan)
     p = plan.params
     seg = plan.segmentation
@@ -144,7 +147,8 @@ def summary_text(
             ("collisions", f"{c['colliding_poses']:,} poses, {c['colliding_moves']:,} moves"),
             ("cycle time", f"{tm['cycle_s']:.1f} s (scan {tm['scan_s']:.1f} s + moves {tm['transit_s']:.1f} s)"),
             ("path updates", f"{len(prog.updates)}"),
-            ("lines exported", f"{c['lines_exported']} of {c['lines']}"),
+            ("lines exported", f"{c['lines_exported']} of {c['lines']}"
+                               + (f" (set-up {shown_setup + 1} of {len(robot_result.setups)})" if setups else "")),
         ]
         if prog.reachable_fraction == 0.0:
             problems.append("the part is out of the robot's reach at this placement: move it (Placement)")
@@ -166,10 +170,23 @@ def summary_text(
         "|---|---|",
     ]
     md += [f"| {k} | {v} |" for k, v in rows]
+    if setups:
+        md += ["", "**Set-ups**", ""] + [f"- {setups_bullet(line, shown_setup)}" for line in setups]
     if problems:
         md += ["", "**Problems**", ""] + [f"- {w}" for w in problems]
     md += ["", "**Warnings**", ""] + ([f"- {w}" for w in warnings] if warnings else ["- none"])
     return "\n".join(md)
+
+
+def setups_bullet(line: str, shown_setup: int) -> str:
+    """A line of :func:`workbench.export.summary.setups_lines` as a bullet; the set-up shown in bold."""
+    line = line.strip()
+    return f"**{line}** (shown)" if line.startswith(f"set-up {shown_setup + 1}:") else line
+
+
+def setup_option(number: int, label: str, lines: int) -> str:
+    """The set-up selector's option of a set-up: ``set-up 2: x 1600, y 0 mm, rotated 90 deg (17 lines)``."""
+    return f"set-up {number}: {label} ({lines} line{'' if lines == 1 else 's'})"
 
 
 def robot_info_text(

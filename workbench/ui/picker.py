@@ -49,7 +49,7 @@ class RegionPicker:
             return None
         mode = str(self.controls.click_mode.value)
         with self.state.lock:
-            plan, part, T = self.state.plan, self.state.part, self.state.placement.T_base_part
+            plan, part, T = self.state.plan, self.state.part, self.state.part_pose()
             choice = self.state.region_choice
         if plan is None or plan.part is not part:
             return None

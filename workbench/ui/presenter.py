@@ -52,9 +52,19 @@ class Presenter:
         """The summary of ``plan`` with its robot and simulation results when it is the plan shown."""
         with self.state.lock:
             shown = self.state.plan is plan
-            result = self.state.current_robot_result() if shown else None
+            result = self.state.shown_robot_result() if shown else None
             sim = self.state.current_sim_result() if shown else None
-        return panels.summary_text(plan, note, robot_enabled=self.robot_enabled, robot_result=result, sim=sim)
+            setups, k = self.setups_lines() if shown else [], self.state.setup_index()
+        return panels.summary_text(plan, note, robot_enabled=self.robot_enabled, robot_result=result, sim=sim,
+                                   setups=setups, shown_setup=k)
+
+    def setups_lines(self) -> list[str]:
+        """The command line's lines on the set-ups of the result shown (workbench plan's summary);
+        [] for one set-up."""
+        from workbench.export.summary import setups_lines
+
+        with self.state.lock:
+            return setups_lines(self.state.placement_record() or {}) if self.state.current_setups() else []
 
     def robot_info(self, result: RobotResult | None) -> str:
         """The Robot folder's text for ``result`` (None: the robot wave is running)."""
@@ -71,13 +81,19 @@ class Presenter:
     def render_placement_info(self) -> None:
         """The Placement folder's line."""
         with self.state.lock:
-            placement = self.state.placement
-        self.controls.placement_info.content = panels.placement_info_text(placement, self.default_placement, self.cell)
+            placement, k = self.state.placement, self.state.setup_index()
+            setups = self.setups_lines()
+        text = panels.placement_info_text(placement, self.default_placement, self.cell)
+        if setups:
+            text += ("\n\nThe part moves between set-ups (Set-up shows one):\n\n"
+                     + "\n".join(f"- {panels.setups_bullet(line, k)}" for line in setups))
+        if self.controls.placement_info.content != text:
+            self.controls.placement_info.content = text
 
     def render_plots(self) -> None:
         """The coverage-per-region and cycle-time plots of the plan shown (empty while not known)."""
         with self.state.lock:
-            plan, robot, sim = self.state.plan, self.state.current_robot_result(), self.state.current_sim_result()
+            plan, robot, sim = self.state.plan, self.state.shown_robot_result(), self.state.current_sim_result()
         for handle, (data, title) in ((self.controls.plot_coverage, panels.coverage_plot(plan, sim)),
                                       (self.controls.plot_cycle, panels.cycle_plot(robot, self.robot_enabled))):
             old = handle.data

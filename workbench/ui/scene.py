@@ -171,9 +171,9 @@ class SceneDrawer:
         self.urdf_vis.update_cfg(q[self._urdf_order])
 
     def move_part_node(self) -> None:
-        """Put the ``/part`` frame at the state's placement (T_base_part)."""
+        """Put the ``/part`` frame where the state shows the part (its placement, or the set-up shown's)."""
         with self.state.lock:
-            T = self.state.placement.T_base_part
+            T = self.state.part_pose()
         self.part_node.position = tuple(T[:3, 3])
         self.part_node.wxyz = tuple(quat_wxyz_from_matrix(T[:3, :3]))
 
@@ -182,7 +182,7 @@ class SceneDrawer:
     def part_points(self) -> np.ndarray:
         """The part and its path in the world frame ((n, 3), mm)."""
         with self.state.lock:
-            plan, part, T = self.state.plan, self.state.part, self.state.placement.T_base_part
+            plan, part, T = self.state.plan, self.state.part, self.state.part_pose()
         pts = part.vertices if plan is None else np.vstack([plan.part.vertices, plan.path.positions])
         return transform_points(T, pts)
 
@@ -192,7 +192,7 @@ class SceneDrawer:
         robot, its frames at the zero pose."""
         cell = self.cell
         with self.state.lock:
-            T = self.state.placement.T_base_part
+            T = self.state.part_pose()
         pts = [transform_points(T, part_vertices)]
         half = 0.5 * np.asarray(cell.table_size_mm, dtype=float)
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
@@ -238,7 +238,7 @@ class SceneDrawer:
     def follow_scanner(self, T_scanner: np.ndarray, plan: Plan) -> None:
         """Every client's camera on the laser line of the scanner at ``T_scanner`` (world, 4x4)."""
         with self.state.lock:
-            centre = self.state.placement.T_base_part[:3, 3]
+            centre = self.state.part_pose()[:3, 3]
         position, target = camera.follow_view(T_scanner, plan.params.standoff_mm, plan.params.scan_width_mm, centre)
         for cl in self.server.get_clients().values():
             with cl.atomic():

@@ -67,6 +67,9 @@ class RobotResult:
     program: Any | None  # RobotProgram; None if the robot stages failed
     error: str | None
     elapsed_s: float
+    #: the automatic placement's set-ups (robot.setups.SetUp; ``setups[0].program`` is ``program``);
+    #: () for a placement the user gave (one set-up: ``program``)
+    setups: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,7 @@ class SimRequest:
     placement_generation: int
     program: Any
     submitted: float  # perf_counter()
+    setup: int = 0  # the index of the set-up whose program this is (0: set-up 1)
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,7 @@ class SimResult:
     profiles: int
     error: str | None
     elapsed_s: float
+    setup: int = 0  # the index of the set-up simulated (0: set-up 1)
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,8 @@ class AppState:
         self.region_choice = RegionChoiceState()
         #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
         self.progress: dict[str, tuple[float, str]] = {}
+        #: the index of the set-up shown (0: set-up 1, the placement; a new robot result shows set-up 1)
+        self.shown_setup = 0
 
     def placement_record(self) -> dict | None:
         """The plan.json ``placement`` record of the placement shown: the
@@ -162,11 +169,36 @@ class AppState:
         return r
 
     def current_sim_result(self) -> SimResult | None:
-        """The simulated scan of the plan and placement shown, or None (call under ``lock``)."""
+        """The simulated scan of the plan, placement and set-up shown, or None (call under ``lock``)."""
         r = self.sim_result
         if r is None or r.plan_generation != self.plan_generation or r.placement_generation != self.placement_generation:
             return None
-        return r
+        return r if r.setup == self.setup_index() else None
+
+    def current_setups(self) -> tuple:
+        """The set-ups (robot.setups.SetUp) of the current robot result; () for one set-up (call under ``lock``)."""
+        r = self.current_robot_result()
+        return r.setups if r is not None and len(r.setups) > 1 else ()
+
+    def setup_index(self) -> int:
+        """The index of the set-up shown, 0 when the current result has one set-up (call under ``lock``)."""
+        return self.shown_setup if 0 <= self.shown_setup < len(self.current_setups()) else 0
+
+    def shown_robot_result(self) -> RobotResult | None:
+        """The current robot result as the set-up shown runs it: its program and placement (set-up 1:
+        the current result itself); None while the robot wave runs (call under ``lock``)."""
+        r, k = self.current_robot_result(), self.setup_index()
+        if r is None or k == 0:
+            return r
+        u = r.setups[k]
+        return RobotResult(r.plan_generation, r.placement_generation, Placement.from_pose(u.T_base_part), u.program,
+                           None, r.elapsed_s, r.setups)  # fmt: skip
+
+    def part_pose(self) -> np.ndarray:
+        """(4, 4) mm: where the part is shown in the base frame: the placement, or the set-up shown's
+        (call under ``lock``)."""
+        k = self.setup_index()
+        return self.placement.T_base_part if k == 0 else self.current_setups()[k].T_base_part
 
     def is_outdated(self, plan_generation: int, placement_generation: int) -> bool:
         """True when a newer plan or placement replaced the pair of generations."""

@@ -123,6 +123,7 @@ class RobotTimeline:
         from workbench.robot.blocks import MOVE_SCAN
         from workbench.robot.program import move_time_s  # numpy only; no viser
 
+        self.program = program  # the RobotProgram animated
         T = np.asarray(program.T_part_scanner, dtype=float)
         self.positions = T[:, :3, 3].copy()
         self.quats = quat_wxyz_from_matrix(T[:, :3, :3]) if len(T) else np.zeros((0, 4))

@@ -225,8 +225,8 @@ class Waves:
 
         start = time.perf_counter()
         result, error = None, None
-        # one set-up: the browser shows and downloads one placement's program (no set-up selector yet)
-        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART, max_setups=1)
+        # the command line's settings: several set-ups (the part moved) when one placement cannot run every line
+        settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
         try:
             result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
                                 start=req.placement.T_base_part, progress=self._on_place_progress,
@@ -294,5 +294,5 @@ class Waves:
         elapsed = time.perf_counter() - start
         self._progress_done("sim")
         result = SimResult(req.plan_generation, req.placement_generation, coverage, cloud, n_points, stride, note,
-                           profiles, error, elapsed)
+                           profiles, error, elapsed, req.setup)
         self._on_sim(sgen, result)
