@@ -932,6 +932,15 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
     assert app.animator.robot_timeline.program is result.program and app.accepted_program is result.program
     assert not app.show_setup(len(setups) + 1)
+    # a newer plan at the placement found runs set-up 1 only (Place automatically makes set-ups again)
+    placement = app.placement
+    c.step.value = 2.0
+    assert app.wait_idle(120) and app.placement == placement and app.robot_result.setups == ()
+    assert not c.place_setup.visible and "runnable scan lines exported in" not in c.summary.content
+    assert app.accept()
+    doc = json.loads(app.export_files[0]["plan.json"])
+    assert "setups" not in doc and doc["placement"]["mode"] == "auto" and len(doc["placement"]["setups"]) == 1
+    assert doc["placement"]["setups_exported"]["lines_exported"] == app.program.counts["lines_exported"]
     # a user placement is one set-up, as on the command line
     app.set_placement(x_mm=app.placement.x_mm + 20.0)
     assert app.wait_idle(120)

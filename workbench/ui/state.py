@@ -151,14 +151,22 @@ class AppState:
         self.shown_setup = 0
 
     def placement_record(self) -> dict | None:
-        """The plan.json ``placement`` record of the placement shown: the
-        search's when the automatic placement made it, else the placement as given."""
+        """The plan.json ``placement`` record of the placement shown: the search's when the automatic
+        placement made it (without its set-ups once a newer plan's robot stages ran there: one
+        set-up), else the placement as given."""
         from workbench.robot.placement import user_placement_record
+        from workbench.robot.setups import SetUp, setups_record, union_counts
 
         with self.lock:
             r = self.placement_search
             if r is not None and self.placement_search_generation == self.placement_generation:
-                return r.report()
+                record = r.report()
+                current = self.current_robot_result()
+                if current is not None and current.program is not r.program and current.program is not None:
+                    one = (SetUp(1, current.program, r.setups[0].label, r.setups[0].reason),)
+                    record.update(setups=setups_record(one), setups_exported=union_counts(one))
+                    record.pop("setups_search", None)
+                return record
             return user_placement_record(self.placement.T_base_part)
 
     def current_robot_result(self) -> RobotResult | None:
