@@ -932,6 +932,15 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
     assert app.animator.robot_timeline.program is result.program and app.accepted_program is result.program
     assert not app.show_setup(len(setups) + 1)
+    # the simulation runs the program of the set-up shown: its cloud on the part at that placement
+    last = setups[-1]
+    assert app.show_setup(last.number) and app.simulate() and app.wait_idle(120)
+    sim = app.sim_result
+    assert sim.setup == last.number - 1 and sim.coverage is not None and sim.cloud is not None
+    local = (np.linalg.inv(last.T_base_part) @ np.c_[sim.cloud, np.ones(len(sim.cloud))].T).T[:, :3]
+    lo, hi = app.part.vertices.min(axis=0) - 2.0, app.part.vertices.max(axis=0) + 2.0
+    assert np.mean(np.all((local >= lo) & (local <= hi), axis=1)) > 0.99
+    assert app.show_setup(1) and app.sim_result is None  # a simulated scan is one set-up's
     # a newer plan at the placement found runs set-up 1 only (Place automatically makes set-ups again)
     placement = app.placement
     c.step.value = 2.0
