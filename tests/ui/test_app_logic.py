@@ -927,7 +927,8 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     expected, _ = program_files(app.plan, result.program, placement=record, setups=setups)
     assert files == expected
     doc = json.loads(files["plan.json"])
-    assert len(doc["setups"]) == len(setups) == len(doc["placement"]["setups"])
+    assert len(doc["placement"]["setups"]) == len(setups)
+    assert [r["work_object"] for r in doc["placement"]["setups"]][:2] == ["wobjPart", "wobjSetup2"]
     assert app.show_setup(1)
     assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
     assert app.animator.robot_timeline.program is result.program and app.accepted_program is result.program
@@ -948,7 +949,8 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     assert not c.place_setup.visible and "runnable scan lines exported in" not in c.summary.content
     assert app.accept()
     doc = json.loads(app.export_files[0]["plan.json"])
-    assert "setups" not in doc and doc["placement"]["mode"] == "auto" and len(doc["placement"]["setups"]) == 1
+    assert doc["placement"]["mode"] == "auto" and len(doc["placement"]["setups"]) == 1
+    assert "work_object" not in doc["placement"]["setups"][0]  # one set-up: the single-placement export
     assert doc["placement"]["setups_exported"]["lines_exported"] == app.program.counts["lines_exported"]
     # a user placement is one set-up, as on the command line
     app.set_placement(x_mm=app.placement.x_mm + 20.0)
