@@ -110,7 +110,7 @@ def _stage_params(params: ScanParams) -> dict[str, tuple]:
 
 
 _blas_lock = threading.Lock()
-_blas_state: dict[str, Any] = {"plans": 0, "limit": None}  # plans running, the limit they share
+_blas_state: dict[str, Any] = {"plans": 0, "limit": None, "controller": None}  # plans running, their limit
 
 
 @contextmanager
@@ -118,11 +118,13 @@ def _one_blas_thread() -> Iterator[None]:
     """BLAS on one thread while plans run: the stages' products are small (a few columns), so a second
     thread costs more than it saves, and on a shared machine the two wait on each other. Plans in
     several threads share one limit; the last to finish restores the setting."""
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import ThreadpoolController
 
     with _blas_lock:
         if _blas_state["plans"] == 0:
-            _blas_state["limit"] = threadpool_limits(limits=1, user_api="blas")
+            if _blas_state["controller"] is None:  # finding the libraries takes ms: once, not per plan
+                _blas_state["controller"] = ThreadpoolController()
+            _blas_state["limit"] = _blas_state["controller"].limit(limits=1, user_api="blas")
         _blas_state["plans"] += 1
     try:
         yield
