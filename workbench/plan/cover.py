@@ -138,6 +138,22 @@ class Candidate:
     sees: np.ndarray
 
 
+def reachable_target(
+    candidates: list[Candidate], weights: np.ndarray, visible: np.ndarray, target: float, reach_target: float
+) -> float:
+    """The cover's target as a share of the visible area: ``target``, or where the candidates
+    cannot measure that much (some visible samples no candidate line sees), ``reach_target`` of what
+    they can measure (else the cover would keep every line that adds a sample, however little)."""
+    w_vis = float(weights[visible].sum())
+    reach = np.zeros(len(weights), dtype=bool)
+    for c in candidates:
+        reach[c.sees] = True
+    w_reach = float(weights[reach & visible].sum())
+    if w_vis <= 0.0 or w_reach >= target * w_vis * (1.0 - 1e-9):
+        return float(target)
+    return min(float(target), reach_target * w_reach / w_vis)
+
+
 def select_lines(
     candidates: list[Candidate], weights: np.ndarray, visible: np.ndarray, target: float,
     join_mm: np.ndarray, transit_mm: np.ndarray, open_mm: float,

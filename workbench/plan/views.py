@@ -24,7 +24,12 @@ absorbed, coverage-driven completion.
    tilted views per round; the first round and each view's candidates are shared), then once on
    both runs' candidates together; of the runs that reach the target, the one whose kept lines
    give the shortest ordered path is kept (if none does, the one that measures most);
-   ``Completion.runs`` says which.
+   ``Completion.runs`` says which. Then the kept run's views of near axes are merged
+   (``workbench.plan.view_merge``: one view, hence fewer and longer lines, instead of several
+   a few degrees apart) and the cover runs again with their lines as more candidates, kept where
+   its path is shorter. Where the candidates cannot measure the target share of the visible area
+   at all, the cover's target is ``REACH_TARGET`` of what they can measure: else it would keep
+   every line that adds a sample, however little, each with its approach, retract and transit.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
@@ -48,19 +53,19 @@ from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import ndimage
 
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim
+from workbench.plan import cover, trim, view_merge
 from workbench.plan.faceviews import face_split_report, face_units, whole_face_labels
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
-from workbench.plan.rectangles import fit_layer, plane_basis
+from workbench.plan.rectangles import fit_layer
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
+from workbench.plan.view_layers import split_at_gaps
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
@@ -69,6 +74,9 @@ __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region
 #: Views tilted towards what is left, per completion round: one run of the cover and its rounds per
 #: count (each a different candidate pool); the run whose kept lines give the shortest path is kept.
 COMPLETION_AXES = (6, 10)
+#: Where the candidate lines cannot measure the target share of the visible area, the cover's
+#: target is this share of what they can measure (plan/cover.py ``reachable_target``).
+REACH_TARGET = 0.995
 #: Completion rounds per run.
 COMPLETION_ROUNDS = 4
 #: A third run: the cover on both runs' candidates together.
@@ -77,6 +85,10 @@ UNION_RUN = True
 TRIM_LINES = True
 #: Completion axes also as views of all they see (plan/views.py, step 4).
 WHOLE_COMPLETION_VIEWS = True
+#: Rounds of merging the kept views of near axes (plan/view_merge.py), while the path shortens.
+MERGE_ROUNDS = 2
+#: Kept views whose axes are within this share of theta_T of a cluster's first view merge with it.
+MERGE_FRACTION = 0.5
 
 
 def near_width_mm(params: ScanParams) -> float:
@@ -148,41 +160,6 @@ def group_views(
 
 
 # --------------------------------------------------------------------------------------- layers
-
-
-def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
-    """The layer's pieces in groups whose gaps on the plane are shorter than ``gap_mm``.
-
-    Pieces are rasterised by their bounding boxes on a grid of ``gap_mm / 2`` cells; groups are the
-    8-connected components (two pieces with free space of more than ``gap_mm`` between them never
-    touch neighbouring cells). One layer per group, largest first.
-    """
-    basis = plane_basis(layer.axis)
-    uv = (layer.triangles.reshape(-1, 3) @ basis.T).reshape(len(layer.triangles), 3, 2)
-    cell = max(gap_mm / 2.0, 1e-6)
-    lo = uv.min(axis=(0, 1))
-    c_lo = np.floor((uv.min(axis=1) - lo) / cell).astype(np.int64)
-    c_hi = np.floor((uv.max(axis=1) - lo) / cell).astype(np.int64)
-    shape = tuple(int(x) for x in c_hi.max(axis=0) + 1)
-    if shape[0] * shape[1] > 4_000_000 or (shape[0] <= 2 and shape[1] <= 2):
-        return [layer]
-    grid = np.zeros(shape, dtype=bool)
-    span = c_hi - c_lo
-    for di in range(int(span[:, 0].max()) + 1):
-        for dj in range(int(span[:, 1].max()) + 1):
-            ok = (span[:, 0] >= di) & (span[:, 1] >= dj)
-            grid[c_lo[ok, 0] + di, c_lo[ok, 1] + dj] = True
-    labels, count = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
-    if count <= 1:
-        return [layer]
-    group = labels[c_lo[:, 0], c_lo[:, 1]] - 1
-    out = []
-    for g in np.argsort(-np.bincount(group, minlength=count), kind="stable"):
-        sel = group == g
-        if sel.any():
-            out.append(replace(layer, triangles=np.ascontiguousarray(layer.triangles[sel]),
-                               parent=np.ascontiguousarray(layer.parent[sel])))  # fmt: skip
-    return out
 
 
 def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.ndarray, params: ScanParams) -> list[Layer]:
@@ -267,7 +244,12 @@ class _Run:
     rounds: int
     pool: tuple
     planned_mm2: float
-    reached: bool
+    need_mm2: float
+
+    @property
+    def reached(self) -> bool:
+        """The run's kept lines measure what its cover needed (``need_mm2``)."""
+        return self.planned_mm2 >= self.need_mm2 * (1.0 - 1e-9) - 1e-9
 
 
 def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
@@ -371,6 +353,7 @@ def complete(
         if pool is not None:
             lls_r, cands_r, vis, axes_r, views_r = list(pool[0]), list(pool[1]), pool[2].copy(), pool[3], pool[4]
         marked = [0]  # candidates whose samples are in ``vis`` already
+        need = [target]  # the cover's target (a share of the visible): lower where the candidates cannot reach it
 
         def select() -> list[int]:
             for c in cands_r[marked[0]:]:
@@ -381,7 +364,8 @@ def complete(
                                 if ll.count else np.zeros(3) for ll in lls_r])  # fmt: skip
             axes_l = np.array([ll.frame.layer.axis for ll in lls_r]).reshape(-1, 3)
             transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
-            return cover.select_lines(cands_r, w, vis, target, join, transit, 2.0 * params.clearance_mm)
+            need[0] = cover.reachable_target(cands_r, w, vis, target, REACH_TARGET)
+            return cover.select_lines(cands_r, w, vis, need[0], join, transit, 2.0 * params.clearance_mm)
 
         chosen = select()
         rounds = 0
@@ -436,7 +420,7 @@ def complete(
         planned = float(w[measured & vis].sum())
         return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
                     used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
-                    reached=planned >= target * float(w[vis].sum()) * (1.0 - 1e-9) - 1e-9)  # fmt: skip
+                    need_mm2=need[0] * float(w[vis].sum()))  # fmt: skip
 
     def union_pool(a: tuple, b: tuple) -> tuple:
         """The candidates of two runs' pools together (b's views after a's)."""
@@ -457,12 +441,29 @@ def complete(
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
     # Runs that reach the target first, by path length; else the most coverage (the first of equals).
-    best = min(runs, key=lambda r: (0.0, r.path_mm) if r.reached else (1.0, -r.planned_mm2))
+    def pick(rs: list[_Run]) -> _Run:
+        need_mm2 = max(r.need_mm2 for r in rs) * (1.0 - 1e-9) - 1e-9  # (one need for all: the highest)
+        return min(rs, key=lambda r: (0.0, r.path_mm) if r.planned_mm2 >= need_mm2 else (1.0, -r.planned_mm2))
+
+    best, merged = pick(runs), 0
+    for _ in range(MERGE_ROUNDS):  # kept views of near axes merged into one view each, a run on the pool with them
+        extra = view_merge.merged_views(best, params.theta_t_deg * MERGE_FRACTION, samples, w)
+        if not extra:
+            break
+        runs.append(run(0, view_merge.merged_pool(best.pool, extra, lambda axis, facets, first: _candidates(
+            view_layers(mesh, [facets], axis[None], params), first, params, caster, samples, normals, model))))
+        merged += 1
+        if pick([best, runs[-1]]) is best:
+            break
+        best = runs[-1]
+    best = pick(runs)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs)] + ["both together"][: max(len(runs) - len(COMPLETION_AXES), 0)]
+    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs) - merged]
+    names += ["both together"][: max(len(runs) - merged - len(COMPLETION_AXES), 0)]
+    names += [f"near views merged ({k + 1})" for k in range(merged)]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
                        "reached_target": [bool(r.reached) for r in runs], "kept": names[runs.index(best)]}  # fmt: skip
 

@@ -1,0 +1,47 @@
+"""Splitting a view's depth layer at long gaps on its plane (beyond the article; the ``views``
+planner, step 3: :func:`~workbench.plan.views.split_gap_mm` says which gaps are long)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy import ndimage
+
+from workbench.plan.layers import Layer
+from workbench.plan.rectangles import plane_basis
+
+
+def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
+    """The layer's pieces in groups whose gaps on the plane are shorter than ``gap_mm``.
+
+    Pieces are rasterised by their bounding boxes on a grid of ``gap_mm / 2`` cells; groups are the
+    8-connected components (two pieces with free space of more than ``gap_mm`` between them never
+    touch neighbouring cells). One layer per group, largest first.
+    """
+    basis = plane_basis(layer.axis)
+    uv = (layer.triangles.reshape(-1, 3) @ basis.T).reshape(len(layer.triangles), 3, 2)
+    cell = max(gap_mm / 2.0, 1e-6)
+    lo = uv.min(axis=(0, 1))
+    c_lo = np.floor((uv.min(axis=1) - lo) / cell).astype(np.int64)
+    c_hi = np.floor((uv.max(axis=1) - lo) / cell).astype(np.int64)
+    shape = tuple(int(x) for x in c_hi.max(axis=0) + 1)
+    if shape[0] * shape[1] > 4_000_000 or (shape[0] <= 2 and shape[1] <= 2):
+        return [layer]
+    grid = np.zeros(shape, dtype=bool)
+    span = c_hi - c_lo
+    for di in range(int(span[:, 0].max()) + 1):
+        for dj in range(int(span[:, 1].max()) + 1):
+            ok = (span[:, 0] >= di) & (span[:, 1] >= dj)
+            grid[c_lo[ok, 0] + di, c_lo[ok, 1] + dj] = True
+    labels, count = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    if count <= 1:
+        return [layer]
+    group = labels[c_lo[:, 0], c_lo[:, 1]] - 1
+    out = []
+    for g in np.argsort(-np.bincount(group, minlength=count), kind="stable"):
+        sel = group == g
+        if sel.any():
+            out.append(replace(layer, triangles=np.ascontiguousarray(layer.triangles[sel]),
+                               parent=np.ascontiguousarray(layer.parent[sel])))  # fmt: skip
+    return out
