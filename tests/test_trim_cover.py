@@ -89,6 +89,41 @@ def test_cover_closes_a_layer_when_that_is_cheaper(monkeypatch):
     assert sorted(select_lines(*args)) == [0, 3]
 
 
+def test_reachable_target_only_lower_where_the_target_is_out_of_reach():
+    # 10 visible samples of 1 mm^2; the candidates measure 0-8 (90 %): a target of 99 % is out of
+    # reach, so the cover aims at 99.5 % of the 90 % they can measure; 80 % is within reach.
+    cands = _cands([set(range(5)), set(range(4, 9))], [0, 1], [1, 1])
+    w, vis = np.ones(10), np.ones(10, bool)
+    assert cover.reachable_target(cands, w, vis, 0.99, 0.995) == pytest.approx(0.995 * 0.9)
+    assert cover.reachable_target(cands, w, vis, 0.8, 0.995) == 0.8
+    chosen = select_lines(cands, w, vis, cover.reachable_target(cands, w, vis, 0.99, 0.995), np.zeros(2),
+                          np.zeros((2, 2)), 0.0)  # fmt: skip
+    assert sorted(chosen) == [0, 1]  # both lines: what they can measure, to the reach target
+
+
+def test_near_views_merge_into_one():
+    """Three kept views: two 5 deg apart (one cluster at 15 deg: their area-weighted mean axis and
+    the facets both measure), one at 90 deg (alone: no merged view)."""
+    from types import SimpleNamespace
+
+    from workbench.plan import view_merge
+
+    def layer_of(view):
+        return SimpleNamespace(frame=SimpleNamespace(layer=SimpleNamespace(region=view)))
+
+    tilt = np.radians(5.0)
+    axes = np.array([[0.0, 0.0, 1.0], [np.sin(tilt), 0.0, np.cos(tilt)], [1.0, 0.0, 0.0]])
+    cands = _cands([{0, 1, 2}, {3}, {4, 5}], [0, 1, 2], [1, 1, 1])
+    run = SimpleNamespace(chosen=[0, 1, 2], cands=cands, lls=[layer_of(0), layer_of(1), layer_of(2)], axes=axes)
+    samples = SimpleNamespace(facet=np.array([10, 10, 11, 12, 13, 13]))
+    out = view_merge.merged_views(run, 15.0, samples, np.ones(6))
+    assert len(out) == 1
+    axis, facets = out[0]
+    assert np.allclose(axis, (3 * axes[0] + axes[1]) / np.linalg.norm(3 * axes[0] + axes[1]))
+    assert facets.tolist() == [10, 11, 12]
+    assert view_merge.merged_views(run, 4.0, samples, np.ones(6)) == []
+
+
 @pytest.fixture(scope="module")
 def channel():
     from workbench.machined import u_channel

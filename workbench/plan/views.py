@@ -246,11 +246,6 @@ class _Run:
     planned_mm2: float
     need_mm2: float
 
-    @property
-    def reached(self) -> bool:
-        """The run's kept lines measure what its cover needed (``need_mm2``)."""
-        return self.planned_mm2 >= self.need_mm2 * (1.0 - 1e-9) - 1e-9
-
 
 def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
     """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
@@ -441,9 +436,14 @@ def complete(
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
     # Runs that reach the target first, by path length; else the most coverage (the first of equals).
+    def reaching(rs: list[_Run]) -> list[bool]:
+        """Whether each run measures the runs' need (one for all: the highest)."""
+        need_mm2 = max(r.need_mm2 for r in rs) * (1.0 - 1e-9) - 1e-9
+        return [r.planned_mm2 >= need_mm2 for r in rs]
+
     def pick(rs: list[_Run]) -> _Run:
-        need_mm2 = max(r.need_mm2 for r in rs) * (1.0 - 1e-9) - 1e-9  # (one need for all: the highest)
-        return min(rs, key=lambda r: (0.0, r.path_mm) if r.planned_mm2 >= need_mm2 else (1.0, -r.planned_mm2))
+        ok = reaching(rs)
+        return min(rs, key=lambda r: (0.0, r.path_mm) if ok[rs.index(r)] else (1.0, -r.planned_mm2))
 
     best, merged = pick(runs), 0
     for _ in range(MERGE_ROUNDS):  # kept views of near axes merged into one view each, a run on the pool with them
@@ -465,7 +465,7 @@ def complete(
     names += ["both together"][: max(len(runs) - merged - len(COMPLETION_AXES), 0)]
     names += [f"near views merged ({k + 1})" for k in range(merged)]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
-                       "reached_target": [bool(r.reached) for r in runs], "kept": names[runs.index(best)]}  # fmt: skip
+                       "reached_target": reaching(runs), "kept": names[runs.index(best)]}  # fmt: skip
 
     # Facet labels: the region whose kept lines measure most of the facet.
     R = len(used_views)
@@ -490,7 +490,7 @@ def complete(
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
-        runs=completion_runs,
+        runs=completion_runs, cover_target=max(r.need_mm2 for r in runs) / max(float(w[visible].sum()), 1e-12),
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 

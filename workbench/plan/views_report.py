@@ -38,7 +38,9 @@ class Completion:
     feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
     faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
     open a view) and the faces split between views (``split_faces``, ``must_split``); runs: the
-    completion runs (tilted views per round, the path length of each, the one kept).
+    completion runs (tilted views per round, the path length of each, the one kept); cover_target:
+    the share of the visible area the cover aimed at (``target``, or less where the candidate lines
+    cannot measure that much: ``views.REACH_TARGET`` of what they can; None: ``target``).
     """
 
     scannable_area_mm2: float
@@ -55,6 +57,7 @@ class Completion:
     timings_ms: dict
     faces: dict = field(default_factory=dict)
     runs: dict = field(default_factory=dict)
+    cover_target: float | None = None
 
     def as_dict(self, feature_limit: int = 200) -> dict:
         """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
@@ -68,6 +71,7 @@ class Completion:
             "planned_area_mm2": round(self.planned_area_mm2, 2),
             "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
             "target_of_visible": self.target,
+            "cover_target_of_visible": round(self.target if self.cover_target is None else self.cover_target, 6),
             "candidate_lines": self.candidate_lines,
             "kept_lines": self.kept_lines,
             "small_region_mm2": round(self.small_region_mm2, 2),
