@@ -5,8 +5,11 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from workbench.bench.common import fitted_exponent
-from workbench.bench.report import run_bench
+from workbench.bench.report import CLOSING_LOAD, run_bench, splice_sections
+from workbench.errors import ParameterError
 
 
 def _tables(text: str) -> list[list[list[str]]]:
@@ -55,3 +58,25 @@ def test_quick_bench_report(tmp_path: Path) -> None:
     exponent = float(re.search(r"Fitted exponent.*\*\*([-0-9.]+)\*\*", text).group(1))
     assert 0.3 < exponent < 2.5
     assert "cores" in text and "Python" in text
+
+
+def test_only_replaces_its_sections_and_keeps_the_rest() -> None:
+    old = "\n".join([
+        "# Benchmarks", "", "intro",
+        "## Planning the benchmark parts (defaults: w 100)", "", "old planning", "",
+        "## Simulated scanning (embree; one core)", "", "old sim", "",
+        f"{CLOSING_LOAD} 0.50.", "",
+    ])
+    new = ["## Planning the benchmark parts (defaults: w 120)", "", "new planning", "",
+           "## Layer ordering", "", "new ordering", ""]
+    text = splice_sections(old, new, "*re-run*")
+    assert "old planning" not in text and "new planning" in text and "w 120" in text
+    assert "old sim" in text and "new ordering" in text
+    assert text.index("new planning") < text.index("old sim") < text.index("new ordering")
+    assert text.count("*re-run*") == 2
+    assert text.rstrip().splitlines()[-1] == f"{CLOSING_LOAD} 0.50."
+
+
+def test_only_names_the_sections_it_knows(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="no bench section nosuch: choose from planning"):
+        run_bench(quick=True, out=tmp_path / "benchmarks.md", only=("nosuch",))

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from workbench.bench import SECTIONS as BENCH_SECTIONS
 from workbench.catalog import DEFAULT_PART, resolve_part
 from workbench.errors import (
     EXIT_BAD_INPUT,
@@ -281,7 +282,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     out_dir = bench_out_dir(args)
     with terminal_progress() as progress:
         run_bench(quick=args.quick, out=out_dir / "benchmarks.md", real_meshes=real_meshes_dir(args.real_meshes),
-                  progress=progress)
+                  progress=progress, only=tuple(n.strip() for n in args.only.split(",") if n.strip()))
     return EXIT_OK
 
 
@@ -347,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--real-meshes", default=None, metavar="DIR",
                    help="folder of real meshes to plan too (default $WORKBENCH_REAL_MESHES, else shared/parts-real "
                    "beside the checkout if it exists)")  # fmt: skip
+    b.add_argument("--only", default="", metavar="SECTION,...",
+                   help="run only these sections and replace them in the report already there (sections: "
+                   f"{', '.join(BENCH_SECTIONS)})")  # fmt: skip
     b.set_defaults(func=cmd_bench)
 
     add_sim_commands(sub)

@@ -15,3 +15,7 @@
 May import every package below it (catalog, plan, robot, export, sim, and ui for the browser
 latency); only the CLI imports it. Nothing heavy is imported here.
 """
+
+#: The report's sections in order: ``workbench bench --only NAME,...`` runs some of them.
+SECTIONS = ("planning", "robot", "ik", "safety", "browser", "simulator", "step", "methods", "machined",
+            "placement", "ordering", "real", "scaling")

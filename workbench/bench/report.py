@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import os
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 
+from workbench.bench import SECTIONS
 from workbench.bench.common import (
     REAL_PART_SIZE_MM,
     fitted_exponent,
@@ -23,6 +25,7 @@ from workbench.bench.methods import method_scaling, methods_section, plot_scalin
 from workbench.bench.planning import plan_figures, real_parts, scaling
 from workbench.bench.simulator import bench_handeye, bench_handeye_lines, bench_sim, bench_sim_lines
 from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
+from workbench.errors import ParameterError
 from workbench.params import ScanParams
 from workbench.part import Part
 from workbench.progress import Progress, no_progress
@@ -339,88 +342,161 @@ def real_meshes_section(rows: list[tuple[str, dict | str]], folder: str) -> list
     return lines
 
 
-def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None,
-              progress: Progress = no_progress) -> str:
-    """Run the benchmark, write the markdown report to ``out`` and return it.
-
-    ``real_meshes``: a folder of real meshes to plan too (``--real-meshes``; skipped in quick mode);
-    ``progress(fraction, label)`` hears each section start (:mod:`workbench.progress`).
-    """
+def _section_runners(quick: bool, out: Path, real_meshes: Path | None) -> dict[str, Callable[[], list[str]]]:
+    """Each section's name to a function that runs it and returns its markdown lines."""
     from workbench.catalog import resolve_part
 
     repeats = 3 if quick else 9
+    real_loaded: list = []
+
+    def real_parts_loaded() -> tuple:
+        if not real_loaded:
+            real_loaded.append(load_real_parts(real_meshes))
+        return real_loaded[0]
+
+    def simulator() -> list[str]:
+        return bench_sim_lines(bench_sim(quick=quick)) + bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
+
+    def step() -> list[str]:
+        from workbench.bench.step import step_section
+
+        return step_section(quick)
+
+    def placement() -> list[str]:
+        from workbench.bench.placement import placement_section
+
+        return placement_section(quick)
+
+    def ordering() -> list[str]:
+        from workbench.bench.ordering import ordering_section
+
+        return ["", *ordering_section(quick)]
+
+    def real() -> list[str]:
+        loaded, notes = real_parts_loaded()
+        rows = [] if quick else real_parts(loaded, notes, 5)
+        return real_meshes_section(rows, f"{real_meshes.parent.name}/{real_meshes.name}") if rows else []
+
+    def scaling_lines() -> list[str]:
+        targets = [10_000, 100_000] if quick else [10_000, 100_000, 300_000, 1_000_000]
+        rows = scaling(targets, 1 if quick else 3)
+        lines = scaling_section(rows)
+        scaling_rows = [{**r, "method": "article"} for r in rows]
+        if not quick:
+            others = method_scaling([10_000, 30_000, 100_000], methods=("kmeans", "box"))
+            scaling_rows += others
+            lines += [
+                "The baselines on the same patch (in one process, one run each):",
+                "",
+                "| method | facets | plan ms |",
+                "|---|---|---|",
+                *(f"| {r['method']} | {r['facets']:,} | {_fmt(r['plan_ms'])} |" for r in others),
+                "",
+            ]
+        return lines + [f"![scaling]({plot_scaling(scaling_rows, out.parent).name})", ""]
+
+    return {
+        "planning": lambda: planning_section({name: resolve_part(name) for name in BENCH_PARTS}, repeats),
+        "robot": lambda: robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS),
+        "ik": lambda: ik_section(quick),
+        "safety": lambda: safety_section(quick, real_meshes),
+        "browser": lambda: ui_section(("rotary",), 3, robot=False) if quick else ui_section(BENCH_PARTS, 20),
+        "simulator": simulator,
+        "step": step,
+        "methods": lambda: methods_section(quick, out.parent, real_parts_loaded()),
+        "machined": lambda: machined_section(quick, real_meshes),
+        "placement": placement,
+        "ordering": ordering,
+        "real": real,
+        "scaling": scaling_lines,
+    }
+
+
+#: The report's last line starts so (the load average when the full run ended).
+CLOSING_LOAD = "1-min load average at the end of the run:"
+
+
+def _blocks(text: str) -> list[list[str]]:
+    """``text`` cut before each ``## `` heading: the preamble first, then one block per heading."""
+    blocks: list[list[str]] = [[]]
+    for line in text.splitlines():
+        if line.startswith("## "):
+            blocks.append([])
+        blocks[-1].append(line)
+    return blocks
+
+
+def _heading_key(line: str) -> str:
+    """A heading without its parenthesised parameters: how a re-run section finds its old block."""
+    return line.split(" (")[0].strip()
+
+
+def splice_sections(old_text: str, new_lines: list[str], note: str) -> str:
+    """``old_text`` (a report) with the blocks whose headings ``new_lines`` holds replaced by the new
+    blocks (matched by heading without its parameters), each new block headed by ``note``; a new block
+    without an old one is appended, the closing load line stays last."""
+    closing = [line for line in old_text.splitlines() if line.startswith(CLOSING_LOAD)]
+    old = _blocks("\n".join(line for line in old_text.splitlines() if not line.startswith(CLOSING_LOAD)))
+    new = _blocks("\n".join(new_lines))[1:]
+    by_key = {_heading_key(b[0]): b for b in new}
+    out: list[list[str]] = [old[0]]
+    used: set[str] = set()
+    for block in old[1:]:
+        key = _heading_key(block[0])
+        if key in by_key and key not in used:
+            fresh = by_key[key]
+            out.append([fresh[0], "", note, *fresh[1:]])
+            used.add(key)
+        else:
+            out.append(block)
+    for key, block in by_key.items():
+        if key not in used:
+            out.append([block[0], "", note, *block[1:]])
+    return "\n".join([*("\n".join(b) for b in out), *closing, ""])
+
+
+def run_bench(quick: bool = False, out: Path = Path("docs/benchmarks.md"), real_meshes: Path | None = None,
+              progress: Progress = no_progress, only: tuple[str, ...] = ()) -> str:
+    """Run the benchmark, write the markdown report to ``out`` and return it.
+
+    ``real_meshes``: a folder of real meshes to plan too (``--real-meshes``; skipped in quick mode);
+    ``progress(fraction, label)`` hears each section start (:mod:`workbench.progress`). ``only``: run
+    these sections (names in :data:`SECTIONS`) and replace them in the report already at ``out``
+    (a report of only these when there is none).
+    """
+    unknown = sorted(set(only) - set(SECTIONS))
+    if unknown:
+        raise ParameterError(f"no bench section {', '.join(unknown)}: choose from {', '.join(SECTIONS)}")
+    runners = _section_runners(quick, out, real_meshes)
+    names = [name for name in SECTIONS if not only or name in only]
     info = machine_info()
-    lines = [
-        "# Benchmarks",
-        "",
-        f"Generated by `workbench bench{' --quick' if quick else ''}` on {info['date']}: {info['cores']} cores, "
-        f"Python {info['python']}, {info['platform']}.",
-        f"Packages: {info['packages']}.",
-        "",
-        f"Every time is the median of {repeats} runs with an empty cache unless it says otherwise; "
-        "the machine is shared, so compare figures within one report. How idle it was: the 1-min load "
-        f"average {os.getloadavg()[0]:.2f} at the start (the end's is the report's last line).",
-        "",
-        *(["**Quick run** (`--quick`, for CI): the robot and browser figures on the rotary part only, the baselines "
-           "without robot and simulator, no real meshes, scaling to 100k facets. `workbench bench` runs it all.", ""]
-          if quick else []),
-    ]
-    progress(0.0, "bench: planning the benchmark parts")
-    lines += planning_section({name: resolve_part(name) for name in BENCH_PARTS}, repeats)
-
-    progress(0.15, "bench: robot stages")
-    lines += robot_section(repeats=1 if quick else 3, parts=("rotary",) if quick else BENCH_PARTS)
-    lines += ik_section(quick)
-    lines += safety_section(quick, real_meshes)
-    if quick:
-        lines += ui_section(("rotary",), 3, robot=False)
+    load_start = os.getloadavg()[0]
+    body: list[str] = []
+    for k, name in enumerate(names):
+        progress(k / len(names), f"bench: {name}")
+        body += runners[name]()
+    load_end = os.getloadavg()[0]
+    if only and out.exists():
+        note = (f"*This section re-run alone (`workbench bench --only {','.join(names)}`) on {info['date']}; "
+                f"1-min load average {load_start:.2f} at its start, {load_end:.2f} at its end.*")
+        text = splice_sections(out.read_text(), body, note)
     else:
-        lines += ui_section(BENCH_PARTS, 20)
-
-    progress(0.5, "bench: simulator")
-    lines += bench_sim_lines(bench_sim(quick=quick))
-    lines += bench_handeye_lines(bench_handeye(seeds=5 if quick else 50))
-
-    from workbench.bench.step import step_section
-
-    lines += step_section(quick)
-
-    real_parts_loaded, real_notes = load_real_parts(real_meshes)
-    progress(0.7, "bench: planners compared")
-    lines += methods_section(quick, out.parent, real_parts_loaded)
-    lines += machined_section(quick, real_meshes)
-
-    from workbench.bench.placement import placement_section
-
-    progress(0.75, "bench: automatic placement")
-    lines += placement_section(quick)
-
-    from workbench.bench.ordering import ordering_section
-
-    lines += ["", *ordering_section(quick)]
-
-    real = [] if quick else real_parts(real_parts_loaded, real_notes, 5)
-    if real:
-        lines += real_meshes_section(real, f"{real_meshes.parent.name}/{real_meshes.name}")
-
-    targets = [10_000, 100_000] if quick else [10_000, 100_000, 300_000, 1_000_000]
-    rows = scaling(targets, 1 if quick else 3)
-    lines += scaling_section(rows)
-    scaling_rows = [{**r, "method": "article"} for r in rows]
-    if not quick:
-        others = method_scaling([10_000, 30_000, 100_000], methods=("kmeans", "box"))
-        scaling_rows += others
-        lines += [
-            "The baselines on the same patch (in one process, one run each):",
+        head = [
+            "# Benchmarks",
             "",
-            "| method | facets | plan ms |",
-            "|---|---|---|",
-            *(f"| {r['method']} | {r['facets']:,} | {_fmt(r['plan_ms'])} |" for r in others),
+            f"Generated by `workbench bench{' --quick' if quick else ''}` on {info['date']}: {info['cores']} cores, "
+            f"Python {info['python']}, {info['platform']}.",
+            f"Packages: {info['packages']}.",
             "",
+            f"Every time is the median of {3 if quick else 9} runs with an empty cache unless it says otherwise; "
+            "the machine is shared, so compare figures within one report. How idle it was: the 1-min load "
+            f"average {load_start:.2f} at the start (the end's is the report's last line).",
+            "",
+            *(["**Quick run** (`--quick`, for CI): the robot and browser figures on the rotary part only, the "
+               "baselines without robot and simulator, no real meshes, scaling to 100k facets. `workbench bench` "
+               "runs it all.", ""] if quick else []),
         ]
-    lines += [f"![scaling]({plot_scaling(scaling_rows, out.parent).name})", ""]
-    lines += [f"1-min load average at the end of the run: {os.getloadavg()[0]:.2f}.", ""]
-    text = "\n".join(lines)
+        text = "\n".join([*head, *body, f"{CLOSING_LOAD} {load_end:.2f}.", ""])
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     print(text)
