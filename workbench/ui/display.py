@@ -105,7 +105,7 @@ class Display:
             self.publish_times[gen] = done
             if len(self.publish_times) > RECORDS_KEPT:
                 self.publish_times.pop(next(iter(self.publish_times)))
-        self.waves.submit_robot(self._robot_job())
+        self.waves.submit_robot(*self._robot_job())
         self.presenter.render_status()
 
     def after_refusal(self) -> None:
@@ -113,7 +113,7 @@ class Display:
         with self.state.lock:
             missing = self.robot_enabled and self.state.plan is not None and self.state.current_robot_result() is None
         if missing and not self.waves.robot_worker.busy():
-            self.waves.submit_robot(self._robot_job())
+            self.waves.submit_robot(*self._robot_job())
         self.presenter.render_status()
         self.presenter.render_accept()
 
@@ -163,13 +163,18 @@ class Display:
             self.presenter.render_status()
             self.server.flush()
 
-    def _robot_job(self) -> str:
-        """The robot-wave job of the plan shown: a new part is placed automatically (again on a
-        newer plan, until a search delivers or the user places the part), else the robot stages."""
+    def _robot_job(self) -> tuple[str, np.ndarray | None]:
+        """The robot-wave job of the plan shown and its search's start: a new part is placed
+        automatically (again on a newer plan, until a search delivers or the user places the part);
+        a part the automatic placement placed is placed again on each newer plan, from the same start
+        (the command line's placement and set-ups for the new lines; a part it placed before a new one
+        came: the new one from that start too); a part the user placed gets the robot stages."""
         with self.state.lock:
             state = self.state
-            return PLACE_NEW_PART if state.place_pending and state.plan is not None and \
-                state.plan.part is state.part else STAGES
+            auto = state.auto_placed
+            if state.place_pending and state.plan is not None and state.plan.part is state.part:
+                return PLACE_NEW_PART, None if auto is None else auto[1]
+            return (STAGES, None) if auto is None else auto
 
     def place_automatically(self, client: viser.ClientHandle | None = None) -> bool:
         """The "Place automatically" button: queue the placement search (:data:`PLACE_SEARCH`) of
@@ -187,13 +192,19 @@ class Display:
         """The placement search's progress (``fraction`` < 0: it stopped) in the Placement folder."""
         with self.state.lock:
             self.state.placement_progress = None if fraction < 0 else (fraction, text)
+            if fraction < 0:  # the status line's progress too (the search is the robot wave's job)
+                self.state.progress.pop("robot", None)
+            else:
+                self.state.progress["robot"] = (float(np.clip(fraction, 0.0, 1.0)), text)
         bar = self.controls.place_progress
         if fraction < 0:
             bar.visible = False
+            self.presenter.render_status()
             return
         bar.value = float(np.clip(100.0 * fraction, 0.0, 100.0))
         bar.visible = True
         self.controls.place_status.content = f"*{text}*"
+        self.presenter.render_status()
 
     def show_placement(self, req: RobotRequest, result: Any, error: str | None, elapsed_s: float) -> None:
         """The automatic placement's result: move the part there with its robot program (no second
@@ -204,6 +215,7 @@ class Display:
         with scene.lock:
             with state.lock:
                 state.placement_progress = None
+                state.progress.pop("robot", None)
                 if gen != state.plan_generation or pgen != state.placement_generation:
                     return
                 state.place_pending = False
@@ -218,6 +230,7 @@ class Display:
                         state.placement_generation += 1
                     state.clear_acceptance()
                     state.placement_search, state.placement_search_generation = result, state.placement_generation
+                    state.auto_placed = (req.job, req.placement.T_base_part if req.start is None else req.start)
                     state.robot_result = RobotResult(gen, state.placement_generation, placement, result.program,
                                                      None, elapsed_s, tuple(result.setups))  # fmt: skip
                 state.shown_setup = 0
@@ -298,6 +311,7 @@ class Display:
                 if placement == state.placement:
                     return
                 state.place_pending = False  # a placement given by the user is kept
+                state.auto_placed = None
                 state.placement = placement
                 state.placement_generation += 1
                 state.clear_acceptance()

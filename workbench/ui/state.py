@@ -55,6 +55,8 @@ class RobotRequest:
     placement: Placement
     submitted: float  # perf_counter()
     job: str = STAGES
+    #: a placement search's start (4, 4 mm: candidate 0, its height and tilt kept); None: ``placement``
+    start: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +143,10 @@ class AppState:
         #: the last automatic placement (a PlacementResult) and the placement generation it made
         self.placement_search: Any | None = None
         self.placement_search_generation = -1
+        #: (job, start T_base_part (4, 4) mm) of the automatic placement that placed the part shown, run
+        #: again on each newer plan (the command line's placement for the new lines); None once the user
+        #: places the part (a user placement is kept)
+        self.auto_placed: tuple[str, np.ndarray] | None = None
         #: the running placement search: (fraction 0..1, what it does), None when none runs
         self.placement_progress: tuple[float, str] | None = None
         #: the faces clicked to skip or choose regions (input facet indices of ``part``)

@@ -108,9 +108,10 @@ class Waves:
         """Queue a re-plan (the latest request wins); returns its generation."""
         return self.plan_worker.submit(request)
 
-    def submit_robot(self, job: str = STAGES) -> None:
+    def submit_robot(self, job: str = STAGES, start: np.ndarray | None = None) -> None:
         """Queue a robot-wave ``job`` (default: the robot stages) of the state's plan at its placement
-        (nothing without robot or plan). A placement search needs the default robot stage (not a
+        (nothing without robot or plan); a placement search starts from ``start`` (4, 4 mm; default:
+        the placement shown). A placement search needs the default robot stage (not a
         ``robot_stage`` hook) and a placement callback; otherwise the robot stages run."""
         if not self.robot_enabled:
             return
@@ -122,7 +123,8 @@ class Waves:
             if plan is None:
                 return
             request = RobotRequest(
-                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job
+                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job,
+                None if start is None else np.array(start, dtype=float),
             )
         self.robot_worker.submit(request)
 
@@ -229,7 +231,8 @@ class Waves:
         settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
         try:
             result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
-                                start=req.placement.T_base_part, progress=self._on_place_progress,
+                                start=req.placement.T_base_part if req.start is None else req.start,
+                                progress=self._on_place_progress,
                                 cancelled=cancelled)  # fmt: skip
         except RobotCancelled:
             self._on_place_progress(-1.0, "")
