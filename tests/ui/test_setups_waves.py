@@ -9,6 +9,7 @@ import numpy as np
 from ui_support import far_cell, plate_stl
 
 from workbench.robot.placement import place_part
+from workbench.robot.setups import SetUp
 
 
 def _setups_key(setups) -> list[tuple]:
@@ -63,3 +64,66 @@ def test_a_replan_search_is_cancelled_by_a_newer_plan(make_app, tmp_path):
     assert app.robot_result.plan_generation == app.plan_generation
     assert app.program.counts["lines_exported"] == app.program.counts["lines"]
 
+
+
+def _two_setups(app):
+    """The plan shown's lines in two set-ups: the first half at the placement shown, the rest with the
+    part 40 mm further along x (the robot stages on only those lines at each)."""
+    from workbench.robot.cell import load_cell
+    from workbench.robot.program import run_robot_stages
+    from workbench.robot.setups import exported_lines
+
+    cell = load_cell()
+    keys = sorted(exported_lines(app.program))
+    assert len(keys) >= 2
+    T1 = app.placement.T_base_part
+    T2 = T1.copy()
+    T2[0, 3] += 40.0
+    out = []
+    for number, (T, lines) in enumerate(((T1, keys[: len(keys) // 2]), (T2, keys[len(keys) // 2:])), start=1):
+        program = run_robot_stages(app.plan, cell, T_base_part=T, only_lines=frozenset(lines))
+        assert exported_lines(program) == set(lines)
+        out.append(SetUp(number, program, f"set-up at x {T[0, 3]:.0f}", "test"))
+    return tuple(out)
+
+
+def test_simulation_covers_every_set_up_together(make_app, tmp_path):
+    """Simulate scan with two set-ups: the coverage is that of both set-ups' profiles together
+    (sim/setups.py, as `workbench simulate`), each set-up's own coverage is listed, and the cloud
+    drawn is the set-up shown's, on the part at its placement."""
+    import dataclasses
+
+    from workbench.sim.coverage import measure_coverage
+    from workbench.sim.scanner import LineScanner, RayCaster, simulate_program
+    from workbench.sim.setups import simulate_setups
+
+    plate = tmp_path / "plate.stl"
+    plate.write_bytes(plate_stl(length=240.0, width=120.0))
+    app = make_app(str(plate))
+    app.controls.step.value = 8.0
+    assert app.wait_idle(120) and app.program is not None
+    setups = _two_setups(app)
+    with app.state.lock:  # the robot result as the automatic placement delivers one in two set-ups
+        r = app.state.robot_result
+        app.state.robot_result = dataclasses.replace(r, program=setups[0].program, setups=setups)
+    app.display.offer_setups()
+    assert app.controls.place_setup.visible
+    assert app.simulate() and app.wait_idle(120)
+    sim = app.sim_result
+    caster, scanner = RayCaster.of(app.plan.mesh), LineScanner.from_params(app.plan.params)
+    scan = simulate_program(setups[0].program, caster, scanner)
+    alone = measure_coverage(app.plan, scan, setups[0].program, caster=caster)
+    union, rows = simulate_setups(app.plan, setups, scan, alone, caster, scanner)
+    assert sim.coverage.overall == union.overall and sim.coverage.overall > alone.overall
+    assert [u["coverage"] for u in sim.setup_rows] == [u["coverage"] for u in rows]
+    assert sim.profiles == sum(u["profiles"] for u in rows)
+    assert "all 2 set-ups together" in app.controls.sim_info.content
+    assert "all 2 set-ups together" in app.controls.summary.content
+    for k, u in enumerate(setups):  # the cloud drawn is the shown set-up's, on the part where it is
+        assert app.show_setup(k + 1)
+        shown = app.sim_result
+        assert shown is not None and shown.setup == k and shown.coverage is sim.coverage and shown.cloud is not None
+        local = (np.linalg.inv(u.T_base_part) @ np.c_[shown.cloud, np.ones(len(shown.cloud))].T).T[:, :3]
+        lo, hi = app.part.vertices.min(axis=0) - 2.0, app.part.vertices.max(axis=0) + 2.0
+        assert np.mean(np.all((local >= lo) & (local <= hi), axis=1)) > 0.99
+        assert np.array_equal(app._handles["/cloud"].points, shown.cloud)

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from workbench.progress import Progress, no_progress
 from workbench.sim.coverage import Coverage, measure_coverage
 from workbench.sim.scanner import RayCaster, ScanResult
 
@@ -44,17 +45,30 @@ def union_coverage(plan, scans: Sequence[ScanResult], programs: Sequence, caster
     return measure_coverage(plan, scan, joined, caster=caster, seed=seed)
 
 
-def simulate_setups(plan, setups: Sequence, first_scan: ScanResult, first_cov: Coverage, caster: RayCaster,
-                    scanner, seed: int = 0) -> tuple[Coverage, list[dict]]:  # fmt: skip
-    """Every set-up's scan at its placement (set-up 1's ``first_scan`` and ``first_cov`` already
-    made): the union coverage and simulation.json's ``setups`` (per set-up: number, label, lines,
-    profiles, its own coverage fraction)."""
+def setup_scans(setups: Sequence, first_scan: ScanResult, caster: RayCaster, scanner, seed: int = 0,
+                progress: Progress = no_progress) -> list[ScanResult]:  # fmt: skip
+    """Every set-up's scan at its placement, set-up 1's ``first_scan`` already made (part frame);
+    ``progress(fraction, label)`` hears each further set-up's profiles."""
     from workbench.sim.scanner import simulate_program
 
-    scans, covs = [first_scan], [first_cov]
-    for u in setups[1:]:
-        scans.append(simulate_program(u.program, caster, scanner, seed=seed))
-        covs.append(measure_coverage(plan, scans[-1], u.program, caster=caster, seed=seed))
+    scans = [first_scan]
+    for k, u in enumerate(setups[1:], start=1):
+        def part(f: float, _text: str, k: int = k, label: str = f"simulating set-up {u.number} of {len(setups)}") -> None:
+            progress((k - 1 + float(f)) / max(len(setups) - 1, 1), label)
+
+        scans.append(simulate_program(u.program, caster, scanner, seed=seed, progress=part))
+    return scans
+
+
+def simulate_setups(plan, setups: Sequence, first_scan: ScanResult, first_cov: Coverage, caster: RayCaster,
+                    scanner, seed: int = 0, scans: Sequence[ScanResult] | None = None) -> tuple[Coverage, list[dict]]:  # fmt: skip
+    """Every set-up's scan at its placement (set-up 1's ``first_scan`` and ``first_cov`` already
+    made; ``scans``: every set-up's, when already made by :func:`setup_scans`): the union coverage
+    and simulation.json's ``setups`` (per set-up: number, label, lines, profiles, its own coverage
+    fraction)."""
+    scans = list(scans) if scans is not None else setup_scans(setups, first_scan, caster, scanner, seed=seed)
+    covs = [first_cov] + [measure_coverage(plan, s, u.program, caster=caster, seed=seed)
+                          for u, s in zip(setups[1:], scans[1:], strict=True)]  # fmt: skip
     union = union_coverage(plan, scans, [u.program for u in setups], caster, seed=seed)
     rows = [{"number": u.number, "label": u.label, "lines_count": len(u.lines), "profiles": s.profiles,
              "coverage": round(c.overall, 6), "T_base_part": np.round(u.T_base_part, 6).tolist()}

@@ -239,14 +239,15 @@ class WorkbenchApp:
         return self.animator.timeline
 
     def simulate(self, client: viser.ClientHandle | None = None) -> bool:
-        """Simulate the scan of the plan shown with its robot program (off the callback thread):
-        coverage colours on the part, the coverage in the summary, the simulated cloud. False (and
-        a notification) when there is nothing to simulate yet."""
+        """Simulate the scan of the plan shown with its robot program (off the callback thread), every
+        set-up at its placement: coverage colours on the part and the coverage in the summary (of all
+        set-ups together, as ``workbench simulate``), the simulated cloud of the set-up shown. False
+        (and a notification) when there is nothing to simulate yet."""
         state = self.state
         with state.lock:
             plan = state.plan
             current = self.waves.shown_is_current()
-            result, setup = state.shown_robot_result(), state.setup_index()  # the set-up shown's program
+            result, setup = state.current_robot_result(), state.setup_index()  # every set-up; the one shown's cloud
             gen, pgen = state.plan_generation, state.placement_generation
         why = None
         if plan is None or not current:
@@ -262,7 +263,8 @@ class WorkbenchApp:
             return False
         with state.lock:
             state.sim_running = True
-            self.waves.submit_sim(SimRequest(gen, plan, pgen, result.program, time.perf_counter(), setup))
+            setups = state.current_setups()
+            self.waves.submit_sim(SimRequest(gen, plan, pgen, result.program, time.perf_counter(), setup, setups))
         self.presenter.render_sim_info()
         self.presenter.render_status()
         return True

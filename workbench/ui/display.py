@@ -288,8 +288,7 @@ class Display:
                 plan, shown = state.plan, state.shown_robot_result()
             with self.server.atomic():
                 scene.move_part_node()
-                scene.clear_sim()  # the simulated scan is one set-up's
-                scene.draw_mesh(plan, self.controls.colour_by(), None)
+                scene.draw_sim_result(plan)  # the coverage of every set-up, the cloud of the one shown
                 if shown.program is not None:
                     scene.draw_problems(plan, shown.program)
                     self.animator.set_robot_program(plan, shown.program)

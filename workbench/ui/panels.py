@@ -157,7 +157,8 @@ def summary_text(
             problems.append(f"... and {len(prog.unreachable) - SUMMARY_PROBLEMS} more (Robot folder, plan.json)")
         warnings += list(prog.warnings)
     if sim is not None and sim.coverage is not None:
-        rows.append(("coverage", f"{100.0 * sim.coverage.overall:.1f}% of the scannable area (simulated scan)"))
+        every = f", all {len(sim.setup_rows)} set-ups together" if sim.setup_rows else ""
+        rows.append(("coverage", f"{100.0 * sim.coverage.overall:.1f}% of the scannable area (simulated scan{every})"))
     elif sim is not None:
         rows.append(("coverage", f"simulation failed: {sim.error}"))
     elif robot_enabled:
@@ -283,9 +284,15 @@ def sim_info_text(result: SimResult | None, running: bool) -> str:
         "A facet shows as measured when at least half of its area was; otherwise by the main reason "
         "of its unmeasured area.",
     ]
+    if result.setup_rows:  # several set-ups: the coverage above is theirs together, as `workbench simulate`
+        rows[0] = rows[0].replace("**Coverage ", f"**Coverage of all {len(result.setup_rows)} set-ups together ", 1)
+        rows += ["", "<br>".join(f"set-up {u['number']}: {u['label']}, {u['lines_count']} scan lines, "
+                                 f"{u['profiles']:,} profiles, coverage {100 * u['coverage']:.1f}% alone"
+                                 for u in result.setup_rows)]  # fmt: skip
     if result.cloud is not None:
         shown = f"every {draw.ordinal(result.cloud_stride)} shown" if result.cloud_stride > 1 else "all shown"
-        rows += ["", f"Simulated cloud: {result.cloud_points:,} points in the robot base frame ({shown})."]
+        which = f" of set-up {result.setup + 1} (the set-up shown)" if result.setup_rows else ""
+        rows += ["", f"Simulated cloud{which}: {result.cloud_points:,} points in the robot base frame ({shown})."]
     else:
         rows += ["", f"No simulated cloud: {result.cloud_note or 'no measured points'}."]
     return "\n".join(rows)

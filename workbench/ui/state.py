@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -81,17 +81,23 @@ class SimRequest:
     plan_generation: int
     plan: Plan
     placement_generation: int
-    program: Any
+    program: Any  # set-up 1's program (the placement's)
     submitted: float  # perf_counter()
-    setup: int = 0  # the index of the set-up whose program this is (0: set-up 1)
+    setup: int = 0  # the index of the set-up shown (0: set-up 1): its cloud is drawn
+    #: every set-up (robot.setups.SetUp; ``setups[0].program`` is ``program``); () for one set-up
+    setups: tuple = ()
 
 
 @dataclass(frozen=True)
 class SimResult:
     """The simulated scan of (plan generation, placement generation): its coverage and cloud.
 
-    ``cloud`` is the display subsample (base frame, mm, float32, (n, 3)) of the ``cloud_points``
-    points assembled through the robot's joints (eq. 25); ``cloud_note`` says why there is none."""
+    ``coverage`` is that of every set-up's profiles together (part frame, as ``workbench simulate``:
+    :func:`workbench.sim.setups.union_coverage`), ``setup_rows`` each set-up's own (simulation.json's
+    ``setups``; () for one set-up). ``cloud`` is the display subsample (base frame, mm, float32,
+    (n, 3)) of the ``cloud_points`` points of set-up ``setup`` assembled through the robot's joints
+    (eq. 25) at its placement; ``cloud_note`` says why there is none; ``clouds`` holds every set-up's
+    (cloud, cloud_points, cloud_stride, cloud_note), so the set-up shown draws its own."""
 
     plan_generation: int
     placement_generation: int
@@ -103,7 +109,19 @@ class SimResult:
     profiles: int
     error: str | None
     elapsed_s: float
-    setup: int = 0  # the index of the set-up simulated (0: set-up 1)
+    setup: int = 0  # the index of the set-up whose cloud ``cloud`` is (0: set-up 1)
+    clouds: tuple = ()
+    setup_rows: tuple = ()
+
+    def for_setup(self, index: int) -> SimResult | None:
+        """This result as set-up ``index`` shows it (its cloud; the coverage stays the union's);
+        None when that set-up's cloud is not here."""
+        if index == self.setup:
+            return self
+        if not 0 <= index < len(self.clouds):
+            return None
+        cloud, n, stride, note = self.clouds[index]
+        return replace(self, cloud=cloud, cloud_points=n, cloud_stride=stride, cloud_note=note, setup=index)
 
 
 @dataclass(frozen=True)
@@ -183,11 +201,12 @@ class AppState:
         return r
 
     def current_sim_result(self) -> SimResult | None:
-        """The simulated scan of the plan, placement and set-up shown, or None (call under ``lock``)."""
+        """The simulated scan of the plan and placement shown, with the cloud of the set-up shown,
+        or None (call under ``lock``)."""
         r = self.sim_result
         if r is None or r.plan_generation != self.plan_generation or r.placement_generation != self.placement_generation:
             return None
-        return r if r.setup == self.setup_index() else None
+        return r.for_setup(self.setup_index())
 
     def current_setups(self) -> tuple:
         """The set-ups (robot.setups.SetUp) of the current robot result; () for one set-up (call under ``lock``)."""

@@ -271,23 +271,41 @@ class Waves:
         return points, len(cloud), stride, ""
 
     def _sim_job(self, sgen: int, req: SimRequest) -> None:
+        """Every set-up's profiles (set-up 1: ``req.program``), the coverage of them all together (as
+        ``workbench simulate``, :mod:`workbench.sim.setups`) and each set-up's cloud at its placement."""
+
         def stale() -> bool:
             return self.sim_stale(sgen, req.plan_generation, req.placement_generation)
 
         start = time.perf_counter()
-        coverage, cloud, n_points, stride, note, error, profiles = None, None, 0, 1, "", None, 0
+        coverage, clouds, rows, error, profiles = None, [], [], None, 0
         try:
             if not stale():
                 from workbench.sim.coverage import measure_coverage
-                from workbench.sim.scanner import simulate_program
+                from workbench.sim.scanner import LineScanner, simulate_program
+                from workbench.sim.setups import setup_scans, simulate_setups
 
                 caster = self._caster(req.plan.mesh)
-                scan = simulate_program(req.program, caster, params=req.plan.params, progress=self._progress("sim"))
-                profiles = scan.profiles
+                scanner = LineScanner.from_params(req.plan.params)
+                n = max(len(req.setups), 1)
+                say = self._progress("sim")
+                scan = simulate_program(req.program, caster, scanner,
+                                        progress=lambda f, text: say(f / n, text))  # fmt: skip
+                scans, programs = [scan], [req.program]
+                if n > 1 and not stale():
+                    scans = setup_scans(req.setups, scan, caster, scanner,
+                                        progress=lambda f, text: say((1 + f * (n - 1)) / n, text))  # fmt: skip
+                    programs = [u.program for u in req.setups]
+                profiles = sum(s.profiles for s in scans)
                 if not stale():
                     coverage = measure_coverage(req.plan, scan, req.program, caster=caster)
-                if not stale():
-                    cloud, n_points, stride, note = self._assemble_cloud(scan, req.program)
+                    if n > 1:
+                        coverage, rows = simulate_setups(req.plan, req.setups, scan, coverage, caster, scanner,
+                                                         scans=scans)  # fmt: skip
+                for s, p in zip(scans, programs, strict=True):
+                    if stale():
+                        break
+                    clouds.append(self._assemble_cloud(s, p))
         except WorkbenchError as exc:
             error = str(exc)
         except Exception as exc:
@@ -296,6 +314,8 @@ class Waves:
             error = "unexpected error in the simulation; details in the server log"
         elapsed = time.perf_counter() - start
         self._progress_done("sim")
+        k = req.setup if req.setup < len(clouds) else 0
+        cloud, n_points, stride, note = clouds[k] if clouds else (None, 0, 1, "")
         result = SimResult(req.plan_generation, req.placement_generation, coverage, cloud, n_points, stride, note,
-                           profiles, error, elapsed, req.setup)
+                           profiles, error, elapsed, k, tuple(clouds) if len(clouds) > 1 else (), tuple(rows))
         self._on_sim(sgen, result)
