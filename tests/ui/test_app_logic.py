@@ -933,25 +933,29 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     assert np.allclose(app.scene.part_node.position, setups[0].T_base_part[:3, 3])
     assert app.animator.robot_timeline.program is result.program and app.accepted_program is result.program
     assert not app.show_setup(len(setups) + 1)
-    # the simulation runs the program of the set-up shown: its cloud on the part at that placement
+    # the simulation runs every set-up (their coverage together, as workbench simulate); the cloud
+    # drawn is the set-up shown's, on the part at that placement
     last = setups[-1]
     assert app.show_setup(last.number) and app.simulate() and app.wait_idle(120)
     sim = app.sim_result
     assert sim.setup == last.number - 1 and sim.coverage is not None and sim.cloud is not None
+    assert len(sim.setup_rows) == len(setups) and sim.coverage.overall >= max(u["coverage"] for u in sim.setup_rows)
     local = (np.linalg.inv(last.T_base_part) @ np.c_[sim.cloud, np.ones(len(sim.cloud))].T).T[:, :3]
     lo, hi = app.part.vertices.min(axis=0) - 2.0, app.part.vertices.max(axis=0) + 2.0
     assert np.mean(np.all((local >= lo) & (local <= hi), axis=1)) > 0.99
-    assert app.show_setup(1) and app.sim_result is None  # a simulated scan is one set-up's
-    # a newer plan at the placement found runs set-up 1 only (Place automatically makes set-ups again)
-    placement = app.placement
+    assert app.show_setup(1) and app.sim_result.setup == 0 and app.sim_result.coverage is sim.coverage
+    # a newer plan places the part again, as workbench plan would for it: set-ups for its lines
     c.step.value = 2.0
-    assert app.wait_idle(120) and app.placement == placement and app.robot_result.setups == ()
-    assert not c.place_setup.visible and "runnable scan lines exported in" not in c.summary.content
+    assert app.wait_idle(300)
+    again, record = app.robot_result, app.state.placement_record()
+    assert app.plan.params.step_mm == 2.0 and again.program is app.state.placement_search.program
+    assert len(again.setups) >= 2 and np.allclose(again.setups[0].T_base_part, app.placement.T_base_part)
+    assert all(not (a.lines & b.lines) for i, a in enumerate(again.setups) for b in again.setups[i + 1:])
+    assert record["mode"] == "auto" and len(record["setups"]) == len(again.setups)
+    assert setups_lines(record)[0] in c.summary.content and c.place_setup.visible
     assert app.accept()
-    doc = json.loads(app.export_files[0]["plan.json"])
-    assert doc["placement"]["mode"] == "auto" and len(doc["placement"]["setups"]) == 1
-    assert "work_object" not in doc["placement"]["setups"][0]  # one set-up: the single-placement export
-    assert doc["placement"]["setups_exported"]["lines_exported"] == app.program.counts["lines_exported"]
+    files, _ = app.export_files
+    assert files == program_files(app.plan, again.program, placement=record, setups=again.setups)[0]
     # a user placement is one set-up, as on the command line
     app.set_placement(x_mm=app.placement.x_mm + 20.0)
     assert app.wait_idle(120)
