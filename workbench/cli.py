@@ -181,7 +181,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.skip_unreachable and program is not None:
         from workbench.robot.problems import out_of_reach_facets
 
-        far = out_of_reach_facets(plan, program)
+        far = out_of_reach_facets(plan, program, setups or ())  # what no set-up reaches
         if far:  # leave those regions out (recorded as skip_facets in plan.json) and run again
             print(f"skipping {len(far)} region(s) out of reach of the robot")
             params = ScanParams(**{**params.as_dict(), "skip_facets": params.skip_facets + far})

@@ -127,3 +127,46 @@ def test_simulation_covers_every_set_up_together(make_app, tmp_path):
         lo, hi = app.part.vertices.min(axis=0) - 2.0, app.part.vertices.max(axis=0) + 2.0
         assert np.mean(np.all((local >= lo) & (local <= hi), axis=1)) > 0.99
         assert np.array_equal(app._handles["/cloud"].points, shown.cloud)
+
+
+def test_skip_what_is_out_of_reach_skips_only_what_no_set_up_reaches(make_app):
+    """freeform with the part 600 mm further out: a region goes beyond the arm at set-up 1. A second
+    set-up at the cell's placement running those lines reaches them: nothing is skipped; one running
+    only some of them leaves the regions of the others to skip."""
+    import dataclasses
+
+    from workbench.robot.cell import load_cell
+    from workbench.robot.problems import out_of_reach_facets
+    from workbench.robot.program import run_robot_stages
+
+    app = make_app("freeform")
+    home = app.placement.T_base_part
+    app.set_placement(x_mm=app.placement.x_mm + 600.0)
+    assert app.wait_idle(120)
+    first = app.program
+    far = out_of_reach_facets(app.plan, first)
+    assert far
+    scan = (first.path_index >= 0) & (first.trigger == 1)
+    unreached = sorted(set(zip(first.layer[scan & ~first.reachable].tolist(),
+                               first.line[scan & ~first.reachable].tolist(), strict=True)))  # fmt: skip
+    one = SetUp(1, first, "out there", "test")
+
+    def with_second(lines) -> tuple:
+        second = run_robot_stages(app.plan, load_cell(), T_base_part=home, only_lines=frozenset(lines))
+        return one, SetUp(2, second, "the cell's placement", "test")
+
+    every = with_second(unreached)
+    assert out_of_reach_facets(app.plan, first, every) == ()
+    layers = sorted({L for L, _ in unreached})
+    if len(layers) > 1:  # a second set-up for one layer's lines only: the others' regions stay out of reach
+        some = with_second([k for k in unreached if k[0] == layers[0]])
+        left = out_of_reach_facets(app.plan, first, some)
+        assert left and set(left) <= set(far)
+    with app.state.lock:  # the browser's button reads the set-ups of the robot result shown
+        app.state.robot_result = dataclasses.replace(app.state.robot_result, setups=every)
+    assert not app.picker.skip_unreachable()
+    assert app.notifications[-1].body == "every region is in reach of the robot"
+    with app.state.lock:
+        app.state.robot_result = dataclasses.replace(app.state.robot_result, setups=())
+    assert app.picker.skip_unreachable() and app.wait_idle(120)
+    assert set(far) <= set(app.plan.params.skip_facets)

@@ -49,11 +49,20 @@ def problem_text(
     return "; ".join(parts) if parts else "none"
 
 
-def out_of_reach_facets(plan, program) -> tuple[int, ...]:
+def out_of_reach_facets(plan, program, setups=()) -> tuple[int, ...]:
     """One input facet (``Part.faces`` index) per region with a scan pose the robot cannot reach:
-    ``skip_facets`` that leave those regions out (``ScanParams.skip_facets``)."""
-    scan = (program.path_index >= 0) & (program.trigger == 1) & ~program.reachable
-    layers = np.unique(program.layer[scan])
-    regions = sorted({int(plan.layers.layers[int(k)].region) for k in layers if k >= 0})
+    ``skip_facets`` that leave those regions out (``ScanParams.skip_facets``). With ``setups``
+    (``robot.setups.SetUp``, set-up 1's program ``program``; the part moved between them): only the
+    regions with a scan line no set-up reaches (each of its scan poses reachable in a set-up that runs it)."""
+    programs = [program, *(u.program for u in tuple(setups)[1:])]
+    every, reached = set(), set()
+    for p in programs:
+        scan = (p.path_index >= 0) & (p.trigger == 1) & ~p.skipped
+        keys = set(zip(p.layer[scan].tolist(), p.line[scan].tolist(), strict=True))
+        bad = set(zip(p.layer[scan & ~p.reachable].tolist(), p.line[scan & ~p.reachable].tolist(), strict=True))
+        every |= keys
+        reached |= keys - bad
+    layers = {int(L) for L, _ in every - reached}
+    regions = sorted({int(plan.layers.layers[k].region) for k in layers if k >= 0})
     label = plan.segmentation.label
     return tuple(int(plan.mesh.parent[int(np.flatnonzero(label == r)[0])]) for r in regions)

@@ -63,15 +63,16 @@ class RegionPicker:
         self.click_ray(event.ray_origin, event.ray_direction, event.client)
 
     def skip_unreachable(self, client: Any = None) -> bool:
-        """Add every region with an unreachable scan pose to the skipped ones; False (and a
-        notification) when the robot stages have not run or every region is in reach."""
+        """Add every region with a scan pose no set-up reaches to the skipped ones (as ``workbench plan
+        --skip-unreachable``); False (and a notification) when the robot stages have not run or every
+        region is in reach."""
         with self.state.lock:
             plan, result = self.state.plan, self.state.current_robot_result()
             choice = self.state.region_choice
         if plan is None or result is None or result.program is None:
             self.notify(client, "Nothing skipped", "the robot stages have not finished for this plan; try again then")
             return False
-        facets = out_of_reach_facets(plan, result.program)
+        facets = out_of_reach_facets(plan, result.program, result.setups)  # what no set-up reaches
         if not facets:
             self.notify(client, "Nothing skipped", "every region is in reach of the robot", error=False)
             return False
