@@ -191,13 +191,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.fill_gaps:
         from workbench.sim.gaps import fill_gaps_for_cli
 
-        with terminal_progress() as progress:
-            plan, program, gap_report = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
-                                                          progress=progress)
-    if gap_report is not None and setups is not None:  # the plan grew: set-up 1 is its program, the rest re-run
-        from workbench.robot.setups import with_first_program
-
-        setups = with_first_program(plan, cell, setups, program)
+        with terminal_progress() as progress:  # gaps: what no set-up measures; the grown plan's set-ups
+            plan, program, gap_report, grown = fill_gaps_for_cli(plan, program, cell, args.coverage_target / 100.0,
+                                                                 progress=progress, setups=setups)  # fmt: skip
+        setups = grown if setups is not None else None
     files, notes = program_files(plan, program, fill_gaps=gap_report, placement=placement, setups=setups)
     written = write_program_files(files, out_dir)
     report = json.loads(files["plan.json"])

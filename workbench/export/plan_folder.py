@@ -24,7 +24,6 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -38,7 +37,9 @@ from workbench.robot.program import RobotProgram, run_robot_stages
 from workbench.robot.setups import SetUp
 
 #: (plan, program, cell, target coverage 0..1, max rounds) -> (plan, program, report): the gap filling.
-Extend = Callable[[Plan, RobotProgram, Cell, float, int], tuple[Plan, RobotProgram, Any]]
+#: (plan, program, cell, target, max_rounds, setups=the set-ups the gaps were filled over or None) ->
+#: (plan, program, ...): :func:`workbench.sim.gaps.fill_gaps_for_cli`.
+Extend = Callable[..., tuple]
 
 
 class PlanFolderError(WorkbenchError):
@@ -133,7 +134,10 @@ def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend:
     if isinstance(gaps, dict) and gaps.get("target") is not None:
         if extend is None:
             raise PlanFolderError(f"{plan_json} was planned with --fill-gaps: re-creating it needs the gap filling")
-        the_plan, program, _ = extend(the_plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)))
+        given = _setups({"placement": {"setups": gaps["setups_in"]}}, the_plan, cell, program, plan_json) \
+            if gaps.get("setups_in") else None  # the set-ups the gaps were filled over (what none measured)
+        the_plan, program, *_ = extend(the_plan, program, cell, float(gaps["target"]), int(gaps.get("max_rounds", 5)),
+                                       setups=given)  # fmt: skip
     columns = program_csv_columns(program_csv, ("x_mm", "y_mm", "z_mm", "setup"))
     setup_of_row = np.nan_to_num(columns["setup"], nan=1.0).astype(int)  # no column: one placement
     rows = np.stack([columns[c] for c in ("x_mm", "y_mm", "z_mm")], axis=1)[setup_of_row == 1]

@@ -214,29 +214,79 @@ def _gap_limit_deg(scanner: LineScanner) -> float:
     return max(limit, 1.0) if limit > 1.0 else scanner.max_angle_deg / 2.0
 
 
-def _round_record(k: int, cov: Coverage, program, plan) -> dict:
+def _round_record(k: int, cov: Coverage, program, plan, setups=()) -> dict:
+    exported = (len(set().union(*(u.lines for u in setups))) if len(setups) > 1
+                else int(program.counts.get("lines_exported", 0)))  # fmt: skip
     return {
         "round": k,
         "coverage": round(cov.overall, 6),
         "unmeasured_mm2": round(cov.scannable_area_mm2 - cov.measured_area_mm2, 3),
         "unmeasured_by_reason_mm2": {r: round(v, 3) for r, v in cov.by_reason_mm2.items() if v > 0},
         "lines": int(sum(ll.count for ll in plan.lines)),
-        "lines_exported": int(program.counts.get("lines_exported", 0)),
+        "lines_exported": exported,
+        **({"setups": len(setups)} if len(setups) > 1 else {}),
         "scan_length_mm": round(plan.path.scan_length_mm, 2),
         "path_length_mm": round(plan.path.path_length_mm, 2),
         "cycle_s": float(program.timing.get("cycle_s", 0.0)),
     }
 
 
-def fill_gaps_program(
+def _coverage(plan, setups, caster: RayCaster, scanner: LineScanner) -> Coverage:
+    """The simulated coverage of every set-up's program together (part frame, as ``workbench
+    simulate``; one set-up: its own)."""
+    from workbench.sim.setups import union_coverage
+
+    scans = [simulate_program(u.program, caster, scanner) for u in setups]
+    if len(setups) == 1:
+        return measure_coverage(plan, scans[0], setups[0].program, caster=caster)
+    return union_coverage(plan, scans, [u.program for u in setups], caster)
+
+
+def setups_on(plan, cell, robot, setups, program, new_from_layer: int) -> tuple:
+    """``setups`` (``robot.setups.SetUp``) on ``plan`` grown by gap filling: set-up 1 runs
+    ``program`` (every line); each further set-up, at its placement, runs its own lines and the gap
+    lines (layers from ``new_from_layer`` on) no earlier set-up exports, less what an earlier one
+    exports (the set-ups' lines stay disjoint). A set-up left with nothing to export is dropped."""
+    from workbench.robot.program import run_robot_stages
+    from workbench.robot.setups import SetUp, exported_lines
+
+    scan = (program.trigger == 1) & (program.path_index >= 0)
+    new = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)
+           if L >= new_from_layer}  # fmt: skip
+    out = [SetUp(1, program, setups[0].label, setups[0].reason)]
+    done = set(out[0].lines)
+    for u in setups[1:]:
+        only = (set(u.lines) | new) - done
+        if not only:
+            continue
+        redo = run_robot_stages(plan, cell, robot, T_base_part=u.T_base_part, only_lines=frozenset(only))
+        got = exported_lines(redo)
+        if got:
+            out.append(SetUp(len(out) + 1, redo, u.label, u.reason))
+            done |= got
+    return tuple(out)
+
+
+def fill_gaps_program(plan, program, cell, target: float = 0.995, max_rounds: int = 5, **kwargs):
+    """Gap filling from a plan and its program; returns (plan, program, coverage, report)
+    (:func:`fill_gaps_setups` without set-ups)."""
+    return fill_gaps_setups(plan, program, cell, target, max_rounds, **kwargs)[:4]
+
+
+def fill_gaps_setups(
     plan, program, cell, target: float = 0.995, max_rounds: int = 5, robot=None,
     scanner: LineScanner | None = None, T_base_part: np.ndarray | None = None, views: bool = True,
-    progress: Progress = no_progress,
+    progress: Progress = no_progress, setups=None,
 ):  # fmt: skip
-    """Gap filling from a plan and its program; returns (plan, program, coverage, report).
+    """Gap filling from a plan and its program; returns (plan, program, coverage, report, set-ups).
 
     ``views=False`` looks at every gap group along its mean normal only (no :func:`choose_views`);
-    ``progress(fraction, label)`` hears each round (:mod:`workbench.progress`).
+    ``progress(fraction, label)`` hears each round (:mod:`workbench.progress`). ``setups``
+    (``robot.setups.SetUp``; set-up 1's program ``program``; the part moved between them): the gaps
+    are what no set-up measures (the coverage of every set-up's profiles together), the new lines
+    go to set-up 1 and, where it cannot run them, to the further set-ups (:func:`setups_on`); the
+    report's ``setups_in`` are the set-ups given (plan.json records, to re-create the extension), the
+    set-ups returned those of the returned plan (one, set-up 1 running ``program``, without ``setups``).
     """
     from workbench.errors import ParameterError
     from workbench.robot.kinematics import RobotModel
@@ -256,13 +306,19 @@ def fill_gaps_program(
         T_bp = np.asarray(cell.T_base_part, dtype=float)
     if program is None:
         program = run_robot_stages(plan, cell, robot, T_base_part=T_bp)
+    from workbench.robot.setups import SetUp, setups_record
+
+    given = tuple(setups) if setups is not None and len(setups) > 1 else ()
+    if given and given[0].program is not program:
+        raise ParameterError("gap filling over set-ups: set-up 1's program must be the program given")
+    first = (setups[0].label, setups[0].reason) if setups else ("", "")
+    current = given or (SetUp(1, program, *first),)
     scanner = scanner or LineScanner.from_params(plan.params)
     caster = RayCaster.of(plan.mesh)
     tried = np.zeros(plan.mesh.facet_count, dtype=bool)
     rounds, added = [], []
-    scan = simulate_program(program, caster, scanner)
-    cov = measure_coverage(plan, scan, program, caster=caster)
-    rounds.append(_round_record(0, cov, program, plan))
+    cov = _coverage(plan, current, caster, scanner)
+    rounds.append(_round_record(0, cov, program, plan, given))
     initial = cov.overall
     stopped = "max rounds"
     for k in range(1, max_rounds + 1):
@@ -285,10 +341,11 @@ def fill_gaps_program(
             break
         new_plan, records = extend_plan(plan, groups)
         new_program = run_robot_stages(new_plan, cell, robot, T_base_part=T_bp)
-        new_scan = simulate_program(new_program, caster, scanner)
-        new_cov = measure_coverage(new_plan, new_scan, new_program, caster=caster)
+        new_setups = (setups_on(new_plan, cell, robot, current, new_program, len(plan.layers.layers)) if given
+                      else (SetUp(1, new_program, *first),))  # fmt: skip
+        new_cov = _coverage(new_plan, new_setups, caster, scanner)
         tried[gap] = True
-        rec = _round_record(k, new_cov, new_program, new_plan)
+        rec = _round_record(k, new_cov, new_program, new_plan, new_setups if given else ())
         rec["gap_facets"] = int(len(gap))
         rec["gap_reasons"] = {REASONS[int(r)]: int(np.count_nonzero(cov.facet_reason[gap] == r))
                               for r in np.unique(cov.facet_reason[gap])}  # fmt: skip
@@ -304,7 +361,7 @@ def fill_gaps_program(
         for r in records:
             r["round"] = k
         added += records
-        plan, program, scan, cov = new_plan, new_program, new_scan, new_cov
+        plan, program, current, cov = new_plan, new_program, new_setups, new_cov
     else:
         if cov.overall >= target:
             stopped = "target reached"
@@ -320,8 +377,9 @@ def fill_gaps_program(
         "unmeasured_by_reason_mm2": {r: round(v, 3) for r, v in cov.by_reason_mm2.items() if v > 0},
         "scanner": scanner.as_dict(),
         "seconds": round(time.perf_counter() - t0, 3),
+        **({"setups_in": setups_record(given)} if given else {}),
     }
-    return plan, program, cov, report
+    return plan, program, cov, report, current
 
 
 def fill_gaps(plan, cell, target: float = 0.995, max_rounds: int = 5, **kwargs):
@@ -338,13 +396,15 @@ def fill_gaps(plan, cell, target: float = 0.995, max_rounds: int = 5, **kwargs):
 
 
 def fill_gaps_for_cli(plan, program, cell, target: float = 0.995, max_rounds: int = 5,
-                      progress: Progress = no_progress):
-    """The ``workbench plan --fill-gaps`` hook: (plan, program, report) after gap filling.
+                      progress: Progress = no_progress, setups=None):
+    """The ``workbench plan --fill-gaps`` hook: (plan, program, report, set-ups) after gap filling.
 
-    ``program`` is the plan's robot program (its T_base_part is kept). The report says how the
-    coverage went round by round; keep it in plan.json under ``fill_gaps`` so that ``workbench
+    ``program`` is the plan's robot program (its T_base_part is kept), ``setups`` the plan's set-ups
+    (set-up 1 runs ``program``; several: the gaps are what no set-up measures). The report says how
+    the coverage went round by round; keep it in plan.json under ``fill_gaps`` so that ``workbench
     simulate`` can re-create the extended plan (it re-runs the gap filling with the same target and
-    rounds when it finds that entry).
+    rounds, and the set-ups of the report's ``setups_in``, when it finds that entry).
     """
-    new_plan, new_program, _, report = fill_gaps_program(plan, program, cell, target, max_rounds, progress=progress)
-    return new_plan, new_program, report
+    new_plan, new_program, _, report, new_setups = fill_gaps_setups(plan, program, cell, target, max_rounds,
+                                                                    progress=progress, setups=setups)  # fmt: skip
+    return new_plan, new_program, report, new_setups
