@@ -1,7 +1,9 @@
 """The automatic placement in several set-ups in a real browser (Playwright + Debian's Chromium, as
 tests/ui/test_browser.py; issue 15): an uploaded machined part that one placement cannot scan
 whole moves to its chosen placement, the summary shows every runnable line exported over the
-set-ups, the set-up selector moves the part, and the RAPID downloaded is the one over all set-ups."""
+set-ups, the set-up selector moves the part, the RAPID downloaded is the one over all set-ups, the
+simulated coverage is that of every set-up together, and a slider re-plan places the part again in
+set-ups (the search in the robot wave)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from test_browser import CHROMIUM, LAUNCH_ARGS, PART_UPLOAD, close_notifications, open_page, wait_for
+from test_browser import CHROMIUM, LAUNCH_ARGS, PART_UPLOAD, close_notifications, open_page, slider, wait_for
 from ui_support import PARTS, free_port
 
 from workbench.export.summary import setups_lines
@@ -70,6 +72,26 @@ def test_machined_upload_is_placed_in_set_ups_and_the_selector_moves_the_part(tm
                 else:
                     with zipfile.ZipFile(target) as z:
                         assert {n: z.read(n).decode() for n in z.namelist()} == modules
+                # Simulate scan: the coverage of every set-up together (as workbench simulate).
+                page.get_by_role("button", name="Simulate scan").click()
+                text = page.get_by_text(re.compile(rf"^Coverage of all {len(setups)} set-ups together [0-9.]+%")).first
+                text.wait_for(timeout=180_000)
+                assert app.wait_idle(60) and len(app.sim_result.setup_rows) == len(setups)
+                assert f"{100 * app.coverage.overall:.1f}%" in text.inner_text()
+                # A slider re-plan: the robot wave places the part again, in set-ups, for the new lines.
+                close_notifications(page)
+                step = slider(page, "Scan step (mm)")
+                step.focus()
+                page.keyboard.press("ArrowRight")
+                before = app.plan
+                wait_for(lambda: app.plan is not before and app.wait_idle(0.1) and app.program is not None,
+                         timeout=300, what="the placement of the re-plan")  # fmt: skip
+                again = app.robot_result
+                assert again.program is app.state.placement_search.program and len(again.setups) >= 2
+                assert np.allclose(app.placement.T_base_part, again.setups[0].T_base_part)
+                union = setups_lines(app.state.placement_record())[0]
+                assert re.match(rf"all \d+ runnable scan lines exported in {len(again.setups)} set-ups", union)
+                page.get_by_text(union).first.wait_for()
             finally:
                 context.close()
                 browser.close()
