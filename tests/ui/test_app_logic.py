@@ -858,8 +858,8 @@ def test_upload_places_the_part_automatically_and_the_button_searches(make_app, 
     app.controls.step.value = 8.0
     assert app.wait_idle(120)
     assert app.placement.x_mm < 2800.0  # the first part is placed automatically too
-    app.set_placement(x_mm=3300.0)  # a user placement is respected (no search) ...
-    assert app.wait_idle(60) and app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] == 0
+    app.set_placement(x_mm=3300.0)  # a user placement is respected (the search only advises) ...
+    assert app.wait_idle(180) and app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] == 0
     assert app.load_upload("narrow_plate.stl", plate_stl(width=100.0))  # ... until a new part comes
     assert app.wait_idle(120)
     placement = app.placement
@@ -876,7 +876,7 @@ def test_upload_places_the_part_automatically_and_the_button_searches(make_app, 
     assert doc["placement"]["mode"] == "auto"
     assert np.allclose(doc["frames"]["T_base_part"], placement.T_base_part, atol=1e-6)
     app.set_placement(x_mm=3300.0)
-    assert app.wait_idle(60) and app.program.counts["lines_exported"] == 0
+    assert app.wait_idle(180) and app.program.counts["lines_exported"] == 0
     assert app.display.place_automatically()  # the button
     assert app.wait_idle(120) and app.placement.x_mm < 3300.0
     assert app.program.counts["lines_exported"] == app.program.counts["lines"]
@@ -957,8 +957,8 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     files, _ = app.export_files
     assert files == program_files(app.plan, again.program, placement=record, setups=again.setups)[0]
     # a user placement is one set-up, as on the command line
-    app.set_placement(x_mm=app.placement.x_mm + 20.0)
-    assert app.wait_idle(120)
+    app.set_placement(x_mm=app.placement.x_mm + 20.0)  # (a partial program: the search advises, the part stays)
+    assert app.wait_idle(300)
     assert app.robot_result.setups == () and not c.place_setup.visible
     assert "runnable scan lines exported in" not in c.summary.content
     assert app.accept() and "setups" not in json.loads(app.export_files[0]["plan.json"])

@@ -170,3 +170,33 @@ def test_skip_what_is_out_of_reach_skips_only_what_no_set_up_reaches(make_app):
         app.state.robot_result = dataclasses.replace(app.state.robot_result, setups=())
     assert app.picker.skip_unreachable() and app.wait_idle(120)
     assert set(far) <= set(app.plan.params.skip_facets)
+
+
+def test_a_partial_user_placement_is_kept_with_the_command_lines_advice(make_app, tmp_path):
+    """A user placement whose program leaves lines out is kept (one set-up); the robot wave then runs
+    the automatic placement from it, as `workbench plan --placement` does, and plan.json gets the
+    same ``advice`` and ``automatic`` records."""
+    import json
+
+    plate = tmp_path / "plate.stl"
+    plate.write_bytes(plate_stl())
+    cell = far_cell()
+    app = make_app(str(plate), cell=cell, default_stage=True, wait=False)
+    app.controls.step.value = 8.0
+    assert app.wait_idle(120)
+    app.set_placement(x_mm=3300.0)  # out of reach
+    assert app.wait_idle(180)
+    assert app.placement.x_mm == 3300.0 and app.program.counts["lines_exported"] < app.program.counts["lines"]
+    assert app.robot_result.setups == ()
+    record = app.state.placement_record()
+    p = app.placement
+    _, cli, cli_setups = place_part(app.plan, cell, f"{p.x_mm},{p.y_mm},{p.z_mm},0,0,{p.rz_deg}")
+    assert record["mode"] == "user" == cli["mode"] and len(cli_setups) == 1
+    for key in ("x_mm", "y_mm", "rz_deg", "setups_exported"):
+        assert record["automatic"][key] == cli["automatic"][key], key
+    assert record["advice"] is not None and cli["advice"] is not None
+    assert record["advice"].split(": press")[0] == cli["advice"].split(": drop")[0]
+    assert "Your placement is kept" in app.controls.place_status.content
+    assert app.accept()
+    doc = json.loads(app.export_files[0]["plan.json"])
+    assert doc["placement"]["advice"] == record["advice"] and doc["placement"]["mode"] == "user"

@@ -21,6 +21,7 @@ from workbench.ui.controls import Controls
 from workbench.ui.presenter import Presenter
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.state import (
+    PLACE_ADVICE,
     PLACE_NEW_PART,
     PLACE_SEARCH,
     STAGES,
@@ -142,6 +143,35 @@ class Display:
         self.robot_times[gen] = (req.submitted, drawing, time.perf_counter())
         if len(self.robot_times) > RECORDS_KEPT:
             self.robot_times.pop(next(iter(self.robot_times)))
+        partial = program is not None and program.counts["lines_exported"] < program.counts["lines"]
+        with state.lock:
+            user = state.auto_placed is None and not state.place_pending
+        if partial and user and not self.waves.custom_robot_stage:  # what the automatic placement would do
+            self.waves.submit_robot(PLACE_ADVICE)
+
+    def _show_advice(self, req: RobotRequest, result: Any, error: str | None) -> None:
+        """The advice search's result for the user placement shown (the part stays): plan.json's
+        ``advice`` and ``automatic`` (as ``workbench plan --placement``) and the advice in words."""
+        from workbench.robot.placement import advice
+
+        state = self.state
+        self.controls.place_progress.visible = False
+        with state.lock:
+            state.placement_progress = None
+            state.progress.pop("robot", None)
+            current = state.current_robot_result()
+            if (req.plan_generation, req.placement_generation) != (state.plan_generation, state.placement_generation) \
+                    or current is None or current.program is None:  # fmt: skip
+                return
+            text = None if result is None else advice(current.program, result, "press Place automatically")
+            if result is not None:
+                state.placement_advice = (req.plan_generation, req.placement_generation,
+                                          {"advice": text, "automatic": result.report()})  # fmt: skip
+        self.controls.place_status.content = (
+            f"Automatic placement search failed: {error}" if result is None
+            else f"Your placement is kept: {text}." if text is not None
+            else "Your placement is kept; the automatic placement finds none that exports more.")  # fmt: skip
+        self.presenter.render_status()
 
     def show_sim(self, sgen: int, result: SimResult) -> None:
         """The simulation wave's result: store and draw it unless a newer plan or placement came."""
@@ -209,6 +239,9 @@ class Display:
     def show_placement(self, req: RobotRequest, result: Any, error: str | None, elapsed_s: float) -> None:
         """The automatic placement's result: move the part there with its robot program (no second
         run of the robot stages) and draw the reachability map, if plan and placement are still shown."""
+        if req.job == PLACE_ADVICE:
+            self._show_advice(req, result, error)
+            return
         state, scene = self.state, self.scene
         gen, pgen = req.plan_generation, req.placement_generation
         self.controls.place_progress.visible = False

@@ -40,8 +40,10 @@ RobotStage = Callable[[Plan, np.ndarray, Callable[[], bool]], Any]
 
 
 #: Robot-wave jobs: the robot stages at the placement shown; the automatic placement keeping the
-#: placement shown when it exports every line (a new part); the automatic placement (the button).
-STAGES, PLACE_NEW_PART, PLACE_SEARCH = "stages", "new-part", "search"
+#: placement shown when it exports every line (a new part); the automatic placement (the button);
+#: the automatic placement's advice for a user placement whose program is partial (the part stays,
+#: as ``workbench plan --placement``: plan.json ``placement.advice`` and ``placement.automatic``).
+STAGES, PLACE_NEW_PART, PLACE_SEARCH, PLACE_ADVICE = "stages", "new-part", "search", "advice"
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,9 @@ class AppState:
         #: again on each newer plan (the command line's placement for the new lines); None once the user
         #: places the part (a user placement is kept)
         self.auto_placed: tuple[str, np.ndarray] | None = None
+        #: the automatic placement's advice for the user placement shown (PLACE_ADVICE): (plan
+        #: generation, placement generation, {"advice": text or None, "automatic": its record})
+        self.placement_advice: tuple[int, int, dict] | None = None
         #: the running placement search: (fraction 0..1, what it does), None when none runs
         self.placement_progress: tuple[float, str] | None = None
         #: the faces clicked to skip or choose regions (input facet indices of ``part``)
@@ -177,7 +182,8 @@ class AppState:
     def placement_record(self) -> dict | None:
         """The plan.json ``placement`` record of the placement shown: the search's when the automatic
         placement made it (without its set-ups once a newer plan's robot stages ran there: one
-        set-up), else the placement as given."""
+        set-up), else the placement as given (with the automatic placement's advice when its program
+        is partial and the advice search has run, as ``workbench plan --placement``)."""
         from workbench.robot.placement import user_placement_record
         from workbench.robot.setups import SetUp, setups_record, union_counts
 
@@ -191,7 +197,11 @@ class AppState:
                     record.update(setups=setups_record(one), setups_exported=union_counts(one))
                     record.pop("setups_search", None)
                 return record
-            return user_placement_record(self.placement.T_base_part)
+            record = user_placement_record(self.placement.T_base_part)
+            a = self.placement_advice
+            if a is not None and (a[0], a[1]) == (self.plan_generation, self.placement_generation):
+                record.update(a[2])  # a partial program at a user placement: what the search would do
+            return record
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""

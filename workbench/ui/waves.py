@@ -223,16 +223,22 @@ class Waves:
     def _place_job(self, req: RobotRequest, cancelled: Callable[[], bool]) -> None:
         """The automatic placement (robot/placement.py) from the placement shown, with progress."""
         from workbench.robot.placement import PlacementSettings, auto_place
-        from workbench.ui.state import PLACE_NEW_PART
+        from workbench.ui.state import PLACE_ADVICE, PLACE_NEW_PART
 
         start = time.perf_counter()
-        result, error = None, None
+        result, error, program = None, None, None
+        if req.job == PLACE_ADVICE:  # from the user placement's program, run (as workbench plan --placement)
+            with self.state.lock:
+                current = self.state.current_robot_result()
+            program = None if current is None else current.program
+            if program is None:
+                return
         # the command line's settings: several set-ups (the part moved) when one placement cannot run every line
         settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
         try:
             result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
                                 start=req.placement.T_base_part if req.start is None else req.start,
-                                progress=self._on_place_progress,
+                                start_program=program, progress=self._on_place_progress,
                                 cancelled=cancelled)  # fmt: skip
         except RobotCancelled:
             self._on_place_progress(-1.0, "")
