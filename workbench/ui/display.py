@@ -21,6 +21,7 @@ from workbench.ui.controls import Controls
 from workbench.ui.presenter import Presenter
 from workbench.ui.scene import SceneDrawer
 from workbench.ui.state import (
+    PLACE_ADVICE,
     PLACE_NEW_PART,
     PLACE_SEARCH,
     STAGES,
@@ -105,7 +106,7 @@ class Display:
             self.publish_times[gen] = done
             if len(self.publish_times) > RECORDS_KEPT:
                 self.publish_times.pop(next(iter(self.publish_times)))
-        self.waves.submit_robot(self._robot_job())
+        self.waves.submit_robot(*self._robot_job())
         self.presenter.render_status()
 
     def after_refusal(self) -> None:
@@ -113,7 +114,7 @@ class Display:
         with self.state.lock:
             missing = self.robot_enabled and self.state.plan is not None and self.state.current_robot_result() is None
         if missing and not self.waves.robot_worker.busy():
-            self.waves.submit_robot(self._robot_job())
+            self.waves.submit_robot(*self._robot_job())
         self.presenter.render_status()
         self.presenter.render_accept()
 
@@ -142,6 +143,35 @@ class Display:
         self.robot_times[gen] = (req.submitted, drawing, time.perf_counter())
         if len(self.robot_times) > RECORDS_KEPT:
             self.robot_times.pop(next(iter(self.robot_times)))
+        partial = program is not None and program.counts["lines_exported"] < program.counts["lines"]
+        with state.lock:
+            user = state.auto_placed is None and not state.place_pending
+        if partial and user and not self.waves.custom_robot_stage:  # what the automatic placement would do
+            self.waves.submit_robot(PLACE_ADVICE)
+
+    def _show_advice(self, req: RobotRequest, result: Any, error: str | None) -> None:
+        """The advice search's result for the user placement shown (the part stays): plan.json's
+        ``advice`` and ``automatic`` (as ``workbench plan --placement``) and the advice in words."""
+        from workbench.robot.placement import advice
+
+        state = self.state
+        self.controls.place_progress.visible = False
+        with state.lock:
+            state.placement_progress = None
+            state.progress.pop("robot", None)
+            current = state.current_robot_result()
+            if (req.plan_generation, req.placement_generation) != (state.plan_generation, state.placement_generation) \
+                    or current is None or current.program is None:  # fmt: skip
+                return
+            text = None if result is None else advice(current.program, result, "press Place automatically")
+            if result is not None:
+                state.placement_advice = (req.plan_generation, req.placement_generation,
+                                          {"advice": text, "automatic": result.report()})  # fmt: skip
+        self.controls.place_status.content = (
+            f"Automatic placement search failed: {error}" if result is None
+            else f"Your placement is kept: {text}." if text is not None
+            else "Your placement is kept; the automatic placement finds none that exports more.")  # fmt: skip
+        self.presenter.render_status()
 
     def show_sim(self, sgen: int, result: SimResult) -> None:
         """The simulation wave's result: store and draw it unless a newer plan or placement came."""
@@ -163,13 +193,18 @@ class Display:
             self.presenter.render_status()
             self.server.flush()
 
-    def _robot_job(self) -> str:
-        """The robot-wave job of the plan shown: a new part is placed automatically (again on a
-        newer plan, until a search delivers or the user places the part), else the robot stages."""
+    def _robot_job(self) -> tuple[str, np.ndarray | None]:
+        """The robot-wave job of the plan shown and its search's start: a new part is placed
+        automatically (again on a newer plan, until a search delivers or the user places the part);
+        a part the automatic placement placed is placed again on each newer plan, from the same start
+        (the command line's placement and set-ups for the new lines; a part it placed before a new one
+        came: the new one from that start too); a part the user placed gets the robot stages."""
         with self.state.lock:
             state = self.state
-            return PLACE_NEW_PART if state.place_pending and state.plan is not None and \
-                state.plan.part is state.part else STAGES
+            auto = state.auto_placed
+            if state.place_pending and state.plan is not None and state.plan.part is state.part:
+                return PLACE_NEW_PART, None if auto is None else auto[1]
+            return (STAGES, None) if auto is None else auto
 
     def place_automatically(self, client: viser.ClientHandle | None = None) -> bool:
         """The "Place automatically" button: queue the placement search (:data:`PLACE_SEARCH`) of
@@ -187,23 +222,33 @@ class Display:
         """The placement search's progress (``fraction`` < 0: it stopped) in the Placement folder."""
         with self.state.lock:
             self.state.placement_progress = None if fraction < 0 else (fraction, text)
+            if fraction < 0:  # the status line's progress too (the search is the robot wave's job)
+                self.state.progress.pop("robot", None)
+            else:
+                self.state.progress["robot"] = (float(np.clip(fraction, 0.0, 1.0)), text)
         bar = self.controls.place_progress
         if fraction < 0:
             bar.visible = False
+            self.presenter.render_status()
             return
         bar.value = float(np.clip(100.0 * fraction, 0.0, 100.0))
         bar.visible = True
         self.controls.place_status.content = f"*{text}*"
+        self.presenter.render_status()
 
     def show_placement(self, req: RobotRequest, result: Any, error: str | None, elapsed_s: float) -> None:
         """The automatic placement's result: move the part there with its robot program (no second
         run of the robot stages) and draw the reachability map, if plan and placement are still shown."""
+        if req.job == PLACE_ADVICE:
+            self._show_advice(req, result, error)
+            return
         state, scene = self.state, self.scene
         gen, pgen = req.plan_generation, req.placement_generation
         self.controls.place_progress.visible = False
         with scene.lock:
             with state.lock:
                 state.placement_progress = None
+                state.progress.pop("robot", None)
                 if gen != state.plan_generation or pgen != state.placement_generation:
                     return
                 state.place_pending = False
@@ -218,6 +263,7 @@ class Display:
                         state.placement_generation += 1
                     state.clear_acceptance()
                     state.placement_search, state.placement_search_generation = result, state.placement_generation
+                    state.auto_placed = (req.job, req.placement.T_base_part if req.start is None else req.start)
                     state.robot_result = RobotResult(gen, state.placement_generation, placement, result.program,
                                                      None, elapsed_s, tuple(result.setups))  # fmt: skip
                 state.shown_setup = 0
@@ -275,8 +321,7 @@ class Display:
                 plan, shown = state.plan, state.shown_robot_result()
             with self.server.atomic():
                 scene.move_part_node()
-                scene.clear_sim()  # the simulated scan is one set-up's
-                scene.draw_mesh(plan, self.controls.colour_by(), None)
+                scene.draw_sim_result(plan)  # the coverage of every set-up, the cloud of the one shown
                 if shown.program is not None:
                     scene.draw_problems(plan, shown.program)
                     self.animator.set_robot_program(plan, shown.program)
@@ -298,6 +343,7 @@ class Display:
                 if placement == state.placement:
                     return
                 state.place_pending = False  # a placement given by the user is kept
+                state.auto_placed = None
                 state.placement = placement
                 state.placement_generation += 1
                 state.clear_acceptance()

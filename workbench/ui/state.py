@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -40,8 +40,10 @@ RobotStage = Callable[[Plan, np.ndarray, Callable[[], bool]], Any]
 
 
 #: Robot-wave jobs: the robot stages at the placement shown; the automatic placement keeping the
-#: placement shown when it exports every line (a new part); the automatic placement (the button).
-STAGES, PLACE_NEW_PART, PLACE_SEARCH = "stages", "new-part", "search"
+#: placement shown when it exports every line (a new part); the automatic placement (the button);
+#: the automatic placement's advice for a user placement whose program is partial (the part stays,
+#: as ``workbench plan --placement``: plan.json ``placement.advice`` and ``placement.automatic``).
+STAGES, PLACE_NEW_PART, PLACE_SEARCH, PLACE_ADVICE = "stages", "new-part", "search", "advice"
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,8 @@ class RobotRequest:
     placement: Placement
     submitted: float  # perf_counter()
     job: str = STAGES
+    #: a placement search's start (4, 4 mm: candidate 0, its height and tilt kept); None: ``placement``
+    start: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -79,17 +83,23 @@ class SimRequest:
     plan_generation: int
     plan: Plan
     placement_generation: int
-    program: Any
+    program: Any  # set-up 1's program (the placement's)
     submitted: float  # perf_counter()
-    setup: int = 0  # the index of the set-up whose program this is (0: set-up 1)
+    setup: int = 0  # the index of the set-up shown (0: set-up 1): its cloud is drawn
+    #: every set-up (robot.setups.SetUp; ``setups[0].program`` is ``program``); () for one set-up
+    setups: tuple = ()
 
 
 @dataclass(frozen=True)
 class SimResult:
     """The simulated scan of (plan generation, placement generation): its coverage and cloud.
 
-    ``cloud`` is the display subsample (base frame, mm, float32, (n, 3)) of the ``cloud_points``
-    points assembled through the robot's joints (eq. 25); ``cloud_note`` says why there is none."""
+    ``coverage`` is that of every set-up's profiles together (part frame, as ``workbench simulate``:
+    :func:`workbench.sim.setups.union_coverage`), ``setup_rows`` each set-up's own (simulation.json's
+    ``setups``; () for one set-up). ``cloud`` is the display subsample (base frame, mm, float32,
+    (n, 3)) of the ``cloud_points`` points of set-up ``setup`` assembled through the robot's joints
+    (eq. 25) at its placement; ``cloud_note`` says why there is none; ``clouds`` holds every set-up's
+    (cloud, cloud_points, cloud_stride, cloud_note), so the set-up shown draws its own."""
 
     plan_generation: int
     placement_generation: int
@@ -101,7 +111,19 @@ class SimResult:
     profiles: int
     error: str | None
     elapsed_s: float
-    setup: int = 0  # the index of the set-up simulated (0: set-up 1)
+    setup: int = 0  # the index of the set-up whose cloud ``cloud`` is (0: set-up 1)
+    clouds: tuple = ()
+    setup_rows: tuple = ()
+
+    def for_setup(self, index: int) -> SimResult | None:
+        """This result as set-up ``index`` shows it (its cloud; the coverage stays the union's);
+        None when that set-up's cloud is not here."""
+        if index == self.setup:
+            return self
+        if not 0 <= index < len(self.clouds):
+            return None
+        cloud, n, stride, note = self.clouds[index]
+        return replace(self, cloud=cloud, cloud_points=n, cloud_stride=stride, cloud_note=note, setup=index)
 
 
 @dataclass(frozen=True)
@@ -141,6 +163,13 @@ class AppState:
         #: the last automatic placement (a PlacementResult) and the placement generation it made
         self.placement_search: Any | None = None
         self.placement_search_generation = -1
+        #: (job, start T_base_part (4, 4) mm) of the automatic placement that placed the part shown, run
+        #: again on each newer plan (the command line's placement for the new lines); None once the user
+        #: places the part (a user placement is kept)
+        self.auto_placed: tuple[str, np.ndarray] | None = None
+        #: the automatic placement's advice for the user placement shown (PLACE_ADVICE): (plan
+        #: generation, placement generation, {"advice": text or None, "automatic": its record})
+        self.placement_advice: tuple[int, int, dict] | None = None
         #: the running placement search: (fraction 0..1, what it does), None when none runs
         self.placement_progress: tuple[float, str] | None = None
         #: the faces clicked to skip or choose regions (input facet indices of ``part``)
@@ -153,7 +182,8 @@ class AppState:
     def placement_record(self) -> dict | None:
         """The plan.json ``placement`` record of the placement shown: the search's when the automatic
         placement made it (without its set-ups once a newer plan's robot stages ran there: one
-        set-up), else the placement as given."""
+        set-up), else the placement as given (with the automatic placement's advice when its program
+        is partial and the advice search has run, as ``workbench plan --placement``)."""
         from workbench.robot.placement import user_placement_record
         from workbench.robot.setups import SetUp, setups_record, union_counts
 
@@ -167,7 +197,11 @@ class AppState:
                     record.update(setups=setups_record(one), setups_exported=union_counts(one))
                     record.pop("setups_search", None)
                 return record
-            return user_placement_record(self.placement.T_base_part)
+            record = user_placement_record(self.placement.T_base_part)
+            a = self.placement_advice
+            if a is not None and (a[0], a[1]) == (self.plan_generation, self.placement_generation):
+                record.update(a[2])  # a partial program at a user placement: what the search would do
+            return record
 
     def current_robot_result(self) -> RobotResult | None:
         """The robot result of the plan and placement shown, or None (call under ``lock``)."""
@@ -177,11 +211,12 @@ class AppState:
         return r
 
     def current_sim_result(self) -> SimResult | None:
-        """The simulated scan of the plan, placement and set-up shown, or None (call under ``lock``)."""
+        """The simulated scan of the plan and placement shown, with the cloud of the set-up shown,
+        or None (call under ``lock``)."""
         r = self.sim_result
         if r is None or r.plan_generation != self.plan_generation or r.placement_generation != self.placement_generation:
             return None
-        return r if r.setup == self.setup_index() else None
+        return r.for_setup(self.setup_index())
 
     def current_setups(self) -> tuple:
         """The set-ups (robot.setups.SetUp) of the current robot result; () for one set-up (call under ``lock``)."""

@@ -108,9 +108,10 @@ class Waves:
         """Queue a re-plan (the latest request wins); returns its generation."""
         return self.plan_worker.submit(request)
 
-    def submit_robot(self, job: str = STAGES) -> None:
+    def submit_robot(self, job: str = STAGES, start: np.ndarray | None = None) -> None:
         """Queue a robot-wave ``job`` (default: the robot stages) of the state's plan at its placement
-        (nothing without robot or plan). A placement search needs the default robot stage (not a
+        (nothing without robot or plan); a placement search starts from ``start`` (4, 4 mm; default:
+        the placement shown). A placement search needs the default robot stage (not a
         ``robot_stage`` hook) and a placement callback; otherwise the robot stages run."""
         if not self.robot_enabled:
             return
@@ -122,7 +123,8 @@ class Waves:
             if plan is None:
                 return
             request = RobotRequest(
-                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job
+                state.plan_generation, plan, state.placement_generation, state.placement, time.perf_counter(), job,
+                None if start is None else np.array(start, dtype=float),
             )
         self.robot_worker.submit(request)
 
@@ -221,15 +223,22 @@ class Waves:
     def _place_job(self, req: RobotRequest, cancelled: Callable[[], bool]) -> None:
         """The automatic placement (robot/placement.py) from the placement shown, with progress."""
         from workbench.robot.placement import PlacementSettings, auto_place
-        from workbench.ui.state import PLACE_NEW_PART
+        from workbench.ui.state import PLACE_ADVICE, PLACE_NEW_PART
 
         start = time.perf_counter()
-        result, error = None, None
+        result, error, program = None, None, None
+        if req.job == PLACE_ADVICE:  # from the user placement's program, run (as workbench plan --placement)
+            with self.state.lock:
+                current = self.state.current_robot_result()
+            program = None if current is None else current.program
+            if program is None:
+                return
         # the command line's settings: several set-ups (the part moved) when one placement cannot run every line
         settings = PlacementSettings(keep_complete_start=req.job == PLACE_NEW_PART)
         try:
             result = auto_place(req.plan, self.cell, self._robot_model, settings=settings,
-                                start=req.placement.T_base_part, progress=self._on_place_progress,
+                                start=req.placement.T_base_part if req.start is None else req.start,
+                                start_program=program, progress=self._on_place_progress,
                                 cancelled=cancelled)  # fmt: skip
         except RobotCancelled:
             self._on_place_progress(-1.0, "")
@@ -268,23 +277,41 @@ class Waves:
         return points, len(cloud), stride, ""
 
     def _sim_job(self, sgen: int, req: SimRequest) -> None:
+        """Every set-up's profiles (set-up 1: ``req.program``), the coverage of them all together (as
+        ``workbench simulate``, :mod:`workbench.sim.setups`) and each set-up's cloud at its placement."""
+
         def stale() -> bool:
             return self.sim_stale(sgen, req.plan_generation, req.placement_generation)
 
         start = time.perf_counter()
-        coverage, cloud, n_points, stride, note, error, profiles = None, None, 0, 1, "", None, 0
+        coverage, clouds, rows, error, profiles = None, [], [], None, 0
         try:
             if not stale():
                 from workbench.sim.coverage import measure_coverage
-                from workbench.sim.scanner import simulate_program
+                from workbench.sim.scanner import LineScanner, simulate_program
+                from workbench.sim.setups import setup_scans, simulate_setups
 
                 caster = self._caster(req.plan.mesh)
-                scan = simulate_program(req.program, caster, params=req.plan.params, progress=self._progress("sim"))
-                profiles = scan.profiles
+                scanner = LineScanner.from_params(req.plan.params)
+                n = max(len(req.setups), 1)
+                say = self._progress("sim")
+                scan = simulate_program(req.program, caster, scanner,
+                                        progress=lambda f, text: say(f / n, text))  # fmt: skip
+                scans, programs = [scan], [req.program]
+                if n > 1 and not stale():
+                    scans = setup_scans(req.setups, scan, caster, scanner,
+                                        progress=lambda f, text: say((1 + f * (n - 1)) / n, text))  # fmt: skip
+                    programs = [u.program for u in req.setups]
+                profiles = sum(s.profiles for s in scans)
                 if not stale():
                     coverage = measure_coverage(req.plan, scan, req.program, caster=caster)
-                if not stale():
-                    cloud, n_points, stride, note = self._assemble_cloud(scan, req.program)
+                    if n > 1:
+                        coverage, rows = simulate_setups(req.plan, req.setups, scan, coverage, caster, scanner,
+                                                         scans=scans)  # fmt: skip
+                for s, p in zip(scans, programs, strict=True):
+                    if stale():
+                        break
+                    clouds.append(self._assemble_cloud(s, p))
         except WorkbenchError as exc:
             error = str(exc)
         except Exception as exc:
@@ -293,6 +320,8 @@ class Waves:
             error = "unexpected error in the simulation; details in the server log"
         elapsed = time.perf_counter() - start
         self._progress_done("sim")
+        k = req.setup if req.setup < len(clouds) else 0
+        cloud, n_points, stride, note = clouds[k] if clouds else (None, 0, 1, "")
         result = SimResult(req.plan_generation, req.placement_generation, coverage, cloud, n_points, stride, note,
-                           profiles, error, elapsed, req.setup)
+                           profiles, error, elapsed, k, tuple(clouds) if len(clouds) > 1 else (), tuple(rows))
         self._on_sim(sgen, result)
