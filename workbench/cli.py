@@ -153,7 +153,7 @@ def robot_program(plan, args: argparse.Namespace):
 
     cell = cell_from_args(args)
     program, placement, setups = place_part(plan, cell, args.placement)
-    return cell, program, placement, setups
+    return cell.replace(riser_mm=program.riser_mm), program, placement, setups  # the cell as set-up 1 stands
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

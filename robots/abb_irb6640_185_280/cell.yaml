@@ -101,6 +101,18 @@ table:
   centre: [1600.0, 0.0, 295.0]
   rz: 0.0
 
+# Risers (fixture blocks) the part can stand on: the automatic placement chooses one per set-up
+# when the table would block the arm or the scanner (lines over low walls and edges near the
+# table top need the scanner beside or below the part's bottom). A riser is a block under the
+# part's footprint (its xy bounding box grown by margin_mm) from the table top to the part's
+# lowest point; the part is lifted by its height. 0 is the part on the table top. On the 300 mm
+# riser a point 200 mm above the part's bottom seen from 240 mm above at the table's far corner
+# (x 2200, y 400 mm) is 2.0 m from joint 2, inside the 2.48 m wrist-centre reach (a2, c2, c3 of
+# the opw entry); three heights keep the search within its 30 s budget.
+risers:
+  heights_mm: [0.0, 150.0, 300.0]
+  margin_mm: 0.0
+
 # Static obstacles besides the table (boxes in the robot base frame), e.g. a clamping fixture:
 #   fixtures:
 #     - name: clamp

@@ -80,7 +80,8 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
         union = union_counts(result.setups)
         row = {
             "part": name, "method": method, "searched": result.searched,
-            "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg, "setups": len(result.setups),
+            "x_mm": c.x_mm, "y_mm": c.y_mm, "rz_deg": c.rz_deg, "riser_mm": c.riser_mm, "setups": len(result.setups),
+            "setup_risers_mm": [u.riser_mm for u in result.setups],
             "setup_runs": int(result.stats.get("setup_runs", 0)), "setup_cpu_s": float(result.stats.get("setup_cpu_s", 0.0)),
             "lines": int(p.counts["lines"]), "lines_exported": union["lines_exported"],
             "lines_exported_setup_1": int(p.counts["lines_exported"]),
@@ -116,7 +117,8 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
         f"simulated coverage within {COVERAGE_GOAL_POINTS:g} point of the `--robot none` plan's; the search within "
         f"{SEARCH_GOAL_S:g} s. Lines: exported in any set-up / some placement runs (all lines less those no "
         "placement on the table can run, each with its reason in plan.json) / all; set-ups: the placements the "
-        "operator moves the part between (set-up 1 is the placement shown; the lines it exports in brackets); "
+        "operator moves the part between (set-up 1 is the placement shown, with the riser it stands on; the lines it "
+        "exports and the riser of each set-up in brackets, 0 = the table top); "
         "'other' runs only at a placement no set-up uses, 'unsettled' collided wherever the search's budget tested "
         "it. Coverage: of every set-up's program together. Search s includes the set-ups; added s: the search "
         "beyond the robot stages at set-up 1 (which a fixed placement runs too); cycle s: of every set-up, summed.",
@@ -127,12 +129,14 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        where = f"x {r['x_mm']:.0f}, y {r['y_mm']:.0f}, {r['rz_deg']:g} deg" + ("" if r["searched"] else " (cell)")
+        where = (f"x {r['x_mm']:.0f}, y {r['y_mm']:.0f}, {r['rz_deg']:g} deg, "
+                 + (f"{r['riser_mm']:g} mm riser" if r.get("riser_mm") else "on the table") + ("" if r["searched"] else " (cell)"))
+        risers = "/".join(f"{h:g}" for h in r.get("setup_risers_mm", ()))
         cov = (f"{100 * r['coverage']:.1f}% | {100 * r['coverage_planned']:.1f}% | {r['coverage_gap_points']:.1f}"
                if "coverage" in r else " | | ")  # fmt: skip
         out.append(
             f"| {r['part']} | {r['method']} | {where} | {r['lines_exported']} / {r['lines_reachable_somewhere']} / "
-            f"{r['lines']} | {r['setups']} ({r['lines_exported_setup_1']}) "
+            f"{r['lines']} | {r['setups']} ({r['lines_exported_setup_1']}; risers {risers} mm) "
             f"| {r['lines_other_placement']} / {r['lines_not_settled']} | {_met(r['lines_goal_met'])} "
             f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
             f"| {_met(r.get('coverage_goal_met'))} | {_met(r['time_goal_met'])} |"

@@ -376,6 +376,8 @@ def rapid_modules(
         "! ends z1) cut corners by their radius.",
     ]
     if not multi:
+        if getattr(program, "riser_mm", 0.0) > 0:  # where the part stands (wobjPart's z includes the riser)
+            header.append(f"! The part stands on the {program.riser_mm:g} mm riser: {where_words(program.T_base_part, program.riser_mm)}.")
         header.append(
             f"! Estimated cycle {program.timing['cycle_s']:.1f} s (scan {program.timing['scan_s']:.1f} s, "
             f"transit {program.timing['transit_s']:.1f} s); {c['exported']} of {c['poses']} poses exported."
@@ -489,7 +491,7 @@ def _setups_header(plan: Plan, runs: list[SetupExport], setup_var: str) -> list[
         total += float(p.timing["cycle_s"])
         lines = len({(int(a), int(b)) for a, b, e, t in zip(p.layer, p.line, p.exported, p.trigger, strict=True)
                      if e and t == 1})  # fmt: skip
-        out.append(f"! Set-up {s.number} ({s.wobj}): {where_words(p.T_base_part)}:")
+        out.append(f"! Set-up {s.number} ({s.wobj}): {where_words(p.T_base_part, getattr(p, 'riser_mm', 0.0))}:")
         words = [f"{lines} lines, {int(np.count_nonzero(p.exported))} poses, about {p.timing['cycle_s']:.1f} s",
                  *(text for text in (s.label, s.reason) if text)]  # fmt: skip
         out += rapid_comment_lines("; ".join(words))

@@ -11,7 +11,8 @@ the first spot leaves out. With two or more set-ups the modules hold all of them
 - each set-up's lines in its own routines (``Setup<k>_R<region>_L<layer>``), its robtargets named
   by their program.csv ``seq``, which counts on over the set-ups (:func:`workbench.export.csv.setups_csv`);
 - ``main``: home, then per set-up an operator prompt (where the part goes: x, y in the robot base
-  frame, the rotation about the vertical, the set-up's label; ``TPReadFK``: "Placed" goes on,
+  frame, the rotation about the vertical, the riser it stands on or the table top and the part
+  frame's z, the set-up's label; ``TPReadFK``: "Placed" goes on,
   "Abort" ends the program at home), that set-up's routines and home again. Set-up 1 is prompted
   too: a second run of the program starts with the part where the last set-up left it.
 
@@ -30,6 +31,7 @@ import numpy as np
 from workbench.robot.errors import RobotError
 from workbench.robot.program import RobotProgram
 from workbench.robot.reach import yaw_deg
+from workbench.robot.riser import riser_words
 
 __all__ = ["SETUP_KEY_VAR", "SetupExport", "prompt_statements", "rapid_string", "setup_exports", "where_words"]
 
@@ -104,23 +106,25 @@ def rapid_string(text: str, max_len: int = _TP_CHARS) -> str:
     return s if len(s) <= max_len else s[: max_len - 3] + "..."
 
 
-def where_words(T_base_part: np.ndarray) -> str:
+def where_words(T_base_part: np.ndarray, riser_mm: float = 0.0) -> str:
     """Where a placement puts the part, for the operator: x, y (mm, robot base frame) and the
-    rotation about the vertical (deg)."""
+    rotation about the vertical (deg), and the riser it stands on (``on the 150 mm riser``)."""
     T = np.asarray(T_base_part, dtype=float)
-    return f"x {T[0, 3]:.1f} mm, y {T[1, 3]:.1f} mm, rotated {yaw_deg(T):.1f} deg"
+    on = f", {riser_words(riser_mm)}" if riser_mm > 0 else ""
+    return f"x {T[0, 3]:.1f} mm, y {T[1, 3]:.1f} mm, rotated {yaw_deg(T):.1f} deg{on}"
 
 
 def prompt_statements(s: SetupExport, n_setups: int, log_var: str, sig: str) -> list[str]:
     """``main``'s statements (indent 4) that ask the operator to put the part for set-up ``s`` and
     wait for the confirmation; anything but "Placed" ends the program (at home, trigger output
     ``sig`` and the log ``log_var`` off)."""
-    k = s.number
+    k, riser = s.number, float(getattr(s.program, "riser_mm", 0.0))
     lines = [
         f"    ! Set-up {k} of {n_setups}: the operator puts the part, then confirms on the FlexPendant.",
         "    TPErase;",
         f'    TPWrite "Set-up {k} of {n_setups}: put the part at";',
         f'    TPWrite "{where_words(s.program.T_base_part)}";',
+        f'    TPWrite "{riser_words(riser)}, z {s.program.T_base_part[2, 3]:.1f} mm";',
         '    TPWrite "(robot base frame; work object ' + s.wobj + ')";',
     ]
     if s.label:

@@ -147,8 +147,9 @@ def incomplete_summary(report: dict) -> list[str]:
 
 def placement_lines(placement: dict) -> list[str]:
     """Where the part was put and why (the ``placement`` record of plan.json)."""
+    riser = float(placement.get("riser_mm") or 0.0)
     where = (f"x {placement['x_mm']:.0f}, y {placement['y_mm']:.0f}, z {placement['z_mm']:.0f} mm, "
-             f"rotated {placement['rz_deg']:g} deg about Z")  # fmt: skip
+             f"rotated {placement['rz_deg']:g} deg about Z" + (f", on the {riser:g} mm riser" if riser > 0 else ""))  # fmt: skip
     mode = {"auto": "placed automatically", "cell": "cell-file placement", "user": "placement as given"}
     lines = [f"part {mode.get(placement['mode'], placement['mode'])}: {where}"]
     if placement["mode"] != "user":

@@ -94,6 +94,14 @@ class Cell:
         fixtures: static boxes in the robot base frame (``T_frame_shape`` = T_base_fixture).
         trigger_lag_ms: ``scanner.trigger_lag_ms``, how late the scanner's gate sees the trigger
             output change (ms, optional, default 0); the RAPID trigger distances make up for it.
+        risers_mm: ``risers.heights_mm``, the riser heights the cell has (mm, sorted, 0 = the part
+            on the table top); the automatic placement chooses one per set-up. Default (0,).
+        riser_margin_mm: ``risers.margin_mm``, how far a riser's top reaches beyond the part's
+            footprint (its xy bounding box) on every side (mm, default 0).
+        riser_mm: the riser the part stands on in this cell (mm, 0 = none): a block under the part's
+            footprint from the table top to the part's lowest point, in the collision model
+            (:mod:`workbench.robot.riser`). Set by the placement (``cell.replace(riser_mm=...)``),
+            never read from the file.
     """
 
     name: str
@@ -115,6 +123,9 @@ class Cell:
     tool_shapes: tuple[Shape, ...] = ()
     fixtures: tuple[Shape, ...] = ()
     trigger_lag_ms: float = 0.0
+    risers_mm: tuple[float, ...] = (0.0,)
+    riser_margin_mm: float = 0.0
+    riser_mm: float = 0.0
 
     def __post_init__(self) -> None:
         for f in (
@@ -323,6 +334,27 @@ def _hand_eye_file(r: _Reader, cell_path: Path, value: Any) -> np.ndarray:
     return make_pose(R, T[:3, 3])
 
 
+def _risers(r: _Reader, node: Any) -> tuple[tuple[float, ...], float]:
+    """``risers: {heights_mm: [0, 150, 300], margin_mm: 0}``: the riser heights (mm, sorted,
+    distinct, each in 0..2000) and the margin of their top around the part's footprint (mm, 0..500)."""
+    if node is None:
+        return (0.0,), 0.0
+    node = r.mapping(node, "risers")
+    unknown = sorted(set(map(str, node)) - {"heights_mm", "margin_mm"})
+    if unknown:
+        raise r.fail("risers", f"unknown key(s) {', '.join(unknown)}: use heights_mm (list, mm) and margin_mm (mm)")
+    value = r.get(node, "heights_mm", "risers")
+    if not isinstance(value, list) or not value:
+        raise r.fail("risers.heights_mm", f"expected a non-empty list of heights in mm, e.g. [0, 150, 300], got {value!r}")
+    heights = [r.number(v, f"risers.heights_mm[{i}]") for i, v in enumerate(value)]
+    if any(not 0.0 <= h <= 2000.0 for h in heights) or len(set(heights)) != len(heights):
+        raise r.fail("risers.heights_mm", f"heights must be distinct and within 0..2000 mm, got {value!r}")
+    margin = r.number(node.get("margin_mm", 0.0), "risers.margin_mm")
+    if not 0.0 <= margin <= 500.0:
+        raise r.fail("risers.margin_mm", f"must be within 0..500 mm, got {margin:g}")
+    return tuple(sorted(heights)), margin
+
+
 def bundled_cells() -> dict[str, Path]:
     """The cells that ship with the project, by name (their folder under ``robots/``)."""
     return {p.parent.name: p for p in sorted(ROBOTS_DIR.glob("*/cell.yaml"))}
@@ -435,7 +467,8 @@ def load_cell(path: str | Path | None = None) -> Cell:
             clearance = r.number(node["clearance_mm"], "collision.clearance_mm")
             if clearance < 0:
                 raise r.fail("collision.clearance_mm", f"must be >= 0 mm, got {clearance:g}")
-    reserved = {"scanner", "part", "table"}
+    risers, riser_margin = _risers(r, doc.get("risers"))
+    reserved = {"scanner", "part", "table", "riser"}
     tool_shapes = _shapes(r, scanner.get("tool_shapes"), "scanner.tool_shapes", "T_flange_shape", reserved)
     reserved |= {s.name for s in tool_shapes}
     fixtures = _shapes(r, doc.get("fixtures"), "fixtures", "T_base_fixture", reserved)
@@ -460,6 +493,8 @@ def load_cell(path: str | Path | None = None) -> Cell:
         tool_shapes=tool_shapes,
         fixtures=fixtures,
         trigger_lag_ms=trigger_lag_ms,
+        risers_mm=risers,
+        riser_margin_mm=riser_margin,
     )
 
 

@@ -7,7 +7,9 @@ The world holds
 - the tool: the scanner housing box (``T_flange_scanner @ T_scanner_housing``) and the cell's tool
   shapes (bracket, cable), fixed to the tool frame,
 - the part mesh (an fcl ``BVHModel`` of its triangles, vertices in mm in the part frame, placed at
-  ``T_base_part``), the table box and the cell's fixtures (static).
+  ``T_base_part``), the table box and the cell's fixtures (static), and the riser the part stands
+  on (``riser_mm`` > 0, :mod:`workbench.robot.riser`: a box from the table top to the part's lowest
+  point under its footprint; it moves with the part, and is not checked against the part).
 
 A link may have several collision elements (its shapes ``link``, ``link[1]``, ...); pairs, allowed
 pairs and results name the link. Checked pairs: robot link vs robot link except links on the same
@@ -36,7 +38,7 @@ without touching a triangle is not reported (the table under it is).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import fcl
@@ -44,7 +46,9 @@ import numpy as np
 
 from workbench.frames import MM_PER_M
 from workbench.robot.errors import CellError, RobotError
-from workbench.robot.geometry import (
+from workbench.robot.geometry import (  # noqa: F401  (CollisionResult, MotionCheck: the checks' results)
+    CollisionResult,
+    MotionCheck,
     box_geometry,
     bvh_geometry,
     fcl_transform,
@@ -60,44 +64,6 @@ PART = "part"
 TABLE = "table"
 #: Largest travel (mm) of any point of the robot or tool between two checked poses of a motion.
 DEFAULT_MAX_STEP_MM = 4.0
-
-
-@dataclass(frozen=True, eq=False)
-class CollisionResult:
-    """Result of :meth:`CollisionWorld.check_poses`.
-
-    Attributes:
-        in_collision: (n,) bool.
-        pairs: per pose, the colliding pairs of object names (only the first found unless the
-            check ran with ``all_pairs=True``).
-    """
-
-    in_collision: np.ndarray
-    pairs: tuple[tuple[tuple[str, str], ...], ...]
-
-    def __len__(self) -> int:
-        return len(self.in_collision)
-
-
-@dataclass(frozen=True, eq=False)
-class MotionCheck:
-    """Result of :meth:`CollisionWorld.check_motion` / :meth:`CollisionWorld.check_path`.
-
-    Attributes:
-        in_collision: some interpolated pose collides.
-        first_index: index of the first colliding pose in ``q`` (None when free).
-        first_segment: the path segment (i -> i+1) holding it (0 for a single motion).
-        pairs: the colliding pairs at that pose.
-        q: (m, nq) the interpolated joint vectors of the path.
-        checked: how many of them were checked (in order: the check stops at the first collision).
-    """
-
-    in_collision: bool
-    first_index: int | None
-    first_segment: int | None
-    pairs: tuple[tuple[str, str], ...]
-    q: np.ndarray = field(repr=False)
-    checked: int = 0
 
 
 @dataclass
@@ -133,6 +99,7 @@ class CollisionWorld:
         T_base_part: part placement (4x4 mm); default ``cell.T_base_part``.
         clearance_mm: distance every checked pair must keep (default: the cell's, else 0).
         allowed_pairs: extra pairs of names never checked (added to ``cell.allowed_collisions``).
+        riser_mm: the riser under the part (mm, 0 = none; default ``cell.riser_mm``).
 
     Raises :class:`~workbench.robot.errors.CellError` when the part intersects the table or a
     fixture (see :meth:`set_part`).
@@ -148,6 +115,7 @@ class CollisionWorld:
         T_base_part: np.ndarray | None = None,
         clearance_mm: float | None = None,
         allowed_pairs: tuple[tuple[str, str], ...] | list[tuple[str, str]] = (),
+        riser_mm: float | None = None,
     ) -> None:
         if robot.urdf_path is None:
             raise RobotError("the robot model has no URDF path to read collision geometry from")
@@ -217,6 +185,8 @@ class CollisionWorld:
             self.tool_objects = tuple(n for n, *_ in tool)
             self.static_objects = tuple(n for n, *_ in static)
         self._part_index: int | None = None
+        self.riser_mm = float(getattr(cell, "riser_mm", 0.0) if riser_mm is None else riser_mm)
+        self._riser_index: int | None = None  # the riser's object, after the part's
         self._T_base_part = np.asarray(
             T_base_part if T_base_part is not None else (cell.T_base_part if cell is not None else np.eye(4)),
             dtype=float,
@@ -271,11 +241,13 @@ class CollisionWorld:
             self._part_index = len(self._objs) - 1
         else:
             self._objs[self._part_index] = obj
+        self._place_riser()
         if hasattr(self, "_pairs"):
             self._build_pairs()
 
-    def set_part_pose(self, T_base_part: np.ndarray) -> None:
-        """Move the part (4x4 mm). Raises CellError when it would intersect the table or a fixture."""
+    def set_part_pose(self, T_base_part: np.ndarray, riser_mm: float | None = None) -> None:
+        """Move the part (4x4 mm), on the riser ``riser_mm`` (mm, 0 = none; default: the one it is on).
+        Raises CellError when it would intersect the table or a fixture."""
         if self._part_index is None:
             raise RobotError("no part mesh in the collision world: call set_part first")
         o = self._objs[self._part_index]
@@ -294,7 +266,27 @@ class CollisionWorld:
                 o.bound.setTransform(fcl_transform(old))
             raise
         self._T_base_part = T.copy()
+        self.riser_mm = self.riser_mm if riser_mm is None else float(riser_mm)
+        self._place_riser()
         self._build_pairs()
+
+    def _place_riser(self) -> None:
+        """The riser's object under the part where it is now (none at ``riser_mm`` 0)."""
+        from workbench.robot.riser import RISER, riser_box
+
+        box = None if self.cell is None else riser_box(self.cell, self._part_vertices, self._T_base_part, self.riser_mm)
+        if box is None:
+            if self._riser_index is not None:
+                self._objs.pop(self._riser_index)
+                self._riser_index = None
+            return
+        T, size = box
+        obj = _Obj(RISER, fcl.CollisionObject(box_geometry(size), fcl_transform(T)), None, T, np.zeros(3), size / 2.0)
+        if self._riser_index is None:
+            self._objs.append(obj)
+            self._riser_index = len(self._objs) - 1
+        else:
+            self._objs[self._riser_index] = obj
 
     def part_obstacles(self, part: _Obj | None = None) -> tuple[str, ...]:
         """Names of the static objects (table, fixtures) the placed part intersects (touching counts)."""

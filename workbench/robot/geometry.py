@@ -8,6 +8,7 @@ convention). A convex mesh becomes an fcl ``Convex`` (fast exact distances), any
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import fcl
@@ -15,6 +16,44 @@ import numpy as np
 
 from workbench.frames import MM_PER_M, pose_from_xyz_rpy_deg
 from workbench.robot.errors import RobotError
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionResult:
+    """Result of :meth:`CollisionWorld.check_poses`.
+
+    Attributes:
+        in_collision: (n,) bool.
+        pairs: per pose, the colliding pairs of object names (only the first found unless the
+            check ran with ``all_pairs=True``).
+    """
+
+    in_collision: np.ndarray
+    pairs: tuple[tuple[tuple[str, str], ...], ...]
+
+    def __len__(self) -> int:
+        return len(self.in_collision)
+
+
+@dataclass(frozen=True, eq=False)
+class MotionCheck:
+    """Result of :meth:`CollisionWorld.check_motion` / :meth:`CollisionWorld.check_path`.
+
+    Attributes:
+        in_collision: some interpolated pose collides.
+        first_index: index of the first colliding pose in ``q`` (None when free).
+        first_segment: the path segment (i -> i+1) holding it (0 for a single motion).
+        pairs: the colliding pairs at that pose.
+        q: (m, nq) the interpolated joint vectors of the path.
+        checked: how many of them were checked (in order: the check stops at the first collision).
+    """
+
+    in_collision: bool
+    first_index: int | None
+    first_segment: int | None
+    pairs: tuple[tuple[str, str], ...]
+    q: np.ndarray = field(repr=False)
+    checked: int = 0
 
 
 def fcl_transform(T_mm: np.ndarray) -> fcl.Transform:

@@ -1,9 +1,10 @@
 """Which scan lines any placement on the table can run, and why the others cannot (issue 15).
 
 "Any placement on the table" is what the placement search moves: the part's origin anywhere on the
-table top with the part's footprint on it, turned by any angle about the vertical, at the height
-and tilt of the start placement (the part rests on the table; lifting or tilting it needs a
-fixture, which the cell file would describe). A line can run at a placement when every sample
+table top with the part's footprint on it, turned by any angle about the vertical, at the tilt of
+the start placement and its height on the table or on one of the cell's risers (``risers_mm``, a
+block under the part: :mod:`workbench.robot.riser`; tilting it would need a fixture the cell file
+does not describe). A line can run at a placement when every sample
 pose (:func:`~workbench.robot.reach.line_samples`) has an arm configuration inside the joint limits
 that is free of collisions, in one scanner orientation (as planned or turned 180 deg about the
 laser axis) at one standoff the robot stages may use (the planned one, or a larger one that keeps
@@ -33,6 +34,7 @@ from workbench.robot.errors import CellError
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.occlusion import line_views
 from workbench.robot.reach import Samples, free_lines, reach_matrices, subset, tool_blocked_lines, view_words
+from workbench.robot.riser import riser_words
 
 
 def standoff_variants(plan: Plan, smp: Samples, fractions: tuple[float, ...]) -> list[Samples]:
@@ -59,7 +61,7 @@ def standoff_variants(plan: Plan, smp: Samples, fractions: tuple[float, ...]) ->
 class LineReach:
     """What the search learnt per line (L,): ``reach_any`` in reach (closed form) at some grid
     placement in some variant; ``tool_blocked`` the tool meets the part in every variant; ``free_at``
-    the key (x, y, rz) of a placement where the line runs, or None; ``in_reach`` (L,) how many grid
+    the key (x, y, rz, riser) of a placement where the line runs, or None; ``in_reach`` (L,) how many grid
     placements have it in reach and ``tried`` at how many of those the collisions were checked."""
 
     reach: np.ndarray  # (C, L) bool, any variant
@@ -67,7 +69,7 @@ class LineReach:
     tool_blocked: np.ndarray
     free_at: list
     tried: np.ndarray
-    keys: list  # (C,) placement keys (x, y, rz) of the grid rows
+    keys: list  # (C,) placement keys (x mm, y mm, rz deg, riser mm) of the grid rows
     arm_any: np.ndarray  # (L,) in reach of the arm at some placement (the table aside)
     explore_s: float = 0.0
     occluded: np.ndarray | None = None  # (L,) occluded by the part itself at every standoff (self_occluded)
@@ -211,7 +213,7 @@ def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, 
             for v in variants:
                 ask = need & lr.reach[c] & ~ok
                 if ask.any():
-                    ok |= free_lines(Ts[c], v, cell, robot, world, only=ask)[0]
+                    ok |= free_lines(Ts[c], v, cell, robot, world, only=ask, riser_mm=lr.keys[c][3])[0]
         except CellError:  # the part meets the table or a fixture there
             continue
         note_free(lr, lr.keys[c], ok, need)
@@ -232,7 +234,7 @@ def set_ups(lr: LineReach, smp: Samples, exported: set, chosen_key: tuple, limit
         n = int((got & left).sum())
         if n == 0:
             break
-        out.append({"x_mm": key[0], "y_mm": key[1], "rz_deg": key[2], "more_lines": n})
+        out.append({"x_mm": key[0], "y_mm": key[1], "rz_deg": key[2], "riser_mm": key[3], "more_lines": n})
         left &= ~got
     return out
 
@@ -275,9 +277,9 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
                              "and every standoff tried (in the part's own frame: the same at every placement)")
             no_place.append(rec)
         elif free_at is not None and free_at != chosen_key:
-            rec["placement"] = {"x_mm": free_at[0], "y_mm": free_at[1], "rz_deg": free_at[2]}
+            rec["placement"] = {"x_mm": free_at[0], "y_mm": free_at[1], "rz_deg": free_at[2], "riser_mm": free_at[3]}
             rec["reason"] = (f"runs at another placement (x {free_at[0]:.0f}, y {free_at[1]:.0f} mm, rotated "
-                             f"{free_at[2]:g} deg) but not with the rest at this one")  # fmt: skip
+                             f"{free_at[2]:g} deg, {riser_words(free_at[3])}) but not with the rest at this one")  # fmt: skip
             other.append(rec)
         elif free_at is not None:
             rec["reason"] = "its sample poses are free here, but the robot stages leave it out (see robot.problems)"

@@ -4,9 +4,11 @@ lets the robot run every scan line, then the shortest cycle.
 The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad inside):
 
 1. Candidates: the part's origin on a grid over the table top (``grid_mm``, in the table's own
-   frame) at rotations about the base's vertical every ``rz_step_deg``, keeping the height and tilt
-   of the start placement (the cell file's, or the user's), and only where the part's footprint lies
-   on the table. The start placement is candidate 0.
+   frame) at rotations about the base's vertical every ``rz_step_deg``, on each riser of the cell
+   (``Cell.risers_mm``: the part lifted by the riser's height, a block under it in the collision
+   model, :mod:`~workbench.robot.riser`), keeping the tilt of the start placement (the cell file's,
+   or the user's) and its height above the table top or riser, and only where the part's footprint
+   lies on the table. The start placement (on the table top) is candidate 0.
 2. Reach map (every candidate): a few sample poses of every scan line (``samples_per_line``, first
    and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
    repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
@@ -44,6 +46,7 @@ placement is tried first and kept, without a search, when its program exports ev
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -70,9 +73,10 @@ from workbench.robot.program import RobotProgram, run_robot_stages
 from workbench.robot.reach import (
     Samples,
     free_lines,
+    line_fractions,
     line_samples,
     placement_pose,
-    reach_matrix,
+    reach_fractions,
     subset,
     table_grid,
     yaw_deg,
@@ -108,6 +112,7 @@ class PlacementSettings:
     max_setups: int = 6  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
     setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
+    risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,6 +136,7 @@ class PlacementCandidate:
     cycle_s: float | None = None
     robot_s: float | None = None
     area_exported_fraction: float | None = None
+    riser_mm: float = 0.0
 
     def __post_init__(self) -> None:
         T = np.array(self.T_base_part, dtype=float)
@@ -138,14 +144,15 @@ class PlacementCandidate:
         object.__setattr__(self, "T_base_part", T)
 
     @property
-    def key(self) -> tuple[float, float, float]:
-        """(x, y, rz) rounded: the same placement has the same key."""
-        return (round(self.x_mm, 3), round(self.y_mm, 3), round(self.rz_deg % 360.0, 3) % 360.0)
+    def key(self) -> tuple[float, float, float, float]:
+        """(x, y, rz, riser) rounded: the same placement has the same key."""
+        return (round(self.x_mm, 3), round(self.y_mm, 3), round(self.rz_deg % 360.0, 3) % 360.0,
+                round(self.riser_mm, 3))  # fmt: skip
 
     @property
     def label(self) -> str:
-        """``x 1600, y 0 mm, rotated 90 deg``."""
-        return setup_label(self.x_mm, self.y_mm, self.rz_deg)
+        """``x 1600, y 0 mm, rotated 90 deg`` (``, on the 150 mm riser``)."""
+        return setup_label(self.x_mm, self.y_mm, self.rz_deg, self.riser_mm)
 
     def as_dict(self) -> dict:
         """JSON-ready record (mm, deg, s)."""
@@ -154,7 +161,7 @@ class PlacementCandidate:
 
         return {
             "x_mm": r(self.x_mm, 3), "y_mm": r(self.y_mm, 3), "rz_deg": r(self.rz_deg, 3),
-            "reach_lines": r(self.reach_lines), "reach_area": r(self.reach_area),
+            "riser_mm": r(self.riser_mm, 3), "reach_lines": r(self.reach_lines), "reach_area": r(self.reach_area),
             "free_lines": r(self.free_lines), "free_area": r(self.free_area),
             "lines_exported": self.lines_exported, "lines": self.lines,
             "scan_exported_fraction": r(self.scan_exported_fraction),
@@ -210,7 +217,8 @@ class PlacementResult:
         return {
             "mode": "auto" if self.searched else "cell",
             "x_mm": round(c.x_mm, 3), "y_mm": round(c.y_mm, 3), "z_mm": round(float(self.T_base_part[2, 3]), 3),
-            "rz_deg": round(c.rz_deg, 3), "reason": self.reason, "searched": self.searched,
+            "rz_deg": round(c.rz_deg, 3), "riser_mm": round(c.riser_mm, 3), "reason": self.reason,
+            "searched": self.searched,
             "candidates_tried": len(self.candidates), "robot_stage_runs": len(full),
             "lines_any_placement": self.lines_any,
             "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
@@ -234,11 +242,9 @@ def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: 
     scan_exported = int((program.exported & (program.trigger == 1)).sum())
     done = exported_lines(program)
     area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
-    return PlacementCandidate(
-        base.x_mm, base.y_mm, base.rz_deg, base.T_base_part, base.reach_lines, base.reach_area,
-        base.free_lines, base.free_area, int(c["lines_exported"]), int(c["lines"]), scan_exported / scan,
-        float(program.timing["cycle_s"]), elapsed, area,
-    )  # fmt: skip
+    return dataclasses.replace(base, lines_exported=int(c["lines_exported"]), lines=int(c["lines"]),
+                               scan_exported_fraction=scan_exported / scan, cycle_s=float(program.timing["cycle_s"]),
+                               robot_s=elapsed, area_exported_fraction=area)  # fmt: skip
 
 
 def _full_key(c: PlacementCandidate) -> tuple:
@@ -255,23 +261,24 @@ def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
     for reach (best first); ties go to the placement nearest ``start`` (position, then turn)."""
     turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
     return (-round(c.free_area if c.free_area is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
-            -round(c.reach_area, 9), -round(c.reach_lines, 9), math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm),
-            turn)  # fmt: skip
+            -round(c.reach_area, 9), -round(c.reach_lines, 9), c.riser_mm,
+            math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm), turn)  # fmt: skip
 
 
 def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandidate,
                   tolerance: float) -> list[PlacementCandidate]:  # fmt: skip
     """``n`` candidates for the collision score: among those whose reach score is within
     ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
-    the best; 1 deg of turn counts as 3 mm), then the next best by reach."""
+    the best; 1 deg of turn counts as 3 mm, 1 mm of riser as 1 mm), then the next best by reach."""
     ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
     near = [c for c in ranked if c.reach_area >= ranked[0].reach_area - tolerance]
-    xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg) for c in near])
+    xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg, c.riser_mm) for c in near])
     pool = [0]
     gap = np.full(len(near), np.inf)
     while len(pool) < min(n, len(near)):
         turn = np.abs(((xyr[:, 2] - xyr[pool[-1], 2] + 180.0) % 360.0) - 180.0)
-        gap = np.minimum(gap, np.hypot(*(xyr[:, :2] - xyr[pool[-1], :2]).T) + 3.0 * turn)
+        gap = np.minimum(gap, np.hypot(*(xyr[:, :2] - xyr[pool[-1], :2]).T) + 3.0 * turn
+                         + np.abs(xyr[:, 3] - xyr[pool[-1], 3]))  # fmt: skip
         gap[pool] = -1.0
         pool.append(int(np.argmax(gap)))
     chosen = [near[k] for k in pool]
@@ -279,9 +286,9 @@ def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandi
 
 
 def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
-    """``c`` is not a grid neighbour (same rotation, within one grid step) of a candidate run."""
+    """``c`` is not a grid neighbour (same rotation and riser, within one grid step) of a candidate run."""
     for d in done:
-        same_turn = abs(((c.rz_deg - d.rz_deg + 180.0) % 360.0) - 180.0) < 1e-6
+        same_turn = abs(((c.rz_deg - d.rz_deg + 180.0) % 360.0) - 180.0) < 1e-6 and c.riser_mm == d.riser_mm
         if same_turn and math.hypot(c.x_mm - d.x_mm, c.y_mm - d.y_mm) <= 1.01 * grid_mm:
             return False
     return True
@@ -315,19 +322,6 @@ def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: P
     return f"{what}: {chosen.label}, {why}{vs}"
 
 
-def _fractions(ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, np.ndarray]:
-    """(C,) fraction of the lines ``ok`` (C, L) and of the area they scan."""
-    if smp.n_lines == 0:
-        return np.ones(len(ok)), np.ones(len(ok))
-    return ok.mean(axis=1), (ok @ smp.area) / max(float(smp.area.sum()), 1e-9)
-
-
-def _reach_fractions(Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, check) -> np.ndarray:
-    """(C, 2) fraction of the lines in reach (closed form) in some variant, and of their area."""
-    ok = np.logical_or.reduce([reach_matrix(Ts, v, cell, robot, check) for v in variants])
-    return np.column_stack(_fractions(ok, variants[0]))
-
-
 def auto_place(
     plan: Plan,
     cell: Cell,
@@ -359,7 +353,8 @@ def auto_place(
 
     def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
         t, tc = time.perf_counter(), time.process_time()
-        program = run_robot_stages(plan, cell, robot, T_base_part=c.T_base_part, options=options, cancelled=stop)
+        program = run_robot_stages(plan, cell.replace(riser_mm=c.riser_mm), robot, T_base_part=c.T_base_part,
+                                   options=options, cancelled=stop)  # fmt: skip
         run_cpu[id(program)] = time.process_time() - tc
         return program, _full(program, c, time.perf_counter() - t, smp)
 
@@ -372,7 +367,7 @@ def auto_place(
     variants = standoff_variants(plan, smp, (options or RobotOptions()).standoff_fractions)
     say(0.02, "placement: reach test of the current placement")
     start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start,
-                                 *_reach_fractions(start[None], variants, cell, robot, check)[0])  # fmt: skip
+                                 *reach_fractions(start[None], variants, cell, robot, check)[0])  # fmt: skip
     programs: dict[int, RobotProgram] = {}
     runs: list[PlacementCandidate] = []
     exported_any: set[tuple[int, int]] = set()
@@ -399,21 +394,23 @@ def auto_place(
 
     # 1-2: the grid and its reach map
     u, v, rz, rows, T_bt = table_grid(cell, start, plan.mesh.vertices, s.grid_mm, s.rz_step_deg)
-    Ts = np.array([placement_pose(start, x, y, r) for *_, x, y, r in rows]).reshape(-1, 4, 4)
+    risers = tuple(cell.risers_mm) if s.risers else (0.0,)
+    rows = [(*row, h) for h in risers for row in rows]  # (iu, iv, ir, x, y, rz, riser)
+    Ts = np.array([placement_pose(start, x, y, r, h) for *_, x, y, r, h in rows]).reshape(-1, 4, 4)
     say(0.1, f"placement: reach test of {len(Ts)} placements on the table")
     t1 = time.perf_counter()
-    grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0).key for k, (*_, x, y, r) in enumerate(rows)]
+    grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0, riser_mm=h).key for k, (*_, x, y, r, h) in enumerate(rows)]
     lr = line_reach(Ts, grid_keys, variants, cell, robot, check)
     opt = options or RobotOptions()
     lr.occluded, lr.occluded_why = self_occluded(plan, smp, variants, opt.occlusion_rays, opt.occlusion_min_seen)
-    lines, poses = _fractions(lr.reach, smp)
+    lines, poses = line_fractions(lr.reach, smp)
     stats["reach_s"] = time.perf_counter() - t1
     stats["reach_poses_per_s"] = len(Ts) * len(smp.T) / max(stats["reach_s"], 1e-9)
-    score = np.full((len(rz), len(v), len(u)), np.nan)
+    score = np.full((len(rz), len(v), len(u)), np.nan)  # the best riser's
     grid: list[PlacementCandidate] = []
-    for k, (iu, iv, ir, x, y, r) in enumerate(rows):
-        score[ir, iv, iu] = poses[k]
-        grid.append(PlacementCandidate(x, y, r, Ts[k], float(lines[k]), float(poses[k])))
+    for k, (iu, iv, ir, x, y, r, h) in enumerate(rows):
+        score[ir, iv, iu] = np.fmax(score[ir, iv, iu], poses[k])
+        grid.append(PlacementCandidate(x, y, r, Ts[k], float(lines[k]), float(poses[k]), riser_mm=h))
     reach_map = ReachMap(u, v, rz, score, T_bt)
 
     # 3: collisions of the samples at the best few
@@ -433,16 +430,14 @@ def auto_place(
             if world is None:
                 world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
                                        T_base_part=c.T_base_part)  # fmt: skip
-            line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world)
+            line_ok, fp = free_lines(c.T_base_part, smp, cell, robot, world, riser_mm=c.riser_mm)
         except CellError:
             line_ok, fp = np.zeros(smp.n_lines, dtype=bool), 0.0
         free_any |= line_ok
         note_free(lr, c.key, line_ok, np.zeros(len(line_ok), dtype=bool))
         fl = float(line_ok.mean()) if len(line_ok) else 1.0
         full = c.lines_exported is not None
-        new = PlacementCandidate(c.x_mm, c.y_mm, c.rz_deg, c.T_base_part, c.reach_lines, c.reach_area, fl, fp,
-                                 c.lines_exported, c.lines, c.scan_exported_fraction, c.cycle_s, c.robot_s,
-                                 c.area_exported_fraction)  # fmt: skip
+        new = dataclasses.replace(c, free_lines=fl, free_area=fp)
         if full:
             programs[id(new)] = programs[id(c)]
             runs[runs.index(c)] = new
@@ -515,8 +510,8 @@ def auto_place(
                            s.setup_probes, check, smp.area)  # fmt: skip
         setups, setup_stats = more_setups(
             setups[0], smp.keys, propose,
-            lambda T, lines: run_robot_stages(plan, cell, robot, T_base_part=T, options=options, cancelled=stop,
-                                              only_lines=lines),
+            lambda T, lines, h: run_robot_stages(plan, cell.replace(riser_mm=h), robot, T_base_part=T, options=options,
+                                                 cancelled=stop, only_lines=lines),
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
             smp.area)  # fmt: skip
@@ -562,7 +557,7 @@ def user_placement_record(T_base_part: np.ndarray) -> dict:
     """The plan.json ``placement`` record of a placement the user gave (4, 4 mm; mm and deg)."""
     T = np.asarray(T_base_part, dtype=float)
     return {"mode": "user", "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
-            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3),
+            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(yaw_deg(T), 3), "riser_mm": 0.0,
             "reason": "given by the user (always respected)"}  # fmt: skip
 
 

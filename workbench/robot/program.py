@@ -153,6 +153,7 @@ class RobotProgram:
         q_home: (6,) rad, the home the program starts from and returns to (RAPID ``jHome``).
         run_in_mm: the planned run-in / run-out length (mm; 0: none).
         trigger_lag_ms: the scanner's trigger lag (the cell's), made up for by the RAPID trigger distances.
+        riser_mm: the riser the part stands on (mm, 0 = the table top; the cell's ``riser_mm``).
         skipped: (n,) the pose is not run here (its line is not in ``only_lines`` of
             :func:`run_robot_stages`): never solved (q NaN, not reachable), never exported, not a problem.
         skipped_lines: the lines not run here as records (region, layer, line, poses, reason).
@@ -205,6 +206,7 @@ class RobotProgram:
     trigger_lag_ms: float = 0.0
     skipped: np.ndarray | None = None
     skipped_lines: tuple[dict, ...] = ()
+    riser_mm: float = 0.0
 
     def __post_init__(self) -> None:
         if self.run is None:
@@ -471,6 +473,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
         trigger_lag_ms=float(cell.trigger_lag_ms),
         skipped=skip_o,
         skipped_lines=skipped_lines,
+        riser_mm=float(cell.riser_mm),
     )
 
 

@@ -33,12 +33,13 @@ def yaw_deg(T_base_part: np.ndarray) -> float:
     return math.degrees(math.atan2(R[1, 0], R[0, 0]))
 
 
-def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float) -> np.ndarray:
-    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical; its height
-    and its tilt (the rotation without the yaw) are kept."""
+def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float, riser_mm: float = 0.0) -> np.ndarray:
+    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical, lifted by
+    ``riser_mm`` (the part on a riser of that height, :mod:`workbench.robot.riser`); its tilt (the
+    rotation without the yaw) is kept."""
     start = np.asarray(start, dtype=float)
     tilt = _rz(-yaw_deg(start)) @ start[:3, :3]
-    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3]])
+    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3] + riser_mm])
 
 
 def _footprint(vertices: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -241,15 +242,15 @@ def view_words(smp: Samples, line: int, T_base_part: np.ndarray, table_top_mm: f
 
 
 def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world,
-               only: np.ndarray | None = None) -> tuple[np.ndarray, float]:  # fmt: skip
+               only: np.ndarray | None = None, riser_mm: float = 0.0) -> tuple[np.ndarray, float]:  # fmt: skip
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
-    orientation, and the fraction of the area those lines scan; ``only`` (L,) bool checks just
-    those lines (the others come out False).
+    orientation (the part on the riser ``riser_mm``, in the collision world), and the fraction of
+    the area those lines scan; ``only`` (L,) bool checks just those lines (the others come out False).
 
     Cheapest first: a pose whose tool lies in the table is never checked, nor the other samples of
     a line one of whose samples has no configuration left; the configurations are checked one at a
     time, each only on the poses no earlier one cleared."""
-    world.set_part_pose(T)
+    world.set_part_pose(T, riser_mm)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
     n = len(F) // 2
@@ -278,3 +279,15 @@ def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world
     line_ok, pose_frac = line_scores(free.reshape(2, n), smp)
     return line_ok, pose_frac
 
+
+def line_fractions(ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) fraction of the lines ``ok`` (C, L) and of the area they scan."""
+    if smp.n_lines == 0:
+        return np.ones(len(ok)), np.ones(len(ok))
+    return ok.mean(axis=1), (ok @ smp.area) / max(float(smp.area.sum()), 1e-9)
+
+
+def reach_fractions(Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, check) -> np.ndarray:
+    """(C, 2) fraction of the lines in reach (closed form) in some variant, and of their area."""
+    ok = np.logical_or.reduce([reach_matrix(Ts, v, cell, robot, check) for v in variants])
+    return np.column_stack(line_fractions(ok, variants[0]))

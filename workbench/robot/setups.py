@@ -20,6 +20,7 @@ from workbench.robot.kinematics import RobotModel
 from workbench.robot.line_reach import LineReach, note_free
 from workbench.robot.program import RobotProgram
 from workbench.robot.reach import Samples, free_lines, yaw_deg
+from workbench.robot.riser import riser_words
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,11 @@ class SetUp:
         return self.program.T_base_part
 
     @property
+    def riser_mm(self) -> float:
+        """The riser the part stands on in this set-up (mm, 0 = the table top)."""
+        return float(getattr(self.program, "riser_mm", 0.0))
+
+    @property
     def lines(self) -> frozenset[tuple[int, int]]:
         """The (layer, line) keys of the scan lines this set-up exports."""
         return frozenset(exported_lines(self.program))
@@ -59,15 +65,17 @@ def exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
     return every - left_out
 
 
-#: (4, 4) T_base_part of a placement and the scan lines (layer, line) to run there -> its program.
-RunAt = Callable[[np.ndarray, frozenset], RobotProgram]
-#: lines still left (L,) bool -> {placement key (x, y, rz): (T_base_part (4, 4), lines (L,) bool it runs)}.
+#: (4, 4) T_base_part of a placement, the scan lines (layer, line) to run there and the riser (mm) -> its program.
+RunAt = Callable[[np.ndarray, frozenset, float], RobotProgram]
+#: lines still left (L,) bool -> {placement key (x, y, rz, riser): (T_base_part (4, 4), lines (L,) bool it runs)}.
 Propose = Callable[[np.ndarray], dict]
 
 
-def setup_label(x_mm: float, y_mm: float, rz_deg: float) -> str:
-    """``x 1600, y 0 mm, rotated 90 deg``: where the part is, for people."""
-    return f"x {x_mm:.0f}, y {y_mm:.0f} mm, rotated {rz_deg:g} deg"
+def setup_label(x_mm: float, y_mm: float, rz_deg: float, riser_mm: float = 0.0) -> str:
+    """``x 1600, y 0 mm, rotated 90 deg`` (``, on the 150 mm riser`` when on one): where the part
+    is, for people."""
+    on = f", {riser_words(riser_mm)}" if riser_mm > 0 else ""
+    return f"x {x_mm:.0f}, y {y_mm:.0f} mm, rotated {rz_deg:g} deg{on}"
 
 
 def more_setups(
@@ -83,7 +91,7 @@ def more_setups(
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
     ``keys`` (L,) the (layer, line) of every scan line. Each round ``propose(left)`` names
-    placements (key (x mm, y mm, rz deg) -> ``T_base_part`` (4, 4) and the lines (L,) bool found
+    placements (key (x mm, y mm, rz deg, riser mm) -> ``T_base_part`` (4, 4) and the lines (L,) bool found
     to run there) for the lines still left (``left`` (L,) bool); the one that runs most of them
     (by ``weight`` (L,), e.g. the area each line scans; default: one per line; not tried before) gets the robot stages on only those lines (``run_at``), and what they export
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
@@ -118,7 +126,7 @@ def more_setups(
             break
         tried.append(T)
         t = time.process_time()
-        program = run_at(T, wanted)
+        program = run_at(T, wanted, float(key[3]))
         took = time.process_time() - t
         stats["setup_runs"] += 1
         stats["setup_cpu_s"] += took
@@ -148,14 +156,15 @@ def union_counts(setups: Sequence[SetUp]) -> dict:
 
 
 def setups_record(setups: Sequence[SetUp]) -> list[dict]:
-    """plan.json ``placement.setups``: per set-up its number, where (mm, deg), ``T_base_part``, the
-    lines it runs, their count, its cycle (s) and why."""
+    """plan.json ``placement.setups``: per set-up its number, where (mm, deg), the riser it stands on
+    (``riser_mm``, 0 = the table top), ``T_base_part``, the lines it runs, their count, its cycle (s) and why."""
     out = []
     for s in setups:
         T, rz = s.T_base_part, yaw_deg(s.T_base_part)
         out.append({
             "number": s.number, "x_mm": round(float(T[0, 3]), 3), "y_mm": round(float(T[1, 3]), 3),
-            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(float(rz), 3), "label": s.label,
+            "z_mm": round(float(T[2, 3]), 3), "rz_deg": round(float(rz), 3), "riser_mm": round(s.riser_mm, 3),
+            "label": s.label,
             "T_base_part": np.round(T, 6).tolist(),
             "lines": [list(k) for k in sorted(s.lines)], "lines_count": len(s.lines),
             "cycle_s": round(float(s.program.timing["cycle_s"]), 3), "reason": s.reason,
@@ -190,7 +199,7 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
             try:
                 for v in variants:
                     if (ask & ~ok).any():
-                        ok |= free_lines(Ts[c], v, cell, robot, world, only=ask & ~ok)[0]
+                        ok |= free_lines(Ts[c], v, cell, robot, world, only=ask & ~ok, riser_mm=lr.keys[c][3])[0]
             except CellError:  # the part meets the table or a fixture there
                 continue
             note_free(lr, lr.keys[c], ok, ask)
@@ -207,6 +216,6 @@ def with_first_program(plan, cell: Cell, setups: Sequence[SetUp], program: Robot
 
     out = [SetUp(1, program, setups[0].label, setups[0].reason)]
     for u in setups[1:]:
-        redo = run_robot_stages(plan, cell, T_base_part=u.T_base_part, only_lines=u.lines)
+        redo = run_robot_stages(plan, cell.replace(riser_mm=u.riser_mm), T_base_part=u.T_base_part, only_lines=u.lines)
         out.append(SetUp(u.number, redo, u.label, u.reason))
     return tuple(out)
