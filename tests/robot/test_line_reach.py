@@ -68,7 +68,7 @@ def _verdict(plan, **lr_fields):
 
     smp = line_samples(plan, 2)
     L = smp.n_lines
-    keys = [(1000.0, 0.0, 0.0), (2000.0, 0.0, 90.0)]
+    keys = [(1000.0, 0.0, 0.0, 0.0), (2000.0, 0.0, 90.0, 150.0)]
     base = dict(reach=np.ones((2, L), dtype=bool), reach_any=np.ones(L, dtype=bool),
                 tool_blocked=np.zeros(L, dtype=bool), free_at=[None] * L, tried=np.zeros(L, dtype=int),
                 keys=keys, arm_any=np.ones(L, dtype=bool))  # fmt: skip
@@ -85,8 +85,10 @@ def test_every_line_left_out_gets_its_verdict(small_plate):
     assert "inside the table" in out["no_placement"][0]["reason"]
     out = _verdict(small_plate, tool_blocked=np.ones(L, dtype=bool))
     assert "meets the part" in out["no_placement"][0]["reason"]
-    out = _verdict(small_plate, free_at=[(2000.0, 0.0, 90.0)] * L)
+    out = _verdict(small_plate, free_at=[(2000.0, 0.0, 90.0, 150.0)] * L)
     assert len(out["other_placement"]) == L and out["other_placement"][0]["placement"]["rz_deg"] == 90.0
+    assert out["other_placement"][0]["placement"]["riser_mm"] == 150.0
+    assert "on the 150 mm riser" in out["other_placement"][0]["reason"]
     assert out["set_ups"] == []  # no placement's free lines recorded (free_sets)
     out = _verdict(small_plate, tried=np.full(L, 2))  # tested at both placements that reach it
     assert len(out["no_placement"]) == L and "collides at all 2" in out["no_placement"][0]["reason"]
@@ -97,7 +99,7 @@ def test_set_ups_cover_the_lines_left_out_greedily():
     from workbench.robot.line_reach import LineReach, set_ups
     from workbench.robot.reach import Samples
 
-    keys = [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (2.0, 0.0, 0.0)]
+    keys = [(0.0, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0)]
     lr = LineReach(np.ones((3, 4), dtype=bool), np.ones(4, dtype=bool), np.zeros(4, dtype=bool), [None] * 4,
                    np.zeros(4, dtype=int), keys, np.ones(4, dtype=bool))  # fmt: skip
     lr.free_sets = {keys[0]: np.array([1, 1, 0, 0], bool), keys[1]: np.array([0, 1, 1, 0], bool),
@@ -105,7 +107,7 @@ def test_set_ups_cover_the_lines_left_out_greedily():
     smp = Samples(np.zeros((8, 4, 4)), np.repeat(np.arange(4), 1), np.arange(4), np.ones(4),
                   ((0, 0), (0, 1), (0, 2), (0, 3)))  # fmt: skip
     ups = set_ups(lr, smp, {(0, 0), (0, 1)}, keys[0])  # the chosen (keys[0]) exports lines 0 and 1
-    assert ups == [{"x_mm": 2.0, "y_mm": 0.0, "rz_deg": 0.0, "more_lines": 2}]
+    assert ups == [{"x_mm": 2.0, "y_mm": 0.0, "rz_deg": 0.0, "riser_mm": 0.0, "more_lines": 2}]
 
 
 def test_lines_no_placement_runs_are_reported_and_still_left_out():

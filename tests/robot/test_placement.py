@@ -183,6 +183,8 @@ def test_bench_rows(small_plate, long_table):
     assert len(lines) == 9 and lines[4].startswith("| plate | article | x ")
     assert row["lines_goal_met"] and row["coverage_goal_met"] and row["lines_no_placement"] == 0
     assert "| met | met |" in lines[4]
+    assert row["riser_mm"] == 0.0 and ", on the table |" in lines[4]  # complete on the table: no riser needed
+    assert "risers 0 mm" in lines[4]
     assert lines[-3:] == [
         "- Goal: every scan line some placement on the table can run is exported: on 1 of 1 part plans; met.",
         "- Goal: simulated coverage within 1 point of `--robot none`: on 1 of 1 part plans; met.",

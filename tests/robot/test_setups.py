@@ -35,7 +35,7 @@ def test_more_setups_greedy_disjoint_each_line_once():
     def propose(left):
         return {k: (T, np.isin(np.arange(6), mask[m])) for k, (T, m) in known.items()}
 
-    def run_at(T, lines):
+    def run_at(T, lines, riser_mm=0.0):
         asked.append(set(lines))
         drop = {(4, 0)} if T is TA else set()  # the robot stages at A leave line 4 out
         return _program(T, keys, set(lines) - drop)
@@ -63,7 +63,7 @@ def test_more_setups_refuses_a_run_that_exports_other_lines():
     T = make_pose(np.eye(3), [1500.0, 0.0, 600.0])
     with pytest.raises(RobotError, match="not asked to run"):
         more_setups(first, keys, lambda left: {(1500.0, 0.0, 0.0): (T, np.ones(2, dtype=bool))},
-                    lambda T, lines: _program(T, keys, set(keys)), 4, lambda: 100.0)  # fmt: skip
+                    lambda T, lines, riser: _program(T, keys, set(keys)), 4, lambda: 100.0)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def two_setups(wide_plate, cell, robot):
     rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     T2 = make_pose(rz, [1700.0, 100.0, 600.0])
     setups, _ = more_setups(first, keys, lambda left: {(1700.0, 100.0, 90.0): (T2, np.ones(len(keys), bool))},
-                            lambda T, lines: run_robot_stages(wide_plate, cell, robot, T_base_part=T, only_lines=lines),
+                            lambda T, lines, riser: run_robot_stages(wide_plate, cell, robot, T_base_part=T, only_lines=lines),
                             4, lambda: 100.0)  # fmt: skip
     return keys, setups
 

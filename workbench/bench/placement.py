@@ -7,7 +7,9 @@ the chosen placement (which a plan at a fixed placement runs too), the scan line
 set-up (the part moved between programs, :mod:`workbench.robot.setups`; of all lines, and of the
 lines some placement on the table can run), the set-ups, the cycle time, and with ``coverage`` the
 simulated coverage of the set-ups' programs together (in the part frame) against the coverage of
-every planned scan pose (the ``--robot none`` plan). The search time includes the set-ups.
+every planned scan pose (the ``--robot none`` plan), and against those of the lines some placement
+can run (:func:`runnable_program`). The search time includes the set-ups; the placement column
+names the riser set-up 1 stands on, the set-ups column every set-up's.
 """
 
 from __future__ import annotations
@@ -34,6 +36,15 @@ def planned_program(plan: Plan) -> SimpleNamespace:
         kind=np.asarray(path.kind), layer=np.asarray(path.layer), line=np.asarray(path.line),
         trigger=scan.astype(np.int64), exported=scan.copy(),
     )  # fmt: skip
+
+
+def runnable_program(plan: Plan, nowhere: set) -> SimpleNamespace:
+    """:func:`planned_program` without the scan lines ``nowhere`` ((layer, line) keys: those no
+    placement on the table can run, e.g. the scanner inside the part at every standoff)."""
+    p = planned_program(plan)
+    keep = p.exported & ~np.array([(int(a), int(b)) in nowhere for a, b in zip(p.layer, p.line, strict=True)],
+                                  dtype=bool)  # fmt: skip
+    return SimpleNamespace(**{**vars(p), "exported": keep, "trigger": p.trigger * keep})
 
 
 def simulated_coverage(plan: Plan, program, more: tuple = ()) -> float:
@@ -102,6 +113,9 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
             row["coverage_planned"] = simulated_coverage(plan, planned_program(plan))
             row["coverage_gap_points"] = 100.0 * (row["coverage_planned"] - row["coverage"])
             row["coverage_goal_met"] = row["coverage_gap_points"] <= COVERAGE_GOAL_POINTS
+            keys = {(int(x["layer"]), int(x["line"])) for x in verdict.get("no_placement", ())}
+            row["coverage_runnable"] = simulated_coverage(plan, runnable_program(plan, keys)) if keys else row[
+                "coverage_planned"]  # fmt: skip
         rows.append(row)
     return rows
 
@@ -121,19 +135,21 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
         "exports and the riser of each set-up in brackets, 0 = the table top); "
         "'other' runs only at a placement no set-up uses, 'unsettled' collided wherever the search's budget tested "
         "it. Coverage: of every set-up's program together. Search s includes the set-ups; added s: the search "
-        "beyond the robot stages at set-up 1 (which a fixed placement runs too); cycle s: of every set-up, summed.",
+        "beyond the robot stages at set-up 1 (which a fixed placement runs too); cycle s: of every set-up, summed. "
+        "'--robot none, runnable lines': the planned poses without the lines no placement can run (what the "
+        "placement can reach at best; the rest of the gap is the plan's: e.g. the scanner inside the part).",
         "",
         "| part | method | placement | lines exported / runnable / all | set-ups (set-up 1 lines) | other / unsettled "
-        "| lines goal | search s (CPU s) | added s | cycle s | coverage | --robot none | gap (points) | coverage goal "
-        "| time goal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| lines goal | search s (CPU s) | added s | cycle s | coverage | --robot none | gap (points) "
+        "| --robot none, runnable lines | coverage goal | time goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         where = (f"x {r['x_mm']:.0f}, y {r['y_mm']:.0f}, {r['rz_deg']:g} deg, "
                  + (f"{r['riser_mm']:g} mm riser" if r.get("riser_mm") else "on the table") + ("" if r["searched"] else " (cell)"))
         risers = "/".join(f"{h:g}" for h in r.get("setup_risers_mm", ()))
-        cov = (f"{100 * r['coverage']:.1f}% | {100 * r['coverage_planned']:.1f}% | {r['coverage_gap_points']:.1f}"
-               if "coverage" in r else " | | ")  # fmt: skip
+        cov = (f"{100 * r['coverage']:.1f}% | {100 * r['coverage_planned']:.1f}% | {r['coverage_gap_points']:.1f} "
+               f"| {100 * r.get('coverage_runnable', r['coverage_planned']):.1f}%" if "coverage" in r else " | | | ")  # fmt: skip
         out.append(
             f"| {r['part']} | {r['method']} | {where} | {r['lines_exported']} / {r['lines_reachable_somewhere']} / "
             f"{r['lines']} | {r['setups']} ({r['lines_exported_setup_1']}; risers {risers} mm) "

@@ -87,7 +87,8 @@ def _cell(doc: dict, plan_json: Path, cell_path: str | None) -> Cell:
         if not Path(urdf).is_file():
             raise PlanFolderError(f"the robot URDF {urdf} named in {plan_json} is gone")
         cell = cell_for_urdf(urdf, robot_doc.get("tool_frame") or "tool0", base=cell)
-    return cell.replace(T_flange_scanner=T_flange_scanner, T_base_part=T_base_part)
+    riser = float((doc.get("placement") or {}).get("riser_mm") or 0.0)  # set-up 1 on a riser
+    return cell.replace(T_flange_scanner=T_flange_scanner, T_base_part=T_base_part, riser_mm=riser)
 
 
 def read_plan_folder(plan_dir: str | Path, cell_path: str | None = None, extend: Extend | None = None) -> PlanFolder:
@@ -166,7 +167,8 @@ def _setups(doc: dict, the_plan: Plan, cell: Cell, program: RobotProgram, plan_j
         except (KeyError, TypeError, ValueError):
             raise PlanFolderError(f"{plan_json}: placement.setups needs number, T_base_part (4x4) and lines "
                                   "([layer, line] pairs) per set-up; re-plan the part") from None  # fmt: skip
-        setup = SetUp(number, run_robot_stages(the_plan, cell, T_base_part=T, only_lines=lines),
+        riser = cell.replace(riser_mm=float(rec.get("riser_mm") or 0.0))
+        setup = SetUp(number, run_robot_stages(the_plan, riser, T_base_part=T, only_lines=lines),
                       rec.get("label", ""), rec.get("reason", ""))  # fmt: skip
         if setup.lines != lines:
             raise PlanFolderError(f"the plan in {plan_json.parent} does not re-create: set-up {number} exports "

@@ -171,7 +171,8 @@ def placement_lines(placement: dict) -> list[str]:
     lines += setups_lines(placement)
     other = verdict.get("other_placement") or []
     if other:
-        ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg: +{u['more_lines']}"
+        ups = "; ".join(f"x {u['x_mm']:.0f}, y {u['y_mm']:.0f} mm, rotated {u['rz_deg']:g} deg"
+                        + (f", on the {u['riser_mm']:g} mm riser" if u.get("riser_mm") else "") + f": +{u['more_lines']}"
                         for u in verdict.get("set_ups", ()))  # fmt: skip
         lines.append(f"{len(other)} scan line(s) run only at another placement"
                      + (f"; further set-ups (the part moved, another program each): {ups}" if ups else ""))

@@ -250,9 +250,9 @@ def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: 
 def _full_key(c: PlacementCandidate) -> tuple:
     """Sort key of candidates with robot stages: every line first, then the most area scanned by
     the lines exported (more lines on walls and holes can cover less than a few on a face), the
-    most lines, the shortest cycle."""
+    most lines, the lowest riser (none is the simplest set-up), the shortest cycle."""
     complete = c.lines is not None and c.lines_exported == c.lines
-    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0),
+    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0), c.riser_mm,
             c.cycle_s or math.inf)  # fmt: skip
 
 

@@ -126,7 +126,7 @@ def more_setups(
             break
         tried.append(T)
         t = time.process_time()
-        program = run_at(T, wanted, float(key[3]))
+        program = run_at(T, wanted, float(key[3]) if len(key) > 3 else 0.0)
         took = time.process_time() - t
         stats["setup_runs"] += 1
         stats["setup_cpu_s"] += took
@@ -137,7 +137,7 @@ def more_setups(
                              "(run_robot_stages only_lines)")  # fmt: skip
         if not got:
             continue
-        setups.append(SetUp(len(setups) + 1, program, setup_label(*key),
+        setups.append(SetUp(len(setups) + 1, program, setup_label(*key[:4]),
                             f"runs {len(got)} scan lines the set-up(s) before it cannot"))  # fmt: skip
         left[[index[k] for k in got]] = False
     return tuple(setups), stats
