@@ -95,12 +95,12 @@ def test_a_side_view_below_the_table_top_runs_on_a_riser(small_plate, cell, robo
 def block_result(low_block, cell, robot):
     from workbench.robot.placement import PlacementSettings, auto_place
 
-    settings = PlacementSettings(grid_mm=300.0, rz_step_deg=180.0, max_full_runs=2, max_setups=2, explore_s=1.0)
+    settings = PlacementSettings(grid_mm=300.0, rz_step_deg=180.0, max_full_runs=1, max_setups=2, explore_s=1.0)
     on_table = auto_place(low_block, cell, robot, settings=PlacementSettings(**{**settings.__dict__, "risers": False}))
     return auto_place(low_block, cell, robot, settings=settings), on_table
 
 
-def test_the_search_chooses_a_riser_where_the_table_blocks_lines(block_result, cell):
+def test_the_search_chooses_a_riser_where_the_table_blocks_lines(block_result, low_block, cell, robot):
     result, on_table = block_result
     assert all(c.riser_mm == 0.0 for c in on_table.candidates)
     assert {c.riser_mm for c in result.candidates} == set(cell.risers_mm)
@@ -112,6 +112,12 @@ def test_the_search_chooses_a_riser_where_the_table_blocks_lines(block_result, c
     assert done > len(set().union(*(u.lines for u in on_table.setups)))
     rep = result.report()
     assert rep["riser_mm"] == riser and rep["setups"][0]["riser_mm"] == riser
+    from workbench.robot.collision import CollisionWorld
+
+    world = CollisionWorld(robot, cell, part_vertices_mm=low_block.mesh.vertices, part_faces=low_block.mesh.faces,
+                           T_base_part=result.T_base_part, riser_mm=riser)  # fmt: skip
+    assert "riser" in world.object_names  # the exported poses keep clear of the riser the part stands on
+    assert not world.check_poses(result.program.q[result.program.exported]).in_collision.any()
     assert rep["z_mm"] == pytest.approx(cell.T_base_part[2, 3] + riser)
 
 

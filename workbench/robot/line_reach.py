@@ -127,11 +127,15 @@ class ReachMap:
 
 
 def line_reach(Ts: np.ndarray, keys: list, variants: list[Samples], cell: Cell, robot: RobotModel,
-               check: Callable[[], None]) -> LineReach:  # fmt: skip
+               check: Callable[[], None], known: tuple[np.ndarray, np.ndarray] | None = None) -> LineReach:  # fmt: skip
     """The closed-form reach (and no tool point in the table) of every line at every grid placement
     ``Ts`` (C, 4, 4): the planned standoff for every line, the other variants for the lines it
-    leaves out everywhere (``tool_blocked`` left False: :func:`tool_blocked` fills it)."""
-    arm, reach = reach_matrices(Ts, variants[0], cell, robot, check)
+    leaves out everywhere (``tool_blocked`` left False: :func:`tool_blocked` fills it). ``known``:
+    the (arm, reach) matrices of the planned standoff at the first rows of ``Ts``, already computed."""
+    k = 0 if known is None else len(known[0])
+    arm, reach = reach_matrices(Ts[k:], variants[0], cell, robot, check)
+    if known is not None:
+        arm, reach = np.vstack([known[0], arm]), np.vstack([known[1], reach])
     rest = ~reach.any(axis=0)
     for v in variants[1:]:
         if rest.any():

@@ -4,9 +4,10 @@ lets the robot run every scan line, then the shortest cycle.
 The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad inside):
 
 1. Candidates: the part's origin on a grid over the table top (``grid_mm``, in the table's own
-   frame) at rotations about the base's vertical every ``rz_step_deg``, on each riser of the cell
-   (``Cell.risers_mm``: the part lifted by the riser's height, a block under it in the collision
-   model, :mod:`~workbench.robot.riser`), keeping the tilt of the start placement (the cell file's,
+   frame) at rotations about the base's vertical every ``rz_step_deg``, and on each riser of the
+   cell (``Cell.risers_mm``: the part lifted by the riser's height, a block under it in the collision
+   model, :mod:`~workbench.robot.riser`) at the ``riser_share`` of those where the table blocks a
+   line the arm reaches (the most area in the arm's reach first), keeping the tilt of the start placement (the cell file's,
    or the user's) and its height above the table top or riser, and only where the part's footprint
    lies on the table. The start placement (on the table top) is candidate 0.
 2. Reach map (every candidate): a few sample poses of every scan line (``samples_per_line``, first
@@ -77,10 +78,12 @@ from workbench.robot.reach import (
     line_samples,
     placement_pose,
     reach_fractions,
+    reach_matrices,
     subset,
     table_grid,
     yaw_deg,
 )
+from workbench.robot.riser import lifted_rows
 from workbench.robot.setups import (
     SetUp,
     exported_lines,
@@ -113,6 +116,7 @@ class PlacementSettings:
     setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
     risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
+    riser_share: float = 0.34  # ... at this share of the grid placements where the table blocks lines (riser.lifted_rows)
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,13 +398,16 @@ def auto_place(
 
     # 1-2: the grid and its reach map
     u, v, rz, rows, T_bt = table_grid(cell, start, plan.mesh.vertices, s.grid_mm, s.rz_step_deg)
-    risers = tuple(cell.risers_mm) if s.risers else (0.0,)
-    rows = [(*row, h) for h in risers for row in rows]  # (iu, iv, ir, x, y, rz, riser)
-    Ts = np.array([placement_pose(start, x, y, r, h) for *_, x, y, r, h in rows]).reshape(-1, 4, 4)
-    say(0.1, f"placement: reach test of {len(Ts)} placements on the table")
+    rows = [(*row, 0.0) for row in rows]  # (iu, iv, ir, x, y, rz, riser): on the table top, then on risers
+    say(0.1, f"placement: reach test of {len(rows)} placements on the table")
     t1 = time.perf_counter()
+    known = reach_matrices(np.array([placement_pose(start, *r[3:]) for r in rows]).reshape(-1, 4, 4), smp, cell,
+                           robot, check)  # fmt: skip
+    if s.risers:
+        rows += lifted_rows(rows, *known, smp.area, cell.risers_mm, s.riser_share)
+    Ts = np.array([placement_pose(start, x, y, r, h) for *_, x, y, r, h in rows]).reshape(-1, 4, 4)
     grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0, riser_mm=h).key for k, (*_, x, y, r, h) in enumerate(rows)]
-    lr = line_reach(Ts, grid_keys, variants, cell, robot, check)
+    lr = line_reach(Ts, grid_keys, variants, cell, robot, check, known=known)
     opt = options or RobotOptions()
     lr.occluded, lr.occluded_why = self_occluded(plan, smp, variants, opt.occlusion_rays, opt.occlusion_min_seen)
     lines, poses = line_fractions(lr.reach, smp)

@@ -61,7 +61,7 @@ def recheck_moves(plan, program, cell, robot, joint_step_deg: float = 0.1, linea
     cell's clearance; ``plan`` gives the part mesh (its refined mesh, as the planner checks)."""
     t0 = time.perf_counter()
     world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces,
-                           T_base_part=program.T_base_part)  # fmt: skip
+                           T_base_part=program.T_base_part, riser_mm=getattr(program, "riser_mm", 0.0))  # fmt: skip
     rows = np.flatnonzero(program.exported)
     q_home = np.asarray(program.q_home, dtype=float)
     Q = [q_home, *program.q[rows], q_home]

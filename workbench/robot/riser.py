@@ -50,6 +50,19 @@ def riser_box(cell, vertices_mm: np.ndarray, T_base_part: np.ndarray, height_mm:
     return make_pose(R_yaw, [centre_xy[0], centre_xy[1], (bottom + top) / 2.0]), np.r_[hi - lo, top - bottom]
 
 
+def lifted_rows(rows: list[tuple], arm: np.ndarray, reach: np.ndarray, area: np.ndarray, heights_mm,
+                share: float) -> list[tuple]:  # fmt: skip
+    """The grid rows (``rows``: (..., riser) tuples on the table top, riser 0) worth trying on the
+    risers ``heights_mm`` (those > 0): where some line is in the arm's reach but not clear of the
+    table (``arm``, ``reach`` (C, L) of the closed-form test, ``area`` (L,) mm^2 per line), the
+    ``share`` of them with the most area in the arm's reach; each once per riser height."""
+    blocked = (arm & ~reach) @ area
+    cand = np.flatnonzero(blocked > 0)
+    keep = cand[np.argsort(-(arm[cand] @ area), kind="stable")][: max(1, math.ceil(share * len(cand)))] if len(
+        cand) else cand  # fmt: skip
+    return [(*rows[k][:-1], float(h)) for h in heights_mm if h > 0 for k in sorted(keep)]
+
+
 def riser_words(height_mm: float) -> str:
     """``on the 150 mm riser`` / ``on the table top``: where the part stands, for people."""
     return f"on the {height_mm:g} mm riser" if height_mm > 0 else "on the table top"
