@@ -136,3 +136,20 @@ def test_exports_name_the_riser(block_result, low_block):
     assert f"on the {riser:g} mm riser" in mod
     prompt = "\n".join(prompt_statements(SetupExport(1, result.program, "wobjPart", 0, "", ""), 2, "bLog", "doScan"))
     assert f"on the {riser:g} mm riser, z {result.T_base_part[2, 3]:.1f} mm" in prompt
+
+
+def test_the_cheap_reach_test_knows_the_riser(small_plate, cell, robot):
+    from test_line_reach import one_line
+
+    from workbench.robot.reach import placement_pose, reach_matrices
+    from workbench.robot.riser import part_frame_box
+
+    T = placement_pose(np.asarray(cell.T_base_part, dtype=float), 1600.0, 0.0, 0.0, 150.0)[None]
+    boxes = {150.0: part_frame_box(cell, small_plate.mesh.vertices, T[0], 150.0)}
+    under = one_line(side_view(0.0, -80.0))  # under the plate: above the table top, inside the riser
+    arm, free = reach_matrices(T, under, cell, robot, lambda: None)
+    assert arm[0, 0] and free[0, 0]  # without the riser nothing is in the way
+    arm, free = reach_matrices(T, under, cell, robot, lambda: None, np.array([150.0]), boxes)
+    assert arm[0, 0] and not free[0, 0]
+    beside = one_line(side_view(300.0, -80.0))  # beside the plate: clear of the riser
+    assert reach_matrices(T, beside, cell, robot, lambda: None, np.array([150.0]), boxes)[1][0, 0]

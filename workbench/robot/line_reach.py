@@ -127,19 +127,23 @@ class ReachMap:
 
 
 def line_reach(Ts: np.ndarray, keys: list, variants: list[Samples], cell: Cell, robot: RobotModel,
-               check: Callable[[], None], known: tuple[np.ndarray, np.ndarray] | None = None) -> LineReach:  # fmt: skip
+               check: Callable[[], None], known: tuple[np.ndarray, np.ndarray] | None = None,
+               boxes: dict | None = None) -> LineReach:  # fmt: skip
     """The closed-form reach (and no tool point in the table) of every line at every grid placement
     ``Ts`` (C, 4, 4): the planned standoff for every line, the other variants for the lines it
     leaves out everywhere (``tool_blocked`` left False: :func:`tool_blocked` fills it). ``known``:
-    the (arm, reach) matrices of the planned standoff at the first rows of ``Ts``, already computed."""
+    the (arm, reach) matrices of the planned standoff at the first rows of ``Ts``, already computed;
+    ``boxes`` the risers in the part frame (:func:`~workbench.robot.reach.reach_matrices`; the riser
+    of a row is its key's fourth entry)."""
     k = 0 if known is None else len(known[0])
-    arm, reach = reach_matrices(Ts[k:], variants[0], cell, robot, check)
+    risers = np.array([key[3] if len(key) > 3 else 0.0 for key in keys], dtype=float)
+    arm, reach = reach_matrices(Ts[k:], variants[0], cell, robot, check, risers[k:], boxes)
     if known is not None:
         arm, reach = np.vstack([known[0], arm]), np.vstack([known[1], reach])
     rest = ~reach.any(axis=0)
     for v in variants[1:]:
         if rest.any():
-            a, r = reach_matrices(Ts, subset(v, rest), cell, robot, check)
+            a, r = reach_matrices(Ts, subset(v, rest), cell, robot, check, risers, boxes)
             arm[:, rest] |= a
             reach[:, rest] |= r
     L = variants[0].n_lines
@@ -269,7 +273,7 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
             no_place.append(rec)
         elif not lr.reach_any[i]:
             rec["reason"] = (f"at every one of the {n_grid} placements on the table either out of the arm's reach or "
-                             f"with the scanner or its bracket inside the table (both orientations, every standoff "
+                             f"with the scanner or its bracket inside the table or the riser (both orientations, every standoff "
                              f"tried): {view_words(smp, i, T_base_part, table_top_mm)}")  # fmt: skip
             no_place.append(rec)
         elif lr.occluded is not None and lr.occluded[i]:

@@ -83,7 +83,7 @@ from workbench.robot.reach import (
     table_grid,
     yaw_deg,
 )
-from workbench.robot.riser import lifted_rows
+from workbench.robot.riser import lifted_rows, part_frame_box
 from workbench.robot.setups import (
     SetUp,
     exported_lines,
@@ -407,7 +407,8 @@ def auto_place(
         rows += lifted_rows(rows, *known, smp.area, cell.risers_mm, s.riser_share)
     Ts = np.array([placement_pose(start, x, y, r, h) for *_, x, y, r, h in rows]).reshape(-1, 4, 4)
     grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0, riser_mm=h).key for k, (*_, x, y, r, h) in enumerate(rows)]
-    lr = line_reach(Ts, grid_keys, variants, cell, robot, check, known=known)
+    boxes = {h: part_frame_box(cell, plan.mesh.vertices, placement_pose(start, 0, 0, 0, h), h) for h in cell.risers_mm}
+    lr = line_reach(Ts, grid_keys, variants, cell, robot, check, known=known, boxes=boxes)
     opt = options or RobotOptions()
     lr.occluded, lr.occluded_why = self_occluded(plan, smp, variants, opt.occlusion_rays, opt.occlusion_min_seen)
     lines, poses = line_fractions(lr.reach, smp)

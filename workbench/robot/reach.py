@@ -182,10 +182,12 @@ def reach_matrix(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
     return reach_matrices(Ts, smp, cell, robot, check)[1]
 
 
-def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
-                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, check: Callable[[], None],
+                   risers: np.ndarray | None = None, boxes: dict | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(C, L) twice: in reach of the arm (closed form, joint limits) in one orientation, and the
-    same with no tool point inside the table (:func:`reach_matrix`)."""
+    same with no tool point inside the table (:func:`reach_matrix`) nor inside the riser the part
+    stands on: ``risers`` (C,) mm per placement, ``boxes`` {height: (T_part_box (4, 4), half (3,))}
+    the riser's box in the part frame (:func:`workbench.robot.riser.part_frame_box`)."""
     T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
     n = len(local)
@@ -194,13 +196,21 @@ def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
     if smp.n_lines == 0:
         return arm, out
     pts = tool_points(cell)
+    heights = np.zeros(len(Ts)) if risers is None else np.asarray(risers, dtype=float)
+    in_riser = {h: np.zeros(n, dtype=bool) for h in np.unique(heights)}  # (2N,) per riser height
+    for h, box in (boxes or {}).items():
+        if box is not None and h in in_riser:
+            T_box, half = box
+            X = np.einsum("nij,kj->nki", local[:, :3, :3], pts) + local[:, None, :3, 3]  # tool points, part frame
+            in_riser[h] = np.all(np.abs((X - T_box[:3, 3]) @ T_box[:3, :3]) < half, axis=2).any(axis=1)
     batch = max(1, 60_000 // max(n, 1))
     for a in range(0, len(Ts), batch):
         check()
         F = (Ts[a : a + batch, None] @ local[None]).reshape(-1, 4, 4)  # (b 2N, 4, 4)
         _, valid = reach_configurations(F, robot)
         ik = valid.any(axis=1)
-        for ok, dest in ((ik, arm), (ik & ~_in_table(F, pts, cell), out)):
+        clear = (~_in_table(F, pts, cell)).reshape(-1, n) & ~np.stack([in_riser[h] for h in heights[a: a + batch]])
+        for ok, dest in ((ik, arm), (ik & clear.ravel(), out)):
             ok = ok.reshape(-1, 2, n // 2)
             dest[a : a + len(ok)] = np.logical_and.reduceat(ok, smp.starts, axis=2).any(axis=1)
     return arm, out

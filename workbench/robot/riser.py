@@ -50,6 +50,16 @@ def riser_box(cell, vertices_mm: np.ndarray, T_base_part: np.ndarray, height_mm:
     return make_pose(R_yaw, [centre_xy[0], centre_xy[1], (bottom + top) / 2.0]), np.r_[hi - lo, top - bottom]
 
 
+def part_frame_box(cell, vertices_mm: np.ndarray, T_base_part: np.ndarray, height_mm: float
+                   ) -> tuple[np.ndarray, np.ndarray] | None:  # fmt: skip
+    """:func:`riser_box` seen from the part frame: ``(T_part_box (4, 4), half edges (3,))`` mm, the
+    same at every x, y and turn of the part (the riser moves with it), or None without a riser."""
+    box = riser_box(cell, vertices_mm, T_base_part, height_mm)
+    if box is None:
+        return None
+    return np.linalg.inv(np.asarray(T_base_part, dtype=float)) @ box[0], box[1] / 2.0
+
+
 def lifted_rows(rows: list[tuple], arm: np.ndarray, reach: np.ndarray, area: np.ndarray, heights_mm,
                 share: float) -> list[tuple]:  # fmt: skip
     """The grid rows (``rows``: (..., riser) tuples on the table top, riser 0) worth trying on the
