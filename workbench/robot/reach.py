@@ -33,12 +33,13 @@ def yaw_deg(T_base_part: np.ndarray) -> float:
     return math.degrees(math.atan2(R[1, 0], R[0, 0]))
 
 
-def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float) -> np.ndarray:
-    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical; its height
-    and its tilt (the rotation without the yaw) are kept."""
+def placement_pose(start: np.ndarray, x_mm: float, y_mm: float, rz_deg: float, riser_mm: float = 0.0) -> np.ndarray:
+    """``start`` (4, 4 mm) moved to (x, y) and turned to ``rz_deg`` about the vertical, lifted by
+    ``riser_mm`` (the part on a riser of that height, :mod:`workbench.robot.riser`); its tilt (the
+    rotation without the yaw) is kept."""
     start = np.asarray(start, dtype=float)
     tilt = _rz(-yaw_deg(start)) @ start[:3, :3]
-    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3]])
+    return make_pose(_rz(rz_deg) @ tilt, [x_mm, y_mm, start[2, 3] + riser_mm])
 
 
 def _footprint(vertices: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -181,10 +182,12 @@ def reach_matrix(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
     return reach_matrices(Ts, smp, cell, robot, check)[1]
 
 
-def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
-                   check: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, check: Callable[[], None],
+                   risers: np.ndarray | None = None, boxes: dict | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(C, L) twice: in reach of the arm (closed form, joint limits) in one orientation, and the
-    same with no tool point inside the table (:func:`reach_matrix`)."""
+    same with no tool point inside the table (:func:`reach_matrix`) nor inside the riser the part
+    stands on: ``risers`` (C,) mm per placement, ``boxes`` {height: (T_part_box (4, 4), half (3,))}
+    the riser's box in the part frame (:func:`workbench.robot.riser.part_frame_box`)."""
     T_sf = invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     local = smp.T @ T_sf  # (2N, 4, 4): flange in the part frame
     n = len(local)
@@ -193,13 +196,21 @@ def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
     if smp.n_lines == 0:
         return arm, out
     pts = tool_points(cell)
+    heights = np.zeros(len(Ts)) if risers is None else np.asarray(risers, dtype=float)
+    in_riser = {h: np.zeros(n, dtype=bool) for h in np.unique(heights)}  # (2N,) per riser height
+    for h, box in (boxes or {}).items():
+        if box is not None and h in in_riser:
+            T_box, half = box
+            X = np.einsum("nij,kj->nki", local[:, :3, :3], pts) + local[:, None, :3, 3]  # tool points, part frame
+            in_riser[h] = np.all(np.abs((X - T_box[:3, 3]) @ T_box[:3, :3]) < half, axis=2).any(axis=1)
     batch = max(1, 60_000 // max(n, 1))
     for a in range(0, len(Ts), batch):
         check()
         F = (Ts[a : a + batch, None] @ local[None]).reshape(-1, 4, 4)  # (b 2N, 4, 4)
         _, valid = reach_configurations(F, robot)
         ik = valid.any(axis=1)
-        for ok, dest in ((ik, arm), (ik & ~_in_table(F, pts, cell), out)):
+        clear = (~_in_table(F, pts, cell)).reshape(-1, n) & ~np.stack([in_riser[h] for h in heights[a: a + batch]])
+        for ok, dest in ((ik, arm), (ik & clear.ravel(), out)):
             ok = ok.reshape(-1, 2, n // 2)
             dest[a : a + len(ok)] = np.logical_and.reduceat(ok, smp.starts, axis=2).any(axis=1)
     return arm, out
@@ -241,15 +252,15 @@ def view_words(smp: Samples, line: int, T_base_part: np.ndarray, table_top_mm: f
 
 
 def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world,
-               only: np.ndarray | None = None) -> tuple[np.ndarray, float]:  # fmt: skip
+               only: np.ndarray | None = None, riser_mm: float = 0.0) -> tuple[np.ndarray, float]:  # fmt: skip
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
-    orientation, and the fraction of the area those lines scan; ``only`` (L,) bool checks just
-    those lines (the others come out False).
+    orientation (the part on the riser ``riser_mm``, in the collision world), and the fraction of
+    the area those lines scan; ``only`` (L,) bool checks just those lines (the others come out False).
 
     Cheapest first: a pose whose tool lies in the table is never checked, nor the other samples of
     a line one of whose samples has no configuration left; the configurations are checked one at a
     time, each only on the poses no earlier one cleared."""
-    world.set_part_pose(T)
+    world.set_part_pose(T, riser_mm)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
     n = len(F) // 2
@@ -278,3 +289,15 @@ def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world
     line_ok, pose_frac = line_scores(free.reshape(2, n), smp)
     return line_ok, pose_frac
 
+
+def line_fractions(ok: np.ndarray, smp: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) fraction of the lines ``ok`` (C, L) and of the area they scan."""
+    if smp.n_lines == 0:
+        return np.ones(len(ok)), np.ones(len(ok))
+    return ok.mean(axis=1), (ok @ smp.area) / max(float(smp.area.sum()), 1e-9)
+
+
+def reach_fractions(Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, check) -> np.ndarray:
+    """(C, 2) fraction of the lines in reach (closed form) in some variant, and of their area."""
+    ok = np.logical_or.reduce([reach_matrix(Ts, v, cell, robot, check) for v in variants])
+    return np.column_stack(line_fractions(ok, variants[0]))
