@@ -162,6 +162,7 @@ class RobotModel:
             a.setflags(write=False)
         if not np.all(np.isfinite(self.lower) & np.isfinite(self.upper)) or np.any(self.lower > self.upper):
             raise RobotError("every joint needs finite lower <= upper position limits in the URDF")
+        self._placements: dict[str, tuple[int, np.ndarray]] = {}
         self._chain = self._build_chain()
         self.closed_form = self._closed_form_parameters(opw)
 
@@ -247,6 +248,14 @@ class RobotModel:
             raise RobotError(f"frame {frame!r} is not in the robot model")
         return self.model.getFrameId(frame)
 
+    def _frame_placement(self, frame: str) -> tuple[int, np.ndarray]:
+        """(parent joint index, placement 4x4 in m in that joint's frame) of a frame, looked up once."""
+        cache = self._placements
+        if frame not in cache:
+            f = self.model.frames[self._frame_id(frame)]
+            cache[frame] = (int(f.parentJoint), f.placement.homogeneous.copy())
+        return cache[frame]
+
     def fk(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """Pose of the tool frame (or ``frame``) in the base frame, 4x4 in mm."""
         q = np.asarray(q, dtype=float).reshape(self.nq)
@@ -299,8 +308,8 @@ class RobotModel:
         oMi = self._joint_poses_many(Q)
         out = np.empty((len(Q), len(frames), 4, 4))
         for k, name in enumerate(frames):
-            f = self.model.frames[self._frame_id(name)]
-            out[:, k] = oMi[:, f.parentJoint] @ f.placement.homogeneous
+            parent, placement = self._frame_placement(name)
+            out[:, k] = oMi[:, parent] @ placement
             m = self.mimic.get(name)
             if m is not None:
                 R = _axis_rotations(np.asarray(m.axis), m.multiplier * Q[:, m.source] + m.offset)
@@ -345,14 +354,18 @@ class RobotModel:
             sig = np.array([np.linalg.svd(self.jacobian(q), compute_uv=False)[-1] for q in Q])
             return self.fk_many(Q) if len(Q) else np.zeros((0, 4, 4)), sig
         oMi = self._joint_poses_many(Q)
-        f = self.model.frames[self.tool_id]
-        F = oMi[:, f.parentJoint] @ f.placement.homogeneous
+        parent, placement = self._frame_placement(self.tool_frame)
+        F = oMi[:, parent] @ placement
         p = F[:, :3, 3]
         J = np.empty((len(Q), 6, self.nq))
+        z = J[:, 3:]  # (n, 3, nq): the joint axes in the base frame
         for i, (_, _, axis) in enumerate(self._chain, start=1):
-            z = oMi[:, i, :3, :3] @ axis
-            J[:, :3, i - 1] = np.cross(z, p - oMi[:, i, :3, 3])
-            J[:, 3:, i - 1] = z
+            z[:, :, i - 1] = oMi[:, i, :3, :3] @ axis
+        r = p[:, :, None] - np.swapaxes(oMi[:, 1:, :3, 3], 1, 2)  # (n, 3, nq): tool origin from each joint
+        # z x r, all columns at once (the products and differences of np.cross, in its order)
+        J[:, 0] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
+        J[:, 1] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
+        J[:, 2] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
         gram = np.swapaxes(J, 1, 2) @ J
         sigma = np.sqrt(np.clip(np.linalg.eigvalsh(gram)[:, 0], 0.0, None))
         F[:, :3, 3] *= MM_PER_M

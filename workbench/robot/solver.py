@@ -96,6 +96,7 @@ class PoseSolver:
         self.q_home = np.clip(home, robot.lower, robot.upper)
         self.stats = {"ik_poses": 0, "ik_s": 0.0, "collision_checks": 0, "collision_s": 0.0}
         self.reach_mm = self._reach_bound()
+        self._prefilter_cache: dict[tuple, tuple[np.ndarray, np.ndarray | None]] = {}
 
     # ---------------------------------------------------------------- kinematics
     def _reach_bound(self) -> float:
@@ -111,7 +112,22 @@ class PoseSolver:
 
     def _prefilter(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(reason codes (n,), the closed form's raw branches (n, 8, 6) or None): beyond the reach
-        bound, no real configuration, or none inside the joint limits (arms with OPW parameters)."""
+        bound, no real configuration, or none inside the joint limits (arms with OPW parameters).
+        The last few answers are kept (the seeds of a run ask for the same poses): the reasons are a
+        fresh copy each time, the branches shared (read only)."""
+        F = np.ascontiguousarray(F, dtype=float)
+        key = (F.shape, F.tobytes())
+        hit = self._prefilter_cache.pop(key, None)
+        if hit is None:
+            hit = self._prefilter_uncached(F)
+            if hit[1] is not None:
+                hit[1].setflags(write=False)
+        self._prefilter_cache[key] = hit  # most recent last
+        while len(self._prefilter_cache) > 32:
+            del self._prefilter_cache[next(iter(self._prefilter_cache))]
+        return hit[0].copy(), hit[1]
+
+    def _prefilter_uncached(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         n = len(F)
         reason = np.zeros(n, dtype=np.int64)
         origin = self.robot.model.jointPlacements[1].translation * 1000.0
