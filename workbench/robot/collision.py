@@ -386,13 +386,15 @@ class CollisionWorld:
         """The largest distance (mm) any point of the robot or tool moves between consecutive joint
         vectors of Q (m, nq): the largest corner displacement of every object's bounding box."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        if len(Q) < 2:
-            return 0.0
-        frames, idx, pts = self._corners
-        F = self.robot.frame_poses_many(Q, frames)  # (m, frames, 4, 4)
-        X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (m, frames, 3, k)
-        D = np.diff(X, axis=0)
-        return float(np.sqrt(np.max(np.sum(D * D, axis=2))))
+        return self._segment_travel_mm([Q])[0] if len(Q) >= 2 else 0.0
+
+    def _segment_travel_mm(self, samples: list[np.ndarray]) -> list[float]:
+        """:meth:`max_travel_mm` of each of several joint paths (m_i >= 2, nq), in one forward kinematics."""
+        F = self.robot.frame_poses_many(np.concatenate(samples), self._corners[0])  # (sum m_i, frames, 4, 4)
+        X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (sum m_i, frames, 3, k)
+        ends = np.cumsum([len(D) for D in samples])
+        steps = [np.diff(X[end - len(D) : end], axis=0) for D, end in zip(samples, ends, strict=True)]
+        return [float(np.sqrt(np.max(np.sum(D * D, axis=2)))) for D in steps]
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -492,18 +494,28 @@ class CollisionWorld:
         object moves more than ``max_step_mm`` between consecutive samples (measured by forward
         kinematics of every object's box corners; no joint steps more than 5 deg, so a sample
         step's chord is its arc within 0.1 %): (m, nq), both ends included."""
-        q_a = np.asarray(q_a, dtype=float)
-        q_b = np.asarray(q_b, dtype=float)
+        return self._sample_segments(np.asarray(q_a, float)[None], np.asarray(q_b, float)[None], max_step_mm)[0]
+
+    def _sample_segments(self, A: np.ndarray, B: np.ndarray, max_step_mm: float) -> list[np.ndarray]:
+        """:meth:`interpolate` of every segment A[i] -> B[i] (m, nq): each refinement of all the
+        segments still too coarse in one forward kinematics."""
         if not max_step_mm > 0:
             raise RobotError("max_step_mm must be > 0")
-        n = max(1, math.ceil(float(np.max(np.abs(q_b - q_a))) / math.radians(5.0) - 1e-12))
-        while True:
-            s = np.linspace(0.0, 1.0, n + 1)[:, None]
-            D = q_a[None] + s * (q_b - q_a)[None]
-            travel = self.max_travel_mm(D)
-            if travel <= max_step_mm or n > 1_000_000:
-                return D
-            n = math.ceil(n * travel / max_step_mm * 1.02) + 1
+        step = np.max(np.abs(B - A), axis=1) if len(A) else np.zeros(0)
+        n = [max(1, math.ceil(float(d) / math.radians(5.0) - 1e-12)) for d in step]
+        parts: list = [None] * len(A)
+        todo = list(range(len(A)))
+        while todo:
+            samples = [A[i][None] + np.linspace(0.0, 1.0, n[i] + 1)[:, None] * (B[i] - A[i])[None] for i in todo]
+            again = []
+            for i, D, travel in zip(todo, samples, self._segment_travel_mm(samples), strict=True):
+                if travel <= max_step_mm or n[i] > 1_000_000:
+                    parts[i] = D
+                else:
+                    n[i] = math.ceil(n[i] * travel / max_step_mm * 1.02) + 1
+                    again.append(i)
+            todo = again
+        return parts
 
     def check_motion(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
         """Check the joint-space straight motion q_a -> q_b (see :meth:`interpolate`)."""
@@ -512,14 +524,9 @@ class CollisionWorld:
     def check_path(self, Q: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
         """Check a joint path (m, nq), every segment densified by :meth:`interpolate`."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        dense = [Q[:1]]
-        seg = [np.zeros(1, dtype=int)]
-        for i in range(len(Q) - 1):
-            part = self.interpolate(Q[i], Q[i + 1], max_step_mm)[1:]
-            dense.append(part)
-            seg.append(np.full(len(part), i))
-        D = np.concatenate(dense)
-        S = np.concatenate(seg)
+        parts = self._sample_segments(Q[:-1], Q[1:], max_step_mm)  # Q[0], then each segment without its start
+        D = np.concatenate([Q[:1]] + [P[1:] for P in parts])
+        S = np.concatenate([np.zeros(1, dtype=int)] + [np.full(len(P) - 1, i) for i, P in enumerate(parts)])
         start, size = 0, 16
         while start < len(D):  # in order, growing chunks: a colliding path stops at its first hit
             res = self.check_poses(D[start : start + size])
