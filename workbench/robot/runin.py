@@ -200,19 +200,19 @@ def solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: 
     no_run = np.zeros(tb.P, dtype=bool)
     texts: list[str] = []
     ramp = max(runs.length_mm - opt.run_margin_mm, 0.0)
+    todo = []  # (block, line, run pose, scan pose, samples T, IK, usable samples before the checks)
     for b in blocks:
         for t, idx in enumerate(b.lines):
             for r in idx[runs.run[idx] != 0]:
                 s = int(runs.scan_of[r])
                 tb.flip[r], tb.delta[r] = tb.flip[s], tb.delta[s]
-                u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
-                u /= max(float(np.linalg.norm(u)), 1e-12)
-                kept = 0.0
+                T, ik, m = None, None, 0
                 if tb.ok[s] and not tb.coll[s]:
+                    u = tb.T_nom[r, :3, 3] - tb.T_nom[s, :3, 3]
+                    u /= max(float(np.linalg.norm(u)), 1e-12)
                     n = max(1, math.ceil(runs.length_mm / opt.linear_step_mm))
-                    f = np.arange(1, n + 1) / n * runs.length_mm
                     T = np.repeat(tb.T[s][None], n, axis=0)
-                    T[:, :3, 3] += f[:, None] * u
+                    T[:, :3, 3] += (np.arange(1, n + 1) / n * runs.length_mm)[:, None] * u
                     ik = solver.ik(T, tb.q[s])
                     good = ik.ok.copy()
                     Q = np.concatenate([tb.q[s][None], np.nan_to_num(ik.q)])
@@ -221,24 +221,31 @@ def solve_runs(solver: PoseSolver, table: PoseTable, blocks: list[Block], runs: 
                     if cfx is not None:
                         good &= cfx[1:] == cfx[0]
                     m = int(np.argmin(good)) if not good.all() else n  # the samples before the first bad one
-                    if m:
-                        hit = solver.check(ik.q[:m]).in_collision
-                        m = int(np.argmax(hit)) if hit.any() else m
-                    if m:
-                        kept = float(f[m - 1])
-                        tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
-                if not kept:  # none: the pose takes its scan pose's solution and state, never exported
-                    tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
-                    no_run[r] = True
-                tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
-                tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
-                tb.jump[r] = False
-                if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
-                    name = "run-in" if runs.run[r] < 0 else "run-out"
-                    note = "" if kept >= ramp else (
-                        f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
-                    )
-                    texts.append(f"{where(tb.layers, b.layer, b.number(t))}: {name} shortened from {runs.length_mm:.1f} to "
-                                 f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
-                                 f"{note}")  # fmt: skip
+                todo.append((b, t, int(r), s, T, ik, m))
+    checked = [ik.q[:m] for *_, ik, m in todo if m]  # each pose's check is its own: one call for all
+    hits = np.split(solver.check(np.concatenate(checked)).in_collision, np.cumsum([len(q) for q in checked])[:-1]) \
+        if checked else []  # fmt: skip
+    hits.reverse()
+    for b, t, r, s, T, ik, m in todo:
+        kept = 0.0
+        if m:
+            hit = hits.pop()
+            m = int(np.argmax(hit)) if hit.any() else m
+        if m:
+            kept = float((np.arange(1, len(T) + 1) / len(T) * runs.length_mm)[m - 1])
+            tb.T[r], tb.q[r], tb.sigma[r] = T[m - 1], ik.q[m - 1], ik.sigma[m - 1]
+        if not kept:  # none: the pose takes its scan pose's solution and state, never exported
+            tb.T[r], tb.q[r], tb.sigma[r] = tb.T[s], tb.q[s], tb.sigma[s]
+            no_run[r] = True
+        tb.ok[r], tb.reason[r] = (True, 0) if kept else (tb.ok[s], tb.reason[s])
+        tb.coll[r], tb.pairs[r] = (False, ()) if kept else (tb.coll[s], tb.pairs[s])
+        tb.jump[r] = False
+        if kept < runs.length_mm - 1e-9 and tb.ok[s] and not tb.coll[s]:
+            name = "run-in" if runs.run[r] < 0 else "run-out"
+            note = "" if kept >= ramp else (
+                f": the TCP reaches the scan speed {ramp - kept:.1f} mm into the line (profiles denser there)"
+            )
+            texts.append(f"{where(tb.layers, b.layer, b.number(t))}: {name} shortened from {runs.length_mm:.1f} to "
+                         f"{kept:.1f} mm (the full one is unreachable, collides or changes configuration)"
+                         f"{note}")  # fmt: skip
     return no_run, texts

@@ -48,8 +48,9 @@ def transit_owner(table: PoseTable, blocks: list[Block], k: int, j: int) -> int 
 
 def solve_transits(solver: PoseSolver, table: PoseTable, blocks: list[Block]) -> None:
     """Solve every transit pose into ``table``: moved and turned like the pose it belongs to
-    (:func:`transit_owner`), IK from that pose's joints."""
+    (:func:`transit_owner`), IK from that pose's joints; the solved ones collision-checked together."""
     tb = table
+    solved: list[int] = []
     for k, b in enumerate(blocks):
         for j, i in enumerate(b.transit):
             owner = transit_owner(tb, blocks, k, j)
@@ -77,9 +78,12 @@ def solve_transits(solver: PoseSolver, table: PoseTable, blocks: list[Block]) ->
             tb.reason[i] = ik.reason[0]
             tb.sigma[i] = ik.sigma[0]
             if ik.ok[0]:
-                res = solver.check(ik.q[:1])
-                tb.coll[i] = bool(res.in_collision[0])
-                tb.pairs[i] = res.pairs[0]
+                solved.append(i)
+    if solved:  # each pose's check is its own: one call for all
+        res = solver.check(tb.q[solved])
+        for k, i in enumerate(solved):
+            tb.coll[i] = bool(res.in_collision[k])
+            tb.pairs[i] = res.pairs[k]
 
 
 def linear_joints(solver: PoseSolver, T_a: np.ndarray, T_b: np.ndarray, q_a: np.ndarray,
