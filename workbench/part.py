@@ -435,12 +435,12 @@ def subdivide_to_edge(
 
     Returns (vertices, faces, parent facet index (m',), rounds).
     """
-    return _subdivide(vertices, faces, max_edge_mm, max_rounds)[:4]
+    return _subdivide(vertices, faces, max_edge_mm, max_rounds)
 
 
 def _subdivide(
     vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64, topo: EdgeTopology | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, EdgeTopology]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Midpoint subdivision until every edge is shorter than ``max_edge_mm``.
 
     Every edge at least as long as the limit is split at its midpoint, globally, so neighbours split
@@ -449,42 +449,51 @@ def _subdivide(
     trimesh's subdivide_to_size leaves T-junctions between refined and unrefined facets, which would
     break the edge adjacency the region growing needs; hence this.
 
-    ``topo``: the edge topology of ``faces``, when the caller has it.
-    Returns (vertices, faces, parent facet index (m',), rounds, edge topology of the result).
+    ``topo``: the edge topology of ``faces``, when the caller has it. After the first round only the
+    faces the last round made are measured (the others keep their short edges).
+    Returns (vertices, faces, parent facet index (m',), rounds).
     """
     parent = np.arange(len(faces))
     rounds = 0
+    # Faces before ``settled`` have every edge short: an edge never changes once short, and every
+    # face on a long edge was made in the last round, so only the faces after it are looked at.
+    settled = 0
+    topo = edge_topology(faces) if topo is None else topo
     while True:
-        topo = edge_topology(faces) if topo is None or rounds > 0 else topo
-        length = _edge_lengths(vertices, topo.edges)
+        active = faces[settled:]
+        local = topo if rounds == 0 else edge_topology(active)
+        length = _edge_lengths(vertices, local.edges)
         long_edge = length >= max_edge_mm
         if not long_edge.any():
-            return vertices, faces, parent, rounds, topo
+            return vertices, faces, parent, rounds
         if rounds >= max_rounds:
             raise PartError(f"refinement did not converge after {max_rounds} rounds; the mesh is degenerate")
         rounds += 1
-        mid_id = np.full(len(topo.edges), -1, dtype=np.int64)
+        # The long edges of the active faces are all the long edges, in the same (sorted) order.
+        mid_id = np.full(len(local.edges), -1, dtype=np.int64)
         mid_id[long_edge] = len(vertices) + np.arange(int(long_edge.sum()))
-        midpoints = 0.5 * (vertices[topo.edges[long_edge, 0]] + vertices[topo.edges[long_edge, 1]])
+        midpoints = 0.5 * (vertices[local.edges[long_edge, 0]] + vertices[local.edges[long_edge, 1]])
         vertices = np.vstack([vertices, midpoints])
-        split = long_edge[topo.face_edges]  # (m, 3): edge k = (v_k, v_k+1)
+        split = long_edge[local.face_edges]  # (a, 3): edge k = (v_k, v_k+1)
         n_split = split.sum(axis=1)
+        active_parent = parent[settled:]
         # Rotate each face so its pattern is canonical: for 1 split, edge 0 split; for 2, edge 2 kept.
-        shift = np.zeros(len(faces), dtype=np.int64)
+        shift = np.zeros(len(active), dtype=np.int64)
         one = n_split == 1
         shift[one] = np.argmax(split[one], axis=1)
         two = n_split == 2
         shift[two] = (np.argmin(split[two], axis=1) + 1) % 3
         idx = (shift[:, None] + np.arange(3)) % 3
-        v = np.take_along_axis(faces, idx, axis=1)
-        mids = np.take_along_axis(mid_id[topo.face_edges], idx, axis=1)
+        v = np.take_along_axis(active, idx, axis=1)
+        mids = np.take_along_axis(mid_id[local.face_edges], idx, axis=1)
         v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
         m0, m1, m2 = mids[:, 0], mids[:, 1], mids[:, 2]
-        new_faces = [faces[n_split == 0]]
-        new_parent = [parent[n_split == 0]]
+        kept = n_split == 0
+        new_faces = [faces[:settled], active[kept]]
+        new_parent = [parent[:settled], active_parent[kept]]
         s = one
         new_faces += [np.stack([v0[s], m0[s], v2[s]], 1), np.stack([m0[s], v1[s], v2[s]], 1)]
-        new_parent += [parent[s]] * 2
+        new_parent += [active_parent[s]] * 2
         s = two
         # Edges 0 and 1 split: corner triangle at v1, then the quad v0-m0-m1-v2 cut on its shorter diagonal.
         diag_a = np.linalg.norm(vertices[v0[s]] - vertices[m1[s]], axis=1)
@@ -493,7 +502,7 @@ def _subdivide(
         t1 = np.where(use_a[:, None], np.stack([v0[s], m0[s], m1[s]], 1), np.stack([v0[s], m0[s], v2[s]], 1))
         t2 = np.where(use_a[:, None], np.stack([v0[s], m1[s], v2[s]], 1), np.stack([m0[s], m1[s], v2[s]], 1))
         new_faces += [np.stack([m0[s], v1[s], m1[s]], 1), t1, t2]
-        new_parent += [parent[s]] * 3
+        new_parent += [active_parent[s]] * 3
         s = n_split == 3
         new_faces += [
             np.stack([v0[s], m0[s], m2[s]], 1),
@@ -501,9 +510,26 @@ def _subdivide(
             np.stack([m2[s], m1[s], v2[s]], 1),
             np.stack([m0[s], m1[s], m2[s]], 1),
         ]
-        new_parent += [parent[s]] * 4
+        new_parent += [active_parent[s]] * 4
+        settled += int(kept.sum())
         faces = np.concatenate(new_faces).astype(np.int64)
         parent = np.concatenate(new_parent)
+
+
+def _refined_adjacency(faces: np.ndarray) -> sparse.csr_matrix:
+    """``face_adjacency(faces)`` with one sort: the face edges sorted (stably) by their vertex pair give
+    both the edges and the pairs of faces on each, as ``edge_topology`` then ``_edge_face_pairs`` do."""
+    m = len(faces)
+    lo = np.minimum(faces, np.roll(faces, -1, axis=1)).astype(np.int64).ravel()  # face edge k = (v_k, v_k+1)
+    hi = np.maximum(faces, np.roll(faces, -1, axis=1)).astype(np.int64).ravel()
+    codes = lo * (int(hi.max(initial=0)) + 1) + hi
+    order = np.argsort(codes, kind="stable")
+    consecutive = np.flatnonzero(codes[order[1:]] == codes[order[:-1]])
+    fa, fb = order[consecutive] // 3, order[consecutive + 1] // 3
+    data = np.ones(2 * len(fa), dtype=bool)
+    adj = sparse.csr_matrix((data, (np.concatenate([fa, fb]), np.concatenate([fb, fa]))), shape=(m, m))
+    adj.sum_duplicates()
+    return adj
 
 
 @dataclass(frozen=True)
@@ -577,7 +603,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
             f"{estimate:,} facets (limit {MAX_REFINED_FACETS:,}); the part is "
             f"{part.extents_mm.max():.0f} mm across: check --units / --scale or use a larger scan width"
         )
-    vertices, faces, parent, rounds, topo = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
+    vertices, faces, parent, rounds = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
     tri = vertices[faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # once for facet_normals and facet_areas
     length = np.linalg.norm(cross, axis=-1, keepdims=True)
@@ -587,7 +613,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         normals=np.divide(cross, length, out=np.zeros_like(cross), where=length > 0),
         areas=0.5 * length[:, 0],
         parent=parent,
-        adjacency=face_adjacency(faces, topo),
+        adjacency=_refined_adjacency(faces),
         max_edge_mm=float(scan_width_mm),
         rounds=rounds,
         face_id=None if part.brep is None else np.asarray(part.brep.face_id)[parent],
