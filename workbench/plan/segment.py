@@ -108,13 +108,31 @@ def farthest_normal_pair(
         distinct, classes = distinct_rows(normals)
     if len(classes) == 1:
         return 0, 0, 0.0
-    # first: the smallest row of each distinct normal; reps: those normals; weight: their rows
+    # first: the smallest row of each distinct normal; counts: its rows
     counts = np.bincount(classes)
-    present = np.flatnonzero(counts)
     first = np.full(len(counts), len(classes), dtype=np.int64)
     np.minimum.at(first, classes, np.arange(len(classes)))
+    if distinct is None:
+        present = np.flatnonzero(counts)
+        distinct = np.zeros((len(counts), 3))
+        distinct[present] = normals[first[present]]
+    return _farthest_class_pair(counts, first, distinct, opposite, near_opposite)
+
+
+def _farthest_class_pair(
+    counts: np.ndarray,
+    first: np.ndarray,
+    distinct: np.ndarray,
+    opposite: np.ndarray | None = None,
+    near_opposite: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> tuple[int, int, float]:
+    """:func:`farthest_normal_pair` over normal classes: ``counts`` (c,) rows of each class (0: absent),
+    ``first`` (c,) its smallest row (any increasing numbering of the rows: the pair is returned in
+    it), ``distinct`` (c, 3) its normal. Returns (i, j, angle_deg) as ``farthest_normal_pair`` does."""
+    # reps: the normals present; first, weight: their smallest rows and row counts
+    present = np.flatnonzero(counts)
     first, weight = first[present], counts[present]
-    reps = normals[first] if distinct is None else distinct[present]
+    reps = distinct[present]
     a = int(np.argmin(reps @ _mean_axis(reps, weight.astype(float))))
     best_i, best_j, best = a, a, np.inf
     for _ in range(4):
@@ -512,6 +530,38 @@ def excluded_facets(mesh: RefinedMesh, scan_all: bool = False) -> np.ndarray:
     return excluded
 
 
+class _UnmarkedByClass:
+    """Per normal class, how many facets are unmarked (``count`` (u,)) and the smallest of them
+    (``first`` (u,), m when none), kept up to date as facets are marked: each round then costs the
+    classes, not the facets (the farthest pair runs over classes)."""
+
+    def __init__(self, classes: np.ndarray, unmarked: np.ndarray) -> None:
+        m = len(classes)
+        self._classes, self._unmarked = classes, unmarked  # (the caller's mask, updated in place)
+        self._by_class = np.argsort(classes, kind="stable")  # facets of class 0, then 1, ... ascending
+        sizes = np.bincount(classes)
+        self._start = np.cumsum(sizes) - sizes
+        self._size = sizes
+        self.count = np.bincount(classes[unmarked], minlength=len(sizes))
+        self.first = np.minimum.reduceat(np.where(unmarked[self._by_class], self._by_class, m), self._start)
+
+    def mark(self, facets: np.ndarray) -> None:
+        """Facets (k,) just marked (already False in the mask)."""
+        marked = np.bincount(self._classes[facets], minlength=len(self.count))
+        self.count -= marked
+        touched = np.flatnonzero(marked)
+        self.first[touched[self.count[touched] == 0]] = len(self._classes)  # none left
+        touched = touched[self.count[touched] > 0]
+        stale = touched[~self._unmarked[self.first[touched]]]  # their first facet went
+        if len(stale) == 0:
+            return
+        size = self._size[stale]
+        rows = np.repeat(self._start[stale] - (np.cumsum(size) - size), size) + np.arange(int(size.sum()))
+        members = self._by_class[rows]
+        keys = np.where(self._unmarked[members], members, len(self._classes))
+        self.first[stale] = np.minimum.reduceat(keys, np.cumsum(size) - size)
+
+
 def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Segmentation:
     """Divide the scannable facets into regions, each within theta_T of its mean normal.
 
@@ -529,12 +579,19 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     seeds: list[int] = []
     rounds = 0
     theta_max = 0.0
-    near_opposite = near_opposite_pairs(mesh.normal_classes[0])
+    distinct, classes = mesh.normal_classes
+    near_opposite = near_opposite_pairs(distinct)
+    unmarked_of = _UnmarkedByClass(classes, unmarked)
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        distinct, classes = mesh.normal_classes
         pool_classes = classes[pool]
-        i, j, theta = farthest_normal_pair(None, pool_classes, mesh.opposite_classes, distinct, near_opposite)
+        if len(pool) == 1:
+            i = j = int(pool[0])
+            theta = 0.0
+        else:  # i, j: facet ids (the classes' first unmarked facets)
+            i, j, theta = _farthest_class_pair(
+                unmarked_of.count, unmarked_of.first, distinct, mesh.opposite_classes, near_opposite
+            )
         if rounds == 0:
             theta_max = theta
         rounds += 1
@@ -552,13 +609,14 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
                 seed = int(members[closeness >= closeness.max() - 1e-12].min())
                 candidates.append((members, seed, True))  # a connected component
         else:
-            seed_i, seed_j = int(pool[i]), int(pool[j])
+            seed_i, seed_j = i, j
             region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
             candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
         for members, seed, connected in candidates:
             facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
             label[facets] = len(axes)
             unmarked[facets] = False
+            unmarked_of.mark(facets)
             axes.append(axis)
             seeds.append(seed)
     label, merged_axes, merged_seeds, absorbed = merge_neighbours(
