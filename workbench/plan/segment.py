@@ -371,12 +371,14 @@ def trim_region(
 def _grow_pair(
     mesh: RefinedMesh, pool: np.ndarray, seed_i: int, seed_j: int, theta_t_deg: float,
     pool_classes: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray, bool]:  # fmt: skip
     """Step 2: grow both seeds through the neighbourhood rings over unmarked facets.
 
     A facet joins a seed's region when its normal is within 2 theta_T of the seed's normal and it is
     reached ring by ring through such facets. Facets both seeds can reach go to the one that reaches
-    them in fewer rings (ties: the nearer normal). Returns the two regions' facet indices.
+    them in fewer rings (ties: the nearer normal). Returns the two regions' facet indices and whether
+    each is known to be one patch with its seed (no facet was admissible to both: each region is
+    all its seed reached).
     """
     limit = 2.0 * theta_t_deg
     normal_i, normal_j = mesh.normals[seed_i], mesh.normals[seed_j]
@@ -392,10 +394,15 @@ def _grow_pair(
         admissible = pool[ok]
         sub = induced_subgraph(mesh.adjacency, admissible)
         start = int(np.searchsorted(admissible, seed))
-        if rings:
-            return csgraph.dijkstra(sub, indices=start, unweighted=True)
-        return np.where(_reached(sub, start), 0.0, np.inf)
+        return csgraph.dijkstra(sub, indices=start, unweighted=True)
 
+    if not rings:  # each seed's region is what it reaches
+        reached = []
+        for seed, ok in ((seed_i, ok_i), (seed_j, ok_j)):
+            admissible = pool[ok]
+            sub = induced_subgraph(mesh.adjacency, admissible)
+            reached.append(admissible[_reached(sub, int(np.searchsorted(admissible, seed)))])
+        return reached[0], reached[1], True
     ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
     either = ok_i | ok_j
     candidates = pool[either]  # the sorted union of both admissible sets
@@ -412,7 +419,7 @@ def _grow_pair(
         nearer_i[tie] = facet_angles_deg(mesh, tied, normal_i) <= facet_angles_deg(mesh, tied, normal_j)
     to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | nearer_i)
     to_j = np.isfinite(dist_j) & ~to_i
-    return candidates[to_i], candidates[to_j]
+    return candidates[to_i], candidates[to_j], False
 
 
 def _largest_angle_deg(vectors: np.ndarray, unit_length: np.ndarray, axis: np.ndarray) -> float:
@@ -610,8 +617,8 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
                 candidates.append((members, seed, True))  # a connected component
         else:
             seed_i, seed_j = i, j
-            region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
-            candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
+            region_i, region_j, whole = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
+            candidates = [(region_i, seed_i, whole), (region_j, seed_j, whole)]
         for members, seed, connected in candidates:
             facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
             label[facets] = len(axes)
