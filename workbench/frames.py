@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -113,11 +115,19 @@ def scanner_rotation(z_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
 
     ``y_axis`` is made orthogonal to ``z_axis``; X = Y x Z so that X x Y = Z.
     """
-    z = unit(np.asarray(z_axis, dtype=float))
+    z = _unit3(np.asarray(z_axis, dtype=float))
     y = np.asarray(y_axis, dtype=float)
-    y = unit(y - np.dot(y, z) * z)
-    x = np.cross(y, z)
+    y = _unit3(y - np.dot(y, z) * z)
+    (y0, y1, y2), (z0, z1, z2) = y.tolist(), z.tolist()
+    x = np.array([y1 * z2 - y2 * z1, y2 * z0 - y0 * z2, y0 * z1 - y1 * z0])  # np.cross(y, z), written out
     return np.column_stack([x, y, z])
+
+
+def _unit3(v: np.ndarray) -> np.ndarray:
+    """``unit`` of one 3-vector, written out: the same operations in the same order (the same bits)."""
+    v0, v1, v2 = v.tolist()
+    n = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    return np.array([v0 / n, v1 / n, v2 / n]) if n > 0 else np.zeros(3)
 
 
 def row_keys(values: np.ndarray) -> np.ndarray:
@@ -130,8 +140,20 @@ def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(distinct rows (u, k), class (n,) of each row) of a float array (n, k), rows compared bit for bit
     (so -0.0 and 0.0 differ and every class's rows are interchangeable in any computation)."""
     values = np.ascontiguousarray(values, dtype=np.float64)
-    _, first, classes = np.unique(row_keys(values), return_index=True, return_inverse=True)
-    distinct, classes = values[first], classes.reshape(-1).astype(np.int64)
+    if len(values) == 0 or values.shape[1] == 0:
+        _, first, classes = np.unique(row_keys(values), return_index=True, return_inverse=True)
+        distinct, classes = values[first], classes.reshape(-1).astype(np.int64)
+    else:
+        # Classes numbered in the byte order of the rows (``np.unique`` of ``row_keys``): each value's
+        # bytes as a big-endian integer, sorted column by column (stable, so a class's first row leads).
+        words = values.view(np.uint64).byteswap()
+        order = np.lexsort(words.T[::-1])
+        ordered = words[order]
+        new = np.ones(len(order), dtype=bool)
+        new[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+        classes = np.empty(len(order), dtype=np.int64)
+        classes[order] = np.cumsum(new) - 1
+        distinct = values[order[new]]
     distinct.setflags(write=False)
     classes.setflags(write=False)
     return distinct, classes
