@@ -468,10 +468,18 @@ def merge_neighbours(
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
     cache: dict[tuple[int, int], float] = {}
+    # If every normal of a region is within theta_T (< 90 deg) of the union's axis, so is the region's
+    # own mean axis: regions whose axes are more than 2 theta_T apart never qualify (inf, not measured).
+    far_cos = math.cos(math.radians(2.0 * theta_t_deg + 1e-6)) - 1e-9 if theta_t_deg < 89.0 else -np.inf
 
     def union_angle(i: int, j: int) -> float:
         key = (min(i, j), max(i, j))
         if key not in cache:
+            (a0, a1, a2), (b0, b1, b2) = sums[i].tolist(), sums[j].tolist()
+            length_a, length_b = math.hypot(a0, a1, a2), math.hypot(b0, b1, b2)
+            if length_a > 0 and length_b > 0 and (a0 * b0 + a1 * b1 + a2 * b2) < far_cos * length_a * length_b:
+                cache[key] = np.inf
+                return cache[key]
             axis = _axis_of_sum(sums[i] + sums[j], float(areas[i] + areas[j]))
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
