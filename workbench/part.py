@@ -431,10 +431,8 @@ def _edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
 def subdivide_to_edge(
     vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Midpoint subdivision until every edge is shorter than ``max_edge_mm``; see ``_subdivide``.
-
-    Returns (vertices, faces, parent facet index (m',), rounds).
-    """
+    """Midpoint subdivision until every edge is shorter than ``max_edge_mm`` (``_subdivide``).
+    Returns (vertices, faces, parent facet index (m',), rounds)."""
     return _subdivide(vertices, faces, max_edge_mm, max_rounds)
 
 
@@ -450,26 +448,20 @@ def _subdivide(
     break the edge adjacency the region growing needs; hence this.
 
     ``topo``: the edge topology of ``faces``, when the caller has it. After the first round only the
-    faces the last round made are measured (the others keep their short edges).
-    Returns (vertices, faces, parent facet index (m',), rounds).
+    faces the last round made are measured (the others keep their short edges; a long edge has only
+    new faces on it). Returns (vertices, faces, parent facet index (m',), rounds).
     """
-    parent = np.arange(len(faces))
-    rounds = 0
-    # Faces before ``settled`` have every edge short: an edge never changes once short, and every
-    # face on a long edge was made in the last round, so only the faces after it are looked at.
-    settled = 0
+    parent, rounds, settled = np.arange(len(faces)), 0, 0
     topo = edge_topology(faces) if topo is None else topo
     while True:
         active = faces[settled:]
         local = topo if rounds == 0 else edge_topology(active)
-        length = _edge_lengths(vertices, local.edges)
-        long_edge = length >= max_edge_mm
+        long_edge = _edge_lengths(vertices, local.edges) >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds
         if rounds >= max_rounds:
             raise PartError(f"refinement did not converge after {max_rounds} rounds; the mesh is degenerate")
         rounds += 1
-        # The long edges of the active faces are all the long edges, in the same (sorted) order.
         mid_id = np.full(len(local.edges), -1, dtype=np.int64)
         mid_id[long_edge] = len(vertices) + np.arange(int(long_edge.sum()))
         midpoints = 0.5 * (vertices[local.edges[long_edge, 0]] + vertices[local.edges[long_edge, 1]])
@@ -479,55 +471,38 @@ def _subdivide(
         active_parent = parent[settled:]
         # Rotate each face so its pattern is canonical: for 1 split, edge 0 split; for 2, edge 2 kept.
         shift = np.zeros(len(active), dtype=np.int64)
-        one = n_split == 1
+        one, two, kept = n_split == 1, n_split == 2, n_split == 0
         shift[one] = np.argmax(split[one], axis=1)
-        two = n_split == 2
         shift[two] = (np.argmin(split[two], axis=1) + 1) % 3
         idx = (shift[:, None] + np.arange(3)) % 3
-        v = np.take_along_axis(active, idx, axis=1)
-        mids = np.take_along_axis(mid_id[local.face_edges], idx, axis=1)
-        v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
-        m0, m1, m2 = mids[:, 0], mids[:, 1], mids[:, 2]
-        kept = n_split == 0
-        new_faces = [faces[:settled], active[kept]]
-        new_parent = [parent[:settled], active_parent[kept]]
-        s = one
-        new_faces += [np.stack([v0[s], m0[s], v2[s]], 1), np.stack([m0[s], v1[s], v2[s]], 1)]
-        new_parent += [active_parent[s]] * 2
-        s = two
+        v0, v1, v2 = np.take_along_axis(active, idx, axis=1).T
+        m0, m1, m2 = np.take_along_axis(mid_id[local.face_edges], idx, axis=1).T
+        tri = lambda s, *corners: np.stack([c[s] for c in corners], 1)  # noqa: E731 (the faces of mask s)
+        new_faces = [faces[:settled], active[kept], tri(one, v0, m0, v2), tri(one, m0, v1, v2)]
+        new_parent = [parent[:settled], active_parent[kept]] + [active_parent[one]] * 2
         # Edges 0 and 1 split: corner triangle at v1, then the quad v0-m0-m1-v2 cut on its shorter diagonal.
-        diag_a = np.linalg.norm(vertices[v0[s]] - vertices[m1[s]], axis=1)
-        diag_b = np.linalg.norm(vertices[m0[s]] - vertices[v2[s]], axis=1)
-        use_a = diag_a <= diag_b
-        t1 = np.where(use_a[:, None], np.stack([v0[s], m0[s], m1[s]], 1), np.stack([v0[s], m0[s], v2[s]], 1))
-        t2 = np.where(use_a[:, None], np.stack([v0[s], m1[s], v2[s]], 1), np.stack([m0[s], m1[s], v2[s]], 1))
-        new_faces += [np.stack([m0[s], v1[s], m1[s]], 1), t1, t2]
-        new_parent += [active_parent[s]] * 3
+        diag_a, diag_b = vertices[v0[two]] - vertices[m1[two]], vertices[m0[two]] - vertices[v2[two]]
+        use_a = (np.linalg.norm(diag_a, axis=1) <= np.linalg.norm(diag_b, axis=1))[:, None]
+        new_faces += [tri(two, m0, v1, m1), np.where(use_a, tri(two, v0, m0, m1), tri(two, v0, m0, v2))]
+        new_faces += [np.where(use_a, tri(two, v0, m1, v2), tri(two, m0, m1, v2))]
+        new_parent += [active_parent[two]] * 3
         s = n_split == 3
-        new_faces += [
-            np.stack([v0[s], m0[s], m2[s]], 1),
-            np.stack([m0[s], v1[s], m1[s]], 1),
-            np.stack([m2[s], m1[s], v2[s]], 1),
-            np.stack([m0[s], m1[s], m2[s]], 1),
-        ]
+        new_faces += [tri(s, v0, m0, m2), tri(s, m0, v1, m1), tri(s, m2, m1, v2), tri(s, m0, m1, m2)]
         new_parent += [active_parent[s]] * 4
         settled += int(kept.sum())
-        faces = np.concatenate(new_faces).astype(np.int64)
-        parent = np.concatenate(new_parent)
+        faces, parent = np.concatenate(new_faces).astype(np.int64), np.concatenate(new_parent)
 
 
 def _refined_adjacency(faces: np.ndarray) -> sparse.csr_matrix:
-    """``face_adjacency(faces)`` with one sort: the face edges sorted (stably) by their vertex pair give
-    both the edges and the pairs of faces on each, as ``edge_topology`` then ``_edge_face_pairs`` do."""
-    m = len(faces)
-    lo = np.minimum(faces, np.roll(faces, -1, axis=1)).astype(np.int64).ravel()  # face edge k = (v_k, v_k+1)
-    hi = np.maximum(faces, np.roll(faces, -1, axis=1)).astype(np.int64).ravel()
+    """``face_adjacency(faces)`` from one stable sort of the face edges by vertex pair (the order
+    ``edge_topology`` then ``_edge_face_pairs`` give them), not two."""
+    ends = np.stack([faces, np.roll(faces, -1, axis=1)]).astype(np.int64)  # face edge k = (v_k, v_k+1)
+    lo, hi, m = ends.min(axis=0).ravel(), ends.max(axis=0).ravel(), len(faces)
     codes = lo * (int(hi.max(initial=0)) + 1) + hi
     order = np.argsort(codes, kind="stable")
-    consecutive = np.flatnonzero(codes[order[1:]] == codes[order[:-1]])
-    fa, fb = order[consecutive] // 3, order[consecutive + 1] // 3
-    data = np.ones(2 * len(fa), dtype=bool)
-    adj = sparse.csr_matrix((data, (np.concatenate([fa, fb]), np.concatenate([fb, fa]))), shape=(m, m))
+    same = np.flatnonzero(codes[order[1:]] == codes[order[:-1]])
+    fa, fb = order[same] // 3, order[same + 1] // 3
+    adj = sparse.csr_matrix((np.ones(2 * len(fa), dtype=bool), (np.r_[fa, fb], np.r_[fb, fa])), shape=(m, m))
     adj.sum_duplicates()
     return adj
 
