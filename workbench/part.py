@@ -496,8 +496,8 @@ def _subdivide(
 def _refined_adjacency(faces: np.ndarray) -> sparse.csr_matrix:
     """``face_adjacency(faces)`` from one stable sort of the face edges by vertex pair (the order
     ``edge_topology`` then ``_edge_face_pairs`` give them), not two."""
-    ends = np.stack([faces, np.roll(faces, -1, axis=1)]).astype(np.int64)  # face edge k = (v_k, v_k+1)
-    lo, hi, m = ends.min(axis=0).ravel(), ends.max(axis=0).ravel(), len(faces)
+    following, m = np.roll(faces, -1, axis=1), len(faces)  # face edge k = (v_k, v_k+1)
+    lo, hi = np.minimum(faces, following).astype(np.int64).ravel(), np.maximum(faces, following).ravel()
     codes = lo * (int(hi.max(initial=0)) + 1) + hi
     order = np.argsort(codes, kind="stable")
     same = np.flatnonzero(codes[order[1:]] == codes[order[:-1]])
@@ -588,7 +588,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
         normals=np.divide(cross, length, out=np.zeros_like(cross), where=length > 0),
         areas=0.5 * length[:, 0],
         parent=parent,
-        adjacency=_refined_adjacency(faces),
+        adjacency=face_adjacency(faces, topo) if rounds == 0 else _refined_adjacency(faces),
         max_edge_mm=float(scan_width_mm),
         rounds=rounds,
         face_id=None if part.brep is None else np.asarray(part.brep.face_id)[parent],
