@@ -8,11 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
-from scipy.spatial import cKDTree
 
 from workbench.errors import PlanError
-from workbench.frames import angle_between_deg, distinct_rows, unit
+from workbench.frames import angle_between_deg, unit
 from workbench.part import RefinedMesh, fixture_facets
+from workbench.plan.normal_pairs import NEAR_OPPOSITE as NEAR_OPPOSITE
+from workbench.plan.normal_pairs import UnmarkedByClass, axis_of_sum, farthest_class_pair, mean_axis
+from workbench.plan.normal_pairs import farthest_normal_pair as farthest_normal_pair
+from workbench.plan.normal_pairs import near_opposite_pairs as near_opposite_pairs
 
 
 @dataclass(frozen=True)
@@ -47,186 +50,6 @@ class Segmentation:
     def facets_of(self, region: int) -> np.ndarray:
         """Indices of the refined facets labelled ``region``."""
         return np.flatnonzero(self.label == region)
-
-
-#: Two unit normals whose sum is at most this long are opposite (180 deg apart up to round-off).
-NEAR_OPPOSITE = 1e-9
-
-
-#: A direction no two distinct normals of a part are likely to share a projection on (unit length).
-_PROBE = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
-
-
-def near_opposite_pairs(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every pair of rows a, b of ``distinct`` (u, 3) with |-n_a - n_b| <= NEAR_OPPOSITE: (a (q,), b (q,),
-    that length (q,), measured as :func:`farthest_normal_pair` measures it).
-
-    Such a pair's projections on a fixed direction sum to within NEAR_OPPOSITE (plus round-off), so
-    the candidates for each row are a range of the sorted projections; only those are measured.
-    """
-    projection = distinct @ _PROBE
-    order = np.argsort(projection, kind="stable")
-    ordered = projection[order]
-    slack = 2 * NEAR_OPPOSITE + 1e-12
-    lo = np.searchsorted(ordered, -projection - slack, side="left")
-    hi = np.searchsorted(ordered, -projection + slack, side="right")
-    count = hi - lo
-    a = np.repeat(np.arange(len(distinct)), count)
-    b = order[np.repeat(lo - (np.cumsum(count) - count), count) + np.arange(int(count.sum()))]
-    diff = -distinct[a] - distinct[b]
-    length = np.sqrt(np.einsum("pk,pk->p", diff, diff))
-    close = length <= NEAR_OPPOSITE
-    pairs = (a[close], b[close].astype(np.int64), length[close])
-    for array in pairs:
-        array.setflags(write=False)
-    return pairs
-
-
-def farthest_normal_pair(
-    normals: np.ndarray | None,
-    classes: np.ndarray | None = None,
-    opposite: np.ndarray | None = None,
-    distinct: np.ndarray | None = None,
-    near_opposite: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> tuple[int, int, float]:
-    """The two normals (rows of (k, 3) unit vectors) with the largest angle, exactly.
-
-    The partner of n that maximises the angle is the normal nearest to -n, so one k-d tree query per
-    normal finds the pair in O(k log k) rather than O(k^2). A first guess by alternating farthest
-    points bounds the search radius, so each query stops as soon as it cannot beat the guess. The
-    search runs over the distinct normals only (a flat face repeats one normal over many facets);
-    ``classes`` (k,) labels rows with equal normals (``frames.distinct_rows``), computed when omitted;
-    with ``distinct`` (c, 3), the normal of each class, ``normals`` is not needed (None).
-    ``opposite`` (c,) optionally maps each class to the class of its exact negation (-1: none), so an
-    exactly opposite pair (180 deg, common on machined parts) is known without the search.
-    ``near_opposite`` (with ``opposite``): the class pairs (a, b, distance) whose normals n_a, n_b have
-    |-n_a - n_b| <= ``NEAR_OPPOSITE`` (:func:`near_opposite_pairs`), which settles the ties at
-    180 deg without a k-d tree per call.
-    Returns (i, j, angle_deg), the smallest row indices among the pairs tied for the largest angle.
-    """
-    if classes is None:
-        distinct, classes = distinct_rows(normals)
-    if len(classes) == 1:
-        return 0, 0, 0.0
-    # first: the smallest row of each distinct normal; reps: those normals; weight: their rows
-    counts = np.bincount(classes)
-    present = np.flatnonzero(counts)
-    first = np.full(len(counts), len(classes), dtype=np.int64)
-    np.minimum.at(first, classes, np.arange(len(classes)))
-    first, weight = first[present], counts[present]
-    reps = normals[first] if distinct is None else distinct[present]
-    a = int(np.argmin(reps @ _mean_axis(reps, weight.astype(float))))
-    best_i, best_j, best = a, a, np.inf
-    for _ in range(4):
-        b = int(np.argmin(reps @ reps[a]))
-        gap = float(np.linalg.norm(reps[a] + reps[b]))
-        if gap < best:
-            best_i, best_j, best = a, b, gap
-        a = b
-    bound = best * (1 + 1e-9) + 1e-12
-    # exactly opposite normals (reps indices): nothing beats 180 deg, only the ties are left to find
-    opposed = np.array([best_i, best_j]) if best == 0.0 else np.zeros(0, dtype=np.int64)
-    if opposite is not None:
-        where = np.full(len(opposite) + 1, -1, dtype=np.int64)  # class -> reps index (last: "none")
-        where[present] = np.arange(len(present))
-        opposed = np.concatenate([opposed, np.flatnonzero(where[opposite[present]] >= 0)])  # (a set)
-    if len(opposed):
-        near = None
-        if near_opposite is not None and opposite is not None:
-            a_rep, b_rep = where[near_opposite[0]], where[near_opposite[1]]
-            both = (a_rep >= 0) & (b_rep >= 0)
-            near = (a_rep[both], near_opposite[2][both])
-        return _antipodal_pair(reps, first, bound, opposed, near)
-    tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
-    dist, _ = tree.query(-reps, k=1, distance_upper_bound=bound)
-    k = int(np.argmin(dist))
-    if np.isfinite(dist[k]) and dist[k] < best:
-        best = float(dist[k])
-    # Several pairs often share the largest angle (a flat face at each extreme); round-off alone
-    # would pick one. Take the smallest row indices among the tied pairs, so the seeds (and the
-    # plan) do not change when the part is moved.
-    tied = np.flatnonzero(dist <= best + 1e-9)
-    if len(tied) == 0:
-        return _ordered_pair(reps, first, best_i, best_j)
-    at_i = _first_row(first, tied)
-    return _ordered_pair(
-        reps, first, at_i, _first_row(first, tree.query_ball_point(-reps[at_i], best + 1e-9))
-    )
-
-
-def _first_row(first: np.ndarray, candidates) -> int:
-    """The one of ``candidates`` (indices into reps) on the smallest row."""
-    candidates = np.asarray(candidates, dtype=np.int64)
-    return int(candidates[np.argmin(first[candidates])])
-
-
-def _ordered_pair(reps: np.ndarray, first: np.ndarray, a: int, b: int) -> tuple[int, int, float]:
-    """(smaller row, larger row, angle deg) of the distinct normals a and b (indices into reps)."""
-    if first[a] > first[b]:
-        a, b = b, a
-    return int(first[a]), int(first[b]), float(angle_between_deg(reps[a], reps[b]))
-
-
-def _antipodal_pair(
-    reps: np.ndarray,
-    first: np.ndarray,
-    bound: float,
-    opposed: np.ndarray,
-    near: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple[int, int, float]:
-    """``farthest_normal_pair`` when some of the distinct normals ``reps`` (u, 3) are exactly opposite.
-
-    ``opposed``: indices into reps of normals whose exact negation is among them (their nearest
-    -normal is at distance 0); ``first`` (u,): each normal's smallest row. The same tie rule as the
-    k-d tree search with the largest angle at 180 deg: the smallest row whose nearest -normal lies
-    strictly within ``bound`` and within 1e-9, then its smallest partner within 1e-9. Only the normals
-    on rows before the first opposed one can win the tie, so only those are searched. ``near``:
-    (rep index a, distance) of every pair of reps with |-reps[a] - reps[b]| <= NEAR_OPPOSITE, which
-    decides the same ties without the search (a rep's nearest -normal is within the bound and
-    NEAR_OPPOSITE exactly when one of its pairs is).
-    """
-    at = _first_row(first, opposed)
-    if near is not None:
-        a_rep, distance = near
-        tied = a_rep[(first[a_rep] < first[at]) & (distance < bound) & (distance <= NEAR_OPPOSITE)]
-        if len(tied):
-            at = _first_row(first, tied)
-        return _antipodal_partner(reps, first, at)
-    earlier = np.flatnonzero(first < first[at])
-    if len(earlier):
-        if len(earlier) * len(reps) <= 200_000:  # a small brute force (a few MB)
-            diff = -reps[earlier][:, None, :] - reps[None, :, :]
-            near = np.sqrt(np.einsum("qpk,qpk->qp", diff, diff).min(axis=1))
-        else:
-            tree = cKDTree(reps, balanced_tree=False, compact_nodes=False)
-            near, _ = tree.query(-reps[earlier], k=1, distance_upper_bound=bound)
-        tied = earlier[(near < bound) & (near <= NEAR_OPPOSITE)]
-        if len(tied):
-            at = _first_row(first, tied)
-    return _antipodal_partner(reps, first, at)
-
-
-def _antipodal_partner(reps: np.ndarray, first: np.ndarray, at: int) -> tuple[int, int, float]:
-    """(rows, angle) of rep ``at`` and its opposite rep on the smallest row (within NEAR_OPPOSITE)."""
-    diff = -reps[at] - reps
-    partners = np.flatnonzero(np.sqrt(np.einsum("pk,pk->p", diff, diff)) <= NEAR_OPPOSITE)
-    return _ordered_pair(reps, first, at, _first_row(first, partners))
-
-
-#: A summed normal shorter than this fraction of the summed area is no direction: the normals cancel
-#: (the whole wall of a round hole, a closed tube), so no axis sees the set and none is made up.
-DEGENERATE_MEAN = 1e-9
-
-
-def _axis_of_sum(weighted_sum: np.ndarray, area: float) -> np.ndarray:
-    """Unit axis (3,) of an area-weighted normal sum, or zeros when it is degenerate."""
-    length = float(np.linalg.norm(weighted_sum))
-    return weighted_sum / length if length > DEGENERATE_MEAN * area else np.zeros(3)
-
-
-def _mean_axis(normals: np.ndarray, areas: np.ndarray) -> np.ndarray:
-    """Area-weighted mean unit normal (3,) of (k, 3) normals; zeros when they cancel."""
-    return _axis_of_sum(np.sum(normals * areas[:, None], axis=0), float(np.sum(areas)))
 
 
 def facet_angles_deg(mesh: RefinedMesh, facets: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -336,7 +159,7 @@ def trim_region(
     """
     current = facets
     while len(current):
-        axis = _mean_axis(mesh.normals[current], mesh.areas[current])
+        axis = mean_axis(mesh.normals[current], mesh.areas[current])
         if not axis.any():
             axis = mesh.normals[seed].copy()
         ok = facets_within_deg(mesh, current, axis, theta_t_deg)
@@ -353,12 +176,14 @@ def trim_region(
 def _grow_pair(
     mesh: RefinedMesh, pool: np.ndarray, seed_i: int, seed_j: int, theta_t_deg: float,
     pool_classes: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray, bool]:  # fmt: skip
     """Step 2: grow both seeds through the neighbourhood rings over unmarked facets.
 
     A facet joins a seed's region when its normal is within 2 theta_T of the seed's normal and it is
     reached ring by ring through such facets. Facets both seeds can reach go to the one that reaches
-    them in fewer rings (ties: the nearer normal). Returns the two regions' facet indices.
+    them in fewer rings (ties: the nearer normal). Returns the two regions' facet indices and whether
+    each is known to be one patch with its seed (no facet was admissible to both: each region is
+    all its seed reached).
     """
     limit = 2.0 * theta_t_deg
     normal_i, normal_j = mesh.normals[seed_i], mesh.normals[seed_j]
@@ -374,10 +199,15 @@ def _grow_pair(
         admissible = pool[ok]
         sub = induced_subgraph(mesh.adjacency, admissible)
         start = int(np.searchsorted(admissible, seed))
-        if rings:
-            return csgraph.dijkstra(sub, indices=start, unweighted=True)
-        return np.where(_reached(sub, start), 0.0, np.inf)
+        return csgraph.dijkstra(sub, indices=start, unweighted=True)
 
+    if not rings:  # each seed's region is what it reaches
+        reached = []
+        for seed, ok in ((seed_i, ok_i), (seed_j, ok_j)):
+            admissible = pool[ok]
+            sub = induced_subgraph(mesh.adjacency, admissible)
+            reached.append(admissible[_reached(sub, int(np.searchsorted(admissible, seed)))])
+        return reached[0], reached[1], True
     ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
     either = ok_i | ok_j
     candidates = pool[either]  # the sorted union of both admissible sets
@@ -394,7 +224,7 @@ def _grow_pair(
         nearer_i[tie] = facet_angles_deg(mesh, tied, normal_i) <= facet_angles_deg(mesh, tied, normal_j)
     to_i = np.isfinite(dist_i) & ((dist_i < dist_j) | nearer_i)
     to_j = np.isfinite(dist_j) & ~to_i
-    return candidates[to_i], candidates[to_j]
+    return candidates[to_i], candidates[to_j], False
 
 
 def _largest_angle_deg(vectors: np.ndarray, unit_length: np.ndarray, axis: np.ndarray) -> float:
@@ -443,11 +273,19 @@ def merge_neighbours(
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
     cache: dict[tuple[int, int], float] = {}
+    # If every normal of a region is within theta_T (< 90 deg) of the union's axis, so is the region's
+    # own mean axis: regions whose axes are more than 2 theta_T apart never qualify (inf, not measured).
+    far_cos = math.cos(math.radians(2.0 * theta_t_deg + 1e-6)) - 1e-9 if theta_t_deg < 89.0 else -np.inf
 
     def union_angle(i: int, j: int) -> float:
         key = (min(i, j), max(i, j))
         if key not in cache:
-            axis = _axis_of_sum(sums[i] + sums[j], float(areas[i] + areas[j]))
+            (a0, a1, a2), (b0, b1, b2) = sums[i].tolist(), sums[j].tolist()
+            length_a, length_b = math.hypot(a0, a1, a2), math.hypot(b0, b1, b2)
+            if length_a > 0 and length_b > 0 and (a0 * b0 + a1 * b1 + a2 * b2) < far_cos * length_a * length_b:
+                cache[key] = np.inf
+                return cache[key]
+            axis = axis_of_sum(sums[i] + sums[j], float(areas[i] + areas[j]))
             if not axis.any():  # opposite regions (two halves of a hole's wall): no union axis
                 cache[key] = np.inf
                 return cache[key]
@@ -529,12 +367,19 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     seeds: list[int] = []
     rounds = 0
     theta_max = 0.0
-    near_opposite = near_opposite_pairs(mesh.normal_classes[0])
+    distinct, classes = mesh.normal_classes
+    near_opposite = near_opposite_pairs(distinct)
+    unmarked_of = UnmarkedByClass(classes, unmarked)
     while unmarked.any():
         pool = np.flatnonzero(unmarked)
-        distinct, classes = mesh.normal_classes
         pool_classes = classes[pool]
-        i, j, theta = farthest_normal_pair(None, pool_classes, mesh.opposite_classes, distinct, near_opposite)
+        if len(pool) == 1:
+            i = j = int(pool[0])
+            theta = 0.0
+        else:  # i, j: facet ids (the classes' first unmarked facets)
+            i, j, theta = farthest_class_pair(
+                unmarked_of.count, unmarked_of.first, distinct, mesh.opposite_classes, near_opposite
+            )
         if rounds == 0:
             theta_max = theta
         rounds += 1
@@ -546,19 +391,20 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
             splits = np.flatnonzero(np.diff(comp[order])) + 1
             for members in np.split(pool[order], splits):
                 # Seed: the member whose normal is nearest the patch's mean normal.
-                axis = _mean_axis(mesh.normals[members], mesh.areas[members])
+                axis = mean_axis(mesh.normals[members], mesh.areas[members])
                 # (ties within round-off go to the smallest index, so a moved part seeds alike)
                 closeness = mesh.normals[members] @ axis
                 seed = int(members[closeness >= closeness.max() - 1e-12].min())
                 candidates.append((members, seed, True))  # a connected component
         else:
-            seed_i, seed_j = int(pool[i]), int(pool[j])
-            region_i, region_j = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
-            candidates = [(region_i, seed_i, False), (region_j, seed_j, False)]
+            seed_i, seed_j = i, j
+            region_i, region_j, whole = _grow_pair(mesh, pool, seed_i, seed_j, theta_t_deg, pool_classes)
+            candidates = [(region_i, seed_i, whole), (region_j, seed_j, whole)]
         for members, seed, connected in candidates:
             facets, axis = trim_region(mesh, members, seed, theta_t_deg, connected)
             label[facets] = len(axes)
             unmarked[facets] = False
+            unmarked_of.mark(facets)
             axes.append(axis)
             seeds.append(seed)
     label, merged_axes, merged_seeds, absorbed = merge_neighbours(
