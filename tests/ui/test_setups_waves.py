@@ -200,3 +200,39 @@ def test_a_partial_user_placement_is_kept_with_the_command_lines_advice(make_app
     assert app.accept()
     doc = json.loads(app.export_files[0]["plan.json"])
     assert doc["placement"]["advice"] == record["advice"] and doc["placement"]["mode"] == "user"
+
+
+def test_a_part_placed_on_a_riser_is_drawn_standing_on_it(make_app, tmp_path):
+    """A low block whose side walls the table hides: the search lifts it onto a riser, and the cell
+    view draws that riser under it (the collision model's box), on every set-up that uses one."""
+    import trimesh
+
+    from workbench.robot.riser import riser_box
+
+    block = trimesh.creation.box(extents=(160.0, 160.0, 40.0))
+    block.apply_translation((0.0, 0.0, 20.0))
+    path = tmp_path / "low_block.stl"
+    block.export(path)
+    app = make_app(str(path), default_stage=True, wait=False)
+    app.controls.step.value = 10.0
+    assert app.wait_idle(300)
+    result = app.robot_result
+    assert result is not None and result.program is not None
+    risers = [u.riser_mm for u in result.setups] or [result.program.riser_mm]
+    assert max(risers) > 0.0, "the search put the low block on the table top"
+    for k, riser_mm in enumerate(risers):
+        if len(risers) > 1:
+            assert app.show_setup(k + 1)
+        handle = app.scene.handles.get("/cell/riser")
+        if riser_mm <= 0.0:
+            assert handle is None
+            continue
+        with app.state.lock:
+            T = app.state.part_pose()
+        T_base_riser, size = riser_box(app.cell, app.plan.part.vertices, T, riser_mm)
+        assert handle is not None and np.allclose(handle.position, T_base_riser[:3, 3])
+        assert np.allclose(handle.dimensions, size)
+    # The user moves the part: it is theirs now, on no riser the program knows of.
+    app.set_placement(x_mm=app.placement.x_mm + 20.0)
+    assert app.wait_idle(120)
+    assert "/cell/riser" not in app.scene.handles

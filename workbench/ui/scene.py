@@ -19,6 +19,7 @@ import viser
 from workbench.frames import quat_wxyz_from_matrix, transform_points
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell
+from workbench.robot.riser import riser_box
 from workbench.ui import camera, draw
 from workbench.ui.cellscene import joint_order, matte, urdf_in_mm
 from workbench.ui.controls import Controls
@@ -29,6 +30,7 @@ from workbench.ui.timeline import Timeline
 log = logging.getLogger("workbench.ui")
 
 TABLE_COLOUR = (196, 178, 150)
+RISER_COLOUR = (168, 150, 124)
 HOUSING_COLOUR = (70, 72, 82)
 HOUSING_PROBLEM_COLOUR = (220, 30, 30)
 BRACKET_COLOUR = (120, 122, 130)
@@ -176,6 +178,24 @@ class SceneDrawer:
             T = self.state.part_pose()
         self.part_node.position = tuple(T[:3, 3])
         self.part_node.wxyz = tuple(quat_wxyz_from_matrix(T[:3, :3]))
+        self.draw_riser()
+
+    def draw_riser(self) -> None:
+        """The riser block under the part shown (the set-up shown's; none on the table top)."""
+        with self.state.lock:
+            T, riser_mm, part = self.state.part_pose(), self.state.shown_riser_mm(), self.state.part
+        old = self.handles.pop("/cell/riser", None)
+        if old is not None:
+            old.remove()
+        box = None if riser_mm <= 0.0 or part is None else riser_box(self.cell, part.vertices, T, riser_mm)
+        if box is None:
+            return
+        T_base_riser, size = box
+        self.handles["/cell/riser"] = self.server.scene.add_box(
+            "/cell/riser", color=RISER_COLOUR, dimensions=tuple(float(v) for v in size),
+            position=tuple(T_base_riser[:3, 3]), wxyz=tuple(quat_wxyz_from_matrix(T_base_riser[:3, :3])),
+            cast_shadow=False, visible=bool(self.controls.show_cell.value),
+        )
 
     # -- camera
 
@@ -413,7 +433,7 @@ class SceneDrawer:
             "/part/axes": c.show_axes, "/part/axis_tips": c.show_axes, "/part/rectangles": c.show_rectangles,
             "/part/lines": c.show_lines, "/part/direction_marks": c.show_lines,
             "/part/viewpoints": c.show_viewpoints, "/part/moves": c.show_moves, "/cell/table": c.show_cell,
-            "/cell/reach_map": c.show_cell,
+            "/cell/reach_map": c.show_cell, "/cell/riser": c.show_cell,
             "/cloud": c.show_cloud,
         }
         with self.lock:

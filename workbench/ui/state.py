@@ -243,6 +243,19 @@ class AppState:
         k = self.setup_index()
         return self.placement.T_base_part if k == 0 else self.current_setups()[k].T_base_part
 
+    def shown_riser_mm(self) -> float:
+        """The riser under the part as shown (mm, 0: the table top): the riser of the last robot
+        result's program for the set-up shown, while the part is shown at that program's placement
+        (kept while the robot wave re-runs; call under ``lock``)."""
+        r = self.robot_result
+        if r is None:
+            return 0.0
+        k = self.shown_setup if len(r.setups) > 1 and 0 <= self.shown_setup < len(r.setups) else 0
+        program = r.program if k == 0 else r.setups[k].program
+        if program is None or not np.allclose(program.T_base_part, self.part_pose(), atol=1e-6):
+            return 0.0
+        return float(getattr(program, "riser_mm", 0.0))
+
     def is_outdated(self, plan_generation: int, placement_generation: int) -> bool:
         """True when a newer plan or placement replaced the pair of generations."""
         with self.lock:
