@@ -17,8 +17,12 @@ from workbench.errors import PartError
 #: STL export of the suite: build123d's ``export_stl`` deflection (the reader's default chordal
 #: tolerance in mm, which build123d passes to OpenCASCADE as *relative*: 0.5 of each edge's size)
 #: and the reader's angular deflection. At these part sizes the 10 deg angle sets every vertex of
-#: both meshes (it is the finer bound on every curved face below ~130 mm radius), so the STL and
-#: the STEP as read have the same vertices, in another order, with other diagonals on some faces.
+#: both meshes (it is the finer bound on every curved face below ~130 mm radius). The suite's STL is
+#: exported from the B-rep of its STEP file as read back (``stl`` in ``write_machined``: an engineer
+#: given the STEP who exports an STL with an OpenCASCADE tool): the STEP as the reader tessellates
+#: it and that STL are the same triangles. An STL of the model before the STEP round trip
+#: (``stl-native``) has the same vertices but other diagonals on some faces: writing and reading
+#: STEP re-parametrises the faces' boundaries, and the mesher follows the parametrisation.
 STL_TOLERANCE_MM = 0.5
 
 
@@ -196,29 +200,45 @@ def cad_bytes(shape, kind: str = "step", unit: str = "MM", iges_solids: bool = T
 
 
 def stl_bytes(shape, tolerance_mm: float = STL_TOLERANCE_MM) -> bytes:
-    """The same B-rep as binary STL, tessellated by build123d at ``tolerance_mm``."""
+    """A B-rep (build123d shape or TopoDS_Shape) as binary STL, tessellated by build123d at ``tolerance_mm``."""
+    import math
+
     bd = _bd()
     from workbench.cad.reader import ANGULAR_DEFLECTION_DEG
 
+    if not hasattr(shape, "wrapped"):
+        shape = bd.Solid(shape) if shape.ShapeType().name == "TopAbs_SOLID" else bd.Compound(shape)
     with tempfile.TemporaryDirectory(prefix="workbench-cad-") as tmp:
         path = Path(tmp) / "part.stl"
-        import math
-
         bd.export_stl(shape, str(path), tolerance=tolerance_mm, angular_tolerance=math.radians(ANGULAR_DEFLECTION_DEG))
         return path.read_bytes()
 
 
+def step_shape(data: bytes):
+    """The B-rep (TopoDS_Shape, mm) of STEP file content, as ``workbench.cad.reader`` reads it."""
+    from workbench.cad.reader import _ocp, _read_shape
+
+    _ocp()
+    with tempfile.TemporaryDirectory(prefix="workbench-cad-") as tmp:
+        path = Path(tmp) / "part.step"
+        path.write_bytes(data)
+        return _read_shape(path, "step", "STEP")[0]
+
+
 def write_machined(name: str, folder: str | Path, formats: tuple[str, ...] = ("step", "stl")) -> dict[str, Path]:
     """Write model ``name`` as ``folder/name.step`` (mm), ``name_inch.step``, ``name.igs``,
-    ``name.stl`` for the formats asked (step, step-inch, iges, stl); returns {format: path}."""
+    ``name.stl`` (from the STEP's B-rep), ``name_native.stl`` (from the model) for the formats asked
+    (step, step-inch, iges, stl, stl-native); returns {format: path}."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     model = machined_model(name)
+    step = cad_bytes(model, "step", "MM")
     makers = {
-        "step": (f"{name}.step", lambda: cad_bytes(model, "step", "MM")),
+        "step": (f"{name}.step", lambda: step),
         "step-inch": (f"{name}_inch.step", lambda: cad_bytes(model, "step", "INCH")),
         "iges": (f"{name}.igs", lambda: cad_bytes(model, "iges", "MM")),
-        "stl": (f"{name}.stl", lambda: stl_bytes(model)),
+        "stl": (f"{name}.stl", lambda: stl_bytes(step_shape(step))),
+        "stl-native": (f"{name}_native.stl", lambda: stl_bytes(model)),
     }
     out = {}
     for fmt in formats:

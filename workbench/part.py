@@ -64,6 +64,9 @@ class Part:
     vertices: (n, 3) float mm; faces: (m, 3) int64. ``key`` identifies the content for caching.
     ``brep``: for a part read from STEP/IGES, the B-rep face of every triangle with the faces'
     types and parameters (``workbench.cad.brep.BrepFaces``); None for a mesh file.
+    Vertices and facets are in a canonical order (``canonical_order``): the same triangles in any
+    order give the same Part. ``source_facet`` (m,) int64: the index in the file's (or arrays')
+    facets of each facet, for the facet indices engineers give (``ScanParams.skip_facets``).
     """
 
     name: str
@@ -75,9 +78,26 @@ class Part:
     report: MeshReport
     key: str = field(repr=False)
     brep: BrepFaces | None = field(default=None, repr=False, compare=False)
+    source_facet: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _readonly(self.vertices, self.faces)
+        if self.source_facet is None:
+            object.__setattr__(self, "source_facet", np.arange(len(self.faces), dtype=np.int64))
+        _readonly(self.vertices, self.faces, self.source_facet)
+
+    @property
+    def source_facet_count(self) -> int:
+        """Facets of the input file (before cleaning): the range of ``source_facet``."""
+        return int(self.report.input_facets)
+
+    def part_facets(self, source_facets) -> np.ndarray:
+        """Part facet indices (sorted) of input-file facets ``source_facets``; dropped ones have none."""
+        wanted = np.asarray(source_facets, dtype=np.int64).ravel()
+        return np.flatnonzero(np.isin(self.source_facet, wanted))
+
+    def file_facets(self, part_facets) -> np.ndarray:
+        """Input-file facet indices of Part facets ``part_facets`` (the inverse of ``part_facets``)."""
+        return self.source_facet[np.asarray(part_facets, dtype=np.int64)]
 
     @property
     def facet_count(self) -> int:
@@ -171,54 +191,6 @@ def neighbourhood_rings(adjacency: sparse.csr_matrix, seed: int, order: int) -> 
     for k in range(order + 1):
         rings.append(np.flatnonzero(dist == k))
     return rings
-
-
-def fix_winding(faces: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, int, bool]:
-    """Make the winding consistent within each connected patch, and outward where it can.
-
-    Orientation of every facet is solved at once on a doubled graph: each facet has two states
-    (kept, flipped); a consistent neighbour links equal states, an inconsistent one opposite states.
-    Within a patch, the state class holding the larger facet count (of the file's own winding) wins,
-    so an open surface keeps the orientation most of its facets had in the file. A closed patch is
-    then turned outward (positive signed volume). trimesh's own fix_winding walks the faces in
-    Python, too slow for the million-facet parts we plan; this is the same result, vectorised.
-
-    Returns (faces, facets flipped, all patches orientable).
-    """
-    m = len(faces)
-    topo = edge_topology(faces)
-    fa, fb, same = _edge_face_pairs(faces, topo)
-    # Doubled graph: node f (kept) and f + m (flipped).
-    rows = np.concatenate([np.where(same, fa, fa), np.where(same, fa + m, fa + m)])
-    cols = np.concatenate([np.where(same, fb + m, fb), np.where(same, fb, fb + m)])
-    graph = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)), shape=(2 * m, 2 * m))
-    _, label = csgraph.connected_components(graph, directed=False)
-    kept_label, flipped_label = label[:m], label[m:]
-    orientable = bool(np.all(kept_label != flipped_label))
-    # Patch id: the smaller of the two labels a facet can have, shared by all facets of the patch.
-    patch = np.minimum(kept_label, flipped_label)
-    # For each patch choose the label class most facets already sit in (their kept state).
-    votes = np.bincount(kept_label, minlength=2 * m)
-    chosen_is_low = votes[patch] >= votes[np.maximum(kept_label, flipped_label)]
-    chosen = np.where(chosen_is_low, patch, np.maximum(kept_label, flipped_label))
-    flip = kept_label != chosen
-    flip &= kept_label != flipped_label  # a non-orientable patch is left as the file has it
-    new_faces = faces.copy()
-    new_faces[flip] = new_faces[flip][:, ::-1]
-    # Closed patches outward: signed volume per patch of the closed ones.
-    topo_new = edge_topology(new_faces)
-    tri = vertices[new_faces]
-    signed_vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-    _, patch_compact = np.unique(patch, return_inverse=True)
-    n_patch = patch_compact.max() + 1 if m else 0
-    open_face = (topo_new.counts[topo_new.face_edges] != 2).any(axis=1)
-    patch_open = np.bincount(patch_compact, weights=open_face, minlength=n_patch) > 0
-    patch_vol = np.bincount(patch_compact, weights=signed_vol, minlength=n_patch)
-    invert_patch = (~patch_open) & (patch_vol < 0)
-    invert = invert_patch[patch_compact]
-    new_faces[invert] = new_faces[invert][:, ::-1]
-    flipped = int(np.count_nonzero(flip ^ invert))
-    return new_faces, flipped, orientable
 
 
 # ----------------------------------------------------------------------------------------- loading
@@ -325,6 +297,8 @@ def part_from_arrays(
         raise PartError(
             f"{label}: {int(bad.sum())} vertices are NaN or infinite; the file is corrupt: export it again"
         )
+    from workbench.cleaning import canonical_order, fix_winding
+
     input_facets = int(len(faces))
     vertices = vertices * (to_mm * float(scale))
 
@@ -332,6 +306,7 @@ def part_from_arrays(
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     vertices = np.asarray(mesh.vertices, dtype=float)
+    vertices, faces, kept = canonical_order(vertices, faces)  # kept: input triangle of each face
 
     # Degenerate: repeated vertex or area below a tolerance relative to the part size.
     size = float(np.linalg.norm(np.ptp(vertices, axis=0))) or 1.0
@@ -340,7 +315,7 @@ def part_from_arrays(
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     degenerate = repeated | (area <= 1e-12 * size**2) | ~np.isfinite(area)
     faces = faces[~degenerate]
-    kept = np.flatnonzero(~degenerate)  # input triangle of each remaining face
+    kept = kept[~degenerate]
     degenerate_dropped = int(degenerate.sum())
     if len(faces):
         _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
@@ -361,6 +336,9 @@ def part_from_arrays(
     vertices = vertices[used]
 
     faces, flipped, orientable = fix_winding(faces, vertices)
+    if flipped:  # a flipped facet starts at another corner: back to the canonical order
+        vertices, faces, order = canonical_order(vertices, faces)
+        kept = kept[order]
     topo = edge_topology(faces)
     open_edges = int(np.count_nonzero(topo.counts == 1))
     nonmanifold = int(np.count_nonzero(topo.counts > 2))
@@ -391,6 +369,7 @@ def part_from_arrays(
     digest = hashlib.sha1()
     digest.update(np.ascontiguousarray(vertices).tobytes())
     digest.update(np.ascontiguousarray(faces).tobytes())
+    digest.update(np.ascontiguousarray(kept).tobytes())  # the file's facet indices (skip_facets) differ
     if brep is not None:
         brep = brep.select(kept)
         digest.update(brep.digest_bytes())
@@ -407,7 +386,7 @@ def part_from_arrays(
     )
     return Part(
         name=name, source=source, units=units if units_label is None else units_label, scale=float(scale),
-        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep,
+        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep, source_facet=kept,
     )  # fmt: skip
 
 

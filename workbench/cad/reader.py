@@ -30,8 +30,13 @@ ANGULAR_DEFLECTION_DEG = 10.0
 FILE_UNIT_NAMES = {"millimetre": "mm", "millimeter": "mm", "mm": "mm", "inch": "in", "in": "in", "metre": "m",
                    "meter": "m", "m": "m"}  # fmt: skip
 
-#: Vertices of the tessellation are rounded to this grid (mm): far below any tolerance.
-VERTEX_GRID_MM = 1e-6
+#: Up to this many B-rep faces a part is meshed with OpenCASCADE's default triangulator (Watson),
+#: the one the kernel's own STL export uses (build123d's ``export_stl``, CadQuery, FreeCAD): the STEP
+#: as read and the STL that kernel writes of the same B-rep are then the same triangles. Above it,
+#: with the Delabella triangulator: Watson grows fast with the holes of one face (a 400-hole plate,
+#: 410 faces: 30 s against 7 s on a loaded desk machine), so a large part is read in seconds but
+#: its diagonals differ from such an STL's (said in the part's warnings).
+DEFAULT_MESHER_MAX_FACES = 200
 
 INSTALL_HINT = "install workbench[cad] (pip install 'workbench[cad]', which brings cadquery-ocp)"
 
@@ -271,12 +276,11 @@ def _sew(shape, tolerance_mm: float):
     return sewn
 
 
-def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float):
+def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float, default_mesher: bool = True):
     """BRepMesh parameters: chordal ``tolerance_mm``, angular ``angular_deflection_deg`` (the reader's
     ANGULAR_DEFLECTION_DEG; it, not the chord, sets the triangles of every curved face below ~130 mm
-    radius at the default 0.5 mm, as it does build123d's STL export), in parallel, with the
-    Delabella triangulator (the default Watson one is ~10x slower on a plane with hundreds of holes:
-    41 s against 3.5 s for a 400-hole plate)."""
+    radius at the default 0.5 mm, as it does build123d's STL export), in parallel, with the default
+    (Watson) triangulator, or with Delabella when not ``default_mesher`` (DEFAULT_MESHER_MAX_FACES)."""
     from OCP.IMeshTools import IMeshTools_MeshAlgoType, IMeshTools_Parameters
 
     p = IMeshTools_Parameters()
@@ -284,7 +288,8 @@ def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float):
     p.Angle = math.radians(angular_deflection_deg)
     p.Relative = False
     p.InParallel = True
-    p.MeshAlgo = IMeshTools_MeshAlgoType.IMeshTools_MeshAlgoType_Delabella
+    algo = IMeshTools_MeshAlgoType
+    p.MeshAlgo = algo.IMeshTools_MeshAlgoType_Watson if default_mesher else algo.IMeshTools_MeshAlgoType_Delabella
     return p
 
 
@@ -292,7 +297,9 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float,
                angular_deflection_deg: float = ANGULAR_DEFLECTION_DEG) -> tuple[np.ndarray, np.ndarray, dict]:
     """(vertices (n, 3) mm, triangles (m, 3), face arrays) of the faces of ``shapes``.
 
-    Faces are meshed with OpenCASCADE's BRepMesh (``_mesh_parameters``); a reversed face's triangles are flipped so they wind outward.
+    Faces are meshed with OpenCASCADE's BRepMesh (``_mesh_parameters``; Watson up to
+    DEFAULT_MESHER_MAX_FACES faces in all, else Delabella: ``info["mesher"]``); a reversed face's
+    triangles are flipped so they wind outward.
     """
     from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
@@ -303,8 +310,9 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float,
     verts, tris, fids = [], [], []
     info: dict[str, list] = {k: [] for k in ("types", "origin", "axis", "radius", "minor", "half", "solid")}
     offset = 0
+    default_mesher = sum(len(_subshapes(shape, TopAbs_FACE)) for shape in shapes) <= DEFAULT_MESHER_MAX_FACES
     for shape, owner in zip(shapes, solid_index, strict=True):
-        BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm, angular_deflection_deg))
+        BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm, angular_deflection_deg, default_mesher))
         for face_shape in _subshapes(shape, TopAbs_FACE):
             face = TopoDS.Face(face_shape) if hasattr(TopoDS, "Face") else TopoDS.Face_s(face_shape)
             loc = TopLoc_Location()
@@ -329,6 +337,7 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float,
             tris.append(tri + offset)
             fids.append(np.full(len(tri), fid, dtype=np.int64))
             offset += len(nodes)
+    info["mesher"] = "Watson" if default_mesher else "Delabella"
     if not tris:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), info
     info["face_id"] = np.concatenate(fids)
@@ -414,9 +423,13 @@ def read_cad_bytes(
             listing = ", ".join(f"{k}:{n or '(unnamed)'}" for k, n in enumerate(names))
             warnings.append(f"{len(solids)} solids ({listing}) planned together: give --solid NAME|INDEX for one")
     vertices, triangles, info = tessellate(shapes, owners, float(tolerance_mm), float(angular_deflection_deg))
-    # Round to VERTEX_GRID_MM: the unit conversion leaves ~1e-12 mm noise (an inch file states 12
-    # digits), which would otherwise break ties in the planner differently for mm and inch files.
-    vertices = np.round(vertices / VERTEX_GRID_MM) * VERTEX_GRID_MM
+    # To single precision, as an STL stores them: the STEP and the STL a kernel writes of one B-rep
+    # are then the same vertices bit for bit, and the ~1e-12 mm noise of the unit conversion (an
+    # inch file states 12 digits) is gone, so mm and inch files give the same plan.
+    vertices = vertices.astype(np.float32).astype(float)
+    if info.get("mesher") == "Delabella":
+        warnings.append(f"{len(info['types'])} faces: tessellated with the Delabella triangulator (fast on many faces); "
+                        "an STL exported by OpenCASCADE has other diagonals")  # fmt: skip
     if len(triangles) == 0:
         raise PartError(f"{label}: its faces could not be tessellated (no triangles): the B-rep is broken")
     brep = BrepFaces(

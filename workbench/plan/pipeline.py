@@ -185,7 +185,7 @@ class Pipeline:
 
         mesh = step("refine", lambda: refine(part, params.scan_width_mm))
         divided = step("segment", lambda: strategy.divide(mesh, params))
-        seg, choice = step("select", lambda: select_regions(mesh, divided, params))
+        seg, choice = step("select", lambda: select_regions(mesh, divided, params, part))
         layers = step("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
         frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))

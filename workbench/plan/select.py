@@ -14,7 +14,7 @@ import numpy as np
 
 from workbench.errors import PlanError
 from workbench.params import ScanParams
-from workbench.part import RefinedMesh
+from workbench.part import Part, RefinedMesh
 from workbench.plan.segment import Segmentation
 
 #: Why a region is left out (the empty string: it is scanned).
@@ -69,24 +69,34 @@ def has_choice(params: ScanParams) -> bool:
     return params.min_region_mm2 > 0.0 or bool(params.skip_facets) or bool(params.only_facets)
 
 
-def regions_of_facets(mesh: RefinedMesh, label: np.ndarray, facets: tuple[int, ...]) -> np.ndarray:
-    """The region ids (sorted, unique) of the refined facets that came from input ``facets``."""
+def regions_of_facets(mesh: RefinedMesh, label: np.ndarray, facets: tuple[int, ...], part: Part | None = None) -> np.ndarray:
+    """The region ids (sorted, unique) of the refined facets that came from input ``facets``.
+
+    ``facets``: the input file's facet indices (``Part.source_facet``) when ``part`` is given, else
+    ``Part.faces`` indices (the same when the part was made from arrays in canonical order)."""
     if not facets:
         return np.zeros(0, dtype=np.int64)
-    hit = np.isin(mesh.parent, np.asarray(facets, dtype=np.int64))
+    wanted = np.asarray(facets, dtype=np.int64)
+    hit = np.isin(mesh.parent, wanted if part is None else part.part_facets(wanted))
     ids = np.unique(label[hit])
     return ids[ids >= 0]
 
 
-def select_regions(mesh: RefinedMesh, seg: Segmentation, params: ScanParams) -> tuple[Segmentation, RegionChoice]:
+def select_regions(
+    mesh: RefinedMesh, seg: Segmentation, params: ScanParams, part: Part | None = None
+) -> tuple[Segmentation, RegionChoice]:
     """Apply the choice in ``params`` (min_region_mm2, skip_facets, only_facets) to ``seg``.
 
-    Returns the segmentation of the kept regions (renumbered in their order, left-out facets -1) and
-    the :class:`RegionChoice`. Raises PlanError when the choice leaves nothing to scan or names a
-    facet the part does not have.
+    ``part``: the Part ``mesh`` refines; with it the facets named are the input file's
+    (``Part.source_facet``), as engineers give them. Returns the segmentation of the kept regions
+    (renumbered in their order, left-out facets -1) and the :class:`RegionChoice`. Raises PlanError
+    when the choice leaves nothing to scan or names a facet the part does not have.
     """
     r = seg.region_count
-    n_input = int(mesh.parent.max()) + 1 if mesh.facet_count else 0
+    if part is not None:
+        n_input = part.source_facet_count
+    else:
+        n_input = int(mesh.parent.max()) + 1 if mesh.facet_count else 0
     named = params.skip_facets + params.only_facets
     if named and max(named) >= n_input:
         raise PlanError(
@@ -98,9 +108,9 @@ def select_regions(mesh: RefinedMesh, seg: Segmentation, params: ScanParams) -> 
     reasons = np.full(r, KEPT, dtype=object)
     if params.only_facets:
         chosen = np.zeros(r, dtype=bool)
-        chosen[regions_of_facets(mesh, seg.label, params.only_facets)] = True
+        chosen[regions_of_facets(mesh, seg.label, params.only_facets, part)] = True
         reasons[~chosen] = NOT_CHOSEN
-    reasons[regions_of_facets(mesh, seg.label, params.skip_facets)] = SKIPPED
+    reasons[regions_of_facets(mesh, seg.label, params.skip_facets, part)] = SKIPPED
     reasons[(areas < params.min_region_mm2) & (reasons == KEPT)] = SMALL
     kept = reasons == KEPT
     if not kept.any():

@@ -544,7 +544,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     divided = stage("segment", k_segment, lambda: segment(mesh, p.theta_t_deg, p.scan_all))
     # The region choice (plan/select.py) leaves regions out before the views are chosen.
     k_choice = (p.min_region_mm2, p.skip_facets, p.only_facets)
-    seg, choice = stage("select", (*k_segment, *k_choice), lambda: select_regions(mesh, divided, p))
+    seg, choice = stage("select", (*k_segment, *k_choice), lambda: select_regions(mesh, divided, p, part))
     # The ray caster and the samples depend on the mesh and the facets to scan only.
     probe = stage("probe", (*k_refine, p.scan_all, *k_choice), lambda: (
         RayCaster(mesh.vertices, mesh.faces), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip

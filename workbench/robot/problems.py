@@ -50,10 +50,10 @@ def problem_text(
 
 
 def out_of_reach_facets(plan, program) -> tuple[int, ...]:
-    """One input facet (``Part.faces`` index) per region with a scan pose the robot cannot reach:
+    """One input facet (the file's index, ``Part.source_facet``) per region with a scan pose the robot cannot reach:
     ``skip_facets`` that leave those regions out (``ScanParams.skip_facets``)."""
     scan = (program.path_index >= 0) & (program.trigger == 1) & ~program.reachable
     layers = np.unique(program.layer[scan])
     regions = sorted({int(plan.layers.layers[int(k)].region) for k in layers if k >= 0})
     label = plan.segmentation.label
-    return tuple(int(plan.mesh.parent[int(np.flatnonzero(label == r)[0])]) for r in regions)
+    return tuple(int(plan.part.source_facet[plan.mesh.parent[int(np.flatnonzero(label == r)[0])]]) for r in regions)

@@ -36,7 +36,7 @@ def facet_at_ray(part: Part, T_base_part: np.ndarray, origin: np.ndarray, direct
     d = T_part_base[:3, :3] @ np.asarray(direction, dtype=float)
     mesh = trimesh.Trimesh(part.vertices, part.faces, process=False)
     hit = mesh.ray.intersects_first(o[None], d[None] / np.linalg.norm(d))
-    return None if int(hit[0]) < 0 else int(hit[0])
+    return None if int(hit[0]) < 0 else int(part.source_facet[int(hit[0])])
 
 
 def _region_facets(plan: Plan, facet: int, facets: tuple[int, ...]) -> tuple[int, ...]:
@@ -44,8 +44,8 @@ def _region_facets(plan: Plan, facet: int, facets: tuple[int, ...]) -> tuple[int
     if plan.choice is None or not facets:
         return ()
     label = plan.choice.source_label
-    region = regions_of_facets(plan.mesh, label, (facet,))
-    return tuple(f for f in facets if np.intersect1d(regions_of_facets(plan.mesh, label, (f,)), region).size)
+    region = regions_of_facets(plan.mesh, label, (facet,), plan.part)
+    return tuple(f for f in facets if np.intersect1d(regions_of_facets(plan.mesh, label, (f,), plan.part), region).size)
 
 
 def clicked(choice: RegionChoiceState, plan: Plan, facet: int, mode: str) -> RegionChoiceState:
