@@ -100,8 +100,22 @@ def _figures(plan) -> dict:
     from workbench.export.report import plan_totals
 
     t = plan_totals(plan)
-    return {k: t[k] for k in ("regions", "layers", "lines", "viewpoints", "scan_length_mm", "transit_length_mm",
-                              "path_length_mm")}  # fmt: skip
+    out = {k: t[k] for k in ("regions", "layers", "lines", "viewpoints", "scan_length_mm", "transit_length_mm",
+                             "path_length_mm")}  # fmt: skip
+    faces = getattr(plan.completion, "faces", None) or {}
+    if "faces_used" in faces:  # views on a STEP: planned with the faces and without, the better kept
+        out["faces_used"] = faces["faces_used"]
+    return out
+
+
+def differing_facets(a, b) -> int:
+    """Facets of Part ``a`` that Part ``b`` does not have (same vertex ids, canonical order: the
+    Parts must have equal vertices), or ``a.facet_count`` when their vertices differ."""
+    if a.vertices.shape != b.vertices.shape or not np.array_equal(a.vertices, b.vertices):
+        return a.facet_count
+    n = len(a.vertices)
+    key_a, key_b = ((f[:, 0] * n + f[:, 1]) * n + f[:, 2] for f in (a.faces, b.faces))
+    return int(np.count_nonzero(~np.isin(key_a, key_b)))
 
 
 def bench_step(
@@ -127,10 +141,11 @@ def bench_step(
     for name in names or tuple(MACHINED_STEP_PARTS):
         with tempfile.TemporaryDirectory(prefix="workbench-step-bench-") as tmp:
             t0 = time.perf_counter()
-            files = write_machined(name, Path(tmp), ("step", "stl"))
+            files = write_machined(name, Path(tmp), ("step", "stl", "stl-native"))
             model_s = time.perf_counter() - t0
             step_s, step_part = _median_s(lambda f=files: load_part(f["step"], tolerance_mm=tol), repeats)
             stl_s, stl_part = _median_s(lambda f=files: load_part(f["stl"]), repeats)
+            native_part = load_part(files["stl-native"])
             reference = reference_part(files["step"], tol) if coverage else None
         brep = step_part.brep
         roles = classify_faces(face_geometry(step_part.vertices, step_part.faces, brep), brep, FaceRules.from_params(params))
@@ -142,6 +157,8 @@ def bench_step(
             "face_roles": {ROLES[k]: int(np.count_nonzero(roles == k)) for k in range(len(ROLES))},
             "step_facets": step_part.facet_count,
             "stl_facets": stl_part.facet_count,
+            "facets_not_in_stl": differing_facets(step_part, stl_part),
+            "facets_not_in_native_stl": differing_facets(step_part, native_part),
             "model_s": model_s,
             "step_load_s": step_s,
             "stl_load_s": stl_s,
@@ -184,20 +201,29 @@ def step_scaling(grids: tuple[int, ...] = (2, 6, 12, 20), repeats: int = 3) -> l
 def bench_step_lines(rows: list[dict], scaling: list[dict] | None = None) -> list[str]:
     """Markdown tables of ``bench_step`` (and ``step_scaling``) rows for docs/benchmarks.md."""
     out = [
-        "| part | faces | STEP facets | STEP load + tessellate, s | STL load, s | hole walls | blends |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| part | faces | STEP facets | not in its STL | not in the model's own STL | STEP load + tessellate, s "
+        "| STL load, s | hole walls | blends |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in [r for r in rows if r["method"] == rows[0]["method"]]:  # one row per part
-        out.append(f"| {r['part']} | {r['faces']} | {r['step_facets']:,} | {r['step_load_s']:.3f} | {r['stl_load_s']:.3f} | "
+        out.append(f"| {r['part']} | {r['faces']} | {r['step_facets']:,} | {r['facets_not_in_stl']:,} | "
+                   f"{r['facets_not_in_native_stl']:,} | {r['step_load_s']:.3f} | {r['stl_load_s']:.3f} | "
                    f"{r['face_roles']['hole_wall']} | {r['face_roles']['blend']} |")  # fmt: skip
-    out += ["", "| part | from | method | regions | lines | scan mm | transit mm | path mm | coverage |",
-            "|---|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    out += ["", "| part | from | method | regions | lines | scan mm | transit mm | path mm | coverage | faces used |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
+    holds = []
     for r in sorted(rows, key=lambda r: r["method"] != rows[0]["method"]):  # stable: by method, then part
         for label in ("step", "stl"):
             f = r[label]
             cov = f"{100 * f['coverage']:.2f}%" if "coverage" in f else ""
+            used = {True: "yes", False: "no"}.get(f.get("faces_used"), "")
             out.append(f"| {r['part']} | {label.upper()} | {r['method']} | {f['regions']} | {f['lines']} | "
-                       f"{f['scan_length_mm']:.0f} | {f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} |")  # fmt: skip
+                       f"{f['scan_length_mm']:.0f} | {f['transit_length_mm']:.0f} | {f['path_length_mm']:.0f} | {cov} "
+                       f"| {used} |")  # fmt: skip
+        s, t = r["step"], r["stl"]
+        holds.append(s["path_length_mm"] <= t["path_length_mm"] and s.get("coverage", 1.0) >= t.get("coverage", 1.0))
+    out += ["", f"STEP path no longer and coverage no lower than its STL's: {sum(holds)} of {len(holds)} "
+            "part and method pairs."]  # fmt: skip
     spread = [r for r in rows if "spread" in r["step"]]
     if spread:
         out += ["", "The same triangles in other orders (min / median / max of the draws):", "",
@@ -229,16 +255,23 @@ def step_section(quick: bool = False) -> list[str]:
                       methods=("article",) if quick else ("article", "views"), draws=0 if quick else 3)
     scaling = step_scaling((2, 6) if quick else (2, 6, 12, 20), repeats=1 if quick else 3)
     text = [
-        "Each model (workbench/machined_step.py, build123d) is written as STEP and as STL (build123d's",
-        "export: OpenCASCADE's mesher at a relative 0.5 deflection and the reader's 10 deg angle, so the 10 deg",
-        "sets both meshes: the STEP and the STL have the same vertices, in another order, with other",
-        "diagonals where OpenCASCADE's two triangulators differ); both are planned with the default parameters",
-        "(no robot), with the article's method and with `views` (which plans on the B-rep faces of a STEP:",
-        "workbench/plan/faceviews.py). STEP load = OpenCASCADE read + transfer + tessellation + the mesh cleaning. Coverage:",
-        "the planned scan poses simulated against one reference (the STEP at 0.1 mm and 2 deg: neither",
-        "mesh's triangles), 2 mm samples of its scannable area. Hole walls and blends:",
+        "Each model (workbench/machined_step.py, build123d) is written as STEP, and as STL exported by",
+        "build123d (OpenCASCADE's default mesher, 0.5 deflection, the reader's 10 deg angle) from the STEP's",
+        "B-rep as read back, as an engineer given the STEP exports an STL with an OpenCASCADE tool. The",
+        "reader meshes with the same mesher (up to 200 faces: `cad.reader.DEFAULT_MESHER_MAX_FACES`) and",
+        "stores vertices in single precision, as an STL does, and a Part's vertices and facets are in a",
+        "canonical order (`workbench.cleaning.canonical_order`): the STEP and its STL are the same Part",
+        "(\"not in its STL\": 0), so the article's method plans them identically. An STL of the model",
+        "before the STEP round trip has the same vertices and other diagonals on some faces (\"not in the",
+        "model's own STL\"). `views` on a STEP plans with its B-rep faces (workbench/plan/faceviews.py) and",
+        "without them (the triangles only: the STL's plan) and keeps the faces' plan only where it is no",
+        "longer and covers no less by the planner's own estimate (\"faces used\"). Both are planned with",
+        "the default parameters (no robot). STEP load = OpenCASCADE read + transfer + tessellation + the mesh",
+        "cleaning. Coverage: the planned scan poses simulated against one reference (the STEP at 0.1 mm and",
+        "2 deg: neither mesh's triangles), 2 mm samples of its scannable area. Hole walls and blends:",
         "`workbench.cad.faces.classify_faces` (see FaceRules). The spread: each part planned again",
-        "three times with its facets and vertices shuffled (`bench.step.reordered`): the same triangles.",
+        "three times with its facets and vertices shuffled (`bench.step.reordered`): the same triangles,",
+        "so min, median and max are the plan's own figures.",
         "",
     ]
     return head + text + bench_step_lines(rows, scaling) + [""]

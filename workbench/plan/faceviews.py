@@ -153,3 +153,24 @@ def face_split_report(mesh: RefinedMesh, label: np.ndarray, axes: np.ndarray, th
     return {"units": int(len(units.face)), "whole_faces": int(units.whole.sum()),
             "seed_units": int(units.may_seed.sum()), "split_faces": split.tolist(),
             "must_split": [int(f) for f in split if must[f]]}  # fmt: skip
+
+
+def keep_if_better(with_faces, triangles_only, path_mm) -> tuple[object, dict]:
+    """The ``views`` result to keep of one planned on the B-rep faces and one on the triangles only
+    (the STL's plan): the faces' plan only where it is no longer (``path_mm(result)``, scan plus
+    transit) and measures no less (the planner's own estimate, ``completion.planned_area_mm2``),
+    else the triangles'. The face knowledge then never makes the plan worse by the planner's figures.
+
+    Both are ``views`` completion results (``.completion``: a ``Completion``). Returns (the one
+    kept, the ``faces`` entry of plan.json's ``views`` section: ``faces_used`` and both figures).
+    """
+    figures = {}
+    for name, result in (("with_faces", with_faces), ("triangles_only", triangles_only)):
+        figures[name] = {"path_mm": round(float(path_mm(result)), 1),
+                         "planned_area_mm2": round(float(result.completion.planned_area_mm2), 2)}  # fmt: skip
+    a, b = with_faces, triangles_only
+    # (to the report's rounding: a tie in the figures shown is a tie)
+    used = (figures["with_faces"]["path_mm"] <= figures["triangles_only"]["path_mm"]
+            and a.completion.planned_area_mm2 >= b.completion.planned_area_mm2 - 1e-9)  # fmt: skip
+    entry = {"faces_used": bool(used), **figures, **(a.completion.faces if used else {})}
+    return (a if used else b), entry

@@ -54,7 +54,7 @@ from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim
-from workbench.plan.faceviews import face_split_report, face_units, whole_face_labels
+from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
@@ -552,6 +552,11 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
 
     def lines_stage():
         chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part)
+        if part.brep is not None:  # with B-rep faces and without (the STL's plan): the better kept
+            plain = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1])
+            z = float(part.vertices[:, 2].max()) + p.clearance_mm
+            chosen, faces = keep_if_better(chosen, plain, lambda c: _path_length(c.lines, p, z))
+            chosen = replace(chosen, completion=replace(chosen.completion, faces=faces))
         R = len(chosen.region_axes)
         seeds = np.zeros(R, dtype=np.int64)
         for r in range(R):
