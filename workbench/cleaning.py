@@ -9,14 +9,46 @@ from scipy.sparse import csgraph
 
 from workbench.part import _edge_face_pairs, edge_topology
 
+#: Grid of the canonical coordinates, relative to the part's size: far above the ~1e-13 round-off
+#: of a rigid motion, far below any feature (50 nm on a 500 mm part).
+CANONICAL_GRID = 1e-7
+
+
+def canonical_coordinates(vertices: np.ndarray) -> np.ndarray:
+    """(n, 3) the vertices in the part's own frame, rounded to CANONICAL_GRID of its size (in grid units).
+
+    The frame: origin at the vertices' mean, +z kept (the fixture is below the part), +x along the
+    major principal axis of the vertices' x-y spread, signed by an odd moment along it. It moves
+    with the part under translations and rotations about z, so an order by it does too (where the
+    part has a major axis and is not symmetric end to end, as machined parts mostly are; a
+    symmetric part's order, and so its plan's tie-breaks, may then depend on how it stands).
+    """
+    d = vertices - vertices.mean(axis=0)
+    xy = d[:, :2]
+    major = np.linalg.eigh(xy.T @ xy)[1][:, 1]
+    along = xy @ major
+    # The sign: the first of these odd moments along the axis that is clearly not zero (a part
+    # symmetric along its axis has no third moment; its height or width still tells the ends apart).
+    for weight in (along * along, d[:, 2], d[:, 2] ** 2, (xy @ np.array([-major[1], major[0]])) ** 2):
+        moment, scale = float(np.sum(along * weight)), float(np.sum(np.abs(along * weight)))
+        if abs(moment) > 1e-9 * scale:
+            if moment < 0.0:
+                major, along = -major, -along
+            break
+    across = xy @ np.array([-major[1], major[0]])
+    grid = CANONICAL_GRID * max(float(np.ptp(vertices, axis=0).max(initial=0.0)), 1e-300)
+    return np.round(np.stack([along, across, d[:, 2]], axis=1) / grid)
+
 
 def canonical_order(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The same triangles in one order whatever the input order: vertices sorted by (x, y, z), each
-    facet rotated so its smallest vertex index comes first (its winding kept), facets sorted.
+    """The same triangles in one order whatever the input order (and wherever the part stands):
+    vertices sorted by their ``canonical_coordinates`` (x, then y, then z), each facet rotated so
+    its smallest vertex index comes first (its winding kept), facets sorted by their vertex indices.
 
     Returns (vertices (n, 3), faces (m, 3) int64, order (m,): input row of each output facet).
     """
-    vertex_order = np.lexsort((vertices[:, 2], vertices[:, 1], vertices[:, 0]))
+    key = canonical_coordinates(vertices) if len(vertices) else np.zeros((0, 3))
+    vertex_order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))
     rank = np.empty(len(vertices), dtype=np.int64)
     rank[vertex_order] = np.arange(len(vertices))
     faces = rank[np.asarray(faces, dtype=np.int64)]
