@@ -145,3 +145,21 @@ def test_suite_part_from_step_covers_no_less_than_from_stl(plate_holes_step_and_
 def test_suite_part_from_step_path_no_longer_than_from_stl(plate_holes_step_and_stl):
     step, stl = plate_holes_step_and_stl
     assert step["path_length_mm"] <= stl["path_length_mm"]
+
+
+def test_faces_plan_kept_only_when_no_worse(views_plan, step_part):
+    """``views`` on a STEP plans with the faces and without (the triangles only: the STL's plan) and
+    keeps the faces' plan only where it is no longer and measures no less; plan.json says which."""
+    faces = views_plan.completion.as_dict()["faces"]
+    with_faces, triangles = faces["with_faces"], faces["triangles_only"]
+    kept = with_faces if faces["faces_used"] else triangles
+    assert faces["faces_used"] == (with_faces["path_mm"] <= triangles["path_mm"]
+                                   and with_faces["planned_area_mm2"] >= triangles["planned_area_mm2"])  # fmt: skip
+    assert views_plan.path.path_length_mm == pytest.approx(kept["path_mm"], abs=0.05)
+    assert views_plan.completion.planned_area_mm2 == pytest.approx(kept["planned_area_mm2"], abs=0.005)
+    # The triangles alone (no B-rep: as its STL) plan as the triangles-only figures say.
+    from workbench.part import part_from_arrays
+
+    mesh_only = plan(part_from_arrays(step_part.vertices, step_part.faces, name="pocket_mesh"), PARAMS, "views")
+    assert mesh_only.path.path_length_mm == pytest.approx(triangles["path_mm"], abs=0.05)
+    assert views_plan.path.path_length_mm <= mesh_only.path.path_length_mm + 0.05

@@ -30,36 +30,41 @@ def test_models_are_solid_machined_parts(name, tmp_path):
 
 
 def test_bench_step_rows(tmp_path):
+    """The STEP and its STL are the same Part; reordered copies plan identically (the spread is one
+    value); the article's plans from STEP and STL are the same."""
     (row,) = bench_step(("flanged_bracket",), coverage=False, draws=2)
-    assert row["faces"] == 17 and 0.5 < row["step_facets"] / row["stl_facets"] < 2
+    assert row["faces"] == 17 and row["step_facets"] == row["stl_facets"] and row["facets_not_in_stl"] == 0
+    assert 0 < row["facets_not_in_native_stl"] < row["step_facets"]  # the STEP round trip's other diagonals
     assert row["face_roles"]["hole_wall"] == 6 and row["step_load_s"] > 0
     for label in ("step", "stl"):
         assert row[label]["regions"] > 0 and row[label]["path_length_mm"] > row[label]["scan_length_mm"] > 0
         low, median, high = row[label]["spread"]["path_length_mm"]
-        assert 0 < low <= median <= high
+        assert low == median == high == row[label]["path_length_mm"]
+    assert row["step"] == row["stl"]
     lines = bench_step_lines([row])
     assert any(line.startswith("| flanged_bracket | STEP |") for line in lines)
     assert any(line.startswith("| flanged_bracket | STL | article | ") and line.count(" / ") == 2 for line in lines)
+    assert "STEP path no longer and coverage no lower than its STL's: 1 of 1 part and method pairs." in lines
 
 
-def test_step_and_stl_share_vertices_and_the_reference_is_neither(tmp_path):
-    """build123d's STL (relative deflection) and the reader's STEP mesh are both set by the 10 deg
-    angle: the same vertices (to the STL's float32). The coverage reference, finer in chord and
-    angle, has its own; a reordered part holds the same triangles and faces."""
-    files = write_machined("flanged_bracket", tmp_path, ("step", "stl"))
-    step, stl = load_part(files["step"]), load_part(files["stl"])
-    key = lambda v: np.unique(np.round(v, 3), axis=0)  # noqa: E731
-    assert np.array_equal(key(step.vertices), key(stl.vertices))
+def test_step_and_its_stl_are_the_same_part_and_the_reference_is_neither(tmp_path):
+    """The reader meshes as OpenCASCADE's STL export does, in single precision: the STEP and the STL
+    exported from its B-rep are the same Part, bit for bit. The STL of the model before the STEP
+    round trip has the same vertices. The coverage reference, finer in chord and angle, has its own;
+    a reordered part is the same Part with the same B-rep faces."""
+    files = write_machined("flanged_bracket", tmp_path, ("step", "stl", "stl-native"))
+    step, stl, native = load_part(files["step"]), load_part(files["stl"]), load_part(files["stl-native"])
+    np.testing.assert_array_equal(step.vertices, stl.vertices)
+    np.testing.assert_array_equal(step.faces, stl.faces)
+    np.testing.assert_array_equal(step.vertices, native.vertices)
     reference = reference_part(files["step"], step.brep.tolerance_mm)
     assert reference.facet_count > 2 * step.facet_count and reference.brep.face_count == step.brep.face_count
     moved = reordered(step, seed=1)
-    assert not np.array_equal(moved.faces, step.faces)
-
-    def triangles(part):  # (m, 10): each triangle's sorted corners and its face, rows sorted
-        corners = np.sort(part.vertices[part.faces].reshape(-1, 3).view("f8,f8,f8").reshape(-1, 3), axis=1)
-        rows = np.hstack([corners.view(float).reshape(-1, 9), part.brep.face_id[:, None]])
-        return rows[np.lexsort(rows.T[::-1])]
-
-    assert np.array_equal(triangles(moved), triangles(step))
-    normal_of = lambda p: np.cross(*(p.vertices[p.faces[:, 1:]] - p.vertices[p.faces[:, :1]]).transpose(1, 0, 2))  # noqa: E731
-    assert np.allclose(np.sort(normal_of(moved), axis=0), np.sort(normal_of(step), axis=0))  # winding kept
+    np.testing.assert_array_equal(moved.faces, step.faces)
+    np.testing.assert_array_equal(moved.brep.face_id, step.brep.face_id)
+    assert not np.array_equal(moved.source_facet, step.source_facet)
+    # The faces follow their triangles: every triangle of a face lies on it (a plane's on its plane).
+    planes = np.flatnonzero(step.brep.types == 0)
+    for f in planes:
+        tri = step.vertices[step.faces[step.brep.face_id == f]].reshape(-1, 3)
+        assert np.abs((tri - step.brep.origin[f]) @ step.brep.axis[f]).max() < 1e-3

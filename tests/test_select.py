@@ -27,7 +27,8 @@ def rotary(bench_parts):
 
 
 def _input_facet_of(plan, region: int) -> int:
-    return int(plan.mesh.parent[plan.segmentation.facets_of(region)[0]])
+    """A facet of ``region`` as the input names it (its index in the file: ``Part.source_facet``)."""
+    return int(plan.part.source_facet[plan.mesh.parent[plan.segmentation.facets_of(region)[0]]])
 
 
 def test_no_choice_keeps_every_region(rotary):
@@ -63,7 +64,7 @@ def test_skip_follows_the_face_across_theta(rotary):
         plan = plan_part(part, dataclasses.replace(BASE, theta_t_deg=theta, skip_facets=(face,)))
         assert plan.choice.reasons.count(SKIPPED) == 1
         assert plan.segmentation.region_count == unskipped.segmentation.region_count - 1
-        hit = np.isin(plan.mesh.parent, [face])
+        hit = np.isin(plan.mesh.parent, part.part_facets([face]))
         assert (plan.segmentation.label[hit] == -1).all()
 
 

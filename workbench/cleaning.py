@@ -18,14 +18,21 @@ def canonical_coordinates(vertices: np.ndarray) -> np.ndarray:
     """(n, 3) the vertices in the part's own frame, rounded to CANONICAL_GRID of its size (in grid units).
 
     The frame: origin at the vertices' mean, +z kept (the fixture is below the part), +x along the
-    major principal axis of the vertices' x-y spread, signed by an odd moment along it. It moves
+    major principal axis of the vertices' x-y spread (height-weighted where that is round), signed
+    by an odd moment along it. It moves
     with the part under translations and rotations about z, so an order by it does too (where the
     part has a major axis and is not symmetric end to end, as machined parts mostly are; a
     symmetric part's order, and so its plan's tie-breaks, may then depend on how it stands).
     """
     d = vertices - vertices.mean(axis=0)
     xy = d[:, :2]
-    major = np.linalg.eigh(xy.T @ xy)[1][:, 1]
+    # The major axis: of the x-y spread, or, where that is round (a square plate), of the spread
+    # weighted by height (the first of them whose two principal values clearly differ).
+    for weight in (np.ones(len(d)), d[:, 2] ** 2, np.abs(d[:, 2])):
+        values, vectors = np.linalg.eigh((xy * weight[:, None]).T @ xy)
+        if values[1] - values[0] > 1e-6 * max(abs(values[1]), 1e-300):
+            break
+    major = vectors[:, 1]
     along = xy @ major
     # The sign: the first of these odd moments along the axis that is clearly not zero (a part
     # symmetric along its axis has no third moment; its height or width still tells the ends apart).

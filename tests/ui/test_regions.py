@@ -13,9 +13,9 @@ from workbench.ui.regions import CLICK_OFF, CLICK_ONLY
 
 
 def _ray_onto(app, facet: int) -> tuple[np.ndarray, np.ndarray]:
-    """A click ray (base frame) that hits input ``facet`` of the shown part from outside."""
+    """A click ray (base frame) that hits input ``facet`` (the file's index) of the shown part from outside."""
     part = app.part
-    tri = part.vertices[part.faces[facet]]
+    tri = part.vertices[part.faces[part.part_facets([facet])[0]]]
     centre = tri.mean(axis=0)
     n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
     n /= np.linalg.norm(n)
@@ -26,7 +26,7 @@ def _ray_onto(app, facet: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _facet_of_region(plan, region: int) -> int:
     facets = plan.segmentation.facets_of(region)
-    return int(plan.mesh.parent[facets[len(facets) // 2]])
+    return int(plan.part.source_facet[plan.mesh.parent[facets[len(facets) // 2]]])
 
 
 def test_click_skips_a_region_and_a_second_click_brings_it_back(make_app):
@@ -40,10 +40,10 @@ def test_click_skips_a_region_and_a_second_click_brings_it_back(make_app):
     assert app.plan.segmentation.region_count == regions - 1
     assert app.plan.params.skip_facets == (facet,)
     assert "left out: 1 skipped" in app.controls.choice_info.content
-    hit = np.isin(app.plan.mesh.parent, [facet])
+    hit = np.isin(app.plan.mesh.parent, app.part.part_facets([facet]))
     assert (app.plan.segmentation.label[hit] == -1).all()
     # the same region, clicked anywhere, is scanned again
-    other = int(app.plan.mesh.parent[np.flatnonzero(full.segmentation.label == 1)[0]])
+    other = int(full.part.source_facet[full.mesh.parent[np.flatnonzero(full.segmentation.label == 1)[0]]])
     app.picker.click_ray(*_ray_onto(app, other))
     assert app.wait_idle(60) and app.plan.segmentation.region_count == regions
     assert app.plan.params.skip_facets == ()
