@@ -32,6 +32,16 @@ from workbench.plan.pipeline import plan_part
 HYP = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
+def file_triangles(part, triangles: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) the file's ``triangles`` (m0, 3, 3) as the Part holds them: the rows its facets came
+    from (``Part.source_facet``), each turned to start at the same corner (the winding kept)."""
+    file_tri = np.asarray(triangles, dtype=float)[part.source_facet]
+    part_tri = part.vertices[part.faces]
+    turns = np.stack([np.roll(file_tri, -k, axis=1) for k in range(3)])  # (3, m, 3, 3)
+    best = np.argmin(np.abs(turns - part_tri[None]).reshape(3, len(part_tri), -1).max(axis=2), axis=0)
+    return turns[best, np.arange(len(part_tri))]
+
+
 # ------------------------------------------------------------------------------------------ loading
 
 
@@ -46,8 +56,9 @@ def test_binary_and_ascii_stl_load_the_same(tmp_path, mk, bench_meshes):
     np.testing.assert_array_equal(a.vertices, b.vertices)
     np.testing.assert_array_equal(a.faces, b.faces)
     assert a.key == b.key
-    # Both are the file's triangles, in order; shared vertices merged (grid: (49 x 41) vertices).
-    np.testing.assert_array_equal(a.vertices[a.faces], tri32.astype(float))
+    # Both are the file's triangles (in canonical order); shared vertices merged (grid: (49 x 41) vertices).
+    np.testing.assert_array_equal(a.vertices[a.faces], file_triangles(a, tri32))
+    assert sorted(a.source_facet.tolist()) == list(range(len(f)))
     assert len(a.vertices) == 49 * 41
     assert a.report.components == 1 and a.report.winding_flipped == 0
 
@@ -83,7 +94,7 @@ def test_obj_and_ply_load(tmp_path, mk, suffix):
     part = load_part(path)
     assert part.facet_count == len(f)
     assert len(part.vertices) == len(v)
-    np.testing.assert_allclose(part.vertices[part.faces], v[f], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(part.vertices[part.faces], file_triangles(part, v[f]), atol=1e-9, rtol=0)
     assert part.area_mm2 == pytest.approx(mk.tri_areas(v[f]).sum(), rel=1e-12)
     assert part.name == "patch"
 
@@ -93,8 +104,7 @@ def test_binary_ply_from_trimesh_loads(tmp_path, mk):
     path = tmp_path / "p.ply"
     trimesh.Trimesh(v, f, process=False).export(path)
     part = load_part(path)
-    np.testing.assert_allclose(np.sort(part.vertices[part.faces].reshape(-1, 9), axis=0),
-                               np.sort(v[f].reshape(-1, 9), axis=0), atol=1e-9)
+    np.testing.assert_allclose(part.vertices[part.faces], file_triangles(part, v[f]), atol=1e-9)
 
 
 # -------------------------------------------------------------------------------------- units/scale
