@@ -22,7 +22,7 @@ MAX_LINES = 600
 #: Layers of the package, lowest first; each entry is the set of top-level names in that layer.
 LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"errors", "frames", "params", "resources", "progress"}),
-    frozenset({"part", "cad"}),
+    frozenset({"cleaning", "part", "cad"}),
     frozenset({"plan"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
     frozenset({"robot"}),
@@ -34,7 +34,7 @@ LAYERS: tuple[frozenset[str], ...] = (
 #: Names sharing a layer that may import each other (the base, and the parts by name).
 SAME_LAYER_OK = (
     frozenset({"errors", "frames", "params", "resources", "progress"}),
-    frozenset({"part", "cad"}),
+    frozenset({"cleaning", "part", "cad"}),
     frozenset({"benchparts", "machined", "machined_step", "catalog"}),
 )
 #: (importing module, imported package) allowed beyond the layers: the browser-latency bench serves the UI.

@@ -13,12 +13,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csgraph
 
-from workbench.cleaning import fix_winding
 from workbench.errors import PartError
 from workbench.frames import angle_between_deg
 from workbench.part import (
     edge_topology,
     face_adjacency,
+    fix_winding,
     fixture_facets,
     load_part,
     neighbourhood_rings,

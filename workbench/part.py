@@ -8,7 +8,6 @@ from __future__ import annotations
 import hashlib
 import io
 import math
-import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -19,8 +18,9 @@ import trimesh
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from workbench.cleaning import canonical_order, validated_arrays
 from workbench.errors import PartError
-from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
+from workbench.frames import distinct_rows, row_keys, unit
 
 if TYPE_CHECKING:
     from workbench.cad.brep import BrepFaces
@@ -193,6 +193,54 @@ def neighbourhood_rings(adjacency: sparse.csr_matrix, seed: int, order: int) -> 
     return rings
 
 
+def fix_winding(faces: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, int, bool]:
+    """Make the winding consistent within each connected patch, and outward where it can.
+
+    Orientation of every facet is solved at once on a doubled graph: each facet has two states
+    (kept, flipped); a consistent neighbour links equal states, an inconsistent one opposite states.
+    Within a patch, the state class holding the larger facet count (of the file's own winding) wins,
+    so an open surface keeps the orientation most of its facets had in the file. A closed patch is
+    then turned outward (positive signed volume). trimesh's own fix_winding walks the faces in
+    Python, too slow for the million-facet parts we plan; this is the same result, vectorised.
+
+    Returns (faces, facets flipped, all patches orientable).
+    """
+    m = len(faces)
+    topo = edge_topology(faces)
+    fa, fb, same = _edge_face_pairs(faces, topo)
+    # Doubled graph: node f (kept) and f + m (flipped).
+    rows = np.concatenate([np.where(same, fa, fa), np.where(same, fa + m, fa + m)])
+    cols = np.concatenate([np.where(same, fb + m, fb), np.where(same, fb, fb + m)])
+    graph = sparse.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)), shape=(2 * m, 2 * m))
+    _, label = csgraph.connected_components(graph, directed=False)
+    kept_label, flipped_label = label[:m], label[m:]
+    orientable = bool(np.all(kept_label != flipped_label))
+    # Patch id: the smaller of the two labels a facet can have, shared by all facets of the patch.
+    patch = np.minimum(kept_label, flipped_label)
+    # For each patch choose the label class most facets already sit in (their kept state).
+    votes = np.bincount(kept_label, minlength=2 * m)
+    chosen_is_low = votes[patch] >= votes[np.maximum(kept_label, flipped_label)]
+    chosen = np.where(chosen_is_low, patch, np.maximum(kept_label, flipped_label))
+    flip = kept_label != chosen
+    flip &= kept_label != flipped_label  # a non-orientable patch is left as the file has it
+    new_faces = faces.copy()
+    new_faces[flip] = new_faces[flip][:, ::-1]
+    # Closed patches outward: signed volume per patch of the closed ones.
+    topo_new = edge_topology(new_faces)
+    tri = vertices[new_faces]
+    signed_vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    _, patch_compact = np.unique(patch, return_inverse=True)
+    n_patch = patch_compact.max() + 1 if m else 0
+    open_face = (topo_new.counts[topo_new.face_edges] != 2).any(axis=1)
+    patch_open = np.bincount(patch_compact, weights=open_face, minlength=n_patch) > 0
+    patch_vol = np.bincount(patch_compact, weights=signed_vol, minlength=n_patch)
+    invert_patch = (~patch_open) & (patch_vol < 0)
+    invert = invert_patch[patch_compact]
+    new_faces[invert] = new_faces[invert][:, ::-1]
+    flipped = int(np.count_nonzero(flip ^ invert))
+    return new_faces, flipped, orientable
+
+
 # ----------------------------------------------------------------------------------------- loading
 
 
@@ -269,36 +317,7 @@ def part_from_arrays(
     instead of ``units`` (a CAD file's own unit, its geometry already in mm).
     """
     label = source or name
-    try:
-        to_mm = unit_scale_mm(units)
-    except ValueError as exc:
-        raise PartError(str(exc)) from None
-    if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not (math.isfinite(scale) and scale > 0):
-        raise PartError(f"scale must be a positive number, got {scale!r}")
-    try:
-        vertices = np.asarray(vertices, dtype=float)
-        faces = np.asarray(faces)
-    except (TypeError, ValueError) as exc:
-        raise PartError(f"{label}: vertices and faces must be numeric arrays ({exc})") from None
-    if faces.size and not np.issubdtype(faces.dtype, np.integer):
-        if not (np.issubdtype(faces.dtype, np.floating) and np.all(np.mod(faces, 1) == 0)):
-            raise PartError(f"{label}: facet vertex indices must be whole numbers; the file is corrupt")
-        faces = faces.astype(np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
-        raise PartError(f"{label}: expected (n, 3) vertices and (m, 3) triangle faces")
-    if len(faces) == 0:
-        raise PartError(f"{label} holds no facets")
-    if brep is not None and len(brep.face_id) != len(faces):
-        raise PartError(f"{label}: {len(brep.face_id)} B-rep face ids for {len(faces)} triangles")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise PartError(f"{label}: facets refer to vertices that do not exist; the file is corrupt")
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        raise PartError(
-            f"{label}: {int(bad.sum())} vertices are NaN or infinite; the file is corrupt: export it again"
-        )
-    from workbench.cleaning import canonical_order, fix_winding
-
+    vertices, faces, to_mm = validated_arrays(vertices, faces, label, units, scale, brep)
     input_facets = int(len(faces))
     vertices = vertices * (to_mm * float(scale))
 
