@@ -99,3 +99,17 @@ def test_skip_facets_name_the_file_facets(bumpy):
     again = plan(moved, dataclasses.replace(params, skip_facets=(new_row,)))
     assert skipped.segmentation.region_count == full.segmentation.region_count - 1
     np.testing.assert_array_equal(again.path.positions, skipped.path.positions)
+
+
+def test_cleaning_a_clean_part_changes_nothing(bumpy):
+    """The order is taken on what cleaning leaves: a part with degenerate facets and stray vertices,
+    cleaned again (shuffled), is the same Part."""
+    v, f = bumpy
+    stray = np.vstack([v, [[1e3, 1e3, 1e3]]])
+    dirty = np.vstack([f, [[0, 0, 1], [0, 1, 1]], [[1, 2, len(v)]]])  # two degenerate, one to a stray vertex
+    a = part_from_arrays(stray, dirty[:-1], name="a")  # the stray vertex unused
+    assert a.report.degenerate_dropped == 2
+    v2, f2, _ = _shuffled(a.vertices, a.faces, seed=5)
+    b = part_from_arrays(v2, f2, name="b")
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_array_equal(a.faces, b.faces)

@@ -353,6 +353,9 @@ def part_from_arrays(
     used, faces = np.unique(faces, return_inverse=True)
     faces = faces.reshape(-1, 3).astype(np.int64)
     vertices = vertices[used]
+    if len(kept) < input_facets or len(used) < len(mesh.vertices):  # the frame of what is left
+        vertices, faces, order = canonical_order(vertices, faces)
+        kept = kept[order]
 
     faces, flipped, orientable = fix_winding(faces, vertices)
     if flipped:  # a flipped facet starts at another corner: back to the canonical order
