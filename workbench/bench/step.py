@@ -258,7 +258,7 @@ def step_section(quick: bool = False) -> list[str]:
         "Each model (workbench/machined_step.py, build123d) is written as STEP, and as STL exported by",
         "build123d (OpenCASCADE's default mesher, 0.5 deflection, the reader's 10 deg angle) from the STEP's",
         "B-rep as read back, as an engineer given the STEP exports an STL with an OpenCASCADE tool. The",
-        "reader meshes with the same mesher (up to 200 faces: `cad.reader.DEFAULT_MESHER_MAX_FACES`) and",
+        "reader meshes with the same mesher (up to 16 loops on a face: `cad.reader.DEFAULT_MESHER_MAX_LOOPS`) and",
         "stores vertices in single precision, as an STL does, and a Part's vertices and facets are in a",
         "canonical order (`workbench.cleaning.canonical_order`): the STEP and its STL are the same Part",
         "(\"not in its STL\": 0), so the article's method plans them identically. An STL of the model",

@@ -30,13 +30,13 @@ ANGULAR_DEFLECTION_DEG = 10.0
 FILE_UNIT_NAMES = {"millimetre": "mm", "millimeter": "mm", "mm": "mm", "inch": "in", "in": "in", "metre": "m",
                    "meter": "m", "m": "m"}  # fmt: skip
 
-#: Up to this many B-rep faces a part is meshed with OpenCASCADE's default triangulator (Watson),
-#: the one the kernel's own STL export uses (build123d's ``export_stl``, CadQuery, FreeCAD): the STEP
-#: as read and the STL that kernel writes of the same B-rep are then the same triangles. Above it,
-#: with the Delabella triangulator: Watson grows fast with the holes of one face (a 400-hole plate,
-#: 410 faces: 30 s against 7 s on a loaded desk machine), so a large part is read in seconds but
-#: its diagonals differ from such an STL's (said in the part's warnings).
-DEFAULT_MESHER_MAX_FACES = 200
+#: Up to this many boundary loops on any one face (its outer loop and its holes) a part is meshed
+#: with OpenCASCADE's default triangulator (Watson), the one the kernel's own STL export uses
+#: (build123d's ``export_stl``, CadQuery, FreeCAD): the STEP as read and the STL that kernel writes
+#: of the same B-rep are then the same triangles. Above it, with the Delabella triangulator: Watson's
+#: time grows fast with the holes in one face (a plate with 144 holes in its top: 4.3 s against
+#: 0.7 s), so such a part is read fast but its diagonals differ from such an STL's (a warning says so).
+DEFAULT_MESHER_MAX_LOOPS = 16
 
 INSTALL_HINT = "install workbench[cad] (pip install 'workbench[cad]', which brings cadquery-ocp)"
 
@@ -280,7 +280,7 @@ def _mesh_parameters(tolerance_mm: float, angular_deflection_deg: float, default
     """BRepMesh parameters: chordal ``tolerance_mm``, angular ``angular_deflection_deg`` (the reader's
     ANGULAR_DEFLECTION_DEG; it, not the chord, sets the triangles of every curved face below ~130 mm
     radius at the default 0.5 mm, as it does build123d's STL export), in parallel, with the default
-    (Watson) triangulator, or with Delabella when not ``default_mesher`` (DEFAULT_MESHER_MAX_FACES)."""
+    (Watson) triangulator, or with Delabella when not ``default_mesher`` (DEFAULT_MESHER_MAX_LOOPS)."""
     from OCP.IMeshTools import IMeshTools_MeshAlgoType, IMeshTools_Parameters
 
     p = IMeshTools_Parameters()
@@ -298,19 +298,21 @@ def tessellate(shapes: list, solid_index: list[int], tolerance_mm: float,
     """(vertices (n, 3) mm, triangles (m, 3), face arrays) of the faces of ``shapes``.
 
     Faces are meshed with OpenCASCADE's BRepMesh (``_mesh_parameters``; Watson up to
-    DEFAULT_MESHER_MAX_FACES faces in all, else Delabella: ``info["mesher"]``); a reversed face's
+    DEFAULT_MESHER_MAX_LOOPS loops on a face, else Delabella: ``info["mesher"]``); a reversed face's
     triangles are flipped so they wind outward.
     """
     from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
-    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED, TopAbs_WIRE
     from OCP.TopLoc import TopLoc_Location
     from OCP.TopoDS import TopoDS
 
     verts, tris, fids = [], [], []
     info: dict[str, list] = {k: [] for k in ("types", "origin", "axis", "radius", "minor", "half", "solid")}
     offset = 0
-    default_mesher = sum(len(_subshapes(shape, TopAbs_FACE)) for shape in shapes) <= DEFAULT_MESHER_MAX_FACES
+    loops = max((len(_subshapes(face, TopAbs_WIRE)) for shape in shapes for face in _subshapes(shape, TopAbs_FACE)),
+                default=0)  # fmt: skip
+    default_mesher = loops <= DEFAULT_MESHER_MAX_LOOPS
     for shape, owner in zip(shapes, solid_index, strict=True):
         BRepMesh_IncrementalMesh(shape, _mesh_parameters(tolerance_mm, angular_deflection_deg, default_mesher))
         for face_shape in _subshapes(shape, TopAbs_FACE):
@@ -428,8 +430,8 @@ def read_cad_bytes(
     # inch file states 12 digits) is gone, so mm and inch files give the same plan.
     vertices = vertices.astype(np.float32).astype(float)
     if info.get("mesher") == "Delabella":
-        warnings.append(f"{len(info['types'])} faces: tessellated with the Delabella triangulator (fast on many faces); "
-                        "an STL exported by OpenCASCADE has other diagonals")  # fmt: skip
+        warnings.append("a face with more than 16 holes: tessellated with the Delabella triangulator (fast on many "
+                        "holes); an STL exported by OpenCASCADE has other diagonals")  # fmt: skip
     if len(triangles) == 0:
         raise PartError(f"{label}: its faces could not be tessellated (no triangles): the B-rep is broken")
     brep = BrepFaces(
