@@ -22,7 +22,7 @@ class ScanParams:
     clearance_mm: approach/retract distance behind the first/last viewpoint, and the
         height above the part's top used for transit moves.
     min_region_mm2: regions smaller than this area are not scanned (0: every region).
-    skip_facets: input facet indices (``Part.faces``) whose regions are not scanned.
+    skip_facets: the input file's facet indices (``Part.source_facet``) whose regions are not scanned.
     only_facets: when not empty, only the regions holding one of these input facets are scanned.
     """
 
