@@ -8,7 +8,6 @@ from __future__ import annotations
 import hashlib
 import io
 import math
-import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -19,8 +18,9 @@ import trimesh
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from workbench.cleaning import canonical_order, validated_arrays
 from workbench.errors import PartError
-from workbench.frames import distinct_rows, row_keys, unit, unit_scale_mm
+from workbench.frames import distinct_rows, row_keys, unit
 
 if TYPE_CHECKING:
     from workbench.cad.brep import BrepFaces
@@ -64,6 +64,9 @@ class Part:
     vertices: (n, 3) float mm; faces: (m, 3) int64. ``key`` identifies the content for caching.
     ``brep``: for a part read from STEP/IGES, the B-rep face of every triangle with the faces'
     types and parameters (``workbench.cad.brep.BrepFaces``); None for a mesh file.
+    Vertices and facets are in a canonical order (``canonical_order``): the same triangles in any
+    order give the same Part. ``source_facet`` (m,) int64: the index in the file's (or arrays')
+    facets of each facet, for the facet indices engineers give (``ScanParams.skip_facets``).
     """
 
     name: str
@@ -75,9 +78,26 @@ class Part:
     report: MeshReport
     key: str = field(repr=False)
     brep: BrepFaces | None = field(default=None, repr=False, compare=False)
+    source_facet: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _readonly(self.vertices, self.faces)
+        if self.source_facet is None:
+            object.__setattr__(self, "source_facet", np.arange(len(self.faces), dtype=np.int64))
+        _readonly(self.vertices, self.faces, self.source_facet)
+
+    @property
+    def source_facet_count(self) -> int:
+        """Facets of the input file (before cleaning): the range of ``source_facet``."""
+        return int(self.report.input_facets)
+
+    def part_facets(self, source_facets) -> np.ndarray:
+        """Part facet indices (sorted) of input-file facets ``source_facets``; dropped ones have none."""
+        wanted = np.asarray(source_facets, dtype=np.int64).ravel()
+        return np.flatnonzero(np.isin(self.source_facet, wanted))
+
+    def file_facets(self, part_facets) -> np.ndarray:
+        """Input-file facet indices of Part facets ``part_facets`` (the inverse of ``part_facets``)."""
+        return self.source_facet[np.asarray(part_facets, dtype=np.int64)]
 
     @property
     def facet_count(self) -> int:
@@ -297,34 +317,7 @@ def part_from_arrays(
     instead of ``units`` (a CAD file's own unit, its geometry already in mm).
     """
     label = source or name
-    try:
-        to_mm = unit_scale_mm(units)
-    except ValueError as exc:
-        raise PartError(str(exc)) from None
-    if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not (math.isfinite(scale) and scale > 0):
-        raise PartError(f"scale must be a positive number, got {scale!r}")
-    try:
-        vertices = np.asarray(vertices, dtype=float)
-        faces = np.asarray(faces)
-    except (TypeError, ValueError) as exc:
-        raise PartError(f"{label}: vertices and faces must be numeric arrays ({exc})") from None
-    if faces.size and not np.issubdtype(faces.dtype, np.integer):
-        if not (np.issubdtype(faces.dtype, np.floating) and np.all(np.mod(faces, 1) == 0)):
-            raise PartError(f"{label}: facet vertex indices must be whole numbers; the file is corrupt")
-        faces = faces.astype(np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
-        raise PartError(f"{label}: expected (n, 3) vertices and (m, 3) triangle faces")
-    if len(faces) == 0:
-        raise PartError(f"{label} holds no facets")
-    if brep is not None and len(brep.face_id) != len(faces):
-        raise PartError(f"{label}: {len(brep.face_id)} B-rep face ids for {len(faces)} triangles")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise PartError(f"{label}: facets refer to vertices that do not exist; the file is corrupt")
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        raise PartError(
-            f"{label}: {int(bad.sum())} vertices are NaN or infinite; the file is corrupt: export it again"
-        )
+    vertices, faces, to_mm = validated_arrays(vertices, faces, label, units, scale, brep)
     input_facets = int(len(faces))
     vertices = vertices * (to_mm * float(scale))
 
@@ -332,6 +325,7 @@ def part_from_arrays(
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     vertices = np.asarray(mesh.vertices, dtype=float)
+    vertices, faces, kept = canonical_order(vertices, faces)  # kept: input triangle of each face
 
     # Degenerate: repeated vertex or area below a tolerance relative to the part size.
     size = float(np.linalg.norm(np.ptp(vertices, axis=0))) or 1.0
@@ -340,7 +334,7 @@ def part_from_arrays(
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     degenerate = repeated | (area <= 1e-12 * size**2) | ~np.isfinite(area)
     faces = faces[~degenerate]
-    kept = np.flatnonzero(~degenerate)  # input triangle of each remaining face
+    kept = kept[~degenerate]
     degenerate_dropped = int(degenerate.sum())
     if len(faces):
         _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
@@ -359,8 +353,14 @@ def part_from_arrays(
     used, faces = np.unique(faces, return_inverse=True)
     faces = faces.reshape(-1, 3).astype(np.int64)
     vertices = vertices[used]
+    if len(kept) < input_facets or len(used) < len(mesh.vertices):  # the frame of what is left
+        vertices, faces, order = canonical_order(vertices, faces)
+        kept = kept[order]
 
     faces, flipped, orientable = fix_winding(faces, vertices)
+    if flipped:  # a flipped facet starts at another corner: back to the canonical order
+        vertices, faces, order = canonical_order(vertices, faces)
+        kept = kept[order]
     topo = edge_topology(faces)
     open_edges = int(np.count_nonzero(topo.counts == 1))
     nonmanifold = int(np.count_nonzero(topo.counts > 2))
@@ -391,6 +391,7 @@ def part_from_arrays(
     digest = hashlib.sha1()
     digest.update(np.ascontiguousarray(vertices).tobytes())
     digest.update(np.ascontiguousarray(faces).tobytes())
+    digest.update(np.ascontiguousarray(kept).tobytes())  # the file's facet indices (skip_facets) differ
     if brep is not None:
         brep = brep.select(kept)
         digest.update(brep.digest_bytes())
@@ -407,7 +408,7 @@ def part_from_arrays(
     )
     return Part(
         name=name, source=source, units=units if units_label is None else units_label, scale=float(scale),
-        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep,
+        vertices=vertices, faces=faces, report=report, key=digest.hexdigest(), brep=brep, source_facet=kept,
     )  # fmt: skip
 
 
@@ -527,10 +528,9 @@ class RefinedMesh:
     face_id: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        _readonly(self.vertices, self.faces, self.normals, self.areas, self.parent)
-        if self.face_id is not None:
-            _readonly(self.face_id)
-        _readonly(self.adjacency.data, self.adjacency.indices, self.adjacency.indptr)
+        extra = () if self.face_id is None else (self.face_id,)
+        _readonly(self.vertices, self.faces, self.normals, self.areas, self.parent, *extra,
+                  self.adjacency.data, self.adjacency.indices, self.adjacency.indptr)
 
     @property
     def facet_count(self) -> int:

@@ -50,7 +50,7 @@ def problem_text(
 
 
 def out_of_reach_facets(plan, program, setups=()) -> tuple[int, ...]:
-    """One input facet (``Part.faces`` index) per region with a scan pose the robot cannot reach:
+    """One input facet (the file's index, ``Part.source_facet``) per region with a scan pose the robot cannot reach:
     ``skip_facets`` that leave those regions out (``ScanParams.skip_facets``). With ``setups``
     (``robot.setups.SetUp``, set-up 1's program ``program``; the part moved between them): only the
     regions with a scan line no set-up reaches (each of its scan poses reachable in a set-up that runs it)."""
@@ -65,4 +65,4 @@ def out_of_reach_facets(plan, program, setups=()) -> tuple[int, ...]:
     layers = {int(L) for L, _ in every - reached}
     regions = sorted({int(plan.layers.layers[k].region) for k in layers if k >= 0})
     label = plan.segmentation.label
-    return tuple(int(plan.mesh.parent[int(np.flatnonzero(label == r)[0])]) for r in regions)
+    return tuple(int(plan.part.source_facet[plan.mesh.parent[int(np.flatnonzero(label == r)[0])]]) for r in regions)
