@@ -157,12 +157,19 @@ def test_perturbed_copies_are_rigid_motions_plus_jitter(parts) -> None:
     part = parts["rotary"]
     assert perturbed_part(part, 0) is part
     jittered, moved = perturbed_part(part, 1), perturbed_part(part, 2)
-    assert np.array_equal(jittered.faces, part.faces) and np.array_equal(moved.faces, part.faces)
+    assert np.array_equal(jittered.faces, part.faces)
     assert 0 < np.abs(jittered.vertices - part.vertices).max() < 1e-7  # 1e-9 mm sigma
-    i, j = np.random.default_rng(0).integers(0, len(part.vertices), size=(2, 200))
-    d0 = np.linalg.norm(part.vertices[i] - part.vertices[j], axis=1)
-    d1 = np.linalg.norm(moved.vertices[i] - moved.vertices[j], axis=1)
-    assert np.abs(d1 - d0).max() < 1e-6 and np.abs(moved.vertices - part.vertices).max() > 1e-3
+    # The turned copy's Part is in its own canonical order: source_facet names the part's facet it was
+    # made from (perturbed_part passes the part's faces as the copy's file).
+    assert np.array_equal(np.sort(moved.source_facet), np.arange(part.facet_count))
+    before = part.vertices[part.faces[moved.source_facet]]
+    after = moved.vertices[moved.faces]
+
+    def edges(t):
+        return np.sort(np.linalg.norm(t - np.roll(t, 1, axis=1), axis=2), axis=1)
+
+    assert np.abs(edges(after) - edges(before)).max() < 1e-6  # every facet the same triangle, moved
+    assert np.abs(after.mean(axis=1) - before.mean(axis=1)).max() > 1e-3
     np.testing.assert_array_equal(perturbed_part(part, 2).vertices, moved.vertices)  # the same copies every run
 
 
