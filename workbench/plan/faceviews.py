@@ -172,5 +172,5 @@ def keep_if_better(with_faces, triangles_only, path_mm) -> tuple[object, dict]:
     # (to the report's rounding: a tie in the figures shown is a tie)
     used = (figures["with_faces"]["path_mm"] <= figures["triangles_only"]["path_mm"]
             and a.completion.planned_area_mm2 >= b.completion.planned_area_mm2 - 1e-9)  # fmt: skip
-    entry = {"faces_used": bool(used), **figures, **(a.completion.faces if used else {})}
+    entry = {"faces_used": bool(used), **figures, **(a if used else b).completion.faces}
     return (a if used else b), entry

@@ -279,12 +279,15 @@ def _path_length(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: f
 def complete(
     mesh: RefinedMesh, seg: Segmentation, params: ScanParams, target: float = cover.DEFAULT_TARGET,
     caster: RayCaster | None = None, samples: SurfaceSamples | None = None, part: Part | None = None,
+    group_by_faces: bool = True,
 ) -> _Chosen:  # fmt: skip
     """Views, candidate lines, the greedy cover and its completion rounds (see the module).
 
     ``caster`` (of ``mesh``) and ``samples`` (:func:`~workbench.plan.cover.plan_samples` of the
     labelled facets) are built when not given. ``part``: the part of ``mesh``; with B-rep faces the
-    views are grouped from whole faces (:mod:`workbench.plan.faceviews`).
+    views are grouped from whole faces (:mod:`workbench.plan.faceviews`) unless ``group_by_faces``
+    is False (the triangles' grouping, as an STL of the part: its lines), and either way each face
+    is labelled whole to one view where one admits it, and the split faces reported.
     """
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -299,10 +302,11 @@ def complete(
     units = grouping = None
     if part is not None and part.brep is not None and mesh.face_id is not None:  # B-rep faces: plan/faceviews.py
         units = face_units(part, mesh, seg.label, params, small)
-        grouping = replace(seg, label=units.label, axes=np.zeros((len(units.face), 3)))
+        if group_by_faces:
+            grouping = replace(seg, label=units.label, axes=np.zeros((len(units.face), 3)))
     grouping = grouping or seg
     view, all_axes, minor = group_views(mesh, grouping, params.theta_t_deg, small,
-                                        None if units is None else units.may_seed)
+                                        None if grouping is seg else units.may_seed)
     facets_per_view = [np.flatnonzero(np.isin(grouping.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
     view_count = len(all_axes) - len(minor)
     timings["group"] = (time.perf_counter() - t0) * 1e3
@@ -554,7 +558,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     def lines_stage():
         chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part)
         if part.brep is not None:  # with B-rep faces and without (the STL's plan): the better kept
-            plain = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1])
+            plain = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part, group_by_faces=False)
             z = float(part.vertices[:, 2].max()) + p.clearance_mm
             chosen, faces = keep_if_better(chosen, plain, lambda c: _path_length(c.lines, p, z))
             chosen = replace(chosen, completion=replace(chosen.completion, faces=faces))
