@@ -191,6 +191,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             "corner_variants": list(plan.path.variants),
         },
         **({"views": plan.completion.as_dict()} if plan.completion is not None else {}),
+        **({"housing": plan.housing.as_dict()} if plan.housing is not None else {}),
         "totals": plan_totals(plan),
         "efficiency": efficiency(plan),
         "timings_ms": {k: _r(v, 2) for k, v in plan.timings_ms.items()},

@@ -29,6 +29,10 @@ def summary_lines(report: dict) -> list[str]:
             reasons[d["reason"]] = reasons.get(d["reason"], 0) + 1
         said = ", ".join(f"{n} {r}" for r, n in reasons.items())
         lines.insert(2, f"region choice: {choice['dropped_regions']} of {choice['source_regions']} regions left out ({said})")
+    housing = report.get("housing") or {}
+    if housing.get("lines_left_out"):  # lines no robot can run: the scanner body would be in the part
+        lines.insert(2, f"left out: {_count(housing['lines_left_out'], 'scan line')} where the scanner housing "
+                        "meets the part (no robot can run them)")
     if "views" in report:  # the views planner: its coverage and what it cannot scan
         from workbench.plan.views import summary_line
 

@@ -16,11 +16,12 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
+from workbench.plan.housing import HousingReport, leave_out_contacts
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import ScanPath, build_path
@@ -57,6 +58,8 @@ class Plan:
     choice: RegionChoice | None = None
     #: the ``views`` planner's coverage report (:class:`workbench.plan.views.Completion`), else None
     completion: Any = None
+    #: the lines left out because the scanner housing would meet the part (:mod:`workbench.plan.housing`)
+    housing: HousingReport | None = None
 
     @property
     def scan_time_s(self) -> float:
@@ -189,7 +192,13 @@ class Pipeline:
         layers = step("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
         frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
-        viewpoints = step("viewpoints", lambda: sample_viewpoints(lines, params.step_mm, params.standoff_mm))
+        # Lines whose scanner housing would meet the part are left out (no robot can run them).
+        viewpoints, kept, housing = step("viewpoints", lambda: leave_out_contacts(
+            part, sample_viewpoints(lines, params.step_mm, params.standoff_mm),
+            lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm)))  # fmt: skip
+        lines = viewpoints.lines
+        if len(kept) < len(layers.layers):
+            layers = replace(layers, layers=tuple(layers.layers[k] for k in kept))
         safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
         path = step("path", lambda: strategy.path(viewpoints, params, safe_z))
         timings["total"] = sum(timings[s] for s in STAGES)
@@ -207,6 +216,7 @@ class Pipeline:
             cached=tuple(hits),
             method=strategy.name,
             choice=choice,
+            housing=housing,
         )
 
 

@@ -59,6 +59,7 @@ from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_merge
 from workbench.plan.faceviews import face_split_report, face_units, whole_face_labels
+from workbench.plan.housing import HousingCheck, housing_check, leave_out_contacts, line_contacts
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
@@ -192,8 +193,9 @@ class _Chosen:
 
 
 def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples, normals: np.ndarray,
-                model: SensorModel) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
-    """Lines of each layer (the article's layout) and what each measures, as candidates."""
+                model: SensorModel, housing: HousingCheck) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
+    """Lines of each layer (the article's layout) and what each measures, as candidates; a line whose
+    scanner housing meets the part (``housing``) measures nothing, so the cover never keeps it."""
     lls, cands = [], []
     for j, layer in enumerate(layers):
         ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
@@ -214,6 +216,9 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
             seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
         if TRIM_LINES:
             ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
+        # A line whose scanner housing meets the part at some pose is no candidate (no robot runs it).
+        contact = line_contacts(housing, sample_viewpoints((ll,), params.step_mm, params.standoff_mm))[0] > 0
+        seen = [np.zeros(0, dtype=np.int64) if c else s for s, c in zip(seen, contact, strict=True)]
         lls.append(ll)
         for i, sees in enumerate(seen):
             cands.append(cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees))
@@ -308,7 +313,8 @@ def complete(
     timings["group"] = (time.perf_counter() - t0) * 1e3
     t = time.perf_counter()
     layers = view_layers(mesh, facets_per_view, all_axes, params)
-    lls, cands = _candidates(layers, 0, params, caster, samples, normals, model)
+    housing = housing_check(mesh)
+    lls, cands = _candidates(layers, 0, params, caster, samples, normals, model, housing)
     timings["candidates"] = (time.perf_counter() - t) * 1e3
     # Visible at all: seen by a candidate line, else probed along the candidate axes.
     t = time.perf_counter()
@@ -335,7 +341,7 @@ def complete(
         key = (k, facets.tobytes())
         if key not in view_cands:
             view_cands[key] = _candidates(view_layers(mesh, [facets], probe_axes[k : k + 1], params), 0, params,
-                                          caster, samples, normals, model)  # fmt: skip
+                                          caster, samples, normals, model, housing)  # fmt: skip
         v_lls, v_cands = view_cands[key]
         v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
         return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
@@ -451,7 +457,7 @@ def complete(
         if not extra:
             break
         runs.append(run(0, view_merge.merged_pool(best.pool, extra, lambda axis, facets, first: _candidates(
-            view_layers(mesh, [facets], axis[None], params), first, params, caster, samples, normals, model))))
+            view_layers(mesh, [facets], axis[None], params), first, params, caster, samples, normals, model, housing))))
         merged += 1
         if pick([best, runs[-1]]) is best:
             break
@@ -572,7 +578,13 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         return views_seg, layers, chosen.lines, chosen.completion
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
-    viewpoints = stage("viewpoints", k_lines, lambda: gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)))
+    # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
+    viewpoints, kept, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
+        part, gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)),
+        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm))))  # fmt: skip
+    if len(kept) < len(lines):
+        layers = replace(layers, layers=tuple(layers.layers[k] for k in kept))
+    lines = viewpoints.lines
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
     path = build_path(viewpoints, p.clearance_mm, safe_z)
@@ -583,5 +595,5 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     return Plan(
         part=part, params=p, mesh=mesh, segmentation=seg_v, layers=layers, frames=tuple(ll.frame for ll in lines),
         lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
-        cached=tuple(hits), completion=completion, choice=choice,
+        cached=tuple(hits), completion=completion, choice=choice, housing=housing,
     )  # fmt: skip

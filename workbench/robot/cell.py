@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+from workbench.plan.housing import ScannerHousing
 from workbench.resources import cell_path as shipped_cell_path
 from workbench.resources import default_cell_path, robots_dir
 from workbench.robot.errors import CellError
@@ -140,6 +141,11 @@ class Cell:
         object.__setattr__(self, "urdf_path", Path(self.urdf_path))
         if self.q_home is not None:
             object.__setattr__(self, "q_home", _frozen(self.q_home))
+
+    @property
+    def scanner_housing(self) -> ScannerHousing:
+        """The housing box as the planner's check takes it (:mod:`workbench.plan.housing`)."""
+        return ScannerHousing(self.scanner_housing_size_mm, self.T_scanner_housing)
 
     @property
     def T_flange_housing(self) -> np.ndarray:

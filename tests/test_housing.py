@@ -1,0 +1,69 @@
+"""The scanner housing against the part (plan/housing.py): poses no robot can run are left out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from workbench.export.report import plan_report
+from workbench.export.summary import summary_lines
+from workbench.frames import make_pose, scanner_rotation
+from workbench.machined import thin_tray
+from workbench.params import ScanParams
+from workbench.part import part_from_arrays
+from workbench.plan.alternatives import plan
+from workbench.plan.housing import HOUSING_REASON, HousingCheck, housing_check, line_contacts, shipped_housing
+
+
+@pytest.fixture(scope="module")
+def tray():
+    return part_from_arrays(*thin_tray(), name="thin_tray", source="embedded:thin_tray")
+
+
+def test_housing_inside_a_wall_is_found():
+    # A wall 10 mm thick in the plane x = 0, 200 x 200 mm; the scanner looks along +x at it.
+    wall = trimesh.creation.box(extents=(10.0, 200.0, 200.0))
+    check = HousingCheck(wall.vertices, wall.faces, shipped_housing())
+    R = scanner_rotation(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    # Laser source 240 mm before the wall: the housing (behind the source) is free; source 40 mm
+    # past the wall: the 96 mm housing reaches back through it; far above the wall: free.
+    poses = make_pose(np.broadcast_to(R, (3, 3, 3)), np.array([[-245.0, 0, 0], [45.0, 0, 0], [0.0, 0, 400]]))
+    assert check.contacts(poses).tolist() == [False, True, False]
+
+
+def test_shipped_housing_is_the_cells():
+    from workbench.robot.cell import load_cell
+
+    cell = load_cell()
+    assert np.array_equal(shipped_housing().size_mm, cell.scanner_housing.size_mm)
+    assert np.array_equal(shipped_housing().T_scanner_housing, cell.scanner_housing.T_scanner_housing)
+
+
+def test_tray_lines_with_the_housing_in_the_part_are_left_out(tray):
+    p = plan(tray, ScanParams(), "article")
+    left = p.housing.left_out
+    assert left and all(r["reason"] == HOUSING_REASON and r["contact_poses"] > 0 for r in left)
+    # What is planned never puts the housing into the part.
+    assert all((c == 0).all() for c in line_contacts(housing_check(tray), p.viewpoints))
+    assert len(p.layers.layers) == len(p.lines) == len(p.viewpoints.lines)
+    report = plan_report(p)
+    assert report["housing"]["lines_left_out"] == len(left)
+    assert report["totals"]["lines"] == sum(ll.count for ll in p.lines)
+    assert any("scanner housing meets the part" in s for s in summary_lines(report))
+
+
+def test_views_cover_never_keeps_a_line_with_housing_contact(tray):
+    p = plan(tray, ScanParams(), "views")
+    # The cover itself avoided them (the final check found nothing to leave out) ...
+    assert p.housing.left_out == ()
+    assert all((c == 0).all() for c in line_contacts(housing_check(tray), p.viewpoints))
+
+
+def test_benchmark_patches_lose_no_line():
+    from workbench.benchparts import BENCHMARK_PARTS
+
+    part = part_from_arrays(*BENCHMARK_PARTS["airfoil"](), name="airfoil", source="embedded:airfoil")
+    p = plan(part, ScanParams(), "article")
+    assert p.housing.left_out == () and p.housing.poses_checked == p.viewpoints.count
+    assert p.segmentation.region_count == 1 and len(p.lines) == 2

@@ -1,0 +1,199 @@
+"""The scanner's own housing against the part: scan poses no robot can ever run.
+
+A scan pose puts the laser source at the viewpoint; the scanner's housing, a box fixed in the
+scanner frame behind the source, then occupies space in the part frame. Where that box meets the
+part (a horizontal view of a tray's inner wall from inside the tray, a view down into a pocket
+narrower than the housing), the pose is impossible in every cell whatever the robot, so the
+planner leaves the line out itself instead of counting its coverage.
+
+- The housing (edge lengths and its centre pose in the scanner frame) is the scanner's fact, read
+  from the shipped cell file's ``scanner.housing`` section (:func:`shipped_housing`), the same
+  entry the robot cell loads (``Cell.scanner_housing``): one source of truth.
+- The test is exact box-triangle intersection (python-fcl: the part's triangles as one BVH built
+  once per part, one box per pose), with no clearance: a housing that merely comes close is the
+  robot stage's matter (its collision clearance), not an impossibility.
+- Limit: the part is a surface, so a housing wholly inside a closed solid without touching a
+  triangle is not found (a scan pose is H from the surface, the housing behind it, so it cannot be).
+
+Units: mm, poses 4x4 T_part_scanner (the scanner frame in the part frame).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+
+#: The reason a line is left out when its housing meets the part.
+HOUSING_REASON = "the scanner housing meets the part"
+
+
+@dataclass(frozen=True)
+class ScannerHousing:
+    """The scanner housing box: edge lengths ``size_mm`` (3,) along scanner x, y, z and its centre
+    ``T_scanner_housing`` (4, 4) mm seen from the scanner frame."""
+
+    size_mm: np.ndarray
+    T_scanner_housing: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("size_mm", "T_scanner_housing"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def key(self) -> tuple:
+        """A hashable key (cache keys)."""
+        return (*self.size_mm.tolist(), *self.T_scanner_housing.ravel().tolist())
+
+
+@lru_cache(maxsize=1)
+def shipped_housing() -> ScannerHousing:
+    """The shipped scanner's housing, from the default cell file's ``scanner.housing`` entry."""
+    import yaml
+
+    from workbench.resources import default_cell_path
+
+    doc = yaml.safe_load(default_cell_path().read_text())
+    node = doc["scanner"]["housing"]
+    pose = node["T_scanner_housing"]
+    xyz = [float(pose.get(k, 0.0)) for k in ("x", "y", "z")]
+    rpy = [float(pose.get(k, 0.0)) for k in ("rx", "ry", "rz")]
+    return ScannerHousing(np.array(node["size"], dtype=float), pose_from_xyz_rpy_deg(np.array(xyz), np.array(rpy)))
+
+
+class HousingCheck:
+    """The part's triangles as an fcl BVH (built once) and a housing box tested at scanner poses."""
+
+    def __init__(self, vertices_mm: np.ndarray, faces: np.ndarray, housing: ScannerHousing) -> None:
+        import fcl
+
+        v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float))
+        f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
+        model = fcl.BVHModel()
+        model.beginModel(len(v), len(f))
+        model.addSubModel(v, f)
+        model.endModel()
+        self._fcl = fcl
+        self._part = fcl.CollisionObject(model, fcl.Transform())
+        self._box = fcl.Box(*(float(x) for x in housing.size_mm))
+        self.housing = housing
+        self._lo, self._hi = v.min(axis=0), v.max(axis=0)
+        self._lock = threading.Lock()
+
+    def contacts(self, T_part_scanner: np.ndarray) -> np.ndarray:
+        """(n,) bool: the housing at scanner poses (n, 4, 4) mm intersects a triangle of the part."""
+        T = np.asarray(T_part_scanner, dtype=float).reshape(-1, 4, 4) @ self.housing.T_scanner_housing
+        out = np.zeros(len(T), dtype=bool)
+        if not len(T):
+            return out
+        # Prefilter: the box's bounding sphere against the part's bounding box (vectorised).
+        radius = 0.5 * float(np.linalg.norm(self.housing.size_mm))
+        centre = T[:, :3, 3]
+        gap = np.maximum(np.maximum(self._lo - centre, centre - self._hi), 0.0)
+        near = np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius)
+        fcl = self._fcl
+        request = fcl.CollisionRequest()
+        with self._lock:  # the fcl objects are shared; their transforms are set per test
+            box = fcl.CollisionObject(self._box, fcl.Transform())
+            for i in near:
+                box.setTransform(fcl.Transform(T[i, :3, :3], T[i, :3, 3]))
+                out[i] = fcl.collide(box, self._part, request, fcl.CollisionResult()) > 0
+        return out
+
+
+_CHECKS: OrderedDict[tuple, tuple[object, HousingCheck]] = OrderedDict()
+_CHECKS_LOCK = threading.Lock()
+
+
+def housing_check(surface, housing: ScannerHousing | None = None, keep: int = 2) -> HousingCheck:
+    """The :class:`HousingCheck` of ``surface`` (anything with ``vertices`` (n, 3) mm and ``faces``
+    (m, 3): a Part, a RefinedMesh) and ``housing`` (default the shipped scanner's), built once and
+    kept for the last ``keep`` (by identity: the surface is held, so its id stays its own)."""
+    housing = housing or shipped_housing()
+    key = (id(surface), housing.key)
+    with _CHECKS_LOCK:
+        hit = _CHECKS.get(key)
+        if hit is not None and hit[0] is surface:
+            _CHECKS.move_to_end(key)
+            return hit[1]
+    check = HousingCheck(surface.vertices, surface.faces, housing)
+    with _CHECKS_LOCK:
+        _CHECKS[key] = (surface, check)
+        while len(_CHECKS) > keep:
+            _CHECKS.popitem(last=False)
+    return check
+
+
+@dataclass(frozen=True)
+class HousingReport:
+    """Lines the housing check left out: records (region, layer, line, poses, contact_poses,
+    reason), ``layer`` the layer's index in its region, ``line`` its number in the layer as
+    planned; over all lines ``poses_checked`` and the check's time ``ms``."""
+
+    left_out: tuple[dict, ...] = ()
+    poses_checked: int = 0
+    ms: float = 0.0
+    housing: ScannerHousing | None = field(default=None, compare=False)
+
+    def as_dict(self) -> dict:
+        """The plan.json ``housing`` section."""
+        h = self.housing or shipped_housing()
+        return {
+            "size_mm": h.size_mm.tolist(),
+            "T_scanner_housing": h.T_scanner_housing.tolist(),
+            "poses_checked": self.poses_checked,
+            "ms": round(self.ms, 2),
+            "lines_left_out": len(self.left_out),
+            "left_out": [dict(r) for r in self.left_out],
+        }
+
+
+def line_contacts(check: HousingCheck, viewpoints) -> list[np.ndarray]:
+    """Per layer of ``viewpoints`` (:class:`~workbench.plan.lines.Viewpoints`), (lines,) how many of
+    each line's poses (every pose the scanner runs, trigger on or off) put the housing into the part."""
+    R = np.array([ll.frame.R_part_scanner for ll in viewpoints.lines]).reshape(-1, 3, 3)
+    hits = check.contacts(make_pose(R[viewpoints.layer], viewpoints.positions))
+    cum = np.concatenate([[0], np.cumsum(hits, dtype=np.int64)])
+    return [cum[first + count] - cum[first] for first, count in zip(viewpoints.line_first, viewpoints.line_count, strict=True)]
+
+
+def leave_out_contacts(part, viewpoints, resample, housing: ScannerHousing | None = None):
+    """The lines of ``viewpoints`` whose housing meets ``part`` at some pose, left out.
+
+    ``resample(lines) -> Viewpoints`` lays the viewpoints of a tuple of LayerLines the way the
+    planner does (so the kept lines keep their poses). Returns (viewpoints, kept layer indices into
+    ``viewpoints.lines``, :class:`HousingReport`); a layer that keeps no line is dropped.
+    """
+    from dataclasses import replace
+
+    start = time.perf_counter()
+    check = housing_check(part, housing)
+    per_line = line_contacts(check, viewpoints)
+    records, kept_lines, kept_layers = [], [], []
+    for k, (ll, hits) in enumerate(zip(viewpoints.lines, per_line, strict=True)):
+        ok = hits == 0
+        layer = ll.frame.layer
+        records += [
+            {"region": int(layer.region), "layer": int(layer.index), "line": int(i),
+             "poses": int(viewpoints.line_count[k][i]), "contact_poses": int(hits[i]), "reason": HOUSING_REASON}
+            for i in np.flatnonzero(~ok)
+        ]  # fmt: skip
+        if ok.any():
+            kept_layers.append(k)
+            kept_lines.append(ll if ok.all() else replace(
+                ll, offsets_mm=ll.offsets_mm[ok].copy(), starts=ll.starts[ok].copy(), ends=ll.ends[ok].copy()))  # fmt: skip
+    checked = viewpoints.count
+    if records:
+        viewpoints = resample(tuple(kept_lines))
+    else:
+        kept_layers = list(range(len(viewpoints.lines)))
+    report = HousingReport(tuple(records), int(checked), (time.perf_counter() - start) * 1e3, check.housing)
+    return viewpoints, tuple(kept_layers), report
