@@ -73,6 +73,9 @@ def test_lines_cover_the_short_side(plans, key):
         if n > 1:
             assert (n - 1) * ll.effective_width_mm < width  # no line more than needed
         off = np.asarray(ll.offsets_mm)
+        # Strips whose line the housing check left out (the scanner body would meet the part).
+        housing_off = np.array([r["offset_mm"] for r in plan.housing.left_out
+                                if (r["region"], r["layer"]) == (layer.region, layer.index)])  # fmt: skip
         # Lines sit on the centres of N equal strips across the short side (empty strips dropped).
         slot = (off + width / 2) / strip - 0.5
         np.testing.assert_allclose(slot, np.round(slot), atol=1e-9)
@@ -102,7 +105,8 @@ def test_lines_cover_the_short_side(plans, key):
         # Every strip that holds a piece has its line.
         t_all = t_piece.reshape(-1)
         occupied = np.unique(np.clip(np.floor((t_all + width / 2) / strip), 0, n - 1).astype(int))
-        assert set(occupied.tolist()) <= set(np.round(slot).astype(int).tolist())
+        housing_slot = np.round((housing_off + width / 2) / strip - 0.5).astype(int)
+        assert set(occupied.tolist()) <= set(np.round(slot).astype(int).tolist()) | set(housing_slot.tolist())
 
 
 @pytest.mark.parametrize("key", CASES, ids=lambda k: "-".join(k))

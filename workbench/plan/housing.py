@@ -134,9 +134,10 @@ def housing_check(surface, housing: ScannerHousing | None = None, keep: int = 2)
 
 @dataclass(frozen=True)
 class HousingReport:
-    """Lines the housing check left out: records (region, layer, line, poses, contact_poses,
-    reason), ``layer`` the layer's index in its region, ``line`` its number in the layer as
-    planned; over all lines ``poses_checked`` and the check's time ``ms``."""
+    """Lines the housing check left out: records (region, layer, line, offset_mm, plane_start_mm,
+    plane_end_mm, poses, contact_poses, reason), ``layer`` the layer's index in its region, ``line``
+    its number in the layer as laid out, ``offset_mm`` its position across the layer's rectangle;
+    over all lines ``poses_checked`` and the check's time ``ms``."""
 
     left_out: tuple[dict, ...] = ()
     poses_checked: int = 0
@@ -183,7 +184,9 @@ def leave_out_contacts(part, viewpoints, resample, housing: ScannerHousing | Non
         layer = ll.frame.layer
         records += [
             {"region": int(layer.region), "layer": int(layer.index), "line": int(i),
-             "poses": int(viewpoints.line_count[k][i]), "contact_poses": int(hits[i]), "reason": HOUSING_REASON}
+             "offset_mm": round(float(ll.offsets_mm[i]), 4), "plane_start_mm": np.round(ll.starts[i], 4).tolist(),
+             "plane_end_mm": np.round(ll.ends[i], 4).tolist(), "poses": int(viewpoints.line_count[k][i]),
+             "contact_poses": int(hits[i]), "reason": HOUSING_REASON}
             for i in np.flatnonzero(~ok)
         ]  # fmt: skip
         if ok.any():
