@@ -67,3 +67,14 @@ def test_benchmark_patches_lose_no_line():
     p = plan(part, ScanParams(), "article")
     assert p.housing.left_out == () and p.housing.poses_checked == p.viewpoints.count
     assert p.segmentation.region_count == 1 and len(p.lines) == 2
+
+
+def test_every_line_impossible_is_a_clear_error(tray):
+    from workbench.errors import PlanError
+    from workbench.plan.housing import ScannerHousing, leave_out_contacts
+    from workbench.plan.lines import sample_viewpoints
+
+    p = plan(tray, ScanParams(), "article")
+    huge = ScannerHousing(np.full(3, 5000.0), np.eye(4))  # a "housing" that holds the whole part
+    with pytest.raises(PlanError, match="scanner housing into the part"):
+        leave_out_contacts(tray, p.viewpoints, lambda lines: sample_viewpoints(lines, 1.0, 240.0), p.layers, huge)

@@ -137,7 +137,8 @@ class HousingReport:
     """Lines the housing check left out: records (region, layer, line, offset_mm, plane_start_mm,
     plane_end_mm, poses, contact_poses, reason), ``layer`` the layer's index in its region, ``line``
     its number in the layer as laid out, ``offset_mm`` its position across the layer's rectangle;
-    over all lines ``poses_checked`` and the check's time ``ms``."""
+    over all lines ``poses_checked`` and the check's time ``ms`` (in plan.json's ``timings_ms.housing``,
+    part of the viewpoints stage's time)."""
 
     left_out: tuple[dict, ...] = ()
     poses_checked: int = 0
@@ -151,7 +152,6 @@ class HousingReport:
             "size_mm": h.size_mm.tolist(),
             "T_scanner_housing": h.T_scanner_housing.tolist(),
             "poses_checked": self.poses_checked,
-            "ms": round(self.ms, 2),
             "lines_left_out": len(self.left_out),
             "left_out": [dict(r) for r in self.left_out],
         }
@@ -166,12 +166,13 @@ def line_contacts(check: HousingCheck, viewpoints) -> list[np.ndarray]:
     return [cum[first + count] - cum[first] for first, count in zip(viewpoints.line_first, viewpoints.line_count, strict=True)]
 
 
-def leave_out_contacts(part, viewpoints, resample, housing: ScannerHousing | None = None):
+def leave_out_contacts(part, viewpoints, resample, layers, housing: ScannerHousing | None = None):
     """The lines of ``viewpoints`` whose housing meets ``part`` at some pose, left out.
 
     ``resample(lines) -> Viewpoints`` lays the viewpoints of a tuple of LayerLines the way the
-    planner does (so the kept lines keep their poses). Returns (viewpoints, kept layer indices into
-    ``viewpoints.lines``, :class:`HousingReport`); a layer that keeps no line is dropped.
+    planner does (so the kept lines keep their poses); ``layers`` (:class:`~workbench.plan.layers.Layers`,
+    one layer per ``viewpoints.lines``). Returns (viewpoints, layers, :class:`HousingReport`); a layer
+    that keeps no line is dropped from both.
     """
     from dataclasses import replace
 
@@ -194,9 +195,16 @@ def leave_out_contacts(part, viewpoints, resample, housing: ScannerHousing | Non
             kept_lines.append(ll if ok.all() else replace(
                 ll, offsets_mm=ll.offsets_mm[ok].copy(), starts=ll.starts[ok].copy(), ends=ll.ends[ok].copy()))  # fmt: skip
     checked = viewpoints.count
+    if records and not kept_lines:
+        from workbench.errors import PlanError
+
+        raise PlanError(
+            f"every one of the {len(records)} scan lines would put the scanner housing into the part "
+            "(no robot can run them): use a larger best distance (standoff) or scan the part's outside only"
+        )
     if records:
         viewpoints = resample(tuple(kept_lines))
-    else:
-        kept_layers = list(range(len(viewpoints.lines)))
+    if len(kept_layers) < len(layers.layers):
+        layers = replace(layers, layers=tuple(layers.layers[k] for k in kept_layers))
     report = HousingReport(tuple(records), int(checked), (time.perf_counter() - start) * 1e3, check.housing)
-    return viewpoints, tuple(kept_layers), report
+    return viewpoints, layers, report

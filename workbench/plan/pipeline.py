@@ -16,7 +16,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from workbench.params import ScanParams
@@ -193,15 +193,14 @@ class Pipeline:
         frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
         # Lines whose scanner housing would meet the part are left out (no robot can run them).
-        viewpoints, kept, housing = step("viewpoints", lambda: leave_out_contacts(
+        viewpoints, layers, housing = step("viewpoints", lambda: leave_out_contacts(
             part, sample_viewpoints(lines, params.step_mm, params.standoff_mm),
-            lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm)))  # fmt: skip
+            lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm), layers))  # fmt: skip
         lines = viewpoints.lines
-        if len(kept) < len(layers.layers):
-            layers = replace(layers, layers=tuple(layers.layers[k] for k in kept))
         safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
         path = step("path", lambda: strategy.path(viewpoints, params, safe_z))
         timings["total"] = sum(timings[s] for s in STAGES)
+        timings["housing"] = 0.0 if "viewpoints" in hits else housing.ms  # (inside "viewpoints")
         return Plan(
             part=part,
             params=params,

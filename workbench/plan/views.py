@@ -579,11 +579,9 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
-    viewpoints, kept, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
+    viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
         part, gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)),
-        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm))))  # fmt: skip
-    if len(kept) < len(lines):
-        layers = replace(layers, layers=tuple(layers.layers[k] for k in kept))
+        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm)), layers))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
@@ -592,6 +590,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
     timings["total"] = sum(timings[s] for s in STAGES)
+    timings["housing"] = 0.0 if "viewpoints" in hits else housing.ms  # (inside "viewpoints")
     return Plan(
         part=part, params=p, mesh=mesh, segmentation=seg_v, layers=layers, frames=tuple(ll.frame for ll in lines),
         lines=lines, viewpoints=viewpoints, path=path, timings_ms=timings, method="views",
