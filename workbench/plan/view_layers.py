@@ -1,5 +1,5 @@
-"""Splitting a view's depth layer at long gaps on its plane (beyond the article; the ``views``
-planner, step 3: :func:`~workbench.plan.views.split_gap_mm` says which gaps are long)."""
+"""A view's depth layers, split at long gaps on their planes (beyond the article; the ``views``
+planner, step 3: :func:`split_gap_mm` says which gaps are long)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ from dataclasses import replace
 import numpy as np
 from scipy import ndimage
 
-from workbench.plan.layers import Layer
+from workbench.params import ScanParams
+from workbench.part import RefinedMesh
+from workbench.plan.layers import Layer, build_layers
 from workbench.plan.rectangles import plane_basis
+from workbench.plan.segment import Segmentation
 
 
 def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
@@ -44,4 +47,30 @@ def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
         if sel.any():
             out.append(replace(layer, triangles=np.ascontiguousarray(layer.triangles[sel]),
                                parent=np.ascontiguousarray(layer.parent[sel])))  # fmt: skip
+    return out
+
+
+def near_width_mm(params: ScanParams) -> float:
+    """The fan's width at the near edge of the depth window (mm)."""
+    return params.scan_width_mm * (params.standoff_mm - params.depth_of_field_mm / 2.0) / params.standoff_mm
+
+
+def split_gap_mm(params: ScanParams) -> float:
+    """Gaps on a layer's plane longer than this split it (see the module)."""
+    return 2.0 * params.clearance_mm + near_width_mm(params)
+
+
+def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.ndarray, params: ScanParams) -> list[Layer]:
+    """Depth layers of each view's facets (its axis), split at long gaps; ``region`` = the view."""
+    m = mesh.facet_count
+    out: list[Layer] = []
+    for v, facets in enumerate(facets_per_view):
+        if not len(facets):
+            continue
+        label = np.full(m, -1, dtype=np.int64)
+        label[facets] = 0
+        one = Segmentation(label=label, axes=axes[v : v + 1].copy(), seeds=np.array([int(facets[0])]),
+                           theta_max_deg=0.0, rounds=0, excluded=0)  # fmt: skip
+        for layer in build_layers(mesh, one, params.depth_of_field_mm).layers:
+            out += [replace(piece, region=v) for piece in split_at_gaps(layer, split_gap_mm(params))]
     return out
