@@ -903,8 +903,9 @@ def test_automatic_placement_in_set_ups_the_selector_and_the_export(make_app):
     union = union_counts(setups)
     record = app.state.placement_record()
     lines = setups_lines(record)
-    assert lines[0].startswith(f"all {union['lines'] - len(record['lines'].get('no_placement', ()))} runnable "
-                               f"scan lines exported in {len(setups)} set-ups")  # fmt: skip
+    runnable = union["lines"] - len(record["lines"].get("no_placement", ()))
+    exported = "all" if union["lines_exported"] == runnable else f"{union['lines_exported']} of"
+    assert lines[0].startswith(f"{exported} {runnable} runnable scan lines exported in {len(setups)} set-ups")
     assert lines[0] in c.summary.content and lines[0] in c.placement_info.content
     for u in setups:
         assert f"set-up {u.number}: {u.label}, {len(u.lines)} scan lines" in c.summary.content

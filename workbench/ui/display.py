@@ -288,6 +288,7 @@ class Display:
                                                   else f"Automatic placement failed: {error}")  # fmt: skip
             self.offer_setups()
             self.presenter.render_placement_info()
+            self.presenter.render_plots()  # the cycle-time plot of the program the search ran
             self.presenter.render_accept()
             self.presenter.render_sim_info()
             self.presenter.render_status()
