@@ -51,10 +51,17 @@ def sim_coverage(plan, program) -> float:
 
 
 def _median_plan(part: Part, params: ScanParams, method: str, repeats: int):
-    """Plan once untimed (imports, caches), then ``repeats`` times: (median total ms, stage medians, plan)."""
+    """Plan once untimed (imports), then ``repeats`` times: (median total ms, stage medians, plan).
+
+    The ``views`` planner's own stage cache is emptied before each timed run, so its figure is a
+    cold plan as the other methods' are (the pipeline's cache is per call already).
+    """
+    from workbench.plan.views import clear_cache
+
     plan = make_plan(part, params, method)
     totals, stages = [], {}
     for _ in range(max(1, repeats)):
+        clear_cache()
         start = time.perf_counter()
         plan = make_plan(part, params, method)
         totals.append((time.perf_counter() - start) * 1000.0)
@@ -220,7 +227,8 @@ def markdown(
         "other moves by trapezoidal joint profiles) and time the exported program only (a line with an unreachable or "
         "colliding pose is left out), so they compare methods only where every line is exported. Planning time "
         "is the median of "
-        f"{repeats if repeats else 'repeated'} runs after one untimed run.",
+        f"{repeats if repeats else 'repeated'} runs after one untimed run, each from nothing cached "
+        "(the `views` planner's stage cache emptied too).",
         "",
         "| part | method | regions | layers | lines | viewpoints | scan mm | transit mm | path mm | scan s "
         "| cycle s | scan poses reached | lines exported | coverage | plan ms |",

@@ -498,6 +498,12 @@ def _cached(stage: str, key: tuple, compute):
     return value, False
 
 
+def clear_cache() -> None:
+    """Forget every cached ``views`` stage (the bench times cold plans with it)."""
+    with _CACHE_LOCK:
+        _CACHE.clear()
+
+
 def plan_views(part: Part, params: ScanParams | None = None, target: float = cover.DEFAULT_TARGET):
     """Plan ``part`` with the ``views`` method: a Plan whose ``completion`` holds the coverage report.
 
