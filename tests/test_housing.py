@@ -78,3 +78,64 @@ def test_every_line_impossible_is_a_clear_error(tray):
     huge = ScannerHousing(np.full(3, 5000.0), np.eye(4))  # a "housing" that holds the whole part
     with pytest.raises(PlanError, match="scanner housing into the part"):
         leave_out_contacts(tray, p.viewpoints, lambda lines: sample_viewpoints(lines, 1.0, 240.0), p.layers, huge)
+
+
+def test_housing_numbers_round_trip_and_shipped_is_empty():
+    from workbench.plan.housing import ScannerHousing, housing_numbers_for, params_housing
+
+    shipped = shipped_housing()
+    assert housing_numbers_for(shipped) == () and params_housing(ScanParams()) is shipped
+    other = ScannerHousing(np.array([120.0, 40.0, 150.0]), make_pose(
+        scanner_rotation(np.array([0.0, 0.3, 1.0]), np.array([1.0, 0.0, 0.0])), np.array([5.0, -2.0, -75.0])))
+    numbers = housing_numbers_for(other)
+    assert len(numbers) == 9
+    back = params_housing(ScanParams(scanner_housing=numbers))
+    assert np.allclose(back.size_mm, other.size_mm) and np.allclose(back.T_scanner_housing, other.T_scanner_housing)
+    # The parameters keep it through their dict (plan.json, the browser's request) and refuse nonsense.
+    assert ScanParams(**ScanParams(scanner_housing=numbers).as_dict()).scanner_housing == numbers
+    from workbench.errors import ParameterError
+
+    for bad in ((1.0, 2.0), (0.0, 10, 10, 0, 0, 0, 0, 0, 0), ("a",) * 9):
+        with pytest.raises(ParameterError, match="scanner_housing"):
+            ScanParams(scanner_housing=bad)
+
+
+@pytest.mark.parametrize("method", ["article", "views"])
+def test_a_custom_scanner_housing_is_the_one_the_plan_keeps_off_the_part(tray, method):
+    from workbench.plan.housing import ScannerHousing
+
+    shipped = plan(tray, ScanParams(), method)
+    # A scanner body far smaller than the shipped one fits where the shipped one meets the tray's walls.
+    small = ScannerHousing(np.array([20.0, 10.0, 10.0]), make_pose(np.eye(3), np.array([0.0, 0.0, -5.0])))
+    p = plan(tray, ScanParams(scanner_housing=small.as_numbers()), method)
+    assert all((c == 0).all() for c in line_contacts(housing_check(tray, small), p.viewpoints))
+    assert any((c > 0).any() for c in line_contacts(housing_check(tray), p.viewpoints))  # runs where the shipped can't
+    if method == "article":  # (the views cover picks its own set from the larger candidate pool)
+        assert p.viewpoints.count > shipped.viewpoints.count
+        assert len(p.housing.left_out) < len(shipped.housing.left_out)
+    assert plan_report(p)["params"]["scanner_housing"] == list(small.as_numbers())
+
+
+def test_cli_takes_the_housing_from_the_cell_file(tmp_path):
+    import argparse
+
+    import yaml
+
+    from workbench.cli import params_from_args
+    from workbench.resources import default_cell_path
+
+    doc = yaml.safe_load(default_cell_path().read_text())
+    doc["scanner"]["housing"]["size"] = [85.0, 33.0, 400.0]  # a longer body, its centre further back
+    doc["scanner"]["housing"]["T_scanner_housing"]["z"] = -200.0
+    robot_dir = default_cell_path().parent
+    for key in ("urdf", "meshes"):  # relative paths in the shipped file point beside it
+        if isinstance(doc.get("robot", {}).get(key), str):
+            doc["robot"][key] = str(robot_dir / doc["robot"][key])
+    custom = tmp_path / "cell.yaml"
+    custom.write_text(yaml.safe_dump(doc))
+    base = dict(theta_t=30.0, width=100.0, depth=100.0, standoff=240.0, step=1.0, rate=200.0, scan_all=False,
+                clearance=50.0, min_region_mm2=0.0, skip_facets=(), only_facets=(), robot="irb6640", tool_frame=None,
+                trigger_lag_ms=None)
+    assert params_from_args(argparse.Namespace(**base, cell=None)).scanner_housing == ()
+    params = params_from_args(argparse.Namespace(**base, cell=str(custom)))
+    assert params.scanner_housing[:3] == (85.0, 33.0, 400.0) and params.scanner_housing[5] == -200.0

@@ -106,7 +106,11 @@ def _add_scan_args(p: argparse.ArgumentParser) -> None:
 
 
 def params_from_args(args: argparse.Namespace) -> ScanParams:
-    """The ScanParams of the parsed scan options (mm, deg, Hz)."""
+    """The ScanParams of the parsed scan options (mm, deg, Hz), with the scanner housing of ``--cell``
+    (the planner keeps that box off the part; the shipped scanner's needs no entry)."""
+    from workbench.plan.housing import housing_numbers_for
+
+    housing = housing_numbers_for(cell_from_args(args).scanner_housing) if getattr(args, "cell", None) else ()
     return ScanParams(
         theta_t_deg=args.theta_t,
         scan_width_mm=args.width,
@@ -119,6 +123,7 @@ def params_from_args(args: argparse.Namespace) -> ScanParams:
         min_region_mm2=args.min_region_mm2,
         skip_facets=args.skip_facets,
         only_facets=args.only_facets,
+        scanner_housing=housing,
     )
 
 

@@ -24,6 +24,9 @@ class ScanParams:
     min_region_mm2: regions smaller than this area are not scanned (0: every region).
     skip_facets: the input file's facet indices (``Part.source_facet``) whose regions are not scanned.
     only_facets: when not empty, only the regions holding one of these input facets are scanned.
+    scanner_housing: the scanner's housing box the planner keeps off the part, as 9 numbers: edge
+        lengths x, y, z (mm), then its centre x, y, z (mm) and rx, ry, rz (deg, fixed axes) in the
+        scanner frame (a cell file's ``scanner.housing``); empty: the shipped scanner's.
     """
 
     theta_t_deg: float = 30.0
@@ -37,6 +40,7 @@ class ScanParams:
     min_region_mm2: float = 0.0
     skip_facets: tuple[int, ...] = ()
     only_facets: tuple[int, ...] = ()
+    scanner_housing: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -47,6 +51,7 @@ class ScanParams:
                 object.__setattr__(self, f.name, float(value))
         for name in ("skip_facets", "only_facets"):
             object.__setattr__(self, name, _facet_tuple(name, getattr(self, name)))
+        object.__setattr__(self, "scanner_housing", _housing_tuple(self.scanner_housing))
         checks = [
             (0.0 < self.theta_t_deg < 90.0, f"theta_T must be between 0 and 90 degrees (exclusive), got {self.theta_t_deg:g}"),
             (self.scan_width_mm > 0.0, f"scan width must be > 0 mm, got {self.scan_width_mm:g}"),
@@ -75,6 +80,7 @@ class ScanParams:
         """The parameters as a plain dict (field name: value; facet choices as lists)."""
         d = asdict(self)
         d["skip_facets"], d["only_facets"] = list(self.skip_facets), list(self.only_facets)
+        d["scanner_housing"] = list(self.scanner_housing)
         return d
 
     @property
@@ -86,6 +92,19 @@ class ScanParams:
     def theta_t_rad(self) -> float:
         """The direction-angle threshold theta_T in radians."""
         return math.radians(self.theta_t_deg)
+
+
+def _housing_tuple(value: object) -> tuple[float, ...]:
+    """The housing's 9 numbers as floats (or ``()``), with a message that says what is wrong."""
+    try:
+        numbers = tuple(float(v) for v in (value or ()))  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ParameterError(f"scanner_housing must be 9 numbers (size x y z, centre x y z mm, rx ry rz deg), "
+                             f"got {value!r}") from None
+    if numbers and (len(numbers) != 9 or not all(math.isfinite(v) for v in numbers) or min(numbers[:3]) <= 0.0):
+        raise ParameterError(f"scanner_housing must be empty (the shipped scanner) or 9 finite numbers with "
+                             f"positive edge lengths first (size x y z, centre x y z mm, rx ry rz deg), got {value!r}")
+    return numbers
 
 
 def _facet_tuple(name: str, value: object) -> tuple[int, ...]:

@@ -423,7 +423,7 @@ def test_session_round_trip(make_app):
     assert a.robot_result.placement == a.placement and a.program.T_base_part[0, 3] == 1700.0
     assert params_of(a) == {"theta_t_deg": 35.0, "scan_width_mm": 100.0, "depth_of_field_mm": 100.0,
                             "standoff_mm": 240.0, "step_mm": 2.5, "rate_hz": 300.0, "min_region_mm2": 0.0,
-                            "skip_facets": (), "only_facets": ()}
+                            "skip_facets": (), "only_facets": (), "scanner_housing": ()}
     assert a.controls.colour_mode.value == "depth layer"
 
     # A fresh server never saw that upload: the session embeds it (compressed), so it loads there too.
@@ -846,6 +846,15 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     assert app.controls.method.value == "box" and app.plan.method == "box"
     doc["method"] = "magic"
     assert not app.load_session(json.dumps(doc)) and "unknown planning method" in app.notifications[-1].body
+
+
+def test_a_custom_cell_scanner_housing_reaches_the_planner(make_app):
+    cell = load_cell()
+    cell = cell.replace(scanner_housing_size_mm=np.array([20.0, 10.0, 10.0]))
+    app = make_app(cell=cell, robot=False)
+    housing = app.plan.params.scanner_housing
+    assert housing[:3] == (20.0, 10.0, 10.0) and app.plan.housing is not None
+    assert make_app(robot=False).plan.params.scanner_housing == ()  # the shipped scanner: no entry
 
 
 # ------------------------------------------------------------------------------------ automatic placement

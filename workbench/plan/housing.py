@@ -6,9 +6,11 @@ part (a horizontal view of a tray's inner wall from inside the tray, a view down
 narrower than the housing), the pose is impossible in every cell whatever the robot, so the
 planner leaves the line out itself instead of counting its coverage.
 
-- The housing (edge lengths and its centre pose in the scanner frame) is the scanner's fact, read
-  from the shipped cell file's ``scanner.housing`` section (:func:`shipped_housing`), the same
-  entry the robot cell loads (``Cell.scanner_housing``): one source of truth.
+- The housing (edge lengths and its centre pose in the scanner frame) is the scanner's fact: a
+  cell file's ``scanner.housing`` section, the entry the robot cell loads (``Cell.scanner_housing``).
+  A plan reads it from ``ScanParams.scanner_housing`` (:func:`params_housing`; the CLI and the
+  browser set it from a cell whose scanner is not the shipped one), else the shipped cell file's
+  (:func:`shipped_housing`): one source of truth either way.
 - The test is exact box-triangle intersection (python-fcl: the part's triangles as one BVH built
   once per part, one box per pose), with no clearance: a housing that merely comes close is the
   robot stage's matter (its collision clearance), not an impossibility.
@@ -52,6 +54,30 @@ class ScannerHousing:
     def key(self) -> tuple:
         """A hashable key (cache keys)."""
         return (*self.size_mm.tolist(), *self.T_scanner_housing.ravel().tolist())
+
+    def as_numbers(self) -> tuple[float, ...]:
+        """The 9 numbers of ``ScanParams.scanner_housing``: size x, y, z, centre x, y, z (mm), rx, ry, rz (deg)."""
+        from scipy.spatial.transform import Rotation
+
+        rpy = Rotation.from_matrix(self.T_scanner_housing[:3, :3]).as_euler("xyz", degrees=True)
+        return tuple(round(float(v), 9) for v in (*self.size_mm, *self.T_scanner_housing[:3, 3], *rpy))
+
+    @classmethod
+    def of_numbers(cls, numbers: tuple[float, ...]) -> ScannerHousing:
+        """The housing of ``ScanParams.scanner_housing``'s 9 numbers (see :meth:`as_numbers`)."""
+        n = np.asarray(numbers, dtype=float)
+        return cls(n[:3], pose_from_xyz_rpy_deg(n[3:6], n[6:9]))
+
+
+def params_housing(params) -> ScannerHousing:
+    """The housing a plan keeps off the part: ``params.scanner_housing`` (ScanParams), else the shipped one."""
+    numbers = getattr(params, "scanner_housing", ())
+    return ScannerHousing.of_numbers(numbers) if numbers else shipped_housing()
+
+
+def housing_numbers_for(housing: ScannerHousing) -> tuple[float, ...]:
+    """``ScanParams.scanner_housing`` for a cell's ``housing``: empty when it is the shipped scanner's."""
+    return () if np.allclose(housing.key, shipped_housing().key, atol=1e-9) else housing.as_numbers()
 
 
 @lru_cache(maxsize=1)

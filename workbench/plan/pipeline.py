@@ -21,7 +21,7 @@ from typing import Any
 
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan.housing import HousingReport, leave_out_contacts
+from workbench.plan.housing import HousingReport, leave_out_contacts, params_housing
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import ScanPath, build_path
@@ -107,7 +107,7 @@ def _stage_params(params: ScanParams) -> dict[str, tuple]:
         "layers": (params.depth_of_field_mm,),
         "rectangles": (),
         "lines": (params.scan_width_mm, params.standoff_mm),
-        "viewpoints": (params.step_mm, params.standoff_mm),
+        "viewpoints": (params.step_mm, params.standoff_mm, params.scanner_housing),
         "path": (params.clearance_mm,),
     }
 
@@ -195,7 +195,8 @@ class Pipeline:
         # Lines whose scanner housing would meet the part are left out (no robot can run them).
         viewpoints, layers, housing = step("viewpoints", lambda: leave_out_contacts(
             part, sample_viewpoints(lines, params.step_mm, params.standoff_mm),
-            lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm), layers))  # fmt: skip
+            lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm), layers,
+            params_housing(params)))  # fmt: skip
         lines = viewpoints.lines
         safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
         path = step("path", lambda: strategy.path(viewpoints, params, safe_z))

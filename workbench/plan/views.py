@@ -59,7 +59,13 @@ from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_merge
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
-from workbench.plan.housing import HousingCheck, housing_check, leave_out_contacts, line_contacts
+from workbench.plan.housing import (
+    HousingCheck,
+    housing_check,
+    leave_out_contacts,
+    line_contacts,
+    params_housing,
+)
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
@@ -288,7 +294,7 @@ def complete(
     timings["group"] = (time.perf_counter() - t0) * 1e3
     t = time.perf_counter()
     layers = view_layers(mesh, facets_per_view, all_axes, params)
-    housing = housing_check(mesh)
+    housing = housing_check(mesh, params_housing(params))
     lls, cands = _candidates(layers, 0, params, caster, samples, normals, model, housing)
     timings["candidates"] = (time.perf_counter() - t) * 1e3
     # Visible at all: seen by a candidate line, else probed along the candidate axes.
@@ -536,7 +542,8 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     # The ray caster and the samples depend on the mesh and the facets to scan only.
     probe = stage("probe", (*k_refine, p.scan_all, *k_choice), lambda: (
         RayCaster(mesh.vertices, mesh.faces), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
-    k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target))
+    k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target),
+              p.scanner_housing)
 
     def lines_stage():
         chosen = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part)
@@ -567,7 +574,8 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
     viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
         part, gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)),
-        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm)), layers))  # fmt: skip
+        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm)), layers,
+        params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm

@@ -296,7 +296,10 @@ class WorkbenchApp:
 
     def current_values(self) -> dict[str, Any]:
         """The ScanParams values the panel shows now (with the region choice)."""
-        return {**self.controls.scan_values(), **self.picker.values()}
+        from workbench.plan.housing import housing_numbers_for
+
+        housing = housing_numbers_for(self.cell.scanner_housing)  # a custom cell's scanner (empty: shipped)
+        return {**self.controls.scan_values(), **self.picker.values(), "scanner_housing": housing}
 
     def request_replan(self, reason: str = "") -> int:
         """Snapshot the controls and the part and queue a re-plan; returns its generation."""
