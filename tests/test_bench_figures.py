@@ -281,3 +281,31 @@ def test_machined_table_recomputed_from_the_plans(parts) -> None:
     assert goal[keys[2]] == goal[keys[3]] == "not measured"  # no simulation here
     ratio = mine["views"] / min(mine[m] for m in EARLIER_PLANNERS)
     assert goal[keys[4]] == f"{ratio:.2f} x: " + ("met" if ratio <= 0.8 else "NOT met")
+
+
+def test_visible_check_finds_the_floor_of_a_deep_narrow_hole_occluded() -> None:
+    import trimesh
+
+    from workbench.bench.machined import visible_share_checked
+    from workbench.part import part_from_arrays
+
+    # A 200 mm block with a 10 mm hole 100 mm deep: at theta_T 30 the hole's floor is seen only
+    # along axes within 30 deg of vertical, whose segment to H leaves the hole only if it is steep
+    # enough (tan 30 x 100 > 10 mm: most are blocked), and its wall is seen from nowhere.
+    block = trimesh.creation.box(extents=(200.0, 200.0, 150.0))
+    block.apply_translation((0.0, 0.0, 75.0))
+    hole = trimesh.creation.cylinder(radius=5.0, height=200.0, sections=32)
+    hole.apply_translation((0.0, 0.0, 150.0))
+    drilled = block.difference(hole)
+    part = part_from_arrays(drilled.vertices, drilled.faces, name="drilled", source="test")
+    plan = make_plan(part, ScanParams(), "article")
+    share = visible_share_checked(plan, directions=500)
+    wall_mm2 = np.pi * 10.0 * 100.0
+    top_mm2 = 200.0 * 200.0 - np.pi * 25.0
+    # The upward faces and the outer sides are seen; the hole's wall is not (its floor hardly).
+    assert 0.9 < share < 1.0
+    scannable = plan.mesh.areas[plan.segmentation.label >= 0].sum()
+    assert share <= 1.0 - 0.9 * wall_mm2 / scannable and top_mm2 < scannable
+    plate = trimesh.creation.box(extents=(200.0, 200.0, 5.0))
+    flat = part_from_arrays(plate.vertices, plate.faces, name="plate", source="test")
+    assert visible_share_checked(make_plan(flat, ScanParams(), "article"), directions=500) > 0.999

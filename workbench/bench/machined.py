@@ -73,6 +73,35 @@ def machined_parts(real_dir: str | Path | None = None) -> list[tuple[str, object
     return parts
 
 
+#: Directions of the independent "visible at all" check: a Fibonacci sphere (about 4.6 deg apart).
+CHECK_DIRECTIONS = 2000
+
+
+def visible_share_checked(plan, directions: int = CHECK_DIRECTIONS) -> float:
+    """Share of the plan's scannable area that some admissible direction sees: each area-uniform sample
+    of the scannable facets tried along ``directions`` evenly spread over the sphere (those within
+    theta_T of its facet normal), seen when the segment to the best distance H along it is free of the
+    part. Independent of the ``views`` planner's own estimate (which probes its candidate axes only)."""
+    import math
+
+    from workbench.plan import cover
+    from workbench.plan.segment import segment
+    from workbench.plan.select import select_regions
+    from workbench.sim.scanner import RayCaster
+
+    p = plan.params
+    # The scannable facets as the planners see them (before a planner's own choice of what to scan).
+    seg, _ = select_regions(plan.mesh, segment(plan.mesh, p.theta_t_deg, p.scan_all), p, plan.part)
+    samples = cover.plan_samples(plan.mesh, np.flatnonzero(seg.label >= 0))
+    caster = RayCaster.of(plan.mesh)
+    i = np.arange(directions) + 0.5
+    polar, azimuth = np.arccos(1.0 - 2.0 * i / directions), math.pi * (1.0 + 5.0**0.5) * i
+    sphere = np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1)
+    cos_limit = math.cos(math.radians(p.theta_t_deg))
+    seen = cover.visible_at_all(caster, samples, caster.normals[samples.facet], sphere, cos_limit, p.standoff_mm)
+    return float(samples.weight[seen].sum() / max(samples.weight.sum(), 1e-12))
+
+
 def bench_machined(
     parts: list[tuple[str, object]] | None = None, methods: tuple[str, ...] = METHODS,
     params: ScanParams | None = None, simulate: bool = True,
@@ -88,6 +117,7 @@ def bench_machined(
         reference = plan_views(part, p)  # its visibility estimate is the part's "visible at all"
         views_s = time.perf_counter() - t0
         visible_share = reference.completion.visible_area_mm2 / max(reference.completion.scannable_area_mm2, 1e-9)
+        checked_share = visible_share_checked(reference) if simulate else None
         caster = None
         for method in methods:
             t0 = time.perf_counter()
@@ -113,6 +143,7 @@ def bench_machined(
                 measured, scannable = simulated_coverage(plan, caster)
                 row["coverage_scannable"] = measured / max(scannable, 1e-9)
                 row["coverage_visible"] = row["coverage_scannable"] / max(visible_share, 1e-9)
+                row["visible_share"], row["visible_checked"] = visible_share, checked_share
             rows.append(row)
     return rows
 
@@ -145,6 +176,21 @@ GOAL_PATH_RATIO = 0.8
 EARLIER_PLANNERS = ("article", "kmeans", "box")
 
 
+def bench_machined_visibility_lines(rows: list[dict], method: str = "views") -> list[str]:
+    """A markdown table: per part, the share of the scannable area some admissible view sees, by the
+    ``views`` planner's estimate and by the independent check (:func:`visible_share_checked`)."""
+    out = [
+        f"| part | visible share (the {method} planner's estimate) | visible share ({CHECK_DIRECTIONS:,} directions) "
+        "| occluded from every admissible direction |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        if r.get("method") == method and r.get("visible_checked") is not None:
+            out.append(f"| {r['part']} | {r['visible_share']:.1%} | {r['visible_checked']:.1%} "
+                       f"| {1.0 - r['visible_checked']:.1%} |")  # fmt: skip
+    return out
+
+
 def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[str]:
     """A markdown table of issue 9's goals for ``method`` on each part of :func:`bench_machined` rows,
     each marked met or NOT met (not measured where the part lacks the figure)."""
@@ -165,10 +211,14 @@ def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[s
         earlier = [r["path_mm"] for r in ok if r["part"] == part and r["method"] in EARLIER_PLANNERS]
         cv, cs = mine.get("coverage_visible"), mine.get("coverage_scannable")
         ratio = mine["path_mm"] / min(earlier) if earlier else None
+        bound = mine.get("visible_checked")
+        why = (f" (at most {bound:.1%} is seen from any admissible direction)"
+               if cs is not None and cs < GOAL_COVERAGE_SCANNABLE and bound is not None and bound < GOAL_COVERAGE_SCANNABLE
+               else "")  # fmt: skip
         out.append(
             f"| {part} | {goal_mark(mine['transit_mm'] <= mine['scan_mm'])} "
             f"| {goal_mark(None if cv is None else cv >= GOAL_COVERAGE_VISIBLE)} "
-            f"| {goal_mark(None if cs is None else cs >= GOAL_COVERAGE_SCANNABLE)} "
+            f"| {goal_mark(None if cs is None else cs >= GOAL_COVERAGE_SCANNABLE)}{why} "
             f"| {'' if ratio is None else f'{ratio:.2f} x: '}{goal_mark(None if ratio is None else ratio <= GOAL_PATH_RATIO)} |"
         )
     return out

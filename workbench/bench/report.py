@@ -139,9 +139,11 @@ def ik_section(quick: bool) -> list[str]:
 def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
     """Every planner on the machined-parts suite (and the real meshes), with simulated coverage."""
     from workbench.bench.machined import (
+        CHECK_DIRECTIONS,
         bench_machined,
         bench_machined_goal_lines,
         bench_machined_lines,
+        bench_machined_visibility_lines,
         machined_parts,
     )
 
@@ -158,6 +160,14 @@ def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
         "the scannable area, path <= 0.8 x the shortest of article, kmeans and box.",
         "",
         *bench_machined_lines(rows),
+        "",
+        "What some admissible view sees at all (a scanner axis within theta_T of the facet normal, the segment "
+        "from the surface to the best distance H along it free of the part): the `views` planner's estimate "
+        f"(its candidate axes) and an independent check over {CHECK_DIRECTIONS:,} directions spread evenly over "
+        "the sphere. What neither sees is occluded for this scanner and theta_T, whatever the plan; it bounds "
+        "the coverage of the scannable area.",
+        "",
+        *bench_machined_visibility_lines(rows),
         "",
         *bench_machined_goal_lines(rows),
     ]
