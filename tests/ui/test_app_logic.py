@@ -670,6 +670,14 @@ def test_partly_reachable_placement_holds_the_last_reachable_configuration(app):
     assert "robot holds its last reachable configuration" in app.controls.pose_info.content
     marks = draw.problem_marks(prog)
     assert len(marks) >= 3 * len(bad)  # a cross per problem pose (and links along lines)
+    # The lines another set-up runs are no problem of this one: their poses are not marked.
+    scan_bad = bad[(prog.kind[bad] == 1) & (prog.line[bad] >= 0)]
+    key = (int(prog.layer[scan_bad[0]]), int(prog.line[scan_bad[0]]))
+    on_line = int(np.sum((prog.layer[bad] == key[0]) & (prog.line[bad] == key[1])))
+    less = draw.problem_marks(prog, elsewhere=frozenset({key}))
+    assert len(marks) - len(less) >= 3 * on_line  # its crosses, links, and its layer's moves
+    others = np.flatnonzero((prog.layer[bad] != key[0]) & ~prog.reachable[bad])
+    assert len(less) >= 3 * len(others)  # every other problem pose keeps its cross
 
 
 def test_robot_wave_follows_and_is_superseded(make_app):

@@ -433,10 +433,19 @@ def problem_rows(program) -> np.ndarray:
     return np.flatnonzero(~program.reachable | program.in_collision | program.motion_collision)
 
 
-def problem_marks(program, size_mm: float = 10.0, limit: int = 30_000) -> np.ndarray:
+def problem_marks(program, size_mm: float = 10.0, limit: int = 30_000, elsewhere: frozenset = frozenset()) -> np.ndarray:
     """Red marks of the problem poses in the part frame: a 3-D cross at each (every k-th above
-    ``limit``) and a segment between neighbouring problem poses of one scan line. (S, 2, 3) mm."""
+    ``limit``) and a segment between neighbouring problem poses of one scan line. (S, 2, 3) mm.
+
+    ``elsewhere``: (layer, line) of the scan lines another set-up runs; their poses (and the moves of
+    a layer that has such a line) are no problem of this set-up and are not marked."""
     rows = problem_rows(program)
+    if elsewhere and len(rows):
+        keys = np.array(sorted(elsewhere), dtype=np.int64).reshape(-1, 2)
+        layer, line = np.asarray(program.layer)[rows], np.asarray(program.line)[rows]
+        done = np.isin(layer * (1 << 32) + line, keys[:, 0] * (1 << 32) + keys[:, 1])
+        done |= (line < 0) & np.isin(layer, keys[:, 0])  # approach, retract, transit rows of such a layer
+        rows = rows[~done]
     if len(rows) == 0:
         return np.zeros((0, 2, 3))
     pos = np.asarray(program.T_part_scanner, dtype=float)[:, :3, 3]

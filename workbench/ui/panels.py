@@ -246,7 +246,7 @@ def legend_text(mesh: draw.ColouredMesh, mode: str) -> str:
         (draw.VIEWPOINT_COLOUR, "viewpoints"),
         (draw.LASER_COLOUR, "laser fan; pale: depth-of-field window"),
         (draw.HIGHLIGHT_COLOUR, "current line and region"),
-        (draw.PROBLEM_COLOUR, "unreachable or colliding poses (crosses)"),
+        (draw.PROBLEM_COLOUR, "unreachable or colliding poses (crosses; with set-ups, the lines no other set-up runs)"),
     ]
     entries.append("Region axes, layer rectangles, scan lines and viewpoints take their region's (or layer's) "
                    "colour; scan lines are drawn bold, moves thin and dashed.")

@@ -386,9 +386,14 @@ class SceneDrawer:
         self.handles["/part/mesh"] = handle
 
     def draw_problems(self, plan: Plan, program: Any) -> None:
-        """The robot program's unreachable or colliding poses as red marks (under ``lock``)."""
+        """The robot program's unreachable or colliding poses as red marks (under ``lock``); with set-ups,
+        not those of the lines another set-up runs (the program shown is the set-up shown's)."""
+        with self.state.lock:
+            setups, k = self.state.current_setups(), self.state.setup_index()
+        elsewhere = frozenset().union(*(u.lines for i, u in enumerate(setups) if i != k))
         size = float(np.clip(0.12 * plan.params.scan_width_mm, 6.0, 30.0))
-        self.segments("/part/problems", draw.problem_marks(program, size), draw.PROBLEM_COLOUR, 4.0)
+        marks = draw.problem_marks(program, size, elsewhere=elsewhere)
+        self.segments("/part/problems", marks, draw.PROBLEM_COLOUR, 4.0)
 
     def draw_sim_result(self, plan: Plan) -> None:
         """The coverage colours and the simulated cloud of the state's current scan (under ``lock``)."""
