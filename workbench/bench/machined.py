@@ -141,7 +141,7 @@ def bench_machined(
 
                     caster = RayCaster.of(plan.mesh)
                 measured, scannable = simulated_coverage(plan, caster)
-                row["coverage_scannable"] = measured / max(scannable, 1e-9)
+                row["coverage_scannable"], row["measured_mm2"] = measured / max(scannable, 1e-9), measured
                 row["coverage_visible"] = row["coverage_scannable"] / max(visible_share, 1e-9)
                 row["visible_share"], row["visible_checked"] = visible_share, checked_share
             rows.append(row)
@@ -199,16 +199,21 @@ def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[s
     out = [
         f"| part | `{method}`: transit <= scan | coverage >= {GOAL_COVERAGE_VISIBLE:.0%} of the visible "
         f"| >= {GOAL_COVERAGE_SCANNABLE:.0%} of the scannable | path <= {GOAL_PATH_RATIO:g} x the shortest of "
-        f"{', '.join(EARLIER_PLANNERS)} |",
-        "|---|---|---|---|---|",
+        f"{', '.join(EARLIER_PLANNERS)} | path per mm^2 measured, x the least of those |",
+        "|---|---|---|---|---|---|",
     ]
     ok = [r for r in rows if "error" not in r]
     for part in dict.fromkeys(r["part"] for r in rows):
         mine = next((r for r in ok if r["part"] == part and r["method"] == method), None)
         if mine is None:
-            out.append(f"| {part} | not planned | | | |")
+            out.append(f"| {part} | not planned | | | | |")
             continue
         earlier = [r["path_mm"] for r in ok if r["part"] == part and r["method"] in EARLIER_PLANNERS]
+        # The path for what it measures: a plan that covers more may need a longer path.
+        per_area = [r["path_mm"] / r["measured_mm2"] for r in ok
+                    if r["part"] == part and r["method"] in EARLIER_PLANNERS and r.get("measured_mm2")]  # fmt: skip
+        mine_per_area = mine["path_mm"] / mine["measured_mm2"] if mine.get("measured_mm2") else None
+        relative = f"{mine_per_area / min(per_area):.2f} x" if per_area and mine_per_area else "not measured"
         cv, cs = mine.get("coverage_visible"), mine.get("coverage_scannable")
         ratio = mine["path_mm"] / min(earlier) if earlier else None
         bound = mine.get("visible_checked")
@@ -219,6 +224,7 @@ def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[s
             f"| {part} | {goal_mark(mine['transit_mm'] <= mine['scan_mm'])} "
             f"| {goal_mark(None if cv is None else cv >= GOAL_COVERAGE_VISIBLE)} "
             f"| {goal_mark(None if cs is None else cs >= GOAL_COVERAGE_SCANNABLE)}{why} "
-            f"| {'' if ratio is None else f'{ratio:.2f} x: '}{goal_mark(None if ratio is None else ratio <= GOAL_PATH_RATIO)} |"
+            f"| {'' if ratio is None else f'{ratio:.2f} x: '}{goal_mark(None if ratio is None else ratio <= GOAL_PATH_RATIO)} "
+            f"| {relative} |"
         )
     return out
