@@ -25,7 +25,7 @@ from workbench.plan.housing import HousingReport, leave_out_contacts
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
 from workbench.plan.path import ScanPath, build_path
-from workbench.plan.rectangles import LayerFrame, fit_layer
+from workbench.plan.rectangles import LayerFrame, fit_layer, frame_layers
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import RegionChoice, select_regions
 
@@ -190,7 +190,7 @@ class Pipeline:
         divided = step("segment", lambda: strategy.divide(mesh, params))
         seg, choice = step("select", lambda: select_regions(mesh, divided, params, part))
         layers = step("layers", lambda: build_layers(mesh, seg, params.depth_of_field_mm))
-        frames = step("rectangles", lambda: tuple(strategy.frame(layer) for layer in layers.layers))
+        frames = step("rectangles", lambda: frame_layers(strategy.frame, layers.layers))
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
         # Lines whose scanner housing would meet the part are left out (no robot can run them).
         viewpoints, layers, housing = step("viewpoints", lambda: leave_out_contacts(

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
+
+try:  # Qhull itself, without the outputs ConvexHull adds (simplices, areas): half its cost on small sets
+    from scipy.spatial._qhull import _Qhull
+except ImportError:  # pragma: no cover - another scipy layout: ConvexHull, the same Qhull run
+    _Qhull = None
 
 from workbench.frames import scanner_rotation, unit
 from workbench.plan.layers import Layer
@@ -70,6 +76,19 @@ def _hull_candidates(points: np.ndarray) -> np.ndarray | None:
     return np.flatnonzero(~inside)
 
 
+def _hull_vertices(points: np.ndarray) -> np.ndarray:
+    """``ConvexHull(points).vertices`` (h,) of points (n, 2): the same Qhull run (options "Qt", then
+    triangulated, its 2-D extremes in counter-clockwise order), without ConvexHull's other outputs."""
+    if _Qhull is None:  # pragma: no cover
+        return ConvexHull(points).vertices
+    qhull = _Qhull(b"i", np.ascontiguousarray(points, dtype=np.double), b"", required_options=b"Qt")
+    try:
+        qhull.triangulate()
+        return qhull.get_extremes_2d()
+    finally:
+        qhull.close()
+
+
 def convex_hull_2d(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise hull vertices (h, 2) of points (n, 2) (Qhull); collinear sets give 2 ends.
 
@@ -87,8 +106,7 @@ def convex_hull_2d(points: np.ndarray) -> np.ndarray:
         if len(candidates) >= _INSIDE_FROM:
             keep = _hull_candidates(candidates)
             candidates = candidates if keep is None else candidates[keep]
-        hull = ConvexHull(candidates)
-        return candidates[hull.vertices]
+        return candidates[_hull_vertices(candidates)]
     except (QhullError, ValueError):
         # All points on a line (or one point): the hull is the segment between the extremes.
         centred = points - points.mean(axis=0)
@@ -105,42 +123,80 @@ def min_area_rectangle(points: np.ndarray) -> Rectangle2D:
     search in the sorted edge angles, as the calipers would find them: O(h log h) for h hull vertices.
     The long side is reported as ``long_dir``.
     """
-    hull = convex_hull_2d(points)
-    if len(hull) < 3:
-        a, b = hull[0], hull[-1]
-        span = float(np.linalg.norm(b - a))
-        direction = (b - a) / span if span > 0 else np.array([1.0, 0.0])
-        return Rectangle2D(centre=(a + b) / 2, long_dir=direction, length_mm=span, width_mm=0.0)
-    edges = np.roll(hull, -1, axis=0) - hull
+    return _hull_rectangles([convex_hull_2d(points)])[0]
+
+
+def _segment_rectangle(hull: np.ndarray) -> Rectangle2D:
+    """The rectangle of a hull with fewer than 3 vertices (a segment or a point): width 0."""
+    a, b = hull[0], hull[-1]
+    span = float(np.linalg.norm(b - a))
+    direction = (b - a) / span if span > 0 else np.array([1.0, 0.0])
+    return Rectangle2D(centre=(a + b) / 2, long_dir=direction, length_mm=span, width_mm=0.0)
+
+
+def _hull_rectangles(hulls: list[np.ndarray]) -> list[Rectangle2D]:
+    """:func:`min_area_rectangle` of each of ``hulls`` (each (h, 2), counter-clockwise, as
+    :func:`convex_hull_2d` gives it), all hulls in one pass: the per-hull arrays are laid end to end
+    (edges, angles, projections) or padded to the longest hull (the unwrapped angles, the best edge),
+    every value computed by the same operations as for one hull alone (the same bits)."""
+    out: list[Rectangle2D | None] = [None] * len(hulls)
+    full = [k for k, hull in enumerate(hulls) if len(hull) >= 3]
+    for k, hull in enumerate(hulls):
+        if len(hull) < 3:
+            out[k] = _segment_rectangle(hull)
+    if not full:
+        return out  # type: ignore[return-value]
+    count = len(full)
+    size = np.array([len(hulls[k]) for k in full], dtype=np.int64)
+    points = np.concatenate([np.asarray(hulls[k], dtype=float) for k in full])
+    first = np.cumsum(size) - size
+    following = np.arange(len(points)) + 1  # each vertex's next one (np.roll(hull, -1) per hull)
+    following[first + size - 1] = first
+    edges = points[following] - points
     keep = np.linalg.norm(edges, axis=1) > 0
-    hull, edges = hull[keep], edges[keep]
-    h = len(hull)
-    angle = np.unwrap(np.arctan2(edges[:, 1], edges[:, 0]))
-    a0 = angle[0]
+    points, edges = points[keep], edges[keep]
+    group = np.repeat(np.arange(count), size)[keep]
+    size = np.bincount(group, minlength=count)
+    first = np.cumsum(size) - size
+    # Unwrapped edge angles per hull: rows padded with their last angle (no jump, nothing added).
+    widest = int(size.max())
+    column = np.arange(widest)
+    padded = (first[:, None] + np.minimum(column[None, :], size[:, None] - 1)).ravel()
+    local = np.arange(len(points)) - first[group]
+    angle = np.unwrap(np.arctan2(edges[:, 1], edges[:, 0])[padded].reshape(count, widest), axis=1)[group, local]
+    a0 = angle[first][group]
 
     def support(query: np.ndarray) -> np.ndarray:
-        """Index of the hull vertex extreme in direction (angle ``query - pi/2``)."""
-        q = a0 + np.mod(query - a0, 2 * np.pi)
-        return np.searchsorted(angle, q, side="left") % h
+        """Query angles (N,) to the direction ``query - pi/2`` of each hull's edges."""
+        return a0 + np.mod(query - a0, 2 * np.pi)
 
+    # The hull vertex extreme in each direction: binary search in its own hull's sorted angles.
+    queries = np.stack([support(angle + np.pi / 2), support(angle + 3 * np.pi / 2), support(angle + np.pi)])
+    extreme = np.empty(queries.shape, dtype=np.int64)
+    for lo, n in zip(first.tolist(), size.tolist(), strict=True):
+        extreme[:, lo : lo + n] = lo + np.searchsorted(angle[lo : lo + n], queries[:, lo : lo + n], side="left") % n
+    i_max, i_min, i_far = extreme  # extremes along +d, -d and +n
     d = edges / np.linalg.norm(edges, axis=1)[:, None]
     n = np.stack([-d[:, 1], d[:, 0]], axis=1)  # inward normal of a counter-clockwise hull
-    i_max = support(angle + np.pi / 2)  # extreme along +d
-    i_min = support(angle + 3 * np.pi / 2)  # extreme along -d
-    i_far = support(angle + np.pi)  # extreme along +n
-    proj_max = np.einsum("ij,ij->i", hull[i_max], d)
-    proj_min = np.einsum("ij,ij->i", hull[i_min], d)
-    base = np.einsum("ij,ij->i", hull, n)
-    far = np.einsum("ij,ij->i", hull[i_far], n)
+    proj_max = np.einsum("ij,ij->i", points[i_max], d)
+    proj_min = np.einsum("ij,ij->i", points[i_min], d)
+    base = np.einsum("ij,ij->i", points, n)
+    far = np.einsum("ij,ij->i", points[i_far], n)
     length = proj_max - proj_min
     width = far - base
-    best = int(np.argmin(length * width))
+    area = np.full((count, widest), np.inf)
+    area[group, local] = length * width
+    best = first + np.argmin(area, axis=1)
     along, across = d[best], n[best]
-    centre = along * (proj_max[best] + proj_min[best]) / 2 + across * (base[best] + far[best]) / 2
-    L, W = float(length[best]), float(width[best])
-    if W > L:
-        along, L, W = across, W, L
-    return Rectangle2D(centre=centre, long_dir=along, length_mm=L, width_mm=W)
+    centre = along * (proj_max[best] + proj_min[best])[:, None] / 2 + across * (base[best] + far[best])[:, None] / 2
+    for g, k in enumerate(full):
+        b = int(best[g])
+        L, W = float(length[b]), float(width[b])
+        direction = along[g]
+        if W > L:
+            direction, L, W = across[g], W, L
+        out[k] = Rectangle2D(centre=centre[g].copy(), long_dir=direction.copy(), length_mm=L, width_mm=W)
+    return out  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -210,12 +266,24 @@ def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def fit_layer(layer: Layer) -> LayerFrame:
     """Project a layer on its plane, take the hull and the minimum rectangle, orient the scanner."""
-    axis = layer.axis
-    basis = plane_basis(axis)
-    points = layer.triangles.reshape(-1, 3) @ basis.T
-    hull = convex_hull_2d(points)
-    rect = min_area_rectangle(hull)  # the hull's hull is itself: Qhull over a few points only
-    origin = axis * layer.mid_height_mm
-    motion = rect.long_dir @ basis
-    R = scanner_rotation(-axis, motion)
-    return LayerFrame(layer=layer, origin=origin, basis=basis, hull=hull, rect=rect, R_part_scanner=R, min_rect=rect)
+    return fit_layers((layer,))[0]
+
+
+def fit_layers(layers: Sequence[Layer]) -> tuple[LayerFrame, ...]:
+    """:func:`fit_layer` of every layer (the rectangles in one pass, :func:`_hull_rectangles`)."""
+    bases = [plane_basis(layer.axis) for layer in layers]
+    hulls = [convex_hull_2d(layer.triangles.reshape(-1, 3) @ basis.T) for layer, basis in zip(layers, bases, strict=True)]
+    # the hull's hull is itself: Qhull over a few points only (its vertex order is Qhull's)
+    rects = _hull_rectangles([convex_hull_2d(hull) for hull in hulls])
+    frames = []
+    for layer, basis, hull, rect in zip(layers, bases, hulls, rects, strict=True):
+        axis = layer.axis
+        R = scanner_rotation(-axis, rect.long_dir @ basis)
+        frames.append(LayerFrame(layer=layer, origin=axis * layer.mid_height_mm, basis=basis, hull=hull, rect=rect,
+                                 R_part_scanner=R, min_rect=rect))  # fmt: skip
+    return tuple(frames)
+
+
+def frame_layers(frame: Callable[[Layer], LayerFrame], layers: Sequence[Layer]) -> tuple[LayerFrame, ...]:
+    """Stage: ``frame`` of every layer; the article's :func:`fit_layer` runs as :func:`fit_layers`."""
+    return fit_layers(layers) if frame is fit_layer else tuple(frame(layer) for layer in layers)
