@@ -98,40 +98,31 @@ def facets_within_deg(
     return ok[facet_classes] if per_class else ok
 
 
-#: Subsets of at most this fraction of the facets gather their own rows (cheaper than scipy's slicing).
-_GATHER_FRACTION = 0.1
+def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
+    """The graph (k, k) ``mesh.adjacency[members][:, members]`` among distinct ``members`` (k,).
 
-
-def induced_subgraph(adjacency: sparse.csr_matrix, members: np.ndarray) -> sparse.csr_matrix:
-    """The graph (k, k) ``adjacency[members][:, members]`` among distinct ``members`` (k,).
-
-    A small subset gathers its members' rows itself (scipy's slicing costs a pass over the whole
-    graph); the graph is the same, with float64 weights (csgraph's type, so it is not converted).
+    One gather of the members' rows of ``mesh.neighbour_table`` (scipy's slicing costs two passes
+    and a sort); the same edges, float64 weights (csgraph's type, so it is not converted).
     """
-    n, k = adjacency.shape[0], len(members)
-    if k > _GATHER_FRACTION * n:
-        return adjacency[members][:, members].astype(np.float64)
-    local = np.full(n, -1, dtype=np.int32)
+    n, k = mesh.facet_count, len(members)
+    local = np.full(n + 1, -1, dtype=np.int32)  # (n: the table's padding, no facet)
     local[members] = np.arange(k, dtype=np.int32)
-    start = adjacency.indptr[members]
-    count = adjacency.indptr[members + 1] - start
-    offset = np.cumsum(count) - count
-    column = local[adjacency.indices[np.repeat(start - offset, count) + np.arange(int(count.sum()))]]
+    column = local[mesh.neighbour_table[members]]
     keep = column >= 0
     indptr = np.zeros(k + 1, dtype=np.int32)
-    np.cumsum(np.bincount(np.repeat(np.arange(k), count)[keep], minlength=k), out=indptr[1:])
+    np.cumsum(np.count_nonzero(keep, axis=1), out=indptr[1:])
     column = column[keep]
     return sparse.csr_matrix((np.ones(len(column)), column, indptr), shape=(k, k))
 
 
-def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
+def _component_with(mesh: RefinedMesh, members: np.ndarray, seed: int) -> np.ndarray:
     """Facets of ``members`` connected to ``seed`` within the subgraph induced by ``members``.
 
     If the seed is not a member, the largest connected piece of ``members`` is returned.
     """
     if len(members) == 0:
         return members
-    sub = induced_subgraph(adjacency, members)
+    sub = induced_subgraph(mesh, members)
     where = np.flatnonzero(members == seed)
     if len(where):
         return members[_reached(sub, int(where[0]))]
@@ -165,7 +156,7 @@ def trim_region(
         ok = facets_within_deg(mesh, current, axis, theta_t_deg)
         if connected and ok.all():  # one patch, nothing dropped: the seed's patch is all of it
             return current, axis
-        kept = _component_with(mesh.adjacency, current[ok], seed)
+        kept = _component_with(mesh, current[ok], seed)
         if len(kept) == len(current):
             return current, axis
         current = kept
@@ -197,7 +188,7 @@ def _grow_pair(
     def rings_from(seed: int, ok: np.ndarray) -> np.ndarray:
         """Rings (admissible facets,) from the seed over its admissible facets (inf: not reached)."""
         admissible = pool[ok]
-        sub = induced_subgraph(mesh.adjacency, admissible)
+        sub = induced_subgraph(mesh, admissible)
         start = int(np.searchsorted(admissible, seed))
         return csgraph.dijkstra(sub, indices=start, unweighted=True)
 
@@ -205,7 +196,7 @@ def _grow_pair(
         reached = []
         for seed, ok in ((seed_i, ok_i), (seed_j, ok_j)):
             admissible = pool[ok]
-            sub = induced_subgraph(mesh.adjacency, admissible)
+            sub = induced_subgraph(mesh, admissible)
             reached.append(admissible[_reached(sub, int(np.searchsorted(admissible, seed)))])
         return reached[0], reached[1], True
     ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
@@ -385,7 +376,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
         rounds += 1
         candidates: list[tuple[np.ndarray, int, bool]] = []
         if theta < 2.0 * theta_t_deg:
-            sub = induced_subgraph(mesh.adjacency, pool)
+            sub = induced_subgraph(mesh, pool)
             n_comp, comp = csgraph.connected_components(sub, directed=False)
             order = np.argsort(comp, kind="stable")
             splits = np.flatnonzero(np.diff(comp[order])) + 1
