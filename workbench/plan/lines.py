@@ -124,7 +124,8 @@ def _corner_layout_lengths(
     # One BLAS product of the corners, (3p, 2) @ (2, 2K); the three corners of the pieces are then
     # contiguous (p, 2K) blocks (batched tiny matmuls and strided reductions are slow).
     st = corners @ np.concatenate([d, across]).T
-    st_min, st_max = st.min(axis=0), st.max(axis=0)  # over all corners, (2K,)
+    columns = np.ascontiguousarray(st.T)  # (2K, 3p): contiguous rows reduce several times faster
+    st_min, st_max = columns.min(axis=1), columns.max(axis=1)  # over all corners, (2K,)
     t0 = st_min[k_count:]
     width = st_max[k_count:] - t0
     n = np.where(width <= w_eff, 1, np.ceil(width / w_eff)).astype(np.int64)  # (K,)

@@ -109,8 +109,11 @@ def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matri
     local[members] = np.arange(k, dtype=np.int32)
     column = local[mesh.neighbour_table[members]]
     keep = column >= 0
+    degree = np.zeros(k, dtype=np.int32)
+    for c in range(keep.shape[1]):  # the table's few columns (a row reduction over 3 is slow)
+        degree += keep[:, c]
     indptr = np.zeros(k + 1, dtype=np.int32)
-    np.cumsum(np.count_nonzero(keep, axis=1), out=indptr[1:])
+    np.cumsum(degree, out=indptr[1:])
     column = column[keep]
     return sparse.csr_matrix((np.ones(len(column)), column, indptr), shape=(k, k))
 
