@@ -268,38 +268,39 @@ def sample_viewpoints(lines: tuple[LayerLines, ...], step_mm: float, standoff_mm
     """Eq. (22): cut every line at the scan step and move the points back by H along -Sz.
 
     A line of length L gets ceil(L / step) + 1 viewpoints exactly one step apart, centred on the
-    line, so the profiles span at least its full length.
+    line, so the profiles span at least its full length. Every layer's lines in one pass.
     """
-    lengths = [np.linalg.norm(ll.ends - ll.starts, axis=1) for ll in lines]
-    counts = [np.array([viewpoints_per_line(x, step_mm) for x in length], dtype=np.int64) for length in lengths]
-    total = int(sum(c.sum() for c in counts))
+    if not lines:
+        return Viewpoints(lines=lines, positions=np.zeros((0, 3)), layer=np.zeros(0, dtype=np.int64),
+                          line=np.zeros(0, dtype=np.int64), line_first=(), line_count=(), step_mm=float(step_mm))  # fmt: skip
+    per_layer = np.array([ll.count for ll in lines], dtype=np.int64)
+    starts = np.concatenate([ll.starts for ll in lines])
+    ends = np.concatenate([ll.ends for ll in lines])
+    n = np.ceil(np.linalg.norm(ends - starts, axis=1) / step_mm - 1e-9).astype(np.int64) + 1  # viewpoints_per_line
+    total = int(n.sum())
     if total > MAX_VIEWPOINTS:
         raise PlanError(
             f"the plan would have {total:,} viewpoints (limit {MAX_VIEWPOINTS:,}): the scan step "
             f"{step_mm:g} mm is too small for this part; use a larger step"
         )
-    blocks, layer_ids, line_ids, firsts = [], [], [], []
-    cursor = 0
-    for index, ll in enumerate(lines):
-        n = counts[index]
-        direction = ll.frame.rect.long_dir @ ll.frame.basis
-        mids = 0.5 * (ll.starts + ll.ends) + standoff_mm * ll.frame.layer.axis
-        # Viewpoint k of line i sits (k - (n_i - 1) / 2) steps from the line's middle.
-        line_of = np.repeat(np.arange(ll.count), n)
-        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-        along = (k - (n[line_of] - 1) / 2) * step_mm
-        blocks.append(mids[line_of] + along[:, None] * direction)
-        layer_ids.append(np.full(len(line_of), index, dtype=np.int64))
-        line_ids.append(line_of)
-        firsts.append(cursor + np.cumsum(n) - n)
-        cursor += int(n.sum())
+    layer_of_line = np.repeat(np.arange(len(lines)), per_layer)
+    directions = np.array([ll.frame.rect.long_dir @ ll.frame.basis for ll in lines]).reshape(-1, 3)
+    axes = np.array([ll.frame.layer.axis for ll in lines]).reshape(-1, 3)
+    mids = 0.5 * (starts + ends) + standoff_mm * axes[layer_of_line]
+    # Viewpoint k of line i sits (k - (n_i - 1) / 2) steps from the line's middle.
+    line_of = np.repeat(np.arange(len(n)), n)
+    first = np.cumsum(n) - n
+    k = np.arange(total) - first[line_of]
+    along = (k - (n[line_of] - 1) / 2) * step_mm
+    layer = layer_of_line[line_of]
+    split = np.cumsum(per_layer)[:-1]
     return Viewpoints(
         lines=lines,
-        positions=np.concatenate(blocks) if blocks else np.zeros((0, 3)),
-        layer=np.concatenate(layer_ids) if layer_ids else np.zeros(0, dtype=np.int64),
-        line=np.concatenate(line_ids) if line_ids else np.zeros(0, dtype=np.int64),
-        line_first=tuple(firsts),
-        line_count=tuple(counts),
+        positions=mids[line_of] + along[:, None] * directions[layer],
+        layer=layer,
+        line=line_of - (np.cumsum(per_layer) - per_layer)[layer],
+        line_first=tuple(np.split(first, split)),
+        line_count=tuple(np.split(n, split)),
         step_mm=float(step_mm),
     )
 
