@@ -212,3 +212,43 @@ def test_fit_layer_is_deterministic(bench_plans):
     again = fit_layer(layer)
     np.testing.assert_array_equal(frame.rect.centre, again.rect.centre)
     assert frame.rect.length_mm == again.rect.length_mm
+
+
+def _lattice_and_random_sets(seed: int) -> list[np.ndarray]:
+    """Point sets with the ties machined parts give (lattices, rotated lattices, thin strips) and without."""
+    rng = np.random.default_rng(seed)
+    sets = []
+    for k in range(60):
+        n = int(rng.integers(3, 200))
+        if k % 4 == 0:
+            points = rng.integers(0, 6, size=(n, 2)).astype(float)
+        elif k % 4 == 1:
+            turn = rng.random() * 6.28
+            rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+            points = (rng.integers(0, 8, size=(n, 2)) * 0.37) @ rot.T + rng.random(2) * 100
+        elif k % 4 == 2:
+            points = rng.random((n, 2)) * [100.0, 1e-3]
+        else:
+            points = rng.normal(size=(n, 2)) * 40
+        sets.append(points)
+    sets.append(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))  # collinear: a segment
+    return sets
+
+
+def test_hull_vertices_are_qhulls():
+    """Qhull run without ConvexHull's other outputs gives ConvexHull's vertices, in its order."""
+    from workbench.plan.rectangles import _hull_vertices
+
+    for points in _lattice_and_random_sets(1)[:-1]:
+        assert np.array_equal(_hull_vertices(points), ConvexHull(points).vertices)
+
+
+def test_rectangles_in_one_pass_equal_one_at_a_time():
+    """The batched rectangles (fit_layers' pass) are min_area_rectangle's of each hull, bit for bit."""
+    from workbench.plan.rectangles import _hull_rectangles
+
+    hulls = [convex_hull_2d(convex_hull_2d(points)) for points in _lattice_and_random_sets(2)]
+    for hull, got in zip(hulls, _hull_rectangles(hulls), strict=True):
+        want = min_area_rectangle(hull)
+        assert np.array_equal(got.centre, want.centre) and np.array_equal(got.long_dir, want.long_dir)
+        assert (got.length_mm, got.width_mm) == (want.length_mm, want.width_mm)

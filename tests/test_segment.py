@@ -369,3 +369,16 @@ def test_angle_between_deg_same_bits_as_numpy_cross():
         dot = np.sum(a * b, axis=-1)
         reference = np.where((cross == 0) & (dot == 0), 180.0, np.degrees(np.arctan2(cross, dot)))
         np.testing.assert_array_equal(angle_between_deg(a, b), reference)
+
+
+def test_induced_subgraph_equals_scipy_slicing(bench_parts):
+    """The neighbour-table subgraph has exactly the edges of adjacency[members][:, members]."""
+    from workbench.plan.segment import induced_subgraph
+
+    mesh = refine(bench_parts["freeform"], 100.0)
+    rng = np.random.default_rng(0)
+    for fraction in (0.01, 0.3, 1.0):
+        members = np.sort(rng.choice(mesh.facet_count, max(1, int(fraction * mesh.facet_count)), replace=False))
+        got = induced_subgraph(mesh, members)
+        want = mesh.adjacency[members][:, members]
+        assert got.shape == want.shape and (got != want.astype(np.float64)).nnz == 0
