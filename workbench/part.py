@@ -543,18 +543,6 @@ class RefinedMesh:
         return self.vertices[self.faces]
 
     @cached_property
-    def neighbour_table(self) -> np.ndarray:
-        """(m, d) int32: each facet's neighbours (its row of ``adjacency``, ascending), padded with m
-        to the largest degree d, so a subset's edges are one gather (the region growing's subgraphs)."""
-        indptr, indices = self.adjacency.indptr, self.adjacency.indices
-        degree = np.diff(indptr)
-        m = self.facet_count
-        table = np.full((m, int(degree.max(initial=0))), m, dtype=np.int32)
-        table[np.repeat(np.arange(m), degree), np.arange(len(indices)) - np.repeat(indptr[:-1], degree)] = indices
-        table.setflags(write=False)
-        return table
-
-    @cached_property
     def normal_classes(self) -> tuple[np.ndarray, np.ndarray]:
         """(distinct normals (u, 3), class (m,) of each facet): rows of ``normals`` equal bit for bit
         share a class, so per-normal work (angles, the farthest pair) runs once per flat face."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,16 +100,39 @@ def facets_within_deg(
     return ok[facet_classes] if per_class else ok
 
 
+_TABLES: OrderedDict[int, tuple[sparse.csr_matrix, np.ndarray]] = OrderedDict()
+_TABLES_LOCK = threading.Lock()
+
+
+def neighbour_table(adjacency: sparse.csr_matrix) -> np.ndarray:
+    """(m, d) int32: each facet's neighbours (its row of ``adjacency``), padded with m to the largest
+    degree d, so a subset's edges are one gather; kept for the last 4 graphs (by identity)."""
+    with _TABLES_LOCK:
+        hit = _TABLES.get(id(adjacency))
+        if hit is not None and hit[0] is adjacency:
+            return hit[1]
+    indptr, indices, m = adjacency.indptr, adjacency.indices, adjacency.shape[0]
+    degree = np.diff(indptr)
+    table = np.full((m, int(degree.max(initial=0))), m, dtype=np.int32)
+    table[np.repeat(np.arange(m), degree), np.arange(len(indices)) - np.repeat(indptr[:-1], degree)] = indices
+    table.setflags(write=False)
+    with _TABLES_LOCK:
+        _TABLES[id(adjacency)] = (adjacency, table)  # (the graph is held, so its id stays its own)
+        while len(_TABLES) > 4:
+            _TABLES.popitem(last=False)
+    return table
+
+
 def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
     """The graph (k, k) ``mesh.adjacency[members][:, members]`` among distinct ``members`` (k,).
 
-    One gather of the members' rows of ``mesh.neighbour_table`` (scipy's slicing costs two passes
+    One gather of the members' rows of :func:`neighbour_table` (scipy's slicing costs two passes
     and a sort); the same edges, float64 weights (csgraph's type, so it is not converted).
     """
     n, k = mesh.facet_count, len(members)
     local = np.full(n + 1, -1, dtype=np.int32)  # (n: the table's padding, no facet)
     local[members] = np.arange(k, dtype=np.int32)
-    column = local[mesh.neighbour_table[members]]
+    column = local[neighbour_table(mesh.adjacency)[members]]
     keep = column >= 0
     degree = np.zeros(k, dtype=np.int32)
     for c in range(keep.shape[1]):  # the table's few columns (a row reduction over 3 is slow)
