@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,40 +100,57 @@ def facets_within_deg(
     return ok[facet_classes] if per_class else ok
 
 
-#: Subsets of at most this fraction of the facets gather their own rows (cheaper than scipy's slicing).
-_GATHER_FRACTION = 0.1
+_TABLES: OrderedDict[int, tuple[sparse.csr_matrix, np.ndarray]] = OrderedDict()
+_TABLES_LOCK = threading.Lock()
 
 
-def induced_subgraph(adjacency: sparse.csr_matrix, members: np.ndarray) -> sparse.csr_matrix:
-    """The graph (k, k) ``adjacency[members][:, members]`` among distinct ``members`` (k,).
+def neighbour_table(adjacency: sparse.csr_matrix) -> np.ndarray:
+    """(m, d) int32: each facet's neighbours (its row of ``adjacency``), padded with m to the largest
+    degree d, so a subset's edges are one gather; kept for the last 4 graphs (by identity)."""
+    with _TABLES_LOCK:
+        hit = _TABLES.get(id(adjacency))
+        if hit is not None and hit[0] is adjacency:
+            return hit[1]
+    indptr, indices, m = adjacency.indptr, adjacency.indices, adjacency.shape[0]
+    degree = np.diff(indptr)
+    table = np.full((m, int(degree.max(initial=0))), m, dtype=np.int32)
+    table[np.repeat(np.arange(m), degree), np.arange(len(indices)) - np.repeat(indptr[:-1], degree)] = indices
+    table.setflags(write=False)
+    with _TABLES_LOCK:
+        _TABLES[id(adjacency)] = (adjacency, table)  # (the graph is held, so its id stays its own)
+        while len(_TABLES) > 4:
+            _TABLES.popitem(last=False)
+    return table
 
-    A small subset gathers its members' rows itself (scipy's slicing costs a pass over the whole
-    graph); the graph is the same, with float64 weights (csgraph's type, so it is not converted).
+
+def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
+    """The graph (k, k) ``mesh.adjacency[members][:, members]`` among distinct ``members`` (k,).
+
+    One gather of the members' rows of :func:`neighbour_table` (scipy's slicing costs two passes
+    and a sort); the same edges, float64 weights (csgraph's type, so it is not converted).
     """
-    n, k = adjacency.shape[0], len(members)
-    if k > _GATHER_FRACTION * n:
-        return adjacency[members][:, members].astype(np.float64)
-    local = np.full(n, -1, dtype=np.int32)
+    n, k = mesh.facet_count, len(members)
+    local = np.full(n + 1, -1, dtype=np.int32)  # (n: the table's padding, no facet)
     local[members] = np.arange(k, dtype=np.int32)
-    start = adjacency.indptr[members]
-    count = adjacency.indptr[members + 1] - start
-    offset = np.cumsum(count) - count
-    column = local[adjacency.indices[np.repeat(start - offset, count) + np.arange(int(count.sum()))]]
+    column = local[neighbour_table(mesh.adjacency)[members]]
     keep = column >= 0
+    degree = np.zeros(k, dtype=np.int32)
+    for c in range(keep.shape[1]):  # the table's few columns (a row reduction over 3 is slow)
+        degree += keep[:, c]
     indptr = np.zeros(k + 1, dtype=np.int32)
-    np.cumsum(np.bincount(np.repeat(np.arange(k), count)[keep], minlength=k), out=indptr[1:])
+    np.cumsum(degree, out=indptr[1:])
     column = column[keep]
     return sparse.csr_matrix((np.ones(len(column)), column, indptr), shape=(k, k))
 
 
-def _component_with(adjacency: sparse.csr_matrix, members: np.ndarray, seed: int) -> np.ndarray:
+def _component_with(mesh: RefinedMesh, members: np.ndarray, seed: int) -> np.ndarray:
     """Facets of ``members`` connected to ``seed`` within the subgraph induced by ``members``.
 
     If the seed is not a member, the largest connected piece of ``members`` is returned.
     """
     if len(members) == 0:
         return members
-    sub = induced_subgraph(adjacency, members)
+    sub = induced_subgraph(mesh, members)
     where = np.flatnonzero(members == seed)
     if len(where):
         return members[_reached(sub, int(where[0]))]
@@ -165,7 +184,7 @@ def trim_region(
         ok = facets_within_deg(mesh, current, axis, theta_t_deg)
         if connected and ok.all():  # one patch, nothing dropped: the seed's patch is all of it
             return current, axis
-        kept = _component_with(mesh.adjacency, current[ok], seed)
+        kept = _component_with(mesh, current[ok], seed)
         if len(kept) == len(current):
             return current, axis
         current = kept
@@ -197,7 +216,7 @@ def _grow_pair(
     def rings_from(seed: int, ok: np.ndarray) -> np.ndarray:
         """Rings (admissible facets,) from the seed over its admissible facets (inf: not reached)."""
         admissible = pool[ok]
-        sub = induced_subgraph(mesh.adjacency, admissible)
+        sub = induced_subgraph(mesh, admissible)
         start = int(np.searchsorted(admissible, seed))
         return csgraph.dijkstra(sub, indices=start, unweighted=True)
 
@@ -205,7 +224,7 @@ def _grow_pair(
         reached = []
         for seed, ok in ((seed_i, ok_i), (seed_j, ok_j)):
             admissible = pool[ok]
-            sub = induced_subgraph(mesh.adjacency, admissible)
+            sub = induced_subgraph(mesh, admissible)
             reached.append(admissible[_reached(sub, int(np.searchsorted(admissible, seed)))])
         return reached[0], reached[1], True
     ring_i, ring_j = rings_from(seed_i, ok_i), rings_from(seed_j, ok_j)
@@ -385,7 +404,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
         rounds += 1
         candidates: list[tuple[np.ndarray, int, bool]] = []
         if theta < 2.0 * theta_t_deg:
-            sub = induced_subgraph(mesh.adjacency, pool)
+            sub = induced_subgraph(mesh, pool)
             n_comp, comp = csgraph.connected_components(sub, directed=False)
             order = np.argsort(comp, kind="stable")
             splits = np.flatnonzero(np.diff(comp[order])) + 1
