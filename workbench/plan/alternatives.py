@@ -51,6 +51,7 @@ from workbench.errors import ParameterError, PlanError
 from workbench.frames import angle_between_deg, scanner_rotation, unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh
+from workbench.plan.clearance import PartClearance
 from workbench.plan.layers import Layer
 from workbench.plan.lines import (
     LayerLines,
@@ -276,7 +277,9 @@ def _single_layer(viewpoints: Viewpoints, k: int) -> Viewpoints:
     )
 
 
-def path_in_index_order(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) -> ScanPath:
+def path_in_index_order(
+    viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float, obstacle: PartClearance | None = None
+) -> ScanPath:
     """The path with layers in index order, each entered at its variant-0 corner (no ordering).
 
     Each layer's block (approach, serpentine, retract) is :func:`build_path` of that layer alone
@@ -292,7 +295,7 @@ def path_in_index_order(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: 
         axis = ll.frame.layer.axis
         entry, exit_ = block.positions[1], block.positions[-2]
         if previous is not None:
-            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm)
+            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm, obstacle)
             if len(waypoints) > 2:
                 kinds.append(np.full(2, transit, dtype=np.int64))
                 layers.append(np.full(2, k, dtype=np.int64))
@@ -329,7 +332,7 @@ STRATEGIES: dict[str, Strategy] = {
     ),
     "article-unordered": Strategy(
         name="article-unordered", divide=ARTICLE.divide, frame=fit_layer, lines=ARTICLE.lines,
-        path=lambda vp, p, z: path_in_index_order(vp, p.clearance_mm, z),
+        path=lambda vp, p, z, obstacle: path_in_index_order(vp, p.clearance_mm, z, obstacle),
     ),
     "kmeans": Strategy(
         name="kmeans", divide=lambda mesh, p: kmeans_segment(mesh, p.theta_t_deg, p.scan_all),

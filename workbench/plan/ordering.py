@@ -5,8 +5,13 @@ transit from an exit p to an entry q (``transit_costs``, the length of ``path.tr
 
     cost(p, q) = 2 c + up_p + up_q + |high_p - high_q|,
 
-with c the clearance, ``high`` the retract point (corner + c * axis) raised to the safe height and
-``up`` that rise (0 when already above). The open tour has free ends. Solvers:
+with c the clearance, ``high`` the retract point r (corner + c * axis) raised to the safe height and
+``up`` that rise (0 when already above), or ``2 c + |r_p - r_q|`` when the straight move between the
+retract points is free of the part (``plan/clearance.py``; no part given: never). The open tour has
+free ends. ``transit_costs`` tests every pair it is given; the ``OrderingProblem`` of the heuristic
+tests the pairs of each corner with its ``CORNER_CANDIDATES`` nearest corners (both ways) and
+prices the others via the safe height (an upper bound: ``path.build_path`` tests the transits of
+the tour it lays, so its lengths are at most the heuristic's). Solvers:
 
 - up to ``EXACT_LIMIT`` layers: Held-Karp dynamic programming over subsets, corner as state (exact);
 - beyond: ``heuristic_order``, near-linear in the number of layers n:
@@ -26,12 +31,20 @@ with c the clearance, ``high`` the retract point (corner + c * axis) raised to t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from workbench.plan.ordering_search import corner_candidates, local_search, nearest_neighbour, neighbour_lists
+from workbench.plan.clearance import PartClearance
+from workbench.plan.ordering_search import (
+    CORNER_CANDIDATES,
+    corner_candidates,
+    local_search,
+    nearest_neighbour,
+    neighbour_lists,
+)
 
 EXACT_LIMIT = 8
 #: Rounds of local search + Viterbi while they gain.
@@ -67,11 +80,18 @@ def transit_costs(
     axis_b: np.ndarray,
     clearance_mm: float,
     safe_z_mm: float,
+    obstacle: PartClearance | None = None,
 ) -> np.ndarray:
-    """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``path.transit_polyline`` runs."""
+    """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``path.transit_polyline`` runs.
+
+    ``obstacle``: the part; a pair whose straight move between retract points is free goes direct.
+    """
     r_a = a + clearance_mm * axis_a
     r_b = b + clearance_mm * axis_b
     lift = (r_a[:, None, 2] < safe_z_mm) | (r_b[None, :, 2] < safe_z_mm)
+    if obstacle is not None and lift.any():
+        i, j = np.nonzero(lift)
+        lift[i, j] = ~obstacle.free(r_a[i], r_b[j])
     direct = np.linalg.norm(r_a[:, None, :] - r_b[None, :, :], axis=2)
     up_a = np.maximum(safe_z_mm - r_a[:, 2], 0.0)
     up_b = np.maximum(safe_z_mm - r_b[:, 2], 0.0)
@@ -91,6 +111,8 @@ class OrderingProblem:
     high: (4n, 3) mm retract points raised to the safe height; up: (4n,) mm rise to it;
     entry, exit_: (n, 4) corner point ids (4 * layer + corner) of each variant; reverse: (n, 4) the
     variant with entry and exit swapped; base_mm: 2 x clearance. Point ids index high and up.
+    direct_keys: (S,) sorted ``p * (4n + 1) + q`` of the (exit p, entry q) pairs that go direct;
+    direct_mm: (S,) their transit (2 c + retract distance). Empty without a part.
     """
 
     high: np.ndarray
@@ -99,6 +121,8 @@ class OrderingProblem:
     exit_: np.ndarray
     reverse: np.ndarray
     base_mm: float
+    direct_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    direct_mm: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n(self) -> int:
@@ -110,9 +134,24 @@ class OrderingProblem:
         """``high`` as tuples and ``up`` as floats, with a last dummy point (for scalar arithmetic)."""
         return [tuple(h) for h in self.high.tolist()] + [(0.0, 0.0, 0.0)], self.up.tolist() + [0.0]
 
+    @cached_property
+    def direct_lookup(self) -> dict[int, float]:
+        """``direct_keys`` -> ``direct_mm`` as a dict (scalar look-ups)."""
+        return dict(zip(self.direct_keys.tolist(), self.direct_mm.tolist(), strict=True))
+
+    def direct_index(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(found, index into direct_mm) of the pairs p -> q (broadcast); index valid where found."""
+        key = np.asarray(p, dtype=np.int64) * (4 * self.n + 1) + np.asarray(q, dtype=np.int64)
+        at = np.minimum(np.searchsorted(self.direct_keys, key), len(self.direct_keys) - 1)
+        return self.direct_keys[at] == key, at
+
     def cost(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Transit (mm) from exit points p to entry points q, elementwise (broadcast)."""
-        return self.base_mm + self.up[p] + self.up[q] + np.linalg.norm(self.high[p] - self.high[q], axis=-1)
+        lifted = self.base_mm + self.up[p] + self.up[q] + np.linalg.norm(self.high[p] - self.high[q], axis=-1)
+        if not len(self.direct_keys):
+            return lifted
+        found, at = self.direct_index(p, q)
+        return np.where(found, self.direct_mm[at], lifted)
 
     def tour_cost(self, order: np.ndarray, variants: np.ndarray) -> float:
         """Summed transit (mm) of the open tour visiting ``order`` with ``variants``."""
@@ -124,10 +163,37 @@ class OrderingProblem:
         return float(self.cost(x, e).sum())
 
 
+def _direct_pairs(
+    retract: np.ndarray, up: np.ndarray, high: np.ndarray, obstacle: PartClearance, base_mm: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(keys, mm) of the free pairs among each corner and its nearest corners, both ways (see
+    ``OrderingProblem``); only pairs that would rise are tested (the others are straight anyway)."""
+    m = len(retract)
+    k = min(CORNER_CANDIDATES + 1, m)
+    _, hit = cKDTree(high).query(high, k=k)
+    hit = np.asarray(hit).reshape(m, -1)
+    p = np.repeat(np.arange(m), hit.shape[1])
+    q = hit.ravel()
+    p, q = np.concatenate([p, q]), np.concatenate([q, p])
+    keys = np.unique(p * (m + 1) + q)
+    p, q = keys // (m + 1), keys % (m + 1)
+    test = (p // 4 != q // 4) & ((up[p] > 0) | (up[q] > 0))
+    p, q, keys = p[test], q[test], keys[test]
+    free = obstacle.free(retract[p], retract[q])
+    p, q, keys = p[free], q[free], keys[free]
+    return keys, base_mm + np.linalg.norm(retract[p] - retract[q], axis=1)
+
+
 def ordering_problem(
-    corners: np.ndarray, axes: np.ndarray, n_lines: np.ndarray, clearance_mm: float, safe_z_mm: float
+    corners: np.ndarray,
+    axes: np.ndarray,
+    n_lines: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
+    obstacle: PartClearance | None = None,
 ) -> OrderingProblem:
-    """The instance for layers with corners (n, 4, 3) mm, axes (n, 3) and line counts (n,)."""
+    """The instance for layers with corners (n, 4, 3) mm, axes (n, 3) and line counts (n,);
+    ``obstacle``: the part (direct transits where free), None: every transit via the safe height."""
     n = len(corners)
     retract = corners.reshape(-1, 3) + clearance_mm * np.repeat(
         np.asarray(axes, dtype=float).reshape(-1, 3), 4, axis=0
@@ -142,10 +208,14 @@ def ordering_problem(
     # reverse[l, v] = w with entry[l, w] == exit_[l, v] (and then exit_[l, w] == entry[l, v])
     match = (table[:, None, :, 0] == table[:, :, None, 1]) & (table[:, None, :, 1] == table[:, :, None, 0])
     reverse = np.argmax(match, axis=2)
-    for a in (high, up, entry, exit_, reverse):
+    keys, direct = np.zeros(0, dtype=np.int64), np.zeros(0)
+    if obstacle is not None and n > 1:
+        keys, direct = _direct_pairs(retract, up, high, obstacle, 2.0 * clearance_mm)
+    for a in (high, up, entry, exit_, reverse, keys, direct):
         a.setflags(write=False)
     return OrderingProblem(
-        high=high, up=up, entry=entry, exit_=exit_, reverse=reverse, base_mm=2.0 * clearance_mm
+        high=high, up=up, entry=entry, exit_=exit_, reverse=reverse, base_mm=2.0 * clearance_mm,
+        direct_keys=keys, direct_mm=direct,
     )
 
 
@@ -288,19 +358,26 @@ def heuristic_order(
 
 
 def order_layers(
-    corners: np.ndarray, axes: np.ndarray, n_lines: np.ndarray, clearance_mm: float, safe_z_mm: float
+    corners: np.ndarray,
+    axes: np.ndarray,
+    n_lines: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
+    obstacle: PartClearance | None = None,
 ) -> tuple[list[int], list[int]]:
-    """Order layers and pick variants. corners: (n, 4, 3); axes: (n, 3). Returns (order, variants)."""
+    """Order layers and pick variants. corners: (n, 4, 3); axes: (n, 3); obstacle: the part (direct
+    transits where free; None: none). Returns (order, variants)."""
     n = len(corners)
     if n == 1:
         return [0], [0]
     if n <= EXACT_LIMIT:
         points = corners.reshape(-1, 3)
         point_axes = np.repeat(axes, 4, axis=0)
-        cost = transit_costs(points, point_axes, points, point_axes, clearance_mm, safe_z_mm)
+        cost = transit_costs(points, point_axes, points, point_axes, clearance_mm, safe_z_mm, obstacle)
         table = np.stack([variant_corners(int(k)) for k in n_lines])  # (n, 4, 2)
         entry = table[:, :, 0] + 4 * np.arange(n)[:, None]
         exit_ = table[:, :, 1] + 4 * np.arange(n)[:, None]
         return _held_karp(cost, entry, exit_)
-    order, variants = heuristic_order(ordering_problem(corners, axes, n_lines, clearance_mm, safe_z_mm))
+    problem = ordering_problem(corners, axes, n_lines, clearance_mm, safe_z_mm, obstacle)
+    order, variants = heuristic_order(problem)
     return [int(k) for k in order], [int(v) for v in variants]

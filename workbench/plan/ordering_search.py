@@ -13,6 +13,9 @@ Both work on an ``OrderingProblem`` (``plan/ordering.py``) without forming an n 
   exit, so its variant stays valid); Or-opt carries a run of 1-2 layers next to a neighbour, either
   way round, and a single layer tries all four variants (its other pairing of corners too).
   The work (moves evaluated) is bounded by ``WORK_PER_LAYER`` per layer: deterministic and linear.
+
+Transits that go straight (the problem's ``direct_keys``, pairs of nearby corners free of the part)
+are priced as such in both, by a sorted-key look-up (numpy) or a dict (scalar).
 """
 
 from __future__ import annotations
@@ -72,12 +75,17 @@ def nearest_neighbour(
     alive_np[4 * start : 4 * start + 4] = False
     current = exit_l[start][0]
     dist = math.dist
+    direct = problem.direct_lookup  # the free pairs go straight (their cost less base and this rise)
+    stride = 4 * n + 1
     for _ in range(1, n):
         here = high_l[current]
         best, best_q = math.inf, -1
+        row = current * stride
+        below = problem.base_mm + up_l[current]
         for q in cand[current]:
             if alive[q]:
-                d = dist(here, high_l[q]) + up_l[q]
+                d = direct.get(row + q)
+                d = dist(here, high_l[q]) + up_l[q] if d is None else d - below
                 if d < best:
                     best, best_q = d, q
         if best_q < 0:  # every nearby corner is used: ask a tree over the corners left
@@ -158,6 +166,10 @@ class _Tour:
         self.high32 = np.vstack([problem.high, np.zeros((1, 3))]).astype(np.float32)
         self.xyz32 = [np.ascontiguousarray(self.high32[:, k]) for k in range(3)]
         self.up32 = np.append(problem.up + problem.base_mm / 2.0, -np.inf).astype(np.float32)
+        self.has_direct = len(problem.direct_keys) > 0
+        self.direct = problem.direct_lookup
+        self.direct32 = problem.direct_mm.astype(np.float32)
+        self.stride = 4 * n + 1
         self.order = np.array(order, dtype=np.int64)
         self.var = np.array(variants, dtype=np.int64)
         self.pos = np.empty(n, dtype=np.int64)
@@ -184,12 +196,21 @@ class _Tour:
         x += z
         out = np.take(self.up32, a) + np.take(self.up32, b)
         out += np.sqrt(x, out=x)
-        return np.maximum(out, np.float32(0.0), out=out)
+        np.maximum(out, np.float32(0.0), out=out)
+        if self.has_direct:  # the free pairs go straight
+            found, at = self.p.direct_index(a, b)
+            if found.any():
+                out[found] = self.direct32[at[found]]
+        return out
 
     def c(self, a: int, b: int) -> float:
         """Transit a -> b for two point ids (scalar)."""
         if a == self.dummy or b == self.dummy:
             return 0.0
+        if self.has_direct:
+            d = self.direct.get(a * self.stride + b)
+            if d is not None:
+                return d
         return self.base + self.up_l[a] + self.up_l[b] + math.dist(self.high_l[a], self.high_l[b])
 
     def reverse(self, lo: int, hi: int) -> None:

@@ -2,11 +2,17 @@
 
 Each layer is scanned as a serpentine of its lines with the scanner orientation fixed. It can be
 entered at any of four corners (first or last line, either end), which fixes its exit. The transit
-between the exit of one layer and the entry of the next runs: retract back along the layer's axis
-by the clearance, rise straight up to a safe height (the part's top + clearance) unless already
-above it, cross, descend, approach along the next axis. Above the safe height no part geometry can
-be in the way, which is what makes the straight crossing safe for the scanner origin; the whole
-robot is checked later by the collision stage.
+between the exit of one layer and the entry of the next (the scanner origin's path) runs:
+
+- retract back along the layer's axis by the clearance c;
+- then, when the straight segment from that retract point to the next layer's approach point (its
+  entry + c * its axis) stays at least c away from the part (``plan/clearance.py``, conservative),
+  or both lie above the safe height (the part's top + c): straight there;
+- else rise straight up to the safe height (unless already above), cross, descend;
+- approach along the next axis.
+
+Without a part (``obstacle=None``) every transit goes via the safe height. The whole robot is
+checked later by the collision stage, which detours through a safe height where a move collides.
 
 The order and the corners minimise the summed transit length (``plan/ordering.py``: exact for a
 few layers, a near-linear heuristic beyond).
@@ -19,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.frames import quat_wxyz_from_matrix
+from workbench.plan.clearance import PartClearance
 from workbench.plan.lines import Viewpoints
 from workbench.plan.ordering import (  # EXACT_LIMIT, transit_costs, variant_corners: also from their old home
     EXACT_LIMIT,  # noqa: F401
@@ -31,16 +38,26 @@ KINDS = ("approach", "scan", "retract", "transit")
 
 
 def transit_polyline(
-    p: np.ndarray, axis_p: np.ndarray, q: np.ndarray, axis_q: np.ndarray, clearance_mm: float, safe_z_mm: float
+    p: np.ndarray,
+    axis_p: np.ndarray,
+    q: np.ndarray,
+    axis_q: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
+    obstacle: PartClearance | None = None,
 ) -> list[np.ndarray]:
     """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded).
 
-    Its length is ``ordering.transit_costs``.
+    ``obstacle``: the part (a free straight move between retract and approach goes direct). Its
+    length is ``ordering.transit_costs``.
     """
     r_p = p + clearance_mm * axis_p
     r_q = q + clearance_mm * axis_q
     points = [r_p]
-    if r_p[2] < safe_z_mm or r_q[2] < safe_z_mm:
+    lift = bool(r_p[2] < safe_z_mm or r_q[2] < safe_z_mm)
+    if lift and obstacle is not None:
+        lift = not bool(obstacle.free(r_p[None], r_q[None])[0])
+    if lift:
         points.append(np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)]))
         points.append(np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
     points.append(r_q)
@@ -82,8 +99,13 @@ class ScanPath:
         return self.scan_length_mm + self.transit_length_mm
 
 
-def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) -> ScanPath:
-    """Stage: order the layers, lay out every pose of the program and measure its lengths."""
+def build_path(
+    viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float, obstacle: PartClearance | None = None
+) -> ScanPath:
+    """Stage: order the layers, lay out every pose of the program and measure its lengths.
+
+    ``obstacle``: the part (``clearance.clearance_of(part, clearance_mm)``): direct transits where free.
+    """
     lines = viewpoints.lines
     n = len(lines)
     corners = np.zeros((n, 4, 3))
@@ -92,7 +114,9 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
         corners[k] = [pos[first[0]], pos[first[0] + count[0] - 1], pos[first[-1]], pos[first[-1] + count[-1] - 1]]
     axes = np.array([ll.frame.layer.axis for ll in lines]).reshape(-1, 3)
-    order, variants = order_layers(corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm)
+    order, variants = order_layers(
+        corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm, obstacle
+    )
 
     kinds, layer_ids, line_ids, blocks, rotations, triggers = [], [], [], [], [], []
 
@@ -130,7 +154,7 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         scan = np.concatenate(scan_blocks)
         entry, exit_ = scan[0], scan[-1]
         if previous is not None:
-            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm)
+            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm, obstacle)
             # The first waypoint is the previous layer's retract, the last this layer's approach;
             # the rise keeps the previous orientation, the descent takes the new one.
             if len(waypoints) > 2:

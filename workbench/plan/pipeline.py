@@ -21,6 +21,7 @@ from typing import Any
 
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
+from workbench.plan.clearance import PartClearance, clearance_of
 from workbench.plan.housing import HousingReport, leave_out_contacts
 from workbench.plan.layers import Layer, Layers, build_layers
 from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
@@ -73,7 +74,8 @@ class Strategy:
     are every planner's).
 
     ``divide(mesh, params) -> Segmentation``; ``frame(layer) -> LayerFrame`` (the rectangle scanned);
-    ``lines(frame, params) -> LayerLines``; ``path(viewpoints, params, safe_z_mm) -> ScanPath``.
+    ``lines(frame, params) -> LayerLines``; ``path(viewpoints, params, safe_z_mm, obstacle) -> ScanPath``
+    (obstacle: the part's ``clearance.PartClearance``, for direct transits).
     ``name`` is one of ``workbench.plan.alternatives.METHODS`` and part of the cache key.
     ``whole(part, params) -> Plan``: a planner that runs stages of its own shape (``views``) and
     keeps its own stage caches; the pipeline then only calls it.
@@ -83,7 +85,7 @@ class Strategy:
     divide: Callable[[RefinedMesh, ScanParams], Segmentation]
     frame: Callable[[Layer], LayerFrame]
     lines: Callable[[LayerFrame, ScanParams], LayerLines]
-    path: Callable[[Viewpoints, ScanParams, float], ScanPath]
+    path: Callable[[Viewpoints, ScanParams, float, PartClearance | None], ScanPath]
     whole: Callable[[Part, ScanParams], Plan] | None = None
 
 
@@ -94,7 +96,7 @@ ARTICLE = Strategy(
     divide=lambda mesh, p: segment(mesh, p.theta_t_deg, p.scan_all),
     frame=fit_layer,
     lines=lambda frame, p: scan_lines(frame, p.scan_width_mm, p.standoff_mm),
-    path=lambda viewpoints, p, safe_z: build_path(viewpoints, p.clearance_mm, safe_z),
+    path=lambda viewpoints, p, safe_z, obstacle: build_path(viewpoints, p.clearance_mm, safe_z, obstacle),
 )
 
 
@@ -198,7 +200,9 @@ class Pipeline:
             lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm), layers))  # fmt: skip
         lines = viewpoints.lines
         safe_z = float(part.vertices[:, 2].max()) + params.clearance_mm
-        path = step("path", lambda: strategy.path(viewpoints, params, safe_z))
+        path = step(
+            "path", lambda: strategy.path(viewpoints, params, safe_z, clearance_of(part, params.clearance_mm))
+        )
         timings["total"] = sum(timings[s] for s in STAGES)
         timings["housing"] = 0.0 if "viewpoints" in hits else housing.ms  # (inside "viewpoints")
         return Plan(

@@ -58,6 +58,7 @@ from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_merge
+from workbench.plan.clearance import clearance_of
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import HousingCheck, housing_check, leave_out_contacts, line_contacts
 from workbench.plan.layers import Layer, Layers
@@ -565,7 +566,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     lines = viewpoints.lines
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
-    path = build_path(viewpoints, p.clearance_mm, safe_z)
+    path = build_path(viewpoints, p.clearance_mm, safe_z, clearance_of(part, p.clearance_mm))
     timings["path"] = (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)

@@ -141,6 +141,7 @@ def choose_views(
 def extend_plan(plan, groups: list[tuple[np.ndarray, np.ndarray, int]]):
     """The plan with extra regions (one per gap group), their layers, rectangles and lines, and a
     new path over all layers. Returns (plan, records of the added regions)."""
+    from workbench.plan.clearance import clearance_of
     from workbench.plan.layers import Layers, build_layers
     from workbench.plan.lines import sample_viewpoints, scan_lines
     from workbench.plan.path import build_path
@@ -175,7 +176,7 @@ def extend_plan(plan, groups: list[tuple[np.ndarray, np.ndarray, int]]):
     lines = plan.lines + new_lines
     viewpoints = sample_viewpoints(lines, params.step_mm, params.standoff_mm)
     safe_z = float(plan.part.vertices[:, 2].max()) + params.clearance_mm
-    path = build_path(viewpoints, params.clearance_mm, safe_z)
+    path = build_path(viewpoints, params.clearance_mm, safe_z, clearance_of(plan.part, params.clearance_mm))
     label = np.array(seg.label)
     gap = pseudo_label >= 0
     label[gap] = pseudo_label[gap] + r0

@@ -1,0 +1,101 @@
+"""Is the straight move between two points free of the part? The test behind direct transits.
+
+A transit may run straight from one layer's retract point to the next one's approach point when the
+segment (the scanner origin's path) stays at least the clearance away from the part
+(``plan/path.py``). ``PartClearance.free`` decides that for many segments at once, from a k-d tree
+of surface points no farther than ``slack_mm`` from any point of the surface (the mesh subdivided
+until every edge is at most ``clearance / 4``: a point of a triangle lies within ``edge / sqrt 2``
+of one of its vertices):
+
+- a sample nearer than the clearance to a point of the segment proves it blocked (exact);
+- a sub-segment of half-length ``r`` around a point whose nearest sample is at least
+  ``clearance + slack + r`` away is free (the ball holds no surface within the clearance, so the
+  segment neither comes near the part nor passes through it);
+- otherwise the sub-segment is halved, down to ``slack`` (at least 0.5 mm): what stays undecided
+  is called blocked. The test is conservative by at most ``slack + 0.5`` mm, never optimistic.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+#: Longest mesh edge of the samples, as a share of the clearance.
+SAMPLE_SHARE = 0.25
+#: Bisection depth at most (a 1 m segment reaches 0.5 mm in 11 halvings).
+MAX_DEPTH = 32
+_CACHE_SIZE = 4
+
+
+@dataclass(frozen=True, eq=False)
+class PartClearance:
+    """The part as an obstacle: samples (k-d tree), every surface point within ``slack_mm`` of one."""
+
+    tree: cKDTree
+    clearance_mm: float
+    slack_mm: float
+
+    def free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(m,) bool: the segment a[i] -> b[i] (each (m, 3) mm) stays >= the clearance from the part."""
+        a = np.asarray(a, dtype=float).reshape(-1, 3)
+        b = np.asarray(b, dtype=float).reshape(-1, 3)
+        ok = np.ones(len(a), dtype=bool)
+        step = b - a
+        length = np.linalg.norm(step, axis=1)
+        c, s = self.clearance_mm, self.slack_mm
+        finest = max(s, 0.5)
+        pair = np.arange(len(a))
+        lo, hi = np.zeros(len(a)), np.ones(len(a))
+        for _ in range(MAX_DEPTH):
+            keep = ok[pair]
+            pair, lo, hi = pair[keep], lo[keep], hi[keep]
+            if not len(pair):
+                break
+            t = 0.5 * (lo + hi)
+            half = 0.5 * (hi - lo) * length[pair]
+            bound = c + s + float(half.max())
+            d, _ = self.tree.query(a[pair] + t[:, None] * step[pair], distance_upper_bound=bound + 1.0)
+            blocked = d < c
+            unsure = ~blocked & (d < c + s + half)
+            too_fine = unsure & (half <= finest)
+            ok[pair[blocked | too_fine]] = False
+            split = unsure & ~too_fine
+            pair = np.concatenate([pair[split], pair[split]])
+            lo, hi = np.concatenate([lo[split], t[split]]), np.concatenate([t[split], hi[split]])
+        else:
+            ok[pair] = False  # undecided after MAX_DEPTH halvings: blocked
+        return ok
+
+
+def part_clearance(vertices: np.ndarray, faces: np.ndarray, clearance_mm: float) -> PartClearance:
+    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm)."""
+    edge = max(float(clearance_mm), 2.0) * SAMPLE_SHARE
+    v, f = trimesh.remesh.subdivide_to_size(
+        np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64), max_edge=edge, max_iter=40
+    )
+    longest = float(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).max()) if len(f) else 0.0
+    return PartClearance(tree=cKDTree(v), clearance_mm=float(clearance_mm), slack_mm=longest / np.sqrt(2.0))
+
+
+_cache: OrderedDict[tuple, PartClearance] = OrderedDict()
+_lock = threading.Lock()
+
+
+def clearance_of(part: object, clearance_mm: float) -> PartClearance:
+    """``part_clearance`` of a ``Part`` (its ``key``, ``vertices``, ``faces``), cached per part and clearance."""
+    key = (part.key, float(clearance_mm))  # type: ignore[attr-defined]
+    with _lock:
+        if key in _cache:
+            _cache.move_to_end(key)
+            return _cache[key]
+    value = part_clearance(part.vertices, part.faces, clearance_mm)  # type: ignore[attr-defined]
+    with _lock:
+        _cache[key] = value
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+    return value
