@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,7 +16,8 @@ from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.params import ScanParams
 from workbench.plan.lines import sample_viewpoints, viewpoints_per_line
 from workbench.plan.ordering import EXACT_LIMIT, order_layers, transit_costs, variant_corners
-from workbench.plan.path import KINDS
+from workbench.plan.clearance import clearance_of
+from workbench.plan.path import KINDS, build_path
 from workbench.plan.pipeline import STAGES, Pipeline, plan_part
 
 APPROACH, SCAN, RETRACT, TRANSIT = (KINDS.index(k) for k in ("approach", "scan", "retract", "transit"))
@@ -47,7 +49,22 @@ def test_the_cases_cover_exact_and_heuristic_ordering(plans):
     assert any(2 <= c <= EXACT_LIMIT for c in counts.values())
     assert any(c > EXACT_LIMIT for c in counts.values())
     assert any(max(ll.count for ll in p.lines) >= 5 for p in plans.values())
-    assert any((p.path.kind == TRANSIT).any() for p in plans.values())
+    # Both kinds of transit between layers below the safe height: via it (as without a part) and direct.
+    def safe_z(p):
+        return float(p.part.vertices[:, 2].max()) + p.params.clearance_mm
+
+    rising = [build_path(p.viewpoints, p.params.clearance_mm, safe_z(p)) for p in plans.values()]
+    assert any((path.kind == TRANSIT).any() for path in rising)
+    assert any(_direct_moves_below(p.path, safe_z(p)) for p in plans.values())
+
+
+def _direct_moves_below(path, safe_z):
+    """(retract, approach) position pairs joined straight with one of them below the safe height."""
+    k = path.kind
+    at = np.flatnonzero((k[:-1] == RETRACT) & (k[1:] == APPROACH))
+    a, b = path.positions[at], path.positions[at + 1]
+    below = (a[:, 2] < safe_z) | (b[:, 2] < safe_z)
+    return list(zip(a[below], b[below], strict=True))
 
 
 # ------------------------------------------------------------------------------------------ lines
@@ -176,10 +193,11 @@ def _corner_points(plan, k):
     return np.array([p[first[0]], p[first[0] + count[0] - 1], p[first[-1]], p[first[-1] + count[-1] - 1]])
 
 
-def _transit_length(p, axis_p, q, axis_q, c, safe_z):
-    """Independent: retract c, rise to safe_z if either end is below it, cross, descend, approach c."""
+def _transit_length(p, axis_p, q, axis_q, c, safe_z, obstacle=None):
+    """Independent but for the free test: retract c, rise to safe_z if either end is below it and the
+    straight move is not free of the part (``obstacle``), cross, descend, approach c."""
     r_p, r_q = p + c * axis_p, q + c * axis_q
-    if r_p[2] < safe_z or r_q[2] < safe_z:
+    if (r_p[2] < safe_z or r_q[2] < safe_z) and (obstacle is None or not obstacle.free(r_p, r_q)[0]):
         hp, hq = r_p.copy(), r_q.copy()
         hp[2], hq[2] = max(r_p[2], safe_z), max(r_q[2], safe_z)
         middle = (hp[2] - r_p[2]) + np.linalg.norm(hp - hq) + (hq[2] - r_q[2])
@@ -272,6 +290,7 @@ def test_path_lengths(plans, key):
         ll.count for ll in plan.lines) * step + 1e-6
     # Transit: approach and retract of every layer, line-to-line steps, and the moves between layers.
     table = {k: variant_corners(ll.count) for k, ll in enumerate(plan.lines)}
+    obstacle = clearance_of(plan.part, c)
 
     # Line-to-line links, read off the path: consecutive scan rows of one layer on different lines.
     scan = path.kind == SCAN
@@ -285,7 +304,8 @@ def test_path_lengths(plans, key):
         for (a, va), (b, vb) in itertools.pairwise(zip(order, variants, strict=True)):
             p = _corner_points(plan, a)[table[a][va][1]]
             q = _corner_points(plan, b)[table[b][vb][0]]
-            between += _transit_length(p, plan.lines[a].frame.layer.axis, q, plan.lines[b].frame.layer.axis, c, safe_z)
+            axis_a, axis_b = plan.lines[a].frame.layer.axis, plan.lines[b].frame.layer.axis
+            between += _transit_length(p, axis_a, q, axis_b, c, safe_z, obstacle)
             between -= 2 * c  # counted in the layers' own approach and retract
         return within + between
 
@@ -301,6 +321,11 @@ def test_path_lengths(plans, key):
     transit_rows = np.flatnonzero(path.kind == TRANSIT)
     if len(transit_rows):
         assert (path.positions[transit_rows, 2] >= safe_z - 1e-9).all()
+    # Direct moves below the safe height keep the clearance from the part (trimesh's own distance).
+    mesh = trimesh.Trimesh(plan.part.vertices, plan.part.faces, process=False)
+    for a, b in _direct_moves_below(path, safe_z)[:6]:
+        _, dist, _ = trimesh.proximity.closest_point(mesh, a + np.linspace(0, 1, 41)[:, None] * (b - a))
+        assert dist.min() >= c - 1e-9
 
 
 @pytest.mark.parametrize("n_lines", range(1, 8))

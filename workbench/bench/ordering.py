@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from workbench.bench.common import goal_mark
+from workbench.plan.clearance import clearance_of
 from workbench.plan.ordering import OrderingProblem, held_karp, heuristic_order, ordering_problem
 
 #: Cost unit handed to OR-Tools: hundredths of a millimetre.
@@ -156,7 +157,7 @@ def scaling_rows(sizes: tuple[int, ...] = (100, 1000, 5000), seed: int = 0) -> l
 def plan_ordering_problem(plan) -> OrderingProblem:
     """The ordering instance ``build_path`` solved for ``plan`` (its layers' corner viewpoints).
 
-    Mirrors ``path.build_path``'s corners and ``Pipeline.run``'s safe height."""
+    Mirrors ``path.build_path``'s corners, ``Pipeline.run``'s safe height and obstacle (the part)."""
     vp = plan.viewpoints
     pos = vp.positions
     corners = np.array(
@@ -169,7 +170,7 @@ def plan_ordering_problem(plan) -> OrderingProblem:
     n_lines = np.array([ll.count for ll in vp.lines])
     clearance = plan.params.clearance_mm
     safe_z = float(plan.part.vertices[:, 2].max()) + clearance  # as Pipeline.run
-    return ordering_problem(corners, axes, n_lines, clearance, safe_z)
+    return ordering_problem(corners, axes, n_lines, clearance, safe_z, clearance_of(plan.part, clearance))
 
 
 def part_rows(parts: dict, time_limit_s: float = 30.0) -> list[dict]:
