@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.params import ScanParams
+from workbench.plan.clearance import clearance_of
 from workbench.plan.lines import sample_viewpoints, viewpoints_per_line
 from workbench.plan.ordering import EXACT_LIMIT, order_layers, transit_costs, variant_corners
-from workbench.plan.clearance import clearance_of
 from workbench.plan.path import KINDS, build_path
 from workbench.plan.pipeline import STAGES, Pipeline, plan_part
 

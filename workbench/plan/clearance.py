@@ -3,9 +3,9 @@
 A transit may run straight from one layer's retract point to the next one's approach point when the
 segment (the scanner origin's path) stays at least the clearance away from the part
 (``plan/path.py``). ``PartClearance.free`` decides that for many segments at once, from a k-d tree
-of surface points no farther than ``slack_mm`` from any point of the surface (the mesh subdivided
-until every edge is at most ``clearance / 4``: a point of a triangle lies within ``edge / sqrt 2``
-of one of its vertices):
+of surface points no farther than ``slack_mm`` from any point of the surface (a barycentric grid on
+each face, its small triangles' edges at most ``clearance / 4``: a point of a triangle lies within
+``longest edge / sqrt 2`` of one of its vertices):
 
 - a sample nearer than the clearance to a point of the segment proves it blocked (exact);
 - a sub-segment of half-length ``r`` around a point whose nearest sample is at least
@@ -22,11 +22,12 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 from scipy.spatial import cKDTree
 
 #: Longest mesh edge of the samples, as a share of the clearance.
 SAMPLE_SHARE = 0.25
+#: Most surface samples (about 10 MB of k-d tree); beyond, the spacing grows.
+MAX_SAMPLES = 400_000
 #: Bisection depth at most (a 1 m segment reaches 0.5 mm in 11 halvings).
 MAX_DEPTH = 32
 _CACHE_SIZE = 4
@@ -72,14 +73,41 @@ class PartClearance:
         return ok
 
 
+def _surface_samples(vertices: np.ndarray, faces: np.ndarray, spacing_mm: float) -> tuple[np.ndarray, float]:
+    """(points (k, 3), slack mm): the vertices and a barycentric grid on every face longer than the
+    spacing (n steps per edge: its small triangles are the face scaled by 1/n); every surface point
+    lies within ``slack = longest small edge / sqrt 2`` of a point."""
+    tri = vertices[faces]  # (m, 3, 3)
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) if len(faces) else np.zeros(0)
+    steps = np.maximum(np.ceil(longest / spacing_mm), 1).astype(np.int64)
+    points = [vertices]
+    for n in np.unique(steps[steps > 1]):
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = (i + j <= n) & ~(((i == 0) | (i == n)) & (j == 0) | ((i == 0) & (j == n)))  # not the corners
+        bary = np.stack([n - i[keep] - j[keep], i[keep], j[keep]], axis=1) / n  # (g, 3)
+        points.append(np.einsum("gk,mkd->mgd", bary, tri[steps == n]).reshape(-1, 3))
+    slack = float((longest / steps).max()) / np.sqrt(2.0) if len(faces) else 0.0
+    return np.concatenate(points), slack
+
+
 def part_clearance(vertices: np.ndarray, faces: np.ndarray, clearance_mm: float) -> PartClearance:
-    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm)."""
-    edge = max(float(clearance_mm), 2.0) * SAMPLE_SHARE
-    v, f = trimesh.remesh.subdivide_to_size(
-        np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64), max_edge=edge, max_iter=40
-    )
-    longest = float(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).max()) if len(f) else 0.0
-    return PartClearance(tree=cKDTree(v), clearance_mm=float(clearance_mm), slack_mm=longest / np.sqrt(2.0))
+    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm).
+
+    Samples every ``clearance * SAMPLE_SHARE`` (at least 0.5 mm), coarser when that would exceed
+    ``MAX_SAMPLES`` (the test is then more conservative, never optimistic).
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    spacing = max(float(clearance_mm) * SAMPLE_SHARE, 0.5)
+    area = float(np.linalg.norm(np.cross(*(vertices[faces[:, 1:]] - vertices[faces[:, :1]]).transpose(1, 0, 2)),
+                                axis=1).sum() / 2.0) if len(faces) else 0.0  # fmt: skip
+    spacing = max(spacing, float(np.sqrt(2.0 * area / MAX_SAMPLES)))  # ~ area / (spacing^2 / 2) grid points
+    for _ in range(4):  # long thin faces need more than their area says
+        points, slack = _surface_samples(vertices, faces, spacing)
+        if len(points) <= MAX_SAMPLES + len(vertices):
+            break
+        spacing *= float(np.sqrt(len(points) / MAX_SAMPLES))
+    return PartClearance(tree=cKDTree(points), clearance_mm=float(clearance_mm), slack_mm=slack)
 
 
 _cache: OrderedDict[tuple, PartClearance] = OrderedDict()

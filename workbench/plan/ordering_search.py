@@ -84,7 +84,7 @@ def nearest_neighbour(
         below = problem.base_mm + up_l[current]
         for q in cand[current]:
             if alive[q]:
-                d = direct.get(row + q)
+                d = direct.get(row + q) if direct else None
                 d = dist(here, high_l[q]) + up_l[q] if d is None else d - below
                 if d < best:
                     best, best_q = d, q
