@@ -28,6 +28,7 @@ from workbench.plan.alternatives import (
     kmeans_segment,
 )
 from workbench.plan.alternatives import plan as make_plan
+from workbench.plan.clearance import clearance_of
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
 from workbench.plan.ordering import EXACT_LIMIT, variant_corners
@@ -61,7 +62,12 @@ STAGED_CASES = [key for key in ALL_CASES if STRATEGIES[key[1]].whole is None]
 
 def test_the_cases_cover_heuristic_ordering_and_transits(plans):
     assert len(plans["freeform-thin", "article"].layers.layers) > EXACT_LIMIT
-    assert all((plans["freeform-thin", m].path.kind == TRANSIT).any() for m in METHODS)
+    for m in METHODS:  # every method has moves between layers below the safe height: direct or via it
+        plan = plans["freeform-thin", m]
+        k, z = plan.path.kind, plan.path.positions[:, 2]
+        safe_z = float(plan.part.vertices[:, 2].max()) + plan.params.clearance_mm
+        direct = (k[:-1] == RETRACT) & (k[1:] == APPROACH) & ((z[:-1] < safe_z) | (z[1:] < safe_z))
+        assert (k == TRANSIT).any() or direct.any()
 
 
 # ------------------------------------------------------------------------------------- regions
@@ -287,9 +293,10 @@ def _sorted_rows(a):
     return a[np.lexsort(a.T[::-1])]
 
 
-def _transit(p, axis_p, q, axis_q, c, safe_z):
+def _transit(p, axis_p, q, axis_q, c, safe_z, obstacle):
+    """Via the safe height when an end is below it and the straight move is not free of the part."""
     r_p, r_q = p + c * axis_p, q + c * axis_q
-    if r_p[2] < safe_z or r_q[2] < safe_z:
+    if (r_p[2] < safe_z or r_q[2] < safe_z) and not obstacle.free(r_p, r_q)[0]:
         hp, hq = r_p.copy(), r_q.copy()
         hp[2], hq[2] = max(r_p[2], safe_z), max(r_q[2], safe_z)
         return 2 * c + (hp[2] - r_p[2]) + float(np.linalg.norm(hp - hq)) + (hq[2] - r_q[2])
@@ -335,8 +342,9 @@ def test_path_visits_every_viewpoint_once_in_serpentine_blocks(plans, key):
     assert path.scan_length_mm == pytest.approx(sum(((cnt - 1) * vp.step_mm).sum() for cnt in vp.line_count), rel=1e-9)
     link = scan[1:] & scan[:-1] & (path.layer[1:] == path.layer[:-1]) & (path.line[1:] != path.line[:-1])
     safe_z = float(plan.part.vertices[:, 2].max()) + c
+    obstacle = clearance_of(plan.part, c)
     between = sum(
-        _transit(corners_of[a][1], corners_of[a][2], corners_of[b][0], corners_of[b][2], c, safe_z) - 2 * c
+        _transit(corners_of[a][1], corners_of[a][2], corners_of[b][0], corners_of[b][2], c, safe_z, obstacle) - 2 * c
         for a, b in itertools.pairwise(path.order)
     )
     assert path.transit_length_mm == pytest.approx(2 * c * n + seg[link].sum() + between, rel=1e-9)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 
 import numpy as np
@@ -317,6 +318,7 @@ def test_transit_poses_follow_a_standoff_update(box_cell, robot):
     keeps the safe height; the rise above the upper plate's retract stays."""
     from workbench.params import ScanParams
     from workbench.part import part_from_arrays
+    from workbench.plan.path import build_path
     from workbench.plan.pipeline import plan_part
 
     def plate(x0, x1, z, n=6):
@@ -330,6 +332,9 @@ def test_transit_poses_follow_a_standoff_update(box_cell, robot):
     (va, fa), (vb, fb) = plate(-250.0, -50.0, 0.0), plate(50.0, 250.0, 300.0)
     part = part_from_arrays(np.vstack([va, vb]), np.vstack([fa, fb + len(va)]), name="steps")
     plan = plan_part(part, ScanParams(step_mm=2.0))
+    # the straight move between the plates is free: lay the path as without a part, via the safe height
+    safe_z = float(part.vertices[:, 2].max()) + plan.params.clearance_mm
+    plan = dataclasses.replace(plan, path=build_path(plan.viewpoints, plan.params.clearance_mm, safe_z))
     transit = np.flatnonzero(plan.path.kind == KINDS.index("transit"))
     assert len(transit) == 2
     low = next(k for k, L in enumerate(plan.layers.layers) if L.window_mm[1] < 100.0)
