@@ -20,6 +20,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -35,17 +36,47 @@ _CACHE_SIZE = 4
 
 @dataclass(frozen=True, eq=False)
 class PartClearance:
-    """The part as an obstacle: samples (k-d tree), every surface point within ``slack_mm`` of one."""
+    """The part as an obstacle: vertices (n, 3) mm, faces (m, 3), the clearance (mm). Its samples
+    (k-d tree, every surface point within ``slack_mm`` of one) are built on the first ``free``."""
 
-    tree: cKDTree
+    vertices: np.ndarray
+    faces: np.ndarray
     clearance_mm: float
-    slack_mm: float
+
+    @cached_property
+    def _samples(self) -> tuple[cKDTree, float]:
+        """(k-d tree of the surface samples, slack mm)."""
+        vertices = np.asarray(self.vertices, dtype=float)
+        faces = np.asarray(self.faces, dtype=np.int64).reshape(-1, 3)
+        spacing = max(float(self.clearance_mm) * SAMPLE_SHARE, 0.5)
+        if len(faces):
+            edges = vertices[faces[:, 1:]] - vertices[faces[:, :1]]
+            area = float(np.linalg.norm(np.cross(edges[:, 0], edges[:, 1]), axis=1).sum() / 2.0)
+            spacing = max(spacing, float(np.sqrt(2.0 * area / MAX_SAMPLES)))  # ~ area / (spacing^2 / 2) points
+        for _ in range(4):  # long thin faces need more than their area says
+            points, slack = _surface_samples(vertices, faces, spacing)
+            if len(points) <= MAX_SAMPLES + len(vertices):
+                break
+            spacing *= float(np.sqrt(len(points) / MAX_SAMPLES))
+        return cKDTree(points), slack
+
+    @property
+    def tree(self) -> cKDTree:
+        """The k-d tree of the surface samples."""
+        return self._samples[0]
+
+    @property
+    def slack_mm(self) -> float:
+        """Every surface point lies within this distance (mm) of a sample."""
+        return self._samples[1]
 
     def free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m,) bool: the segment a[i] -> b[i] (each (m, 3) mm) stays >= the clearance from the part."""
         a = np.asarray(a, dtype=float).reshape(-1, 3)
         b = np.asarray(b, dtype=float).reshape(-1, 3)
         ok = np.ones(len(a), dtype=bool)
+        if not len(a):
+            return ok  # (the samples are built on the first real question)
         step = b - a
         length = np.linalg.norm(step, axis=1)
         c, s = self.clearance_mm, self.slack_mm
@@ -94,20 +125,9 @@ def part_clearance(vertices: np.ndarray, faces: np.ndarray, clearance_mm: float)
     """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm).
 
     Samples every ``clearance * SAMPLE_SHARE`` (at least 0.5 mm), coarser when that would exceed
-    ``MAX_SAMPLES`` (the test is then more conservative, never optimistic).
+    ``MAX_SAMPLES`` (the test is then more conservative, never optimistic); built when first used.
     """
-    vertices = np.asarray(vertices, dtype=float)
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    spacing = max(float(clearance_mm) * SAMPLE_SHARE, 0.5)
-    area = float(np.linalg.norm(np.cross(*(vertices[faces[:, 1:]] - vertices[faces[:, :1]]).transpose(1, 0, 2)),
-                                axis=1).sum() / 2.0) if len(faces) else 0.0  # fmt: skip
-    spacing = max(spacing, float(np.sqrt(2.0 * area / MAX_SAMPLES)))  # ~ area / (spacing^2 / 2) grid points
-    for _ in range(4):  # long thin faces need more than their area says
-        points, slack = _surface_samples(vertices, faces, spacing)
-        if len(points) <= MAX_SAMPLES + len(vertices):
-            break
-        spacing *= float(np.sqrt(len(points) / MAX_SAMPLES))
-    return PartClearance(tree=cKDTree(points), clearance_mm=float(clearance_mm), slack_mm=slack)
+    return PartClearance(vertices=vertices, faces=faces, clearance_mm=float(clearance_mm))
 
 
 _cache: OrderedDict[tuple, PartClearance] = OrderedDict()
