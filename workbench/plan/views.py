@@ -58,7 +58,7 @@ from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_merge
-from workbench.plan.clearance import clearance_of
+from workbench.plan.clearance import PartClearance, clearance_of, part_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import HousingCheck, housing_check, leave_out_contacts, line_contacts
 from workbench.plan.layers import Layer, Layers
@@ -245,12 +245,14 @@ def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tupl
     return tuple(out_lines), used_views
 
 
-def _path_length(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float) -> float:
+def _path_length(
+    lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float, obstacle: PartClearance
+) -> float:
     """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
     if not lines:
         return math.inf
     vp = gate_viewpoints(sample_viewpoints(lines, params.step_mm, params.standoff_mm))
-    return build_path(vp, params.clearance_mm, safe_z_mm).path_length_mm
+    return build_path(vp, params.clearance_mm, safe_z_mm, obstacle).path_length_mm
 
 
 def complete(
@@ -276,6 +278,10 @@ def complete(
     normals = mesh.normals[samples.facet]
     w = samples.weight
     safe_z = float(mesh.vertices[:, 2].max()) + params.clearance_mm
+    obstacle = (  # the final path's (plan_views): direct transits where free
+        clearance_of(part, params.clearance_mm) if part is not None
+        else part_clearance(mesh.vertices, mesh.faces, params.clearance_mm)
+    )  # fmt: skip
     units = grouping = None
     if part is not None and part.brep is not None and mesh.face_id is not None:  # B-rep faces: plan/faceviews.py
         units = face_units(part, mesh, seg.label, params, small)
@@ -390,7 +396,7 @@ def complete(
                 cands_r[c] = replace(cands_r[c], sees=sees,
                                      length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
         out_lines, used_views = kept_lines(lls_r, [cands_r[c] for c in chosen])
-        path_mm = _path_length(out_lines, params, safe_z)
+        path_mm = _path_length(out_lines, params, safe_z, obstacle)
         measured = np.zeros(len(w), dtype=bool)
         for c in chosen:
             measured[cands_r[c].sees] = True
