@@ -31,7 +31,7 @@ from workbench.plan.alternatives import plan as make_plan
 from workbench.plan.clearance import clearance_of
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
-from workbench.plan.ordering import EXACT_LIMIT, variant_corners
+from workbench.plan.ordering import EXACT_LIMIT, SAME_AXIS_DEG, variant_corners
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import STAGES
 from workbench.plan.rectangles import fit_layer
@@ -293,8 +293,11 @@ def _sorted_rows(a):
     return a[np.lexsort(a.T[::-1])]
 
 
-def _transit(p, axis_p, q, axis_q, c, safe_z, obstacle):
-    """Via the safe height when an end is below it and the straight move is not free of the part."""
+def _transit(p, axis_p, q, axis_q, c, safe_z, obstacle, skip=True):
+    """Straight from p to q when the axes agree (SAME_AXIS_DEG, ``skip``) and that move is free of the
+    part; else via the safe height when an end is below it and the straight move is not free."""
+    if skip and np.dot(axis_p, axis_q) >= np.cos(np.radians(SAME_AXIS_DEG)) and obstacle.free(p, q)[0]:
+        return float(np.linalg.norm(p - q))
     r_p, r_q = p + c * axis_p, q + c * axis_q
     if (r_p[2] < safe_z or r_q[2] < safe_z) and not obstacle.free(r_p, r_q)[0]:
         hp, hq = r_p.copy(), r_q.copy()
@@ -317,25 +320,37 @@ def test_path_visits_every_viewpoint_once_in_serpentine_blocks(plans, key):
     blocks = np.split(np.arange(len(path.kind)), np.flatnonzero(np.diff(path.layer)) + 1)
     assert [int(path.layer[b[0]]) for b in blocks] == list(path.order)
     corners_of = {}
+    skipped = []  # per move between layers: straight from the last scan pose to the next first one
     for t, (b, k, v) in enumerate(zip(blocks, path.order, path.variants, strict=True)):
         kinds = path.kind[b]
         nt = int((kinds == TRANSIT).sum())
         assert nt in ((0,) if t == 0 else (0, 2)) and (kinds[:nt] == TRANSIT).all()
         rest, pos = kinds[nt:], path.positions[b][nt:]
-        assert rest[0] == APPROACH and rest[-1] == RETRACT and (rest[1:-1] == SCAN).all()
+        has_approach, has_retract = bool(rest[0] == APPROACH), bool(rest[-1] == RETRACT)
+        assert has_approach or (t > 0 and nt == 0)  # only a skipped move enters a layer at its scan
+        assert has_retract or t < n - 1
+        if t > 0:
+            assert skipped[-1] == (not has_approach)
+        skipped.append(not has_retract)
+        assert (rest[int(has_approach) : len(rest) - int(has_retract)] == SCAN).all()
         axis = plan.lines[k].frame.layer.axis
-        np.testing.assert_allclose(pos[0], pos[1] + c * axis, atol=1e-9)
-        np.testing.assert_allclose(pos[-1], pos[-2] + c * axis, atol=1e-9)
+        scan_pos = pos[int(has_approach) : len(pos) - int(has_retract)]
+        if has_approach:
+            np.testing.assert_allclose(pos[0], scan_pos[0] + c * axis, atol=1e-9)
+        if has_retract:
+            np.testing.assert_allclose(pos[-1], scan_pos[-1] + c * axis, atol=1e-9)
         first, count = vp.line_first[k], vp.line_count[k]
         p = vp.positions
         corners = [p[first[0]], p[first[0] + count[0] - 1], p[first[-1]], p[first[-1] + count[-1] - 1]]
         entry, exit_ = variant_corners(plan.lines[k].count)[v]
-        np.testing.assert_array_equal(pos[1], corners[entry])
-        np.testing.assert_array_equal(pos[-2], corners[exit_])
+        np.testing.assert_array_equal(scan_pos[0], corners[entry])
+        np.testing.assert_array_equal(scan_pos[-1], corners[exit_])
         corners_of[k] = (corners[entry], corners[exit_], axis)
         quats = path.quat_wxyz[b][nt:]
         assert (quats == quats[0]).all()
         np.testing.assert_allclose(matrix_from_quat_wxyz(quats[0]), plan.frames[k].R_part_scanner, atol=1e-9)
+    if key[1] == "article-unordered":
+        assert not any(skipped)  # each layer's block keeps its approach and retract
     # Lengths: the polyline's own; transit = approaches/retracts + line links + between layers.
     seg = np.linalg.norm(np.diff(path.positions, axis=0), axis=1)
     assert seg.sum() == pytest.approx(path.path_length_mm, rel=1e-12)
@@ -344,7 +359,7 @@ def test_path_visits_every_viewpoint_once_in_serpentine_blocks(plans, key):
     safe_z = float(plan.part.vertices[:, 2].max()) + c
     obstacle = clearance_of(plan.part, c)
     between = sum(
-        _transit(corners_of[a][1], corners_of[a][2], corners_of[b][0], corners_of[b][2], c, safe_z, obstacle) - 2 * c
+        _transit(*corners_of[a][1:], *corners_of[b][::2], c, safe_z, obstacle, key[1] != "article-unordered") - 2 * c
         for a, b in itertools.pairwise(path.order)
     )
     assert path.transit_length_mm == pytest.approx(2 * c * n + seg[link].sum() + between, rel=1e-9)

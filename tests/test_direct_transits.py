@@ -7,13 +7,20 @@ import itertools
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from workbench.plan.clearance import part_clearance
+from workbench.plan import clearance
+from workbench.plan.clearance import _marked_cells, part_clearance
 from workbench.plan.ordering import (
+    DIRECT,
+    LIFT,
+    SKIP,
     held_karp,
     heuristic_steps,
     order_layers,
     ordering_problem,
+    pair_transits,
     transit_costs,
 )
 from workbench.plan.path import transit_polyline
@@ -55,9 +62,18 @@ def test_a_free_move_goes_direct_and_a_blocked_one_via_the_safe_height(box):
     assert blocked[1][2] == blocked[2][2] == safe_z
     # Without a part every move below the safe height rises (today's rule).
     assert len(transit_polyline(p, side, q, side, C, safe_z, None)) == 4
-    for a, axis_a, b, axis_b, points in ((p, side, q, side, free), (p, side, q_far, -side, blocked)):
-        cost = transit_costs(a[None], axis_a, b[None], axis_b, C, safe_z, obstacle)[0, 0]
-        assert cost == pytest.approx(2 * C + _length(points), rel=1e-12)
+    cost = transit_costs(p[None], side, q_far[None], -side, C, safe_z, obstacle)[0, 0]
+    assert cost == pytest.approx(2 * C + _length(blocked), rel=1e-12)
+    # The same axis and a free move between the viewpoints: straight there, no retract and approach.
+    length, how = pair_transits(p, side, q, side, C, safe_z, obstacle)
+    assert how[0] == SKIP and length[0] == pytest.approx(np.linalg.norm(q - p), rel=1e-12)
+    assert transit_costs(p[None], side, q[None], side, C, safe_z, obstacle)[0, 0] == length[0]
+    # ... the straight move between the retract points when the axes differ.
+    tilted = np.array([-0.8, 0.0, 0.6])
+    length, how = pair_transits(p, side, q, tilted, C, safe_z, obstacle)
+    r_p, r_q = p + C * side, q + C * tilted
+    assert how[0] == DIRECT and length[0] == pytest.approx(2 * C + np.linalg.norm(r_q - r_p), rel=1e-12)
+    assert pair_transits(p, side, q, side, C, safe_z, None)[1][0] == LIFT
 
 
 def test_free_is_never_optimistic_and_decides_clear_cases(box):
@@ -73,6 +89,77 @@ def test_free_is_never_optimistic_and_decides_clear_cases(box):
     clear = dist >= C + obstacle.slack_mm + 2.0
     assert free[clear].all()  # ... and a clearly free one is found free
     assert free.any() and (~free).any()
+
+
+def _random_solid(kind, size, seed):
+    """A small watertight mesh: a box, a cylinder, an icosphere or a thin slab, turned at random."""
+    rng = np.random.default_rng(seed)
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=rng.uniform(0.2, 1.0, 3) * size)
+    elif kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=0.3 * size, height=size, sections=12)
+    elif kind == "sphere":
+        mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.5 * size)
+    else:  # a thin slab cut in long slivers (a fan of one corner)
+        mesh = trimesh.creation.box(extents=(size, 0.6 * size, 0.02 * size))
+    mesh.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+    return mesh
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    kind=st.sampled_from(["box", "cylinder", "sphere", "slab"]),
+    size=st.floats(20.0, 200.0),
+    clearance_mm=st.floats(2.0, 60.0),
+    proxy=st.booleans(),
+    seed=st.integers(0, 10_000),
+)
+def test_free_never_passes_closer_than_the_clearance(kind, size, clearance_mm, proxy, seed):
+    """Property: a segment called free keeps the clearance at every one of 301 points along it
+    (trimesh's own distance, inside the solid counted as 0), with the proxy and with the convex
+    bounds alone."""
+    mesh = _random_solid(kind, size, seed)
+    rng = np.random.default_rng(seed + 1)
+    reach = size + 2.0 * clearance_mm
+    a, b = rng.uniform(-reach, reach, (40, 3)), rng.uniform(-reach, reach, (40, 3))
+    b[:10] = a[:10] + rng.normal(0.0, 0.3 * size, (10, 3))  # short moves too
+    with pytest.MonkeyPatch.context() as mp:  # no piece budget: no proxy, the convex bounds alone
+        mp.setattr(clearance, "MAX_PIECES", clearance.MAX_PIECES if proxy else 0)
+        obstacle = part_clearance(mesh.vertices, mesh.faces, clearance_mm)
+        free = obstacle.free(a, b)
+        assert (obstacle.pitch_mm is not None) == proxy
+    for x, y in zip(a[free], b[free], strict=True):
+        assert _sampled_distance(mesh, x, y, n=301) >= clearance_mm - 1e-9
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), pitch=st.floats(0.5, 20.0), sliver=st.booleans())
+def test_the_marked_cells_hold_every_point_of_every_triangle(seed, pitch, sliver):
+    """Property: every point of a triangle (corners, edges, inside) lies in a marked cell, slivers too."""
+    rng = np.random.default_rng(seed)
+    tri = rng.uniform(-60.0, 60.0, (6, 3, 3))
+    if sliver:  # the third corner close to the first edge
+        tri[:, 2] = tri[:, 0] + rng.uniform(0.0, 1.0, (6, 1)) * (tri[:, 1] - tri[:, 0]) + rng.normal(0, 0.05, (6, 3))
+    origin = tri.reshape(-1, 3).min(axis=0)
+    cells = {tuple(c) for c in _marked_cells(tri, origin, pitch).tolist()}
+    w = rng.dirichlet(np.ones(3), 400)
+    w[:30] = np.eye(3)[rng.integers(0, 3, 30)]  # corners
+    w[30:60, 2] = 0.0  # an edge
+    w[30:60, :2] = rng.dirichlet(np.ones(2), 30)
+    points = np.einsum("pk,mkd->mpd", w, tri).reshape(-1, 3)
+    for cell in np.floor((points - origin) / pitch).astype(np.int64).tolist():
+        assert tuple(cell) in cells
+
+
+def test_big_meshes_go_without_the_proxy_and_stay_conservative(box, monkeypatch):
+    mesh, _, _ = box
+    monkeypatch.setattr(clearance, "MAX_PIECES", 0)
+    obstacle = part_clearance(mesh.vertices, mesh.faces, C)
+    side = np.array([-80.0, 0.0, 25.0])
+    # beside the block: the box bound decides; across it: blocked; no proxy is built either way
+    free = obstacle.free(np.array([side + [0, -60, 0], side]), np.array([side + [0, 60, 0], -side]))
+    assert free.tolist() == [True, False]
+    assert obstacle.pitch_mm is None and obstacle.slack_mm is None
 
 
 def test_transit_costs_are_the_polyline_lengths(box):
@@ -147,3 +234,22 @@ def test_heuristic_prices_direct_moves_in_every_step(box):
     # The tour that knows the free moves is shorter than the one that rises every time.
     plain = without.tour_cost(*heuristic_steps(without)[-1][1:])
     assert costs[-1] < plain
+
+
+def test_layers_of_one_axis_run_straight_from_scan_to_scan(box):
+    """Two one-line layers of one view beside the block: the move between them goes straight from
+    viewpoint to viewpoint (no retract and approach), and the ordering takes the shortest such move."""
+    from workbench.plan.ordering import variant_corners
+
+    _, obstacle, safe_z = box
+    side = np.array([-1.0, 0.0, 0.0])
+    corners = np.array([[[-80.0, y0, 10.0], [-80.0, y0 + 30, 10.0], [-80.0, y0, 30.0], [-80.0, y0 + 30, 30.0]]
+                        for y0 in (-45.0, 15.0)])  # fmt: skip
+    axes = np.array([side, side])
+    order, variants = order_layers(corners, axes, np.array([1, 1]), C, safe_z, obstacle)
+    costs = transit_costs(corners.reshape(-1, 3), np.repeat(axes, 4, axis=0), corners.reshape(-1, 3),
+                          np.repeat(axes, 4, axis=0), C, safe_z, obstacle)  # fmt: skip
+    assert costs[1, 4] == pytest.approx(np.linalg.norm(corners[1, 0] - corners[0, 1]))  # straight, no 2 c
+    (_, xa), (eb, _) = variant_corners(1)[variants[0]], variant_corners(1)[variants[1]]
+    got = costs[4 * order[0] + xa, 4 * order[1] + eb]
+    assert got == pytest.approx(min(costs[:4, 4:].min(), costs[4:, :4].min())) and got < 2 * C

@@ -16,7 +16,7 @@ from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.params import ScanParams
 from workbench.plan.clearance import clearance_of
 from workbench.plan.lines import sample_viewpoints, viewpoints_per_line
-from workbench.plan.ordering import EXACT_LIMIT, order_layers, transit_costs, variant_corners
+from workbench.plan.ordering import EXACT_LIMIT, SAME_AXIS_DEG, order_layers, transit_costs, variant_corners
 from workbench.plan.path import KINDS, build_path
 from workbench.plan.pipeline import STAGES, Pipeline, plan_part
 
@@ -56,12 +56,17 @@ def test_the_cases_cover_exact_and_heuristic_ordering(plans):
     rising = [build_path(p.viewpoints, p.params.clearance_mm, safe_z(p)) for p in plans.values()]
     assert any((path.kind == TRANSIT).any() for path in rising)
     assert any(_direct_moves_below(p.path, safe_z(p)) for p in plans.values())
+    # ... and layers of one axis joined scan pose to scan pose (no retract and approach between).
+    assert any(((p.path.kind[:-1] == SCAN) & (p.path.kind[1:] == SCAN) & (np.diff(p.path.layer) != 0)).any()
+               for p in plans.values())  # fmt: skip
 
 
 def _direct_moves_below(path, safe_z):
-    """(retract, approach) position pairs joined straight with one of them below the safe height."""
+    """Position pairs joined straight between layers with one of them below the safe height: (retract,
+    approach), and (last scan pose, first scan pose) where the two layers skip them."""
     k = path.kind
-    at = np.flatnonzero((k[:-1] == RETRACT) & (k[1:] == APPROACH))
+    skip = (k[:-1] == SCAN) & (k[1:] == SCAN) & (path.layer[:-1] != path.layer[1:])
+    at = np.flatnonzero(((k[:-1] == RETRACT) & (k[1:] == APPROACH)) | skip)
     a, b = path.positions[at], path.positions[at + 1]
     below = (a[:, 2] < safe_z) | (b[:, 2] < safe_z)
     return list(zip(a[below], b[below], strict=True))
@@ -194,8 +199,12 @@ def _corner_points(plan, k):
 
 
 def _transit_length(p, axis_p, q, axis_q, c, safe_z, obstacle=None):
-    """Independent but for the free test: retract c, rise to safe_z if either end is below it and the
-    straight move is not free of the part (``obstacle``), cross, descend, approach c."""
+    """Independent but for the free test: straight from p to q when the axes agree within
+    SAME_AXIS_DEG and that move is free of the part (``obstacle``); else retract c, rise to safe_z if
+    either end is below it and the straight move is not free, cross, descend, approach c."""
+    same = float(np.dot(axis_p, axis_q)) >= math.cos(math.radians(SAME_AXIS_DEG))
+    if obstacle is not None and same and obstacle.free(p, q)[0]:
+        return float(np.linalg.norm(p - q))
     r_p, r_q = p + c * axis_p, q + c * axis_q
     if (r_p[2] < safe_z or r_q[2] < safe_z) and (obstacle is None or not obstacle.free(r_p, r_q)[0]):
         hp, hq = r_p.copy(), r_q.copy()
@@ -223,23 +232,35 @@ def test_path_structure(plans, key):
     change = np.flatnonzero(np.diff(path.layer)) + 1
     blocks = np.split(np.arange(len(path.kind)), change)
     assert [int(path.layer[b[0]]) for b in blocks] == list(path.order)
+    # (A move between two layers of one axis may run straight from scan pose to scan pose: then the
+    # first has no retract and the next no approach.)
+    skipped = False
     for t, (b, k, v) in enumerate(zip(blocks, path.order, path.variants, strict=True)):
         kinds = path.kind[b]
         transit = kinds == TRANSIT
-        assert transit.sum() in ((0,) if t == 0 else (0, 2))
+        assert transit.sum() in ((0,) if t == 0 or skipped else (0, 2))
         assert (kinds[: transit.sum()] == TRANSIT).all()
         rest = kinds[transit.sum():]
-        assert rest[0] == APPROACH and rest[-1] == RETRACT and (rest[1:-1] == SCAN).all()
+        assert (rest[0] == APPROACH) != skipped
+        skipped = rest[-1] != RETRACT
+        inner = slice(int(rest[0] == APPROACH), len(rest) - int(skipped))
+        assert (rest[inner] == SCAN).all()
         ll, frame = plan.lines[k], plan.frames[k]
         axis = frame.layer.axis
         pos = path.positions[b][transit.sum():]
-        np.testing.assert_allclose(pos[0], pos[1] + c * axis, atol=1e-9)  # approach behind entry
-        np.testing.assert_allclose(pos[-1], pos[-2] + c * axis, atol=1e-9)  # retract behind exit
+        scan_pos = pos[inner]
+        if rest[0] == APPROACH:
+            np.testing.assert_allclose(pos[0], scan_pos[0] + c * axis, atol=1e-9)  # approach behind entry
+        if not skipped:
+            np.testing.assert_allclose(pos[-1], scan_pos[-1] + c * axis, atol=1e-9)  # retract behind exit
+        else:  # the next layer has the same axis
+            nxt = plan.frames[path.order[t + 1]].layer.axis
+            assert np.dot(axis, nxt) >= math.cos(math.radians(SAME_AXIS_DEG))
         # Entry and exit are the variant's corners.
         corners = _corner_points(plan, k)
         entry, exit_ = variant_corners(ll.count)[v]
-        np.testing.assert_array_equal(pos[1], corners[entry])
-        np.testing.assert_array_equal(pos[-2], corners[exit_])
+        np.testing.assert_array_equal(scan_pos[0], corners[entry])
+        np.testing.assert_array_equal(scan_pos[-1], corners[exit_])
         # Orientation constant over the layer's own poses, equal to the frame's, Z = -axis.
         quats = path.quat_wxyz[b][transit.sum():]
         assert (quats == quats[0]).all()
@@ -323,7 +344,7 @@ def test_path_lengths(plans, key):
         assert (path.positions[transit_rows, 2] >= safe_z - 1e-9).all()
     # Direct moves below the safe height keep the clearance from the part (trimesh's own distance).
     mesh = trimesh.Trimesh(plan.part.vertices, plan.part.faces, process=False)
-    for a, b in _direct_moves_below(path, safe_z)[:6]:
+    for a, b in _direct_moves_below(path, safe_z)[:8]:
         _, dist, _ = trimesh.proximity.closest_point(mesh, a + np.linspace(0, 1, 41)[:, None] * (b - a))
         assert dist.min() >= c - 1e-9
 

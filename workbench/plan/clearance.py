@@ -1,22 +1,29 @@
 """Is the straight move between two points free of the part? The test behind direct transits.
 
-A transit may run straight from one layer's retract point to the next one's approach point when the
-segment (the scanner origin's path) stays at least the clearance away from the part
-(``plan/path.py``). ``PartClearance.free`` decides that for many segments at once, from a k-d tree
-of surface points no farther than ``slack_mm`` from any point of the surface (a barycentric grid on
-each face, its small triangles' edges at most ``clearance / 4``: a point of a triangle lies within
-``longest edge / sqrt 2`` of one of its vertices):
+A transit may run straight between two layers where the segment (the scanner origin's path) stays
+at least the clearance c away from the part (``plan/path.py``). ``PartClearance.free`` decides that
+for many segments at once (vectorised) from lower bounds of the distance to the part:
 
-- a sample nearer than the clearance to a point of the segment proves it blocked (exact);
-- a sub-segment of half-length ``r`` around a point whose nearest sample is at least
-  ``clearance + slack + r`` away is free (the ball holds no surface within the clearance, so the
-  segment neither comes near the part nor passes through it);
-- otherwise the sub-segment is halved, down to ``slack`` (at least 0.5 mm): what stays undecided
-  is called blocked. The test is conservative by at most ``slack + 0.5`` mm, never optimistic.
+- the distance to the part's bounding box, and to the half-spaces of its 26-DOP (the box and the
+  planes across its edges and corners: a convex hull in 13 directions), exact and cheap;
+- on parts whose proxy is affordable, a coarse proxy of the surface, built on the first question
+  the bounds above leave open: the cells of a grid of pitch h (``CELL_SHARE`` x c, coarser on big
+  meshes, none beyond c / 4 or ``MAX_PIECES`` pieces) that the surface may touch (every cell met by
+  the bounding box of a piece of a triangle; a triangle is cut into parallelograms no longer than h
+  along its longest and its shortest edge), and a k-d tree of their centres. A point whose nearest
+  centre lies d away is at least ``d - h sqrt(3) / 2`` from the surface and at most
+  ``d + 2.5 sqrt(3) h``.
+
+A segment is split in halves: a piece of half-length r around its midpoint is free when a lower
+bound there is at least c + r; the segment is blocked when the upper bound at a midpoint is below c
+(exact) or a piece shorter than ``h`` (no proxy: c / 4) is still undecided (conservative). So the
+test never calls a segment free that passes closer than c to the part; with the proxy, one that
+keeps ``c + slack_mm`` is always found free.
 """
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -25,108 +32,186 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
-#: Longest mesh edge of the samples, as a share of the clearance.
-SAMPLE_SHARE = 0.25
-#: Most surface samples (about 10 MB of k-d tree); beyond, the spacing grows.
-MAX_SAMPLES = 400_000
-#: Bisection depth at most (a 1 m segment reaches 0.5 mm in 11 halvings).
+#: Grid pitch as a share of the clearance (finer: tighter test, more cells).
+CELL_SHARE = 0.125
+#: Coarsest pitch as a share of the clearance: beyond, no proxy (the convex bounds alone decide).
+MAX_CELL_SHARE = 0.25
+#: Finest pitch (mm).
+MIN_PITCH_MM = 0.5
+#: Most triangle pieces the proxy is built from (its cost); beyond, the pitch grows.
+MAX_PIECES = 120_000
+#: Bisection depth at most (a 1 m segment reaches a 0.5 mm piece in 11 halvings).
 MAX_DEPTH = 32
+_SQRT3 = float(np.sqrt(3.0))
+
+
+def _dop_projections(x: np.ndarray) -> np.ndarray:
+    """(k, 20) projections of points x (k, 3) on the 26-DOP's directions other than the axes (the
+    twelve across the box's edges, (+-1, +-1, 0) / sqrt 2 and so on, and the eight across its
+    corners, (+-1, +-1, +-1) / sqrt 3); elementwise, no matrix product (BLAS threads)."""
+    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
+    r2, r3 = 1.0 / np.sqrt(2.0), 1.0 / np.sqrt(3.0)
+    half = np.stack(
+        [(X + Y) * r2, (X - Y) * r2, (X + Z) * r2, (X - Z) * r2, (Y + Z) * r2, (Y - Z) * r2,
+         (X + Y + Z) * r3, (X + Y - Z) * r3, (X - Y + Z) * r3, (X - Y - Z) * r3], axis=1,
+    )  # fmt: skip
+    return np.concatenate([half, -half], axis=1)
+
+
 _CACHE_SIZE = 4
+
+
+@dataclass(frozen=True)
+class _Proxy:
+    """The marked cells: their centres' k-d tree and the pitch h (mm)."""
+
+    tree: cKDTree
+    pitch_mm: float
 
 
 @dataclass(frozen=True, eq=False)
 class PartClearance:
-    """The part as an obstacle: vertices (n, 3) mm, faces (m, 3), the clearance (mm). Its samples
-    (k-d tree, every surface point within ``slack_mm`` of one) are built on the first ``free``."""
+    """The part as an obstacle: vertices (n, 3) mm, faces (m, 3), the clearance (mm). Its bounds are
+    computed, its proxy (see the module) built, on the first ``free`` that needs them."""
 
     vertices: np.ndarray
     faces: np.ndarray
     clearance_mm: float
 
     @cached_property
-    def _samples(self) -> tuple[cKDTree, float]:
-        """(k-d tree of the surface samples, slack mm)."""
-        vertices = np.asarray(self.vertices, dtype=float)
+    def _convex(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(box lo (3,), box hi (3,), DOP offsets (20,) along ``_dop_projections``) mm."""
+        v = np.asarray(self.vertices, dtype=float).reshape(-1, 3)
+        if not len(v):
+            return np.zeros(3), np.zeros(3), np.zeros(20)
+        return v.min(axis=0), v.max(axis=0), _dop_projections(v).max(axis=0)
+
+    @cached_property
+    def _proxy(self) -> _Proxy | None:
+        """The marked cells' tree, or None when no pitch up to ``MAX_CELL_SHARE`` c fits ``MAX_PIECES``."""
         faces = np.asarray(self.faces, dtype=np.int64).reshape(-1, 3)
-        spacing = max(float(self.clearance_mm) * SAMPLE_SHARE, 0.5)
-        if len(faces):
-            edges = vertices[faces[:, 1:]] - vertices[faces[:, :1]]
-            area = float(np.linalg.norm(np.cross(edges[:, 0], edges[:, 1]), axis=1).sum() / 2.0)
-            spacing = max(spacing, float(np.sqrt(2.0 * area / MAX_SAMPLES)))  # ~ area / (spacing^2 / 2) points
-        for _ in range(4):  # long thin faces need more than their area says
-            points, slack = _surface_samples(vertices, faces, spacing)
-            if len(points) <= MAX_SAMPLES + len(vertices):
+        if not len(faces) or 2 * len(faces) > MAX_PIECES:  # (about two pieces a facet at least)
+            return None
+        vertices = np.asarray(self.vertices, dtype=float).reshape(-1, 3)
+        tri = vertices[faces]
+        c = float(self.clearance_mm)
+        pitch = max(c * CELL_SHARE, MIN_PITCH_MM)
+        edges = np.sort(np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2), axis=1)
+        while True:
+            n_long, n_short = np.ceil(edges[:, 2] / pitch), np.ceil(edges[:, 0] / pitch)
+            pieces = float((np.maximum(n_long, 1) * np.maximum(n_short, 1)).sum())
+            if pieces <= MAX_PIECES:
                 break
-            spacing *= float(np.sqrt(len(points) / MAX_SAMPLES))
-        return cKDTree(points), slack
+            if pitch >= c * MAX_CELL_SHARE:
+                return None
+            pitch = min(pitch * 1.25, c * MAX_CELL_SHARE)
+        lo = vertices.min(axis=0)
+        centres = lo + (_marked_cells(tri, lo, pitch) + 0.5) * pitch
+        return _Proxy(tree=cKDTree(centres), pitch_mm=pitch)
 
     @property
-    def tree(self) -> cKDTree:
-        """The k-d tree of the surface samples."""
-        return self._samples[0]
+    def pitch_mm(self) -> float | None:
+        """The proxy's grid pitch h (mm), None without a proxy."""
+        return None if self._proxy is None else self._proxy.pitch_mm
 
     @property
-    def slack_mm(self) -> float:
-        """Every surface point lies within this distance (mm) of a sample."""
-        return self._samples[1]
+    def slack_mm(self) -> float | None:
+        """With the proxy: a segment that keeps at least clearance + this (mm) is found free."""
+        h = self.pitch_mm
+        return None if h is None else (3.0 * _SQRT3 + 0.5) * h
 
     def free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m,) bool: the segment a[i] -> b[i] (each (m, 3) mm) stays >= the clearance from the part."""
         a = np.asarray(a, dtype=float).reshape(-1, 3)
         b = np.asarray(b, dtype=float).reshape(-1, 3)
+        c = float(self.clearance_mm)
+        if c <= 0.0:  # no clearance to keep: every move goes via the safe height
+            return np.zeros(len(a), dtype=bool)
         ok = np.ones(len(a), dtype=bool)
         if not len(a):
-            return ok  # (the samples are built on the first real question)
+            return ok
+        lo, hi, dop = self._convex
         step = b - a
         length = np.linalg.norm(step, axis=1)
-        c, s = self.clearance_mm, self.slack_mm
-        finest = max(s, 0.5)
         pair = np.arange(len(a))
-        lo, hi = np.zeros(len(a)), np.ones(len(a))
+        t0, t1 = np.zeros(len(a)), np.ones(len(a))
+        proxy, asked = None, False
         for _ in range(MAX_DEPTH):
             keep = ok[pair]
-            pair, lo, hi = pair[keep], lo[keep], hi[keep]
+            pair, t0, t1 = pair[keep], t0[keep], t1[keep]
             if not len(pair):
                 break
-            t = 0.5 * (lo + hi)
-            half = 0.5 * (hi - lo) * length[pair]
-            bound = c + s + float(half.max())
-            d, _ = self.tree.query(a[pair] + t[:, None] * step[pair], distance_upper_bound=bound + 1.0)
-            blocked = d < c
-            unsure = ~blocked & (d < c + s + half)
-            too_fine = unsure & (half <= finest)
-            ok[pair[blocked | too_fine]] = False
-            split = unsure & ~too_fine
+            t = 0.5 * (t0 + t1)
+            half = 0.5 * (t1 - t0) * length[pair]
+            x = a[pair] + t[:, None] * step[pair]
+            bound = np.linalg.norm(np.maximum(np.maximum(lo - x, x - hi), 0.0), axis=1)  # to the box
+            bound = np.maximum(bound, (_dop_projections(x) - dop).max(axis=1))  # to the DOP's planes
+            clear = bound >= c + half
+            blocked = np.zeros(len(pair), dtype=bool)
+            if not asked and not clear.all():
+                proxy, asked = self._proxy, True
+            if proxy is not None and not clear.all():
+                h = proxy.pitch_mm
+                below, above = h * _SQRT3 / 2.0 + 1e-6, 2.5 * _SQRT3 * h  # (1e-6: rounding)
+                ask = np.flatnonzero(~clear)
+                d, _ = proxy.tree.query(x[ask], distance_upper_bound=c + below + float(half[ask].max()) + 1e-6)
+                clear[ask] = d - below >= c + half[ask]
+                blocked[ask] = d + above < c
+            finest = 0.25 * c if proxy is None else 0.5 * proxy.pitch_mm
+            blocked |= ~clear & (half <= finest)
+            ok[pair[blocked]] = False
+            split = ~clear & ~blocked
             pair = np.concatenate([pair[split], pair[split]])
-            lo, hi = np.concatenate([lo[split], t[split]]), np.concatenate([t[split], hi[split]])
+            t0, t1 = np.concatenate([t0[split], t[split]]), np.concatenate([t[split], t1[split]])
         else:
             ok[pair] = False  # undecided after MAX_DEPTH halvings: blocked
         return ok
 
 
-def _surface_samples(vertices: np.ndarray, faces: np.ndarray, spacing_mm: float) -> tuple[np.ndarray, float]:
-    """(points (k, 3), slack mm): the vertices and a barycentric grid on every face longer than the
-    spacing (n steps per edge: its small triangles are the face scaled by 1/n); every surface point
-    lies within ``slack = longest small edge / sqrt 2`` of a point."""
-    tri = vertices[faces]  # (m, 3, 3)
-    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) if len(faces) else np.zeros(0)
-    steps = np.maximum(np.ceil(longest / spacing_mm), 1).astype(np.int64)
-    points = [vertices]
-    for n in np.unique(steps[steps > 1]):
-        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-        keep = (i + j <= n) & ~(((i == 0) | (i == n)) & (j == 0) | ((i == 0) & (j == n)))  # not the corners
-        bary = np.stack([n - i[keep] - j[keep], i[keep], j[keep]], axis=1) / n  # (g, 3)
-        points.append(np.einsum("gk,mkd->mgd", bary, tri[steps == n]).reshape(-1, 3))
-    slack = float((longest / steps).max()) / np.sqrt(2.0) if len(faces) else 0.0
-    return np.concatenate(points), slack
+def _marked_cells(tri: np.ndarray, origin: np.ndarray, pitch_mm: float) -> np.ndarray:
+    """(k, 3) int64 grid cells (pitch ``pitch_mm``, corner ``origin``) met by the bounding box of a
+    piece of a triangle of ``tri`` (m, 3, 3) mm. A triangle with corner A between its longest edge
+    AB and shortest edge AC is cut into the parallelograms A + (i + [0, 1]) u + (j + [0, 1]) w with
+    u = (B - A) / n1, w = (C - A) / n2 and i / n1 + j / n2 < 1 (n1, n2: those edges' lengths in
+    pitches, rounded up), which cover it; each spans at most 3 cells a side. The boxes are summed
+    into the grid as corner differences (``np.bincount``) and prefix sums."""
+    e = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2)  # edge k: corner k -> k + 1
+    longest, shortest = e.argmax(axis=1), e.argmin(axis=1)
+    shortest = np.where(shortest == longest, (longest + 1) % 3, shortest)
+    at_a = np.where((shortest + 1) % 3 == longest, longest, (longest + 1) % 3)  # shared corner
+    at_b = np.where(at_a == longest, (longest + 1) % 3, longest)
+    rows = np.arange(len(tri))
+    A, B, C = tri[rows, at_a], tri[rows, at_b], tri[rows, 3 - at_a - at_b]
+    n1 = np.maximum(np.ceil(np.linalg.norm(B - A, axis=1) / pitch_mm), 1).astype(np.int64)
+    n2 = np.maximum(np.ceil(np.linalg.norm(C - A, axis=1) / pitch_mm), 1).astype(np.int64)
+    u, w = (B - A) / n1[:, None], (C - A) / n2[:, None]
+    lo_off = np.minimum(u, 0.0) + np.minimum(w, 0.0)  # the parallelogram's box about its base corner
+    hi_off = np.maximum(u, 0.0) + np.maximum(w, 0.0)
+    # rows (triangle, i), then pieces (triangle, i, j) with j < n2 (n1 - i) / n1
+    row_tri = np.repeat(rows, n1)
+    i = np.arange(len(row_tri)) - np.repeat(np.cumsum(n1) - n1, n1)
+    count = -((-n2[row_tri] * (n1[row_tri] - i)) // n1[row_tri])
+    piece_row = np.repeat(np.arange(len(count)), count)
+    j = np.arange(len(piece_row)) - np.repeat(np.cumsum(count) - count, count)
+    t = row_tri[piece_row]
+    base = A[t] + i[piece_row, None] * u[t] + j[:, None] * w[t]
+    first = np.floor((base + lo_off[t] - origin) / pitch_mm).astype(np.int64)
+    last = np.floor((base + hi_off[t] - origin) / pitch_mm).astype(np.int64)
+    offset = first.min(axis=0)
+    first, last = first - offset, last - offset + 1  # boxes [first, last) in cells
+    shape = last.max(axis=0) + 1
+    total = np.zeros(int(np.prod(shape)))
+    for corner in itertools.product((0, 1), repeat=3):
+        at = np.where(np.array(corner, dtype=bool), last, first)
+        sign = -1.0 if sum(corner) % 2 else 1.0
+        total += sign * np.bincount(np.ravel_multi_index(at.T, shape), minlength=len(total))
+    grid = total.reshape(shape).cumsum(axis=0).cumsum(axis=1).cumsum(axis=2)
+    return np.argwhere(grid > 0.5) + offset
 
 
 def part_clearance(vertices: np.ndarray, faces: np.ndarray, clearance_mm: float) -> PartClearance:
-    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm).
-
-    Samples every ``clearance * SAMPLE_SHARE`` (at least 0.5 mm), coarser when that would exceed
-    ``MAX_SAMPLES`` (the test is then more conservative, never optimistic); built when first used.
-    """
+    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm); its
+    bounds and proxy are built when first used."""
     return PartClearance(vertices=vertices, faces=faces, clearance_mm=float(clearance_mm))
 
 

@@ -7,8 +7,9 @@ transit from an exit p to an entry q (``transit_costs``, the length of ``path.tr
 
 with c the clearance, ``high`` the retract point r (corner + c * axis) raised to the safe height and
 ``up`` that rise (0 when already above), or ``2 c + |r_p - r_q|`` when the straight move between the
-retract points is free of the part (``plan/clearance.py``; no part given: never). The open tour has
-free ends. ``transit_costs`` tests every pair it is given; the ``OrderingProblem`` of the heuristic
+retract points is free of the part (``plan/clearance.py``; no part given: never), or ``|p - q|``
+when the two layers share their axis (``SAME_AXIS_DEG``) and the straight move between the
+viewpoints is free (no retract and approach: ``pair_transits``). The open tour has free ends. ``transit_costs`` tests every pair it is given; the ``OrderingProblem`` of the heuristic
 tests the pairs of each corner with its ``CORNER_CANDIDATES`` nearest corners (both ways) and
 prices the others via the safe height (an upper bound: ``path.build_path`` tests the transits of
 the tour it lays, so its lengths are at most the heuristic's). Solvers:
@@ -47,6 +48,9 @@ from workbench.plan.ordering_search import (
 )
 
 EXACT_LIMIT = 8
+#: Most entries of the transit matrix an instance with straight transits forms (4n + 1 <= 2049
+#: corners, 34 MB); beyond, those are looked up by key.
+MATRIX_LIMIT = 2049**2
 #: Rounds of local search + Viterbi while they gain.
 ROUNDS = 2
 #: Small instances run the heuristic from several start layers: at most MAX_STARTS, START_WORK // n.
@@ -73,6 +77,61 @@ def variant_corners(n_lines: int) -> np.ndarray:
     return np.array(table, dtype=np.int64)
 
 
+#: Consecutive layers whose axes differ by at most this (deg) run straight from one's last viewpoint
+#: to the next one's first, without retract and approach, where that segment is free of the part.
+SAME_AXIS_DEG = 1.0
+#: How a transit runs (``pair_transits``): straight between the viewpoints, straight between the
+#: retract points, via the safe height.
+SKIP, DIRECT, LIFT = 0, 1, 2
+
+
+def pair_transits(
+    a: np.ndarray,
+    axis_a: np.ndarray,
+    b: np.ndarray,
+    axis_b: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
+    obstacle: PartClearance | None = None,
+    skip: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(length (m,) mm, how (m,) in SKIP/DIRECT/LIFT) of the transits from exit viewpoints a (m, 3)
+    to entry viewpoints b (m, 3) mm, axes axis_a, axis_b (m, 3) or (3,), retract and approach included.
+
+    SKIP: |a - b| (same axis, the segment a -> b free of the part); DIRECT: 2 c + |r_a - r_b| between
+    the retract points r = viewpoint + c * axis (both above the safe height, or the segment free);
+    LIFT: 2 c + the rises to the safe height + the crossing there. ``obstacle``: the part's
+    ``clearance.PartClearance`` (None: no segment is tested, so no SKIP and DIRECT only above);
+    ``skip``: False keeps every retract and approach (no SKIP).
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 3)
+    b = np.asarray(b, dtype=float).reshape(-1, 3)
+    axis_a = np.broadcast_to(np.asarray(axis_a, dtype=float), a.shape)
+    axis_b = np.broadcast_to(np.asarray(axis_b, dtype=float), b.shape)
+    c = float(clearance_mm)
+    r_a, r_b = a + c * axis_a, b + c * axis_b
+    high_a, high_b = r_a.copy(), r_b.copy()
+    high_a[:, 2] = np.maximum(r_a[:, 2], safe_z_mm)
+    high_b[:, 2] = np.maximum(r_b[:, 2], safe_z_mm)
+    length = 2.0 * c + (high_a[:, 2] - r_a[:, 2]) + (high_b[:, 2] - r_b[:, 2])
+    length += np.linalg.norm(high_a - high_b, axis=1)
+    how = np.full(len(a), LIFT, dtype=np.int64)
+    how[(r_a[:, 2] >= safe_z_mm) & (r_b[:, 2] >= safe_z_mm)] = DIRECT  # (the lifted length is the direct one)
+    if obstacle is None or not len(a):
+        return length, how
+    ask = np.flatnonzero(how == LIFT)
+    if len(ask):
+        ask = ask[obstacle.free(r_a[ask], r_b[ask])]
+        how[ask] = DIRECT
+        length[ask] = 2.0 * c + np.linalg.norm(r_a[ask] - r_b[ask], axis=1)
+    same = np.flatnonzero((axis_a * axis_b).sum(axis=1) >= np.cos(np.radians(SAME_AXIS_DEG)))
+    if skip and len(same):
+        same = same[obstacle.free(a[same], b[same])]
+        how[same] = SKIP
+        length[same] = np.linalg.norm(a[same] - b[same], axis=1)
+    return length, how
+
+
 def transit_costs(
     a: np.ndarray,
     axis_a: np.ndarray,
@@ -82,26 +141,15 @@ def transit_costs(
     safe_z_mm: float,
     obstacle: PartClearance | None = None,
 ) -> np.ndarray:
-    """Transit lengths (n, k) between points a (n, 3) and b (k, 3), as ``path.transit_polyline`` runs.
-
-    ``obstacle``: the part; a pair whose straight move between retract points is free goes direct.
-    """
-    r_a = a + clearance_mm * axis_a
-    r_b = b + clearance_mm * axis_b
-    lift = (r_a[:, None, 2] < safe_z_mm) | (r_b[None, :, 2] < safe_z_mm)
-    if obstacle is not None and lift.any():
-        i, j = np.nonzero(lift)
-        lift[i, j] = ~obstacle.free(r_a[i], r_b[j])
-    direct = np.linalg.norm(r_a[:, None, :] - r_b[None, :, :], axis=2)
-    up_a = np.maximum(safe_z_mm - r_a[:, 2], 0.0)
-    up_b = np.maximum(safe_z_mm - r_b[:, 2], 0.0)
-    high_a = r_a.copy()
-    high_a[:, 2] = np.maximum(r_a[:, 2], safe_z_mm)
-    high_b = r_b.copy()
-    high_b[:, 2] = np.maximum(r_b[:, 2], safe_z_mm)
-    across = np.linalg.norm(high_a[:, None, :] - high_b[None, :, :], axis=2)
-    lifted = up_a[:, None] + across + up_b[None, :]
-    return 2.0 * clearance_mm + np.where(lift, lifted, direct)
+    """Transit lengths (n, k) from every point a (n, 3) to every b (k, 3), as ``path.build_path`` lays
+    them (``pair_transits``); axes (n, 3) / (k, 3) or (3,)."""
+    a = np.asarray(a, dtype=float).reshape(-1, 3)
+    b = np.asarray(b, dtype=float).reshape(-1, 3)
+    axis_a = np.broadcast_to(np.asarray(axis_a, dtype=float), a.shape)
+    axis_b = np.broadcast_to(np.asarray(axis_b, dtype=float), b.shape)
+    i, j = np.divmod(np.arange(len(a) * len(b)), len(b))
+    length, _ = pair_transits(a[i], axis_a[i], b[j], axis_b[j], clearance_mm, safe_z_mm, obstacle)
+    return length.reshape(len(a), len(b))
 
 
 @dataclass(frozen=True)
@@ -111,8 +159,9 @@ class OrderingProblem:
     high: (4n, 3) mm retract points raised to the safe height; up: (4n,) mm rise to it;
     entry, exit_: (n, 4) corner point ids (4 * layer + corner) of each variant; reverse: (n, 4) the
     variant with entry and exit swapped; base_mm: 2 x clearance. Point ids index high and up.
-    direct_keys: (S,) sorted ``p * (4n + 1) + q`` of the (exit p, entry q) pairs that go direct;
-    direct_mm: (S,) their transit (2 c + retract distance). Empty without a part.
+    direct_keys: (S,) sorted ``p * (4n + 1) + q`` of the (exit p, entry q) pairs that go straight
+    (``pair_transits``: SKIP, or DIRECT where the way via the safe height rises); direct_mm: (S,)
+    their transit. Empty without a part.
     """
 
     high: np.ndarray
@@ -145,8 +194,25 @@ class OrderingProblem:
         at = np.minimum(np.searchsorted(self.direct_keys, key), len(self.direct_keys) - 1)
         return self.direct_keys[at] == key, at
 
+    @cached_property
+    def transit_matrix(self) -> np.ndarray | None:
+        """(4n + 1, 4n + 1) transit (mm) between point ids, the last a dummy (0 to and from it), when
+        some transits go straight and it holds at most ``MATRIX_LIMIT`` entries (else None)."""
+        stride = 4 * self.n + 1
+        if not len(self.direct_keys) or stride**2 > MATRIX_LIMIT:
+            return None
+        high = np.vstack([self.high, np.zeros((1, 3))])
+        up = np.append(self.up + self.base_mm / 2.0, -np.inf)
+        m = up[:, None] + up[None, :] + np.linalg.norm(high[:, None, :] - high[None, :, :], axis=2)
+        np.maximum(m, 0.0, out=m)
+        m[self.direct_keys // stride, self.direct_keys % stride] = self.direct_mm
+        m.setflags(write=False)
+        return m
+
     def cost(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Transit (mm) from exit points p to entry points q, elementwise (broadcast)."""
+        if self.transit_matrix is not None:
+            return self.transit_matrix[p, q]
         lifted = self.base_mm + self.up[p] + self.up[q] + np.linalg.norm(self.high[p] - self.high[q], axis=-1)
         if not len(self.direct_keys):
             return lifted
@@ -164,11 +230,13 @@ class OrderingProblem:
 
 
 def _direct_pairs(
-    retract: np.ndarray, up: np.ndarray, high: np.ndarray, obstacle: PartClearance, base_mm: float
+    corners: np.ndarray, axes: np.ndarray, high: np.ndarray, clearance_mm: float, safe_z_mm: float,
+    obstacle: PartClearance,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(keys, mm) of the free pairs among each corner and its nearest corners, both ways (see
-    ``OrderingProblem``); only pairs that would rise are tested (the others are straight anyway)."""
-    m = len(retract)
+    """(keys, mm) of the pairs among each corner and its nearest corners (both ways, other layers)
+    whose transit is shorter than via the safe height (``pair_transits``: straight; see
+    ``OrderingProblem``). corners, axes: (4n, 3) viewpoints and their layers' axes."""
+    m = len(corners)
     k = min(CORNER_CANDIDATES + 1, m)
     _, hit = cKDTree(high).query(high, k=k)
     hit = np.asarray(hit).reshape(m, -1)
@@ -176,12 +244,13 @@ def _direct_pairs(
     q = hit.ravel()
     p, q = np.concatenate([p, q]), np.concatenate([q, p])
     keys = np.unique(p * (m + 1) + q)
+    keys = keys[keys // (m + 1) // 4 != keys % (m + 1) // 4]
     p, q = keys // (m + 1), keys % (m + 1)
-    test = (p // 4 != q // 4) & ((up[p] > 0) | (up[q] > 0))
-    p, q, keys = p[test], q[test], keys[test]
-    free = obstacle.free(retract[p], retract[q])
-    p, q, keys = p[free], q[free], keys[free]
-    return keys, base_mm + np.linalg.norm(retract[p] - retract[q], axis=1)
+    length, how = pair_transits(corners[p], axes[p], corners[q], axes[q], clearance_mm, safe_z_mm, obstacle)
+    shorter = how == SKIP
+    shorter |= (how == DIRECT) & ((high[p, 2] > corners[p, 2] + clearance_mm * axes[p, 2])
+                                  | (high[q, 2] > corners[q, 2] + clearance_mm * axes[q, 2]))  # fmt: skip
+    return keys[shorter], length[shorter]
 
 
 def ordering_problem(
@@ -210,7 +279,8 @@ def ordering_problem(
     reverse = np.argmax(match, axis=2)
     keys, direct = np.zeros(0, dtype=np.int64), np.zeros(0)
     if obstacle is not None and n > 1:
-        keys, direct = _direct_pairs(retract, up, high, obstacle, 2.0 * clearance_mm)
+        point_axes = np.repeat(np.asarray(axes, dtype=float).reshape(-1, 3), 4, axis=0)
+        keys, direct = _direct_pairs(corners.reshape(-1, 3), point_axes, high, clearance_mm, safe_z_mm, obstacle)
     for a in (high, up, entry, exit_, reverse, keys, direct):
         a.setflags(write=False)
     return OrderingProblem(

@@ -46,6 +46,15 @@ _JOIN_EXITS, _JOIN_ENTRIES, _CARRY = 0, 1, 2
 _FRONT, _BACK = -1, -2
 
 
+def transit_matrix32(problem: OrderingProblem) -> np.ndarray | None:
+    """``problem.transit_matrix`` in float32 (as ``_Tour.cost`` ranks moves), cached; None without it."""
+    cached = problem.__dict__.get("_transit_matrix32")
+    if cached is None and problem.transit_matrix is not None:
+        cached = problem.transit_matrix.astype(np.float32)
+        problem.__dict__["_transit_matrix32"] = cached  # (a frozen dataclass: as functools.cached_property does)
+    return cached
+
+
 def corner_candidates(problem: OrderingProblem, k: int = CORNER_CANDIDATES) -> np.ndarray:
     """(4n, k) nearest other corner points of every corner point (by ``high`` distance, k-d tree)."""
     k = min(k + 1, len(problem.high))
@@ -170,6 +179,8 @@ class _Tour:
         self.direct = problem.direct_lookup
         self.direct32 = problem.direct_mm.astype(np.float32)
         self.stride = 4 * n + 1
+        # with straight transits, every transit at once where it fits: one gather per batch
+        self.matrix32 = transit_matrix32(problem) if self.has_direct else None
         self.order = np.array(order, dtype=np.int64)
         self.var = np.array(variants, dtype=np.int64)
         self.pos = np.empty(n, dtype=np.int64)
@@ -186,6 +197,8 @@ class _Tour:
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
+        if self.matrix32 is not None:
+            return self.matrix32[a, b]
         # per coordinate with np.take, in place: the same float32 operations as the (..., 3) form
         # (d . d summed x, y, z in order), about three times faster
         x, y, z = (np.take(c, a) - np.take(c, b) for c in self.xyz32)

@@ -4,7 +4,10 @@ Each layer is scanned as a serpentine of its lines with the scanner orientation 
 entered at any of four corners (first or last line, either end), which fixes its exit. The transit
 between the exit of one layer and the entry of the next (the scanner origin's path) runs:
 
-- retract back along the layer's axis by the clearance c;
+- when the next layer has the same axis (``ordering.SAME_AXIS_DEG``) and the straight segment
+  between the two viewpoints keeps the clearance c from the part: straight there, no retract and
+  approach;
+- else retract back along the layer's axis by the clearance c;
 - then, when the straight segment from that retract point to the next layer's approach point (its
   entry + c * its axis) stays at least c away from the part (``plan/clearance.py``, conservative),
   or both lie above the safe height (the part's top + c): straight there;
@@ -29,7 +32,10 @@ from workbench.plan.clearance import PartClearance
 from workbench.plan.lines import Viewpoints
 from workbench.plan.ordering import (  # EXACT_LIMIT, transit_costs, variant_corners: also from their old home
     EXACT_LIMIT,  # noqa: F401
+    LIFT,
+    SKIP,
     order_layers,
+    pair_transits,
     transit_costs,  # noqa: F401
     variant_corners,  # noqa: F401
 )
@@ -46,18 +52,18 @@ def transit_polyline(
     safe_z_mm: float,
     obstacle: PartClearance | None = None,
 ) -> list[np.ndarray]:
-    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded).
+    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded),
+    every layer keeping its retract and approach (``build_path`` also goes straight from p to q
+    where ``ordering.pair_transits`` says SKIP).
 
-    ``obstacle``: the part (a free straight move between retract and approach goes direct). Its
-    length is ``ordering.transit_costs``.
+    ``obstacle``: the part (a free straight move between the retract points goes direct). Its length
+    is ``ordering.pair_transits(..., skip=False)``.
     """
+    _, how = pair_transits(p, axis_p, q, axis_q, clearance_mm, safe_z_mm, obstacle, skip=False)
     r_p = p + clearance_mm * axis_p
     r_q = q + clearance_mm * axis_q
     points = [r_p]
-    lift = bool(r_p[2] < safe_z_mm or r_q[2] < safe_z_mm)
-    if lift and obstacle is not None:
-        lift = not bool(obstacle.free(r_p[None], r_q[None])[0])
-    if lift:
+    if how[0] == LIFT:
         points.append(np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)]))
         points.append(np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
     points.append(r_q)
@@ -135,12 +141,11 @@ def build_path(
         blocks.append(pts)
         rotations.append(np.full(len(pts), layer if pose_of is None else pose_of, dtype=np.int64))
 
-    previous: tuple[np.ndarray, np.ndarray, int] | None = None
+    # Each layer's run (lines in serpentine order), then how the tour's transits go, all at once.
+    runs = []
     for k, v in zip(order, variants, strict=True):
-        ll = lines[k]
-        axis = ll.frame.layer.axis
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
-        run_order = np.arange(ll.count)[::-1] if v & 2 else np.arange(ll.count)
+        run_order = np.arange(lines[k].count)[::-1] if v & 2 else np.arange(lines[k].count)
         backwards = bool(v & 1)
         scan_blocks, scan_lines, scan_trigger = [], [], []
         for t, li in enumerate(run_order):
@@ -151,19 +156,25 @@ def build_path(
             scan_blocks.append(pts)
             scan_lines.append(np.full(len(pts), t, dtype=np.int64))
             scan_trigger.append(on)
-        scan = np.concatenate(scan_blocks)
-        entry, exit_ = scan[0], scan[-1]
-        if previous is not None:
-            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm, obstacle)
-            # The first waypoint is the previous layer's retract, the last this layer's approach;
-            # the rise keeps the previous orientation, the descent takes the new one.
-            if len(waypoints) > 2:
-                emit(KINDS.index("transit"), k, -1, waypoints[1], pose_of=previous[2])
-                emit(KINDS.index("transit"), k, -1, waypoints[2])
-        emit(KINDS.index("approach"), k, -1, entry + clearance_mm * axis)
-        emit(KINDS.index("scan"), k, np.concatenate(scan_lines), scan, trigger=np.concatenate(scan_trigger))
-        emit(KINDS.index("retract"), k, -1, exit_ + clearance_mm * axis)
-        previous = (exit_, axis, k)
+        runs.append((np.concatenate(scan_blocks), np.concatenate(scan_lines), np.concatenate(scan_trigger)))
+    exits = np.array([run[0][-1] for run in runs[:-1]]).reshape(-1, 3)
+    entries = np.array([run[0][0] for run in runs[1:]]).reshape(-1, 3)
+    _, how = pair_transits(
+        exits, axes[list(order[:-1])], entries, axes[list(order[1:])], clearance_mm, safe_z_mm, obstacle
+    )
+
+    for t, (k, (scan, scan_line, scan_trigger)) in enumerate(zip(order, runs, strict=True)):
+        axis = lines[k].frame.layer.axis
+        if t > 0 and how[t - 1] == LIFT:  # rise (the previous orientation), cross, descend (this one)
+            r_p, r_q = runs[t - 1][0][-1] + clearance_mm * axes[order[t - 1]], scan[0] + clearance_mm * axis
+            rise = np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)])
+            emit(KINDS.index("transit"), k, -1, rise, pose_of=order[t - 1])
+            emit(KINDS.index("transit"), k, -1, np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
+        if t == 0 or how[t - 1] != SKIP:
+            emit(KINDS.index("approach"), k, -1, scan[0] + clearance_mm * axis)
+        emit(KINDS.index("scan"), k, scan_line, scan, trigger=scan_trigger)
+        if t == len(order) - 1 or how[t] != SKIP:
+            emit(KINDS.index("retract"), k, -1, scan[-1] + clearance_mm * axis)
 
     kind = np.concatenate(kinds)
     positions = np.concatenate(blocks)
