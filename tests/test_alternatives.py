@@ -62,12 +62,13 @@ STAGED_CASES = [key for key in ALL_CASES if STRATEGIES[key[1]].whole is None]
 
 def test_the_cases_cover_heuristic_ordering_and_transits(plans):
     assert len(plans["freeform-thin", "article"].layers.layers) > EXACT_LIMIT
-    for m in METHODS:  # every method has moves between layers below the safe height: direct or via it
+    for m in METHODS:  # every method moves between layers below the safe height: straight or via it
         plan = plans["freeform-thin", m]
         k, z = plan.path.kind, plan.path.positions[:, 2]
         safe_z = float(plan.part.vertices[:, 2].max()) + plan.params.clearance_mm
         direct = (k[:-1] == RETRACT) & (k[1:] == APPROACH) & ((z[:-1] < safe_z) | (z[1:] < safe_z))
-        assert (k == TRANSIT).any() or direct.any()
+        skip = (k[:-1] == SCAN) & (k[1:] == SCAN) & (np.diff(plan.path.layer) != 0)  # one axis: scan to scan
+        assert (k == TRANSIT).any() or direct.any() or skip.any()
 
 
 # ------------------------------------------------------------------------------------- regions

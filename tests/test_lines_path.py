@@ -243,7 +243,7 @@ def test_path_structure(plans, key):
         rest = kinds[transit.sum():]
         assert (rest[0] == APPROACH) != skipped
         skipped = rest[-1] != RETRACT
-        inner = slice(int(rest[0] == APPROACH), len(rest) - int(skipped))
+        inner = slice(int(rest[0] == APPROACH), len(rest) - int(not skipped))
         assert (rest[inner] == SCAN).all()
         ll, frame = plan.lines[k], plan.frames[k]
         axis = frame.layer.axis
