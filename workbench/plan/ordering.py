@@ -79,7 +79,7 @@ def variant_corners(n_lines: int) -> np.ndarray:
 
 #: Consecutive layers whose axes differ by at most this (deg) run straight from one's last viewpoint
 #: to the next one's first, without retract and approach, where that segment is free of the part.
-SAME_AXIS_DEG = 1.0
+SAME_AXIS_DEG = 10.0
 #: How a transit runs (``pair_transits``): straight between the viewpoints, straight between the
 #: retract points, via the safe height.
 SKIP, DIRECT, LIFT = 0, 1, 2

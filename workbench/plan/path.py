@@ -4,9 +4,9 @@ Each layer is scanned as a serpentine of its lines with the scanner orientation 
 entered at any of four corners (first or last line, either end), which fixes its exit. The transit
 between the exit of one layer and the entry of the next (the scanner origin's path) runs:
 
-- when the next layer has the same axis (``ordering.SAME_AXIS_DEG``) and the straight segment
-  between the two viewpoints keeps the clearance c from the part: straight there, no retract and
-  approach;
+- when the next layer has the same axis (within ``ordering.SAME_AXIS_DEG``) and the straight
+  segment between the two viewpoints keeps the clearance c from the part: straight there (the
+  orientation turning to the next layer's on the way), no retract and approach;
 - else retract back along the layer's axis by the clearance c;
 - then, when the straight segment from that retract point to the next layer's approach point (its
   entry + c * its axis) stays at least c away from the part (``plan/clearance.py``, conservative),
