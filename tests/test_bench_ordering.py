@@ -25,7 +25,18 @@ def test_plan_instance_costs_the_plans_own_transit_between_layers():
     link = (k[1:] == SCAN) & (k[:-1] == SCAN) & (layer[1:] == layer[:-1]) & (line[1:] != line[:-1])
     between = path.transit_length_mm - 2 * result.params.clearance_mm * len(result.lines) - seg[link].sum()
     between += 2 * result.params.clearance_mm * (len(result.lines) - 1)
-    assert problem.tour_cost(np.array(path.order), np.array(path.variants)) == pytest.approx(between, rel=1e-9)
+    # The instance prices the straight moves among each corner's nearest; the path tests each of its
+    # own transits, so it may go straight where the instance rises: at most the instance's cost.
+    tour = problem.tour_cost(np.array(path.order), np.array(path.variants))
+    assert between <= tour * (1 + 1e-9)
+    x = problem.exit_[np.array(path.order[:-1]), np.array(path.variants[:-1])]
+    e = problem.entry[np.array(path.order[1:]), np.array(path.variants[1:])]
+    priced = problem.cost(x, e)
+    high = problem.high
+    lifted = problem.base_mm + problem.up[x] + problem.up[e] + np.linalg.norm(high[x] - high[e], axis=1)
+    found, _ = problem.direct_index(x, e)
+    assert (priced[~found] == pytest.approx(lifted[~found])) and (priced[found] < lifted[found]).all()
+    assert found.any()  # some straight moves are priced
 
 
 def test_reference_rows_against_ortools():
