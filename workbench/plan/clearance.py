@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 #: Grid pitch as a share of the clearance (finer: tighter test, more cells).
-CELL_SHARE = 0.125
+CELL_SHARE = 1.0 / 6.0
 #: Coarsest pitch as a share of the clearance: beyond, no proxy (the convex bounds alone decide).
 MAX_CELL_SHARE = 0.25
 #: Finest pitch (mm).
