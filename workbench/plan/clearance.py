@@ -43,6 +43,7 @@ MAX_PIECES = 120_000
 #: Bisection depth at most (a 1 m segment reaches a 0.5 mm piece in 11 halvings).
 MAX_DEPTH = 32
 _SQRT3 = float(np.sqrt(3.0))
+_CACHE_SIZE = 4
 
 
 def _dop_projections(x: np.ndarray) -> np.ndarray:
@@ -56,9 +57,6 @@ def _dop_projections(x: np.ndarray) -> np.ndarray:
          (X + Y + Z) * r3, (X + Y - Z) * r3, (X - Y + Z) * r3, (X - Y - Z) * r3], axis=1,
     )  # fmt: skip
     return np.concatenate([half, -half], axis=1)
-
-
-_CACHE_SIZE = 4
 
 
 @dataclass(frozen=True)
