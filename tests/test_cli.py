@@ -47,7 +47,8 @@ def test_plan_benchmark_file(tmp_path: Path, name: str, capsys: pytest.CaptureFi
     assert set(kinds) <= {"approach", "scan", "retract", "transit", "run-in", "run-out"}
     assert kinds.count("run-in") == kinds.count("run-out") == totals["lines"]  # one each per line (robot)
     assert kinds.count("scan") == totals["viewpoints"]
-    assert kinds.count("approach") == kinds.count("retract") == totals["layers"]
+    # every layer has its approach and retract, but for moves straight from one layer to the next of one axis
+    assert 1 <= kinds.count("approach") == kinds.count("retract") <= totals["layers"]
     assert [int(r["seq"]) for r in rows] == list(range(len(rows)))
     assert kinds[0] == "approach" and kinds[-1] == "retract"
     q = np.array([[float(r[c]) for c in ("qw", "qx", "qy", "qz")] for r in rows])
