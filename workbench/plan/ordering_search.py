@@ -91,12 +91,19 @@ def nearest_neighbour(
         best, best_q = math.inf, -1
         row = current * stride
         below = problem.base_mm + up_l[current]
-        for q in cand[current]:
-            if alive[q]:
-                d = direct.get(row + q) if direct else None
-                d = dist(here, high_l[q]) + up_l[q] if d is None else d - below
-                if d < best:
-                    best, best_q = d, q
+        if direct:
+            for q in cand[current]:
+                if alive[q]:
+                    d = direct.get(row + q)
+                    d = dist(here, high_l[q]) + up_l[q] if d is None else d - below
+                    if d < best:
+                        best, best_q = d, q
+        else:  # (no straight transits: the loop as fast as it goes)
+            for q in cand[current]:
+                if alive[q]:
+                    d = dist(here, high_l[q]) + up_l[q]
+                    if d < best:
+                        best, best_q = d, q
         if best_q < 0:  # every nearby corner is used: ask a tree over the corners left
             if tree is None or used_in_tree * 2 > len(ids):
                 ids = np.flatnonzero(alive_np)
