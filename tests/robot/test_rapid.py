@@ -78,7 +78,9 @@ def test_benchmark_modules_pass_both_checkers(name, bench_programs, bench_robot_
     assert v == pytest.approx(plan.params.step_mm * plan.params.rate_hz)
     assert re.search(r"^\s+MoveJ pA\d+, vTransit, z10, ", text, flags=re.M)  # MoveJ to approach
     # fine points at the reduced speed; each line waits for the scanner first
-    assert len(re.findall(r"^\s+MoveL pI\d+, vApproach, fine, ", text, flags=re.M)) == n_lines
+    # (a line entered straight from the previous layer's last line, no retract and approach between,
+    # is reached by a joint move: MoveJ)
+    assert len(re.findall(r"^\s+Move[LJ] pI\d+, vApproach, fine, ", text, flags=re.M)) == n_lines
     assert len(re.findall(r"\bfine\b", main_and_lines(text))) == n_lines + 2  # line starts and home only
     assert len(re.findall(r"^\s+WaitDI diScanReady, 1 \\MaxTime:=5 \\TimeFlag:=bNotReady;$", text, flags=re.M)) == n_lines
     # home first and last; no Stop; the data module holds the only global data
