@@ -8,14 +8,16 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from workbench.frames import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from workbench.params import ScanParams
+from workbench.plan.clearance import clearance_of
 from workbench.plan.lines import sample_viewpoints, viewpoints_per_line
-from workbench.plan.ordering import EXACT_LIMIT, order_layers, transit_costs, variant_corners
-from workbench.plan.path import KINDS
+from workbench.plan.ordering import EXACT_LIMIT, SAME_AXIS_DEG, order_layers, transit_costs, variant_corners
+from workbench.plan.path import KINDS, build_path
 from workbench.plan.pipeline import STAGES, Pipeline, plan_part
 
 APPROACH, SCAN, RETRACT, TRANSIT = (KINDS.index(k) for k in ("approach", "scan", "retract", "transit"))
@@ -47,7 +49,27 @@ def test_the_cases_cover_exact_and_heuristic_ordering(plans):
     assert any(2 <= c <= EXACT_LIMIT for c in counts.values())
     assert any(c > EXACT_LIMIT for c in counts.values())
     assert any(max(ll.count for ll in p.lines) >= 5 for p in plans.values())
-    assert any((p.path.kind == TRANSIT).any() for p in plans.values())
+    # Both kinds of transit between layers below the safe height: via it (as without a part) and direct.
+    def safe_z(p):
+        return float(p.part.vertices[:, 2].max()) + p.params.clearance_mm
+
+    rising = [build_path(p.viewpoints, p.params.clearance_mm, safe_z(p)) for p in plans.values()]
+    assert any((path.kind == TRANSIT).any() for path in rising)
+    assert any(_direct_moves_below(p.path, safe_z(p)) for p in plans.values())
+    # ... and layers of one axis joined scan pose to scan pose (no retract and approach between).
+    assert any(((p.path.kind[:-1] == SCAN) & (p.path.kind[1:] == SCAN) & (np.diff(p.path.layer) != 0)).any()
+               for p in plans.values())  # fmt: skip
+
+
+def _direct_moves_below(path, safe_z):
+    """Position pairs joined straight between layers with one of them below the safe height: (retract,
+    approach), and (last scan pose, first scan pose) where the two layers skip them."""
+    k = path.kind
+    skip = (k[:-1] == SCAN) & (k[1:] == SCAN) & (path.layer[:-1] != path.layer[1:])
+    at = np.flatnonzero(((k[:-1] == RETRACT) & (k[1:] == APPROACH)) | skip)
+    a, b = path.positions[at], path.positions[at + 1]
+    below = (a[:, 2] < safe_z) | (b[:, 2] < safe_z)
+    return list(zip(a[below], b[below], strict=True))
 
 
 # ------------------------------------------------------------------------------------------ lines
@@ -176,10 +198,15 @@ def _corner_points(plan, k):
     return np.array([p[first[0]], p[first[0] + count[0] - 1], p[first[-1]], p[first[-1] + count[-1] - 1]])
 
 
-def _transit_length(p, axis_p, q, axis_q, c, safe_z):
-    """Independent: retract c, rise to safe_z if either end is below it, cross, descend, approach c."""
+def _transit_length(p, axis_p, q, axis_q, c, safe_z, obstacle=None):
+    """Independent but for the free test: straight from p to q when the axes agree within
+    SAME_AXIS_DEG and that move is free of the part (``obstacle``); else retract c, rise to safe_z if
+    either end is below it and the straight move is not free, cross, descend, approach c."""
+    same = float(np.dot(axis_p, axis_q)) >= math.cos(math.radians(SAME_AXIS_DEG))
+    if obstacle is not None and same and obstacle.free(p, q)[0]:
+        return float(np.linalg.norm(p - q))
     r_p, r_q = p + c * axis_p, q + c * axis_q
-    if r_p[2] < safe_z or r_q[2] < safe_z:
+    if (r_p[2] < safe_z or r_q[2] < safe_z) and (obstacle is None or not obstacle.free(r_p, r_q)[0]):
         hp, hq = r_p.copy(), r_q.copy()
         hp[2], hq[2] = max(r_p[2], safe_z), max(r_q[2], safe_z)
         middle = (hp[2] - r_p[2]) + np.linalg.norm(hp - hq) + (hq[2] - r_q[2])
@@ -205,23 +232,35 @@ def test_path_structure(plans, key):
     change = np.flatnonzero(np.diff(path.layer)) + 1
     blocks = np.split(np.arange(len(path.kind)), change)
     assert [int(path.layer[b[0]]) for b in blocks] == list(path.order)
+    # (A move between two layers of one axis may run straight from scan pose to scan pose: then the
+    # first has no retract and the next no approach.)
+    skipped = False
     for t, (b, k, v) in enumerate(zip(blocks, path.order, path.variants, strict=True)):
         kinds = path.kind[b]
         transit = kinds == TRANSIT
-        assert transit.sum() in ((0,) if t == 0 else (0, 2))
+        assert transit.sum() in ((0,) if t == 0 or skipped else (0, 2))
         assert (kinds[: transit.sum()] == TRANSIT).all()
         rest = kinds[transit.sum():]
-        assert rest[0] == APPROACH and rest[-1] == RETRACT and (rest[1:-1] == SCAN).all()
+        assert (rest[0] == APPROACH) != skipped
+        skipped = rest[-1] != RETRACT
+        inner = slice(int(rest[0] == APPROACH), len(rest) - int(not skipped))
+        assert (rest[inner] == SCAN).all()
         ll, frame = plan.lines[k], plan.frames[k]
         axis = frame.layer.axis
         pos = path.positions[b][transit.sum():]
-        np.testing.assert_allclose(pos[0], pos[1] + c * axis, atol=1e-9)  # approach behind entry
-        np.testing.assert_allclose(pos[-1], pos[-2] + c * axis, atol=1e-9)  # retract behind exit
+        scan_pos = pos[inner]
+        if rest[0] == APPROACH:
+            np.testing.assert_allclose(pos[0], scan_pos[0] + c * axis, atol=1e-9)  # approach behind entry
+        if not skipped:
+            np.testing.assert_allclose(pos[-1], scan_pos[-1] + c * axis, atol=1e-9)  # retract behind exit
+        else:  # the next layer has the same axis
+            nxt = plan.frames[path.order[t + 1]].layer.axis
+            assert np.dot(axis, nxt) >= math.cos(math.radians(SAME_AXIS_DEG))
         # Entry and exit are the variant's corners.
         corners = _corner_points(plan, k)
         entry, exit_ = variant_corners(ll.count)[v]
-        np.testing.assert_array_equal(pos[1], corners[entry])
-        np.testing.assert_array_equal(pos[-2], corners[exit_])
+        np.testing.assert_array_equal(scan_pos[0], corners[entry])
+        np.testing.assert_array_equal(scan_pos[-1], corners[exit_])
         # Orientation constant over the layer's own poses, equal to the frame's, Z = -axis.
         quats = path.quat_wxyz[b][transit.sum():]
         assert (quats == quats[0]).all()
@@ -272,6 +311,7 @@ def test_path_lengths(plans, key):
         ll.count for ll in plan.lines) * step + 1e-6
     # Transit: approach and retract of every layer, line-to-line steps, and the moves between layers.
     table = {k: variant_corners(ll.count) for k, ll in enumerate(plan.lines)}
+    obstacle = clearance_of(plan.part, c)
 
     # Line-to-line links, read off the path: consecutive scan rows of one layer on different lines.
     scan = path.kind == SCAN
@@ -285,7 +325,8 @@ def test_path_lengths(plans, key):
         for (a, va), (b, vb) in itertools.pairwise(zip(order, variants, strict=True)):
             p = _corner_points(plan, a)[table[a][va][1]]
             q = _corner_points(plan, b)[table[b][vb][0]]
-            between += _transit_length(p, plan.lines[a].frame.layer.axis, q, plan.lines[b].frame.layer.axis, c, safe_z)
+            axis_a, axis_b = plan.lines[a].frame.layer.axis, plan.lines[b].frame.layer.axis
+            between += _transit_length(p, axis_a, q, axis_b, c, safe_z, obstacle)
             between -= 2 * c  # counted in the layers' own approach and retract
         return within + between
 
@@ -301,6 +342,11 @@ def test_path_lengths(plans, key):
     transit_rows = np.flatnonzero(path.kind == TRANSIT)
     if len(transit_rows):
         assert (path.positions[transit_rows, 2] >= safe_z - 1e-9).all()
+    # Direct moves below the safe height keep the clearance from the part (trimesh's own distance).
+    mesh = trimesh.Trimesh(plan.part.vertices, plan.part.faces, process=False)
+    for a, b in _direct_moves_below(path, safe_z)[:8]:
+        _, dist, _ = trimesh.proximity.closest_point(mesh, a + np.linspace(0, 1, 41)[:, None] * (b - a))
+        assert dist.min() >= c - 1e-9
 
 
 @pytest.mark.parametrize("n_lines", range(1, 8))

@@ -2,11 +2,20 @@
 
 Each layer is scanned as a serpentine of its lines with the scanner orientation fixed. It can be
 entered at any of four corners (first or last line, either end), which fixes its exit. The transit
-between the exit of one layer and the entry of the next runs: retract back along the layer's axis
-by the clearance, rise straight up to a safe height (the part's top + clearance) unless already
-above it, cross, descend, approach along the next axis. Above the safe height no part geometry can
-be in the way, which is what makes the straight crossing safe for the scanner origin; the whole
-robot is checked later by the collision stage.
+between the exit of one layer and the entry of the next (the scanner origin's path) runs:
+
+- when the next layer has the same axis (within ``ordering.SAME_AXIS_DEG``) and the straight
+  segment between the two viewpoints keeps the clearance c from the part: straight there (the
+  orientation turning to the next layer's on the way), no retract and approach;
+- else retract back along the layer's axis by the clearance c;
+- then, when the straight segment from that retract point to the next layer's approach point (its
+  entry + c * its axis) stays at least c away from the part (``plan/clearance.py``, conservative),
+  or both lie above the safe height (the part's top + c): straight there;
+- else rise straight up to the safe height (unless already above), cross, descend;
+- approach along the next axis.
+
+Without a part (``obstacle=None``) every transit goes via the safe height. The whole robot is
+checked later by the collision stage, which detours through a safe height where a move collides.
 
 The order and the corners minimise the summed transit length (``plan/ordering.py``: exact for a
 few layers, a near-linear heuristic beyond).
@@ -19,10 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.frames import quat_wxyz_from_matrix
+from workbench.plan.clearance import PartClearance
 from workbench.plan.lines import Viewpoints
 from workbench.plan.ordering import (  # EXACT_LIMIT, transit_costs, variant_corners: also from their old home
     EXACT_LIMIT,  # noqa: F401
+    LIFT,
+    SKIP,
     order_layers,
+    pair_transits,
     transit_costs,  # noqa: F401
     variant_corners,  # noqa: F401
 )
@@ -31,16 +44,26 @@ KINDS = ("approach", "scan", "retract", "transit")
 
 
 def transit_polyline(
-    p: np.ndarray, axis_p: np.ndarray, q: np.ndarray, axis_q: np.ndarray, clearance_mm: float, safe_z_mm: float
+    p: np.ndarray,
+    axis_p: np.ndarray,
+    q: np.ndarray,
+    axis_q: np.ndarray,
+    clearance_mm: float,
+    safe_z_mm: float,
+    obstacle: PartClearance | None = None,
 ) -> list[np.ndarray]:
-    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded).
+    """Waypoints from viewpoint p to viewpoint q: retract, [rise], [descend], approach (p, q excluded),
+    every layer keeping its retract and approach (``build_path`` also goes straight from p to q
+    where ``ordering.pair_transits`` says SKIP).
 
-    Its length is ``ordering.transit_costs``.
+    ``obstacle``: the part (a free straight move between the retract points goes direct). Its length
+    is ``ordering.pair_transits(..., skip=False)``.
     """
+    _, how = pair_transits(p, axis_p, q, axis_q, clearance_mm, safe_z_mm, obstacle, skip=False)
     r_p = p + clearance_mm * axis_p
     r_q = q + clearance_mm * axis_q
     points = [r_p]
-    if r_p[2] < safe_z_mm or r_q[2] < safe_z_mm:
+    if how[0] == LIFT:
         points.append(np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)]))
         points.append(np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
     points.append(r_q)
@@ -82,8 +105,13 @@ class ScanPath:
         return self.scan_length_mm + self.transit_length_mm
 
 
-def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) -> ScanPath:
-    """Stage: order the layers, lay out every pose of the program and measure its lengths."""
+def build_path(
+    viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float, obstacle: PartClearance | None = None
+) -> ScanPath:
+    """Stage: order the layers, lay out every pose of the program and measure its lengths.
+
+    ``obstacle``: the part (``clearance.clearance_of(part, clearance_mm)``): direct transits where free.
+    """
     lines = viewpoints.lines
     n = len(lines)
     corners = np.zeros((n, 4, 3))
@@ -92,7 +120,9 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
         corners[k] = [pos[first[0]], pos[first[0] + count[0] - 1], pos[first[-1]], pos[first[-1] + count[-1] - 1]]
     axes = np.array([ll.frame.layer.axis for ll in lines]).reshape(-1, 3)
-    order, variants = order_layers(corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm)
+    order, variants = order_layers(
+        corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm, obstacle
+    )
 
     kinds, layer_ids, line_ids, blocks, rotations, triggers = [], [], [], [], [], []
 
@@ -111,12 +141,11 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
         blocks.append(pts)
         rotations.append(np.full(len(pts), layer if pose_of is None else pose_of, dtype=np.int64))
 
-    previous: tuple[np.ndarray, np.ndarray, int] | None = None
+    # Each layer's run (lines in serpentine order), then how the tour's transits go, all at once.
+    runs = []
     for k, v in zip(order, variants, strict=True):
-        ll = lines[k]
-        axis = ll.frame.layer.axis
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
-        run_order = np.arange(ll.count)[::-1] if v & 2 else np.arange(ll.count)
+        run_order = np.arange(lines[k].count)[::-1] if v & 2 else np.arange(lines[k].count)
         backwards = bool(v & 1)
         scan_blocks, scan_lines, scan_trigger = [], [], []
         for t, li in enumerate(run_order):
@@ -127,19 +156,25 @@ def build_path(viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float) ->
             scan_blocks.append(pts)
             scan_lines.append(np.full(len(pts), t, dtype=np.int64))
             scan_trigger.append(on)
-        scan = np.concatenate(scan_blocks)
-        entry, exit_ = scan[0], scan[-1]
-        if previous is not None:
-            waypoints = transit_polyline(previous[0], previous[1], entry, axis, clearance_mm, safe_z_mm)
-            # The first waypoint is the previous layer's retract, the last this layer's approach;
-            # the rise keeps the previous orientation, the descent takes the new one.
-            if len(waypoints) > 2:
-                emit(KINDS.index("transit"), k, -1, waypoints[1], pose_of=previous[2])
-                emit(KINDS.index("transit"), k, -1, waypoints[2])
-        emit(KINDS.index("approach"), k, -1, entry + clearance_mm * axis)
-        emit(KINDS.index("scan"), k, np.concatenate(scan_lines), scan, trigger=np.concatenate(scan_trigger))
-        emit(KINDS.index("retract"), k, -1, exit_ + clearance_mm * axis)
-        previous = (exit_, axis, k)
+        runs.append((np.concatenate(scan_blocks), np.concatenate(scan_lines), np.concatenate(scan_trigger)))
+    exits = np.array([run[0][-1] for run in runs[:-1]]).reshape(-1, 3)
+    entries = np.array([run[0][0] for run in runs[1:]]).reshape(-1, 3)
+    _, how = pair_transits(
+        exits, axes[list(order[:-1])], entries, axes[list(order[1:])], clearance_mm, safe_z_mm, obstacle
+    )
+
+    for t, (k, (scan, scan_line, scan_trigger)) in enumerate(zip(order, runs, strict=True)):
+        axis = lines[k].frame.layer.axis
+        if t > 0 and how[t - 1] == LIFT:  # rise (the previous orientation), cross, descend (this one)
+            r_p, r_q = runs[t - 1][0][-1] + clearance_mm * axes[order[t - 1]], scan[0] + clearance_mm * axis
+            rise = np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)])
+            emit(KINDS.index("transit"), k, -1, rise, pose_of=order[t - 1])
+            emit(KINDS.index("transit"), k, -1, np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
+        if t == 0 or how[t - 1] != SKIP:
+            emit(KINDS.index("approach"), k, -1, scan[0] + clearance_mm * axis)
+        emit(KINDS.index("scan"), k, scan_line, scan, trigger=scan_trigger)
+        if t == len(order) - 1 or how[t] != SKIP:
+            emit(KINDS.index("retract"), k, -1, scan[-1] + clearance_mm * axis)
 
     kind = np.concatenate(kinds)
     positions = np.concatenate(blocks)
