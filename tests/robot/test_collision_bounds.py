@@ -1,7 +1,10 @@
 """The cheap tests in front of fcl's exact ones give the exact answers: oriented-box overlap, the
-part's convex hull before its mesh, motion checks stopping at the first hit, the tool in the table."""
+part's convex hull before its mesh, the distance certificates along paths, motion checks stopping
+at the first hit, the tool in the table."""
 
 from __future__ import annotations
+
+import math
 
 import fcl
 import numpy as np
@@ -76,6 +79,67 @@ def test_bounded_checks_match_plain_fcl(world, robot, cell):
     fast = world.check_poses(Q).in_collision
     assert 0 < fast.sum() < len(Q)
     np.testing.assert_array_equal(fast, _plain_check(world, Q))
+
+
+def _plain_pairs(world: CollisionWorld, Q: np.ndarray) -> list[tuple]:
+    """Per pose, every checked pair (labels, in pair order) plain fcl finds nearer than the clearance."""
+    P = world._object_poses(Q)
+    c_m = world.clearance_mm / MM_PER_M
+    out = []
+    for k in range(len(Q)):
+        found = []
+        for a, b in world._pairs:
+            for o in (a, b):
+                world._objs[o].obj.setRotation(np.ascontiguousarray(P[k, o, :3, :3]))
+                world._objs[o].obj.setTranslation(np.ascontiguousarray(P[k, o, :3, 3] / MM_PER_M))
+            if fcl.distance(world._objs[a].obj, world._objs[b].obj, world._dreq, fcl.DistanceResult()) < c_m:
+                found.append((world._objs[a].label, world._objs[b].label))
+        out.append(tuple(dict.fromkeys(found)))
+    return out
+
+
+def test_certificates_along_paths_give_plain_fcls_answers(robot, cell, world):
+    """Smooth joint paths in and out of collisions (self, table, part), checked in pieces so the
+    references carry over between calls: the verdicts and pairs of plain fcl, and far fewer exact
+    tests than candidates."""
+    rng = np.random.default_rng(11)
+    ends = np.vstack([np.radians([0.0, 0.0, 0.0, 0.0, 60.0, 0.0]), rng.uniform(robot.lower, robot.upper, (3, 6)) * 0.7,
+                      np.radians([0.0, 70.0, 40.0, 0.0, 0.0, 0.0]), np.array([0.0, -1.0, -3.0, 0.0, 0.0, 0.0])])  # fmt: skip
+    Q = np.concatenate([np.linspace(a, b, 100) for a, b in zip(ends[:-1], ends[1:], strict=True)])  # <= 2 deg steps
+    calls = {"exact": 0}
+    bounds = world._pair_bounds
+
+    def counting(clearance_mm=None):
+        f = bounds(clearance_mm)
+
+        def g(a, b):
+            calls["exact"] += 1
+            return f(a, b)
+
+        return g
+
+    world._pair_bounds = counting
+    try:
+        plain = _plain_pairs(world, Q)
+        every = [world.check_poses(Q[s : s + 37], all_pairs=True).pairs for s in range(0, len(Q), 37)]
+        calls["exact"] = 0
+        first = [world.check_poses(Q[s : s + 50]) for s in range(0, len(Q), 50)]
+        with_certificates = calls["exact"]
+        certs, calls["exact"] = world._certificates, 0
+        certs.free_above, certs.hit_below = math.inf, -math.inf  # no certificate settles a test
+        again = [world.check_poses(Q[s : s + 50]).pairs for s in range(0, len(Q), 50)]
+    finally:
+        del world._pair_bounds
+        world._build_pairs()
+    every = [p for chunk in every for p in chunk]
+    hit = np.concatenate([r.in_collision for r in first])
+    firsts = [p for r in first for p in r.pairs]
+    assert [set(p) for p in every] == [set(p) for p in plain]
+    np.testing.assert_array_equal(hit, [bool(p) for p in plain])
+    assert all(f[0] == p[0] for f, p in zip(firsts, plain, strict=True) if p)  # the first pair in order
+    assert 0.1 < hit.mean() < 0.9
+    assert [p for chunk in again for p in chunk] == firsts
+    assert with_certificates < 0.5 * calls["exact"]
 
 
 def test_motion_check_stops_at_its_first_hit(world, robot, cell):

@@ -45,6 +45,7 @@ import fcl
 import numpy as np
 
 from workbench.frames import MM_PER_M
+from workbench.robot.coherence import PairCertificates, bounds_test, touching_test
 from workbench.robot.errors import CellError, RobotError
 from workbench.robot.geometry import (  # noqa: F401  (CollisionResult, MotionCheck: the checks' results)
     CollisionResult,
@@ -357,6 +358,8 @@ class CollisionWorld:
         self._half = np.array([o.half for o in self._objs])
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
         self._dreq = fcl.DistanceRequest(enable_nearest_points=False)
+        self._certificates = PairCertificates(self._pa, self._pb, self._centre, self._half, self.clearance_mm)
+        self._tool_certificates: dict[float, PairCertificates] = {}  # tool_in_obstacles' by its clearance
 
     def _corner_points(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         """The 8 bounding-box corners of every moving object in its link frame: (frames, point
@@ -382,18 +385,24 @@ class CollisionWorld:
 
     def _segment_travel_mm(self, samples: list[np.ndarray]) -> list[float]:
         """:meth:`max_travel_mm` of each of several joint paths (m_i >= 2, nq), in one forward kinematics."""
+        return self._travel_and_frames(samples)[0]
+
+    def _travel_and_frames(self, samples: list[np.ndarray]) -> tuple[list[float], list[np.ndarray]]:
+        """:meth:`_segment_travel_mm` of the paths and their link frames (m_i, frames, 4, 4) mm."""
         F = self.robot.frame_poses_many(np.concatenate(samples), self._corners[0])  # (sum m_i, frames, 4, 4)
         X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (sum m_i, frames, 3, k)
         ends = np.cumsum([len(D) for D in samples])
         steps = [np.diff(X[end - len(D) : end], axis=0) for D, end in zip(samples, ends, strict=True)]
-        return [float(np.sqrt(np.max(np.sum(D * D, axis=2)))) for D in steps]
+        return [float(np.sqrt(np.max(np.sum(D * D, axis=2)))) for D in steps], np.split(F, ends[:-1])
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
-        """(n, n_objects, 4, 4) world poses (mm) of every object's geometry frame."""
-        n = len(Q)
-        F = self.robot.frame_poses_many(Q, self._frames)  # (n, k, 4, 4)
-        P = np.empty((n, len(self._objs), 4, 4))
+        """(n, n_objects, 4, 4) world poses (mm) of every object's geometry frame at joints Q (n, nq)."""
+        return self._frame_object_poses(self.robot.frame_poses_many(Q, self._frames))
+
+    def _frame_object_poses(self, F: np.ndarray) -> np.ndarray:
+        """:meth:`_object_poses` from the link frames ``F`` (n, frames, 4, 4) mm (``_frames``)."""
+        P = np.empty((len(F), len(self._objs), 4, 4))
         mv = self._moving
         P[:, ~mv] = self._T_local[~mv]
         P[:, mv] = F[:, self._obj_frame[mv]] @ self._T_local[mv]
@@ -406,10 +415,15 @@ class CollisionWorld:
         ``all_pairs=False`` stops at the first colliding pair of a pose (fast); ``True`` lists all.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        n = len(Q)
+        return self._check(self.robot.frame_poses_many(Q, self._frames), all_pairs)
+
+    def _check(self, F: np.ndarray, all_pairs: bool = False, first_hit: bool = False) -> CollisionResult:
+        """:meth:`check_poses` of the poses whose link frames are ``F`` (n, frames, 4, 4) mm;
+        ``first_hit``: stop at the first pose that collides (the later ones count as free)."""
+        n = len(F)
         if not self._pairs:
             return CollisionResult(np.zeros(n, dtype=bool), tuple(() for _ in range(n)))
-        P = self._object_poses(Q)
+        P = self._frame_object_poses(F)
         R = P[..., :3, :3]
         centre = np.einsum("noij,oj->noi", R, self._centre) + P[..., :3, 3]  # (n, o, 3)
         ext = np.einsum("noij,oj->noi", np.abs(R), self._half)  # world AABB half extents
@@ -425,29 +439,26 @@ class CollisionWorld:
             cand[kk, pp] = obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
                                         centre[kk, b_], R[kk, b_], self._half[b_])  # fmt: skip
 
-        hit = np.zeros(n, dtype=bool)
-        found: dict[int, list[tuple[str, str]]] = {}
-        objs = self._objs
-        moving = self._moving.tolist()
-        rot = np.ascontiguousarray(P[..., :3, :3])
+        objs, pa_l, pb_l = self._objs, self._pa.tolist(), self._pb.tolist()
+        rot = np.ascontiguousarray(R)
         pos = np.ascontiguousarray(P[..., :3, 3] / MM_PER_M)
-        touching = self._touching()
-        kk, pp = np.nonzero(cand)  # pose by pose, pairs in order
-        current, done, placed = -1, -1, set()
-        for k, a, b in zip(kk.tolist(), pa[pp].tolist(), pb[pp].tolist(), strict=True):
-            if k == done:
-                continue  # the pose collides and only its first pair is asked for
-            if k != current:
-                current, placed = k, set()
+        bounds = self._pair_bounds()
+        moving = self._moving.tolist()
+
+        def exact(k: int, p: int) -> tuple[bool, float, float]:
+            a, b = pa_l[p], pb_l[p]
             for o in (a, b):
-                if moving[o] and o not in placed:
+                if moving[o]:
                     objs[o].obj.setRotation(rot[k, o])
                     objs[o].obj.setTranslation(pos[k, o])
-                    placed.add(o)
-            if touching(objs[a], objs[b]):
-                found.setdefault(k, []).append((objs[a].label, objs[b].label))
-                if not all_pairs:
-                    done = k
+            return bounds(objs[a], objs[b])
+
+        kk, pp = np.nonzero(cand)
+        t = P[..., :3, 3]
+        X = self._certificates.relative_corners(pp, R[kk, pa[pp]], t[kk, pa[pp]], R[kk, pb[pp]], t[kk, pb[pp]])
+        hits = self._certificates.run(kk, pp, X, all_pairs, exact, first_hit)
+        hit = np.zeros(n, dtype=bool)
+        found = {k: [(objs[pa_l[p]].label, objs[pb_l[p]].label) for p in ps] for k, ps in hits.items()}
         pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]
         for k, f in found.items():
             hit[k] = True
@@ -455,31 +466,13 @@ class CollisionWorld:
         return CollisionResult(hit, tuple(pairs_out))
 
     def _touching(self, clearance_mm: float | None = None):
-        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (default
-        the world's; touching with clearance 0). A static mesh's convex hull is tested first: apart from the hull by the
-        clearance, apart from the mesh (the hull holds it), without the slow distance to its
-        triangles; touching the mesh (a fast collide) settles it too."""
-        c, req = self.clearance_mm if clearance_mm is None else float(clearance_mm), self._req
-        if c > 0:
-            c_m, dreq = c / MM_PER_M, self._dreq
+        """f(a, b) -> the objects (:class:`_Obj`, placed) are closer than the clearance (default the
+        world's; touching with clearance 0): :func:`~workbench.robot.coherence.touching_test`."""
+        return touching_test(self.clearance_mm if clearance_mm is None else float(clearance_mm), self._req, self._dreq)
 
-            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
-                return fcl.distance(a, b, dreq, fcl.DistanceResult()) < c_m
-        else:
-
-            def near(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
-                return fcl.collide(a, b, req, fcl.CollisionResult()) > 0
-
-        def touching(a: _Obj, b: _Obj) -> bool:
-            if (a.bound is not None or b.bound is not None) and not near(
-                a.obj if a.bound is None else a.bound, b.obj if b.bound is None else b.bound
-            ):
-                return False  # apart from the bounds: apart
-            if (a.mesh or b.mesh) and c > 0 and fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()) > 0:
-                return True  # touching a mesh: no need for the (slower) distance to it
-            return near(a.obj, b.obj)
-
-        return touching
+    def _pair_bounds(self, clearance_mm: float | None = None):
+        """f(a, b) -> (touching, distance bounds mm): :func:`~workbench.robot.coherence.bounds_test`."""
+        return bounds_test(self.clearance_mm if clearance_mm is None else float(clearance_mm), self._req, self._dreq)
 
     def interpolate(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> np.ndarray:
         """Joint-space straight line from q_a to q_b, sampled so that no point of any link or tool
@@ -488,25 +481,30 @@ class CollisionWorld:
         step's chord is its arc within 0.1 %): (m, nq), both ends included."""
         return self._sample_segments(np.asarray(q_a, float)[None], np.asarray(q_b, float)[None], max_step_mm)[0]
 
-    def _sample_segments(self, A: np.ndarray, B: np.ndarray, max_step_mm: float) -> list[np.ndarray]:
+    def _sample_segments(self, A: np.ndarray, B: np.ndarray, max_step_mm: float,
+                         frames: list | None = None) -> list[np.ndarray]:  # fmt: skip
         """:meth:`interpolate` of every segment A[i] -> B[i] (m, nq): each refinement of all the
-        segments still too coarse in one forward kinematics."""
+        segments still too coarse in one forward kinematics. ``frames``, when given, receives each
+        segment's link frames (m_i, frames, 4, 4) mm."""
         if not max_step_mm > 0:
             raise RobotError("max_step_mm must be > 0")
         step = np.max(np.abs(B - A), axis=1) if len(A) else np.zeros(0)
         n = [max(1, math.ceil(float(d) / math.radians(5.0) - 1e-12)) for d in step]
         parts: list = [None] * len(A)
+        links: list = [None] * len(A)
         todo = list(range(len(A)))
         while todo:
             samples = [A[i][None] + np.linspace(0.0, 1.0, n[i] + 1)[:, None] * (B[i] - A[i])[None] for i in todo]
             again = []
-            for i, D, travel in zip(todo, samples, self._segment_travel_mm(samples), strict=True):
+            for i, D, travel, F in zip(todo, samples, *self._travel_and_frames(samples), strict=True):
                 if travel <= max_step_mm or n[i] > 1_000_000:
-                    parts[i] = D
+                    parts[i], links[i] = D, F
                 else:
                     n[i] = math.ceil(n[i] * travel / max_step_mm * 1.02) + 1
                     again.append(i)
             todo = again
+        if frames is not None:
+            frames[:] = links
         return parts
 
     def check_motion(self, q_a: np.ndarray, q_b: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
@@ -516,17 +514,17 @@ class CollisionWorld:
     def check_path(self, Q: np.ndarray, max_step_mm: float = DEFAULT_MAX_STEP_MM) -> MotionCheck:
         """Check a joint path (m, nq), every segment densified by :meth:`interpolate`."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        parts = self._sample_segments(Q[:-1], Q[1:], max_step_mm)  # Q[0], then each segment without its start
+        links: list[np.ndarray] = []
+        parts = self._sample_segments(Q[:-1], Q[1:], max_step_mm, links)  # Q[0], then each segment without its start
         D = np.concatenate([Q[:1]] + [P[1:] for P in parts])
+        F = np.concatenate([links[0][:1] if links else self.robot.frame_poses_many(Q[:1], self._frames)]
+                           + [L[1:] for L in links])  # fmt: skip
         S = np.concatenate([np.zeros(1, dtype=int)] + [np.full(len(P) - 1, i) for i, P in enumerate(parts)])
-        start, size = 0, 16
-        while start < len(D):  # in order, growing chunks: a colliding path stops at its first hit
-            res = self.check_poses(D[start : start + size])
-            idx = np.flatnonzero(res.in_collision)
-            if len(idx):
-                k = start + int(idx[0])
-                return MotionCheck(True, k, int(S[k]), res.pairs[int(idx[0])], D, k + 1)
-            start, size = start + size, size * 2
+        res = self._check(F, first_hit=True)  # in order: a colliding path stops at its first hit
+        idx = np.flatnonzero(res.in_collision)
+        if len(idx):
+            k = int(idx[0])
+            return MotionCheck(True, k, int(S[k]), res.pairs[k], D, k + 1)
         return MotionCheck(False, None, None, (), D, len(D))
 
     def tool_clear_of_part(self, T_base_flange: np.ndarray) -> np.ndarray:
@@ -568,8 +566,7 @@ class CollisionWorld:
                  if objs[t].name in tools and objs[s].link is None]  # fmt: skip
         if limit <= 0 or not pairs or not len(F):
             return out
-        touching = self._touching(limit)
-        n, ts, ss = len(F), [t for t, _ in pairs], [s for _, s in pairs]
+        n, ts, ss = len(F), np.array([t for t, _ in pairs]), np.array([s for _, s in pairs])
         G = F[:, None] @ self._T_local[ts][None]  # (n, pairs, 4, 4): the tool shapes' frames
         S = self._T_local[ss]  # (pairs, 4, 4): the static objects'
         centre = np.einsum("npij,pj->npi", G[..., :3, :3], self._centre[ts]) + G[..., :3, 3]
@@ -580,11 +577,20 @@ class CollisionWorld:
                            np.broadcast_to(c_static, shape + (3,)).reshape(-1, 3),
                            np.broadcast_to(S[:, :3, :3], shape + (3, 3)).reshape(-1, 3, 3),
                            np.broadcast_to(self._half[ss], shape + (3,)).reshape(-1, 3)).reshape(shape)  # fmt: skip
-        for k, j in zip(*np.nonzero(cand), strict=True):
-            if out[k]:
-                continue
+        certs = self._tool_certificates.get(limit)
+        if certs is None:
+            certs = self._tool_certificates[limit] = PairCertificates(ts, ss, self._centre, self._half, limit)
+        kk, jj = np.nonzero(cand)
+        X = certs.relative_corners(jj, G[kk, jj, :3, :3], G[kk, jj, :3, 3], S[jj, :3, :3], S[jj, :3, 3])
+        bounds = self._pair_bounds(limit)
+        rot = np.ascontiguousarray(G[..., :3, :3])
+        pos = np.ascontiguousarray(G[..., :3, 3] / MM_PER_M)
+
+        def exact(k: int, j: int) -> tuple[bool, float, float]:
             o = objs[ts[j]]
-            o.obj.setRotation(np.ascontiguousarray(G[k, j, :3, :3]))
-            o.obj.setTranslation(np.ascontiguousarray(G[k, j, :3, 3] / MM_PER_M))
-            out[k] = touching(o, objs[ss[j]])
+            o.obj.setRotation(rot[k, j])
+            o.obj.setTranslation(pos[k, j])
+            return bounds(o, objs[ss[j]])
+
+        out[list(certs.run(kk, jj, X, False, exact))] = True
         return out
