@@ -103,6 +103,8 @@ class PairCertificates:
         self.free_above = clearance_mm + CERTIFICATE_MARGIN_MM
         self.hit_below = clearance_mm - CERTIFICATE_MARGIN_MM
         self._ref: dict[int, tuple[np.ndarray, float, float]] = {}
+        self._hit_at: dict[int, int] = {}  # pair -> the last first-hit call it collided in
+        self._calls = 0
 
     def clear(self) -> None:
         """Forget every reference."""
@@ -115,8 +117,8 @@ class PairCertificates:
         a_moves = (self.mover[pp] == self.pa[pp])[:, None]
         Rm, tm = np.where(a_moves[..., None], Ra, Rb), np.where(a_moves, ta, tb)
         Rf, tf = np.where(a_moves[..., None], Rb, Ra), np.where(a_moves, tb, ta)
-        world = np.einsum("mij,mcj->mci", Rm, self.corners[self.mover[pp]]) + tm[:, None]
-        return np.einsum("mji,mcj->mci", Rf, world - tf[:, None])
+        world = self.corners[self.mover[pp]] @ np.swapaxes(Rm, 1, 2) + tm[:, None]
+        return (world - tf[:, None]) @ Rf
 
     def run(self, kk: np.ndarray, pp: np.ndarray, X: np.ndarray, all_pairs: bool,
             exact: Callable[[int, int], tuple[bool, float, float]], first_hit: bool = False) -> dict[int, list[int]]:  # fmt: skip
@@ -146,18 +148,24 @@ class PairCertificates:
         free_above, hit_below = self.free_above, self.hit_below
         found: dict[int, list[int]] = {}
         done = np.zeros(int(kk.max()) + 1, dtype=bool)
-        limit = int(kk.max()) + 1  # first_hit: the first pose found colliding so far
-        for g, (h, e) in enumerate(zip(heads.tolist(), np.r_[heads[1:], m].tolist(), strict=True)):
+        limit, limit_pair = int(kk.max()) + 1, -1  # first_hit: the first pose found colliding, its pair
+        groups = list(zip(heads.tolist(), np.r_[heads[1:], m].tolist(), stored, strict=True))
+        if first_hit:  # the pairs that collided lately first: the first hit is found with less work
+            if all_pairs:
+                raise ValueError("first_hit asks for the first colliding pair of a pose, not all of them")
+            groups.sort(key=lambda g: -self._hit_at.get(int(ps[g[0]]), -1))
+            self._calls += 1
+        for h, e, r in groups:
             p = int(ps[h])
             kg = ks[h:e]
-            opened = kg < limit if first_hit else np.ones(e - h, dtype=bool)
-            if not all_pairs:
-                opened &= ~done[kg]
+            if first_hit:  # the first pose colliding; at the same pose, the first pair in order
+                opened = (kg < limit) | ((kg == limit) & (p < limit_pair))
+            else:
+                opened = ~done[kg] if not all_pairs else np.ones(e - h, dtype=bool)
             todo = (np.flatnonzero(opened) + h).tolist()  # the tests this pair still has to answer
             if not todo:
                 continue
             Cl = C[h:e].tolist()
-            r = stored[g]
             low, high, c_ref = (r[1], r[2], Cl[0] - step[h]) if r is not None else (-math.inf, math.inf, 0.0)
             i_ref, t = -1, 0
             while t < len(todo):
@@ -173,17 +181,17 @@ class PairCertificates:
                     touching, low, high = exact(int(ks[i]), p)
                     c_ref, i_ref, end = c, i, t + 1
                     hits = [i] if touching else []
+                if first_hit and hits:
+                    limit, limit_pair = int(ks[hits[0]]), p
+                    self._hit_at[p] = self._calls
+                    break
                 for j in hits:
                     k = int(ks[j])
                     found.setdefault(k, []).append(p)
                     done[k] = True
-                if first_hit and hits:
-                    limit = min(limit, int(ks[hits[0]]))
-                    break
                 t = end
             if i_ref >= 0:
                 self._ref[p] = (Xo[i_ref], low, high)
-        if first_hit and found:
-            k = min(found)
-            return {k: found[k]}
+        if first_hit:
+            return {limit: [limit_pair]} if limit_pair >= 0 else {}
         return found

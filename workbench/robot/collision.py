@@ -356,6 +356,8 @@ class CollisionWorld:
         self._T_local = np.array([o.T_link_geom for o in self._objs])
         self._centre = np.array([o.centre for o in self._objs])
         self._half = np.array([o.half for o in self._objs])
+        rad = np.linalg.norm(self._half, axis=1)
+        self._sphere_reach = rad[self._pa] + rad[self._pb] + self.clearance_mm + 1e-6  # (pairs,) mm
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
         self._dreq = fcl.DistanceRequest(enable_nearest_points=False)
         self._certificates = PairCertificates(self._pa, self._pb, self._centre, self._half, self.clearance_mm)
@@ -425,14 +427,13 @@ class CollisionWorld:
             return CollisionResult(np.zeros(n, dtype=bool), tuple(() for _ in range(n)))
         P = self._frame_object_poses(F)
         R = P[..., :3, :3]
-        centre = np.einsum("noij,oj->noi", R, self._centre) + P[..., :3, 3]  # (n, o, 3)
-        ext = np.einsum("noij,oj->noi", np.abs(R), self._half)  # world AABB half extents
+        centre = (R @ self._centre[:, :, None])[..., 0] + P[..., :3, 3]  # (n, o, 3)
+        ext = (np.abs(R) @ self._half[:, :, None])[..., 0]  # world AABB half extents
         pa, pb = self._pa, self._pb
         c = self.clearance_mm
-        d = np.abs(centre[:, pa] - centre[:, pb])
-        cand = np.all(d <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
-        rad = np.linalg.norm(self._half, axis=1)
-        cand &= np.linalg.norm(centre[:, pa] - centre[:, pb], axis=2) <= (rad[pa] + rad[pb] + c + 1e-6)
+        gap = centre[:, pa] - centre[:, pb]
+        cand = np.all(np.abs(gap) <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
+        cand &= np.linalg.norm(gap, axis=2) <= self._sphere_reach
         kk, pp = np.nonzero(cand)  # the oriented boxes, the first grown by the clearance, must overlap
         if len(kk):
             a_, b_ = pa[pp], pb[pp]
@@ -520,11 +521,14 @@ class CollisionWorld:
         F = np.concatenate([links[0][:1] if links else self.robot.frame_poses_many(Q[:1], self._frames)]
                            + [L[1:] for L in links])  # fmt: skip
         S = np.concatenate([np.zeros(1, dtype=int)] + [np.full(len(P) - 1, i) for i, P in enumerate(parts)])
-        res = self._check(F, first_hit=True)  # in order: a colliding path stops at its first hit
-        idx = np.flatnonzero(res.in_collision)
-        if len(idx):
-            k = int(idx[0])
-            return MotionCheck(True, k, int(S[k]), res.pairs[k], D, k + 1)
+        start, size = 0, 64
+        while start < len(D):  # in order, growing chunks: a colliding path stops at its first hit
+            res = self._check(F[start : start + size], first_hit=True)
+            idx = np.flatnonzero(res.in_collision)
+            if len(idx):
+                k = start + int(idx[0])
+                return MotionCheck(True, k, int(S[k]), res.pairs[int(idx[0])], D, k + 1)
+            start, size = start + size, size * 2
         return MotionCheck(False, None, None, (), D, len(D))
 
     def tool_clear_of_part(self, T_base_flange: np.ndarray) -> np.ndarray:

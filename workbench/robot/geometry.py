@@ -201,11 +201,12 @@ def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, 
                  eb: np.ndarray) -> np.ndarray:  # fmt: skip
     """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
     rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
-    Rab = np.einsum("mji,mjk->mik", Ra, Rb)  # b's axes in a's frame
-    t = np.einsum("mji,mj->mi", Ra, cb - ca)  # b's centre in a's frame
+    RaT = np.swapaxes(Ra, 1, 2)
+    Rab = RaT @ Rb  # b's axes in a's frame
+    t = (RaT @ (cb - ca)[:, :, None])[:, :, 0]  # b's centre in a's frame
     A = np.abs(Rab) + 1e-9
-    sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
-    sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
+    sep = np.any(np.abs(t) > ea + (A @ eb[:, :, None])[:, :, 0], axis=1)  # a's axes
+    sep |= np.any(np.abs((t[:, None, :] @ Rab)[:, 0]) > (ea[:, None, :] @ A)[:, 0] + eb, axis=1)  # b's
     n1, n2 = [1, 2, 0], [2, 0, 1]  # the axes a_i x b_j, all nine at once: (m, i, j)
     ra = ea[:, n1, None] * A[:, n2, :] + ea[:, n2, None] * A[:, n1, :]
     rb = eb[:, None, n1] * A[:, :, n2] + eb[:, None, n2] * A[:, :, n1]
