@@ -52,11 +52,11 @@ from workbench.robot.geometry import (  # noqa: F401  (CollisionResult, MotionCh
     MotionCheck,
     box_geometry,
     bvh_geometry,
+    cached_urdf_collision_geometry,
     fcl_transform,
     hull_object,
     obb_overlap,
     shape_geometry,
-    urdf_collision_geometry,
 )
 from workbench.robot.kinematics import RobotModel
 
@@ -127,7 +127,7 @@ class CollisionWorld:
         if not np.isfinite(clearance_mm) or clearance_mm < 0:
             raise RobotError(f"the clearance must be a number >= 0 mm, got {clearance_mm!r}")
         self.clearance_mm = float(clearance_mm)
-        geoms, joints, skipped = urdf_collision_geometry(Path(robot.urdf_path))
+        geoms, joints, skipped = cached_urdf_collision_geometry(Path(robot.urdf_path))
         self.skipped_geometry: tuple[str, ...] = tuple(skipped)
 
         # rigid bodies: links joined by fixed joints; adjacent bodies: joined by one movable joint

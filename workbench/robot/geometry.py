@@ -197,6 +197,26 @@ def urdf_collision_geometry(
     return geoms, joints, skipped
 
 
+_GEOMETRY_CACHE: dict[tuple, tuple] = {}
+
+
+def cached_urdf_collision_geometry(urdf_path: Path) -> tuple[list, list, list]:
+    """:func:`urdf_collision_geometry`, read once per file version (path, modification time, size;
+    the last four files): fcl geometry is immutable and shared between collision worlds (each
+    places its own collision objects); the arrays are read-only."""
+    st = urdf_path.stat()
+    key = (str(urdf_path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _GEOMETRY_CACHE:
+        geoms, joints, skipped = urdf_collision_geometry(urdf_path)
+        for g in geoms:
+            for a in g[3:]:
+                a.setflags(write=False)
+        while len(_GEOMETRY_CACHE) >= 4:
+            del _GEOMETRY_CACHE[next(iter(_GEOMETRY_CACHE))]
+        _GEOMETRY_CACHE[key] = (geoms, joints, skipped)
+    return _GEOMETRY_CACHE[key]
+
+
 def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
                  eb: np.ndarray) -> np.ndarray:  # fmt: skip
     """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
