@@ -23,8 +23,8 @@ counts as a collision, so a check says "at least the clearance apart", not merel
 
 Units: the API is in millimetres (poses 4x4 mm, vertices mm) and radians; the fcl objects are in
 metres inside. For speed, the fcl objects are built once and only their transforms are updated; a
-vectorised bounding-box (world AABB) and bounding-sphere prefilter (grown by the clearance) over all
-poses and pairs leaves only the few plausible pairs for fcl's exact test.
+vectorised box and sphere prefilter (grown by the clearance) leaves the few plausible pairs, and of
+those, distance certificates from earlier exact tests (:mod:`.coherence`) settle most along a path.
 
 Motions: :meth:`CollisionWorld.interpolate` samples a joint-space motion so that no point of any
 moving object travels more than ``max_step_mm`` between samples (measured by FK of every
