@@ -197,15 +197,36 @@ def urdf_collision_geometry(
     return geoms, joints, skipped
 
 
+_GEOMETRY_CACHE: dict[tuple, tuple] = {}
+
+
+def cached_urdf_collision_geometry(urdf_path: Path) -> tuple[list, list, list]:
+    """:func:`urdf_collision_geometry`, read once per file version (path, modification time, size;
+    the last four files): fcl geometry is immutable and shared between collision worlds (each
+    places its own collision objects); the arrays are read-only."""
+    st = urdf_path.stat()
+    key = (str(urdf_path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _GEOMETRY_CACHE:
+        geoms, joints, skipped = urdf_collision_geometry(urdf_path)
+        for g in geoms:
+            for a in g[3:]:
+                a.setflags(write=False)
+        while len(_GEOMETRY_CACHE) >= 4:
+            del _GEOMETRY_CACHE[next(iter(_GEOMETRY_CACHE))]
+        _GEOMETRY_CACHE[key] = (geoms, joints, skipped)
+    return _GEOMETRY_CACHE[key]
+
+
 def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
                  eb: np.ndarray) -> np.ndarray:  # fmt: skip
     """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
     rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
-    Rab = np.einsum("mji,mjk->mik", Ra, Rb)  # b's axes in a's frame
-    t = np.einsum("mji,mj->mi", Ra, cb - ca)  # b's centre in a's frame
+    RaT = np.swapaxes(Ra, 1, 2)
+    Rab = RaT @ Rb  # b's axes in a's frame
+    t = (RaT @ (cb - ca)[:, :, None])[:, :, 0]  # b's centre in a's frame
     A = np.abs(Rab) + 1e-9
-    sep = np.any(np.abs(t) > ea + np.einsum("mij,mj->mi", A, eb), axis=1)  # a's axes
-    sep |= np.any(np.abs(np.einsum("mi,mij->mj", t, Rab)) > np.einsum("mi,mij->mj", ea, A) + eb, axis=1)  # b's
+    sep = np.any(np.abs(t) > ea + (A @ eb[:, :, None])[:, :, 0], axis=1)  # a's axes
+    sep |= np.any(np.abs((t[:, None, :] @ Rab)[:, 0]) > (ea[:, None, :] @ A)[:, 0] + eb, axis=1)  # b's
     n1, n2 = [1, 2, 0], [2, 0, 1]  # the axes a_i x b_j, all nine at once: (m, i, j)
     ra = ea[:, n1, None] * A[:, n2, :] + ea[:, n2, None] * A[:, n1, :]
     rb = eb[:, None, n1] * A[:, :, n2] + eb[:, None, n2] * A[:, :, n1]
