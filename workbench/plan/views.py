@@ -557,7 +557,8 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         if part.brep is not None:  # with B-rep faces and without (the STL's plan): the better kept
             plain = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part, group_by_faces=False)
             z = float(part.vertices[:, 2].max()) + p.clearance_mm
-            chosen, faces = keep_if_better(chosen, plain, lambda c: _path_length(c.lines, p, z))
+            obstacle = clearance_of(part, p.clearance_mm)  # the final path's transits (below)
+            chosen, faces = keep_if_better(chosen, plain, lambda c: _path_length(c.lines, p, z, obstacle))
             chosen = replace(chosen, completion=replace(chosen.completion, faces=faces))
         R = len(chosen.region_axes)
         seeds = np.zeros(R, dtype=np.int64)
