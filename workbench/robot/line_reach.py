@@ -203,10 +203,11 @@ def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, 
             budget_s: float, check: Callable[[], None]) -> None:  # fmt: skip
     """Greedy over the grid: the placement that has most of the lines still without a free
     placement in reach is tested on those lines (every variant), until every such line is free
-    somewhere or tested at every placement that reaches it, or ``budget_s`` is spent."""
-    t0 = time.perf_counter()
+    somewhere or tested at every placement that reaches it, or ``budget_s`` (CPU s: the same
+    tests under load) is spent."""
+    t0 = time.process_time()
     tested = np.zeros(len(Ts), dtype=bool)
-    while time.perf_counter() - t0 < budget_s:
+    while time.process_time() - t0 < budget_s:
         check()
         need = ~lr.free_any & lr.reach_any & ~lr.tool_blocked
         if lr.occluded is not None:
@@ -225,7 +226,7 @@ def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, 
         except CellError:  # the part meets the table or a fixture there
             continue
         note_free(lr, lr.keys[c], ok, need)
-    lr.explore_s += time.perf_counter() - t0
+    lr.explore_s += time.process_time() - t0
 
 
 def set_ups(lr: LineReach, smp: Samples, exported: set, chosen_key: tuple, limit: int = 4) -> list[dict]:

@@ -26,7 +26,8 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    the lines these leave out are looked for at the other placements
    (:mod:`~workbench.robot.line_reach`: which lines any placement on the table runs, and why not).
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
-   ``time_budget_s`` less ``setup_min_s`` (at least one run, at most ``max_full_runs``), and on the start placement when
+   ``time_budget_s`` less ``setup_min_s`` (at least one run, at most ``max_full_runs``; a candidate whose sampled
+   free area is ``run_margin`` below the area a run exports is skipped: it cannot win), and on the start placement when
    its collision score is within ``start_margin`` of the best run's: the choice is a placement that
    exports every line if one does, then the most area scanned by the lines exported (many lines on
    walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
@@ -67,9 +68,10 @@ from workbench.robot.line_reach import (
     note_free,
     self_occluded,
     standoff_variants,
-    tool_blocked,
 )
 from workbench.robot.options import RobotOptions
+from workbench.robot.placement_lines import every_pose, tool_blocked_everywhere, verified_offers
+from workbench.robot.placement_rank import cheap_key, distinct, diverse_pool, reason_words
 from workbench.robot.program import RobotProgram, run_robot_stages
 from workbench.robot.reach import (
     Samples,
@@ -79,7 +81,6 @@ from workbench.robot.reach import (
     placement_pose,
     reach_fractions,
     reach_matrices,
-    subset,
     table_grid,
     yaw_deg,
 )
@@ -111,9 +112,10 @@ class PlacementSettings:
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this (CPU s)
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
+    run_margin: float = 0.02  # step 4 skips a candidate whose free area is below the best run's exported less this
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
     max_setups: int = 6  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
-    setup_probes: int = 3  # grid placements collision-tested on the lines still left, per further set-up
+    setup_probes: int = 8  # grid placements collision-tested on the lines still left, per further set-up
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
     risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
     riser_share: float = 0.34  # ... at this share of the grid placements where the table blocks lines (riser.lifted_rows)
@@ -232,7 +234,8 @@ class PlacementResult:
             **({"lines": self.stats["lines"]} if "lines" in self.stats else {}),
             "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
             "setups_search": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in self.stats.items()
-                              if k in ("setup_runs", "setup_cpu_s", "stopped")},
+                              if k in ("setup_runs", "setup_cpu_s", "setup_probe_cpu_s", "setup_dense_cpu_s",
+                                       "dense_checked", "stopped")},
         }  # fmt: skip
 
 
@@ -258,72 +261,6 @@ def _full_key(c: PlacementCandidate) -> tuple:
     complete = c.lines is not None and c.lines_exported == c.lines
     return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0), c.riser_mm,
             c.cycle_s or math.inf)  # fmt: skip
-
-
-def _cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
-    """Sort key of the cheap scores: area of the collision-free lines, their number, then the same
-    for reach (best first); ties go to the placement nearest ``start`` (position, then turn)."""
-    turn = abs(((c.rz_deg - start.rz_deg + 180.0) % 360.0) - 180.0)
-    return (-round(c.free_area if c.free_area is not None else -1.0, 9), -round(c.free_lines or 0.0, 9),
-            -round(c.reach_area, 9), -round(c.reach_lines, 9), c.riser_mm,
-            math.hypot(c.x_mm - start.x_mm, c.y_mm - start.y_mm), turn)  # fmt: skip
-
-
-def _diverse_pool(cands: list[PlacementCandidate], n: int, start: PlacementCandidate,
-                  tolerance: float) -> list[PlacementCandidate]:  # fmt: skip
-    """``n`` candidates for the collision score: among those whose reach score is within
-    ``tolerance`` of the best, spread over the table and the rotations (farthest point first, from
-    the best; 1 deg of turn counts as 3 mm, 1 mm of riser as 1 mm), then the next best by reach."""
-    ranked = sorted(cands, key=lambda c: _cheap_key(c, start))
-    near = [c for c in ranked if c.reach_area >= ranked[0].reach_area - tolerance]
-    xyr = np.array([(c.x_mm, c.y_mm, c.rz_deg, c.riser_mm) for c in near])
-    pool = [0]
-    gap = np.full(len(near), np.inf)
-    while len(pool) < min(n, len(near)):
-        turn = np.abs(((xyr[:, 2] - xyr[pool[-1], 2] + 180.0) % 360.0) - 180.0)
-        gap = np.minimum(gap, np.hypot(*(xyr[:, :2] - xyr[pool[-1], :2]).T) + 3.0 * turn
-                         + np.abs(xyr[:, 3] - xyr[pool[-1], 3]))  # fmt: skip
-        gap[pool] = -1.0
-        pool.append(int(np.argmax(gap)))
-    chosen = [near[k] for k in pool]
-    return chosen + [c for c in ranked if all(c is not d for d in chosen)][: n - len(chosen)]
-
-
-def _distinct(c: PlacementCandidate, done: list[PlacementCandidate], grid_mm: float) -> bool:
-    """``c`` is not a grid neighbour (same rotation and riser, within one grid step) of a candidate run."""
-    for d in done:
-        same_turn = abs(((c.rz_deg - d.rz_deg + 180.0) % 360.0) - 180.0) < 1e-6 and c.riser_mm == d.riser_mm
-        if same_turn and math.hypot(c.x_mm - d.x_mm, c.y_mm - d.y_mm) <= 1.01 * grid_mm:
-            return False
-    return True
-
-
-def _reason(chosen: PlacementCandidate, runs: list[PlacementCandidate], start: PlacementCandidate, n: int,
-            verdicts: dict | None) -> str:  # fmt: skip
-    """Why this placement, in words."""
-    total = chosen.lines or 0
-    what = (f"{n} placements on the table scored by a reach test of every scan line, the best "
-            f"{len(runs)} run through the robot stages")  # fmt: skip
-    if chosen.lines_exported == total:
-        tied = [r for r in runs if r.lines_exported == total]
-        why = f"it exports all {total} scan lines"
-        if len(tied) > 1:
-            why += f" with the shortest cycle of the {len(tied)} complete placements ({chosen.cycle_s:.1f} s)"
-        else:
-            why += f" (cycle {chosen.cycle_s:.1f} s)"
-    else:
-        why = (f"it exports {chosen.lines_exported} of {total} scan lines, "
-               f"{100 * (chosen.area_exported_fraction or 0):.0f}% of the area to scan, the most of the {len(runs)} "
-               f"placement(s) run through the robot stages")  # fmt: skip
-        if verdicts is not None:
-            why += (f"; {len(verdicts['no_placement'])} lines no placement on the table can run (placement.lines."
-                    f"no_placement has the reason of each), {len(verdicts['other_placement'])} run only at another "
-                    "placement")  # fmt: skip
-    if chosen is start:
-        return f"{what}: the current placement is kept, {why}"
-    gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
-    vs = f" ({gain:+d} lines against the current placement)" if gain is not None else ""
-    return f"{what}: {chosen.label}, {why}{vs}"
 
 
 def auto_place(
@@ -366,6 +303,16 @@ def auto_place(
         return time.process_time() - c0
 
     run_cpu: dict[int, float] = {}
+
+    def timed(f: Callable, name: str) -> Callable:  # f, its CPU s added up in stats[name]
+        def g(*a):
+            t = time.process_time()
+            try:
+                return f(*a)
+            finally:
+                stats[name] = stats.get(name, 0.0) + time.process_time() - t
+
+        return g
 
     smp = line_samples(plan, s.samples_per_line)
     variants = standoff_variants(plan, smp, (options or RobotOptions()).standoff_fractions)
@@ -425,7 +372,7 @@ def auto_place(
     from workbench.robot.collision import CollisionWorld
 
     world = None
-    pool = _diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
+    pool = diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
     if all(c is not start_c for c in pool):
         pool.append(start_c)  # the fallback: scored always
     t1 = time.perf_counter()
@@ -455,12 +402,14 @@ def auto_place(
     stats["collision_s"] = time.perf_counter() - t1
     if world is not None:  # which lines the best few leave out does some other placement run, and why not
         say(0.4, "placement: a free placement for each line the best ones leave out")
-        rest = ~lr.free_any
-        if rest.any():
-            lr.tool_blocked[rest] = tool_blocked([subset(v, rest) for v in variants], cell, world)
+        ask = ~lr.occluded if lr.occluded is not None else np.ones(smp.n_lines, dtype=bool)
+        if ask.any():  # every pose: a line free at its samples can still meet the part between them
+            t = time.process_time()
+            lr.tool_blocked[ask] = tool_blocked_everywhere(every_pose(plan, ask, opt.standoff_fractions), cell, world)
+            stats["tool_check_cpu_s"] = time.process_time() - t
         explore(lr, Ts, variants, cell, robot, world, s.explore_s, check)
     stats["lines_free_any_sampled"] = int(lr.free_any.sum())
-    scored.sort(key=lambda c: _cheap_key(c, start_c))
+    scored.sort(key=lambda c: cheap_key(c, start_c))
 
     # 4: robot stages on the best, within the time budget (less what the further set-ups are kept)
     budget_4 = s.time_budget_s - (s.setup_min_s if s.max_setups > 1 else 0.0)
@@ -473,8 +422,10 @@ def auto_place(
         expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
         if runs and cpu_used() + expect > budget_4:
             break
-        if not _distinct(c, runs, s.grid_mm):
+        if not distinct(c, runs, s.grid_mm):
             continue
+        if runs and (c.free_area or 0.0) + s.run_margin < max(r.area_exported_fraction or 0.0 for r in runs):
+            continue  # its samples free less area than a run exports: it cannot be the choice
         check()
         say(0.4 + 0.55 * len(runs) / s.max_full_runs, f"placement: robot stages at {c.label}")
         try:
@@ -514,16 +465,20 @@ def auto_place(
             note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))
         c_setups = cpu_used()
         first = programs[id(chosen_c)]
-        propose = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
-                           s.setup_probes, check, smp.area)  # fmt: skip
+        base = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
+                        s.setup_probes, check, smp.area)  # fmt: skip
+        left = np.array([k not in setups[0].lines for k in smp.keys], dtype=bool) & ~lr.tool_blocked
+        proven = {k: np.array([key in done for key in smp.keys], dtype=bool) for k, done in exported_at.items()}
+        refine, dense_stats = verified_offers(plan, left, proven, opt.standoff_fractions, cell, robot, check, boxes,
+                                              smp.area)  # fmt: skip
         setups, setup_stats = more_setups(
-            setups[0], smp.keys, propose,
+            setups[0], smp.keys, timed(lambda left: base(left & ~lr.tool_blocked), "setup_probe_cpu_s"),
             lambda T, lines, h: run_robot_stages(plan, cell.replace(riser_mm=h), robot, T_base_part=T, options=options,
                                                  cancelled=stop, only_lines=lines),
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
-            smp.area)  # fmt: skip
-        stats.update(setup_stats)
+            smp.area, timed(refine, "setup_dense_cpu_s"))  # fmt: skip
+        stats.update(setup_stats, **dense_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any
     verdicts = None  # no verdict when the part meets the table at every placement of the grid
@@ -534,7 +489,7 @@ def auto_place(
     if verdicts is not None:
         stats["lines"] = verdicts
     say(1.0, f"placement: {chosen_c.label}")
-    reason = _reason(chosen_c, runs, start_c, len(candidates), verdicts)
+    reason = reason_words(chosen_c, runs, start_c, len(candidates), verdicts)
     if len(setups) > 1:
         reason += (f"; with {len(setups) - 1} further set-up(s) (the part moved between programs) "
                    f"{len(done_any)} of {smp.n_lines} scan lines are exported")  # fmt: skip

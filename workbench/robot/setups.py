@@ -87,6 +87,7 @@ def more_setups(
     time_left: Callable[[], float],
     per_line_s: float | None = None,
     weight: np.ndarray | None = None,
+    refine: Callable[[dict], dict] | None = None,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -97,8 +98,10 @@ def more_setups(
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
     included), or when the next run is expected to take longer than ``time_left()`` (CPU s; from
     the seconds per line of the runs so far, ``per_line_s`` before the first; default: set-up 1's
-    robot stages' time per line). Returns the set-ups (disjoint lines, numbered from 1) and
-    stats (runs, seconds, why it stopped).
+    robot stages' time per line). ``refine(offers) -> offers`` (optional) checks the offers of a
+    round (placements not tried yet) further and may drop lines from them (e.g. every pose's
+    reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
+    lines, numbered from 1) and stats (runs, seconds, why it stopped).
     """
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
@@ -114,6 +117,8 @@ def more_setups(
             break
         options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
                    if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
+        if refine is not None:
+            options = refine(options)
         key = max(options, key=lambda k: (float(w @ options[k][1]), int(options[k][1].sum()), k), default=None)
         if key is None or not options[key][1].any():
             break
