@@ -88,6 +88,7 @@ def more_setups(
     per_line_s: float | None = None,
     weight: np.ndarray | None = None,
     refine: Callable[[dict], dict] | None = None,
+    tries: int = 2,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -101,13 +102,15 @@ def more_setups(
     robot stages' time per line). ``refine(offers) -> offers`` (optional) checks the offers of a
     round (placements not tried yet) further and may drop lines from them (e.g. every pose's
     reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
-    lines, numbered from 1) and stats (runs, seconds, why it stopped).
+    lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that ``tries`` set-up
+    runs asked for and none exported is offered no more (the time goes to the other lines).
     """
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
     index = {k: i for i, k in enumerate(keys)}
     left = np.array([k not in first.lines for k in keys], dtype=bool)
     tried = [first.T_base_part]
+    failed = np.zeros(len(keys), dtype=int)  # set-up runs that asked for the line and did not export it
     if per_line_s is None:
         per_line_s = float(first.program.stats.get("total_s", 0.0)) / max(int(first.program.counts["lines"]), 1)
     stats: dict = {"setup_runs": 0, "setup_cpu_s": 0.0, "stopped": "no line left that a placement found runs"}
@@ -115,7 +118,8 @@ def more_setups(
         if len(setups) >= limit:
             stats["stopped"] = f"the limit of {limit} set-ups"
             break
-        options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
+        wanted_left = left & (failed < tries)
+        options = {k: (T, runs & wanted_left) for k, (T, runs) in propose(left.copy()).items()
                    if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
         if refine is not None:
             options = refine(options)
@@ -140,6 +144,7 @@ def more_setups(
         if not got <= wanted:
             raise RobotError(f"a set-up run exported {len(got - wanted)} scan lines it was not asked to run "
                              "(run_robot_stages only_lines)")  # fmt: skip
+        failed[[index[k] for k in wanted - got]] += 1
         if not got:
             continue
         setups.append(SetUp(len(setups) + 1, program, setup_label(*key[:4]),
