@@ -1,0 +1,86 @@
+"""Every pose of the lines the placement search's samples let through (workbench/robot/placement_lines.py)
+and how the set-ups use it (workbench/robot/setups.py: refine, tries)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from workbench.frames import make_pose
+
+
+@pytest.fixture(scope="module")
+def small_plate(plate):
+    return plate(width=120.0, step=8.0)
+
+
+@pytest.fixture(scope="module")
+def world(small_plate, cell, robot):
+    from workbench.robot.collision import CollisionWorld
+
+    return CollisionWorld(robot, cell, part_vertices_mm=small_plate.mesh.vertices, part_faces=small_plate.mesh.faces)
+
+
+def lines_of(poses: list[list[np.ndarray]]):
+    """Samples of several lines, every pose given (planned, then each turned 180 deg)."""
+    from workbench.robot.reach import Samples
+    from workbench.robot.solver import RZ180
+
+    T = np.array([p for line in poses for p in line])
+    line = np.concatenate([np.full(len(ps), k) for k, ps in enumerate(poses)])
+    starts = np.flatnonzero(np.r_[True, np.diff(line) != 0])
+    return Samples(np.concatenate([T, T @ RZ180]), line, starts, np.ones(len(poses)),
+                   tuple((k, 0) for k in range(len(poses))))  # fmt: skip
+
+
+def test_a_pose_between_the_samples_blocks_the_line(world, cell, scanner_down):
+    from workbench.robot.placement_lines import tool_blocked_everywhere
+    from workbench.robot.reach import subset, tool_blocked_lines
+
+    clear = [scanner_down(x, 0.0, 240.0) for x in (-60.0, -30.0, 0.0, 30.0, 60.0)]
+    dipped = [*clear[:2], scanner_down(0.0, 0.0, 5.0), *clear[3:]]  # the middle pose: housing within the clearance
+    every = lines_of([clear, dipped])
+    ends = lines_of([[clear[0], clear[-1]], [dipped[0], dipped[-1]]])  # what first-and-last samples see
+    assert not tool_blocked_lines(ends, cell, world).any()
+    assert tool_blocked_everywhere([every], cell, world).tolist() == [False, True]
+    # a standoff at which the line clears the part frees it; a stride can miss the pose, never invent one
+    assert tool_blocked_everywhere([subset(every, np.array([False, True])), lines_of([clear])], cell, world).tolist() \
+        == [False]  # fmt: skip
+    assert not tool_blocked_everywhere([every], cell, world, stride=4)[0]
+
+
+def _program(T, keys, exported):
+    n = len(keys)
+    return SimpleNamespace(
+        T_base_part=np.asarray(T, dtype=float), trigger=np.ones(n, dtype=int), path_index=np.arange(n),
+        layer=np.array([k[0] for k in keys]), line=np.array([k[1] for k in keys]),
+        exported=np.array([k in exported for k in keys]), stats={"total_s": 0.01 * n},
+        counts={"lines": n}, timing={"cycle_s": 1.0},
+    )  # fmt: skip
+
+
+def test_setups_refine_the_offers_and_give_up_on_a_line_after_its_tries():
+    from workbench.robot.setups import SetUp, more_setups
+
+    keys = [(k, 0) for k in range(3)]
+    first = SetUp(1, _program(np.eye(4), keys, {(0, 0)}), "start", "the chosen placement")
+    places = {(1000.0 + 100 * k, 0.0, 0.0, 0.0): make_pose(np.eye(3), [1000.0 + 100 * k, 0.0, 600.0]) for k in range(5)}
+    asked = []
+
+    def propose(left):  # every placement offers lines 1 and 2; line 2 never runs, line 1 only where refine keeps it
+        return {k: (T, np.array([False, True, True])) for k, T in places.items()}
+
+    def refine(offers):  # placements below x 1200 lose line 1 (as a pose out of reach would)
+        return {k: (T, runs & np.array([True, k[0] >= 1200.0, True])) for k, (T, runs) in offers.items()}
+
+    def run_at(T, lines, riser_mm=0.0):
+        asked.append(set(lines))
+        return _program(T, keys, set(lines) - {(2, 0)})
+
+    setups, stats = more_setups(first, keys, propose, run_at, 6, lambda: 100.0, refine=refine, tries=2)
+    assert asked[0] == {(1, 0), (2, 0)}  # the refined offer that runs most
+    assert [sorted(u.lines) for u in setups] == [[(0, 0)], [(1, 0)]]
+    assert sum((2, 0) in a for a in asked) == 2  # line 2: two runs failed it, then it is offered no more
+    assert "no line left" in stats["stopped"]
