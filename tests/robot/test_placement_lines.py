@@ -61,7 +61,7 @@ def _program(T, keys, exported):
     )  # fmt: skip
 
 
-def test_setups_refine_the_offers_and_give_up_on_a_line_after_its_tries():
+def test_setups_refine_the_offers_and_try_a_failed_line_after_the_others():
     from workbench.robot.setups import SetUp, more_setups
 
     keys = [(k, 0) for k in range(3)]
@@ -72,15 +72,35 @@ def test_setups_refine_the_offers_and_give_up_on_a_line_after_its_tries():
     def propose(left):  # every placement offers lines 1 and 2; line 2 never runs, line 1 only where refine keeps it
         return {k: (T, np.array([False, True, True])) for k, T in places.items()}
 
-    def refine(offers):  # placements below x 1200 lose line 1 (as a pose out of reach would)
+    def refine(offers, weight):  # placements below x 1200 lose line 1 (as a pose out of reach would)
         return {k: (T, runs & np.array([True, k[0] >= 1200.0, True])) for k, (T, runs) in offers.items()}
 
     def run_at(T, lines, riser_mm=0.0):
         asked.append(set(lines))
         return _program(T, keys, set(lines) - {(2, 0)})
 
-    setups, stats = more_setups(first, keys, propose, run_at, 6, lambda: 100.0, refine=refine, tries=2)
+    setups, stats = more_setups(first, keys, propose, run_at, 6, lambda: 100.0, refine=refine)
     assert asked[0] == {(1, 0), (2, 0)}  # the refined offer that runs most
     assert [sorted(u.lines) for u in setups] == [[(0, 0)], [(1, 0)]]
-    assert sum((2, 0) in a for a in asked) == 2  # line 2: two runs failed it, then it is offered no more
+    assert asked[1:] == [{(2, 0)}] * 4  # line 2 alone at every other placement, until none is left
     assert "no line left" in stats["stopped"]
+
+
+def test_a_line_a_run_failed_goes_after_the_others():
+    from workbench.robot.setups import SetUp, more_setups
+
+    keys = [(0, 0), (1, 0), (2, 0)]
+    first = SetUp(1, _program(np.eye(4), keys, {(0, 0)}), "start", "the chosen placement")
+    where = {(1000.0 + 100 * k, 0.0, 0.0, 0.0): make_pose(np.eye(3), [1000.0 + 100 * k, 0.0, 600.0]) for k in range(4)}
+    offers = {k: np.array([False, True, False]) for k in list(where)[:3]}  # line 1 (area 1): never runs
+    offers[list(where)[3]] = np.array([False, False, True])  # line 2 (area 0.5): runs here
+    asked = []
+
+    def run_at(T, lines, riser_mm=0.0):
+        asked.append(set(lines))
+        return _program(T, keys, set(lines) - {(1, 0)})
+
+    setups, _ = more_setups(first, keys, lambda left: {k: (where[k], r) for k, r in offers.items()}, run_at, 6,
+                            lambda: 100.0, weight=np.array([1.0, 1.0, 0.5]))  # fmt: skip
+    assert asked == [{(1, 0)}, {(2, 0)}, {(1, 0)}, {(1, 0)}]  # after its first failure line 1 waits for line 2
+    assert [sorted(u.lines) for u in setups] == [[(0, 0)], [(2, 0)]]

@@ -41,7 +41,7 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    checked, :func:`~workbench.robot.placement_lines.tool_blocked_everywhere`) are never tried: no
    placement can run them. An offer is checked on every pose's closed-form reach first (unless a
    robot stage run already exported the line there, :func:`~workbench.robot.placement_lines.verified_offers`),
-   and a line ``setup_tries`` set-up runs failed on is offered no more.
+   and a line a set-up run failed on weighs ``setup_retry_weight`` less per such run (the others first).
 6. Every line the set-ups leave out gets its verdict (``report()["lines"]``): runs at another
    placement (with the further set-ups that would run them), no placement on the table can run it
    (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
@@ -119,7 +119,7 @@ class PlacementSettings:
     run_margin: float = 0.02  # step 4 skips a candidate whose free area is below the best run's exported less this
     explore_s: float = 4.0  # the search for a free placement of each line the best ones leave out
     max_setups: int = 8  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
-    setup_tries: int = 3  # a line that this many further set-up runs asked for and did not export is not offered again
+    setup_retry_weight: float = 0.25  # a line's weight in the set-up choice, per set-up run that failed it
     setup_probes: int = 8  # grid placements collision-tested on the lines still left, per further set-up
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
     risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
@@ -482,7 +482,7 @@ def auto_place(
                                                  cancelled=stop, only_lines=lines),
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
-            smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_tries)  # fmt: skip
+            smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_retry_weight)  # fmt: skip
         stats.update(setup_stats, **dense_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any

@@ -97,8 +97,8 @@ def verified_offers(plan: Plan, left: np.ndarray, proven: dict[tuple, np.ndarray
     pose before a set-up run is spent on them. An offered line stays where :func:`dense_reach`
     holds at that placement, or where the robot stages already exported it (``proven``: placement
     key -> (L,) bool, the full runs). ``left`` (L,) the lines still left after set-up 1 (every
-    later offer is within it). Offers are checked best first (by ``weight`` (L,), default one per
-    line) until the best checked one is at least the next unchecked one's offer; only checked
+    later offer is within it). Offers are checked best first (by the weights ``refine`` is given,
+    else ``weight`` (L,), default one per line) until the best checked one is at least the next unchecked one's offer; only checked
     offers are returned. Returns ``(refine, stats)``; stats counts the placements checked
     (``dense_checked``)."""
     first = np.asarray(left, dtype=bool).copy()
@@ -106,7 +106,7 @@ def verified_offers(plan: Plan, left: np.ndarray, proven: dict[tuple, np.ndarray
     variants = every_pose(plan, first, fractions) if first.any() else []
     reach_at: dict[tuple, np.ndarray] = {}
     stats = {"dense_checked": 0}
-    w = np.ones(len(first)) if weight is None else np.asarray(weight, dtype=float)
+    w_first = np.ones(len(first)) if weight is None else np.asarray(weight, dtype=float)
 
     def ok_at(key: tuple, T: np.ndarray) -> np.ndarray:
         if key not in reach_at:
@@ -118,7 +118,8 @@ def verified_offers(plan: Plan, left: np.ndarray, proven: dict[tuple, np.ndarray
             stats["dense_checked"] += 1
         return reach_at[key]
 
-    def refine(offers: dict) -> dict:
+    def refine(offers: dict, weight_now: np.ndarray | None = None) -> dict:
+        w = w_first if weight_now is None else np.asarray(weight_now, dtype=float)
         out: dict = {}
         best = 0.0
         for k in sorted(offers, key=lambda k: -float(w @ offers[k][1])):

@@ -87,8 +87,8 @@ def more_setups(
     time_left: Callable[[], float],
     per_line_s: float | None = None,
     weight: np.ndarray | None = None,
-    refine: Callable[[dict], dict] | None = None,
-    tries: int = 2,
+    refine: Callable[[dict, np.ndarray], dict] | None = None,
+    retry_weight: float = 0.25,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -99,11 +99,12 @@ def more_setups(
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
     included), or when the next run is expected to take longer than ``time_left()`` (CPU s; from
     the seconds per line of the runs so far, ``per_line_s`` before the first; default: set-up 1's
-    robot stages' time per line). ``refine(offers) -> offers`` (optional) checks the offers of a
-    round (placements not tried yet) further and may drop lines from them (e.g. every pose's
+    robot stages' time per line). ``refine(offers, weight) -> offers`` (optional) checks the offers
+    of a round (placements not tried yet; the lines' weights now) further and may drop lines from them (e.g. every pose's
     reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
-    lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that ``tries`` set-up
-    runs asked for and none exported is offered no more (the time goes to the other lines).
+    lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that set-up runs asked
+    for and did not export weighs ``retry_weight`` times less per such run in the choice (the time
+    goes to the other lines first; it is tried again while the budget lasts).
     """
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
@@ -118,12 +119,12 @@ def more_setups(
         if len(setups) >= limit:
             stats["stopped"] = f"the limit of {limit} set-ups"
             break
-        wanted_left = left & (failed < tries)
-        options = {k: (T, runs & wanted_left) for k, (T, runs) in propose(left.copy()).items()
+        options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
                    if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
+        w_now = w * float(retry_weight) ** failed
         if refine is not None:
-            options = refine(options)
-        key = max(options, key=lambda k: (float(w @ options[k][1]), int(options[k][1].sum()), k), default=None)
+            options = refine(options, w_now)
+        key = max(options, key=lambda k: (float(w_now @ options[k][1]), int(options[k][1].sum()), k), default=None)
         if key is None or not options[key][1].any():
             break
         T, runs = options[key]
