@@ -87,6 +87,8 @@ def more_setups(
     time_left: Callable[[], float],
     per_line_s: float | None = None,
     weight: np.ndarray | None = None,
+    refine: Callable[[dict, np.ndarray], dict] | None = None,
+    retry_weight: float = 0.25,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -97,14 +99,19 @@ def more_setups(
     is kept. It stops when no placement runs a line still left, at ``limit`` set-ups (``first``
     included), or when the next run is expected to take longer than ``time_left()`` (CPU s; from
     the seconds per line of the runs so far, ``per_line_s`` before the first; default: set-up 1's
-    robot stages' time per line). Returns the set-ups (disjoint lines, numbered from 1) and
-    stats (runs, seconds, why it stopped).
+    robot stages' time per line). ``refine(offers, weight) -> offers`` (optional) checks the offers
+    of a round (placements not tried yet; the lines' weights now) further and may drop lines from them (e.g. every pose's
+    reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
+    lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that set-up runs asked
+    for and did not export weighs ``retry_weight`` times less per such run in the choice (the time
+    goes to the other lines first; it is tried again while the budget lasts).
     """
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
     index = {k: i for i, k in enumerate(keys)}
     left = np.array([k not in first.lines for k in keys], dtype=bool)
     tried = [first.T_base_part]
+    failed = np.zeros(len(keys), dtype=int)  # set-up runs that asked for the line and did not export it
     if per_line_s is None:
         per_line_s = float(first.program.stats.get("total_s", 0.0)) / max(int(first.program.counts["lines"]), 1)
     stats: dict = {"setup_runs": 0, "setup_cpu_s": 0.0, "stopped": "no line left that a placement found runs"}
@@ -114,7 +121,10 @@ def more_setups(
             break
         options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
                    if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
-        key = max(options, key=lambda k: (float(w @ options[k][1]), int(options[k][1].sum()), k), default=None)
+        w_now = w * float(retry_weight) ** failed
+        if refine is not None:
+            options = refine(options, w_now)
+        key = max(options, key=lambda k: (float(w_now @ options[k][1]), int(options[k][1].sum()), k), default=None)
         if key is None or not options[key][1].any():
             break
         T, runs = options[key]
@@ -135,6 +145,7 @@ def more_setups(
         if not got <= wanted:
             raise RobotError(f"a set-up run exported {len(got - wanted)} scan lines it was not asked to run "
                              "(run_robot_stages only_lines)")  # fmt: skip
+        failed[[index[k] for k in wanted - got]] += 1
         if not got:
             continue
         setups.append(SetUp(len(setups) + 1, program, setup_label(*key[:4]),
