@@ -231,14 +231,18 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
                     what = f"along {describe(path, tb.layers, b)}"
                     return moves, (int(b), res.pairs, what)
                 continue
+            # Straight where the planner laid a straight move near the part: into and out of a line,
+            # line to line, and the direct transits between layers (the segment it kept clear of the
+            # part: retract to approach, or the last scan pose of a layer to the next layer's first).
             linear = bool(
-                same_block
-                and b == a + 1
+                b == a + 1
                 and tb.flip[a] == tb.flip[b]
                 and (
-                    (kind[a] == APPROACH and kind[b] == SCAN)
-                    or (kind[a] == SCAN and kind[b] == RETRACT)
-                    or (kind[a] == SCAN and kind[b] == SCAN and line[b] == line[a] + 1)
+                    (same_block and kind[a] == APPROACH and kind[b] == SCAN)
+                    or (same_block and kind[a] == SCAN and kind[b] == RETRACT)
+                    or (same_block and kind[a] == SCAN and kind[b] == SCAN and line[b] == line[a] + 1)
+                    or (not same_block and kind[a] == RETRACT and kind[b] == APPROACH)
+                    or (not same_block and kind[a] == SCAN and kind[b] == SCAN)
                 )
             )
         else:
