@@ -413,7 +413,7 @@ def _section_runners(quick: bool, out: Path, real_meshes: Path | None) -> dict[s
         "browser": lambda: ui_section(("rotary",), 3, robot=False) if quick else ui_section(BENCH_PARTS, 20),
         "simulator": simulator,
         "step": step,
-        "methods": lambda: methods_section(quick, out.parent, real_parts_loaded()),
+        "methods": lambda: methods_section(quick, out.parent, real_parts_loaded()[0]),
         "machined": lambda: machined_section(quick, real_meshes),
         "placement": placement,
         "ordering": ordering,
