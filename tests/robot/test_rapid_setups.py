@@ -165,11 +165,12 @@ def test_our_check_catches_a_target_of_the_wrong_setup(two_setups):
     _, setups, files, _ = two_setups
     text = files["program.mod"]
     routines = re.findall(r"^  PROC (Setup\d_\w+)\(\)", text, flags=re.M)
-    mine = next(re.search(r"MoveJ (p\w+),", s).group(1) for r in routines if r.startswith("Setup2")
-                for s in _routine(text, r) if s.startswith("MoveJ"))  # fmt: skip
-    other = next(re.search(r"MoveJ (p\w+),", s).group(1) for r in routines if r.startswith("Setup1")
-                 for s in _routine(text, r) if s.startswith("MoveJ"))  # fmt: skip
-    wrong = _edit(files, "program.mod", f"MoveJ {mine},", f"MoveJ {other},")
+    # A move of set-up 2 (a joint move, or a straight one between layers) aimed at a target of set-up 1.
+    instr, mine = next(re.search(r"(Move[JL]) (p\w+),", s).groups() for r in routines if r.startswith("Setup2")
+                       for s in _routine(text, r) if s.startswith(("MoveJ", "MoveL")))  # fmt: skip
+    other = next(re.search(r"Move[JL] (p\w+),", s).group(1) for r in routines if r.startswith("Setup1")
+                 for s in _routine(text, r) if s.startswith(("MoveJ", "MoveL")))  # fmt: skip
+    wrong = _edit(files, "program.mod", f"{instr} {mine},", f"{instr} {other},")
     problems = check_rapid(wrong, setups[0].program, setups=setups)
     assert any("robtargets of another set-up" in p and other in p for p in problems), problems
 

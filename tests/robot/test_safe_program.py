@@ -95,7 +95,7 @@ def test_a_move_that_collides_leaves_its_line_out(monkeypatch, bench_robot_plans
     def fake_check(solver, T_a, T_b, q_a, q_b, linear):
         mtype, res = real(solver, T_a, T_b, q_a, q_b, linear)
         target = plan.path.positions[approach_2]
-        if np.allclose(T_b[:3, 3], target, atol=50.0) and not linear:
+        if np.allclose(T_b[:3, 3], target, atol=1e-6):  # the move into that approach pose, straight or not
             return mtype, type(res)(True, 0, 0, (("link_5", "fixture"),), res.q)
         return mtype, res
 

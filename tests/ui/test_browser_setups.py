@@ -51,9 +51,10 @@ def test_machined_upload_is_placed_in_set_ups_and_the_selector_moves_the_part(tm
                 close_notifications(page)
                 page.get_by_label("Set-up", exact=True).click()
                 page.get_by_role("option", name=re.compile(r"^set-up 2: ")).click()
-                wait_for(lambda: np.allclose(app.scene.part_node.position, setups[1].T_base_part[:3, 3]),
-                         what="the part at set-up 2")  # fmt: skip
-                assert app.animator.robot_timeline.program is setups[1].program
+                # (the part moves first, the program follows in the same update: wait for both)
+                wait_for(lambda: np.allclose(app.scene.part_node.position, setups[1].T_base_part[:3, 3])
+                         and app.animator.robot_timeline.program is setups[1].program,
+                         what="the part at set-up 2, its program animated")  # fmt: skip
                 page.get_by_text(re.compile(rf"\(set-up 2 of {len(setups)}\)")).first.wait_for()
                 # Accept and download the RAPID: one program over every set-up, as workbench plan writes.
                 page.get_by_role("button", name="Accept plan").click()

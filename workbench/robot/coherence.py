@@ -27,6 +27,8 @@ from workbench.frames import MM_PER_M
 
 #: Distance (mm) kept away from the clearance before a bound settles a pair without the exact test.
 CERTIFICATE_MARGIN_MM = 0.05
+
+
 def touching_test(clearance_mm: float, req: fcl.CollisionRequest, dreq: fcl.DistanceRequest):
     """f(a, b) -> the collision objects a and b (with ``obj``, ``bound``, ``mesh``; placed) are
     closer than ``clearance_mm`` (touching with clearance 0). A static mesh's convex hull
