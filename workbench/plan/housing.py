@@ -96,23 +96,31 @@ def shipped_housing() -> ScannerHousing:
 
 
 class HousingCheck:
-    """The part's triangles as an fcl BVH (built once) and a housing box tested at scanner poses."""
+    """The part's triangles as an fcl BVH and a housing box tested at scanner poses. The BVH is built
+    on the first pose the bounding-box prefilter leaves open, once: a part no pose comes near (a
+    patch scanned from above) never pays for it."""
 
     def __init__(self, vertices_mm: np.ndarray, faces: np.ndarray, housing: ScannerHousing) -> None:
         import fcl
 
-        v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float))
-        f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
-        model = fcl.BVHModel()
-        model.beginModel(len(v), len(f))
-        model.addSubModel(v, f)
-        model.endModel()
+        self._v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float))
+        self._f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
         self._fcl = fcl
-        self._part = fcl.CollisionObject(model, fcl.Transform())
+        self._part = None
         self._box = fcl.Box(*(float(x) for x in housing.size_mm))
         self.housing = housing
-        self._lo, self._hi = v.min(axis=0), v.max(axis=0)
+        self._lo, self._hi = self._v.min(axis=0), self._v.max(axis=0)
         self._lock = threading.Lock()
+
+    def _part_object(self):
+        """The part's fcl collision object (BVH of its triangles), built on first use (under ``_lock``)."""
+        if self._part is None:
+            model = self._fcl.BVHModel()
+            model.beginModel(len(self._v), len(self._f))
+            model.addSubModel(self._v, self._f)
+            model.endModel()
+            self._part = self._fcl.CollisionObject(model, self._fcl.Transform())
+        return self._part
 
     def contacts(self, T_part_scanner: np.ndarray) -> np.ndarray:
         """(n,) bool: the housing at scanner poses (n, 4, 4) mm intersects a triangle of the part."""
@@ -125,13 +133,16 @@ class HousingCheck:
         centre = T[:, :3, 3]
         gap = np.maximum(np.maximum(self._lo - centre, centre - self._hi), 0.0)
         near = np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius)
+        if not len(near):
+            return out
         fcl = self._fcl
         request = fcl.CollisionRequest()
         with self._lock:  # the fcl objects are shared; their transforms are set per test
+            part = self._part_object()
             box = fcl.CollisionObject(self._box, fcl.Transform())
             for i in near:
                 box.setTransform(fcl.Transform(T[i, :3, :3], T[i, :3, 3]))
-                out[i] = fcl.collide(box, self._part, request, fcl.CollisionResult()) > 0
+                out[i] = fcl.collide(box, part, request, fcl.CollisionResult()) > 0
         return out
 
 
