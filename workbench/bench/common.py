@@ -148,5 +148,6 @@ def load_real_parts(folder: Path | None) -> tuple[dict, list[str]]:
             raw = load_part(path)
             parts[path.name] = load_part(path, scale=REAL_PART_SIZE_MM / float(raw.extents_mm.max()))
         except WorkbenchError as exc:
-            notes.append(f"{path.name}: {exc}")
+            # The report names the folder as it does elsewhere (its last two parts), not this machine's path.
+            notes.append(f"{path.name}: {str(exc).replace(str(folder), f'{folder.parent.name}/{folder.name}')}")
     return parts, notes
