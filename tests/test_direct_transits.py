@@ -9,6 +9,7 @@ import pytest
 import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_ordering import _brute_force  # every permutation and variant (the ordering tests')
 
 from workbench.plan import clearance
 from workbench.plan.clearance import _marked_cells, part_clearance
@@ -185,18 +186,6 @@ def _layers_around(box, n, seed):
     centre = np.array([0.0, 0.0, 25.0]) + axes * [90, 90, 60] + rng.uniform(-15, 15, (n, 3))
     corners = centre[:, None, :] + rng.uniform(-25, 25, (n, 4, 3)) * (1 - np.abs(axes))[:, None, :]
     return corners, axes, rng.integers(1, 5, n)
-
-
-def _brute_force(problem):
-    n = problem.n
-    combos = np.array(list(itertools.product(range(4), repeat=n)))
-    best = np.inf
-    for perm in itertools.permutations(range(n)):
-        perm = np.array(perm)
-        x = problem.exit_[perm[:-1], combos[:, :-1]]
-        e = problem.entry[perm[1:], combos[:, 1:]]
-        best = min(best, float(problem.cost(x, e).sum(axis=1).min()))
-    return best
 
 
 @pytest.mark.parametrize("seed, n", [(0, 3), (1, 4), (2, 4)])

@@ -81,6 +81,20 @@ def plate():
     return f
 
 
+@pytest.fixture(scope="module")
+def small_plate(plate):
+    """The plan of a 400 x 120 mm plate at an 8 mm step (few poses)."""
+    return plate(width=120.0, step=8.0)
+
+
+@pytest.fixture(scope="module")
+def small_plate_world(small_plate, cell, robot):
+    """The collision world of the cell with ``small_plate`` as the part."""
+    from workbench.robot.collision import CollisionWorld
+
+    return CollisionWorld(robot, cell, part_vertices_mm=small_plate.mesh.vertices, part_faces=small_plate.mesh.faces)
+
+
 @pytest.fixture(scope="session")
 def box_cell(cell):
     """f(centre_part_mm, size_mm) -> the cell with its table replaced by a box at that place in the

@@ -4,19 +4,6 @@ the CLI counts the others (export/summary.py)."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
-
-
-@pytest.fixture(scope="module")
-def small_plate(plate):
-    return plate(width=120.0, step=8.0)
-
-
-@pytest.fixture(scope="module")
-def world(small_plate, cell, robot):
-    from workbench.robot.collision import CollisionWorld
-
-    return CollisionWorld(robot, cell, part_vertices_mm=small_plate.mesh.vertices, part_faces=small_plate.mesh.faces)
 
 
 def one_line(T_part_scanner: np.ndarray):
@@ -29,14 +16,14 @@ def one_line(T_part_scanner: np.ndarray):
                    np.ones(1), ((0, 0),))  # fmt: skip
 
 
-def test_tool_meets_the_part_in_its_own_frame(world, cell, scanner_down):
+def test_tool_meets_the_part_in_its_own_frame(small_plate_world, cell, scanner_down):
     from workbench.robot.reach import tool_blocked_lines
 
-    assert not tool_blocked_lines(one_line(scanner_down(0.0, 0.0, 240.0)), cell, world)[0]
+    assert not tool_blocked_lines(one_line(scanner_down(0.0, 0.0, 240.0)), cell, small_plate_world)[0]
     # the housing sits 0..96 mm behind the laser exit: 40 mm above the plate it straddles nothing,
     # 10 mm above it is within the clearance, and 40 mm below the housing passes through the plate
-    assert tool_blocked_lines(one_line(scanner_down(0.0, 0.0, -40.0)), cell, world)[0]
-    assert tool_blocked_lines(one_line(scanner_down(0.0, 0.0, 5.0)), cell, world)[0]
+    assert tool_blocked_lines(one_line(scanner_down(0.0, 0.0, -40.0)), cell, small_plate_world)[0]
+    assert tool_blocked_lines(one_line(scanner_down(0.0, 0.0, 5.0)), cell, small_plate_world)[0]
 
 
 def test_tool_inside_the_table_is_out_of_reach_there(cell, robot, scanner_down):

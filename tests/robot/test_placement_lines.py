@@ -3,24 +3,10 @@ and how the set-ups use it (workbench/robot/setups.py: refine, tries)."""
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
-import pytest
+from test_setups import _program  # the stand-in RobotProgram of the set-up tests
 
 from workbench.frames import make_pose
-
-
-@pytest.fixture(scope="module")
-def small_plate(plate):
-    return plate(width=120.0, step=8.0)
-
-
-@pytest.fixture(scope="module")
-def world(small_plate, cell, robot):
-    from workbench.robot.collision import CollisionWorld
-
-    return CollisionWorld(robot, cell, part_vertices_mm=small_plate.mesh.vertices, part_faces=small_plate.mesh.faces)
 
 
 def lines_of(poses: list[list[np.ndarray]]):
@@ -35,7 +21,7 @@ def lines_of(poses: list[list[np.ndarray]]):
                    tuple((k, 0) for k in range(len(poses))))  # fmt: skip
 
 
-def test_a_pose_between_the_samples_blocks_the_line(world, cell, scanner_down):
+def test_a_pose_between_the_samples_blocks_the_line(small_plate_world, cell, scanner_down):
     from workbench.robot.placement_lines import tool_blocked_everywhere
     from workbench.robot.reach import subset, tool_blocked_lines
 
@@ -43,22 +29,12 @@ def test_a_pose_between_the_samples_blocks_the_line(world, cell, scanner_down):
     dipped = [*clear[:2], scanner_down(0.0, 0.0, 5.0), *clear[3:]]  # the middle pose: housing within the clearance
     every = lines_of([clear, dipped])
     ends = lines_of([[clear[0], clear[-1]], [dipped[0], dipped[-1]]])  # what first-and-last samples see
-    assert not tool_blocked_lines(ends, cell, world).any()
-    assert tool_blocked_everywhere([every], cell, world).tolist() == [False, True]
+    assert not tool_blocked_lines(ends, cell, small_plate_world).any()
+    assert tool_blocked_everywhere([every], cell, small_plate_world).tolist() == [False, True]
     # a standoff at which the line clears the part frees it; a stride can miss the pose, never invent one
-    assert tool_blocked_everywhere([subset(every, np.array([False, True])), lines_of([clear])], cell, world).tolist() \
+    assert tool_blocked_everywhere([subset(every, np.array([False, True])), lines_of([clear])], cell, small_plate_world).tolist() \
         == [False]  # fmt: skip
-    assert not tool_blocked_everywhere([every], cell, world, stride=4)[0]
-
-
-def _program(T, keys, exported):
-    n = len(keys)
-    return SimpleNamespace(
-        T_base_part=np.asarray(T, dtype=float), trigger=np.ones(n, dtype=int), path_index=np.arange(n),
-        layer=np.array([k[0] for k in keys]), line=np.array([k[1] for k in keys]),
-        exported=np.array([k in exported for k in keys]), stats={"total_s": 0.01 * n},
-        counts={"lines": n}, timing={"cycle_s": 1.0},
-    )  # fmt: skip
+    assert not tool_blocked_everywhere([every], cell, small_plate_world, stride=4)[0]
 
 
 def test_setups_refine_the_offers_and_try_a_failed_line_after_the_others():
