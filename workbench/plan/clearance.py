@@ -19,6 +19,19 @@ bound there is at least c + r; the segment is blocked when the upper bound at a 
 (exact) or a piece shorter than ``h`` (no proxy: c / 4) is still undecided (conservative). So the
 test never calls a segment free that passes closer than c to the part; with the proxy, one that
 keeps ``c + slack_mm`` is always found free.
+
+A straight move between the viewpoints of two layers whose axes differ turns the scanner, and its
+body (the housing, ``plan/housing.py``) sweeps about the origin. With the body known
+(``PartClearance.body``: a cylinder about the scanner's z axis holding the housing box,
+:func:`body_cylinder`), :meth:`PartClearance.turn_free` finds such moves that keep the body c
+from the part, conservatively, three ways:
+
+- turning on the way (``TURN_DURING``): the origin's segment keeps c + the body's farthest point
+  from the origin (``ball_mm``), so the body keeps c in whatever orientation it passes;
+- turning in place at the exit, then moving with the next orientation (``TURN_AT_EXIT``), or
+  moving first, then turning at the entry (``TURN_AT_ENTRY``): the turning point keeps
+  c + ``ball_mm``, and the moving cylinder (an axis fixed along the move) is covered by balls
+  ``BODY_SAMPLE_MM`` apart along its axis, each one's segment keeping c + radius + half that spacing.
 """
 
 from __future__ import annotations
@@ -26,7 +39,7 @@ from __future__ import annotations
 import itertools
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -42,6 +55,10 @@ MIN_PITCH_MM = 0.5
 MAX_PIECES = 120_000
 #: Bisection depth at most (a 1 m segment reaches a 0.5 mm piece in 11 halvings).
 MAX_DEPTH = 32
+#: Spacing (mm) of the balls along the body's axis that cover it while it moves (``turn_free``).
+BODY_SAMPLE_MM = 24.0
+#: How a straight move that turns the scanner keeps its body clear (``PartClearance.turn_free``).
+TURN_BLOCKED, TURN_DURING, TURN_AT_EXIT, TURN_AT_ENTRY = -1, 0, 1, 2
 _SQRT3 = float(np.sqrt(3.0))
 _CACHE_SIZE = 4
 
@@ -69,12 +86,61 @@ class _Proxy:
 
 @dataclass(frozen=True, eq=False)
 class PartClearance:
-    """The part as an obstacle: vertices (n, 3) mm, faces (m, 3), the clearance (mm). Its bounds are
+    """The part as an obstacle: vertices (n, 3) mm, faces (m, 3), the clearance (mm); the scanner
+    body's radius about its origin (mm, 0: unknown, no turning move goes straight). Its bounds are
     computed, its proxy (see the module) built, on the first ``free`` that needs them."""
 
     vertices: np.ndarray
     faces: np.ndarray
     clearance_mm: float
+    body: tuple[float, ...] = ()
+    #: The test whose surface proxy this one shares (the body's tests: a pitch of the clearance's, not theirs).
+    base: PartClearance | None = field(default=None, repr=False)
+
+    @property
+    def ball_mm(self) -> float:
+        """The body's farthest point from the scanner origin (mm; 0 without a body)."""
+        if not self.body:
+            return 0.0
+        r, z_lo, z_hi = self.body
+        return float(np.hypot(r, max(abs(z_lo), abs(z_hi))))
+
+    @cached_property
+    def _turning(self) -> PartClearance:
+        """The test of the origin where the body may turn: clearance + ``ball_mm``."""
+        return PartClearance(self.vertices, self.faces, self.clearance_mm + self.ball_mm, base=self)
+
+    @cached_property
+    def _moving(self) -> tuple[PartClearance, np.ndarray]:
+        """The test of the moving body's axis points, and those points' scanner-frame z (mm)."""
+        r, z_lo, z_hi = self.body
+        k = max(int(np.ceil((z_hi - z_lo) / BODY_SAMPLE_MM)), 1)
+        z = np.linspace(z_lo, z_hi, k + 1)
+        spacing = (z_hi - z_lo) / k
+        return PartClearance(self.vertices, self.faces, self.clearance_mm + r + 0.5 * spacing, base=self), z
+
+    def turn_free(self, a: np.ndarray, axis_a: np.ndarray, b: np.ndarray, axis_b: np.ndarray) -> np.ndarray:
+        """(m,) how the straight move from viewpoint a[i] to b[i] (mm), the scanner looking along
+        -axis_a[i] at a and -axis_b[i] at b, keeps the body c from the part: ``TURN_DURING``,
+        ``TURN_AT_EXIT``, ``TURN_AT_ENTRY`` (the first that holds), or ``TURN_BLOCKED`` (also
+        always without a body)."""
+        a, b = np.asarray(a, dtype=float).reshape(-1, 3), np.asarray(b, dtype=float).reshape(-1, 3)
+        axis_a = np.broadcast_to(np.asarray(axis_a, dtype=float), a.shape)
+        axis_b = np.broadcast_to(np.asarray(axis_b, dtype=float), b.shape)
+        out = np.full(len(a), TURN_BLOCKED, dtype=np.int64)
+        if not self.body or not len(a) or self.clearance_mm <= 0.0:
+            return out
+        ask = np.flatnonzero(self._turning.free(a, b))
+        out[ask] = TURN_DURING
+        moving, z = self._moving
+        for how, pivot, axis in ((TURN_AT_EXIT, a, axis_b), (TURN_AT_ENTRY, b, axis_a)):
+            ask = np.flatnonzero(out == TURN_BLOCKED)
+            ask = ask[self._turning.free(pivot[ask], pivot[ask])]
+            for zk in z:  # the scanner looks along -axis: a body point at scanner z sits -z along the axis
+                if len(ask):
+                    ask = ask[moving.free(a[ask] - zk * axis[ask], b[ask] - zk * axis[ask])]
+            out[ask] = how
+        return out
 
     @cached_property
     def _convex(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -87,6 +153,8 @@ class PartClearance:
     @cached_property
     def _proxy(self) -> _Proxy | None:
         """The marked cells' tree, or None when no pitch up to ``MAX_CELL_SHARE`` c fits ``MAX_PIECES``."""
+        if self.base is not None:
+            return self.base._proxy
         faces = np.asarray(self.faces, dtype=np.int64).reshape(-1, 3)
         if not len(faces) or 2 * len(faces) > MAX_PIECES:  # (about two pieces a facet at least)
             return None
@@ -155,7 +223,7 @@ class PartClearance:
                 d, _ = proxy.tree.query(x[ask], distance_upper_bound=c + below + float(half[ask].max()) + 1e-6)
                 clear[ask] = d - below >= c + half[ask]
                 blocked[ask] = d + above < c
-            finest = 0.25 * c if proxy is None else 0.5 * proxy.pitch_mm
+            finest = 0.25 * (c if self.base is None else self.base.clearance_mm) if proxy is None else 0.5 * proxy.pitch_mm
             blocked |= ~clear & (half <= finest)
             ok[pair[blocked]] = False
             split = ~clear & ~blocked
@@ -207,26 +275,53 @@ def _marked_cells(tri: np.ndarray, origin: np.ndarray, pitch_mm: float) -> np.nd
     return np.argwhere(grid > 0.5) + offset
 
 
-def part_clearance(vertices: np.ndarray, faces: np.ndarray, clearance_mm: float) -> PartClearance:
-    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm); its
-    bounds and proxy are built when first used."""
-    return PartClearance(vertices=vertices, faces=faces, clearance_mm=float(clearance_mm))
+def part_clearance(
+    vertices: np.ndarray, faces: np.ndarray, clearance_mm: float, body: tuple[float, ...] = ()
+) -> PartClearance:
+    """The obstacle test of a mesh (vertices (n, 3) mm, faces (m, 3)) for a clearance (mm) and the
+    scanner body (:func:`body_cylinder`; empty: unknown); bounds and proxy are built when first used."""
+    return PartClearance(vertices=vertices, faces=faces, clearance_mm=float(clearance_mm),
+                         body=tuple(float(x) for x in body))  # fmt: skip
+
+
+def body_cylinder(size_mm: np.ndarray, T_scanner_body: np.ndarray) -> tuple[float, float, float]:
+    """(radius, z_lo, z_hi) mm: the cylinder about the scanner's z axis (scanner frame) that holds a
+    box of edge lengths ``size_mm`` (3,) centred at ``T_scanner_body`` (4, 4) (the housing)."""
+    corners = np.array(list(itertools.product((-0.5, 0.5), repeat=3))) * np.asarray(size_mm, dtype=float)
+    T = np.asarray(T_scanner_body, dtype=float)
+    p = corners @ T[:3, :3].T + T[:3, 3]
+    return float(np.hypot(p[:, 0], p[:, 1]).max()), float(p[:, 2].min()), float(p[:, 2].max())
 
 
 _cache: OrderedDict[tuple, PartClearance] = OrderedDict()
 _lock = threading.Lock()
 
 
-def clearance_of(part: object, clearance_mm: float) -> PartClearance:
-    """``part_clearance`` of a ``Part`` (its ``key``, ``vertices``, ``faces``), cached per part and clearance."""
-    key = (part.key, float(clearance_mm))  # type: ignore[attr-defined]
+def clearance_of(part: object, clearance_mm: float, body: tuple[float, ...] = ()) -> PartClearance:
+    """``part_clearance`` of a ``Part`` (its ``key``, ``vertices``, ``faces``), cached per part,
+    clearance and scanner body."""
+    key = (part.key, float(clearance_mm), tuple(body))  # type: ignore[attr-defined]
     with _lock:
         if key in _cache:
             _cache.move_to_end(key)
             return _cache[key]
-    value = part_clearance(part.vertices, part.faces, clearance_mm)  # type: ignore[attr-defined]
+    value = part_clearance(part.vertices, part.faces, clearance_mm, body)  # type: ignore[attr-defined]
     with _lock:
         _cache[key] = value
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return value
+
+
+def housing_body(params) -> tuple[float, float, float]:
+    """:func:`body_cylinder` of the housing of ``params`` (ScanParams; ``plan/housing.py``)."""
+    from workbench.plan.housing import params_housing
+
+    h = params_housing(params)
+    return body_cylinder(h.size_mm, h.T_scanner_housing)
+
+
+def scanner_clearance(part: object, params) -> PartClearance:
+    """The part as the obstacle of a path that may turn the scanner on straight moves: the
+    clearance of ``params`` (ScanParams) and its housing (``ordering.TURN_SKIP_DEG``)."""
+    return clearance_of(part, params.clearance_mm, housing_body(params))

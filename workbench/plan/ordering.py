@@ -38,7 +38,7 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
-from workbench.plan.clearance import PartClearance
+from workbench.plan.clearance import TURN_BLOCKED, PartClearance
 from workbench.plan.ordering_search import (
     CORNER_CANDIDATES,
     corner_candidates,
@@ -80,9 +80,17 @@ def variant_corners(n_lines: int) -> np.ndarray:
 #: Consecutive layers whose axes differ by at most this (deg) run straight from one's last viewpoint
 #: to the next one's first, without retract and approach, where that segment is free of the part.
 SAME_AXIS_DEG = 10.0
-#: How a transit runs (``pair_transits``): straight between the viewpoints, straight between the
-#: retract points, via the safe height.
-SKIP, DIRECT, LIFT = 0, 1, 2
+#: Consecutive layers whose axes differ by more, up to this (deg), also run straight between the
+#: viewpoints where the obstacle knows the scanner's body (``PartClearance.body``) and the move keeps
+#: it the clearance from the part (``PartClearance.turn_free``): turning on the way (SKIP), or in
+#: place at the exit (TURN_AT_EXIT) or at the entry (TURN_AT_ENTRY), the move itself without turning.
+TURN_SKIP_DEG = 90.0
+#: How a transit runs (``pair_transits``): straight between the viewpoints (SKIP; TURN_AT_EXIT and
+#: TURN_AT_ENTRY turn the scanner in place first or last), straight between the retract points
+#: (DIRECT), via the safe height (LIFT).
+SKIP, DIRECT, LIFT, TURN_AT_EXIT, TURN_AT_ENTRY = 0, 1, 2, 3, 4
+#: The kinds of transit that run straight between the viewpoints (no retract and approach).
+STRAIGHT = (SKIP, TURN_AT_EXIT, TURN_AT_ENTRY)
 
 
 def pair_transits(
@@ -124,11 +132,20 @@ def pair_transits(
         ask = ask[obstacle.free(r_a[ask], r_b[ask])]
         how[ask] = DIRECT
         length[ask] = 2.0 * c + np.linalg.norm(r_a[ask] - r_b[ask], axis=1)
-    same = np.flatnonzero((axis_a * axis_b).sum(axis=1) >= np.cos(np.radians(SAME_AXIS_DEG)))
+    cos_ab = (axis_a * axis_b).sum(axis=1)
+    same = np.flatnonzero(cos_ab >= np.cos(np.radians(SAME_AXIS_DEG)))
     if skip and len(same):
         same = same[obstacle.free(a[same], b[same])]
         how[same] = SKIP
         length[same] = np.linalg.norm(a[same] - b[same], axis=1)
+    if skip and getattr(obstacle, "body", ()):
+        turn = np.flatnonzero((how != SKIP) & (cos_ab >= np.cos(np.radians(TURN_SKIP_DEG))))
+        straight = np.linalg.norm(a[turn] - b[turn], axis=1)
+        turn, straight = turn[straight < length[turn]], straight[straight < length[turn]]  # (only where shorter)
+        way = obstacle.turn_free(a[turn], axis_a[turn], b[turn], axis_b[turn])
+        ok = way != TURN_BLOCKED
+        how[turn[ok]] = np.array([SKIP, TURN_AT_EXIT, TURN_AT_ENTRY])[way[ok]]
+        length[turn[ok]] = straight[ok]
     return length, how
 
 
@@ -247,7 +264,7 @@ def _direct_pairs(
     keys = keys[keys // (m + 1) // 4 != keys % (m + 1) // 4]
     p, q = keys // (m + 1), keys % (m + 1)
     length, how = pair_transits(corners[p], axes[p], corners[q], axes[q], clearance_mm, safe_z_mm, obstacle)
-    shorter = how == SKIP
+    shorter = np.isin(how, STRAIGHT)
     shorter |= (how == DIRECT) & ((high[p, 2] > corners[p, 2] + clearance_mm * axes[p, 2])
                                   | (high[q, 2] > corners[q, 2] + clearance_mm * axes[q, 2]))  # fmt: skip
     return keys[shorter], length[shorter]

@@ -6,7 +6,10 @@ between the exit of one layer and the entry of the next (the scanner origin's pa
 
 - when the next layer has the same axis (within ``ordering.SAME_AXIS_DEG``) and the straight
   segment between the two viewpoints keeps the clearance c from the part: straight there (the
-  orientation turning to the next layer's on the way), no retract and approach;
+  orientation turning to the next layer's on the way), no retract and approach; with the scanner's
+  body known (``clearance.PartClearance.body``) also between layers of other axes (up to
+  ``ordering.TURN_SKIP_DEG``) where the body keeps c: turning on the way, or in place at the exit
+  or at the entry (one transit pose there, the move itself in one orientation);
 - else retract back along the layer's axis by the clearance c;
 - then, when the straight segment from that retract point to the next layer's approach point (its
   entry + c * its axis) stays at least c away from the part (``plan/clearance.py``, conservative),
@@ -33,7 +36,9 @@ from workbench.plan.lines import Viewpoints
 from workbench.plan.ordering import (  # EXACT_LIMIT, transit_costs, variant_corners: also from their old home
     EXACT_LIMIT,  # noqa: F401
     LIFT,
-    SKIP,
+    STRAIGHT,
+    TURN_AT_ENTRY,
+    TURN_AT_EXIT,
     order_layers,
     pair_transits,
     transit_costs,  # noqa: F401
@@ -170,10 +175,14 @@ def build_path(
             rise = np.array([r_p[0], r_p[1], max(r_p[2], safe_z_mm)])
             emit(KINDS.index("transit"), k, -1, rise, pose_of=order[t - 1])
             emit(KINDS.index("transit"), k, -1, np.array([r_q[0], r_q[1], max(r_q[2], safe_z_mm)]))
-        if t == 0 or how[t - 1] != SKIP:
+        if t > 0 and how[t - 1] == TURN_AT_EXIT:  # turned in place at the previous exit, then straight
+            emit(KINDS.index("transit"), k, -1, runs[t - 1][0][-1])
+        if t > 0 and how[t - 1] == TURN_AT_ENTRY:  # straight in the previous orientation, turned here
+            emit(KINDS.index("transit"), k, -1, scan[0], pose_of=order[t - 1])
+        if t == 0 or how[t - 1] not in STRAIGHT:
             emit(KINDS.index("approach"), k, -1, scan[0] + clearance_mm * axis)
         emit(KINDS.index("scan"), k, scan_line, scan, trigger=scan_trigger)
-        if t == len(order) - 1 or how[t] != SKIP:
+        if t == len(order) - 1 or how[t] not in STRAIGHT:
             emit(KINDS.index("retract"), k, -1, scan[-1] + clearance_mm * axis)
 
     kind = np.concatenate(kinds)

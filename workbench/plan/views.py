@@ -58,7 +58,7 @@ from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_merge
-from workbench.plan.clearance import PartClearance, clearance_of, part_clearance
+from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
     HousingCheck,
@@ -285,8 +285,8 @@ def complete(
     w = samples.weight
     safe_z = float(mesh.vertices[:, 2].max()) + params.clearance_mm
     obstacle = (  # the final path's (plan_views): direct transits where free
-        clearance_of(part, params.clearance_mm) if part is not None
-        else part_clearance(mesh.vertices, mesh.faces, params.clearance_mm)
+        scanner_clearance(part, params) if part is not None
+        else part_clearance(mesh.vertices, mesh.faces, params.clearance_mm, housing_body(params))
     )  # fmt: skip
     units = grouping = None
     if part is not None and part.brep is not None and mesh.face_id is not None:  # B-rep faces: plan/faceviews.py
@@ -557,7 +557,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         if part.brep is not None:  # with B-rep faces and without (the STL's plan): the better kept
             plain = complete(mesh, seg, p, target, caster=probe[0], samples=probe[1], part=part, group_by_faces=False)
             z = float(part.vertices[:, 2].max()) + p.clearance_mm
-            obstacle = clearance_of(part, p.clearance_mm)  # the final path's transits (below)
+            obstacle = scanner_clearance(part, p)  # the final path's transits (below)
             chosen, faces = keep_if_better(chosen, plain, lambda c: _path_length(c.lines, p, z, obstacle))
             chosen = replace(chosen, completion=replace(chosen.completion, faces=faces))
         R = len(chosen.region_axes)
@@ -587,7 +587,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     lines = viewpoints.lines
     t = time.perf_counter()
     safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
-    path = build_path(viewpoints, p.clearance_mm, safe_z, clearance_of(part, p.clearance_mm))
+    path = build_path(viewpoints, p.clearance_mm, safe_z, scanner_clearance(part, p))
     timings["path"] = (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
