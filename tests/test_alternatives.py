@@ -28,10 +28,10 @@ from workbench.plan.alternatives import (
     kmeans_segment,
 )
 from workbench.plan.alternatives import plan as make_plan
-from workbench.plan.clearance import clearance_of
+from workbench.plan.clearance import TURN_BLOCKED, clearance_of, scanner_clearance
 from workbench.plan.layers import DEPTH_TOL_MM
 from workbench.plan.lines import viewpoints_per_line
-from workbench.plan.ordering import EXACT_LIMIT, SAME_AXIS_DEG, variant_corners
+from workbench.plan.ordering import EXACT_LIMIT, SAME_AXIS_DEG, TURN_SKIP_DEG, variant_corners
 from workbench.plan.path import KINDS
 from workbench.plan.pipeline import STAGES
 from workbench.plan.rectangles import fit_layer
@@ -296,15 +296,23 @@ def _sorted_rows(a):
 
 def _transit(p, axis_p, q, axis_q, c, safe_z, obstacle, skip=True):
     """Straight from p to q when the axes agree (SAME_AXIS_DEG, ``skip``) and that move is free of the
-    part; else via the safe height when an end is below it and the straight move is not free."""
+    part, or (with the scanner's body known: ``views``) when they differ up to TURN_SKIP_DEG, the
+    straight move is shorter and keeps the body clear; else via the safe height when an end is below
+    it and the straight move is not free."""
     if skip and np.dot(axis_p, axis_q) >= np.cos(np.radians(SAME_AXIS_DEG)) and obstacle.free(p, q)[0]:
         return float(np.linalg.norm(p - q))
     r_p, r_q = p + c * axis_p, q + c * axis_q
     if (r_p[2] < safe_z or r_q[2] < safe_z) and not obstacle.free(r_p, r_q)[0]:
         hp, hq = r_p.copy(), r_q.copy()
         hp[2], hq[2] = max(r_p[2], safe_z), max(r_q[2], safe_z)
-        return 2 * c + (hp[2] - r_p[2]) + float(np.linalg.norm(hp - hq)) + (hq[2] - r_q[2])
-    return 2 * c + float(np.linalg.norm(r_p - r_q))
+        other = 2 * c + (hp[2] - r_p[2]) + float(np.linalg.norm(hp - hq)) + (hq[2] - r_q[2])
+    else:
+        other = 2 * c + float(np.linalg.norm(r_p - r_q))
+    straight = float(np.linalg.norm(p - q))
+    if (skip and obstacle.body and straight < other and np.dot(axis_p, axis_q) >= np.cos(np.radians(TURN_SKIP_DEG))
+            and obstacle.turn_free(p, axis_p, q, axis_q)[0] != TURN_BLOCKED):  # fmt: skip
+        return straight
+    return other
 
 
 @pytest.mark.parametrize("key", ALL_CASES, ids=ids)
@@ -325,10 +333,16 @@ def test_path_visits_every_viewpoint_once_in_serpentine_blocks(plans, key):
     for t, (b, k, v) in enumerate(zip(blocks, path.order, path.variants, strict=True)):
         kinds = path.kind[b]
         nt = int((kinds == TRANSIT).sum())
-        assert nt in ((0,) if t == 0 else (0, 2)) and (kinds[:nt] == TRANSIT).all()
+        assert nt in ((0,) if t == 0 else (0, 1, 2)) and (kinds[:nt] == TRANSIT).all()
         rest, pos = kinds[nt:], path.positions[b][nt:]
         has_approach, has_retract = bool(rest[0] == APPROACH), bool(rest[-1] == RETRACT)
-        assert has_approach or (t > 0 and nt == 0)  # only a skipped move enters a layer at its scan
+        assert has_approach or (t > 0 and nt in (0, 1))  # only a skipped move enters a layer at its scan
+        if nt == 1:  # the scanner turned in place: at the previous exit (this orientation) or here (the previous)
+            assert key[1] == "views" and not has_approach
+            at_exit = np.array_equal(path.positions[b[0]], corners_of[path.order[t - 1]][1])
+            assert at_exit or np.array_equal(path.positions[b[0]], pos[0])
+            turned = plan.frames[k if at_exit else path.order[t - 1]].R_part_scanner
+            np.testing.assert_allclose(matrix_from_quat_wxyz(path.quat_wxyz[b[0]]), turned, atol=1e-9)
         assert has_retract or t < n - 1
         if t > 0:
             assert skipped[-1] == (not has_approach)
@@ -358,7 +372,7 @@ def test_path_visits_every_viewpoint_once_in_serpentine_blocks(plans, key):
     assert path.scan_length_mm == pytest.approx(sum(((cnt - 1) * vp.step_mm).sum() for cnt in vp.line_count), rel=1e-9)
     link = scan[1:] & scan[:-1] & (path.layer[1:] == path.layer[:-1]) & (path.line[1:] != path.line[:-1])
     safe_z = float(plan.part.vertices[:, 2].max()) + c
-    obstacle = clearance_of(plan.part, c)
+    obstacle = scanner_clearance(plan.part, plan.params) if key[1] == "views" else clearance_of(plan.part, c)
     between = sum(
         _transit(*corners_of[a][1:], *corners_of[b][::2], c, safe_z, obstacle, key[1] != "article-unordered") - 2 * c
         for a, b in itertools.pairwise(path.order)

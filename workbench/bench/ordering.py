@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from workbench.bench.common import goal_mark
-from workbench.plan.clearance import clearance_of
+from workbench.plan.clearance import clearance_of, scanner_clearance
 from workbench.plan.ordering import OrderingProblem, held_karp, heuristic_order, ordering_problem
 
 #: Cost unit handed to OR-Tools: hundredths of a millimetre.
@@ -170,7 +170,9 @@ def plan_ordering_problem(plan) -> OrderingProblem:
     n_lines = np.array([ll.count for ll in vp.lines])
     clearance = plan.params.clearance_mm
     safe_z = float(plan.part.vertices[:, 2].max()) + clearance  # as Pipeline.run
-    return ordering_problem(corners, axes, n_lines, clearance, safe_z, clearance_of(plan.part, clearance))
+    # The views planner's path may turn the scanner on straight moves (its housing kept clear).
+    obstacle = scanner_clearance(plan.part, plan.params) if plan.method == "views" else clearance_of(plan.part, clearance)
+    return ordering_problem(corners, axes, n_lines, clearance, safe_z, obstacle)
 
 
 def part_rows(parts: dict, time_limit_s: float = 30.0) -> list[dict]:
