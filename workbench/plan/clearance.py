@@ -130,13 +130,15 @@ class PartClearance:
         out = np.full(len(a), TURN_BLOCKED, dtype=np.int64)
         if not self.body or not len(a) or self.clearance_mm <= 0.0:
             return out
-        ask = np.flatnonzero(self._turning.free(a, b))
-        out[ask] = TURN_DURING
+        turning = self._turning
+        ends = turning.free(np.concatenate([a, b]), np.concatenate([a, b]))  # (a turn at a point)
+        turn_at = {TURN_AT_EXIT: ends[: len(a)], TURN_AT_ENTRY: ends[len(a) :]}
+        ask = np.flatnonzero(turn_at[TURN_AT_EXIT] & turn_at[TURN_AT_ENTRY])  # (needed on the way)
+        out[ask[turning.free(a[ask], b[ask])]] = TURN_DURING
         moving, z = self._moving
-        for how, pivot, axis in ((TURN_AT_EXIT, a, axis_b), (TURN_AT_ENTRY, b, axis_a)):
-            ask = np.flatnonzero(out == TURN_BLOCKED)
-            ask = ask[self._turning.free(pivot[ask], pivot[ask])]
-            for zk in z:  # the scanner looks along -axis: a body point at scanner z sits -z along the axis
+        for how, axis in ((TURN_AT_EXIT, axis_b), (TURN_AT_ENTRY, axis_a)):
+            ask = np.flatnonzero((out == TURN_BLOCKED) & turn_at[how])
+            for zk in z[::-1]:  # front first (nearest the part); a body point at scanner z sits -z along the axis
                 if len(ask):
                     ask = ask[moving.free(a[ask] - zk * axis[ask], b[ask] - zk * axis[ask])]
             out[ask] = how
