@@ -122,10 +122,12 @@ def _corner_layout_lengths(
     k_count = len(d)
     across = np.stack([-d[:, 1], d[:, 0]], axis=1)
     # One BLAS product of the corners, (3p, 2) @ (2, 2K); the three corners of the pieces are then
-    # contiguous (p, 2K) blocks (batched tiny matmuls and strided reductions are slow).
-    st = corners @ np.concatenate([d, across]).T
-    columns = np.ascontiguousarray(st.T)  # (2K, 3p): contiguous rows reduce several times faster
-    st_min, st_max = columns.min(axis=1), columns.max(axis=1)  # over all corners, (2K,)
+    # contiguous (p, 2K) blocks, reduced element-wise to each piece's extents (min and max are exact,
+    # so the extents over all corners are the extremes of the pieces' ones).
+    st = (corners @ np.concatenate([d, across]).T).reshape(3, -1, 2 * k_count)
+    st_lo = np.minimum(np.minimum(st[0], st[1]), st[2])  # per piece, (p, 2K)
+    st_hi = np.maximum(np.maximum(st[0], st[1]), st[2])
+    st_min, st_max = st_lo.min(axis=0), st_hi.max(axis=0)  # over all corners, (2K,)
     t0 = st_min[k_count:]
     width = st_max[k_count:] - t0
     n = np.where(width <= w_eff, 1, np.ceil(width / w_eff)).astype(np.int64)  # (K,)
@@ -134,12 +136,14 @@ def _corner_layout_lengths(
     length = st_max[:k_count] - st_min[:k_count]
     count = np.ones(k_count, dtype=np.int64)
     several = np.flatnonzero(n > 1)
-    if len(several):
-        st = st.reshape(3, -1, 2 * k_count)[:, :, np.concatenate([several, several + k_count])]
-        st_lo, st_hi = st.min(axis=0), st.max(axis=0)  # per piece
-        k = len(several)
+    if len(several) == k_count:  # every direction: the blocks as they are (no copies)
+        length, count = _strip_lengths(
+            st_lo[:, :k_count], st_hi[:, :k_count], st_lo[:, k_count:], st_hi[:, k_count:], t0, n, strip
+        )
+    elif len(several):
         length[several], count[several] = _strip_lengths(
-            st_lo[:, :k], st_hi[:, :k], st_lo[:, k:], st_hi[:, k:], t0[several], n[several], strip[several]
+            st_lo[:, several], st_hi[:, several], st_lo[:, several + k_count], st_hi[:, several + k_count],
+            t0[several], n[several], strip[several],
         )
     return length, count
 
@@ -149,18 +153,25 @@ def _strip_lengths(
     strip: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """:func:`layout_lengths_mm` for K directions of n (K,) strips ``strip`` (K,) wide from t0 (K,):
-    the pieces' extents (p, K) along (s) and across (t) each direction. Returns (K,) lengths, lines."""
+    the pieces' extents (p, K) along (s) and across (t) each direction (t0 their least t_lo). Returns
+    (K,) lengths, lines."""
     k_count = len(n)
     n_max = int(n.max())
-    first = np.clip(((t_lo - t0) / strip).astype(np.int64), 0, n - 1)
-    last = np.clip(((t_hi - t0) / strip).astype(np.int64), 0, n - 1)
-    span = (last - first + 1).ravel()
-    slot = (first + np.arange(k_count) * n_max).ravel()  # strip i of direction k at k * n_max + i
-    expand = np.repeat(slot, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+    # t_lo - t0 >= 0, so the strip indices need no clipping from below.
+    first = np.minimum(((t_lo - t0) / strip).astype(np.int64), n - 1)
+    last = np.minimum(((t_hi - t0) / strip).astype(np.int64), n - 1)
+    # The strips' extents: every piece in its first strip, then the few that reach further in the rest.
+    slot = first + np.arange(k_count) * n_max  # strip i of direction k at k * n_max + i
     lo = np.full(k_count * n_max, np.inf)
     hi = np.full(k_count * n_max, -np.inf)
-    np.minimum.at(lo, expand, np.repeat(s_lo.ravel(), span))
-    np.maximum.at(hi, expand, np.repeat(s_hi.ravel(), span))
+    np.minimum.at(lo, slot.ravel(), s_lo.ravel())
+    np.maximum.at(hi, slot.ravel(), s_hi.ravel())
+    further = np.nonzero(last > first)
+    if len(further[0]):
+        span = (last - first)[further]
+        expand = np.repeat(slot[further] + 1, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+        np.minimum.at(lo, expand, np.repeat(s_lo[further], span))
+        np.maximum.at(hi, expand, np.repeat(s_hi[further], span))
     lo, hi = lo.reshape(k_count, n_max), hi.reshape(k_count, n_max)
     used = np.isfinite(lo)
     # Each direction's used strips first, in order; then the j-th line of direction k is column j.
