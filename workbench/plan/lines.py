@@ -325,43 +325,68 @@ def band_extents(s: np.ndarray, t: np.ndarray, t_lo: float, t_hi: float) -> tupl
     """
     inside = (t >= t_lo - 1e-9) & (t <= t_hi + 1e-9)
     cands = [np.where(inside, s, np.nan)]
-    s1, t1 = np.roll(s, -1, axis=1), np.roll(t, -1, axis=1)
+    s1, t1 = s[:, _NEXT_CORNER], t[:, _NEXT_CORNER]  # each edge's far corner
     dt = t1 - t
+    crossing = np.abs(dt) > 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
         for b in (t_lo, t_hi):
             u = (b - t) / dt
-            ok = (np.abs(dt) > 1e-12) & (u >= 0.0) & (u <= 1.0)
+            ok = crossing & (u >= 0.0) & (u <= 1.0)
             cands.append(np.where(ok, s + u * (s1 - s), np.nan))
     allc = np.concatenate(cands, axis=1)
-    none = np.all(np.isnan(allc), axis=1)
-    lo = np.where(none, np.nan, np.nanmin(np.where(none[:, None], 0.0, allc), axis=1))
-    hi = np.where(none, np.nan, np.nanmax(np.where(none[:, None], 0.0, allc), axis=1))
-    return lo, hi
+    # fmin / fmax pass over NaN (as nanmin and nanmax do) and give NaN where every candidate is NaN.
+    return np.fmin.reduce(allc, axis=1), np.fmax.reduce(allc, axis=1)
 
 
-def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
-    """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
-    a piece of the layer under it: some piece reaches into the line's band (+- half the effective
-    width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
+#: Corner j's edge runs to corner _NEXT_CORNER[j].
+_NEXT_CORNER = np.array([1, 2, 0])
+
+
+def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
+    """The layer's pieces' corners (p, 3) along (s) and across (t) the lines, from the rectangle's centre."""
     frame = ll.frame
     rect = frame.rect
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
     tri = frame.layer.triangles
     uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
-    s, t = uv @ long_dir, uv @ across
+    return uv @ long_dir, uv @ across
+
+
+#: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
+#: (:func:`band_extents` gives them NaN); they are left out before the exact extents.
+_BAND_PREFILTER_MM = 1e-6
+
+
+def _under_line(
+    ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float, s: np.ndarray, t: np.ndarray,
+    t_range: tuple[np.ndarray, np.ndarray],
+) -> np.ndarray:  # fmt: skip
+    """:func:`surface_under_line` on the layer's corners ``s``, ``t`` (p, 3) (:func:`_layer_st`) and
+    their per-piece least and greatest t (p,)."""
+    frame = ll.frame
     o, half = ll.offsets_mm[line], ll.effective_width_mm / 2.0
-    lo, hi = band_extents(s, t, o - half, o + half)
+    near = np.flatnonzero((t_range[1] >= o - half - _BAND_PREFILTER_MM) & (t_range[0] <= o + half + _BAND_PREFILTER_MM))
+    lo, hi = band_extents(s[near], t[near], o - half, o + half)
     keep = np.isfinite(lo)
     if not keep.any():
         return np.zeros(len(s_mm), dtype=bool)
     order = np.argsort(lo[keep], kind="stable")
     lo, hi = lo[keep][order] - margin_mm, hi[keep][order] + margin_mm
     reach = np.maximum.accumulate(hi)  # union of the intervals, sorted by start
-    start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ long_dir)
+    rect = frame.rect
+    start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ rect.long_dir)
     q = start_s + np.asarray(s_mm, dtype=float)
     k = np.searchsorted(lo, q, side="right") - 1
     return (k >= 0) & (reach[np.clip(k, 0, None)] >= q)
+
+
+def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
+    """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
+    a piece of the layer under it: some piece reaches into the line's band (+- half the effective
+    width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
+    s, t = _layer_st(ll)
+    return _under_line(ll, line, s_mm, margin_mm, s, t, (t.min(axis=1), t.max(axis=1)))
 
 
 def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
@@ -371,10 +396,14 @@ def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
     trigger = np.ones(viewpoints.count, dtype=bool)
     step = viewpoints.step_mm
     for k, ll in enumerate(viewpoints.lines):
+        if not ll.count:
+            continue
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
+        s, t = _layer_st(ll)  # (one projection of the layer for all its lines)
+        t_range = (t.min(axis=1), t.max(axis=1))
         for i in range(ll.count):
             n = int(count[i])
             length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
             along = (np.arange(n) - (n - 1) / 2) * step + length / 2  # from the line's start
-            trigger[first[i] : first[i] + n] = surface_under_line(ll, i, along, step)
+            trigger[first[i] : first[i] + n] = _under_line(ll, i, along, step, s, t, t_range)
     return replace(viewpoints, trigger=trigger)
