@@ -316,12 +316,14 @@ def sample_viewpoints(lines: tuple[LayerLines, ...], step_mm: float, standoff_mm
     )
 
 
-def band_extents(s: np.ndarray, t: np.ndarray, t_lo: float, t_hi: float) -> tuple[np.ndarray, np.ndarray]:
+def band_extents(
+    s: np.ndarray, t: np.ndarray, t_lo: float | np.ndarray, t_hi: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact extent along s of each triangle's part inside the band t_lo <= t <= t_hi.
 
-    s, t: (p, 3) corner coordinates. Returns (s_lo, s_hi) (p,), NaN for triangles outside the band.
-    The part inside is convex: its extreme s lie at corners inside the band or where the edges
-    cross the band's two boundaries.
+    s, t: (p, 3) corner coordinates; the band's bounds one for all or (p, 1), one per triangle.
+    Returns (s_lo, s_hi) (p,), NaN for triangles outside the band. The part inside is convex: its
+    extreme s lie at corners inside the band or where the edges cross the band's two boundaries.
     """
     inside = (t >= t_lo - 1e-9) & (t <= t_hi + 1e-9)
     cands = [np.where(inside, s, np.nan)]
@@ -333,9 +335,14 @@ def band_extents(s: np.ndarray, t: np.ndarray, t_lo: float, t_hi: float) -> tupl
             u = (b - t) / dt
             ok = crossing & (u >= 0.0) & (u <= 1.0)
             cands.append(np.where(ok, s + u * (s1 - s), np.nan))
-    allc = np.concatenate(cands, axis=1)
-    # fmin / fmax pass over NaN (as nanmin and nanmax do) and give NaN where every candidate is NaN.
-    return np.fmin.reduce(allc, axis=1), np.fmax.reduce(allc, axis=1)
+    # fmin / fmax pass over NaN (as nanmin and nanmax do) and give NaN where every candidate is NaN;
+    # column by column (a reduction along a row of nine is slow).
+    lo, hi = cands[0][:, 0].copy(), cands[0][:, 0].copy()
+    for c in cands:
+        for j in range(3):
+            np.fmin(lo, c[:, j], out=lo)
+            np.fmax(hi, c[:, j], out=hi)
+    return lo, hi
 
 
 #: Corner j's edge runs to corner _NEXT_CORNER[j].
@@ -358,35 +365,43 @@ def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
 _BAND_PREFILTER_MM = 1e-6
 
 
-def _under_line(
-    ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float, s: np.ndarray, t: np.ndarray,
-    t_range: tuple[np.ndarray, np.ndarray],
-) -> np.ndarray:  # fmt: skip
-    """:func:`surface_under_line` on the layer's corners ``s``, ``t`` (p, 3) (:func:`_layer_st`) and
-    their per-piece least and greatest t (p,)."""
+def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], margin_mm: float) -> list[np.ndarray]:
+    """:func:`surface_under_line` of each of ``lines`` (k,) of the layer at its positions ``s_mm``:
+    the layer projected once, each line's band measured on the pieces that reach into it, all the
+    lines' pieces in one pass of :func:`band_extents`."""
     frame = ll.frame
-    o, half = ll.offsets_mm[line], ll.effective_width_mm / 2.0
-    near = np.flatnonzero((t_range[1] >= o - half - _BAND_PREFILTER_MM) & (t_range[0] <= o + half + _BAND_PREFILTER_MM))
-    lo, hi = band_extents(s[near], t[near], o - half, o + half)
-    keep = np.isfinite(lo)
-    if not keep.any():
-        return np.zeros(len(s_mm), dtype=bool)
-    order = np.argsort(lo[keep], kind="stable")
-    lo, hi = lo[keep][order] - margin_mm, hi[keep][order] + margin_mm
-    reach = np.maximum.accumulate(hi)  # union of the intervals, sorted by start
     rect = frame.rect
-    start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ rect.long_dir)
-    q = start_s + np.asarray(s_mm, dtype=float)
-    k = np.searchsorted(lo, q, side="right") - 1
-    return (k >= 0) & (reach[np.clip(k, 0, None)] >= q)
+    s, t = _layer_st(ll)
+    half = ll.effective_width_mm / 2.0
+    band_lo, band_hi = ll.offsets_mm[lines] - half, ll.offsets_mm[lines] + half
+    t_min, t_max = t.min(axis=1), t.max(axis=1)
+    near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
+    which, piece = np.nonzero(near)  # by line, then by piece
+    lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])
+    keep = np.isfinite(lo)
+    which, lo, hi = which[keep], lo[keep], hi[keep]
+    order = np.lexsort((lo, which))  # each line's pieces by start (ties: piece order), lines in turn
+    which, lo, hi = which[order], lo[order] - margin_mm, hi[order] + margin_mm
+    bounds = np.searchsorted(which, np.arange(len(lines) + 1))
+    out = []
+    for k, line in enumerate(lines.tolist()):
+        a, b = bounds[k], bounds[k + 1]
+        if a == b:
+            out.append(np.zeros(len(s_mm[k]), dtype=bool))
+            continue
+        reach = np.maximum.accumulate(hi[a:b])  # union of the intervals, sorted by start
+        start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ rect.long_dir)
+        q = start_s + np.asarray(s_mm[k], dtype=float)
+        j = np.searchsorted(lo[a:b], q, side="right") - 1
+        out.append((j >= 0) & (reach[np.clip(j, 0, None)] >= q))
+    return out
 
 
 def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
     """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
     a piece of the layer under it: some piece reaches into the line's band (+- half the effective
     width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
-    s, t = _layer_st(ll)
-    return _under_line(ll, line, s_mm, margin_mm, s, t, (t.min(axis=1), t.max(axis=1)))
+    return _under_lines(ll, np.array([line]), [s_mm], margin_mm)[0]
 
 
 def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
@@ -399,11 +414,11 @@ def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
         if not ll.count:
             continue
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
-        s, t = _layer_st(ll)  # (one projection of the layer for all its lines)
-        t_range = (t.min(axis=1), t.max(axis=1))
+        along = []
         for i in range(ll.count):
             n = int(count[i])
             length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
-            along = (np.arange(n) - (n - 1) / 2) * step + length / 2  # from the line's start
-            trigger[first[i] : first[i] + n] = _under_line(ll, i, along, step, s, t, t_range)
+            along.append((np.arange(n) - (n - 1) / 2) * step + length / 2)  # from the line's start
+        for i, under in enumerate(_under_lines(ll, np.arange(ll.count), along, step)):
+            trigger[first[i] : first[i] + len(under)] = under
     return replace(viewpoints, trigger=trigger)
