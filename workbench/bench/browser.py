@@ -19,7 +19,9 @@ from workbench.ui.controls import SLIDERS
 log = logging.getLogger("workbench.bench")
 
 
-def measure_replan_latency(part_name: str, n: int = 20, slider: str = "theta_t", robot: bool = True) -> dict[str, Any]:
+def measure_replan_latency(
+    part_name: str, n: int = 20, slider: str = "theta_t", robot: bool = True, method: str | None = None
+) -> dict[str, Any]:
     """Time from a slider change to the scene update sent, over ``n`` changes (median ms).
 
     Measures the geometry wave (the plan's scene and panel update); with ``robot`` the robot wave
@@ -28,9 +30,11 @@ def measure_replan_latency(part_name: str, n: int = 20, slider: str = "theta_t",
     attached (it counts the bytes the server sends per change, as on the wire: those of the
     geometry wave, and all of them). Each change is planned to completion (both waves) before the
     next, with distinct values so the pipeline cache does not hit the changed stage. ``slider`` is
-    a control name (theta_t, width, depth, standoff, step). Returns median/p90/max ms (server side:
-    change -> messages flushed), the median planning time, the median time until the websocket
-    client received the geometry wave's last message, wire bytes, and the robot wave's median.
+    a control name (theta_t, width, depth, standoff, step); ``method`` a planner of the method
+    control (default: the app's), chosen and planned before the changes. Returns median/p90/max
+    ms (server side: change -> messages flushed), the median planning time, the median time until
+    the websocket client received the geometry wave's last message, wire bytes, and the robot
+    wave's median.
     """
     spec = {s.control: s for s in SLIDERS.values()}
     if slider not in spec:
@@ -62,6 +66,9 @@ def measure_replan_latency(part_name: str, n: int = 20, slider: str = "theta_t",
         except Exception as exc:  # measuring bytes is optional
             log.warning("no websocket client for byte counts: %s", exc)
         app.wait_idle(120)
+        if method is not None and method != app.controls.method.value:
+            app.controls.method.value = method
+            app.wait_idle(120)
         _quiet_wire(frames)
         initial_bytes = sum(b for _, b in frames)
         hi, step = spec[slider].hi, spec[slider].step
@@ -94,6 +101,7 @@ def measure_replan_latency(part_name: str, n: int = 20, slider: str = "theta_t",
         result: dict[str, Any] = {
             "part": part_name,
             "slider": slider,
+            "method": str(app.controls.method.value),
             "n": len(latencies),
             "median_ms": statistics.median(latencies) if latencies else None,
             "p90_ms": float(np.percentile(latencies, 90)) if latencies else None,

@@ -172,9 +172,9 @@ class Pipeline:
 
     def run(self, part: Part, params: ScanParams, strategy: Strategy = ARTICLE) -> Plan:
         """Plan ``part`` with ``strategy`` (default the article's), reusing cached stages."""
-        if strategy.whole is not None:
-            return strategy.whole(part, params)
         with _one_blas_thread():
+            if strategy.whole is not None:
+                return strategy.whole(part, params)
             return self._run(part, params, strategy)
 
     def _run(self, part: Part, params: ScanParams, strategy: Strategy) -> Plan:
