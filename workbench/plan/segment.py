@@ -123,6 +123,24 @@ def neighbour_table(adjacency: sparse.csr_matrix) -> np.ndarray:
     return table
 
 
+_NEAR_OPPOSITE: OrderedDict[int, tuple[np.ndarray, tuple]] = OrderedDict()
+
+
+def _near_opposite_of(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`near_opposite_pairs` of a mesh's distinct normals, kept for the last 4 arrays (by
+    identity: the array is held), so a theta_T change does not measure them again."""
+    with _TABLES_LOCK:
+        hit = _NEAR_OPPOSITE.get(id(distinct))
+        if hit is not None and hit[0] is distinct:
+            return hit[1]
+    pairs = near_opposite_pairs(distinct)
+    with _TABLES_LOCK:
+        _NEAR_OPPOSITE[id(distinct)] = (distinct, pairs)
+        while len(_NEAR_OPPOSITE) > 4:
+            _NEAR_OPPOSITE.popitem(last=False)
+    return pairs
+
+
 def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
     """The graph (k, k) ``mesh.adjacency[members][:, members]`` among distinct ``members`` (k,).
 
@@ -387,7 +405,7 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
     rounds = 0
     theta_max = 0.0
     distinct, classes = mesh.normal_classes
-    near_opposite = near_opposite_pairs(distinct)
+    near_opposite = _near_opposite_of(distinct)
     unmarked_of = UnmarkedByClass(classes, unmarked)
     while unmarked.any():
         pool = np.flatnonzero(unmarked)

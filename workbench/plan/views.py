@@ -57,7 +57,7 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim, view_merge
+from workbench.plan import cover, trim, view_merge, view_paths
 from workbench.plan.clearance import PartClearance, clearance_of, part_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
@@ -68,7 +68,7 @@ from workbench.plan.housing import (
     params_housing,
 )
 from workbench.plan.layers import Layer, Layers
-from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
+from workbench.plan.lines import LayerLines, sample_viewpoints, scan_lines
 from workbench.plan.path import build_path, transit_costs
 from workbench.plan.rectangles import fit_layer
 from workbench.plan.segment import Segmentation, segment
@@ -257,8 +257,7 @@ def _path_length(
     """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
     if not lines:
         return math.inf
-    vp = gate_viewpoints(sample_viewpoints(lines, params.step_mm, params.standoff_mm))
-    return build_path(vp, params.clearance_mm, safe_z_mm, obstacle).path_length_mm
+    return view_paths.laid(lines, params, safe_z_mm, obstacle)[1].path_length_mm
 
 
 def complete(
@@ -579,15 +578,14 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         return views_seg, layers, chosen.lines, chosen.completion
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
+    safe_z, obstacle = float(part.vertices[:, 2].max()) + p.clearance_mm, clearance_of(part, p.clearance_mm)
+    laid_vp, laid_path = view_paths.laid(lines, p, safe_z, obstacle)  # (the kept run's: laid once)
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
     viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
-        part, gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)),
-        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm)), layers,
-        params_housing(p)))  # fmt: skip
+        part, laid_vp, lambda kept: view_paths.gated(kept, p), layers, params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
-    safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
-    path = build_path(viewpoints, p.clearance_mm, safe_z, clearance_of(part, p.clearance_mm))
+    path = laid_path if viewpoints is laid_vp else build_path(viewpoints, p.clearance_mm, safe_z, obstacle)
     timings["path"] = (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
