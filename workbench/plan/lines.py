@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from workbench.errors import PlanError
-from workbench.plan.rectangles import LayerFrame
+from workbench.plan.layers import Layer
+from workbench.plan.rectangles import LayerFrame, fit_layer
 
 #: Refuse plans with more viewpoints than this (a step far too small for the part).
 MAX_VIEWPOINTS = 5_000_000
@@ -231,6 +234,40 @@ def orient_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) ->
 def scan_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> LayerLines:
     """Stage: the lines of a layer in the direction :func:`orient_lines` chooses."""
     return place_lines(orient_lines(frame, scan_width_mm, standoff_mm), scan_width_mm, standoff_mm)
+
+
+#: Per scope (the last ``_SCOPES``), the lines of its last ``_LAYER_LINES_SIZE`` layers.
+_LAYER_LINES: OrderedDict[int, tuple[object, OrderedDict[tuple, LayerLines]]] = OrderedDict()
+_LAYER_LINES_LOCK = threading.Lock()
+_SCOPES = 2
+_LAYER_LINES_SIZE = 32
+
+
+def layer_lines(layer: Layer, scan_width_mm: float, standoff_mm: float, scope: object) -> LayerLines:
+    """``scan_lines(fit_layer(layer), w, H)``, kept for the last few layers laid within ``scope`` (an
+    object whose life bounds the reuse, such as the mesh's ray caster: held, so its id stays its
+    own) and equal bit for bit in every field: a re-plan that lays the same layer again (a step or
+    clearance change, a theta_T change that keeps the views) takes its lines as they were."""
+    key = (layer.region, layer.index, layer.axis.tobytes(), np.array(layer.window_mm).tobytes(),
+           layer.triangles.shape, layer.triangles.tobytes(), layer.parent.tobytes(), float(scan_width_mm),
+           float(standoff_mm))  # fmt: skip
+    with _LAYER_LINES_LOCK:
+        held = _LAYER_LINES.get(id(scope))
+        if held is not None and held[0] is scope and key in held[1]:
+            held[1].move_to_end(key)
+            return held[1][key]
+    lines = scan_lines(fit_layer(layer), scan_width_mm, standoff_mm)
+    with _LAYER_LINES_LOCK:
+        held = _LAYER_LINES.get(id(scope))
+        if held is None or held[0] is not scope:
+            held = _LAYER_LINES[id(scope)] = (scope, OrderedDict())
+        _LAYER_LINES.move_to_end(id(scope))
+        held[1][key] = lines
+        while len(held[1]) > _LAYER_LINES_SIZE:
+            held[1].popitem(last=False)
+        while len(_LAYER_LINES) > _SCOPES:
+            _LAYER_LINES.popitem(last=False)
+    return lines
 
 
 @dataclass(frozen=True)

@@ -68,9 +68,8 @@ from workbench.plan.housing import (
     params_housing,
 )
 from workbench.plan.layers import Layer, Layers
-from workbench.plan.lines import LayerLines, sample_viewpoints, scan_lines
+from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.path import build_path, transit_costs
-from workbench.plan.rectangles import fit_layer
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
@@ -176,7 +175,7 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
     scanner housing meets the part (``housing``) measures nothing, so the cover never keeps it."""
     lls, cands = [], []
     for j, layer in enumerate(layers):
-        ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
+        ll = layer_lines(layer, params.scan_width_mm, params.standoff_mm, caster)  # (kept: a re-plan lays it again)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
         # band of the fan's half-width at the far end of the window, between its ends.
