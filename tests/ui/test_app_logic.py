@@ -750,6 +750,14 @@ def test_measure_replan_latency_reports_medians():
         assert r["median_wire_bytes_with_robot"] > r["median_wire_bytes"]
 
 
+def test_measure_replan_latency_plans_with_the_method_given():
+    from workbench.bench.browser import measure_replan_latency
+
+    r = measure_replan_latency("rotary", n=2, slider="step", robot=False, method="views")
+    assert r["method"] == "views" and r["n"] == 2 and r["errors"] == []
+    assert 0 < r["median_ms"] < 10000 and r["median_plan_ms"] > 0
+
+
 def test_serve_prints_the_real_url(capsys):
     from ui_support import free_port
 
