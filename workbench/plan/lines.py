@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from workbench.errors import PlanError
-from workbench.plan.rectangles import LayerFrame
+from workbench.plan.layers import Layer
+from workbench.plan.rectangles import LayerFrame, fit_layer
 
 #: Refuse plans with more viewpoints than this (a step far too small for the part).
 MAX_VIEWPOINTS = 5_000_000
@@ -122,10 +125,12 @@ def _corner_layout_lengths(
     k_count = len(d)
     across = np.stack([-d[:, 1], d[:, 0]], axis=1)
     # One BLAS product of the corners, (3p, 2) @ (2, 2K); the three corners of the pieces are then
-    # contiguous (p, 2K) blocks (batched tiny matmuls and strided reductions are slow).
-    st = corners @ np.concatenate([d, across]).T
-    columns = np.ascontiguousarray(st.T)  # (2K, 3p): contiguous rows reduce several times faster
-    st_min, st_max = columns.min(axis=1), columns.max(axis=1)  # over all corners, (2K,)
+    # contiguous (p, 2K) blocks, reduced element-wise to each piece's extents (min and max are exact,
+    # so the extents over all corners are the extremes of the pieces' ones).
+    st = (corners @ np.concatenate([d, across]).T).reshape(3, -1, 2 * k_count)
+    st_lo = np.minimum(np.minimum(st[0], st[1]), st[2])  # per piece, (p, 2K)
+    st_hi = np.maximum(np.maximum(st[0], st[1]), st[2])
+    st_min, st_max = st_lo.min(axis=0), st_hi.max(axis=0)  # over all corners, (2K,)
     t0 = st_min[k_count:]
     width = st_max[k_count:] - t0
     n = np.where(width <= w_eff, 1, np.ceil(width / w_eff)).astype(np.int64)  # (K,)
@@ -134,12 +139,14 @@ def _corner_layout_lengths(
     length = st_max[:k_count] - st_min[:k_count]
     count = np.ones(k_count, dtype=np.int64)
     several = np.flatnonzero(n > 1)
-    if len(several):
-        st = st.reshape(3, -1, 2 * k_count)[:, :, np.concatenate([several, several + k_count])]
-        st_lo, st_hi = st.min(axis=0), st.max(axis=0)  # per piece
-        k = len(several)
+    if len(several) == k_count:  # every direction: the blocks as they are (no copies)
+        length, count = _strip_lengths(
+            st_lo[:, :k_count], st_hi[:, :k_count], st_lo[:, k_count:], st_hi[:, k_count:], t0, n, strip
+        )
+    elif len(several):
         length[several], count[several] = _strip_lengths(
-            st_lo[:, :k], st_hi[:, :k], st_lo[:, k:], st_hi[:, k:], t0[several], n[several], strip[several]
+            st_lo[:, several], st_hi[:, several], st_lo[:, several + k_count], st_hi[:, several + k_count],
+            t0[several], n[several], strip[several],
         )
     return length, count
 
@@ -149,18 +156,25 @@ def _strip_lengths(
     strip: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """:func:`layout_lengths_mm` for K directions of n (K,) strips ``strip`` (K,) wide from t0 (K,):
-    the pieces' extents (p, K) along (s) and across (t) each direction. Returns (K,) lengths, lines."""
+    the pieces' extents (p, K) along (s) and across (t) each direction (t0 their least t_lo). Returns
+    (K,) lengths, lines."""
     k_count = len(n)
     n_max = int(n.max())
-    first = np.clip(((t_lo - t0) / strip).astype(np.int64), 0, n - 1)
-    last = np.clip(((t_hi - t0) / strip).astype(np.int64), 0, n - 1)
-    span = (last - first + 1).ravel()
-    slot = (first + np.arange(k_count) * n_max).ravel()  # strip i of direction k at k * n_max + i
-    expand = np.repeat(slot, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+    # t_lo - t0 >= 0, so the strip indices need no clipping from below.
+    first = np.minimum(((t_lo - t0) / strip).astype(np.int64), n - 1)
+    last = np.minimum(((t_hi - t0) / strip).astype(np.int64), n - 1)
+    # The strips' extents: every piece in its first strip, then the few that reach further in the rest.
+    slot = first + np.arange(k_count) * n_max  # strip i of direction k at k * n_max + i
     lo = np.full(k_count * n_max, np.inf)
     hi = np.full(k_count * n_max, -np.inf)
-    np.minimum.at(lo, expand, np.repeat(s_lo.ravel(), span))
-    np.maximum.at(hi, expand, np.repeat(s_hi.ravel(), span))
+    np.minimum.at(lo, slot.ravel(), s_lo.ravel())
+    np.maximum.at(hi, slot.ravel(), s_hi.ravel())
+    further = np.nonzero(last > first)
+    if len(further[0]):
+        span = (last - first)[further]
+        expand = np.repeat(slot[further] + 1, span) + (np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span))
+        np.minimum.at(lo, expand, np.repeat(s_lo[further], span))
+        np.maximum.at(hi, expand, np.repeat(s_hi[further], span))
     lo, hi = lo.reshape(k_count, n_max), hi.reshape(k_count, n_max)
     used = np.isfinite(lo)
     # Each direction's used strips first, in order; then the j-th line of direction k is column j.
@@ -220,6 +234,40 @@ def orient_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) ->
 def scan_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> LayerLines:
     """Stage: the lines of a layer in the direction :func:`orient_lines` chooses."""
     return place_lines(orient_lines(frame, scan_width_mm, standoff_mm), scan_width_mm, standoff_mm)
+
+
+#: Per scope (the last ``_SCOPES``), the lines of its last ``_LAYER_LINES_SIZE`` layers.
+_LAYER_LINES: OrderedDict[int, tuple[object, OrderedDict[tuple, LayerLines]]] = OrderedDict()
+_LAYER_LINES_LOCK = threading.Lock()
+_SCOPES = 2
+_LAYER_LINES_SIZE = 32
+
+
+def layer_lines(layer: Layer, scan_width_mm: float, standoff_mm: float, scope: object) -> LayerLines:
+    """``scan_lines(fit_layer(layer), w, H)``, kept for the last few layers laid within ``scope`` (an
+    object whose life bounds the reuse, such as the mesh's ray caster: held, so its id stays its
+    own) and equal bit for bit in every field: a re-plan that lays the same layer again (a step or
+    clearance change, a theta_T change that keeps the views) takes its lines as they were."""
+    key = (layer.region, layer.index, layer.axis.tobytes(), np.array(layer.window_mm).tobytes(),
+           layer.triangles.shape, layer.triangles.tobytes(), layer.parent.tobytes(), float(scan_width_mm),
+           float(standoff_mm))  # fmt: skip
+    with _LAYER_LINES_LOCK:
+        held = _LAYER_LINES.get(id(scope))
+        if held is not None and held[0] is scope and key in held[1]:
+            held[1].move_to_end(key)
+            return held[1][key]
+    lines = scan_lines(fit_layer(layer), scan_width_mm, standoff_mm)
+    with _LAYER_LINES_LOCK:
+        held = _LAYER_LINES.get(id(scope))
+        if held is None or held[0] is not scope:
+            held = _LAYER_LINES[id(scope)] = (scope, OrderedDict())
+        _LAYER_LINES.move_to_end(id(scope))
+        held[1][key] = lines
+        while len(held[1]) > _LAYER_LINES_SIZE:
+            held[1].popitem(last=False)
+        while len(_LAYER_LINES) > _SCOPES:
+            _LAYER_LINES.popitem(last=False)
+    return lines
 
 
 @dataclass(frozen=True)
@@ -305,52 +353,92 @@ def sample_viewpoints(lines: tuple[LayerLines, ...], step_mm: float, standoff_mm
     )
 
 
-def band_extents(s: np.ndarray, t: np.ndarray, t_lo: float, t_hi: float) -> tuple[np.ndarray, np.ndarray]:
+def band_extents(
+    s: np.ndarray, t: np.ndarray, t_lo: float | np.ndarray, t_hi: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact extent along s of each triangle's part inside the band t_lo <= t <= t_hi.
 
-    s, t: (p, 3) corner coordinates. Returns (s_lo, s_hi) (p,), NaN for triangles outside the band.
-    The part inside is convex: its extreme s lie at corners inside the band or where the edges
-    cross the band's two boundaries.
+    s, t: (p, 3) corner coordinates; the band's bounds one for all or (p, 1), one per triangle.
+    Returns (s_lo, s_hi) (p,), NaN for triangles outside the band. The part inside is convex: its
+    extreme s lie at corners inside the band or where the edges cross the band's two boundaries.
     """
     inside = (t >= t_lo - 1e-9) & (t <= t_hi + 1e-9)
     cands = [np.where(inside, s, np.nan)]
-    s1, t1 = np.roll(s, -1, axis=1), np.roll(t, -1, axis=1)
+    s1, t1 = s[:, _NEXT_CORNER], t[:, _NEXT_CORNER]  # each edge's far corner
     dt = t1 - t
+    crossing = np.abs(dt) > 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
         for b in (t_lo, t_hi):
             u = (b - t) / dt
-            ok = (np.abs(dt) > 1e-12) & (u >= 0.0) & (u <= 1.0)
+            ok = crossing & (u >= 0.0) & (u <= 1.0)
             cands.append(np.where(ok, s + u * (s1 - s), np.nan))
-    allc = np.concatenate(cands, axis=1)
-    none = np.all(np.isnan(allc), axis=1)
-    lo = np.where(none, np.nan, np.nanmin(np.where(none[:, None], 0.0, allc), axis=1))
-    hi = np.where(none, np.nan, np.nanmax(np.where(none[:, None], 0.0, allc), axis=1))
+    # fmin / fmax pass over NaN (as nanmin and nanmax do) and give NaN where every candidate is NaN;
+    # column by column (a reduction along a row of nine is slow).
+    lo, hi = cands[0][:, 0].copy(), cands[0][:, 0].copy()
+    for c in cands:
+        for j in range(3):
+            np.fmin(lo, c[:, j], out=lo)
+            np.fmax(hi, c[:, j], out=hi)
     return lo, hi
 
 
-def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
-    """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
-    a piece of the layer under it: some piece reaches into the line's band (+- half the effective
-    width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
+#: Corner j's edge runs to corner _NEXT_CORNER[j].
+_NEXT_CORNER = np.array([1, 2, 0])
+
+
+def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
+    """The layer's pieces' corners (p, 3) along (s) and across (t) the lines, from the rectangle's centre."""
     frame = ll.frame
     rect = frame.rect
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
     tri = frame.layer.triangles
     uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
-    s, t = uv @ long_dir, uv @ across
-    o, half = ll.offsets_mm[line], ll.effective_width_mm / 2.0
-    lo, hi = band_extents(s, t, o - half, o + half)
+    return uv @ long_dir, uv @ across
+
+
+#: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
+#: (:func:`band_extents` gives them NaN); they are left out before the exact extents.
+_BAND_PREFILTER_MM = 1e-6
+
+
+def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], margin_mm: float) -> list[np.ndarray]:
+    """:func:`surface_under_line` of each of ``lines`` (k,) of the layer at its positions ``s_mm``:
+    the layer projected once, each line's band measured on the pieces that reach into it, all the
+    lines' pieces in one pass of :func:`band_extents`."""
+    frame = ll.frame
+    rect = frame.rect
+    s, t = _layer_st(ll)
+    half = ll.effective_width_mm / 2.0
+    band_lo, band_hi = ll.offsets_mm[lines] - half, ll.offsets_mm[lines] + half
+    t_min, t_max = t.min(axis=1), t.max(axis=1)
+    near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
+    which, piece = np.nonzero(near)  # by line, then by piece
+    lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])
     keep = np.isfinite(lo)
-    if not keep.any():
-        return np.zeros(len(s_mm), dtype=bool)
-    order = np.argsort(lo[keep], kind="stable")
-    lo, hi = lo[keep][order] - margin_mm, hi[keep][order] + margin_mm
-    reach = np.maximum.accumulate(hi)  # union of the intervals, sorted by start
-    start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ long_dir)
-    q = start_s + np.asarray(s_mm, dtype=float)
-    k = np.searchsorted(lo, q, side="right") - 1
-    return (k >= 0) & (reach[np.clip(k, 0, None)] >= q)
+    which, lo, hi = which[keep], lo[keep], hi[keep]
+    order = np.lexsort((lo, which))  # each line's pieces by start (ties: piece order), lines in turn
+    which, lo, hi = which[order], lo[order] - margin_mm, hi[order] + margin_mm
+    bounds = np.searchsorted(which, np.arange(len(lines) + 1))
+    out = []
+    for k, line in enumerate(lines.tolist()):
+        a, b = bounds[k], bounds[k + 1]
+        if a == b:
+            out.append(np.zeros(len(s_mm[k]), dtype=bool))
+            continue
+        reach = np.maximum.accumulate(hi[a:b])  # union of the intervals, sorted by start
+        start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ rect.long_dir)
+        q = start_s + np.asarray(s_mm[k], dtype=float)
+        j = np.searchsorted(lo[a:b], q, side="right") - 1
+        out.append((j >= 0) & (reach[np.clip(j, 0, None)] >= q))
+    return out
+
+
+def surface_under_line(ll: LayerLines, line: int, s_mm: np.ndarray, margin_mm: float) -> np.ndarray:
+    """(n,) whether the fan of ``line`` at positions ``s_mm`` along it (from its start, mm) has
+    a piece of the layer under it: some piece reaches into the line's band (+- half the effective
+    width across the line) within ``margin_mm`` along it (exact extents, :func:`band_extents`)."""
+    return _under_lines(ll, np.array([line]), [s_mm], margin_mm)[0]
 
 
 def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
@@ -360,10 +448,14 @@ def gate_viewpoints(viewpoints: Viewpoints) -> Viewpoints:
     trigger = np.ones(viewpoints.count, dtype=bool)
     step = viewpoints.step_mm
     for k, ll in enumerate(viewpoints.lines):
+        if not ll.count:
+            continue
         first, count = viewpoints.line_first[k], viewpoints.line_count[k]
+        along = []
         for i in range(ll.count):
             n = int(count[i])
             length = float(np.linalg.norm(ll.ends[i] - ll.starts[i]))
-            along = (np.arange(n) - (n - 1) / 2) * step + length / 2  # from the line's start
-            trigger[first[i] : first[i] + n] = surface_under_line(ll, i, along, step)
+            along.append((np.arange(n) - (n - 1) / 2) * step + length / 2)  # from the line's start
+        for i, under in enumerate(_under_lines(ll, np.arange(ll.count), along, step)):
+            trigger[first[i] : first[i] + len(under)] = under
     return replace(viewpoints, trigger=trigger)

@@ -57,7 +57,7 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim, view_merge
+from workbench.plan import cover, trim, view_merge, view_paths
 from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
@@ -68,9 +68,8 @@ from workbench.plan.housing import (
     params_housing,
 )
 from workbench.plan.layers import Layer, Layers
-from workbench.plan.lines import LayerLines, gate_viewpoints, sample_viewpoints, scan_lines
+from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.path import build_path, transit_costs
-from workbench.plan.rectangles import fit_layer
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
@@ -176,7 +175,7 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
     scanner housing meets the part (``housing``) measures nothing, so the cover never keeps it."""
     lls, cands = [], []
     for j, layer in enumerate(layers):
-        ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
+        ll = layer_lines(layer, params.scan_width_mm, params.standoff_mm, caster)  # (kept: a re-plan lays it again)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
         # band of the fan's half-width at the far end of the window, between its ends.
@@ -257,8 +256,7 @@ def _path_length(
     """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
     if not lines:
         return math.inf
-    vp = gate_viewpoints(sample_viewpoints(lines, params.step_mm, params.standoff_mm))
-    return build_path(vp, params.clearance_mm, safe_z_mm, obstacle).path_length_mm
+    return view_paths.laid(lines, params, safe_z_mm, obstacle)[1].path_length_mm
 
 
 def complete(
@@ -579,15 +577,14 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         return views_seg, layers, chosen.lines, chosen.completion
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
+    safe_z, obstacle = float(part.vertices[:, 2].max()) + p.clearance_mm, scanner_clearance(part, p)
+    laid_vp, laid_path = view_paths.laid(lines, p, safe_z, obstacle)  # (the kept run's: laid once)
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
     viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
-        part, gate_viewpoints(sample_viewpoints(lines, p.step_mm, p.standoff_mm)),
-        lambda kept_lines: gate_viewpoints(sample_viewpoints(kept_lines, p.step_mm, p.standoff_mm)), layers,
-        params_housing(p)))  # fmt: skip
+        part, laid_vp, lambda kept: view_paths.gated(kept, p), layers, params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
-    safe_z = float(part.vertices[:, 2].max()) + p.clearance_mm
-    path = build_path(viewpoints, p.clearance_mm, safe_z, scanner_clearance(part, p))
+    path = laid_path if viewpoints is laid_vp else build_path(viewpoints, p.clearance_mm, safe_z, obstacle)
     timings["path"] = (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
