@@ -26,7 +26,9 @@ class ScanParams:
     only_facets: when not empty, only the regions holding one of these input facets are scanned.
     scanner_housing: the scanner's housing box the planner keeps off the part, as 9 numbers: edge
         lengths x, y, z (mm), then its centre x, y, z (mm) and rx, ry, rz (deg, fixed axes) in the
-        scanner frame (a cell file's ``scanner.housing``); empty: the shipped scanner's.
+        scanner frame (a cell file's ``scanner.housing``); then optionally the cell's clearance (mm) and
+        its tool shapes (:meth:`workbench.plan.housing.ScannerHousing.as_numbers`); empty: the shipped
+        scanner's.
     """
 
     theta_t_deg: float = 30.0
@@ -95,15 +97,21 @@ class ScanParams:
 
 
 def _housing_tuple(value: object) -> tuple[float, ...]:
-    """The housing's 9 numbers as floats (or ``()``), with a message that says what is wrong."""
+    """The housing's numbers as floats (or ``()``), with a message that says what is wrong: 9 (the
+    box), or 10 + 10 per tool shape (the clearance, then kind, size, centre of each)."""
     try:
         numbers = tuple(float(v) for v in (value or ()))  # type: ignore[union-attr]
     except (TypeError, ValueError):
         raise ParameterError(f"scanner_housing must be 9 numbers (size x y z, centre x y z mm, rx ry rz deg), "
                              f"got {value!r}") from None
-    if numbers and (len(numbers) != 9 or not all(math.isfinite(v) for v in numbers) or min(numbers[:3]) <= 0.0):
+    n = len(numbers)
+    shapes_ok = all(numbers[k] in (0.0, 1.0) and min(numbers[k + 1:k + 3]) > 0.0 for k in range(10, n, 10))
+    if numbers and (not (n == 9 or (n >= 10 and n % 10 == 0)) or not all(math.isfinite(v) for v in numbers)
+                    or min(numbers[:3]) <= 0.0 or (n > 9 and (numbers[9] < 0.0 or not shapes_ok))):  # fmt: skip
         raise ParameterError(f"scanner_housing must be empty (the shipped scanner) or 9 finite numbers with "
-                             f"positive edge lengths first (size x y z, centre x y z mm, rx ry rz deg), got {value!r}")
+                             f"positive edge lengths first (size x y z, centre x y z mm, rx ry rz deg), then "
+                             f"optionally the clearance (mm) and 10 per tool shape (kind 0 box / 1 cylinder, "
+                             f"size 3, centre 6), got {value!r}")
     return numbers
 
 

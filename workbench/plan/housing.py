@@ -7,13 +7,18 @@ narrower than the housing), the pose is impossible in every cell whatever the ro
 planner leaves the line out itself instead of counting its coverage.
 
 - The housing (edge lengths and its centre pose in the scanner frame) is the scanner's fact: a
-  cell file's ``scanner.housing`` section, the entry the robot cell loads (``Cell.scanner_housing``).
-  A plan reads it from ``ScanParams.scanner_housing`` (:func:`params_housing`; the CLI and the
-  browser set it from a cell whose scanner is not the shipped one), else the shipped cell file's
-  (:func:`shipped_housing`): one source of truth either way.
-- The test is exact box-triangle intersection (python-fcl: the part's triangles as one BVH built
-  once per part, one box per pose), with no clearance: a housing that merely comes close is the
-  robot stage's matter (its collision clearance), not an impossibility.
+  cell file's ``scanner.housing`` section, the entry the robot cell loads. With it ride the cell's
+  tool shapes (bracket, cable: ``scanner.tool_shapes``, mounted on the flange, so fixed in the
+  scanner frame too) and the cell's collision clearance, which the robot check keeps every one of
+  them from the part: a line whose bracket or cable meets the part runs at no placement either.
+  A plan reads all of it from ``ScanParams.scanner_housing`` (:func:`params_housing`; the CLI and
+  the browser set it from a cell whose tool is not the shipped one, ``Cell.scanner_housing`` =
+  :func:`housing_of_cell`), else the shipped cell file's (:func:`shipped_housing`).
+- The test is the robot check's (python-fcl: the part's triangles as one BVH built once per part,
+  each shape grown by the clearance collided first, the exact distance where that touches), with
+  :data:`POSE_MARGIN_MM` on top of the clearance: conservative, so a pose the planner keeps the
+  robot check never rejects for the tool against the part (the table, the riser and the arm are
+  the placement's matter).
 - Limit: the part is a surface, so a housing wholly inside a closed solid without touching a
   triangle is not found (a scan pose is H from the surface, the housing behind it, so it cannot be).
 
@@ -32,41 +37,96 @@ import numpy as np
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
 
-#: The reason a line is left out when its housing meets the part.
-HOUSING_REASON = "the scanner housing meets the part"
+#: The reason a line is left out when its housing (or the tool riding with it) meets the part.
+HOUSING_REASON = "the scanner housing meets the part (or its bracket or cable comes within the cell's clearance)"
+#: Added to the cell's clearance in the planner's check: the robot runs the IK's pose, within this of
+#: the planned one, so a pose the planner passes keeps the robot check's clearance too (mm).
+POSE_MARGIN_MM = 0.5
+_KINDS = ("box", "cylinder")
+
+
+@dataclass(frozen=True)
+class ToolShape:
+    """A shape riding with the scanner (a cell's tool shape: bracket, cable): ``kind`` "box" (``size_mm``
+    edge lengths x, y, z) or "cylinder" (``size_mm`` = radius, length along its +Z, 0), centre
+    ``T_scanner_shape`` (4, 4) mm seen from the scanner frame."""
+
+    kind: str
+    size_mm: np.ndarray
+    T_scanner_shape: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("size_mm", "T_scanner_shape"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    def numbers(self) -> tuple[float, ...]:
+        """10 numbers: kind (0 box, 1 cylinder), size (3), centre x, y, z (mm), rx, ry, rz (deg)."""
+        return (float(_KINDS.index(self.kind)), *_pose_numbers(self.size_mm, self.T_scanner_shape))
+
+
+def _pose_numbers(size_mm: np.ndarray, T: np.ndarray) -> tuple[float, ...]:
+    from scipy.spatial.transform import Rotation
+
+    rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)
+    return tuple(round(float(v), 9) for v in (*size_mm, *T[:3, 3], *rpy))
 
 
 @dataclass(frozen=True)
 class ScannerHousing:
     """The scanner housing box: edge lengths ``size_mm`` (3,) along scanner x, y, z and its centre
-    ``T_scanner_housing`` (4, 4) mm seen from the scanner frame."""
+    ``T_scanner_housing`` (4, 4) mm seen from the scanner frame; with the ``shapes`` riding with it on
+    the flange (bracket, cable; :class:`ToolShape`) and the cell's ``clearance_mm``, the distance the
+    robot check keeps every one of them from the part (0: touching only)."""
 
     size_mm: np.ndarray
     T_scanner_housing: np.ndarray
+    shapes: tuple[ToolShape, ...] = ()
+    clearance_mm: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("size_mm", "T_scanner_housing"):
             a = np.array(getattr(self, name), dtype=float)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        object.__setattr__(self, "shapes", tuple(self.shapes))
+        object.__setattr__(self, "clearance_mm", float(self.clearance_mm))
 
     @property
     def key(self) -> tuple:
         """A hashable key (cache keys)."""
-        return (*self.size_mm.tolist(), *self.T_scanner_housing.ravel().tolist())
+        return (*self.size_mm.tolist(), *self.T_scanner_housing.ravel().tolist(), self.clearance_mm,
+                *(v for s in self.shapes for v in (s.kind, *s.size_mm.tolist(), *s.T_scanner_shape.ravel().tolist())))
+
+    def all_shapes(self) -> tuple[ToolShape, ...]:
+        """The housing box first, then the tool shapes."""
+        return (ToolShape("box", self.size_mm, self.T_scanner_housing), *self.shapes)
 
     def as_numbers(self) -> tuple[float, ...]:
-        """The 9 numbers of ``ScanParams.scanner_housing``: size x, y, z, centre x, y, z (mm), rx, ry, rz (deg)."""
-        from scipy.spatial.transform import Rotation
-
-        rpy = Rotation.from_matrix(self.T_scanner_housing[:3, :3]).as_euler("xyz", degrees=True)
-        return tuple(round(float(v), 9) for v in (*self.size_mm, *self.T_scanner_housing[:3, 3], *rpy))
+        """``ScanParams.scanner_housing``'s numbers: size x, y, z, centre x, y, z (mm), rx, ry, rz (deg) of
+        the housing; then, with tool shapes or a clearance, the clearance (mm) and 10 numbers per shape
+        (:meth:`ToolShape.numbers`)."""
+        head = _pose_numbers(self.size_mm, self.T_scanner_housing)
+        if not self.shapes and not self.clearance_mm:
+            return head
+        return (*head, round(self.clearance_mm, 9), *(v for s in self.shapes for v in s.numbers()))
 
     @classmethod
     def of_numbers(cls, numbers: tuple[float, ...]) -> ScannerHousing:
-        """The housing of ``ScanParams.scanner_housing``'s 9 numbers (see :meth:`as_numbers`)."""
+        """The housing of ``ScanParams.scanner_housing``'s numbers (see :meth:`as_numbers`)."""
         n = np.asarray(numbers, dtype=float)
-        return cls(n[:3], pose_from_xyz_rpy_deg(n[3:6], n[6:9]))
+        shapes = tuple(ToolShape(_KINDS[int(round(s[0]))], s[1:4], pose_from_xyz_rpy_deg(s[4:7], s[7:10]))
+                       for s in n[10:].reshape(-1, 10))  # fmt: skip
+        return cls(n[:3], pose_from_xyz_rpy_deg(n[3:6], n[6:9]), shapes, float(n[9]) if len(n) > 9 else 0.0)
+
+
+def housing_of_cell(cell) -> ScannerHousing:
+    """The housing a robot cell's check keeps off the part (a :class:`~workbench.robot.cell.Cell`): its
+    scanner housing, its tool shapes (mounted on the flange) seen from the scanner frame, its clearance."""
+    T_scanner_flange = np.linalg.inv(np.asarray(cell.T_flange_scanner, dtype=float))
+    shapes = tuple(ToolShape(s.kind, s.size, T_scanner_flange @ s.T_frame_shape) for s in cell.tool_shapes)
+    return ScannerHousing(cell.scanner_housing_size_mm, cell.T_scanner_housing, shapes, cell.clearance_mm)
 
 
 def params_housing(params) -> ScannerHousing:
@@ -77,28 +137,66 @@ def params_housing(params) -> ScannerHousing:
 
 def housing_numbers_for(housing: ScannerHousing) -> tuple[float, ...]:
     """``ScanParams.scanner_housing`` for a cell's ``housing``: empty when it is the shipped scanner's."""
-    return () if np.allclose(housing.key, shipped_housing().key, atol=1e-9) else housing.as_numbers()
+    shipped = shipped_housing()
+    same = len(housing.key) == len(shipped.key) and all(
+        (a == b) if isinstance(a, str) or isinstance(b, str) else abs(a - b) <= 1e-9
+        for a, b in zip(housing.key, shipped.key, strict=True))  # fmt: skip
+    return () if same else housing.as_numbers()
 
 
 @lru_cache(maxsize=1)
 def shipped_housing() -> ScannerHousing:
-    """The shipped scanner's housing, from the default cell file's ``scanner.housing`` entry."""
+    """The shipped scanner's housing with its tool shapes and the cell's clearance, from the default
+    cell file (its ``scanner.housing``, ``scanner.T_flange_scanner``, ``scanner.tool_shapes`` and
+    ``collision.clearance_mm`` entries; read here so that a plan needs no robot library; a test holds
+    it equal to :func:`housing_of_cell` of the loaded cell)."""
     import yaml
 
     from workbench.resources import default_cell_path
 
+    def pose(node) -> np.ndarray:
+        node = node or {}
+        return pose_from_xyz_rpy_deg(np.array([float(node.get(k, 0.0)) for k in ("x", "y", "z")]),
+                                     np.array([float(node.get(k, 0.0)) for k in ("rx", "ry", "rz")]))  # fmt: skip
+
     doc = yaml.safe_load(default_cell_path().read_text())
-    node = doc["scanner"]["housing"]
-    pose = node["T_scanner_housing"]
-    xyz = [float(pose.get(k, 0.0)) for k in ("x", "y", "z")]
-    rpy = [float(pose.get(k, 0.0)) for k in ("rx", "ry", "rz")]
-    return ScannerHousing(np.array(node["size"], dtype=float), pose_from_xyz_rpy_deg(np.array(xyz), np.array(rpy)))
+    scanner = doc["scanner"]
+    T_scanner_flange = np.linalg.inv(pose(scanner["T_flange_scanner"]))
+    shapes = []
+    for node in scanner.get("tool_shapes") or ():
+        if "box" in node:
+            kind, size = "box", np.array(node["box"], dtype=float)
+        else:
+            kind, size = "cylinder", np.array([node["cylinder"]["radius"], node["cylinder"]["length"], 0.0], dtype=float)
+        shapes.append(ToolShape(kind, size, T_scanner_flange @ pose(node.get("T_flange_shape"))))
+    clearance = float((doc.get("collision") or {}).get("clearance_mm", 10.0))
+    node = scanner["housing"]
+    return ScannerHousing(np.array(node["size"], dtype=float), pose(node["T_scanner_housing"]), tuple(shapes), clearance)
+
+
+def _grown(fcl, shape: ToolShape, by_mm: float):
+    """fcl geometry of ``shape`` grown by ``by_mm`` on every side (it holds every point that near it)."""
+    s = np.asarray(shape.size_mm, dtype=float)
+    if shape.kind == "box":
+        return fcl.Box(*(float(x) + 2.0 * by_mm for x in s))
+    return fcl.Cylinder(float(s[0]) + by_mm, float(s[1]) + 2.0 * by_mm)
+
+
+def _half_diagonal(shape: ToolShape, by_mm: float) -> float:
+    """Radius (mm) of the sphere about the shape's centre that holds it grown by ``by_mm``."""
+    s = np.asarray(shape.size_mm, dtype=float)
+    if shape.kind == "box":
+        return 0.5 * float(np.linalg.norm(s + 2.0 * by_mm))
+    return float(np.hypot(s[0] + by_mm, 0.5 * s[1] + by_mm))
 
 
 class HousingCheck:
-    """The part's triangles as an fcl BVH and a housing box tested at scanner poses. The BVH is built
-    on the first pose the bounding-box prefilter leaves open, once: a part no pose comes near (a
-    patch scanned from above) never pays for it."""
+    """The part's triangles as an fcl BVH and the housing's shapes (housing box, bracket, cable)
+    tested at scanner poses: a pose fails when a shape comes nearer the part than the housing's
+    clearance (plus :data:`POSE_MARGIN_MM`), the robot check's rule (exact distance; each shape
+    grown by that distance and collided first, so poses clear of it need no distance). The BVH is
+    built on the first pose the bounding-sphere prefilter leaves open, once: a part no pose comes
+    near (a patch scanned from above) never pays for it."""
 
     def __init__(self, vertices_mm: np.ndarray, faces: np.ndarray, housing: ScannerHousing) -> None:
         import fcl
@@ -107,8 +205,13 @@ class HousingCheck:
         self._f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
         self._fcl = fcl
         self._part = None
-        self._box = fcl.Box(*(float(x) for x in housing.size_mm))
         self.housing = housing
+        shapes = housing.all_shapes()
+        self.limit_mm = housing.clearance_mm + POSE_MARGIN_MM if housing.clearance_mm > 0 else 0.0
+        self._T_shapes = np.stack([s.T_scanner_shape for s in shapes])  # (k, 4, 4)
+        self._exact = [_grown(fcl, s, 0.0) for s in shapes]
+        self._grown = [_grown(fcl, s, self.limit_mm) for s in shapes]
+        self._radius = np.array([_half_diagonal(s, self.limit_mm) for s in shapes])  # (k,) mm
         self._lo, self._hi = self._v.min(axis=0), self._v.max(axis=0)
         self._lock = threading.Lock()
 
@@ -123,26 +226,40 @@ class HousingCheck:
         return self._part
 
     def contacts(self, T_part_scanner: np.ndarray) -> np.ndarray:
-        """(n,) bool: the housing at scanner poses (n, 4, 4) mm intersects a triangle of the part."""
-        T = np.asarray(T_part_scanner, dtype=float).reshape(-1, 4, 4) @ self.housing.T_scanner_housing
+        """(n,) bool: at scanner poses (n, 4, 4) mm a shape of the housing comes nearer a triangle of
+        the part than the limit (``limit_mm``; touching when the housing has no clearance)."""
+        T = np.asarray(T_part_scanner, dtype=float).reshape(-1, 4, 4)
         out = np.zeros(len(T), dtype=bool)
         if not len(T):
             return out
-        # Prefilter: the box's bounding sphere against the part's bounding box (vectorised).
-        radius = 0.5 * float(np.linalg.norm(self.housing.size_mm))
-        centre = T[:, :3, 3]
+        # Prefilter: each shape's bounding sphere against the part's bounding box (vectorised).
+        centre = np.einsum("nij,kj->nki", T[:, :3, :3], self._T_shapes[:, :3, 3]) + T[:, None, :3, 3]  # (n, k, 3)
         gap = np.maximum(np.maximum(self._lo - centre, centre - self._hi), 0.0)
-        near = np.flatnonzero(np.linalg.norm(gap, axis=1) <= radius)
-        if not len(near):
+        near = np.linalg.norm(gap, axis=2) <= self._radius
+        poses = np.flatnonzero(near.any(axis=1))
+        if not len(poses):
             return out
-        fcl = self._fcl
-        request = fcl.CollisionRequest()
+        fcl, limit = self._fcl, self.limit_mm
+        request, drequest = fcl.CollisionRequest(), fcl.DistanceRequest()
         with self._lock:  # the fcl objects are shared; their transforms are set per test
             part = self._part_object()
-            box = fcl.CollisionObject(self._box, fcl.Transform())
-            for i in near:
-                box.setTransform(fcl.Transform(T[i, :3, :3], T[i, :3, 3]))
-                out[i] = fcl.collide(box, part, request, fcl.CollisionResult()) > 0
+            grown = [fcl.CollisionObject(g, fcl.Transform()) for g in self._grown]
+            exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
+            for i in poses:
+                for k in np.flatnonzero(near[i]):
+                    S = T[i] @ self._T_shapes[k]
+                    placed = fcl.Transform(S[:3, :3], S[:3, 3])
+                    grown[k].setTransform(placed)
+                    if not fcl.collide(grown[k], part, request, fcl.CollisionResult()):
+                        continue  # apart by more than the limit
+                    if limit > 0:
+                        exact[k].setTransform(placed)
+                        if not fcl.collide(exact[k], part, request, fcl.CollisionResult()):
+                            result = fcl.DistanceResult()
+                            if fcl.distance(exact[k], part, drequest, result) >= limit:
+                                continue
+                    out[i] = True
+                    break
         return out
 
 
@@ -188,6 +305,9 @@ class HousingReport:
         return {
             "size_mm": h.size_mm.tolist(),
             "T_scanner_housing": h.T_scanner_housing.tolist(),
+            "tool_shapes": [{"kind": t.kind, "size_mm": t.size_mm.tolist(), "T_scanner_shape": t.T_scanner_shape.tolist()}
+                            for t in h.shapes],
+            "clearance_mm": h.clearance_mm,
             "poses_checked": self.poses_checked,
             "lines_left_out": len(self.left_out),
             "left_out": [dict(r) for r in self.left_out],
@@ -237,7 +357,7 @@ def leave_out_contacts(part, viewpoints, resample, layers, housing: ScannerHousi
 
         raise PlanError(
             f"every one of the {len(records)} scan lines would put the scanner housing into the part "
-            "(no robot can run them): use a larger best distance (standoff) or scan the part's outside only"
+            "or its bracket or cable within the cell's clearance of it (no robot can run them): use a larger best distance (standoff) or scan the part's outside only"
         )
     if records:
         viewpoints = resample(tuple(kept_lines))

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
-from workbench.plan.housing import ScannerHousing
+from workbench.plan.housing import ScannerHousing, housing_of_cell
 from workbench.resources import cell_path as shipped_cell_path
 from workbench.resources import default_cell_path, robots_dir
 from workbench.robot.errors import CellError
@@ -144,8 +144,9 @@ class Cell:
 
     @property
     def scanner_housing(self) -> ScannerHousing:
-        """The housing box as the planner's check takes it (:mod:`workbench.plan.housing`)."""
-        return ScannerHousing(self.scanner_housing_size_mm, self.T_scanner_housing)
+        """The housing box, the tool shapes and the clearance as the planner's check takes them
+        (:func:`workbench.plan.housing.housing_of_cell`)."""
+        return housing_of_cell(self)
 
     @property
     def T_flange_housing(self) -> np.ndarray:
