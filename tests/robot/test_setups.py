@@ -54,6 +54,31 @@ def test_more_setups_greedy_disjoint_each_line_once():
     assert len(none) == 1 and "time budget" in s3["stopped"]
 
 
+def test_more_setups_probes_further_when_a_round_offers_nothing_new():
+    from workbench.robot.setups import SetUp, more_setups
+
+    keys = [(k, 0) for k in range(3)]
+    TA, TB = (make_pose(np.eye(3), [x, 0.0, 600.0]) for x in (1400.0, 1800.0))
+    first = SetUp(1, _program(np.eye(4), keys, {(0, 0)}), "start", "the chosen placement")
+    calls = []
+
+    def propose(left):  # A (lines 1, 2) is known at once; B (line 2) only on the third call (a later probe)
+        calls.append(left.copy())
+        offers = {(1400.0, 0.0, 0.0): (TA, np.array([False, True, True]))}
+        if len(calls) >= 3:
+            offers[(1800.0, 0.0, 0.0)] = (TB, np.array([False, False, True]))
+        return offers
+
+    def run_at(T, lines, riser_mm=0.0):  # the robot stages at A leave line 2 out
+        return _program(T, keys, set(lines) - ({(2, 0)} if T is TA else set()))
+
+    setups, stats = more_setups(first, keys, propose, run_at, limit=4, time_left=lambda: 100.0)
+    assert [sorted(u.lines) for u in setups[1:]] == [[(1, 0)], [(2, 0)]] and stats["probe_rounds"] == 1
+    calls.clear()
+    none, s2 = more_setups(first, keys, propose, run_at, limit=4, time_left=lambda: 100.0, probe_rounds=0)
+    assert len(none) == 2 and "probe_rounds" not in s2  # without further probes line 2 stays left
+
+
 def test_more_setups_refuses_a_run_that_exports_other_lines():
     from workbench.robot.errors import RobotError
     from workbench.robot.setups import SetUp, more_setups

@@ -190,13 +190,32 @@ def _half_diagonal(shape: ToolShape, by_mm: float) -> float:
     return float(np.hypot(s[0] + by_mm, 0.5 * s[1] + by_mm))
 
 
+#: A part of more triangles than this is split into chunks of about :data:`CHUNK_SIZE` (:class:`HousingCheck`).
+CHUNK_TRIANGLES = 20_000
+CHUNK_SIZE = 2_000
+
+
+def _half_box(shape: ToolShape, by_mm: float) -> np.ndarray:
+    """(3,) half extents (mm) of the box in the shape's frame that holds it grown by ``by_mm``."""
+    s = np.asarray(shape.size_mm, dtype=float)
+    if shape.kind == "box":
+        return 0.5 * s + by_mm
+    return np.array([s[0], s[0], 0.5 * s[1]]) + by_mm
+
+
 class HousingCheck:
-    """The part's triangles as an fcl BVH and the housing's shapes (housing box, bracket, cable)
+    """The part's triangles as fcl BVHs and the housing's shapes (housing box, bracket, cable)
     tested at scanner poses: a pose fails when a shape comes nearer the part than the housing's
     clearance (plus :data:`POSE_MARGIN_MM`), the robot check's rule (exact distance; each shape
-    grown by that distance and collided first, so poses clear of it need no distance). The BVH is
-    built on the first pose the bounding-sphere prefilter leaves open, once: a part no pose comes
-    near (a patch scanned from above) never pays for it."""
+    grown by that distance and collided first, so poses clear of it need no distance).
+
+    The BVHs are built on first need and kept: a part of up to :data:`CHUNK_TRIANGLES` triangles is
+    one BVH, a larger one is split into chunks (its triangles by centroid in cubes of
+    :data:`CHUNK_SIZE` triangles' share of its bounding box) and a pose tests only the chunks its shapes' bounding
+    spheres reach, so only the chunks some tested pose comes near are ever built (the tool seldom
+    comes near most of a dense part). The distance to the part is the least over its chunks, so the
+    answer is the same either way. A part no pose comes near (a patch scanned from above) pays for
+    no BVH."""
 
     def __init__(self, vertices_mm: np.ndarray, faces: np.ndarray, housing: ScannerHousing) -> None:
         import fcl
@@ -204,7 +223,6 @@ class HousingCheck:
         self._v = np.ascontiguousarray(np.asarray(vertices_mm, dtype=float))
         self._f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64))
         self._fcl = fcl
-        self._part = None
         self.housing = housing
         shapes = housing.all_shapes()
         self.limit_mm = housing.clearance_mm + POSE_MARGIN_MM if housing.clearance_mm > 0 else 0.0
@@ -212,18 +230,71 @@ class HousingCheck:
         self._exact = [_grown(fcl, s, 0.0) for s in shapes]
         self._grown = [_grown(fcl, s, self.limit_mm) for s in shapes]
         self._radius = np.array([_half_diagonal(s, self.limit_mm) for s in shapes])  # (k,) mm
+        self._half = np.array([_half_box(s, self.limit_mm) for s in shapes])  # (k, 3) mm
         self._lo, self._hi = self._v.min(axis=0), self._v.max(axis=0)
+        self._chunk_faces: list[np.ndarray] | None = None  # with _chunk_lo, _chunk_hi: on the first near pose
+        self._objects: dict[int, object] = {}  # chunk -> its fcl collision object, once built
         self._lock = threading.Lock()
 
-    def _part_object(self):
-        """The part's fcl collision object (BVH of its triangles), built on first use (under ``_lock``)."""
-        if self._part is None:
+    def _chunks(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+        """The triangles' chunks: face indices per chunk, each chunk's bounding box lo, hi (c, 3) mm."""
+        m = len(self._f)
+        if m <= CHUNK_TRIANGLES:
+            return [np.arange(m)], self._lo[None], self._hi[None]
+        corners = self._v[self._f]  # (m, 3, 3)
+        span = np.maximum(self._hi - self._lo, 1e-9)
+        side = max(float(np.prod(span) * CHUNK_SIZE / m) ** (1.0 / 3.0), 1e-9)
+        dims = np.floor(span / side).astype(np.int64) + 1
+        cell = np.minimum(np.floor((corners.mean(axis=1) - self._lo) / side).astype(np.int64), dims - 1)
+        cell_id = cell[:, 0] + dims[0] * (cell[:, 1] + dims[1] * cell[:, 2])
+        order = np.argsort(cell_id, kind="stable")
+        starts = np.r_[0, np.flatnonzero(np.diff(cell_id[order])) + 1]
+        lo = np.minimum.reduceat(corners[order].min(axis=1), starts, axis=0)
+        hi = np.maximum.reduceat(corners[order].max(axis=1), starts, axis=0)
+        return np.split(order, starts[1:]), lo, hi
+
+    def _chunk_object(self, c: int):
+        """Chunk ``c``'s fcl collision object (BVH of its triangles), built on first use (under ``_lock``)."""
+        obj = self._objects.get(c)
+        if obj is None:
+            faces = self._f[self._chunk_faces[c]]
+            used, local = np.unique(faces, return_inverse=True)
             model = self._fcl.BVHModel()
-            model.beginModel(len(self._v), len(self._f))
-            model.addSubModel(self._v, self._f)
+            model.beginModel(len(used), len(faces))
+            model.addSubModel(np.ascontiguousarray(self._v[used]), np.ascontiguousarray(local.reshape(-1, 3)))
             model.endModel()
-            self._part = self._fcl.CollisionObject(model, self._fcl.Transform())
-        return self._part
+            obj = self._objects[c] = self._fcl.CollisionObject(model, self._fcl.Transform())
+        return obj
+
+    def _chunks_reached(self, T: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """(n, k, c) bool: at scanner poses ``T`` (n, 4, 4) the bounding box of shape k grown by the
+        limit overlaps chunk c's bounding box (separating axes), where ``near`` (n, k) lets it."""
+        from workbench.robot.geometry import obb_overlap  # the robot's vectorised box test (numpy only)
+
+        n, k, c = len(T), len(self._T_shapes), len(self._chunk_lo)
+        out = np.zeros((n, k, c), dtype=bool)
+        nn, kk = np.nonzero(near)
+        if not len(nn):
+            return out
+        centre_c, half_c = 0.5 * (self._chunk_lo + self._chunk_hi), 0.5 * (self._chunk_hi - self._chunk_lo)
+        for b in range(0, len(nn), max(1, 2**18 // c)):  # blocks of (pairs, chunks) of bounded memory
+            pn, pk = nn[b:b + 2**18 // c], kk[b:b + 2**18 // c]
+            S = T[pn] @ self._T_shapes[pk]  # the shapes' frames
+            # The bounding spheres against the chunks' boxes first, then the boxes themselves.
+            p = S[:, None, :3, 3]
+            gap = np.maximum(np.maximum(self._chunk_lo[None] - p, p - self._chunk_hi[None]), 0.0)
+            rows, cols = np.nonzero(np.einsum("mcj,mcj->mc", gap, gap) <= self._radius[pk][:, None] ** 2)
+            if c > 1:  # (one chunk: its box is the part's, the sphere test was the prefilter's)
+                hit = obb_overlap(S[rows, :3, 3], S[rows, :3, :3], self._half[pk][rows], centre_c[cols],
+                                  np.broadcast_to(np.eye(3), (len(rows), 3, 3)), half_c[cols])  # fmt: skip
+                rows, cols = rows[hit], cols[hit]
+            out[pn[rows], pk[rows], cols] = True
+        return out
+
+    @property
+    def chunks_built(self) -> int:
+        """How many chunks' BVHs have been built so far."""
+        return len(self._objects)
 
     def contacts(self, T_part_scanner: np.ndarray) -> np.ndarray:
         """(n,) bool: at scanner poses (n, 4, 4) mm a shape of the housing comes nearer a triangle of
@@ -241,25 +312,30 @@ class HousingCheck:
             return out
         fcl, limit = self._fcl, self.limit_mm
         request, drequest = fcl.CollisionRequest(), fcl.DistanceRequest()
+        with self._lock:
+            if self._chunk_faces is None:
+                self._chunk_faces, self._chunk_lo, self._chunk_hi = self._chunks()
+        reaches = self._chunks_reached(T[poses], near[poses])  # (p, k, c): the chunks each grown shape's box meets
         with self._lock:  # the fcl objects are shared; their transforms are set per test
-            part = self._part_object()
             grown = [fcl.CollisionObject(g, fcl.Transform()) for g in self._grown]
             exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
-            for i in poses:
-                for k in np.flatnonzero(near[i]):
+            for j, i in enumerate(poses):
+                for k in np.flatnonzero(reaches[j].any(axis=1)):
                     S = T[i] @ self._T_shapes[k]
                     placed = fcl.Transform(S[:3, :3], S[:3, 3])
                     grown[k].setTransform(placed)
-                    if not fcl.collide(grown[k], part, request, fcl.CollisionResult()):
-                        continue  # apart by more than the limit
-                    if limit > 0:
-                        exact[k].setTransform(placed)
-                        if not fcl.collide(exact[k], part, request, fcl.CollisionResult()):
-                            result = fcl.DistanceResult()
-                            if fcl.distance(exact[k], part, drequest, result) >= limit:
+                    exact[k].setTransform(placed)
+                    for c in np.flatnonzero(reaches[j, k]):
+                        part = self._chunk_object(int(c))
+                        if not fcl.collide(grown[k], part, request, fcl.CollisionResult()):
+                            continue  # apart by more than the limit
+                        if limit > 0 and not fcl.collide(exact[k], part, request, fcl.CollisionResult()):
+                            if fcl.distance(exact[k], part, drequest, fcl.DistanceResult()) >= limit:
                                 continue
-                    out[i] = True
-                    break
+                        out[i] = True
+                        break
+                    if out[i]:
+                        break
         return out
 
 

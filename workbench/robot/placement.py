@@ -121,6 +121,7 @@ class PlacementSettings:
     max_setups: int = 8  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
     setup_retry_weight: float = 0.25  # a line's weight in the set-up choice, per set-up run that failed it
     setup_probes: int = 8  # grid placements collision-tested on the lines still left, per further set-up
+    setup_probe_rounds: int = 4  # more such probes when a round finds no new placement for the lines left
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
     risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
     riser_share: float = 0.34  # ... at this share of the grid placements where the table blocks lines (riser.lifted_rows)
@@ -240,7 +241,7 @@ class PlacementResult:
             "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
             "setups_search": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in self.stats.items()
                               if k in ("setup_runs", "setup_cpu_s", "setup_probe_cpu_s", "setup_dense_cpu_s",
-                                       "dense_checked", "stopped")},
+                                       "dense_checked", "probe_rounds", "stopped")},
         }  # fmt: skip
 
 
@@ -482,7 +483,7 @@ def auto_place(
                                                  cancelled=stop, only_lines=lines),
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
-            smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_retry_weight)  # fmt: skip
+            smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_retry_weight, s.setup_probe_rounds)  # fmt: skip
         stats.update(setup_stats, **dense_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any

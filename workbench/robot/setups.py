@@ -89,6 +89,7 @@ def more_setups(
     weight: np.ndarray | None = None,
     refine: Callable[[dict, np.ndarray], dict] | None = None,
     retry_weight: float = 0.25,
+    probe_rounds: int = 4,
 ) -> tuple[tuple[SetUp, ...], dict]:
     """``first`` and the further set-ups that run the scan lines it leaves out, greedy.
 
@@ -104,7 +105,10 @@ def more_setups(
     reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
     lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that set-up runs asked
     for and did not export weighs ``retry_weight`` times less per such run in the choice (the time
-    goes to the other lines first; it is tried again while the budget lasts).
+    goes to the other lines first; it is tried again while the budget lasts). A round with no new
+    offer asks ``propose`` again (it probes further placements each call) up to ``probe_rounds``
+    more times while the budget lasts: a line the runs so far failed, or one no probed placement
+    frees, may run at a placement not probed yet.
     """
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
@@ -119,11 +123,21 @@ def more_setups(
         if len(setups) >= limit:
             stats["stopped"] = f"the limit of {limit} set-ups"
             break
-        options = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
-                   if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
         w_now = w * float(retry_weight) ** failed
-        if refine is not None:
-            options = refine(options, w_now)
+
+        def offers(w_now: np.ndarray) -> dict:
+            out = {k: (T, runs & left) for k, (T, runs) in propose(left.copy()).items()
+                   if not any(np.allclose(T, t) for t in tried)}  # fmt: skip
+            return refine(out, w_now) if refine is not None else out
+
+        options, probe_s = offers(w_now), 0.0
+        for _ in range(max(int(probe_rounds), 0)):
+            if any(runs.any() for _, runs in options.values()) or time_left() <= probe_s:
+                break
+            t = time.process_time()
+            options = offers(w_now)
+            probe_s = time.process_time() - t
+            stats["probe_rounds"] = stats.get("probe_rounds", 0) + 1
         key = max(options, key=lambda k: (float(w_now @ options[k][1]), int(options[k][1].sum()), k), default=None)
         if key is None or not options[key][1].any():
             break
