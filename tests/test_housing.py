@@ -13,7 +13,14 @@ from workbench.machined import thin_tray
 from workbench.params import ScanParams
 from workbench.part import part_from_arrays
 from workbench.plan.alternatives import plan
-from workbench.plan.housing import HOUSING_REASON, HousingCheck, housing_check, line_contacts, shipped_housing
+from workbench.plan.housing import (
+    HOUSING_REASON,
+    HousingCheck,
+    ScannerHousing,
+    housing_check,
+    line_contacts,
+    shipped_housing,
+)
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +45,53 @@ def test_shipped_housing_is_the_cells():
     cell = load_cell()
     assert np.array_equal(shipped_housing().size_mm, cell.scanner_housing.size_mm)
     assert np.array_equal(shipped_housing().T_scanner_housing, cell.scanner_housing.T_scanner_housing)
+    # With the tool on the flange (bracket, cable, seen from the scanner frame) and the cell's clearance.
+    assert np.allclose([v for v in shipped_housing().key if not isinstance(v, str)],
+                       [v for v in cell.scanner_housing.key if not isinstance(v, str)])  # fmt: skip
+    assert [t.kind for t in shipped_housing().shapes] == [t.kind for t in cell.tool_shapes] == ["box", "cylinder"]
+    assert shipped_housing().clearance_mm == cell.clearance_mm == 10.0
+
+
+def _poses_near_the_tray(tray, n: int = 240, seed: int = 3) -> np.ndarray:
+    """(n, 4, 4) scanner poses over and beside the tray's walls, looking down and tilted, any yaw."""
+    rng = np.random.default_rng(seed)
+    lo, hi = tray.vertices.min(axis=0), tray.vertices.max(axis=0)
+    axes = np.c_[rng.uniform(-0.6, 0.6, (n, 2)), -np.ones(n)]  # the laser, down and tilted
+    yaw = np.c_[np.cos(a := rng.uniform(0, 2 * np.pi, n)), np.sin(a), np.zeros(n)]
+    R = np.array([scanner_rotation(z / np.linalg.norm(z), y) for z, y in zip(axes, yaw, strict=True)])
+    p = rng.uniform(lo - 60.0, hi + 60.0, (n, 3))
+    p[:, 2] = rng.uniform(lo[2] + 20.0, hi[2] + 150.0, n)
+    return make_pose(R, p)
+
+
+def test_the_planners_tool_check_rejects_every_pose_the_robots_rejects_for_the_tool(tray):
+    from workbench.robot.cell import load_cell
+    from workbench.robot.collision import CollisionWorld
+    from workbench.robot.kinematics import RobotModel
+
+    cell = load_cell()
+    world = CollisionWorld(RobotModel.from_cell(cell), cell, part_vertices_mm=tray.vertices, part_faces=tray.faces)
+    T = _poses_near_the_tray(tray)
+    robot_ok = world.tool_clear_of_part(cell.T_base_part @ T @ np.linalg.inv(cell.T_flange_scanner))
+    planner_hit = housing_check(tray).contacts(T)
+    assert (~robot_ok).sum() > 10 and robot_ok.sum() > 10  # both kinds among the poses
+    assert planner_hit[~robot_ok].all()  # conservative: never passes a pose the robot check rejects
+    housing_only = HousingCheck(tray.vertices, tray.faces, ScannerHousing(shipped_housing().size_mm,
+                                                                          shipped_housing().T_scanner_housing))
+    assert (~robot_ok & ~housing_only.contacts(T)).any()  # the bracket, cable and clearance matter here
+    assert (planner_hit & robot_ok).mean() < 0.1  # stricter only within the pose margin
+
+
+def test_a_dense_part_in_chunks_answers_as_one_bvh(tray, monkeypatch):
+    import workbench.plan.housing as housing
+
+    T = _poses_near_the_tray(tray, seed=5)
+    whole = housing.HousingCheck(tray.vertices, tray.faces, shipped_housing()).contacts(T)
+    monkeypatch.setattr(housing, "CHUNK_TRIANGLES", 10)
+    monkeypatch.setattr(housing, "CHUNK_SIZE", 40)
+    chunked = housing.HousingCheck(tray.vertices, tray.faces, shipped_housing())
+    assert np.array_equal(chunked.contacts(T), whole) and whole.any() and not whole.all()
+    assert 0 < chunked.chunks_built < len(chunked._chunk_faces)  # only the chunks a tool box reaches
 
 
 def test_tray_lines_with_the_housing_in_the_part_are_left_out(tray):
@@ -71,7 +125,7 @@ def test_benchmark_patches_lose_no_line():
 
 def test_every_line_impossible_is_a_clear_error(tray):
     from workbench.errors import PlanError
-    from workbench.plan.housing import ScannerHousing, leave_out_contacts
+    from workbench.plan.housing import leave_out_contacts
     from workbench.plan.lines import sample_viewpoints
 
     p = plan(tray, ScanParams(), "article")
@@ -81,7 +135,7 @@ def test_every_line_impossible_is_a_clear_error(tray):
 
 
 def test_housing_numbers_round_trip_and_shipped_is_empty():
-    from workbench.plan.housing import ScannerHousing, housing_numbers_for, params_housing
+    from workbench.plan.housing import housing_numbers_for, params_housing
 
     shipped = shipped_housing()
     assert housing_numbers_for(shipped) == () and params_housing(ScanParams()) is shipped
@@ -89,6 +143,12 @@ def test_housing_numbers_round_trip_and_shipped_is_empty():
         scanner_rotation(np.array([0.0, 0.3, 1.0]), np.array([1.0, 0.0, 0.0])), np.array([5.0, -2.0, -75.0])))
     numbers = housing_numbers_for(other)
     assert len(numbers) == 9
+    full = shipped.as_numbers()  # with the clearance and the tool shapes
+    assert len(full) == 10 + 10 * len(shipped.shapes)
+    again = ScannerHousing.of_numbers(full)
+    assert again.clearance_mm == shipped.clearance_mm and [t.kind for t in again.shapes] == ["box", "cylinder"]
+    assert all(np.allclose(a.T_scanner_shape, b.T_scanner_shape) for a, b in zip(again.shapes, shipped.shapes, strict=True))
+    assert ScanParams(scanner_housing=full).scanner_housing == full
     back = params_housing(ScanParams(scanner_housing=numbers))
     assert np.allclose(back.size_mm, other.size_mm) and np.allclose(back.T_scanner_housing, other.T_scanner_housing)
     # The parameters keep it through their dict (plan.json, the browser's request) and refuse nonsense.
@@ -102,7 +162,6 @@ def test_housing_numbers_round_trip_and_shipped_is_empty():
 
 @pytest.mark.parametrize("method", ["article", "views"])
 def test_a_custom_scanner_housing_is_the_one_the_plan_keeps_off_the_part(tray, method):
-    from workbench.plan.housing import ScannerHousing
 
     shipped = plan(tray, ScanParams(), method)
     # A scanner body far smaller than the shipped one fits where the shipped one meets the tray's walls.
