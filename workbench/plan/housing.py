@@ -207,7 +207,8 @@ class HousingCheck:
     """The part's triangles as fcl BVHs and the housing's shapes (housing box, bracket, cable)
     tested at scanner poses: a pose fails when a shape comes nearer the part than the housing's
     clearance (plus :data:`POSE_MARGIN_MM`), the robot check's rule (exact distance; each shape
-    grown by that distance and collided first, so poses clear of it need no distance).
+    grown by that distance and collided first, so poses clear of it need no distance; along a line
+    of one orientation an exact distance settles the poses nearer than its margin to the limit).
 
     The BVHs are built on first need and kept: a part of up to :data:`CHUNK_TRIANGLES` triangles is
     one BVH, a larger one is split into chunks (its triangles by centroid in cubes of
@@ -316,6 +317,9 @@ class HousingCheck:
             if self._chunk_faces is None:
                 self._chunk_faces, self._chunk_lo, self._chunk_hi = self._chunks()
         reaches = self._chunks_reached(T[poses], near[poses])  # (p, k, c): the chunks each grown shape's box meets
+        # Distance certificates: (shape, chunk) -> (rotation, position, distance) of the last exact
+        # distance; a pose of the same rotation moved by less than |distance - limit| has its answer.
+        certificates: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, float]] = {}
         with self._lock:  # the fcl objects are shared; their transforms are set per test
             grown = [fcl.CollisionObject(g, fcl.Transform()) for g in self._grown]
             exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
@@ -326,11 +330,22 @@ class HousingCheck:
                     grown[k].setTransform(placed)
                     exact[k].setTransform(placed)
                     for c in np.flatnonzero(reaches[j, k]):
+                        known = certificates.get((k, c))
+                        if known is not None and np.array_equal(known[0], S[:3, :3]):
+                            moved = float(np.linalg.norm(S[:3, 3] - known[1]))
+                            if moved < abs(known[2] - limit):  # the distance changes by at most the move
+                                if known[2] >= limit:
+                                    continue
+                                out[i] = True
+                                break
                         part = self._chunk_object(int(c))
                         if not fcl.collide(grown[k], part, request, fcl.CollisionResult()):
                             continue  # apart by more than the limit
-                        if limit > 0 and not fcl.collide(exact[k], part, request, fcl.CollisionResult()):
-                            if fcl.distance(exact[k], part, drequest, fcl.DistanceResult()) >= limit:
+                        if limit > 0:
+                            touching = fcl.collide(exact[k], part, request, fcl.CollisionResult()) > 0
+                            d = 0.0 if touching else fcl.distance(exact[k], part, drequest, fcl.DistanceResult())
+                            certificates[(k, c)] = (S[:3, :3].copy(), S[:3, 3].copy(), d)
+                            if d >= limit:
                                 continue
                         out[i] = True
                         break
