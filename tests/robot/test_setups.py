@@ -212,3 +212,17 @@ def test_with_first_program_reruns_the_further_setups(two_setups, wide_plate, ce
     again = with_first_program(wide_plate, cell, setups, setups[0].program)
     assert again[0].program is setups[0].program and again[1].program is not setups[1].program
     assert [u.lines for u in again] == [u.lines for u in setups]
+
+
+def test_a_failed_setup_run_no_longer_counts_its_lines_free_there():
+    from workbench.robot.placement import refute_failed
+
+    keys = [(0, 0), (1, 0), (2, 0)]
+    A, B = (1400.0, 0.0, 0.0, 0.0), (1800.0, 0.0, 90.0, 300.0)
+    lr = SimpleNamespace(free_sets={A: np.array([True, True, False]), B: np.array([False, True, True])},
+                         free_at=[A, A, B])  # fmt: skip
+    # The run at A left lines 0 and 1 out; a full run at A had exported line 0 (it stays free there).
+    refute_failed(lr, keys, [(A, [(0, 0), (1, 0)])], {A: {(0, 0)}})
+    assert lr.free_sets[A].tolist() == [True, False, False] and lr.free_at == [A, B, B]
+    refute_failed(lr, keys, [(B, [(1, 0)])], {})
+    assert lr.free_at[1] is None  # free nowhere the search knows: its verdict no longer names a placement

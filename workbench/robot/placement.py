@@ -41,7 +41,9 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    checked, :func:`~workbench.robot.placement_lines.tool_blocked_everywhere`) are never tried: no
    placement can run them. An offer is checked on every pose's closed-form reach first (unless a
    robot stage run already exported the line there, :func:`~workbench.robot.placement_lines.verified_offers`),
-   and a line a set-up run failed on weighs ``setup_retry_weight`` less per such run (the others first).
+   and a line a set-up run failed on weighs ``setup_retry_weight`` less per such run (the others first)
+   and is no longer counted free there (:func:`refute_failed`). A round that offers no placement not
+   run yet probes ``setup_probes`` more grid placements, up to ``setup_probe_rounds`` times.
 6. Every line the set-ups leave out gets its verdict (``report()["lines"]``): runs at another
    placement (with the further set-ups that would run them), no placement on the table can run it
    (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
@@ -121,7 +123,7 @@ class PlacementSettings:
     max_setups: int = 8  # set-ups at most (operator moves bounded; each is added only for lines no earlier one runs)
     setup_retry_weight: float = 0.25  # a line's weight in the set-up choice, per set-up run that failed it
     setup_probes: int = 8  # grid placements collision-tested on the lines still left, per further set-up
-    setup_probe_rounds: int = 4  # more such probes when a round finds no new placement for the lines left
+    setup_probe_rounds: int = 16  # more such probes when a round finds no new placement for the lines left
     setup_min_s: float = 8.0  # kept for the further set-ups: step 4 leaves it, and they get it when over budget
     risers: bool = True  # also try the part on each of the cell's risers (Cell.risers_mm)
     riser_share: float = 0.34  # ... at this share of the grid placements where the table blocks lines (riser.lifted_rows)
@@ -484,6 +486,7 @@ def auto_place(
             s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
             smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_retry_weight, s.setup_probe_rounds)  # fmt: skip
+        refute_failed(lr, smp.keys, setup_stats.pop("failed", ()), exported_at)
         stats.update(setup_stats, **dense_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any
@@ -501,6 +504,24 @@ def auto_place(
                    f"{len(done_any)} of {smp.n_lines} scan lines are exported")  # fmt: skip
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
                            candidates.index(chosen_c), reason, reach_map, True, stats, setups)  # fmt: skip
+
+
+def refute_failed(lr, keys: list, failed, exported_at: dict) -> None:
+    """Forget in ``lr`` (:class:`~workbench.robot.line_reach.LineReach`) that the lines a set-up's robot
+    stages were asked for and left out are free at that placement (``failed``: (placement key, lines
+    (layer, line)) per run; the sample poses found them free, every pose did not), unless a full
+    run there exported them (``exported_at``), so their verdict names another placement only where
+    one may run them."""
+    index = {k: i for i, k in enumerate(keys)}
+    changed = set()
+    for key, lines in failed:
+        free = lr.free_sets.get(key)
+        for line in lines:
+            if free is not None and line not in exported_at.get(key, ()):
+                free[index[line]] = False
+                changed.add(index[line])
+    for i in changed:
+        lr.free_at[i] = next((k for k, free in lr.free_sets.items() if free[i]), None)
 
 
 def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"

@@ -103,7 +103,8 @@ def more_setups(
     robot stages' time per line). ``refine(offers, weight) -> offers`` (optional) checks the offers
     of a round (placements not tried yet; the lines' weights now) further and may drop lines from them (e.g. every pose's
     reach, :func:`~workbench.robot.placement_lines.verified_offers`). Returns the set-ups (disjoint
-    lines, numbered from 1) and stats (runs, seconds, why it stopped). A line that set-up runs asked
+    lines, numbered from 1) and stats (runs, seconds, why it stopped; ``failed``: (placement key, the
+    lines its run was asked for and did not export) per such run). A line that set-up runs asked
     for and did not export weighs ``retry_weight`` times less per such run in the choice (the time
     goes to the other lines first; it is tried again while the budget lasts). A round with no new
     offer asks ``propose`` again (it probes further placements each call) up to ``probe_rounds``
@@ -160,6 +161,8 @@ def more_setups(
             raise RobotError(f"a set-up run exported {len(got - wanted)} scan lines it was not asked to run "
                              "(run_robot_stages only_lines)")  # fmt: skip
         failed[[index[k] for k in wanted - got]] += 1
+        if wanted - got:
+            stats.setdefault("failed", []).append((key, sorted(wanted - got)))
         if not got:
             continue
         setups.append(SetUp(len(setups) + 1, program, setup_label(*key[:4]),
