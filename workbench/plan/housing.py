@@ -285,7 +285,7 @@ class HousingCheck:
             p = S[:, None, :3, 3]
             gap = np.maximum(np.maximum(self._chunk_lo[None] - p, p - self._chunk_hi[None]), 0.0)
             rows, cols = np.nonzero(np.einsum("mcj,mcj->mc", gap, gap) <= self._radius[pk][:, None] ** 2)
-            if c > 1:  # (one chunk: its box is the part's, the sphere test was the prefilter's)
+            if len(rows):
                 hit = obb_overlap(S[rows, :3, 3], S[rows, :3, :3], self._half[pk][rows], centre_c[cols],
                                   np.broadcast_to(np.eye(3), (len(rows), 3, 3)), half_c[cols])  # fmt: skip
                 rows, cols = rows[hit], cols[hit]
@@ -297,9 +297,11 @@ class HousingCheck:
         """How many chunks' BVHs have been built so far."""
         return len(self._objects)
 
-    def contacts(self, T_part_scanner: np.ndarray) -> np.ndarray:
+    def contacts(self, T_part_scanner: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
         """(n,) bool: at scanner poses (n, 4, 4) mm a shape of the housing comes nearer a triangle of
-        the part than the limit (``limit_mm``; touching when the housing has no clearance)."""
+        the part than the limit (``limit_mm``; touching when the housing has no clearance).
+        ``groups`` (n,) int >= 0 (e.g. the line of each pose): only a group's first contact is wanted,
+        the poses after it in that group are not tested (False)."""
         T = np.asarray(T_part_scanner, dtype=float).reshape(-1, 4, 4)
         out = np.zeros(len(T), dtype=bool)
         if not len(T):
@@ -323,8 +325,13 @@ class HousingCheck:
         with self._lock:  # the fcl objects are shared; their transforms are set per test
             grown = [fcl.CollisionObject(g, fcl.Transform()) for g in self._grown]
             exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
-            for j, i in enumerate(poses):
-                for k in np.flatnonzero(reaches[j].any(axis=1)):
+            done = None if groups is None else np.zeros(int(np.max(groups, initial=-1)) + 1, dtype=bool)
+            active = reaches.any(axis=2)  # (p, k): the shapes whose grown box meets some chunk
+            for j in np.flatnonzero(active.any(axis=1)):
+                i = poses[j]
+                if done is not None and done[groups[i]]:
+                    continue
+                for k in np.flatnonzero(active[j]):
                     S = T[i] @ self._T_shapes[k]
                     placed = fcl.Transform(S[:3, :3], S[:3, 3])
                     grown[k].setTransform(placed)
@@ -350,6 +357,8 @@ class HousingCheck:
                         out[i] = True
                         break
                     if out[i]:
+                        if done is not None:
+                            done[groups[i]] = True
                         break
         return out
 
@@ -405,11 +414,20 @@ class HousingReport:
         }
 
 
-def line_contacts(check: HousingCheck, viewpoints) -> list[np.ndarray]:
+def line_contacts(check: HousingCheck, viewpoints, any_only: bool = False) -> list[np.ndarray]:
     """Per layer of ``viewpoints`` (:class:`~workbench.plan.lines.Viewpoints`), (lines,) how many of
-    each line's poses (every pose the scanner runs, trigger on or off) put the housing into the part."""
+    each line's poses (every pose the scanner runs, trigger on or off) put the housing into the part
+    (``any_only``: 1 for a line with some such pose, its other poses untested; 0 otherwise)."""
     R = np.array([ll.frame.R_part_scanner for ll in viewpoints.lines]).reshape(-1, 3, 3)
-    hits = check.contacts(make_pose(R[viewpoints.layer], viewpoints.positions))
+    groups = None
+    if any_only:
+        groups = np.zeros(len(viewpoints.positions), dtype=np.int64)
+        g = 0
+        for first, count in zip(viewpoints.line_first, viewpoints.line_count, strict=True):
+            for f, c in zip(first, count, strict=True):
+                groups[f:f + c] = g
+                g += 1
+    hits = check.contacts(make_pose(R[viewpoints.layer], viewpoints.positions), groups)
     cum = np.concatenate([[0], np.cumsum(hits, dtype=np.int64)])
     return [cum[first + count] - cum[first] for first, count in zip(viewpoints.line_first, viewpoints.line_count, strict=True)]
 

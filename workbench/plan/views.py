@@ -195,7 +195,7 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
         if TRIM_LINES:
             ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
         # A line whose scanner housing meets the part at some pose is no candidate (no robot runs it).
-        contact = line_contacts(housing, sample_viewpoints((ll,), params.step_mm, params.standoff_mm))[0] > 0
+        contact = line_contacts(housing, sample_viewpoints((ll,), params.step_mm, params.standoff_mm), any_only=True)[0] > 0
         seen = [np.zeros(0, dtype=np.int64) if c else s for s, c in zip(seen, contact, strict=True)]
         lls.append(ll)
         for i, sees in enumerate(seen):
