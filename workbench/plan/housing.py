@@ -195,6 +195,18 @@ CHUNK_TRIANGLES = 20_000
 CHUNK_SIZE = 2_000
 
 
+def _box_meets_aabb(centre: np.ndarray, R: np.ndarray, half: np.ndarray, centre_b: np.ndarray,
+                    half_b: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(m,) oriented boxes (centres (m, 3) mm, rotations (m, 3, 3), half extents (m, 3)) may meet
+    axis-aligned boxes (centres, half extents (m, 3)): no face axis of either separates them (the
+    edge-pair axes are not tested, so a few apart pairs pass: conservative)."""
+    d = centre - centre_b
+    A = np.abs(R) + 1e-9
+    apart = np.any(np.abs(d) > half_b + np.einsum("mij,mj->mi", A, half), axis=1)
+    apart |= np.any(np.abs(np.einsum("mji,mj->mi", R, d)) > half + np.einsum("mji,mj->mi", A, half_b), axis=1)
+    return ~apart
+
+
 def _half_box(shape: ToolShape, by_mm: float) -> np.ndarray:
     """(3,) half extents (mm) of the box in the shape's frame that holds it grown by ``by_mm``."""
     s = np.asarray(shape.size_mm, dtype=float)
@@ -270,8 +282,6 @@ class HousingCheck:
     def _chunks_reached(self, T: np.ndarray, near: np.ndarray) -> np.ndarray:
         """(n, k, c) bool: at scanner poses ``T`` (n, 4, 4) the bounding box of shape k grown by the
         limit overlaps chunk c's bounding box (separating axes), where ``near`` (n, k) lets it."""
-        from workbench.robot.geometry import obb_overlap  # the robot's vectorised box test (numpy only)
-
         n, k, c = len(T), len(self._T_shapes), len(self._chunk_lo)
         out = np.zeros((n, k, c), dtype=bool)
         nn, kk = np.nonzero(near)
@@ -286,8 +296,8 @@ class HousingCheck:
             gap = np.maximum(np.maximum(self._chunk_lo[None] - p, p - self._chunk_hi[None]), 0.0)
             rows, cols = np.nonzero(np.einsum("mcj,mcj->mc", gap, gap) <= self._radius[pk][:, None] ** 2)
             if len(rows):
-                hit = obb_overlap(S[rows, :3, 3], S[rows, :3, :3], self._half[pk][rows], centre_c[cols],
-                                  np.broadcast_to(np.eye(3), (len(rows), 3, 3)), half_c[cols])  # fmt: skip
+                hit = _box_meets_aabb(S[rows, :3, 3], S[rows, :3, :3], self._half[pk][rows], centre_c[cols],
+                                      half_c[cols])  # fmt: skip
                 rows, cols = rows[hit], cols[hit]
             out[pn[rows], pk[rows], cols] = True
         return out
