@@ -442,6 +442,31 @@ def line_contacts(check: HousingCheck, viewpoints, any_only: bool = False) -> li
     return [cum[first + count] - cum[first] for first, count in zip(viewpoints.line_first, viewpoints.line_count, strict=True)]
 
 
+#: A scanner turned 180 deg about its laser axis (T_scanner_turned): the fan, symmetric about the
+#: axis, sees the same; the bracket and the cable are on the other side.
+TURNED = np.diag([-1.0, -1.0, 1.0])
+
+
+def fitting_lines(check: HousingCheck, ll, seen: list, sample) -> tuple[list, list]:
+    """A candidate layer's lines (``ll``, :class:`~workbench.plan.lines.LayerLines`) as the tool lets
+    them measure: ``seen`` (per line what it measures) emptied where the tool meets the part at some
+    pose, and ``[(turned, seen_turned)]`` (or ``[]``): the layer turned 180 deg about the laser axis
+    (:data:`TURNED`) with what those lines measure turned where the turned tool fits.
+    ``sample(lines) -> Viewpoints`` lays the poses the planner's way."""
+    from dataclasses import replace
+
+    empty = np.zeros(0, dtype=np.int64)
+    contact = line_contacts(check, sample((ll,)), any_only=True)[0] > 0
+    kept = [empty if c else s for s, c in zip(seen, contact, strict=True)]
+    if not contact.any():
+        return kept, []
+    turned = replace(ll, frame=replace(ll.frame, R_part_scanner=ll.frame.R_part_scanner @ TURNED))
+    fits = contact & (line_contacts(check, sample((turned,)), any_only=True)[0] == 0)
+    if not fits.any():
+        return kept, []
+    return kept, [(turned, [s if f else empty for s, f in zip(seen, fits, strict=True)])]
+
+
 def leave_out_contacts(part, viewpoints, resample, layers, housing: ScannerHousing | None = None):
     """The lines of ``viewpoints`` whose housing meets ``part`` at some pose, left out.
 

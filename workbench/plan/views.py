@@ -62,9 +62,9 @@ from workbench.plan.clearance import PartClearance, clearance_of, part_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
     HousingCheck,
+    fitting_lines,
     housing_check,
     leave_out_contacts,
-    line_contacts,
     params_housing,
 )
 from workbench.plan.layers import Layer, Layers
@@ -173,9 +173,9 @@ class _Chosen:
 def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples, normals: np.ndarray,
                 model: SensorModel, housing: HousingCheck) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
     """Lines of each layer (the article's layout) and what each measures, as candidates; a line whose
-    scanner housing meets the part (``housing``) measures nothing, so the cover never keeps it."""
-    lls, cands = [], []
-    for j, layer in enumerate(layers):
+    tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more)."""
+    lls, seens, extra = [], [], []
+    for layer in layers:
         ll = scan_lines(fit_layer(layer), params.scan_width_mm, params.standoff_mm)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
@@ -194,13 +194,12 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
             seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
         if TRIM_LINES:
             ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
-        # A line whose scanner housing meets the part at some pose is no candidate (no robot runs it).
-        contact = line_contacts(housing, sample_viewpoints((ll,), params.step_mm, params.standoff_mm), any_only=True)[0] > 0
-        seen = [np.zeros(0, dtype=np.int64) if c else s for s, c in zip(seen, contact, strict=True)]
-        lls.append(ll)
-        for i, sees in enumerate(seen):
-            cands.append(cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees))
-    return lls, cands
+        # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
+        seen, turned = fitting_lines(housing, ll, seen, lambda x: sample_viewpoints(x, params.step_mm, params.standoff_mm))
+        lls, seens, extra = [*lls, ll], [*seens, seen], extra + turned
+    lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
+    return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
+                 for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
 
 
 def trim_margin_mm(params: ScanParams) -> float:
