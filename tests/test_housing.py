@@ -198,3 +198,38 @@ def test_cli_takes_the_housing_from_the_cell_file(tmp_path):
     assert params_from_args(argparse.Namespace(**base, cell=None)).scanner_housing == ()
     params = params_from_args(argparse.Namespace(**base, cell=str(custom)))
     assert params.scanner_housing[:3] == (85.0, 33.0, 400.0) and params.scanner_housing[5] == -200.0
+
+
+def test_a_line_whose_cable_meets_a_post_is_offered_turned():
+    from dataclasses import dataclass
+    from types import SimpleNamespace
+
+    from workbench.plan.housing import TURNED, fitting_lines
+
+    @dataclass(frozen=True)
+    class Frame:
+        R_part_scanner: np.ndarray
+
+    @dataclass(frozen=True)
+    class Lines:
+        frame: Frame
+
+    # Looking straight down, scanner +x is part -x: the cable (scanner x 45..65 mm, 30..150 mm behind the
+    # laser origin) is over part x -65..-45; a post there, 35..75 mm above the origin, meets it; turned
+    # 180 deg about the laser the cable is over +x and the bracket stays above the post: it fits.
+    post = trimesh.creation.box(extents=(8.0, 40.0, 40.0), transform=make_pose(np.eye(3), np.array([-64.0, 0, 55.0])))
+    R = scanner_rotation(np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]))
+    positions = np.c_[np.zeros(5), np.arange(5.0) - 2.0, np.zeros(5)]
+
+    def sample(lines):
+        return SimpleNamespace(lines=lines, layer=np.zeros(5, dtype=int), positions=positions,
+                               line_first=[np.array([0])], line_count=[np.array([5])])  # fmt: skip
+
+    seen = [np.array([1, 2, 3])]
+    kept, turned = fitting_lines(HousingCheck(post.vertices, post.faces, shipped_housing()), Lines(Frame(R)), seen, sample)
+    assert kept[0].size == 0  # as planned the cable comes within the clearance of the post
+    assert len(turned) == 1 and turned[0][1][0].tolist() == [1, 2, 3]
+    assert np.allclose(turned[0][0].frame.R_part_scanner, R @ TURNED)
+    # The housing alone (the old check) fits either way: only the tool's shapes tell.
+    alone = ScannerHousing(shipped_housing().size_mm, shipped_housing().T_scanner_housing)
+    assert fitting_lines(HousingCheck(post.vertices, post.faces, alone), Lines(Frame(R)), seen, sample)[0][0].size == 3
