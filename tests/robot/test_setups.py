@@ -54,6 +54,31 @@ def test_more_setups_greedy_disjoint_each_line_once():
     assert len(none) == 1 and "time budget" in s3["stopped"]
 
 
+def test_more_setups_probes_further_when_a_round_offers_nothing_new():
+    from workbench.robot.setups import SetUp, more_setups
+
+    keys = [(k, 0) for k in range(3)]
+    TA, TB = (make_pose(np.eye(3), [x, 0.0, 600.0]) for x in (1400.0, 1800.0))
+    first = SetUp(1, _program(np.eye(4), keys, {(0, 0)}), "start", "the chosen placement")
+    calls = []
+
+    def propose(left):  # A (lines 1, 2) is known at once; B (line 2) only on the third call (a later probe)
+        calls.append(left.copy())
+        offers = {(1400.0, 0.0, 0.0): (TA, np.array([False, True, True]))}
+        if len(calls) >= 3:
+            offers[(1800.0, 0.0, 0.0)] = (TB, np.array([False, False, True]))
+        return offers
+
+    def run_at(T, lines, riser_mm=0.0):  # the robot stages at A leave line 2 out
+        return _program(T, keys, set(lines) - ({(2, 0)} if T is TA else set()))
+
+    setups, stats = more_setups(first, keys, propose, run_at, limit=4, time_left=lambda: 100.0)
+    assert [sorted(u.lines) for u in setups[1:]] == [[(1, 0)], [(2, 0)]] and stats["probe_rounds"] == 1
+    calls.clear()
+    none, s2 = more_setups(first, keys, propose, run_at, limit=4, time_left=lambda: 100.0, probe_rounds=0)
+    assert len(none) == 2 and "probe_rounds" not in s2  # without further probes line 2 stays left
+
+
 def test_more_setups_refuses_a_run_that_exports_other_lines():
     from workbench.robot.errors import RobotError
     from workbench.robot.setups import SetUp, more_setups
@@ -187,3 +212,17 @@ def test_with_first_program_reruns_the_further_setups(two_setups, wide_plate, ce
     again = with_first_program(wide_plate, cell, setups, setups[0].program)
     assert again[0].program is setups[0].program and again[1].program is not setups[1].program
     assert [u.lines for u in again] == [u.lines for u in setups]
+
+
+def test_a_failed_setup_run_no_longer_counts_its_lines_free_there():
+    from workbench.robot.placement import refute_failed
+
+    keys = [(0, 0), (1, 0), (2, 0)]
+    A, B = (1400.0, 0.0, 0.0, 0.0), (1800.0, 0.0, 90.0, 300.0)
+    lr = SimpleNamespace(free_sets={A: np.array([True, True, False]), B: np.array([False, True, True])},
+                         free_at=[A, A, B])  # fmt: skip
+    # The run at A left lines 0 and 1 out; a full run at A had exported line 0 (it stays free there).
+    refute_failed(lr, keys, [(A, [(0, 0), (1, 0)])], {A: {(0, 0)}})
+    assert lr.free_sets[A].tolist() == [True, False, False] and lr.free_at == [A, B, B]
+    refute_failed(lr, keys, [(B, [(1, 0)])], {})
+    assert lr.free_at[1] is None  # free nowhere the search knows: its verdict no longer names a placement
