@@ -125,15 +125,18 @@ class LayerRepairs:
         """(V,) variant v (scanner poses ``Ts[v]`` (n_v, 4, 4)) fails :meth:`_quick_ok` from every
         seed: one of its quick poses has no arm configuration (closed form, inside the joint limits)
         free of collisions, and the IK from any seed lands on one of them. All variants at once,
-        configuration by configuration, each checked only where no earlier one is free."""
+        configuration by configuration, each checked only where no earlier one is free; a variant with
+        a pose whose tool alone is too near an obstacle (:meth:`PoseSolver.tool_blocked`) is not checked."""
         sv, V = self.solver, len(Ts)
         if sv.robot.closed_form is None or not V:
             return np.zeros(V, dtype=bool)
         rows = [self._quick_rows(len(T)) for T in Ts]
-        q, valid = sv.robot.solve_all(sv.flange(np.concatenate([T[r] for T, r in zip(Ts, rows, strict=True)])))
+        quick = np.concatenate([T[r] for T, r in zip(Ts, rows, strict=True)])
+        q, valid = sv.robot.solve_all(sv.flange(quick))
         owner = np.repeat(np.arange(V), [len(r) for r in rows])
         free = np.zeros(len(q), dtype=bool)
         alive = np.ones(V, dtype=bool)
+        alive[owner[sv.tool_blocked(quick)]] = False  # the tool itself collides: so does every configuration
         for k in range(q.shape[1]):
             ask = valid[:, k] & ~free & alive[owner]
             if ask.any():
