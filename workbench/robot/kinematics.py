@@ -18,7 +18,6 @@ Contents
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +37,7 @@ from workbench.robot.opw import (
     opw_inverse,
     opw_solutions,
     opw_solve_all,
-    opw_track,
+    opw_track_seeds,
 )
 
 __all__ = [
@@ -435,27 +434,51 @@ class RobotModel:
             )  # fmt: skip
         if method != "closed":
             raise RobotError(f"unknown IK method {method!r}: use 'auto', 'closed' or 'dls'")
+        return self._solve_closed(
+            T_base_tool_targets, np.asarray(q_seed, dtype=float).reshape(1, self.nq), pos_tol_mm, rot_tol_deg,
+            singular_sigma, limit_margin_deg, solutions,
+        )[0]  # fmt: skip
+
+    def _solve_closed(self, T_base_tool_targets: np.ndarray, seeds: np.ndarray, pos_tol_mm: float, rot_tol_deg: float,
+                      singular_sigma: float, limit_margin_deg: float,
+                      solutions: np.ndarray | None) -> list[IkResult]:  # fmt: skip
+        """:meth:`solve_ik` by the closed form of one pose sequence (n, 4, 4) mm from each of ``seeds``
+        (S, nq) rad, vectorised over the seeds: one result per seed."""
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         n = len(T)
-        seed = np.clip(np.asarray(q_seed, dtype=float).reshape(self.nq), self.lower, self.upper)
-        Q, solved = opw_track(T, self.closed_form, self.lower, self.upper, seed, raw=solutions)
-        iters = np.zeros(n, dtype=int)
-        if not solved.all():  # failed poses keep the last solved joints (the seed before any)
-            last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))
-            Q[~solved] = np.where((last >= 0)[:, None], Q[np.maximum(last, 0)], seed)[~solved]
-        F, sigma = self._tool_and_sigma(Q)
-        pos, rot = self.pose_errors(Q, T, F) if n else (np.zeros(0), np.zeros(0))
-        ok = solved & (pos <= pos_tol_mm) & (rot <= rot_tol_deg)
-        off = np.flatnonzero(solved & ~ok)
-        if len(off):  # the closed form missed the URDF's pose: damped least squares from there
-            for i in off:
-                r = self.solve_ik_dls(T[i : i + 1], Q[i], pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
-                Q[i], pos[i], rot[i], ok[i], iters[i] = r.q[0], r.pos_err_mm[0], r.rot_err_deg[0], r.success[0], r.iterations[0]
-                sigma[i] = r.sigma_min[0]
-        return IkResult(
-            q=Q, success=ok, pos_err_mm=pos, rot_err_deg=rot, near_singular=sigma < singular_sigma,
-            near_limit=self.near_limit(Q, limit_margin_deg), sigma_min=sigma, iterations=iters,
-        )  # fmt: skip
+        seeds = np.clip(np.asarray(seeds, dtype=float).reshape(-1, self.nq), self.lower, self.upper)
+        S = len(seeds)
+        QS, solvedS = opw_track_seeds(T, self.closed_form, self.lower, self.upper, seeds, raw=solutions)
+        for j in range(S):  # failed poses keep the last solved joints (the seed before any)
+            Q, solved = QS[j], solvedS[j]
+            if not solved.all():
+                last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))
+                Q[~solved] = np.where((last >= 0)[:, None], Q[np.maximum(last, 0)], seeds[j])[~solved]
+        Qall = QS.reshape(S * n, self.nq)
+        F, sigma_all = self._tool_and_sigma(Qall)
+        T_all = np.broadcast_to(T, (S, n, 4, 4)).reshape(S * n, 4, 4)
+        pos_all, rot_all = self.pose_errors(Qall, T_all, F) if n else (np.zeros(0), np.zeros(0))
+        near_all = self.near_limit(Qall, limit_margin_deg)
+        out = []
+        for j in range(S):
+            rows = slice(j * n, (j + 1) * n)
+            Q, solved = QS[j], solvedS[j]
+            pos, rot, sigma = pos_all[rows].copy(), rot_all[rows].copy(), sigma_all[rows].copy()
+            iters = np.zeros(n, dtype=int)
+            ok = solved & (pos <= pos_tol_mm) & (rot <= rot_tol_deg)
+            off = np.flatnonzero(solved & ~ok)
+            near = near_all[rows].copy()
+            if len(off):  # the closed form missed the URDF's pose: damped least squares from there
+                for i in off:
+                    r = self.solve_ik_dls(T[i : i + 1], Q[i], pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
+                    Q[i], pos[i], rot[i], ok[i], iters[i] = r.q[0], r.pos_err_mm[0], r.rot_err_deg[0], r.success[0], r.iterations[0]
+                    sigma[i] = r.sigma_min[0]
+                near = self.near_limit(Q, limit_margin_deg)
+            out.append(IkResult(
+                q=Q, success=ok, pos_err_mm=pos, rot_err_deg=rot, near_singular=sigma < singular_sigma,
+                near_limit=near, sigma_min=sigma, iterations=iters,
+            ))  # fmt: skip
+        return out
 
     def solve_ik_dls(
         self,
@@ -487,85 +510,13 @@ class RobotModel:
         ``extrapolate``. A failed pose returns its best iterate and ``success = False``; it never
         raises for an unreachable pose.
         """
-        T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
-        n = len(T)
-        q = np.clip(np.asarray(q_seed, dtype=float).reshape(self.nq), self.lower, self.upper)
-        model, data, fid = self.model, self.data, self.tool_id
-        lo, hi = self.lower, self.upper
-        eye6 = np.eye(6)
-        stop_pos_m = stop_pos_mm / MM_PER_M
-        stop_rot = np.radians(stop_rot_deg)
+        from workbench.robot.dls import dls_solve
 
-        Q = np.empty((n, self.nq))
-        pos_err = np.empty(n)
-        rot_err = np.empty(n)
-        J_best = np.zeros((n, 6, self.nq))
-        iters = np.zeros(n, dtype=int)
-        sqrt = math.sqrt
-        ok = np.zeros(n, dtype=bool)
-        prev: list[np.ndarray] = []  # the last (up to) two successful solutions
-
-        for i in range(n):
-            Mt = T[i].copy()
-            Mt[:3, 3] /= MM_PER_M
-            Md = pin.SE3(Mt[:3, :3], Mt[:3, 3])
-            if prev:
-                q = prev[-1].copy()
-                if extrapolate and len(prev) == 2:
-                    q = np.clip(2.0 * prev[-1] - prev[-2], lo, hi)
-            best = (np.inf, q.copy(), np.inf, np.inf, None)
-            stall = 0
-            it = 0
-            while True:
-                pin.computeJointJacobians(model, data, q)
-                oMf = pin.updateFramePlacement(model, data, fid)
-                iMd = oMf.actInv(Md)
-                t = iMd.translation
-                e_pos = sqrt(float(t @ t))
-                err = pin.log6(iMd).vector
-                w = err[3:]
-                e_rot = sqrt(float(w @ w))
-                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-                score = e_pos + e_rot  # metres + radians, both O(1) for an arm of metre size
-                if score < best[0] * (1.0 - 1e-3):
-                    stall = 0
-                else:
-                    stall += 1
-                if score < best[0]:
-                    best = (score, q.copy(), e_pos, e_rot, J.copy())
-                if (e_pos <= stop_pos_m and e_rot <= stop_rot) or it >= max_iter or stall >= 8:
-                    break
-                Je = -pin.Jlog6(iMd.inverse()) @ J
-                lam = damping + lm_gain * float(err @ err)
-                v = -Je.T @ np.linalg.solve(Je @ Je.T + lam * eye6, err)
-                vmax = float(np.abs(v).max())
-                if vmax > max_step_rad:
-                    v *= max_step_rad / vmax
-                q = np.minimum(np.maximum(q + v, lo), hi)
-                it += 1
-            _, qb, pe, re, Jb = best
-            Q[i] = qb
-            pos_err[i] = pe * MM_PER_M
-            rot_err[i] = math.degrees(re)
-            if Jb is not None:
-                J_best[i] = Jb
-            iters[i] = it
-            ok[i] = pos_err[i] <= pos_tol_mm and rot_err[i] <= rot_tol_deg
-            if ok[i]:
-                prev = (prev + [qb])[-2:]
-            q = qb
-
-        sigma = np.linalg.svd(J_best, compute_uv=False)[:, -1] if n else np.zeros(0)  # batched
-        return IkResult(
-            q=Q,
-            success=ok,
-            pos_err_mm=pos_err,
-            rot_err_deg=rot_err,
-            near_singular=sigma < singular_sigma,
-            near_limit=self.near_limit(Q, limit_margin_deg),
-            sigma_min=sigma,
-            iterations=iters,
-        )
+        return dls_solve(
+            self, T_base_tool_targets, q_seed, pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg, stop_pos_mm=stop_pos_mm,
+            stop_rot_deg=stop_rot_deg, max_iter=max_iter, damping=damping, lm_gain=lm_gain, max_step_rad=max_step_rad,
+            extrapolate=extrapolate, singular_sigma=singular_sigma, limit_margin_deg=limit_margin_deg,
+        )  # fmt: skip
 
     def seed_configurations(self, T_base_tool: np.ndarray, q_ref: np.ndarray | None = None) -> np.ndarray:
         """Closed-form (OPW) joint solutions of one tool pose inside the limits: (k, nq), k <= 8.
@@ -591,9 +542,20 @@ class RobotModel:
 
         ``seeds`` (k, nq) default to the OPW solutions of the first pose (every arm configuration:
         front/back, elbow up/down, wrist flip, inside the joint limits). Returns one result per
-        seed, in the seeds' order; empty when the first pose has no closed-form solution.
+        seed, in the seeds' order; empty when the first pose has no closed-form solution. By the
+        closed form (``method`` "auto" or "closed" on an arm that has one) all seeds are solved in
+        one vectorised pass, with the same answers as one :meth:`solve_ik` per seed.
         """
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         if seeds is None:
             seeds = self.seed_configurations(T[0])
-        return [self.solve_ik(T, s, **kwargs) for s in np.atleast_2d(seeds)]
+        seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
+        closed_keys = {"method", "pos_tol_mm", "rot_tol_deg", "singular_sigma", "limit_margin_deg", "solutions"}
+        if self.closed_form is None or kwargs.get("method", "auto") not in ("auto", "closed") or set(kwargs) - closed_keys:
+            return [self.solve_ik(T, s, **kwargs) for s in seeds]
+        if not len(seeds):
+            return []
+        opt = {"pos_tol_mm": 0.01, "rot_tol_deg": 0.01, "singular_sigma": 0.02, "limit_margin_deg": 5.0,
+               "solutions": None} | {k: v for k, v in kwargs.items() if k != "method"}  # solve_ik's defaults
+        return self._solve_closed(T, seeds, opt["pos_tol_mm"], opt["rot_tol_deg"], opt["singular_sigma"],
+                                  opt["limit_margin_deg"], opt["solutions"])  # fmt: skip

@@ -267,40 +267,58 @@ def opw_track(
     the :func:`opw_inverse` of the poses when the caller has it already (n, 8, 6).
     Returns ``(q (n, 6) rad, ok (n,))``; rows of poses without any solution are NaN.
     """
+    Q, ok = opw_track_seeds(T_base_tool, params, lower, upper, np.asarray(q_seed, dtype=float).reshape(1, 6),
+                            break_rad, raw)  # fmt: skip
+    return Q[0], ok[0]
+
+
+def opw_track_seeds(
+    T_base_tool: np.ndarray,
+    params: OpwParameters,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    seeds: np.ndarray,
+    break_rad: float = 0.35,
+    raw: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`opw_track` of one pose sequence (n, 4, 4) mm from each of ``seeds`` (S, 6) rad, the
+    branches and their steps computed once: ``(q (S, n, 6) rad, ok (S, n))``."""
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     T = np.asarray(T_base_tool, dtype=float).reshape(-1, 4, 4)
-    n = len(T)
-    raw = opw_inverse(T, params) if raw is None else np.asarray(raw, dtype=float).reshape(n, 8, 6)  # wrapped
-    Q = np.full((n, 6), np.nan)
-    ok = np.zeros(n, dtype=bool)
+    seeds = np.asarray(seeds, dtype=float).reshape(-1, 6)
+    n, S = len(T), len(seeds)
+    Q = np.full((S, n, 6), np.nan)
+    ok = np.zeros((S, n), dtype=bool)
     if n == 0:
         return Q, ok
+    raw = opw_inverse(T, params) if raw is None else np.asarray(raw, dtype=float).reshape(n, 8, 6)  # wrapped
     with np.errstate(invalid="ignore"):
         dstep = _wrap(np.diff(raw, axis=0))  # (n-1, 8, 6): the continuous step on each branch
         smooth = np.all(np.abs(dstep) <= break_rad, axis=-1)  # NaN -> False
     breaks = [np.flatnonzero(~smooth[:, b]) + 1 for b in range(8)]  # pose indices starting a break
-    ref = np.clip(np.asarray(q_seed, dtype=float).reshape(6), lower, upper)
-    i = 0
-    while i < n:
-        cand, valid = nearest_representatives(raw[i], lower, upper, ref)
-        if not valid.any():
-            i += 1
-            continue
-        dist = np.where(valid, np.sum((cand - ref) ** 2, axis=1), np.inf)
-        b = int(np.argmin(dist))
-        br = breaks[b]
-        k = np.searchsorted(br, i, side="right")
-        end = int(br[k]) if k < len(br) else n
-        seg = cand[b] + np.concatenate([np.zeros((1, 6)), np.cumsum(dstep[i : end - 1, b], axis=0)])
-        outside = np.flatnonzero(np.any((seg < lower - 1e-9) | (seg > upper + 1e-9), axis=1))
-        if len(outside):
-            end = i + max(int(outside[0]), 1)
-            seg = seg[: end - i]
-        Q[i:end] = np.clip(seg, lower, upper)
-        ok[i:end] = True
-        ref = Q[end - 1]
-        i = end
+    for j in range(S):
+        ref = np.clip(seeds[j], lower, upper)
+        i = 0
+        while i < n:
+            cand, valid = nearest_representatives(raw[i], lower, upper, ref)
+            if not valid.any():
+                i += 1
+                continue
+            dist = np.where(valid, np.sum((cand - ref) ** 2, axis=1), np.inf)
+            b = int(np.argmin(dist))
+            br = breaks[b]
+            k = np.searchsorted(br, i, side="right")
+            end = int(br[k]) if k < len(br) else n
+            seg = cand[b] + np.concatenate([np.zeros((1, 6)), np.cumsum(dstep[i : end - 1, b], axis=0)])
+            outside = np.flatnonzero(np.any((seg < lower - 1e-9) | (seg > upper + 1e-9), axis=1))
+            if len(outside):
+                end = i + max(int(outside[0]), 1)
+                seg = seg[: end - i]
+            Q[j, i:end] = np.clip(seg, lower, upper)
+            ok[j, i:end] = True
+            ref = Q[j, end - 1]
+            i = end
     return Q, ok
 
 

@@ -77,8 +77,9 @@ class LayerRepairs:
             for flip in (False, True):
                 T = tb.variant(body, flip, 0.0)
                 doomed = sv.tool_blocked(T)
-                for s in sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev):
-                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed)
+                seeds = sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev)
+                for s, ik in zip(seeds, sv.ik_seeds(T, seeds), strict=True):  # every seed's IK in one call
+                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed, ik=ik)
                     if c is None:
                         continue
                     cands.append(c)

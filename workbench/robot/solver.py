@@ -146,33 +146,39 @@ class PoseSolver:
     def ik(self, T_scanner: np.ndarray, seed: np.ndarray) -> IkSolution:
         """IK of scanner poses (n, 4, 4) from ``seed`` (6,) rad: the closed form followed along the
         poses the prefilter lets through (one call), or DLS warm-started pose to pose per run."""
+        return self.ik_seeds(T_scanner, [seed])[0]
+
+    def ik_seeds(self, T_scanner: np.ndarray, seeds: list[np.ndarray]) -> list[IkSolution]:
+        """:meth:`ik` of the same scanner poses (n, 4, 4) from each of ``seeds`` ((6,) rad each): by
+        the closed form all seeds in one vectorised call (the same answers as one call per seed)."""
         F = self.flange(T_scanner)
         n = len(F)
-        reason, raw = self._prefilter(F)
-        Q = np.full((n, 6), np.nan)
-        ok = np.zeros(n, dtype=bool)
-        sigma = np.full(n, np.inf)
-        idx = np.flatnonzero(reason == 0)
-        if len(idx):
-            closed = self.robot.closed_form is not None
-            runs = [idx] if closed else np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-            q0 = np.asarray(seed, dtype=float)
-            t0 = time.perf_counter()
-            for run in runs:
-                res = self.robot.solve_ik(
-                    F[run], q0, limit_margin_deg=self.opt.limit_margin_deg, singular_sigma=self.opt.singular_sigma,
-                    solutions=raw[run] if closed else None,
-                )  # fmt: skip
+        reason0, raw = self._prefilter(F)
+        out = [IkSolution(np.full((n, 6), np.nan), np.zeros(n, dtype=bool), reason0.copy(), np.full(n, np.inf))
+               for _ in seeds]  # fmt: skip
+        idx = np.flatnonzero(reason0 == 0)
+        if not len(idx) or not len(seeds):
+            return out
+        closed = self.robot.closed_form is not None
+        runs = [idx] if closed else np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+        q0 = [np.asarray(s, dtype=float) for s in seeds]
+        t0 = time.perf_counter()
+        for run in runs:
+            results = self.robot.solve_ik_configurations(
+                F[run], np.stack(q0), limit_margin_deg=self.opt.limit_margin_deg,
+                singular_sigma=self.opt.singular_sigma, solutions=raw[run] if closed else None,
+            )  # fmt: skip
+            for j, (res, sol) in enumerate(zip(results, out, strict=True)):
                 good = res.success & self.robot.within_limits(res.q)
-                Q[run[good]] = res.q[good]
-                ok[run] = good
-                reason[run[~good]] = NOCONV
-                sigma[run] = res.sigma_min
+                sol.q[run[good]] = res.q[good]
+                sol.ok[run] = good
+                sol.reason[run[~good]] = NOCONV
+                sol.sigma[run] = res.sigma_min
                 if good.any():
-                    q0 = res.q[good][-1]
-            self.stats["ik_s"] += time.perf_counter() - t0
-            self.stats["ik_poses"] += len(idx)
-        return IkSolution(Q, ok, reason, sigma)
+                    q0[j] = res.q[good][-1]
+        self.stats["ik_s"] += time.perf_counter() - t0
+        self.stats["ik_poses"] += len(idx) * len(seeds)
+        return out
 
     def seeds(
         self,
@@ -252,7 +258,7 @@ class PoseSolver:
 
     def evaluate(self, idx: np.ndarray, T: np.ndarray, seed: np.ndarray, flip: bool, delta: float,
                  q_from: np.ndarray | None, worth=None, hot: np.ndarray | None = None,
-                 doomed: np.ndarray | None = None) -> Candidate | None:  # fmt: skip
+                 doomed: np.ndarray | None = None, ik: IkSolution | None = None) -> Candidate | None:  # fmt: skip
         """Plan poses ``idx`` at scanner poses ``T`` solved from ``seed``, checked and scored; the
         seed time is measured from ``q_from`` (rad) when given.
 
@@ -262,9 +268,10 @@ class PoseSolver:
         returned (the candidate cannot win). ``hot`` (n,) bool: poses to check first (those that
         collided in other candidates; updated with this one's), so a losing candidate shows it early.
         ``doomed`` (n,) bool: poses that collide in every arm configuration (:meth:`tool_blocked`),
-        counted as colliding from the start and checked last (for their pairs).
+        counted as colliding from the start and checked last (for their pairs). ``ik``: the
+        :meth:`ik` of ``T`` from ``seed`` when the caller has it (:meth:`ik_seeds`).
         """
-        ik = self.ik(T, seed)
+        ik = self.ik(T, seed) if ik is None else ik
         coll = np.zeros(len(idx), dtype=bool)
         pairs: list = [() for _ in idx]
         cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
