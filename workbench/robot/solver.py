@@ -97,6 +97,7 @@ class PoseSolver:
         self.stats = {"ik_poses": 0, "ik_s": 0.0, "collision_checks": 0, "collision_s": 0.0}
         self.reach_mm = self._reach_bound()
         self._prefilter_cache: dict[tuple, tuple[np.ndarray, np.ndarray | None]] = {}
+        self._tool_blocked: dict[bytes, bool] = {}  # flange pose bytes -> tool_blocked's answer
 
     # ---------------------------------------------------------------- kinematics
     def _reach_bound(self) -> float:
@@ -191,11 +192,7 @@ class PoseSolver:
         joints unwrapped nearest ``q_ref``) and ``q_ref`` itself; generic arms: q_ref, home, mid.
         With ``order_from``, sorted by joint move time from there (nearest first)."""
         F = self.flange(T_scanner)
-        first = np.zeros(0, dtype=int)
-        for start in range(0, len(F), 64):  # the first pose the prefilter passes, 64 poses at a time
-            first = start + np.flatnonzero(self.prefilter(F[start : start + 64]) == 0)
-            if len(first):
-                break
+        first = np.flatnonzero(self.prefilter(F) == 0)  # all poses at once: kept for their IK (_prefilter)
         if not len(first):
             return []
         ref = self.q_home if q_ref is None or not np.all(np.isfinite(q_ref)) else q_ref
@@ -309,7 +306,13 @@ class PoseSolver:
         """(n,) scanner poses (n, 4, 4) part frame whose tool meets the part, the table or a fixture
         in every arm configuration (:meth:`CollisionWorld.tool_in_obstacles`)."""
         t0 = time.perf_counter()
-        out = self.world.tool_in_obstacles(self.flange(T_scanner))
+        F = self.flange(T_scanner)
+        keys = [f.tobytes() for f in F]  # each pose answered once (the layer's and its lines' repairs ask again)
+        todo = [i for i, k in enumerate(keys) if k not in self._tool_blocked]
+        if todo:
+            for i, b in zip(todo, self.world.tool_in_obstacles(F[todo]).tolist(), strict=True):
+                self._tool_blocked[keys[i]] = b
+        out = np.array([self._tool_blocked[k] for k in keys], dtype=bool)
         self.stats["collision_s"] += time.perf_counter() - t0
         return out
 
