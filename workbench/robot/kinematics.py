@@ -341,13 +341,14 @@ class RobotModel:
         """Smallest singular value (n,) of the 6 x nq tool Jacobian at each joint vector (n, nq)."""
         return self._tool_and_sigma(np.atleast_2d(np.asarray(Q, dtype=float)))[1]
 
-    def _tool_and_sigma(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _tool_and_sigma(self, Q: np.ndarray, sigma: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Tool poses (n, 4, 4) mm and the Jacobian's smallest singular values (n,) in one pass.
 
         Vectorised from the joint frames: column i is ``(z_i x (p - o_i), z_i)`` in the base frame
         (m/rad, rad/rad); rotating both halves into the tool frame (pinocchio's LOCAL Jacobian) is
         orthogonal, so the singular values are the same; sigma_min = sqrt(smallest eigenvalue of
-        J^T J) (eigvalsh of the 6 x 6 Gram matrices is faster than a batched SVD).
+        J^T J) (eigvalsh of the 6 x 6 Gram matrices is faster than a batched SVD). ``sigma=False``:
+        the tool poses only (the singular values NaN).
         """
         if self._chain is None or not len(Q):
             sig = np.array([np.linalg.svd(self.jacobian(q), compute_uv=False)[-1] for q in Q])
@@ -355,6 +356,9 @@ class RobotModel:
         oMi = self._joint_poses_many(Q)
         parent, placement = self._frame_placement(self.tool_frame)
         F = oMi[:, parent] @ placement
+        if not sigma:
+            F[:, :3, 3] *= MM_PER_M
+            return F, np.full(len(Q), np.nan)
         p = F[:, :3, 3]
         J = np.empty((len(Q), 6, self.nq))
         z = J[:, 3:]  # (n, 3, nq): the joint axes in the base frame
@@ -440,10 +444,12 @@ class RobotModel:
         )[0]  # fmt: skip
 
     def _solve_closed(self, T_base_tool_targets: np.ndarray, seeds: np.ndarray, pos_tol_mm: float, rot_tol_deg: float,
-                      singular_sigma: float, limit_margin_deg: float,
-                      solutions: np.ndarray | None) -> list[IkResult]:  # fmt: skip
+                      singular_sigma: float, limit_margin_deg: float, solutions: np.ndarray | None,
+                      with_sigma: bool = True) -> list[IkResult]:  # fmt: skip
         """:meth:`solve_ik` by the closed form of one pose sequence (n, 4, 4) mm from each of ``seeds``
-        (S, nq) rad, vectorised over the seeds: one result per seed."""
+        (S, nq) rad, vectorised over the seeds: one result per seed. ``with_sigma=False``: the
+        Jacobian's singular values only where damped least squares refined a pose (NaN elsewhere,
+        for :meth:`sigma_min_many` when needed; ``near_singular`` False there)."""
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         n = len(T)
         seeds = np.clip(np.asarray(seeds, dtype=float).reshape(-1, self.nq), self.lower, self.upper)
@@ -455,7 +461,7 @@ class RobotModel:
                 last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))
                 Q[~solved] = np.where((last >= 0)[:, None], Q[np.maximum(last, 0)], seeds[j])[~solved]
         Qall = QS.reshape(S * n, self.nq)
-        F, sigma_all = self._tool_and_sigma(Qall)
+        F, sigma_all = self._tool_and_sigma(Qall, with_sigma)
         T_all = np.broadcast_to(T, (S, n, 4, 4)).reshape(S * n, 4, 4)
         pos_all, rot_all = self.pose_errors(Qall, T_all, F) if n else (np.zeros(0), np.zeros(0))
         near_all = self.near_limit(Qall, limit_margin_deg)
@@ -544,12 +550,14 @@ class RobotModel:
         front/back, elbow up/down, wrist flip, inside the joint limits). Returns one result per
         seed, in the seeds' order; empty when the first pose has no closed-form solution. By the
         closed form (``method`` "auto" or "closed" on an arm that has one) all seeds are solved in
-        one vectorised pass, with the same answers as one :meth:`solve_ik` per seed.
+        one vectorised pass, with the same answers as one :meth:`solve_ik` per seed; there
+        ``with_sigma=False`` leaves the singular values to the caller (see :meth:`_solve_closed`).
         """
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         if seeds is None:
             seeds = self.seed_configurations(T[0])
         seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
+        with_sigma = kwargs.pop("with_sigma", True)
         closed_keys = {"method", "pos_tol_mm", "rot_tol_deg", "singular_sigma", "limit_margin_deg", "solutions"}
         if self.closed_form is None or kwargs.get("method", "auto") not in ("auto", "closed") or set(kwargs) - closed_keys:
             return [self.solve_ik(T, s, **kwargs) for s in seeds]
@@ -558,4 +566,4 @@ class RobotModel:
         opt = {"pos_tol_mm": 0.01, "rot_tol_deg": 0.01, "singular_sigma": 0.02, "limit_margin_deg": 5.0,
                "solutions": None} | {k: v for k, v in kwargs.items() if k != "method"}  # solve_ik's defaults
         return self._solve_closed(T, seeds, opt["pos_tol_mm"], opt["rot_tol_deg"], opt["singular_sigma"],
-                                  opt["limit_margin_deg"], opt["solutions"])  # fmt: skip
+                                  opt["limit_margin_deg"], opt["solutions"], with_sigma)  # fmt: skip

@@ -27,15 +27,29 @@ from workbench.robot.timing import move_time_s
 RZ180 = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
-@dataclass
 class IkSolution:
     """IK of n poses: joints ``q`` (n, 6) rad (NaN where not ok), ``ok`` (n,), reason codes (n,)
-    and the smallest Jacobian singular value ``sigma`` (n,)."""
+    and the smallest Jacobian singular value ``sigma`` (n,).
 
-    q: np.ndarray
-    ok: np.ndarray
-    reason: np.ndarray
-    sigma: np.ndarray
+    ``pending``: (robot, rows (k,), joints (k, 6) rad) whose singular values are worked out on the
+    first read of ``sigma`` (into its NaN rows): most candidates are never kept, so their Jacobians
+    are never needed."""
+
+    def __init__(self, q: np.ndarray, ok: np.ndarray, reason: np.ndarray, sigma: np.ndarray,
+                 pending: list | None = None):  # fmt: skip
+        self.q, self.ok, self.reason = q, ok, reason
+        self._sigma = sigma
+        self._pending = pending or []
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """(n,) the smallest singular value of the tool Jacobian at each pose's joints."""
+        while self._pending:
+            robot, rows, Q = self._pending.pop(0)
+            todo = np.isnan(self._sigma[rows])
+            if todo.any():
+                self._sigma[rows[todo]] = robot.sigma_min_many(Q[todo])
+        return self._sigma
 
 
 @dataclass
@@ -167,14 +181,15 @@ class PoseSolver:
         for run in runs:
             results = self.robot.solve_ik_configurations(
                 F[run], np.stack(q0), limit_margin_deg=self.opt.limit_margin_deg,
-                singular_sigma=self.opt.singular_sigma, solutions=raw[run] if closed else None,
+                singular_sigma=self.opt.singular_sigma, solutions=raw[run] if closed else None, with_sigma=False,
             )  # fmt: skip
             for j, (res, sol) in enumerate(zip(results, out, strict=True)):
                 good = res.success & self.robot.within_limits(res.q)
                 sol.q[run[good]] = res.q[good]
                 sol.ok[run] = good
                 sol.reason[run[~good]] = NOCONV
-                sol.sigma[run] = res.sigma_min
+                sol._sigma[run] = res.sigma_min  # NaN: worked out when read (pending)
+                sol._pending.append((self.robot, run, res.q))
                 if good.any():
                     q0[j] = res.q[good][-1]
         self.stats["ik_s"] += time.perf_counter() - t0
