@@ -78,8 +78,11 @@ class LayerRepairs:
                 T = tb.variant(body, flip, 0.0)
                 doomed = sv.tool_blocked(T)
                 seeds = sv.seeds(T, q_prev, include_ref=sv.robot.opw is None, order_from=q_prev)
-                for s, ik in zip(seeds, sv.ik_seeds(T, seeds), strict=True):  # every seed's IK in one call
-                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed, ik=ik)
+                iks = sv.ik_seeds(T, seeds[:1])  # the nearest seed alone (often clean), then the others at once
+                for k, s in enumerate(seeds):
+                    if k == len(iks):
+                        iks += sv.ik_seeds(T, seeds[k:])
+                    c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed, ik=iks[k])
                     if c is None:
                         continue
                     cands.append(c)
