@@ -410,14 +410,13 @@ class CollisionWorld:
         P[:, mv] = F[:, self._obj_frame[mv]] @ self._T_local[mv]
         return P
 
-    def check_poses(self, Q: np.ndarray, *, all_pairs: bool = False) -> CollisionResult:
+    def check_poses(self, Q: np.ndarray, *, all_pairs: bool = False,
+                    joint_poses: np.ndarray | None = None) -> CollisionResult:  # fmt: skip
         """Collision state of joint vectors Q (n, nq) rad: a checked pair closer than the
-        clearance (or touching, with clearance 0) collides.
-
-        ``all_pairs=False`` stops at the first colliding pair of a pose (fast); ``True`` lists all.
-        """
+        clearance (or touching, with clearance 0) collides. ``all_pairs=False`` stops at the first colliding pair of a pose (fast); ``True`` lists all;
+        ``joint_poses``: the robot's joint frames at Q when the caller has them (from the IK)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        return self._check(self.robot.frame_poses_many(Q, self._frames), all_pairs)
+        return self._check(self.robot.frame_poses_many(Q, self._frames, joint_poses), all_pairs)
 
     def _check(self, F: np.ndarray, all_pairs: bool = False, first_hit: bool = False) -> CollisionResult:
         """:meth:`check_poses` of the poses whose link frames are ``F`` (n, frames, 4, 4) mm;

@@ -94,6 +94,8 @@ class IkResult:
         near_limit: (n,) some joint within ``limit_margin_deg`` of a limit.
         sigma_min: (n,) that smallest singular value.
         iterations: (n,) solver iterations spent on each pose.
+        joint_poses: (n, njoints, 4, 4) the joint frames (m) at ``q`` when the solver has them (the
+            closed form on a chain arm; for :meth:`RobotModel.frame_poses_many`), else None.
     """
 
     q: np.ndarray
@@ -104,6 +106,7 @@ class IkResult:
     near_limit: np.ndarray
     sigma_min: np.ndarray
     iterations: np.ndarray
+    joint_poses: np.ndarray | None = None
 
     @property
     def all_success(self) -> bool:
@@ -299,12 +302,14 @@ class RobotModel:
             out[:, i] = out[:, parent] @ local
         return out
 
-    def frame_poses_many(self, Q: np.ndarray, frames: list[str] | tuple[str, ...]) -> np.ndarray:
-        """Poses of several frames for many joint vectors: (n, len(frames), 4, 4) in mm."""
+    def frame_poses_many(self, Q: np.ndarray, frames: list[str] | tuple[str, ...],
+                         joint_poses: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """Poses of several frames for many joint vectors: (n, len(frames), 4, 4) in mm.
+        ``joint_poses``: the joint frames at Q when the caller has them (:attr:`IkResult.joint_poses`)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise RobotError(f"joint vectors must have shape (n, {self.nq}), got {Q.shape}")
-        oMi = self._joint_poses_many(Q)
+        oMi = self._joint_poses_many(Q) if joint_poses is None else joint_poses
         out = np.empty((len(Q), len(frames), 4, 4))
         for k, name in enumerate(frames):
             parent, placement = self._frame_placement(name)
@@ -341,19 +346,20 @@ class RobotModel:
         """Smallest singular value (n,) of the 6 x nq tool Jacobian at each joint vector (n, nq)."""
         return self._tool_and_sigma(np.atleast_2d(np.asarray(Q, dtype=float)))[1]
 
-    def _tool_and_sigma(self, Q: np.ndarray, sigma: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def _tool_and_sigma(self, Q: np.ndarray, sigma: bool = True,
+                        joint_poses: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """Tool poses (n, 4, 4) mm and the Jacobian's smallest singular values (n,) in one pass.
 
         Vectorised from the joint frames: column i is ``(z_i x (p - o_i), z_i)`` in the base frame
         (m/rad, rad/rad); rotating both halves into the tool frame (pinocchio's LOCAL Jacobian) is
         orthogonal, so the singular values are the same; sigma_min = sqrt(smallest eigenvalue of
         J^T J) (eigvalsh of the 6 x 6 Gram matrices is faster than a batched SVD). ``sigma=False``:
-        the tool poses only (the singular values NaN).
+        the tool poses only (the singular values NaN); ``joint_poses``: :meth:`_joint_poses_many` of Q.
         """
         if self._chain is None or not len(Q):
             sig = np.array([np.linalg.svd(self.jacobian(q), compute_uv=False)[-1] for q in Q])
             return self.fk_many(Q) if len(Q) else np.zeros((0, 4, 4)), sig
-        oMi = self._joint_poses_many(Q)
+        oMi = self._joint_poses_many(Q) if joint_poses is None else joint_poses
         parent, placement = self._frame_placement(self.tool_frame)
         F = oMi[:, parent] @ placement
         if not sigma:
@@ -461,7 +467,8 @@ class RobotModel:
                 last = np.maximum.accumulate(np.where(solved, np.arange(n), -1))
                 Q[~solved] = np.where((last >= 0)[:, None], Q[np.maximum(last, 0)], seeds[j])[~solved]
         Qall = QS.reshape(S * n, self.nq)
-        F, sigma_all = self._tool_and_sigma(Qall, with_sigma)
+        jp_all = self._joint_poses_many(Qall) if self._chain is not None and n else None  # kept for the caller
+        F, sigma_all = self._tool_and_sigma(Qall, with_sigma, jp_all)
         T_all = np.broadcast_to(T, (S, n, 4, 4)).reshape(S * n, 4, 4)
         pos_all, rot_all = self.pose_errors(Qall, T_all, F) if n else (np.zeros(0), np.zeros(0))
         near_all = self.near_limit(Qall, limit_margin_deg)
@@ -474,15 +481,18 @@ class RobotModel:
             ok = solved & (pos <= pos_tol_mm) & (rot <= rot_tol_deg)
             off = np.flatnonzero(solved & ~ok)
             near = near_all[rows].copy()
+            jp = None if jp_all is None else jp_all[rows]
             if len(off):  # the closed form missed the URDF's pose: damped least squares from there
                 for i in off:
                     r = self.solve_ik_dls(T[i : i + 1], Q[i], pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
                     Q[i], pos[i], rot[i], ok[i], iters[i] = r.q[0], r.pos_err_mm[0], r.rot_err_deg[0], r.success[0], r.iterations[0]
                     sigma[i] = r.sigma_min[0]
                 near = self.near_limit(Q, limit_margin_deg)
+                if jp is not None:
+                    jp[off] = self._joint_poses_many(Q[off])
             out.append(IkResult(
                 q=Q, success=ok, pos_err_mm=pos, rot_err_deg=rot, near_singular=sigma < singular_sigma,
-                near_limit=near, sigma_min=sigma, iterations=iters,
+                near_limit=near, sigma_min=sigma, iterations=iters, joint_poses=jp,
             ))  # fmt: skip
         return out
 

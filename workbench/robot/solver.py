@@ -33,13 +33,15 @@ class IkSolution:
 
     ``pending``: (robot, rows (k,), joints (k, 6) rad) whose singular values are worked out on the
     first read of ``sigma`` (into its NaN rows): most candidates are never kept, so their Jacobians
-    are never needed."""
+    are never needed. ``joint_poses``: (n, njoints, 4, 4) m the joint frames at ``q`` where ``ok``
+    (from the IK, for the collision checks), or None."""
 
     def __init__(self, q: np.ndarray, ok: np.ndarray, reason: np.ndarray, sigma: np.ndarray,
-                 pending: list | None = None):  # fmt: skip
+                 pending: list | None = None, joint_poses: np.ndarray | None = None):  # fmt: skip
         self.q, self.ok, self.reason = q, ok, reason
         self._sigma = sigma
         self._pending = pending or []
+        self.joint_poses = joint_poses
 
     @property
     def sigma(self) -> np.ndarray:
@@ -190,6 +192,10 @@ class PoseSolver:
                 sol.reason[run[~good]] = NOCONV
                 sol._sigma[run] = res.sigma_min  # NaN: worked out when read (pending)
                 sol._pending.append((self.robot, run, res.q))
+                if res.joint_poses is not None:
+                    if sol.joint_poses is None:
+                        sol.joint_poses = np.full((n, *res.joint_poses.shape[1:]), np.nan)
+                    sol.joint_poses[run[good]] = res.joint_poses[good]
                 if good.any():
                     q0[j] = res.q[good][-1]
         self.stats["ik_s"] += time.perf_counter() - t0
@@ -234,10 +240,11 @@ class PoseSolver:
         return confdata(np.nan_to_num(Q), self.robot.opw)[3]
 
     # ---------------------------------------------------------------- collision
-    def check(self, Q: np.ndarray):
-        """CollisionResult of joint poses Q (n, 6) rad, counted in ``stats``."""
+    def check(self, Q: np.ndarray, joint_poses: np.ndarray | None = None):
+        """CollisionResult of joint poses Q (n, 6) rad, counted in ``stats``; ``joint_poses``: their
+        joint frames when known (:attr:`IkSolution.joint_poses`)."""
         t0 = time.perf_counter()
-        res = self.world.check_poses(Q)
+        res = self.world.check_poses(Q, joint_poses=joint_poses)
         self.stats["collision_s"] += time.perf_counter() - t0
         self.stats["collision_checks"] += len(Q)
         return res
@@ -301,7 +308,7 @@ class PoseSolver:
         start, size = 0, 32
         while start < len(good):  # in growing chunks: a candidate that can no longer win stops early
             part = good[start : start + size]
-            res = self.check(ik.q[part])
+            res = self.check(ik.q[part], None if ik.joint_poses is None else ik.joint_poses[part])
             coll[part] = res.in_collision
             if hot is not None:
                 hot[part] |= res.in_collision
@@ -311,7 +318,7 @@ class PoseSolver:
             if start < len(good) and res.in_collision.any() and worth is not None and not worth(cand):
                 return None
         if len(last):
-            res = self.check(ik.q[last])
+            res = self.check(ik.q[last], None if ik.joint_poses is None else ik.joint_poses[last])
             coll[last] = res.in_collision
             for k, g in enumerate(last):
                 pairs[g] = res.pairs[k]
