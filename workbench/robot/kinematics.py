@@ -166,6 +166,7 @@ class RobotModel:
             raise RobotError("every joint needs finite lower <= upper position limits in the URDF")
         self._placements: dict[str, tuple[int, np.ndarray]] = {}
         self._chain = self._build_chain()
+        self._principal: list | None = None  # _joint_poses_many: (k, sign) of each principal joint axis
         self.closed_form = self._closed_form_parameters(opw)
 
     # ------------------------------------------------------------------ construction
@@ -280,15 +281,20 @@ class RobotModel:
                 for i in range(1, self.model.njoints):
                     out[k, i] = self.data.oMi[i].homogeneous
             return out
-        for i, (parent, M, axis) in enumerate(self._chain, start=1):
+        if self._principal is None:  # per joint (k, sign) of a principal axis, else None: worked out once
+            self._principal = []
+            for _, _, axis in self._chain:
+                k = int(np.argmax(np.abs(axis)))
+                self._principal.append((k, np.sign(axis[k])) if abs(abs(axis[k]) - 1.0) < 1e-12 else None)
+        for i, ((parent, M, axis), principal) in enumerate(zip(self._chain, self._principal, strict=True), start=1):
             th = Q[:, i - 1]
             c, s = np.cos(th), np.sin(th)
-            k = int(np.argmax(np.abs(axis)))
-            if abs(abs(axis[k]) - 1.0) < 1e-12:  # a principal axis: turn two columns of parent @ M
+            if principal is not None:  # a principal axis: turn two columns of parent @ M
+                k, sign = principal
                 A = out[:, i]
                 np.matmul(out[:, parent], M, out=A)
                 j1, j2 = (k + 1) % 3, (k + 2) % 3
-                s = s * np.sign(axis[k])
+                s = s * sign
                 a, b = A[:, :3, j1].copy(), A[:, :3, j2]
                 A[:, :3, j1] = c[:, None] * a + s[:, None] * b
                 A[:, :3, j2] = c[:, None] * b - s[:, None] * a
