@@ -197,6 +197,22 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
     return moves
 
 
+def _neighbour_scan_steps(solver: PoseSolver, table: PoseTable, seq: np.ndarray, block_of: np.ndarray) -> np.ndarray:
+    """(len(seq) - 1,) bool: the step seq[j] -> seq[j + 1] joins neighbouring scan poses of one line
+    at most ``linear_step_mm`` apart (each pose is checked itself: no move check). The distances are
+    taken at once; one within 1e-9 mm of the step is taken again as ``np.linalg.norm`` of its own."""
+    a, b = seq[:-1], seq[1:]
+    kind, line = table.plan.path.kind, table.plan.path.line
+    pair = (kind[a] == SCAN) & (kind[b] == SCAN) & (block_of[a] == block_of[b]) & (line[a] == line[b]) & (b == a + 1)
+    D = table.T[b, :3, 3] - table.T[a, :3, 3]
+    d = np.sqrt(np.einsum("ij,ij->i", D, D))
+    step = solver.opt.linear_step_mm
+    close = d <= step
+    for j in np.flatnonzero(pair & (np.abs(d - step) <= 1e-9)):
+        close[j] = np.linalg.norm(D[j]) <= step
+    return pair & close
+
+
 def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray, memo: dict):
     """(Moves, None) when every move of the exported poses is free (detours made where needed), else
     (partial Moves, (pose, pairs, what)) of the first move that collides without a detour. ``memo``
@@ -215,13 +231,14 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
     kind, line = path.kind, path.line
     T_home, q_home = home_pose(solver), solver.q_home
     steps = [(None, int(seq[0]))] + list(zip(seq[:-1].tolist(), seq[1:].tolist(), strict=True)) + [(int(seq[-1]), None)]
-    for a, b in steps:
+    near = _neighbour_scan_steps(solver, table, seq, block_of)  # (len(seq) - 1,): step seq[j] -> seq[j + 1]
+    for j in np.flatnonzero(near):
+        moves.move[seq[j + 1]] = MOVE_SCAN
+    for a, b in (st for st, skip in zip(steps, np.r_[False, near, False].tolist(), strict=True) if not skip):
         if a is not None and b is not None:
             same_block = block_of[a] == block_of[b]
             if kind[a] == SCAN and kind[b] == SCAN and same_block and line[a] == line[b] and b == a + 1:
                 moves.move[b] = MOVE_SCAN
-                if np.linalg.norm(tb.T[b, :3, 3] - tb.T[a, :3, 3]) <= solver.opt.linear_step_mm:
-                    continue  # neighbouring scan poses: each pose is checked itself
                 # a longer stretch of the line (a run-in or run-out): checked along the Cartesian line
                 if (a, b) not in memo:
                     mtype, res = check_move(solver, tb.T[a], tb.T[b], tb.q[a], tb.q[b], True)
