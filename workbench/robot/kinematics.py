@@ -457,11 +457,12 @@ class RobotModel:
 
     def _solve_closed(self, T_base_tool_targets: np.ndarray, seeds: np.ndarray, pos_tol_mm: float, rot_tol_deg: float,
                       singular_sigma: float, limit_margin_deg: float, solutions: np.ndarray | None,
-                      with_sigma: bool = True) -> list[IkResult]:  # fmt: skip
+                      with_sigma: bool = True, with_joint_poses: bool = False) -> list[IkResult]:  # fmt: skip
         """:meth:`solve_ik` by the closed form of one pose sequence (n, 4, 4) mm from each of ``seeds``
         (S, nq) rad, vectorised over the seeds: one result per seed. ``with_sigma=False``: the
         Jacobian's singular values only where damped least squares refined a pose (NaN elsewhere,
-        for :meth:`sigma_min_many` when needed; ``near_singular`` False there)."""
+        for :meth:`sigma_min_many` when needed; ``near_singular`` False there); ``with_joint_poses``:
+        keep the joint frames in the results (:attr:`IkResult.joint_poses`)."""
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         n = len(T)
         seeds = np.clip(np.asarray(seeds, dtype=float).reshape(-1, self.nq), self.lower, self.upper)
@@ -482,12 +483,12 @@ class RobotModel:
         for j in range(S):
             rows = slice(j * n, (j + 1) * n)
             Q, solved = QS[j], solvedS[j]
-            pos, rot, sigma = pos_all[rows].copy(), rot_all[rows].copy(), sigma_all[rows].copy()
+            pos, rot, sigma = pos_all[rows], rot_all[rows], sigma_all[rows]  # views: the seeds' rows are apart
             iters = np.zeros(n, dtype=int)
             ok = solved & (pos <= pos_tol_mm) & (rot <= rot_tol_deg)
             off = np.flatnonzero(solved & ~ok)
-            near = near_all[rows].copy()
-            jp = None if jp_all is None else jp_all[rows]
+            near = near_all[rows]
+            jp = None if jp_all is None or not with_joint_poses else jp_all[rows]
             if len(off):  # the closed form missed the URDF's pose: damped least squares from there
                 for i in off:
                     r = self.solve_ik_dls(T[i : i + 1], Q[i], pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
@@ -567,13 +568,14 @@ class RobotModel:
         seed, in the seeds' order; empty when the first pose has no closed-form solution. By the
         closed form (``method`` "auto" or "closed" on an arm that has one) all seeds are solved in
         one vectorised pass, with the same answers as one :meth:`solve_ik` per seed; there
-        ``with_sigma=False`` leaves the singular values to the caller (see :meth:`_solve_closed`).
+        ``with_sigma=False`` leaves the singular values to the caller and ``with_joint_poses=True``
+        keeps the joint frames (see :meth:`_solve_closed`).
         """
         T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
         if seeds is None:
             seeds = self.seed_configurations(T[0])
         seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
-        with_sigma = kwargs.pop("with_sigma", True)
+        with_sigma, with_joint_poses = kwargs.pop("with_sigma", True), kwargs.pop("with_joint_poses", False)
         closed_keys = {"method", "pos_tol_mm", "rot_tol_deg", "singular_sigma", "limit_margin_deg", "solutions"}
         if self.closed_form is None or kwargs.get("method", "auto") not in ("auto", "closed") or set(kwargs) - closed_keys:
             return [self.solve_ik(T, s, **kwargs) for s in seeds]
@@ -582,4 +584,4 @@ class RobotModel:
         opt = {"pos_tol_mm": 0.01, "rot_tol_deg": 0.01, "singular_sigma": 0.02, "limit_margin_deg": 5.0,
                "solutions": None} | {k: v for k, v in kwargs.items() if k != "method"}  # solve_ik's defaults
         return self._solve_closed(T, seeds, opt["pos_tol_mm"], opt["rot_tol_deg"], opt["singular_sigma"],
-                                  opt["limit_margin_deg"], opt["solutions"], with_sigma)  # fmt: skip
+                                  opt["limit_margin_deg"], opt["solutions"], with_sigma, with_joint_poses)  # fmt: skip

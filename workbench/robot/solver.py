@@ -184,6 +184,7 @@ class PoseSolver:
             results = self.robot.solve_ik_configurations(
                 F[run], np.stack(q0), limit_margin_deg=self.opt.limit_margin_deg,
                 singular_sigma=self.opt.singular_sigma, solutions=raw[run] if closed else None, with_sigma=False,
+                with_joint_poses=True,
             )  # fmt: skip
             for j, (res, sol) in enumerate(zip(results, out, strict=True)):
                 good = res.success & self.robot.within_limits(res.q)
