@@ -59,6 +59,22 @@ def test_ik_line_from_every_opw_configuration(robot, line_targets):
     assert np.min(np.abs(first[0] - first[1:]).max(axis=1)) > 0.5  # genuinely different configurations
 
 
+def test_seeds_at_once_answer_as_seed_by_seed(robot, line_targets):
+    """The closed form over every seed in one call gives bit for bit what one call per seed gives;
+    without singular values they are NaN, and the kept joint frames are the FK's."""
+    seeds = robot.seed_configurations(line_targets[0])
+    seeds = np.concatenate([seeds, np.clip(seeds[:1] + 0.3, robot.lower, robot.upper)])  # and one off-branch seed
+    together = robot.solve_ik_configurations(line_targets, seeds)
+    bare = robot.solve_ik_configurations(line_targets, seeds, with_sigma=False, with_joint_poses=True)
+    for s, res, b in zip(seeds, together, bare, strict=True):
+        one = robot.solve_ik(line_targets, s)
+        for name in ("q", "success", "pos_err_mm", "rot_err_deg", "near_singular", "near_limit", "sigma_min"):
+            assert getattr(res, name).tobytes() == getattr(one, name).tobytes(), name
+        assert b.q.tobytes() == one.q.tobytes() and np.all(np.isnan(b.sigma_min[b.iterations == 0]))
+        assert b.joint_poses.tobytes() == robot._joint_poses_many(one.q).tobytes()
+        assert robot.sigma_min_many(b.q).tobytes() == one.sigma_min.tobytes()
+
+
 def test_ik_line_from_nearby_seed(robot, line_targets, rng):
     seed = robot.seed_configurations(line_targets[0])[0] + rng.normal(0.0, np.radians(5.0), 6)
     res = robot.solve_ik(line_targets, seed)
