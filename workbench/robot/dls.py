@@ -29,12 +29,10 @@ def dls_solve(
     lm_gain: float,
     max_step_rad: float,
     extrapolate: bool,
-    singular_sigma: float,
-    limit_margin_deg: float,
-):
-    """:meth:`RobotModel.solve_ik_dls` of ``robot`` (a RobotModel): an IkResult of the poses (n, 4, 4) mm."""
-    from workbench.robot.kinematics import IkResult
-
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`RobotModel.solve_ik_dls` of ``robot`` (a RobotModel) on the poses (n, 4, 4) mm: joints
+    (n, nq) rad, success (n,), position (mm) and rotation (deg) errors (n,), the Jacobian's smallest
+    singular values (n,) and the iterations (n,) (the IkResult's fields, which the model makes)."""
     T = np.asarray(T_base_tool_targets, dtype=float).reshape(-1, 4, 4)
     n = len(T)
     q = np.clip(np.asarray(q_seed, dtype=float).reshape(robot.nq), robot.lower, robot.upper)
@@ -104,13 +102,4 @@ def dls_solve(
         q = qb
 
     sigma = np.linalg.svd(J_best, compute_uv=False)[:, -1] if n else np.zeros(0)  # batched
-    return IkResult(
-        q=Q,
-        success=ok,
-        pos_err_mm=pos_err,
-        rot_err_deg=rot_err,
-        near_singular=sigma < singular_sigma,
-        near_limit=robot.near_limit(Q, limit_margin_deg),
-        sigma_min=sigma,
-        iterations=iters,
-    )
+    return Q, ok, pos_err, rot_err, sigma, iters

@@ -535,11 +535,13 @@ class RobotModel:
         """
         from workbench.robot.dls import dls_solve
 
-        return dls_solve(
+        Q, ok, pos, rot, sigma, iters = dls_solve(
             self, T_base_tool_targets, q_seed, pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg, stop_pos_mm=stop_pos_mm,
             stop_rot_deg=stop_rot_deg, max_iter=max_iter, damping=damping, lm_gain=lm_gain, max_step_rad=max_step_rad,
-            extrapolate=extrapolate, singular_sigma=singular_sigma, limit_margin_deg=limit_margin_deg,
+            extrapolate=extrapolate,
         )  # fmt: skip
+        return IkResult(q=Q, success=ok, pos_err_mm=pos, rot_err_deg=rot, near_singular=sigma < singular_sigma,
+                        near_limit=self.near_limit(Q, limit_margin_deg), sigma_min=sigma, iterations=iters)  # fmt: skip
 
     def seed_configurations(self, T_base_tool: np.ndarray, q_ref: np.ndarray | None = None) -> np.ndarray:
         """Closed-form (OPW) joint solutions of one tool pose inside the limits: (k, nq), k <= 8.
