@@ -27,15 +27,31 @@ from workbench.robot.timing import move_time_s
 RZ180 = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
-@dataclass
 class IkSolution:
     """IK of n poses: joints ``q`` (n, 6) rad (NaN where not ok), ``ok`` (n,), reason codes (n,)
-    and the smallest Jacobian singular value ``sigma`` (n,)."""
+    and the smallest Jacobian singular value ``sigma`` (n,).
 
-    q: np.ndarray
-    ok: np.ndarray
-    reason: np.ndarray
-    sigma: np.ndarray
+    ``pending``: (robot, rows (k,), joints (k, 6) rad) whose singular values are worked out on the
+    first read of ``sigma`` (into its NaN rows): most candidates are never kept, so their Jacobians
+    are never needed. ``joint_poses``: (n, njoints, 4, 4) m the joint frames at ``q`` where ``ok``
+    (from the IK, for the collision checks), or None."""
+
+    def __init__(self, q: np.ndarray, ok: np.ndarray, reason: np.ndarray, sigma: np.ndarray,
+                 pending: list | None = None, joint_poses: np.ndarray | None = None):  # fmt: skip
+        self.q, self.ok, self.reason = q, ok, reason
+        self._sigma = sigma
+        self._pending = pending or []
+        self.joint_poses = joint_poses
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """(n,) the smallest singular value of the tool Jacobian at each pose's joints."""
+        while self._pending:
+            robot, rows, Q = self._pending.pop(0)
+            todo = np.isnan(self._sigma[rows])
+            if todo.any():
+                self._sigma[rows[todo]] = robot.sigma_min_many(Q[todo])
+        return self._sigma
 
 
 @dataclass
@@ -97,6 +113,7 @@ class PoseSolver:
         self.stats = {"ik_poses": 0, "ik_s": 0.0, "collision_checks": 0, "collision_s": 0.0}
         self.reach_mm = self._reach_bound()
         self._prefilter_cache: dict[tuple, tuple[np.ndarray, np.ndarray | None]] = {}
+        self._tool_blocked: dict[bytes, bool] = {}  # flange pose bytes -> tool_blocked's answer
 
     # ---------------------------------------------------------------- kinematics
     def _reach_bound(self) -> float:
@@ -146,33 +163,45 @@ class PoseSolver:
     def ik(self, T_scanner: np.ndarray, seed: np.ndarray) -> IkSolution:
         """IK of scanner poses (n, 4, 4) from ``seed`` (6,) rad: the closed form followed along the
         poses the prefilter lets through (one call), or DLS warm-started pose to pose per run."""
+        return self.ik_seeds(T_scanner, [seed])[0]
+
+    def ik_seeds(self, T_scanner: np.ndarray, seeds: list[np.ndarray]) -> list[IkSolution]:
+        """:meth:`ik` of the same scanner poses (n, 4, 4) from each of ``seeds`` ((6,) rad each): by
+        the closed form all seeds in one vectorised call (the same answers as one call per seed)."""
         F = self.flange(T_scanner)
         n = len(F)
-        reason, raw = self._prefilter(F)
-        Q = np.full((n, 6), np.nan)
-        ok = np.zeros(n, dtype=bool)
-        sigma = np.full(n, np.inf)
-        idx = np.flatnonzero(reason == 0)
-        if len(idx):
-            closed = self.robot.closed_form is not None
-            runs = [idx] if closed else np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-            q0 = np.asarray(seed, dtype=float)
-            t0 = time.perf_counter()
-            for run in runs:
-                res = self.robot.solve_ik(
-                    F[run], q0, limit_margin_deg=self.opt.limit_margin_deg, singular_sigma=self.opt.singular_sigma,
-                    solutions=raw[run] if closed else None,
-                )  # fmt: skip
+        reason0, raw = self._prefilter(F)
+        out = [IkSolution(np.full((n, 6), np.nan), np.zeros(n, dtype=bool), reason0.copy(), np.full(n, np.inf))
+               for _ in seeds]  # fmt: skip
+        idx = np.flatnonzero(reason0 == 0)
+        if not len(idx) or not len(seeds):
+            return out
+        closed = self.robot.closed_form is not None
+        runs = [idx] if closed else np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+        q0 = [np.asarray(s, dtype=float) for s in seeds]
+        t0 = time.perf_counter()
+        for run in runs:
+            results = self.robot.solve_ik_configurations(
+                F[run], np.stack(q0), limit_margin_deg=self.opt.limit_margin_deg,
+                singular_sigma=self.opt.singular_sigma, solutions=raw[run] if closed else None, with_sigma=False,
+                with_joint_poses=True,
+            )  # fmt: skip
+            for j, (res, sol) in enumerate(zip(results, out, strict=True)):
                 good = res.success & self.robot.within_limits(res.q)
-                Q[run[good]] = res.q[good]
-                ok[run] = good
-                reason[run[~good]] = NOCONV
-                sigma[run] = res.sigma_min
+                sol.q[run[good]] = res.q[good]
+                sol.ok[run] = good
+                sol.reason[run[~good]] = NOCONV
+                sol._sigma[run] = res.sigma_min  # NaN: worked out when read (pending)
+                sol._pending.append((self.robot, run, res.q))
+                if res.joint_poses is not None:
+                    if sol.joint_poses is None:
+                        sol.joint_poses = np.full((n, *res.joint_poses.shape[1:]), np.nan)
+                    sol.joint_poses[run[good]] = res.joint_poses[good]
                 if good.any():
-                    q0 = res.q[good][-1]
-            self.stats["ik_s"] += time.perf_counter() - t0
-            self.stats["ik_poses"] += len(idx)
-        return IkSolution(Q, ok, reason, sigma)
+                    q0[j] = res.q[good][-1]
+        self.stats["ik_s"] += time.perf_counter() - t0
+        self.stats["ik_poses"] += len(idx) * len(seeds)
+        return out
 
     def seeds(
         self,
@@ -185,11 +214,7 @@ class PoseSolver:
         joints unwrapped nearest ``q_ref``) and ``q_ref`` itself; generic arms: q_ref, home, mid.
         With ``order_from``, sorted by joint move time from there (nearest first)."""
         F = self.flange(T_scanner)
-        first = np.zeros(0, dtype=int)
-        for start in range(0, len(F), 64):  # the first pose the prefilter passes, 64 poses at a time
-            first = start + np.flatnonzero(self.prefilter(F[start : start + 64]) == 0)
-            if len(first):
-                break
+        first = np.flatnonzero(self.prefilter(F) == 0)  # all poses at once: kept for their IK (_prefilter)
         if not len(first):
             return []
         ref = self.q_home if q_ref is None or not np.all(np.isfinite(q_ref)) else q_ref
@@ -216,10 +241,11 @@ class PoseSolver:
         return confdata(np.nan_to_num(Q), self.robot.opw)[3]
 
     # ---------------------------------------------------------------- collision
-    def check(self, Q: np.ndarray):
-        """CollisionResult of joint poses Q (n, 6) rad, counted in ``stats``."""
+    def check(self, Q: np.ndarray, joint_poses: np.ndarray | None = None):
+        """CollisionResult of joint poses Q (n, 6) rad, counted in ``stats``; ``joint_poses``: their
+        joint frames when known (:attr:`IkSolution.joint_poses`)."""
         t0 = time.perf_counter()
-        res = self.world.check_poses(Q)
+        res = self.world.check_poses(Q, joint_poses=joint_poses)
         self.stats["collision_s"] += time.perf_counter() - t0
         self.stats["collision_checks"] += len(Q)
         return res
@@ -252,7 +278,7 @@ class PoseSolver:
 
     def evaluate(self, idx: np.ndarray, T: np.ndarray, seed: np.ndarray, flip: bool, delta: float,
                  q_from: np.ndarray | None, worth=None, hot: np.ndarray | None = None,
-                 doomed: np.ndarray | None = None) -> Candidate | None:  # fmt: skip
+                 doomed: np.ndarray | None = None, ik: IkSolution | None = None) -> Candidate | None:  # fmt: skip
         """Plan poses ``idx`` at scanner poses ``T`` solved from ``seed``, checked and scored; the
         seed time is measured from ``q_from`` (rad) when given.
 
@@ -262,9 +288,10 @@ class PoseSolver:
         returned (the candidate cannot win). ``hot`` (n,) bool: poses to check first (those that
         collided in other candidates; updated with this one's), so a losing candidate shows it early.
         ``doomed`` (n,) bool: poses that collide in every arm configuration (:meth:`tool_blocked`),
-        counted as colliding from the start and checked last (for their pairs).
+        counted as colliding from the start and checked last (for their pairs). ``ik``: the
+        :meth:`ik` of ``T`` from ``seed`` when the caller has it (:meth:`ik_seeds`).
         """
-        ik = self.ik(T, seed)
+        ik = self.ik(T, seed) if ik is None else ik
         coll = np.zeros(len(idx), dtype=bool)
         pairs: list = [() for _ in idx]
         cand = Candidate(idx, T, ik, coll, pairs, self.jumps(idx, ik.q, ik.ok), flip, delta)
@@ -282,7 +309,7 @@ class PoseSolver:
         start, size = 0, 32
         while start < len(good):  # in growing chunks: a candidate that can no longer win stops early
             part = good[start : start + size]
-            res = self.check(ik.q[part])
+            res = self.check(ik.q[part], None if ik.joint_poses is None else ik.joint_poses[part])
             coll[part] = res.in_collision
             if hot is not None:
                 hot[part] |= res.in_collision
@@ -292,7 +319,7 @@ class PoseSolver:
             if start < len(good) and res.in_collision.any() and worth is not None and not worth(cand):
                 return None
         if len(last):
-            res = self.check(ik.q[last])
+            res = self.check(ik.q[last], None if ik.joint_poses is None else ik.joint_poses[last])
             coll[last] = res.in_collision
             for k, g in enumerate(last):
                 pairs[g] = res.pairs[k]
@@ -302,7 +329,13 @@ class PoseSolver:
         """(n,) scanner poses (n, 4, 4) part frame whose tool meets the part, the table or a fixture
         in every arm configuration (:meth:`CollisionWorld.tool_in_obstacles`)."""
         t0 = time.perf_counter()
-        out = self.world.tool_in_obstacles(self.flange(T_scanner))
+        F = self.flange(T_scanner)
+        keys = [f.tobytes() for f in F]  # each pose answered once (the layer's and its lines' repairs ask again)
+        todo = [i for i, k in enumerate(keys) if k not in self._tool_blocked]
+        if todo:
+            for i, b in zip(todo, self.world.tool_in_obstacles(F[todo]).tolist(), strict=True):
+                self._tool_blocked[keys[i]] = b
+        out = np.array([self._tool_blocked[k] for k in keys], dtype=bool)
         self.stats["collision_s"] += time.perf_counter() - t0
         return out
 
