@@ -283,6 +283,20 @@ def test_machined_table_recomputed_from_the_plans(parts) -> None:
     assert goal[keys[4]] == f"{ratio:.2f} x: " + ("met" if ratio <= 0.8 else "NOT met")
 
 
+def test_machined_goal_says_what_lines_with_the_tool_clear_can_measure() -> None:
+    from workbench.bench.machined import bench_machined_goal_lines
+
+    def row(method, path, coverage, measurable=None):
+        return {"part": "p", "method": method, "scan_mm": 100.0, "transit_mm": 50.0, "path_mm": path,
+                "measured_mm2": 1000.0, "coverage_visible": coverage, "coverage_scannable": coverage,
+                "visible_checked": 1.0, **({} if measurable is None else {"measurable_share": measurable})}
+
+    short = bench_machined_goal_lines([row("views", 150.0, 0.964, 0.969), row("article", 200.0, 0.9)])
+    assert "NOT met (a line with the tool clear of the part measures at most 96.9% of it)" in short[-1]
+    enough = bench_machined_goal_lines([row("views", 150.0, 0.991, 0.999), row("article", 200.0, 0.9)])
+    assert "measures at most" not in enough[-1] and "| met |" in enough[-1]
+
+
 def test_visible_check_finds_the_floor_of_a_deep_narrow_hole_occluded() -> None:
     import trimesh
 

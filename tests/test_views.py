@@ -17,6 +17,7 @@ from workbench.plan.alternatives import plan as plan_with_method
 from workbench.plan.lines import band_extents
 from workbench.plan.path import KINDS
 from workbench.plan.views import group_views, plan_views, small_region_area_mm2, split_gap_mm
+from workbench.plan.views_report import summary_line
 
 
 def _mesh(solid: mf.Manifold) -> tuple[np.ndarray, np.ndarray]:
@@ -77,6 +78,19 @@ def test_narrow_bore_is_reported_not_scanned(plan):
     assert near, "the narrow bore should be reported as not scannable"
     doc = plan.completion.as_dict()
     assert doc["not_scanned"] and doc["not_scanned_mm2"]["occluded"] > 0
+
+
+def test_measurable_area_bounds_the_planned(plan):
+    """What the kept lines measure is part of what some candidate line measures with its tool clear,
+    which is part of the visible area; plan.json and the CLI line carry that share."""
+    c = plan.completion
+    assert c.planned_area_mm2 <= c.measurable_area_mm2 + 1e-6 <= c.visible_area_mm2 + 2e-6
+    doc = c.as_dict()
+    assert 0.0 < doc["measurable_of_visible"] <= 1.0
+    squeezed = {**doc, "measurable_of_visible": 0.5}
+    assert "can measure 50.0% of it" in summary_line(squeezed)
+    if doc["measurable_of_visible"] >= doc["target_of_visible"]:
+        assert "can measure" not in summary_line(doc)
 
 
 def test_no_sliver_gets_a_line_of_its_own(plan):

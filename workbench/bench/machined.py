@@ -144,6 +144,9 @@ def bench_machined(
                 row["coverage_scannable"], row["measured_mm2"] = measured / max(scannable, 1e-9), measured
                 row["coverage_visible"] = row["coverage_scannable"] / max(visible_share, 1e-9)
                 row["visible_share"], row["visible_checked"] = visible_share, checked_share
+                if method == "views" and reference.completion.measurable_area_mm2 is not None:
+                    row["measurable_share"] = reference.completion.measurable_area_mm2 / max(
+                        reference.completion.visible_area_mm2, 1e-9)
             rows.append(row)
     return rows
 
@@ -220,9 +223,13 @@ def bench_machined_goal_lines(rows: list[dict], method: str = "views") -> list[s
         why = (f" (at most {bound:.1%} is seen from any admissible direction)"
                if cs is not None and cs < GOAL_COVERAGE_SCANNABLE and bound is not None and bound < GOAL_COVERAGE_SCANNABLE
                else "")  # fmt: skip
+        reach = mine.get("measurable_share")
+        short = (f" (a line with the tool clear of the part measures at most {reach:.1%} of it)"
+                 if cv is not None and cv < GOAL_COVERAGE_VISIBLE and reach is not None and reach < GOAL_COVERAGE_VISIBLE
+                 else "")  # fmt: skip
         out.append(
             f"| {part} | {goal_mark(mine['transit_mm'] <= mine['scan_mm'])} "
-            f"| {goal_mark(None if cv is None else cv >= GOAL_COVERAGE_VISIBLE)} "
+            f"| {goal_mark(None if cv is None else cv >= GOAL_COVERAGE_VISIBLE)}{short} "
             f"| {goal_mark(None if cs is None else cs >= GOAL_COVERAGE_SCANNABLE)}{why} "
             f"| {'' if ratio is None else f'{ratio:.2f} x: '}{goal_mark(None if ratio is None else ratio <= GOAL_PATH_RATIO)} "
             f"| {relative} |"

@@ -473,6 +473,8 @@ def complete(
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
+    measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
+    measurable[np.concatenate([c.sees for c in cands] or [np.zeros(0, dtype=np.int64)])] = True
     unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
     completion = Completion(
         scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
@@ -481,7 +483,7 @@ def complete(
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
-        runs=completion_runs, cover_target=max(r.need_mm2 for r in runs) / max(float(w[visible].sum()), 1e-12),
+        runs=completion_runs, measurable_area_mm2=float(w[measurable & visible].sum()), cover_target=max(r.need_mm2 for r in runs) / max(float(w[visible].sum()), 1e-12),
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 

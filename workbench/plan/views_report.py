@@ -40,7 +40,9 @@ class Completion:
     open a view) and the faces split between views (``split_faces``, ``must_split``); runs: the
     completion runs (tilted views per round, the path length of each, the one kept); cover_target:
     the share of the visible area the cover aimed at (``target``, or less where the candidate lines
-    cannot measure that much: ``views.REACH_TARGET`` of what they can; None: ``target``).
+    cannot measure that much: ``views.REACH_TARGET`` of what they can; None: ``target``);
+    measurable_area_mm2: the visible area some candidate line measures with its tool clear of the
+    part (None: not recorded).
     """
 
     scannable_area_mm2: float
@@ -58,6 +60,7 @@ class Completion:
     faces: dict = field(default_factory=dict)
     runs: dict = field(default_factory=dict)
     cover_target: float | None = None
+    measurable_area_mm2: float | None = None
 
     def as_dict(self, feature_limit: int = 200) -> dict:
         """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
@@ -71,6 +74,8 @@ class Completion:
             "planned_area_mm2": round(self.planned_area_mm2, 2),
             "planned_of_visible": round(self.planned_area_mm2 / max(self.visible_area_mm2, 1e-9), 6),
             "target_of_visible": self.target,
+            **({} if self.measurable_area_mm2 is None else {"measurable_of_visible": round(
+                self.measurable_area_mm2 / max(self.visible_area_mm2, 1e-9), 6)}),
             "cover_target_of_visible": round(self.target if self.cover_target is None else self.cover_target, 6),
             "candidate_lines": self.candidate_lines,
             "kept_lines": self.kept_lines,
@@ -98,10 +103,13 @@ def summary_line(doc: dict) -> str:
     """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
     scannable = max(doc["scannable_area_mm2"], 1e-9)
     unscanned = doc["not_scanned_mm2"]
+    measurable = doc.get("measurable_of_visible")
+    short = (f" (lines with the tool clear of the part can measure {measurable:.1%} of it)"
+             if measurable is not None and measurable < doc["target_of_visible"] else "")  # fmt: skip
     return (
         f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
-        f"coverage {doc['planned_of_visible']:.1%} of the visible area ({doc['visible_area_mm2'] / scannable:.1%} of "
-        f"the scannable area is visible); not scannable (occluded within theta_T): "
+        f"coverage {doc['planned_of_visible']:.1%} of the visible area{short}; {doc['visible_area_mm2'] / scannable:.1%} of "
+        f"the scannable area is visible; not scannable (occluded within theta_T): "
         f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
     )
 
