@@ -243,9 +243,15 @@ def test_post_in_the_line_to_line_link_gets_a_detour(plate, box_cell, robot):
 def test_tiny_standoff_collisions_are_flagged_never_exported(robot, cell):
     from workbench.catalog import resolve_part
     from workbench.params import ScanParams
+    from workbench.plan.housing import shipped_housing
     from workbench.plan.pipeline import plan_part
 
-    plan = plan_part(resolve_part("freeform"), ScanParams(standoff_mm=30.0, depth_of_field_mm=20.0, step_mm=4.0))
+    tiny = ScanParams(standoff_mm=30.0, depth_of_field_mm=20.0, step_mm=4.0)
+    # The planner's tool check (housing, bracket, cable, clearance) leaves those lines out itself ...
+    assert plan_part(resolve_part("freeform"), tiny).housing.as_dict()["lines_left_out"] > 0
+    # ... so the robot's own flags are tested with a planner that knows only the housing box.
+    box_only = dataclasses.replace(tiny, scanner_housing=shipped_housing().as_numbers()[:9])
+    plan = plan_part(resolve_part("freeform"), box_only)
     prog = run_robot_stages(plan, cell, robot)
     assert prog.counts["colliding_poses"] > 0
     assert any("scanner-part" in r["reason"] or "part" in r["reason"] for r in prog.unreachable_lines)

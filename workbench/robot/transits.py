@@ -171,17 +171,31 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
     exported poses (``exported`` (P,) bool), the last one -> home. A colliding move gets a detour
     through the part's top + clearance (and higher); a move that still collides is never exported:
     the line it leads into (with its approach / retract) is left out, a transit pose is skipped, and
-    the moves around the gap are checked in its place."""
+    the moves around the gap are checked in its place. Settled a second way too, where a line whose
+    moves out collide into two lines after it goes instead of them; the way that exports more lines
+    is kept (the first on a tie)."""
     units = {int(i): (k, t) for k, b in enumerate(blocks) for t in range(len(b.lines)) for i in b.unit(t)}
+    memo: dict = {}  # (a, b) -> (move type, check, detour): a pass after a drop re-checks only new moves
+    plain = _settle(solver, table, blocks, exported, units, memo, swap=False)
+    if not plain.left_out:
+        return plain
+    swapped = _settle(solver, table, blocks, exported, units, memo, swap=True)
+    return swapped if len(swapped.left_out) < len(plain.left_out) else plain
+
+
+def _settle(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray, units: dict,
+            memo: dict, swap: bool) -> Moves:  # fmt: skip
+    """:func:`plan_moves` one way (``swap``: a line whose moves out collide twice goes instead)."""
     exported = exported.copy()
     left_out: dict[tuple[int, int], str] = {}
     collided: dict[int, tuple] = {}
-    memo: dict = {}  # (a, b) -> (move type, check, detour): a pass after a drop re-checks only new moves
-    for _ in range(len(units) + len(exported) + 2):
+    dropped_from: dict[tuple[int, int], list[tuple[tuple[int, int], int]]] = {}  # source line -> (line, pose)
+    restored: set[tuple[int, int]] = set()
+    for _ in range(2 * (len(units) + len(exported)) + 2):
         moves, drop = _check_moves(solver, table, blocks, exported, memo)
         if drop is None:
             break
-        pose, pairs, what = drop
+        pose, pairs, what, source = drop
         collided[pose] = pairs
         unit = units.get(pose)
         if unit is None:
@@ -190,6 +204,22 @@ def plan_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], export
         k, t = unit
         exported[blocks[k].unit(t)] = False
         left_out[unit] = f"the move {what} would collide ({pair_text([pairs])}) and no detour clears it"
+        came = units.get(source) if swap and source is not None else None
+        if came is None or came == unit:
+            continue
+        # The moves out of one line into two lines after it collide: that line may be what is in the
+        # way (a pose the robot leaves only through an obstacle); it goes, they come back (once each).
+        dropped_from.setdefault(came, []).append((unit, pose))
+        back = [(u, q) for u, q in dropped_from[came] if u not in restored]
+        if len(back) >= 2:
+            for u, q in back:
+                exported[blocks[u[0]].unit(u[1])] = True
+                left_out.pop(u, None)
+                collided.pop(q, None)
+                restored.add(u)
+            exported[blocks[came[0]].unit(came[1])] = False
+            left_out[came] = (f"the moves from it to the next lines would collide ({pair_text([pairs])}) "
+                              f"and no detour clears them")
     moves.exported, moves.left_out = exported, left_out
     for pose, pairs in collided.items():
         moves.collision[pose] = True
@@ -215,7 +245,8 @@ def _neighbour_scan_steps(solver: PoseSolver, table: PoseTable, seq: np.ndarray,
 
 def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], exported: np.ndarray, memo: dict):
     """(Moves, None) when every move of the exported poses is free (detours made where needed), else
-    (partial Moves, (pose, pairs, what)) of the first move that collides without a detour. ``memo``
+    (partial Moves, (pose, pairs, what, source)) of the first move that collides without a detour
+    (source: the exported pose the move into a line starts from; None for home and along a line). ``memo``
     keeps the checks of earlier passes, by (from, to) pose (None = home)."""
     plan, tb = table.plan, table
     path, P = plan.path, table.P
@@ -246,7 +277,7 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
                 mtype, res, _ = memo[(a, b)]
                 if res.in_collision or mtype != MOVE_LINEAR:
                     what = f"along {describe(path, tb.layers, b)}"
-                    return moves, (int(b), res.pairs, what)
+                    return moves, (int(b), res.pairs, what, None)
                 continue
             # Straight where the planner laid a straight move near the part: into and out of a line,
             # line to line, and the direct transits between layers (the segment it kept clear of the
@@ -277,7 +308,7 @@ def _check_moves(solver: PoseSolver, table: PoseTable, blocks: list[Block], expo
         target = "home" if b is None else describe(path, tb.layers, b)
         if det is None:
             what = f"from home to {target}" if a is None else f"to {target}"
-            return moves, (int(a if b is None else b), res.pairs, what)
+            return moves, (int(a if b is None else b), res.pairs, what, None if b is None else a)
         z, pa, pb = det
         if b is None:
             moves.detours_home = [pa, pb]
