@@ -600,3 +600,14 @@ def test_a_flat_rectangle_keeps_the_articles_direction(mk):
     plan = plan_part(part_from_arrays(v, f, name="plate"))
     (frame,) = plan.frames
     assert frame.rect is frame.min_rect
+
+
+def test_too_many_scan_poses_is_refused_with_what_to_do(monkeypatch):
+    """A part in the wrong units (metres of scan line at 1 mm) is refused with the count and the way out."""
+    from workbench.catalog import resolve_part
+    from workbench.errors import PlanError
+    from workbench.plan import pipeline
+
+    monkeypatch.setattr(pipeline, "MAX_SCAN_POSES", 1_000)
+    with pytest.raises(PlanError, match=r"scan poses .* check its units, or raise the scan step"):
+        pipeline.plan_part(resolve_part("rotary"), ScanParams())

@@ -19,6 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from workbench.errors import PlanError
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan.clearance import PartClearance, clearance_of
@@ -31,6 +32,25 @@ from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import RegionChoice, select_regions
 
 STAGES = ("refine", "segment", "select", "layers", "rectangles", "lines", "viewpoints", "path")
+
+
+#: More scan poses than this (1,000 m of scan line at a 1 mm step, about 80 min at 200 mm/s) is no
+#: program a controller runs: most often a part in the wrong units.
+MAX_SCAN_POSES = 1_000_000
+
+
+def bounded_viewpoints(part: Part, lines: tuple, params: ScanParams):
+    """``sample_viewpoints`` of ``lines``, or a PlanError saying what to do when there are more than
+    :data:`MAX_SCAN_POSES` of them."""
+    viewpoints = sample_viewpoints(lines, params.step_mm, params.standoff_mm)
+    n = len(viewpoints.positions)
+    if n > MAX_SCAN_POSES:
+        raise PlanError(
+            f"the plan would have {n:,} scan poses ({n * params.step_mm / 1e3:,.0f} m of scan lines at a "
+            f"{params.step_mm:g} mm step), more than the {MAX_SCAN_POSES:,} the planner takes: the part is "
+            f"{float(part.extents_mm.max()):,.0f} mm across, check its units, or raise the scan step"
+        )
+    return viewpoints
 
 
 @dataclass(frozen=True)
@@ -196,7 +216,7 @@ class Pipeline:
         lines = step("lines", lambda: tuple(strategy.lines(f, params) for f in frames))
         # Lines whose scanner housing would meet the part are left out (no robot can run them).
         viewpoints, layers, housing = step("viewpoints", lambda: leave_out_contacts(
-            part, sample_viewpoints(lines, params.step_mm, params.standoff_mm),
+            part, bounded_viewpoints(part, lines, params),
             lambda kept_lines: sample_viewpoints(kept_lines, params.step_mm, params.standoff_mm), layers,
             params_housing(params)))  # fmt: skip
         lines = viewpoints.lines
