@@ -254,16 +254,17 @@ class HousingCheck:
         m = len(self._f)
         if m <= CHUNK_TRIANGLES:
             return [np.arange(m)], self._lo[None], self._hi[None]
-        corners = self._v[self._f]  # (m, 3, 3)
+        a, b, c = (self._v.take(self._f[:, j], axis=0) for j in range(3))  # the corners (m, 3) each
         span = np.maximum(self._hi - self._lo, 1e-9)
         side = max(float(np.prod(span) * CHUNK_SIZE / m) ** (1.0 / 3.0), 1e-9)
         dims = np.floor(span / side).astype(np.int64) + 1
-        cell = np.minimum(np.floor((corners.mean(axis=1) - self._lo) / side).astype(np.int64), dims - 1)
+        centroid = (a + b + c) / 3.0  # (the mean over the corners, summed in the same order)
+        cell = np.minimum(np.floor((centroid - self._lo) / side).astype(np.int64), dims - 1)
         cell_id = cell[:, 0] + dims[0] * (cell[:, 1] + dims[1] * cell[:, 2])
         order = np.argsort(cell_id, kind="stable")
         starts = np.r_[0, np.flatnonzero(np.diff(cell_id[order])) + 1]
-        lo = np.minimum.reduceat(corners[order].min(axis=1), starts, axis=0)
-        hi = np.maximum.reduceat(corners[order].max(axis=1), starts, axis=0)
+        lo = np.minimum.reduceat(np.minimum(np.minimum(a, b), c)[order], starts, axis=0)
+        hi = np.maximum.reduceat(np.maximum(np.maximum(a, b), c)[order], starts, axis=0)
         return np.split(order, starts[1:]), lo, hi
 
     def _chunk_object(self, c: int):

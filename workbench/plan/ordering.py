@@ -164,6 +164,20 @@ def transit_costs(
     b = np.asarray(b, dtype=float).reshape(-1, 3)
     axis_a = np.broadcast_to(np.asarray(axis_a, dtype=float), a.shape)
     axis_b = np.broadcast_to(np.asarray(axis_b, dtype=float), b.shape)
+    if obstacle is None:  # every transit via the safe height (or direct above it): the same sums, broadcast
+        c = float(clearance_mm)
+        r_a, r_b = a + c * axis_a, b + c * axis_b
+        high_a, high_b = r_a.copy(), r_b.copy()
+        high_a[:, 2] = np.maximum(r_a[:, 2], safe_z_mm)
+        high_b[:, 2] = np.maximum(r_b[:, 2], safe_z_mm)
+        up_a, up_b = high_a[:, 2] - r_a[:, 2], high_b[:, 2] - r_b[:, 2]
+        out = np.empty((len(a), len(b)))
+        rows = max(1, 2**20 // max(len(b), 1))  # blocks of rows of bounded memory
+        for s in range(0, len(a), rows):
+            block = (2.0 * c + up_a[s : s + rows, None]) + up_b[None, :]
+            block += np.linalg.norm(high_a[s : s + rows, None, :] - high_b[None, :, :], axis=2)
+            out[s : s + rows] = block
+        return out
     i, j = np.divmod(np.arange(len(a) * len(b)), len(b))
     length, _ = pair_transits(a[i], axis_a[i], b[j], axis_b[j], clearance_mm, safe_z_mm, obstacle)
     return length.reshape(len(a), len(b))
