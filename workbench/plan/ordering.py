@@ -379,20 +379,28 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
     step_cost = problem.cost(x[:, :, None], e[:, None, :])  # (n-1, 4, 4) all steps at once
     # The recursion is sequential and has 4 states: plain floats beat numpy calls per step.
     # acc[w]: cheapest tour so far ending in variant w; back[t][w]: its previous variant (first minimum).
-    acc = [0.0, 0.0, 0.0, 0.0]
+    # (Written out over the 4 x 4 states: the same sums and comparisons as the loops, in that order.)
+    a0 = a1 = a2 = a3 = 0.0
     back = []
-    for rows in step_cost.tolist():
-        best_acc, best_prev = [], []
+    for r0, r1, r2, r3 in step_cost.tolist():
+        prev = []
+        out = []
         for w in range(4):
-            best, prev = acc[0] + rows[0][w], 0
-            for p in range(1, 4):
-                value = acc[p] + rows[p][w]
-                if value < best:
-                    best, prev = value, p
-            best_acc.append(best)
-            best_prev.append(prev)
-        acc = best_acc
-        back.append(best_prev)
+            best, p = a0 + r0[w], 0
+            value = a1 + r1[w]
+            if value < best:
+                best, p = value, 1
+            value = a2 + r2[w]
+            if value < best:
+                best, p = value, 2
+            value = a3 + r3[w]
+            if value < best:
+                best, p = value, 3
+            out.append(best)
+            prev.append(p)
+        a0, a1, a2, a3 = out
+        back.append(prev)
+    acc = [a0, a1, a2, a3]
     variants = [min(range(4), key=acc.__getitem__)]
     for t in range(len(order) - 2, -1, -1):
         variants.append(back[t][variants[-1]])
