@@ -36,6 +36,7 @@ from functools import lru_cache
 import numpy as np
 
 from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+from workbench.plan.visibility import RayCaster, has_embree
 
 #: The reason a line is left out when its housing (or the tool riding with it) meets the part.
 HOUSING_REASON = "the scanner housing meets the part (or its bracket or cable comes within the cell's clearance)"
@@ -215,6 +216,62 @@ def _half_box(shape: ToolShape, by_mm: float) -> np.ndarray:
     return np.array([s[0], s[0], 0.5 * s[1]]) + by_mm
 
 
+#: Contacts witnessed by rays first on chunked parts (:meth:`HousingCheck._witnessed`).
+WITNESS = True
+
+
+def _witness_segments(shape: ToolShape, offset_mm: float) -> np.ndarray:
+    """(s, 2, 3) segments (ends, mm, the shape's frame) every point of which is inside the shape or,
+    for a box, ``offset_mm`` outside one of its faces (over the face): a triangle crossing one comes
+    within ``offset_mm`` of the shape. A box: its 4 diagonals and 3 axes (inset by 1e-6 of its size)
+    and, with an offset, 4 segments over each face; a cylinder: its axis and 6 diameters."""
+    s = np.asarray(shape.size_mm, dtype=float)
+    inset = 1.0 - 1e-6
+    if shape.kind == "box":
+        h = 0.5 * s
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        corner = signs * h * inset
+        axes = np.eye(3) * h * inset
+        segs = [(corner[i], corner[7 - i]) for i in range(4)] + [(-axes[a], axes[a]) for a in range(3)]
+        if offset_mm > 0:
+            for a in range(3):
+                b, c = [x for x in range(3) if x != a]
+                for side in (-1.0, 1.0):
+                    for pb, pc in ((1, 1), (1, -1), (1, 0), (0, 1)):
+                        p = np.zeros(3)
+                        p[a], p[b], p[c] = side * (h[a] + offset_mm), pb * h[b], pc * h[c]
+                        q = p.copy()
+                        q[b], q[c] = -p[b], -p[c]
+                        segs.append((p, q))
+        return np.array(segs)
+    r, half = s[0] * inset, 0.5 * s[1] * inset
+    segs = [(np.array([0.0, 0.0, -half]), np.array([0.0, 0.0, half]))]
+    for z in (-half, half):
+        for angle in (0.0, np.pi / 3, 2 * np.pi / 3):
+            d = np.array([np.cos(angle) * r, np.sin(angle) * r, 0.0])
+            segs.append((d + [0.0, 0.0, z], -d + [0.0, 0.0, z]))
+    return np.array(segs)
+
+
+def _crossed(caster, v: np.ndarray, f: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m,) bool: a triangle of the mesh (v, f) crosses the open segment a -> b (m, 3) mm: embree's
+    first hit along it, checked in float64 (inside the segment and the triangle; a miss stays False)."""
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    tri, t = caster.first_hits(a, d / np.maximum(length, 1e-12)[:, None])
+    hit = np.flatnonzero((tri >= 0) & np.isfinite(t) & (t > 0.0) & (t < length))
+    out = np.zeros(len(a), dtype=bool)
+    if len(hit):
+        p = a[hit] + (t[hit] / length[hit])[:, None] * d[hit]
+        c0, c1, c2 = (v[f[tri[hit], j]] for j in range(3))
+        n = np.cross(c1 - c0, c2 - c0)
+        inside = np.ones(len(hit), dtype=bool)
+        for x, y in ((c0, c1), (c1, c2), (c2, c0)):
+            inside &= np.einsum("ij,ij->i", np.cross(y - x, p - x), n) > 0.0
+        out[hit[inside]] = True
+    return out
+
+
 class HousingCheck:
     """The part's triangles as fcl BVHs and the housing's shapes (housing box, bracket, cable)
     tested at scanner poses: a pose fails when a shape comes nearer the part than the housing's
@@ -247,6 +304,7 @@ class HousingCheck:
         self._lo, self._hi = self._v.min(axis=0), self._v.max(axis=0)
         self._chunk_faces: list[np.ndarray] | None = None  # with _chunk_lo, _chunk_hi: on the first near pose
         self._objects: dict[int, object] = {}  # chunk -> its fcl collision object, once built
+        self._caster = None  # the witness rays' caster (chunked parts), on first need
         self._lock = threading.Lock()
 
     def _chunks(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
@@ -338,9 +396,16 @@ class HousingCheck:
             exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
             done = None if groups is None else np.zeros(int(np.max(groups, initial=-1)) + 1, dtype=bool)
             active = reaches.any(axis=2)  # (p, k): the shapes whose grown box meets some chunk
-            for j in np.flatnonzero(active.any(axis=1)):
+            witnessed = self._witnessed(T[poses], active)  # (p,): met for certain, no fcl test needed
+            first_witnessed = None
+            if groups is None:
+                out[poses[witnessed]] = True
+            elif witnessed.any():  # per group its first witnessed pose (n: none)
+                first_witnessed = np.full(len(done), len(T), dtype=np.int64)
+                np.minimum.at(first_witnessed, groups[poses[witnessed]], poses[witnessed])
+            for j in np.flatnonzero(active.any(axis=1) & ~witnessed):
                 i = poses[j]
-                if done is not None and done[groups[i]]:
+                if done is not None and (done[groups[i]] or (first_witnessed is not None and i > first_witnessed[groups[i]])):
                     continue
                 for k in np.flatnonzero(active[j]):
                     S = T[i] @ self._T_shapes[k]
@@ -371,7 +436,30 @@ class HousingCheck:
                         if done is not None:
                             done[groups[i]] = True
                         break
+            if first_witnessed is not None:  # a group's first contact: witnessed where no earlier one was tested
+                first = first_witnessed[(first_witnessed < len(T)) & ~done]
+                out[first] = True
         return out
+
+    def _witnessed(self, T: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """(n,) bool: at poses ``T`` (n, 4, 4) some shape ``active`` (n, k) certainly comes within the
+        limit: a triangle crosses a segment inside the shape, or one on the outside of a box's face nearer
+        it than the limit (:data:`WITNESS_SEGMENTS`; rays cast by embree, each crossing checked in
+        float64). Only on chunked parts (where the fcl test would build BVHs) with embree; else all False."""
+        found = np.zeros(len(T), dtype=bool)
+        if len(self._f) <= CHUNK_TRIANGLES or not active.any() or not WITNESS or not has_embree():
+            return found
+        self._caster = self._caster or RayCaster(self._v, self._f)
+        for k, shape in enumerate(self.housing.all_shapes()):
+            rows = np.flatnonzero(active[:, k] & ~found)
+            if not len(rows):
+                continue
+            seg = _witness_segments(shape, 0.99 * self.limit_mm)  # (s, 2, 3) in the shape's frame
+            S = T[rows] @ self._T_shapes[k]
+            a = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 0]) + S[:, None, :3, 3]).reshape(-1, 3)
+            b = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 1]) + S[:, None, :3, 3]).reshape(-1, 3)
+            found[rows[_crossed(self._caster, self._v, self._f, a, b).reshape(len(rows), -1).any(axis=1)]] = True
+        return found
 
 
 _CHECKS: OrderedDict[tuple, tuple[object, HousingCheck]] = OrderedDict()
