@@ -80,11 +80,45 @@ def test_held_karp_and_heuristic_against_brute_force(seed, n):
     assert problem.tour_cost(order, variants) <= 1.05 * best
 
 
+@pytest.mark.parametrize("seed, n, k", [(1, 7, 5), (2, 1, 9), (4, 30, 0), (5, 40, 25)])
+def test_transit_costs_without_a_part_are_pair_transits_bit_for_bit(seed, n, k):
+    from workbench.plan.ordering import pair_transits
+
+    corners, axes, _, clearance, safe_z = _instance(seed, max(n, k, 1))
+    a, axis_a = corners[:n, 0], axes[:n]
+    b, axis_b = corners[:k, 2], axes[:k]
+    i, j = np.divmod(np.arange(n * k), max(k, 1))
+    pairs = pair_transits(a[i], axis_a[i], b[j], axis_b[j], clearance, safe_z)[0].reshape(n, k)
+    assert np.array_equal(transit_costs(a, axis_a, b, axis_b, clearance, safe_z), pairs)
+
+
 def test_viterbi_is_the_best_variants_of_an_order():
     problem = _problem(7, 5)
     order = np.array([3, 0, 4, 1, 2])
     best = min(problem.tour_cost(order, np.array(v)) for v in itertools.product(range(4), repeat=5))
     assert problem.tour_cost(order, viterbi(problem, order)) == pytest.approx(best, rel=1e-12)
+
+
+def _viterbi_loops(problem, order) -> list[int]:
+    """The plain recursion (first minimum on ties), the reference of the written-out one."""
+    steps = problem.cost(problem.exit_[order[:-1]][:, :, None], problem.entry[order[1:]][:, None, :]).tolist()
+    acc, back = [0.0] * 4, []
+    for rows in steps:
+        pairs = [min(((acc[p] + rows[p][w], p) for p in range(4)), key=lambda x: x[0]) for w in range(4)]
+        acc, back = [v for v, _ in pairs], back + [[p for _, p in pairs]]
+    variants = [min(range(4), key=acc.__getitem__)]
+    for t in range(len(order) - 2, -1, -1):
+        variants.append(back[t][variants[-1]])
+    return variants[::-1]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_viterbi_is_the_plain_recursion_ties_included(seed):
+    problem = _problem(seed, 30)
+    grid = ordering_problem(np.round(_instance(seed, 30)[0], -2), *_instance(seed, 30)[1:])  # many equal transits
+    for p in (problem, grid):
+        order = np.random.default_rng(seed).permutation(30)
+        assert viterbi(p, order).tolist() == _viterbi_loops(p, order)
 
 
 @given(seed=st.integers(0, 100_000), n=st.integers(2, 40))

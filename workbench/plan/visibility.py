@@ -117,15 +117,14 @@ class RayCaster:
         directions = np.asarray(directions, dtype=np.float64)
         tri = self._ids(origins, directions)
         t = np.full(len(tri), np.nan)
-        hit = tri >= 0
-        if hit.any():
-            n = self.normals[tri[hit]]
+        hit = np.flatnonzero(tri >= 0)
+        if len(hit):
+            facet = tri[hit]
+            n = self.normals[facet]
             denom = np.einsum("ij,ij->i", n, directions[hit])
-            num = self.plane_d[tri[hit]] - np.einsum("ij,ij->i", n, origins[hit])
+            num = self.plane_d[facet] - np.einsum("ij,ij->i", n, origins[hit])
             ok = np.abs(denom) > 1e-12
-            th = np.full(len(n), np.nan)
-            th[ok] = num[ok] / denom[ok]
-            t[hit] = th
+            t[hit[ok]] = num[ok] / denom[ok]
         return tri, t
 
     def blocked(self, origins: np.ndarray, targets: np.ndarray, own_facet: np.ndarray | None = None) -> np.ndarray:
