@@ -11,6 +11,7 @@ from workbench.frames import make_pose, scanner_rotation
 from workbench.machined import thin_tray
 from workbench.part import part_from_arrays
 from workbench.plan.housing import HousingCheck, shipped_housing
+from workbench.plan.tool_geometry import witness_segments
 
 pytestmark = pytest.mark.skipif(not housing.has_embree(), reason="the witnesses need embree")
 
@@ -61,7 +62,7 @@ def test_witnessed_contacts_are_contacts_and_answers_stay_the_fcl_tests(tray, mo
 
 def test_witness_segments_stay_within_the_offset_of_the_shape():
     for shape in shipped_housing().all_shapes():
-        seg = housing._witness_segments(shape, 5.0)
+        seg = witness_segments(shape, 5.0)
         points = (seg[:, :1] + np.linspace(0.0, 1.0, 11)[None, :, None] * (seg[:, 1:] - seg[:, :1])).reshape(-1, 3)
         s = np.asarray(shape.size_mm)
         if shape.kind == "box":
