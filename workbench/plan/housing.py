@@ -345,16 +345,12 @@ class HousingCheck:
             exact = [fcl.CollisionObject(g, fcl.Transform()) for g in self._exact]
             done = None if groups is None else np.zeros(int(np.max(groups, initial=-1)) + 1, dtype=bool)
             active = reaches.any(axis=2)  # (p, k): the shapes whose grown box meets some chunk
-            witnessed = self._witnessed(T[poses], active)  # (p,): met for certain, no fcl test needed
-            first_witnessed = None
-            if groups is None:
-                out[poses[witnessed]] = True
-            elif witnessed.any():  # per group its first witnessed pose (n: none)
-                first_witnessed = np.full(len(done), len(T), dtype=np.int64)
-                np.minimum.at(first_witnessed, groups[poses[witnessed]], poses[witnessed])
+            # Every pose's answer wanted (not a group's first): the witnessed ones need no fcl test.
+            witnessed = self._witnessed(T[poses], active) if groups is None else np.zeros(len(poses), dtype=bool)
+            out[poses[witnessed]] = True
             for j in np.flatnonzero(active.any(axis=1) & ~witnessed):
                 i = poses[j]
-                if done is not None and (done[groups[i]] or (first_witnessed is not None and i > first_witnessed[groups[i]])):
+                if done is not None and done[groups[i]]:
                     continue
                 for k in np.flatnonzero(active[j]):
                     S = T[i] @ self._T_shapes[k]
@@ -385,16 +381,14 @@ class HousingCheck:
                         if done is not None:
                             done[groups[i]] = True
                         break
-            if first_witnessed is not None:  # a group's first contact: witnessed where no earlier one was tested
-                first = first_witnessed[(first_witnessed < len(T)) & ~done]
-                out[first] = True
         return out
 
     def _witnessed(self, T: np.ndarray, active: np.ndarray) -> np.ndarray:
         """(n,) bool: at poses ``T`` (n, 4, 4) some shape ``active`` (n, k) certainly comes within the
         limit: a triangle crosses a segment inside the shape, or one on the outside of a box's face nearer
         it than the limit (:data:`WITNESS_SEGMENTS`; rays cast by embree, each crossing checked in
-        float64). Only on chunked parts (where the fcl test would build BVHs) with embree; else all False."""
+        float64). Only on chunked parts (where the fcl test would build BVHs) with embree; else all False.
+        (Not for grouped tests: most of their poses are clear, so the rays cost more than they spare.)"""
         found = np.zeros(len(T), dtype=bool)
         if len(self._f) <= CHUNK_TRIANGLES or not active.any() or not WITNESS or not has_embree():
             return found
