@@ -386,7 +386,7 @@ class HousingCheck:
     def _witnessed(self, T: np.ndarray, active: np.ndarray) -> np.ndarray:
         """(n,) bool: at poses ``T`` (n, 4, 4) some shape ``active`` (n, k) certainly comes within the
         limit: a triangle crosses a segment inside the shape, or one on the outside of a box's face nearer
-        it than the limit (:data:`WITNESS_SEGMENTS`; rays cast by embree, each crossing checked in
+        it than the limit (``tool_geometry.witness_segments``; rays cast by embree, each crossing checked in
         float64). Only on chunked parts (where the fcl test would build BVHs) with embree; else all False.
         (Not for grouped tests: most of their poses are clear, so the rays cost more than they spare.)"""
         found = np.zeros(len(T), dtype=bool)
