@@ -202,9 +202,9 @@ def part_rows(parts: dict, time_limit_s: float = 30.0) -> list[dict]:
     return rows
 
 
-def dense_part_figures(repeats: int = 3) -> dict:
-    """The dense machined part (``machined.dense_housing``, about 84k facets) planned with the core only
-    (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s).
+def dense_part_figures(repeats: int = 3, method: str = "article") -> dict:
+    """The dense machined part (``machined.dense_housing``, about 84k facets) planned by ``method`` with the
+    core only (``--robot none``) against trimesh loading its STL and building its face adjacency (medians, s).
 
     The two sides alternate, so both see the same load on the machine. The plan starts from the
     loaded Part (``read_part_bytes``: trimesh's load, then our cleaning), as trimesh's side ends at a
@@ -233,11 +233,12 @@ def dense_part_figures(repeats: int = 3) -> dict:
         loads.append(_timed(load)[1])
         part, read_s = _timed(read_part_bytes, stl, "dense_housing.stl")
         reads.append(read_s)
-        plans.append(_timed(plan, part, ScanParams()))
+        plans.append(_timed(plan, part, ScanParams(), method=method))
     load_s = float(np.median(loads))
     best = plans[int(np.argmin([t for _, t in plans]))][0]
     plan_s = float(np.median([t for _, t in plans]))
     return {
+        "method": method,
         "facets": int(len(f)),
         "layers": len(best.lines),
         "load_adjacency_s": load_s,
@@ -250,7 +251,7 @@ def dense_part_figures(repeats: int = 3) -> dict:
 
 
 def markdown(
-    reference: list[dict], scaling: list[dict], exact: dict | None = None, dense: dict | None = None
+    reference: list[dict], scaling: list[dict], exact: dict | None = None, dense: list[dict] | None = None
 ) -> str:
     """The bench report section for the ordering."""
     out = ["## Layer ordering", ""]
@@ -277,19 +278,19 @@ def markdown(
         f"| {r['layers']} | {r['seconds']:.3f} | {r.get('cpu_s', float('nan')):.3f} | {r['transit_mm']:.0f} |"
         for r in scaling
     ]
-    if dense:
+    for d in dense or []:
         out += [
             "",
-            f"Dense machined part ({dense['facets']:,} facets, {dense['layers']} layers): planned "
-            f"(--robot none) in {dense['plan_s']:.2f} s, of which the path stage {dense['path_stage_s']:.3f} s; "
-            f"trimesh load + face adjacency {dense['load_adjacency_s']:.2f} s: {dense['ratio']:.1f} x (goal <= "
-            f"{GOAL_DENSE_RATIO:g} x: {goal_mark(dense['ratio'] <= GOAL_DENSE_RATIO)}).",
+            f"Dense machined part ({d['facets']:,} facets), `{d.get('method', 'article')}` planner, "
+            f"{d['layers']} layers: planned (--robot none) in {d['plan_s']:.2f} s, of which the path stage "
+            f"{d['path_stage_s']:.3f} s; trimesh load + face adjacency {d['load_adjacency_s']:.2f} s: "
+            f"{d['ratio']:.1f} x (goal <= {GOAL_DENSE_RATIO:g} x: {goal_mark(d['ratio'] <= GOAL_DENSE_RATIO)}).",
         ]
-        if "stages_s" in dense:
-            stages = ", ".join(f"{s} {1000 * t:.0f}" for s, t in dense["stages_s"].items())
+        if "stages_s" in d:
+            stages = ", ".join(f"{s} {1000 * t:.0f}" for s, t in d["stages_s"].items())
             out.append(
                 f"Its stages (median ms): {stages}; reading the Part (trimesh's load and our cleaning, before "
-                f"planning, not in the ratio) {dense['read_part_s']:.2f} s."
+                f"planning, not in the ratio) {d['read_part_s']:.2f} s."
             )
     return "\n".join(out) + "\n"
 
@@ -321,7 +322,7 @@ def ordering_section(quick: bool = False, parts: dict | None = None) -> list[str
     except ImportError:
         reference = []
     scaling = scaling_rows((100, 1000, 5000))
-    dense = None if quick else dense_part_figures()
+    dense = None if quick else [dense_part_figures(method=m) for m in ("article", "views")]
     lines = markdown(reference, scaling, exact, dense).splitlines()
     row = next(r for r in scaling if r["layers"] == 5000)
     at_5000 = row["cpu_s"]
