@@ -14,12 +14,14 @@ measures the target share of what any admissible view can see.
   of the nearest profile to the sample.
 - **Selection** (:func:`select_lines`): greedy weighted set cover. Each step takes the line with the
   most still-unmeasured visible area per mm of cost (its length, one effective width for the move
-  to it, and, if its layer has no line yet, the transit from the nearest layer with one, as the
-  path runs it: :func:`~workbench.plan.path.transit_costs`), until the measured share of the visible area reaches the target (default 99 %). Then
+  to it, and, if its layer has no line yet, the transit from the nearest layer with one: the
+  straight move between their viewpoints, :func:`straight_transits`, as the path mostly runs it),
+  until the measured share of the visible area reaches the target (default 99 %). Then
   lines whose area the others measure are dropped again (most costly first: length, move and, for
   a line alone in its layer, that layer's transit) while the target holds, and each opened layer,
   fewest lines first, is closed (its lines out, the greedy refills from the others) where the
-  selection's cost (lines plus, per opened layer, the transit from the nearest other) falls.
+  selection's cost (lines plus the spanning tree of the opened layers' transits, :func:`tree_mm`)
+  falls.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from scipy import sparse
 
 from workbench.frames import make_pose
 from workbench.plan.lines import LayerLines, sample_viewpoints
+from workbench.plan.ordering import transit_costs
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sample_surface, sweep_line
 
 __all__ = ["SurfaceSamples"]
@@ -156,20 +159,56 @@ def reachable_target(
 
 def select_lines(
     candidates: list[Candidate], weights: np.ndarray, visible: np.ndarray, target: float,
-    join_mm: np.ndarray, transit_mm: np.ndarray, open_mm: float,
+    join_mm: np.ndarray, transit_mm: np.ndarray, open_mm: float, tree: bool = False,
 ) -> list[int]:  # fmt: skip
     """Greedy weighted set cover (see the module): indices into ``candidates``, in picking order.
 
     ``join_mm`` (one per candidate layer) is the move to a line; the first line of a layer costs
     the transit ``transit_mm`` (L, L) from the nearest layer already opened to it (``open_mm``, its
     approach and retract, while none is). Then the redundant lines are dropped
-    (:func:`drop_redundant`) and layers closed where that costs less (:func:`close_layers`).
+    (:func:`drop_redundant`) and layers closed where that costs less (:func:`close_layers`); with
+    ``tree`` the selection's transit is the spanning tree of its layers' (:func:`tree_mm`), else the
+    sum of each one's from its nearest.
     """
     if not candidates:
         return []
-    problem = _Cover.of(candidates, weights, visible, target, join_mm, transit_mm, open_mm)
+    problem = _Cover.of(candidates, weights, visible, target, join_mm, transit_mm, open_mm, tree)
     chosen = problem.drop_redundant(problem.greedy([]))
     return problem.close_layers(chosen) if CLOSE_LAYERS else chosen
+
+
+def tree_mm(transit: np.ndarray) -> float:
+    """Length (mm) of the minimum spanning tree of layers with transits ``transit`` (n, n) mm (each
+    pair's shorter way): a lower bound of any path through them all, and at least half of the best."""
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    if len(transit) <= 1:
+        return 0.0
+    sym = np.minimum(transit, transit.T) + 1e-9  # (a zero is no edge to csgraph)
+    np.fill_diagonal(sym, 0.0)
+    return float(minimum_spanning_tree(sym).sum())
+
+
+#: The cover's prices of the transits between candidate layers (:func:`transit_price`): the first is
+#: the completion runs', the others re-select the kept run's candidates (the shortest path is kept).
+PRICES = ("via the safe height", "straight, spanning tree", "twice straight, spanning tree")
+
+
+def transit_price(
+    price: int, points: np.ndarray, axes: np.ndarray, clearance_mm: float, safe_z_mm: float
+) -> tuple[np.ndarray, bool]:  # fmt: skip
+    """((L, L) mm, spanning tree?) the cover's transit between layers with viewpoints ``points``
+    (L, 3) mm and axes (L, 3), by ``PRICES[price]``: retract, via the safe height, approach (the
+    part not looked at: an upper bound), each layer's from the nearest; or the straight move between
+    the viewpoints (as the path mostly runs: straight where the part and the scanner's body allow,
+    turning on the way), once or twice (a tour passes most layers coming and going), the selection's
+    priced as their spanning tree."""
+    from scipy.spatial.distance import cdist
+
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    if price == 0:
+        return transit_costs(p, axes, p, axes, clearance_mm, safe_z_mm), False
+    return float(price) * cdist(p, p), True
 
 
 #: After the cover, try closing each opened layer (its lines replaced by others) while that is cheaper.
@@ -191,9 +230,10 @@ class _Cover:
     layer: np.ndarray
     transit: np.ndarray
     open_mm: float
+    tree: bool = False
 
     @classmethod
-    def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm) -> _Cover:
+    def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm, tree=False) -> _Cover:
         """The problem of :func:`select_lines`' arguments."""
         S = len(weights)
         rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
@@ -203,7 +243,7 @@ class _Cover:
         layer = np.array([c.layer for c in candidates])
         line_cost = np.array([c.length_mm for c in candidates]) + np.asarray(join_mm, dtype=float)[layer]
         return cls(A=A, A_csc=A.tocsc(), w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
-                   transit=np.asarray(transit_mm, dtype=float), open_mm=float(open_mm))  # fmt: skip
+                   transit=np.asarray(transit_mm, dtype=float), open_mm=float(open_mm), tree=bool(tree))  # fmt: skip
 
     def counts(self, chosen: list[int]) -> np.ndarray:
         """(S,) how many of ``chosen`` measure each sample."""
@@ -214,11 +254,15 @@ class _Cover:
         return np.bincount(hits, minlength=self.A.shape[1]).astype(float)
 
     def cost(self, chosen: list[int]) -> float:
-        """Lines' cost plus, per opened layer, the transit from the nearest other one (mm)."""
+        """Lines' cost plus the opened layers' transit (mm): with ``tree`` the first one's ``open_mm``
+        and the spanning tree between them (:func:`tree_mm`; a path through them all runs at least
+        that), else per opened layer the transit from the nearest other one."""
         opened = np.unique(self.layer[chosen])
         if len(opened) <= 1:
             return float(self.line_cost[chosen].sum()) + self.open_mm * len(opened)
         sub = self.transit[np.ix_(opened, opened)].copy()
+        if self.tree:
+            return float(self.line_cost[chosen].sum()) + self.open_mm + tree_mm(sub)
         np.fill_diagonal(sub, np.inf)
         return float(self.line_cost[chosen].sum() + sub.min(axis=0).sum())
 
@@ -267,16 +311,20 @@ class _Cover:
         chosen = list(chosen)
         count = self.counts(chosen)
         done = float(self.w[count > 0].sum())
-        per_layer = np.bincount(self.layer[chosen], minlength=len(self.transit)) if chosen else None
-        opening = np.array([self.cost([c]) if per_layer[self.layer[c]] == 1 else 0.0 for c in chosen])
-        for k in np.argsort(-(self.line_cost[chosen] + opening), kind="stable") if chosen else []:
+        if not chosen:
+            return chosen
+        layer = self.layer[chosen]
+        alone = np.bincount(layer, minlength=len(self.transit))[layer] == 1  # (its cost: cost([c]))
+        left = len(chosen)
+        for k in np.argsort(-(self.line_cost[chosen] * (1 + alone) + self.open_mm * alone), kind="stable"):
             c = chosen[k]
             s = self.A.indices[self.A.indptr[c] : self.A.indptr[c + 1]]
             lost = float(self.w[s[count[s] == 1]].sum())
-            if sum(x >= 0 for x in chosen) > 1 and (lost <= 1e-12 or done - lost >= self.need - 1e-9):
+            if left > 1 and (lost <= 1e-12 or done - lost >= self.need - 1e-9):
                 chosen[k] = -1
                 count[s] -= 1
                 done -= lost
+                left -= 1
         return [c for c in chosen if c >= 0]
 
     def close_layers(self, chosen: list[int]) -> list[int]:

@@ -27,7 +27,9 @@ absorbed, coverage-driven completion.
    ``Completion.runs`` says which. Then the kept run's views of near axes are merged
    (``workbench.plan.view_merge``: one view, hence fewer and longer lines, instead of several
    a few degrees apart) and the cover runs again with their lines as more candidates, kept where
-   its path is shorter. Where the candidates cannot measure the target share of the visible area
+   its path is shorter. Last, the kept run's candidates are selected again with the transits priced
+   otherwise (``cover.PRICES``: straight moves, once and twice, the selection's as a spanning
+   tree), and the shortest path of all kept. Where the candidates cannot measure the target share of the visible area
    at all, the cover's target is ``REACH_TARGET`` of what they can measure: else it would keep
    every line that adds a sample, however little, each with its approach, retract and transit.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
@@ -69,7 +71,7 @@ from workbench.plan.housing import (
 )
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
-from workbench.plan.path import build_path, transit_costs
+from workbench.plan.path import build_path
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
@@ -331,9 +333,10 @@ def complete(
         v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
         return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
 
-    def run(axes_per_round: int, pool: tuple | None = None) -> _Run:
+    def run(axes_per_round: int, pool: tuple | None = None, price: int = 0) -> _Run:
         """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
-        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count)."""
+        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count), its
+        transits priced by ``cover.PRICES[price]``."""
         lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
         axes_r, views_r = all_axes, len(facets_per_view)
         if pool is not None:
@@ -349,9 +352,9 @@ def complete(
             centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
                                 if ll.count else np.zeros(3) for ll in lls_r])  # fmt: skip
             axes_l = np.array([ll.frame.layer.axis for ll in lls_r]).reshape(-1, 3)
-            transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
+            transit, tree = cover.transit_price(price, centres, axes_l, params.clearance_mm, safe_z)
             need[0] = cover.reachable_target(cands_r, w, vis, target, REACH_TARGET)
-            return cover.select_lines(cands_r, w, vis, need[0], join, transit, 2.0 * params.clearance_mm)
+            return cover.select_lines(cands_r, w, vis, need[0], join, transit, 2.0 * params.clearance_mm, tree)
 
         chosen = select()
         rounds = 0
@@ -419,13 +422,17 @@ def complete(
 
     t = time.perf_counter()
     runs = [run(COMPLETION_AXES[0])]
+    names = [f"{COMPLETION_AXES[0]} views a round"]
     if runs[0].rounds:  # (without a completion round every run is the same)
-        runs += [run(k) for k in COMPLETION_AXES[1:]]
+        for k in COMPLETION_AXES[1:]:
+            runs.append(run(k))
+            names.append(f"{k} views a round")
         if UNION_RUN:
             pool = runs[0].pool
             for other in runs[1:]:
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
+            names.append("both together")
     # Runs that reach the target first, by path length; else the most coverage (the first of equals).
     def reaching(rs: list[_Run]) -> list[bool]:
         """Whether each run measures the runs' need (one for all: the highest)."""
@@ -441,6 +448,7 @@ def complete(
         extra = view_merge.merged_views(best, params.theta_t_deg * MERGE_FRACTION, samples, w)
         if not extra:
             break
+        names.append(f"near views merged ({merged + 1})")
         runs.append(run(0, view_merge.merged_pool(best.pool, extra, lambda axis, facets, first: _candidates(
             view_layers(mesh, [facets], axis[None], params), first, params, caster, samples, normals, model, housing))))
         merged += 1
@@ -448,13 +456,14 @@ def complete(
             break
         best = runs[-1]
     best = pick(runs)
+    for price in range(1, len(cover.PRICES)):  # the kept run's candidates, their transits priced otherwise
+        names.append(f"the kept run's candidates, transits priced {cover.PRICES[price]}")
+        runs.append(run(0, best.pool, price))
+    best = pick(runs)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs) - merged]
-    names += ["both together"][: max(len(runs) - merged - len(COMPLETION_AXES), 0)]
-    names += [f"near views merged ({k + 1})" for k in range(merged)]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
                        "reached_target": reaching(runs), "kept": names[runs.index(best)]}  # fmt: skip
 
