@@ -164,4 +164,7 @@ def test_completion_keeps_the_shortest_run_that_reaches_the_target(channel):
     assert plan.path.path_length_mm == pytest.approx(runs["path_mm"][kept], abs=0.1)
     reaching = [p for p, ok in zip(runs["path_mm"], runs["reached_target"], strict=True) if ok]
     assert runs["reached_target"][kept] and runs["path_mm"][kept] == min(reaching)
+    # The kept run's candidates are selected again with each other transit price (plan/cover.py PRICES).
+    repriced = [name for name in runs["runs"] if name.startswith("the kept run's candidates")]
+    assert repriced == [f"the kept run's candidates, transits priced {p}" for p in cover.PRICES[1:]]
     assert plan.completion.as_dict()["completion_runs"] == runs

@@ -24,6 +24,11 @@ from workbench.frames import unit
 from workbench.plan.lines import LayerLines
 
 
+def margin_mm(step_mm: float) -> float:
+    """Length kept beyond a line's outermost measured sample (mm): two scan steps (see the module)."""
+    return 2.0 * step_mm
+
+
 def along_line(ll: LayerLines, line: int, points: np.ndarray) -> np.ndarray:
     """(n,) coordinate of ``points`` (n, 3) mm along line ``line`` of ``ll``, from its start (mm)."""
     direction = unit(ll.ends[line] - ll.starts[line])

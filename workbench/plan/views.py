@@ -27,11 +27,11 @@ absorbed, coverage-driven completion.
    ``Completion.runs`` says which. Then the kept run's views of near axes are merged
    (``workbench.plan.view_merge``: one view, hence fewer and longer lines, instead of several
    a few degrees apart) and the cover runs again with their lines as more candidates, kept where
-   its path is shorter. Last, the kept run's candidates are selected again with the transits priced
-   otherwise (``cover.PRICES``: straight moves, once and twice, the selection's as a spanning
-   tree), and the shortest path of all kept. Where the candidates cannot measure the target share of the visible area
-   at all, the cover's target is ``REACH_TARGET`` of what they can measure: else it would keep
-   every line that adds a sample, however little, each with its approach, retract and transit.
+   its path is shorter; last, the kept run's candidates selected again with the transits priced
+   otherwise (``cover.PRICES``), the shortest path kept. Where the candidates cannot measure the
+   target share of the visible area at all, the cover's target is ``REACH_TARGET`` of what they
+   can measure: else it would keep every line that adds a sample, however little, each with its
+   approach, retract and transit.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
@@ -194,18 +194,13 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
             near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
             seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
         if TRIM_LINES:
-            ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
+            ll = trim.trim_to_seen(ll, seen, samples.points, trim.margin_mm(params.step_mm))
         # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
         seen, turned = fitting_lines(housing, ll, seen, lambda x: sample_viewpoints(x, params.step_mm, params.standoff_mm))
         lls, seens, extra = [*lls, ll], [*seens, seen], extra + turned
     lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
     return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
                  for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
-
-
-def trim_margin_mm(params: ScanParams) -> float:
-    """Length kept beyond a line's outermost measured sample (:mod:`workbench.plan.trim`): two steps."""
-    return 2.0 * params.step_mm
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,7 +392,7 @@ def complete(
         if TRIM_LINES and chosen:
             lls_r, trimmed = trim.trim_to_needed(
                 lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
-                [cands_r[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
+                [cands_r[c].sees for c in chosen], samples.points, len(w), trim.margin_mm(params.step_mm))  # fmt: skip
             for c, sees in zip(chosen, trimmed, strict=True):
                 cands_r[c] = replace(cands_r[c], sees=sees,
                                      length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
@@ -422,17 +417,13 @@ def complete(
 
     t = time.perf_counter()
     runs = [run(COMPLETION_AXES[0])]
-    names = [f"{COMPLETION_AXES[0]} views a round"]
     if runs[0].rounds:  # (without a completion round every run is the same)
-        for k in COMPLETION_AXES[1:]:
-            runs.append(run(k))
-            names.append(f"{k} views a round")
+        runs += [run(k) for k in COMPLETION_AXES[1:]]
         if UNION_RUN:
             pool = runs[0].pool
             for other in runs[1:]:
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
-            names.append("both together")
     # Runs that reach the target first, by path length; else the most coverage (the first of equals).
     def reaching(rs: list[_Run]) -> list[bool]:
         """Whether each run measures the runs' need (one for all: the highest)."""
@@ -448,7 +439,6 @@ def complete(
         extra = view_merge.merged_views(best, params.theta_t_deg * MERGE_FRACTION, samples, w)
         if not extra:
             break
-        names.append(f"near views merged ({merged + 1})")
         runs.append(run(0, view_merge.merged_pool(best.pool, extra, lambda axis, facets, first: _candidates(
             view_layers(mesh, [facets], axis[None], params), first, params, caster, samples, normals, model, housing))))
         merged += 1
@@ -456,14 +446,16 @@ def complete(
             break
         best = runs[-1]
     best = pick(runs)
-    for price in range(1, len(cover.PRICES)):  # the kept run's candidates, their transits priced otherwise
-        names.append(f"the kept run's candidates, transits priced {cover.PRICES[price]}")
-        runs.append(run(0, best.pool, price))
+    runs += [run(0, best.pool, price) for price in range(1, len(cover.PRICES))]  # (the kept run's, priced otherwise)
     best = pick(runs)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
+    base = len(runs) - merged - len(cover.PRICES) + 1
+    names = [f"{k} views a round" for k in COMPLETION_AXES][:base] + ["both together"][: max(base - len(COMPLETION_AXES), 0)]
+    names += [f"near views merged ({k + 1})" for k in range(merged)]
+    names += [f"the kept run's candidates, transits priced {price}" for price in cover.PRICES[1:]]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
                        "reached_target": reaching(runs), "kept": names[runs.index(best)]}  # fmt: skip
 
