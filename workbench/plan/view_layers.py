@@ -1,5 +1,6 @@
 """A view's depth layers, split at long gaps on their planes (beyond the article; the ``views``
-planner, step 3: :func:`split_gap_mm` says which gaps are long)."""
+planner, step 3: :func:`split_gap_mm` says which gaps are long), and the kept lines' layers
+(:func:`kept_lines`)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from scipy import ndimage
 from workbench.params import ScanParams
 from workbench.part import RefinedMesh
 from workbench.plan.layers import Layer, build_layers
+from workbench.plan.lines import LayerLines
 from workbench.plan.rectangles import plane_basis
 from workbench.plan.segment import Segmentation
 
@@ -74,3 +76,24 @@ def view_layers(mesh: RefinedMesh, facets_per_view: list[np.ndarray], axes: np.n
         for layer in build_layers(mesh, one, params.depth_of_field_mm).layers:
             out += [replace(piece, region=v) for piece in split_at_gaps(layer, split_gap_mm(params))]
     return out
+
+
+def kept_lines(lls: list[LayerLines], kept: list) -> tuple[tuple[LayerLines, ...], list[int]]:
+    """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
+    each (in view, layer order), and the views they use (ids of ``lls``' regions, sorted)."""
+    keep: dict[int, list[int]] = {}
+    for c in kept:
+        keep.setdefault(c.layer, []).append(c.line)
+    used_views = sorted({lls[j].frame.layer.region for j in keep})
+    new_id = {v: k for k, v in enumerate(used_views)}
+    out_lines = []
+    per_region: dict[int, int] = {}
+    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
+        ll = lls[j]
+        sel = np.array(sorted(keep[j]))
+        region = new_id[ll.frame.layer.region]
+        per_region[region] = per_region.get(region, -1) + 1
+        layer = replace(ll.frame.layer, region=region, index=per_region[region])
+        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
+                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
+    return tuple(out_lines), used_views

@@ -74,7 +74,7 @@ from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.path import build_path
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
-from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
+from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
@@ -225,27 +225,6 @@ class _Run:
     need_mm2: float
 
 
-def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
-    """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
-    each (in view, layer order), and the views they use (ids of ``lls``' regions, sorted)."""
-    keep: dict[int, list[int]] = {}
-    for c in kept:
-        keep.setdefault(c.layer, []).append(c.line)
-    used_views = sorted({lls[j].frame.layer.region for j in keep})
-    new_id = {v: k for k, v in enumerate(used_views)}
-    out_lines = []
-    per_region: dict[int, int] = {}
-    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
-        ll = lls[j]
-        sel = np.array(sorted(keep[j]))
-        region = new_id[ll.frame.layer.region]
-        per_region[region] = per_region.get(region, -1) + 1
-        layer = replace(ll.frame.layer, region=region, index=per_region[region])
-        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
-                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
-    return tuple(out_lines), used_views
-
-
 def _path_length(
     lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float, obstacle: PartClearance
 ) -> float:
@@ -328,6 +307,8 @@ def complete(
         v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
         return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
 
+    same_choice: dict[tuple, _Run] = {}  # (id of its pool, its kept candidates) -> the run
+
     def run(axes_per_round: int, pool: tuple | None = None, price: int = 0) -> _Run:
         """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
         given ``pool``: candidate layers' lines, candidates, visible, view axes, view count), its
@@ -389,6 +370,8 @@ def complete(
             rounds += 1
             chosen = select()
         grown = (list(lls_r), list(cands_r), vis.copy(), axes_r, views_r)
+        if (id(pool), tuple(sorted(chosen))) in same_choice:  # (a pool's run choosing the same lines: its path)
+            return same_choice[(id(pool), tuple(sorted(chosen)))]
         if TRIM_LINES and chosen:
             lls_r, trimmed = trim.trim_to_needed(
                 lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
@@ -402,9 +385,11 @@ def complete(
         for c in chosen:
             measured[cands_r[c].sees] = True
         planned = float(w[measured & vis].sum())
-        return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
-                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
-                    need_mm2=need[0] * float(w[vis].sum()))  # fmt: skip
+        out = _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
+                   used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
+                   need_mm2=need[0] * float(w[vis].sum()))  # fmt: skip
+        same_choice[(id(grown), tuple(sorted(chosen)))] = out
+        return out
 
     def union_pool(a: tuple, b: tuple) -> tuple:
         """The candidates of two runs' pools together (b's views after a's)."""
