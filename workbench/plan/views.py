@@ -27,9 +27,11 @@ absorbed, coverage-driven completion.
    ``Completion.runs`` says which. Then the kept run's views of near axes are merged
    (``workbench.plan.view_merge``: one view, hence fewer and longer lines, instead of several
    a few degrees apart) and the cover runs again with their lines as more candidates, kept where
-   its path is shorter. Where the candidates cannot measure the target share of the visible area
-   at all, the cover's target is ``REACH_TARGET`` of what they can measure: else it would keep
-   every line that adds a sample, however little, each with its approach, retract and transit.
+   its path is shorter; last, the kept run's candidates selected again with the transits priced
+   otherwise (``cover.PRICES``), the shortest path kept. Where the candidates cannot measure the
+   target share of the visible area at all, the cover's target is ``REACH_TARGET`` of what they
+   can measure: else it would keep every line that adds a sample, however little, each with its
+   approach, retract and transit.
 5. Facets are labelled with the view whose kept lines measure most of them; what no kept line
    measures is reported per feature (:class:`Unscanned`), with the reason.
 
@@ -69,10 +71,10 @@ from workbench.plan.housing import (
 )
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
-from workbench.plan.path import build_path, transit_costs
+from workbench.plan.path import build_path
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
-from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
+from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
@@ -192,18 +194,13 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
             near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
             seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
         if TRIM_LINES:
-            ll = trim.trim_to_seen(ll, seen, samples.points, trim_margin_mm(params))
+            ll = trim.trim_to_seen(ll, seen, samples.points, trim.margin_mm(params.step_mm))
         # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
         seen, turned = fitting_lines(housing, ll, seen, lambda x: sample_viewpoints(x, params.step_mm, params.standoff_mm))
         lls, seens, extra = [*lls, ll], [*seens, seen], extra + turned
     lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
     return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
                  for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
-
-
-def trim_margin_mm(params: ScanParams) -> float:
-    """Length kept beyond a line's outermost measured sample (:mod:`workbench.plan.trim`): two steps."""
-    return 2.0 * params.step_mm
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,27 +223,6 @@ class _Run:
     pool: tuple
     planned_mm2: float
     need_mm2: float
-
-
-def kept_lines(lls: list[LayerLines], kept: list[cover.Candidate]) -> tuple[tuple[LayerLines, ...], list[int]]:
-    """The kept candidates' lines per layer, regions renumbered in view order and layers 0.. within
-    each (in view, layer order), and the views they use (ids of ``lls``' regions, sorted)."""
-    keep: dict[int, list[int]] = {}
-    for c in kept:
-        keep.setdefault(c.layer, []).append(c.line)
-    used_views = sorted({lls[j].frame.layer.region for j in keep})
-    new_id = {v: k for k, v in enumerate(used_views)}
-    out_lines = []
-    per_region: dict[int, int] = {}
-    for j in sorted(keep, key=lambda j: (new_id[lls[j].frame.layer.region], lls[j].frame.layer.index, j)):
-        ll = lls[j]
-        sel = np.array(sorted(keep[j]))
-        region = new_id[ll.frame.layer.region]
-        per_region[region] = per_region.get(region, -1) + 1
-        layer = replace(ll.frame.layer, region=region, index=per_region[region])
-        out_lines.append(replace(ll, frame=replace(ll.frame, layer=layer), offsets_mm=ll.offsets_mm[sel].copy(),
-                                 starts=ll.starts[sel].copy(), ends=ll.ends[sel].copy()))  # fmt: skip
-    return tuple(out_lines), used_views
 
 
 def _path_length(
@@ -331,9 +307,12 @@ def complete(
         v_lls = [replace(ll, frame=replace(ll.frame, layer=replace(ll.frame.layer, region=region))) for ll in v_lls]
         return v_lls, [replace(c, layer=c.layer + first) for c in v_cands]
 
-    def run(axes_per_round: int, pool: tuple | None = None) -> _Run:
+    same_choice: dict[tuple, _Run] = {}  # (id of its pool, its kept candidates) -> the run
+
+    def run(axes_per_round: int, pool: tuple | None = None, price: int = 0) -> _Run:
         """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
-        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count)."""
+        given ``pool``: candidate layers' lines, candidates, visible, view axes, view count), its
+        transits priced by ``cover.PRICES[price]``."""
         lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
         axes_r, views_r = all_axes, len(facets_per_view)
         if pool is not None:
@@ -349,9 +328,9 @@ def complete(
             centres = np.array([0.5 * (ll.starts + ll.ends).mean(axis=0) + params.standoff_mm * ll.frame.layer.axis
                                 if ll.count else np.zeros(3) for ll in lls_r])  # fmt: skip
             axes_l = np.array([ll.frame.layer.axis for ll in lls_r]).reshape(-1, 3)
-            transit = transit_costs(centres, axes_l, centres, axes_l, params.clearance_mm, safe_z)
+            transit, tree = cover.transit_price(price, centres, axes_l, params.clearance_mm, safe_z)
             need[0] = cover.reachable_target(cands_r, w, vis, target, REACH_TARGET)
-            return cover.select_lines(cands_r, w, vis, need[0], join, transit, 2.0 * params.clearance_mm)
+            return cover.select_lines(cands_r, w, vis, need[0], join, transit, 2.0 * params.clearance_mm, tree)
 
         chosen = select()
         rounds = 0
@@ -391,10 +370,12 @@ def complete(
             rounds += 1
             chosen = select()
         grown = (list(lls_r), list(cands_r), vis.copy(), axes_r, views_r)
+        if (id(pool), tuple(sorted(chosen))) in same_choice:  # (a pool's run choosing the same lines: its path)
+            return same_choice[(id(pool), tuple(sorted(chosen)))]
         if TRIM_LINES and chosen:
             lls_r, trimmed = trim.trim_to_needed(
                 lls_r, np.array([cands_r[c].layer for c in chosen]), np.array([cands_r[c].line for c in chosen]),
-                [cands_r[c].sees for c in chosen], samples.points, len(w), trim_margin_mm(params))  # fmt: skip
+                [cands_r[c].sees for c in chosen], samples.points, len(w), trim.margin_mm(params.step_mm))  # fmt: skip
             for c, sees in zip(chosen, trimmed, strict=True):
                 cands_r[c] = replace(cands_r[c], sees=sees,
                                      length_mm=trim.line_length(lls_r[cands_r[c].layer], cands_r[c].line))  # fmt: skip
@@ -404,9 +385,11 @@ def complete(
         for c in chosen:
             measured[cands_r[c].sees] = True
         planned = float(w[measured & vis].sum())
-        return _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
-                    used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
-                    need_mm2=need[0] * float(w[vis].sum()))  # fmt: skip
+        out = _Run(chosen=chosen, lls=lls_r, cands=cands_r, axes=axes_r, visible=vis, lines=out_lines,
+                   used_views=used_views, path_mm=path_mm, rounds=rounds, pool=grown, planned_mm2=planned,
+                   need_mm2=need[0] * float(w[vis].sum()))  # fmt: skip
+        same_choice[(id(grown), tuple(sorted(chosen)))] = out
+        return out
 
     def union_pool(a: tuple, b: tuple) -> tuple:
         """The candidates of two runs' pools together (b's views after a's)."""
@@ -448,13 +431,16 @@ def complete(
             break
         best = runs[-1]
     best = pick(runs)
+    runs += [run(0, best.pool, price) for price in range(1, len(cover.PRICES))]  # (the kept run's, priced otherwise)
+    best = pick(runs)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    names = [f"{k} views a round" for k in COMPLETION_AXES][: len(runs) - merged]
-    names += ["both together"][: max(len(runs) - merged - len(COMPLETION_AXES), 0)]
+    base = len(runs) - merged - len(cover.PRICES) + 1
+    names = [f"{k} views a round" for k in COMPLETION_AXES][:base] + ["both together"][: max(base - len(COMPLETION_AXES), 0)]
     names += [f"near views merged ({k + 1})" for k in range(merged)]
+    names += [f"the kept run's candidates, transits priced {price}" for price in cover.PRICES[1:]]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
                        "reached_target": reaching(runs), "kept": names[runs.index(best)]}  # fmt: skip
 
