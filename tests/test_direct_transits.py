@@ -152,6 +152,26 @@ def test_the_marked_cells_hold_every_point_of_every_triangle(seed, pitch, sliver
         assert tuple(cell) in cells
 
 
+@settings(max_examples=10, deadline=None)
+@given(kind=st.sampled_from(["box", "cylinder", "sphere", "slab"]), size=st.floats(20.0, 200.0),
+       clearance_mm=st.floats(5.0, 160.0), seed=st.integers(0, 10_000))  # fmt: skip
+def test_the_coarse_tree_decides_as_the_fine_tree(kind, size, clearance_mm, seed):
+    """Property: the proxy's answers (clear, blocked) with the coarse tree's bounds first are those
+    of the fine tree alone, at points near and far, for pieces short and long."""
+    mesh = _random_solid(kind, size, seed)
+    obstacle = part_clearance(mesh.vertices, mesh.faces, clearance_mm)
+    proxy = obstacle._proxy
+    rng = np.random.default_rng(seed + 2)
+    x = rng.uniform(-1.0, 1.0, (2000, 3)) * (size + 3.0 * clearance_mm)
+    half = rng.choice([0.0, 0.5, 2.0, 10.0, 100.0], 2000) * rng.random(2000)
+    clear, blocked = clearance._proxy_test(proxy, x, half, clearance_mm)
+    h = proxy.pitch_mm
+    d, _ = proxy.tree.query(x)
+    assert np.array_equal(clear, d - (h * np.sqrt(3.0) / 2.0 + 1e-6) >= clearance_mm + half)
+    assert np.array_equal(blocked, d + 2.5 * np.sqrt(3.0) * h < clearance_mm)
+    assert 0.0 < proxy.coarse_slack_mm <= clearance.COARSE_BLOCK * h * np.sqrt(3.0) / 2.0 + 1e-6
+
+
 def test_big_meshes_go_without_the_proxy_and_stay_conservative(box, monkeypatch):
     mesh, _, _ = box
     monkeypatch.setattr(clearance, "MAX_PIECES", 0)

@@ -12,7 +12,9 @@ for many segments at once (vectorised) from lower bounds of the distance to the 
   the bounding box of a piece of a triangle; a triangle is cut into parallelograms no longer than h
   along its longest and its shortest edge), and a k-d tree of their centres. A point whose nearest
   centre lies d away is at least ``d - h sqrt(3) / 2`` from the surface and at most
-  ``d + 2.5 sqrt(3) h``.
+  ``d + 2.5 sqrt(3) h``. A second, coarser tree (the centres of blocks of 2 x 2 x 2 cells) bounds
+  d within the blocks' half-diagonal first; only points those bounds leave undecided ask the fine
+  tree, so the answers are the fine tree's.
 
 A segment is split in halves: a piece of half-length r around its midpoint is free when a lower
 bound there is at least c + r; the segment is blocked when the upper bound at a midpoint is below c
@@ -59,7 +61,14 @@ MAX_DEPTH = 32
 BODY_SAMPLE_MM = 24.0
 #: How a straight move that turns the scanner keeps its body clear (``PartClearance.turn_free``).
 TURN_BLOCKED, TURN_DURING, TURN_AT_EXIT, TURN_AT_ENTRY = -1, 0, 1, 2
+#: The proxy's cells per coarse block edge: the coarse tree's distances decide most questions first.
+COARSE_BLOCK = 2
+#: Points per leaf of the proxy's k-d trees (queries far from the surface visit fewer nodes; the
+#: nearest distance is the same for any tree).
+TREE_LEAF = 64
 _SQRT3 = float(np.sqrt(3.0))
+#: Rounding allowance (mm) of the coarse bounds: a question they decide the fine tree decides alike.
+_ROUND_MM = 1e-6
 _CACHE_SIZE = 4
 
 
@@ -78,10 +87,15 @@ def _dop_projections(x: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Proxy:
-    """The marked cells: their centres' k-d tree and the pitch h (mm)."""
+    """The marked cells: their centres' k-d tree and the pitch h (mm); the coarse cells (blocks of
+    ``COARSE_BLOCK``^3 cells holding a marked one): their centres' tree and the farthest a marked
+    centre lies from its block's centre (mm), so the nearest marked centre lies within that of the
+    nearest block centre's distance either way."""
 
     tree: cKDTree
     pitch_mm: float
+    coarse: cKDTree
+    coarse_slack_mm: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,8 +188,14 @@ class PartClearance:
                 return None
             pitch = min(pitch * 1.25, c * MAX_CELL_SHARE)
         lo = vertices.min(axis=0)
-        centres = lo + (_marked_cells(tri, lo, pitch) + 0.5) * pitch
-        return _Proxy(tree=cKDTree(centres), pitch_mm=pitch)
+        cells = _marked_cells(tri, lo, pitch)
+        centres = lo + (cells + 0.5) * pitch
+        blocks, block_of = np.unique(cells // COARSE_BLOCK, axis=0, return_inverse=True)
+        block_centres = lo + (blocks + 0.5) * (COARSE_BLOCK * pitch)
+        slack = float(np.linalg.norm(centres - block_centres[block_of.reshape(-1)], axis=1).max()) + 1e-9
+        return _Proxy(tree=cKDTree(centres, leafsize=TREE_LEAF, balanced_tree=False), pitch_mm=pitch,
+                      coarse=cKDTree(block_centres, leafsize=TREE_LEAF, balanced_tree=False),
+                      coarse_slack_mm=slack)  # fmt: skip
 
     @property
     def pitch_mm(self) -> float | None:
@@ -219,12 +239,8 @@ class PartClearance:
             if not asked and not clear.all():
                 proxy, asked = self._proxy, True
             if proxy is not None and not clear.all():
-                h = proxy.pitch_mm
-                below, above = h * _SQRT3 / 2.0 + 1e-6, 2.5 * _SQRT3 * h  # (1e-6: rounding)
                 ask = np.flatnonzero(~clear)
-                d, _ = proxy.tree.query(x[ask], distance_upper_bound=c + below + float(half[ask].max()) + 1e-6)
-                clear[ask] = d - below >= c + half[ask]
-                blocked[ask] = d + above < c
+                clear[ask], blocked[ask] = _proxy_test(proxy, x[ask], half[ask], c)
             finest = 0.25 * (c if self.base is None else self.base.clearance_mm) if proxy is None else 0.5 * proxy.pitch_mm
             blocked |= ~clear & (half <= finest)
             ok[pair[blocked]] = False
@@ -234,6 +250,29 @@ class PartClearance:
         else:
             ok[pair] = False  # undecided after MAX_DEPTH halvings: blocked
         return ok
+
+
+def _proxy_test(proxy: _Proxy, x: np.ndarray, half: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """(clear, blocked) (k,) bool of pieces of half-length ``half`` (k,) mm about points x (k, 3) mm
+    for the clearance c (mm), from the distance d to the nearest marked centre: clear where
+    ``d - below >= c + half``, blocked where ``d + above < c`` (``below``, ``above``: the proxy's
+    bounds, see the module). d is bounded first by the coarse tree (within its slack either way);
+    only points those bounds leave undecided ask the fine tree, so the answers are its answers."""
+    h = proxy.pitch_mm
+    below, above = h * _SQRT3 / 2.0 + 1e-6, 2.5 * _SQRT3 * h  # (1e-6: rounding)
+    slack = proxy.coarse_slack_mm + _ROUND_MM
+    reach = c + below + float(half.max()) + 1e-6  # farther than this: clear
+    d_block, _ = proxy.coarse.query(x, distance_upper_bound=reach + slack + _ROUND_MM)
+    lo = np.where(np.isfinite(d_block), d_block - slack, reach + _ROUND_MM)  # d >= lo
+    hi = d_block + slack  # d <= hi
+    clear, blocked = lo - below >= c + half, hi + above < c
+    neither = (hi - below < c + half) & (lo + above >= c)
+    ask = np.flatnonzero(~clear & ~blocked & ~neither)
+    if len(ask):
+        d, _ = proxy.tree.query(x[ask], distance_upper_bound=c + below + float(half[ask].max()) + 1e-6)
+        clear[ask] = d - below >= c + half[ask]
+        blocked[ask] = d + above < c
+    return clear, blocked
 
 
 def _marked_cells(tri: np.ndarray, origin: np.ndarray, pitch_mm: float) -> np.ndarray:
