@@ -164,12 +164,58 @@ def test_the_coarse_tree_decides_as_the_fine_tree(kind, size, clearance_mm, seed
     rng = np.random.default_rng(seed + 2)
     x = rng.uniform(-1.0, 1.0, (2000, 3)) * (size + 3.0 * clearance_mm)
     half = rng.choice([0.0, 0.5, 2.0, 10.0, 100.0], 2000) * rng.random(2000)
-    clear, blocked = clearance._proxy_test(proxy, x, half, clearance_mm)
+    clear, near = clearance._proxy_test(proxy, x, half, clearance_mm)
     h = proxy.pitch_mm
     d, _ = proxy.tree.query(x)
-    assert np.array_equal(clear, d - (h * np.sqrt(3.0) / 2.0 + 1e-6) >= clearance_mm + half)
-    assert np.array_equal(blocked, d + 2.5 * np.sqrt(3.0) * h < clearance_mm)
+    below = h * np.sqrt(3.0) / 2.0 + 1e-6
+    assert np.array_equal(clear, d - below >= clearance_mm + half)
+    assert np.array_equal(near, d - below < clearance_mm - 1e-6)
     assert 0.0 < proxy.coarse_slack_mm <= clearance.COARSE_BLOCK * h * np.sqrt(3.0) / 2.0 + 1e-6
+
+
+def _plain_bisection(obstacle, a, b):
+    """The segment test without its shortcuts (the fine tree alone, blocked only where the upper
+    bound is below c or at the finest piece): the reference of ``PartClearance.free``."""
+    lo, hi, dop = obstacle._convex
+    proxy, c = obstacle._proxy, obstacle.clearance_mm
+    h = proxy.pitch_mm
+    below, above = h * np.sqrt(3.0) / 2.0 + 1e-6, 2.5 * np.sqrt(3.0) * h
+    ok = np.ones(len(a), dtype=bool)
+    for i in range(len(a)):
+        pieces = [(0.0, 1.0)]
+        while pieces and ok[i]:
+            t0, t1 = pieces.pop()
+            half = 0.5 * (t1 - t0) * np.linalg.norm(b[i] - a[i])
+            x = a[i] + 0.5 * (t0 + t1) * (b[i] - a[i])
+            bound = max(np.linalg.norm(np.maximum(np.maximum(lo - x, x - hi), 0.0)),
+                        (clearance._dop_projections(x[None]) - dop).max())  # fmt: skip
+            if bound >= c + half:
+                continue
+            d, _ = proxy.tree.query(x)
+            if d - below >= c + half:
+                continue
+            if d + above < c or half <= 0.5 * h:
+                ok[i] = False
+            pieces += [(t0, 0.5 * (t0 + t1)), (0.5 * (t0 + t1), t1)]
+    return ok
+
+
+@settings(max_examples=6, deadline=None)
+@given(kind=st.sampled_from(["box", "cylinder", "sphere", "slab"]), size=st.floats(20.0, 150.0),
+       clearance_mm=st.floats(5.0, 60.0), seed=st.integers(0, 10_000))  # fmt: skip
+def test_free_answers_as_the_plain_bisection(kind, size, clearance_mm, seed):
+    """Property: ``free`` (coarse tree first, stopping where no piece can clear) answers as the plain
+    bisection, on segments passing near the clearance and far from it."""
+    mesh = _random_solid(kind, size, seed)
+    obstacle = part_clearance(mesh.vertices, mesh.faces, clearance_mm)
+    rng = np.random.default_rng(seed + 3)
+    points, facet = trimesh.sample.sample_surface(mesh, 60, seed=seed)
+    a = points + mesh.face_normals[facet] * (clearance_mm + rng.uniform(-0.3, 1.0, (60, 1)) * clearance_mm)
+    b = np.roll(a, 1, axis=0)
+    b[:20] = a[:20] + rng.normal(0.0, 0.3 * size, (20, 3))
+    free = obstacle.free(a, b)
+    assert obstacle.pitch_mm is not None
+    assert free.tolist() == _plain_bisection(obstacle, a, b).tolist()
 
 
 def test_big_meshes_go_without_the_proxy_and_stay_conservative(box, monkeypatch):

@@ -17,8 +17,11 @@ for many segments at once (vectorised) from lower bounds of the distance to the 
   tree, so the answers are the fine tree's.
 
 A segment is split in halves: a piece of half-length r around its midpoint is free when a lower
-bound there is at least c + r; the segment is blocked when the upper bound at a midpoint is below c
-(exact) or a piece shorter than ``h`` (no proxy: c / 4) is still undecided (conservative). So the
+bound there is at least c + r; the segment is blocked when a piece shorter than ``h`` (no proxy:
+c / 4) is still undecided (conservative), which is certain as soon as both lower bounds at a
+midpoint are below c (``d - h sqrt(3) / 2`` and the convex bound: each grows at most r from it
+over a piece of half-length r about it, so no such piece is ever cleared; the test stops there,
+with the same answer). So the
 test never calls a segment free that passes closer than c to the part; with the proxy, one that
 keeps ``c + slack_mm`` is always found free.
 
@@ -240,7 +243,10 @@ class PartClearance:
                 proxy, asked = self._proxy, True
             if proxy is not None and not clear.all():
                 ask = np.flatnonzero(~clear)
-                clear[ask], blocked[ask] = _proxy_test(proxy, x[ask], half[ask], c)
+                clear[ask], near = _proxy_test(proxy, x[ask], half[ask], c)
+                # Both bounds below c at x (each grows at most r from x over a piece of half-length r
+                # about it): no piece about x is ever cleared, so the bisection would end blocked there.
+                blocked[ask] = near & (bound[ask] < c - _ROUND_MM)
             finest = 0.25 * (c if self.base is None else self.base.clearance_mm) if proxy is None else 0.5 * proxy.pitch_mm
             blocked |= ~clear & (half <= finest)
             ok[pair[blocked]] = False
@@ -253,26 +259,26 @@ class PartClearance:
 
 
 def _proxy_test(proxy: _Proxy, x: np.ndarray, half: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
-    """(clear, blocked) (k,) bool of pieces of half-length ``half`` (k,) mm about points x (k, 3) mm
-    for the clearance c (mm), from the distance d to the nearest marked centre: clear where
-    ``d - below >= c + half``, blocked where ``d + above < c`` (``below``, ``above``: the proxy's
-    bounds, see the module). d is bounded first by the coarse tree (within its slack either way);
-    only points those bounds leave undecided ask the fine tree, so the answers are its answers."""
-    h = proxy.pitch_mm
-    below, above = h * _SQRT3 / 2.0 + 1e-6, 2.5 * _SQRT3 * h  # (1e-6: rounding)
+    """(clear, near) (k,) bool of pieces of half-length ``half`` (k,) mm about points x (k, 3) mm
+    for the clearance c (mm), from the distance d to the nearest marked centre and ``below`` (the
+    proxy's bound, see the module): clear where ``d - below >= c + half``, near where
+    ``d - below < c`` (the proxy clears no piece about x: see ``PartClearance.free``). d is bounded
+    first by the coarse tree (within its slack either way); only points those bounds leave
+    undecided ask the fine tree, so the answers are its answers."""
+    below = proxy.pitch_mm * _SQRT3 / 2.0 + 1e-6  # (1e-6: rounding)
     slack = proxy.coarse_slack_mm + _ROUND_MM
     reach = c + below + float(half.max()) + 1e-6  # farther than this: clear
     d_block, _ = proxy.coarse.query(x, distance_upper_bound=reach + slack + _ROUND_MM)
     lo = np.where(np.isfinite(d_block), d_block - slack, reach + _ROUND_MM)  # d >= lo
     hi = d_block + slack  # d <= hi
-    clear, blocked = lo - below >= c + half, hi + above < c
-    neither = (hi - below < c + half) & (lo + above >= c)
-    ask = np.flatnonzero(~clear & ~blocked & ~neither)
+    clear, near = lo - below >= c + half, hi - below < c - _ROUND_MM
+    neither = (hi - below < c + half) & (lo - below >= c - _ROUND_MM)
+    ask = np.flatnonzero(~clear & ~near & ~neither)
     if len(ask):
         d, _ = proxy.tree.query(x[ask], distance_upper_bound=c + below + float(half[ask].max()) + 1e-6)
         clear[ask] = d - below >= c + half[ask]
-        blocked[ask] = d + above < c
-    return clear, blocked
+        near[ask] = d - below < c - _ROUND_MM
+    return clear, near
 
 
 def _marked_cells(tri: np.ndarray, origin: np.ndarray, pitch_mm: float) -> np.ndarray:
