@@ -70,9 +70,12 @@ COARSE_BLOCK = 2
 #: nearest distance is the same for any tree).
 TREE_LEAF = 64
 _SQRT3 = float(np.sqrt(3.0))
+_memo_lock = threading.Lock()
 #: Rounding allowance (mm) of the coarse bounds: a question they decide the fine tree decides alike.
 _ROUND_MM = 1e-6
 _CACHE_SIZE = 4
+#: Segment answers kept per test (``PartClearance.free``); beyond, they are forgotten.
+MEMO_SIZE = 50_000
 
 
 def _dop_projections(x: np.ndarray) -> np.ndarray:
@@ -211,13 +214,36 @@ class PartClearance:
         h = self.pitch_mm
         return None if h is None else (3.0 * _SQRT3 + 0.5) * h
 
+    @cached_property
+    def _answers(self) -> dict[bytes, bool]:
+        """``free`` of the segments asked before (their end points' bytes), at most ``MEMO_SIZE``."""
+        return {}
+
     def free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(m,) bool: the segment a[i] -> b[i] (each (m, 3) mm) stays >= the clearance from the part."""
+        """(m,) bool: the segment a[i] -> b[i] (each (m, 3) mm) stays >= the clearance from the part.
+        Answers are kept per segment (a re-plan asks many of the same moves again)."""
         a = np.asarray(a, dtype=float).reshape(-1, 3)
         b = np.asarray(b, dtype=float).reshape(-1, 3)
-        c = float(self.clearance_mm)
-        if c <= 0.0:  # no clearance to keep: every move goes via the safe height
+        if float(self.clearance_mm) <= 0.0:  # no clearance to keep: every move goes via the safe height
             return np.zeros(len(a), dtype=bool)
+        keys = np.ascontiguousarray(np.hstack([a, b])).view(np.dtype((np.void, 48))).ravel().tolist()
+        answers = self._answers
+        with _memo_lock:
+            known = [answers.get(k) for k in keys]
+        ask = np.array([k is None for k in known], dtype=bool)
+        ok = np.array([bool(k) for k in known], dtype=bool)
+        if ask.any():
+            rows = np.flatnonzero(ask)
+            ok[rows] = self._bisect(a[rows], b[rows])
+            with _memo_lock:
+                if len(answers) + len(rows) > MEMO_SIZE:
+                    answers.clear()
+                answers.update(zip([keys[i] for i in rows], ok[rows].tolist(), strict=True))
+        return ok
+
+    def _bisect(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``free`` of segments a[i] -> b[i] (m, 3) mm, computed (see the module)."""
+        c = float(self.clearance_mm)
         ok = np.ones(len(a), dtype=bool)
         if not len(a):
             return ok
