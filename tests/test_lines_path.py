@@ -611,3 +611,18 @@ def test_too_many_scan_poses_is_refused_with_what_to_do(monkeypatch):
     monkeypatch.setattr(pipeline, "MAX_SCAN_POSES", 1_000)
     with pytest.raises(PlanError, match=r"scan poses .* check its units, or raise the scan step"):
         pipeline.plan_part(resolve_part("rotary"), ScanParams())
+
+
+def test_too_many_scan_poses_is_refused_by_the_views_planner_before_its_cover(monkeypatch):
+    """The views planner refuses the same way (the shared rule), before it samples or casts a line's poses."""
+    from workbench.catalog import resolve_part
+    from workbench.errors import PlanError
+    from workbench.plan import cover, pipeline, views
+    from workbench.plan.alternatives import plan
+
+    views.clear_cache()
+    monkeypatch.setattr(pipeline, "MAX_SCAN_POSES", 1_000)
+    monkeypatch.setattr(cover, "line_poses", lambda *a: pytest.fail("poses sampled before the refusal"))
+    with pytest.raises(PlanError, match=r"the views' lines would have [\d,]+ scan poses .* check its units"):
+        plan(resolve_part("rotary"), ScanParams(), "views")
+    views.clear_cache()

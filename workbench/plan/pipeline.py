@@ -19,13 +19,15 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from workbench.errors import PlanError
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan.clearance import PartClearance, clearance_of
 from workbench.plan.housing import HousingReport, leave_out_contacts, params_housing
 from workbench.plan.layers import Layer, Layers, build_layers
-from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines
+from workbench.plan.lines import LayerLines, Viewpoints, sample_viewpoints, scan_lines, viewpoints_per_line
 from workbench.plan.path import ScanPath, build_path
 from workbench.plan.rectangles import LayerFrame, fit_layer, frame_layers
 from workbench.plan.segment import Segmentation, segment
@@ -39,18 +41,30 @@ STAGES = ("refine", "segment", "select", "layers", "rectangles", "lines", "viewp
 MAX_SCAN_POSES = 1_000_000
 
 
+def scan_pose_count(lines: tuple, step_mm: float) -> int:
+    """Viewpoints ``sample_viewpoints`` gives ``lines`` (LayerLines) at ``step_mm``, without sampling them."""
+    if not lines:
+        return 0
+    length = np.linalg.norm(np.concatenate([ll.ends for ll in lines]) - np.concatenate([ll.starts for ll in lines]), axis=1)
+    return int(sum(viewpoints_per_line(x, step_mm) for x in length.tolist()))
+
+
+def refuse_many_scan_poses(count: int, params: ScanParams, extent_mm: float, what: str = "the plan") -> None:
+    """A PlanError saying what to do when ``count`` scan poses (of ``what``; the part ``extent_mm``
+    across) exceed :data:`MAX_SCAN_POSES`; every planner asks before it samples or checks them."""
+    if count > MAX_SCAN_POSES:
+        raise PlanError(
+            f"{what} would have {count:,} scan poses ({count * params.step_mm / 1e3:,.0f} m of scan lines at a "
+            f"{params.step_mm:g} mm step), more than the {MAX_SCAN_POSES:,} the planner takes: the part is "
+            f"{extent_mm:,.0f} mm across, check its units, or raise the scan step"
+        )
+
+
 def bounded_viewpoints(part: Part, lines: tuple, params: ScanParams):
     """``sample_viewpoints`` of ``lines``, or a PlanError saying what to do when there are more than
     :data:`MAX_SCAN_POSES` of them."""
-    viewpoints = sample_viewpoints(lines, params.step_mm, params.standoff_mm)
-    n = len(viewpoints.positions)
-    if n > MAX_SCAN_POSES:
-        raise PlanError(
-            f"the plan would have {n:,} scan poses ({n * params.step_mm / 1e3:,.0f} m of scan lines at a "
-            f"{params.step_mm:g} mm step), more than the {MAX_SCAN_POSES:,} the planner takes: the part is "
-            f"{float(part.extents_mm.max()):,.0f} mm across, check its units, or raise the scan step"
-        )
-    return viewpoints
+    refuse_many_scan_poses(scan_pose_count(lines, params.step_mm), params, float(part.extents_mm.max()))
+    return sample_viewpoints(lines, params.step_mm, params.standoff_mm)
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,7 @@ from workbench.plan.housing import (
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.path import build_path, transit_costs
+from workbench.plan.pipeline import STAGES, Plan, refuse_many_scan_poses, scan_pose_count
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import near_width_mm, split_gap_mm, view_layers
@@ -172,10 +173,13 @@ class _Chosen:
 def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples, normals: np.ndarray,
                 model: SensorModel, housing: HousingCheck) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
     """Lines of each layer (the article's layout) and what each measures, as candidates; a line whose
-    tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more)."""
+    tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more).
+    More scan poses on the lines than the planner takes is a PlanError (a part in the wrong units)."""
+    laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
+    extent_mm = float(np.ptp(caster.vertices, axis=0).max())  # (the part's)
+    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, extent_mm, "the views' lines")
     lls, seens, extra = [], [], []
-    for layer in layers:
-        ll = layer_lines(layer, params.scan_width_mm, params.standoff_mm, caster)  # (kept: a re-plan lays it again)
+    for layer, ll in zip(layers, laid, strict=True):
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
         # band of the fan's half-width at the far end of the window, between its ends.
@@ -524,8 +528,6 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     scan_all), ``lines`` (the views, candidates and the cover: all of the above, h, H, step,
     clearance), ``viewpoints``; the path always re-runs.
     """
-    from workbench.plan.pipeline import STAGES, Plan
-
     p = params or ScanParams()
     timings: dict[str, float] = {}
     hits: list[str] = []
