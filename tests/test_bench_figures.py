@@ -105,7 +105,7 @@ def test_planning_table_recomputed_from_the_plans(parts) -> None:
     speed = params.step_mm * params.rate_hz
     w = params.scan_width_mm
     for row in table:
-        plan = make_plan(parts[row["part"]], params)
+        plan = make_plan(parts[row["part"]], params, "article")  # (the section's method)
         totals = plan_totals(plan)
         counts = _counts(plan)
         scan, transit = _lengths(plan)
@@ -243,7 +243,7 @@ def test_real_meshes_table_recomputed_from_the_plans(parts) -> None:
     assert [r["file"] for r in table] == ["airfoil", "empty.stl", "rotary"]
     assert table[1]["facets"] == "not planned: holds no facets"
     for row in (table[0], table[2]):
-        plan = make_plan(subset[row["file"]], ScanParams())
+        plan = make_plan(subset[row["file"]], ScanParams(), "article")  # (real_parts' method)
         scan, transit = _lengths(plan)
         assert int(row["facets"]) == subset[row["file"]].facet_count and int(row["refined"]) == plan.mesh.facet_count
         for key, value in _counts(plan).items():

@@ -16,7 +16,7 @@ SCAN = KINDS.index("scan")
 
 def test_plan_instance_costs_the_plans_own_transit_between_layers():
     """tour_cost(order, variants) = the path's transit less its approach/retract pair and line links."""
-    result = plan(embedded_part("u_channel"), ScanParams())
+    result = plan(embedded_part("u_channel"), ScanParams(), "article")  # (many layers: the heuristic's case)
     path = result.path
     problem = plan_ordering_problem(result)
     assert problem.n == len(result.lines) > 8  # the heuristic's case

@@ -89,14 +89,14 @@ def test_skip_facets_name_the_file_facets(bumpy):
     v, f = bumpy
     part = part_from_arrays(v, f, name="bumpy")
     params = dataclasses.replace(PARAMS, theta_t_deg=12.0)  # a few regions
-    full = plan(part, params)
+    full = plan(part, params, "article")  # (its regions: the article's division)
     assert full.segmentation.region_count >= 2
     facet = int(part.source_facet[full.mesh.parent[full.segmentation.facets_of(1)[0]]])
-    skipped = plan(part, dataclasses.replace(params, skip_facets=(facet,)))
+    skipped = plan(part, dataclasses.replace(params, skip_facets=(facet,)), "article")
     v2, f2, fo = _shuffled(v, f, seed=3)
     moved = part_from_arrays(v2, f2, name="bumpy")
     new_row = int(np.flatnonzero(fo == facet)[0])  # the same triangle's row in the shuffled file
-    again = plan(moved, dataclasses.replace(params, skip_facets=(new_row,)))
+    again = plan(moved, dataclasses.replace(params, skip_facets=(new_row,)), "article")
     assert skipped.segmentation.region_count == full.segmentation.region_count - 1
     np.testing.assert_array_equal(again.path.positions, skipped.path.positions)
 

@@ -21,9 +21,12 @@ REPO = Path(__file__).resolve().parents[1]
 EXPECTED = {"airfoil": (1, 1, 2, 2), "rotary": (1, 6, 1, None), "freeform": (1, 3, 1, None)}
 
 
-def run_plan(tmp_path: Path, *args: str, robot: str = "none") -> tuple[dict, list[dict]]:
+def run_plan(tmp_path: Path, *args: str, robot: str = "none", method: str | None = "article") -> tuple[dict, list[dict]]:
+    """plan.json and program.csv rows of ``workbench plan ARGS`` (the article's method, which the
+    figures below are of; None: no --method, the default planner)."""
     out = tmp_path / "out"
-    assert main(["plan", *args, "--robot", robot, "--out", str(out)]) == 0
+    chosen = [] if method is None else ["--method", method]
+    assert main(["plan", *args, *chosen, "--robot", robot, "--out", str(out)]) == 0
     report = json.loads((out / "plan.json").read_text())
     with open(out / "program.csv", newline="") as fh:
         reader = csv.DictReader(fh)
@@ -84,6 +87,14 @@ def test_plan_default_part_is_embedded_airfoil(tmp_path: Path) -> None:
     assert report["method"]["theta_max_deg"] == pytest.approx(53.4, abs=1.0)
 
 
+def test_plan_default_method_is_views(tmp_path: Path) -> None:
+    """Without --method the CLI plans with the views planner; --method article is the article's."""
+    report, _ = run_plan(tmp_path, method=None)
+    assert report["method"]["planner"] == "views" and report["views"]["visible_area_mm2"] > 0
+    article, _ = run_plan(tmp_path, method="article")
+    assert article["method"]["planner"] == "article" and "views" not in article
+
+
 def test_plan_parameters_reach_the_plan(tmp_path: Path) -> None:
     report, rows = run_plan(tmp_path, "rotary", "--step", "2", "--rate", "100", "--width", "80", "--theta-t", "35")
     p = report["params"]
@@ -131,7 +142,7 @@ BAD_INPUTS = [
     (["plan", "rotary", "--depth", "600"], "depth of field"),
     (["plan", "rotary", "--rate", "0"], "profile rate"),
     (["plan", "rotary", "--width", "nan"], "finite"),
-    (["plan", "rotary", "--step", "0.0001"], "viewpoints"),
+    (["plan", "rotary", "--step", "0.0001"], "scan poses"),
     (["plan", "rotary", "--units", "m"], "facets"),
     (["plan", "rotary", "--fill-gaps", "--robot", "none"], "needs a robot"),
     (["plan", "rotary", "--fill-gaps", "--coverage-target", "120"], "percentage"),
@@ -228,10 +239,10 @@ def test_robot_outputs_and_options(tmp_path: Path, capsys: pytest.CaptureFixture
 
 @pytest.mark.parametrize("method", ["article-unordered", "kmeans", "box"])
 def test_plan_method_is_planned_and_recorded(tmp_path: Path, method: str) -> None:
-    report, rows = run_plan(tmp_path, "rotary", "--method", method)
+    report, rows = run_plan(tmp_path, "rotary", method=method)
     assert report["method"]["planner"] == method
-    default, _ = run_plan(tmp_path / "default", "rotary")
-    assert default["method"]["planner"] == "article"
+    default, _ = run_plan(tmp_path / "default", "rotary", method=None)
+    assert default["method"]["planner"] == "views"
     # Same part, another plan: the rows describe that plan.
     assert sum(r["kind"] == "scan" for r in rows) == report["totals"]["viewpoints"]
     assert (report["totals"]["lines"], report["totals"]["path_length_mm"]) != (

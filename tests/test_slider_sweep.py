@@ -80,7 +80,7 @@ def _sweep(part, index: int) -> list[str]:
     crashes = []
     for setting in _settings(index, float(part.extents_mm.max())):
         try:
-            result = plan(part, ScanParams(**setting), pipeline=pipeline)
+            result = plan(part, ScanParams(**setting), "article", pipeline=pipeline)
         except WorkbenchError as exc:
             assert str(exc), "a WorkbenchError must say what is wrong"
             continue

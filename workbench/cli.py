@@ -31,7 +31,7 @@ from workbench.errors import (
 from workbench.export.summary import incomplete_summary, left_out_lines, robot_summary_lines, summary_lines
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
-from workbench.plan.alternatives import METHODS
+from workbench.plan.alternatives import DEFAULT_METHOD, METHODS
 from workbench.progress import terminal_progress
 from workbench.sim.commands import add_commands as add_sim_commands
 
@@ -306,9 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ|auto",
                    help="part placement x,y,z,rx,ry,rz (mm, deg) in the robot base frame, or auto (search the "
                    "table); default: the cell's placement when it reaches every scan line, else auto")  # fmt: skip
-    p.add_argument("--method", choices=METHODS, default="article",
-                   help="planner: article (default), article-rect (lines along the minimum rectangle, as the "
-                   "article), article-unordered (no transit ordering), kmeans or box (baselines, see docs/benchmarks.md)")  # fmt: skip
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"planner (default {DEFAULT_METHOD}): views (views across patches, coverage-driven "
+                   "completion), article (the article's method), article-rect (lines along the minimum rectangle, "
+                   "as the article), article-unordered (no transit ordering), kmeans or box (baselines, see "
+                   "docs/benchmarks.md)")  # fmt: skip
     p.add_argument("--fill-gaps", action="store_true",
                    help="simulate the program and add short lines over unmeasured areas until --coverage-target")  # fmt: skip
     p.add_argument("--skip-unreachable", action="store_true",
@@ -335,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_part_args(r)
     _add_scan_args(r)
     r.add_argument("--out", default="demo.html", metavar="FILE.html", help="the HTML file to write (default demo.html)")
-    r.add_argument("--method", choices=METHODS, default="article", help="planner (default article)")
+    r.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD, help=f"planner (default {DEFAULT_METHOD})")
     _add_robot_args(r)
     r.add_argument("--placement", default=None, metavar="X,Y,Z,RX,RY,RZ", help="part placement x,y,z,rx,ry,rz "
                    "(mm, deg) in the robot base frame (default: the cell file's)")  # fmt: skip

@@ -64,7 +64,7 @@ def test_default_plan_and_summary(app):
 
 
 def test_slider_replans_and_reuses_cache(make_app):
-    app = make_app(robot=False)  # the geometry wave only
+    app = make_app(robot=False, method="article")  # the geometry wave only; the article's stages
     app.controls.theta_t.value = 40.0
     assert app.wait_idle(30)
     assert app.plan.params.theta_t_deg == 40.0
@@ -846,8 +846,8 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     from workbench.plan.alternatives import METHODS, plan
 
     app = make_app("rotary", robot=False)
-    assert tuple(app.controls.method.options) == METHODS and app.plan.method == "article"
-    article = app.plan
+    assert tuple(app.controls.method.options) == METHODS and app.plan.method == "views"  # the default planner
+    views = app.plan
     app.controls.method.value = "box"
     assert app.wait_idle(60)
     assert app.plan.method == "box" and "| method | box |" in app.controls.summary.content
@@ -855,9 +855,12 @@ def test_method_dropdown_replans_with_the_chosen_planner(make_app):
     assert app.plan.path.path_length_mm == pytest.approx(expected.path.path_length_mm)
     doc = json.loads(app.save_session())
     assert doc["method"] == "box"
+    app.controls.method.value = "views"
+    assert app.wait_idle(60)
+    assert app.plan.method == "views" and app.plan.segmentation is views.segmentation  # the cache again
     app.controls.method.value = "article"
     assert app.wait_idle(60)
-    assert app.plan.method == "article" and app.plan.segmentation is article.segmentation  # the cache again
+    assert app.plan.method == "article" and "| method | article |" in app.controls.summary.content
     assert app.load_session(json.dumps(doc)) and app.wait_idle(60)
     assert app.controls.method.value == "box" and app.plan.method == "box"
     doc["method"] = "magic"

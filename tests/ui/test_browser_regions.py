@@ -21,7 +21,7 @@ sync_api = pytest.importorskip("playwright.sync_api")
 def app():
     from workbench.ui.app import WorkbenchApp
 
-    app = WorkbenchApp("rotary", port=free_port())
+    app = WorkbenchApp("rotary", port=free_port(), method="article")  # the article's regions
     assert app.wait_idle(90)
     yield app
     app.stop()

@@ -70,7 +70,7 @@ def test_only_the_chosen_regions_then_every_region(make_app):
 
 
 def test_area_slider_drops_small_regions_like_the_core(make_app):
-    app = make_app("freeform")
+    app = make_app("freeform", method="article")  # the article's regions, as plan_part divides them
     app.controls.theta_t.value = 20.0  # small regions (a few hundred mm^2) beside large ones
     assert app.wait_idle(60)
     areas = app.plan.choice.areas_mm2

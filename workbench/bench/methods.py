@@ -204,7 +204,7 @@ def markdown(
         "Same part, same parameters (defaults), same downstream stages: every method gives a full plan that "
         "the robot stage (IK, collisions, timing) runs on.",
         "",
-        "- `article`: the default pipeline (region division with the merge of neighbours, depth layers, minimum "
+        "- `article`: the article's pipeline (region division with the merge of neighbours, depth layers, minimum "
         "rectangles, lines clipped to the layer within each strip and turned to the direction with the shortest "
         "layer path, transit ordering).",
         "- `article-rect`: the same, with the lines along the minimum-area rectangle's long side as the article "

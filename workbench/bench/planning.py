@@ -20,26 +20,30 @@ from workbench.bench.common import (
 from workbench.params import ScanParams
 
 
-def plan_figures(part, params: ScanParams, repeats: int) -> dict:
-    """Median full-plan time (fresh cache each run), per-stage medians, and the plan's figures."""
+def plan_figures(part, params: ScanParams, repeats: int, method: str) -> dict:
+    """Median full-plan time with ``method`` (fresh cache each run, the ``views`` planner's stage cache
+    emptied too), per-stage medians, re-plan times (cache warm), and the plan's figures."""
     from workbench.export.report import efficiency, plan_totals
     from workbench.plan.alternatives import plan as make_plan
     from workbench.plan.pipeline import STAGES, Pipeline
+    from workbench.plan.views import clear_cache
 
     stage_times: dict[str, list[float]] = {s: [] for s in STAGES}
     totals, plan = [], None
     for _ in range(repeats):
-        plan = make_plan(part, params)
+        clear_cache()
+        plan = make_plan(part, params, method)
         totals.append(plan.timings_ms["total"])
         for s in STAGES:
             stage_times[s].append(plan.timings_ms[s])
     pipeline = Pipeline()
-    make_plan(part, params, pipeline=pipeline)
+    make_plan(part, params, method, pipeline=pipeline)
     stepped = ScanParams(**{**params.as_dict(), "step_mm": params.step_mm * 1.5})
-    step_ms, _ = median_ms(lambda: make_plan(part, stepped, pipeline=pipeline), 1)
+    step_ms, _ = median_ms(lambda: make_plan(part, stepped, method, pipeline=pipeline), 1)
     turned = ScanParams(**{**params.as_dict(), "theta_t_deg": params.theta_t_deg + 1})
-    theta_ms, _ = median_ms(lambda: make_plan(part, turned, pipeline=pipeline), 1)
+    theta_ms, _ = median_ms(lambda: make_plan(part, turned, method, pipeline=pipeline), 1)
     return {
+        "method": method,
         "facets": part.facet_count,
         "refined": plan.mesh.facet_count,
         "plan_ms": statistics.median(totals),
@@ -69,7 +73,7 @@ def _scaling_child(target: int, repeats: int) -> None:
     before_kb = rss_kb()
     made_peak_kb = peak_rss_kb()
     reset = reset_peak_rss() and before_kb is not None
-    figures = plan_figures(part, ScanParams(), repeats)
+    figures = plan_figures(part, ScanParams(), repeats, "article")  # (the scaling rows are the article's)
     planning_peak_kb = peak_rss_kb()
     import tracemalloc
 
@@ -110,14 +114,15 @@ def scaling(targets: list[int], repeats: int) -> list[dict]:
     return rows
 
 
-def real_parts(parts: dict, notes: list[str], repeats: int) -> list[tuple[str, dict | str]]:
-    """Plan each real mesh scaled to REAL_PART_SIZE_MM; the error message where it cannot be loaded or planned."""
+def real_parts(parts: dict, notes: list[str], repeats: int, method: str = "article") -> list[tuple[str, dict | str]]:
+    """Plan each real mesh scaled to REAL_PART_SIZE_MM with ``method``; the error message where it
+    cannot be loaded or planned."""
     from workbench.errors import WorkbenchError
 
     rows: list[tuple[str, dict | str]] = [(n.split(":", 1)[0], n.split(": ", 1)[1]) for n in notes]
     for name, part in parts.items():
         try:
-            rows.append((name, plan_figures(part, ScanParams(), repeats)))
+            rows.append((name, plan_figures(part, ScanParams(), repeats, method)))
         except WorkbenchError as exc:
             rows.append((name, str(exc)))
     return sorted(rows)

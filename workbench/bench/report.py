@@ -28,6 +28,7 @@ from workbench.catalog import BENCHMARK_NAMES as BENCH_PARTS
 from workbench.errors import ParameterError
 from workbench.params import ScanParams
 from workbench.part import Part
+from workbench.plan.alternatives import DEFAULT_METHOD
 from workbench.progress import Progress, no_progress
 
 #: Goals the report marks (the issues' figures): plan time of a benchmark part (ms), IK poses/s,
@@ -181,7 +182,8 @@ def ui_section(parts: tuple[str, ...], changes: int, robot: bool = True) -> list
         "",
         "## Browser workbench: slider change to scene update",
         "",
-        f"A theta_T change (distinct values, {changes} changes, each planned to completion) on a server started in "
+        f"A theta_T change (distinct values, {changes} changes, each planned to completion) with the browser's "
+        f"default planner ({DEFAULT_METHOD}) on a server started in "
         "process with a websocket client attached: time from the change to the geometry wave's messages "
         f"flushed (goal <= {GOAL_REPLAN_MS:g} ms median), and the bytes sent for that update. The robot wave (IK, "
         "collisions, timing) follows on its own thread and is timed separately.",
@@ -226,13 +228,15 @@ def page_ready_lines(runs: int = 5) -> list[str]:
     return lines
 
 
-def planning_section(parts: dict[str, Part], repeats: int, params: ScanParams | None = None) -> list[str]:
+def planning_section(parts: dict[str, Part], repeats: int, params: ScanParams | None = None,
+                     method: str = "article") -> list[str]:
     """The report's first section: per part the plan's counts, lengths (mm), scan time and its lower
     bound (s), efficiency (:func:`plan_figures`), plan time against its goal, re-plan times; then the
-    median time per stage."""
+    median time per stage. ``method``: the planner (the article's: its plan-time goal is that method's;
+    the ``methods`` section has every planner side by side)."""
     params = params or ScanParams()
     lines = [
-        f"## Planning the benchmark parts (defaults: w {params.scan_width_mm:g}, H {params.standoff_mm:g}, "
+        f"## Planning the benchmark parts ({method} method; defaults: w {params.scan_width_mm:g}, H {params.standoff_mm:g}, "
         f"h {params.depth_of_field_mm:g} mm, step {params.step_mm:g} mm, {params.rate_hz:g} Hz, "
         f"theta_T {params.theta_t_deg:g} deg)",
         "",
@@ -243,7 +247,7 @@ def planning_section(parts: dict[str, Part], repeats: int, params: ScanParams | 
     ]
     stage_rows = []
     for name, part in parts.items():
-        fig = plan_figures(part, params, repeats)
+        fig = plan_figures(part, params, repeats, method)
         t, e = fig["totals"], fig["efficiency"]
         lines.append(
             f"| {name} | {fig['facets']} | {t['regions']} | {t['layers']} | {t['lines']} | {t['viewpoints']} "

@@ -349,10 +349,15 @@ STRATEGIES: dict[str, Strategy] = {
     ),
 }  # fmt: skip
 METHODS = tuple(STRATEGIES)
+#: The planner of the CLI, the browser and the bench unless one is named: the best on the whole suite
+#: (issue 9: >= 99 % of the visible area on the machined parts, paths no longer than the article's on
+#: the benchmark patches; docs/benchmarks.md). ``article`` is the article's method, exactly.
+DEFAULT_METHOD = "views"
 
 
-def plan(part: Part, params: ScanParams | None = None, method: str = "article", pipeline: Pipeline | None = None) -> Plan:
-    """Plan ``part`` with one of :data:`METHODS`: the one call of the CLI, the browser and the bench.
+def plan(part: Part, params: ScanParams | None = None, method: str = DEFAULT_METHOD, pipeline: Pipeline | None = None) -> Plan:
+    """Plan ``part`` with one of :data:`METHODS` (default :data:`DEFAULT_METHOD`): the one call of the
+    CLI, the browser and the bench.
 
     ``pipeline`` keeps stage results between calls (the browser's: a slider move re-runs only the
     stages it changes); without it every stage runs afresh. ``timings_ms`` per stage and ``total``.

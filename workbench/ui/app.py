@@ -33,6 +33,7 @@ from workbench.export.downloads import zip_files
 from workbench.export.outputs import program_files
 from workbench.frames import UNIT_TO_MM
 from workbench.part import Part
+from workbench.plan.alternatives import DEFAULT_METHOD
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, load_cell
 from workbench.robot.solver import reach_bound_mm
@@ -67,8 +68,8 @@ class WorkbenchApp:
     ``notifications``/``downloads`` record what was sent to clients (also when no client exists, as
     in-process). ``errors`` collects unexpected exceptions (there should be none).
 
-    ``robot=False`` runs the geometry only (no robot wave, no robot drawn; export is the core's
-    program.csv and plan.json). ``cell`` defaults to :func:`workbench.robot.cell.load_cell`.
+    ``robot=False``: the geometry only (no robot wave, no robot drawn; export: the core's program.csv
+    and plan.json). ``cell``: default :func:`workbench.robot.cell.load_cell`; ``method``: the first planner.
     """
 
     def __init__(
@@ -84,7 +85,7 @@ class WorkbenchApp:
         robot_stage: RobotStage | None = None,
         verbose: bool = False,
         present: bool = False,
-        presenter_key: str | None = None,
+        presenter_key: str | None = None, method: str = DEFAULT_METHOD,
     ) -> None:
         if units not in UNIT_TO_MM:
             raise PartError(f"unknown length unit {units!r}: use one of {', '.join(UNIT_TO_MM)}")
@@ -109,8 +110,7 @@ class WorkbenchApp:
             on_plan=lambda *a: self.display.show_plan(*a), on_refused=lambda: self.display.after_refusal(),
             on_robot=lambda *a: self.display.show_robot(*a), on_sim=lambda *a: self.display.show_sim(*a))
         self.server = viser.ViserServer(host=host, port=port, label="Scan-path workbench", verbose=verbose)
-        self.host = host
-        self.port = self.server.get_port()
+        self.host, self.port = host, self.server.get_port()
         self._connected = threading.Event()
         self.server.on_client_connect(lambda client: self._connected.set())
         self.server.initial_camera.near = 10.0
@@ -119,7 +119,7 @@ class WorkbenchApp:
         self.controls: Controls = build_controls(
             self.server.gui, part_options=self.library.options(), part_label=ref.label, units=units,
             max_upload_mb=self.max_upload_mb, placement=self.default_placement.values(),
-            robot_enabled=self.robot_enabled, face_types=part.brep is not None,
+            robot_enabled=self.robot_enabled, face_types=part.brep is not None, method=method,
         )
         self._wire(self.controls)
         self.roles = install_roles(self.server, self.controls, present, presenter_key)

@@ -16,7 +16,7 @@ from viser._gui_handles import GuiProgressBarHandle
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.part import CAD_SUFFIXES, MESH_SUFFIXES, SUPPORTED_SUFFIXES
-from workbench.plan.alternatives import METHODS
+from workbench.plan.alternatives import DEFAULT_METHOD, METHODS
 from workbench.ui.cellscene import PLACEMENT_FIELDS
 from workbench.ui.panels import COVERAGE_PLOT_EMPTY, CYCLE_PLOT_EMPTY, ROBOT_NOT_RUN, ROBOT_RUNNING
 from workbench.ui.regions import CLICK_MODES
@@ -215,10 +215,11 @@ def _plot(gui: viser.GuiApi, title: str, x_label: str, y_label: str, y_range: tu
 
 def build_controls(
     gui: viser.GuiApi, *, part_options: tuple[str, ...], part_label: str, units: str, max_upload_mb: float,
-    placement: dict[str, float], robot_enabled: bool, face_types: bool = False,
+    placement: dict[str, float], robot_enabled: bool, face_types: bool = False, method: str = DEFAULT_METHOD,
 ) -> Controls:
     """Add every folder and control to ``gui`` (no callbacks yet) and return their handles.
-    ``face_types``: the first part has B-rep faces (the face-type colouring is offered)."""
+    ``face_types``: the first part has B-rep faces (the face-type colouring is offered); ``method``:
+    the planner chosen first."""
     d = ScanParams()
     h: dict[str, Any] = {}
     with gui.add_folder("Legend"):  # first, so the page opens on it
@@ -241,8 +242,9 @@ def build_controls(
             h[s.control] = gui.add_slider(s.label, min=s.lo, max=s.hi, step=s.step,
                                           initial_value=float(getattr(d, s.field)))
         h["rate"] = gui.add_number("Profile rate (Hz)", float(d.rate_hz), min=RATE_RANGE[0], max=RATE_RANGE[1], step=1.0)
-        h["method"] = gui.add_dropdown("Method", METHODS, initial_value="article",
-                                       hint="article: the article's method (cached stages); the others for comparison")
+        h["method"] = gui.add_dropdown("Method", METHODS, initial_value=method,
+                                       hint="views (default): views across patches, coverage-driven completion; "
+                                       "article: the article's method; the others for comparison")
     with gui.add_folder("Regions"):
         s = SLIDERS["min_region_mm2"]
         h[s.control] = gui.add_slider(s.label, min=s.lo, max=s.hi, step=s.step, initial_value=d.min_region_mm2,

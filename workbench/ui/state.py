@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from workbench.part import Part
+from workbench.plan.alternatives import DEFAULT_METHOD
 from workbench.plan.pipeline import Plan
 from workbench.ui.cellscene import Placement
 from workbench.ui.regions import RegionChoiceState
@@ -30,7 +31,7 @@ class PlanRequest:
     values: dict[str, Any]
     submitted: float  # perf_counter() at submission
     reason: str
-    method: str = "article"
+    method: str = DEFAULT_METHOD
 
 
 #: A robot-wave stage: (plan, T_base_part 4x4 mm, cancelled) -> RobotProgram. ``cancelled()`` turns
