@@ -107,8 +107,9 @@ def _main(argv):
 def test_plan_fill_gaps_cli_and_simulate(tmp_path, capsys):
     stl = write_stl(tmp_path / "overhang_pipe.stl", *overhang_pipe())
     plain, filled = tmp_path / "plain", tmp_path / "filled"
-    assert _main(["plan", stl, "--out", plain]) == 0
-    assert _main(["plan", stl, "--out", filled, "--fill-gaps", "--coverage-target", "99"]) == 0
+    # The article's method leaves the occluded band (the views planner's own completion covers it).
+    assert _main(["plan", stl, "--method", "article", "--out", plain]) == 0
+    assert _main(["plan", stl, "--method", "article", "--out", filled, "--fill-gaps", "--coverage-target", "99"]) == 0
     out = capsys.readouterr().out
     assert "gap filling: coverage" in out and "target reached" in out
     doc = json.loads((filled / "plan.json").read_text())
