@@ -37,7 +37,8 @@ def run_plan(tmp_path: Path, *args: str, robot: str = "none", method: str | None
 
 @pytest.mark.parametrize("name", ["airfoil", "rotary", "freeform"])
 def test_plan_benchmark_file(tmp_path: Path, name: str, capsys: pytest.CaptureFixture) -> None:
-    report, rows = run_plan(tmp_path, str(REPO / "parts" / f"{name}.stl"), robot="irb6640")
+    # The paper's results, of the article's method.
+    report, rows = run_plan(tmp_path, str(REPO / "parts" / f"{name}.stl"), robot="irb6640", method="article")
     assert report["robot"]["reachable_fraction"] == 1.0 and report["robot"]["colliding"] == 0
     lo_r, hi_r, lo_l, hi_l = EXPECTED[name]
     totals = report["totals"]
@@ -81,7 +82,7 @@ def test_plan_benchmark_file(tmp_path: Path, name: str, capsys: pytest.CaptureFi
 
 
 def test_plan_default_part_is_embedded_airfoil(tmp_path: Path) -> None:
-    report, _ = run_plan(tmp_path)
+    report, _ = run_plan(tmp_path, method="article")  # the paper's result: 1 region, 2 layers
     assert report["part"]["name"] == "airfoil"
     assert (report["totals"]["regions"], report["totals"]["layers"]) == (1, 2)
     assert report["method"]["theta_max_deg"] == pytest.approx(53.4, abs=1.0)
