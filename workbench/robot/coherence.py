@@ -119,6 +119,12 @@ class PairCertificates:
         a_moves = (self.mover[pp] == self.pa[pp])[:, None]
         Rm, tm = np.where(a_moves[..., None], Ra, Rb), np.where(a_moves, ta, tb)
         Rf, tf = np.where(a_moves[..., None], Rb, Ra), np.where(a_moves, tb, ta)
+        return self.corners_in_frame(pp, Rm, tm, Rf, tf)
+
+    def corners_in_frame(self, pp: np.ndarray, Rm: np.ndarray, tm: np.ndarray, Rf: np.ndarray,
+                         tf: np.ndarray) -> np.ndarray:  # fmt: skip
+        """:meth:`relative_corners` from the world poses of each pair's mover (``Rm``, ``tm``) and
+        other object (``Rf``, ``tf``) directly: rotations (m, 3, 3), translations (m, 3) mm."""
         world = self.corners[self.mover[pp]] @ np.swapaxes(Rm, 1, 2) + tm[:, None]
         return (world - tf[:, None]) @ Rf
 

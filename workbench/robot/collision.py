@@ -53,6 +53,8 @@ from workbench.robot.geometry import (  # noqa: F401  (CollisionResult, MotionCh
     box_geometry,
     bvh_geometry,
     cached_urdf_collision_geometry,
+    corner_groups,
+    corner_travel_mm,
     fcl_transform,
     hull_object,
     obb_overlap,
@@ -203,10 +205,7 @@ class CollisionWorld:
         self._tool_body = tool_body
         self._adjacent = adjacent
         self._corners = self._corner_points()
-        frames, idx, pts = self._corners  # (frames, 3, kmax): each frame's corners, the last repeated
-        kmax = int(np.bincount(idx, minlength=len(frames)).max())
-        self._corners_by_frame = np.stack([pts[idx == f][np.minimum(np.arange(kmax), np.count_nonzero(idx == f) - 1)].T
-                                           for f in range(len(frames))])  # fmt: skip
+        self._corner_groups = corner_groups(len(self._corners[0]), *self._corners[1:])
         if part_vertices_mm is not None:
             self.set_part(part_vertices_mm, part_faces, self._T_base_part)
         self._build_pairs()
@@ -383,19 +382,14 @@ class CollisionWorld:
         """The largest distance (mm) any point of the robot or tool moves between consecutive joint
         vectors of Q (m, nq): the largest corner displacement of every object's bounding box."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        return self._segment_travel_mm([Q])[0] if len(Q) >= 2 else 0.0
-
-    def _segment_travel_mm(self, samples: list[np.ndarray]) -> list[float]:
-        """:meth:`max_travel_mm` of each of several joint paths (m_i >= 2, nq), in one forward kinematics."""
-        return self._travel_and_frames(samples)[0]
+        return self._travel_and_frames([Q])[0][0] if len(Q) >= 2 else 0.0
 
     def _travel_and_frames(self, samples: list[np.ndarray]) -> tuple[list[float], list[np.ndarray]]:
-        """:meth:`_segment_travel_mm` of the paths and their link frames (m_i, frames, 4, 4) mm."""
+        """:meth:`max_travel_mm` of each of several joint paths (m_i >= 2, nq), in one forward kinematics,
+        and their link frames (m_i, frames, 4, 4) mm."""
         F = self.robot.frame_poses_many(np.concatenate(samples), self._corners[0])  # (sum m_i, frames, 4, 4)
-        X = F[..., :3, :3] @ self._corners_by_frame[None] + F[..., :3, 3:4]  # (sum m_i, frames, 3, k)
         ends = np.cumsum([len(D) for D in samples])
-        steps = [np.diff(X[end - len(D) : end], axis=0) for D, end in zip(samples, ends, strict=True)]
-        return [float(np.sqrt(np.max(np.sum(D * D, axis=2)))) for D in steps], np.split(F, ends[:-1])
+        return corner_travel_mm(F, self._corner_groups, ends), np.split(F, ends[:-1])
 
     # ------------------------------------------------------------------ checks
     def _object_poses(self, Q: np.ndarray) -> np.ndarray:
@@ -431,9 +425,14 @@ class CollisionWorld:
         pa, pb = self._pa, self._pb
         c = self.clearance_mm
         gap = centre[:, pa] - centre[:, pb]
-        cand = np.all(np.abs(gap) <= ext[:, pa] + ext[:, pb] + c + 1e-6, axis=2)
-        cand &= np.linalg.norm(gap, axis=2) <= self._sphere_reach
-        kk, pp = np.nonzero(cand)  # the oriented boxes, the first grown by the clearance, must overlap
+        reach = ext[:, pa] + ext[:, pb]
+        reach += c  # grown by the clearance in place: fewer temporaries
+        reach += 1e-6
+        cand = np.all(np.abs(gap) <= reach, axis=2)
+        kk, pp = np.nonzero(cand)  # the bounding spheres (of the pairs the boxes leave) must overlap too
+        far = np.linalg.norm(gap[kk, pp], axis=1) > self._sphere_reach[pp]
+        cand[kk[far], pp[far]] = False
+        kk, pp = kk[~far], pp[~far]  # the oriented boxes, the first grown by the clearance, must overlap
         if len(kk):
             a_, b_ = pa[pp], pb[pp]
             cand[kk, pp] = obb_overlap(centre[kk, a_], R[kk, a_], self._half[a_] + c + 1e-6,
@@ -455,8 +454,10 @@ class CollisionWorld:
 
         kk, pp = np.nonzero(cand)
         t = P[..., :3, 3]
-        X = self._certificates.relative_corners(pp, R[kk, pa[pp]], t[kk, pa[pp]], R[kk, pb[pp]], t[kk, pb[pp]])
-        hits = self._certificates.run(kk, pp, X, all_pairs, exact, first_hit)
+        cert = self._certificates
+        mo, fo = cert.mover[pp], cert.frame[pp]  # each pair's mover and other object
+        X = cert.corners_in_frame(pp, R[kk, mo], t[kk, mo], R[kk, fo], t[kk, fo])
+        hits = cert.run(kk, pp, X, all_pairs, exact, first_hit)
         hit = np.zeros(n, dtype=bool)
         found = {k: [(objs[pa_l[p]].label, objs[pb_l[p]].label) for p in ps] for k, ps in hits.items()}
         pairs_out: list[tuple[tuple[str, str], ...]] = [() for _ in range(n)]

@@ -220,19 +220,48 @@ def cached_urdf_collision_geometry(urdf_path: Path) -> tuple[list, list, list]:
 def obb_overlap(ca: np.ndarray, Ra: np.ndarray, ea: np.ndarray, cb: np.ndarray, Rb: np.ndarray,
                  eb: np.ndarray) -> np.ndarray:  # fmt: skip
     """(m,) oriented boxes a and b overlap (separating-axis test, 15 axes): centres (m, 3) mm,
-    rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart."""
+    rotations (m, 3, 3), half extents (m, 3) mm. Boxes that do not overlap are apart. The axes in
+    three rounds (a's, b's, the nine cross products), each only on the pairs no earlier one separated."""
     RaT = np.swapaxes(Ra, 1, 2)
     Rab = RaT @ Rb  # b's axes in a's frame
     t = (RaT @ (cb - ca)[:, :, None])[:, :, 0]  # b's centre in a's frame
     A = np.abs(Rab) + 1e-9
-    sep = np.any(np.abs(t) > ea + (A @ eb[:, :, None])[:, :, 0], axis=1)  # a's axes
-    sep |= np.any(np.abs((t[:, None, :] @ Rab)[:, 0]) > (ea[:, None, :] @ A)[:, 0] + eb, axis=1)  # b's
+    out = ~np.any(np.abs(t) > ea + (A @ eb[:, :, None])[:, :, 0], axis=1)  # a's axes
+    k = np.flatnonzero(out)
+    t, Rab, A, ea, eb = t[k], Rab[k], A[k], ea[k], eb[k]
+    keep = ~np.any(np.abs((t[:, None, :] @ Rab)[:, 0]) > (ea[:, None, :] @ A)[:, 0] + eb, axis=1)  # b's
+    out[k[~keep]] = False
+    k, t, Rab, A, ea, eb = k[keep], t[keep], Rab[keep], A[keep], ea[keep], eb[keep]
     n1, n2 = [1, 2, 0], [2, 0, 1]  # the axes a_i x b_j, all nine at once: (m, i, j)
     ra = ea[:, n1, None] * A[:, n2, :] + ea[:, n2, None] * A[:, n1, :]
     rb = eb[:, None, n1] * A[:, :, n2] + eb[:, None, n2] * A[:, :, n1]
     gap = np.abs(t[:, n2, None] * Rab[:, n1, :] - t[:, n1, None] * Rab[:, n2, :])
-    sep |= np.any(gap > ra + rb, axis=(1, 2))
-    return ~sep
+    out[k[np.any(gap > ra + rb, axis=(1, 2))]] = False
+    return out
+
+
+def corner_groups(n_frames: int, idx: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Link frames grouped by their number of bounding-box corners: (frame indices (g,), corners
+    (g, 3, k) mm in each frame) per group, from each corner's frame index ``idx`` (K,) and point
+    ``pts`` (K, 3); no frame's corners padded to the largest count."""
+    counts = np.bincount(idx, minlength=n_frames)
+    return [(np.flatnonzero(counts == k), np.stack([pts[idx == f].T for f in np.flatnonzero(counts == k)]))
+            for k in np.unique(counts[counts > 0])]  # fmt: skip
+
+
+def corner_travel_mm(F: np.ndarray, groups: list[tuple[np.ndarray, np.ndarray]], ends: np.ndarray) -> list[float]:
+    """The largest corner displacement (mm) between consecutive samples of each path: ``F``
+    (sum m_i, frames, 4, 4) mm the link frames of the paths one after another, ``ends`` (paths,)
+    where each ends in F, ``groups`` :func:`corner_groups`."""
+    travel = np.zeros(len(ends))
+    starts = np.r_[0, ends[:-1]]
+    for fi, C in groups:
+        G = F[:, fi]
+        X = G[..., :3, :3] @ C[None] + G[..., :3, 3:4]  # (sum m_i, g, 3, k): the group's corners
+        for s, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
+            S = np.diff(X[a:b], axis=0)
+            travel[s] = max(travel[s], float(np.max(np.sum(S * S, axis=2))))
+    return [float(np.sqrt(t)) for t in travel]
 
 
 def hull_object(vertices_mm: np.ndarray, T_base_mesh: np.ndarray) -> fcl.CollisionObject | None:

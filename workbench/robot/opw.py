@@ -211,15 +211,32 @@ def nearest_representatives(
     """
     two_pi = 2.0 * np.pi
     with np.errstate(invalid="ignore"):
-        turns = raw / two_pi
-        k_min = np.ceil((np.asarray(lower) - tol) / two_pi - turns)
-        k_max = np.floor((np.asarray(upper) + tol) / two_pi - turns)
+        turns, k_min, k_max = _turn_bounds(raw, lower, upper, tol)
         k = np.rint(np.asarray(q_ref) / two_pi - turns)
         np.clip(k, k_min, k_max, out=k)
         q = raw + two_pi * k
         np.clip(q, lower, upper, out=q)
         valid = np.all(k_min <= k_max, axis=-1)  # NaN (an unreal branch) compares False
     return q, valid
+
+
+def _turn_bounds(raw: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """(raw / 2 pi, the fewest and the most whole turns that move each joint of ``raw`` (..., 6) rad
+    into the limits (``tol`` rad of slack)); NaN for an unreal branch."""
+    two_pi = 2.0 * np.pi
+    turns = raw / two_pi
+    k_min = np.ceil((np.asarray(lower) - tol) / two_pi - turns)
+    k_max = np.floor((np.asarray(upper) + tol) / two_pi - turns)
+    return turns, k_min, k_max
+
+
+def within_limits_some_turn(raw: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """(...,) the ``valid`` of :func:`nearest_representatives` alone (cheaper): every joint of ``raw``
+    (..., 6) rad has a 2 pi-equivalent inside the limits and the branch is real."""
+    with np.errstate(invalid="ignore"):
+        _, k_min, k_max = _turn_bounds(raw, lower, upper, tol)
+        return np.all(k_min <= k_max, axis=-1)
 
 
 def opw_solve_all(

@@ -251,22 +251,34 @@ def view_words(smp: Samples, line: int, T_base_part: np.ndarray, table_top_mm: f
     return f"laser {tilt:.0f} deg from straight down, the scanner {low:.0f} mm above the table top"
 
 
+#: :func:`free_lines` checks up to this many (pose, configuration) pairs of an orientation in one call
+#: (the same answers: a line is free when each sample has some free configuration; fewer, larger calls).
+ONE_CALL_CONFIGURATIONS = 256
+
+
 def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world,
                only: np.ndarray | None = None, riser_mm: float = 0.0) -> tuple[np.ndarray, float]:  # fmt: skip
     """(L,) the line's samples are reachable and collision-free at placement T (4, 4) in one
     orientation (the part on the riser ``riser_mm``, in the collision world), and the fraction of
-    the area those lines scan; ``only`` (L,) bool checks just those lines (the others come out False).
+    the area those lines scan; ``only`` (L,) bool checks just those lines (the others come out False;
+    only their samples are solved and checked).
 
     Cheapest first: a pose whose tool lies in the table is never checked, nor the other samples of
     a line one of whose samples has no configuration left; the configurations are checked one at a
     time, each only on the poses no earlier one cleared."""
+    if only is not None:
+        only = np.asarray(only, dtype=bool)
+        line_ok = np.zeros(smp.n_lines, dtype=bool)
+        if only.any():
+            line_ok[only] = free_lines(T, subset(smp, only), cell, robot, world, riser_mm=riser_mm)[0]
+        else:
+            world.set_part_pose(T, riser_mm)  # the part meets the table or a fixture there: CellError still
+        return line_ok, float((smp.area * line_ok).sum() / max(smp.area.sum(), 1e-9)) if smp.n_lines else 1.0
     world.set_part_pose(T, riser_mm)
     F = T @ smp.T @ invert_pose(np.asarray(cell.T_flange_scanner, dtype=float))
     q, valid = reach_configurations(F, robot)
     n = len(F) // 2
     valid = valid & ~_in_table(F, tool_points(cell), cell)[:, None]
-    if only is not None:  # poses of lines not asked for: treated as unreachable
-        valid = valid & np.tile(np.asarray(only, dtype=bool)[smp.line], 2)[:, None]
     free = np.zeros(len(F), dtype=bool)
     if q is None:  # no closed form: reach only
         free = valid[:, 0]
@@ -278,6 +290,13 @@ def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world
                 rows = rows[~line_ok[smp.line]]
             left = valid[rows].copy()  # (r, 8) configurations not yet checked
             base = rows - flip * n  # sample index within the orientation
+            if np.count_nonzero(left) <= ONE_CALL_CONFIGURATIONS:  # few: every configuration in one check
+                hope = np.zeros(n, dtype=bool)
+                hope[base] = left.any(axis=1)
+                r, k = np.nonzero(left & np.logical_and.reduceat(hope, smp.starts)[smp.line[base]][:, None])
+                if len(r):
+                    free[rows[r[~world.check_poses(q[rows[r], k]).in_collision]]] = True
+                continue
             for k in range(valid.shape[1]):
                 hope = np.zeros(n, dtype=bool)  # cleared, or a configuration left to check
                 hope[base] = free[rows] | left.any(axis=1)

@@ -19,7 +19,7 @@ from workbench.robot.collision import CollisionWorld
 from workbench.robot.errors import RobotError
 from workbench.robot.kinematics import RobotModel, confdata, flange_targets, opw_inverse
 from workbench.robot.options import RobotOptions
-from workbench.robot.opw import nearest_representatives
+from workbench.robot.opw import within_limits_some_turn
 from workbench.robot.problems import LIMITS, NOCONV, REACH, problem_text
 from workbench.robot.timing import move_time_s
 
@@ -155,7 +155,7 @@ class PoseSolver:
         if params is not None and n:
             raw = opw_inverse(F, params)  # (n, 8, 6), wrapped; NaN: not a real configuration
             real = np.all(np.isfinite(raw), axis=-1)
-            _, in_limits = nearest_representatives(raw, self.robot.lower, self.robot.upper, np.zeros(6))
+            in_limits = within_limits_some_turn(raw, self.robot.lower, self.robot.upper)
             reason[(reason == 0) & ~real.any(axis=1)] = REACH
             reason[(reason == 0) & ~in_limits.any(axis=1)] = LIMITS
         return reason, raw
