@@ -74,7 +74,6 @@ class LayerRepairs:
                 return not best_key or key_of(c) <= best_key[0]
 
             hot = np.zeros(len(body), dtype=bool)  # poses that collided in a candidate: checked first
-            tried: set[tuple[bool, bytes]] = set()  # (flip, seed) of the candidates evaluated
             for flip in (False, True):
                 T = tb.variant(body, flip, 0.0)
                 doomed = sv.tool_blocked(T)
@@ -83,7 +82,6 @@ class LayerRepairs:
                 for k, s in enumerate(seeds):
                     if k == len(iks):
                         iks += sv.ik_seeds(T, seeds[k:])
-                    tried.add((flip, s.tobytes()))
                     c = sv.evaluate(body, T, s, flip, 0.0, q_prev, worth=worth, hot=hot, doomed=doomed, ik=iks[k])
                     if c is None:
                         continue
@@ -116,12 +114,8 @@ class LayerRepairs:
                     f"axis); planned orientation: {before}; reversed: {best.problem_text(self.opt.max_jump_deg)}"
                 )
             tb.commit(best)
-            # one line: its unit is the layer's body, and every candidate tried above has a problem (the
-            # first clean one ends the search; one left out early had a problem already), so its repair
-            # need not try those again
-            known_bad = tried if len(b.lines) == 1 else set()
             for t in range(len(b.lines)):
-                self.repair_unit(b, t, q_prev, best.flip, known_bad)
+                self.repair_unit(b, t, q_prev, best.flip)
             last = np.flatnonzero(tb.ok[body])
             if len(last):
                 q_prev = tb.q[body[last[-1]]].copy()
@@ -166,12 +160,9 @@ class LayerRepairs:
                 return False
         return True
 
-    def repair_unit(self, b: Block, t: int, q_block: np.ndarray, flip0: bool,
-                    known_bad: set[tuple[bool, bytes]] = frozenset()) -> None:  # fmt: skip
+    def repair_unit(self, b: Block, t: int, q_block: np.ndarray, flip0: bool) -> None:
         """Repair line t of block b (with its approach / retract) when it has problems: the first
-        candidate without any, in order of the smallest change, replaces it; else it stays.
-        ``known_bad``: (flip, seed bytes) of candidates of these poses at the planned standoff already
-        found with a problem (not tried again)."""
+        candidate without any, in order of the smallest change, replaces it; else it stays."""
         self._check_cancelled()
         sv, tb = self.solver, self.table
         idx = b.unit(t)
@@ -190,8 +181,6 @@ class LayerRepairs:
         for v in (v for v, h in zip(keep, hopeless, strict=True) if not h):
             (flip, d), T = variants[v], Ts[v]
             for s in sv.seeds(T, q_ref, include_ref=(flip, d) != (flip0, 0.0), order_from=q_ref):
-                if d == 0.0 and (flip, s.tobytes()) in known_bad:
-                    continue
                 if not self._quick_ok(T, s):
                     continue
                 c = sv.evaluate(idx, T, s, flip, d, q_ref, worth=lambda c: c.n_bad == 0)
