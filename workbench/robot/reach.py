@@ -265,7 +265,8 @@ def free_lines(T: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, world
 
     Cheapest first: a pose whose tool lies in the table is never checked, nor the other samples of
     a line one of whose samples has no configuration left; the configurations are checked one at a
-    time, each only on the poses no earlier one cleared."""
+    time, each only on the poses no earlier one cleared (up to :data:`ONE_CALL_CONFIGURATIONS` of
+    them all in one check: the same answers in fewer calls)."""
     if only is not None:
         only = np.asarray(only, dtype=bool)
         line_ok = np.zeros(smp.n_lines, dtype=bool)
