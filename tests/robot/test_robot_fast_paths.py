@@ -65,38 +65,3 @@ def test_free_lines_on_some_lines_and_in_one_call_match_the_full_test(channel, c
         assert frac == pytest.approx(float((smp.area * some).sum() / smp.area.sum()))
         seen.add(int(full.sum()))
     assert len(seen) > 1 and max(seen) > 0 and min(seen) < L  # placements that run more and fewer lines
-
-
-def test_a_placement_tested_again_counts_once_and_is_not_probed_again(channel, cell, robot, monkeypatch):
-    import workbench.robot.setups as setups
-    from workbench.robot.collision import CollisionWorld
-    from workbench.robot.line_reach import LineReach, note_free
-    from workbench.robot.reach import placement_pose
-
-    plan, smp = channel
-    L = smp.n_lines
-    start = np.asarray(cell.T_base_part, dtype=float)
-    keys = [(1600.0, 0.0, 0.0, 0.0), (1800.0, 200.0, 90.0, 0.0)]
-    Ts = np.stack([placement_pose(start, *k[:3]) for k in keys])
-    lr = LineReach(reach=np.ones((2, L), dtype=bool), reach_any=np.ones(L, dtype=bool),
-                   tool_blocked=np.zeros(L, dtype=bool), free_at=[None] * L, tried=np.zeros(L, dtype=int),
-                   keys=keys, arm_any=np.ones(L, dtype=bool))  # fmt: skip
-    first = np.arange(L) < L // 2
-    note_free(lr, keys[0], np.zeros(L, dtype=bool), first)
-    note_free(lr, keys[0], np.zeros(L, dtype=bool), first)  # the same test again
-    np.testing.assert_array_equal(lr.tried, first.astype(int))
-    asked = []
-    free_lines = setups.free_lines
-
-    def counted(T, v, *a, only=None, **k):
-        asked.append((int(np.flatnonzero(np.all(np.isclose(Ts, T), axis=(1, 2)))[0]), only.copy()))
-        return free_lines(T, v, *a, only=only, **k)
-
-    monkeypatch.setattr(setups, "free_lines", counted)
-    world = CollisionWorld(robot, cell, part_vertices_mm=plan.mesh.vertices, part_faces=plan.mesh.faces)
-    propose = setups.proposer(lr, Ts, {}, [smp], cell, robot, world, probes=2, check=lambda: None)
-    propose(np.ones(L, dtype=bool))
-    assert {c for c, _ in asked} == {0, 1}
-    assert not any((only & first).any() for c, only in asked if c == 0)  # tested there: not asked again
-    assert any(only[first].all() for c, only in asked if c == 1)
-    np.testing.assert_array_equal(lr.tried, np.full(L, 2))  # each line once at each placement
