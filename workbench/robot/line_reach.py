@@ -78,7 +78,6 @@ class LineReach:
     def __post_init__(self) -> None:
         self.row = {k: i for i, k in enumerate(self.keys)}
         self.free_sets: dict[tuple, np.ndarray] = {}  # placement key -> (L,) lines found free there
-        self.tested_at = np.zeros(np.shape(self.reach), dtype=bool)  # (C, L) the collision test ran there
 
     @property
     def free_any(self) -> np.ndarray:
@@ -197,9 +196,7 @@ def note_free(lr: LineReach, key: tuple, line_ok: np.ndarray, tested: np.ndarray
     for i in np.flatnonzero(line_ok & np.array([k is None for k in lr.free_at])):
         lr.free_at[i] = key
     if key in lr.row:
-        fresh = tested & lr.reach[lr.row[key]] & ~lr.tested_at[lr.row[key]]  # a test repeated counts once
-        lr.tried += fresh
-        lr.tested_at[lr.row[key]] |= fresh
+        lr.tried += tested & lr.reach[lr.row[key]]
 
 
 def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, world,

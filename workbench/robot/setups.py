@@ -219,12 +219,11 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
         if lr.occluded is not None:  # the part hides these at every placement
             left = left & ~lr.occluded
         w = np.ones(len(left)) if weight is None else np.asarray(weight, dtype=float)
-        untested = lr.reach & ~lr.tested_at  # a line tested at a placement before gets the same answer there
-        gain = untested[:, left] @ w[left]
+        gain = lr.reach[:, left] @ w[left]
         for c in [c for c in np.argsort(-gain, kind="stable") if gain[c] > 0 and lr.keys[c] not in probed][:probes]:
             check()
             probed.add(lr.keys[c])
-            ask, ok = left & untested[c], np.zeros(len(left), dtype=bool)
+            ask, ok = left & lr.reach[c], np.zeros(len(left), dtype=bool)
             try:
                 for v in variants:
                     if (ask & ~ok).any():
