@@ -65,3 +65,18 @@ def test_free_lines_on_some_lines_and_in_one_call_match_the_full_test(channel, c
         assert frac == pytest.approx(float((smp.area * some).sum() / smp.area.sum()))
         seen.add(int(full.sum()))
     assert len(seen) > 1 and max(seen) > 0 and min(seen) < L  # placements that run more and fewer lines
+
+
+def test_a_line_tested_wherever_in_reach_and_free_nowhere_is_settled():
+    from workbench.robot.line_reach import LineReach, note_free
+
+    keys = [(1600.0, 0.0, 0.0, 0.0), (1800.0, 200.0, 90.0, 0.0), (2000.0, 0.0, 0.0, 150.0)]
+    reach = np.array([[True, True, True], [True, False, True], [False, False, True]])  # (C, L)
+    lr = LineReach(reach=reach, reach_any=reach.any(axis=0), tool_blocked=np.zeros(3, dtype=bool),
+                   free_at=[None] * 3, tried=np.zeros(3, dtype=int), keys=keys, arm_any=np.ones(3, dtype=bool))  # fmt: skip
+    note_free(lr, keys[0], np.zeros(3, dtype=bool))  # every line tested at placement 0: none free
+    np.testing.assert_array_equal(lr.settled_nowhere, [False, True, False])  # line 1: in reach only there
+    note_free(lr, keys[1], np.array([False, False, True]))  # line 2 free at placement 1
+    np.testing.assert_array_equal(lr.settled_nowhere, [True, True, False])
+    note_free(lr, keys[2], np.zeros(3, dtype=bool), np.zeros(3, dtype=bool))  # a run: nothing tested
+    np.testing.assert_array_equal(lr.settled_nowhere, [True, True, False])

@@ -78,6 +78,13 @@ class LineReach:
     def __post_init__(self) -> None:
         self.row = {k: i for i, k in enumerate(self.keys)}
         self.free_sets: dict[tuple, np.ndarray] = {}  # placement key -> (L,) lines found free there
+        self.tested_at = np.zeros(np.shape(self.reach), dtype=bool)  # (C, L) collision-tested at that placement
+
+    @property
+    def settled_nowhere(self) -> np.ndarray:
+        """(L,) free at no placement tested, and tested at every grid placement that has it in reach:
+        a test again anywhere gives the same answer."""
+        return ~self.free_any & np.all(self.tested_at | ~self.reach, axis=0) & self.reach_any
 
     @property
     def free_any(self) -> np.ndarray:
@@ -197,6 +204,7 @@ def note_free(lr: LineReach, key: tuple, line_ok: np.ndarray, tested: np.ndarray
         lr.free_at[i] = key
     if key in lr.row:
         lr.tried += tested & lr.reach[lr.row[key]]
+        lr.tested_at[lr.row[key]] |= tested & lr.reach[lr.row[key]]
 
 
 def explore(lr: LineReach, Ts: np.ndarray, variants: list[Samples], cell: Cell, robot: RobotModel, world,

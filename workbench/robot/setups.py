@@ -220,10 +220,11 @@ def proposer(lr: LineReach, Ts: np.ndarray, poses: dict[tuple, np.ndarray], vari
             left = left & ~lr.occluded
         w = np.ones(len(left)) if weight is None else np.asarray(weight, dtype=float)
         gain = lr.reach[:, left] @ w[left]
+        settled = lr.settled_nowhere  # tested wherever in reach and free nowhere: not tested again
         for c in [c for c in np.argsort(-gain, kind="stable") if gain[c] > 0 and lr.keys[c] not in probed][:probes]:
             check()
             probed.add(lr.keys[c])
-            ask, ok = left & lr.reach[c], np.zeros(len(left), dtype=bool)
+            ask, ok = left & lr.reach[c] & ~settled, np.zeros(len(left), dtype=bool)
             try:
                 for v in variants:
                     if (ask & ~ok).any():
