@@ -97,6 +97,52 @@ def visible_at_all(
     return seen
 
 
+class AxisVisibility:
+    """:func:`visible_along` and :func:`visible_at_all` of fixed ``samples`` and ``axes`` (K, 3), each
+    (sample, axis) segment cast once, when first asked (the completion asks again with other masks)."""
+
+    def __init__(self, caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, axes: np.ndarray,
+                 cos_limit: float, standoff_mm: float) -> None:  # fmt: skip
+        self.caster, self.samples, self.standoff_mm = caster, samples, float(standoff_mm)
+        self.axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+        S, K = len(samples.points), len(self.axes)
+        self.admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
+        for k, a in enumerate(self.axes):
+            self.admissible[k] = normals @ a >= cos_limit - 1e-12
+        self.known = np.zeros((K, S), dtype=bool)  # cast already
+        self.free = np.zeros((K, S), dtype=bool)  # the segment to H along the axis is free
+
+    def _cast(self, k: int, idx: np.ndarray) -> None:
+        """Cast the segments of samples ``idx`` (admissible, not known) along axis ``k``."""
+        p, a = self.samples.points[idx], self.axes[k]
+        self.free[k, idx] = ~self.caster.blocked(p + self.standoff_mm * a, p, own_facet=self.samples.facet[idx])
+        self.known[k, idx] = True
+
+    def along(self, within: np.ndarray | None = None, axes: np.ndarray | None = None) -> np.ndarray:
+        """(S, k) bool: :func:`visible_along` of the axes numbered ``axes`` (default all) on ``within``."""
+        ks = np.arange(len(self.axes)) if axes is None else np.asarray(axes, dtype=np.int64)
+        test = np.ones(self.admissible.shape[1], dtype=bool) if within is None else np.asarray(within, bool)
+        for k in ks:
+            idx = np.flatnonzero(test & self.admissible[k] & ~self.known[k])
+            if len(idx):
+                self._cast(int(k), idx)
+        return (test[None, :] & self.admissible[ks] & self.free[ks]).T
+
+    def at_all(self, which: np.ndarray) -> np.ndarray:
+        """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,)."""
+        seen = np.zeros(self.admissible.shape[1], dtype=bool)
+        todo = np.zeros_like(seen)
+        todo[which] = True
+        for k in range(len(self.axes)):
+            idx = np.flatnonzero(todo & ~seen & self.admissible[k])
+            if len(idx):
+                cast = idx[~self.known[k, idx]]
+                if len(cast):
+                    self._cast(k, cast)
+                seen[idx] = self.free[k, idx]
+        return seen[which]
+
+
 def line_poses(ll: LayerLines, step_mm: float, standoff_mm: float) -> list[np.ndarray]:
     """Per line of a layer, the (n, 4, 4) scanner poses of its trigger-on viewpoints."""
     from workbench.plan.lines import gate_viewpoints

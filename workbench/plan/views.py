@@ -284,11 +284,11 @@ def complete(
         visible[c.sees] = True
     tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes if np.linalg.norm(a) > 0.5]  # (finite, unit)
     probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
+    # Each (sample, probe axis) segment cast once, here and in the completion rounds of every run.
+    along = cover.AxisVisibility(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm)
     rest = np.flatnonzero(~visible)
     if len(rest):
-        sub = cover.SurfaceSamples(points=samples.points[rest], facet=samples.facet[rest], weight=w[rest],
-                                   spacing_mm=samples.spacing_mm)  # fmt: skip
-        visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes, model.cos_limit, params.standoff_mm)
+        visible[rest] = along.at_all(rest)
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
     # Shared by the runs (their first round is the same): what each probe axis sees of what is left
@@ -343,8 +343,7 @@ def complete(
                 break
             key = np.packbits(left).tobytes()
             if key not in first_seen:  # (the first round is the same for every run)
-                first_seen[key] = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit,
-                                                      params.standoff_mm, left)  # fmt: skip
+                first_seen[key] = along.along(left)
             seen = first_seen[key]
             gain = w[left] @ seen[left]  # (seen is False outside what is left)
             top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
@@ -355,8 +354,7 @@ def complete(
                 vis_key = np.packbits(vis).tobytes()
                 todo = [k for k in top if (vis_key, k) not in whole_seen]
                 if todo:
-                    seen_all = cover.visible_along(caster, samples, normals, probe_axes[todo], model.cos_limit,
-                                                   params.standoff_mm, vis)  # fmt: skip
+                    seen_all = along.along(vis, todo)
                     whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
                 new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
                 top = top + top
