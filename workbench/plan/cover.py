@@ -97,6 +97,10 @@ def visible_at_all(
     return seen
 
 
+#: At most this many rays a cast of :class:`AxisVisibility` (bounded memory).
+RAY_BATCH = 500_000
+
+
 class AxisVisibility:
     """:func:`visible_along` and :func:`visible_at_all` of fixed ``samples`` and ``axes`` (K, 3), each
     (sample, axis) segment cast once, when first asked (the completion asks again with other masks)."""
@@ -112,9 +116,10 @@ class AxisVisibility:
         self.known = np.zeros((K, S), dtype=bool)  # cast already
         self.free = np.zeros((K, S), dtype=bool)  # the segment to H along the axis is free
 
-    def _cast(self, k: int, idx: np.ndarray) -> None:
-        """Cast the segments of samples ``idx`` (admissible, not known) along axis ``k``."""
-        p, a = self.samples.points[idx], self.axes[k]
+    def _cast(self, k: np.ndarray | int, idx: np.ndarray) -> None:
+        """Cast the segments of samples ``idx`` (admissible, not known) along axes ``k`` (one or one each)."""
+        p = self.samples.points[idx]
+        a = self.axes[k]
         self.free[k, idx] = ~self.caster.blocked(p + self.standoff_mm * a, p, own_facet=self.samples.facet[idx])
         self.known[k, idx] = True
 
@@ -122,11 +127,11 @@ class AxisVisibility:
         """(S, k) bool: :func:`visible_along` of the axes numbered ``axes`` (default all) on ``within``."""
         ks = np.arange(len(self.axes)) if axes is None else np.asarray(axes, dtype=np.int64)
         test = np.ones(self.admissible.shape[1], dtype=bool) if within is None else np.asarray(within, bool)
-        for k in ks:
-            idx = np.flatnonzero(test & self.admissible[k] & ~self.known[k])
-            if len(idx):
-                self._cast(int(k), idx)
-        return (test[None, :] & self.admissible[ks] & self.free[ks]).T
+        ask = test[None, :] & self.admissible[ks]  # (k, S)
+        rows, idx = np.nonzero(ask & ~self.known[ks])
+        for b in range(0, len(idx), RAY_BATCH):  # (batches of rays across the axes)
+            self._cast(ks[rows[b : b + RAY_BATCH]], idx[b : b + RAY_BATCH])
+        return (ask & self.free[ks]).T
 
     def at_all(self, which: np.ndarray) -> np.ndarray:
         """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,)."""
