@@ -325,35 +325,32 @@ class _Cover:
         if done >= self.need - 1e-9:
             return chosen
         # Only candidates measuring something still unmeasured, on those samples only.
+        # (Every candidate a row: those measuring none of it score -1, as the taken ones.)
         rest = np.flatnonzero(~covered & (self.w > 0))
         sub = self.A_csc[:, rest].tocsr()
-        useful = np.flatnonzero(np.diff(sub.indptr) > 0)
-        taken = np.zeros(self.A.shape[0], dtype=bool)
-        taken[chosen] = True
+        picked = np.zeros(self.A.shape[0], dtype=bool)
+        picked[chosen] = True
         if banned is not None:
-            taken |= banned
-        useful = useful[~taken[useful]]
-        sub = sub[useful]
-        layer = self.layer[useful]
+            picked |= banned
+        layer = self.layer
         opened = set(self.layer[chosen].tolist())
         nearest = self.transit[sorted(opened)].min(axis=0) if opened else np.full(len(self.transit), np.inf)
         w_rest = self.w[rest].copy()
-        picked = np.zeros(len(useful), dtype=bool)
         while done < self.need - 1e-9:
             to_open = nearest.copy() if opened else np.full(len(self.transit), self.open_mm)
             to_open[sorted(opened)] = 0.0
             gain = sub @ w_rest
-            score = np.where(picked | (gain <= 1e-12), -1.0, gain / np.maximum(self.line_cost[useful] + to_open[layer], 1e-9))
+            score = np.where(picked | (gain <= 1e-12), -1.0, gain / np.maximum(self.line_cost + to_open[layer], 1e-9))
             if not len(score) or score.max() <= 0:
                 break
             best = int(np.argmax(score))
             picked[best] = True
-            chosen.append(int(useful[best]))
+            chosen.append(best)
             if int(layer[best]) not in opened:
                 opened.add(int(layer[best]))
                 nearest = np.minimum(nearest, self.transit[int(layer[best])])
             done += float(gain[best])
-            w_rest[sub[best].indices] = 0.0
+            w_rest[sub.indices[sub.indptr[best] : sub.indptr[best + 1]]] = 0.0
         return chosen
 
     def drop_redundant(self, chosen: list[int]) -> list[int]:
