@@ -168,3 +168,34 @@ def test_completion_keeps_the_shortest_run_that_reaches_the_target(channel):
     repriced = [name for name in runs["runs"] if name.startswith("the kept run's candidates")]
     assert repriced == [f"the kept run's candidates, transits priced {p}" for p in cover.PRICES[1:]]
     assert plan.completion.as_dict()["completion_runs"] == runs
+
+
+def test_axis_visibility_answers_as_the_casts_axis_by_axis():
+    """The cached casts (AxisVisibility) give what visible_along / visible_at_all cast afresh, asked
+    in any order with any masks, on a part that hides some samples from some axes (a box on a plate)."""
+    import trimesh
+
+    from workbench.plan.visibility import RayCaster, sample_surface, tilted_axes
+
+    mesh = trimesh.boolean.union([trimesh.creation.box((120, 120, 4)),
+                                  trimesh.creation.box((20, 20, 30), transform=trimesh.transformations.translation_matrix((0, 0, 15)))])  # fmt: skip
+    caster = RayCaster(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    samples = sample_surface(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.arange(len(mesh.faces)),
+                             spacing_mm=4.0, seed=0, max_samples=3000)  # fmt: skip
+    normals = np.asarray(mesh.face_normals)[samples.facet]
+    axes = cover.merge_axes(np.concatenate([[[0.0, 0.0, 1.0]], tilted_axes(np.array([0.0, 0.0, 1.0]), 40.0),
+                                            [[1.0, 0.0, 0.0]]]))  # fmt: skip
+    cos_limit, H = float(np.cos(np.radians(40.0))), 240.0
+    cached = cover.AxisVisibility(caster, samples, normals, axes, cos_limit, H)
+    rng = np.random.default_rng(1)
+    rest = np.flatnonzero(rng.random(len(samples.points)) < 0.5)
+    sub = cover.SurfaceSamples(points=samples.points[rest], facet=samples.facet[rest], weight=samples.weight[rest],
+                               spacing_mm=samples.spacing_mm)  # fmt: skip
+    assert np.array_equal(cached.at_all(rest), cover.visible_at_all(caster, sub, normals[rest], axes, cos_limit, H))
+    for _ in range(3):
+        within = rng.random(len(samples.points)) < 0.6
+        ks = np.sort(rng.choice(len(axes), size=max(1, len(axes) // 2), replace=False))
+        fresh = cover.visible_along(caster, samples, normals, axes[ks], cos_limit, H, within)
+        assert np.array_equal(cached.along(within, ks), fresh)
+    full = cover.visible_along(caster, samples, normals, axes, cos_limit, H)
+    assert np.array_equal(cached.along(), full) and full.any() and not full.all()
