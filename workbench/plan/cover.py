@@ -7,7 +7,9 @@ measures the target share of what any admissible view can see.
   facet's normal has a free segment from the sample to the laser source H along the axis
   (:meth:`~workbench.plan.visibility.RayCaster.blocked`), or some candidate line measures it. The
   candidate axes are the views' axes, the region axes and their tilts within theta_T
-  (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``.
+  (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``. The planner
+  casts each (sample, axis) segment once (:class:`AxisVisibility`): the completion rounds of every
+  run ask again with other masks.
 - **What a line sees** (:func:`line_sees`): the sensor model of the simulator
   (:func:`~workbench.plan.visibility.sweep_line`: between two profiles, inside the fan, in the depth
   window, within theta_T) at the line's trigger-on viewpoints, and a free ray from the laser source
