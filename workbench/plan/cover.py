@@ -7,7 +7,9 @@ measures the target share of what any admissible view can see.
   facet's normal has a free segment from the sample to the laser source H along the axis
   (:meth:`~workbench.plan.visibility.RayCaster.blocked`), or some candidate line measures it. The
   candidate axes are the views' axes, the region axes and their tilts within theta_T
-  (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``.
+  (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``. The planner
+  casts each (sample, axis) segment once (:class:`AxisVisibility`): the completion rounds of every
+  run ask again with other masks.
 - **What a line sees** (:func:`line_sees`): the sensor model of the simulator
   (:func:`~workbench.plan.visibility.sweep_line`: between two profiles, inside the fan, in the depth
   window, within theta_T) at the line's trigger-on viewpoints, and a free ray from the laser source
@@ -95,6 +97,57 @@ def visible_at_all(
             p = samples.points[idx]
             seen[idx] = ~caster.blocked(p + standoff_mm * a, p, own_facet=samples.facet[idx])
     return seen
+
+
+#: At most this many rays a cast of :class:`AxisVisibility` (bounded memory).
+RAY_BATCH = 500_000
+
+
+class AxisVisibility:
+    """:func:`visible_along` and :func:`visible_at_all` of fixed ``samples`` and ``axes`` (K, 3), each
+    (sample, axis) segment cast once, when first asked (the completion asks again with other masks)."""
+
+    def __init__(self, caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, axes: np.ndarray,
+                 cos_limit: float, standoff_mm: float) -> None:  # fmt: skip
+        self.caster, self.samples, self.standoff_mm = caster, samples, float(standoff_mm)
+        self.axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+        S, K = len(samples.points), len(self.axes)
+        self.admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
+        for k, a in enumerate(self.axes):
+            self.admissible[k] = normals @ a >= cos_limit - 1e-12
+        self.known = np.zeros((K, S), dtype=bool)  # cast already
+        self.free = np.zeros((K, S), dtype=bool)  # the segment to H along the axis is free
+
+    def _cast(self, k: np.ndarray | int, idx: np.ndarray) -> None:
+        """Cast the segments of samples ``idx`` (admissible, not known) along axes ``k`` (one or one each)."""
+        p = self.samples.points[idx]
+        a = self.axes[k]
+        self.free[k, idx] = ~self.caster.blocked(p + self.standoff_mm * a, p, own_facet=self.samples.facet[idx])
+        self.known[k, idx] = True
+
+    def along(self, within: np.ndarray | None = None, axes: np.ndarray | None = None) -> np.ndarray:
+        """(S, k) bool: :func:`visible_along` of the axes numbered ``axes`` (default all) on ``within``."""
+        ks = np.arange(len(self.axes)) if axes is None else np.asarray(axes, dtype=np.int64)
+        test = np.ones(self.admissible.shape[1], dtype=bool) if within is None else np.asarray(within, bool)
+        ask = test[None, :] & self.admissible[ks]  # (k, S)
+        rows, idx = np.nonzero(ask & ~self.known[ks])
+        for b in range(0, len(idx), RAY_BATCH):  # (batches of rays across the axes)
+            self._cast(ks[rows[b : b + RAY_BATCH]], idx[b : b + RAY_BATCH])
+        return (ask & self.free[ks]).T
+
+    def at_all(self, which: np.ndarray) -> np.ndarray:
+        """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,)."""
+        seen = np.zeros(self.admissible.shape[1], dtype=bool)
+        todo = np.zeros_like(seen)
+        todo[which] = True
+        for k in range(len(self.axes)):
+            idx = np.flatnonzero(todo & ~seen & self.admissible[k])
+            if len(idx):
+                cast = idx[~self.known[k, idx]]
+                if len(cast):
+                    self._cast(k, cast)
+                seen[idx] = self.free[k, idx]
+        return seen[which]
 
 
 def line_poses(ll: LayerLines, step_mm: float, standoff_mm: float) -> list[np.ndarray]:
@@ -274,35 +327,32 @@ class _Cover:
         if done >= self.need - 1e-9:
             return chosen
         # Only candidates measuring something still unmeasured, on those samples only.
+        # (Every candidate a row: those measuring none of it score -1, as the taken ones.)
         rest = np.flatnonzero(~covered & (self.w > 0))
         sub = self.A_csc[:, rest].tocsr()
-        useful = np.flatnonzero(np.diff(sub.indptr) > 0)
-        taken = np.zeros(self.A.shape[0], dtype=bool)
-        taken[chosen] = True
+        picked = np.zeros(self.A.shape[0], dtype=bool)
+        picked[chosen] = True
         if banned is not None:
-            taken |= banned
-        useful = useful[~taken[useful]]
-        sub = sub[useful]
-        layer = self.layer[useful]
+            picked |= banned
+        layer = self.layer
         opened = set(self.layer[chosen].tolist())
         nearest = self.transit[sorted(opened)].min(axis=0) if opened else np.full(len(self.transit), np.inf)
         w_rest = self.w[rest].copy()
-        picked = np.zeros(len(useful), dtype=bool)
         while done < self.need - 1e-9:
             to_open = nearest.copy() if opened else np.full(len(self.transit), self.open_mm)
             to_open[sorted(opened)] = 0.0
             gain = sub @ w_rest
-            score = np.where(picked | (gain <= 1e-12), -1.0, gain / np.maximum(self.line_cost[useful] + to_open[layer], 1e-9))
+            score = np.where(picked | (gain <= 1e-12), -1.0, gain / np.maximum(self.line_cost + to_open[layer], 1e-9))
             if not len(score) or score.max() <= 0:
                 break
             best = int(np.argmax(score))
             picked[best] = True
-            chosen.append(int(useful[best]))
+            chosen.append(best)
             if int(layer[best]) not in opened:
                 opened.add(int(layer[best]))
                 nearest = np.minimum(nearest, self.transit[int(layer[best])])
             done += float(gain[best])
-            w_rest[sub[best].indices] = 0.0
+            w_rest[sub.indices[sub.indptr[best] : sub.indptr[best + 1]]] = 0.0
         return chosen
 
     def drop_redundant(self, chosen: list[int]) -> list[int]:
