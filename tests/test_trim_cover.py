@@ -168,3 +168,6 @@ def test_completion_keeps_the_shortest_run_that_reaches_the_target(channel):
     repriced = [name for name in runs["runs"] if name.startswith("the kept run's candidates")]
     assert repriced == [f"the kept run's candidates, transits priced {p}" for p in cover.PRICES[1:]]
     assert plan.completion.as_dict()["completion_runs"] == runs
+    # It scans longer than it moves: no run with the wide tilts (plan/views.py WIDE_TILTS).
+    assert plan.path.transit_length_mm < plan.path.scan_length_mm
+    assert not any("tilted up to theta_T" in name for name in runs["runs"])

@@ -217,3 +217,60 @@ def test_machined_bench_rows(holed_plate):
     views = rows[1]
     assert views["coverage_visible"] >= 0.97  # the simulator agrees with the planner's estimate
     assert len(bench_machined_lines(rows)) == 4
+
+
+def test_wide_tilts_stay_within_theta():
+    """The wide run's axes (plan/views.py WIDE_TILTS): each within theta_T of the view it tilts, one at the limit."""
+    from workbench.plan import views
+    from workbench.plan.visibility import tilted_axes
+
+    axis = np.array([0.6, 0.0, 0.8])
+    out = tilted_axes(axis, 30.0, *views.WIDE_TILTS)
+    assert len(out) == 1 + len(views.WIDE_TILTS[0]) * views.WIDE_TILTS[1]
+    angles = np.degrees(np.arccos(np.clip(out @ axis, -1.0, 1.0)))
+    assert angles.max() <= 30.0 + 1e-6 and angles.max() >= 30.0 - 1e-6
+    assert np.allclose(np.linalg.norm(out, axis=1), 1.0)
+
+
+def test_wide_run_shortens_the_holed_plate_with_its_coverage(real_parts_dir):
+    """plate_holes.STL moves longer than it scans: the wide run takes the holes' walls in fewer views, a
+    shorter path with the target share still measured (without the wide tilts: no such run, longer)."""
+    from workbench.part import load_part
+    from workbench.plan import views
+
+    path = real_parts_dir / "plate_holes.STL"
+    if not path.is_file():
+        pytest.skip(f"plate_holes.STL not in {real_parts_dir}")
+    part = load_part(path, units="mm")
+    saved = views.WIDE_TILTS
+    try:
+        views.clear_cache()
+        views.WIDE_TILTS = None
+        plain = plan_views(part, ScanParams())
+        views.clear_cache()
+        views.WIDE_TILTS = saved
+        wide = plan_views(part, ScanParams())
+    finally:
+        views.WIDE_TILTS = saved
+        views.clear_cache()
+    name = f"{views.COMPLETION_AXES[-1]} views a round, tilted up to theta_T"
+    assert name not in plain.completion.runs["runs"] and name in wide.completion.runs["runs"]
+    assert wide.path.path_length_mm < plain.path.path_length_mm
+    assert wide.path.transit_length_mm / wide.path.scan_length_mm < plain.path.transit_length_mm / plain.path.scan_length_mm
+    c = wide.completion
+    assert c.planned_area_mm2 >= c.cover_target * c.visible_area_mm2 - 1e-6 and c.cover_target >= 0.99 - 1e-4
+
+
+def test_new_axes_are_the_rows_a_greedy_merge_adds():
+    """visibility.new_axes: the rows of ``more`` that cover.merge_axes of (known, more) keeps after ``known``."""
+    from workbench.plan import cover
+    from workbench.plan.visibility import new_axes, tilted_axes
+
+    known = cover.merge_axes(np.concatenate([tilted_axes(np.array([0.0, 0.0, 1.0]), 30.0),
+                                             tilted_axes(np.array([1.0, 0.0, 0.0]), 30.0)]))  # fmt: skip
+    more = np.concatenate([tilted_axes(np.array([0.0, 0.0, 1.0]), 30.0, (0.5, 1.0), 12),
+                           tilted_axes(np.array([0.7071, 0.0, 0.7071]), 30.0, (0.5, 1.0), 12)])  # fmt: skip
+    merged = cover.merge_axes(np.concatenate([known, more]))
+    assert np.allclose(merged[: len(known)], known)
+    assert np.allclose(new_axes(known, more, cover.AXIS_MERGE_DEG), merged[len(known) :])
+    assert 0 < len(merged) - len(known) < len(more)  # (some rows near the known ones or each other dropped)

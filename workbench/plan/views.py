@@ -76,7 +76,7 @@ from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
-from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, new_axes, tilted_axes
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
@@ -86,6 +86,8 @@ COMPLETION_AXES = (6, 10)
 #: Where the candidate lines cannot measure the target share of the visible area, the cover's
 #: target is this share of what they can measure (plan/cover.py ``reachable_target``).
 REACH_TARGET = 0.995
+#: Share of the visible area a run may fall short of the runs' highest need (their visible areas differ).
+REACH_SLACK = 1e-4
 #: Completion rounds per run.
 COMPLETION_ROUNDS = 4
 #: A third run: the cover on both runs' candidates together.
@@ -94,6 +96,9 @@ UNION_RUN = True
 TRIM_LINES = True
 #: Completion axes also as views of all they see (plan/views.py, step 4).
 WHOLE_COMPLETION_VIEWS = True
+#: A run whose completion may take views tilted further too (``tilted_axes``: tilts x theta_T, azimuths)
+#: in ``WIDE_ROUNDS`` rounds, where the moves are longer than the scanning: one view, like features of several patches.
+WIDE_TILTS, WIDE_ROUNDS = ((0.5, 1.0), 12), 1
 #: Rounds of merging the kept views of near axes (plan/view_merge.py), while the path shortens.
 MERGE_ROUNDS = 2
 #: Kept views whose axes are within this share of theta_T of a cluster's first view merge with it.
@@ -284,16 +289,20 @@ def complete(
         visible[c.sees] = True
     tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes if np.linalg.norm(a) > 0.5]  # (finite, unit)
     probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
+    narrow = len(probe_axes)  # (the axes every run may take; the wide run also those after them)
+    wide = [tilted_axes(a, params.theta_t_deg, *WIDE_TILTS) for a in all_axes if WIDE_TILTS and np.linalg.norm(a) > 0.5]
+    probe_axes = np.concatenate([probe_axes, new_axes(probe_axes, np.concatenate([np.zeros((0, 3)), *wide]), cover.AXIS_MERGE_DEG)])
     rest = np.flatnonzero(~visible)
     if len(rest):
         sub = cover.SurfaceSamples(points=samples.points[rest], facet=samples.facet[rest], weight=w[rest],
                                    spacing_mm=samples.spacing_mm)  # fmt: skip
-        visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes, model.cos_limit, params.standoff_mm)
+        visible[rest] = cover.visible_at_all(caster, sub, normals[rest], probe_axes[:narrow], model.cos_limit,
+                                             params.standoff_mm)  # fmt: skip
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
     # Shared by the runs (their first round is the same): what each probe axis sees of what is left
     # (by the left mask), what one sees of the visible (by the mask and the axis), each view's candidates.
-    first_seen: dict[bytes, np.ndarray] = {}
+    first_seen: dict[tuple[bytes, bool], np.ndarray] = {}
     whole_seen: dict[tuple[bytes, int], np.ndarray] = {}
     view_cands: dict[tuple[int, bytes], tuple[list[LayerLines], list[cover.Candidate]]] = {}
 
@@ -309,10 +318,10 @@ def complete(
 
     same_choice: dict[tuple, _Run] = {}  # (id of its pool, its kept candidates) -> the run
 
-    def run(axes_per_round: int, pool: tuple | None = None, price: int = 0) -> _Run:
+    def run(axes_per_round: int, pool: tuple | None = None, price: int = 0, wide: bool = False) -> _Run:
         """The cover and its completion rounds with ``axes_per_round`` tilted views per round (none on a
         given ``pool``: candidate layers' lines, candidates, visible, view axes, view count), its
-        transits priced by ``cover.PRICES[price]``."""
+        transits priced by ``cover.PRICES[price]``; ``wide``: the completion may take the wide tilts too."""
         lls_r, cands_r, vis = list(lls), list(cands), visible.copy()
         axes_r, views_r = all_axes, len(facets_per_view)
         if pool is not None:
@@ -334,18 +343,19 @@ def complete(
 
         chosen = select()
         rounds = 0
-        for _ in range(COMPLETION_ROUNDS if pool is None else 0):
+        for _ in range((WIDE_ROUNDS if wide else COMPLETION_ROUNDS) if pool is None else 0):
             covered = np.zeros(len(w), dtype=bool)
             for c in chosen:
                 covered[cands_r[c].sees] = True
             left = vis & ~covered
             if float(w[covered & vis].sum()) >= target * float(w[vis].sum()) - 1e-9 or not left.any():
                 break
-            key = np.packbits(left).tobytes()
-            if key not in first_seen:  # (the first round is the same for every run)
-                first_seen[key] = cover.visible_along(caster, samples, normals, probe_axes, model.cos_limit,
-                                                      params.standoff_mm, left)  # fmt: skip
-            seen = first_seen[key]
+            key = (np.packbits(left).tobytes(), wide)
+            for part_key, k0, k1 in (((key[0], False), 0, narrow), (key, narrow, len(probe_axes) if wide else narrow)):
+                if part_key not in first_seen:  # (the first round is the same for every run; the wide run's adds axes)
+                    first_seen[part_key] = cover.visible_along(caster, samples, normals, probe_axes[k0:k1],
+                                                               model.cos_limit, params.standoff_mm, left)  # fmt: skip
+            seen = np.hstack([first_seen[(key[0], False)]] + [first_seen[key]] * wide)
             gain = w[left] @ seen[left]  # (seen is False outside what is left)
             top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
             if not top:
@@ -400,8 +410,19 @@ def complete(
         b_cands = [replace(c, layer=c.layer + shift_l) for c in b[1][c0:]]
         return (a[0] + b_lls, a[1] + b_cands, a[2] | b[2], np.concatenate([a[3], b[3][v0:]]), a[4] + b[4] - v0)
 
+    # Runs that reach the target first, by path length; else the most coverage (the first of equals).
+    def reaching(rs: list[_Run]) -> list[bool]:
+        """Whether each run measures its own need and the highest but the wide runs' (``REACH_SLACK`` less)."""
+        need_mm2 = max(r.need_mm2 for r in [r for r in rs if not any(r is x for x in wide_runs)] or rs)
+        need_mm2 -= REACH_SLACK * float(w[visible].sum()) + 1e-9
+        return [r.planned_mm2 >= max(need_mm2, r.need_mm2 * (1.0 - 1e-9) - 1e-9) for r in rs]
+
+    def pick(rs: list[_Run]) -> _Run:
+        ok = reaching(rs)
+        return min(rs, key=lambda r: (0.0, r.path_mm) if ok[rs.index(r)] else (1.0, -r.planned_mm2))
+
     t = time.perf_counter()
-    runs = [run(COMPLETION_AXES[0])]
+    runs, wide_runs = [run(COMPLETION_AXES[0])], []  # (the runs the completion may take the wide tilts in)
     if runs[0].rounds:  # (without a completion round every run is the same)
         runs += [run(k) for k in COMPLETION_AXES[1:]]
         if UNION_RUN:
@@ -409,16 +430,10 @@ def complete(
             for other in runs[1:]:
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
-    # Runs that reach the target first, by path length; else the most coverage (the first of equals).
-    def reaching(rs: list[_Run]) -> list[bool]:
-        """Whether each run measures the runs' need (one for all: the highest)."""
-        need_mm2 = max(r.need_mm2 for r in rs) * (1.0 - 1e-9) - 1e-9
-        return [r.planned_mm2 >= need_mm2 for r in rs]
-
-    def pick(rs: list[_Run]) -> _Run:
-        ok = reaching(rs)
-        return min(rs, key=lambda r: (0.0, r.path_mm) if ok[rs.index(r)] else (1.0, -r.planned_mm2))
-
+        kept = pick(runs)  # the wide run only where the moves are longer than the scanning (issue 9's aim)
+        if len(probe_axes) > narrow and kept.path_mm > 2.0 * sum(kept.cands[c].length_mm for c in kept.chosen):
+            wide_runs.append(run(COMPLETION_AXES[-1], wide=True))
+        runs += wide_runs
     best, merged = pick(runs), 0
     for _ in range(MERGE_ROUNDS):  # kept views of near axes merged into one view each, a run on the pool with them
         extra = view_merge.merged_views(best, params.theta_t_deg * MERGE_FRACTION, samples, w)
@@ -437,8 +452,9 @@ def complete(
     out_lines, used_views = best.lines, best.used_views
     new_id = {v: k for k, v in enumerate(used_views)}
     timings["select"] = (time.perf_counter() - t) * 1e3
-    base = len(runs) - merged - len(cover.PRICES) + 1
+    base = len(runs) - merged - len(cover.PRICES) + 1 - len(wide_runs)
     names = [f"{k} views a round" for k in COMPLETION_AXES][:base] + ["both together"][: max(base - len(COMPLETION_AXES), 0)]
+    names += [f"{COMPLETION_AXES[-1]} views a round, tilted up to theta_T"] * len(wide_runs)
     names += [f"near views merged ({k + 1})" for k in range(merged)]
     names += [f"the kept run's candidates, transits priced {price}" for price in cover.PRICES[1:]]
     completion_runs = {"runs": names, "path_mm": [round(r.path_mm, 1) for r in runs],
@@ -469,7 +485,7 @@ def complete(
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),
-        runs=completion_runs, measurable_area_mm2=float(w[measurable & visible].sum()), cover_target=max(r.need_mm2 for r in runs) / max(float(w[visible].sum()), 1e-12),
+        runs=completion_runs, measurable_area_mm2=float(w[measurable & visible].sum()), cover_target=best.need_mm2 / max(float(w[visible].sum()), 1e-12),
     )  # fmt: skip
     return _Chosen(lines=tuple(out_lines), region_axes=all_axes[used_views].copy(), label=label, completion=completion)
 
