@@ -135,12 +135,13 @@ class AxisVisibility:
             self._cast(ks[rows[b : b + RAY_BATCH]], idx[b : b + RAY_BATCH])
         return (ask & self.free[ks]).T
 
-    def at_all(self, which: np.ndarray) -> np.ndarray:
-        """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,)."""
+    def at_all(self, which: np.ndarray, axes: int | None = None) -> np.ndarray:
+        """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,) along the first
+        ``axes`` axes (default all)."""
         seen = np.zeros(self.admissible.shape[1], dtype=bool)
         todo = np.zeros_like(seen)
         todo[which] = True
-        for k in range(len(self.axes)):
+        for k in range(len(self.axes) if axes is None else axes):
             idx = np.flatnonzero(todo & ~seen & self.admissible[k])
             if len(idx):
                 cast = idx[~self.known[k, idx]]
