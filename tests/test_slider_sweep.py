@@ -1,4 +1,5 @@
-"""No setting of the browser's sliders crashes the core planner on a machined part or a real mesh.
+"""No setting of the browser's sliders crashes the core planner (the default `views` and the article's)
+on a machined part or a real mesh.
 
 theta_T over its slider range in 5 deg steps at the default w, h, H (the ends and 45 deg on every
 part, the other steps shared out among the parts; every step on every part with
@@ -52,11 +53,13 @@ def _range(field: str) -> tuple[float, float]:
     return s.lo, s.hi
 
 
-def _settings(index: int, extent_mm: float) -> list[dict[str, float]]:
-    """theta_T: both ends, 45 and every fourth step (shifted by the part's ``index``, so the parts
+def _settings(index: int, extent_mm: float, share: int = 4) -> list[dict[str, float]]:
+    """theta_T: both ends, 45 and every ``share``-th step (shifted by the part's ``index``, so the parts
     share the whole sweep; all steps with FULL_SWEEP); then the w / h / H corners (the valid ones:
-    h < 2 H) and the step's ends."""
-    picked = [t for k, t in enumerate(THETAS) if FULL_SWEEP or k % 4 == index % 4 or t in (5.0, 45.0, 85.0)]
+    h < 2 H; with ``share`` > 4 two of the four, shifted by ``index`` too) and the step's ends."""
+    picked = [
+        t for k, t in enumerate(THETAS) if FULL_SWEEP or k % share == index % share or t in (5.0, 45.0, 85.0)
+    ]
     out = [{"theta_t_deg": float(t)} for t in picked]
     (w_lo, w_hi), (h_lo, h_hi), (H_lo, H_hi) = (
         _range(f) for f in ("scan_width_mm", "depth_of_field_mm", "standoff_mm")
@@ -68,6 +71,8 @@ def _settings(index: int, extent_mm: float) -> list[dict[str, float]]:
         (w_small, h_lo, H_lo, 45.0),
         (w_small, h_hi, H_hi, 85.0),
     ]
+    if share > 4 and not FULL_SWEEP:
+        corners = [corners[index % 4], corners[(index + 2) % 4]]
     for w, h, H, theta in corners:
         out.append({"theta_t_deg": theta, "scan_width_mm": w, "depth_of_field_mm": h, "standoff_mm": H})
     for step in _range("step_mm"):
@@ -75,38 +80,48 @@ def _settings(index: int, extent_mm: float) -> list[dict[str, float]]:
     return out
 
 
-def _sweep(part, index: int) -> list[str]:
+def _sweep(part, index: int, method: str) -> list[str]:
     pipeline = Pipeline()
     crashes = []
-    for setting in _settings(index, float(part.extents_mm.max())):
+    for setting in _settings(index, float(part.extents_mm.max()), SHARE[method]):
         try:
-            result = plan(part, ScanParams(**setting), "article", pipeline=pipeline)
+            result = plan(part, ScanParams(**setting), method, pipeline=pipeline)
         except WorkbenchError as exc:
             assert str(exc), "a WorkbenchError must say what is wrong"
             continue
         except Exception as exc:  # noqa: BLE001 (the crash is the finding)
-            crashes.append(f"{part.name} {setting}: {type(exc).__name__}: {exc}")
+            crashes.append(f"{part.name} {method} {setting}: {type(exc).__name__}: {exc}")
             continue
         axes = np.array([ll.frame.layer.axis for ll in result.lines]).reshape(-1, 3)
         if len(axes) and not np.allclose(np.linalg.norm(axes, axis=1), 1.0):
-            crashes.append(f"{part.name} {setting}: a layer axis is not a unit vector")
+            crashes.append(f"{part.name} {method} {setting}: a layer axis is not a unit vector")
     return crashes
 
 
+#: The default planner and the article's: the browser's sliders re-plan with either.
+SWEPT_METHODS = ("views", "article")
+#: Every how many theta_T steps a part takes (shifted per part): ``views`` plans a machined part in
+#: seconds, so its parts take every eighth step and two of the four w / h / H corners each (the parts
+#: together still cover every step and corner; all of them on every part with FULL_SWEEP).
+SHARE = {"views": 8, "article": 4}
+
+
+@pytest.mark.parametrize("method", SWEPT_METHODS)
 @pytest.mark.parametrize("name", list(MACHINED_PARTS))
-def test_sliders_never_crash_on_machined_parts(name: str) -> None:
-    crashes = _sweep(embedded_part(name), list(MACHINED_PARTS).index(name))
+def test_sliders_never_crash_on_machined_parts(name: str, method: str) -> None:
+    crashes = _sweep(embedded_part(name), list(MACHINED_PARTS).index(name), method)
     assert not crashes, "\n".join(crashes)
 
 
+@pytest.mark.parametrize("method", SWEPT_METHODS)
 @pytest.mark.parametrize("file_name", list(REAL_MESHES))
-def test_sliders_never_crash_on_real_meshes(file_name: str) -> None:
+def test_sliders_never_crash_on_real_meshes(file_name: str, method: str) -> None:
     folder = default_real_meshes_dir()  # ../shared/parts-real, or $WORKBENCH_REAL_MESHES
     path = (folder or Path("absent")) / file_name
     if not path.is_file():
         pytest.skip(f"{path} not present")
     crashes = _sweep(
-        read_part_file(path, units=REAL_MESHES[file_name]), list(REAL_MESHES).index(file_name) + 2
+        read_part_file(path, units=REAL_MESHES[file_name]), list(REAL_MESHES).index(file_name) + 2, method
     )
     assert not crashes, "\n".join(crashes)
 
