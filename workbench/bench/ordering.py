@@ -233,7 +233,7 @@ def dense_part_figures(repeats: int = 3, method: str = "article") -> dict:
         loads.append(_timed(load)[1])
         part, read_s = _timed(read_part_bytes, stl, "dense_housing.stl")
         reads.append(read_s)
-        plans.append(_timed(plan, part, ScanParams(), method=method))
+        plans.append(_timed(plan, part, ScanParams(), method))
     load_s = float(np.median(loads))
     best = plans[int(np.argmin([t for _, t in plans]))][0]
     plan_s = float(np.median([t for _, t in plans]))
