@@ -109,6 +109,11 @@ def ik_section(quick: bool) -> list[str]:
     ik = bench_ik(poses=20_000 if quick else 100_000, dls_poses=500 if quick else 2_000)
     names = ("rotary",) if quick else (*BENCH_PARTS, *MACHINED_PARTS)  # the machined parts: partly reachable
     stages = bench_robot_stages({n: plan_part(resolve_part(n)) for n in names})
+    if not quick:  # the default planner's plans of the machined suite too
+        from workbench.plan.alternatives import DEFAULT_METHOD, plan
+
+        stages.update(bench_robot_stages({f"{n} ({DEFAULT_METHOD})": plan(resolve_part(n), None, DEFAULT_METHOD)
+                                          for n in MACHINED_PARTS}))  # fmt: skip
     met = goal_mark(ik["solve_all_poses_per_s"] >= GOAL_IK_POSES_PER_S)
     lines = [
         "",
@@ -122,7 +127,8 @@ def ik_section(quick: bool) -> list[str]:
         f"largest position error {ik['closed_max_pos_err_mm']:.2g} mm.",
         "",
         f"Robot stages (IK, collisions with the clearance, repairs, moves, timing) per part (the benchmark "
-        f"parts, then the machined suite, whose lines are partly reachable even at the default placement); "
+        f"parts, then the machined suite, whose lines are partly reachable even at the default placement), "
+        f"planned by the article's method, then the machined suite planned by the default planner (named); "
         f"\"partly reachable\" is the part at {PARTLY_REACHABLE_PLACEMENT} (1,000 mm further out). "
         f"Goal <= {GOAL_ROBOT_STAGES_S:g} s.",
         "",
