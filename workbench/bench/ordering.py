@@ -220,6 +220,7 @@ def dense_part_figures(repeats: int = 3, method: str = "article") -> dict:
     from workbench.params import ScanParams
     from workbench.plan.alternatives import plan
     from workbench.plan.pipeline import STAGES
+    from workbench.plan.views import clear_cache
 
     v, f = dense_housing()
     stl = trimesh.Trimesh(v, f, process=False).export(file_type="stl")
@@ -233,6 +234,7 @@ def dense_part_figures(repeats: int = 3, method: str = "article") -> dict:
         loads.append(_timed(load)[1])
         part, read_s = _timed(read_part_bytes, stl, "dense_housing.stl")
         reads.append(read_s)
+        clear_cache()  # (each plan from nothing: the views planner keeps its stages between calls)
         plans.append(_timed(plan, part, ScanParams(), method))
     load_s = float(np.median(loads))
     best = plans[int(np.argmin([t for _, t in plans]))][0]
