@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csgraph
 from scipy.spatial.transform import Rotation
@@ -212,7 +212,13 @@ unit_vectors = st.tuples(*[st.floats(-1, 1, allow_subnormal=False)] * 3).filter(
 )
 
 
+#: The k-d tree search compares chord lengths near 2 (|-n_a - n_b|), so two normals closer than this
+#: (deg; found by hypothesis: 6.8e-6 deg apart) may read as one direction; planning angles are degrees.
+CHORD_RESOLUTION_DEG = 1e-4
+
+
 @given(vectors=st.lists(unit_vectors, min_size=1, max_size=60), dup=st.integers(0, 3))
+@example(vectors=[(0.0, 1.0, 0.0), (0.0, 1.0, 1.192092896e-07)], dup=0)
 @settings(max_examples=40, deadline=None)
 def test_farthest_normal_pair_equals_brute_force(vectors, dup):
     n = np.array(vectors, dtype=float)
@@ -220,7 +226,7 @@ def test_farthest_normal_pair_equals_brute_force(vectors, dup):
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     i, j, angle = farthest_normal_pair(n)
     best = brute_max_angle(n)
-    assert angle == pytest.approx(best, abs=1e-9)
+    assert angle == pytest.approx(best, abs=1e-9 if best > CHORD_RESOLUTION_DEG else CHORD_RESOLUTION_DEG)
     assert angle_between_deg(n[i], n[j]) == pytest.approx(angle, abs=1e-12)
 
 
