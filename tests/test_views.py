@@ -261,16 +261,27 @@ def test_wide_run_shortens_the_holed_plate_with_its_coverage(real_parts_dir):
     assert c.planned_area_mm2 >= c.cover_target * c.visible_area_mm2 - 1e-6 and c.cover_target >= 0.99 - 1e-4
 
 
-def test_new_axes_are_the_rows_a_greedy_merge_adds():
-    """visibility.new_axes: the rows of ``more`` that cover.merge_axes of (known, more) keeps after ``known``."""
-    from workbench.plan import cover
-    from workbench.plan.visibility import new_axes, tilted_axes
+def test_merge_axes_is_the_greedy_merge_in_order():
+    """cover.merge_axes: as the plain loop (each row kept unless within the limit of a row kept before);
+    with ``known``: the rows that loop over (known, more) keeps after ``known``."""
+    import math
 
-    known = cover.merge_axes(np.concatenate([tilted_axes(np.array([0.0, 0.0, 1.0]), 30.0),
-                                             tilted_axes(np.array([1.0, 0.0, 0.0]), 30.0)]))  # fmt: skip
+    from workbench.plan import cover
+    from workbench.plan.visibility import tilted_axes
+
+    def loop(axes):
+        cos, kept = math.cos(math.radians(cover.AXIS_MERGE_DEG)), []
+        for a in axes:
+            if np.all(np.isfinite(a)) and np.linalg.norm(a) >= 1e-9 and (not kept or max(k @ a for k in kept) < cos):
+                kept.append(a / np.linalg.norm(a))
+        return np.array(kept).reshape(-1, 3)
+
+    known = loop(np.concatenate([tilted_axes(np.array([0.0, 0.0, 1.0]), 30.0),
+                                 tilted_axes(np.array([1.0, 0.0, 0.0]), 30.0)]))  # fmt: skip
     more = np.concatenate([tilted_axes(np.array([0.0, 0.0, 1.0]), 30.0, (0.5, 1.0), 12),
                            tilted_axes(np.array([0.7071, 0.0, 0.7071]), 30.0, (0.5, 1.0), 12)])  # fmt: skip
-    merged = cover.merge_axes(np.concatenate([known, more]))
+    merged = loop(np.concatenate([known, more]))
+    assert np.allclose(cover.merge_axes(np.concatenate([known, more, [[0.0, 0.0, 0.0]]])), merged)
     assert np.allclose(merged[: len(known)], known)
-    assert np.allclose(new_axes(known, more, cover.AXIS_MERGE_DEG), merged[len(known) :])
+    assert np.allclose(cover.merge_axes(more, known=known), merged[len(known) :])
     assert 0 < len(merged) - len(known) < len(more)  # (some rows near the known ones or each other dropped)

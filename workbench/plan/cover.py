@@ -54,16 +54,21 @@ def plan_samples(mesh, facets: np.ndarray) -> SurfaceSamples:
     )
 
 
-def merge_axes(axes: np.ndarray, limit_deg: float = AXIS_MERGE_DEG) -> np.ndarray:
-    """Unit axes (k, 3) with near-duplicates (within ``limit_deg``) dropped, first kept."""
+def merge_axes(axes: np.ndarray, limit_deg: float = AXIS_MERGE_DEG, known: np.ndarray | None = None) -> np.ndarray:
+    """Unit axes (k, 3) with near-duplicates (within ``limit_deg``) dropped, first kept; with ``known``
+    (j, 3, unit): also those near a known axis (the rows a greedy merge of ``known`` then ``axes`` adds)."""
     cos = math.cos(math.radians(limit_deg))
-    kept: list[np.ndarray] = []
-    for a in np.asarray(axes, dtype=float):
-        if not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-9:
-            continue  # a degenerate axis (a region whose normals cancel) is no view
-        if not kept or float(np.max(np.array(kept) @ a)) < cos:
-            kept.append(a / np.linalg.norm(a))
-    return np.array(kept).reshape(-1, 3)
+    a = np.asarray(axes, dtype=float).reshape(-1, 3)
+    norm = np.linalg.norm(a, axis=1)
+    ok = np.isfinite(a).all(axis=1) & (norm >= 1e-9)  # a degenerate axis (a region whose normals cancel) is no view
+    a = a[ok] / norm[ok, None]
+    if known is not None and len(known):
+        a = a[(a @ np.asarray(known, dtype=float).T).max(axis=1) < cos]
+    near, keep = a @ a.T >= cos, np.ones(len(a), dtype=bool)
+    for i in range(len(a)):  # (greedy in order: a kept row drops the later rows near it)
+        if keep[i]:
+            keep[i + 1 :] &= ~near[i, i + 1 :]
+    return a[keep]
 
 
 def visible_along(

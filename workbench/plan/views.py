@@ -77,7 +77,7 @@ from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
-from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, new_axes, tilted_axes
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
@@ -295,7 +295,7 @@ def complete(
     probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
     narrow = len(probe_axes)  # (the axes every run may take; the wide run also those after them)
     wide = [tilted_axes(a, params.theta_t_deg, *WIDE_TILTS) for a in all_axes if WIDE_TILTS and np.linalg.norm(a) > 0.5]
-    probe_axes = np.concatenate([probe_axes, new_axes(probe_axes, np.concatenate([np.zeros((0, 3)), *wide]), cover.AXIS_MERGE_DEG)])
+    probe_axes = np.concatenate([probe_axes, cover.merge_axes(np.concatenate([np.zeros((0, 3)), *wide]), known=probe_axes)])
     # Each (sample, probe axis) segment cast once, here and in the completion rounds of every run.
     along = cover.AxisVisibility(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm)
     rest = np.flatnonzero(~visible)

@@ -291,14 +291,3 @@ def tilted_axes(axis: np.ndarray, limit_deg: float, tilts=(0.5, 0.85), azimuths:
             out.append(np.cos(t) * axis + np.sin(t) * (np.cos(phi) * u + np.sin(phi) * v))
     out = np.array(out)
     return out / np.linalg.norm(out, axis=1, keepdims=True)
-
-
-def new_axes(known: np.ndarray, more: np.ndarray, limit_deg: float) -> np.ndarray:
-    """The unit axes of ``more`` (m, 3) farther than ``limit_deg`` from every one of ``known`` (k, 3) and
-    from every earlier one kept (the new rows a greedy merge of both keeps; vectorised per row)."""
-    cos = math.cos(math.radians(limit_deg))
-    more = more[(more @ np.asarray(known).T).max(axis=1, initial=-2.0) < cos] if len(known) else more
-    near, keep = more @ more.T >= cos, np.ones(len(more), dtype=bool)
-    for i in range(len(more)):
-        keep[i + 1 :] &= ~(keep[i] & near[i, i + 1 :])
-    return more[keep]
