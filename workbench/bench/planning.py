@@ -55,8 +55,8 @@ def plan_figures(part, params: ScanParams, repeats: int, method: str) -> dict:
     }
 
 
-def _scaling_child(target: int, repeats: int) -> None:
-    """Run in a fresh process: plan a refined freeform, print JSON with times and peak memory.
+def _scaling_child(target: int, repeats: int, method: str = "article") -> None:
+    """Run in a fresh process: plan a refined freeform with ``method``, print JSON with times and peak memory.
 
     Memory of planning alone: once the part is built and the heap it freed handed back
     (:func:`release_free_memory`), the process's peak RSS is reset to its current size
@@ -73,19 +73,22 @@ def _scaling_child(target: int, repeats: int) -> None:
     before_kb = rss_kb()
     made_peak_kb = peak_rss_kb()
     reset = reset_peak_rss() and before_kb is not None
-    figures = plan_figures(part, ScanParams(), repeats, "article")  # (the scaling rows are the article's)
+    figures = plan_figures(part, ScanParams(), repeats, method)
     planning_peak_kb = peak_rss_kb()
     import tracemalloc
 
-    from workbench.plan.pipeline import plan_part
+    from workbench.plan.alternatives import plan as make_plan
+    from workbench.plan.views import clear_cache
 
+    clear_cache()
     tracemalloc.start()
-    plan_part(part)
+    make_plan(part, ScanParams(), method)
     plan_peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
     print(
         json.dumps(
             {
+                "method": method,
                 "facets": part.facet_count,
                 "make_ms": load_ms,
                 "plan_ms": figures["plan_ms"],
@@ -100,12 +103,12 @@ def _scaling_child(target: int, repeats: int) -> None:
     )
 
 
-def scaling(targets: list[int], repeats: int) -> list[dict]:
-    """One row per target facet count (:func:`_scaling_child` in a fresh process each)."""
+def scaling(targets: list[int], repeats: int, method: str = "article") -> list[dict]:
+    """One row per target facet count, planned by ``method`` (:func:`_scaling_child` in a fresh process each)."""
     rows = []
     for target in targets:
         out = subprocess.run(
-            [sys.executable, "-m", "workbench.bench.planning", "--scaling-child", str(target), str(repeats)],
+            [sys.executable, "-m", "workbench.bench.planning", "--scaling-child", str(target), str(repeats), method],
             capture_output=True,
             text=True,
             check=True,
@@ -130,4 +133,4 @@ def real_parts(parts: dict, notes: list[str], repeats: int, method: str = "artic
 
 if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "--scaling-child":
-        _scaling_child(int(sys.argv[2]), int(sys.argv[3]))
+        _scaling_child(int(sys.argv[2]), int(sys.argv[3]), *sys.argv[4:5])

@@ -285,9 +285,10 @@ def _nearest_row(rows: list[dict], facets: int) -> dict | None:
     return min(near, key=lambda r: abs(r["facets"] - facets)) if near else None
 
 
-def scaling_section(rows: list[dict]) -> list[str]:
-    """The scaling table of :func:`workbench.bench.planning.scaling` rows, its fitted exponents and
-    each goal marked (not measured where this run has no row for it)."""
+def scaling_section(rows: list[dict], method: str = "article", heading: bool = True) -> list[str]:
+    """The scaling table of :func:`workbench.bench.planning.scaling` rows planned by ``method``, its
+    fitted exponents and each goal marked (not measured where this run has no row for it); ``heading``:
+    the section's heading and its note on memory first (once per section)."""
     exponent = fitted_exponent([r["facets"] for r in rows], [r["plan_ms"] for r in rows])
 
     def mb(x: float | None) -> str:
@@ -302,6 +303,10 @@ def scaling_section(rows: list[dict]) -> list[str]:
         "what planning alone adds. The planner's peak "
         "allocation is what tracemalloc sees (numpy buffers and Python objects, not C++ libraries' own). The "
         "process peak includes making the part (refining the patch).",
+    ] if heading else []
+    lines += [
+        "",
+        f"`{method}` planner:",
         "",
         "| facets | plan ms | segment ms | refine ms | planning's peak RSS MB | planner's peak allocation MB "
         "(tracemalloc) | RSS before planning MB | process peak RSS MB (making the part included) |",
@@ -402,6 +407,10 @@ def _section_runners(quick: bool, out: Path, real_meshes: Path | None) -> dict[s
         rows = scaling(targets, 1 if quick else 3)
         lines = scaling_section(rows)
         scaling_rows = [{**r, "method": "article"} for r in rows]
+        if DEFAULT_METHOD != "article":  # the default planner's own rows and goals
+            default_rows = scaling(targets, 1, DEFAULT_METHOD)
+            lines += scaling_section(default_rows, DEFAULT_METHOD, heading=False)
+            scaling_rows += default_rows
         if not quick:
             others = method_scaling([10_000, 30_000, 100_000], methods=("kmeans", "box"))
             scaling_rows += others
