@@ -46,10 +46,11 @@ GOAL_PAGE_READY_S = 5.0
 
 def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
     """Every exported move of the safe-program parts re-checked at 0.1 deg (the rotary part at
-    0.5 deg when ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one."""
+    0.5 deg when ``quick``), and a U-channel of the real meshes when ``real_meshes`` holds one; planned
+    by the article's method and (rows named by it) by the default planner."""
     from workbench.bench.robot import SAFETY_PARTS, bench_safety, safety_lines
     from workbench.catalog import resolve_part
-    from workbench.plan.pipeline import plan_part
+    from workbench.plan.alternatives import plan
     from workbench.robot.cell import load_cell
     from workbench.robot.kinematics import RobotModel
 
@@ -60,7 +61,10 @@ def safety_section(quick: bool, real_meshes: Path | None) -> list[str]:
         real, _ = load_real_parts(real_meshes)
         parts.update({n: p for n, p in real.items() if "channel" in n.lower().replace("-", "_")})
     step = 0.5 if quick else 0.1
-    rows = [bench_safety(name, plan_part(part), cell, robot, joint_step_deg=step) for name, part in parts.items()]
+    methods = ("article",) if quick or DEFAULT_METHOD == "article" else ("article", DEFAULT_METHOD)
+    rows = [bench_safety(name if method == "article" else f"{name} ({method})", plan(part, None, method), cell, robot,
+                         joint_step_deg=step)
+            for method in methods for name, part in parts.items()]
     return safety_lines(rows, cell, joint_step_deg=step)
 
 
