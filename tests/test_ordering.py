@@ -19,7 +19,13 @@ from workbench.plan.ordering import (
     transit_costs,
     viterbi,
 )
-from workbench.plan.ordering_search import local_search, nearest_neighbour, neighbour_lists
+from workbench.plan.ordering_search import (
+    curve_order,
+    hilbert_keys,
+    local_search,
+    nearest_neighbour,
+    neighbour_lists,
+)
 
 
 def _instance(seed: int, n: int):
@@ -208,3 +214,31 @@ def test_5000_layers():
     steps = heuristic_steps(problem)
     assert _valid(problem, *steps[-1][1:])
     assert problem.tour_cost(*steps[-1][1:]) < 0.95 * problem.tour_cost(*steps[0][1:])
+
+
+def test_hilbert_keys_walk_a_grid_cell_by_cell():
+    """Along the curve each cell of a 2^k grid is next to the one before (a Hilbert curve's property)."""
+    side = 16
+    cells = np.array([(x, y) for x in range(side) for y in range(side)], dtype=float)
+    walk = cells[np.argsort(hilbert_keys(cells, bits=4))]
+    assert len(np.unique(hilbert_keys(cells, bits=4))) == side * side
+    assert np.all(np.abs(np.diff(walk, axis=0)).sum(axis=1) == 1)
+
+
+def test_curve_construction_and_skipping_changed_moves_keep_the_quality(monkeypatch):
+    """The many-layer settings (Hilbert start, changed moves looked at next round) on 400 layers:
+    valid tours, each step no longer than the one before, within 2 % of the plain heuristic."""
+    import workbench.plan.ordering as ordering
+    import workbench.plan.ordering_search as search
+
+    problem = random_layers(3, 400)
+    plain = problem.tour_cost(*heuristic_order(problem))
+    monkeypatch.setattr(ordering, "CURVE_FROM", 100)
+    monkeypatch.setattr(search, "SKIP_CHANGED_FROM", 100)
+    steps = heuristic_steps(problem)
+    assert steps[0][0] == "hilbert curve"
+    assert sorted(curve_order(problem).tolist()) == list(range(400))
+    costs = [problem.tour_cost(order, variants) for _, order, variants in steps]
+    assert all(_valid(problem, order, variants) for _, order, variants in steps)
+    assert all(b <= a + 1e-9 for a, b in itertools.pairwise(costs))
+    assert costs[-1] <= 1.02 * plain

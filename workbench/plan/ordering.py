@@ -16,7 +16,8 @@ the tour it lays, so its lengths are at most the heuristic's). Solvers:
 
 - up to ``EXACT_LIMIT`` layers: Held-Karp dynamic programming over subsets, corner as state (exact);
 - beyond: ``heuristic_order``, near-linear in the number of layers n:
-  1. construction: nearest neighbour over the corners (candidates by a k-d tree of ``high``);
+  1. construction: nearest neighbour over the corners (candidates by a k-d tree of ``high``); from
+     ``CURVE_FROM`` layers a Hilbert curve through the layers' centres (numpy, no Python loop);
   2. Viterbi: the exact best variants for that order (O(16 n));
   3. local search with neighbour lists (``ordering_search.NEIGHBOURS`` nearest layers) and
      don't-look bits: 2-opt (a segment reversal swaps each reversed layer's entry and exit, so the
@@ -26,7 +27,7 @@ the tour it lays, so its lengths are at most the heuristic's). Solvers:
   4. Viterbi again; 3-4 repeat (``ROUNDS`` at most) while they gain, a later local search
      starting from the layers whose variant Viterbi changed.
   Below ``START_WORK`` / 2 layers, 1-4 run from several start layers and the shortest is kept.
-  Measured (bench/ordering.py): 5,000 layers in about 1 s; a few % of OR-Tools' routing solver.
+  Measured (bench/ordering.py): 5,000 layers in about 0.6 s; a few % of OR-Tools' routing solver.
   ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
 """
 
@@ -42,6 +43,7 @@ from workbench.plan.clearance import TURN_BLOCKED, PartClearance
 from workbench.plan.ordering_search import (
     CORNER_CANDIDATES,
     corner_candidates,
+    curve_order,
     local_search,
     nearest_neighbour,
     neighbour_lists,
@@ -56,6 +58,10 @@ ROUNDS = 2
 #: Small instances run the heuristic from several start layers: at most MAX_STARTS, START_WORK // n.
 MAX_STARTS = 8
 START_WORK = 400
+#: From this many layers on the construction follows a Hilbert curve (``curve_order``, numpy) instead
+#: of the nearest neighbour (a Python loop over the corners): its tour starts about 2 % longer and
+#: ends as short after the local search (5,000 random layers), in a tenth of the time.
+CURVE_FROM = 2000
 _EPS = 1e-9
 
 
@@ -418,8 +424,12 @@ def _chain(
     max_evaluations: int | None,
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The steps from the nearest-neighbour tour that starts at layer ``start``."""
-    order, variants = nearest_neighbour(problem, start=start, candidates=candidates)
-    steps = [("nearest neighbour", order, variants)]
+    if problem.n >= CURVE_FROM:
+        order = curve_order(problem)
+        steps = [("hilbert curve", order, np.zeros(problem.n, dtype=np.int64))]
+    else:
+        order, variants = nearest_neighbour(problem, start=start, candidates=candidates)
+        steps = [("nearest neighbour", order, variants)]
     variants = viterbi(problem, order)
     steps.append(("viterbi", order, variants))
     best = problem.tour_cost(order, variants)

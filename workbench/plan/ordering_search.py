@@ -2,6 +2,7 @@
 
 Both work on an ``OrderingProblem`` (``plan/ordering.py``) without forming an n x n matrix:
 
+- ``curve_order``: the layers along a Hilbert curve (the construction for many layers);
 - ``nearest_neighbour``: from layer 0 always to the cheapest entry corner left among the nearest
   (each corner's ``CORNER_CANDIDATES`` nearest by one k-d tree query for all; a tree over the
   corners left when those are used up, rebuilt as half of it is used): O(n log n). Exactly greedy
@@ -12,6 +13,8 @@ Both work on an ``OrderingProblem`` (``plan/ordering.py``) without forming an n 
   before, so the tour only gets shorter. 2-opt reverses a run (each reversed layer swaps entry and
   exit, so its variant stays valid); Or-opt carries a run of 1-2 layers next to a neighbour, either
   way round, and a single layer tries all four variants (its other pairing of corners too).
+  The tour is kept as arrays of the entry and exit point of each position (a reversal swaps and
+  mirrors two slices; the variants are read back from the entry points at the end).
   The work (moves evaluated) is bounded by ``WORK_PER_LAYER`` per layer: deterministic and linear.
 
 Transits that go straight (the problem's ``direct_keys``, pairs of nearby corners free of the part)
@@ -38,6 +41,10 @@ OR_OPT_MAX = 2
 #: Local-search work budget: moves evaluated per layer (keeps the worst case linear and deterministic).
 WORK_PER_LAYER = 3000
 _EPS = 1e-9
+#: From this many layers on, a move whose layer or partner already took part in a move this round is
+#: not re-checked but looked at again next round (most such re-checks fail, and they cost more than
+#: the search saves; 5,000 random layers: 15 % less time, the same length). Below, every move is re-checked.
+SKIP_CHANGED_FROM = 1000
 #: Float32 ranking noise (mm) below which a batch-evaluated gain is not worth re-checking.
 _RANK_EPS = 1e-3
 #: Move codes: 2-opt joining exits, 2-opt joining entries, Or-opt.
@@ -131,6 +138,35 @@ def nearest_neighbour(
     return np.array(order, dtype=np.int64), np.array(variants, dtype=np.int64)
 
 
+def hilbert_keys(xy: np.ndarray, bits: int = 16) -> np.ndarray:
+    """(m,) position of each point xy (m, 2) along a Hilbert curve over their bounding square."""
+    lo = xy.min(axis=0)
+    span = max(float((xy.max(axis=0) - lo).max()), 1e-9)
+    cell = np.rint((xy - lo) / span * (2**bits - 1)).astype(np.int64)
+    x, y = cell[:, 0].copy(), cell[:, 1].copy()
+    key = np.zeros(len(xy), dtype=np.int64)
+    s = 2 ** (bits - 1)
+    while s > 0:  # one quadrant digit per level, the sub-square turned as the curve enters it
+        rx, ry = (x & s) > 0, (y & s) > 0
+        key += s * s * ((3 * rx) ^ ry)
+        turn = ~ry
+        flip = turn & rx
+        x = np.where(flip, s - 1 - x, x)
+        y = np.where(flip, s - 1 - y, y)
+        x, y = np.where(turn, y, x), np.where(turn, x, y)
+        s //= 2
+    return key
+
+
+def curve_order(problem: OrderingProblem) -> np.ndarray:
+    """(n,) the layers along a Hilbert curve through their centres (mean of the raised corners
+    ``high``) in the plane of their two principal directions: O(n log n), all numpy."""
+    centres = problem.high.reshape(problem.n, 4, 3).mean(axis=1)
+    centred = centres - centres.mean(axis=0)
+    _, _, directions = np.linalg.svd(centred.T @ centred)
+    return np.argsort(hilbert_keys(centred @ directions[:2].T), kind="stable")
+
+
 def neighbour_lists(
     problem: OrderingProblem, k: int = NEIGHBOURS, candidates: np.ndarray | None = None
 ) -> np.ndarray:
@@ -189,18 +225,21 @@ class _Tour:
         # with straight transits, every transit at once where it fits: one gather per batch
         self.matrix32 = transit_matrix32(problem) if self.has_direct else None
         self.order = np.array(order, dtype=np.int64)
-        self.var = np.array(variants, dtype=np.int64)
         self.pos = np.empty(n, dtype=np.int64)
         self.ent = np.full(n + 2, self.dummy, dtype=np.int64)
         self.ext = np.full(n + 2, self.dummy, dtype=np.int64)
-        self._refresh(0, n)
+        var = np.asarray(variants, dtype=np.int64)
+        self.pos[self.order] = np.arange(n)
+        self.ent[1 : n + 1] = problem.entry[self.order, var]
+        self.ext[1 : n + 1] = problem.exit_[self.order, var]
+        # the variant of an entry point (each variant enters its layer at its own corner)
+        self.variant_of_entry = np.empty(4 * n, dtype=np.int64)
+        self.variant_of_entry[problem.entry.ravel()] = np.tile(np.arange(4), n)
 
-    def _refresh(self, lo: int, hi: int) -> None:
-        """Recompute pos, ent, ext for positions lo..hi-1."""
-        seg, v = self.order[lo:hi], self.var[lo:hi]
-        self.pos[seg] = np.arange(lo, hi)
-        self.ent[lo + 1 : hi + 1] = self.p.entry[seg, v]
-        self.ext[lo + 1 : hi + 1] = self.p.exit_[seg, v]
+    @property
+    def var(self) -> np.ndarray:
+        """(n,) the variant of the layer at each position (from its entry point)."""
+        return self.variant_of_entry[self.ent[1 : self.n + 1]]
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Transit a -> b (point id arrays, dummy allowed: 0), float32: for ranking moves only."""
@@ -235,10 +274,11 @@ class _Tour:
 
     def reverse(self, lo: int, hi: int) -> None:
         """Reverse positions lo..hi (inclusive): each layer swaps its entry and exit."""
-        seg = self.order[lo : hi + 1][::-1].copy()
-        self.var[lo : hi + 1] = self.p.reverse[seg, self.var[lo : hi + 1][::-1]]
-        self.order[lo : hi + 1] = seg
-        self._refresh(lo, hi + 1)
+        self.order[lo : hi + 1] = self.order[lo : hi + 1][::-1].copy()
+        self.pos[self.order[lo : hi + 1]] = np.arange(lo, hi + 1)
+        ent = self.ent[lo + 1 : hi + 2][::-1].copy()
+        self.ent[lo + 1 : hi + 2] = self.ext[lo + 1 : hi + 2][::-1]
+        self.ext[lo + 1 : hi + 2] = ent
 
     def move(self, s: int, length: int, gap: int, flip: bool, variant: int) -> None:
         """Move positions s..s+length-1 after position ``gap`` (-1: to the front), reversed if ``flip``.
@@ -247,20 +287,24 @@ class _Tour:
         between the old and the new place change.
         """
         seg = self.order[s : s + length].copy()
-        sv = self.var[s : s + length].copy()
-        if flip:
-            seg, sv = seg[::-1].copy(), self.p.reverse[seg[::-1], sv[::-1]]
+        s_ent, s_ext = self.ent[s + 1 : s + length + 1].copy(), self.ext[s + 1 : s + length + 1].copy()
+        if flip:  # reversed: each layer swaps its entry and exit
+            seg, s_ent, s_ext = seg[::-1], s_ext[::-1], s_ent[::-1]
         if variant >= 0:
-            sv = np.array([variant])
+            s_ent, s_ext = self.p.entry[seg, variant], self.p.exit_[seg, variant]
         if gap < s:  # the segment goes to positions gap+1 .., the ones between shift right
             lo, hi = gap + 1, s + length
-            self.order[lo:hi] = np.concatenate([seg, self.order[gap + 1 : s]])
-            self.var[lo:hi] = np.concatenate([sv, self.var[gap + 1 : s]])
+            for a in (self.order, self.ent[1:], self.ext[1:]):
+                a[lo + length : hi] = a[lo:s].copy()
         else:  # the ones between shift left, the segment ends at position gap
             lo, hi = s, gap + 1
-            self.order[lo:hi] = np.concatenate([self.order[s + length : gap + 1], seg])
-            self.var[lo:hi] = np.concatenate([self.var[s + length : gap + 1], sv])
-        self._refresh(lo, hi)
+            for a in (self.order, self.ent[1:], self.ext[1:]):
+                a[lo : hi - length] = a[s + length : hi].copy()
+        at = slice(lo, lo + length) if gap < s else slice(hi - length, hi)
+        self.order[at] = seg
+        self.ent[at.start + 1 : at.stop + 1] = s_ent
+        self.ext[at.start + 1 : at.stop + 1] = s_ext
+        self.pos[self.order[lo:hi]] = np.arange(lo, hi)
 
     def partner_position(self, b: int, back: bool) -> int:
         """Position of partner ``b``: a layer's, or -1 / n for the front / back of the tour."""
@@ -335,31 +379,32 @@ def _best_moves(
     found = []
     spent = 0
 
-    def keep(
-        gain: np.ndarray, code: int, b: np.ndarray, length: int, side: np.ndarray, orient: np.ndarray
-    ) -> None:
+    def keep(gain: np.ndarray, code: int, b: np.ndarray, length: int, side: np.ndarray | None, n_or: int = 1) -> None:
+        """Each row's best of gain (m, G * n_or): partner b and side (m, G) (None: 0), orientation col % n_or."""
         col = np.argmax(gain, axis=1)
-        pick = [np.broadcast_to(x, gain.shape)[rows, col] for x in (b, side, orient)]
+        g, orient = np.divmod(col, n_or)
         found.append(
             np.column_stack(
-                [gain[rows, col], layers, np.full(m, code), pick[0], np.full(m, length), pick[1], pick[2]]
+                [
+                    gain[rows, col], layers, np.full(m, code), b[rows, g], np.full(m, length),
+                    np.zeros(m) if side is None else side[rows, g], orient,
+                ]
             )
         )
 
-    zero = np.zeros((1, 1))
     if "2opt" in moves:
         ja = np.concatenate([j, np.full((m, 1), -1)], axis=1)
         lo, hi = np.minimum(i, ja), np.maximum(i, ja)
         xa, ea, xb, eb = ext[lo + 1], ent[lo + 2], ext[hi + 1], ent[hi + 2]
         gain = cost(xa, ea) + cost(xb, eb) - cost(xa, xb) - cost(ea, eb)
         bcol = np.concatenate([partner, np.full((m, 1), _FRONT)], axis=1)
-        keep(np.where(lo == hi, -np.inf, gain), _JOIN_EXITS, bcol, 0, zero, zero)
+        keep(np.where(lo == hi, -np.inf, gain), _JOIN_EXITS, bcol, 0, None)
         jb = np.concatenate([j, np.full((m, 1), n)], axis=1)
         lo, hi = np.minimum(i, jb), np.maximum(i, jb)
         xc, ec, xd, ed = ext[lo], ent[lo + 1], ext[hi], ent[hi + 1]
         gain = cost(xc, ec) + cost(xd, ed) - cost(xc, xd) - cost(ec, ed)
         bcol = np.concatenate([partner, np.full((m, 1), _BACK)], axis=1)
-        keep(np.where(lo == hi, -np.inf, gain), _JOIN_ENTRIES, bcol, 0, zero, zero)
+        keep(np.where(lo == hi, -np.inf, gain), _JOIN_ENTRIES, bcol, 0, None)
         spent += 2 * ja.size
     if "oropt" in moves:
         # gaps: after each neighbour, before it, before this layer itself (variant in place), front, back
@@ -392,15 +437,7 @@ def _best_moves(
             bad = (inside & ~here) | ~fits
             gain = np.where(bad[:, :, None], -np.inf, gain)
             n_or = ins.shape[1]
-            orient = np.broadcast_to(np.arange(n_or), gain.shape).reshape(m, -1)
-            keep(
-                gain.reshape(m, -1),
-                _CARRY,
-                np.repeat(gb, n_or, axis=1),
-                length,
-                np.repeat(gside, n_or, axis=1),
-                orient,
-            )
+            keep(gain.reshape(m, -1), _CARRY, gb, length, gside, n_or)
             spent += gain.size
     every = np.stack(found, axis=1)  # (m, kinds, 7)
     best = np.argmax(every[:, :, 0], axis=1)
@@ -429,6 +466,7 @@ def local_search(
     tour = _Tour(problem, order, variants)
     active = np.ones(n, dtype=bool) if start is None else np.array(start, dtype=bool)
     spent = 0
+    skip_changed = n >= SKIP_CHANGED_FROM
     while active.any() and spent < budget:
         layers = np.flatnonzero(active)
         found, used = _best_moves(tour, layers, nbrs, moves)
@@ -438,13 +476,19 @@ def local_search(
         if len(found) == 0:
             break
         found = found[np.argsort(-found[:, 0], kind="stable")]
-        for _, a, code, b, length, side, orient in found.tolist():
-            a, code, b, length, side, orient = (int(x) for x in (a, code, b, length, side, orient))
+        changed = [False] * n  # the layers whose edges changed this round (a Python list: scalar reads)
+        for a, code, b, length, side, orient in found[:, 1:].astype(np.int64).tolist():
             spent += 1
+            if skip_changed and (changed[a] or (b >= 0 and changed[b])):
+                active[a] = True  # evaluated on edges that changed since: look again next round
+                continue
             touched = tour.try_move(a, code, b, length, side, orient)
             if touched is None:
                 active[a] = True  # the tour changed under this move: look again next round
                 continue
             active[touched] = True  # the ends of the changed edges look again next round
             active[a] = True
+            for t in touched:
+                changed[t] = True
+            changed[a] = True
     return tour.order, tour.var
