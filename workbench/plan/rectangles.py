@@ -89,21 +89,22 @@ def _hull_vertices(points: np.ndarray) -> np.ndarray:
         qhull.close()
 
 
-def convex_hull_2d(points: np.ndarray) -> np.ndarray:
+def convex_hull_2d(points: np.ndarray, thin: bool = True) -> np.ndarray:
     """Counter-clockwise hull vertices (h, 2) of points (n, 2) (Qhull); collinear sets give 2 ends.
 
     Large sets are thinned first: the first of each repeated point is kept (a layer's pieces share
     their corners), then the points inside the polygon of extremes go (:func:`_hull_candidates`).
     Neither can be a hull vertex, and the rest keep their order, so the hull and its vertex order are
-    Qhull's on all the points.
+    Qhull's on all the points. ``thin=False``: points known distinct and in convex position (a hull's
+    vertices), which thinning would keep all of: straight to Qhull.
     """
     points = np.asarray(points, dtype=float)
     try:
         candidates = points
-        if len(points) >= _THIN_FROM:
+        if thin and len(points) >= _THIN_FROM:
             _, first = np.unique(np.ascontiguousarray(points).view(np.complex128).ravel(), return_index=True)
             candidates = points[np.sort(first)]
-        if len(candidates) >= _INSIDE_FROM:
+        if thin and len(candidates) >= _INSIDE_FROM:
             keep = _hull_candidates(candidates)
             candidates = candidates if keep is None else candidates[keep]
         return candidates[_hull_vertices(candidates)]
@@ -274,7 +275,7 @@ def fit_layers(layers: Sequence[Layer]) -> tuple[LayerFrame, ...]:
     bases = [plane_basis(layer.axis) for layer in layers]
     hulls = [convex_hull_2d(layer.triangles.reshape(-1, 3) @ basis.T) for layer, basis in zip(layers, bases, strict=True)]
     # the hull's hull is itself: Qhull over a few points only (its vertex order is Qhull's)
-    rects = _hull_rectangles([convex_hull_2d(hull) for hull in hulls])
+    rects = _hull_rectangles([convex_hull_2d(hull, thin=False) for hull in hulls])
     frames = []
     for layer, basis, hull, rect in zip(layers, bases, hulls, rects, strict=True):
         axis = layer.axis
