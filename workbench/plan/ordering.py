@@ -62,6 +62,9 @@ START_WORK = 400
 #: of the nearest neighbour (a Python loop over the corners): its tour starts about 2 % longer and
 #: ends as short after the local search (5,000 random layers), in a tenth of the time.
 CURVE_FROM = 2000
+#: Nearest corners each corner keeps there (for the neighbour lists only; as short tours as with
+#: ``CORNER_CANDIDATES``, 5,000 random layers, in less time).
+CURVE_CANDIDATES = 10
 _EPS = 1e-9
 
 
@@ -459,7 +462,8 @@ def heuristic_steps(
     Small instances run the chain from ``min(MAX_STARTS, START_WORK // n)`` start layers spread over
     the layer ids (the first is layer 0) and keep the shortest; its steps are returned.
     """
-    candidates = corner_candidates(problem)
+    many = problem.n >= CURVE_FROM  # (no nearest neighbour: the candidates only make the neighbour lists)
+    candidates = corner_candidates(problem, CURVE_CANDIDATES if many else CORNER_CANDIDATES)
     nbrs = neighbour_lists(problem, candidates=candidates)
     n_starts = max(1, min(MAX_STARTS, START_WORK // max(problem.n, 1)))
     starts = np.unique(np.linspace(0, problem.n - 1, n_starts).astype(np.int64))
