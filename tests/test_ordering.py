@@ -226,7 +226,7 @@ def test_hilbert_keys_walk_a_grid_cell_by_cell():
 
 
 def test_curve_construction_and_skipping_changed_moves_keep_the_quality(monkeypatch):
-    """The many-layer settings (Hilbert start, changed moves looked at next round) on 400 layers:
+    """The many-layer settings (Hilbert start, the lean local search) on 400 layers:
     valid tours, each step no longer than the one before, within 2 % of the plain heuristic."""
     import workbench.plan.ordering as ordering
     import workbench.plan.ordering_search as search
@@ -234,7 +234,7 @@ def test_curve_construction_and_skipping_changed_moves_keep_the_quality(monkeypa
     problem = random_layers(3, 400)
     plain = problem.tour_cost(*heuristic_order(problem))
     monkeypatch.setattr(ordering, "CURVE_FROM", 100)
-    monkeypatch.setattr(search, "SKIP_CHANGED_FROM", 100)
+    monkeypatch.setattr(search, "LEAN_FROM", 100)
     steps = heuristic_steps(problem)
     assert steps[0][0] == "hilbert curve"
     assert sorted(curve_order(problem).tolist()) == list(range(400))

@@ -23,7 +23,8 @@ the tour it lays, so its lengths are at most the heuristic's). Solvers:
      don't-look bits: 2-opt (a segment reversal swaps each reversed layer's entry and exit, so the
      variants stay valid) and Or-opt (a run of 1-2 layers moved next to a neighbour, either way
      round; a single layer also tries its other pairing of corners), until no move improves or
-     the work budget (moves evaluated, so the result stays deterministic) is spent;
+     the work budget (moves evaluated, so the result stays deterministic) is spent; from
+     ``ordering_search.LEAN_FROM`` layers a leaner search (0.3 % longer tours, a third less time);
   4. Viterbi again; 3-4 repeat (``ROUNDS`` at most) while they gain, a later local search
      starting from the layers whose variant Viterbi changed.
   Below ``START_WORK`` / 2 layers, 1-4 run from several start layers and the shortest is kept.

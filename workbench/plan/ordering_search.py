@@ -41,10 +41,12 @@ OR_OPT_MAX = 2
 #: Local-search work budget: moves evaluated per layer (keeps the worst case linear and deterministic).
 WORK_PER_LAYER = 3000
 _EPS = 1e-9
-#: From this many layers on, a move whose layer or partner already took part in a move this round is
-#: not re-checked but looked at again next round (most such re-checks fail, and they cost more than
-#: the search saves; 5,000 random layers: 15 % less time, the same length). Below, every move is re-checked.
-SKIP_CHANGED_FROM = 1000
+#: From this many layers on the local search is lean: a move whose layer or partner already took part
+#: in a move this round is not re-checked but looked at again next round (most such re-checks fail),
+#: and Or-opt tries the gaps after each neighbour only (not also before it: a third fewer moves
+#: evaluated). 5,000 random layers: about a third less time for 0.3 % longer tours. Below, every
+#: move is re-checked and both gaps are tried.
+LEAN_FROM = 1000
 #: Float32 ranking noise (mm) below which a batch-evaluated gain is not worth re-checking.
 _RANK_EPS = 1e-3
 #: Move codes: 2-opt joining exits, 2-opt joining entries, Or-opt.
@@ -364,9 +366,10 @@ class _Tour:
 
 
 def _best_moves(
-    tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[str, ...]
+    tour: _Tour, layers: np.ndarray, nbrs: np.ndarray, moves: tuple[str, ...], lean: bool = False
 ) -> tuple[np.ndarray, int]:
     """Each layer's best move against its neighbours, evaluated for all ``layers`` at once.
+    ``lean``: Or-opt into the gaps after the neighbours only (see ``LEAN_FROM``).
 
     Returns (m, 7) rows (gain, layer, code, partner, length, side, orient) and the moves evaluated.
     """
@@ -409,8 +412,9 @@ def _best_moves(
     if "oropt" in moves:
         # gaps: after each neighbour, before it, before this layer itself (variant in place), front, back
         ends = np.full((m, 1), 0)
-        gb = np.concatenate([partner, partner, layers[:, None], ends + _FRONT, ends + _BACK], axis=1)
-        gside = np.concatenate([0 * partner, 0 * partner + 1, ends + 1, ends, ends], axis=1)
+        before = () if lean else (partner,)
+        gb = np.concatenate([partner, *before, layers[:, None], ends + _FRONT, ends + _BACK], axis=1)
+        gside = np.concatenate([0 * partner, *(0 * p + 1 for p in before), ends + 1, ends, ends], axis=1)
         gpos = np.where(gb >= 0, tour.pos[np.maximum(gb, 0)] - gside, np.where(gb == _FRONT, -1, n - 1))
         for length in range(1, OR_OPT_MAX + 1):
             s = i
@@ -466,10 +470,10 @@ def local_search(
     tour = _Tour(problem, order, variants)
     active = np.ones(n, dtype=bool) if start is None else np.array(start, dtype=bool)
     spent = 0
-    skip_changed = n >= SKIP_CHANGED_FROM
+    lean = n >= LEAN_FROM
     while active.any() and spent < budget:
         layers = np.flatnonzero(active)
-        found, used = _best_moves(tour, layers, nbrs, moves)
+        found, used = _best_moves(tour, layers, nbrs, moves, lean)
         spent += used
         active[:] = False
         found = found[found[:, 0] > _RANK_EPS]
@@ -479,7 +483,7 @@ def local_search(
         changed = [False] * n  # the layers whose edges changed this round (a Python list: scalar reads)
         for a, code, b, length, side, orient in found[:, 1:].astype(np.int64).tolist():
             spent += 1
-            if skip_changed and (changed[a] or (b >= 0 and changed[b])):
+            if lean and (changed[a] or (b >= 0 and changed[b])):
                 active[a] = True  # evaluated on edges that changed since: look again next round
                 continue
             touched = tour.try_move(a, code, b, length, side, orient)
