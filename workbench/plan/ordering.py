@@ -16,17 +16,19 @@ the tour it lays, so its lengths are at most the heuristic's). Solvers:
 
 - up to ``EXACT_LIMIT`` layers: Held-Karp dynamic programming over subsets, corner as state (exact);
 - beyond: ``heuristic_order``, near-linear in the number of layers n:
-  1. construction: nearest neighbour over the corners (candidates by a k-d tree of ``high``);
+  1. construction: nearest neighbour over the corners (candidates by a k-d tree of ``high``); from
+     ``CURVE_FROM`` layers a Hilbert curve through the layers' centres (numpy, no Python loop);
   2. Viterbi: the exact best variants for that order (O(16 n));
   3. local search with neighbour lists (``ordering_search.NEIGHBOURS`` nearest layers) and
      don't-look bits: 2-opt (a segment reversal swaps each reversed layer's entry and exit, so the
      variants stay valid) and Or-opt (a run of 1-2 layers moved next to a neighbour, either way
      round; a single layer also tries its other pairing of corners), until no move improves or
-     the work budget (moves evaluated, so the result stays deterministic) is spent;
+     the work budget (moves evaluated, so the result stays deterministic) is spent; from
+     ``ordering_search.LEAN_FROM`` layers a leaner search (0.3 % longer tours, a third less time);
   4. Viterbi again; 3-4 repeat (``ROUNDS`` at most) while they gain, a later local search
      starting from the layers whose variant Viterbi changed.
   Below ``START_WORK`` / 2 layers, 1-4 run from several start layers and the shortest is kept.
-  Measured (bench/ordering.py): 5,000 layers in about 1 s; a few % of OR-Tools' routing solver.
+  Measured (bench/ordering.py): 5,000 layers in about 0.6 s; a few % of OR-Tools' routing solver.
   ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
 """
 
@@ -42,6 +44,7 @@ from workbench.plan.clearance import TURN_BLOCKED, PartClearance
 from workbench.plan.ordering_search import (
     CORNER_CANDIDATES,
     corner_candidates,
+    curve_order,
     local_search,
     nearest_neighbour,
     neighbour_lists,
@@ -56,6 +59,13 @@ ROUNDS = 2
 #: Small instances run the heuristic from several start layers: at most MAX_STARTS, START_WORK // n.
 MAX_STARTS = 8
 START_WORK = 400
+#: From this many layers on the construction follows a Hilbert curve (``curve_order``, numpy) instead
+#: of the nearest neighbour (a Python loop over the corners): its tour starts about 2 % longer and
+#: ends as short after the local search (5,000 random layers), in a tenth of the time.
+CURVE_FROM = 2000
+#: Nearest corners each corner keeps there (for the neighbour lists only; as short tours as with
+#: ``CORNER_CANDIDATES``, 5,000 random layers, in less time).
+CURVE_CANDIDATES = 10
 _EPS = 1e-9
 
 
@@ -379,27 +389,42 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
     step_cost = problem.cost(x[:, :, None], e[:, None, :])  # (n-1, 4, 4) all steps at once
     # The recursion is sequential and has 4 states: plain floats beat numpy calls per step.
     # acc[w]: cheapest tour so far ending in variant w; back[t][w]: its previous variant (first minimum).
-    # (Written out over the 4 x 4 states: the same sums and comparisons as the loops, in that order.)
+    # (Written out over the 4 x 4 states: the same sums and comparisons as the loops, in that order;
+    # each row of ``into`` holds the costs into one variant w from variants 0-3.)
     a0 = a1 = a2 = a3 = 0.0
     back = []
-    for r0, r1, r2, r3 in step_cost.tolist():
-        prev = []
-        out = []
-        for w in range(4):
-            best, p = a0 + r0[w], 0
-            value = a1 + r1[w]
-            if value < best:
-                best, p = value, 1
-            value = a2 + r2[w]
-            if value < best:
-                best, p = value, 2
-            value = a3 + r3[w]
-            if value < best:
-                best, p = value, 3
-            out.append(best)
-            prev.append(p)
-        a0, a1, a2, a3 = out
-        back.append(prev)
+    for into in step_cost.transpose(0, 2, 1).reshape(-1, 16).tolist():
+        c00, c10, c20, c30, c01, c11, c21, c31, c02, c12, c22, c32, c03, c13, c23, c33 = into
+        b0, p0 = a0 + c00, 0
+        if a1 + c10 < b0:
+            b0, p0 = a1 + c10, 1
+        if a2 + c20 < b0:
+            b0, p0 = a2 + c20, 2
+        if a3 + c30 < b0:
+            b0, p0 = a3 + c30, 3
+        b1, p1 = a0 + c01, 0
+        if a1 + c11 < b1:
+            b1, p1 = a1 + c11, 1
+        if a2 + c21 < b1:
+            b1, p1 = a2 + c21, 2
+        if a3 + c31 < b1:
+            b1, p1 = a3 + c31, 3
+        b2, p2 = a0 + c02, 0
+        if a1 + c12 < b2:
+            b2, p2 = a1 + c12, 1
+        if a2 + c22 < b2:
+            b2, p2 = a2 + c22, 2
+        if a3 + c32 < b2:
+            b2, p2 = a3 + c32, 3
+        b3, p3 = a0 + c03, 0
+        if a1 + c13 < b3:
+            b3, p3 = a1 + c13, 1
+        if a2 + c23 < b3:
+            b3, p3 = a2 + c23, 2
+        if a3 + c33 < b3:
+            b3, p3 = a3 + c33, 3
+        a0, a1, a2, a3 = b0, b1, b2, b3
+        back.append((p0, p1, p2, p3))
     acc = [a0, a1, a2, a3]
     variants = [min(range(4), key=acc.__getitem__)]
     for t in range(len(order) - 2, -1, -1):
@@ -418,8 +443,12 @@ def _chain(
     max_evaluations: int | None,
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The steps from the nearest-neighbour tour that starts at layer ``start``."""
-    order, variants = nearest_neighbour(problem, start=start, candidates=candidates)
-    steps = [("nearest neighbour", order, variants)]
+    if problem.n >= CURVE_FROM:
+        order = curve_order(problem)
+        steps = [("hilbert curve", order, np.zeros(problem.n, dtype=np.int64))]
+    else:
+        order, variants = nearest_neighbour(problem, start=start, candidates=candidates)
+        steps = [("nearest neighbour", order, variants)]
     variants = viterbi(problem, order)
     steps.append(("viterbi", order, variants))
     best = problem.tour_cost(order, variants)
@@ -449,7 +478,8 @@ def heuristic_steps(
     Small instances run the chain from ``min(MAX_STARTS, START_WORK // n)`` start layers spread over
     the layer ids (the first is layer 0) and keep the shortest; its steps are returned.
     """
-    candidates = corner_candidates(problem)
+    many = problem.n >= CURVE_FROM  # (no nearest neighbour: the candidates only make the neighbour lists)
+    candidates = corner_candidates(problem, CURVE_CANDIDATES if many else CORNER_CANDIDATES)
     nbrs = neighbour_lists(problem, candidates=candidates)
     n_starts = max(1, min(MAX_STARTS, START_WORK // max(problem.n, 1)))
     starts = np.unique(np.linspace(0, problem.n - 1, n_starts).astype(np.int64))
