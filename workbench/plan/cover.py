@@ -2,7 +2,8 @@
 measures the target share of what any admissible view can see.
 
 - The scannable facets are sampled area-uniformly (:func:`~workbench.plan.visibility.sample_surface`,
-  ``SAMPLE_SPACING_MM``, at most ``MAX_PLAN_SAMPLES`` samples, at least one per facet).
+  ``SAMPLE_SPACING_MM``, about ``MAX_PLAN_SAMPLES`` samples at most, at least one per facet on a mesh
+  of at most that many facets; a denser mesh's small facets pooled, :func:`plan_samples`).
 - **Visible at all**: a sample is visible when some candidate view axis within theta_T of its
   facet's normal has a free segment from the sample to the laser source H along the axis
   (:meth:`~workbench.plan.visibility.RayCaster.blocked`), or some candidate line measures it. The
@@ -48,9 +49,14 @@ DEFAULT_TARGET = 0.99
 
 
 def plan_samples(mesh, facets: np.ndarray) -> SurfaceSamples:
-    """Area-uniform samples of ``facets`` (seed 0) for the planner's coverage estimate."""
+    """Area-uniform samples of ``facets`` (seed 0) for the planner's coverage estimate: at least one
+    per facet while they number at most ``MAX_PLAN_SAMPLES``; beyond that (a dense mesh) the facets
+    smaller than the sample cell are pooled (``sample_surface``'s ``pool_small``), so the samples, and
+    the casts and the cover on them, follow the area, not the facet count (``plan/pooled.py``: the
+    facets left without a sample)."""
     return sample_surface(
-        mesh.vertices, mesh.faces, facets, spacing_mm=SAMPLE_SPACING_MM, seed=0, max_samples=MAX_PLAN_SAMPLES
+        mesh.vertices, mesh.faces, facets, spacing_mm=SAMPLE_SPACING_MM, seed=0, max_samples=MAX_PLAN_SAMPLES,
+        pool_small=len(facets) > MAX_PLAN_SAMPLES,
     )
 
 

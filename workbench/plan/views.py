@@ -59,7 +59,7 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim, view_merge, view_paths
+from workbench.plan import cover, pooled, trim, view_merge, view_paths
 from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
@@ -183,8 +183,7 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
     tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more).
     More scan poses on the lines than the planner takes is a PlanError (a part in the wrong units)."""
     laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
-    extent_mm = float(np.ptp(caster.vertices, axis=0).max())  # (the part's)
-    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, extent_mm, "the views' lines")
+    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, caster.extent_mm, "the views' lines")
     lls, seens, extra = [], [], []
     for layer, ll in zip(layers, laid, strict=True):
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
@@ -469,12 +468,14 @@ def complete(
         region = new_id[lls[cands[c].layer].frame.layer.region]
         np.add.at(measured[:, region], samples.facet[s], w[s])
         covered[s] = True
+    measured = pooled.spread_measured(measured, samples, mesh, all_axes[used_views], params.theta_t_deg)  # (dense meshes)
     label = np.where(measured.max(axis=1) > 0, np.argmax(measured, axis=1), -1).astype(np.int64)
     if units is not None:  # each face whole to one view where one admits it
         label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
+    vis_f = pooled.spread_visible(vis_f, samples)
     measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
     measurable[np.concatenate([c.sees for c in cands] or [np.zeros(0, dtype=np.int64)])] = True
     unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")

@@ -56,6 +56,7 @@ class RayCaster:
         self.plane_d = np.einsum("ij,ij->i", self.normals, tri[:, 0])
         self.centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
         self.size_mm = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
+        self.extent_mm = float(np.ptp(self.vertices, axis=0).max())  # the largest of the box's edges
         use_embree = has_embree() if use_embree is None else use_embree
         self.backend = "embree" if use_embree else "numpy"
         self.cast_s = 0.0
@@ -166,19 +167,27 @@ def cached_caster(mesh, keep: int = 2) -> RayCaster:
 
 @dataclass(frozen=True, eq=False)
 class SurfaceSamples:
-    """Area-uniform points on a set of facets: points (S, 3), facet (S,), weight (S,) mm^2."""
+    """Area-uniform points on a set of facets: points (S, 3), facet (S,), weight (S,) mm^2; ``pooled``
+    (2, m) int64 or None: the facets pooled without a sample of their own (row 0) and the facet whose
+    sample stands for each (row 1; :func:`sample_surface`'s ``pool_small``)."""
 
     points: np.ndarray
     facet: np.ndarray
     weight: np.ndarray
     spacing_mm: float
+    pooled: np.ndarray | None = None
 
 
 def sample_surface(
     vertices: np.ndarray, faces: np.ndarray, facets: np.ndarray | None = None, spacing_mm: float = 2.0,
-    seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1,
+    seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1, pool_small: bool = False,
 ) -> SurfaceSamples:  # fmt: skip
-    """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet."""
+    """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet.
+
+    ``pool_small``: the facets whose share rounds to no sample are pooled instead (:func:`pooled_facets`):
+    one sample per run of about one cell (spacing^2) of their area, on the run's first facet and weighted
+    by the run's area, so the samples follow the area, not the facet count; the run's other facets get none.
+    """
     from workbench.part import facet_areas
 
     faces = np.asarray(faces)
@@ -189,7 +198,16 @@ def sample_surface(
     spacing = float(spacing_mm)
     if total / spacing**2 > max_samples:
         spacing = math.sqrt(total / max_samples)
-    count = np.maximum(min_per_facet, np.round(area / spacing**2)).astype(np.int64)
+    count = np.maximum(0 if pool_small else min_per_facet, np.round(area / spacing**2)).astype(np.int64)
+    weight = area / np.maximum(count, 1)
+    pooled = None
+    if pool_small:
+        small = np.flatnonzero(count == 0)
+        first, run_area, run = pooled_facets(tri[small], area[small], spacing**2)
+        count[small[first]], weight[small[first]] = 1, run_area
+        bare = np.ones(len(small), dtype=bool)
+        bare[first] = False
+        pooled = np.stack([facets[small[bare]], facets[small[first[run[bare]]]]])
     owner = np.repeat(np.arange(len(facets)), count)
     rng = np.random.default_rng(seed)
     u, v = rng.random(len(owner)), rng.random(len(owner))
@@ -197,7 +215,58 @@ def sample_surface(
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     t = tri[owner]
     pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-    return SurfaceSamples(points=pts, facet=facets[owner], weight=(area / count)[owner], spacing_mm=spacing)
+    return SurfaceSamples(points=pts, facet=facets[owner], weight=weight[owner], spacing_mm=spacing,
+                          pooled=pooled)  # fmt: skip
+
+
+def _spread_bits(x: np.ndarray) -> np.ndarray:
+    """The low 21 bits of ``x`` (uint64) two zero bits apart (a Morton code's one coordinate)."""
+    x = x & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):  # fmt: skip
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of small facets (triangles (m, 3, 3) mm, areas (m,) mm^2) of about ``cell_mm2`` of area each:
+    (first (r,) the facet that opens each run, run_area (r,) mm^2 the run's area, summing to the total,
+    run (m,) each facet's run).
+
+    The facets are ordered by the direction of their normal (54 bins: the dominant axis and its sign,
+    3 x 3 over the other two components) and then along a Morton curve over cubes of sqrt(cell_mm2), so
+    a run is a patch of near facets of like normals: a run opens at each direction bin, at a jump of
+    over two cells' sides between consecutive facets, and where the area since the last of those passes
+    a whole number of cells.
+    """
+    if not len(area):
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
+    from workbench.part import facet_normals
+
+    n = facet_normals(tri)
+    dominant = np.argmax(np.abs(n), axis=1)
+    rows = np.arange(len(n))
+    side = np.sign(n[rows, dominant]) > 0
+    others = np.stack([n[rows, (dominant + 1) % 3], n[rows, (dominant + 2) % 3]], axis=1)
+    others /= np.maximum(np.abs(n[rows, dominant]), 1e-12)[:, None]
+    sub = np.clip(np.floor((others + 1.0) * 1.5), 0, 2).astype(np.int64)
+    direction = (dominant * 2 + side) * 9 + sub[:, 0] * 3 + sub[:, 1]
+    centroid = tri.mean(axis=1)
+    cells = np.floor((centroid - centroid.min(axis=0)) / math.sqrt(cell_mm2)).astype(np.uint64)
+    morton = _spread_bits(cells[:, 0]) | (_spread_bits(cells[:, 1]) << np.uint64(1))
+    morton |= _spread_bits(cells[:, 2]) << np.uint64(2)
+    order = np.lexsort((rows, morton, direction))
+    # Pieces of the order: a new one at each direction bin and each jump of over two cells between
+    # consecutive centroids; within a piece a run opens at each whole cell of area before the facet.
+    jump = np.linalg.norm(np.diff(centroid[order], axis=0), axis=1) > 2.0 * math.sqrt(cell_mm2)
+    piece = np.cumsum(np.r_[True, (np.diff(direction[order]) != 0) | jump]) - 1
+    before = np.concatenate([[0.0], np.cumsum(area[order])[:-1]])
+    start = before[np.r_[0, np.flatnonzero(np.diff(piece)) + 1]][piece]
+    cell = np.floor((before - start) / cell_mm2)
+    opens = np.flatnonzero(np.r_[True, (cell[1:] != cell[:-1]) | (piece[1:] != piece[:-1])])
+    run = np.empty(len(area), dtype=np.int64)
+    run[order] = np.cumsum(np.isin(np.arange(len(area)), opens)) - 1
+    return order[opens], np.add.reduceat(area[order], opens), run
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,40 @@
+"""Facets a pooled sampling leaves without a sample of their own (a dense mesh, ``cover.plan_samples``).
+
+The completion's casts and its cover run on the area samples only: a facet smaller than the sample
+cell shares the sample of its run (``visibility.pooled_facets``: near facets of like normals, about
+one cell of area), so it is labelled and reported at the samples' resolution, as its run's sample
+is, without a ray or a sweep of its own (work: one indexing pass over the facets).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from workbench.plan.visibility import SurfaceSamples
+
+
+def spread_measured(measured: np.ndarray, samples: SurfaceSamples, mesh, axes: np.ndarray,
+                    theta_t_deg: float) -> np.ndarray:  # fmt: skip
+    """``measured`` (F, R) mm^2 per facet of ``mesh`` (a RefinedMesh) and region, with each pooled
+    facet's row the measured share of the area its run's sample stands for, times its own area, in the
+    regions whose axis (``axes`` (R, 3)) is within theta_T of its normal; a copy."""
+    out = np.array(measured, dtype=float)
+    if samples.pooled is None or not samples.pooled.shape[1]:
+        return out
+    bare, stand = samples.pooled
+    held = np.bincount(samples.facet, weights=samples.weight, minlength=len(out))[stand]  # (the run's area)
+    cos_limit = math.cos(math.radians(theta_t_deg)) - 1e-12
+    admits = mesh.normals[bare] @ np.asarray(axes, dtype=float).reshape(-1, 3).T >= cos_limit  # (b, R)
+    R = admits.shape[1]
+    out[bare, :R] = out[stand, :R] * (mesh.areas[bare] / np.maximum(held, 1e-300))[:, None] * admits
+    return out
+
+
+def spread_visible(visible: np.ndarray, samples: SurfaceSamples) -> np.ndarray:
+    """``visible`` (per facet, bool) with each pooled facet visible where its run's sample's facet is; a copy."""
+    out = np.array(visible, dtype=bool)
+    if samples.pooled is not None:
+        out[samples.pooled[0]] = out[samples.pooled[1]]
+    return out
