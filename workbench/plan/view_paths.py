@@ -4,6 +4,7 @@ its runs (path length), the plan keeps the one of the run it chose (the same vie
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 
 from workbench.params import ScanParams
@@ -32,10 +33,19 @@ def laid(
         if hit is not None and hit[0] is lines and hit[1] is obstacle:
             _LAID.move_to_end(key)
             return hit[2], hit[3]
+    t = time.perf_counter()
     viewpoints = gated(lines, params)
     path = build_path(viewpoints, params.clearance_mm, safe_z_mm, obstacle)
     with _LOCK:
-        _LAID[key] = (lines, obstacle, viewpoints, path)
+        _LAID[key] = (lines, obstacle, viewpoints, path, (time.perf_counter() - t) * 1e3)
         while len(_LAID) > _LAID_SIZE:
             _LAID.popitem(last=False)
     return viewpoints, path
+
+
+def laid_ms(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float, obstacle: PartClearance | None) -> float:
+    """How long (ms) :func:`laid` took to lay the path of ``lines`` (0 when it is not kept)."""
+    key = (id(lines), id(obstacle), params.step_mm, params.standoff_mm, params.clearance_mm, float(safe_z_mm))
+    with _LOCK:
+        hit = _LAID.get(key)
+    return hit[4] if hit is not None and hit[0] is lines and hit[1] is obstacle else 0.0

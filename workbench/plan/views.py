@@ -473,9 +473,7 @@ def complete(
     if units is not None:  # each face whole to one view where one admits it
         label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
-    vis_f = np.zeros(mesh.facet_count, dtype=bool)
-    vis_f[samples.facet[visible]] = True
-    vis_f = pooled.spread_visible(vis_f, samples)
+    vis_f = pooled.spread_visible(np.bincount(samples.facet[visible], minlength=mesh.facet_count) > 0, samples)
     measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
     measurable[np.concatenate([c.sees for c in cands] or [np.zeros(0, dtype=np.int64)])] = True
     unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
@@ -525,8 +523,8 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     Stages cached (LRU of four each) on the part and the parameters they read: ``refine`` (w),
     ``segment`` (theta_T, scan_all), ``probe`` (the ray caster and the surface samples: w,
     scan_all), ``lines`` (the views, candidates and the cover: all of the above, h, H, step,
-    clearance), ``viewpoints``; the path always re-runs.
-    """
+    clearance), ``viewpoints``; the path always re-runs. Timing ``path``: laying the kept run's path (in
+    the lines stage, whose runs compare path lengths, when that ran now: booked under ``path``, not ``lines``)."""
     p = params or ScanParams()
     timings: dict[str, float] = {}
     hits: list[str] = []
@@ -580,14 +578,17 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
     safe_z, obstacle = float(part.vertices[:, 2].max()) + p.clearance_mm, scanner_clearance(part, p)
+    t = time.perf_counter()
     laid_vp, laid_path = view_paths.laid(lines, p, safe_z, obstacle)  # (the kept run's: laid once)
+    laying_ms = view_paths.laid_ms(lines, p, safe_z, obstacle) if "lines" not in hits else (time.perf_counter() - t) * 1e3
+    timings["lines"] -= laying_ms if "lines" not in hits else 0.0
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
     viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
         part, laid_vp, lambda kept: view_paths.gated(kept, p), layers, params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
     path = laid_path if viewpoints is laid_vp else build_path(viewpoints, p.clearance_mm, safe_z, obstacle)
-    timings["path"] = (time.perf_counter() - t) * 1e3
+    timings["path"] = laying_ms + (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
     timings["total"] = sum(timings[s] for s in STAGES)
