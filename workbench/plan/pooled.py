@@ -38,3 +38,19 @@ def spread_visible(visible: np.ndarray, samples: SurfaceSamples) -> np.ndarray:
     if samples.pooled is not None:
         out[samples.pooled[0]] = out[samples.pooled[1]]
     return out
+
+
+def view_facets(samples: SurfaceSamples, seen: np.ndarray, mesh=None, axis: np.ndarray | None = None,
+                theta_t_deg: float = 90.0) -> np.ndarray:  # fmt: skip
+    """The facets (sorted ids) of the samples ``seen`` (mask or indices into ``samples``), with the
+    pooled facets whose run's sample is on one of them: a view's facets, its layers laid over the
+    whole surface its samples stand for (so its lines are not gated off between sampled facets).
+    With ``mesh`` and ``axis``: only pooled facets within theta_T of the axis join."""
+    facets = np.unique(samples.facet[seen])
+    if samples.pooled is None or not samples.pooled.shape[1]:
+        return facets
+    bare, stand = samples.pooled
+    join = np.isin(stand, facets)
+    if mesh is not None and axis is not None:
+        join &= mesh.normals[bare] @ np.asarray(axis, dtype=float) >= math.cos(math.radians(theta_t_deg)) - 1e-12
+    return np.union1d(facets, bare[join])

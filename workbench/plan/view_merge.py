@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from workbench.frames import unit
+from workbench.plan import pooled
 
 
 def merged_views(run, merge_deg: float, samples, weights: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -49,7 +50,7 @@ def merged_views(run, merge_deg: float, samples, weights: np.ndarray) -> list[tu
         if len(members) < 2:
             continue
         axis = unit(area[members] @ axes[members])
-        facets = np.unique(samples.facet[np.concatenate([sees[k] for k in members])])
+        facets = pooled.view_facets(samples, np.concatenate([sees[k] for k in members]))  # (with the pooled facets)
         out.append((axis, facets))
     return out
 

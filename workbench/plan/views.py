@@ -360,14 +360,15 @@ def complete(
             top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
             if not top:
                 break
-            new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+            new_facets = [pooled.view_facets(samples, seen[:, k], mesh, probe_axes[k], params.theta_t_deg) for k in top]
             if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
                 vis_key = np.packbits(vis).tobytes()
                 todo = [k for k in top if (vis_key, k) not in whole_seen]
                 if todo:
                     seen_all = along.along(vis, todo)
                     whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
-                new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
+                new_facets += [pooled.view_facets(samples, whole_seen[(vis_key, k)], mesh, probe_axes[k],
+                                                  params.theta_t_deg) for k in top]  # fmt: skip
                 top = top + top
             axes_r = np.concatenate([axes_r, probe_axes[top]])
             for k, facets in zip(top, new_facets, strict=True):
@@ -523,8 +524,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     Stages cached (LRU of four each) on the part and the parameters they read: ``refine`` (w),
     ``segment`` (theta_T, scan_all), ``probe`` (the ray caster and the surface samples: w,
     scan_all), ``lines`` (the views, candidates and the cover: all of the above, h, H, step,
-    clearance), ``viewpoints``; the path always re-runs. Timing ``path``: laying the kept run's path (in
-    the lines stage, whose runs compare path lengths, when that ran now: booked under ``path``, not ``lines``)."""
+    clearance), ``viewpoints``; the path always re-runs (timing ``path``: with the kept path's laying)."""
     p = params or ScanParams()
     timings: dict[str, float] = {}
     hits: list[str] = []
