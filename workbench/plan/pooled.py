@@ -50,7 +50,9 @@ def view_facets(samples: SurfaceSamples, seen: np.ndarray, mesh=None, axis: np.n
     if samples.pooled is None or not samples.pooled.shape[1]:
         return facets
     bare, stand = samples.pooled
-    join = np.isin(stand, facets)
+    mark = np.zeros(int(max(stand.max(), facets.max(initial=-1))) + 1, dtype=bool)
+    mark[facets] = True
+    join = mark[stand]
     if mesh is not None and axis is not None:
         join &= mesh.normals[bare] @ np.asarray(axis, dtype=float) >= math.cos(math.radians(theta_t_deg)) - 1e-12
     return np.union1d(facets, bare[join])
