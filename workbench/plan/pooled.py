@@ -21,9 +21,10 @@ def spread_measured(measured: np.ndarray, samples: SurfaceSamples, mesh, axes: n
     facet's row the measured share of the area its run's sample stands for, times its own area, in the
     regions whose axis (``axes`` (R, 3)) is within theta_T of its normal; a copy."""
     out = np.array(measured, dtype=float)
-    if samples.pooled is None or not samples.pooled.shape[1]:
+    pooled = getattr(samples, "pooled", None)
+    if pooled is None or not pooled.shape[1]:
         return out
-    bare, stand = samples.pooled
+    bare, stand = pooled
     held = np.bincount(samples.facet, weights=samples.weight, minlength=len(out))[stand]  # (the run's area)
     cos_limit = math.cos(math.radians(theta_t_deg)) - 1e-12
     admits = mesh.normals[bare] @ np.asarray(axes, dtype=float).reshape(-1, 3).T >= cos_limit  # (b, R)
@@ -35,8 +36,9 @@ def spread_measured(measured: np.ndarray, samples: SurfaceSamples, mesh, axes: n
 def spread_visible(visible: np.ndarray, samples: SurfaceSamples) -> np.ndarray:
     """``visible`` (per facet, bool) with each pooled facet visible where its run's sample's facet is; a copy."""
     out = np.array(visible, dtype=bool)
-    if samples.pooled is not None:
-        out[samples.pooled[0]] = out[samples.pooled[1]]
+    pooled = getattr(samples, "pooled", None)
+    if pooled is not None:
+        out[pooled[0]] = out[pooled[1]]
     return out
 
 
@@ -47,9 +49,10 @@ def view_facets(samples: SurfaceSamples, seen: np.ndarray, mesh=None, axis: np.n
     whole surface its samples stand for (so its lines are not gated off between sampled facets).
     With ``mesh`` and ``axis``: only pooled facets within theta_T of the axis join."""
     facets = np.unique(samples.facet[seen])
-    if samples.pooled is None or not samples.pooled.shape[1]:
+    pooled = getattr(samples, "pooled", None)  # (None: samples of one a facet at least)
+    if pooled is None or not pooled.shape[1]:
         return facets
-    bare, stand = samples.pooled
+    bare, stand = pooled
     mark = np.zeros(int(max(stand.max(), facets.max(initial=-1))) + 1, dtype=bool)
     mark[facets] = True
     join = mark[stand]
