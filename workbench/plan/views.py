@@ -59,7 +59,7 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim, view_merge, view_paths
+from workbench.plan import cover, pooled, trim, view_merge, view_paths
 from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
@@ -183,8 +183,7 @@ def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: Ray
     tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more).
     More scan poses on the lines than the planner takes is a PlanError (a part in the wrong units)."""
     laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
-    extent_mm = float(np.ptp(caster.vertices, axis=0).max())  # (the part's)
-    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, extent_mm, "the views' lines")
+    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, caster.extent_mm, "the views' lines")
     lls, seens, extra = [], [], []
     for layer, ll in zip(layers, laid, strict=True):
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
@@ -361,14 +360,15 @@ def complete(
             top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
             if not top:
                 break
-            new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+            new_facets = [pooled.view_facets(samples, seen[:, k], mesh, probe_axes[k], params.theta_t_deg) for k in top]
             if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
                 vis_key = np.packbits(vis).tobytes()
                 todo = [k for k in top if (vis_key, k) not in whole_seen]
                 if todo:
                     seen_all = along.along(vis, todo)
                     whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
-                new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
+                new_facets += [pooled.view_facets(samples, whole_seen[(vis_key, k)], mesh, probe_axes[k],
+                                                  params.theta_t_deg) for k in top]  # fmt: skip
                 top = top + top
             axes_r = np.concatenate([axes_r, probe_axes[top]])
             for k, facets in zip(top, new_facets, strict=True):
@@ -469,12 +469,12 @@ def complete(
         region = new_id[lls[cands[c].layer].frame.layer.region]
         np.add.at(measured[:, region], samples.facet[s], w[s])
         covered[s] = True
+    measured = pooled.spread_measured(measured, samples, mesh, all_axes[used_views], params.theta_t_deg)  # (dense meshes)
     label = np.where(measured.max(axis=1) > 0, np.argmax(measured, axis=1), -1).astype(np.int64)
     if units is not None:  # each face whole to one view where one admits it
         label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
-    vis_f = np.zeros(mesh.facet_count, dtype=bool)
-    vis_f[samples.facet[visible]] = True
+    vis_f = pooled.spread_visible(np.bincount(samples.facet[visible], minlength=mesh.facet_count) > 0, samples)
     measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
     measurable[np.concatenate([c.sees for c in cands] or [np.zeros(0, dtype=np.int64)])] = True
     unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
@@ -524,8 +524,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     Stages cached (LRU of four each) on the part and the parameters they read: ``refine`` (w),
     ``segment`` (theta_T, scan_all), ``probe`` (the ray caster and the surface samples: w,
     scan_all), ``lines`` (the views, candidates and the cover: all of the above, h, H, step,
-    clearance), ``viewpoints``; the path always re-runs.
-    """
+    clearance), ``viewpoints``; the path always re-runs (timing ``path``: with the kept path's laying)."""
     p = params or ScanParams()
     timings: dict[str, float] = {}
     hits: list[str] = []
@@ -579,14 +578,17 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
 
     seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
     safe_z, obstacle = float(part.vertices[:, 2].max()) + p.clearance_mm, scanner_clearance(part, p)
+    t = time.perf_counter()
     laid_vp, laid_path = view_paths.laid(lines, p, safe_z, obstacle)  # (the kept run's: laid once)
+    laying_ms = view_paths.laid_ms(lines, p, safe_z, obstacle) if "lines" not in hits else (time.perf_counter() - t) * 1e3
+    timings["lines"] -= laying_ms if "lines" not in hits else 0.0
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
     viewpoints, layers, housing = stage("viewpoints", k_lines, lambda: leave_out_contacts(
         part, laid_vp, lambda kept: view_paths.gated(kept, p), layers, params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
     path = laid_path if viewpoints is laid_vp else build_path(viewpoints, p.clearance_mm, safe_z, obstacle)
-    timings["path"] = (time.perf_counter() - t) * 1e3
+    timings["path"] = laying_ms + (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
     timings["total"] = sum(timings[s] for s in STAGES)
