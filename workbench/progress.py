@@ -1,10 +1,19 @@
 """One progress helper for long work: a callback ``progress(fraction, label)`` (fraction 0..1, what
 runs), called by the robot stages, the simulator, gap filling and the bench; the CLI's terminal bar
-(:func:`terminal_progress`) and the browser's progress bars are its two listeners."""
+(:func:`terminal_progress`) and the browser's progress bars are its two listeners.
+
+The planners take no callback argument (their stages are called through the method table and
+their caches); they report through **checkpoints** instead: ``checkpoint(fraction, label)`` calls
+the listener the calling thread installed with ``with listening(progress):`` (none: nothing
+happens); ``with span(lo, hi):`` maps the checkpoints of a nested piece of work into ``lo..hi`` of
+the whole, and ``step(label)`` is one more of a span's counted steps. A listener stops the work by
+raising :class:`Cancelled` from a checkpoint (cooperative cancellation: the planner's caches keep
+only finished stages)."""
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -16,6 +25,71 @@ Progress = Callable[[float, str], None]
 
 def no_progress(fraction: float, label: str) -> None:
     """The listener of work nobody watches."""
+
+
+class Cancelled(Exception):
+    """Raised by a checkpoint's listener to stop the work (a newer request supersedes it, or the
+    user cancelled it); not an error of the input."""
+
+
+_listener: contextvars.ContextVar[Progress | None] = contextvars.ContextVar("workbench_progress", default=None)
+_counter: contextvars.ContextVar[Callable[[str], None] | None] = contextvars.ContextVar("workbench_steps", default=None)
+
+
+@contextlib.contextmanager
+def listening(progress: Progress) -> Iterator[None]:
+    """``with listening(progress):`` the checkpoints of this thread's work call ``progress``."""
+    token = _listener.set(progress)
+    try:
+        yield
+    finally:
+        _listener.reset(token)
+
+
+def checkpoint(fraction: float, label: str) -> None:
+    """Report ``fraction`` (0..1) of the work and what runs to the listener installed with
+    :func:`listening` (if any); the listener may raise :class:`Cancelled` here."""
+    listener = _listener.get()
+    if listener is not None:
+        listener(fraction, label)
+
+
+@contextlib.contextmanager
+def span(lo: float, hi: float, steps: int = 0) -> Iterator[None]:
+    """``with span(lo, hi):`` the checkpoints inside report ``lo + (hi - lo) * fraction`` (fraction
+    clamped to 0..1). With ``steps`` n > 0 the work inside also counts its :func:`step` calls: the
+    k-th reports k / n (at most (n - 1) / n: the count is an upper bound). Also a decorator:
+    ``span(lo, hi)(work)(*args)`` runs ``work`` inside it."""
+    outer = _listener.get()
+    if outer is None:
+        yield
+        return
+    done = [0]
+
+    def inner(fraction: float, label: str) -> None:
+        outer(lo + (hi - lo) * min(max(float(fraction), 0.0), 1.0), label)
+
+    def count(label: str) -> None:
+        done[0] += 1
+        inner(min(done[0], steps - 1) / steps, label)
+
+    token = _counter.set(count) if steps > 0 else None
+    try:
+        with listening(inner):
+            yield
+    finally:
+        if token is not None:
+            _counter.reset(token)
+
+
+def step(label: str) -> None:
+    """A checkpoint one step further into the work of the innermost ``span(..., steps=n)``; outside
+    one, a checkpoint at 0 (still where a listener may stop the work)."""
+    count = _counter.get()
+    if count is not None:
+        count(label)
+    else:
+        checkpoint(0.0, label)
 
 
 class TerminalProgress:

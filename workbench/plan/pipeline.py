@@ -32,6 +32,7 @@ from workbench.plan.path import ScanPath, build_path
 from workbench.plan.rectangles import LayerFrame, fit_layer, frame_layers
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import RegionChoice, select_regions
+from workbench.progress import checkpoint
 
 STAGES = ("refine", "segment", "select", "layers", "rectangles", "lines", "viewpoints", "path")
 
@@ -219,6 +220,7 @@ class Pipeline:
 
         def step(stage: str, compute: Callable[[], Any]) -> Any:
             nonlocal key
+            checkpoint(STAGES.index(stage) / len(STAGES), f"{strategy.name}: {stage}")  # (workbench.progress)
             key = (stage, sp[stage], key) if stage == "refine" else (stage, strategy.name, sp[stage], key)
             return self._cached(stage, key, compute, timings, hits)
 

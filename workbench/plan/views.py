@@ -78,6 +78,7 @@ from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, features, summary_line
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
+from workbench.progress import span, step
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
@@ -104,6 +105,8 @@ WIDE_TILTS, WIDE_ROUNDS = ((0.5, 1.0), 12), 1
 MERGE_ROUNDS = 2
 #: Kept views whose axes are within this share of theta_T of a cluster's first view merge with it.
 MERGE_FRACTION = 0.5
+#: A completion's progress (workbench.progress) in steps: two before the cover, then its most cover selections.
+PROGRESS_STEPS = 2 + len(COMPLETION_AXES) * (COMPLETION_ROUNDS + 1) + UNION_RUN + WIDE_ROUNDS + MERGE_ROUNDS + len(cover.PRICES)
 
 
 def small_region_area_mm2(params: ScanParams) -> float:
@@ -234,13 +237,9 @@ class _Run:
     need_mm2: float
 
 
-def _path_length(
-    lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float, obstacle: PartClearance
-) -> float:
+def _path_length(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float, obstacle: PartClearance) -> float:
     """Scan plus transit (mm) of the path through ``lines`` as the planner lays it (inf: no lines)."""
-    if not lines:
-        return math.inf
-    return view_paths.laid(lines, params, safe_z_mm, obstacle)[1].path_length_mm
+    return view_paths.laid(lines, params, safe_z_mm, obstacle)[1].path_length_mm if lines else math.inf
 
 
 def complete(
@@ -286,6 +285,7 @@ def complete(
     housing = housing_check(mesh, params_housing(params))
     lls, cands = _candidates(layers, 0, params, caster, samples, normals, model, housing)
     timings["candidates"] = (time.perf_counter() - t) * 1e3
+    step("views: what is visible")
     # Visible at all: seen by a candidate line, else probed along the candidate axes.
     t = time.perf_counter()
     visible = np.zeros(len(w), dtype=bool)
@@ -332,7 +332,8 @@ def complete(
         marked = [0]  # candidates whose samples are in ``vis`` already
         need = [target]  # the cover's target (a share of the visible): lower where the candidates cannot reach it
 
-        def select() -> list[int]:
+        def select() -> list[int]:  # (and a step of the progress, where a newer request may stop the plan)
+            step(f"views: cover run {len(same_choice) + 1}")
             for c in cands_r[marked[0]:]:
                 vis[c.sees] = True
             marked[0] = len(cands_r)
@@ -577,7 +578,8 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         layers = Layers(layers=tuple(ll.frame.layer for ll in chosen.lines), depth_spread_mm=spread, split_facets=0)
         return views_seg, layers, chosen.lines, chosen.completion
 
-    seg_v, layers, lines, completion = stage("lines", k_lines, lines_stage)
+    counted = span(0.06, 0.97, steps=PROGRESS_STEPS * (1 + (part.brep is not None)))(lines_stage)  # (the progress)
+    seg_v, layers, lines, completion = stage("lines", k_lines, counted)
     safe_z, obstacle = float(part.vertices[:, 2].max()) + p.clearance_mm, scanner_clearance(part, p)
     laid_vp, laid_path = view_paths.laid(lines, p, safe_z, obstacle)  # (the kept run's: laid once)
     # The cover keeps no line whose housing meets the part; a kept line trimmed after it is checked again.
