@@ -304,18 +304,16 @@ class WorkbenchApp:
     def request_replan(self, reason: str = "") -> int:
         """Snapshot the controls and the part and queue a re-plan; returns its generation."""
         with self.state.lock:
-            request = PlanRequest(
-                part=self.state.part,
-                part_ref=self.state.part_ref,
-                values=self.current_values(),
-                submitted=time.perf_counter(),
-                reason=reason,
-                method=str(self.controls.method.value),
-            )
+            request = PlanRequest(part=self.state.part, part_ref=self.state.part_ref, values=self.current_values(),
+                                  submitted=time.perf_counter(), reason=reason, method=str(self.controls.method.value))
             gen = self.waves.submit_plan(request)
         self.presenter.render_status()
         self.presenter.render_accept()
         return gen
+
+    def cancel_plan(self, client: viser.ClientHandle | None = None) -> bool:
+        """The Cancel button: stop the plan being made; the last good plan stays. False: nothing was planned."""
+        return self.display.cancel_plan(client)
 
     def stop(self) -> None:
         """Stop the animation, the workers and the server (frees the port)."""
@@ -469,6 +467,7 @@ class WorkbenchApp:
             c.slider(spec.field).on_update(g(lambda e, n=spec.control: self.request_replan(n)))
         c.rate.on_update(g(lambda e: self.request_replan("rate")))
         c.method.on_update(g(lambda e: self.request_replan("method")))
+        c.cancel_plan.on_click(g(lambda e: self.cancel_plan(e.client)))
         c.skip_unreachable.on_click(g(lambda e: self.picker.skip_unreachable(e.client)))
         c.clear_choice.on_click(g(lambda e: self.picker.clear()))
         c.part.on_update(g(self._on_part_choice))

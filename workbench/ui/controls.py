@@ -86,6 +86,7 @@ class Controls:
     # Plan
     status: viser.GuiMarkdownHandle
     progress: GuiProgressBarHandle
+    cancel_plan: viser.GuiButtonHandle
     summary: viser.GuiMarkdownHandle
     # Plots
     plot_coverage: Any
@@ -258,6 +259,8 @@ def build_controls(
     with gui.add_folder("Plan"):
         h["status"] = gui.add_markdown("**Status:** starting...")
         h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)
+        h["cancel_plan"] = gui.add_button("Cancel planning", icon=viser.Icon.X, visible=False,
+                                          hint="stop the plan being made; the plan shown stays")
         h["summary"] = gui.add_markdown("*no plan yet*")
     with gui.add_folder("Placement in the cell"):
         for field, label, lo, hi, step in PLACEMENT_FIELDS[:3]:

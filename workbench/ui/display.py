@@ -59,7 +59,7 @@ class Display:
         self.controls = controls
         self.robot_enabled = robot_enabled
         self.quiet = quiet  # controls.Quiet: set control values without their callbacks acting
-        self.notify = notify or (lambda client, title, body: None)  # (client, title, body): a notification
+        self.notify = notify or (lambda client, title, body, error=True: None)  # (client, title, body, error)
         waves.set_placement_callbacks(self.show_placement, self.show_place_progress)
         waves.on_progress = presenter.render_status
         self.frame_pending = True
@@ -117,6 +117,15 @@ class Display:
             self.waves.submit_robot(*self._robot_job())
         self.presenter.render_status()
         self.presenter.render_accept()
+
+    def cancel_plan(self, client: viser.ClientHandle | None = None) -> bool:
+        """Stop the plan being made (:meth:`Waves.cancel_plan`); the last good plan stays, and its robot
+        stages run again if the cancelled plan had stopped them. False when nothing was being planned."""
+        cancelled = self.waves.cancel_plan()
+        if cancelled:
+            self.notify(client, "Planning cancelled", "The last good plan stays shown.", False)
+        self.after_refusal()
+        return cancelled
 
     def show_robot(self, req: RobotRequest, program: Any, error: str | None, elapsed_s: float, drawing: float) -> None:
         """The robot wave's program: store and draw it if its plan and placement are still shown."""

@@ -35,13 +35,15 @@ def _swatch(colour: Any) -> str:
 
 def status_text(
     plan: Plan | None, *, pending: bool, error: str | None, error_newer: bool, robot_busy: bool,
-    robot_result: RobotResult | None, sim_busy: bool, publish_ms: float,
+    robot_result: RobotResult | None, sim_busy: bool, publish_ms: float, cancelled: bool = False,
 ) -> str:
-    """The status line: planning, refused (with the reason), or the plan's timings and the waves."""
+    """The status line: planning, refused (with the reason) or cancelled, or the plan's timings and the waves."""
     if pending:
         return "**Status:** planning..."
     if error_newer:
         shown = "showing the last good plan" if plan is not None else "no plan yet"
+        if cancelled:
+            return f"**Status: planning cancelled.** {error if plan is not None else 'No plan yet: change a setting to plan.'}"
         return f"**Status: cannot plan.** {error} *({shown})*"
     if plan is None:
         return "**Status:** starting..."
@@ -300,6 +302,7 @@ def sim_info_text(result: SimResult | None, running: bool) -> str:
 
 def accept_text(
     files: dict[str, str] | None, notes: list[str], *, planning: bool, refused: bool, robot_running: bool,
+    cancelled: bool = False,
 ) -> str:
     """The acceptance line: the accepted files (``files``, with notes), or why there is nothing to accept."""
     if files is not None:
@@ -309,6 +312,8 @@ def accept_text(
         return text
     if planning:
         return "*planning...*"
+    if refused and cancelled:
+        return "*cannot accept: planning was cancelled, so the plan shown is not that of the current settings*"
     if refused:
         return "*cannot accept: the current settings cannot be planned (the last good plan is shown)*"
     if robot_running:

@@ -109,7 +109,8 @@ class Presenter:
             self.controls.sim_info.content = text
 
     def render_status(self) -> None:
-        """Status line and progress bar (atomic: the last call is right)."""
+        """Status line, progress bar and Cancel button (atomic: the last call is right). While a plan
+        is being made the bar shows its planner's progress, else that of a running wave."""
         state, c = self.state, self.controls
         with self._status_lock:
             with state.lock:
@@ -124,10 +125,16 @@ class Presenter:
                     plan, pending=pending, error=state.last_error,
                     error_newer=state.error_generation > state.plan_generation, robot_busy=robot_busy,
                     robot_result=result, sim_busy=state.sim_running, publish_ms=self.publish_ms,
+                    cancelled=state.plan_cancelled,
                 )
                 busy = bool(pending or robot_busy or state.sim_running)
                 waves = dict(state.progress)
-            if waves and not pending:  # a wave that says how far it is: its fraction on the bar
+                planning = waves.pop("plan", None)  # (a cancelled plan's until it reaches its checkpoint)
+            if pending and planning is not None:  # the planner's checkpoints: how far, which stage
+                fraction, label = planning
+                text += f" ({label}: {100 * fraction:.0f}%)"
+                value, animated = 100.0 * fraction, False
+            elif waves and not pending:  # a wave that says how far it is: its fraction on the bar
                 fraction, label = min(waves.values())
                 text += f" ({label}: {100 * fraction:.0f}%)"
                 value, animated = 100.0 * fraction, False
@@ -140,6 +147,8 @@ class Presenter:
                 c.progress.value, c.progress.animated = value, animated
             if c.progress.visible != busy:
                 c.progress.visible = busy
+            if c.cancel_plan.visible != pending:
+                c.cancel_plan.visible = pending
 
     def render_accept(self) -> None:
         """Accept button, export buttons and the acceptance line."""
@@ -155,13 +164,14 @@ class Presenter:
             export = state.export_files if accepted else None
             pending = max(state.plan_generation, state.error_generation) < self.plan_worker.generation
             refused = not pending and state.error_generation > state.plan_generation
+            cancelled = refused and state.plan_cancelled
             robot_running = self.robot_enabled and result is None
         c = self.controls
         ready = plan is not None and not pending and not refused and not robot_running
         files, notes = export if export is not None else (None, [])
         modules = [k for k in files if k.endswith(".mod")] if files is not None else []
         text = panels.accept_text(files, notes, planning=plan is None or pending, refused=refused,
-                                  robot_running=robot_running)
+                                  robot_running=robot_running, cancelled=cancelled)
         mod_label = f"Download RAPID: {len(modules)} modules (.zip)" if len(modules) > 1 else "Download program.mod"
         updates: list[tuple[Any, str, Any]] = [
             (c.accept, "disabled", not ready),

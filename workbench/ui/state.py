@@ -33,6 +33,14 @@ class PlanRequest:
     reason: str
     method: str = DEFAULT_METHOD
 
+    def plans_as(self, other: PlanRequest) -> bool:
+        """True when ``other`` makes the same plan geometry (same part, method and values but the
+        profile rate, which no planning stage reads): a running plan of one serves the other."""
+        skip = {"rate_hz"}
+        mine = {k: v for k, v in self.values.items() if k not in skip}
+        theirs = {k: v for k, v in other.values.items() if k not in skip}
+        return self.part.key == other.part.key and self.method == other.method and mine == theirs
+
 
 #: A robot-wave stage: (plan, T_base_part 4x4 mm, cancelled) -> RobotProgram. ``cancelled()`` turns
 #: True when a newer plan or placement makes the result useless. The default runs
@@ -156,6 +164,8 @@ class AppState:
         self.export_files: tuple[dict[str, str], list[str]] | None = None
         self.last_error: str | None = None
         self.error_generation = 0
+        #: the newest refusal is a cancelled plan (the Cancel button), not settings that cannot be planned
+        self.plan_cancelled = False
         self.robot_result: RobotResult | None = None
         self.sim_result: SimResult | None = None
         self.sim_running = False
@@ -175,7 +185,7 @@ class AppState:
         self.placement_progress: tuple[float, str] | None = None
         #: the faces clicked to skip or choose regions (input facet indices of ``part``)
         self.region_choice = RegionChoiceState()
-        #: the running waves' progress: wave ("robot", "sim") -> (fraction 0..1, what it does)
+        #: the running waves' progress: wave ("plan", "robot", "sim") -> (fraction 0..1, what it does)
         self.progress: dict[str, tuple[float, str]] = {}
         #: the index of the set-up shown (0: set-up 1, the placement; a new robot result shows set-up 1)
         self.shown_setup = 0
@@ -266,11 +276,13 @@ class AppState:
         """Forget the accepted plan and its export files (call under ``lock``)."""
         self.accepted_plan, self.accepted_program, self.export_files = None, None, None
 
-    def record_refusal(self, generation: int, message: str, *, internal: bool = False) -> None:
-        """A plan request that could not be planned: its message is shown while it is the newest."""
+    def record_refusal(self, generation: int, message: str, *, internal: bool = False, cancelled: bool = False) -> None:
+        """A plan request that could not be planned (``cancelled``: was stopped by the user): its
+        message is shown while it is the newest."""
         with self.lock:
-            if internal or generation > self.error_generation:
+            if internal or cancelled or generation > self.error_generation:
                 self.error_generation, self.last_error = generation, message
+                self.plan_cancelled = cancelled
 
     def set_part(self, part: Part, ref: PartRef, place: bool = True) -> bool:
         """Make ``part`` current; True when its geometry differs from the previous part. A new part

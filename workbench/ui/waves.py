@@ -1,6 +1,8 @@
 """The workbench's background waves (no viser), each on its own :class:`LatestWorker`:
 
-* geometry: plan a request (the pipeline with its stage cache, or a comparison planner);
+* geometry: plan a request (the pipeline with its stage cache, or a comparison planner), its
+  progress from the planner's checkpoints (:mod:`workbench.progress`); a newer request that plans
+  otherwise, or :meth:`Waves.cancel_plan`, stops it at its next checkpoint (the last good plan stays);
 * robot: the robot stages (IK, collisions with path repairs, timing) of a published plan at the
   current placement, cancelled when a newer plan or placement makes it useless;
 * simulation: the scanner's profiles of the robot program against the part, the coverage and the
@@ -25,7 +27,7 @@ from workbench.errors import WorkbenchError
 from workbench.params import ScanParams
 from workbench.plan.alternatives import plan
 from workbench.plan.pipeline import Pipeline, Plan
-from workbench.progress import Progress, no_progress
+from workbench.progress import Cancelled, Progress, listening, no_progress
 from workbench.robot.cell import Cell
 from workbench.robot.errors import RobotCancelled
 from workbench.ui import draw
@@ -35,9 +37,11 @@ from workbench.ui.worker import LatestWorker
 log = logging.getLogger("workbench.ui")
 #: The progress bar is redrawn at most this often (s).
 PROGRESS_INTERVAL_S = 0.1
-WAVE_LABELS = {"robot": "robot stages", "sim": "simulating the scan"}
+WAVE_LABELS = {"plan": "planning", "robot": "robot stages", "sim": "simulating the scan"}
 #: What the page says about an unexpected error (its traceback goes to the server log).
 INTERNAL_ERROR_TEXT = "could not plan this setting; the last good plan is kept; details in the server log"
+#: What the page says after the Cancel button stopped planning.
+CANCELLED_TEXT = "the last good plan is shown, made for the settings before; change a setting to plan again"
 
 
 class Waves:
@@ -77,9 +81,11 @@ class Waves:
         self.on_progress: Callable[[], None] = lambda: None
         self._robot_progress: Progress = no_progress
         self._progress_shown = 0.0
+        #: plans of this generation and older stop at their next checkpoint (the Cancel button)
+        self._cancelled_upto = 0
 
     def _progress(self, wave: str) -> Progress:
-        """The Progress listener of ``wave`` ("robot", "sim"): into ``state.progress``, then redrawn."""
+        """The Progress listener of ``wave`` ("plan", "robot", "sim"): into ``state.progress``, then redrawn."""
 
         def listen(fraction: float, label: str) -> None:
             with self.state.lock:
@@ -107,6 +113,28 @@ class Waves:
     def submit_plan(self, request: PlanRequest) -> int:
         """Queue a re-plan (the latest request wins); returns its generation."""
         return self.plan_worker.submit(request)
+
+    def cancel_plan(self) -> bool:
+        """Stop planning: the waiting request is dropped, the running plan stops at its next
+        checkpoint, and the last good plan stays (with :data:`CANCELLED_TEXT`). False when
+        nothing was being planned."""
+        dropped = self.plan_worker.drop_waiting()
+        state = self.state
+        with state.lock:
+            running, newest = self.plan_worker.running(), self.plan_worker.generation
+            if not dropped and (running is None or running <= max(state.plan_generation, state.error_generation)):
+                return False
+            with self._lock:
+                self._cancelled_upto = newest
+            state.record_refusal(newest, CANCELLED_TEXT, cancelled=True)
+        log.info("planning cancelled (generation %d)", newest)
+        return True
+
+    def plan_superseded(self, generation: int) -> bool:
+        """True when a plan newer than ``generation`` is on its way (submitted, not refused or cancelled)."""
+        with self.state.lock:
+            settled = self.state.error_generation >= self.plan_worker.generation
+        return self.plan_worker.is_stale(generation) and not settled
 
     def submit_robot(self, job: str = STAGES, start: np.ndarray | None = None) -> None:
         """Queue a robot-wave ``job`` (default: the robot stages) of the state's plan at its placement
@@ -167,11 +195,37 @@ class Waves:
 
     # -- the geometry wave
 
+    def _stop_plan(self, gen: int, req: PlanRequest) -> bool:
+        """True when plan ``gen`` of ``req`` is useless: cancelled, or a newer request waits that
+        plans otherwise (one that plans the same, e.g. another profile rate, lets it finish)."""
+        with self._lock:
+            if gen <= self._cancelled_upto:
+                return True
+        waiting = self.plan_worker.waiting_request()
+        return waiting is not None and waiting[0] > gen and not waiting[1].plans_as(req)
+
     def _plan_job(self, gen: int, req: PlanRequest) -> None:
+        say = self._progress("plan")
+
+        def checkpoint(fraction: float, label: str) -> None:
+            if self._stop_plan(gen, req):
+                raise Cancelled(f"plan {gen} stopped")
+            say(fraction, label)
+
         try:
-            params = ScanParams(**req.values)
-            result = plan(req.part, params, req.method, pipeline=self._pipeline)
+            try:
+                params = ScanParams(**req.values)
+                with listening(checkpoint):
+                    result = plan(req.part, params, req.method, pipeline=self._pipeline)
+            finally:
+                self._progress_done("plan")
+            with self._lock:
+                if gen <= self._cancelled_upto:
+                    raise Cancelled(f"plan {gen} finished after it was cancelled")
             self._on_plan(gen, result, req)
+        except Cancelled as exc:
+            log.info("%s", exc)
+            self.on_progress()
         except WorkbenchError as exc:
             self.state.record_refusal(gen, str(exc))
             log.info("plan %d refused: %s", gen, exc)
@@ -195,7 +249,7 @@ class Waves:
 
         def cancelled() -> bool:
             outdated = self.state.is_outdated(gen, pgen)
-            return outdated or self.plan_worker.is_stale(gen) or self.robot_worker.is_stale(rgen)
+            return outdated or self.plan_superseded(gen) or self.robot_worker.is_stale(rgen)
 
         if cancelled():
             return  # a newer plan or placement is on its way and brings its own robot wave

@@ -4,7 +4,8 @@ GUI callbacks run concurrently in viser's thread pool and may finish out of orde
 ``submit`` a request. One thread takes the newest request, runs the job, and meanwhile newer
 submissions overwrite the one waiting slot, so a burst of slider moves coalesces into at most one
 running and one waiting job. Every request carries a generation number; a job asks
-``is_stale(gen)`` to abandon work or skip publishing when something newer is waiting.
+``is_stale(gen)`` to abandon work or skip publishing when something newer is waiting (the plan
+job does so at the planner's progress checkpoints, :mod:`workbench.progress`).
 
 The app uses one worker for the geometry wave (regions to path) and is built to add a second one
 for the robot wave (IK, collision, timing), whose jobs check the geometry generation they belong
@@ -69,6 +70,18 @@ class LatestWorker:
         """True while a request waits for the thread."""
         with self._cond:
             return self._pending is not None
+
+    def waiting_request(self) -> tuple[int, Any] | None:
+        """(generation, request) of the request waiting for the thread, if any."""
+        with self._cond:
+            return self._pending
+
+    def drop_waiting(self) -> bool:
+        """Forget the waiting request (it never runs); True if there was one."""
+        with self._cond:
+            dropped, self._pending = self._pending is not None, None
+            self._cond.notify_all()
+            return dropped
 
     def running(self) -> int | None:
         """Generation of the job running now, if any."""
