@@ -246,6 +246,12 @@ def build_controls(
         h["method"] = gui.add_dropdown("Method", METHODS, initial_value=method,
                                        hint="views (default): views across patches, coverage-driven completion; "
                                        "article: the article's method; the others for comparison")
+    with gui.add_folder("Plan"):
+        h["status"] = gui.add_markdown("**Status:** starting...")
+        h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)
+        h["cancel_plan"] = gui.add_button("Cancel planning", icon=viser.Icon.X, visible=False,
+                                          hint="stop the plan being made; the plan shown stays")
+        h["summary"] = gui.add_markdown("*no plan yet*")
     with gui.add_folder("Regions"):
         s = SLIDERS["min_region_mm2"]
         h[s.control] = gui.add_slider(s.label, min=s.lo, max=s.hi, step=s.step, initial_value=d.min_region_mm2,
@@ -256,12 +262,6 @@ def build_controls(
                                                hint="leave out every region with a scan pose the robot cannot reach")
         h["clear_choice"] = gui.add_button("Scan every region", icon=viser.Icon.RESTORE)
         h["choice_info"] = gui.add_markdown("")
-    with gui.add_folder("Plan"):
-        h["status"] = gui.add_markdown("**Status:** starting...")
-        h["progress"] = gui.add_progress_bar(100.0, animated=True, visible=False)
-        h["cancel_plan"] = gui.add_button("Cancel planning", icon=viser.Icon.X, visible=False,
-                                          hint="stop the plan being made; the plan shown stays")
-        h["summary"] = gui.add_markdown("*no plan yet*")
     with gui.add_folder("Placement in the cell"):
         for field, label, lo, hi, step in PLACEMENT_FIELDS[:3]:
             h[PLACEMENT_CONTROLS[field]] = gui.add_number(label, placement[field], min=lo, max=hi, step=step)
