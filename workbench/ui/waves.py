@@ -84,8 +84,9 @@ class Waves:
         #: plans of this generation and older stop at their next checkpoint (the Cancel button)
         self._cancelled_upto = 0
 
-    def _progress(self, wave: str) -> Progress:
-        """The Progress listener of ``wave`` ("plan", "robot", "sim"): into ``state.progress``, then redrawn."""
+    def _progress(self, wave: str, first: str = "") -> Progress:
+        """The Progress listener of ``wave`` ("plan", "robot", "sim"): into ``state.progress``, then
+        redrawn; it starts at 0 with ``first`` (default: the wave's name)."""
 
         def listen(fraction: float, label: str) -> None:
             with self.state.lock:
@@ -95,7 +96,7 @@ class Waves:
                 self._progress_shown = now
                 self.on_progress()
 
-        listen(0.0, WAVE_LABELS[wave])
+        listen(0.0, first or WAVE_LABELS[wave])
         return listen
 
     def _progress_done(self, wave: str) -> None:
@@ -205,7 +206,7 @@ class Waves:
         return waiting is not None and waiting[0] > gen and not waiting[1].plans_as(req)
 
     def _plan_job(self, gen: int, req: PlanRequest) -> None:
-        say = self._progress("plan")
+        say = self._progress("plan", f"{req.method}: starting")
 
         def checkpoint(fraction: float, label: str) -> None:
             if self._stop_plan(gen, req):
