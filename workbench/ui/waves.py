@@ -119,9 +119,9 @@ class Waves:
         """Stop planning: the waiting request is dropped, the running plan stops at its next
         checkpoint, and the last good plan stays (with :data:`CANCELLED_TEXT`). False when
         nothing was being planned."""
-        dropped = self.plan_worker.drop_waiting()
         state = self.state
-        with state.lock:
+        with state.lock:  # (requests are submitted under it: none slips in between)
+            dropped = self.plan_worker.drop_waiting()
             running, newest = self.plan_worker.running(), self.plan_worker.generation
             if not dropped and (running is None or running <= max(state.plan_generation, state.error_generation)):
                 return False
