@@ -117,6 +117,7 @@ def test_cancel_stops_the_plan_and_keeps_the_last_good_one(slow_app):
     assert "planning was cancelled" in app.controls.accept_info.content and app.controls.accept.disabled
     assert app.notifications[-1].title == "Planning cancelled" and not app.notifications[-1].error
     assert program is not None and app.program is program  # its robot program too
+    assert app.simulate() and app.wait_idle(120) and app.coverage is not None  # the plan shown stays: it simulates
     planner.slow.clear()
     app.controls.theta_t.value = 36.0  # the next change plans again
     assert app.wait_idle(60)

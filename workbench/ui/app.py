@@ -246,7 +246,7 @@ class WorkbenchApp:
         state = self.state
         with state.lock:
             plan = state.plan
-            current = self.waves.shown_is_current()
+            current = self.waves.shown_stays()  # (after a refusal or a cancel too: the plan shown stays)
             result, setup = state.current_robot_result(), state.setup_index()  # every set-up; the one shown's cloud
             gen, pgen = state.plan_generation, state.placement_generation
         why = None

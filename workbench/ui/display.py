@@ -219,7 +219,7 @@ class Display:
         """The "Place automatically" button: queue the placement search (:data:`PLACE_SEARCH`) of
         the plan shown; False (and a notification) when there is no current plan or no robot."""
         with self.state.lock:
-            ready = self.state.plan is not None and self.waves.shown_is_current()
+            ready = self.state.plan is not None and self.waves.shown_stays()
         if not (ready and self.robot_enabled):
             self.notify(client, "Not placed", "Place automatically when the plan is shown (and the robot is on).")
             return False

@@ -170,6 +170,13 @@ class Waves:
             and self.state.plan_generation == self.plan_worker.generation
         )
 
+    def shown_stays(self) -> bool:
+        """True when nothing is being planned: the plan shown stays (the latest request's, or the last
+        good one after a refusal or a cancel). Call under the state's lock."""
+        state = self.state
+        settled = max(state.plan_generation, state.error_generation) >= self.plan_worker.generation
+        return state.plan is not None and not self.plan_worker.busy() and settled
+
     def sim_stale(self, sim_generation: int, plan_generation: int, placement_generation: int) -> bool:
         """True when a newer plan, placement or simulation request makes a simulation useless."""
         outdated = self.state.is_outdated(plan_generation, placement_generation)
