@@ -169,3 +169,4 @@ def test_span_maps_nested_checkpoints_and_counts_steps():
     assert heard == [(0.1, "outer"), (0.4, "half of the span"), (0.6, "clamped"), (0.7, "a step"),
                      (0.8, "a step"), (0.9, "a step"), (0.9, "a step"), (0.9, "a step"),
                      (0.0, "outside a counting span")]  # fmt: skip
+
