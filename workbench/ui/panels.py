@@ -43,7 +43,7 @@ def status_text(
     if error_newer:
         shown = "showing the last good plan" if plan is not None else "no plan yet"
         if cancelled:
-            return f"**Status: planning cancelled.** {error if plan is not None else 'No plan yet: change a setting to plan.'}"
+            return f"**Status: planning cancelled.** {error if plan is not None else 'no plan yet; change a setting to plan'}"
         return f"**Status: cannot plan.** {error} *({shown})*"
     if plan is None:
         return "**Status:** starting..."

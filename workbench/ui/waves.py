@@ -41,7 +41,7 @@ WAVE_LABELS = {"plan": "planning", "robot": "robot stages", "sim": "simulating t
 #: What the page says about an unexpected error (its traceback goes to the server log).
 INTERNAL_ERROR_TEXT = "could not plan this setting; the last good plan is kept; details in the server log"
 #: What the page says after the Cancel button stopped planning.
-CANCELLED_TEXT = "The last good plan stays shown (its settings are in the summary below); change a setting to plan again."
+CANCELLED_TEXT = "the last good plan stays shown (its settings are in the summary below); change a setting to plan again"
 
 
 class Waves:
