@@ -81,10 +81,13 @@ def visible_share_checked(plan, directions: int = CHECK_DIRECTIONS) -> float:
     """Share of the plan's scannable area that some admissible direction sees: each area-uniform sample
     of the scannable facets tried along ``directions`` evenly spread over the sphere (those within
     theta_T of its facet normal), seen when the segment to the best distance H along it is free of the
-    part. Independent of the ``views`` planner's own estimate (which probes its candidate axes only)."""
+    part and (``cover.TOOL_CLEAR_VISIBLE``) the scanner's tool, its laser source at H along it, clears
+    the part (``cover.tool_clear_visible``). Independent of the ``views`` planner's own estimate (which
+    probes its candidate axes only)."""
     import math
 
     from workbench.plan import cover
+    from workbench.plan.housing import housing_check, params_housing
     from workbench.plan.segment import segment
     from workbench.plan.select import select_regions
     from workbench.sim.scanner import RayCaster
@@ -98,7 +101,12 @@ def visible_share_checked(plan, directions: int = CHECK_DIRECTIONS) -> float:
     polar, azimuth = np.arccos(1.0 - 2.0 * i / directions), math.pi * (1.0 + 5.0**0.5) * i
     sphere = np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1)
     cos_limit = math.cos(math.radians(p.theta_t_deg))
-    seen = cover.visible_at_all(caster, samples, caster.normals[samples.facet], sphere, cos_limit, p.standoff_mm)
+    normals = caster.normals[samples.facet]
+    seen = cover.visible_at_all(caster, samples, normals, sphere, cos_limit, p.standoff_mm)
+    if cover.TOOL_CLEAR_VISIBLE:  # as the planner's estimate: only views whose tool clears the part
+        idx = np.flatnonzero(seen)
+        seen[idx] = cover.tool_clear_visible(caster, samples, normals, sphere, cos_limit, p.standoff_mm,
+                                             housing_check(plan.mesh, params_housing(p)), idx)  # fmt: skip
     return float(samples.weight[seen].sum() / max(samples.weight.sum(), 1e-12))
 
 

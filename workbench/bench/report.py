@@ -169,7 +169,8 @@ def machined_section(quick: bool, real_meshes: Path | None) -> list[str]:
         *bench_machined_lines(rows),
         "",
         "What some admissible view sees at all (a scanner axis within theta_T of the facet normal, the segment "
-        "from the surface to the best distance H along it free of the part): the `views` planner's estimate "
+        "from the surface to the best distance H along it free of the part, and the scanner's tool, its laser "
+        "source there, clear of the part at one of four turns about the axis): the `views` planner's estimate "
         f"(its candidate axes) and an independent check over {CHECK_DIRECTIONS:,} directions spread evenly over "
         "the sphere. What neither sees is occluded for this scanner and theta_T, whatever the plan; it bounds "
         "the coverage of the scannable area.",

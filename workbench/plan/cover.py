@@ -3,9 +3,12 @@ measures the target share of what any admissible view can see.
 
 - The scannable facets are sampled area-uniformly (:func:`~workbench.plan.visibility.sample_surface`,
   ``SAMPLE_SPACING_MM``, at most ``MAX_PLAN_SAMPLES`` samples, at least one per facet).
-- **Visible at all**: a sample is visible when some candidate view axis within theta_T of its
-  facet's normal has a free segment from the sample to the laser source H along the axis
-  (:meth:`~workbench.plan.visibility.RayCaster.blocked`), or some candidate line measures it. The
+- **Visible at all**: a sample is visible when some candidate line measures it (the lines whose tool
+  meets the part measure nothing), or some candidate view axis within theta_T of its facet's
+  normal has a free segment from the sample to the laser source H along the axis
+  (:meth:`~workbench.plan.visibility.RayCaster.blocked`) and the scanner's tool, the laser source
+  there, clears the part (:func:`tool_clear_visible`: a view no robot can take is not admissible;
+  what only such views see is reported as ``housing``, not left to the cover). The
   candidate axes are the views' axes, the region axes and their tilts within theta_T
   (:func:`~workbench.plan.visibility.tilted_axes`), merged within ``AXIS_MERGE_DEG``. The planner
   casts each (sample, axis) segment once (:class:`AxisVisibility`): the completion rounds of every
@@ -102,6 +105,107 @@ def visible_at_all(
             p = samples.points[idx]
             seen[idx] = ~caster.blocked(p + standoff_mm * a, p, own_facet=samples.facet[idx])
     return seen
+
+
+#: The visible area is what some admissible view sees with the scanner's tool clear of the part
+#: (:func:`tool_clear_visible`); False: past the part only (the tool not checked).
+TOOL_CLEAR_VISIBLE = True
+#: Turns of the scanner about its axis (deg) tried at a probed view: its tool is not symmetric about it.
+TOOL_ROLLS_DEG = (0.0, 90.0, 180.0, 270.0)
+#: Per sample, the tool is tried at this many free views at most (best incidence first).
+TOOL_VIEWS = 8
+#: The tool is tested at one sample per cube of this edge (mm) and facet normal.
+TOOL_CELL_MM = 4.0
+#: Samples per block of :func:`tool_clear_visible` (bounded memory: block x axes cosines).
+TOOL_BLOCK = 2048
+
+
+def tool_clear_visible(
+    caster, samples: SurfaceSamples, normals: np.ndarray, axes: np.ndarray, cos_limit: float, standoff_mm: float,
+    housing, which: np.ndarray, max_views: int = TOOL_VIEWS,
+) -> np.ndarray:  # fmt: skip
+    """(n,) bool: of the samples numbered ``which`` (n,), those some admissible view sees with the
+    scanner's tool clear of the part: an axis of ``axes`` (K, 3) within the limit of the facet's
+    normal whose segment to H is free (:func:`visible_at_all`'s test), where ``housing`` (a
+    :class:`~workbench.plan.housing.HousingCheck`) finds no contact with the laser source at H
+    along the axis, the scanner turned by one of ``TOOL_ROLLS_DEG`` about it. Each sample's axes
+    are tried best incidence first, the tool at its first ``max_views`` free ones (the rest count as
+    blocked: a view nearer grazing seldom clears a tool the better ones hit). The tool is tested at one
+    sample per cell of ``TOOL_CELL_MM`` and facet normal, its answer its cell's. All True without
+    ``TOOL_CLEAR_VISIBLE`` (the samples are taken as seen: the caller's test)."""
+    which = np.asarray(which, dtype=np.int64)
+    a = np.asarray(axes, dtype=float).reshape(-1, 3)
+    if not TOOL_CLEAR_VISIBLE:
+        return np.ones(len(which), dtype=bool)
+    if not len(which) or not len(a):
+        return np.zeros(len(which), dtype=bool)
+    # One representative per cell of TOOL_CELL_MM and facet normal (to 0.05): the tool's contact
+    # changes little over a few mm; the representative's answer is its group's.
+    cell = np.floor(samples.points[which] / TOOL_CELL_MM).astype(np.int64)
+    turn = np.round(normals[which] * 20.0).astype(np.int64)
+    _, rep, group = np.unique(np.hstack([cell, turn]), axis=0, return_index=True, return_inverse=True)
+    return _tool_clear(caster, samples, normals, a, cos_limit, standoff_mm, housing, which[rep], max_views)[
+        group.reshape(-1)]
+
+
+def _tool_clear(caster, samples, normals, a, cos_limit, standoff_mm, housing, which, max_views) -> np.ndarray:
+    """:func:`tool_clear_visible` of every sample of ``which`` (no groups)."""
+    from workbench.frames import scanner_rotation
+    from workbench.plan.rectangles import plane_basis
+
+    out = np.zeros(len(which), dtype=bool)
+    rad = np.radians(TOOL_ROLLS_DEG)
+    R = np.empty((len(a), len(rad), 3, 3))  # (K, rolls, 3, 3): the scanner looking along -axis, turned
+    for k, ax in enumerate(a):
+        u, v = plane_basis(ax)
+        for j, r in enumerate(rad):
+            R[k, j] = scanner_rotation(-ax, np.cos(r) * u + np.sin(r) * v)
+    for b in range(0, len(which), TOOL_BLOCK):
+        idx = which[b : b + TOOL_BLOCK]
+        cos = normals[idx] @ a.T  # (n, K)
+        order = np.argsort(-cos, axis=1, kind="stable")
+        admissible = np.take_along_axis(cos, order, axis=1) >= cos_limit - 1e-12
+        tries = np.zeros(len(idx), dtype=np.int64)
+        done = np.zeros(len(idx), dtype=bool)
+        for j in range(a.shape[0]):
+            rows = np.flatnonzero(~done & admissible[:, j] & (tries < max_views))
+            if not len(rows):  # (sorted by incidence: a row not admissible here is not further on)
+                break
+            k = order[rows, j]
+            p = samples.points[idx[rows]]
+            free = ~caster.blocked(p + standoff_mm * a[k], p, own_facet=samples.facet[idx[rows]])
+            rows, k = rows[free], k[free]
+            tries[rows] += 1
+            for t in range(len(rad)):
+                if not len(rows):
+                    break
+                T = make_pose(R[k, t], samples.points[idx[rows]] + standoff_mm * a[k])
+                hit = _witnessed(caster, housing, T)  # (certain contacts: no fcl test)
+                hit[~hit] = housing.contacts(T[~hit])
+                done[rows[~hit]] = True
+                rows, k = rows[hit], k[hit]
+        out[b : b + TOOL_BLOCK] = done
+    return out
+
+
+def _witnessed(caster, housing, T: np.ndarray) -> np.ndarray:
+    """(n,) bool: at scanner poses ``T`` (n, 4, 4) a triangle of the part crosses a segment inside a
+    shape of ``housing``'s tool or over a box's face nearer it than the check's limit
+    (``tool_geometry.witness_segments``): a certain contact."""
+    from workbench.plan.tool_geometry import crossed, witness_segments
+
+    found = np.zeros(len(T), dtype=bool)
+    v, f = np.asarray(caster.vertices, dtype=float), np.asarray(caster.faces)
+    for shape in housing.housing.all_shapes():
+        rows = np.flatnonzero(~found)
+        if not len(rows):
+            break
+        seg = witness_segments(shape, 0.99 * housing.limit_mm)  # (the check's rule: within the limit is a contact)
+        S = T[rows] @ shape.T_scanner_shape
+        a = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 0]) + S[:, None, :3, 3]).reshape(-1, 3)
+        b = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 1]) + S[:, None, :3, 3]).reshape(-1, 3)
+        found[rows[crossed(caster, v, f, a, b).reshape(len(rows), -1).any(axis=1)]] = True
+    return found
 
 
 #: At most this many rays a cast of :class:`AxisVisibility` (bounded memory).

@@ -76,7 +76,7 @@ from workbench.plan.pipeline import STAGES, Plan, refuse_many_scan_poses, scan_p
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
-from workbench.plan.views_report import Completion, Unscanned, features, summary_line
+from workbench.plan.views_report import Completion, Unscanned, summary_line, unscanned_features
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
@@ -299,8 +299,10 @@ def complete(
     # Each (sample, probe axis) segment cast once, here and in the completion rounds of every run.
     along = cover.AxisVisibility(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm)
     rest = np.flatnonzero(~visible)
-    if len(rest):
-        visible[rest] = along.at_all(rest, narrow)
+    seen = rest[along.at_all(rest, narrow)] if len(rest) else rest  # (then only where the tool clears the part)
+    clear = cover.tool_clear_visible(caster, samples, normals, probe_axes[:narrow], model.cos_limit,
+                                     params.standoff_mm, housing, seen)  # (all True unless TOOL_CLEAR_VISIBLE)
+    visible[seen[clear]], tool_only = True, seen[~clear]  # (tool_only: seen only from views whose tool meets it)
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
     # Shared by the runs (their first round is the same): what each probe axis sees of what is left
@@ -473,11 +475,9 @@ def complete(
     if units is not None:  # each face whole to one view where one admits it
         label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
     missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
-    vis_f = np.zeros(mesh.facet_count, dtype=bool)
-    vis_f[samples.facet[visible]] = True
     measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
     measurable[np.concatenate([c.sees for c in cands] or [np.zeros(0, dtype=np.int64)])] = True
-    unscanned = features(mesh, missing[~vis_f[missing]], "occluded") + features(mesh, missing[vis_f[missing]], "left_out")
+    unscanned = unscanned_features(mesh, missing, samples.facet[visible], samples.facet[tool_only])
     completion = Completion(
         scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
         planned_area_mm2=float(w[covered & visible].sum()), target=float(target), unscanned=tuple(unscanned),

@@ -16,7 +16,9 @@ from workbench.part import RefinedMesh
 class Unscanned:
     """A feature (connected facets) the plan does not measure: refined facets, area (mm^2), centre
     (3,) mm, mean outward normal (3,), and why (``occluded``: no view within theta_T of its normals
-    sees it past the part; ``left_out``: visible, but the lines kept reach the target without it)."""
+    sees it past the part; ``housing``: some such view sees it past the part, but at every one the
+    scanner's tool meets the part, so no robot can take it; ``left_out``: visible, but the lines kept
+    reach the target without it)."""
 
     facets: np.ndarray
     area_mm2: float
@@ -33,7 +35,8 @@ class Unscanned:
 class Completion:
     """What the ``views`` planner knows of its coverage (planner's estimate, its sensor model).
 
-    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees;
+    scannable_area_mm2: the non-fixture facets; visible_area_mm2: what any candidate view sees
+    with the scanner's tool clear of the part;
     planned_area_mm2: what the kept lines measure; target: of the visible area; unscanned: per
     feature; candidates / kept: lines; thresholds: small region area, split gap; faces: with B-rep
     faces, the grouping units (``units``, ``whole_faces`` joined whole, ``seed_units`` that may
@@ -111,6 +114,8 @@ def summary_line(doc: dict) -> str:
         f"coverage {doc['planned_of_visible']:.1%} of the visible area{short}; {doc['visible_area_mm2'] / scannable:.1%} of "
         f"the scannable area is visible; not scannable (occluded within theta_T): "
         f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
+        + (f"; seen only where the scanner's tool meets the part: {unscanned['housing']:.0f} mm^2"
+           if unscanned.get("housing") else "")
     )
 
 
@@ -129,3 +134,19 @@ def features(mesh: RefinedMesh, facets: np.ndarray, reason: str) -> list[Unscann
                              normal=unit(mesh.normals[f].T @ a), reason=reason))  # fmt: skip
     out.sort(key=lambda u: -u.area_mm2)
     return out
+
+
+def unscanned_features(
+    mesh: RefinedMesh, missing: np.ndarray, visible_facets: np.ndarray, tool_facets: np.ndarray
+) -> list[Unscanned]:
+    """The facets ``missing`` (no kept line measures them) as features: ``left_out`` where a sample
+    of the facet is visible (``visible_facets``: the facets of the visible samples), ``housing``
+    where one is seen only from views whose tool meets the part (``tool_facets``), else ``occluded``."""
+    vis_f = np.zeros(mesh.facet_count, dtype=bool)
+    vis_f[visible_facets] = True
+    tool_f = np.zeros(mesh.facet_count, dtype=bool)
+    tool_f[tool_facets] = True
+    tool_f &= ~vis_f
+    v, t = vis_f[missing], tool_f[missing]
+    return (features(mesh, missing[~v & ~t], "occluded") + features(mesh, missing[t], "housing")
+            + features(mesh, missing[v], "left_out"))
