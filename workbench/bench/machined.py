@@ -75,6 +75,10 @@ def machined_parts(real_dir: str | Path | None = None) -> list[tuple[str, object
 
 #: Directions of the independent "visible at all" check: a Fibonacci sphere (about 4.6 deg apart).
 CHECK_DIRECTIONS = 2000
+#: Free views per sample at which the check tries the scanner's tool (best incidence first): its
+#: directions are dense, so more than the planner's ``cover.TOOL_VIEWS`` over its sparser probe axes
+#: (32 of them span about 25 deg about the best; 8 would span about 12 and find too few views clear).
+CHECK_TOOL_VIEWS = 32
 
 
 def visible_share_checked(plan, directions: int = CHECK_DIRECTIONS) -> float:
@@ -106,7 +110,7 @@ def visible_share_checked(plan, directions: int = CHECK_DIRECTIONS) -> float:
     if cover.TOOL_CLEAR_VISIBLE:  # as the planner's estimate: only views whose tool clears the part
         idx = np.flatnonzero(seen)
         seen[idx] = cover.tool_clear_visible(caster, samples, normals, sphere, cos_limit, p.standoff_mm,
-                                             housing_check(plan.mesh, params_housing(p)), idx)  # fmt: skip
+                                             housing_check(plan.mesh, params_housing(p)), idx, CHECK_TOOL_VIEWS)  # fmt: skip
     return float(samples.weight[seen].sum() / max(samples.weight.sum(), 1e-12))
 
 
