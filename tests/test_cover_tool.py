@@ -55,3 +55,20 @@ def test_a_slot_narrower_than_the_housing_hides_its_floor_from_every_admissible_
 def test_without_the_tool_check_every_seen_sample_counts(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(cover, "TOOL_CLEAR_VISIBLE", False)
     assert _floor_clear(40.0) == (True, True)
+
+
+def test_the_plan_reports_the_floor_as_seen_only_where_the_tool_meets_the_part() -> None:
+    from workbench.bench.machined import visible_share_checked
+    from workbench.plan.views import plan_views
+    from workbench.plan.views_report import summary_line
+
+    plan = plan_views(_slotted(40.0), ScanParams())
+    c = plan.completion
+    tool = [u for u in c.unscanned if u.reason == "housing"]
+    floor = [u for u in tool if abs(u.centre_mm[2] - 10.0) < 1.0 and u.normal[2] > 0.99]
+    assert floor and sum(u.area_mm2 for u in floor) > 0.5 * 40.0 * 200.0
+    doc = c.as_dict()
+    assert doc["not_scanned_mm2"]["housing"] > 0 and "the scanner's tool meets the part" in summary_line(doc)
+    # The bench's independent check over the sphere leaves the floor out too, as the estimate does.
+    share = c.visible_area_mm2 / c.scannable_area_mm2
+    assert abs(visible_share_checked(plan, directions=500) - share) < 0.02

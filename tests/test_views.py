@@ -64,7 +64,7 @@ def test_every_scannable_facet_in_one_view_or_reported(plan):
     reported = np.zeros(mesh.facet_count, dtype=int)
     for feature in plan.completion.unscanned:
         reported[feature.facets] += 1
-        assert feature.reason in ("occluded", "left_out") and feature.area_mm2 > 0
+        assert feature.reason in ("occluded", "housing", "left_out") and feature.area_mm2 > 0
     in_view = seg.label >= 0
     assert np.all(reported <= 1)
     assert np.all(in_view[scannable] ^ (reported[scannable] == 1))
