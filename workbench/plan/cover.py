@@ -114,8 +114,8 @@ TOOL_CLEAR_VISIBLE = True
 TOOL_ROLLS_DEG = (0.0, 90.0, 180.0, 270.0)
 #: Per sample, the tool is tried at this many free views at most (best incidence first).
 TOOL_VIEWS = 8
-#: The tool is tested at one sample per cube of this edge (mm) and facet normal (on housing the answer
-#: differs from one per sample at 4 mm cells in 0.4 % of the samples tested, at half the time).
+#: The tool is tested at one sample per cube of this edge (mm) and facet normal (on housing the answers
+#: differ from 4 mm cubes' in 0.4 % of the samples tested, in half the time).
 TOOL_CELL_MM = 8.0
 #: Samples per block of :func:`tool_clear_visible` (bounded memory: block x axes cosines).
 TOOL_BLOCK = 2048
