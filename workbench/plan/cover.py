@@ -114,9 +114,10 @@ TOOL_CLEAR_VISIBLE = True
 TOOL_ROLLS_DEG = (0.0, 90.0, 180.0, 270.0)
 #: Per sample, the tool is tried at this many free views at most (best incidence first).
 TOOL_VIEWS = 8
-#: The tool is tested at one sample per cube of this edge (mm) and facet normal (on housing the answers
-#: differ from 4 mm cubes' in 0.4 % of the samples tested, in half the time).
-TOOL_CELL_MM = 8.0
+#: The tool is tested at one sample per cube of this edge (mm) and facet normal (twice the samples'
+#: spacing; 8 mm halves the time on housing, its answers differing in 0.4 % of the samples tested,
+#: but its plan measures 98.96 % of the visible area instead of 99.06 %).
+TOOL_CELL_MM = 4.0
 #: Samples per block of :func:`tool_clear_visible` (bounded memory: block x axes cosines).
 TOOL_BLOCK = 2048
 
