@@ -16,3 +16,14 @@ class CellError(RobotError):
 class RobotCancelled(Exception):
     """The robot stages were stopped by their ``cancelled`` callback (a newer request supersedes
     them); not an error of the input."""
+
+
+class RunAbandoned(Exception):
+    """The robot stages stopped by their ``give_up`` callback: the lines already left out show the
+    run cannot beat one made before (the placement search's early rejection); not an error.
+    ``solved``: the (plan layer, line) keys of the lines solved without a problem before it stopped
+    (reachable and collision-free at every pose; the moves between lines not checked)."""
+
+    def __init__(self, message: str, solved: frozenset = frozenset()):
+        super().__init__(message)
+        self.solved = solved

@@ -64,7 +64,7 @@ import numpy as np
 
 from workbench.plan.pipeline import Plan
 from workbench.robot.cell import Cell, placement_from_string
-from workbench.robot.errors import CellError, RobotCancelled
+from workbench.robot.errors import CellError, RobotCancelled, RunAbandoned
 from workbench.robot.kinematics import RobotModel
 from workbench.robot.line_reach import (
     ReachMap,
@@ -90,7 +90,7 @@ from workbench.robot.reach import (
     table_grid,
     yaw_deg,
 )
-from workbench.robot.riser import lifted_rows, part_frame_box
+from workbench.robot.riser import lifted_rows, part_frame_box, rows_for_risen_lines
 from workbench.robot.setups import (
     SetUp,
     exported_lines,
@@ -243,7 +243,7 @@ class PlacementResult:
             "setups": setups_record(self.setups), "setups_exported": union_counts(self.setups),
             "setups_search": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in self.stats.items()
                               if k in ("setup_runs", "setup_cpu_s", "setup_probe_cpu_s", "setup_dense_cpu_s",
-                                       "dense_checked", "probe_rounds", "stopped")},
+                                       "dense_checked", "probe_rounds", "stopped", "runs_abandoned")},
         }  # fmt: skip
 
 
@@ -300,10 +300,22 @@ def auto_place(
         if stop():
             raise RobotCancelled("placement search cancelled")
 
+    def cannot_win(left_out: set) -> bool:
+        """The lines ``left_out`` so far leave the run less area (rounded as :func:`_full_key`) than a
+        run made before exports: it cannot be the choice (the early rejection of step 4)."""
+        best = max((r.area_exported_fraction or 0.0 for r in runs), default=None)
+        if best is None:
+            return False
+        lost = sum(area_of.get(k, 0.0) for k in left_out) / max(float(smp.area.sum()), 1e-9)
+        return round(1.0 - lost, 4) < round(best, 4)
+
     def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
         t, tc = time.perf_counter(), time.process_time()
-        program = run_robot_stages(plan, cell.replace(riser_mm=c.riser_mm), robot, T_base_part=c.T_base_part,
-                                   options=options, cancelled=stop)  # fmt: skip
+        try:
+            program = run_robot_stages(plan, cell.replace(riser_mm=c.riser_mm), robot, T_base_part=c.T_base_part,
+                                       options=options, cancelled=stop, give_up=cannot_win)  # fmt: skip
+        finally:
+            stats["run_cpu_s"] = stats.get("run_cpu_s", 0.0) + time.process_time() - tc
         run_cpu[id(program)] = time.process_time() - tc
         return program, _full(program, c, time.perf_counter() - t, smp)
 
@@ -323,12 +335,15 @@ def auto_place(
         return g
 
     smp = line_samples(plan, s.samples_per_line)
+    area_of = dict(zip(smp.keys, smp.area.tolist(), strict=True))
     variants = standoff_variants(plan, smp, (options or RobotOptions()).standoff_fractions)
     say(0.02, "placement: reach test of the current placement")
     start_c = PlacementCandidate(start[0, 3], start[1, 3], yaw_deg(start), start,
                                  *reach_fractions(start[None], variants, cell, robot, check)[0])  # fmt: skip
     programs: dict[int, RobotProgram] = {}
     runs: list[PlacementCandidate] = []
+    abandoned: list[PlacementCandidate] = []  # robot stage runs stopped early: they could not win
+    solved_at: dict[tuple, frozenset] = {}  # ... and the lines they solved free at every pose before stopping
     exported_any: set[tuple[int, int]] = set()
     stats: dict = {"sample_poses": int(len(smp.T))}
 
@@ -360,6 +375,9 @@ def auto_place(
                            robot, check)  # fmt: skip
     if s.risers:
         rows += lifted_rows(rows, *known, smp.area, cell.risers_mm, s.riser_share)
+    n_pool = len(rows)  # the rows steps 3-4 choose from; the rest only for the lines only a riser clears
+    if s.risers:
+        rows += rows_for_risen_lines(rows[: len(known[0])], *known, cell.risers_mm, rows)
     Ts = np.array([placement_pose(start, x, y, r, h) for *_, x, y, r, h in rows]).reshape(-1, 4, 4)
     grid_keys = [PlacementCandidate(x, y, r, Ts[k], 0.0, 0.0, riser_mm=h).key for k, (*_, x, y, r, h) in enumerate(rows)]
     boxes = {h: part_frame_box(cell, plan.mesh.vertices, placement_pose(start, 0, 0, 0, h), h) for h in cell.risers_mm}
@@ -380,7 +398,7 @@ def auto_place(
     from workbench.robot.collision import CollisionWorld
 
     world = None
-    pool = diverse_pool([start_c, *grid], max(1, s.collision_candidates), start_c, s.reach_tolerance)
+    pool = diverse_pool([start_c, *grid[:n_pool]], max(1, s.collision_candidates), start_c, s.reach_tolerance)
     if all(c is not start_c for c in pool):
         pool.append(start_c)  # the fallback: scored always
     t1 = time.perf_counter()
@@ -425,12 +443,12 @@ def auto_place(
     for c in scored:
         if c.lines_exported is not None:
             continue
-        if len(runs) >= s.max_full_runs:
+        if len(runs) + len(abandoned) >= s.max_full_runs:
             break
         expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
         if runs and cpu_used() + expect > budget_4:
             break
-        if not distinct(c, runs, s.grid_mm):
+        if not distinct(c, runs + abandoned, s.grid_mm):
             continue
         if runs and (c.free_area or 0.0) + s.run_margin < max(r.area_exported_fraction or 0.0 for r in runs):
             continue  # its samples free less area than a run exports: it cannot be the choice
@@ -440,13 +458,19 @@ def auto_place(
             program, full_c = run(c)
         except CellError:  # the part meets the table or a fixture there
             continue
+        except RunAbandoned as stopped:  # the lines it left out already make it lose to a run made before
+            abandoned.append(c)
+            solved_at[c.key] = stopped.solved
+            continue
         record(full_c, program)
-    start_now = next(c for c in scored if c.key == start_c.key)
+    start_now = next((c for c in runs if c.key == start_c.key), None)  # run in the loop above: not again
+    start_now = start_now or next(c for c in scored if c.key == start_c.key)
     best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
     expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
     in_budget = not runs or cpu_used() + expect <= budget_4
     close = (start_now.free_area or 0.0) >= best_free - s.start_margin
-    if start_now.lines_exported is None and close and (in_budget or (start_now.free_area or 0.0) > best_free):
+    tried = start_now.lines_exported is not None or any(c.key == start_now.key for c in abandoned)
+    if not tried and close and (in_budget or (start_now.free_area or 0.0) > best_free):
         check()  # the start placement scores close to the best run: run it too (the choice must not be worse)
         say(0.95, f"placement: robot stages at the current placement {start_now.label}")
         try:
@@ -454,6 +478,10 @@ def auto_place(
             start_c = record(full_c, program)
         except CellError:
             pass
+        except RunAbandoned as stopped:
+            abandoned.append(start_now)
+            solved_at[start_now.key] = stopped.solved
+    stats["runs_abandoned"] = len(abandoned)
     if not runs:
         raise CellError("no placement on the table keeps the part clear of the table and the fixtures at the "
                         "current height and tilt: check the part placement's z (--placement or the cell file)")
@@ -469,8 +497,8 @@ def auto_place(
     setups = (SetUp(1, programs[id(chosen_c)], chosen_c.label, "the chosen placement"),)
     if world is not None and s.max_setups > 1 and len(setups[0].lines) < smp.n_lines:  # 5: further set-ups
         say(0.96, "placement: further set-ups (the part moved) for the lines left out")
-        for k, done in exported_at.items():  # what the robot stage runs exported is free there
-            note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))
+        for k, done in [*exported_at.items(), *solved_at.items()]:  # exported, or solved before a run stopped:
+            note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))  # free
         c_setups = cpu_used()
         first = programs[id(chosen_c)]
         base = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,

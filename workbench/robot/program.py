@@ -82,7 +82,7 @@ from workbench.robot.blocks import (
     where,
 )
 from workbench.robot.cell import Cell, cell_for_urdf, placement_from_string
-from workbench.robot.errors import RobotError
+from workbench.robot.errors import RobotError, RunAbandoned
 from workbench.robot.kinematics import OpwParameters, RobotModel, confdata
 from workbench.robot.occlusion import occluded_lines
 from workbench.robot.options import RobotOptions
@@ -330,7 +330,7 @@ def _line_problems(table: PoseTable, blocks: list[Block], tried: dict[int, str],
 
 def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs: LayerRepairs, runs: RunIns,
               no_run: np.ndarray, run_updates: list[str], skipped: np.ndarray,
-              skipped_lines: tuple[dict, ...]) -> RobotProgram:  # fmt: skip
+              skipped_lines: tuple[dict, ...], give_up: Callable[[set], bool] | None = None) -> RobotProgram:  # fmt: skip
     """The :class:`RobotProgram` of the solved table: moves and detours, flags, timing, reports.
     ``no_run`` (P,) marks run poses shortened to nothing (never exported), ``skipped`` (P,) the
     poses of the lines not run (``blocks`` hold only the lines run)."""
@@ -340,6 +340,11 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     core = [replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks]  # without the runs
     occluded, occ_stats = occluded_lines(solver, tb, core, bad_lines)
     bad_lines |= set(occluded)
+    if give_up is not None and bad_lines:  # the moves can only leave out more
+        left = {(int(core[k].layer), int(path.line[core[k].lines[t][0]])) for k, t in bad_lines}
+        if give_up(left):
+            every = {(int(b.layer), int(path.line[ln[0]])) for b in core for ln in b.lines if len(ln)}
+            raise RunAbandoned(f"{len(left)} scan lines left out: the run cannot win", frozenset(every - left))
     moves = plan_moves(solver, tb, blocks, _exported(tb, blocks, bad_lines) & ~no_run)
     exported = moves.exported
     bad_lines |= set(moves.left_out)
@@ -540,6 +545,7 @@ def run_robot_stages(
     progress: Progress = no_progress,
     only_lines: Collection[tuple[int, int]] | None = None,
     skip_reason: str = "run in another set-up",
+    give_up: Callable[[set], bool] | None = None,
 ) -> RobotProgram:
     """IK, collision checks with path repairs, and timing of ``plan`` in ``cell``.
 
@@ -551,7 +557,9 @@ def run_robot_stages(
     ``only_lines``: the (plan layer, line) keys (as ``ScanPath.layer`` / ``.line``) of the scan
     lines to run; the others are not solved at all (``RobotProgram.skipped``, ``skipped_lines``
     with ``skip_reason``), never exported, not counted as problems, and the moves join only the
-    lines run. None: every line.
+    lines run. None: every line. ``give_up(left_out)`` is asked after each layer with the (plan
+    layer, line) keys of the lines left out so far; when it returns True the stages stop with
+    :class:`~workbench.robot.errors.RunAbandoned` (the placement search's early rejection).
     """
     t0 = time.perf_counter()
     robot = robot if robot is not None else RobotModel.from_cell(cell)
@@ -564,7 +572,7 @@ def run_robot_stages(
     plan_x = replace(plan, path=runs.path)  # the plan's path with every line's run-in and run-out
     solver = PoseSolver(plan_x, cell, robot, T, opt)
     table = PoseTable(plan_x)
-    repairs = LayerRepairs(solver, table, cancelled, progress)
+    repairs = LayerRepairs(solver, table, cancelled, progress, give_up)
     blocks = layer_blocks(plan_x.path)
     skipped, skipped_lines = np.zeros(table.P, dtype=bool), ()
     if only_lines is not None:
@@ -574,7 +582,8 @@ def run_robot_stages(
     no_run, run_updates = solve_runs(solver, table, blocks, runs)
     progress(0.9, "robot stages: moves between lines")
     solve_transits(solver, table, blocks)
-    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates, skipped, skipped_lines)
+    program = _assemble(solver, table, blocks, repairs, runs, no_run, run_updates, skipped, skipped_lines,
+                        give_up)
     if run_warning is not None:
         program = replace(program, warnings=(*program.warnings, run_warning))
     program.stats["total_s"] = time.perf_counter() - t0

@@ -170,8 +170,15 @@ def _in_table(F: np.ndarray, pts: np.ndarray, cell: Cell) -> np.ndarray:
     """(n,) some tool point ``pts`` (k, 3) at flange poses F (n, 4, 4) lies inside the table box."""
     T_tb = invert_pose(np.asarray(cell.T_base_table, dtype=float))
     G = T_tb @ F  # flange in the table frame
-    X = np.einsum("nij,kj->nki", G[:, :3, :3], pts) + G[:, None, :3, 3]
-    return np.all(np.abs(X) < np.asarray(cell.table_size_mm) / 2.0, axis=2).any(axis=1)
+    return _points_in_box(G, pts, np.asarray(cell.table_size_mm, dtype=float) / 2.0)
+
+
+def _points_in_box(G: np.ndarray, pts: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(n,) some point ``pts`` (k, 3) carried by the poses ``G`` (n, 4, 4) lies strictly inside the
+    box of half extents ``half`` (3,) centred at the origin of G's frame (batched matmul: many
+    times faster than the einsum of the same product)."""
+    X = np.abs(G[:, :3, :3] @ pts.T + G[:, :3, 3:4])  # (n, 3, k)
+    return np.all(X < half[None, :, None], axis=1).any(axis=1)
 
 
 def reach_matrix(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel,
@@ -200,9 +207,8 @@ def reach_matrices(Ts: np.ndarray, smp: Samples, cell: Cell, robot: RobotModel, 
     in_riser = {h: np.zeros(n, dtype=bool) for h in np.unique(heights)}  # (2N,) per riser height
     for h, box in (boxes or {}).items():
         if box is not None and h in in_riser:
-            T_box, half = box
-            X = np.einsum("nij,kj->nki", local[:, :3, :3], pts) + local[:, None, :3, 3]  # tool points, part frame
-            in_riser[h] = np.all(np.abs((X - T_box[:3, 3]) @ T_box[:3, :3]) < half, axis=2).any(axis=1)
+            T_box, half = box  # the tool points in the riser box's frame
+            in_riser[h] = _points_in_box(invert_pose(np.asarray(T_box, dtype=float)) @ local, pts, np.asarray(half))
     batch = max(1, 60_000 // max(n, 1))
     for a in range(0, len(Ts), batch):
         check()

@@ -14,20 +14,25 @@ import numpy as np
 
 from workbench.progress import Progress, no_progress
 from workbench.robot.blocks import Block, where
-from workbench.robot.errors import RobotCancelled
+from workbench.robot.errors import RobotCancelled, RunAbandoned
 from workbench.robot.solver import Candidate, IkSolution, PoseSolver, PoseTable
 
 
 class LayerRepairs:
     """Solves the blocks of a plan into ``table`` with ``solver``; collects ``updates`` and ``tried``.
 
-    ``cancelled`` is polled before each layer and line (:class:`RobotCancelled` when it says so).
+    ``cancelled`` is polled before each layer and line (:class:`RobotCancelled` when it says so);
+    ``give_up(left_out)`` after each layer with the (plan layer, line) keys of every line left out so
+    far (a line with a problem here is never exported): :class:`RunAbandoned` when it says so.
     """
 
     def __init__(self, solver: PoseSolver, table: PoseTable, cancelled: Callable[[], bool] | None = None,
-                 progress: Progress = no_progress):
+                 progress: Progress = no_progress, give_up: Callable[[set], bool] | None = None):
         self.solver, self.table, self.opt = solver, table, solver.opt
         self.cancelled: Callable[[], bool] = cancelled or (lambda: False)
+        self.give_up = give_up
+        self.left_out: set[tuple[int, int]] = set()
+        self.solved: set[tuple[int, int]] = set()  # the lines of the layers done without a problem
         self.progress = progress
         self.updates: list[str] = []
         self.tried: dict[int, str] = {}
@@ -99,6 +104,7 @@ class LayerRepairs:
                                                   sv.prefilter(F), np.full(len(body), np.inf)),
                               np.zeros(len(body), bool), [() for _ in body], np.zeros(len(body), bool), False, 0.0)
                 )  # fmt: skip
+                self._maybe_give_up(b)
                 continue
 
             best = min(cands, key=lambda c: (unit_bad(c), c.n_bad, c.flip, c.seed_time))
@@ -119,6 +125,20 @@ class LayerRepairs:
             last = np.flatnonzero(tb.ok[body])
             if len(last):
                 q_prev = tb.q[body[last[-1]]].copy()
+            self._maybe_give_up(b)
+
+    def _maybe_give_up(self, b: Block) -> None:
+        """Add block ``b``'s lines with a problem to ``left_out``; :class:`RunAbandoned` when
+        ``give_up`` says the run cannot win with them."""
+        if self.give_up is None:
+            return
+        line = self.table.plan.path.line
+        for t in range(len(b.lines)):
+            if len(b.lines[t]):
+                key = (int(b.layer), int(line[b.lines[t][0]]))
+                (self.left_out if self.table.has_problem(b.unit(t)) else self.solved).add(key)
+        if self.left_out and self.give_up(self.left_out):
+            raise RunAbandoned(f"{len(self.left_out)} scan lines left out: the run cannot win", frozenset(self.solved))
 
     @staticmethod
     def _quick_rows(n: int, stride: int = 16) -> np.ndarray:

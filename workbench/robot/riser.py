@@ -73,6 +73,22 @@ def lifted_rows(rows: list[tuple], arm: np.ndarray, reach: np.ndarray, area: np.
     return [(*rows[k][:-1], float(h)) for h in heights_mm if h > 0 for k in sorted(keep)]
 
 
+def rows_for_risen_lines(rows: list[tuple], arm: np.ndarray, reach: np.ndarray, heights_mm,
+                         taken: list[tuple]) -> list[tuple]:  # fmt: skip
+    """The grid rows (as :func:`lifted_rows`) on each riser of ``heights_mm`` where a line only a
+    riser can clear is in the arm's reach: a line in the arm's reach somewhere (``arm`` (C, L)) but
+    clear of the table top nowhere (``reach``), e.g. the laser pointing up from below the part. The
+    share :func:`lifted_rows` keeps may miss every placement that runs such a line; these rows
+    (less those in ``taken``) are tried for the lines left out only."""
+    need = arm.any(axis=0) & ~reach.any(axis=0)
+    if not need.any():
+        return []
+    have = set(taken)
+    cand = np.flatnonzero(arm[:, need].any(axis=1))
+    out = [(*rows[k][:-1], float(h)) for h in heights_mm if h > 0 for k in cand.tolist()]
+    return [r for r in out if r not in have]
+
+
 def riser_words(height_mm: float) -> str:
     """``on the 150 mm riser`` / ``on the table top``: where the part stands, for people."""
     return f"on the {height_mm:g} mm riser" if height_mm > 0 else "on the table top"
