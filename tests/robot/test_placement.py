@@ -193,16 +193,17 @@ def test_bench_rows(small_plate, long_table):
 
 
 def test_choice_prefers_complete_then_area_then_cycle():
-    from workbench.robot.placement import PlacementCandidate, _full_key
+    from workbench.robot.placement import PlacementCandidate
+    from workbench.robot.placement_rank import full_key
 
     def cand(lines_exported, area, cycle):
         return PlacementCandidate(0.0, 0.0, 0.0, np.eye(4), 1.0, 1.0, None, None, lines_exported, 10, area, cycle,
                                   1.0, area)
 
     many_short, few_long = cand(8, 0.5, 50.0), cand(5, 0.8, 60.0)
-    assert min([many_short, few_long], key=_full_key) is few_long  # more area beats more lines
+    assert min([many_short, few_long], key=full_key) is few_long  # more area beats more lines
     complete_slow, complete_fast = cand(10, 1.0, 90.0), cand(10, 1.0, 80.0)
-    assert min([few_long, complete_slow, complete_fast], key=_full_key) is complete_fast
+    assert min([few_long, complete_slow, complete_fast], key=full_key) is complete_fast
 
 
 def test_start_placement_run_in_the_search_is_a_candidate(small_plate, cell, robot):

@@ -68,3 +68,19 @@ def test_tool_points_in_the_table_as_before(cell):
     got = _in_table(F, pts, cell)
     assert got.any() and not got.all()
     assert got.tolist() == inside
+
+
+def test_wall_clock_limit_keeps_the_best_found_and_says_so(small_plate, cell, robot):
+    from workbench.robot.placement import PlacementSettings, auto_place
+
+    settings = PlacementSettings(grid_mm=300.0, rz_step_deg=180.0, max_full_runs=3, keep_complete_start=False,
+                                 wall_budget_s=0.0)  # fmt: skip
+    result = auto_place(small_plate, cell, robot, settings=settings)
+    report = result.report()
+    assert report["robot_stage_runs"] == 1  # the first run always; none after the limit
+    assert "the robot stage runs on the best placements" in result.stats["wall_bounded"]
+    assert "wall-clock limit" in result.reason and "wall-clock limit" in report["time_bounded"]
+    assert result.choice.lines_exported is not None
+    relaxed = auto_place(small_plate, cell, robot, settings=PlacementSettings(
+        grid_mm=300.0, rz_step_deg=180.0, max_full_runs=3, keep_complete_start=False, max_setups=1))
+    assert "time_bounded" not in relaxed.report() and "wall_bounded" not in relaxed.stats

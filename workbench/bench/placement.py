@@ -108,6 +108,7 @@ def bench_placement(parts: dict[str, object], cell=None, coverage: bool = True, 
         }  # fmt: skip
         row["lines_goal_met"] = row["lines_exported"] >= row["lines_reachable_somewhere"]
         row["time_goal_met"] = total <= SEARCH_GOAL_S
+        row["wall_bounded"] = list(result.stats.get("wall_bounded", ()))  # steps the wall-clock limit cut short
         if coverage:
             row["coverage"] = simulated_coverage(plan, p, tuple(u.program for u in result.setups[1:]))
             row["coverage_planned"] = simulated_coverage(plan, planned_program(plan))
@@ -135,7 +136,8 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
         "exports and the riser of each set-up in brackets, 0 = the table top); "
         "'other' runs only at a placement no set-up uses, 'unsettled' collided wherever the search's budget tested "
         "it. Coverage: of every set-up's program together. Search s includes the set-ups; added s: the search "
-        "beyond the robot stages at set-up 1 (which a fixed placement runs too); cycle s: of every set-up, summed. "
+        "beyond the robot stages at set-up 1 (which a fixed placement runs too); 'wall-bounded': the search's "
+        "wall-clock limit cut steps short on a busy machine (the best found by then); cycle s: of every set-up, summed. "
         "'--robot none, runnable lines': the planned poses without the lines no placement can run (what the "
         "placement can reach at best; the rest of the gap is the plan's: e.g. the scanner inside the part).",
         "",
@@ -154,7 +156,7 @@ def bench_placement_lines(rows: list[dict]) -> list[str]:
             f"| {r['part']} | {r['method']} | {where} | {r['lines_exported']} / {r['lines_reachable_somewhere']} / "
             f"{r['lines']} | {r['setups']} ({r['lines_exported_setup_1']}; risers {risers} mm) "
             f"| {r['lines_other_placement']} / {r['lines_not_settled']} | {_met(r['lines_goal_met'])} "
-            f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
+            f"| {r['search_s']:.1f} ({r['search_cpu_s']:.1f}{'; wall-bounded' if r.get('wall_bounded') else ''}) | {r['added_s']:.1f} | {r['cycle_s']:.1f} | {cov} "
             f"| {_met(r.get('coverage_goal_met'))} | {_met(r['time_goal_met'])} |"
         )
     out.append("")

@@ -316,3 +316,21 @@ def line_verdicts(plan: Plan, smp: Samples, lr: LineReach, exported: set, chosen
         "no_placement": no_place, "other_placement": other, "not_settled": unsettled, "left_out_here": here,
         "set_ups": set_ups(lr, smp, exported, chosen_key), "explore_s": round(lr.explore_s, 3),
     }  # fmt: skip
+
+
+def refute_failed(lr, keys: list, failed, exported_at: dict) -> None:
+    """Forget in ``lr`` (:class:`~workbench.robot.line_reach.LineReach`) that the lines a set-up's robot
+    stages were asked for and left out are free at that placement (``failed``: (placement key, lines
+    (layer, line)) per run; the sample poses found them free, every pose did not), unless a full
+    run there exported them (``exported_at``), so their verdict names another placement only where
+    one may run them."""
+    index = {k: i for i, k in enumerate(keys)}
+    changed = set()
+    for key, lines in failed:
+        free = lr.free_sets.get(key)
+        for line in lines:
+            if free is not None and line not in exported_at.get(key, ()):
+                free[index[line]] = False
+                changed.add(index[line])
+    for i in changed:
+        lr.free_at[i] = next((k for k, free in lr.free_sets.items() if free[i]), None)

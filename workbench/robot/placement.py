@@ -7,18 +7,18 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    frame) at rotations about the base's vertical every ``rz_step_deg``, and on each riser of the
    cell (``Cell.risers_mm``: the part lifted by the riser's height, a block under it in the collision
    model, :mod:`~workbench.robot.riser`) at the ``riser_share`` of those where the table blocks a
-   line the arm reaches (the most area in the arm's reach first), keeping the tilt of the start placement (the cell file's,
-   or the user's) and its height above the table top or riser, and only where the part's footprint
-   lies on the table. The start placement (on the table top) is candidate 0.
+   line the arm reaches (the most area in the arm's reach first; and, for the lines left out only,
+   every grid placement where a line only a riser clears is in the arm's reach), keeping the tilt of
+   the start placement (the cell file's, or the user's) and its height above the table top or
+   riser, where the part's footprint lies on the table. The start (on the table top) is candidate 0.
 2. Reach map (every candidate): a few sample poses of every scan line (``samples_per_line``, first
    and last included), as planned and turned 180 deg about the laser axis (the robot stages' first
-   repair), through the closed-form (OPW) inverse kinematics: a line is reachable when, in one of
-   the two orientations, each sample has an arm configuration inside the joint limits
-   (:func:`~workbench.robot.reach.reach_configurations`: ``RobotModel.solve_all``, the one call to the
-   IK; arms without a closed form: the reach sphere only) and no point of the tool inside the table
-   (a sure collision); a line out of reach everywhere is tried again at the larger standoffs the
-   repairs use. The reach score is the fraction of the area the reachable lines scan (a line weighs
-   its share of its layer's area), beside the fraction of lines.
+   repair), through the closed-form (OPW) inverse kinematics (arms without one: the reach sphere):
+   a line is reachable when, in one orientation, each sample has an arm configuration inside the
+   joint limits (:func:`~workbench.robot.reach.reach_configurations`) and no tool point inside the
+   table (a sure collision), as planned or at the larger standoffs the repairs use. The reach
+   score is the fraction of the area the reachable lines scan (a line weighs its share of its
+   layer's area), beside the fraction of lines.
 3. Collision score (``collision_candidates`` of step 2, spread over the table and the rotations
    among those within ``reach_tolerance`` of the best reach score): the same samples' configurations
    checked against the table, the part and the robot itself (python-fcl); a line counts when each
@@ -26,11 +26,12 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    the lines these leave out are looked for at the other placements
    (:mod:`~workbench.robot.line_reach`: which lines any placement on the table runs, and why not).
 4. Robot stages (:func:`~workbench.robot.program.run_robot_stages`) on the best of step 3, within
-   ``time_budget_s`` less ``setup_min_s`` (at least one run, at most ``max_full_runs``; a candidate whose sampled
-   free area is ``run_margin`` below the area a run exports is skipped: it cannot win), and on the start placement when
-   its collision score is within ``start_margin`` of the best run's: the choice is a placement that
-   exports every line if one does, then the most area scanned by the lines exported (many lines on
-   walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
+   ``time_budget_s`` less ``setup_min_s`` (at least one run, at most ``max_full_runs``; a candidate
+   whose sampled free area is ``run_margin`` below the area a run exports is skipped, and a run
+   stops once the lines it left out leave it less area than a run before: it cannot win), and on
+   the start placement when its collision score is within ``start_margin`` of the best run's: the
+   choice exports every line if one does, then the most area scanned by the lines exported (many
+   lines on walls and in holes can cover less than a few on a face), the most lines, the shortest cycle.
 5. Further set-ups (:func:`~workbench.robot.setups.more_setups`, up to ``max_setups`` in all): the
    part moved to the placement found to run most of the area of the lines still left out (the lines found free
    there, and each round ``setup_probes`` grid placements tested on those lines), the robot stages
@@ -48,6 +49,9 @@ The search, cheapest test first (lengths mm, poses 4x4, angles deg outside, rad 
    placement (with the further set-ups that would run them), no placement on the table can run it
    (with the reason; ``workbench plan`` does not count these against the placement), or not settled.
 
+The budgets count CPU s (the same search under load); ``wall_budget_s`` (wall-clock s) ends steps
+3-5 early on a busy machine: the result is the best found by then and says so (``time_bounded``).
+
 With ``keep_complete_start`` (the default of ``workbench plan`` without ``--placement``) the start
 placement is tried first and kept, without a search, when its program exports every scan line.
 """
@@ -55,7 +59,6 @@ placement is tried first and kept, without a search, when its program exports ev
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -72,15 +75,23 @@ from workbench.robot.line_reach import (
     line_reach,
     line_verdicts,
     note_free,
+    refute_failed,
     self_occluded,
     standoff_variants,
 )
 from workbench.robot.options import RobotOptions
 from workbench.robot.placement_lines import every_pose, tool_blocked_everywhere, verified_offers
-from workbench.robot.placement_rank import cheap_key, distinct, diverse_pool, reason_words
+from workbench.robot.placement_rank import (
+    advice,
+    cheap_key,
+    distinct,
+    diverse_pool,
+    full_key,
+    reason_words,
+    run_figures,
+)
 from workbench.robot.program import RobotProgram, run_robot_stages
 from workbench.robot.reach import (
-    Samples,
     free_lines,
     line_fractions,
     line_samples,
@@ -116,6 +127,7 @@ class PlacementSettings:
     reach_tolerance: float = 0.05  # step 3 spreads its candidates over those this close to the best reach
     max_full_runs: int = 4  # robot stage runs at most (step 4)
     time_budget_s: float = 30.0  # no further robot stage run starts once it would end after this (CPU s)
+    wall_budget_s: float = 27.0  # ... nor after this wall-clock s (a busy machine); the result then says so
     keep_complete_start: bool = True  # keep the start placement when it exports every line
     start_margin: float = 0.1  # the start also gets the robot stages when its free score is this close
     run_margin: float = 0.02  # step 4 skips a candidate whose free area is below the best run's exported less this
@@ -233,6 +245,9 @@ class PlacementResult:
             "x_mm": round(c.x_mm, 3), "y_mm": round(c.y_mm, 3), "z_mm": round(float(self.T_base_part[2, 3]), 3),
             "rz_deg": round(c.rz_deg, 3), "riser_mm": round(c.riser_mm, 3), "reason": self.reason,
             "searched": self.searched,
+            **({"time_bounded": "stopped by the wall-clock limit: the best placement and set-ups found by then "
+                                f"(cut short: {', '.join(self.stats['wall_bounded'])})"}
+               if self.stats.get("wall_bounded") else {}),
             "candidates_tried": len(self.candidates), "robot_stage_runs": len(full),
             "lines_any_placement": self.lines_any,
             "chosen": c.as_dict(), "robot_runs": [self.candidates[k].as_dict() for k in full],
@@ -248,27 +263,6 @@ class PlacementResult:
 
 
 # ------------------------------------------------------------------------------------ the search
-
-
-def _full(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: Samples) -> PlacementCandidate:
-    """``base`` with the figures of its robot stages (the area of ``smp``'s lines it exports)."""
-    c = program.counts
-    scan = max(int(c["scan_poses"]), 1)
-    scan_exported = int((program.exported & (program.trigger == 1)).sum())
-    done = exported_lines(program)
-    area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
-    return dataclasses.replace(base, lines_exported=int(c["lines_exported"]), lines=int(c["lines"]),
-                               scan_exported_fraction=scan_exported / scan, cycle_s=float(program.timing["cycle_s"]),
-                               robot_s=elapsed, area_exported_fraction=area)  # fmt: skip
-
-
-def _full_key(c: PlacementCandidate) -> tuple:
-    """Sort key of candidates with robot stages: every line first, then the most area scanned by
-    the lines exported (more lines on walls and holes can cover less than a few on a face), the
-    most lines, the lowest riser (none is the simplest set-up), the shortest cycle."""
-    complete = c.lines is not None and c.lines_exported == c.lines
-    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0), c.riser_mm,
-            c.cycle_s or math.inf)  # fmt: skip
 
 
 def auto_place(
@@ -301,7 +295,7 @@ def auto_place(
             raise RobotCancelled("placement search cancelled")
 
     def cannot_win(left_out: set) -> bool:
-        """The lines ``left_out`` so far leave the run less area (rounded as :func:`_full_key`) than a
+        """The lines ``left_out`` so far leave the run less area (rounded as :func:`~workbench.robot.placement_rank.full_key`) than a
         run made before exports: it cannot be the choice (the early rejection of step 4)."""
         best = max((r.area_exported_fraction or 0.0 for r in runs), default=None)
         if best is None:
@@ -317,10 +311,19 @@ def auto_place(
         finally:
             stats["run_cpu_s"] = stats.get("run_cpu_s", 0.0) + time.process_time() - tc
         run_cpu[id(program)] = time.process_time() - tc
-        return program, _full(program, c, time.perf_counter() - t, smp)
+        return program, run_figures(program, c, time.perf_counter() - t, smp)
 
     def cpu_used() -> float:
         return time.process_time() - c0
+
+    def wall_cpu_left(reserve_s: float) -> float:
+        """CPU s left before the wall-clock limit less ``reserve_s`` (wall s), at the load so far
+        (wall s per CPU s of the search)."""
+        wall = time.perf_counter() - t0
+        per_cpu = max(1.0, wall / max(cpu_used(), 1e-3))
+        return (s.wall_budget_s - reserve_s - wall) / per_cpu
+
+    bounded: list[str] = []  # the steps the wall-clock limit cut short
 
     run_cpu: dict[int, float] = {}
 
@@ -354,7 +357,7 @@ def auto_place(
         return c
 
     if start_program is not None:
-        start_c = record(_full(start_program, start_c, 0.0, smp), start_program)
+        start_c = record(run_figures(start_program, start_c, 0.0, smp), start_program)
     elif s.keep_complete_start and start_c.reach_lines == 1.0:
         say(0.05, "placement: robot stages at the current placement")
         program, start_c = run(start_c)
@@ -433,7 +436,10 @@ def auto_place(
             t = time.process_time()
             lr.tool_blocked[ask] = tool_blocked_everywhere(every_pose(plan, ask, opt.standoff_fractions), cell, world)
             stats["tool_check_cpu_s"] = time.process_time() - t
-        explore(lr, Ts, variants, cell, robot, world, s.explore_s, check)
+        budget = min(s.explore_s, max(0.0, wall_cpu_left(s.setup_min_s)))
+        explore(lr, Ts, variants, cell, robot, world, budget, check)
+        if budget < s.explore_s and lr.explore_s >= budget:
+            bounded.append("the search for a free placement of each line")
     stats["lines_free_any_sampled"] = int(lr.free_any.sum())
     scored.sort(key=lambda c: cheap_key(c, start_c))
 
@@ -447,6 +453,9 @@ def auto_place(
             break
         expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
         if runs and cpu_used() + expect > budget_4:
+            break
+        if runs and expect > wall_cpu_left(s.setup_min_s):
+            bounded.append("the robot stage runs on the best placements")
             break
         if not distinct(c, runs + abandoned, s.grid_mm):
             continue
@@ -467,7 +476,7 @@ def auto_place(
     start_now = start_now or next(c for c in scored if c.key == start_c.key)
     best_free = max([(c.free_area or 0.0) for c in runs], default=0.0)
     expect = sum(run_cpu.values()) / max(len(run_cpu), 1)
-    in_budget = not runs or cpu_used() + expect <= budget_4
+    in_budget = not runs or (cpu_used() + expect <= budget_4 and expect <= wall_cpu_left(s.setup_min_s))
     close = (start_now.free_area or 0.0) >= best_free - s.start_margin
     tried = start_now.lines_exported is not None or any(c.key == start_now.key for c in abandoned)
     if not tried and close and (in_budget or (start_now.free_area or 0.0) > best_free):
@@ -488,7 +497,7 @@ def auto_place(
     stats["robot_s"] = time.perf_counter() - t1
     exported_at = {c.key: exported_lines(programs[id(c)]) for c in runs}
     start_c = next((r for r in runs if r.key == start_c.key), start_c)  # its most informed version
-    chosen_c = min(runs, key=_full_key)
+    chosen_c = min(runs, key=full_key)
     latest: dict[tuple, PlacementCandidate] = {}
     for c in [start_c, *runs, *scored, *grid]:  # the most informed version of each placement first
         latest.setdefault(c.key, c)
@@ -500,6 +509,12 @@ def auto_place(
         for k, done in [*exported_at.items(), *solved_at.items()]:  # exported, or solved before a run stopped:
             note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))  # free
         c_setups = cpu_used()
+        wall_binding = [False]
+
+        def setup_time_left() -> float:  # CPU s: the budget's, or less when the wall clock is nearer
+            cpu_left = max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used())
+            wall_binding[0] = wall_cpu_left(0.0) < cpu_left
+            return min(cpu_left, wall_cpu_left(0.0))
         first = programs[id(chosen_c)]
         base = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
                         s.setup_probes, check, smp.area)  # fmt: skip
@@ -511,10 +526,12 @@ def auto_place(
             setups[0], smp.keys, timed(lambda left: base(left & ~lr.tool_blocked), "setup_probe_cpu_s"),
             lambda T, lines, h: run_robot_stages(plan, cell.replace(riser_mm=h), robot, T_base_part=T, options=options,
                                                  cancelled=stop, only_lines=lines),
-            s.max_setups, lambda: max(s.time_budget_s - cpu_used(), c_setups + s.setup_min_s - cpu_used()),
+            s.max_setups, setup_time_left,
             run_cpu.get(id(first), first.stats.get("total_s", 0.0)) / max(int(first.counts["lines"]), 1),
             smp.area, timed(refine, "setup_dense_cpu_s"), s.setup_retry_weight, s.setup_probe_rounds)  # fmt: skip
         refute_failed(lr, smp.keys, setup_stats.pop("failed", ()), exported_at)
+        if wall_binding[0] and str(setup_stats.get("stopped", "")).startswith("the search's time budget"):
+            bounded.append("the further set-ups")
         stats.update(setup_stats, **dense_stats)
     done_any = set().union(*(u.lines for u in setups))
     exported_any |= done_any
@@ -527,48 +544,15 @@ def auto_place(
         stats["lines"] = verdicts
     say(1.0, f"placement: {chosen_c.label}")
     reason = reason_words(chosen_c, runs, start_c, len(candidates), verdicts)
+    if bounded:
+        stats["wall_bounded"] = list(dict.fromkeys(bounded))
+        reason += (f"; the search stopped at its wall-clock limit ({s.wall_budget_s:g} s, the machine busy): the best "
+                   f"found by then (cut short: {', '.join(stats['wall_bounded'])})")  # fmt: skip
     if len(setups) > 1:
         reason += (f"; with {len(setups) - 1} further set-up(s) (the part moved between programs) "
                    f"{len(done_any)} of {smp.n_lines} scan lines are exported")  # fmt: skip
     return PlacementResult(chosen_c.T_base_part, programs[id(chosen_c)], tuple(candidates),
                            candidates.index(chosen_c), reason, reach_map, True, stats, setups)  # fmt: skip
-
-
-def refute_failed(lr, keys: list, failed, exported_at: dict) -> None:
-    """Forget in ``lr`` (:class:`~workbench.robot.line_reach.LineReach`) that the lines a set-up's robot
-    stages were asked for and left out are free at that placement (``failed``: (placement key, lines
-    (layer, line)) per run; the sample poses found them free, every pose did not), unless a full
-    run there exported them (``exported_at``), so their verdict names another placement only where
-    one may run them."""
-    index = {k: i for i, k in enumerate(keys)}
-    changed = set()
-    for key, lines in failed:
-        free = lr.free_sets.get(key)
-        for line in lines:
-            if free is not None and line not in exported_at.get(key, ()):
-                free[index[line]] = False
-                changed.add(index[line])
-    for i in changed:
-        lr.free_at[i] = next((k for k, free in lr.free_sets.items() if free[i]), None)
-
-
-def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"
-           ) -> str | None:  # fmt: skip
-    """What the automatic placement would gain over a user placement whose program is partial (a
-    sentence ending in ``how``), or None when the user's program exports every line or the search
-    finds nothing better."""
-    c = user.counts
-    if c["lines_exported"] == c["lines"]:
-        return None
-    best, mine = result.choice, result.candidates[0]  # candidates[0]: the user's placement, run
-    if best is mine or best.lines_exported is None:
-        return None
-    return (
-        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines "
-        f"({100 * (mine.area_exported_fraction or 0):.0f}% of the area to scan); the automatic placement "
-        f"({best.label}) would export {best.lines_exported} ({100 * (best.area_exported_fraction or 0):.0f}%), "
-        f"cycle {best.cycle_s:.1f} s: {how}"
-    )
 
 
 def user_placement_record(T_base_part: np.ndarray) -> dict:
@@ -591,8 +575,6 @@ def place_part(plan: Plan, cell: Cell, placement: str | None, robot: RobotModel 
     complete); ``"x,y,z,rx,ry,rz"``: that placement, always, with ``advice`` in the record when its
     program is partial and the automatic placement (searched at its height and tilt) exports more.
     """
-    import dataclasses
-
     robot = robot if robot is not None else RobotModel.from_cell(cell)
     s = settings or PlacementSettings()
     if placement is None or placement.strip().lower() == "auto":

@@ -1,16 +1,43 @@
-"""How the placement search ranks its candidates (:mod:`workbench.robot.placement`): the cheap
-scores' order, the spread pool of the collision test, grid neighbours, and the choice in words.
+"""How the placement search ranks its candidates (:mod:`workbench.robot.placement`): a robot stage
+run's figures and the choice's order, the cheap scores' order, the spread pool of the collision
+test, grid neighbours, the choice in words and what it would gain over a user's placement.
 Lengths mm, angles deg."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
-    from workbench.robot.placement import PlacementCandidate
+    from workbench.robot.placement import PlacementCandidate, PlacementResult
+    from workbench.robot.program import RobotProgram
+    from workbench.robot.reach import Samples
+
+
+def run_figures(program: RobotProgram, base: PlacementCandidate, elapsed: float, smp: Samples) -> PlacementCandidate:
+    """``base`` with the figures of its robot stages (the area of ``smp``'s lines it exports)."""
+    from workbench.robot.setups import exported_lines
+
+    c = program.counts
+    scan = max(int(c["scan_poses"]), 1)
+    scan_exported = int((program.exported & (program.trigger == 1)).sum())
+    done = exported_lines(program)
+    area = sum(a for a, k in zip(smp.area, smp.keys, strict=True) if k in done) / max(float(smp.area.sum()), 1e-9)
+    return dataclasses.replace(base, lines_exported=int(c["lines_exported"]), lines=int(c["lines"]),
+                               scan_exported_fraction=scan_exported / scan, cycle_s=float(program.timing["cycle_s"]),
+                               robot_s=elapsed, area_exported_fraction=area)  # fmt: skip
+
+
+def full_key(c: PlacementCandidate) -> tuple:
+    """Sort key of candidates with robot stages: every line first, then the most area scanned by
+    the lines exported (more lines on walls and holes can cover less than a few on a face), the
+    most lines, the lowest riser (none is the simplest set-up), the shortest cycle."""
+    complete = c.lines is not None and c.lines_exported == c.lines
+    return (not complete, -round(c.area_exported_fraction or 0.0, 4), -(c.lines_exported or 0), c.riser_mm,
+            c.cycle_s or math.inf)  # fmt: skip
 
 
 def cheap_key(c: PlacementCandidate, start: PlacementCandidate) -> tuple:
@@ -77,3 +104,22 @@ def reason_words(chosen: PlacementCandidate, runs: list[PlacementCandidate], sta
     gain = (chosen.lines_exported or 0) - (start.lines_exported or 0) if start.lines_exported is not None else None
     vs = f" ({gain:+d} lines against the current placement)" if gain is not None else ""
     return f"{what}: {chosen.label}, {why}{vs}"
+
+
+def advice(user: RobotProgram, result: PlacementResult, how: str = "drop --placement, or use --placement auto"
+           ) -> str | None:  # fmt: skip
+    """What the automatic placement would gain over a user placement whose program is partial (a
+    sentence ending in ``how``), or None when the user's program exports every line or the search
+    finds nothing better."""
+    c = user.counts
+    if c["lines_exported"] == c["lines"]:
+        return None
+    best, mine = result.choice, result.candidates[0]  # candidates[0]: the user's placement, run
+    if best is mine or best.lines_exported is None:
+        return None
+    return (
+        f"the program at this placement exports {c['lines_exported']} of {c['lines']} scan lines "
+        f"({100 * (mine.area_exported_fraction or 0):.0f}% of the area to scan); the automatic placement "
+        f"({best.label}) would export {best.lines_exported} ({100 * (best.area_exported_fraction or 0):.0f}%), "
+        f"cycle {best.cycle_s:.1f} s: {how}"
+    )
