@@ -504,7 +504,8 @@ def auto_place(
     candidates = list(latest.values())
     table_top = float(cell.T_base_table[2, 3] + cell.table_size_mm[2] / 2.0)
     setups = (SetUp(1, programs[id(chosen_c)], chosen_c.label, "the chosen placement"),)
-    if world is not None and s.max_setups > 1 and len(setups[0].lines) < smp.n_lines:  # 5: further set-ups
+    first_lines = setups[0].lines
+    if world is not None and s.max_setups > 1 and len(first_lines) < smp.n_lines:  # 5: further set-ups
         say(0.96, "placement: further set-ups (the part moved) for the lines left out")
         for k, done in [*exported_at.items(), *solved_at.items()]:  # exported, or solved before a run stopped:
             note_free(lr, k, np.array([key in done for key in smp.keys], dtype=bool), np.zeros(smp.n_lines, bool))  # free
@@ -518,7 +519,7 @@ def auto_place(
         first = programs[id(chosen_c)]
         base = proposer(lr, Ts, {c.key: c.T_base_part for c in runs}, variants, cell, robot, world,
                         s.setup_probes, check, smp.area)  # fmt: skip
-        left = np.array([k not in setups[0].lines for k in smp.keys], dtype=bool) & ~lr.tool_blocked
+        left = np.array([k not in first_lines for k in smp.keys], dtype=bool) & ~lr.tool_blocked
         proven = {k: np.array([key in done for key in smp.keys], dtype=bool) for k, done in exported_at.items()}
         refine, dense_stats = verified_offers(plan, left, proven, opt.standoff_fractions, cell, robot, check, boxes,
                                               smp.area)  # fmt: skip

@@ -58,11 +58,13 @@ class SetUp:
 
 def exported_lines(program: RobotProgram) -> set[tuple[int, int]]:
     """(layer, line) of every scan line ``program`` exports (every triggered scan pose exported)."""
-    scan = (program.trigger == 1) & (program.path_index >= 0)
-    left_out = {(int(L), int(t)) for L, t in zip(program.layer[scan & ~program.exported],
-                                                  program.line[scan & ~program.exported], strict=True)}  # fmt: skip
-    every = {(int(L), int(t)) for L, t in zip(program.layer[scan], program.line[scan], strict=True)}
-    return every - left_out
+    scan = (np.asarray(program.trigger) == 1) & (np.asarray(program.path_index) >= 0)
+    keys = np.stack([np.asarray(program.layer)[scan], np.asarray(program.line)[scan]], axis=1).astype(np.int64)
+
+    def distinct(rows: np.ndarray) -> set[tuple[int, int]]:
+        return {(a, b) for a, b in np.unique(rows, axis=0).tolist()} if len(rows) else set()
+
+    return distinct(keys) - distinct(keys[~np.asarray(program.exported)[scan]])
 
 
 #: (4, 4) T_base_part of a placement, the scan lines (layer, line) to run there and the riser (mm) -> its program.
@@ -114,7 +116,8 @@ def more_setups(
     setups = [first]
     w = np.ones(len(keys)) if weight is None else np.asarray(weight, dtype=float)
     index = {k: i for i, k in enumerate(keys)}
-    left = np.array([k not in first.lines for k in keys], dtype=bool)
+    done = first.lines
+    left = np.array([k not in done for k in keys], dtype=bool)
     tried = [first.T_base_part]
     failed = np.zeros(len(keys), dtype=int)  # set-up runs that asked for the line and did not export it
     if per_line_s is None:
