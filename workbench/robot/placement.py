@@ -294,20 +294,24 @@ def auto_place(
         if stop():
             raise RobotCancelled("placement search cancelled")
 
-    def cannot_win(left_out: set) -> bool:
-        """The lines ``left_out`` so far leave the run less area (rounded as :func:`~workbench.robot.placement_rank.full_key`) than a
-        run made before exports: it cannot be the choice (the early rejection of step 4)."""
+    def cannot_win(T: np.ndarray) -> Callable[[set], bool]:
+        """f(lines left out so far) -> with them and the lines no arm configuration reaches at ``T``
+        (a sample out of the closed form's reach in both orientations at every standoff the repairs
+        try: the robot stages leave them out too) the run scans less area (rounded as
+        :func:`~workbench.robot.placement_rank.full_key`) than a run made before: it cannot be the choice."""
         best = max((r.area_exported_fraction or 0.0 for r in runs), default=None)
         if best is None:
-            return False
-        lost = sum(area_of.get(k, 0.0) for k in left_out) / max(float(smp.area.sum()), 1e-9)
-        return round(1.0 - lost, 4) < round(best, 4)
+            return lambda left_out: False
+        arm = np.logical_or.reduce([reach_matrices(T[None], v, cell, robot, check)[0][0] for v in variants])
+        sure = {k for k, ok in zip(smp.keys, arm.tolist(), strict=True) if not ok}
+        total = max(float(smp.area.sum()), 1e-9)
+        return lambda left_out: round(1.0 - sum(area_of.get(k, 0.0) for k in left_out | sure) / total, 4) < round(best, 4)
 
     def run(c: PlacementCandidate) -> tuple[RobotProgram, PlacementCandidate]:
         t, tc = time.perf_counter(), time.process_time()
         try:
             program = run_robot_stages(plan, cell.replace(riser_mm=c.riser_mm), robot, T_base_part=c.T_base_part,
-                                       options=options, cancelled=stop, give_up=cannot_win)  # fmt: skip
+                                       options=options, cancelled=stop, give_up=cannot_win(c.T_base_part))  # fmt: skip
         finally:
             stats["run_cpu_s"] = stats.get("run_cpu_s", 0.0) + time.process_time() - tc
         run_cpu[id(program)] = time.process_time() - tc

@@ -340,7 +340,7 @@ def _assemble(solver: PoseSolver, table: PoseTable, blocks: list[Block], repairs
     core = [replace(b, lines=[ln[runs.run[ln] == 0] for ln in b.lines]) for b in blocks]  # without the runs
     occluded, occ_stats = occluded_lines(solver, tb, core, bad_lines)
     bad_lines |= set(occluded)
-    if give_up is not None and bad_lines:  # the moves can only leave out more
+    if give_up is not None:  # the moves can only leave out more
         left = {(int(core[k].layer), int(path.line[core[k].lines[t][0]])) for k, t in bad_lines}
         if give_up(left):
             every = {(int(b.layer), int(path.line[ln[0]])) for b in core for ln in b.lines if len(ln)}

@@ -137,7 +137,7 @@ class LayerRepairs:
             if len(b.lines[t]):
                 key = (int(b.layer), int(line[b.lines[t][0]]))
                 (self.left_out if self.table.has_problem(b.unit(t)) else self.solved).add(key)
-        if self.left_out and self.give_up(self.left_out):
+        if self.give_up(self.left_out):
             raise RunAbandoned(f"{len(self.left_out)} scan lines left out: the run cannot win", frozenset(self.solved))
 
     @staticmethod
