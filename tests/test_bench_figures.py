@@ -323,3 +323,17 @@ def test_visible_check_finds_the_floor_of_a_deep_narrow_hole_occluded() -> None:
     plate = trimesh.creation.box(extents=(200.0, 200.0, 5.0))
     flat = part_from_arrays(plate.vertices, plate.faces, name="plate", source="test")
     assert visible_share_checked(make_plan(flat, ScanParams(), "article"), directions=500) > 0.999
+
+
+def test_machined_table_fits_plan_time_against_facets_per_method() -> None:
+    from workbench.bench.machined import bench_machined_lines
+
+    def row(part: str, method: str, facets: int, plan_s: float) -> dict:
+        return {"part": part, "method": method, "facets": facets, "regions": 1, "lines": 1, "scan_mm": 1.0,
+                "transit_mm": 1.0, "path_mm": 2.0, "plan_s": plan_s}
+
+    rows = [row("a", "views", 1_000, 1.0), row("b", "views", 100_000, 10.0),
+            row("a", "article", 1_000, 0.1), row("b", "article", 100_000, 10.0)]
+    fit = bench_machined_lines(rows)[-1]
+    assert "`views` 0.50" in fit and "`article` 1.00" in fit and "1,000 to 100,000 facets" in fit
+    assert bench_machined_lines(rows[:1])[-1].startswith("| a | views")  # one part: no fit

@@ -180,7 +180,24 @@ def bench_machined_lines(rows: list[dict]) -> list[str]:
             f"| {r['path_mm']:.0f} | {r['transit_mm'] / max(r['scan_mm'], 1e-9):.2f} "
             f"| {'' if cs is None else f'{cs:.1%}'} | {'' if cv is None else f'{cv:.1%}'} | {r['plan_s']:.2f} |"
         )
-    return out
+    return out + _suite_exponent_lines(rows)
+
+
+def _suite_exponent_lines(rows: list[dict]) -> list[str]:
+    """A sentence: per method, the log-log least-squares exponent of plan s against facet count over
+    the parts of ``rows`` (different parts, so it shows the trend with facet count, not one part refined)."""
+    from workbench.bench.common import fitted_exponent
+
+    fits = []
+    for method in dict.fromkeys(r["method"] for r in rows if "error" not in r):
+        got = [(r["facets"], r["plan_s"]) for r in rows if r.get("method") == method and "error" not in r]
+        if len({f for f, _ in got}) >= 2 and all(s > 0 for _, s in got):
+            fits.append(f"`{method}` {fitted_exponent(*map(list, zip(*got, strict=True))):.2f}")
+    facets = sorted({r["facets"] for r in rows if "facets" in r})
+    if not fits:
+        return []
+    return ["", f"Fitted exponent of plan time against facet count over these parts ({facets[0]:,} to {facets[-1]:,} "
+            f"facets; log-log least squares): {', '.join(fits)}."]
 
 
 #: Goals of issue 9 for the planner built for it, per part: coverage of the visible and of the
