@@ -124,8 +124,8 @@ TOOL_VIEWS = 8
 #: spacing; 8 mm halves the time on housing, its answers differing in 0.4 % of the samples tested,
 #: but its plan measures 98.96 % of the visible area instead of 99.06 %).
 TOOL_CELL_MM = 4.0
-#: Samples per block of :func:`tool_clear_visible` (bounded memory: block x axes cosines).
-TOOL_BLOCK = 2048
+#: Sample x axis cosines per block of :func:`tool_clear_visible` (bounded memory: about 32 MB each array).
+TOOL_BLOCK_CELLS = 2**22
 
 
 def tool_clear_visible(
@@ -157,61 +157,106 @@ def tool_clear_visible(
 
 
 def _tool_clear(caster, samples, normals, a, cos_limit, standoff_mm, housing, which, max_views) -> np.ndarray:
-    """:func:`tool_clear_visible` of every sample of ``which`` (no groups)."""
-    from workbench.frames import scanner_rotation
-    from workbench.plan.rectangles import plane_basis
-
+    """:func:`tool_clear_visible` of every sample of ``which`` (no groups). Each sample's views (its
+    first ``max_views`` free axes, each at every roll, in that order) are tried in waves: wave w tries
+    the w-th view of every sample no earlier view cleared, all in one housing check."""
     out = np.zeros(len(which), dtype=bool)
-    rad = np.radians(TOOL_ROLLS_DEG)
-    R = np.empty((len(a), len(rad), 3, 3))  # (K, rolls, 3, 3): the scanner looking along -axis, turned
-    for k, ax in enumerate(a):
-        u, v = plane_basis(ax)
-        for j, r in enumerate(rad):
-            R[k, j] = scanner_rotation(-ax, np.cos(r) * u + np.sin(r) * v)
-    for b in range(0, len(which), TOOL_BLOCK):
-        idx = which[b : b + TOOL_BLOCK]
-        cos = normals[idx] @ a.T  # (n, K)
-        order = np.argsort(-cos, axis=1, kind="stable")
-        admissible = np.take_along_axis(cos, order, axis=1) >= cos_limit - 1e-12
-        tries = np.zeros(len(idx), dtype=np.int64)
+    R = _scanner_rotations(a)  # (K, rolls, 3, 3)
+    stages, rolls = _witness_stages(housing), R.shape[1]
+    block = max(1, TOOL_BLOCK_CELLS // len(a))
+    for b in range(0, len(which), block):
+        idx = which[b : b + block]
+        views = _free_views(caster, samples, normals, a, cos_limit, standoff_mm, idx, max_views)
         done = np.zeros(len(idx), dtype=bool)
-        for j in range(a.shape[0]):
-            rows = np.flatnonzero(~done & admissible[:, j] & (tries < max_views))
-            if not len(rows):  # (sorted by incidence: a row not admissible here is not further on)
+        for w in range(max_views * rolls):
+            rows = np.flatnonzero(~done & (views[:, w // rolls] >= 0))
+            if not len(rows):  # (a sample's free views come first: none here, none further on)
                 break
-            k = order[rows, j]
-            p = samples.points[idx[rows]]
-            free = ~caster.blocked(p + standoff_mm * a[k], p, own_facet=samples.facet[idx[rows]])
-            rows, k = rows[free], k[free]
-            tries[rows] += 1
-            for t in range(len(rad)):
-                if not len(rows):
-                    break
-                T = make_pose(R[k, t], samples.points[idx[rows]] + standoff_mm * a[k])
-                hit = _witnessed(caster, housing, T)  # (certain contacts: no fcl test)
-                hit[~hit] = housing.contacts(T[~hit])
-                done[rows[~hit]] = True
-                rows, k = rows[hit], k[hit]
-        out[b : b + TOOL_BLOCK] = done
+            k = views[rows, w // rolls]
+            T = make_pose(R[k, w % rolls], samples.points[idx[rows]] + standoff_mm * a[k])
+            hit = _witnessed(caster, stages, T)  # (certain contacts: no fcl test)
+            hit[~hit] = housing.contacts(T[~hit])
+            done[rows[~hit]] = True
+        out[b : b + block] = done
     return out
 
 
-def _witnessed(caster, housing, T: np.ndarray) -> np.ndarray:
-    """(n,) bool: at scanner poses ``T`` (n, 4, 4) a triangle of the part crosses a segment inside a
-    shape of ``housing``'s tool or over a box's face nearer it than the check's limit
-    (``tool_geometry.witness_segments``): a certain contact."""
-    from workbench.plan.tool_geometry import crossed, witness_segments
+def _free_views(caster, samples, normals, a, cos_limit, standoff_mm, idx, max_views) -> np.ndarray:
+    """(n, max_views) int: of the samples numbered ``idx`` (n,), the axes (rows of ``a``) within the
+    limit of the facet's normal whose segment to H is free, best incidence first, the first
+    ``max_views`` of them; -1 past the last."""
+    cos = normals[idx] @ a.T  # (n, K)
+    order = np.argsort(-cos, axis=1, kind="stable")
+    admissible = np.take_along_axis(cos, order, axis=1) >= cos_limit - 1e-12
+    views = np.full((len(idx), max_views), -1, dtype=np.int64)
+    tries = np.zeros(len(idx), dtype=np.int64)
+    for j in range(a.shape[0]):
+        rows = np.flatnonzero(admissible[:, j] & (tries < max_views))
+        if not len(rows):  # (sorted by incidence: a row not admissible here is not further on)
+            break
+        k = order[rows, j]
+        p = samples.points[idx[rows]]
+        free = ~caster.blocked(p + standoff_mm * a[k], p, own_facet=samples.facet[idx[rows]])
+        rows, k = rows[free], k[free]
+        views[rows, tries[rows]] = k
+        tries[rows] += 1
+    return views
+
+
+_ROTATIONS: dict[bytes, np.ndarray] = {}
+
+
+def _scanner_rotations(a: np.ndarray) -> np.ndarray:
+    """(K, rolls, 3, 3): the scanner looking along -axis for each of ``a`` (K, 3), turned by each of
+    ``TOOL_ROLLS_DEG`` (the last few axis sets' kept: re-plans ask again)."""
+    from workbench.frames import scanner_rotation
+    from workbench.plan.rectangles import plane_basis
+
+    key = np.ascontiguousarray(a).tobytes() + np.asarray(TOOL_ROLLS_DEG, dtype=float).tobytes()
+    R = _ROTATIONS.get(key)
+    if R is None:
+        rad = np.radians(TOOL_ROLLS_DEG)
+        R = np.empty((len(a), len(rad), 3, 3))
+        for k, ax in enumerate(a):
+            u, v = plane_basis(ax)
+            for j, r in enumerate(rad):
+                R[k, j] = scanner_rotation(-ax, np.cos(r) * u + np.sin(r) * v)
+        if len(_ROTATIONS) >= 4:
+            _ROTATIONS.pop(next(iter(_ROTATIONS)))
+        _ROTATIONS[key] = R
+    return R
+
+
+def _witness_stages(housing) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(T_scanner_shape (4, 4), segments (s, 2, 3)) of ``housing``'s shapes, in the order cast:
+    per shape its inner segments (a box's diagonals and axes, a cylinder's all) first, then a box's
+    segments over its faces (``tool_geometry.witness_segments``, the first 7 inside the shape), for
+    the poses the inner ones found no contact at."""
+    from workbench.plan.tool_geometry import witness_segments
+
+    stages = []
+    for shape in housing.housing.all_shapes():
+        seg = witness_segments(shape, 0.99 * housing.limit_mm)  # (the check's rule: within the limit is a contact)
+        stages += [(shape.T_scanner_shape, s) for s in (seg[:7], seg[7:]) if len(s)]
+    return stages
+
+
+def _witnessed(caster, stages, T: np.ndarray) -> np.ndarray:
+    """(n,) bool: at scanner poses ``T`` (n, 4, 4) a triangle of the part crosses a segment of
+    ``stages`` (:func:`_witness_stages`): one inside a shape of the tool or over a box's face nearer
+    it than the check's limit: a certain contact. Each stage is cast only at the poses the earlier
+    ones found none at."""
+    from workbench.plan.tool_geometry import crossed
 
     found = np.zeros(len(T), dtype=bool)
     v, f = np.asarray(caster.vertices, dtype=float), np.asarray(caster.faces)
-    for shape in housing.housing.all_shapes():
+    for T_shape, seg in stages:
         rows = np.flatnonzero(~found)
         if not len(rows):
             break
-        seg = witness_segments(shape, 0.99 * housing.limit_mm)  # (the check's rule: within the limit is a contact)
-        S = T[rows] @ shape.T_scanner_shape
-        a = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 0]) + S[:, None, :3, 3]).reshape(-1, 3)
-        b = (np.einsum("nij,sj->nsi", S[:, :3, :3], seg[:, 1]) + S[:, None, :3, 3]).reshape(-1, 3)
+        S = T[rows] @ T_shape
+        turn, at = S[:, :3, :3].transpose(0, 2, 1), S[:, None, :3, 3]  # (the segments' ends: seg @ R^T + t)
+        a, b = ((seg[:, e] @ turn + at).reshape(-1, 3) for e in (0, 1))
         found[rows[crossed(caster, v, f, a, b).reshape(len(rows), -1).any(axis=1)]] = True
     return found
 
