@@ -59,20 +59,19 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, trim, view_merge, view_paths
+from workbench.plan import cover, trim, view_cover, view_merge, view_paths
 from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
     HousingCheck,
-    fitting_lines,
     housing_check,
     leave_out_contacts,
     params_housing,
 )
 from workbench.plan.layers import Layer, Layers
-from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
+from workbench.plan.lines import LayerLines
 from workbench.plan.path import build_path
-from workbench.plan.pipeline import STAGES, Plan, refuse_many_scan_poses, scan_pose_count
+from workbench.plan.pipeline import STAGES, Plan
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
@@ -179,37 +178,8 @@ class _Chosen:
 
 def _candidates(layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples, normals: np.ndarray,
                 model: SensorModel, housing: HousingCheck) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
-    """Lines of each layer (the article's layout) and what each measures, as candidates; a line whose
-    tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer more).
-    More scan poses on the lines than the planner takes is a PlanError (a part in the wrong units)."""
-    laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
-    extent_mm = float(np.ptp(caster.vertices, axis=0).max())  # (the part's)
-    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, extent_mm, "the views' lines")
-    lls, seens, extra = [], [], []
-    for layer, ll in zip(layers, laid, strict=True):
-        admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
-        # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
-        # band of the fan's half-width at the far end of the window, between its ends.
-        frame = ll.frame
-        uv = samples.points[admissible] @ frame.basis.T - frame.rect.centre
-        d = frame.rect.long_dir
-        s_pt, t_pt = uv @ d, uv @ np.array([-d[1], d[0]])
-        reach = model.window_mm[1] * model.tan_half_fan + 1.0
-        start = ((ll.starts - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
-        end = ((ll.ends - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
-        seen = []
-        for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
-            near = (np.abs(t_pt - ll.offsets_mm[i]) <= reach) & (s_pt >= min(start[i], end[i]) - params.step_mm - 1.0)
-            near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
-            seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
-        if TRIM_LINES:
-            ll = trim.trim_to_seen(ll, seen, samples.points, trim.margin_mm(params.step_mm))
-        # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
-        seen, turned = fitting_lines(housing, ll, seen, lambda x: sample_viewpoints(x, params.step_mm, params.standoff_mm))
-        lls, seens, extra = [*lls, ll], [*seens, seen], extra + turned
-    lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
-    return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
-                 for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
+    """:func:`~workbench.plan.view_cover.candidates` of ``layers``, trimmed with ``TRIM_LINES``."""
+    return view_cover.candidates(layers, first, params, caster, samples, normals, model, housing, TRIM_LINES)
 
 
 @dataclass(frozen=True, eq=False)
@@ -446,7 +416,10 @@ def complete(
             break
         best = runs[-1]
     best = pick(runs)
-    runs += [run(0, best.pool, price) for price in range(1, len(cover.PRICES))]  # (the kept run's, priced otherwise)
+    if view_cover.forced_choice(best.pool[1], w, best.pool[2], best.need_mm2, best.chosen):
+        runs += [best] * (len(cover.PRICES) - 1)  # (no price can make the cover keep other lines)
+    else:
+        runs += [run(0, best.pool, price) for price in range(1, len(cover.PRICES))]  # (the kept run's, priced otherwise)
     best = pick(runs)
     chosen, lls, cands, all_axes, visible = best.chosen, best.lls, best.cands, best.axes, best.visible
     out_lines, used_views = best.lines, best.used_views

@@ -1,0 +1,94 @@
+"""The ``views`` planner's candidate lines and what the cover can make of them.
+
+- :func:`candidates`: the lines of each layer (the article's layout), each measured (what its
+  trigger-on profiles see), trimmed to that, and left measuring nothing where its tool meets the part.
+- :func:`forced_choice`: whether the cover (:func:`~workbench.plan.cover.select_lines`) must keep
+  exactly the lines a run kept, whatever the transits cost; then selecting the run's candidates
+  again at other transit prices (``cover.PRICES``) cannot change the choice, and the planner skips it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.params import ScanParams
+from workbench.plan import cover, trim
+from workbench.plan.housing import HousingCheck, fitting_lines
+from workbench.plan.layers import Layer
+from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
+from workbench.plan.pipeline import refuse_many_scan_poses, scan_pose_count
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples
+
+
+def candidates(
+    layers: list[Layer], first: int, params: ScanParams, caster: RayCaster, samples: SurfaceSamples,
+    normals: np.ndarray, model: SensorModel, housing: HousingCheck, trim_lines: bool = True,
+) -> tuple[list[LayerLines], list[cover.Candidate]]:  # fmt: skip
+    """Lines of each layer (the article's layout) and what each measures, as candidates (their layer
+    numbered from ``first``); with ``trim_lines`` each line trimmed to what it sees. A line whose
+    tool meets the part (``housing``) measures nothing, so the cover never keeps it (turned: a layer
+    more). More scan poses on the lines than the planner takes is a PlanError (a part in the wrong units)."""
+    laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
+    extent_mm = float(np.ptp(caster.vertices, axis=0).max())  # (the part's)
+    refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, extent_mm, "the views' lines")
+    lls, seens, extra = [], [], []
+    for layer, ll in zip(layers, laid, strict=True):
+        admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
+        # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
+        # band of the fan's half-width at the far end of the window, between its ends.
+        frame = ll.frame
+        uv = samples.points[admissible] @ frame.basis.T - frame.rect.centre
+        d = frame.rect.long_dir
+        s_pt, t_pt = uv @ d, uv @ np.array([-d[1], d[0]])
+        reach = model.window_mm[1] * model.tan_half_fan + 1.0
+        start = ((ll.starts - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
+        end = ((ll.ends - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
+        seen = []
+        for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
+            near = (np.abs(t_pt - ll.offsets_mm[i]) <= reach) & (s_pt >= min(start[i], end[i]) - params.step_mm - 1.0)
+            near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
+            seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
+        if trim_lines:
+            ll = trim.trim_to_seen(ll, seen, samples.points, trim.margin_mm(params.step_mm))
+        # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
+        seen, turned = fitting_lines(housing, ll, seen, lambda x: sample_viewpoints(x, params.step_mm, params.standoff_mm))
+        lls, seens, extra = [*lls, ll], [*seens, seen], extra + turned
+    lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
+    return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
+                 for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
+
+
+def forced_choice(
+    cands: list[cover.Candidate], weights: np.ndarray, visible: np.ndarray, need_mm2: float, chosen: list[int]
+) -> bool:
+    """True when :func:`~workbench.plan.cover.select_lines` on ``cands`` (weights (S,) mm^2 of the
+    samples, ``visible`` (S,) bool, the need ``need_mm2`` of visible area) keeps the lines ``chosen``
+    (indices into ``cands``) and no others, whatever the transits (``join_mm``, ``transit_mm``,
+    ``open_mm``, ``tree``).
+
+    It holds when ``chosen`` measures the need and each chosen line is essential: the other
+    candidates together, all of them, measure less than the need without it (it alone measures
+    enough of what no other line does). Then every selection that meets the need holds all of
+    ``chosen``, so the greedy cannot stop before it has taken them all, and stops then (the need
+    is met); the redundant lines are dropped again (each other line's samples ``chosen`` measures
+    too, so the need holds without it; no chosen line can go); and no opened layer can be closed
+    (each holds a chosen line, which the refill may not take). Both sides keep a margin of a
+    millionth of the visible area (the sums' rounding differs with their order); short of it: False.
+    """
+    if not chosen:
+        return False
+    w = np.where(visible, weights, 0.0)
+    margin = 1e-6 * float(w.sum()) + 1e-6
+    sees = [np.unique(c.sees) for c in cands]
+    count = np.bincount(np.concatenate(sees), minlength=len(w)) if sees else np.zeros(len(w), dtype=np.int64)
+    kept = np.zeros(len(w), dtype=bool)
+    for c in chosen:
+        kept[sees[c]] = True
+    if float(w[kept].sum()) < need_mm2 + margin:
+        return False
+    measurable = float(w[count > 0].sum())
+    for c in chosen:
+        s = sees[c]
+        if measurable - float(w[s[count[s] == 1]].sum()) >= need_mm2 - margin:
+            return False
+    return True
