@@ -9,6 +9,9 @@
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+
 import numpy as np
 
 from workbench.params import ScanParams
@@ -17,7 +20,7 @@ from workbench.plan.housing import HousingCheck, fitting_lines
 from workbench.plan.layers import Layer
 from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.pipeline import refuse_many_scan_poses, scan_pose_count
-from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples
+from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sweep_line
 
 
 def candidates(
@@ -44,10 +47,10 @@ def candidates(
         start = ((ll.starts - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
         end = ((ll.ends - frame.origin) @ frame.basis.T - frame.rect.centre) @ d
         seen = []
-        for i, poses in enumerate(cover.line_poses(ll, params.step_mm, params.standoff_mm)):
+        for i, measure in enumerate(_measures(ll, params, caster, samples, model)):
             near = (np.abs(t_pt - ll.offsets_mm[i]) <= reach) & (s_pt >= min(start[i], end[i]) - params.step_mm - 1.0)
             near &= s_pt <= max(start[i], end[i]) + params.step_mm + 1.0
-            seen.append(cover.line_sees(caster, samples, normals, poses, model, admissible[near]))
+            seen.append(measure.sees(caster, samples, normals, model, admissible[near]))
         if trim_lines:
             ll = trim.trim_to_seen(ll, seen, samples.points, trim.margin_mm(params.step_mm))
         # A line whose tool meets the part sees nothing (no robot runs it); turned, it may fit (after the layers).
@@ -56,6 +59,72 @@ def candidates(
     lls, seens = lls + [t for t, _ in extra], seens + [s for _, s in extra]
     return lls, [cover.Candidate(layer=first + j, line=i, length_mm=trim.line_length(ll, i), sees=sees)
                  for j, (ll, seen) in enumerate(zip(lls, seens, strict=True)) for i, sees in enumerate(seen)]
+
+
+class _LineMeasure:
+    """What one line measures (:func:`~workbench.plan.cover.line_sees`), kept per sample as far as
+    asked: the sweep's nearest pose and its fan and depth tests, and the ray from that pose's laser
+    source, none of which depends on theta_T (only the angle test does, made afresh each time). A
+    re-plan that lays the same line again (a theta_T change that keeps the views) casts no ray twice."""
+
+    def __init__(self, poses: np.ndarray, sample_count: int) -> None:
+        self.poses = poses  # (P, 4, 4) the trigger-on scanner poses
+        self.pose = np.zeros(sample_count, dtype=np.int64)  # the nearest pose (where known)
+        self.swept = np.zeros(sample_count, dtype=bool)  # in the fan, between two profiles, in the window
+        self.known = np.zeros(sample_count, dtype=bool)  # swept and pose known
+        self.cast = np.zeros(sample_count, dtype=bool)  # ray cast
+        self.free = np.zeros(sample_count, dtype=bool)  # the ray is free
+        self.lock = threading.Lock()
+
+    def sees(self, caster: RayCaster, samples: SurfaceSamples, normals: np.ndarray, model: SensorModel,
+             candidates: np.ndarray) -> np.ndarray:  # fmt: skip
+        """``cover.line_sees`` of this line's poses among ``candidates`` (sorted sample indices), the same bits."""
+        if len(self.poses) == 0 or len(candidates) == 0:
+            return np.zeros(0, dtype=np.int64)
+        with self.lock:
+            new = candidates[~self.known[candidates]]
+            if len(new):
+                sw = sweep_line(samples.points[new], normals[new], self.poses, model)
+                self.pose[new], self.swept[new], self.known[new] = sw.pose, sw.swept & sw.depth_ok, True
+            near = candidates[self.swept[candidates]]
+            Tp = self.poses[self.pose[near]]  # (the angle test as sweep_line makes it)
+            if model.angle_reference == "axis":
+                towards = Tp[:, :3, 2]
+            else:
+                rel = samples.points[near] - Tp[:, :3, 3]
+                towards = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)[:, None]
+            idx = near[-np.einsum("ij,ij->i", normals[near], towards) >= model.cos_limit - 1e-12]
+            todo = idx[~self.cast[idx]]
+            if len(todo):
+                origins = self.poses[self.pose[todo], :3, 3]
+                self.free[todo] = ~caster.blocked(origins, samples.points[todo], own_facet=samples.facet[todo])
+                self.cast[todo] = True
+            return idx[self.free[idx]]
+
+
+#: The measures of the last lines laid (per layer's lines, by identity: the lines, samples and caster held).
+_MEASURES: OrderedDict[tuple, tuple] = OrderedDict()
+_MEASURES_SIZE = 16
+_MEASURES_LOCK = threading.Lock()
+
+
+def _measures(ll: LayerLines, params: ScanParams, caster: RayCaster, samples: SurfaceSamples,
+              model: SensorModel) -> list[_LineMeasure]:  # fmt: skip
+    """A :class:`_LineMeasure` per line of ``ll``, kept for the last few layers' lines (the sweep's
+    numbers but theta_T's, and the poses' step and standoff, in the key)."""
+    key = (id(ll), id(samples), id(caster), float(params.step_mm), float(params.standoff_mm), model.window_mm,
+           model.tan_half_fan, model.step_mm, model.angle_reference)  # fmt: skip
+    with _MEASURES_LOCK:
+        hit = _MEASURES.get(key)
+        if hit is not None and hit[0] is ll and hit[1] is samples and hit[2] is caster:
+            _MEASURES.move_to_end(key)
+            return hit[3]
+    measures = [_LineMeasure(poses, len(samples.points)) for poses in cover.line_poses(ll, params.step_mm, params.standoff_mm)]
+    with _MEASURES_LOCK:
+        _MEASURES[key] = (ll, samples, caster, measures)
+        while len(_MEASURES) > _MEASURES_SIZE:
+            _MEASURES.popitem(last=False)
+    return measures
 
 
 def forced_choice(
@@ -79,16 +148,24 @@ def forced_choice(
         return False
     w = np.where(visible, weights, 0.0)
     margin = 1e-6 * float(w.sum()) + 1e-6
-    sees = [np.unique(c.sees) for c in cands]
-    count = np.bincount(np.concatenate(sees), minlength=len(w)) if sees else np.zeros(len(w), dtype=np.int64)
-    kept = np.zeros(len(w), dtype=bool)
+    S = len(w)
+    rows = np.repeat(np.arange(len(cands), dtype=np.int64), [len(c.sees) for c in cands])
+    pairs = _distinct(rows * S + np.concatenate([np.asarray(c.sees, dtype=np.int64) for c in cands] or [rows]))
+    count = np.bincount(pairs % S, minlength=S)  # (S,) how many candidates measure each sample
+    kept = np.zeros(S, dtype=bool)
     for c in chosen:
-        kept[sees[c]] = True
+        kept[cands[c].sees] = True
     if float(w[kept].sum()) < need_mm2 + margin:
         return False
     measurable = float(w[count > 0].sum())
     for c in chosen:
-        s = sees[c]
+        s = _distinct(np.asarray(cands[c].sees, dtype=np.int64))
         if measurable - float(w[s[count[s] == 1]].sum()) >= need_mm2 - margin:
             return False
     return True
+
+
+def _distinct(values: np.ndarray) -> np.ndarray:
+    """``np.unique`` of integers (n,), by a sort (numpy 2's hashing ``unique`` takes ten times as long here)."""
+    s = np.sort(values)
+    return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s

@@ -114,8 +114,16 @@ def small_region_area_mm2(params: ScanParams) -> float:
 
 
 def _unique_normals(normals: np.ndarray, areas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    u, inv = np.unique(np.round(normals, 9), axis=0, return_inverse=True)
-    return unit(u), np.bincount(inv.reshape(-1), weights=areas, minlength=len(u))
+    """(distinct normals (u, 3) rounded to 1e-9, in row order, unit; their areas (u,)): ``np.unique``
+    of the rows by a lexicographic sort (a quarter of its time), -0.0 read as 0.0."""
+    r = np.round(normals, 9) + 0.0
+    order = np.lexsort((r[:, 2], r[:, 1], r[:, 0]))
+    ordered = r[order]
+    first = np.ones(len(r), dtype=bool)
+    first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    inv = np.empty(len(r), dtype=np.int64)
+    inv[order] = np.cumsum(first) - 1
+    return unit(ordered[first]), np.bincount(inv, weights=areas, minlength=int(first.sum()))
 
 
 def group_views(
@@ -445,7 +453,7 @@ def complete(
     label = np.where(measured.max(axis=1) > 0, np.argmax(measured, axis=1), -1).astype(np.int64)
     if units is not None:  # each face whole to one view where one admits it
         label = whole_face_labels(mesh, label, measured, all_axes[used_views], params.theta_t_deg, len(units.whole))
-    missing = np.setdiff1d(scannable, np.flatnonzero(label >= 0))
+    missing = scannable[label[scannable] < 0]  # (np.setdiff1d: scannable is sorted)
     vis_f = np.zeros(mesh.facet_count, dtype=bool)
     vis_f[samples.facet[visible]] = True
     measurable = np.zeros(len(w), dtype=bool)  # what some candidate line measures, its tool clear of the part
