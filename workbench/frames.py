@@ -157,3 +157,10 @@ def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     distinct.setflags(write=False)
     classes.setflags(write=False)
     return distinct, classes
+
+
+def distinct_ints(values: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of an integer array (``np.unique`` of it, by a sort: numpy 2's
+    hashing ``unique`` takes ten times as long on the planner's few thousand sample indices)."""
+    s = np.sort(np.asarray(values).reshape(-1))
+    return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s

@@ -230,15 +230,21 @@ class PartClearance:
         answers = self._answers
         with _memo_lock:
             known = [answers.get(k) for k in keys]
-        ask = np.array([k is None for k in known], dtype=bool)
         ok = np.array([bool(k) for k in known], dtype=bool)
-        if ask.any():
-            rows = np.flatnonzero(ask)
-            ok[rows] = self._bisect(a[rows], b[rows])
+        first: dict[bytes, int] = {}  # the segments not asked before, each once (a tour's moves repeat)
+        for i, (k, answer) in enumerate(zip(keys, known, strict=True)):
+            if answer is None:
+                first.setdefault(k, i)
+        if first:
+            rows = np.fromiter(first.values(), dtype=np.int64, count=len(first))
+            found = self._bisect(a[rows], b[rows])
             with _memo_lock:
                 if len(answers) + len(rows) > MEMO_SIZE:
                     answers.clear()
-                answers.update(zip([keys[i] for i in rows], ok[rows].tolist(), strict=True))
+                answers.update(zip(first, found.tolist(), strict=True))
+            at = dict(zip(first, found.tolist(), strict=True))
+            ask = np.flatnonzero([answer is None for answer in known])
+            ok[ask] = [at[keys[i]] for i in ask]
         return ok
 
     def _bisect(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

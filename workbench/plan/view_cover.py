@@ -14,6 +14,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from workbench.frames import distinct_ints
 from workbench.params import ScanParams
 from workbench.plan import cover, trim
 from workbench.plan.housing import HousingCheck, fitting_lines
@@ -150,7 +151,7 @@ def forced_choice(
     margin = 1e-6 * float(w.sum()) + 1e-6
     S = len(w)
     rows = np.repeat(np.arange(len(cands), dtype=np.int64), [len(c.sees) for c in cands])
-    pairs = _distinct(rows * S + np.concatenate([np.asarray(c.sees, dtype=np.int64) for c in cands] or [rows]))
+    pairs = distinct_ints(rows * S + np.concatenate([np.asarray(c.sees, dtype=np.int64) for c in cands] or [rows]))
     count = np.bincount(pairs % S, minlength=S)  # (S,) how many candidates measure each sample
     kept = np.zeros(S, dtype=bool)
     for c in chosen:
@@ -159,13 +160,8 @@ def forced_choice(
         return False
     measurable = float(w[count > 0].sum())
     for c in chosen:
-        s = _distinct(np.asarray(cands[c].sees, dtype=np.int64))
+        s = distinct_ints(np.asarray(cands[c].sees, dtype=np.int64))
         if measurable - float(w[s[count[s] == 1]].sum()) >= need_mm2 - margin:
             return False
     return True
 
-
-def _distinct(values: np.ndarray) -> np.ndarray:
-    """``np.unique`` of integers (n,), by a sort (numpy 2's hashing ``unique`` takes ten times as long here)."""
-    s = np.sort(values)
-    return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s

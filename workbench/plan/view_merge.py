@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from workbench.frames import unit
+from workbench.frames import distinct_ints, unit
 
 
 def merged_views(run, merge_deg: float, samples, weights: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -33,7 +33,7 @@ def merged_views(run, merge_deg: float, samples, weights: np.ndarray) -> list[tu
     views = list(seen)
     if len(views) < 2:
         return []
-    sees = [np.unique(np.concatenate(seen[v])) for v in views]
+    sees = [distinct_ints(np.concatenate(seen[v])) for v in views]
     area = np.array([float(weights[s].sum()) for s in sees])
     axes = np.array([unit(np.asarray(run.axes[v], dtype=float)) for v in views])
     clusters: list[list[int]] = []
@@ -49,7 +49,7 @@ def merged_views(run, merge_deg: float, samples, weights: np.ndarray) -> list[tu
         if len(members) < 2:
             continue
         axis = unit(area[members] @ axes[members])
-        facets = np.unique(samples.facet[np.concatenate([sees[k] for k in members])])
+        facets = distinct_ints(samples.facet[np.concatenate([sees[k] for k in members])])
         out.append((axis, facets))
     return out
 

@@ -56,7 +56,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from workbench.frames import unit
+from workbench.frames import distinct_ints, unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
 from workbench.plan import cover, trim, view_cover, view_merge, view_paths
@@ -256,7 +256,8 @@ def complete(
     grouping = grouping or seg
     view, all_axes, minor = group_views(mesh, grouping, params.theta_t_deg, small,
                                         None if grouping is seg else units.may_seed)
-    facets_per_view = [np.flatnonzero(np.isin(grouping.label, np.flatnonzero(view == v))) for v in range(len(all_axes))]
+    view_of_facet = np.append(view, -1)[grouping.label]  # (label -1: no region, no view)
+    facets_per_view = [np.flatnonzero(view_of_facet == v) for v in range(len(all_axes))]
     view_count = len(all_axes) - len(minor)
     timings["group"] = (time.perf_counter() - t0) * 1e3
     t = time.perf_counter()
@@ -339,14 +340,14 @@ def complete(
             top = [int(k) for k in np.argsort(-gain, kind="stable")[:axes_per_round] if gain[k] > 0]
             if not top:
                 break
-            new_facets = [np.unique(samples.facet[seen[:, k]]) for k in top]
+            new_facets = [distinct_ints(samples.facet[seen[:, k]]) for k in top]
             if WHOLE_COMPLETION_VIEWS:  # each axis also as a view of all it sees, not only what is left
                 vis_key = np.packbits(vis).tobytes()
                 todo = [k for k in top if (vis_key, k) not in whole_seen]
                 if todo:
                     seen_all = along.along(vis, todo)
                     whole_seen.update({(vis_key, k): seen_all[:, i] for i, k in enumerate(todo)})
-                new_facets += [np.unique(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
+                new_facets += [distinct_ints(samples.facet[whole_seen[(vis_key, k)]]) for k in top]
                 top = top + top
             axes_r = np.concatenate([axes_r, probe_axes[top]])
             for k, facets in zip(top, new_facets, strict=True):
