@@ -218,6 +218,21 @@ def test_free_answers_as_the_plain_bisection(kind, size, clearance_mm, seed):
     assert free.tolist() == _plain_bisection(obstacle, a, b).tolist()
 
 
+def test_free_answers_repeated_and_asked_segments_as_each_alone(box):
+    """A call holding the same segment several times, and segments asked before, answers each as a
+    fresh test of it alone does (each distinct segment is tested once)."""
+    mesh, _, _ = box
+    rng = np.random.default_rng(5)
+    a = rng.uniform(-90.0, 90.0, (12, 3)) + [0.0, 0.0, 40.0]
+    b = rng.uniform(-90.0, 90.0, (12, 3)) + [0.0, 0.0, 40.0]
+    alone = [bool(part_clearance(mesh.vertices, mesh.faces, C).free(a[i : i + 1], b[i : i + 1])[0]) for i in range(12)]
+    assert any(alone) and not all(alone)
+    obstacle = part_clearance(mesh.vertices, mesh.faces, C)
+    assert obstacle.free(a[:5], b[:5]).tolist() == alone[:5]
+    rows = np.array([3, 7, 3, 11, 0, 7, 7, 9, 1])
+    assert obstacle.free(a[rows], b[rows]).tolist() == [alone[i] for i in rows]
+
+
 def test_big_meshes_go_without_the_proxy_and_stay_conservative(box, monkeypatch):
     mesh, _, _ = box
     monkeypatch.setattr(clearance, "MAX_PIECES", 0)

@@ -12,7 +12,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from workbench.errors import PlanError
-from workbench.frames import angle_between_deg, unit
+from workbench.frames import angle_between_deg, distinct_ints, unit
 from workbench.part import RefinedMesh, fixture_facets
 from workbench.plan.normal_pairs import NEAR_OPPOSITE as NEAR_OPPOSITE
 from workbench.plan.normal_pairs import UnmarkedByClass, axis_of_sum, farthest_class_pair, mean_axis
@@ -305,7 +305,7 @@ def merge_neighbours(
     alive = np.ones(n, dtype=bool)
     seed_of = np.asarray(seeds, dtype=np.int64).copy()
     distinct, classes = mesh.normal_classes
-    kinds = [np.unique(classes[f]) for f in members]  # each region's distinct normals (class ids)
+    kinds = [distinct_ints(classes[f]) for f in members]  # each region's distinct normals (class ids)
     normals_of = [(distinct[k], mesh.unit_normal_classes[k]) for k in kinds]  # and those normals
 
     # A pair's union angle stays valid until one of the two regions changes (each merge drops them).
@@ -346,8 +346,8 @@ def merge_neighbours(
         if areas[small] > areas[big] or (areas[small] == areas[big] and small < big):
             small, big = big, small
         keep_id, gone = min(small, big), max(small, big)
-        members[keep_id] = np.union1d(members[small], members[big])
-        kinds[keep_id] = np.union1d(kinds[small], kinds[big])
+        members[keep_id] = distinct_ints(np.concatenate([members[small], members[big]]))
+        kinds[keep_id] = distinct_ints(np.concatenate([kinds[small], kinds[big]]))
         normals_of[keep_id] = (distinct[kinds[keep_id]], mesh.unit_normal_classes[kinds[keep_id]])
         sums[keep_id] = sums[small] + sums[big]
         seed_of[keep_id] = seed_of[big]
