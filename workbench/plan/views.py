@@ -28,7 +28,8 @@ absorbed, coverage-driven completion.
    (``workbench.plan.view_merge``: one view, hence fewer and longer lines, instead of several
    a few degrees apart) and the cover runs again with their lines as more candidates, kept where
    its path is shorter; last, the kept run's candidates selected again with the transits priced
-   otherwise (``cover.PRICES``), the shortest path kept. Where the candidates cannot measure the
+   otherwise (``cover.PRICES``; not where no price can change the choice: ``view_cover.forced_choice``),
+   the shortest path kept. Where the candidates cannot measure the
    target share of the visible area at all, the cover's target is ``REACH_TARGET`` of what they
    can measure: else it would keep every line that adds a sample, however little, each with its
    approach, retract and transit.
