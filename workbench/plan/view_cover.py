@@ -83,18 +83,25 @@ class _LineMeasure:
         if len(self.poses) == 0 or len(candidates) == 0:
             return np.zeros(0, dtype=np.int64)
         with self.lock:
-            new = candidates[~self.known[candidates]]
-            if len(new):
+            fresh = ~self.known[candidates]
+            ok = np.zeros(len(candidates), dtype=bool)
+            if fresh.any():  # (their angle test as sweep_line makes it with this theta_T)
+                new = candidates[fresh]
                 sw = sweep_line(samples.points[new], normals[new], self.poses, model)
                 self.pose[new], self.swept[new], self.known[new] = sw.pose, sw.swept & sw.depth_ok, True
-            near = candidates[self.swept[candidates]]
-            Tp = self.poses[self.pose[near]]  # (the angle test as sweep_line makes it)
-            if model.angle_reference == "axis":
-                towards = Tp[:, :3, 2]
-            else:
-                rel = samples.points[near] - Tp[:, :3, 3]
-                towards = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)[:, None]
-            idx = near[-np.einsum("ij,ij->i", normals[near], towards) >= model.cos_limit - 1e-12]
+                ok[fresh] = sw.ok
+            again = np.flatnonzero(~fresh)
+            again = again[self.swept[candidates[again]]]
+            if len(again):  # (the angle test made afresh, as sweep_line makes it)
+                near = candidates[again]
+                Tp = self.poses[self.pose[near]]
+                if model.angle_reference == "axis":
+                    towards = Tp[:, :3, 2]
+                else:
+                    rel = samples.points[near] - Tp[:, :3, 3]
+                    towards = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)[:, None]
+                ok[again] = -np.einsum("ij,ij->i", normals[near], towards) >= model.cos_limit - 1e-12
+            idx = candidates[ok]
             todo = idx[~self.cast[idx]]
             if len(todo):
                 origins = self.poses[self.pose[todo], :3, 3]
