@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from workbench.frames import distinct_ints
 from workbench.plan.visibility import SurfaceSamples
 
 
@@ -48,7 +49,7 @@ def view_facets(samples: SurfaceSamples, seen: np.ndarray, mesh=None, axis: np.n
     pooled facets whose run's sample is on one of them: a view's facets, its layers laid over the
     whole surface its samples stand for (so its lines are not gated off between sampled facets).
     With ``mesh`` and ``axis``: only pooled facets within theta_T of the axis join."""
-    facets = np.unique(samples.facet[seen])
+    facets = distinct_ints(samples.facet[seen])
     pooled = getattr(samples, "pooled", None)  # (None: samples of one a facet at least)
     if pooled is None or not pooled.shape[1]:
         return facets
