@@ -6,7 +6,8 @@ The planners take no callback argument (their stages are called through the meth
 their caches); they report through **checkpoints** instead: ``checkpoint(fraction, label)`` calls
 the listener the calling thread installed with ``with listening(progress):`` (none: nothing
 happens); ``with span(lo, hi):`` maps the checkpoints of a nested piece of work into ``lo..hi`` of
-the whole, and ``step(label)`` is one more of a span's counted steps. A listener stops the work by
+the whole, ``step(label)`` is one more of a span's counted steps and ``partway(fraction, label)``
+a share of the way to the next (long work between two steps). A listener stops the work by
 raising :class:`Cancelled` from a checkpoint (cooperative cancellation: the planner's caches keep
 only finished stages)."""
 
@@ -33,7 +34,7 @@ class Cancelled(Exception):
 
 
 _listener: contextvars.ContextVar[Progress | None] = contextvars.ContextVar("workbench_progress", default=None)
-_counter: contextvars.ContextVar[Callable[[str], None] | None] = contextvars.ContextVar("workbench_steps", default=None)
+_counter: contextvars.ContextVar[Callable[[str, float | None], None] | None] = contextvars.ContextVar("workbench_steps", default=None)
 
 
 @contextlib.contextmanager
@@ -64,14 +65,17 @@ def span(lo: float, hi: float, steps: int = 0) -> Iterator[None]:
     if outer is None:
         yield
         return
-    done = [0]
+    done, shown = [0], [0.0]  # steps counted; the most of the span the counted checkpoints reported
 
     def inner(fraction: float, label: str) -> None:
         outer(lo + (hi - lo) * min(max(float(fraction), 0.0), 1.0), label)
 
-    def count(label: str) -> None:
-        done[0] += 1
-        inner(min(done[0], steps - 1) / steps, label)
+    def count(label: str, part: float | None) -> None:
+        if part is None:
+            done[0] += 1
+        position = done[0] + (0.0 if part is None else min(max(float(part), 0.0), 1.0))
+        shown[0] = max(shown[0], min(position, steps - 1) / steps)  # (never back: partway may run twice a step)
+        inner(shown[0], label)
 
     token = _counter.set(count) if steps > 0 else None
     try:
@@ -87,7 +91,18 @@ def step(label: str) -> None:
     one, a checkpoint at 0 (still where a listener may stop the work)."""
     count = _counter.get()
     if count is not None:
-        count(label)
+        count(label, None)
+    else:
+        checkpoint(0.0, label)
+
+
+def partway(fraction: float, label: str) -> None:
+    """A checkpoint ``fraction`` (0..1) of the way from the innermost ``span(..., steps=n)``'s last
+    :func:`step` to its next, never below what the span reported already (long work between two steps:
+    the bar moves, and a listener may stop the work there); outside one, a checkpoint at 0."""
+    count = _counter.get()
+    if count is not None:
+        count(label, fraction)
     else:
         checkpoint(0.0, label)
 

@@ -16,7 +16,7 @@ import pytest
 from workbench.catalog import embedded_part
 from workbench.params import ScanParams
 from workbench.plan.alternatives import plan as real_plan
-from workbench.progress import Cancelled, checkpoint, listening, span, step
+from workbench.progress import Cancelled, checkpoint, listening, partway, span, step
 from workbench.ui import waves as waves_module
 from workbench.ui.waves import CANCELLED_TEXT
 
@@ -146,6 +146,31 @@ def test_views_planner_reports_its_stages_and_stops_where_the_listener_raises():
         real_plan(part, ScanParams(theta_t_deg=32.0), "views")
 
 
+def test_views_planner_can_stop_before_the_cover_while_it_lays_candidate_lines():
+    part = embedded_part("airfoil")
+    heard: list[tuple[float, str]] = []
+    with listening(lambda f, label: heard.append((f, label))):
+        real_plan(part, ScanParams(theta_t_deg=29.0), "views")
+    labels = [label for _, label in heard]
+    first_cover = labels.index("views: cover run 1")
+    before = labels[:first_cover]
+    assert before[0] == "views: grouping regions into views"
+    assert "views: candidate lines, layer 1 of" in " ".join(before)
+    candidate_fractions = [f for f, label in heard[:first_cover] if label.startswith("views: candidate lines")]
+    assert candidate_fractions[-1] > candidate_fractions[0]  # the bar moves while the lines are laid
+
+    reached: list[str] = []
+
+    def stop_at_the_first_layer(f: float, label: str) -> None:
+        reached.append(label)
+        if label.startswith("views: candidate lines"):
+            raise Cancelled("a newer request")
+
+    with listening(stop_at_the_first_layer), pytest.raises(Cancelled):
+        real_plan(part, ScanParams(theta_t_deg=28.0), "views")
+    assert not any(label.startswith("views: cover run") or label.startswith("views: what is") for label in reached)
+
+
 def test_article_pipeline_reports_each_stage():
     heard: list[tuple[float, str]] = []
     with listening(lambda f, label: heard.append((f, label))):
@@ -166,7 +191,20 @@ def test_span_maps_nested_checkpoints_and_counts_steps():
             for _ in range(5):
                 step("a step")
         step("outside a counting span")
+        with span(0.0, 1.0, steps=4):
+            partway(0.5, "half way to step 1")
+            partway(0.2, "never back")
+            step("step 1")
+            partway(0.5, "half way to step 2")
+            partway(3.0, "clamped to step 2")
+            for _ in range(3):
+                step("more")
+            partway(0.5, "not past the last step")
+        partway(0.5, "outside a counting span")
     assert heard == [(0.1, "outer"), (0.4, "half of the span"), (0.6, "clamped"), (0.7, "a step"),
                      (0.8, "a step"), (0.9, "a step"), (0.9, "a step"), (0.9, "a step"),
+                     (0.0, "outside a counting span"), (0.125, "half way to step 1"), (0.125, "never back"),
+                     (0.25, "step 1"), (0.375, "half way to step 2"), (0.5, "clamped to step 2"), (0.5, "more"),
+                     (0.75, "more"), (0.75, "more"), (0.75, "not past the last step"),
                      (0.0, "outside a counting span")]  # fmt: skip
 

@@ -42,6 +42,7 @@ from workbench.frames import make_pose
 from workbench.plan.lines import LayerLines, sample_viewpoints
 from workbench.plan.ordering import transit_costs
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sample_surface, sweep_line
+from workbench.progress import partway
 
 __all__ = ["SurfaceSamples"]
 
@@ -303,7 +304,9 @@ class AxisVisibility:
         seen = np.zeros(self.admissible.shape[1], dtype=bool)
         todo = np.zeros_like(seen)
         todo[which] = True
-        for k in range(len(self.axes) if axes is None else axes):
+        count = len(self.axes) if axes is None else axes
+        for k in range(count):
+            partway(k / count, f"views: what is visible along {count} axes")  # (workbench.progress)
             idx = np.flatnonzero(todo & ~seen & self.admissible[k])
             if len(idx):
                 cast = idx[~self.known[k, idx]]

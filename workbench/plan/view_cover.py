@@ -22,6 +22,7 @@ from workbench.plan.layers import Layer
 from workbench.plan.lines import LayerLines, layer_lines, sample_viewpoints
 from workbench.plan.pipeline import refuse_many_scan_poses, scan_pose_count
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, sweep_line
+from workbench.progress import partway
 
 
 def candidates(
@@ -35,7 +36,8 @@ def candidates(
     laid = [layer_lines(x, params.scan_width_mm, params.standoff_mm, caster) for x in layers]  # (cached)
     refuse_many_scan_poses(scan_pose_count(tuple(laid), params.step_mm), params, caster.extent_mm, "the views' lines")
     lls, seens, extra = [], [], []
-    for layer, ll in zip(layers, laid, strict=True):
+    for j, (layer, ll) in enumerate(zip(layers, laid, strict=True)):
+        partway(j / len(layers), f"views: candidate lines, layer {j + 1} of {len(layers)}")  # (a newer request may stop here)
         admissible = np.flatnonzero(normals @ layer.axis >= model.cos_limit - 1e-12)
         # Samples in plane coordinates across (t) and along (s) the lines: a line can only see the
         # band of the fan's half-width at the far end of the window, between its ends.

@@ -78,7 +78,7 @@ from workbench.plan.select import select_regions
 from workbench.plan.view_layers import kept_lines, near_width_mm, split_gap_mm, view_layers
 from workbench.plan.views_report import Completion, Unscanned, summary_line, unscanned_features
 from workbench.plan.visibility import RayCaster, SensorModel, SurfaceSamples, tilted_axes
-from workbench.progress import span, step
+from workbench.progress import partway, span, step
 
 __all__ = ["Completion", "Unscanned", "group_views", "plan_views", "small_region_area_mm2", "split_gap_mm", "summary_line"]
 
@@ -154,6 +154,7 @@ def group_views(
     members: list[tuple[np.ndarray, np.ndarray]] = []  # per view: unique normals, their areas
     minor: set[int] = set()
     for r in order:
+        partway(0.0, "views: grouping regions into views")  # (where a newer request may stop the plan)
         f = facets_of[r]
         n_r, w_r = _unique_normals(mesh.normals[f], mesh.areas[f])
         best, best_cos = -1, cos_limit
