@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import pytest
 import trimesh
 
 from workbench.cli import main
-from workbench.errors import EXIT_INCOMPLETE, EXIT_OK
+from workbench.errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK
 from workbench.export.csv import CSV_COLUMNS
 from workbench.export.summary import incomplete_summary, left_out_lines
 
@@ -94,6 +95,47 @@ def test_plan_default_method_is_views(tmp_path: Path) -> None:
     assert report["method"]["planner"] == "views" and report["views"]["visible_area_mm2"] > 0
     article, _ = run_plan(tmp_path, method="article")
     assert article["method"]["planner"] == "article" and "views" not in article
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal (the progress bar draws on it)."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize(("method", "theta"), [("views", "27"), ("article", "27")])
+def test_plan_draws_the_planners_progress_on_a_terminal_only(tmp_path: Path, monkeypatch, capsys, method: str,
+                                                             theta: str) -> None:  # fmt: skip
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)  # (a theta_T no other test plans: no cached stage hides it)
+    assert main(["plan", "--method", method, "--theta-t", theta, "--robot", "none", "--out", str(tmp_path / "a")]) == 0
+    drawn = terminal.getvalue()
+    assert f"\r{method}: " in drawn and "%" in drawn and drawn.endswith("\r")  # drawn, then its line cleared
+    monkeypatch.undo()  # stderr no terminal (a pipe, a log, pytest's capture): nothing drawn
+    assert main(["plan", "--method", method, "--theta-t", "26", "--robot", "none", "--out", str(tmp_path / "b")]) == 0
+    assert "\r" not in capsys.readouterr().err
+
+
+def test_plan_interrupted_ends_with_one_line_and_writes_nothing(tmp_path: Path, monkeypatch) -> None:
+    from workbench.progress import TerminalProgress
+
+    draw = TerminalProgress.__call__
+
+    def ctrl_c_while_lines_are_laid(bar, fraction: float, label: str) -> None:
+        draw(bar, fraction, label)
+        if "candidate lines" in label:
+            raise KeyboardInterrupt
+
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    monkeypatch.setattr(TerminalProgress, "__call__", ctrl_c_while_lines_are_laid)
+    out = tmp_path / "out"
+    assert main(["plan", "--theta-t", "25", "--robot", "none", "--out", str(out)]) == EXIT_INTERRUPTED
+    drawn = terminal.getvalue()
+    assert "\rviews: " in drawn and "Traceback" not in drawn  # (the bar draws at most every 0.2 s)
+    assert drawn.split("\r")[-1] == "workbench: plan interrupted (Ctrl+C) before it finished\n"  # after the bar's line
+    assert not out.exists()
 
 
 def test_plan_parameters_reach_the_plan(tmp_path: Path) -> None:

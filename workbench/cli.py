@@ -9,6 +9,7 @@ Every command's ``--help`` shows each option's default and unit (:class:`HelpFor
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -32,7 +33,7 @@ from workbench.export.summary import incomplete_summary, left_out_lines, robot_s
 from workbench.frames import UNIT_TO_MM
 from workbench.params import ScanParams
 from workbench.plan.alternatives import DEFAULT_METHOD, METHODS
-from workbench.progress import terminal_progress
+from workbench.progress import listening, terminal_progress
 from workbench.sim.commands import add_commands as add_sim_commands
 
 if TYPE_CHECKING:  # the robot libraries load only when a command needs them
@@ -162,11 +163,20 @@ def robot_program(plan, args: argparse.Namespace):
     return cell.replace(riser_mm=program.riser_mm), program, placement, setups  # the cell as set-up 1 stands
 
 
+def plan_on_terminal(part, params: ScanParams, method: str):
+    """``plan(part, params, method)`` with the planner's checkpoints (workbench.progress) drawn as a
+    bar on stderr while it is a terminal; none otherwise (logs and pipes stay clean)."""
+    from workbench.plan.alternatives import plan as make_plan
+
+    with terminal_progress() as bar:
+        with listening(bar) if bar.active else contextlib.nullcontext():
+            return make_plan(part, params, method)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """``workbench plan``: plan, robot stages, optional gap filling, write the files, print the summary;
     EXIT_INCOMPLETE when the program leaves something out (:func:`workbench.export.summary.left_out_lines`)."""
     from workbench.export.outputs import program_files, write_program_files
-    from workbench.plan.alternatives import plan as make_plan
 
     params = params_from_args(args)
     if args.skip_unreachable and args.robot == "none":
@@ -181,7 +191,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     part = resolve_part(args.part, units=args.units, scale=args.scale, tolerance_mm=tolerance, solid=args.solid)
     if part.brep is not None and args.units != "mm":
         print(f"note: --units {args.units} ignored: {part.name} states its unit ({part.brep.file_unit})")
-    plan = make_plan(part, params, args.method)
+    plan = plan_on_terminal(part, params, args.method)
     out_dir = Path(args.out) if args.out else Path("out") / part.name
     cell, program, placement, setups = robot_program(plan, args)
     if args.skip_unreachable and program is not None:
@@ -191,7 +201,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if far:  # leave those regions out (recorded as skip_facets in plan.json) and run again
             print(f"skipping {len(far)} region(s) out of reach of the robot")
             params = ScanParams(**{**params.as_dict(), "skip_facets": params.skip_facets + far})
-            plan = make_plan(part, params, args.method)
+            plan = plan_on_terminal(part, params, args.method)
             cell, program, placement, setups = robot_program(plan, args)
     gap_report = None
     if args.fill_gaps:
@@ -257,12 +267,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_record(args: argparse.Namespace) -> int:
     """``workbench record``: plan, robot stages, simulate, and write the offline demo (one HTML file)."""
-    from workbench.plan.alternatives import plan as make_plan
     from workbench.ui.record import check_demo_path, record_cli
 
     check_demo_path(args.out)
     part = resolve_part(args.part, units=args.units, scale=args.scale)
-    plan = make_plan(part, params_from_args(args), args.method)
+    plan = plan_on_terminal(part, params_from_args(args), args.method)
     cell, program, _, _ = robot_program(plan, args)
     print(record_cli(plan, program, cell, args.out, simulate=not args.no_simulate))
     return EXIT_OK
@@ -371,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"workbench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("workbench: interrupted", file=sys.stderr)
+        print(f"workbench: {args.command} interrupted (Ctrl+C) before it finished", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:

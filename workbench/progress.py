@@ -141,7 +141,7 @@ class TerminalProgress:
 
 
 @contextlib.contextmanager
-def terminal_progress(stream: TextIO | None = None) -> Iterator[Progress]:
+def terminal_progress(stream: TextIO | None = None) -> Iterator[TerminalProgress]:
     """``with terminal_progress() as progress:`` a TerminalProgress, its line cleared at the end."""
     bar = TerminalProgress(stream)
     try:
