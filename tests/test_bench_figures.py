@@ -337,3 +337,21 @@ def test_machined_table_fits_plan_time_against_facets_per_method() -> None:
     fit = bench_machined_lines(rows)[-1]
     assert "`views` 0.50" in fit and "`article` 1.00" in fit and "1,000 to 100,000 facets" in fit
     assert bench_machined_lines(rows[:1])[-1].startswith("| a | views")  # one part: no fit
+
+
+def test_real_meshes_table_marks_the_default_planners_transit_goal(parts) -> None:
+    from workbench.bench.planning import real_parts
+    from workbench.bench.report import real_meshes_section
+    from workbench.plan.alternatives import DEFAULT_METHOD
+
+    subset = {"airfoil": parts["airfoil"]}
+    rows = real_parts(subset, [], repeats=1) + real_parts(subset, [], 1, DEFAULT_METHOD)
+    lines = real_meshes_section(rows, "shared/parts-real")
+    (table,) = _tables(lines)
+    assert [(r["file"], r["method"]) for r in table] == [("airfoil", "article"), ("airfoil", DEFAULT_METHOD)]
+    plan = make_plan(subset["airfoil"], ScanParams(), DEFAULT_METHOD)
+    scan, transit = _lengths(plan)
+    _close(table[1]["transit/scan"], transit / scan, 2)
+    goal = [line for line in lines if line.startswith("- Goal")]
+    assert goal == [f"- Goal (issue 9): transit <= scan with the default planner (`{DEFAULT_METHOD}`) on every real mesh: "
+                    f"on {int(transit <= scan)} of 1; {'met' if transit <= scan else 'NOT met'}."]

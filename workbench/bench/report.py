@@ -352,23 +352,34 @@ def scaling_section(rows: list[dict], method: str = "article", heading: bool = T
 
 def real_meshes_section(rows: list[tuple[str, dict | str]], folder: str) -> list[str]:
     """The real meshes' table of :func:`workbench.bench.planning.real_parts` rows (a row's message
-    where the mesh could not be loaded or planned); ``folder`` names where they came from."""
+    where the mesh could not be loaded or planned), a row per mesh and method, in file order;
+    ``folder`` names where they came from. With the default planner's rows, its transit <= scan goal."""
     lines = [
         "",
         f"## Real meshes ({folder}, each scaled so its largest extent is {REAL_PART_SIZE_MM:.0f} mm)",
         "",
-        "| file | facets | refined | regions | layers | lines | viewpoints | path mm | plan ms |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| file | method | facets | refined | regions | layers | lines | viewpoints | scan mm | transit mm "
+        "| transit/scan | path mm | plan ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, fig in rows:
+    ratios = []
+    for name, fig in sorted(rows, key=lambda r: r[0]):
         if isinstance(fig, str):
-            lines.append(f"| {name} | not planned: {fig} | | | | | | | |")
+            lines.append(f"| {name} | | not planned: {fig} | | | | | | | | | | |")
             continue
         t = fig["totals"]
+        ratio = t["transit_length_mm"] / max(t["scan_length_mm"], 1e-9)
+        if fig["method"] == DEFAULT_METHOD:
+            ratios.append(ratio)
         lines.append(
-            f"| {name} | {fig['facets']} | {fig['refined']} | {t['regions']} | {t['layers']} | {t['lines']} "
-            f"| {t['viewpoints']} | {_fmt(t['path_length_mm'], 0)} | {_fmt(fig['plan_ms'])} |"
+            f"| {name} | {fig['method']} | {fig['facets']} | {fig['refined']} | {t['regions']} | {t['layers']} "
+            f"| {t['lines']} | {t['viewpoints']} | {_fmt(t['scan_length_mm'], 0)} | {_fmt(t['transit_length_mm'], 0)} "
+            f"| {ratio:.2f} | {_fmt(t['path_length_mm'], 0)} | {_fmt(fig['plan_ms'])} |"
         )
+    if ratios:
+        met = sum(r <= 1.0 for r in ratios)
+        lines += ["", f"- Goal (issue 9): transit <= scan with the default planner (`{DEFAULT_METHOD}`) on every real "
+                      f"mesh: on {met} of {len(ratios)}; {goal_mark(met == len(ratios))}."]
     return lines
 
 
@@ -405,6 +416,8 @@ def _section_runners(quick: bool, out: Path, real_meshes: Path | None) -> dict[s
     def real() -> list[str]:
         loaded, notes = real_parts_loaded()
         rows = [] if quick else real_parts(loaded, notes, 5)
+        if rows and DEFAULT_METHOD != "article":  # the default planner's rows beside the article's
+            rows += real_parts(loaded, [], 3, DEFAULT_METHOD)
         return real_meshes_section(rows, f"{real_meshes.parent.name}/{real_meshes.name}") if rows else []
 
     def scaling_lines() -> list[str]:
