@@ -389,42 +389,27 @@ def viterbi(problem: OrderingProblem, order: np.ndarray) -> np.ndarray:
     step_cost = problem.cost(x[:, :, None], e[:, None, :])  # (n-1, 4, 4) all steps at once
     # The recursion is sequential and has 4 states: plain floats beat numpy calls per step.
     # acc[w]: cheapest tour so far ending in variant w; back[t][w]: its previous variant (first minimum).
-    # (Written out over the 4 x 4 states: the same sums and comparisons as the loops, in that order;
-    # each row of ``into`` holds the costs into one variant w from variants 0-3.)
+    # (Written out over the 4 x 4 states: the same sums and comparisons as the loops, in that order.)
     a0 = a1 = a2 = a3 = 0.0
     back = []
-    for into in step_cost.transpose(0, 2, 1).reshape(-1, 16).tolist():
-        c00, c10, c20, c30, c01, c11, c21, c31, c02, c12, c22, c32, c03, c13, c23, c33 = into
-        b0, p0 = a0 + c00, 0
-        if a1 + c10 < b0:
-            b0, p0 = a1 + c10, 1
-        if a2 + c20 < b0:
-            b0, p0 = a2 + c20, 2
-        if a3 + c30 < b0:
-            b0, p0 = a3 + c30, 3
-        b1, p1 = a0 + c01, 0
-        if a1 + c11 < b1:
-            b1, p1 = a1 + c11, 1
-        if a2 + c21 < b1:
-            b1, p1 = a2 + c21, 2
-        if a3 + c31 < b1:
-            b1, p1 = a3 + c31, 3
-        b2, p2 = a0 + c02, 0
-        if a1 + c12 < b2:
-            b2, p2 = a1 + c12, 1
-        if a2 + c22 < b2:
-            b2, p2 = a2 + c22, 2
-        if a3 + c32 < b2:
-            b2, p2 = a3 + c32, 3
-        b3, p3 = a0 + c03, 0
-        if a1 + c13 < b3:
-            b3, p3 = a1 + c13, 1
-        if a2 + c23 < b3:
-            b3, p3 = a2 + c23, 2
-        if a3 + c33 < b3:
-            b3, p3 = a3 + c33, 3
-        a0, a1, a2, a3 = b0, b1, b2, b3
-        back.append((p0, p1, p2, p3))
+    for r0, r1, r2, r3 in step_cost.tolist():
+        prev = []
+        out = []
+        for w in range(4):
+            best, p = a0 + r0[w], 0
+            value = a1 + r1[w]
+            if value < best:
+                best, p = value, 1
+            value = a2 + r2[w]
+            if value < best:
+                best, p = value, 2
+            value = a3 + r3[w]
+            if value < best:
+                best, p = value, 3
+            out.append(best)
+            prev.append(p)
+        a0, a1, a2, a3 = out
+        back.append(prev)
     acc = [a0, a1, a2, a3]
     variants = [min(range(4), key=acc.__getitem__)]
     for t in range(len(order) - 2, -1, -1):
