@@ -75,6 +75,20 @@ def test_transit_prices():
     assert np.all(lift >= straight - 1e-9)  # (retract and approach, or the way over: never shorter)
 
 
+def random_cover(seed: int, n_cands: int, n_samples: int, n_layers: int) -> tuple:
+    """A random cover problem: (its generator, to draw on from; candidates, sample weights (n,),
+    visible (n,), layer points (L, 3), layer axes (L, 3), all +z)."""
+    rng = np.random.default_rng(seed)
+    cands = [Candidate(layer=int(rng.integers(n_layers)), line=k, length_mm=float(rng.uniform(1, 50)),
+                       sees=np.unique(rng.integers(0, n_samples, rng.integers(1, n_samples + 1))))
+             for k in range(n_cands)]  # fmt: skip
+    w = rng.uniform(0.1, 2.0, n_samples)
+    visible = rng.random(n_samples) < 0.9
+    points = rng.uniform(-200, 200, (n_layers, 3))
+    axes = np.tile([0.0, 0.0, 1.0], (n_layers, 1))
+    return rng, cands, w, visible, points, axes
+
+
 @given(
     seed=st.integers(0, 100_000),
     n_cands=st.integers(1, 14),
@@ -88,14 +102,7 @@ def test_no_price_keeps_less_than_the_target_or_a_redundant_line(seed, n_cands, 
     """Random covers: with every transit price the kept lines measure the target share of what the
     candidates can measure (the greedy, the redundant lines dropped and the layers closed), and no
     kept line can go without the rest falling below the target."""
-    rng = np.random.default_rng(seed)
-    cands = [Candidate(layer=int(rng.integers(n_layers)), line=k, length_mm=float(rng.uniform(1, 50)),
-                       sees=np.unique(rng.integers(0, n_samples, rng.integers(1, n_samples + 1))))
-             for k in range(n_cands)]  # fmt: skip
-    w = rng.uniform(0.1, 2.0, n_samples)
-    visible = rng.random(n_samples) < 0.9
-    points = rng.uniform(-200, 200, (n_layers, 3))
-    axes = np.tile([0.0, 0.0, 1.0], (n_layers, 1))
+    rng, cands, w, visible, points, axes = random_cover(seed, n_cands, n_samples, n_layers)
     transit, tree = cover.transit_price(price, points, axes, 50.0, 250.0)
     need_share = cover.reachable_target(cands, w, visible, target, 0.995)
     chosen = select_lines(cands, w, visible, need_share, rng.uniform(0, 20, n_layers), transit, 100.0, tree)

@@ -10,6 +10,7 @@ import pytest
 import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_cover_prices import random_cover
 
 from workbench.frames import distinct_ints, make_pose, scanner_rotation
 from workbench.params import ScanParams
@@ -83,14 +84,7 @@ def test_a_re_plan_is_the_cold_plan(stepped):
 def test_a_forced_choice_is_every_prices_choice(seed, n_cands, n_samples, n_layers, target):
     """Random covers: where forced_choice holds for the lines the first price keeps, every price
     (and any move and transit costs) keeps exactly those lines."""
-    rng = np.random.default_rng(seed)
-    cands = [Candidate(layer=int(rng.integers(n_layers)), line=k, length_mm=float(rng.uniform(1, 50)),
-                       sees=np.unique(rng.integers(0, n_samples, rng.integers(1, n_samples + 1))))
-             for k in range(n_cands)]  # fmt: skip
-    w = rng.uniform(0.1, 2.0, n_samples)
-    visible = rng.random(n_samples) < 0.9
-    points = rng.uniform(-200, 200, (n_layers, 3))
-    axes = np.tile([0.0, 0.0, 1.0], (n_layers, 1))
+    rng, cands, w, visible, points, axes = random_cover(seed, n_cands, n_samples, n_layers)
     share = cover.reachable_target(cands, w, visible, target, 0.995)
     need_mm2 = share * float(w[visible].sum())
 
