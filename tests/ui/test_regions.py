@@ -151,3 +151,31 @@ def test_small_things_units_hint_ordinals_and_one_excluded_count(bench_plans):
     text = summary_text(plan, "", robot_enabled=False, robot_result=None, sim=None)
     assert f"{n:,} of the part's facets excluded as fixture-facing" in text
     assert draw.PROBLEM_COLOUR != draw.LASER_COLOUR and min(draw.CLOUD_COLOUR) > 150
+
+
+def test_views_unscanned_features_have_their_reasons_colours_and_legend_rows():
+    """The region colours of a views plan: each not-scanned feature's facets in its reason's colour,
+    its legend row first; an article plan has none."""
+    from dataclasses import replace
+
+    from workbench.catalog import resolve_part
+    from workbench.plan.alternatives import plan
+    from workbench.plan.views_report import Unscanned
+    from workbench.ui import draw
+
+    part = resolve_part("airfoil")
+    views_plan = plan(part, None, "views")
+    plain = draw.coloured_mesh(views_plan, "region")
+    hidden, walls = np.arange(0, 12), np.arange(40, 45)
+    feature = [Unscanned(facets=f, area_mm2=1.0, centre_mm=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]), reason=r)
+               for f, r in ((hidden, "occluded"), (walls, "housing"))]
+    shown = replace(views_plan, completion=replace(views_plan.completion, unscanned=tuple(feature)))
+    cm = draw.coloured_mesh(shown, "region")
+    occluded, housing = draw.UNSCANNED_COLOURS["occluded"], draw.UNSCANNED_COLOURS["housing"]
+    assert (cm.colours[hidden] == occluded[0]).all() and (cm.colours[walls] == housing[0]).all()
+    rest = np.setdiff1d(np.arange(len(cm.colours)), np.concatenate([hidden, walls]))
+    assert (cm.colours[rest] == plain.colours[rest]).all()
+    assert cm.legend[:2] == ((occluded[1], occluded[0]), (housing[1], housing[0]))
+    assert cm.legend[2:] == plain.legend
+    article = draw.coloured_mesh(plan(part, None, "article"), "region")
+    assert not any(label.startswith(("not scannable", "left out")) for label, _ in article.legend)

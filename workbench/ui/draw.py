@@ -112,6 +112,28 @@ def layer_colour_ids(plan: Plan) -> np.ndarray:
     return np.arange(len(plan.layers.layers))
 
 
+#: Colour and legend words of each reason the ``views`` planner gives for surface no kept line
+#: measures (``views_report.Unscanned.reason``): drawn over the region colours.
+UNSCANNED_COLOURS: dict[str, tuple[tuple[int, int, int], str]] = {
+    "occluded": ((40, 40, 40), "not scannable: no admissible view sees it (occluded within theta_T)"),
+    "housing": ((110, 0, 0), "not scannable: seen only where the scanner's tool meets the part"),
+    "left_out": ((0, 0, 128), "left out: visible, the target met without it"),
+}
+
+
+def _with_unscanned(plan: Plan, colours: np.ndarray, legend: tuple) -> tuple[np.ndarray, tuple]:
+    """``colours`` (F, 3) of the refined facets with the ``views`` planner's unscanned features in
+    their reason's colour, and their legend rows first (other planners: unchanged)."""
+    completion = getattr(plan, "completion", None)
+    if completion is None or not completion.unscanned:
+        return colours, legend
+    colours = colours.copy()
+    for u in completion.unscanned:
+        colours[u.facets] = UNSCANNED_COLOURS[u.reason][0]
+    reasons = dict.fromkeys(u.reason for u in completion.unscanned)
+    return colours, tuple((UNSCANNED_COLOURS[r][1], UNSCANNED_COLOURS[r][0]) for r in reasons) + legend
+
+
 def coloured_mesh(plan: Plan, colour_by: str = "region") -> ColouredMesh:
     """The part coloured by region (refined facets), by depth layer (layer pieces), excluded grey,
     or by B-rep face type (``face_type_mesh``; by region for a part without B-rep faces)."""
@@ -143,16 +165,17 @@ def coloured_mesh(plan: Plan, colour_by: str = "region") -> ColouredMesh:
         facet_id = np.full(mesh.facet_count, -1, dtype=np.int64)
         for k, layer in enumerate(layers):
             facet_id[layer.parent] = k
+    colours, legend = _with_unscanned(plan, palette_array(facet_id), legend)
     if mesh.facet_count <= DISPLAY_FACET_LIMIT:
-        return ColouredMesh(mesh.triangles, palette_array(facet_id), legend)
+        return ColouredMesh(mesh.triangles, colours, legend)
     # Too many refined facets to send: colour the part's own facets by one refined child each.
     part = plan.part
     first_child = np.full(part.facet_count, -1, dtype=np.int64)
     order = np.arange(len(mesh.parent))[::-1]
     first_child[mesh.parent[order]] = order
-    part_id = np.where(first_child >= 0, facet_id[np.maximum(first_child, 0)], -1)
+    part_colours = np.where((first_child >= 0)[:, None], colours[np.maximum(first_child, 0)], EXCLUDED_GREY)
     note = f"drawn with the part's {part.facet_count:,} facets (the refined mesh has {mesh.facet_count:,})"
-    return ColouredMesh(part.vertices[part.faces], palette_array(part_id), legend, note)
+    return ColouredMesh(part.vertices[part.faces], part_colours.astype(np.uint8), legend, note)
 
 
 def _faces(n: int, kind: str = "") -> str:
