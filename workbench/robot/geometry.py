@@ -253,14 +253,16 @@ def corner_travel_mm(F: np.ndarray, groups: list[tuple[np.ndarray, np.ndarray]],
     """The largest corner displacement (mm) between consecutive samples of each path: ``F``
     (sum m_i, frames, 4, 4) mm the link frames of the paths one after another, ``ends`` (paths,)
     where each ends in F, ``groups`` :func:`corner_groups`."""
-    travel = np.zeros(len(ends))
+    ends = np.asarray(ends, dtype=np.int64)
     starts = np.r_[0, ends[:-1]]
+    d2 = np.zeros(len(F))  # d2[i]: the largest squared corner step from sample i to i + 1 of its path
     for fi, C in groups:
         G = F[:, fi]
         X = G[..., :3, :3] @ C[None] + G[..., :3, 3:4]  # (sum m_i, g, 3, k): the group's corners
-        for s, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
-            S = np.diff(X[a:b], axis=0)
-            travel[s] = max(travel[s], float(np.max(np.sum(S * S, axis=2))))
+        S = np.diff(X, axis=0)
+        np.maximum(d2[:-1], np.max(np.sum(S * S, axis=2), axis=(1, 2)), out=d2[:-1])
+    d2[ends - 1] = 0.0  # the step from a path's last sample to the next path's first is no step
+    travel = np.maximum.reduceat(d2, starts) if len(ends) else d2[:0]
     return [float(np.sqrt(t)) for t in travel]
 
 

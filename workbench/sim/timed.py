@@ -231,19 +231,34 @@ def calibrate_lag(
     H = np.asarray(T_flange_scanner, dtype=float)
     stamps = np.asarray(t_stamp_s, dtype=float)
 
-    def objective(lag_ms: float, n: int | None = None) -> float:
-        sl = slice(0, n)
-        T = T_part_base @ log.T_base_flange_at(stamps[prof[sl]] + lag_ms / 1000.0) @ H
-        p = T[:, :3, 3] + T[:, :3, 0] * x[sl, None] + T[:, :3, 2] * z[sl, None]
-        return float(np.mean(np.abs(index.closest(p)[2])))
-
     order = rng.permutation(len(prof))  # the grid's points: the first grid_points of a shuffle
     prof, x, z = prof[order], x[order], z[order]
+    profiles = {n: np.unique(prof[:n], return_inverse=True) for n in (grid_points, None)}
+
+    def objective(lag_ms: float, n: int | None = None) -> float:
+        sl = slice(0, n)
+        p = _points_at(log, stamps, profiles[n], x[sl], z[sl], H, lag_ms, T_part_base)
+        return float(np.mean(np.abs(index.closest(p)[2])))
+
     grid = np.arange(search_ms[0], search_ms[1] + 0.5, 1.0)
     values = np.array([objective(g, grid_points) for g in grid])
     k = int(np.argmin(values))
     best = _golden_min(objective, grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)])
     return LagCalibration(best, objective(best), objective(0.0), grid, values, int(len(prof)))
+
+
+def _points_at(log: PoseLog, t_stamp_s: np.ndarray, profiles: tuple[np.ndarray, np.ndarray], x: np.ndarray,
+               z: np.ndarray, T_flange_scanner: np.ndarray, lag_ms: float,
+               T_frame_base: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """(n, 3) mm: points at profile coordinates ``x``, ``z`` (n,) mm assembled from the pose log
+    with the stamps moved by ``lag_ms``, in the base frame (or ``T_frame_base`` @ base). ``profiles``:
+    ``np.unique(point's profile, return_inverse=True)``: one pose per profile, shared by its points."""
+    u, inv = profiles
+    T = log.T_base_flange_at(t_stamp_s[u] + lag_ms / 1000.0)
+    if T_frame_base is not None:
+        T = T_frame_base @ T
+    T = (T @ T_flange_scanner)[inv]
+    return T[:, :3, 3] + T[:, :3, 0] * x[:, None] + T[:, :3, 2] * z[:, None]
 
 
 def _golden_min(f, a: float, b: float, tol: float = 0.01) -> float:
@@ -301,9 +316,9 @@ def calibrate_lag_both_ways(
     rng = np.random.default_rng(seed)
     x, z = scan.x_mm[prof, ray], scan.z_mm[prof, ray]
 
-    def points(lag_ms: float, sel: np.ndarray) -> np.ndarray:
-        T = log.T_base_flange_at(stream.t_stamp_s[prof[sel]] + lag_ms / 1000.0) @ H
-        return T[:, :3, 3] + T[:, :3, 0] * x[sel, None] + T[:, :3, 2] * z[sel, None]
+    def points(lag_ms: float, sel: np.ndarray, profiles: tuple | None = None) -> np.ndarray:
+        profiles = np.unique(prof[sel], return_inverse=True) if profiles is None else profiles
+        return _points_at(log, stream.t_stamp_s, profiles, x[sel], z[sel], H, lag_ms)
 
     chosen = []
     for a, b in pairs:  # the strip both lines cover: A's points within reach of B's (at lag 0)
@@ -316,14 +331,15 @@ def calibrate_lag_both_ways(
             continue
         ib = ib[(sb > sa.min() - 2 * radius) & (sb < sa.max() + 2 * radius)]
         ib = np.sort(rng.choice(ib, min(max_reference, len(ib)), replace=False))
-        chosen.append((np.sort(rng.choice(ia, min(max_points, len(ia)), replace=False)), ib))
+        ia = np.sort(rng.choice(ia, min(max_points, len(ia)), replace=False))
+        chosen.append((ia, ib, np.unique(prof[ia], return_inverse=True), np.unique(prof[ib], return_inverse=True)))
     if not chosen:
         raise ParameterError("the lines run both ways do not overlap: no strip to calibrate the lag on")
 
     def gap(lag_ms: float) -> float:
         total, count = 0.0, 0
-        for ia, ib in chosen:
-            pa, pb = points(lag_ms, ia), points(lag_ms, ib)
+        for ia, ib, profiles_a, profiles_b in chosen:
+            pa, pb = points(lag_ms, ia, profiles_a), points(lag_ms, ib, profiles_b)
             dist, nb = cKDTree(pb).query(pa, k=12, distance_upper_bound=radius)
             d = np.full(len(pa), radius)  # no surface of the other line near: the largest gap counted
             ok = np.all(np.isfinite(dist), axis=1)
