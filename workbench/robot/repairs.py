@@ -75,8 +75,9 @@ class LayerRepairs:
                 return (unit_bad(c), c.n_bad, c.flip, c.seed_time)
 
             def worth(c: Candidate, best_key=best_key, key_of=key_of) -> bool:
-                """With the problems found so far (a lower bound): can the candidate still be the best?"""
-                return not best_key or key_of(c) <= best_key[0]
+                """With the problems found so far (a lower bound): can the candidate still be the best? A tie
+                loses (the first of equal candidates is kept), so one that can only tie is not checked on."""
+                return not best_key or key_of(c) < best_key[0]
 
             hot = np.zeros(len(body), dtype=bool)  # poses that collided in a candidate: checked first
             for flip in (False, True):

@@ -318,7 +318,9 @@ class PoseSolver:
             start, size = start + size, size * 2
             if start < len(good) and res.in_collision.any() and worth is not None and not worth(cand):
                 return None
-        if len(last):
+        if len(last):  # the doomed poses collide anyway: checked for their pairs only if it can still win
+            if worth is not None and not worth(cand):
+                return None
             res = self.check(ik.q[last], None if ik.joint_poses is None else ik.joint_poses[last])
             coll[last] = res.in_collision
             for k, g in enumerate(last):
