@@ -78,16 +78,21 @@ _CACHE_SIZE = 4
 MEMO_SIZE = 50_000
 
 
+def _dop_half(x: np.ndarray) -> np.ndarray:
+    """(k, 10) the first half of :func:`_dop_projections` of x (k, 3) (the other half is its negation)."""
+    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
+    r2, r3 = 1.0 / np.sqrt(2.0), 1.0 / np.sqrt(3.0)
+    return np.stack(
+        [(X + Y) * r2, (X - Y) * r2, (X + Z) * r2, (X - Z) * r2, (Y + Z) * r2, (Y - Z) * r2,
+         (X + Y + Z) * r3, (X + Y - Z) * r3, (X - Y + Z) * r3, (X - Y - Z) * r3], axis=1,
+    )  # fmt: skip
+
+
 def _dop_projections(x: np.ndarray) -> np.ndarray:
     """(k, 20) projections of points x (k, 3) on the 26-DOP's directions other than the axes (the
     twelve across the box's edges, (+-1, +-1, 0) / sqrt 2 and so on, and the eight across its
     corners, (+-1, +-1, +-1) / sqrt 3); elementwise, no matrix product (BLAS threads)."""
-    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
-    r2, r3 = 1.0 / np.sqrt(2.0), 1.0 / np.sqrt(3.0)
-    half = np.stack(
-        [(X + Y) * r2, (X - Y) * r2, (X + Z) * r2, (X - Z) * r2, (Y + Z) * r2, (Y - Z) * r2,
-         (X + Y + Z) * r3, (X + Y - Z) * r3, (X - Y + Z) * r3, (X - Y - Z) * r3], axis=1,
-    )  # fmt: skip
+    half = _dop_half(x)
     return np.concatenate([half, -half], axis=1)
 
 
@@ -166,11 +171,15 @@ class PartClearance:
 
     @cached_property
     def _convex(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(box lo (3,), box hi (3,), DOP offsets (20,) along ``_dop_projections``) mm."""
+        """(box lo (3,), box hi (3,), DOP offsets (20,) along ``_dop_projections``) mm; a test with
+        a ``base`` takes its base's (the same vertices)."""
+        if self.base is not None:
+            return self.base._convex
         v = np.asarray(self.vertices, dtype=float).reshape(-1, 3)
         if not len(v):
             return np.zeros(3), np.zeros(3), np.zeros(20)
-        return v.min(axis=0), v.max(axis=0), _dop_projections(v).max(axis=0)
+        half = _dop_half(v)  # (the max of the negated half is minus its min)
+        return v.min(axis=0), v.max(axis=0), np.concatenate([half.max(axis=0), -half.min(axis=0)])
 
     @cached_property
     def _proxy(self) -> _Proxy | None:

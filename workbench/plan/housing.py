@@ -161,7 +161,7 @@ def shipped_housing() -> ScannerHousing:
         return pose_from_xyz_rpy_deg(np.array([float(node.get(k, 0.0)) for k in ("x", "y", "z")]),
                                      np.array([float(node.get(k, 0.0)) for k in ("rx", "ry", "rz")]))  # fmt: skip
 
-    doc = yaml.safe_load(default_cell_path().read_text())
+    doc = yaml.load(default_cell_path().read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # (libyaml's: faster)
     scanner = doc["scanner"]
     T_scanner_flange = np.linalg.inv(pose(scanner["T_flange_scanner"]))
     shapes = []

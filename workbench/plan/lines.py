@@ -76,18 +76,14 @@ def place_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> 
     offsets = (np.arange(n) + 0.5) * (width / n) - width / 2
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
-    # Pieces in rectangle coordinates: along the long side (s) and across it (t), per piece.
-    tri = frame.layer.triangles
-    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre  # (p, 3, 2)
-    s = uv @ long_dir
-    t = uv @ across
+    s, t = _layer_st(frame)  # the pieces in rectangle coordinates, along the long side (s) and across it (t)
     half_strip = width / n / 2
     keep, starts_s, ends_s = [], [], []
     if n == 1 and t.min() >= offsets[0] - half_strip - 1e-9 and t.max() <= offsets[0] + half_strip + 1e-9:
         keep, starts_s, ends_s = [0], [s.min()], [s.max()]  # one strip holding every piece
-    else:
-        t_lo, t_hi = t.min(axis=1), t.max(axis=1)
-        s_lo, s_hi = s.min(axis=1), s.max(axis=1)
+    else:  # (each piece's extents corner by corner: a reduction along rows of three is slow)
+        t_lo, t_hi = np.minimum(np.minimum(t[:, 0], t[:, 1]), t[:, 2]), np.maximum(np.maximum(t[:, 0], t[:, 1]), t[:, 2])
+        s_lo, s_hi = np.minimum(np.minimum(s[:, 0], s[:, 1]), s[:, 2]), np.maximum(np.maximum(s[:, 0], s[:, 1]), s[:, 2])
         for i, o in enumerate(offsets):
             inside = (t_hi >= o - half_strip - 1e-9) & (t_lo <= o + half_strip + 1e-9)
             if inside.any():
@@ -386,15 +382,35 @@ def band_extents(
 _NEXT_CORNER = np.array([1, 2, 0])
 
 
-def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
-    """The layer's pieces' corners (p, 3) along (s) and across (t) the lines, from the rectangle's centre."""
-    frame = ll.frame
-    rect = frame.rect
+#: The last layers' pieces in their rectangles' coordinates (:func:`_layer_st`), by the identity of the
+#: pieces, basis and rectangle (held, so their ids stay theirs): the lines laid, then gated, project once.
+_ST: OrderedDict[tuple[int, int, int], tuple[tuple, tuple[np.ndarray, np.ndarray]]] = OrderedDict()
+_ST_SIZE = 2
+_ST_LOCK = threading.Lock()
+
+
+def _layer_st(frame: LayerFrame) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's layer's pieces' corners (p, 3) along (s) and across (t) its rectangle's long side,
+    from the rectangle's centre (mm), kept for the last ``_ST_SIZE`` frames' pieces."""
+    rect, tri = frame.rect, frame.layer.triangles
+    geometry = (tri, frame.basis, rect)
+    key = (id(tri), id(frame.basis), id(rect))
+    with _ST_LOCK:
+        held = _ST.get(key)
+        if held is not None and all(a is b for a, b in zip(held[0], geometry, strict=True)):
+            _ST.move_to_end(key)
+            return held[1]
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
-    tri = frame.layer.triangles
-    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
-    return uv @ long_dir, uv @ across
+    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre  # (p, 3, 2)
+    st = (uv @ long_dir, uv @ across)
+    for x in st:
+        x.setflags(write=False)
+    with _ST_LOCK:
+        _ST[key] = (geometry, st)
+        while len(_ST) > _ST_SIZE:
+            _ST.popitem(last=False)
+    return st
 
 
 #: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
@@ -402,16 +418,39 @@ def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
 _BAND_PREFILTER_MM = 1e-6
 
 
-def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], margin_mm: float) -> list[np.ndarray]:
-    """:func:`surface_under_line` of each of ``lines`` (k,) of the layer at its positions ``s_mm``:
-    the layer projected once, each line's band measured on the pieces that reach into it, all the
-    lines' pieces in one pass of :func:`band_extents`."""
+#: The last layers' line bands (:func:`_line_bands`) by the identity of the pieces, basis and rectangle
+#: their lines were laid in (held, so their ids stay theirs): the kept lines' gating takes their candidates'.
+_BANDS: OrderedDict[tuple[int, int, int], tuple[tuple, dict]] = OrderedDict()
+_BANDS_SIZE = 32
+_BANDS_LOCK = threading.Lock()
+
+
+def _line_bands(ll: LayerLines, lines: np.ndarray, margin_mm: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per line of ``lines`` (k,) of the layer: the extents along it of the pieces that reach into its
+    band (+- half the effective width), as (starts (q,) sorted, less ``margin_mm``; the running maximum
+    of their ends plus ``margin_mm``), mm from the rectangle's centre. The layer is projected once, the
+    lines' pieces measured in one pass of :func:`band_extents`; each line's bands are its own (no other
+    line's change them), kept per layer (``_BANDS``)."""
     frame = ll.frame
-    rect = frame.rect
-    s, t = _layer_st(ll)
+    geometry = (frame.layer.triangles, frame.basis, frame.rect)
+    key = (id(geometry[0]), id(geometry[1]), id(geometry[2]))
     half = ll.effective_width_mm / 2.0
-    band_lo, band_hi = ll.offsets_mm[lines] - half, ll.offsets_mm[lines] + half
-    t_min, t_max = t.min(axis=1), t.max(axis=1)
+    keys = [(float(o), half, float(margin_mm)) for o in ll.offsets_mm[lines].tolist()]
+    with _BANDS_LOCK:
+        held = _BANDS.get(key)
+        if held is None or any(a is not b for a, b in zip(held[0], geometry, strict=True)):
+            held = _BANDS[key] = (geometry, {})
+        _BANDS.move_to_end(key)
+        while len(_BANDS) > _BANDS_SIZE:
+            _BANDS.popitem(last=False)
+        out = [held[1].get(k) for k in keys]
+    todo = np.array([k for k, band in enumerate(out) if band is None], dtype=np.int64)
+    if not len(todo):
+        return out
+    s, t = _layer_st(frame)
+    band_lo, band_hi = ll.offsets_mm[lines[todo]] - half, ll.offsets_mm[lines[todo]] + half
+    t_min = np.minimum(np.minimum(t[:, 0], t[:, 1]), t[:, 2])  # (t.min(axis=1), corner by corner: faster)
+    t_max = np.maximum(np.maximum(t[:, 0], t[:, 1]), t[:, 2])
     near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
     which, piece = np.nonzero(near)  # by line, then by piece
     lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])
@@ -419,17 +458,31 @@ def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], marg
     which, lo, hi = which[keep], lo[keep], hi[keep]
     order = np.lexsort((lo, which))  # each line's pieces by start (ties: piece order), lines in turn
     which, lo, hi = which[order], lo[order] - margin_mm, hi[order] + margin_mm
-    bounds = np.searchsorted(which, np.arange(len(lines) + 1))
+    bounds = np.searchsorted(which, np.arange(len(todo) + 1))
+    for j, k in enumerate(todo.tolist()):
+        a, b = bounds[j], bounds[j + 1]
+        band = (lo[a:b].copy(), np.maximum.accumulate(hi[a:b]))  # (the union of the intervals, sorted by start)
+        for x in band:
+            x.setflags(write=False)
+        out[k] = band
+    with _BANDS_LOCK:
+        held[1].update({keys[k]: out[k] for k in todo.tolist()})
+    return out
+
+
+def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], margin_mm: float) -> list[np.ndarray]:
+    """:func:`surface_under_line` of each of ``lines`` (k,) of the layer at its positions ``s_mm``
+    (the lines' bands from :func:`_line_bands`)."""
+    frame = ll.frame
+    rect = frame.rect
     out = []
-    for k, line in enumerate(lines.tolist()):
-        a, b = bounds[k], bounds[k + 1]
-        if a == b:
+    for k, (line, (lo, reach)) in enumerate(zip(lines.tolist(), _line_bands(ll, lines, margin_mm), strict=True)):
+        if not len(lo):
             out.append(np.zeros(len(s_mm[k]), dtype=bool))
             continue
-        reach = np.maximum.accumulate(hi[a:b])  # union of the intervals, sorted by start
         start_s = float(((ll.starts[line] - frame.origin) @ frame.basis.T - rect.centre) @ rect.long_dir)
         q = start_s + np.asarray(s_mm[k], dtype=float)
-        j = np.searchsorted(lo[a:b], q, side="right") - 1
+        j = np.searchsorted(lo, q, side="right") - 1
         out.append((j >= 0) & (reach[np.clip(j, 0, None)] >= q))
     return out
 

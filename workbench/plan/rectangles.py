@@ -47,6 +47,14 @@ class Rectangle2D:
 #: repeated points go from this size, points inside the polygon of extremes from ``_INSIDE_FROM``.
 _THIN_FROM = 64
 _INSIDE_FROM = 1000
+#: From this size, when its first this many points hold ``_INSIDE_FROM`` distinct ones, the inside points go first.
+_SORT_AFTER_FROM = 8192
+
+
+def _first_of_each(points: np.ndarray) -> np.ndarray:
+    """The points (n, 2) without repeats: the first of each, in their order."""
+    _, first = np.unique(np.ascontiguousarray(points).view(np.complex128).ravel(), return_index=True)
+    return points[np.sort(first)]
 
 
 def _hull_candidates(points: np.ndarray) -> np.ndarray | None:
@@ -101,12 +109,17 @@ def convex_hull_2d(points: np.ndarray, thin: bool = True) -> np.ndarray:
     points = np.asarray(points, dtype=float)
     try:
         candidates = points
-        if thin and len(points) >= _THIN_FROM:
-            _, first = np.unique(np.ascontiguousarray(points).view(np.complex128).ravel(), return_index=True)
-            candidates = points[np.sort(first)]
-        if thin and len(candidates) >= _INSIDE_FROM:
-            keep = _hull_candidates(candidates)
-            candidates = candidates if keep is None else candidates[keep]
+        if thin and len(points) >= _SORT_AFTER_FROM and len(_first_of_each(points[:_SORT_AFTER_FROM])) >= _INSIDE_FROM:
+            # At least _INSIDE_FROM distinct points, so the inside ones go too: dropped first (the polygon
+            # of extremes is the same), they leave far fewer points to sort; the same points, in order.
+            keep = _hull_candidates(points)
+            candidates = _first_of_each(points if keep is None else points[keep])
+        elif thin:
+            if len(points) >= _THIN_FROM:
+                candidates = _first_of_each(points)
+            if len(candidates) >= _INSIDE_FROM:
+                keep = _hull_candidates(candidates)
+                candidates = candidates if keep is None else candidates[keep]
         return candidates[_hull_vertices(candidates)]
     except (QhullError, ValueError):
         # All points on a line (or one point): the hull is the segment between the extremes.

@@ -66,11 +66,8 @@ class RayCaster:
             from embreex.mesh_construction import TriangleMesh
 
             self._scene = rtcore_scene.EmbreeScene()
-            TriangleMesh(
-                scene=self._scene,
-                vertices=(self.vertices - self.centre).astype(np.float32),
-                indices=self.faces.astype(np.int32),
-            )
+            vertices, indices = _embree_rows((self.vertices - self.centre).astype(np.float32), self.faces.astype(np.int32))
+            TriangleMesh(scene=self._scene, vertices=vertices, indices=indices)
         else:
             import trimesh
             from trimesh.ray.ray_triangle import RayMeshIntersector
@@ -141,6 +138,19 @@ class RayCaster:
         if own_facet is not None:
             out &= tri != np.asarray(own_facet)
         return out
+
+
+def _embree_rows(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``embreex.TriangleMesh``'s vertices (n, 3) float32 and faces (m, 3) int32 as object arrays of
+    the same numbers: (n, 3) of Python floats, (m,) of tuples of ints. It copies them element by
+    element through Python indexing, which then fetches an object instead of making a NumPy scalar
+    (a row view and three scalars per face): the build takes half the time, on the same values."""
+    rows = np.empty(vertices.shape, dtype=object)
+    rows[...] = vertices.astype(np.float64)  # (float32 to float64 is exact)
+    ints = np.arange(len(vertices)).astype(object)  # (each index one object, shared by its faces)
+    triangles = np.empty(len(faces), dtype=object)
+    triangles[:] = list(zip(*ints[faces.T].tolist(), strict=True))
+    return rows, triangles
 
 
 _CASTERS: OrderedDict[int, tuple[object, RayCaster]] = OrderedDict()  # id(mesh) -> (mesh, its caster)
@@ -251,11 +261,11 @@ def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[n
     others /= np.maximum(np.abs(n[rows, dominant]), 1e-12)[:, None]
     sub = np.clip(np.floor((others + 1.0) * 1.5), 0, 2).astype(np.int64)
     direction = (dominant * 2 + side) * 9 + sub[:, 0] * 3 + sub[:, 1]
-    centroid = tri.mean(axis=1)
+    centroid = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3  # (tri.mean(axis=1), the same sums: faster)
     cells = np.floor((centroid - centroid.min(axis=0)) / math.sqrt(cell_mm2)).astype(np.uint64)
     morton = _spread_bits(cells[:, 0]) | (_spread_bits(cells[:, 1]) << np.uint64(1))
     morton |= _spread_bits(cells[:, 2]) << np.uint64(2)
-    order = np.lexsort((rows, morton, direction))
+    order = np.lexsort((morton, direction))  # (stable: ties in facet order)
     # Pieces of the order: a new one at each direction bin and each jump of over two cells between
     # consecutive centroids; within a piece a run opens at each whole cell of area before the facet.
     jump = np.linalg.norm(np.diff(centroid[order], axis=0), axis=1) > 2.0 * math.sqrt(cell_mm2)
@@ -265,7 +275,9 @@ def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[n
     cell = np.floor((before - start) / cell_mm2)
     opens = np.flatnonzero(np.r_[True, (cell[1:] != cell[:-1]) | (piece[1:] != piece[:-1])])
     run = np.empty(len(area), dtype=np.int64)
-    run[order] = np.cumsum(np.isin(np.arange(len(area)), opens)) - 1
+    opening = np.zeros(len(area), dtype=bool)
+    opening[opens] = True
+    run[order] = np.cumsum(opening) - 1
     return order[opens], np.add.reduceat(area[order], opens), run
 
 
