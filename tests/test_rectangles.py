@@ -252,3 +252,25 @@ def test_rectangles_in_one_pass_equal_one_at_a_time():
         want = min_area_rectangle(hull)
         assert np.array_equal(got.centre, want.centre) and np.array_equal(got.long_dir, want.long_dir)
         assert (got.length_mm, got.width_mm) == (want.length_mm, want.width_mm)
+
+
+def test_large_hulls_drop_inside_points_before_the_repeats():
+    """From ``_SORT_AFTER_FROM`` points the inside points go before the repeats: the same points, in the same
+    order, reach Qhull as repeats first, then the inside points (each kept at its first occurrence)."""
+    from workbench.plan import rectangles as r
+
+    def repeats_first(points):
+        _, first = np.unique(points.view(np.complex128).ravel(), return_index=True)
+        kept = points[np.sort(first)]
+        keep = r._hull_candidates(kept) if len(kept) >= r._INSIDE_FROM else None
+        kept = kept if keep is None else kept[keep]
+        return kept[r._hull_vertices(kept)]
+
+    rng = np.random.default_rng(5)
+    grid = rng.integers(0, 40, size=(20_000, 2)).astype(float)  # repeats, ties at the extremes
+    shared = rng.normal(size=(4_000, 2))[rng.integers(0, 4_000, 30_000)]  # a mesh's shared corners
+    few = np.repeat(rng.normal(size=(900, 2)), 12, axis=0)  # fewer distinct points than _INSIDE_FROM
+    square = np.concatenate([rng.random((15_000, 2)), [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]] * 3])
+    for points in (grid, shared, few, square, rng.normal(size=(12_000, 2))):
+        assert len(points) >= r._SORT_AFTER_FROM
+        assert np.array_equal(convex_hull_2d(points), repeats_first(points))

@@ -285,3 +285,30 @@ def test_merge_axes_is_the_greedy_merge_in_order():
     assert np.allclose(merged[: len(known)], known)
     assert np.allclose(cover.merge_axes(more, known=known), merged[len(known) :])
     assert 0 < len(merged) - len(known) < len(more)  # (some rows near the known ones or each other dropped)
+
+
+def test_line_bands_are_band_extents_of_every_piece():
+    """Each line's bands (lines.py ``_line_bands``: the deep pieces' extents from their corners, the rest
+    by ``band_extents``, kept per layer) are band_extents' of every piece reaching into the band, bit for bit."""
+    from workbench.plan import lines
+    from workbench.plan.layers import Layer
+    from workbench.plan.rectangles import fit_layer
+
+    rng = np.random.default_rng(3)
+    xy = rng.random((3000, 2)) * [300.0, 120.0]
+    tri = np.concatenate([xy[:, None, :] + rng.normal(scale=4.0, size=(3000, 3, 2)), rng.random((3000, 3, 1))], axis=2)
+    layer = Layer(region=0, index=0, axis=np.array([0.0, 0.0, 1.0]), window_mm=(0.0, 1.0), triangles=tri,
+                  parent=np.arange(3000))  # fmt: skip
+    ll = lines.place_lines(fit_layer(layer), 50.0, 240.0)
+    every = np.arange(ll.count)
+    got = lines._line_bands(ll, every, 1.0)
+    again = lines._line_bands(ll, every[::-1], 1.0)  # (kept: the same arrays, in the order asked)
+    assert all(a is b for a, b in zip(got, again[::-1], strict=True))
+    s, t = lines._layer_st(ll.frame)
+    half = ll.effective_width_mm / 2.0
+    for k, (lo, reach) in enumerate(got):
+        a, b = band_extents(s, t, ll.offsets_mm[k] - half, ll.offsets_mm[k] + half)
+        inside = np.flatnonzero(np.isfinite(a))
+        order = inside[np.argsort(a[inside], kind="stable")]
+        assert np.array_equal(lo, a[order] - 1.0)
+        assert np.array_equal(reach, np.maximum.accumulate(b[order] + 1.0))

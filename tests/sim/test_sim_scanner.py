@@ -32,6 +32,27 @@ def test_embree_is_used():
     assert RayCaster(v, f).backend == "embree"
 
 
+def test_embree_scene_from_object_rows_is_the_plain_one():
+    """The caster's scene (built from object arrays of the numbers) hits as one built from the plain
+    float32 / int32 arrays, ray for ray; the normals given are the ones it would compute."""
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    from workbench.part import facet_normals
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(400, 3)) * [80.0, 60.0, 10.0]
+    f = np.array([rng.choice(400, 3, replace=False) for _ in range(700)])
+    caster = RayCaster(v, f)
+    plain = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene=plain, vertices=(caster.vertices - caster.centre).astype(np.float32), indices=f.astype(np.int32))
+    origins = (rng.normal(size=(20_000, 3)) * [80.0, 60.0, 5.0] + [0.0, 0.0, 100.0]).astype(np.float32)
+    directions = (rng.normal(size=(20_000, 3)) * [0.3, 0.3, 0.0] - [0.0, 0.0, 1.0]).astype(np.float32)
+    hits = caster._scene.run(origins, directions)
+    assert (hits >= 0).sum() > 1000 and np.array_equal(hits, plain.run(origins, directions))
+    assert np.array_equal(RayCaster(v, f, normals=facet_normals(v[f])).plane_d, caster.plane_d)
+
+
 def test_flat_plate_points_on_plate_and_width():
     v, f = plate()
     scanner = LineScanner()

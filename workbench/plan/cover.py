@@ -60,7 +60,7 @@ def plan_samples(mesh, facets: np.ndarray) -> SurfaceSamples:
     facets left without a sample)."""
     return sample_surface(
         mesh.vertices, mesh.faces, facets, spacing_mm=SAMPLE_SPACING_MM, seed=0, max_samples=MAX_PLAN_SAMPLES,
-        pool_small=len(facets) > MAX_PLAN_SAMPLES,
+        pool_small=len(facets) > MAX_PLAN_SAMPLES, normals=mesh.normals, areas=mesh.areas,
     )
 
 

@@ -384,8 +384,10 @@ _NEXT_CORNER = np.array([1, 2, 0])
 
 #: The last layers' pieces in their rectangles' coordinates (:func:`_layer_st`), by the identity of the
 #: pieces, basis and rectangle (held, so their ids stay theirs): the lines laid, then gated, project once.
+#: At most ``_ST_SIZE`` layers and ``_ST_BYTES`` (but the newest).
 _ST: OrderedDict[tuple[int, int, int], tuple[tuple, tuple[np.ndarray, np.ndarray]]] = OrderedDict()
-_ST_SIZE = 2
+_ST_SIZE = 8
+_ST_BYTES = 96 * 2**20
 _ST_LOCK = threading.Lock()
 
 
@@ -408,7 +410,7 @@ def _layer_st(frame: LayerFrame) -> tuple[np.ndarray, np.ndarray]:
         x.setflags(write=False)
     with _ST_LOCK:
         _ST[key] = (geometry, st)
-        while len(_ST) > _ST_SIZE:
+        while len(_ST) > _ST_SIZE or (len(_ST) > 1 and sum(2 * v[1][0].nbytes for v in _ST.values()) > _ST_BYTES):
             _ST.popitem(last=False)
     return st
 
@@ -416,6 +418,8 @@ def _layer_st(frame: LayerFrame) -> tuple[np.ndarray, np.ndarray]:
 #: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
 #: (:func:`band_extents` gives them NaN); they are left out before the exact extents.
 _BAND_PREFILTER_MM = 1e-6
+#: Pieces whose corners all lie farther than this inside a line's band: their extent along it is their corners'.
+_DEEP_MM = 1e-6
 
 
 #: The last layers' line bands (:func:`_line_bands`) by the identity of the pieces, basis and rectangle
@@ -453,7 +457,14 @@ def _line_bands(ll: LayerLines, lines: np.ndarray, margin_mm: float) -> list[tup
     t_max = np.maximum(np.maximum(t[:, 0], t[:, 1]), t[:, 2])
     near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
     which, piece = np.nonzero(near)  # by line, then by piece
-    lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])
+    # A piece farther than _DEEP_MM inside its band's sides at every corner has no edge crossing them
+    # (round-off is far smaller): its extent is its corners', what band_extents gives it, and the rest go there.
+    deep = (t_min[piece] >= band_lo[which] + _DEEP_MM) & (t_max[piece] <= band_hi[which] - _DEEP_MM)
+    lo, hi = np.empty(len(piece)), np.empty(len(piece))
+    inner, edge = piece[deep], np.flatnonzero(~deep)
+    lo[deep] = np.minimum(np.minimum(s[inner, 0], s[inner, 1]), s[inner, 2])
+    hi[deep] = np.maximum(np.maximum(s[inner, 0], s[inner, 1]), s[inner, 2])
+    lo[edge], hi[edge] = band_extents(s[piece[edge]], t[piece[edge]], band_lo[which[edge], None], band_hi[which[edge], None])
     keep = np.isfinite(lo)
     which, lo, hi = which[keep], lo[keep], hi[keep]
     order = np.lexsort((lo, which))  # each line's pieces by start (ties: piece order), lines in turn

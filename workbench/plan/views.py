@@ -533,7 +533,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     seg, choice = stage("select", (*k_segment, *k_choice), lambda: select_regions(mesh, divided, p, part))
     # The ray caster and the samples depend on the mesh and the facets to scan only.
     probe = stage("probe", (*k_refine, p.scan_all, *k_choice), lambda: (
-        RayCaster(mesh.vertices, mesh.faces), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
+        RayCaster(mesh.vertices, mesh.faces, normals=mesh.normals), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
     k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target),
               p.scanner_housing)
 

@@ -44,19 +44,22 @@ class RayCaster:
     parameter of the hit along the unit direction, NaN on a miss or a ray parallel to the facet).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None) -> None:
+    def __init__(
+        self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None, normals: np.ndarray | None = None
+    ) -> None:
+        """``normals``: the facets' ``facet_normals`` (m, 3) where the caller has them (a RefinedMesh's)."""
         from workbench.part import facet_normals
 
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
             raise ParameterError("the mesh to scan holds no triangles")
-        tri = self.vertices[self.faces]
-        self.normals = facet_normals(tri)
-        self.plane_d = np.einsum("ij,ij->i", self.normals, tri[:, 0])
-        self.centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
-        self.size_mm = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
-        self.extent_mm = float(np.ptp(self.vertices, axis=0).max())  # the largest of the box's edges
+        self.normals = facet_normals(self.vertices[self.faces]) if normals is None else np.asarray(normals, dtype=float)
+        self.plane_d = np.einsum("ij,ij->i", self.normals, self.vertices[self.faces[:, 0]])
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        self.centre = 0.5 * (lo + hi)
+        self.size_mm = float(np.linalg.norm(hi - lo)) or 1.0  # (hi - lo: np.ptp)
+        self.extent_mm = float((hi - lo).max())  # the largest of the box's edges
         use_embree = has_embree() if use_embree is None else use_embree
         self.backend = "embree" if use_embree else "numpy"
         self.cast_s = 0.0
@@ -147,10 +150,8 @@ def _embree_rows(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     (a row view and three scalars per face): the build takes half the time, on the same values."""
     rows = np.empty(vertices.shape, dtype=object)
     rows[...] = vertices.astype(np.float64)  # (float32 to float64 is exact)
-    ints = np.arange(len(vertices)).astype(object)  # (each index one object, shared by its faces)
-    triangles = np.empty(len(faces), dtype=object)
-    triangles[:] = list(zip(*ints[faces.T].tolist(), strict=True))
-    return rows, triangles
+    corners = np.arange(len(vertices)).astype(object)[faces.T]  # (3, m): each index one object, shared
+    return rows, np.fromiter(zip(corners[0], corners[1], corners[2], strict=True), dtype=object, count=len(faces))
 
 
 _CASTERS: OrderedDict[int, tuple[object, RayCaster]] = OrderedDict()  # id(mesh) -> (mesh, its caster)
@@ -191,8 +192,12 @@ class SurfaceSamples:
 def sample_surface(
     vertices: np.ndarray, faces: np.ndarray, facets: np.ndarray | None = None, spacing_mm: float = 2.0,
     seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1, pool_small: bool = False,
+    normals: np.ndarray | None = None, areas: np.ndarray | None = None,
 ) -> SurfaceSamples:  # fmt: skip
     """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet.
+
+    ``normals``, ``areas``: all the faces' ``facet_normals`` (m, 3) and ``facet_areas`` (m,) mm^2,
+    where the caller has them (a RefinedMesh's).
 
     ``pool_small``: the facets whose share rounds to no sample are pooled instead (:func:`pooled_facets`):
     one sample per run of about one cell (spacing^2) of their area, on the run's first facet and weighted
@@ -203,7 +208,7 @@ def sample_surface(
     faces = np.asarray(faces)
     facets = np.arange(len(faces)) if facets is None else np.asarray(facets, dtype=np.int64)
     tri = np.asarray(vertices, dtype=float)[faces[facets]]
-    area = facet_areas(tri)
+    area = facet_areas(tri) if areas is None else np.asarray(areas, dtype=float)[facets]
     total = float(area.sum())
     spacing = float(spacing_mm)
     if total / spacing**2 > max_samples:
@@ -213,7 +218,8 @@ def sample_surface(
     pooled = None
     if pool_small:
         small = np.flatnonzero(count == 0)
-        first, run_area, run = pooled_facets(tri[small], area[small], spacing**2)
+        first, run_area, run = pooled_facets(tri[small], area[small], spacing**2,
+                                             None if normals is None else np.asarray(normals)[facets[small]])  # fmt: skip
         count[small[first]], weight[small[first]] = 1, run_area
         bare = np.ones(len(small), dtype=bool)
         bare[first] = False
@@ -238,8 +244,11 @@ def _spread_bits(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Runs of small facets (triangles (m, 3, 3) mm, areas (m,) mm^2) of about ``cell_mm2`` of area each:
+def pooled_facets(
+    tri: np.ndarray, area: np.ndarray, cell_mm2: float, normals: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of small facets (triangles (m, 3, 3) mm, areas (m,) mm^2, ``facet_normals`` (m, 3) of them
+    computed when not given) of about ``cell_mm2`` of area each:
     (first (r,) the facet that opens each run, run_area (r,) mm^2 the run's area, summing to the total,
     run (m,) each facet's run).
 
@@ -253,7 +262,7 @@ def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[n
         return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
     from workbench.part import facet_normals
 
-    n = facet_normals(tri)
+    n = facet_normals(tri) if normals is None else normals
     dominant = np.argmax(np.abs(n), axis=1)
     rows = np.arange(len(n))
     side = np.sign(n[rows, dominant]) > 0
