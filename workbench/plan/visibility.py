@@ -263,7 +263,8 @@ def pooled_facets(
     from workbench.part import facet_normals
 
     n = facet_normals(tri) if normals is None else normals
-    dominant = np.argmax(np.abs(n), axis=1)
+    a = np.abs(n)  # (argmax along rows of three, the first of equals, written out: faster)
+    dominant = np.where((a[:, 0] >= a[:, 1]) & (a[:, 0] >= a[:, 2]), 0, np.where(a[:, 1] >= a[:, 2], 1, 2))
     rows = np.arange(len(n))
     side = np.sign(n[rows, dominant]) > 0
     others = np.stack([n[rows, (dominant + 1) % 3], n[rows, (dominant + 2) % 3]], axis=1)
