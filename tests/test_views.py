@@ -317,10 +317,11 @@ def test_line_bands_are_band_extents_of_every_piece():
 def test_region_normals_are_the_unique_normals(holed_plate):
     """Grouping's distinct normals of a region by the mesh's normal classes are ``_unique_normals``' bit for bit."""
     from workbench.part import refine
-    from workbench.plan.views import _region_normals, _unique_normals
+    from workbench.plan.normal_pairs import region_normals
+    from workbench.plan.views import _unique_normals
 
     mesh = refine(holed_plate, 30.0)
     rng = np.random.default_rng(2)
     for facets in (np.arange(mesh.facet_count), np.sort(rng.choice(mesh.facet_count, 200, replace=False)), np.array([3])):
-        want, got = _unique_normals(mesh.normals[facets], mesh.areas[facets]), _region_normals(mesh, facets)
+        want, got = _unique_normals(mesh.normals[facets], mesh.areas[facets]), region_normals(mesh, facets)
         assert want[0].tobytes() == got[0].tobytes() and want[1].tobytes() == got[1].tobytes()

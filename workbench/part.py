@@ -438,9 +438,8 @@ def subdivide_to_edge(
 
 
 def _subdivide(
-    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64, topo: EdgeTopology | None = None,
-    lengths: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # fmt: skip
+    vertices: np.ndarray, faces: np.ndarray, max_edge_mm: float, max_rounds: int = 64, topo: EdgeTopology | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Midpoint subdivision until every edge is shorter than ``max_edge_mm``.
 
     Every edge at least as long as the limit is split at its midpoint, globally, so neighbours split
@@ -449,8 +448,7 @@ def _subdivide(
     trimesh's subdivide_to_size leaves T-junctions between refined and unrefined facets, which would
     break the edge adjacency the region growing needs; hence this.
 
-    ``topo``: the edge topology of ``faces``, when the caller has it (and ``lengths``, its edges' lengths
-    ``_edge_lengths``, when it has them too). After the first round only the
+    ``topo``: the edge topology of ``faces``, when the caller has it. After the first round only the
     faces the last round made are measured (the others keep their short edges; a long edge has only
     new faces on it). Returns (vertices, faces, parent facet index (m',), rounds).
     """
@@ -459,7 +457,7 @@ def _subdivide(
     while True:
         active = faces[settled:]
         local = topo if rounds == 0 else edge_topology(active)
-        long_edge = (_edge_lengths(vertices, local.edges) if rounds or lengths is None else lengths) >= max_edge_mm
+        long_edge = _edge_lengths(vertices, local.edges) >= max_edge_mm
         if not long_edge.any():
             return vertices, faces, parent, rounds
         if rounds >= max_rounds:
@@ -571,8 +569,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
     """Refine ``part`` so every edge is shorter than the scan width, and build its adjacency."""
     topo = edge_topology(part.faces)
     # No facet is halved more often than the longest edge (+ round-off) needs: estimate over that bound.
-    lengths = _edge_lengths(part.vertices, topo.edges)
-    longest = float(lengths.max(initial=0.0)) * (1.0 + 1e-9)
+    longest = float(_edge_lengths(part.vertices, topo.edges).max(initial=0.0)) * (1.0 + 1e-9)
     bound = part.facet_count * 4.0 ** min(math.ceil(math.log2(max(longest / scan_width_mm, 1.0) + 1e-12)), 60)
     estimate = estimate_refined_facets(part.vertices, part.faces, scan_width_mm) if bound > MAX_REFINED_FACETS else 0
     if estimate > MAX_REFINED_FACETS:
@@ -581,7 +578,7 @@ def refine(part: Part, scan_width_mm: float) -> RefinedMesh:
             f"{estimate:,} facets (limit {MAX_REFINED_FACETS:,}); the part is "
             f"{part.extents_mm.max():.0f} mm across: check --units / --scale or use a larger scan width"
         )
-    vertices, faces, parent, rounds = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo, lengths=lengths)
+    vertices, faces, parent, rounds = _subdivide(part.vertices, part.faces, scan_width_mm, topo=topo)
     tri = vertices[faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # once for facet_normals and facet_areas
     length = np.linalg.norm(cross, axis=-1, keepdims=True)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from workbench.errors import PlanError
+from workbench.plan.identity_cache import IdentityLRU
 from workbench.plan.layers import Layer
 from workbench.plan.rectangles import LayerFrame, fit_layer
 
@@ -383,36 +384,26 @@ _NEXT_CORNER = np.array([1, 2, 0])
 
 
 #: The last layers' pieces in their rectangles' coordinates (:func:`_layer_st`), by the identity of the
-#: pieces, basis and rectangle (held, so their ids stay theirs): the lines laid, then gated, project once.
-#: At most ``_ST_SIZE`` layers and ``_ST_BYTES`` (but the newest).
-_ST: OrderedDict[tuple[int, int, int], tuple[tuple, tuple[np.ndarray, np.ndarray]]] = OrderedDict()
-_ST_SIZE = 8
-_ST_BYTES = 96 * 2**20
-_ST_LOCK = threading.Lock()
+#: pieces, basis and rectangle: the lines laid, then gated, project once.
+_ST = IdentityLRU(8, 96 * 2**20, lambda st: st[0].nbytes + st[1].nbytes)
 
 
-def _layer_st(frame: LayerFrame) -> tuple[np.ndarray, np.ndarray]:
+def _layer_st(frame: LayerFrame, keep: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The frame's layer's pieces' corners (p, 3) along (s) and across (t) its rectangle's long side,
-    from the rectangle's centre (mm), kept for the last ``_ST_SIZE`` frames' pieces."""
+    from the rectangle's centre (mm), read-only; kept for the last few frames' pieces while ``keep``
+    (else taken from there and forgotten: the gating's bands are kept instead)."""
     rect, tri = frame.rect, frame.layer.triangles
     geometry = (tri, frame.basis, rect)
-    key = (id(tri), id(frame.basis), id(rect))
-    with _ST_LOCK:
-        held = _ST.get(key)
-        if held is not None and all(a is b for a, b in zip(held[0], geometry, strict=True)):
-            _ST.move_to_end(key)
-            return held[1]
+    held = _ST.get(geometry) if keep else _ST.pop(geometry)
+    if held is not None:
+        return held
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
     uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre  # (p, 3, 2)
     st = (uv @ long_dir, uv @ across)
     for x in st:
         x.setflags(write=False)
-    with _ST_LOCK:
-        _ST[key] = (geometry, st)
-        while len(_ST) > _ST_SIZE or (len(_ST) > 1 and sum(2 * v[1][0].nbytes for v in _ST.values()) > _ST_BYTES):
-            _ST.popitem(last=False)
-    return st
+    return _ST.put(geometry, st) if keep else st
 
 
 #: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
@@ -423,9 +414,8 @@ _DEEP_MM = 1e-6
 
 
 #: The last layers' line bands (:func:`_line_bands`) by the identity of the pieces, basis and rectangle
-#: their lines were laid in (held, so their ids stay theirs): the kept lines' gating takes their candidates'.
-_BANDS: OrderedDict[tuple[int, int, int], tuple[tuple, dict]] = OrderedDict()
-_BANDS_SIZE = 32
+#: their lines were laid in: the kept lines' gating takes their candidates'.
+_BANDS = IdentityLRU(32)
 _BANDS_LOCK = threading.Lock()
 
 
@@ -437,21 +427,16 @@ def _line_bands(ll: LayerLines, lines: np.ndarray, margin_mm: float) -> list[tup
     line's change them), kept per layer (``_BANDS``)."""
     frame = ll.frame
     geometry = (frame.layer.triangles, frame.basis, frame.rect)
-    key = (id(geometry[0]), id(geometry[1]), id(geometry[2]))
     half = ll.effective_width_mm / 2.0
     keys = [(float(o), half, float(margin_mm)) for o in ll.offsets_mm[lines].tolist()]
+    held = _BANDS.get(geometry)
+    held = _BANDS.put(geometry, {}) if held is None else held
     with _BANDS_LOCK:
-        held = _BANDS.get(key)
-        if held is None or any(a is not b for a, b in zip(held[0], geometry, strict=True)):
-            held = _BANDS[key] = (geometry, {})
-        _BANDS.move_to_end(key)
-        while len(_BANDS) > _BANDS_SIZE:
-            _BANDS.popitem(last=False)
-        out = [held[1].get(k) for k in keys]
+        out = [held.get(k) for k in keys]
     todo = np.array([k for k, band in enumerate(out) if band is None], dtype=np.int64)
     if not len(todo):
         return out
-    s, t = _layer_st(frame)
+    s, t = _layer_st(frame, keep=False)
     band_lo, band_hi = ll.offsets_mm[lines[todo]] - half, ll.offsets_mm[lines[todo]] + half
     t_min = np.minimum(np.minimum(t[:, 0], t[:, 1]), t[:, 2])  # (t.min(axis=1), corner by corner: faster)
     t_max = np.maximum(np.maximum(t[:, 0], t[:, 1]), t[:, 2])
@@ -477,7 +462,7 @@ def _line_bands(ll: LayerLines, lines: np.ndarray, margin_mm: float) -> list[tup
             x.setflags(write=False)
         out[k] = band
     with _BANDS_LOCK:
-        held[1].update({keys[k]: out[k] for k in todo.tolist()})
+        held.update({keys[k]: out[k] for k in todo.tolist()})
     return out
 
 

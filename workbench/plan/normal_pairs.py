@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from workbench.frames import angle_between_deg, distinct_rows
+from workbench.frames import angle_between_deg, distinct_rows, unit
 
 #: Two unit normals whose sum is at most this long are opposite (180 deg apart up to round-off).
 NEAR_OPPOSITE = 1e-9
@@ -240,3 +240,21 @@ class UnmarkedByClass:
         members = self._by_class[rows]
         keys = np.where(self._unmarked[members], members, len(self._classes))
         self.first[stale] = np.minimum.reduceat(keys, np.cumsum(size) - size)
+
+
+def region_normals(mesh, facets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the distinct normals of ``facets`` of ``mesh`` (a RefinedMesh) rounded to 1e-9, -0.0 read as 0.0,
+    in lexicographic order, unit (d, 3); their areas (d,) mm^2 summed in facet order): the views' grouping's
+    ``_unique_normals`` of the facets' normals and areas, bit for bit, rounding only the mesh's distinct
+    normals among them (``normal_classes``: rows equal bit for bit round alike)."""
+    distinct, classes = mesh.normal_classes
+    of_facet = classes[facets]
+    present = np.flatnonzero(np.bincount(of_facet, minlength=len(distinct)))
+    r = np.round(distinct[present], 9) + 0.0
+    order = np.lexsort((r[:, 2], r[:, 1], r[:, 0]))
+    ordered = r[order]
+    first = np.ones(len(r), dtype=bool)
+    first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    group = np.zeros(len(distinct), dtype=np.int64)
+    group[present[order]] = np.cumsum(first) - 1
+    return unit(ordered[first]), np.bincount(group[of_facet], weights=mesh.areas[facets], minlength=int(first.sum()))

@@ -71,6 +71,7 @@ from workbench.plan.housing import (
 )
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines
+from workbench.plan.normal_pairs import region_normals
 from workbench.plan.path import build_path
 from workbench.plan.pipeline import STAGES, Plan
 from workbench.plan.segment import Segmentation, segment
@@ -130,22 +131,6 @@ def _unique_normals(normals: np.ndarray, areas: np.ndarray) -> tuple[np.ndarray,
     return unit(ordered[first]), np.bincount(inv, weights=areas, minlength=int(first.sum()))
 
 
-def _region_normals(mesh: RefinedMesh, facets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_unique_normals` of the facets' normals and areas, rounding only the distinct normals among
-    them (``mesh.normal_classes``: rows equal bit for bit round alike), the areas summed in facet order."""
-    distinct, classes = mesh.normal_classes
-    of_facet = classes[facets]
-    present = np.flatnonzero(np.bincount(of_facet, minlength=len(distinct)))
-    r = np.round(distinct[present], 9) + 0.0
-    order = np.lexsort((r[:, 2], r[:, 1], r[:, 0]))
-    ordered = r[order]
-    first = np.ones(len(r), dtype=bool)
-    first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
-    group = np.zeros(len(distinct), dtype=np.int64)
-    group[present[order]] = np.cumsum(first) - 1
-    return unit(ordered[first]), np.bincount(group[of_facet], weights=mesh.areas[facets], minlength=int(first.sum()))
-
-
 def group_views(
     mesh: RefinedMesh, seg: Segmentation, theta_t_deg: float, small_mm2: float, may_seed: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -172,7 +157,7 @@ def group_views(
     for r in order:
         partway(0.0, "views: grouping regions into views")  # (where a newer request may stop the plan)
         f = facets_of[r]
-        n_r, w_r = _region_normals(mesh, f)
+        n_r, w_r = region_normals(mesh, f)
         best, best_cos = -1, cos_limit
         for v, (n_v, w_v) in enumerate(members):
             axis = unit(n_v.T @ w_v + n_r.T @ w_r)
