@@ -71,6 +71,7 @@ from workbench.plan.housing import (
 )
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines
+from workbench.plan.normal_pairs import region_normals
 from workbench.plan.path import build_path
 from workbench.plan.pipeline import STAGES, Plan
 from workbench.plan.segment import Segmentation, segment
@@ -156,7 +157,7 @@ def group_views(
     for r in order:
         partway(0.0, "views: grouping regions into views")  # (where a newer request may stop the plan)
         f = facets_of[r]
-        n_r, w_r = _unique_normals(mesh.normals[f], mesh.areas[f])
+        n_r, w_r = region_normals(mesh, f)
         best, best_cos = -1, cos_limit
         for v, (n_v, w_v) in enumerate(members):
             axis = unit(n_v.T @ w_v + n_r.T @ w_r)
@@ -533,7 +534,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
     seg, choice = stage("select", (*k_segment, *k_choice), lambda: select_regions(mesh, divided, p, part))
     # The ray caster and the samples depend on the mesh and the facets to scan only.
     probe = stage("probe", (*k_refine, p.scan_all, *k_choice), lambda: (
-        RayCaster(mesh.vertices, mesh.faces), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
+        RayCaster(mesh.vertices, mesh.faces, normals=mesh.normals), cover.plan_samples(mesh, np.flatnonzero(seg.label >= 0))))  # fmt: skip
     k_lines = (*k_segment, *k_choice, p.depth_of_field_mm, p.standoff_mm, p.step_mm, p.clearance_mm, float(target),
               p.scanner_housing)
 

@@ -44,19 +44,22 @@ class RayCaster:
     parameter of the hit along the unit direction, NaN on a miss or a ray parallel to the facet).
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None) -> None:
+    def __init__(
+        self, vertices: np.ndarray, faces: np.ndarray, use_embree: bool | None = None, normals: np.ndarray | None = None
+    ) -> None:
+        """``normals``: the facets' ``facet_normals`` (m, 3) where the caller has them (a RefinedMesh's)."""
         from workbench.part import facet_normals
 
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
             raise ParameterError("the mesh to scan holds no triangles")
-        tri = self.vertices[self.faces]
-        self.normals = facet_normals(tri)
-        self.plane_d = np.einsum("ij,ij->i", self.normals, tri[:, 0])
-        self.centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
-        self.size_mm = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
-        self.extent_mm = float(np.ptp(self.vertices, axis=0).max())  # the largest of the box's edges
+        self.normals = facet_normals(self.vertices[self.faces]) if normals is None else np.asarray(normals, dtype=float)
+        self.plane_d = np.einsum("ij,ij->i", self.normals, self.vertices[self.faces[:, 0]])
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        self.centre = 0.5 * (lo + hi)
+        self.size_mm = float(np.linalg.norm(hi - lo)) or 1.0  # (hi - lo: np.ptp)
+        self.extent_mm = float((hi - lo).max())  # the largest of the box's edges
         use_embree = has_embree() if use_embree is None else use_embree
         self.backend = "embree" if use_embree else "numpy"
         self.cast_s = 0.0
@@ -66,11 +69,8 @@ class RayCaster:
             from embreex.mesh_construction import TriangleMesh
 
             self._scene = rtcore_scene.EmbreeScene()
-            TriangleMesh(
-                scene=self._scene,
-                vertices=(self.vertices - self.centre).astype(np.float32),
-                indices=self.faces.astype(np.int32),
-            )
+            vertices, indices = _embree_rows((self.vertices - self.centre).astype(np.float32), self.faces.astype(np.int32))
+            TriangleMesh(scene=self._scene, vertices=vertices, indices=indices)
         else:
             import trimesh
             from trimesh.ray.ray_triangle import RayMeshIntersector
@@ -143,6 +143,17 @@ class RayCaster:
         return out
 
 
+def _embree_rows(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``embreex.TriangleMesh``'s vertices (n, 3) float32 and faces (m, 3) int32 as object arrays of
+    the same numbers: (n, 3) of Python floats, (m,) of tuples of ints. It copies them element by
+    element through Python indexing, which then fetches an object instead of making a NumPy scalar
+    (a row view and three scalars per face): the build takes half the time, on the same values."""
+    rows = np.empty(vertices.shape, dtype=object)
+    rows[...] = vertices.astype(np.float64)  # (float32 to float64 is exact)
+    corners = np.arange(len(vertices)).astype(object)[faces.T]  # (3, m): each index one object, shared
+    return rows, np.fromiter(zip(corners[0], corners[1], corners[2], strict=True), dtype=object, count=len(faces))
+
+
 _CASTERS: OrderedDict[int, tuple[object, RayCaster]] = OrderedDict()  # id(mesh) -> (mesh, its caster)
 _CASTERS_LOCK = threading.Lock()
 
@@ -181,8 +192,12 @@ class SurfaceSamples:
 def sample_surface(
     vertices: np.ndarray, faces: np.ndarray, facets: np.ndarray | None = None, spacing_mm: float = 2.0,
     seed: int = 0, max_samples: int = MAX_SAMPLES, min_per_facet: int = 1, pool_small: bool = False,
+    normals: np.ndarray | None = None, areas: np.ndarray | None = None,
 ) -> SurfaceSamples:  # fmt: skip
     """``max(min_per_facet, round(area / spacing^2))`` uniform random points on each facet.
+
+    ``normals``, ``areas``: all the faces' ``facet_normals`` (m, 3) and ``facet_areas`` (m,) mm^2,
+    where the caller has them (a RefinedMesh's).
 
     ``pool_small``: the facets whose share rounds to no sample are pooled instead (:func:`pooled_facets`):
     one sample per run of about one cell (spacing^2) of their area, on the run's first facet and weighted
@@ -193,7 +208,7 @@ def sample_surface(
     faces = np.asarray(faces)
     facets = np.arange(len(faces)) if facets is None else np.asarray(facets, dtype=np.int64)
     tri = np.asarray(vertices, dtype=float)[faces[facets]]
-    area = facet_areas(tri)
+    area = facet_areas(tri) if areas is None else np.asarray(areas, dtype=float)[facets]
     total = float(area.sum())
     spacing = float(spacing_mm)
     if total / spacing**2 > max_samples:
@@ -203,7 +218,8 @@ def sample_surface(
     pooled = None
     if pool_small:
         small = np.flatnonzero(count == 0)
-        first, run_area, run = pooled_facets(tri[small], area[small], spacing**2)
+        first, run_area, run = pooled_facets(tri[small], area[small], spacing**2,
+                                             None if normals is None else np.asarray(normals)[facets[small]])  # fmt: skip
         count[small[first]], weight[small[first]] = 1, run_area
         bare = np.ones(len(small), dtype=bool)
         bare[first] = False
@@ -228,8 +244,11 @@ def _spread_bits(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Runs of small facets (triangles (m, 3, 3) mm, areas (m,) mm^2) of about ``cell_mm2`` of area each:
+def pooled_facets(
+    tri: np.ndarray, area: np.ndarray, cell_mm2: float, normals: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of small facets (triangles (m, 3, 3) mm, areas (m,) mm^2, ``facet_normals`` (m, 3) of them
+    computed when not given) of about ``cell_mm2`` of area each:
     (first (r,) the facet that opens each run, run_area (r,) mm^2 the run's area, summing to the total,
     run (m,) each facet's run).
 
@@ -243,19 +262,20 @@ def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[n
         return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
     from workbench.part import facet_normals
 
-    n = facet_normals(tri)
-    dominant = np.argmax(np.abs(n), axis=1)
+    n = facet_normals(tri) if normals is None else normals
+    a = np.abs(n)  # (argmax along rows of three, the first of equals, written out: faster)
+    dominant = np.where((a[:, 0] >= a[:, 1]) & (a[:, 0] >= a[:, 2]), 0, np.where(a[:, 1] >= a[:, 2], 1, 2))
     rows = np.arange(len(n))
     side = np.sign(n[rows, dominant]) > 0
     others = np.stack([n[rows, (dominant + 1) % 3], n[rows, (dominant + 2) % 3]], axis=1)
     others /= np.maximum(np.abs(n[rows, dominant]), 1e-12)[:, None]
     sub = np.clip(np.floor((others + 1.0) * 1.5), 0, 2).astype(np.int64)
     direction = (dominant * 2 + side) * 9 + sub[:, 0] * 3 + sub[:, 1]
-    centroid = tri.mean(axis=1)
+    centroid = (tri[:, 0] + tri[:, 1] + tri[:, 2]) / 3  # (tri.mean(axis=1), the same sums: faster)
     cells = np.floor((centroid - centroid.min(axis=0)) / math.sqrt(cell_mm2)).astype(np.uint64)
     morton = _spread_bits(cells[:, 0]) | (_spread_bits(cells[:, 1]) << np.uint64(1))
     morton |= _spread_bits(cells[:, 2]) << np.uint64(2)
-    order = np.lexsort((rows, morton, direction))
+    order = np.lexsort((morton, direction))  # (stable: ties in facet order)
     # Pieces of the order: a new one at each direction bin and each jump of over two cells between
     # consecutive centroids; within a piece a run opens at each whole cell of area before the facet.
     jump = np.linalg.norm(np.diff(centroid[order], axis=0), axis=1) > 2.0 * math.sqrt(cell_mm2)
@@ -265,7 +285,9 @@ def pooled_facets(tri: np.ndarray, area: np.ndarray, cell_mm2: float) -> tuple[n
     cell = np.floor((before - start) / cell_mm2)
     opens = np.flatnonzero(np.r_[True, (cell[1:] != cell[:-1]) | (piece[1:] != piece[:-1])])
     run = np.empty(len(area), dtype=np.int64)
-    run[order] = np.cumsum(np.isin(np.arange(len(area)), opens)) - 1
+    opening = np.zeros(len(area), dtype=bool)
+    opening[opens] = True
+    run[order] = np.cumsum(opening) - 1
     return order[opens], np.add.reduceat(area[order], opens), run
 
 
