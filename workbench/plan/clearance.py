@@ -158,9 +158,16 @@ class PartClearance:
         moving, z = self._moving
         for how, axis in ((TURN_AT_EXIT, axis_b), (TURN_AT_ENTRY, axis_a)):
             ask = np.flatnonzero((out == TURN_BLOCKED) & turn_at[how])
-            for zk in z[::-1]:  # front first (nearest the part); a body point at scanner z sits -z along the axis
-                if len(ask):
-                    ask = ask[moving.free(a[ask] - zk * axis[ask], b[ask] - zk * axis[ask])]
+            # The front point first (nearest the part: most blocked moves stop there), then the others
+            # in one test (a segment's answer does not depend on those asked with it); a body point
+            # at scanner z sits -z along the axis.
+            for zs in (z[-1:], z[-2::-1]):
+                if len(ask) and len(zs):
+                    shift = zs[:, None, None] * axis[ask][None]  # (points, moves, 3)
+                    free = moving.free(
+                        (a[ask][None] - shift).reshape(-1, 3), (b[ask][None] - shift).reshape(-1, 3)
+                    )
+                    ask = ask[free.reshape(len(zs), -1).all(axis=0)]
             out[ask] = how
         return out
 

@@ -497,7 +497,13 @@ def order_layers(
     if n <= EXACT_LIMIT:
         points = corners.reshape(-1, 3)
         point_axes = np.repeat(axes, 4, axis=0)
-        cost = transit_costs(points, point_axes, points, point_axes, clearance_mm, safe_z_mm, obstacle)
+        # The moves between two layers only (the tour makes none within one): transit_costs' entries.
+        ids = np.arange(4 * n)
+        i, j = np.nonzero(ids[:, None] // 4 != ids[None, :] // 4)
+        cost = np.full((4 * n, 4 * n), np.inf)
+        cost[i, j], _ = pair_transits(
+            points[i], point_axes[i], points[j], point_axes[j], clearance_mm, safe_z_mm, obstacle
+        )
         table = np.stack([variant_corners(int(k)) for k in n_lines])  # (n, 4, 2)
         entry = table[:, :, 0] + 4 * np.arange(n)[:, None]
         exit_ = table[:, :, 1] + 4 * np.arange(n)[:, None]
