@@ -164,3 +164,11 @@ def distinct_ints(values: np.ndarray) -> np.ndarray:
     hashing ``unique`` takes ten times as long on the planner's few thousand sample indices)."""
     s = np.sort(np.asarray(values).reshape(-1))
     return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s
+
+
+def corner_extents(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(least, greatest) of each piece's three corners: ``values`` (p, 3, ...) -> two (p, ...) arrays,
+    the same as ``min`` / ``max`` over axis 1, elementwise (numpy's reduction over so short an axis
+    takes up to ten times as long)."""
+    a, b, c = values[:, 0], values[:, 1], values[:, 2]
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)

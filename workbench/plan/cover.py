@@ -274,12 +274,19 @@ class AxisVisibility:
                  cos_limit: float, standoff_mm: float) -> None:  # fmt: skip
         self.caster, self.samples, self.standoff_mm = caster, samples, float(standoff_mm)
         self.axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+        self.normals, self.cos_limit = normals, float(cos_limit)
         S, K = len(samples.points), len(self.axes)
-        self.admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
-        for k, a in enumerate(self.axes):
-            self.admissible[k] = normals @ a >= cos_limit - 1e-12
+        self._admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
+        self._admitted = np.zeros(K, dtype=bool)  # its row made (a plan often asks few axes, or none)
         self.known = np.zeros((K, S), dtype=bool)  # cast already
         self.free = np.zeros((K, S), dtype=bool)  # the segment to H along the axis is free
+
+    def admissible(self, ks: np.ndarray | int) -> np.ndarray:
+        """(k, S) bool ((S,) for one axis ``ks``): the samples whose facet is within the limit of the axes."""
+        for k in np.reshape(ks, -1)[~self._admitted[ks].reshape(-1)].tolist():
+            self._admissible[k] = self.normals @ self.axes[k] >= self.cos_limit - 1e-12
+            self._admitted[k] = True
+        return self._admissible[ks]
 
     def _cast(self, k: np.ndarray | int, idx: np.ndarray) -> None:
         """Cast the segments of samples ``idx`` (admissible, not known) along axes ``k`` (one or one each)."""
@@ -291,8 +298,8 @@ class AxisVisibility:
     def along(self, within: np.ndarray | None = None, axes: np.ndarray | None = None) -> np.ndarray:
         """(S, k) bool: :func:`visible_along` of the axes numbered ``axes`` (default all) on ``within``."""
         ks = np.arange(len(self.axes)) if axes is None else np.asarray(axes, dtype=np.int64)
-        test = np.ones(self.admissible.shape[1], dtype=bool) if within is None else np.asarray(within, bool)
-        ask = test[None, :] & self.admissible[ks]  # (k, S)
+        test = np.ones(len(self.samples.points), dtype=bool) if within is None else np.asarray(within, bool)
+        ask = test[None, :] & self.admissible(ks)  # (k, S)
         rows, idx = np.nonzero(ask & ~self.known[ks])
         for b in range(0, len(idx), RAY_BATCH):  # (batches of rays across the axes)
             self._cast(ks[rows[b : b + RAY_BATCH]], idx[b : b + RAY_BATCH])
@@ -301,13 +308,13 @@ class AxisVisibility:
     def at_all(self, which: np.ndarray, axes: int | None = None) -> np.ndarray:
         """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,) along the first
         ``axes`` axes (default all)."""
-        seen = np.zeros(self.admissible.shape[1], dtype=bool)
+        seen = np.zeros(len(self.samples.points), dtype=bool)
         todo = np.zeros_like(seen)
         todo[which] = True
         count = len(self.axes) if axes is None else axes
         for k in range(count):
             partway(k / count, f"views: what is visible along {count} axes")  # (workbench.progress)
-            idx = np.flatnonzero(todo & ~seen & self.admissible[k])
+            idx = np.flatnonzero(todo & ~seen & self.admissible(k))
             if len(idx):
                 cast = idx[~self.known[k, idx]]
                 if len(cast):

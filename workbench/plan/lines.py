@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from workbench.errors import PlanError
+from workbench.frames import corner_extents
 from workbench.plan.layers import Layer
 from workbench.plan.rectangles import LayerFrame, fit_layer
 
@@ -86,8 +87,7 @@ def place_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> 
     if n == 1 and t.min() >= offsets[0] - half_strip - 1e-9 and t.max() <= offsets[0] + half_strip + 1e-9:
         keep, starts_s, ends_s = [0], [s.min()], [s.max()]  # one strip holding every piece
     else:
-        t_lo, t_hi = t.min(axis=1), t.max(axis=1)
-        s_lo, s_hi = s.min(axis=1), s.max(axis=1)
+        (t_lo, t_hi), (s_lo, s_hi) = corner_extents(t), corner_extents(s)
         for i, o in enumerate(offsets):
             inside = (t_hi >= o - half_strip - 1e-9) & (t_lo <= o + half_strip + 1e-9)
             if inside.any():
@@ -411,7 +411,7 @@ def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], marg
     s, t = _layer_st(ll)
     half = ll.effective_width_mm / 2.0
     band_lo, band_hi = ll.offsets_mm[lines] - half, ll.offsets_mm[lines] + half
-    t_min, t_max = t.min(axis=1), t.max(axis=1)
+    t_min, t_max = corner_extents(t)
     near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
     which, piece = np.nonzero(near)  # by line, then by piece
     lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])

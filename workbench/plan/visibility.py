@@ -352,11 +352,11 @@ def tilted_axes(axis: np.ndarray, limit_deg: float, tilts=(0.5, 0.85), azimuths:
 
     axis = np.asarray(axis, dtype=float)
     u, v = plane_basis(axis)
-    out = [axis]
-    for f in tilts:
-        t = np.radians(f * limit_deg)
-        for k in range(azimuths):
-            phi = 2.0 * np.pi * k / azimuths
-            out.append(np.cos(t) * axis + np.sin(t) * (np.cos(phi) * u + np.sin(phi) * v))
-    out = np.array(out)
+    # (the angles' cosines and sines one by one, as scalars: then the products are the same bits)
+    t = [np.radians(f * limit_deg) for f in tilts]
+    phi = [2.0 * np.pi * k / azimuths for k in range(azimuths)]
+    ring = np.array([np.cos(p) for p in phi])[:, None] * u + np.array([np.sin(p) for p in phi])[:, None] * v
+    cos_t, sin_t = np.array([np.cos(x) for x in t])[:, None, None], np.array([np.sin(x) for x in t])[:, None, None]
+    tilted = cos_t * axis + sin_t * ring  # (tilts, azimuths, 3)
+    out = np.concatenate([axis[None], tilted.reshape(-1, 3)])
     return out / np.linalg.norm(out, axis=1, keepdims=True)
