@@ -172,3 +172,10 @@ def corner_extents(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     takes up to ten times as long)."""
     a, b, c = values[:, 0], values[:, 1], values[:, 2]
     return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+
+
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """(n,) ``np.linalg.norm(v, axis=1)`` of vectors v (n, 3), the same bits, elementwise (a
+    quarter of its time: numpy's reduction over so short an axis is slow)."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.sqrt(x * x + y * y + z * z)

@@ -50,6 +50,8 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
+from workbench.frames import row_norms
+
 #: Grid pitch as a share of the clearance (finer: tighter test, more cells).
 CELL_SHARE = 1.0 / 6.0
 #: Coarsest pitch as a share of the clearance: beyond, no proxy (the convex bounds alone decide).
@@ -89,6 +91,22 @@ def _dop_projections(x: np.ndarray) -> np.ndarray:
          (X + Y + Z) * r3, (X + Y - Z) * r3, (X - Y + Z) * r3, (X - Y - Z) * r3], axis=1,
     )  # fmt: skip
     return np.concatenate([half, -half], axis=1)
+
+
+def _dop_gap(x: np.ndarray, dop: np.ndarray) -> np.ndarray:
+    """(k,) ``(_dop_projections(x) - dop).max(axis=1)`` for points x (k, 3) and the DOP's offsets
+    ``dop`` (20,), the same bits: the projections as rows (a reduction down rows is fast, along a
+    row of twenty slow)."""
+    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
+    h = np.empty((10, len(x)))
+    pairs = ((X, Y, np.add), (X, Y, np.subtract), (X, Z, np.add), (X, Z, np.subtract), (Y, Z, np.add), (Y, Z, np.subtract))
+    for row, (p, q, op) in enumerate(pairs):
+        op(p, q, out=h[row])
+    for row, (k, op) in enumerate(((0, np.add), (0, np.subtract), (1, np.add), (1, np.subtract)), start=6):
+        op(h[k], Z, out=h[row])  # (X +- Y) +- Z
+    h[:6] *= 1.0 / np.sqrt(2.0)
+    h[6:] *= 1.0 / np.sqrt(3.0)
+    return np.maximum((h - dop[:10, None]).max(axis=0), (-h - dop[10:, None]).max(axis=0))
 
 
 @dataclass(frozen=True)
@@ -262,7 +280,7 @@ class PartClearance:
             return ok
         lo, hi, dop = self._convex
         step = b - a
-        length = np.linalg.norm(step, axis=1)
+        length = row_norms(step)
         pair = np.arange(len(a))
         t0, t1 = np.zeros(len(a)), np.ones(len(a))
         proxy, asked = None, False
@@ -274,8 +292,8 @@ class PartClearance:
             t = 0.5 * (t0 + t1)
             half = 0.5 * (t1 - t0) * length[pair]
             x = a[pair] + t[:, None] * step[pair]
-            bound = np.linalg.norm(np.maximum(np.maximum(lo - x, x - hi), 0.0), axis=1)  # to the box
-            bound = np.maximum(bound, (_dop_projections(x) - dop).max(axis=1))  # to the DOP's planes
+            bound = row_norms(np.maximum(np.maximum(lo - x, x - hi), 0.0))  # to the box
+            bound = np.maximum(bound, _dop_gap(x, dop))  # to the DOP's planes
             clear = bound >= c + half
             blocked = np.zeros(len(pair), dtype=bool)
             if not asked and not clear.all():

@@ -141,6 +141,25 @@ def _near_opposite_of(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return pairs
 
 
+_FIRST_PAIR: OrderedDict[tuple[int, bool], tuple[RefinedMesh, tuple[int, int, float]]] = OrderedDict()
+
+
+def _first_pair_of(mesh: RefinedMesh, scan_all: bool, compute) -> tuple[int, int, float]:
+    """The first round's farthest pair (``compute()``: every scannable facet unmarked, so it depends on
+    the mesh and ``scan_all`` only), kept for the last 4 meshes (by identity: the mesh is held), so a
+    theta_T change does not search it again."""
+    with _TABLES_LOCK:
+        hit = _FIRST_PAIR.get((id(mesh), scan_all))
+        if hit is not None and hit[0] is mesh:
+            return hit[1]
+    pair = compute()
+    with _TABLES_LOCK:
+        _FIRST_PAIR[(id(mesh), scan_all)] = (mesh, pair)
+        while len(_FIRST_PAIR) > 4:
+            _FIRST_PAIR.popitem(last=False)
+    return pair
+
+
 def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
     """The graph (k, k) ``mesh.adjacency[members][:, members]`` among distinct ``members`` (k,).
 
@@ -414,9 +433,12 @@ def segment(mesh: RefinedMesh, theta_t_deg: float, scan_all: bool = False) -> Se
             i = j = int(pool[0])
             theta = 0.0
         else:  # i, j: facet ids (the classes' first unmarked facets)
-            i, j, theta = farthest_class_pair(
-                unmarked_of.count, unmarked_of.first, distinct, mesh.opposite_classes, near_opposite
-            )
+            def pair() -> tuple[int, int, float]:
+                return farthest_class_pair(
+                    unmarked_of.count, unmarked_of.first, distinct, mesh.opposite_classes, near_opposite
+                )
+
+            i, j, theta = _first_pair_of(mesh, scan_all, pair) if rounds == 0 else pair()
         if rounds == 0:
             theta_max = theta
         rounds += 1

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.errors import ParameterError
+from workbench.frames import row_norms
 
 #: Cap on the surface samples; the spacing grows to stay below it.
 MAX_SAMPLES = 400_000
@@ -133,7 +134,7 @@ class RayCaster:
         and, when given, hits of ``own_facet`` ignored)."""
         origins = np.asarray(origins, dtype=np.float64)
         vec = np.asarray(targets, dtype=np.float64) - origins
-        dist = np.linalg.norm(vec, axis=1)
+        dist = row_norms(vec)
         d = vec / np.maximum(dist, 1e-12)[:, None]
         eps = max(1e-2, 1e-6 * self.size_mm)
         tri, t = self.first_hits(origins + eps * d, d)
