@@ -49,6 +49,7 @@ Thresholds, and why:
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -272,17 +273,25 @@ def complete(
     visible = np.zeros(len(w), dtype=bool)
     for c in cands:
         visible[c.sees] = True
-    tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes if np.linalg.norm(a) > 0.5]  # (finite, unit)
-    probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
-    narrow = len(probe_axes)  # (the axes every run may take; the wide run also those after them)
-    wide = [tilted_axes(a, params.theta_t_deg, *WIDE_TILTS) for a in all_axes if WIDE_TILTS and np.linalg.norm(a) > 0.5]
-    probe_axes = np.concatenate([probe_axes, cover.merge_axes(np.concatenate([np.zeros((0, 3)), *wide]), known=probe_axes)])
-    # Each (sample, probe axis) segment cast once, here and in the completion rounds of every run.
-    along = cover.AxisVisibility(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm)
-    rest = np.flatnonzero(~visible)
-    seen = rest[along.at_all(rest, narrow)] if len(rest) else rest  # (then only where the tool clears the part)
-    clear = cover.tool_clear_visible(caster, samples, normals, probe_axes[:narrow], model.cos_limit,
-                                     params.standoff_mm, housing, seen)  # (all True unless TOOL_CLEAR_VISIBLE)
+
+    @functools.cache
+    def probing() -> tuple[np.ndarray, int, cover.AxisVisibility]:
+        """The probe axes (the views', the regions', their tilts; after the ``narrow`` every run may take, the
+        wide run's) and their casts, made when first asked (often never: the candidate lines see it all)."""
+        tilts = [tilted_axes(a, params.theta_t_deg) for a in seg.axes if np.linalg.norm(a) > 0.5]  # (finite, unit)
+        probe_axes = cover.merge_axes(np.concatenate([all_axes, seg.axes, *tilts]))
+        narrow = len(probe_axes)
+        wide = [tilted_axes(a, params.theta_t_deg, *WIDE_TILTS) for a in all_axes if WIDE_TILTS and np.linalg.norm(a) > 0.5]
+        probe_axes = np.concatenate([probe_axes, cover.merge_axes(np.concatenate([np.zeros((0, 3)), *wide]), known=probe_axes)])
+        # Each (sample, probe axis) segment cast once, here and in the completion rounds of every run.
+        return probe_axes, narrow, cover.AxisVisibility(caster, samples, normals, probe_axes, model.cos_limit, params.standoff_mm)
+
+    rest = seen = np.flatnonzero(~visible)
+    clear = np.zeros(0, dtype=bool)
+    if len(rest):  # (then only where the tool clears the part; all True unless TOOL_CLEAR_VISIBLE)
+        probe_axes, narrow, along = probing()
+        seen = rest[along.at_all(rest, narrow)]
+        clear = cover.tool_clear_visible(caster, samples, normals, probe_axes[:narrow], model.cos_limit, params.standoff_mm, housing, seen)
     visible[seen[clear]], tool_only = True, seen[~clear]  # (tool_only: seen only from views whose tool meets it)
     timings["visible"] = (time.perf_counter() - t) * 1e3
 
@@ -296,6 +305,7 @@ def complete(
         """Lines and candidates of the view of ``facets`` along probe axis ``k`` (region, first layer)."""
         key = (k, facets.tobytes())
         if key not in view_cands:
+            probe_axes = probing()[0]
             view_cands[key] = _candidates(view_layers(mesh, [facets], probe_axes[k : k + 1], params), 0, params,
                                           caster, samples, normals, model, housing)  # fmt: skip
         v_lls, v_cands = view_cands[key]
@@ -337,6 +347,7 @@ def complete(
             left = vis & ~covered
             if float(w[covered & vis].sum()) >= target * float(w[vis].sum()) - 1e-9 or not left.any():
                 break
+            probe_axes, narrow, along = probing()
             key = (np.packbits(left).tobytes(), wide)
             if key not in first_seen:  # (the first round is the same for every run; the wide run's adds axes)
                 first_seen[key] = along.along(left, np.arange(len(probe_axes) if wide else narrow))
@@ -416,6 +427,7 @@ def complete(
                 pool = union_pool(pool, other.pool)
             runs.append(run(0, pool))
         kept = pick(runs)  # the wide run only where the moves are longer than the scanning (issue 9's aim)
+        probe_axes, narrow, _ = probing()
         if len(probe_axes) > narrow and kept.path_mm > 2.0 * sum(kept.cands[c].length_mm for c in kept.chosen):
             wide_runs.append(run(COMPLETION_AXES[-1], wide=True))
         runs += wide_runs
