@@ -162,8 +162,11 @@ def distinct_rows(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def distinct_ints(values: np.ndarray) -> np.ndarray:
     """The sorted distinct values of an integer array (``np.unique`` of it, by a sort: numpy 2's
     hashing ``unique`` takes ten times as long on the planner's few thousand sample indices)."""
-    s = np.sort(np.asarray(values).reshape(-1))
-    return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s
+    v = np.asarray(values).reshape(-1)
+    if len(v) < 2 or bool(np.all(v[1:] > v[:-1])):  # (sorted and distinct already, as sample indices often are)
+        return v.copy()
+    s = np.sort(v)
+    return s[np.concatenate([[True], s[1:] != s[:-1]])]
 
 
 def corner_extents(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

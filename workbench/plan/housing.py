@@ -35,7 +35,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from workbench.frames import make_pose, pose_from_xyz_rpy_deg
+from workbench.frames import make_pose, pose_from_xyz_rpy_deg, row_norms
 from workbench.plan.tool_geometry import crossed, witness_segments
 from workbench.plan.visibility import RayCaster, has_embree
 
@@ -329,8 +329,11 @@ class HousingCheck:
         R, p = T[:, None, :3, :3], self._T_shapes[None, :, None, :3, 3]
         centre = R[..., 0] * p[..., 0] + R[..., 1] * p[..., 1] + R[..., 2] * p[..., 2] + T[:, None, :3, 3]
         gap = np.maximum(np.maximum(self._lo - centre, centre - self._hi), 0.0)
-        near = np.linalg.norm(gap, axis=2) <= self._radius
-        poses = np.flatnonzero(near.any(axis=1))
+        near = row_norms(gap.reshape(-1, 3)).reshape(gap.shape[:2]) <= self._radius
+        near_any = near[:, 0].copy()
+        for k in range(1, near.shape[1]):  # (the few shapes one by one: a reduction over so short an axis is slow)
+            near_any |= near[:, k]
+        poses = np.flatnonzero(near_any)
         if not len(poses):
             return out
         fcl, limit = self._fcl, self.limit_mm
