@@ -169,14 +169,6 @@ def distinct_ints(values: np.ndarray) -> np.ndarray:
     return s[np.concatenate([[True], s[1:] != s[:-1]])]
 
 
-def corner_extents(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(least, greatest) of each piece's three corners: ``values`` (p, 3, ...) -> two (p, ...) arrays,
-    the same as ``min`` / ``max`` over axis 1, elementwise (numpy's reduction over so short an axis
-    takes up to ten times as long)."""
-    a, b, c = values[:, 0], values[:, 1], values[:, 2]
-    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
-
-
 def row_norms(v: np.ndarray) -> np.ndarray:
     """(n,) ``np.linalg.norm(v, axis=1)`` of vectors v (n, 3), the same bits, elementwise (a
     quarter of its time: numpy's reduction over so short an axis is slow)."""

@@ -93,22 +93,6 @@ def _dop_projections(x: np.ndarray) -> np.ndarray:
     return np.concatenate([half, -half], axis=1)
 
 
-def _dop_gap(x: np.ndarray, dop: np.ndarray) -> np.ndarray:
-    """(k,) ``(_dop_projections(x) - dop).max(axis=1)`` for points x (k, 3) and the DOP's offsets
-    ``dop`` (20,), the same bits: the projections as rows (a reduction down rows is fast, along a
-    row of twenty slow)."""
-    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
-    h = np.empty((10, len(x)))
-    pairs = ((X, Y, np.add), (X, Y, np.subtract), (X, Z, np.add), (X, Z, np.subtract), (Y, Z, np.add), (Y, Z, np.subtract))
-    for row, (p, q, op) in enumerate(pairs):
-        op(p, q, out=h[row])
-    for row, (k, op) in enumerate(((0, np.add), (0, np.subtract), (1, np.add), (1, np.subtract)), start=6):
-        op(h[k], Z, out=h[row])  # (X +- Y) +- Z
-    h[:6] *= 1.0 / np.sqrt(2.0)
-    h[6:] *= 1.0 / np.sqrt(3.0)
-    return np.maximum((h - dop[:10, None]).max(axis=0), (-h - dop[10:, None]).max(axis=0))
-
-
 @dataclass(frozen=True)
 class _Proxy:
     """The marked cells: their centres' k-d tree and the pitch h (mm); the coarse cells (blocks of
@@ -313,6 +297,22 @@ class PartClearance:
         else:
             ok[pair] = False  # undecided after MAX_DEPTH halvings: blocked
         return ok
+
+
+def _dop_gap(x: np.ndarray, dop: np.ndarray) -> np.ndarray:
+    """(k,) ``(_dop_projections(x) - dop).max(axis=1)`` for points x (k, 3) and the DOP's offsets
+    ``dop`` (20,), the same bits: the projections as rows (a reduction down rows is fast, along a
+    row of twenty slow)."""
+    X, Y, Z = x[:, 0], x[:, 1], x[:, 2]
+    h = np.empty((10, len(x)))
+    pairs = ((X, Y, np.add), (X, Y, np.subtract), (X, Z, np.add), (X, Z, np.subtract), (Y, Z, np.add), (Y, Z, np.subtract))
+    for row, (p, q, op) in enumerate(pairs):
+        op(p, q, out=h[row])
+    for row, (k, op) in enumerate(((0, np.add), (0, np.subtract), (1, np.add), (1, np.subtract)), start=6):
+        op(h[k], Z, out=h[row])  # (X +- Y) +- Z
+    h[:6] *= 1.0 / np.sqrt(2.0)
+    h[6:] *= 1.0 / np.sqrt(3.0)
+    return np.maximum((h - dop[:10, None]).max(axis=0), (-h - dop[10:, None]).max(axis=0))
 
 
 def _proxy_test(proxy: _Proxy, x: np.ndarray, half: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:

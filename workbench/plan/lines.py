@@ -10,7 +10,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from workbench.errors import PlanError
-from workbench.frames import corner_extents
 from workbench.plan.layers import Layer
 from workbench.plan.rectangles import LayerFrame, fit_layer
 
@@ -77,13 +76,18 @@ def place_lines(frame: LayerFrame, scan_width_mm: float, standoff_mm: float) -> 
     offsets = (np.arange(n) + 0.5) * (width / n) - width / 2
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
-    s, t = _frame_st(frame)  # pieces in rectangle coordinates: along the long side (s) and across it (t)
+    # Pieces in rectangle coordinates: along the long side (s) and across it (t), per piece.
+    tri = frame.layer.triangles
+    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre  # (p, 3, 2)
+    s = uv @ long_dir
+    t = uv @ across
     half_strip = width / n / 2
     keep, starts_s, ends_s = [], [], []
     if n == 1 and t.min() >= offsets[0] - half_strip - 1e-9 and t.max() <= offsets[0] + half_strip + 1e-9:
         keep, starts_s, ends_s = [0], [s.min()], [s.max()]  # one strip holding every piece
     else:
-        (t_lo, t_hi), (s_lo, s_hi) = corner_extents(t), corner_extents(s)
+        t_lo, t_hi = t.min(axis=1), t.max(axis=1)
+        s_lo, s_hi = s.min(axis=1), s.max(axis=1)
         for i, o in enumerate(offsets):
             inside = (t_hi >= o - half_strip - 1e-9) & (t_lo <= o + half_strip + 1e-9)
             if inside.any():
@@ -382,34 +386,15 @@ def band_extents(
 _NEXT_CORNER = np.array([1, 2, 0])
 
 
-#: The last frames' pieces in rectangle coordinates (by the identity of their triangles, basis and
-#: rectangle, all held): the lines are laid, gated and gated again once trimmed on one projection.
-_FRAME_ST: OrderedDict[tuple[int, int, int], tuple] = OrderedDict()
-_FRAME_ST_SIZE = 8
-_FRAME_ST_LOCK = threading.Lock()
-
-
-def _frame_st(frame: LayerFrame) -> tuple[np.ndarray, np.ndarray]:
-    """The layer's pieces' corners (p, 3) along (s) and across (t) the rectangle's long side, from its
-    centre; kept for the last few frames (read-only)."""
-    tri, basis, rect = frame.layer.triangles, frame.basis, frame.rect
-    key = (id(tri), id(basis), id(rect))
-    with _FRAME_ST_LOCK:
-        hit = _FRAME_ST.get(key)
-        if hit is not None and hit[0] is tri and hit[1] is basis and hit[2] is rect:
-            _FRAME_ST.move_to_end(key)
-            return hit[3], hit[4]
+def _layer_st(ll: LayerLines) -> tuple[np.ndarray, np.ndarray]:
+    """The layer's pieces' corners (p, 3) along (s) and across (t) the lines, from the rectangle's centre."""
+    frame = ll.frame
+    rect = frame.rect
     long_dir = rect.long_dir
     across = np.array([-long_dir[1], long_dir[0]])
-    uv = (tri.reshape(-1, 3) @ basis.T).reshape(len(tri), 3, 2) - rect.centre
-    s, t = uv @ long_dir, uv @ across
-    s.setflags(write=False)
-    t.setflags(write=False)
-    with _FRAME_ST_LOCK:
-        _FRAME_ST[key] = (tri, basis, rect, s, t)
-        while len(_FRAME_ST) > _FRAME_ST_SIZE:
-            _FRAME_ST.popitem(last=False)
-    return s, t
+    tri = frame.layer.triangles
+    uv = (tri.reshape(-1, 3) @ frame.basis.T).reshape(len(tri), 3, 2) - rect.centre
+    return uv @ long_dir, uv @ across
 
 
 #: Pieces whose corners all lie farther across than this beyond a line's band have no part in it
@@ -423,10 +408,10 @@ def _under_lines(ll: LayerLines, lines: np.ndarray, s_mm: list[np.ndarray], marg
     lines' pieces in one pass of :func:`band_extents`."""
     frame = ll.frame
     rect = frame.rect
-    s, t = _frame_st(ll.frame)
+    s, t = _layer_st(ll)
     half = ll.effective_width_mm / 2.0
     band_lo, band_hi = ll.offsets_mm[lines] - half, ll.offsets_mm[lines] + half
-    t_min, t_max = corner_extents(t)
+    t_min, t_max = t.min(axis=1), t.max(axis=1)
     near = (t_max >= band_lo[:, None] - _BAND_PREFILTER_MM) & (t_min <= band_hi[:, None] + _BAND_PREFILTER_MM)
     which, piece = np.nonzero(near)  # by line, then by piece
     lo, hi = band_extents(s[piece], t[piece], band_lo[which, None], band_hi[which, None])

@@ -9,7 +9,6 @@ from dataclasses import replace
 import numpy as np
 from scipy import ndimage
 
-from workbench.frames import corner_extents
 from workbench.params import ScanParams
 from workbench.part import RefinedMesh
 from workbench.plan.layers import Layer, build_layers
@@ -28,10 +27,9 @@ def split_at_gaps(layer: Layer, gap_mm: float) -> list[Layer]:
     basis = plane_basis(layer.axis)
     uv = (layer.triangles.reshape(-1, 3) @ basis.T).reshape(len(layer.triangles), 3, 2)
     cell = max(gap_mm / 2.0, 1e-6)
-    uv_lo, uv_hi = corner_extents(uv)  # (p, 2)
-    lo = uv_lo.min(axis=0)
-    c_lo = np.floor((uv_lo - lo) / cell).astype(np.int64)
-    c_hi = np.floor((uv_hi - lo) / cell).astype(np.int64)
+    lo = uv.min(axis=(0, 1))
+    c_lo = np.floor((uv.min(axis=1) - lo) / cell).astype(np.int64)
+    c_hi = np.floor((uv.max(axis=1) - lo) / cell).astype(np.int64)
     shape = tuple(int(x) for x in c_hi.max(axis=0) + 1)
     if shape[0] * shape[1] > 4_000_000 or (shape[0] <= 2 and shape[1] <= 2):
         return [layer]
