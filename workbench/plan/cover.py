@@ -449,7 +449,6 @@ class _Cover:
     costs (length + join), candidate layers, transit (L, L) between layers, the cost of the first."""
 
     A: sparse.csr_matrix
-    A_csc: sparse.csc_matrix
     w: np.ndarray
     need: float
     line_cost: np.ndarray
@@ -462,13 +461,18 @@ class _Cover:
     def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm, tree=False) -> _Cover:
         """The problem of :func:`select_lines`' arguments."""
         S = len(weights)
-        rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
+        sizes = [len(c.sees) for c in candidates]
+        rows = np.repeat(np.arange(len(candidates)), sizes)
         cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
-        A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(candidates), S))
+        key, shape = rows * S + cols, (len(candidates), S)
+        if bool(np.all(key[1:] > key[:-1])):  # each row's samples sorted and distinct: the matrix as it is
+            A = sparse.csr_matrix((np.ones(len(rows)), cols, np.concatenate([[0], np.cumsum(sizes)])), shape=shape)
+        else:
+            A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=shape)
         w = np.where(visible, weights, 0.0)
         layer = np.array([c.layer for c in candidates])
         line_cost = np.array([c.length_mm for c in candidates]) + np.asarray(join_mm, dtype=float)[layer]
-        return cls(A=A, A_csc=A.tocsc(), w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
+        return cls(A=A, w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
                    transit=np.asarray(transit_mm, dtype=float), open_mm=float(open_mm), tree=bool(tree))  # fmt: skip
 
     def counts(self, chosen: list[int]) -> np.ndarray:
@@ -492,6 +496,17 @@ class _Cover:
         np.fill_diagonal(sub, np.inf)
         return float(self.line_cost[chosen].sum() + sub.min(axis=0).sum())
 
+    def columns(self, cols: np.ndarray) -> sparse.csr_matrix:
+        """``A[:, cols]`` for sorted distinct ``cols`` (k,), the same matrix (each row's entries in
+        column order), by a mask of A's entries: scipy's column slicing converts twice."""
+        A = self.A
+        new = np.full(A.shape[1], -1, dtype=np.int64)
+        new[cols] = np.arange(len(cols))
+        at = new[A.indices]
+        keep = at >= 0
+        kept = np.concatenate([[0], np.cumsum(keep)])  # (kept entries before each of A's)
+        return sparse.csr_matrix((A.data[keep], at[keep], kept[A.indptr]), shape=(A.shape[0], len(cols)))
+
     def greedy(self, chosen: list[int], banned: np.ndarray | None = None) -> list[int]:
         """``chosen`` extended greedily (most unmeasured visible area per mm) until the need is met."""
         chosen = list(chosen)
@@ -502,7 +517,7 @@ class _Cover:
         # Only candidates measuring something still unmeasured, on those samples only.
         # (Every candidate a row: those measuring none of it score -1, as the taken ones.)
         rest = np.flatnonzero(~covered & (self.w > 0))
-        sub = self.A_csc[:, rest].tocsr()
+        sub = self.columns(rest)
         picked = np.zeros(self.A.shape[0], dtype=bool)
         picked[chosen] = True
         if banned is not None:
