@@ -163,7 +163,7 @@ def distinct_ints(values: np.ndarray) -> np.ndarray:
     """The sorted distinct values of an integer array (``np.unique`` of it, by a sort: numpy 2's
     hashing ``unique`` takes ten times as long on the planner's few thousand sample indices)."""
     v = np.asarray(values).reshape(-1)
-    if len(v) < 2 or bool(np.all(v[1:] > v[:-1])):  # (sorted and distinct already, as sample indices often are)
+    if len(v) < 2 or bool(np.all(v[1:] > v[:-1])):  # (sorted and distinct already, as indices often are)
         return v.copy()
     s = np.sort(v)
     return s[np.concatenate([[True], s[1:] != s[:-1]])]
