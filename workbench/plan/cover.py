@@ -274,12 +274,19 @@ class AxisVisibility:
                  cos_limit: float, standoff_mm: float) -> None:  # fmt: skip
         self.caster, self.samples, self.standoff_mm = caster, samples, float(standoff_mm)
         self.axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+        self.normals, self.cos_limit = normals, float(cos_limit)
         S, K = len(samples.points), len(self.axes)
-        self.admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
-        for k, a in enumerate(self.axes):
-            self.admissible[k] = normals @ a >= cos_limit - 1e-12
+        self._admissible = np.zeros((K, S), dtype=bool)  # (K, S): the facet within the limit of the axis
+        self._admitted = np.zeros(K, dtype=bool)  # its row made (a plan often asks few axes, or none)
         self.known = np.zeros((K, S), dtype=bool)  # cast already
         self.free = np.zeros((K, S), dtype=bool)  # the segment to H along the axis is free
+
+    def admissible(self, ks: np.ndarray | int) -> np.ndarray:
+        """(k, S) bool ((S,) for one axis ``ks``): the samples whose facet is within the limit of the axes."""
+        for k in np.reshape(ks, -1)[~self._admitted[ks].reshape(-1)].tolist():
+            self._admissible[k] = self.normals @ self.axes[k] >= self.cos_limit - 1e-12
+            self._admitted[k] = True
+        return self._admissible[ks]
 
     def _cast(self, k: np.ndarray | int, idx: np.ndarray) -> None:
         """Cast the segments of samples ``idx`` (admissible, not known) along axes ``k`` (one or one each)."""
@@ -291,8 +298,8 @@ class AxisVisibility:
     def along(self, within: np.ndarray | None = None, axes: np.ndarray | None = None) -> np.ndarray:
         """(S, k) bool: :func:`visible_along` of the axes numbered ``axes`` (default all) on ``within``."""
         ks = np.arange(len(self.axes)) if axes is None else np.asarray(axes, dtype=np.int64)
-        test = np.ones(self.admissible.shape[1], dtype=bool) if within is None else np.asarray(within, bool)
-        ask = test[None, :] & self.admissible[ks]  # (k, S)
+        test = np.ones(len(self.samples.points), dtype=bool) if within is None else np.asarray(within, bool)
+        ask = test[None, :] & self.admissible(ks)  # (k, S)
         rows, idx = np.nonzero(ask & ~self.known[ks])
         for b in range(0, len(idx), RAY_BATCH):  # (batches of rays across the axes)
             self._cast(ks[rows[b : b + RAY_BATCH]], idx[b : b + RAY_BATCH])
@@ -301,13 +308,13 @@ class AxisVisibility:
     def at_all(self, which: np.ndarray, axes: int | None = None) -> np.ndarray:
         """(n,) bool: :func:`visible_at_all` of the samples numbered ``which`` (n,) along the first
         ``axes`` axes (default all)."""
-        seen = np.zeros(self.admissible.shape[1], dtype=bool)
+        seen = np.zeros(len(self.samples.points), dtype=bool)
         todo = np.zeros_like(seen)
         todo[which] = True
         count = len(self.axes) if axes is None else axes
         for k in range(count):
             partway(k / count, f"views: what is visible along {count} axes")  # (workbench.progress)
-            idx = np.flatnonzero(todo & ~seen & self.admissible[k])
+            idx = np.flatnonzero(todo & ~seen & self.admissible(k))
             if len(idx):
                 cast = idx[~self.known[k, idx]]
                 if len(cast):
@@ -442,7 +449,6 @@ class _Cover:
     costs (length + join), candidate layers, transit (L, L) between layers, the cost of the first."""
 
     A: sparse.csr_matrix
-    A_csc: sparse.csc_matrix
     w: np.ndarray
     need: float
     line_cost: np.ndarray
@@ -455,13 +461,18 @@ class _Cover:
     def of(cls, candidates, weights, visible, target, join_mm, transit_mm, open_mm, tree=False) -> _Cover:
         """The problem of :func:`select_lines`' arguments."""
         S = len(weights)
-        rows = np.repeat(np.arange(len(candidates)), [len(c.sees) for c in candidates])
+        sizes = [len(c.sees) for c in candidates]
+        rows = np.repeat(np.arange(len(candidates)), sizes)
         cols = np.concatenate([c.sees for c in candidates]) if rows.size else np.zeros(0, dtype=np.int64)
-        A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(candidates), S))
+        key, shape = rows * S + cols, (len(candidates), S)
+        if bool(np.all(key[1:] > key[:-1])):  # each row's samples sorted and distinct: the matrix as it is
+            A = sparse.csr_matrix((np.ones(len(rows)), cols, np.concatenate([[0], np.cumsum(sizes)])), shape=shape)
+        else:
+            A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=shape)
         w = np.where(visible, weights, 0.0)
         layer = np.array([c.layer for c in candidates])
         line_cost = np.array([c.length_mm for c in candidates]) + np.asarray(join_mm, dtype=float)[layer]
-        return cls(A=A, A_csc=A.tocsc(), w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
+        return cls(A=A, w=w, need=target * float(w.sum()), line_cost=line_cost, layer=layer,
                    transit=np.asarray(transit_mm, dtype=float), open_mm=float(open_mm), tree=bool(tree))  # fmt: skip
 
     def counts(self, chosen: list[int]) -> np.ndarray:
@@ -485,6 +496,17 @@ class _Cover:
         np.fill_diagonal(sub, np.inf)
         return float(self.line_cost[chosen].sum() + sub.min(axis=0).sum())
 
+    def columns(self, cols: np.ndarray) -> sparse.csr_matrix:
+        """``A[:, cols]`` for sorted distinct ``cols`` (k,), the same matrix (each row's entries in
+        column order), by a mask of A's entries: scipy's column slicing converts twice."""
+        A = self.A
+        new = np.full(A.shape[1], -1, dtype=np.int64)
+        new[cols] = np.arange(len(cols))
+        at = new[A.indices]
+        keep = at >= 0
+        kept = np.concatenate([[0], np.cumsum(keep)])  # (kept entries before each of A's)
+        return sparse.csr_matrix((A.data[keep], at[keep], kept[A.indptr]), shape=(A.shape[0], len(cols)))
+
     def greedy(self, chosen: list[int], banned: np.ndarray | None = None) -> list[int]:
         """``chosen`` extended greedily (most unmeasured visible area per mm) until the need is met."""
         chosen = list(chosen)
@@ -495,7 +517,7 @@ class _Cover:
         # Only candidates measuring something still unmeasured, on those samples only.
         # (Every candidate a row: those measuring none of it score -1, as the taken ones.)
         rest = np.flatnonzero(~covered & (self.w > 0))
-        sub = self.A_csc[:, rest].tocsr()
+        sub = self.columns(rest)
         picked = np.zeros(self.A.shape[0], dtype=bool)
         picked[chosen] = True
         if banned is not None:
