@@ -242,3 +242,22 @@ def test_curve_construction_and_skipping_changed_moves_keep_the_quality(monkeypa
     assert all(_valid(problem, order, variants) for _, order, variants in steps)
     assert all(b <= a + 1e-9 for a, b in itertools.pairwise(costs))
     assert costs[-1] <= 1.02 * plain
+
+
+@pytest.mark.parametrize("seed, n", [(0, 9), (1, 12), (2, 20), (3, 30), (4, 40)])
+def test_polish_never_lengthens_and_leaves_no_improving_move(seed, n):
+    from workbench.plan.ordering_search import _best_variants_cost, _polish_moves, polish
+
+    problem = _problem(seed, n)
+    order, variants = heuristic_order(problem)
+    done, done_variants = polish(problem, order, variants)
+    assert _valid(problem, done, done_variants)
+    cost = problem.tour_cost(done, done_variants)
+    assert cost <= problem.tour_cost(order, variants) + 1e-9
+    assert np.array_equal(done_variants, viterbi(problem, done))  # each tour with its best variants
+    moves = np.asarray(done)[_polish_moves(n)]
+    steps = problem.cost(problem.exit_[:, None, :, None], problem.entry[None, :, None, :])
+    assert _best_variants_cost(steps, moves).min() >= cost - 1e-6
+    one = moves[:1]  # the batched Viterbi is the tour's cost with its best variants
+    assert _best_variants_cost(steps, one)[0] == pytest.approx(problem.tour_cost(one[0], viterbi(problem, one[0])))
+

@@ -10,7 +10,7 @@ with c the clearance, ``high`` the retract point r (corner + c * axis) raised to
 retract points is free of the part (``plan/clearance.py``; no part given: never), or ``|p - q|``
 when the two layers share their axis (``SAME_AXIS_DEG``) and the straight move between the
 viewpoints is free (no retract and approach: ``pair_transits``). The open tour has free ends. ``transit_costs`` tests every pair it is given; the ``OrderingProblem`` of the heuristic
-tests the pairs of each corner with its ``CORNER_CANDIDATES`` nearest corners (both ways) and
+tests the pairs of each corner with its ``DIRECT_CANDIDATES`` nearest corners (both ways) and
 prices the others via the safe height (an upper bound: ``path.build_path`` tests the transits of
 the tour it lays, so its lengths are at most the heuristic's). Solvers:
 
@@ -30,6 +30,9 @@ the tour it lays, so its lengths are at most the heuristic's). Solvers:
   Below ``START_WORK`` / 2 layers, 1-4 run from several start layers and the shortest is kept.
   Measured (bench/ordering.py): 5,000 layers in about 0.6 s; a few % of OR-Tools' routing solver.
   ``heuristic_steps`` returns the tour after each step, so every step can be shown to earn its place.
+- ``order_layers(..., polished=True)`` (the ``views`` planner's kept path, up to
+  ``ordering_search.POLISH_LIMIT`` layers): the heuristic's tour then improved by the best of all
+  2-opt and Or-opt moves, each with its best variants, while one gains (``ordering_search.polish``).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from workbench.plan.ordering_search import (
     local_search,
     nearest_neighbour,
     neighbour_lists,
+    polish,
 )
 
 EXACT_LIMIT = 8
@@ -66,6 +70,12 @@ CURVE_FROM = 2000
 #: Nearest corners each corner keeps there (for the neighbour lists only; as short tours as with
 #: ``CORNER_CANDIDATES``, 5,000 random layers, in less time).
 CURVE_CANDIDATES = 10
+#: Nearest corners whose straight transits each corner's are tested to, up to ``DIRECT_WIDE_LIMIT``
+#: layers (beyond, ``CORNER_CANDIDATES``): a one-line layer's four corners are two points, so 16
+#: corners reach about 4 layers only, and the heuristic priced the transits to the next ones via the
+#: safe height (plate_holes.STL: a 2.5 % longer tour; a test of four times the pairs).
+DIRECT_CANDIDATES = 64
+DIRECT_WIDE_LIMIT = 500
 _EPS = 1e-9
 
 
@@ -278,7 +288,7 @@ def _direct_pairs(
     whose transit is shorter than via the safe height (``pair_transits``: straight; see
     ``OrderingProblem``). corners, axes: (4n, 3) viewpoints and their layers' axes."""
     m = len(corners)
-    k = min(CORNER_CANDIDATES + 1, m)
+    k = min((DIRECT_CANDIDATES if m <= 4 * DIRECT_WIDE_LIMIT else CORNER_CANDIDATES) + 1, m)
     _, hit = cKDTree(high).query(high, k=k)
     hit = np.asarray(hit).reshape(m, -1)
     p = np.repeat(np.arange(m), hit.shape[1])
@@ -287,7 +297,14 @@ def _direct_pairs(
     keys = np.unique(p * (m + 1) + q)
     keys = keys[keys // (m + 1) // 4 != keys % (m + 1) // 4]
     p, q = keys // (m + 1), keys % (m + 1)
-    length, how = pair_transits(corners[p], axes[p], corners[q], axes[q], clearance_mm, safe_z_mm, obstacle)
+    # Each distinct (point, axis) pair tested once: a one-line layer's corners are two points twice.
+    _, point = np.unique(np.hstack([corners, axes]), axis=0, return_inverse=True)
+    pairs, pair = np.unique(point.ravel()[p] * m + point.ravel()[q], return_inverse=True)
+    one = np.zeros(len(pairs), dtype=np.int64)
+    one[pair.ravel()] = np.arange(len(p))  # (an occurrence of each: the same points and axes)
+    a, b = p[one], q[one]
+    length, how = pair_transits(corners[a], axes[a], corners[b], axes[b], clearance_mm, safe_z_mm, obstacle)
+    length, how = length[pair.ravel()], how[pair.ravel()]
     shorter = np.isin(how, STRAIGHT)
     shorter |= (how == DIRECT) & ((high[p, 2] > corners[p, 2] + clearance_mm * axes[p, 2])
                                   | (high[q, 2] > corners[q, 2] + clearance_mm * axes[q, 2]))  # fmt: skip
@@ -488,9 +505,11 @@ def order_layers(
     clearance_mm: float,
     safe_z_mm: float,
     obstacle: PartClearance | None = None,
+    polished: bool = False,
 ) -> tuple[list[int], list[int]]:
     """Order layers and pick variants. corners: (n, 4, 3); axes: (n, 3); obstacle: the part (direct
-    transits where free; None: none). Returns (order, variants)."""
+    transits where free; None: none); ``polished``: the heuristic's tour then ``ordering_search.polish``ed.
+    Returns (order, variants)."""
     n = len(corners)
     if n == 1:
         return [0], [0]
@@ -504,4 +523,6 @@ def order_layers(
         return _held_karp(cost, entry, exit_)
     problem = ordering_problem(corners, axes, n_lines, clearance_mm, safe_z_mm, obstacle)
     order, variants = heuristic_order(problem)
+    if polished:
+        order, variants = polish(problem, order, variants)
     return [int(k) for k in order], [int(v) for v in variants]

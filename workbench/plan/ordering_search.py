@@ -23,6 +23,7 @@ are priced as such in both, by a sorted-key look-up (numpy) or a dict (scalar).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -496,3 +497,61 @@ def local_search(
                 changed[t] = True
             changed[a] = True
     return tour.order, tour.var
+
+
+#: Up to this many layers the heuristic's tour is polished (``polish``): every 2-opt reversal and
+#: every Or-opt move of a run of 1 to ``POLISH_RUN`` layers, each priced with its best variants.
+POLISH_LIMIT = 40
+POLISH_RUN = 3
+#: Candidate tours priced at once by ``polish`` (bounded memory: 1 MB a step).
+_POLISH_BLOCK = 8192
+
+
+@functools.lru_cache(maxsize=POLISH_LIMIT)
+def _polish_moves(n: int) -> np.ndarray:
+    """(M, n) the position permutations of every 2-opt reversal and Or-opt move of an n-layer tour."""
+    base = list(range(n))
+    moves = [base[:i] + base[i:j][::-1] + base[j:] for i in range(n) for j in range(i + 2, n + 1)]
+    for run in range(1, min(POLISH_RUN, n - 1) + 1):
+        for i in range(n - run + 1):
+            rest, seg = base[:i] + base[i + run :], base[i : i + run]
+            for j in range(len(rest) + 1):
+                moves += [rest[:j] + s + rest[j:] for s in (seg, seg[::-1])[: 1 + (run > 1)] if j != i or s is not seg]
+    out = np.unique(np.array(moves, dtype=np.int64).reshape(-1, n), axis=0)
+    out.setflags(write=False)
+    return out
+
+
+def _best_variants_cost(steps: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """(B,) transit (mm) of tours ``orders`` (B, n), each with its best variants (Viterbi, batched);
+    ``steps`` (n, n, 4, 4): the transit from layer a's exit in variant v to layer b's entry in w."""
+    acc = np.zeros((len(orders), 4))
+    for t in range(orders.shape[1] - 1):
+        acc = (acc[:, :, None] + steps[orders[:, t], orders[:, t + 1]]).min(axis=1)
+    return acc.min(axis=1)
+
+
+def polish(problem: OrderingProblem, order: np.ndarray, variants: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tour (order, variants) improved by the best of all 2-opt and Or-opt moves (see
+    ``POLISH_LIMIT``) while one gains, each move's variants re-chosen (the local search keeps the
+    variants it has, so it misses a move that pays only with other variants). Beyond
+    ``POLISH_LIMIT`` layers the tour as given."""
+    from workbench.plan.ordering import viterbi
+
+    n = problem.n
+    if n < 3 or n > POLISH_LIMIT:
+        return np.asarray(order), np.asarray(variants)
+    steps = problem.cost(problem.exit_[:, None, :, None], problem.entry[None, :, None, :])  # (n, n, 4, 4) mm
+    moves = _polish_moves(n)
+    order = np.asarray(order)
+    best = problem.tour_cost(order, variants)
+    while True:
+        orders = order[moves]
+        cost = np.concatenate([_best_variants_cost(steps, orders[b : b + _POLISH_BLOCK])
+                               for b in range(0, len(orders), _POLISH_BLOCK)])  # fmt: skip
+        k = int(np.argmin(cost))
+        if cost[k] >= best - _EPS:
+            return order, np.asarray(variants)
+        order = orders[k]
+        variants = viterbi(problem, order)
+        best = problem.tour_cost(order, variants)

@@ -111,11 +111,13 @@ class ScanPath:
 
 
 def build_path(
-    viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float, obstacle: PartClearance | None = None
-) -> ScanPath:
+    viewpoints: Viewpoints, clearance_mm: float, safe_z_mm: float, obstacle: PartClearance | None = None,
+    polished: bool = False,
+) -> ScanPath:  # fmt: skip
     """Stage: order the layers, lay out every pose of the program and measure its lengths.
 
-    ``obstacle``: the part (``clearance.clearance_of(part, clearance_mm)``): direct transits where free.
+    ``obstacle``: the part (``clearance.clearance_of(part, clearance_mm)``): direct transits where free;
+    ``polished``: the order polished after the heuristic (``ordering.order_layers``).
     """
     lines = viewpoints.lines
     n = len(lines)
@@ -126,7 +128,7 @@ def build_path(
         corners[k] = [pos[first[0]], pos[first[0] + count[0] - 1], pos[first[-1]], pos[first[-1] + count[-1] - 1]]
     axes = np.array([ll.frame.layer.axis for ll in lines]).reshape(-1, 3)
     order, variants = order_layers(
-        corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm, obstacle
+        corners, axes, np.array([ll.count for ll in lines]), clearance_mm, safe_z_mm, obstacle, polished
     )
 
     kinds, layer_ids, line_ids, blocks, rotations, triggers = [], [], [], [], [], []
