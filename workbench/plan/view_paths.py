@@ -10,6 +10,8 @@ from collections import OrderedDict
 from workbench.params import ScanParams
 from workbench.plan.clearance import PartClearance
 from workbench.plan.lines import LayerLines, Viewpoints, gate_viewpoints, sample_viewpoints
+from workbench.plan.ordering import EXACT_LIMIT
+from workbench.plan.ordering_search import POLISH_LIMIT
 from workbench.plan.path import ScanPath, build_path
 
 #: The last paths laid, by the identity of their lines and obstacle (both held, so their ids stay theirs).
@@ -49,3 +51,15 @@ def laid_ms(lines: tuple[LayerLines, ...], params: ScanParams, safe_z_mm: float,
     with _LOCK:
         hit = _LAID.get(key)
     return hit[4] if hit is not None and hit[0] is lines and hit[1] is obstacle else 0.0
+
+
+def final(viewpoints: Viewpoints, path: ScanPath | None, params: ScanParams, safe_z_mm: float,
+          obstacle: PartClearance | None) -> ScanPath:  # fmt: skip
+    """The kept plan's path: ``path`` (the laid one, when the viewpoints are its) or built; between
+    the exact ordering's limit and the polish limit also built polished, the one with less transit kept
+    (the runs were compared by the heuristic's tours; only the kept one is polished)."""
+    path = build_path(viewpoints, params.clearance_mm, safe_z_mm, obstacle) if path is None else path
+    if EXACT_LIMIT < len(viewpoints.lines) <= POLISH_LIMIT:
+        polished = build_path(viewpoints, params.clearance_mm, safe_z_mm, obstacle, polished=True)
+        path = polished if polished.transit_length_mm < path.transit_length_mm else path
+    return path

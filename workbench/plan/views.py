@@ -73,9 +73,6 @@ from workbench.plan.housing import (
 from workbench.plan.layers import Layer, Layers
 from workbench.plan.lines import LayerLines
 from workbench.plan.normal_pairs import region_normals
-from workbench.plan.ordering import EXACT_LIMIT
-from workbench.plan.ordering_search import POLISH_LIMIT
-from workbench.plan.path import build_path
 from workbench.plan.pipeline import STAGES, Plan
 from workbench.plan.segment import Segmentation, segment
 from workbench.plan.select import select_regions
@@ -590,10 +587,7 @@ def plan_views(part: Part, params: ScanParams | None = None, target: float = cov
         part, laid_vp, lambda kept: view_paths.gated(kept, p), layers, params_housing(p)))  # fmt: skip
     lines = viewpoints.lines
     t = time.perf_counter()
-    path = laid_path if viewpoints is laid_vp else build_path(viewpoints, p.clearance_mm, safe_z, obstacle)
-    if EXACT_LIMIT < len(lines) <= POLISH_LIMIT:  # (the runs compared by the heuristic's tours; the kept one's polished)
-        polished = build_path(viewpoints, p.clearance_mm, safe_z, obstacle, polished=True)
-        path = polished if polished.transit_length_mm < path.transit_length_mm else path
+    path = view_paths.final(viewpoints, laid_path if viewpoints is laid_vp else None, p, safe_z, obstacle)
     timings["path"] = laying_ms + (time.perf_counter() - t) * 1e3
     timings["lines"] += timings.pop("probe")  # the ray caster and samples serve the completion
     timings["layers"] = timings["rectangles"] = 0.0  # (inside "lines": the completion lays them)
