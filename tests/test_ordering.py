@@ -250,7 +250,7 @@ def test_polish_never_lengthens_and_leaves_no_improving_move(seed, n):
 
     problem = _problem(seed, n)
     order, variants = heuristic_order(problem)
-    done, done_variants = polish(problem, order, variants)
+    done, done_variants = polish(problem, order, variants, viterbi)
     assert _valid(problem, done, done_variants)
     cost = problem.tour_cost(done, done_variants)
     assert cost <= problem.tour_cost(order, variants) + 1e-9

@@ -530,5 +530,5 @@ def order_layers(
     problem = ordering_problem(corners, axes, n_lines, clearance_mm, safe_z_mm, obstacle)
     order, variants = heuristic_order(problem)
     if polished:
-        order, variants = polish(problem, order, variants)
+        order, variants = polish(problem, order, variants, viterbi)
     return [int(k) for k in order], [int(v) for v in variants]

@@ -31,6 +31,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from workbench.plan.ordering import OrderingProblem
 
 #: Layers in each layer's neighbour list (nearest by corner distance).
@@ -531,13 +533,12 @@ def _best_variants_cost(steps: np.ndarray, orders: np.ndarray) -> np.ndarray:
     return acc.min(axis=1)
 
 
-def polish(problem: OrderingProblem, order: np.ndarray, variants: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def polish(problem: OrderingProblem, order: np.ndarray, variants: np.ndarray,
+           best_variants: Callable[[OrderingProblem, np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The tour (order, variants) improved by the best of all 2-opt and Or-opt moves (see
-    ``POLISH_LIMIT``) while one gains, each move's variants re-chosen (the local search keeps the
-    variants it has, so it misses a move that pays only with other variants). Beyond
-    ``POLISH_LIMIT`` layers the tour as given."""
-    from workbench.plan.ordering import viterbi
-
+    ``POLISH_LIMIT``) while one gains, each move's variants re-chosen by ``best_variants(problem,
+    order)`` (``ordering.viterbi``; the local search keeps the variants it has, so it misses a move
+    that pays only with other variants). Beyond ``POLISH_LIMIT`` layers the tour as given."""
     n = problem.n
     if n < 3 or n > POLISH_LIMIT:
         return np.asarray(order), np.asarray(variants)
@@ -553,5 +554,5 @@ def polish(problem: OrderingProblem, order: np.ndarray, variants: np.ndarray) ->
         if cost[k] >= best - _EPS:
             return order, np.asarray(variants)
         order = orders[k]
-        variants = viterbi(problem, order)
+        variants = best_variants(problem, order)
         best = problem.tour_cost(order, variants)
