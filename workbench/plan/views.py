@@ -61,7 +61,7 @@ import numpy as np
 from workbench.frames import unit
 from workbench.params import ScanParams
 from workbench.part import Part, RefinedMesh, refine
-from workbench.plan import cover, pooled, trim, view_cover, view_merge, view_paths
+from workbench.plan import cover, pooled, trim, view_cover, view_merge, view_paths, views_report
 from workbench.plan.clearance import PartClearance, housing_body, part_clearance, scanner_clearance
 from workbench.plan.faceviews import face_split_report, face_units, keep_if_better, whole_face_labels
 from workbench.plan.housing import (
@@ -480,7 +480,7 @@ def complete(
     completion = Completion(
         scannable_area_mm2=float(mesh.areas[scannable].sum()), visible_area_mm2=float(w[visible].sum()),
         planned_area_mm2=float(w[covered & visible].sum()), target=float(target), unscanned=tuple(unscanned),
-        candidate_lines=len(cands), kept_lines=len(chosen), views=view_count, small_region_mm2=small,
+        candidate_lines=len(cands), kept_lines=len(chosen), views=view_count, orientations=views_report.orientation_count(out_lines), small_region_mm2=small,
         split_gap_mm=split_gap_mm(params), samples=int(len(w)),
         timings_ms={**timings, "total": (time.perf_counter() - t0) * 1e3},
         faces={} if units is None else face_split_report(mesh, label, all_axes[used_views], params.theta_t_deg, units),

@@ -64,6 +64,8 @@ class Completion:
     runs: dict = field(default_factory=dict)
     cover_target: float | None = None
     measurable_area_mm2: float | None = None
+    #: distinct scanner orientations (layer axes) among the kept lines
+    orientations: int | None = None
 
     def as_dict(self, feature_limit: int = 200) -> dict:
         """plan.json's ``views`` section (at most ``feature_limit`` unscanned features listed)."""
@@ -72,6 +74,7 @@ class Completion:
             by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_mm2
         return {
             "views": self.views,
+            **({} if self.orientations is None else {"orientations": self.orientations}),
             "scannable_area_mm2": round(self.scannable_area_mm2, 2),
             "visible_area_mm2": round(self.visible_area_mm2, 2),
             "planned_area_mm2": round(self.planned_area_mm2, 2),
@@ -102,6 +105,14 @@ class Completion:
         return summary_line(self.as_dict(feature_limit=0))
 
 
+def orientation_count(lines) -> int:
+    """The distinct scanner orientations (layer axes, to 1e-6) of ``lines`` (LayerLines)."""
+    if not len(lines):
+        return 0
+    axes = np.array([ll.frame.layer.axis for ll in lines], dtype=float)
+    return int(len(np.unique(np.round(axes, 6), axis=0)))
+
+
 def summary_line(doc: dict) -> str:
     """The CLI's line of plan.json's ``views`` section (:meth:`Completion.as_dict`)."""
     scannable = max(doc["scannable_area_mm2"], 1e-9)
@@ -110,7 +121,9 @@ def summary_line(doc: dict) -> str:
     short = (f" (lines with the tool clear of the part can measure {measurable:.1%} of it)"
              if measurable is not None and measurable < doc["target_of_visible"] else "")  # fmt: skip
     return (
-        f"views: {doc['views']} views, {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept; planned "
+        f"views: {doc['kept_lines']} of {doc['candidate_lines']} candidate lines kept"
+        + (f", from {doc['orientations']} scanner orientations" if doc.get("orientations") is not None else "")
+        + f" ({doc['views']} view{'' if doc['views'] == 1 else 's'} grouping regions); planned "
         f"coverage {doc['planned_of_visible']:.1%} of the visible area{short}; {doc['visible_area_mm2'] / scannable:.1%} of "
         f"the scannable area is visible; not scannable (occluded within theta_T): "
         f"{doc['occluded_features']} features, {unscanned.get('occluded', 0.0):.0f} mm^2"
