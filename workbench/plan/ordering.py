@@ -481,7 +481,10 @@ def heuristic_steps(
     the layer ids (the first is layer 0) and keep the shortest; its steps are returned.
     """
     many = problem.n >= CURVE_FROM  # (no nearest neighbour: the candidates only make the neighbour lists)
-    candidates = corner_candidates(problem, CURVE_CANDIDATES if many else CORNER_CANDIDATES)
+    # Up to DIRECT_WIDE_LIMIT layers the nearest corners the straight transits were tested to (the
+    # cheap moves the construction and the local search may take; plate_holes: 6.2 -> 1.3 % from OR-Tools).
+    wide = problem.n <= DIRECT_WIDE_LIMIT
+    candidates = corner_candidates(problem, CURVE_CANDIDATES if many else DIRECT_CANDIDATES if wide else CORNER_CANDIDATES)
     nbrs = neighbour_lists(problem, candidates=candidates)
     n_starts = max(1, min(MAX_STARTS, START_WORK // max(problem.n, 1)))
     starts = np.unique(np.linspace(0, problem.n - 1, n_starts).astype(np.int64))
