@@ -156,12 +156,13 @@ def test_each_step_shortens_the_channel_path(channel):
 
 
 def test_completion_keeps_the_shortest_run_that_reaches_the_target(channel):
-    """u_channel needs completion rounds: several runs, each listed; the plan is the kept one's."""
+    """u_channel needs completion rounds: several runs, each listed; the plan is the kept one's (its
+    tour then polished, view_paths.final: never longer than the run's, compared with the others)."""
     plan = _plan(channel)
     runs = plan.completion.runs
     assert len(runs["runs"]) == len(runs["path_mm"]) == len(runs["reached_target"]) >= 2
     kept = runs["runs"].index(runs["kept"])
-    assert plan.path.path_length_mm == pytest.approx(runs["path_mm"][kept], abs=0.1)
+    assert plan.path.scan_length_mm < plan.path.path_length_mm <= runs["path_mm"][kept] + 0.1
     reaching = [p for p, ok in zip(runs["path_mm"], runs["reached_target"], strict=True) if ok]
     assert runs["reached_target"][kept] and runs["path_mm"][kept] == min(reaching)
     # The kept run's candidates are selected again with each other transit price (plan/cover.py PRICES).
