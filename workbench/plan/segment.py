@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +12,7 @@ from scipy.sparse import csgraph
 from workbench.errors import PlanError
 from workbench.frames import angle_between_deg, distinct_ints, unit
 from workbench.part import RefinedMesh, fixture_facets
+from workbench.plan.identity_cache import IdentityLRU
 from workbench.plan.normal_pairs import NEAR_OPPOSITE as NEAR_OPPOSITE
 from workbench.plan.normal_pairs import UnmarkedByClass, axis_of_sum, farthest_class_pair, mean_axis
 from workbench.plan.normal_pairs import farthest_normal_pair as farthest_normal_pair
@@ -100,64 +99,40 @@ def facets_within_deg(
     return ok[facet_classes] if per_class else ok
 
 
-_TABLES: OrderedDict[int, tuple[sparse.csr_matrix, np.ndarray]] = OrderedDict()
-_TABLES_LOCK = threading.Lock()
+#: Per mesh, what a theta_T change does not alter (by the identity of the graph, array or mesh it
+#: comes from, not held): the neighbour table, the near-opposite normal pairs, the first farthest pair.
+_TABLES = IdentityLRU(4)
+_NEAR_OPPOSITE = IdentityLRU(4)
+_FIRST_PAIR = IdentityLRU(4)
 
 
 def neighbour_table(adjacency: sparse.csr_matrix) -> np.ndarray:
     """(m, d) int32: each facet's neighbours (its row of ``adjacency``), padded with m to the largest
     degree d, so a subset's edges are one gather; kept for the last 4 graphs (by identity)."""
-    with _TABLES_LOCK:
-        hit = _TABLES.get(id(adjacency))
-        if hit is not None and hit[0] is adjacency:
-            return hit[1]
+    hit = _TABLES.get((adjacency,))
+    if hit is not None:
+        return hit
     indptr, indices, m = adjacency.indptr, adjacency.indices, adjacency.shape[0]
     degree = np.diff(indptr)
     table = np.full((m, int(degree.max(initial=0))), m, dtype=np.int32)
     table[np.repeat(np.arange(m), degree), np.arange(len(indices)) - np.repeat(indptr[:-1], degree)] = indices
     table.setflags(write=False)
-    with _TABLES_LOCK:
-        _TABLES[id(adjacency)] = (adjacency, table)  # (the graph is held, so its id stays its own)
-        while len(_TABLES) > 4:
-            _TABLES.popitem(last=False)
-    return table
-
-
-_NEAR_OPPOSITE: OrderedDict[int, tuple[np.ndarray, tuple]] = OrderedDict()
+    return _TABLES.put((adjacency,), table)
 
 
 def _near_opposite_of(distinct: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`near_opposite_pairs` of a mesh's distinct normals, kept for the last 4 arrays (by
-    identity: the array is held), so a theta_T change does not measure them again."""
-    with _TABLES_LOCK:
-        hit = _NEAR_OPPOSITE.get(id(distinct))
-        if hit is not None and hit[0] is distinct:
-            return hit[1]
-    pairs = near_opposite_pairs(distinct)
-    with _TABLES_LOCK:
-        _NEAR_OPPOSITE[id(distinct)] = (distinct, pairs)
-        while len(_NEAR_OPPOSITE) > 4:
-            _NEAR_OPPOSITE.popitem(last=False)
-    return pairs
-
-
-_FIRST_PAIR: OrderedDict[tuple[int, bool], tuple[RefinedMesh, tuple[int, int, float]]] = OrderedDict()
+    identity), so a theta_T change does not measure them again."""
+    hit = _NEAR_OPPOSITE.get((distinct,))
+    return hit if hit is not None else _NEAR_OPPOSITE.put((distinct,), near_opposite_pairs(distinct))
 
 
 def _first_pair_of(mesh: RefinedMesh, scan_all: bool, compute) -> tuple[int, int, float]:
     """The first round's farthest pair (``compute()``: every scannable facet unmarked, so it depends on
-    the mesh and ``scan_all`` only), kept for the last 4 meshes (by identity: the mesh is held), so a
-    theta_T change does not search it again."""
-    with _TABLES_LOCK:
-        hit = _FIRST_PAIR.get((id(mesh), scan_all))
-        if hit is not None and hit[0] is mesh:
-            return hit[1]
-    pair = compute()
-    with _TABLES_LOCK:
-        _FIRST_PAIR[(id(mesh), scan_all)] = (mesh, pair)
-        while len(_FIRST_PAIR) > 4:
-            _FIRST_PAIR.popitem(last=False)
-    return pair
+    the mesh and ``scan_all`` only), kept for the last 4 meshes (by identity), so a theta_T change
+    does not search it again."""
+    hit = _FIRST_PAIR.get((mesh,), (scan_all,))
+    return hit if hit is not None else _FIRST_PAIR.put((mesh,), compute(), (scan_all,))
 
 
 def induced_subgraph(mesh: RefinedMesh, members: np.ndarray) -> sparse.csr_matrix:
